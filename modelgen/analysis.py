@@ -1,0 +1,136 @@
+"""DerivedModel -> Analysis: equilibria checked, linearised, discretised, ranks and SISO
+transfer functions. Numbers from here on."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+
+from .mechanics import DerivedModel
+from .numeric import NumericModel, lambdify
+from .spec import ModelSpec
+
+#: an equilibrium whose state derivative exceeds this (relative to the model's scale) is refused
+EQUILIBRIUM_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Linearization:
+    equilibrium: str
+    x: np.ndarray
+    u: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    eigenvalues: np.ndarray
+    controllability_rank: int
+    observability_rank: int
+
+
+@dataclass(frozen=True)
+class Discrete:
+    dt: float
+    Ad: np.ndarray
+    Bd: np.ndarray
+    controllability_rank: int
+    observability_rank: int
+
+
+@dataclass(frozen=True)
+class TransferFunction:
+    input: str
+    output: str
+    num: list[float]
+    den: list[float]
+
+
+@dataclass(frozen=True)
+class Analysis:
+    equilibria: dict[str, np.ndarray]
+    linearizations: dict[str, Linearization]
+    primary: str  # which linearization INTERFACES.md's `linearization` reports
+    discrete: Discrete | None
+    transfer_functions: list[TransferFunction] = field(default_factory=list)
+
+    @property
+    def linearization(self) -> Linearization:
+        return self.linearizations[self.primary]
+
+
+def ctrb_rank(A: np.ndarray, B: np.ndarray) -> int:
+    return int(np.linalg.matrix_rank(control.ctrb(A, B))) if B.size else 0
+
+
+def obsv_rank(A: np.ndarray, C: np.ndarray) -> int:
+    return int(np.linalg.matrix_rank(control.obsv(A, C))) if C.size else 0
+
+
+def equilibrium_point(spec: ModelSpec, dm: DerivedModel, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """The state and input vectors of equilibrium ``name`` (unnamed entries are 0)."""
+    values = spec.equilibria[name]
+    x = np.array([values.get(str(s), 0.0) for s in dm.states], dtype=float)
+    u = np.array([values.get(str(s), 0.0) for s in dm.u], dtype=float)
+    return x, u
+
+
+def analyse(spec: ModelSpec, dm: DerivedModel, model: NumericModel) -> Analysis:
+    """Check every equilibrium and linearise the model there.
+
+    Raises
+    ------
+    ModelError
+        At ``equilibria.NAME`` when the state derivative does not vanish (with the residual),
+        or at the mechanics key when the mass matrix is singular there.
+    """
+    src = spec.source
+    mech_key = {"bodies": "bodies", "energies": "kinetic", "equations": "mass_matrix"}
+    out_C = lambdify([list(dm.states), list(dm.u)], dm.numeric(dm.outputs.jacobian(dm.states)))
+    out_D = lambdify([list(dm.states), list(dm.u)],
+                     dm.numeric(dm.outputs.jacobian(dm.u)) if dm.u else np.zeros((0, 0)))
+    ny = len(dm.outputs)
+    points, lins = {}, {}
+    for name in spec.equilibria:
+        x, u = equilibrium_point(spec, dm, name)
+        Mx = model.mass_matrix(x)
+        if not np.all(np.isfinite(Mx)) or np.linalg.cond(Mx) > 1e12:
+            raise src.error(mech_key[spec.mechanics.kind],
+                            f"the mass matrix is singular at equilibrium '{name}'")
+        r = model.dynamics(x, u)
+        scale = 1.0 + float(np.max(np.abs(model.bias(np.zeros_like(x)))))
+        if not np.all(np.isfinite(r)) or np.max(np.abs(r)) > EQUILIBRIUM_TOL * scale:
+            res = ", ".join(f"{s}'={v:.6g}" for s, v in zip(dm.states, r) if abs(v) > 0)
+            raise src.error(f"equilibria.{name}", f"not an equilibrium: residual {res}")
+        A, B = model.jacobian(x, u)
+        C = np.asarray(out_C(x, u), dtype=float).reshape(ny, dm.nx)
+        D = np.asarray(out_D(x, u), dtype=float).reshape(ny, dm.nu)
+        points[name] = x
+        lins[name] = Linearization(name, x, u, A, B, C, D, np.linalg.eigvals(A),
+                                   ctrb_rank(A, B), obsv_rank(A, C))
+    if not lins:
+        raise src.error("equilibria", "at least one equilibrium is needed")
+    balance = spec.control.balance
+    primary = balance.equilibrium if balance else next(iter(lins))
+    lin = lins[primary]
+    discrete = None
+    dt = spec.control.sample_time
+    if dt is not None and dm.nu:
+        sysd = control.c2d(control.ss(lin.A, lin.B, lin.C, lin.D), dt, method="zoh")
+        Ad, Bd = np.asarray(sysd.A), np.asarray(sysd.B)
+        discrete = Discrete(dt, Ad, Bd, ctrb_rank(Ad, Bd), obsv_rank(Ad, lin.C))
+    tfs = []
+    for j, uname in enumerate(spec.inputs):
+        for i, yname in enumerate(spec.output_labels):
+            tf = control.ss2tf(lin.A, lin.B[:, [j]], lin.C[[i], :], lin.D[[i]][:, [j]])
+            tfs.append(TransferFunction(uname, yname, _trim(tf.num[0][0]), _trim(tf.den[0][0])))
+    return Analysis(points, lins, primary, discrete, tfs)
+
+
+def _trim(p) -> list[float]:
+    p = np.atleast_1d(np.squeeze(np.asarray(p, dtype=float)))
+    scale = max(1.0, float(np.max(np.abs(p)))) if p.size else 1.0
+    p = np.where(np.abs(p) < 1e-9 * scale, 0.0, p)
+    nz = np.flatnonzero(p)
+    return [float(v) for v in p[nz[0]:]] if nz.size else [0.0]

@@ -1,0 +1,137 @@
+"""The validated model: frozen dataclasses, the only thing later stages see of the YAML file.
+
+Expressions are sympy objects built by :mod:`modelgen.expr` over the symbols of
+:mod:`modelgen.sym`; numbers are Python floats. Source lines are kept in :class:`Source` so that
+later stages (equilibrium check, design) can still report ``FILE:LINE: KEY``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+from .errors import ModelError
+
+
+@dataclass(frozen=True)
+class Source:
+    """Where each key of the model file stands: dotted key path -> 1-based line."""
+
+    file: str
+    lines: Mapping[str, int] = field(default_factory=dict)
+
+    def line(self, key: str) -> int:
+        """Line of ``key``, or of its nearest parent key that has one."""
+        k = key
+        while k:
+            if k in self.lines:
+                return self.lines[k]
+            k = k.rpartition(".")[0]
+        return 1
+
+    def error(self, key: str, message: str) -> ModelError:
+        """A :class:`ModelError` located at ``key``."""
+        return ModelError(self.file, self.line(key), key, message)
+
+
+@dataclass(frozen=True)
+class Body:
+    """A rigid body (or a point mass when ``inertia`` is None).
+
+    Planar bodies have a scalar ``inertia`` about the COM and an absolute ``angle``;
+    spatial bodies have ``rotation`` (body-to-world, applied left to right) and a 3x3
+    ``inertia`` about the COM in body axes.
+    """
+
+    name: str
+    mass: sp.Expr
+    com: tuple[sp.Expr, ...]
+    inertia: sp.Expr | sp.ImmutableMatrix | None = None
+    angle: sp.Expr | None = None
+    rotation: tuple[tuple[str, sp.Expr], ...] | None = None
+
+
+@dataclass(frozen=True)
+class Mechanics:
+    """Exactly one of the three forms of MODEL_FORMAT.md."""
+
+    kind: str  # "bodies" | "energies" | "equations"
+    bodies: tuple[Body, ...] = ()
+    kinetic: sp.Expr | None = None
+    potential: sp.Expr | None = None
+    mass_matrix: sp.ImmutableMatrix | None = None
+    bias: sp.ImmutableMatrix | None = None
+
+
+@dataclass(frozen=True)
+class Balance:
+    """The balance design request."""
+
+    equilibrium: str
+    method: str  # lqr | dlqr | place | acker
+    Q: tuple[tuple[float, ...], ...] | None = None
+    R: tuple[tuple[float, ...], ...] | None = None
+    poles: tuple[complex, ...] | None = None
+    reference: Mapping[str, sp.Expr] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Swingup:
+    """A swing-up law. ``law`` selects it; the other fields are the law's options."""
+
+    law: str
+    coordinate: str | None = None
+    target: sp.Expr | None = None
+    kp: float | None = None
+    kd: float | None = None
+    expression: Mapping[str, sp.Expr] = field(default_factory=dict)
+    gains: Mapping[str, float] = field(default_factory=dict)
+    options: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Switch:
+    """Mode conditions, tested in the order balance, coast, else swing-up."""
+
+    balance_when: sp.Basic | None = None
+    coast_when: sp.Basic | None = None
+
+
+@dataclass(frozen=True)
+class Control:
+    sample_time: float | None = None
+    limits: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    balance: Balance | None = None
+    swingup: Swingup | None = None
+    switch: Switch | None = None
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A model file, validated. Names are strings; expressions are sympy over ``sym.symbol``."""
+
+    name: str
+    description: str
+    coordinates: tuple[str, ...]
+    inputs: tuple[str, ...]
+    parameters: Mapping[str, float]
+    gravity: tuple[sp.Expr, ...]
+    mechanics: Mechanics
+    forces: Mapping[str, sp.Expr]
+    extra_states: Mapping[str, sp.Expr]
+    state_order: tuple[str, ...]
+    outputs: tuple[sp.Expr, ...]
+    output_labels: tuple[str, ...]
+    equilibria: Mapping[str, Mapping[str, float]]
+    control: Control
+    source: Source
+
+    @property
+    def velocities(self) -> tuple[str, ...]:
+        return tuple(q + "_dot" for q in self.coordinates)
+
+    @property
+    def spatial(self) -> bool:
+        return len(self.gravity) == 3

@@ -1,0 +1,39 @@
+name: cartpole
+description: >
+  Inverted pendulum on a belt-driven cart (PUC-Rio thesis). theta = 0 is upright; the pole's
+  centre of mass is at (x + l sin(theta), l cos(theta)). Viscous cart friction b.
+coordinates: [x, theta]
+inputs: [f]
+parameters:
+  M: 0.463      # kg, cart
+  m: 0.236      # kg, pole
+  l: 0.165      # m, pivot to pole COM
+  I: 0.0075     # kg m^2, pole about its COM
+  b: 0.1        # N s/m, cart viscous friction
+  g: 9.81
+gravity: [0, -g]
+bodies:
+  cart:
+    mass: M
+    com: [x, 0]
+  pole:
+    mass: m
+    com: [x + l*sin(theta), l*cos(theta)]
+    inertia: I
+    angle: -theta
+forces:
+  x: f - b*x_dot
+state_order: [x, x_dot, theta, theta_dot]
+outputs: [x, theta]
+equilibria:
+  upright: {x: 0, theta: 0}
+  down: {x: 0, theta: pi}
+control:
+  sample_time: 0.01
+  limits: {f: 5}
+  balance:
+    equilibrium: upright
+    method: dlqr
+    Q: [20, 0, 9, 0]
+    R: 1
+    poles: [0.95, 0.95, 0.95, 0.95]

@@ -28,7 +28,7 @@ from .spec import (
     Swingup,
     Switch,
 )
-from .sym import TIME, symbol, velocity_name
+from .sym import LAW_NAMES, TIME, law_symbol, symbol, velocity_name
 from .yamlsrc import read_yaml
 
 C_KEYWORDS = frozenset(
@@ -48,8 +48,6 @@ SWINGUP_LAWS = {
     "collocated_pfl_pd": {"law", "coordinate", "target", "kp", "kd"},
     "expression": {"law", "expression", "gains"},
 }
-#: Names a swing-up or switch expression may use besides the model's own (declared names win).
-ENERGY_NAMES = ("E", "E_target", "T", "V")
 
 
 def load_model(path: str | Path) -> ModelSpec:
@@ -462,7 +460,7 @@ class _Loader:
         return Swingup(law, expression=out, gains=gains)
 
     def law_names(self) -> dict[str, sp.Basic]:
-        names = {n: symbol(n) for n in ENERGY_NAMES}
+        names = {n: law_symbol(n) for n in LAW_NAMES}
         names.update(self.names)  # declared names win
         return names
 

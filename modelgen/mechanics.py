@@ -255,7 +255,7 @@ def _potential_from_bias(h, q, qd, dynamic):
     s = sp.Dummy("s")
     integrand = sum(qi * gi.subs({c: s * c for c in q}, simultaneous=True)
                     for qi, gi in zip(q, G))
-    V = sp.integrate(sp.expand(integrand), (s, 0, 1))
+    V = sp.integrate(sp.expand(integrand), (s, 0, 1), conds="none")
     if V.has(sp.Integral):
         return sp.Integer(0)
     return sp.expand(V)

@@ -1,15 +1,10 @@
 """C99 text for sympy expressions, produced before any template runs (SymForce style).
 
-:func:`print_block` turns named output expressions into a :class:`CBlock`: shared
-temporaries ``t0, t1, ...`` (common subexpressions over all outputs) and one assignment per
-output, all as C expression text. A template renders them as::
-
-    const {{ real }} {{ a.lhs }} = {{ a.rhs }};   /* for a in block.temporaries */
-    {{ a.lhs }} = {{ a.rhs }};                    /* for a in block.outputs */
-
-Literals are exact (``repr`` of the double), small integer powers become products, sin/cos
-of sums are expanded so each ``sin(q)``/``cos(q)`` is computed once, and the float build uses
-only ``f``-suffixed functions and literals (clean under ``-Wdouble-promotion``).
+:func:`print_block` turns output expressions into a :class:`CBlock` of temporaries ``t0,
+t1, ...`` (CSE over all outputs) and output assignments, which a template renders as
+``const {{ real }} {{ a.lhs }} = {{ a.rhs }};`` and ``{{ a.lhs }} = {{ a.rhs }};``.
+Literals are exact, small integer powers are products, sin/cos of sums are expanded so each
+``sin(q)``/``cos(q)`` is computed once, and the float build is ``-Wdouble-promotion`` clean.
 """
 
 from __future__ import annotations
@@ -24,16 +19,15 @@ from fractions import Fraction
 
 import sympy as sp
 from sympy.core.sorting import default_sort_key
-from sympy.logic.boolalg import Boolean, BooleanFalse, BooleanTrue
+from sympy.logic.boolalg import Boolean
 from sympy.printing.c import C99CodePrinter
 
 MAX_INT_POW = 8  # x**n with |n| <= this prints as a product
 MAX_TRIG_MULTIPLE = 4  # sin(n*q) with |n| <= this is expanded
 _MANTISSA = {"double": 53, "float": 24}
 _OR, _AND, _REL, _ADD, _MUL, _ATOM = 1, 2, 3, 10, 20, 100  # C precedence levels used here
-_FUNCS = {"sin": "sin", "cos": "cos", "tan": "tan", "asin": "asin", "acos": "acos",
-          "atan": "atan", "atan2": "atan2", "sinh": "sinh", "cosh": "cosh", "tanh": "tanh",
-          "exp": "exp", "log": "log", "Abs": "fabs", "floor": "floor", "ceiling": "ceil"}
+_FUNCS = {n: n for n in "sin cos tan asin acos atan atan2 sinh cosh tanh exp log floor".split()}
+_FUNCS |= {"Abs": "fabs", "ceiling": "ceil"}
 _HELPERS = ("sign", "wrap", "step")  # provided by the generated header as <prefix>_<name>
 _TOKEN = re.compile(r"->|[A-Za-z_]\w*|(?:\d+\.\d*|\.\d+|\d+)(?:[eE][+-]?\d+)?[fF]?|\S")
 
@@ -56,8 +50,7 @@ class OpCount:
     call: int
 
     @property
-    def total(self) -> int:
-        """All counted operations."""
+    def total(self) -> int:  # noqa: D102
         return self.add + self.mul + self.div + self.call
 
 
@@ -70,11 +63,6 @@ class CBlock:
     ops: OpCount
 
 
-def _check_scalar(scalar: str) -> None:
-    if scalar not in _MANTISSA:
-        raise ValueError(f"scalar must be 'double' or 'float', not {scalar!r}")
-
-
 def c_literal(value: float, scalar: str) -> str:
     """Exact C literal: ``repr`` of the double (``2.0``, ``1e-05``), ``f``-suffixed for float.
 
@@ -83,7 +71,8 @@ def c_literal(value: float, scalar: str) -> str:
     ValueError
         For a non-finite value or an unknown scalar type.
     """
-    _check_scalar(scalar)
+    if scalar not in _MANTISSA:
+        raise ValueError(f"scalar must be 'double' or 'float', not {scalar!r}")
     v = float(value)
     if not math.isfinite(v):
         raise ValueError(f"cannot print non-finite literal {v!r}")
@@ -93,21 +82,30 @@ def c_literal(value: float, scalar: str) -> str:
 def _exact_in(v: Fraction, scalar: str) -> bool:
     """Whether ``v`` is exactly representable in the scalar type."""
     f = float(v)
-    if scalar == "float":
-        f = struct.unpack("f", struct.pack("f", f))[0]
-    return Fraction(f) == v
+    return Fraction(struct.unpack("f", struct.pack("f", f))[0] if scalar == "float" else f) == v
 
 
-def _int_exp(e: sp.Expr) -> int | None:
-    """The exponent as an int when it is integral (Integer or integral Float)."""
-    if e.is_Integer or (e.is_Float and e == int(e)):
-        return int(e)
-    return None
+def _real(e: sp.Expr) -> sp.Float:
+    """A constant expression (``pi``, ``sqrt(2)``, ``sin(1)``) as a 30-digit Float."""
+    val = e.evalf(30)
+    if not val.is_Float:
+        raise ValueError(f"cannot print non-real number {e}")
+    return sp.Float(val, 30)
 
 
-def _neg_rational_pow(e: sp.Expr) -> bool:
-    return bool(e.is_Pow and e.exp.is_number and (e.exp.is_Rational or _int_exp(e.exp))
-                and e.exp.is_negative)
+def _is_bool(e: sp.Basic) -> bool:
+    """Boolean-valued (a Symbol is a sympy Boolean too, so exclude Exprs)."""
+    return isinstance(e, Boolean) and not isinstance(e, sp.Expr)
+
+
+def _small_pow(e: sp.Basic) -> bool:
+    """``x**n`` printed as a product (``|n| >= 2``); exponents are Rationals after _prepare."""
+    return bool(e.is_Pow and e.exp.is_Integer and 2 <= abs(e.exp) <= MAX_INT_POW)
+
+
+def _neg_pow(e: sp.Basic) -> bool:
+    """``x**-r`` printed as a division."""
+    return bool(e.is_Pow and e.exp.is_Rational and e.exp.is_negative)
 
 
 class _CPrinter(C99CodePrinter):
@@ -127,15 +125,14 @@ class _CPrinter(C99CodePrinter):
     def _rational(self, r: sp.Rational) -> tuple[str, int]:
         """Text and precedence: exact literal, else ``p/q`` of exact literals, else repr."""
         v = Fraction(int(r.p), int(r.q))
-        if _exact_in(v, self._scalar):
+        if _exact_in(v, self._scalar) or max(abs(v.numerator), v.denominator) > 2 ** _MANTISSA[
+                self._scalar]:
             return self._lit(float(v)), _ADD if v < 0 else _ATOM
-        if max(abs(v.numerator), v.denominator) <= 2 ** _MANTISSA[self._scalar]:
-            return f"{self._lit(v.numerator)}/{self._lit(v.denominator)}", _ADD if v < 0 else _MUL
-        return self._lit(float(v)), _ADD if v < 0 else _ATOM
+        return f"{self._lit(v.numerator)}/{self._lit(v.denominator)}", _ADD if v < 0 else _MUL
 
     def prec(self, e: sp.Basic) -> int:
         """Precedence of the text this printer produces for ``e``."""
-        if isinstance(e, Boolean):
+        if _is_bool(e):
             return {sp.And: _AND, sp.Or: _OR}.get(type(e), _REL if e.is_Relational else _ATOM)
         if e.is_Rational:
             return self._rational(e)[1]
@@ -143,24 +140,22 @@ class _CPrinter(C99CodePrinter):
             return _ADD if e.is_negative else _ATOM
         if e.is_Add or (e.is_Mul and e.as_coeff_Mul()[0].is_negative):
             return _ADD
-        if e.is_Mul or _neg_rational_pow(e):
-            return _MUL
-        if e.is_Pow and (n := _int_exp(e.exp)) is not None and 2 <= abs(n) <= MAX_INT_POW:
-            return _MUL
-        return _ATOM
+        return _MUL if e.is_Mul or _neg_pow(e) or _small_pow(e) else _ATOM
 
     def parenthesize(self, item, level, strict=False):  # type: ignore[override]
         text = self._print(item)
         return f"({text})" if self.prec(item) < level else text
 
     def _print(self, expr, **kwargs) -> str:  # type: ignore[override]
+        name = type(expr).__name__
+        if expr is sp.true or expr is sp.false:
+            return "1" if expr else "0"
+        if isinstance(expr, sp.Function) and name in _FUNCS:  # before C99's _print_sin etc.
+            return f"{self._fn(_FUNCS[name])}({', '.join(map(self._print, expr.args))})"
+        if isinstance(expr, sp.Function) and name in _HELPERS:
+            return f"{self._prefix}_{name}({self._print(expr.args[0])})"
         if isinstance(expr, sp.Expr) and expr.is_number:
-            if expr.is_Rational:
-                return self._rational(expr)[0]
-            val = expr.evalf(30)
-            if not val.is_Float:
-                raise ValueError(f"cannot print non-real number {expr}")
-            return self._lit(float(val))
+            return self._rational(expr)[0] if expr.is_Rational else self._lit(float(_real(expr)))
         return super()._print(expr, **kwargs)
 
     def _print_Symbol(self, expr: sp.Symbol) -> str:
@@ -194,7 +189,7 @@ class _CPrinter(C99CodePrinter):
         elif coeff != 1:
             num.append(self._print(coeff))
         for f in sp.Mul.make_args(rest) if rest != 1 else ():
-            if _neg_rational_pow(f):
+            if _neg_pow(f):
                 den.append(sp.Pow(f.base, -f.exp))
             else:
                 num.append(self.parenthesize(f, _MUL))
@@ -207,34 +202,23 @@ class _CPrinter(C99CodePrinter):
 
     def _print_Pow(self, expr: sp.Pow, rational=False) -> str:
         b, x = expr.base, expr.exp
-        n = _int_exp(x)
-        if n is not None and 1 <= abs(n) <= MAX_INT_POW:
-            prod = "*".join([self.parenthesize(b, _ATOM)] * abs(n))
-            return prod if n > 0 else f"{self._one}/{prod if abs(n) == 1 else f'({prod})'}"
-        if x in (sp.S.Half, sp.Float(0.5)):
+        if x.is_Integer and 1 <= abs(x) <= MAX_INT_POW:
+            prod = "*".join([self.parenthesize(b, _ATOM)] * abs(int(x)))
+            return prod if x > 0 else f"{self._one}/{prod if x == -1 else f'({prod})'}"
+        if x == sp.S.Half:
             return f"{self._fn('sqrt')}({self._print(b)})"
-        if _neg_rational_pow(expr):
+        if _neg_pow(expr):
             return f"{self._one}/{self.parenthesize(sp.Pow(b, -x), _ATOM)}"
         return f"{self._fn('pow')}({self._print(b)}, {self._print(x)})"
 
-    def _print_known(self, expr: sp.Function) -> str:
-        args = ", ".join(self._print(a) for a in expr.args)
-        return f"{self._fn(_FUNCS[type(expr).__name__])}({args})"
-
-    def _print_helper(self, expr: sp.Function) -> str:
-        return f"{self._prefix}_{type(expr).__name__}({self._print(expr.args[0])})"
-
-    def _fold(self, name: str, args: Sequence[sp.Expr]) -> str:
-        text = self._print(args[0])
-        for a in args[1:]:
-            text = f"{self._fn(name)}({text}, {self._print(a)})"
+    def _print_MinMax(self, expr: sp.Min | sp.Max) -> str:
+        name = self._fn("fmin" if isinstance(expr, sp.Min) else "fmax")
+        text = self._print(expr.args[0])
+        for a in expr.args[1:]:
+            text = f"{name}({text}, {self._print(a)})"
         return text
 
-    def _print_Min(self, expr: sp.Min) -> str:
-        return self._fold("fmin", expr.args)
-
-    def _print_Max(self, expr: sp.Max) -> str:
-        return self._fold("fmax", expr.args)
+    _print_Min = _print_Max = _print_MinMax
 
     def _print_Piecewise(self, expr: sp.Piecewise) -> str:
         if expr.args[-1].cond is not sp.true:
@@ -246,46 +230,27 @@ class _CPrinter(C99CodePrinter):
         lhs, rhs = (self.parenthesize(a, _REL + 1) for a in (expr.lhs, expr.rhs))
         return f"{lhs} {expr.rel_op} {rhs}"
 
-    def _print_And(self, expr: sp.And) -> str:
-        args = sorted(expr.args, key=default_sort_key)
-        return " && ".join(self.parenthesize(a, _AND) for a in args)
+    def _print_AndOr(self, expr: sp.And | sp.Or) -> str:
+        op, level = (" && ", _AND) if isinstance(expr, sp.And) else (" || ", _OR)
+        return op.join(self.parenthesize(a, level) for a in sorted(expr.args, key=default_sort_key))
 
-    def _print_Or(self, expr: sp.Or) -> str:
-        args = sorted(expr.args, key=default_sort_key)
-        return " || ".join(self.parenthesize(a, _OR) for a in args)
+    _print_And = _print_Or = _print_AndOr
 
     def _print_Not(self, expr: sp.Not) -> str:
         return "!" + self.parenthesize(expr.args[0], _ATOM)
 
-    def _print_BooleanTrue(self, expr: BooleanTrue) -> str:
-        return "1"
-
-    def _print_BooleanFalse(self, expr: BooleanFalse) -> str:
-        return "0"
-
     def value(self, expr: sp.Basic) -> str:
         """C text of an expression; a boolean becomes ``(cond ? 1.0 : 0.0)``."""
-        if isinstance(expr, Boolean):
+        if _is_bool(expr):
             return f"({self._print(expr)} ? {self._one} : {self._lit(0.0)})"
         return self._print(expr)
 
 
-for _name in _FUNCS:
-    setattr(_CPrinter, f"_print_{_name}", _CPrinter._print_known)
-for _name in _HELPERS:
-    setattr(_CPrinter, f"_print_{_name}", _CPrinter._print_helper)
-
-
 def _expandable(arg: sp.Expr) -> bool:
     """Whether ``arg`` is a sum / small multiple of symbols, e.g. ``q1 - 2*q2``."""
-    terms = sp.Add.make_args(arg)
-    coeffs = []
-    for t in terms:
-        c, rest = t.as_coeff_Mul()
-        if not (c.is_Integer and 1 <= abs(c) <= MAX_TRIG_MULTIPLE and rest.is_Symbol):
-            return False
-        coeffs.append(abs(c))
-    return len(terms) > 1 or coeffs[0] > 1
+    terms = [t.as_coeff_Mul() for t in sp.Add.make_args(arg)]
+    return (len(terms) > 1 or abs(terms[0][0]) > 1) and all(
+        c.is_Integer and 1 <= abs(c) <= MAX_TRIG_MULTIPLE and r.is_Symbol for c, r in terms)
 
 
 def _prepare(expr: sp.Basic, expand_trig: bool) -> sp.Basic:
@@ -293,17 +258,10 @@ def _prepare(expr: sp.Basic, expand_trig: bool) -> sp.Basic:
     if expand_trig:
         expr = expr.replace(lambda e: isinstance(e, (sp.sin, sp.cos)) and _expandable(e.args[0]),
                             sp.expand_trig)
-
-    def fold(e: sp.Expr) -> sp.Float:
-        val = e.evalf(30)
-        if not val.is_Float:
-            raise ValueError(f"cannot print non-real number {e}")
-        return sp.Float(val, 30)
-
     expr = expr.replace(lambda e: isinstance(e, sp.Expr) and e.is_number and not e.is_Rational
-                        and not e.is_Float, fold)
+                        and not e.is_Float, _real)
     return expr.replace(  # x**2.0 -> x**2, x**0.5 -> sqrt(x): exact halves become Rationals
-        lambda e: e.is_Pow and e.exp.is_Float and (2 * e.exp).is_integer,
+        lambda e: e.is_Pow and e.exp.is_Float and float(2 * e.exp).is_integer(),
         lambda e: sp.Pow(e.base, sp.Rational(int(2 * e.exp), 2)))
 
 
@@ -313,8 +271,7 @@ def _hoist(e: sp.Basic, memo: dict, temps: list, fresh: Iterator[sp.Dummy]) -> s
         return e
     args = tuple(_hoist(a, memo, temps, fresh) for a in e.args)
     e = e.func(*args) if args != e.args else e
-    if e.is_Pow and not e.base.is_Symbol and (n := _int_exp(e.exp)) is not None \
-            and 2 <= abs(n) <= MAX_INT_POW:
+    if _small_pow(e) and not e.base.is_Symbol:
         if e.base not in memo:
             memo[e.base] = next(fresh)
             temps.append((memo[e.base], e.base))
@@ -368,15 +325,13 @@ def print_block(outputs: Sequence[tuple[str, sp.Expr]], inputs: Mapping[sp.Symbo
     ValueError
         For a free symbol not in ``inputs``, a name clash, or an unprintable expression.
     """
-    _check_scalar(scalar)
+    c_literal(0.0, scalar)  # checks the scalar type
     if not re.fullmatch(r"[A-Za-z_]\w*", temp_name) or not re.fullmatch(r"[A-Za-z_]\w*", prefix):
         raise ValueError(f"temp_name {temp_name!r} and prefix {prefix!r} must be C identifiers")
-    clash = sorted(t for t in inputs.values() if re.fullmatch(rf"{temp_name}\d+", t))
-    if clash:
+    if clash := sorted(t for t in inputs.values() if re.fullmatch(rf"{temp_name}\d+", t)):
         raise ValueError(f"input access text clashes with temporaries: {', '.join(clash)}")
     exprs = [sp.sympify(e) for _, e in outputs]
-    unknown = set().union(*(e.free_symbols for e in exprs)) - set(inputs)
-    if unknown:
+    if unknown := set().union(*(e.free_symbols for e in exprs)) - set(inputs):
         names = ", ".join(sorted(str(s) for s in unknown))
         raise ValueError(f"expression uses symbols that are not inputs: {names}")
     exprs = [_prepare(e, expand_trig) for e in exprs]
@@ -387,7 +342,7 @@ def print_block(outputs: Sequence[tuple[str, sp.Expr]], inputs: Mapping[sp.Symbo
     temps: list[tuple[sp.Dummy, sp.Basic]] = []
     for sym, e in repl:
         e = e.xreplace(inline)
-        if isinstance(e, Boolean) or (-e).is_Atom:  # no boolean or `-x` temporaries
+        if _is_bool(e) or (-e).is_Atom:  # no boolean or `-x` temporaries
             inline[sym] = e
             continue
         e = _hoist(e, memo, temps, fresh)
@@ -396,5 +351,6 @@ def print_block(outputs: Sequence[tuple[str, sp.Expr]], inputs: Mapping[sp.Symbo
     names = dict(inputs) | {s: f"{temp_name}{k}" for k, (s, _) in enumerate(temps)}
     printer = _CPrinter(names, scalar, prefix)
     temporaries = tuple(CAssign(names[s], printer.value(e)) for s, e in temps)
-    outs = tuple(CAssign(lhs, printer.value(e)) for (lhs, _), e in zip(outputs, reduced))
+    outs = tuple(CAssign(lhs, printer.value(e))
+                 for (lhs, _), e in zip(outputs, reduced, strict=True))
     return CBlock(temporaries, outs, count_ops([a.rhs for a in temporaries + outs]))

@@ -67,3 +67,14 @@ def sat(v: sp.Expr, lo: sp.Expr, hi: sp.Expr) -> sp.Expr:
 def strip_distributions(expr: sp.Expr) -> sp.Expr:
     """Replace DiracDelta terms (derivatives of sign/abs at 0) by 0: measure-zero kinks."""
     return expr.replace(lambda e: isinstance(e, sp.DiracDelta), lambda e: sp.Integer(0))
+
+
+#: Names the swing-up and switch expressions may use for the energy and the LQR cost-to-go.
+#: They get reserved internal symbols, so that a declared parameter called ``E`` or ``V`` (which
+#: always wins) can never be confused with them.
+LAW_NAMES = ("E", "E_target", "T", "V", "cost")
+
+
+def law_symbol(name: str) -> sp.Symbol:
+    """The internal symbol behind the law-language name ``name`` (E, E_target, T, V, cost)."""
+    return symbol("__" + name)

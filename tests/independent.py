@@ -98,14 +98,14 @@ def _kane(bodies, loads, qs, frame):
     """KanesMethod with generalised speeds u_i = q_i'."""
     t = dynamicsymbols._t
     us = [dynamicsymbols(f"u_{qi.func.__name__}") for qi in qs]
-    kd = [qi.diff(t) - ui for qi, ui in zip(qs, us)]
+    kd = [qi.diff(t) - ui for qi, ui in zip(qs, us, strict=True)]
     km = KanesMethod(frame, q_ind=qs, u_ind=us, kd_eqs=kd)
     km.kanes_equations(bodies, loads)
     M = sp.Matrix(km.mass_matrix)
     F = sp.Matrix(km.forcing)
     # forcing may still contain q' through kinematics: express via u
-    F = F.subs({qi.diff(t): ui for qi, ui in zip(qs, us)})
-    return M, F, list(zip(us, qs))
+    F = F.subs({qi.diff(t): ui for qi, ui in zip(qs, us, strict=True)})
+    return M, F, list(zip(us, qs, strict=True))
 
 
 def _energies(frame, origin, up, g, bodies):
@@ -128,19 +128,18 @@ def _finish(name, q, u, M, F, T, V, qs, us=(), z=(), zdot=None):
 # 1. Acrobot: theta1 from the downward vertical (absolute), theta2 relative; elbow motor.
 def acrobot() -> Independent:
     th1, th2 = dynamicsymbols("theta1 theta2")
-    t = dynamicsymbols._t
     m1, m2, l1, l2, lc1, lc2, b1, b2, g, tau = (
         S(n) for n in "m1 m2 l1 l2 lc1 lc2 b1 b2 g tau".split())
     N = ReferenceFrame("N")
     A = N.orientnew("A", "Axis", (th1, N.z))
     B = A.orientnew("B", "Axis", (th2, A.z))
-    O = Point("O")
-    O.set_vel(N, 0)
+    O_ = Point("O")
+    O_.set_vel(N, 0)
     # links hang along -A.y / -B.y when the angles are zero
-    P1 = O.locatenew("P1", -lc1 * A.y)
-    P1.v2pt_theory(O, N, A)
-    El = O.locatenew("El", -l1 * A.y)
-    El.v2pt_theory(O, N, A)
+    P1 = O_.locatenew("P1", -lc1 * A.y)
+    P1.v2pt_theory(O_, N, A)
+    El = O_.locatenew("El", -l1 * A.y)
+    El.v2pt_theory(O_, N, A)
     P2 = El.locatenew("P2", -lc2 * B.y)
     P2.v2pt_theory(El, N, B)
     link1 = RigidBody("link1", P1, A, m1, (inertia(A, 0, 0, m1 * l1**2 / 12), P1))
@@ -154,8 +153,7 @@ def acrobot() -> Independent:
         (A, -tau * N.z + b2 * w_rel - b1 * A.ang_vel_in(N)),
     ]
     M, F = _lagrange([link1, link2], loads, [th1, th2], N)
-    T, V = _energies(N, O, N.y, g, [link1, link2])
-    del t
+    T, V = _energies(N, O_, N.y, g, [link1, link2])
     return _finish("acrobot", ("theta1", "theta2"), ("tau",), M, F, T, V, [th1, th2])
 
 
@@ -169,9 +167,9 @@ def double_cartpole() -> Independent:
     Cf = N.orientnew("Cf", "Axis", (0, N.z))
     A = N.orientnew("A", "Axis", (-th1, N.z))  # A.y = sin(th1) N.x + cos(th1) N.y
     B = N.orientnew("B", "Axis", (-th2, N.z))
-    O = Point("O")
-    O.set_vel(N, 0)
-    C = O.locatenew("C", x * N.x)
+    O_ = Point("O")
+    O_.set_vel(N, 0)
+    C = O_.locatenew("C", x * N.x)
     C.set_vel(N, x.diff() * N.x)
     P1 = C.locatenew("P1", lc1 * A.y)
     P1.v2pt_theory(C, N, A)
@@ -193,7 +191,7 @@ def double_cartpole() -> Independent:
     ]
     qs = [x, th1, th2]
     M, F, us = _kane(bodies, loads, qs, N)
-    T, V = _energies(N, O, N.y, g, bodies)
+    T, V = _energies(N, O_, N.y, g, bodies)
     T = T.subs({qi.diff(): ui for ui, qi in us})
     return _finish("double_cartpole", ("x", "theta1", "theta2"), ("f",), M, F, T, V, qs, us)
 
@@ -207,12 +205,12 @@ def reaction_wheel() -> Independent:
     N = ReferenceFrame("N")
     A = N.orientnew("A", "Axis", (th, N.z))
     W = N.orientnew("W", "Axis", (ph, N.z))
-    O = Point("O")
-    O.set_vel(N, 0)
-    Pp = O.locatenew("Pp", -lp * A.y)
-    Pp.v2pt_theory(O, N, A)
-    Pw = O.locatenew("Pw", -lw * A.y)
-    Pw.v2pt_theory(O, N, A)
+    O_ = Point("O")
+    O_.set_vel(N, 0)
+    Pp = O_.locatenew("Pp", -lp * A.y)
+    Pp.v2pt_theory(O_, N, A)
+    Pw = O_.locatenew("Pw", -lw * A.y)
+    Pw.v2pt_theory(O_, N, A)
     pend = RigidBody("pendulum", Pp, A, mp, (inertia(A, 0, 0, Jp), Pp))
     wheel = RigidBody("wheel", Pw, W, mw, (inertia(W, 0, 0, Iw), Pw))
     w_rel = W.ang_vel_in(N) - A.ang_vel_in(N)
@@ -224,7 +222,7 @@ def reaction_wheel() -> Independent:
     ]
     qs = [th, ph]
     M, F, us = _kane([pend, wheel], loads, qs, N)
-    T, V = _energies(N, O, N.y, g, [pend, wheel])
+    T, V = _energies(N, O_, N.y, g, [pend, wheel])
     T = T.subs({qi.diff(): ui for ui, qi in us})
     return _finish("reaction_wheel", ("theta", "phi"), ("tau",), M, F, T, V, qs, us)
 
@@ -236,9 +234,9 @@ def weird_names() -> Independent:
     I_, E_, N_, S_, beta, gamma, f = (S(n) for n in "I E N S beta gamma f".split())
     W = ReferenceFrame("W")
     A = W.orientnew("A", "Axis", (-th, W.z))
-    O = Point("O")
-    O.set_vel(W, 0)
-    C = O.locatenew("C", x * W.x)
+    O_ = Point("O")
+    O_.set_vel(W, 0)
+    C = O_.locatenew("C", x * W.x)
     C.set_vel(W, x.diff() * W.x)
     P = C.locatenew("P", E_ * A.y)
     P.v2pt_theory(C, W, A)
@@ -250,7 +248,7 @@ def weird_names() -> Independent:
     ]
     qs = [x, th]
     M, F = _lagrange([cart, pole], loads, qs, W)
-    T, V = _energies(W, O, W.y, gamma, [cart, pole])
+    T, V = _energies(W, O_, W.y, gamma, [cart, pole])
     return _finish("weird_names", ("x", "theta"), ("f",), M, F, T, V, qs)
 
 
@@ -258,17 +256,17 @@ def weird_names() -> Independent:
 # 5. Damped point-mass pendulum (theta from the downward vertical).
 def explicit_pendulum() -> Independent:
     th = dynamicsymbols("theta")
-    m, l, c, g, tau = (S(n) for n in "m l c g tau".split())
+    m, ell, c, g, tau = (S(n) for n in "m l c g tau".split())
     N = ReferenceFrame("N")
     A = N.orientnew("A", "Axis", (th, N.z))
-    O = Point("O")
-    O.set_vel(N, 0)
-    P = O.locatenew("P", -l * A.y)
-    P.v2pt_theory(O, N, A)
+    O_ = Point("O")
+    O_.set_vel(N, 0)
+    P = O_.locatenew("P", -ell * A.y)
+    P.v2pt_theory(O_, N, A)
     bob = Particle("bob", P, m)
     loads = [(P, -m * g * N.y), (A, (tau - c * th.diff()) * N.z)]
     M, F = _lagrange([bob], loads, [th], N)
-    T, V = _energies(N, O, N.y, g, [bob])
+    T, V = _energies(N, O_, N.y, g, [bob])
     return _finish("explicit_pendulum", ("theta",), ("tau",), M, F, T, V, [th])
 
 
@@ -276,27 +274,27 @@ def explicit_pendulum() -> Independent:
 # 6. Pendulum driven through a gearbox by a DC motor with current state i.
 def motor_pendulum() -> Independent:
     th = dynamicsymbols("theta")
-    m, l, J, mr, Jr, n, Kt, Ke, Ra, La, b, g = (
+    m, ell, J, mr, Jr, n, Kt, Ke, Ra, La, b, g = (
         S(k) for k in "m l J mr Jr n Kt Ke Ra La b g".split())
     i, V = S("i"), S("V")
     N = ReferenceFrame("N")
     A = N.orientnew("A", "Axis", (th, N.z))
     R = N.orientnew("R", "Axis", (n * th, N.z))  # rotor, geared
-    O = Point("O")
-    O.set_vel(N, 0)
-    P = O.locatenew("P", -l * A.y)
-    P.v2pt_theory(O, N, A)
+    O_ = Point("O")
+    O_.set_vel(N, 0)
+    P = O_.locatenew("P", -ell * A.y)
+    P.v2pt_theory(O_, N, A)
     pend = RigidBody("pendulum", P, A, m, (inertia(A, 0, 0, J), P))
-    rotor = RigidBody("rotor", O, R, mr, (inertia(R, 0, 0, Jr), O))
+    rotor = RigidBody("rotor", O_, R, mr, (inertia(R, 0, 0, Jr), O_))
     w_rotor = R.ang_vel_in(N).dot(N.z)
     loads = [
         (P, -m * g * N.y),
-        (O, -mr * g * N.y),
+        (O_, -mr * g * N.y),
         (R, Kt * i * N.z),               # motor torque on the rotor (stator is the ground)
         (A, -b * A.ang_vel_in(N)),       # pivot friction
     ]
     M, F = _lagrange([pend, rotor], loads, [th], N)
-    T, Vp = _energies(N, O, N.y, g, [pend, rotor])
+    T, Vp = _energies(N, O_, N.y, g, [pend, rotor])
     zdot = sp.Matrix([(V - Ra * i - Ke * w_rotor) / La])
     return _finish("motor_pendulum", ("theta",), ("V",), M, F, T, Vp, [th],
                    z=("i",), zdot=zdot)

@@ -22,6 +22,7 @@ DECLARED = [
 NAMES = {n: sym.symbol(n) for n in DECLARED}
 x, theta1, theta1_dot, tau, t = (NAMES[n] for n in ["x", "theta1", "theta1_dot", "tau", "t"])
 WHERE = {"file": "model.yaml", "line": 7, "key": "forces.theta1"}
+# Time limits are on CPU time, so that a loaded test machine does not make them flaky.
 
 
 def parse(text, condition=False, names=NAMES):
@@ -30,10 +31,10 @@ def parse(text, condition=False, names=NAMES):
 
 def refused(text, condition=False, names=NAMES) -> ModelError:
     """Assert ``text`` is refused with a located one-line ModelError within 2 s."""
-    start = time.monotonic()
+    start = time.process_time()
     with pytest.raises(ModelError) as info:
         parse(text, condition, names)
-    assert time.monotonic() - start < 2.0
+    assert time.process_time() - start < 2.0
     err = info.value
     assert (err.file, err.line, err.key) == ("model.yaml", 7, "forces.theta1")
     assert "\n" not in err.message and err.message
@@ -320,12 +321,12 @@ PIECES = list("()[]{}.,:'\"*+-/<>=!~%^&|@0123456789eE_ ") + [
 
 def assert_safe(text: str) -> None:
     for condition in (False, True):
-        start = time.monotonic()
+        start = time.process_time()
         try:
             parse(text, condition)
         except ModelError as err:
             assert "\n" not in err.message
-        assert time.monotonic() - start < 2.0, text
+        assert time.process_time() - start < 2.0, text
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])

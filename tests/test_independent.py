@@ -75,6 +75,10 @@ def sample_states(name, n=N_SAMPLES, seed=1234):
     return out
 
 
+def _by_name(f, syms):
+    return lambda d: np.array(f(*[d[s_.name] for s_ in syms]), float)
+
+
 def _model_callables(name):
     """modelgen's M, h, B, zdot, energy with its parameter values, as callables of a dict."""
     _, dm = derived(name)
@@ -90,8 +94,7 @@ def _model_callables(name):
         e = sp.sympify(e)
         extra = e.free_symbols - allowed
         assert not extra, f"{name}: dm.{key} has undeclared symbols {extra}"
-        f = sp.lambdify(syms, e.subs(pv), "numpy")
-        out[key] = (lambda f: lambda d: np.array(f(*[d[s.name] for s in syms]), float))(f)
+        out[key] = _by_name(sp.lambdify(syms, e.subs(pv), "numpy"), syms)
     return out
 
 
@@ -135,21 +138,21 @@ def hand(name):
         h = sp.Matrix([beta * xd - S_ * E_ * sp.sin(th) * wd**2, -S_ * gamma * E_ * sp.sin(th)])
         return M, h, sp.Matrix([[1], [0]]), sp.zeros(0, 1)
     if name == "explicit_pendulum":
-        m, l, c, g = (s(n) for n in "m l c g".split())
+        m, ell, c, g = (s(n) for n in "m l c g".split())
         th, wd = s("theta"), s("theta_dot")
-        return (sp.Matrix([[m * l**2]]), sp.Matrix([c * wd + m * g * l * sp.sin(th)]),
+        return (sp.Matrix([[m * ell**2]]), sp.Matrix([c * wd + m * g * ell * sp.sin(th)]),
                 sp.Matrix([[1]]), sp.zeros(0, 1))
     if name == "motor_pendulum":
-        m, l, J, mr, Jr, n, Kt, Ke, Ra, La, b, g = (
+        m, ell, J, mr, Jr, n, Kt, Ke, Ra, La, b, g = (
             s(k) for k in "m l J mr Jr n Kt Ke Ra La b g".split())
         th, wd, i, V = s("theta"), s("theta_dot"), s("i"), s("V")
-        return (sp.Matrix([[m * l**2 + J + n**2 * Jr]]),
-                sp.Matrix([b * wd + m * g * l * sp.sin(th) - n * Kt * i]),
+        return (sp.Matrix([[m * ell**2 + J + n**2 * Jr]]),
+                sp.Matrix([b * wd + m * g * ell * sp.sin(th) - n * Kt * i]),
                 sp.Matrix([[0]]), sp.Matrix([(V - Ra * i - Ke * n * wd) / La]))
     if name == "double_cartpole":  # plain Euler-Lagrange from the COM positions, by hand
         mc, m1, m2, l1, lc1, lc2, J1, J2, bc, b1, b2, g = (
             s(k) for k in "mc m1 m2 l1 lc1 lc2 J1 J2 bc b1 b2 g".split())
-        x, t1, t2 = s("x"), s("theta1"), s("theta2")
+        t1, t2 = s("theta1"), s("theta2")
         xd, w1, w2 = s("x_dot"), s("theta1_dot"), s("theta2_dot")
         c1, s1, c2, s2 = sp.cos(t1), sp.sin(t1), sp.cos(t2), sp.sin(t2)
         a = m1 * lc1 + m2 * l1
@@ -225,8 +228,9 @@ def closed_form_eigs(name, eq):
         N_, S_, E_, I_, beta, gamma = (p[k] for k in "N S E I beta gamma".split())
         sg = 1 if eq == "upright" else -1
         # det [[(N+S) s^2 + beta s, +-S E s^2], [+-S E s^2, (I + S E^2) s^2 - +-S gamma E]]
-        poly = (np.poly1d([N_ + S_, beta, 0]) * np.poly1d([I_ + S_ * E_**2, 0, -sg * S_ * gamma * E_])
-                - np.poly1d([(S_ * E_) ** 2, 0, 0, 0, 0]))
+        cart = np.poly1d([N_ + S_, beta, 0])
+        pole = np.poly1d([I_ + S_ * E_**2, 0, -sg * S_ * gamma * E_])
+        poly = (cart * pole - np.poly1d([(S_ * E_) ** 2, 0, 0, 0, 0]))
         return poly.roots
     return None
 
@@ -295,7 +299,7 @@ def test_independent_closed_form_eigenvalues(name):
             _eig_match(np.linalg.eigvals(A), cf)
 
 
-# --------------------------------------------------------------------------- modelgen vs independent
+# ------------------------------------------------------------------ modelgen vs independent
 @pytest.mark.parametrize("name", NAMES)
 def test_symbols_and_parameters(name):
     spec, dm = derived(name)
@@ -415,3 +419,55 @@ def test_control_section(name):
     assert Q.shape == (n, n) and np.allclose(Q, np.diag(np.diag(Q)))
     assert np.array(bal.R, float).shape == (len(dm.u), len(dm.u))
     assert set(spec.control.limits) == {u.name for u in dm.u}
+
+
+# ------------------------------------------------------------------ analysis and design
+@functools.cache
+def analysed(name):
+    from modelgen.analysis import analyse
+    from modelgen.design import design
+    from modelgen.numeric import NumericModel
+
+    spec, dm = derived(name)
+    an = analyse(spec, dm, NumericModel(dm))
+    return an, design(spec, an)
+
+
+def _ind_linear_ordered(name, eq):
+    ind = independent(name)
+    raw = raw_yaml(name)
+    order = raw.get("state_order", list(ind.q) + list(ind.qd) + list(ind.z))
+    vals = EXPECTED_EQUILIBRIA[name][eq]
+    at = {S(k): v for k, v in ind.params.items()}
+    for n in ind.q + ind.qd + ind.z + ind.u:
+        at[S(n)] = vals.get(n, 0.0)
+    sy = lambda names: [S(n) for n in names]  # noqa: E731
+    return indep.linearise(ind.M, ind.h(), ind.B(), ind.zdot, sy(ind.q), sy(ind.qd),
+                           sy(ind.z), sy(ind.u), at, order=sy(order))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_analysis_linearisations_match_independent(name):
+    """modelgen.analysis's A, B (in state order) at every equilibrium equal the independent ones."""
+    an, _ = analysed(name)
+    for eq in EXPECTED_EQUILIBRIA[name]:
+        lin = an.linearizations[eq]
+        A_i, B_i = _ind_linear_ordered(name, eq)
+        assert np.allclose(lin.A, A_i, rtol=1e-9, atol=1e-9), (name, eq, lin.A, A_i)
+        assert np.allclose(lin.B, B_i, rtol=1e-9, atol=1e-9), (name, eq, lin.B, B_i)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_lqr_gain_matches_independent(name):
+    """The balance LQR gain equals python-control's lqr on the independent linearisation."""
+    import control
+
+    _, des = analysed(name)
+    raw = raw_yaml(name)["control"]["balance"]
+    assert raw["method"] == "lqr"
+    A_i, B_i = _ind_linear_ordered(name, raw["equilibrium"])
+    Q = np.diag(np.array(raw["Q"], float))
+    R = np.atleast_2d(np.array(raw["R"], float))
+    K, _, _ = control.lqr(A_i, B_i, Q, R)
+    assert np.allclose(des.balance.K, K, rtol=1e-6, atol=1e-8), (name, des.balance.K, K)
+    assert np.all(np.linalg.eigvals(A_i - B_i @ des.balance.K).real < 0)

@@ -7,8 +7,8 @@
  * calls main(); main's return value goes to exit(), which newlib/rdimon turns
  * into a semihosting SYS_EXIT(_EXTENDED) so QEMU terminates with that code.
  *
- * Any fault or unexpected interrupt prints "board: fault" over
- * semihosting and exits with code 1 (QEMU never hangs on a fault).
+ * Any fault or unexpected interrupt prints "board: fault" (SYS_WRITE0, which
+ * QEMU sends to its stderr) and exits with code 1, so QEMU never hangs on a fault.
  *
  * board_mark_begin / board_mark_end: one-instruction (bx lr) marker functions
  * whose addresses the host-side instruction counter looks for.

@@ -58,9 +58,10 @@ class ControlLaws:
 
 
 def periodic_coordinates(dm: DerivedModel) -> set[sp.Symbol]:
-    """Coordinates that enter the equations and the energy only through sin, cos and tan."""
+    """Angles: coordinates that turn a body, or enter the equations and energy only through
+    sin, cos and tan."""
     exprs = list(dm.M) + list(dm.h) + list(dm.B) + list(dm.zdot) + [dm.energy]
-    out = set()
+    out = set(dm.rotations)
     for q in dm.q:
         def hide(e, q=q):
             return e.replace(lambda a: isinstance(a, _TRIG) and a.has(q), lambda a: sp.Integer(0))
@@ -123,8 +124,14 @@ def _swingup(spec: ModelSpec, dm: DerivedModel, subs) -> tuple[sp.Expr, ...] | N
     if law is None:
         return None
     if law.law == "expression":
-        return tuple(dm.numeric(law.expression[n]).xreplace(subs) if n in law.expression
-                     else sp.Integer(0) for n in spec.inputs)
+        raw = [dm.numeric(law.expression[n]).xreplace(subs) if n in law.expression
+               else sp.Integer(0) for n in spec.inputs]
+        kick = law.options.get("kick")
+        if kick is not None:
+            # a pendulum at rest exactly at the bottom gives an energy law nothing to work
+            # with (sign(0) = 0): push with `kick` whenever the law's output is exactly zero
+            raw = [sp.Piecewise((sp.Float(kick), sp.Eq(e, 0)), (e, True)) for e in raw]
+        return tuple(raw)
     if law.law == "collocated_pfl_pd":
         return (collocated_pfl(spec, dm, law.coordinate, law.target, law.kp, law.kd),)
     raise spec.source.error("control.swingup.law", f"no generator for law {law.law!r}")

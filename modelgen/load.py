@@ -46,7 +46,7 @@ TOP_KEYS = {
 METHODS = ("lqr", "dlqr", "place", "acker")
 SWINGUP_LAWS = {
     "collocated_pfl_pd": {"law", "coordinate", "target", "kp", "kd"},
-    "expression": {"law", "expression", "gains"},
+    "expression": {"law", "expression", "gains", "kick"},
 }
 
 
@@ -457,7 +457,8 @@ class _Loader:
             if u not in inputs:
                 raise self.err(f"{key}.expression.{u}", f"'{u}' is not an input")
             out[u] = self.expr(v, f"{key}.expression.{u}", names)
-        return Swingup(law, expression=out, gains=gains)
+        options = {"kick": self.number(raw["kick"], f"{key}.kick")} if "kick" in raw else {}
+        return Swingup(law, expression=out, gains=gains, options=options)
 
     def law_names(self) -> dict[str, sp.Basic]:
         names = {n: law_symbol(n) for n in LAW_NAMES}

@@ -65,6 +65,7 @@ class DerivedModel:
     residual_jac_u: Matrix
     zdot_jac_x: Matrix
     zdot_jac_u: Matrix
+    rotations: frozenset = frozenset()  # coordinates that turn a body (angle or rotation)
 
     @property
     def energy(self) -> sp.Expr:
@@ -153,7 +154,18 @@ def derive(spec: ModelSpec) -> DerivedModel:
         kinetic=T, potential=V, outputs=Matrix(spec.outputs),
         residual_jac_x=Matrix(jx), residual_jac_u=Matrix(ju),
         zdot_jac_x=Matrix(zjx), zdot_jac_u=Matrix(zju),
+        rotations=frozenset(_rotation_coordinates(mech, q)),
     )
+
+
+def _rotation_coordinates(mech, q) -> set:
+    """Coordinates in a body's angle or rotation: angles, whatever the equations say."""
+    out: set = set()
+    for b in mech.bodies:
+        exprs = [b.angle] if b.angle is not None else [a for _, a in (b.rotation or ())]
+        for e in exprs:
+            out |= e.free_symbols & set(q)
+    return out
 
 
 # -- bodies ----------------------------------------------------------------------------------

@@ -26,8 +26,9 @@ MAX_INT_POW = 8  # x**n with |n| <= this prints as a product
 MAX_TRIG_MULTIPLE = 4  # sin(n*q) with |n| <= this is expanded
 _MANTISSA = {"double": 53, "float": 24}
 _OR, _AND, _REL, _ADD, _MUL, _ATOM = 1, 2, 3, 10, 20, 100  # C precedence levels used here
-_FUNCS = {n: n for n in "sin cos tan asin acos atan atan2 sinh cosh tanh exp log floor".split()}
-_FUNCS |= {"Abs": "fabs", "ceiling": "ceil"}
+_FUNCS = {n: n for n in ("sin cos tan asin acos atan atan2 sinh cosh tanh asinh acosh atanh exp "
+                         "log floor erf erfc").split()}
+_FUNCS |= {"Abs": "fabs", "ceiling": "ceil", "gamma": "tgamma", "loggamma": "lgamma"}
 _HELPERS = ("sign", "wrap", "step")  # provided by the generated header as <prefix>_<name>
 _TOKEN = re.compile(r"->|[A-Za-z_]\w*|(?:\d+\.\d*|\.\d+|\d+)(?:[eE][+-]?\d+)?[fF]?|\S")
 
@@ -165,8 +166,10 @@ class _CPrinter(C99CodePrinter):
 
     _print_Dummy = _print_Symbol
 
-    def _print_not_supported(self, expr: sp.Basic) -> str:
+    def _print_not_supported(self, expr: sp.Basic, *args) -> str:
         raise ValueError(f"cannot print {type(expr).__name__} to C: {expr}")
+
+    _print_math_func = _print_Mod = _print_not_supported  # C99's: no float variants / fmod
 
     def _print_Add(self, expr: sp.Add, order=None) -> str:
         out = []
@@ -333,7 +336,9 @@ def print_block(outputs: Sequence[tuple[str, sp.Expr]], inputs: Mapping[sp.Symbo
     exprs = [sp.sympify(e) for _, e in outputs]
     if unknown := set().union(*(e.free_symbols for e in exprs)) - set(inputs):
         names = ", ".join(sorted(str(s) for s in unknown))
-        raise ValueError(f"expression uses symbols that are not inputs: {names}")
+        hint = " (same name, other assumptions: use modelgen.sym.symbol)" if {
+            s.name for s in unknown} & {s.name for s in inputs} else ""
+        raise ValueError(f"expression uses symbols that are not inputs: {names}{hint}")
     exprs = [_prepare(e, expand_trig) for e in exprs]
     fresh = (sp.Dummy(f"_t{i:06d}") for i in itertools.count())
     repl, reduced = sp.cse(exprs, symbols=fresh)

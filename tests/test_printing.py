@@ -204,6 +204,11 @@ def test_unknown_symbol_and_bad_names() -> None:
         one(A + symbol("zeta"))
     with pytest.raises(ValueError, match="clash"):
         print_block([("o", A)], {A: "t0"}, prefix="pm")
+    with pytest.raises(ValueError, match="assumptions"):
+        one(sp.Symbol("a"))
+    for bad in (sp.Function("f")(A), sp.Mod(A, 2), sp.I * A):
+        with pytest.raises(ValueError):
+            one(bad)
 
 
 def test_op_count() -> None:
@@ -235,6 +240,7 @@ def test_deterministic_across_hash_seeds() -> None:
     b = print_block(outs, INPUTS, prefix="pm")
     here = "\n".join(f"{a.lhs} = {a.rhs};" for a in b.temporaries + b.outputs) + f" {b.ops}\n"
     assert [out for out, _ in results] == [here, here]
+    assert print_block(outs, INPUTS, prefix="pm") == b
     assert here.count("\n") > 20
 
 
@@ -248,6 +254,8 @@ def test_compiled_c_matches_sympy(scalar: str, tmp_path: Path) -> None:
                               (sp.cos(3 * Q1), ~(Q2 > 0)), (1 / (M1 * L1**2), True))),
         ("o[2]", sat(TAU, -G, G) / (M2 * L2) ** 2 + sp.pi * sp.sqrt(2) * L1 ** sp.Rational(-1, 2)),
         ("o[3]", DQ1 > DQ2), ("o[4]", sp.Integer(0)), ("o[5]", sp.exp(-Q1**2) * sp.atan2(Q2, L1)),
+        ("o[6]", Q1 / L1**2 - DQ1 / (1 + Q2**2) ** 2 + 1 / (M1 * L2**3) - (Q1 - Q2) / 3),
+        ("o[7]", -Q2 / (M1 * sp.sqrt(L1)) + (Q1 + 1) ** -3 * M2 ** sp.Rational(-3, 2) - 1 / DQ2),
     ]
     blocks = [(name, print_block(outs, INPUTS, prefix="pm", scalar=scalar))
               for name, outs in cases.items()]

@@ -1,0 +1,310 @@
+"""Bad model files and bad arguments, through the real command line.
+
+Each case starts from a small valid model written inline (a cart-pole, a single pendulum, or the
+cart-pole in equations form) and changes one thing. ``modelgen derive`` must then exit with
+status 2 and one line ``error: FILE:LINE: KEY: what is wrong`` on stderr, naming the key at
+fault and its line, with no traceback and nothing written.
+
+Each ``python -m modelgen`` costs a couple of seconds of imports (sympy, python-control), so the
+cases run as concurrent subprocesses, started together by one module fixture.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import textwrap
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from modelgen.cli import main
+from modelgen.pipeline import build
+
+TIMEOUT = 20
+ERROR_LINE = re.compile(r"^error: (?P<file>.+):(?P<line>\d+): (?P<key>[^:]+): (?P<msg>.+)$")
+
+CARTPOLE = textwrap.dedent("""\
+    name: cp
+    description: cart-pole, theta = 0 upright
+    coordinates: [x, theta]
+    inputs: [f]
+    parameters:
+      M: 0.463
+      m: 0.236
+      l: 0.165
+      I: 0.0075
+      b: 0.1
+      g: 9.81
+    gravity: [0, -g]
+    bodies:
+      cart:
+        mass: M
+        com: [x, 0]
+      pole:
+        mass: m
+        com: [x + l*sin(theta), l*cos(theta)]
+        inertia: I
+        angle: -theta
+    forces:
+      x: f - b*x_dot
+    state_order: [x, x_dot, theta, theta_dot]
+    equilibria:
+      upright: {x: 0, theta: 0}
+    control:
+      sample_time: 0.01
+      limits: {f: 5}
+      balance:
+        equilibrium: upright
+        method: dlqr
+        Q: [20, 0, 9, 0]
+        R: 1
+      swingup:
+        law: expression
+        expression: {f: -kE*(E_target - E)*sign(theta_dot*cos(theta)) - kB*x**11}
+        gains: {kE: 1.0, kB: 1000}
+      switch:
+        balance_when: abs(wrap(theta)) < 0.5
+    """)
+
+PENDULUM = textwrap.dedent("""\
+    name: pend
+    coordinates: [theta]
+    inputs: [u]
+    parameters:
+      m: 0.2
+      l: 0.3
+      b: 0.01
+      g: 9.81
+    gravity: [0, -g]
+    bodies:
+      bob:
+        mass: m
+        com: [l*sin(theta), -l*cos(theta)]
+    forces:
+      theta: u - b*theta_dot
+    equilibria:
+      down: {theta: 0}
+      upright: {theta: pi}
+    control:
+      limits: {u: 1}
+      balance:
+        equilibrium: upright
+        method: lqr
+        Q: [10, 1]
+        R: 1
+    """)
+
+CARTPOLE_EQUATIONS = textwrap.dedent("""\
+    name: cpeq
+    coordinates: [x, theta]
+    inputs: [f]
+    parameters: {M: 0.463, m: 0.236, l: 0.165, I: 0.0075, b: 0.1, g: 9.81}
+    gravity: [0, -g]
+    mass_matrix:
+      - [M + m, m*l*cos(theta)]
+      - [m*l*cos(theta), I + m*l**2]
+    bias:
+      - -m*l*sin(theta)*theta_dot**2
+      - -m*g*l*sin(theta)
+    forces:
+      x: f - b*x_dot
+    equilibria:
+      upright: {x: 0, theta: 0}
+    control:
+      balance: {equilibrium: upright, method: lqr, Q: [20, 0, 9, 0], R: 1}
+    """)
+
+BASES = {"cartpole": CARTPOLE, "pendulum": PENDULUM, "cartpole_equations": CARTPOLE_EQUATIONS}
+
+INJECTION = "__import__('os').system('touch PWNED')"
+BILLION_LAUGHS = "".join(
+    f"{a}: &{a} [{', '.join([f'*{p}'] * 9 if p else ['lol'] * 9)}]\n"
+    for p, a in zip([None, *"abcdefgh"], "abcdefghi")
+)
+
+
+@dataclass(frozen=True)
+class Case:
+    """``base`` with ``old`` replaced by ``new`` (``old`` must occur once); the error must name
+    ``key`` on the first line containing ``marker`` (line 1 when None) and contain ``says``."""
+
+    id: str
+    base: str
+    old: str
+    new: str
+    key: str
+    marker: str | None
+    says: str = ""
+
+    def text(self) -> str:
+        base = BASES[self.base]
+        assert base.count(self.old) == 1, f"{self.id}: {self.old!r} is not in the base once"
+        return base.replace(self.old, self.new)
+
+    def line(self) -> int:
+        if self.marker is None:
+            return 1
+        for i, line in enumerate(self.text().splitlines(), 1):
+            if self.marker in line:
+                return i
+        raise AssertionError(f"{self.id}: marker {self.marker!r} not found")
+
+
+FORCE = "  x: f - b*x_dot\n"
+CASES = [
+    Case("yaml_syntax_error", "cartpole", "  m: 0.236\n", "  m: 0.236: 2\n", "yaml",
+         "  m: 0.236: 2", "syntax error"),
+    Case("unknown_top_level_key", "cartpole", "gravity:", "colour: red\ngravity:", "colour",
+         "colour:", "unknown key"),
+    Case("missing_coordinates", "cartpole", "coordinates: [x, theta]\n", "", "coordinates",
+         None, "missing"),
+    Case("undeclared_name", "cartpole", FORCE, "  x: f - c*x_dot\n", "forces.x", "  x: f",
+         "undeclared name 'c'"),
+    Case("c_keyword_as_name", "cartpole", "  b: 0.1\n", "  b: 0.1\n  int: 2\n",
+         "parameters.int", "  int: 2", "reserved"),
+    Case("c_keyword_as_coordinate", "pendulum", "coordinates: [theta]", "coordinates: [double]",
+         "coordinates.0", "coordinates:", "reserved"),
+    Case("parameter_named_like_coordinate", "cartpole", "  b: 0.1\n", "  b: 0.1\n  theta: 2\n",
+         "parameters.theta", "  theta: 2", "already declared"),
+    Case("parameter_not_a_number", "cartpole", "  m: 0.236\n", "  m: heavy\n",
+         "parameters.m", "  m: heavy"),
+    Case("parameter_nan", "cartpole", "  m: 0.236\n", "  m: .nan\n", "parameters.m",
+         "  m: .nan", "finite"),
+    Case("injection_in_body_com", "cartpole", "com: [x, 0]", f"com: [x + {INJECTION}, 0]",
+         "bodies.cart.com.0", "PWNED"),
+    Case("injection_in_forces", "cartpole", FORCE, f"  x: f - b*x_dot + {INJECTION}\n",
+         "forces.x", "PWNED"),
+    Case("injection_in_switch", "cartpole", "balance_when: abs(wrap(theta)) < 0.5",
+         f"balance_when: {INJECTION} < 0.5", "control.switch.balance_when", "PWNED"),
+    Case("attribute_access", "cartpole", FORCE, "  x: f - b*x_dot + theta.__class__\n",
+         "forces.x", "  x: f", "attribute"),
+    Case("power_tower", "cartpole", FORCE, "  x: f - b*x_dot + 2**2**2**2**2**2\n",
+         "forces.x", "  x: f", "exponent"),
+    Case("nested_parentheses", "cartpole", FORCE, "  x: " + "(" * 5000 + "f" + ")" * 5000 + "\n",
+         "forces.x", "  x: (", "nested"),
+    Case("yaml_alias_bomb", "cartpole", "gravity:", BILLION_LAUGHS + "gravity:", "yaml",
+         "&a", "alias"),
+    Case("duplicate_yaml_key", "cartpole", "  g: 9.81\n", "  g: 9.81\n  g: 10\n",
+         "parameters.g", "  g: 10", "duplicate"),
+    Case("singular_mass_matrix", "cartpole_equations", "  - [M + m, m*l*cos(theta)]",
+         "  - [0, 0]", "mass_matrix", "mass_matrix:", "singular"),
+    Case("not_an_equilibrium", "pendulum", "  upright: {theta: pi}", "  upright: {theta: 3}",
+         "equilibria.upright", "  upright:", "not an equilibrium"),
+    Case("wrong_Q_size", "cartpole", "    Q: [20, 0, 9, 0]", "    Q: [20, 0, 9]",
+         "control.balance.Q", "    Q:", "4"),
+    Case("not_stabilisable", "pendulum", "  theta: u - b*theta_dot", "  theta: -b*theta_dot",
+         "control.balance", "  balance:", "stabilisable"),
+    Case("R_zero", "cartpole", "    R: 1", "    R: 0", "control.balance.R", "    R:"),
+    Case("R_negative", "pendulum", "    R: 1", "    R: -2", "control.balance.R", "    R:"),
+    Case("dlqr_without_sample_time", "cartpole", "  sample_time: 0.01\n", "",
+         "control.balance.method", "method: dlqr", "sample_time"),
+    Case("unknown_balance_method", "cartpole", "method: dlqr", "method: lqg",
+         "control.balance.method", "method: lqg", "lqg"),
+    Case("limit_lo_above_hi", "cartpole", "limits: {f: 5}", "limits: {f: [5, -5]}",
+         "control.limits.f", "limits:", "lo < hi"),
+    Case("limit_lo_equals_hi", "pendulum", "limits: {u: 1}", "limits: {u: [1, 1]}",
+         "control.limits.u", "limits:", "lo < hi"),
+    Case("equilibrium_names_a_non_state", "cartpole", "upright: {x: 0, theta: 0}",
+         "upright: {x: 0, phi: 0}", "equilibria.upright.phi", "upright:", "phi"),
+    Case("file_of_2_MB", "pendulum", "name: pend\n", "name: pend\n#" + "x" * 2_000_000 + "\n",
+         "file", None, "larger"),
+    Case("name_not_a_c_identifier", "cartpole", "  b: 0.1\n", "  b: 0.1\n  2x: 1\n",
+         "parameters.2x", "  2x: 1", "C identifier"),
+    Case("string_in_gravity", "cartpole", "gravity: [0, -g]", "gravity: [0, downwards]",
+         "gravity.1", "gravity:", "downwards"),
+    Case("gravity_a_string", "pendulum", "gravity: [0, -g]", "gravity: down", "gravity",
+         "gravity:", "list"),
+    Case("inertia_without_angle", "cartpole", "    angle: -theta\n", "", "bodies.pole",
+         "  pole:", "angle"),
+]
+
+
+def _run(args: list[str], cwd: Path) -> dict:
+    out = cwd / "out"
+    try:
+        p = subprocess.run([sys.executable, "-m", "modelgen", *args, "--out", str(out)],
+                           cwd=cwd, capture_output=True, text=True, timeout=TIMEOUT)
+        rc, stdout, stderr = p.returncode, p.stdout, p.stderr
+    except subprocess.TimeoutExpired:
+        rc, stdout, stderr = "timeout", "", ""
+    written = sorted(str(q.relative_to(out)) for q in out.rglob("*")) if out.exists() else []
+    return {"rc": rc, "stdout": stdout, "stderr": stderr, "written": written,
+            "pwned": any(cwd.rglob("PWNED")) or (Path.cwd() / "PWNED").exists()}
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    """Every case (and the argument errors) run through the CLI, concurrently."""
+    jobs = {}
+    for case in CASES:
+        d = tmp_path_factory.mktemp(case.id)
+        (d / "model.yaml").write_text(case.text())
+        jobs[case.id] = (["derive", str(d / "model.yaml")], d)
+    d = tmp_path_factory.mktemp("missing_file")
+    jobs["missing_file"] = (["derive", str(d / "no_such_model.yaml")], d)
+    d = tmp_path_factory.mktemp("bad_scalar")
+    (d / "model.yaml").write_text(PENDULUM)
+    jobs["bad_scalar"] = (["derive", str(d / "model.yaml"), "--scalar", "int"], d)
+    d = tmp_path_factory.mktemp("no_command")
+    jobs["no_command"] = (["frobnicate"], d)
+    with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as pool:
+        futures = {k: pool.submit(_run, args, cwd) for k, (args, cwd) in jobs.items()}
+        return {k: f.result() for k, f in futures.items()}
+
+
+def check_one_line_error(r: dict) -> re.Match:
+    assert r["rc"] != "timeout", f"no answer within {TIMEOUT} s"
+    assert "Traceback" not in r["stderr"] + r["stdout"], r["stderr"]
+    assert r["rc"] == 2, f"exit status {r['rc']}, stderr: {r['stderr']!r}"
+    lines = r["stderr"].splitlines()
+    assert len(lines) == 1, f"expected one line on stderr, got {lines!r}"
+    m = ERROR_LINE.match(lines[0])
+    assert m, f"not 'error: FILE:LINE: KEY: message': {lines[0]!r}"
+    assert not r["written"], f"files written despite the error: {r['written']}"
+    assert not r["pwned"], "the injected code ran"
+    return m
+
+
+@pytest.mark.parametrize("base", sorted(BASES))
+def test_bases_are_valid(tmp_path, base):
+    """The unmutated models derive (in process), so each error is due to its one change."""
+    path = tmp_path / f"{base}.yaml"
+    path.write_text(BASES[base])
+    b = build(path)
+    assert b.design is not None
+    assert main(["derive", str(path), "--out", str(tmp_path / "out")]) == 0
+
+
+def test_enough_cases():
+    assert len(CASES) >= 20
+    assert len({c.id for c in CASES}) == len(CASES)
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: c.id)
+def test_bad_model(results, case):
+    r = results[case.id]
+    m = check_one_line_error(r)
+    assert m["key"] == case.key, f"names key {m['key']!r}, not {case.key!r}: {m[0]}"
+    assert int(m["line"]) == case.line(), f"names line {m['line']}, not {case.line()}: {m[0]}"
+    assert m["file"].endswith("model.yaml"), m[0]
+    assert case.says.lower() in m["msg"].lower(), f"message lacks {case.says!r}: {m[0]}"
+
+
+def test_missing_file(results):
+    m = check_one_line_error(results["missing_file"])
+    assert m["file"].endswith("no_such_model.yaml") and m["key"] == "file"
+
+
+def test_bad_scalar_argument(results):
+    m = check_one_line_error(results["bad_scalar"])
+    assert "--scalar" in m["msg"] and "int" in m["msg"]
+
+
+def test_unknown_command(results):
+    m = check_one_line_error(results["no_command"])
+    assert "frobnicate" in m["msg"]

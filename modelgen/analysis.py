@@ -88,8 +88,11 @@ def analyse(spec: ModelSpec, dm: DerivedModel, model: NumericModel) -> Analysis:
     src = spec.source
     mech_key = {"bodies": "bodies", "energies": "kinetic", "equations": "mass_matrix"}
     out_C = lambdify([list(dm.states), list(dm.u)], dm.numeric(dm.outputs.jacobian(dm.states)))
-    out_D = lambdify([list(dm.states), list(dm.u)],
-                     dm.numeric(dm.outputs.jacobian(dm.u)) if dm.u else np.zeros((0, 0)))
+    if dm.u:
+        out_D = lambdify([list(dm.states), list(dm.u)], dm.numeric(dm.outputs.jacobian(dm.u)))
+    else:
+        def out_D(x, u):
+            return np.zeros((len(dm.outputs), 0))
     ny = len(dm.outputs)
     points, lins = {}, {}
     for name in spec.equilibria:

@@ -125,7 +125,8 @@ class _Loader:
             for k in value:
                 if k not in allowed:
                     raise self.err(f"{key}.{k}" if key else k,
-                                   f"unknown key (expected one of: {', '.join(sorted(allowed))})")
+                                   f"unknown key '{k}' (expected one of: "
+                                   f"{', '.join(sorted(allowed))})")
         return value
 
     def seq(self, key: str, value: Any, length: int | None = None) -> list:

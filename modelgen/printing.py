@@ -126,8 +126,8 @@ class _CPrinter(C99CodePrinter):
     def _rational(self, r: sp.Rational) -> tuple[str, int]:
         """Text and precedence: exact literal, else ``p/q`` of exact literals, else repr."""
         v = Fraction(int(r.p), int(r.q))
-        if _exact_in(v, self._scalar) or max(abs(v.numerator), v.denominator) > 2 ** _MANTISSA[
-                self._scalar]:
+        fits = max(abs(v.numerator), v.denominator) <= 2 ** _MANTISSA[self._scalar]
+        if _exact_in(v, self._scalar) or not fits:
             return self._lit(float(v)), _ADD if v < 0 else _ATOM
         return f"{self._lit(v.numerator)}/{self._lit(v.denominator)}", _ADD if v < 0 else _MUL
 

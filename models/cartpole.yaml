@@ -37,3 +37,11 @@ control:
     Q: [20, 0, 9, 0]
     R: 1
     poles: [0.95, 0.95, 0.95, 0.95]
+  swingup:
+    law: expression
+    expression:
+      f: -kE*(E_target - (0.5*(I + m*l**2)*theta_dot**2 + m*g*l*cos(theta)))*sign(theta_dot*cos(theta)) - kB*x**11 - kx*x - kv*x_dot
+    gains: {kE: 5.0, kB: 85000, kx: 15.5, kv: 0.6}
+    kick: 1
+  switch:
+    balance_when: abs(wrap(theta)) < 0.5

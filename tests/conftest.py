@@ -30,7 +30,10 @@ def modelgen_cli(*args: object, cwd: Path | None = None) -> subprocess.Popen:
     """Start ``python -m modelgen ARGS`` (the real command line) without waiting for it."""
     return subprocess.Popen(
         [sys.executable, "-m", "modelgen", *map(str, args)],
-        cwd=cwd or ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        cwd=cwd or ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
 
 
@@ -40,13 +43,14 @@ def derive_runs(tmp_path_factory):
     for the byte-identity check) and pendubot once. Maps a label to (returncode, stdout, stderr,
     output folder of the model)."""
     jobs = {
-        "cartpole_1": "cartpole", "cartpole_2": "cartpole", "pendubot": "pendubot",
+        "cartpole_1": "cartpole",
+        "cartpole_2": "cartpole",
+        "pendubot": "pendubot",
     }
     procs = {}
     for label, model in jobs.items():
         out = tmp_path_factory.mktemp(label)
-        procs[label] = (modelgen_cli("derive", f"models/{model}.yaml", "--out", out),
-                        out / model)
+        procs[label] = (modelgen_cli("derive", f"models/{model}.yaml", "--out", out), out / model)
     results = {}
     for label, (p, folder) in procs.items():
         stdout, stderr = p.communicate(timeout=180)

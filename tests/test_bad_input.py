@@ -11,6 +11,7 @@ cases run as concurrent subprocesses, started together by one module fixture.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -124,7 +125,7 @@ BASES = {"cartpole": CARTPOLE, "pendulum": PENDULUM, "cartpole_equations": CARTP
 INJECTION = "__import__('os').system('touch PWNED')"
 BILLION_LAUGHS = "".join(
     f"{a}: &{a} [{', '.join([f'*{p}'] * 9 if p else ['lol'] * 9)}]\n"
-    for p, a in zip([None, *"abcdefgh"], "abcdefghi")
+    for p, a in zip([None, *"abcdefgh"], "abcdefghi", strict=True)
 )
 
 
@@ -157,89 +158,411 @@ class Case:
 
 FORCE = "  x: f - b*x_dot\n"
 CASES = [
-    Case("yaml_syntax_error", "cartpole", "  m: 0.236\n", "  m: 0.236: 2\n", "yaml",
-         "  m: 0.236: 2", "syntax error"),
-    Case("unknown_top_level_key", "cartpole", "gravity:", "colour: red\ngravity:", "colour",
-         "colour:", "unknown key"),
-    Case("missing_coordinates", "cartpole", "coordinates: [x, theta]\n", "", "coordinates",
-         None, "missing"),
-    Case("undeclared_name", "cartpole", FORCE, "  x: f - c*x_dot\n", "forces.x", "  x: f",
-         "undeclared name 'c'"),
-    Case("c_keyword_as_name", "cartpole", "  b: 0.1\n", "  b: 0.1\n  int: 2\n",
-         "parameters.int", "  int: 2", "reserved"),
-    Case("c_keyword_as_coordinate", "pendulum", "coordinates: [theta]", "coordinates: [double]",
-         "coordinates.0", "coordinates:", "reserved"),
-    Case("parameter_named_like_coordinate", "cartpole", "  b: 0.1\n", "  b: 0.1\n  theta: 2\n",
-         "parameters.theta", "  theta: 2", "already declared"),
-    Case("parameter_not_a_number", "cartpole", "  m: 0.236\n", "  m: heavy\n",
-         "parameters.m", "  m: heavy"),
-    Case("parameter_nan", "cartpole", "  m: 0.236\n", "  m: .nan\n", "parameters.m",
-         "  m: .nan", "finite"),
-    Case("injection_in_body_com", "cartpole", "com: [x, 0]", f"com: [x + {INJECTION}, 0]",
-         "bodies.cart.com.0", "PWNED"),
-    Case("injection_in_forces", "cartpole", FORCE, f"  x: f - b*x_dot + {INJECTION}\n",
-         "forces.x", "PWNED"),
-    Case("injection_in_switch", "cartpole", "balance_when: abs(wrap(theta)) < 0.5",
-         f"balance_when: {INJECTION} < 0.5", "control.switch.balance_when", "PWNED"),
-    Case("attribute_access", "cartpole", FORCE, "  x: f - b*x_dot + theta.__class__\n",
-         "forces.x", "  x: f", "attribute"),
-    Case("power_tower", "cartpole", FORCE, "  x: f - b*x_dot + 2**2**2**2**2**2\n",
-         "forces.x", "  x: f", "exponent"),
-    Case("nested_parentheses", "cartpole", FORCE, "  x: " + "(" * 5000 + "f" + ")" * 5000 + "\n",
-         "forces.x", "  x: (", "nested"),
-    Case("yaml_alias_bomb", "cartpole", "gravity:", BILLION_LAUGHS + "gravity:", "yaml",
-         "&a", "alias"),
-    Case("duplicate_yaml_key", "cartpole", "  g: 9.81\n", "  g: 9.81\n  g: 10\n",
-         "parameters.g", "  g: 10", "duplicate"),
-    Case("singular_mass_matrix", "cartpole_equations", "  - [M + m, m*l*cos(theta)]",
-         "  - [0, 0]", "mass_matrix", "mass_matrix:", "singular"),
-    Case("not_an_equilibrium", "pendulum", "  upright: {theta: pi}", "  upright: {theta: 3}",
-         "equilibria.upright", "  upright:", "not an equilibrium"),
-    Case("wrong_Q_size", "cartpole", "    Q: [20, 0, 9, 0]", "    Q: [20, 0, 9]",
-         "control.balance.Q", "    Q:", "4"),
-    Case("not_stabilisable", "pendulum", "  theta: u - b*theta_dot", "  theta: -b*theta_dot",
-         "control.balance", "  balance:", "stabilisable"),
+    Case(
+        "yaml_syntax_error",
+        "cartpole",
+        "  m: 0.236\n",
+        "  m: 0.236: 2\n",
+        "yaml",
+        "  m: 0.236: 2",
+        "syntax error",
+    ),
+    Case(
+        "unknown_top_level_key",
+        "cartpole",
+        "gravity:",
+        "colour: red\ngravity:",
+        "colour",
+        "colour:",
+        "unknown key",
+    ),
+    Case(
+        "missing_coordinates",
+        "cartpole",
+        "coordinates: [x, theta]\n",
+        "",
+        "coordinates",
+        None,
+        "missing",
+    ),
+    Case(
+        "undeclared_name",
+        "cartpole",
+        FORCE,
+        "  x: f - c*x_dot\n",
+        "forces.x",
+        "  x: f",
+        "undeclared name 'c'",
+    ),
+    Case(
+        "c_keyword_as_name",
+        "cartpole",
+        "  b: 0.1\n",
+        "  b: 0.1\n  int: 2\n",
+        "parameters.int",
+        "  int: 2",
+        "reserved",
+    ),
+    Case(
+        "c_keyword_as_coordinate",
+        "pendulum",
+        "coordinates: [theta]",
+        "coordinates: [double]",
+        "coordinates.0",
+        "coordinates:",
+        "reserved",
+    ),
+    Case(
+        "parameter_named_like_coordinate",
+        "cartpole",
+        "  b: 0.1\n",
+        "  b: 0.1\n  theta: 2\n",
+        "parameters.theta",
+        "  theta: 2",
+        "already declared",
+    ),
+    Case(
+        "parameter_not_a_number",
+        "cartpole",
+        "  m: 0.236\n",
+        "  m: heavy\n",
+        "parameters.m",
+        "  m: heavy",
+    ),
+    Case(
+        "parameter_nan",
+        "cartpole",
+        "  m: 0.236\n",
+        "  m: .nan\n",
+        "parameters.m",
+        "  m: .nan",
+        "finite",
+    ),
+    Case(
+        "injection_in_body_com",
+        "cartpole",
+        "com: [x, 0]",
+        f"com: [x + {INJECTION}, 0]",
+        "bodies.cart.com.0",
+        "PWNED",
+    ),
+    Case(
+        "injection_in_forces",
+        "cartpole",
+        FORCE,
+        f"  x: f - b*x_dot + {INJECTION}\n",
+        "forces.x",
+        "PWNED",
+    ),
+    Case(
+        "injection_in_switch",
+        "cartpole",
+        "balance_when: abs(wrap(theta)) < 0.5",
+        f"balance_when: {INJECTION} < 0.5",
+        "control.switch.balance_when",
+        "PWNED",
+    ),
+    Case(
+        "attribute_access",
+        "cartpole",
+        FORCE,
+        "  x: f - b*x_dot + theta.__class__\n",
+        "forces.x",
+        "  x: f",
+        "attribute",
+    ),
+    Case(
+        "power_tower",
+        "cartpole",
+        FORCE,
+        "  x: f - b*x_dot + 2**2**2**2**2**2\n",
+        "forces.x",
+        "  x: f",
+        "exponent",
+    ),
+    Case(
+        "nested_parentheses",
+        "cartpole",
+        FORCE,
+        "  x: " + "(" * 5000 + "f" + ")" * 5000 + "\n",
+        "forces.x",
+        "  x: (",
+        "nested",
+    ),
+    Case(
+        "yaml_alias_bomb",
+        "cartpole",
+        "gravity:",
+        BILLION_LAUGHS + "gravity:",
+        "yaml",
+        "&a",
+        "alias",
+    ),
+    Case(
+        "duplicate_yaml_key",
+        "cartpole",
+        "  g: 9.81\n",
+        "  g: 9.81\n  g: 10\n",
+        "parameters.g",
+        "  g: 10",
+        "duplicate",
+    ),
+    Case(
+        "singular_mass_matrix",
+        "cartpole_equations",
+        "  - [M + m, m*l*cos(theta)]",
+        "  - [0, 0]",
+        "mass_matrix",
+        "mass_matrix:",
+        "singular",
+    ),
+    Case(
+        "not_an_equilibrium",
+        "pendulum",
+        "  upright: {theta: pi}",
+        "  upright: {theta: 3}",
+        "equilibria.upright",
+        "  upright:",
+        "not an equilibrium",
+    ),
+    Case(
+        "wrong_Q_size",
+        "cartpole",
+        "    Q: [20, 0, 9, 0]",
+        "    Q: [20, 0, 9]",
+        "control.balance.Q",
+        "    Q:",
+        "4",
+    ),
+    Case(
+        "not_stabilisable",
+        "pendulum",
+        "  theta: u - b*theta_dot",
+        "  theta: -b*theta_dot",
+        "control.balance",
+        "  balance:",
+        "stabilisable",
+    ),
     Case("R_zero", "cartpole", "    R: 1", "    R: 0", "control.balance.R", "    R:"),
     Case("R_negative", "pendulum", "    R: 1", "    R: -2", "control.balance.R", "    R:"),
-    Case("dlqr_without_sample_time", "cartpole", "  sample_time: 0.01\n", "",
-         "control.balance.method", "method: dlqr", "sample_time"),
-    Case("unknown_balance_method", "cartpole", "method: dlqr", "method: lqg",
-         "control.balance.method", "method: lqg", "lqg"),
-    Case("limit_lo_above_hi", "cartpole", "limits: {f: 5}", "limits: {f: [5, -5]}",
-         "control.limits.f", "limits:", "lo < hi"),
-    Case("limit_lo_equals_hi", "pendulum", "limits: {u: 1}", "limits: {u: [1, 1]}",
-         "control.limits.u", "limits:", "lo < hi"),
-    Case("equilibrium_names_a_non_state", "cartpole", "upright: {x: 0, theta: 0}",
-         "upright: {x: 0, phi: 0}", "equilibria.upright.phi", "upright:", "phi"),
-    Case("file_of_2_MB", "pendulum", "name: pend\n", "name: pend\n#" + "x" * 2_000_000 + "\n",
-         "file", None, "larger"),
-    Case("name_not_a_c_identifier", "cartpole", "  b: 0.1\n", "  b: 0.1\n  2x: 1\n",
-         "parameters.2x", "  2x: 1", "C identifier"),
-    Case("string_in_gravity", "cartpole", "gravity: [0, -g]", "gravity: [0, downwards]",
-         "gravity.1", "gravity:", "downwards"),
-    Case("gravity_a_string", "pendulum", "gravity: [0, -g]", "gravity: down", "gravity",
-         "gravity:", "list"),
-    Case("inertia_without_angle", "cartpole", "    angle: -theta\n", "", "bodies.pole",
-         "  pole:", "angle"),
+    Case(
+        "dlqr_without_sample_time",
+        "cartpole",
+        "  sample_time: 0.01\n",
+        "",
+        "control.balance.method",
+        "method: dlqr",
+        "sample_time",
+    ),
+    Case(
+        "unknown_balance_method",
+        "cartpole",
+        "method: dlqr",
+        "method: lqg",
+        "control.balance.method",
+        "method: lqg",
+        "lqg",
+    ),
+    Case(
+        "limit_lo_above_hi",
+        "cartpole",
+        "limits: {f: 5}",
+        "limits: {f: [5, -5]}",
+        "control.limits.f",
+        "limits:",
+        "lo < hi",
+    ),
+    Case(
+        "limit_lo_equals_hi",
+        "pendulum",
+        "limits: {u: 1}",
+        "limits: {u: [1, 1]}",
+        "control.limits.u",
+        "limits:",
+        "lo < hi",
+    ),
+    Case(
+        "equilibrium_names_a_non_state",
+        "cartpole",
+        "upright: {x: 0, theta: 0}",
+        "upright: {x: 0, phi: 0}",
+        "equilibria.upright.phi",
+        "upright:",
+        "unknown key",
+    ),
+    Case(
+        "file_of_2_MB",
+        "pendulum",
+        "name: pend\n",
+        "name: pend\n#" + "x" * 2_000_000 + "\n",
+        "file",
+        None,
+        "larger",
+    ),
+    Case(
+        "name_not_a_c_identifier",
+        "cartpole",
+        "  b: 0.1\n",
+        "  b: 0.1\n  2x: 1\n",
+        "parameters.2x",
+        "  2x: 1",
+        "C identifier",
+    ),
+    Case(
+        "string_in_gravity",
+        "cartpole",
+        "gravity: [0, -g]",
+        "gravity: [0, downwards]",
+        "gravity.1",
+        "gravity:",
+        "downwards",
+    ),
+    Case(
+        "gravity_a_string",
+        "pendulum",
+        "gravity: [0, -g]",
+        "gravity: down",
+        "gravity",
+        "gravity:",
+        "list",
+    ),
+    Case(
+        "inertia_without_angle",
+        "cartpole",
+        "    angle: -theta\n",
+        "",
+        "bodies.pole",
+        "  pole:",
+        "angle",
+    ),
 ]
 
 
-def _run(args: list[str], cwd: Path) -> dict:
-    out = cwd / "out"
+#: The cases always run as ``[sys.executable, "-m", "modelgen", ...]``; the others too when the
+#: environment sets MODELGEN_TEST_SUBPROCESS=1 (slow: ~2-3 s of imports each).
+LITERAL = {"missing_file", "bad_scalar", "no_command", "injection_in_forces"}
+
+#: A fresh interpreter that pays modelgen's imports once, then forks one child per job; the child
+#: runs ``python -m modelgen ARGS`` as the interpreter would (runpy on the package, exit status
+#: from SystemExit, uncaught exceptions printed as a traceback), in its own folder, with its own
+#: stdout and stderr files. Children fork from the untouched parent, never from each other.
+ZYGOTE = r"""
+import json, os, runpy, signal, sys, time, traceback
+import modelgen.cli, modelgen.pipeline, modelgen.report
+spec = json.loads(sys.stdin.read())
+sys.stdout.flush(); sys.stderr.flush()
+
+def child(job):
+    os.chdir(job["cwd"])
+    os.dup2(os.open(os.devnull, os.O_RDONLY), 0)
+    for fd, name in ((1, "stdout"), (2, "stderr")):
+        os.dup2(os.open(job[name], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644), fd)
+    sys.argv = ["modelgen", *job["args"]]
     try:
-        p = subprocess.run([sys.executable, "-m", "modelgen", *args, "--out", str(out)],
-                           cwd=cwd, capture_output=True, text=True, timeout=TIMEOUT)
+        runpy.run_module("modelgen", run_name="__main__", alter_sys=True)
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
+        if not isinstance(exc.code, int) and exc.code is not None:
+            print(exc.code, file=sys.stderr)
+    except BaseException:
+        traceback.print_exc()
+        code = 1
+    sys.stdout.flush(); sys.stderr.flush()
+    os._exit(code)
+
+pending, running, killed, out = list(spec["jobs"].items()), {}, set(), {}
+while pending or running:
+    while pending and len(running) < spec["workers"]:
+        key, job = pending.pop(0)
+        pid = os.fork()
+        if pid == 0:
+            child(job)
+        running[pid] = (key, time.monotonic())
+    pid, status = os.waitpid(-1, os.WNOHANG)
+    if pid:
+        key, _ = running.pop(pid)
+        out[key] = "timeout" if pid in killed else os.waitstatus_to_exitcode(status)
+        continue
+    for p, (key, start) in running.items():
+        if p not in killed and time.monotonic() - start > spec["timeout"]:
+            os.kill(p, signal.SIGKILL)
+            killed.add(p)
+    time.sleep(0.005)
+print(json.dumps(out))
+"""
+
+
+def _outcome(cwd: Path, rc, stdout: str, stderr: str, how: str) -> dict:
+    out = cwd / "out"
+    written = sorted(str(q.relative_to(out)) for q in out.rglob("*")) if out.exists() else []
+    return {
+        "rc": rc,
+        "stdout": stdout,
+        "stderr": stderr,
+        "written": written,
+        "how": how,
+        "pwned": any(cwd.rglob("PWNED")) or (Path.cwd() / "PWNED").exists(),
+    }
+
+
+def _run_literally(args: list[str], cwd: Path) -> dict:
+    """``[sys.executable, "-m", "modelgen", *args, "--out", cwd/out]`` in ``cwd``."""
+    try:
+        p = subprocess.run(
+            [sys.executable, "-m", "modelgen", *args, "--out", str(cwd / "out")],
+            cwd=cwd,
+            capture_output=True,
+            text=True,
+            timeout=TIMEOUT,
+        )
         rc, stdout, stderr = p.returncode, p.stdout, p.stderr
     except subprocess.TimeoutExpired:
         rc, stdout, stderr = "timeout", "", ""
-    written = sorted(str(q.relative_to(out)) for q in out.rglob("*")) if out.exists() else []
-    return {"rc": rc, "stdout": stdout, "stderr": stderr, "written": written,
-            "pwned": any(cwd.rglob("PWNED")) or (Path.cwd() / "PWNED").exists()}
+    return _outcome(cwd, rc, stdout, stderr, "subprocess")
+
+
+def _run_forked(jobs: dict[str, tuple[list[str], Path]], workers: int) -> dict:
+    """The same command lines, each in a child forked from one pre-imported interpreter."""
+    spec = {
+        "workers": workers,
+        "timeout": TIMEOUT,
+        "jobs": {
+            k: {
+                "args": [*args, "--out", str(cwd / "out")],
+                "cwd": str(cwd),
+                "stdout": str(cwd.parent / f"{cwd.name}.stdout"),
+                "stderr": str(cwd.parent / f"{cwd.name}.stderr"),
+            }
+            for k, (args, cwd) in jobs.items()
+        },
+    }
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    p = subprocess.run(
+        [sys.executable, "-c", ZYGOTE],
+        input=json.dumps(spec),
+        text=True,
+        capture_output=True,
+        env=env,
+        timeout=TIMEOUT * (len(jobs) + 3),
+    )
+    assert p.returncode == 0, f"the forking runner failed: {p.stderr}"
+    codes = json.loads(p.stdout)
+    return {
+        k: _outcome(
+            cwd,
+            codes[k],
+            Path(spec["jobs"][k]["stdout"]).read_text(),
+            Path(spec["jobs"][k]["stderr"]).read_text(),
+            "forked",
+        )
+        for k, (_, cwd) in jobs.items()
+    }
 
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
-    """Every case (and the argument errors) run through the CLI, concurrently."""
+    """Every case (and the argument errors) run through the command line, concurrently."""
     jobs = {}
     for case in CASES:
         d = tmp_path_factory.mktemp(case.id)
@@ -252,9 +575,16 @@ def results(tmp_path_factory):
     jobs["bad_scalar"] = (["derive", str(d / "model.yaml"), "--scalar", "int"], d)
     d = tmp_path_factory.mktemp("no_command")
     jobs["no_command"] = (["frobnicate"], d)
-    with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as pool:
-        futures = {k: pool.submit(_run, args, cwd) for k, (args, cwd) in jobs.items()}
-        return {k: f.result() for k, f in futures.items()}
+    literal = set(jobs) if os.environ.get("MODELGEN_TEST_SUBPROCESS") == "1" else LITERAL
+    workers = max(2, os.cpu_count() or 2)
+    with ThreadPoolExecutor(max_workers=workers + 1) as pool:
+        forked = pool.submit(
+            _run_forked, {k: v for k, v in jobs.items() if k not in literal}, workers
+        )
+        direct = {k: pool.submit(_run_literally, *jobs[k]) for k in literal}
+        out = {k: f.result() for k, f in direct.items()}
+        out.update(forked.result())
+    return out
 
 
 def check_one_line_error(r: dict) -> re.Match:

@@ -30,10 +30,16 @@ def assert_printed(actual, printed: str, decimals: int, what: str) -> None:
     want = np.array(_rows(printed), dtype=float)
     got = np.asarray(actual, dtype=float).reshape(want.shape)
     tol = 0.5 * 10.0**-decimals + 1e-12
-    bad = [(i, j, got[i, j], want[i, j]) for i in range(want.shape[0])
-           for j in range(want.shape[1]) if abs(got[i, j] - want[i, j]) > tol]
-    assert not bad, (f"{what}: entries off the printed digits (row, col, got, printed): {bad}\n"
-                     f"got\n{np.array2string(got, precision=decimals + 3)}")
+    bad = [
+        (i, j, got[i, j], want[i, j])
+        for i in range(want.shape[0])
+        for j in range(want.shape[1])
+        if abs(got[i, j] - want[i, j]) > tol
+    ]
+    assert not bad, (
+        f"{what}: entries off the printed digits (row, col, got, printed): {bad}\n"
+        f"got\n{np.array2string(got, precision=decimals + 3)}"
+    )
 
 
 def assert_eigenvalues(eigs, printed: list[str], decimals: int, what: str) -> None:
@@ -43,8 +49,8 @@ def assert_eigenvalues(eigs, printed: list[str], decimals: int, what: str) -> No
     got = sorted(eigs[:, 0])
     want = sorted(float(p) for p in printed)
     tol = 0.5 * 10.0**-decimals + 1e-12
-    assert len(got) == len(want) and all(abs(a - b) <= tol for a, b in zip(got, want)), (
-        f"{what}: eigenvalues {got} are not {want} to {decimals} decimals")
+    ok = len(got) == len(want) and all(abs(a - b) <= tol for a, b in zip(got, want, strict=True))
+    assert ok, f"{what}: eigenvalues {got} are not {want} to {decimals} decimals"
 
 
 def write_model(tmp_path, name: str, text: str):
@@ -76,8 +82,7 @@ def test_pendubot_report_appendix_model(analysis):
     assert d["states"] == ["theta1", "theta2", "theta1_dot", "theta2_dot"]
     A = np.array(lin["A"])
     assert_printed(A[:2], "0 0 1 0; 0 0 0 1", 9, "pendubot_report A rows 1-2")
-    assert_printed(A[2:], "39.107 -24.354 0 0; -7.717 159.355 0 0", 3,
-                   "pendubot_report A rows 3-4")
+    assert_printed(A[2:], "39.107 -24.354 0 0; -7.717 159.355 0 0", 3, "pendubot_report A rows 3-4")
     assert_printed(np.array(lin["B"]).T, "0 0 522.69 -1376.07", 2, "pendubot_report B")
     assert d["balance"]["method"] == "lqr"
     assert_printed(d["balance"]["K"], "-30.417 -26.454 -5.203 -2.748", 3, "pendubot_report K")
@@ -105,16 +110,26 @@ def test_cartpole(analysis, derive_runs, source):
     d = analysis("cartpole") if source == "python" else cli_analysis(derive_runs, "cartpole_1")
     assert d["states"] == ["x", "x_dot", "theta", "theta_dot"]
     lin = d["linearization"]
-    assert_printed(lin["A"], "0 1.0000 0 0; 0 -0.1695 -1.8102 0; 0 0 0 1.0000;"
-                             "0 0.4739 32.4946 0", 4, "cart-pole A")
+    assert_printed(
+        lin["A"],
+        "0 1.0000 0 0; 0 -0.1695 -1.8102 0; 0 0 0 1.0000;0 0.4739 32.4946 0",
+        4,
+        "cart-pole A",
+    )
     assert_printed(lin["B"], "0; 1.6946; 0; -4.7388", 4, "cart-pole B")
-    assert_eigenvalues(lin["eigenvalues"], ["0", "5.6875", "-5.7140", "-0.1430"], 4,
-                       "cart-pole open-loop poles")
+    assert_eigenvalues(
+        lin["eigenvalues"], ["0", "5.6875", "-5.7140", "-0.1430"], 4, "cart-pole open-loop poles"
+    )
     # sec. 2.6 of the thesis, printed for T = 10 ms (its text says 100 ms: a slip)
     disc = d["discrete"]
     assert disc["dt"] == 0.01
-    assert_printed(disc["Ad"], "1.0000 0.0100 -0.0001 0; 0 0.9983 -0.0181 -0.0001;"
-                               "0 0 1.0016 0.0100; 0 0.0047 0.3251 1.0016", 4, "cart-pole Phi")
+    assert_printed(
+        disc["Ad"],
+        "1.0000 0.0100 -0.0001 0; 0 0.9983 -0.0181 -0.0001;"
+        "0 0 1.0016 0.0100; 0 0.0047 0.3251 1.0016",
+        4,
+        "cart-pole Phi",
+    )
     assert_printed(disc["Bd"], "0.0001; 0.0169; -0.0002; -0.0474", 4, "cart-pole Gamma")
     assert (disc["controllability_rank"], disc["observability_rank"]) == (4, 4)
     bal = d["balance"]
@@ -143,8 +158,12 @@ def test_furuta(analysis):
     assert d["outputs"] == ["theta1", "theta2"]
     lin = d["linearization"]
     assert lin["equilibrium"] == "upright"
-    assert_eigenvalues(lin["eigenvalues"], ["0", "-938.6037", "8.1438", "-8.4871", "-0.4125"],
-                       4, "Furuta eigenvalues at upright")
+    assert_eigenvalues(
+        lin["eigenvalues"],
+        ["0", "-938.6037", "8.1438", "-8.4871", "-0.4125"],
+        4,
+        "Furuta eigenvalues at upright",
+    )
     assert lin["controllability_rank"] == 5
     assert lin["observability_rank"] == 5
     disc = d["discrete"]
@@ -186,12 +205,12 @@ PENDULUM_FORMS = {
 @pytest.mark.parametrize("form", PENDULUM_FORMS)
 def test_single_pendulum_eigenvalues(tmp_path, form):
     """+-sqrt(g/l_eff) upright, +-j sqrt(g/l_eff) hanging, l_eff = (I + m l^2)/(m l)."""
-    m, l, I, g = 0.3, 0.4, 0.002, 9.81
+    m, length, inertia_com, g = 0.3, 0.4, 0.002, 9.81
     text = textwrap.dedent(f"""\
         name: pendulum
         coordinates: [theta]
         inputs: [u]
-        parameters: {{m: {m}, l: {l}, I: {I}, g: {g}}}
+        parameters: {{m: {m}, l: {length}, I: {inertia_com}, g: {g}}}
         gravity: [0, -g]
         forces: {{theta: u}}
         equilibria:
@@ -199,8 +218,8 @@ def test_single_pendulum_eigenvalues(tmp_path, form):
           upright: {{theta: pi}}
         """) + textwrap.dedent(PENDULUM_FORMS[form])
     b = build(write_model(tmp_path, "pendulum", text))
-    inertia = m * l**2 + (I if form == "rigid_body" else 0.0)
-    w = math.sqrt(m * g * l / inertia)
+    inertia = m * length**2 + (inertia_com if form == "rigid_body" else 0.0)
+    w = math.sqrt(m * g * length / inertia)
     lins = b.analysis.linearizations
     up = np.sort_complex(lins["upright"].eigenvalues)
     down = sorted(lins["down"].eigenvalues, key=lambda z: z.imag)
@@ -233,8 +252,12 @@ def test_double_integrator_lqr(tmp_path, q1, q2, r):
     k2 = math.sqrt(q2 / r + 2 * math.sqrt(q1 / r))
     np.testing.assert_allclose(K, [[k1, k2]], rtol=1e-9)
     # closed loop: s^2 + k2 s + k1
-    np.testing.assert_allclose(np.sort_complex(b.design.balance.closed_loop_eigenvalues),
-                               np.sort_complex(np.roots([1, k2, k1])), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        np.sort_complex(b.design.balance.closed_loop_eigenvalues),
+        np.sort_complex(np.roots([1, k2, k1])),
+        rtol=1e-9,
+        atol=1e-12,
+    )
 
 
 def test_double_pendulum_conserves_energy(tmp_path):
@@ -266,8 +289,10 @@ def test_double_pendulum_conserves_energy(tmp_path):
     u = np.zeros(1)
     E0 = num.energy(x)
     # at rest the energy is the potential, by hand
-    V0 = -p["g"] * (p["m1"] * p["l1"] * math.cos(1.2)
-                    + p["m2"] * (p["L1"] * math.cos(1.2) + p["l2"] * math.cos(0.7)))
+    V0 = -p["g"] * (
+        p["m1"] * p["l1"] * math.cos(1.2)
+        + p["m2"] * (p["L1"] * math.cos(1.2) + p["l2"] * math.cos(0.7))
+    )
     assert E0 == pytest.approx(V0, rel=1e-12)
     drift = 0.0
     for k in range(10_000):
@@ -278,8 +303,11 @@ def test_double_pendulum_conserves_energy(tmp_path):
     assert np.max(np.abs(x[2:])) > 1.0, "the pendulum hardly moved: the test proves nothing"
 
 
-@pytest.mark.xfail(strict=True, reason="analysis.py:91-92 lambdifies np.zeros((0, 0)) with "
-                   "cse=True when a model has no inputs: ValueError (reported to the lead)")
+@pytest.mark.xfail(
+    strict=True,
+    reason="analysis.py:91-92 lambdifies np.zeros((0, 0)) with "
+    "cse=True when a model has no inputs: ValueError (reported to the lead)",
+)
 def test_model_without_inputs_builds(tmp_path):
     """``inputs`` is optional in the loader; an unforced model should still derive."""
     text = """\
@@ -300,10 +328,12 @@ def test_model_without_inputs_builds(tmp_path):
 
 
 def _is_matrix(v, rows: int, cols: int) -> bool:
-    return (isinstance(v, list) and len(v) == rows
-            and all(isinstance(r, list) and len(r) == cols for r in v)
-            and all(isinstance(x, float | int) and not isinstance(x, bool)
-                    for r in v for x in r))
+    return (
+        isinstance(v, list)
+        and len(v) == rows
+        and all(isinstance(r, list) and len(r) == cols for r in v)
+        and all(isinstance(x, float | int) and not isinstance(x, bool) for r in v for x in r)
+    )
 
 
 def _is_eigenvalues(v, n: int) -> bool:
@@ -314,21 +344,38 @@ def test_analysis_json_keys(derive_runs):
     """Every key INTERFACES.md promises, with the promised shapes (cart-pole has them all)."""
     d = cli_analysis(derive_runs, "cartpole_1")
     nx, nu, ny = 4, 1, 2
-    for key in ("name", "states", "inputs", "outputs", "parameters", "equilibria",
-                "linearization", "discrete", "balance", "pole_placement"):
+    for key in (
+        "name",
+        "states",
+        "inputs",
+        "outputs",
+        "parameters",
+        "equilibria",
+        "linearization",
+        "discrete",
+        "balance",
+        "pole_placement",
+    ):
         assert key in d, f"analysis.json lacks {key!r}"
     assert d["name"] == "cartpole"
     assert d["states"] == ["x", "x_dot", "theta", "theta_dot"]
     assert d["inputs"] == ["f"]
     assert d["outputs"] == ["x", "theta"]
-    assert d["parameters"] == {"M": 0.463, "m": 0.236, "l": 0.165, "I": 0.0075, "b": 0.1,
-                               "g": 9.81}
+    assert d["parameters"] == {"M": 0.463, "m": 0.236, "l": 0.165, "I": 0.0075, "b": 0.1, "g": 9.81}
     assert d["equilibria"]["upright"] == {"x": 0.0, "x_dot": 0.0, "theta": 0.0, "theta_dot": 0.0}
     assert d["equilibria"]["down"]["theta"] == pytest.approx(math.pi, rel=1e-15)
 
     lin = d["linearization"]
-    assert set(lin) >= {"equilibrium", "A", "B", "C", "D", "eigenvalues",
-                        "controllability_rank", "observability_rank"}
+    assert set(lin) >= {
+        "equilibrium",
+        "A",
+        "B",
+        "C",
+        "D",
+        "eigenvalues",
+        "controllability_rank",
+        "observability_rank",
+    }
     assert lin["equilibrium"] == "upright"
     assert _is_matrix(lin["A"], nx, nx) and _is_matrix(lin["B"], nx, nu)
     assert _is_matrix(lin["C"], ny, nx) and _is_matrix(lin["D"], ny, nu)
@@ -349,8 +396,9 @@ def test_analysis_json_keys(derive_runs):
     # u = -K (x - x_eq): the closed loop of the discrete design is Ad - Bd K
     cl = np.linalg.eigvals(np.array(disc["Ad"]) - np.array(disc["Bd"]) @ np.array(bal["K"]))
     want = np.array(bal["closed_loop_eigenvalues"])
-    np.testing.assert_allclose(np.sort_complex(cl), np.sort_complex(want[:, 0] + 1j * want[:, 1]),
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        np.sort_complex(cl), np.sort_complex(want[:, 0] + 1j * want[:, 1]), atol=1e-9
+    )
     assert np.all(np.abs(cl) < 1)
 
     pp = d["pole_placement"]
@@ -370,4 +418,5 @@ def test_derive_twice_is_byte_identical(derive_runs, built):
         assert (first / name).read_bytes() == (second / name).read_bytes(), f"{name} differs"
     # and the file is the analysis of the same model built in this process
     assert json.loads((first / "analysis.json").read_text()) == json.loads(
-        json.dumps(analysis_dict(built("cartpole"))))
+        json.dumps(analysis_dict(built("cartpole")))
+    )

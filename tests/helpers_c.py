@@ -1,0 +1,85 @@
+"""Shared helpers of the generated-C tests (hygiene, equivalence, golden) and the benchmark.
+
+Every model file of ``models/`` and ``tests/models/`` is built once per process
+(``functools.cache``): the symbolic pipeline, the generated text per scalar type and the
+cffi module per scalar type.
+"""
+
+from __future__ import annotations
+
+import functools
+import shutil
+import subprocess
+from collections.abc import Sequence
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+SEED_MODELS = sorted((ROOT / "models").glob("*.yaml"))
+TEST_MODELS = sorted((ROOT / "tests" / "models").glob("*.yaml"))
+ALL_MODELS = SEED_MODELS + TEST_MODELS
+SCALARS = ("double", "float")
+
+# The hygiene flags of the issue: what a careful firmware build turns on.
+STRICT_CFLAGS = (
+    "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wshadow", "-Wdouble-promotion",
+    "-Wstrict-prototypes", "-Wmissing-prototypes",
+)
+
+
+def model_id(path: Path) -> str:
+    """``models/pendubot.yaml`` -> ``pendubot``; ``tests/models/x.yaml`` -> ``tests/x``."""
+    return path.stem if path.parent == ROOT / "models" else f"tests/{path.stem}"
+
+
+@functools.cache
+def built(path: Path):
+    """``modelgen.pipeline.build(path)``, once per process."""
+    from modelgen.pipeline import build
+
+    return build(path)
+
+
+@functools.cache
+def generated(path: Path, scalar: str) -> dict[str, str]:
+    """``modelgen.render.generate`` of the model in ``path``: file name -> text."""
+    from modelgen.render import generate
+
+    return generate(built(path), scalar=scalar)
+
+
+@functools.cache
+def c_model(path: Path, scalar: str):
+    """The cffi wrapper (``modelgen.build.build_c``) of the model in ``path``."""
+    from modelgen.build import build_c
+
+    return build_c(built(path), scalar=scalar)
+
+
+def need(tool: str) -> str:
+    """Path of ``tool``; skips the calling test when it is not installed."""
+    import pytest
+
+    found = shutil.which(tool)
+    if found is None:
+        pytest.skip(f"{tool} is not installed")
+    return found
+
+
+def write_files(directory: Path, files: dict[str, str]) -> Path:
+    """Write ``files`` into ``directory`` (created); returns it."""
+    directory.mkdir(parents=True, exist_ok=True)
+    for name, text in files.items():
+        (directory / name).write_text(text)
+    return directory
+
+
+def run(cmd: Sequence[str | Path], cwd: Path | None = None,
+        timeout: float = 120) -> subprocess.CompletedProcess:
+    """Run ``cmd``; on a non-zero exit raise AssertionError with the command and its output."""
+    proc = subprocess.run([str(c) for c in cmd], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout)
+    if proc.returncode != 0:
+        raise AssertionError(
+            f"command failed ({proc.returncode}): {' '.join(map(str, cmd))}\n"
+            f"{proc.stdout}{proc.stderr}")
+    return proc

@@ -145,6 +145,12 @@ def make_parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=float, default=15.0)
     s.add_argument("--out", default="simulation")
     s.add_argument("--open-loop", action="store_true", help="u = 0: show the equilibria")
+    try:
+        from .firmware import register_cli
+    except ImportError:
+        pass
+    else:
+        COMMANDS["firmware"] = register_cli(sub)
     return p
 
 

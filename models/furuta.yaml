@@ -51,3 +51,11 @@ control:
     method: dlqr
     Q: [5, 50, 0.5, 1, 0]
     R: 1
+  swingup:
+    law: expression
+    expression:
+      V: Rm/Km*(-kE*(2*m2*g*l2 - (0.5*(j2 + m2*l2**2)*theta2_dot**2 + m2*g*l2*(1 - cos(theta2))))*sign(theta2_dot*cos(theta2)) - kp*theta1 - kd*theta1_dot) + Km*theta1_dot
+    gains: {kE: 5, kp: 0.05, kd: 0.01, th: 0.4}
+    kick: 1
+  switch:
+    balance_when: abs(wrap(theta2 - pi)) < th

@@ -274,14 +274,8 @@ def test_jacobian_against_finite_differences(path: Path) -> None:
 def special_states(path: Path) -> list[tuple[str, np.ndarray]]:
     """The origin and every equilibrium of the model file (full state vectors)."""
     b = built(path)
-    dm = b.derived
-    out = [("origin", np.zeros(dm.nx))]
-    for name, eq in sorted(b.spec.equilibria.items()):
-        x = np.zeros(dm.nx)
-        for sym_name, v in eq.items():
-            x[[str(s) for s in dm.states].index(sym_name)] = float(v)
-        out.append((name, x))
-    return out
+    return [("origin", np.zeros(b.derived.nx))] + [
+        (name, np.asarray(x, dtype=float)) for name, x in sorted(b.analysis.equilibria.items())]
 
 
 SPECIAL_XFAIL = {
@@ -319,9 +313,8 @@ def test_special_states(path: Path, func: str) -> None:
 def plant_substeps(path: Path, dt: float) -> int:
     """RK4 steps per sample so that the fastest open-loop mode stays inside RK4's stability
     region (the Furuta's motor current, -938.6 1/s, needs 3 at 150 Hz; all others need 1)."""
-    lin = built(path).analysis.linearization
-    eig = np.asarray(lin.eigenvalues if hasattr(lin, "eigenvalues") else lin["eigenvalues"])
-    fastest = float(np.max(np.abs(eig))) if eig.size else 0.0
+    lins = built(path).analysis.linearizations.values()
+    fastest = max((float(np.max(np.abs(lin.eigenvalues))) for lin in lins), default=0.0)
     return max(1, math.ceil(fastest * dt / RK4_STABLE))
 
 

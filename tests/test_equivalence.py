@@ -208,7 +208,7 @@ def assert_close(model: str, func: str, got, want, tol: float, what: str = "samp
     extra = f"; {detail(k)}" if detail else ""
     pytest.fail(
         f"{model}: {func}: {what} {k}, element {elem if elem else '(scalar)'}: "
-        f"C = {g!r}, reference = {w!r}, |diff| = {abs(g - w):.3e} > {tol:g} * (1 + |ref|); "
+        f"C = {float(g)!r}, reference = {float(w)!r}, |diff| = {abs(g - w):.3e} > {tol:g} * (1 + |ref|); "
         f"{int(bad.any(axis=tuple(range(1, bad.ndim))).sum()) if bad.ndim > 1 else int(bad.sum())}"
         f" of {len(got)} {what}s fail, worst |diff| / (1 + |ref|) = {ratio:.3e}{extra}")
 
@@ -217,7 +217,7 @@ def _sample_detail(path: Path):
     s = samples(path)
 
     def detail(k: int) -> str:
-        return f"x = {s.x[k].tolist()}, u = {s.u[k].tolist()}, t = {s.t[k]!r}"
+        return f"x = {s.x[k].tolist()}, u = {s.u[k].tolist()}, t = {float(s.t[k])!r}"
     return detail
 
 
@@ -290,16 +290,24 @@ SPECIAL_CASES = [
     for p in ALL_MODELS for f in FUNCS if not f.startswith("controller")]
 
 
-@pytest.mark.parametrize(("path", "func"), SPECIAL_CASES)
-def test_special_states(path: Path, func: str) -> None:
-    """At the origin and at every equilibrium: finite, and C (double) equals the reference."""
+@functools.cache
+def special_results(path: Path) -> tuple[tuple[str, ...], np.ndarray, dict, dict]:
+    """(names, states, reference, C double) at the special states, u = 0, t = 0."""
     names, xs = zip(*special_states(path), strict=True)
     xs = np.array(xs)
     us = np.zeros((len(xs), built(path).derived.nu))
     ts = np.zeros(len(xs))
     dt = sample_time(path)
-    want = _evaluate(path, xs, us, ts, dt, _Reference(path))[func]
-    got = _evaluate(path, xs, us, ts, dt, _C(path, "double"))[func]
+    with np.errstate(all="ignore"):  # a 0/0 shows up as the NaN the test reports
+        want = _evaluate(path, xs, us, ts, dt, _Reference(path))
+    return names, xs, want, _evaluate(path, xs, us, ts, dt, _C(path, "double"))
+
+
+@pytest.mark.parametrize(("path", "func"), SPECIAL_CASES)
+def test_special_states(path: Path, func: str) -> None:
+    """At the origin and at every equilibrium: finite, and C (double) equals the reference."""
+    names, xs, ref, c = special_results(path)
+    want, got = ref[func], c[func]
     for k, name in enumerate(names):
         for label, v in (("C", got[k]), ("reference", want[k])):
             assert np.all(np.isfinite(v)), (

@@ -15,7 +15,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import sympy as sp
 
 from modelgen.laws import control_laws
 from modelgen.numeric import lambdify, wrap_angle
@@ -35,13 +34,15 @@ def _vec(args, exprs):
 
 
 class Batch:
-    """``Batch(built, gain_names, pfl=None)``; ``run(G, x0, duration)`` over gain rows ``G``.
+    """``Batch(built, gain_names)``; ``run(G, x0, duration)`` over gain rows ``G``.
 
-    ``pfl``: for a ``collocated_pfl_pd`` model, ``(coordinate, [kp, kd, target] names)`` makes the
-    law's kp, kd and target tunable too (they are plain numbers in the file).
+    For a ``collocated_pfl_pd`` model the first three gain names stand for the law's kp, kd and
+    target (plain numbers in the file), so that they are tunable. ``balance_when`` and
+    ``coast_when``, if given, are ``f(laws) -> sympy condition`` (over the states and the gain
+    symbols, e.g. ``cost < c``) replacing the file's switch.
     """
 
-    def __init__(self, built, gain_names, position_tol=None, extra_syms=()):
+    def __init__(self, built, gain_names, position_tol=None, balance_when=None, coast_when=None):
         spec, dm, de = built.spec, built.derived, built.design
         sw = spec.control.swingup
         free = {k: v for k, v in sw.gains.items() if k not in gain_names}
@@ -59,8 +60,10 @@ class Batch:
         x = list(dm.states)
         args = [x, *self.gain_syms]
         self.f_su = _vec(args, su)
-        self.f_bal = lambdify(args, laws.balance_when) if laws.balance_when is not None else None
-        self.f_coast = lambdify(args, laws.coast_when) if laws.coast_when is not None else None
+        bw = laws.balance_when if balance_when is None else balance_when(laws)
+        cw = laws.coast_when if coast_when is None else coast_when(laws)
+        self.f_bal = lambdify(args, bw) if bw is not None else None
+        self.f_coast = lambdify(args, cw) if cw is not None else None
         num = dm.numeric
         self.nq, self.nx, self.nu = dm.nq, dm.nx, dm.nu
         self.fM = _vec([x], list(num(dm.M)))
@@ -102,7 +105,7 @@ class Batch:
             D[self.iz] = np.array(self.fz(X, U))
         return D
 
-    def run(self, G, x0, duration, substeps=1, cart=None):
+    def run(self, G, x0, duration, substeps=1, cart=None, trace=False):
         """Simulate every gain row of ``G`` (N, ngains). Returns a dict of per-row arrays:
         settle (s, nan if never), umax, cartmax (|x| of state ``cart`` if given)."""
         G = np.atleast_2d(np.asarray(G, dtype=float))
@@ -118,6 +121,7 @@ class Batch:
         cartmax = np.zeros(n)
         alive = np.ones(n, bool)
         h = self.dt / substeps
+        tr = []
         for k in range(steps):
             fin = np.all(np.isfinite(X), axis=0)
             alive &= fin
@@ -132,6 +136,9 @@ class Batch:
             us = np.array(self.f_su(X, *gains))
             U = np.where(bal, ub, np.where(coast, 0.0, us))
             U = np.clip(U, lo, hi)
+            if trace:
+                mode0 = 2 if bal[0] else (1 if coast[0] else 0)
+                tr.append((X[:, 0].copy(), U[:, 0].copy(), mode0))
             umax = np.maximum(umax, np.abs(U).max(axis=0))
             if cart is not None:
                 cartmax = np.maximum(cartmax, np.abs(X[cart]))
@@ -150,4 +157,7 @@ class Batch:
                 X = X + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
         start = last_bad + 1
         settle = np.where((steps - start >= need) & alive, start * self.dt, np.nan)
-        return {"settle": settle, "umax": umax, "cartmax": cartmax, "alive": alive}
+        out = {"settle": settle, "umax": umax, "cartmax": cartmax, "alive": alive}
+        if trace:
+            out["trace"] = tr
+        return out

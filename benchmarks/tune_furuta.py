@@ -43,7 +43,7 @@ def main(n=1000, seed=0):
     order = np.argsort(np.where(good, r["settle"], np.inf))[:15]
     for i in order:
         if good[i]:
-            print(" ".join(f"{k}={v:.4g}" for k, v in zip(NAMES, G[i])),
+            print(" ".join(f"{k}={v:.4g}" for k, v in zip(NAMES, G[i], strict=True)),
                   f"settle={r['settle'][i]:.2f} arm_max={r['cartmax'][i]:.3f}")
     np.savez("/tmp/tune_furuta.npz", G=G, **r)
 

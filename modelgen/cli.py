@@ -34,6 +34,8 @@ def cmd_derive(args: argparse.Namespace) -> int:
     from .pipeline import build
     from .report import analysis_json, report_markdown, summary
 
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise ModelError("<command line>", 0, "--out", f"{args.out} is not a directory")
     built = build(args.model)
     files = {"analysis.json": analysis_json(built), "report.md": report_markdown(built)}
     files.update(_generate_c(built, args.scalar))

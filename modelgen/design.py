@@ -85,6 +85,8 @@ def design(spec: ModelSpec, an: Analysis) -> Design | None:
 
 def _place(spec: ModelSpec, method: str, A, B, poles) -> Gain:
     key = "control.balance.poles"
+    if not np.allclose(np.sort_complex(poles), np.sort_complex(np.conj(poles))):
+        raise spec.source.error(key, "complex poles must come with their conjugates")
     if np.linalg.matrix_rank(control.ctrb(A, B)) < A.shape[0]:
         raise spec.source.error(key, "pole placement needs a controllable pair")
     try:

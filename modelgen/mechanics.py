@@ -102,7 +102,8 @@ def derive(spec: ModelSpec) -> DerivedModel:
     """
     q = tuple(symbol(n) for n in spec.coordinates)
     qd = tuple(symbol(velocity_name(n)) for n in spec.coordinates)
-    qdd = tuple(symbol(n + "_ddot") for n in spec.coordinates)
+    # Dummies: a parameter may be called theta_ddot; the accelerations must never meet it
+    qdd = tuple(sp.Dummy(n + "_ddot", real=True) for n in spec.coordinates)
     z = tuple(symbol(n) for n in spec.extra_states)
     u = tuple(symbol(n) for n in spec.inputs)
     t = symbol(TIME)

@@ -37,10 +37,19 @@ control:
     Q: [20, 0, 9, 0]
     R: 1
     poles: [0.95, 0.95, 0.95, 0.95]
+  # Swing-up: the thesis's energy shaping (sec. 4), with theta = 0 upright.  Ep is the pole's
+  # energy (0.5*(I + m*l^2)*theta_dot^2 + m*g*l*cos(theta); dEp/dt = -m*l*cos(theta)*theta_dot*x_ddot),
+  # E_target = m*g*l (upright at rest; the cart's kinetic energy is left out of Ep on purpose).
+  # Added to the thesis's -kB*x^11 rail term: a cart spring/damper -kx*x - kv*x_dot, without which
+  # the 5 N swing needs ~0.9 m of rail.  kick: 1 N when the law's output is exactly 0 (at rest
+  # hanging, sign(0) = 0).  Gains from benchmarks/tune_cartpole.py (random search, then a local
+  # search: 88 % of +-15 % neighbours also pass with |x| < 0.45 m).  Switch: the thesis's 0.5 rad.
+  # From rest at down: balance from 1.66 s, settled at 3.41 s, |f| <= 5 N, |x| <= 0.334 m.
   swingup:
     law: expression
     expression:
-      f: -kE*(E_target - (0.5*(I + m*l**2)*theta_dot**2 + m*g*l*cos(theta)))*sign(theta_dot*cos(theta)) - kB*x**11 - kx*x - kv*x_dot
+      f: -kE*(E_target - (0.5*(I + m*l**2)*theta_dot**2 + m*g*l*cos(theta)))*sign(theta_dot*cos(theta))
+         - kB*x**11 - kx*x - kv*x_dot
     gains: {kE: 5.0, kB: 85000, kx: 15.5, kv: 0.6}
     kick: 1
   switch:

@@ -51,11 +51,22 @@ control:
     method: dlqr
     Q: [5, 50, 0.5, 1, 0]
     R: 1
+  # Swing-up: Astrom-Furuta energy control through the motor.  A torque command
+  #   tau = -kE*(Ep_target - Ep)*sign(theta2_dot*cos(theta2)) - kp*theta1 - kd*theta1_dot
+  # (Ep = 0.5*J2*theta2_dot^2 + m2*g*l2*(1 - cos(theta2)), the pendulum's energy, 0 hanging,
+  # Ep_target = 2*m2*g*l2 upright; kp, kd keep the arm near 0) becomes a voltage through the motor
+  # model in steady state, V = Rm/Km*tau + Km*theta1_dot (back-EMF compensated).  kick: 1 V when
+  # the law's output is exactly 0.  Balance when |wrap(theta2 - pi)| < th.  Gains from
+  # benchmarks/tune_furuta.py (74 % of random candidates pass; 94 % of +-20 % neighbours of the
+  # chosen one).  Balance design: the existing dlqr Q = diag(5, 50, 0.5, 1, 0), R = 1, unchanged.
+  # From rest at down: balance from 0.41 s, settled at 1.91 s, |V| <= 10, |theta1| <= 2.17 rad
+  # during the swing, back to 0 after.
   swingup:
     law: expression
     expression:
-      V: Rm/Km*(-kE*(2*m2*g*l2 - (0.5*(j2 + m2*l2**2)*theta2_dot**2 + m2*g*l2*(1 - cos(theta2))))*sign(theta2_dot*cos(theta2)) - kp*theta1 - kd*theta1_dot) + Km*theta1_dot
-    gains: {kE: 5, kp: 0.05, kd: 0.01, th: 0.4}
+      V: Rm/Km*(-kE*(2*m2*g*l2 - (0.5*(j2 + m2*l2**2)*theta2_dot**2 + m2*g*l2*(1 - cos(theta2))))
+         *sign(theta2_dot*cos(theta2)) - kp*theta1 - kd*theta1_dot) + Km*theta1_dot
+    gains: {kE: 11, kp: 0.08, kd: 0.005, th: 0.4}
     kick: 1
   switch:
     balance_when: abs(wrap(theta2 - pi)) < th

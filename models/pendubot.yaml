@@ -39,3 +39,24 @@ control:
     method: lqr
     Q: [20, 30, 5, 1]
     R: 3
+  # Swing-up: the report's collocated PFL of theta1 (tau = beta*v - alpha,
+  # v = kp*(target - theta1) - kd*theta1_dot), but its gains (kp = 90, kd = 12, target pi/2) and
+  # its theta1-only switcher (22/23 deg) do not balance this physically derived arm.  Found by
+  # benchmarks/tune_pendubot.py (python benchmarks/tune_pendubot.py 1000 0): a random search of
+  # 1000 candidates over kp 20..400, kd 2..40, target pi/2 +- 0.4 and a switcher on the LQR
+  # cost-to-go (cost = dx' S dx: the region of attraction is far better described by the cost
+  # than by theta1 alone): balance when cost < c, coast when cost < r*c; 406 pass, the chosen one
+  # (kp = 74.56, kd = 14.56, target = 1.461, c = 33.49, r = 2.02, rounded here) settles fastest
+  # among the top ten with all of 40 neighbours (+-10 % gains, target +-0.05) also passing.
+  # From rest at down: one swing, balance from 0.28 s, settled at 1.02 s, |tau| <= 0.8 N m.
+  # (With the cost switcher even the report's kp = 90, kd = 12 balance here, but only after
+  # ~4 s of chaotic spinning, sensitive to the third digit of the thresholds.)
+  swingup:
+    law: collocated_pfl_pd
+    coordinate: theta1
+    target: pi/2 - 0.11
+    kp: 75
+    kd: 14.5
+  switch:
+    balance_when: cost < 33.5
+    coast_when: cost < 67.5

@@ -8,6 +8,8 @@ cffi module per scalar type.
 from __future__ import annotations
 
 import functools
+import hashlib
+import re
 import shutil
 import subprocess
 from collections.abc import Sequence
@@ -25,34 +27,62 @@ STRICT_CFLAGS = (
     "-Wstrict-prototypes", "-Wmissing-prototypes",
 )
 
+# Timestamp-like text: generated files carry a content hash, never a date.
+DATE_PATTERNS = [
+    re.compile(r"\b\d{4}-\d{1,2}-\d{1,2}\b"),                     # 2024-05-17
+    re.compile(r"\b\d{1,2}[/.]\d{1,2}[/.]\d{2,4}\b"),              # 17/05/2024, 17.05.24
+    re.compile(r"\b\d{1,2}:\d{2}(:\d{2})?\b"),                     # 12:34(:56)
+    re.compile(r"\b(Jan|Feb|Mar|Apr|May|Jun|Jul|Aug|Sep|Oct|Nov|Dec)[a-z]*\.?\s+\d{1,2}\b"),
+    re.compile(r"\b\d{1,2}\s+(Jan|Feb|Mar|Apr|May|Jun|Jul|Aug|Sep|Oct|Nov|Dec)[a-z]*\b"),
+    re.compile(r"__(DATE|TIME|TIMESTAMP)__"),
+]
+
 
 def model_id(path: Path) -> str:
     """``models/pendubot.yaml`` -> ``pendubot``; ``tests/models/x.yaml`` -> ``tests/x``."""
     return path.stem if path.parent == ROOT / "models" else f"tests/{path.stem}"
 
 
-@functools.cache
+def _digest(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def built(path: Path):
-    """``modelgen.pipeline.build(path)``, once per process."""
+    """``modelgen.pipeline.build(path)``, once per process and content of the file (the
+    provenance hash in the generated text is read from the file, so a model edited during a
+    session must be rebuilt, not served stale)."""
+    return _built(path, _digest(path))
+
+
+@functools.cache
+def _built(path: Path, digest: str):
     from modelgen.pipeline import build
 
     return build(path)
 
 
-@functools.cache
 def generated(path: Path, scalar: str) -> dict[str, str]:
     """``modelgen.render.generate`` of the model in ``path``: file name -> text."""
-    from modelgen.render import generate
-
-    return generate(built(path), scalar=scalar)
+    return _generated(path, _digest(path), scalar)
 
 
 @functools.cache
+def _generated(path: Path, digest: str, scalar: str) -> dict[str, str]:
+    from modelgen.render import generate
+
+    return generate(_built(path, digest), scalar=scalar)
+
+
 def c_model(path: Path, scalar: str):
     """The cffi wrapper (``modelgen.build.build_c``) of the model in ``path``."""
+    return _c_model(path, _digest(path), scalar)
+
+
+@functools.cache
+def _c_model(path: Path, digest: str, scalar: str):
     from modelgen.build import build_c
 
-    return build_c(built(path), scalar=scalar)
+    return build_c(_built(path, digest), scalar=scalar)
 
 
 def need(tool: str) -> str:

@@ -5,8 +5,12 @@ cart-pole in equations form) and changes one thing. ``modelgen derive`` must the
 status 2 and one line ``error: FILE:LINE: KEY: what is wrong`` on stderr, naming the key at
 fault and its line, with no traceback and nothing written.
 
-Each ``python -m modelgen`` costs a couple of seconds of imports (sympy, python-control), so the
-cases run as concurrent subprocesses, started together by one module fixture.
+Each ``python -m modelgen`` costs 2-3 s of CPU in imports alone (python-control and scipy.signal
+are imported before the file is read), which for ~40 cases would blow the suite's time budget. So
+a few cases run literally as ``[sys.executable, "-m", "modelgen", ...]`` and the rest run the same
+command line in children forked from one pre-imported interpreter (``ZYGOTE``): own process, own
+folder, own stdout/stderr and exit status. ``MODELGEN_TEST_SUBPROCESS=1`` runs every case
+literally. One module fixture runs them all, before the first test looks at a result.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from modelgen.cli import main
@@ -141,6 +146,7 @@ class Case:
     key: str
     marker: str | None
     says: str = ""
+    bug: str = ""  # a product bug reported to the lead: the case is xfail(strict=True)
 
     def text(self) -> str:
         base = BASES[self.base]
@@ -157,6 +163,11 @@ class Case:
 
 
 FORCE = "  x: f - b*x_dot\n"
+TIME_BUG = (
+    "load.py:186 adds t to the names every expression may use, so t in forces/outputs gives "
+    "exit 1 (TypeError/ValueError from lambdify) and t in a body's com is accepted with the "
+    "explicit time derivative missing from T (reported)"
+)
 CASES = [
     Case(
         "yaml_syntax_error",
@@ -435,21 +446,54 @@ CASES = [
         "  pole:",
         "angle",
     ),
+    # time is not one of the names the mechanics, forces and outputs may use (MODEL_FORMAT.md)
+    Case(
+        "time_in_forces",
+        "cartpole",
+        FORCE,
+        "  x: f - b*x_dot + sin(t)\n",
+        "forces.x",
+        "  x: f",
+        bug=TIME_BUG,
+    ),
+    Case(
+        "time_in_body_com",
+        "cartpole",
+        "com: [x, 0]",
+        "com: [x + 0.1*t, 0]",
+        "bodies.cart.com.0",
+        "com: [x + 0.1*t",
+        bug=TIME_BUG,
+    ),
+    Case(
+        "time_in_outputs",
+        "cartpole",
+        "state_order:",
+        "outputs: [x, theta + t]\nstate_order:",
+        "outputs.1",
+        "outputs:",
+        bug=TIME_BUG,
+    ),
 ]
 
 
-#: The cases always run as ``[sys.executable, "-m", "modelgen", ...]``; the others too when the
-#: environment sets MODELGEN_TEST_SUBPROCESS=1 (slow: ~2-3 s of imports each).
-LITERAL = {"missing_file", "bad_scalar", "no_command", "injection_in_forces"}
+NOT_A_FOLDER = "a file where --out wants a folder\n"
 
-#: A fresh interpreter that pays modelgen's imports once, then forks one child per job; the child
-#: runs ``python -m modelgen ARGS`` as the interpreter would (runpy on the package, exit status
-#: from SystemExit, uncaught exceptions printed as a traceback), in its own folder, with its own
-#: stdout and stderr files. Children fork from the untouched parent, never from each other.
+#: These cases always run as ``[sys.executable, "-m", "modelgen", ...]``; the others too when the
+#: environment sets MODELGEN_TEST_SUBPROCESS=1 (slow: ~2-3 s of imports each).
+LITERAL = {"missing_file", "injection_in_forces"}
+
+#: A fresh interpreter that pays modelgen's imports and first-call costs once (it builds one
+#: small valid model, then forks one child per job); the child runs ``python -m modelgen ARGS``
+#: as the interpreter would (runpy on the package, exit status from SystemExit, uncaught
+#: exceptions printed as a traceback), in its own folder, with its own stdout and stderr files.
+#: Children fork from that parent, never from each other.
 ZYGOTE = r"""
 import json, os, runpy, signal, sys, time, traceback
 import modelgen.cli, modelgen.pipeline, modelgen.report
 spec = json.loads(sys.stdin.read())
+modelgen.cli.make_parser()  # its lazy imports
+modelgen.pipeline.build(spec["warmup"])  # sympy's and python-control's first-call costs
 sys.stdout.flush(); sys.stderr.flush()
 
 def child(job):
@@ -495,7 +539,10 @@ print(json.dumps(out))
 
 def _outcome(cwd: Path, rc, stdout: str, stderr: str, how: str) -> dict:
     out = cwd / "out"
-    written = sorted(str(q.relative_to(out)) for q in out.rglob("*")) if out.exists() else []
+    if out.is_file():
+        written = [] if out.read_text() == NOT_A_FOLDER else ["out (the file was changed)"]
+    else:
+        written = sorted(str(q.relative_to(out)) for q in out.rglob("*")) if out.exists() else []
     return {
         "rc": rc,
         "stdout": stdout,
@@ -524,7 +571,12 @@ def _run_literally(args: list[str], cwd: Path) -> dict:
 
 def _run_forked(jobs: dict[str, tuple[list[str], Path]], workers: int) -> dict:
     """The same command lines, each in a child forked from one pre-imported interpreter."""
+    if not jobs:
+        return {}
+    warmup = next(iter(jobs.values()))[1].parent / "warmup.yaml"
+    warmup.write_text(PENDULUM)
     spec = {
+        "warmup": str(warmup),
         "workers": workers,
         "timeout": TIMEOUT,
         "jobs": {
@@ -547,7 +599,7 @@ def _run_forked(jobs: dict[str, tuple[list[str], Path]], workers: int) -> dict:
         timeout=TIMEOUT * (len(jobs) + 3),
     )
     assert p.returncode == 0, f"the forking runner failed: {p.stderr}"
-    codes = json.loads(p.stdout)
+    codes = json.loads(p.stdout.splitlines()[-1])
     return {
         k: _outcome(
             cwd,
@@ -575,9 +627,14 @@ def results(tmp_path_factory):
     jobs["bad_scalar"] = (["derive", str(d / "model.yaml"), "--scalar", "int"], d)
     d = tmp_path_factory.mktemp("no_command")
     jobs["no_command"] = (["frobnicate"], d)
+    d = tmp_path_factory.mktemp("out_is_a_file")
+    (d / "model.yaml").write_text(PENDULUM)
+    (d / "out").write_text(NOT_A_FOLDER)
+    jobs["out_is_a_file"] = (["derive", str(d / "model.yaml")], d)
     literal = set(jobs) if os.environ.get("MODELGEN_TEST_SUBPROCESS") == "1" else LITERAL
     workers = max(2, os.cpu_count() or 2)
-    with ThreadPoolExecutor(max_workers=workers + 1) as pool:
+    # the forking runner beside one literal run at a time: the machine has few cores to share
+    with ThreadPoolExecutor(max_workers=2) as pool:
         forked = pool.submit(
             _run_forked, {k: v for k, v in jobs.items() if k not in literal}, workers
         )
@@ -611,11 +668,18 @@ def test_bases_are_valid(tmp_path, base):
 
 
 def test_enough_cases():
-    assert len(CASES) >= 20
+    assert len([c for c in CASES if not c.bug]) >= 20
     assert len({c.id for c in CASES}) == len(CASES)
 
 
-@pytest.mark.parametrize("case", CASES, ids=lambda c: c.id)
+@pytest.mark.parametrize(
+    "case",
+    [
+        pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=c.bug)) if c.bug else c
+        for c in CASES
+    ],
+    ids=lambda c: c.id,
+)
 def test_bad_model(results, case):
     r = results[case.id]
     m = check_one_line_error(r)
@@ -638,3 +702,48 @@ def test_bad_scalar_argument(results):
 def test_unknown_command(results):
     m = check_one_line_error(results["no_command"])
     assert "frobnicate" in m["msg"]
+
+
+def test_out_is_a_file(results):
+    check_one_line_error(results["out_is_a_file"])
+
+
+# --------------------------------------------------------------------------- in process
+
+
+@pytest.mark.parametrize("method", ["acker", "dlqr"])
+def test_unpaired_complex_poles(tmp_path, method):
+    """Poles [0.9+0.1j, 0.9, 0.8, 0.7] are refused at control.balance.poles, or placed."""
+    from modelgen.errors import ModelError
+
+    text = CARTPOLE.replace("method: dlqr", f"method: {method}").replace(
+        "    R: 1\n", "    R: 1\n    poles: [[0.9, 0.1], 0.9, 0.8, 0.7]\n"
+    )
+    path = tmp_path / "model.yaml"
+    path.write_text(text)
+    try:
+        d = build(path).design
+    except ModelError as exc:
+        assert exc.key.startswith("control.balance.poles")
+        return
+    gain = d.balance if method == "acker" else d.pole_placement
+    got = np.sort_complex(gain.closed_loop_eigenvalues)
+    np.testing.assert_allclose(got, np.sort_complex([0.9 + 0.1j, 0.9, 0.8, 0.7]), atol=1e-6)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="load.py:142 refuses Python keywords (lambda, None, ...) that are C identifiers "
+    "and not C keywords, which MODEL_FORMAT.md allows; True/False are declared but then "
+    "refused in expressions by expr.py (reported)",
+)
+@pytest.mark.parametrize("name", ["lambda", "None", "True"])
+def test_python_keyword_names(tmp_path, name):
+    """A C identifier that is no C keyword is a valid name, usable in expressions."""
+    text = PENDULUM.replace("  b: 0.01", f"  {name}: 0.01").replace(
+        "u - b*theta_dot", f"u - {name}*theta_dot"
+    )
+    path = tmp_path / "model.yaml"
+    path.write_text(text)
+    lin = build(path).analysis.linearizations["down"]
+    assert lin.A[1, 1] == pytest.approx(-0.01 / (0.2 * 0.3**2))

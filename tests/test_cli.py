@@ -8,6 +8,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+from modelgen.cli import main
+
 ROOT = Path(__file__).resolve().parent.parent
 
 NUMBER = re.compile(r"[-+]?\d+(?:\.\d*)?(?:e[-+]?\d+)?")
@@ -49,16 +53,20 @@ def test_derive_pendubot(derive_runs):
     assert r"\cos" in m_line and r"\theta" in m_line, m_line
 
 
-def test_help():
-    for args in (["--help"], ["derive", "--help"]):
-        p = subprocess.run(
-            [sys.executable, "-m", "modelgen", *args],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-            timeout=60,
-        )
-        assert p.returncode == 0, p.stderr
-        assert "usage: modelgen" in p.stdout
-        assert "derive" in p.stdout
-        assert p.stderr == ""
+def test_help(capsys):
+    """``python -m modelgen --help`` (the real command) and ``modelgen derive --help``."""
+    p = subprocess.run(
+        [sys.executable, "-m", "modelgen", "--help"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert p.returncode == 0, p.stderr
+    assert "usage: modelgen" in p.stdout and "derive" in p.stdout
+    assert p.stderr == ""
+    with pytest.raises(SystemExit) as exc:
+        main(["derive", "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "usage: modelgen derive" in out and "--out" in out and "--scalar" in out

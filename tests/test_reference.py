@@ -11,12 +11,15 @@ from __future__ import annotations
 import json
 import math
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from modelgen.pipeline import build
 from modelgen.report import analysis_dict
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 
 # --------------------------------------------------------------------------- helpers
 
@@ -303,13 +306,8 @@ def test_double_pendulum_conserves_energy(tmp_path):
     assert np.max(np.abs(x[2:])) > 1.0, "the pendulum hardly moved: the test proves nothing"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="analysis.py:91-92 lambdifies np.zeros((0, 0)) with "
-    "cse=True when a model has no inputs: ValueError (reported to the lead)",
-)
 def test_model_without_inputs_builds(tmp_path):
-    """``inputs`` is optional in the loader; an unforced model should still derive."""
+    """``inputs`` is optional; an unforced model derives (B has no columns)."""
     text = """\
         name: free_pendulum
         coordinates: [theta]
@@ -322,6 +320,41 @@ def test_model_without_inputs_builds(tmp_path):
         """
     b = build(write_model(tmp_path, "free_pendulum", text))
     assert b.analysis.linearization.B.shape == (2, 0)
+
+
+def _finite_difference_jacobian(num, x, u, eps=1e-6):
+    cols = [
+        (num.dynamics(x + eps * e, u) - num.dynamics(x - eps * e, u)) / (2 * eps)
+        for e in np.eye(len(x))
+    ]
+    return np.column_stack(cols)
+
+
+@pytest.mark.parametrize("name", ["pendubot", "pendubot_report", "cartpole", "furuta"])
+def test_jacobian_matches_finite_differences(built, name):
+    """The exact Jacobian away from any equilibrium, against central differences."""
+    num = built(name).numeric
+    rng = np.random.default_rng(7)
+    x = rng.uniform(-1, 1, num.nx)
+    u = rng.uniform(-0.5, 0.5, num.nu)
+    A, _ = num.jacobian(x, u)
+    np.testing.assert_allclose(A, _finite_difference_jacobian(num, x, u), rtol=1e-6, atol=1e-5)
+
+
+def test_parameter_named_like_an_acceleration(tmp_path):
+    """A parameter ``theta_ddot`` is either refused or harmless; it must not change A."""
+    from modelgen.errors import ModelError
+
+    text = (MODELS_DIR / "cartpole.yaml").read_text()
+    text = text.replace("  g: 9.81\n", "  g: 9.81\n  theta_ddot: 5\n", 1)
+    try:
+        num = build(write_model(tmp_path, "cartpole", text)).numeric
+    except ModelError as exc:
+        assert exc.key == "parameters.theta_ddot"
+        return
+    x, u = np.array([0.1, 0.3, 0.7, -1.2]), np.array([0.5])
+    A, _ = num.jacobian(x, u)
+    np.testing.assert_allclose(A, _finite_difference_jacobian(num, x, u), rtol=1e-6, atol=1e-5)
 
 
 # --------------------------------------------------------------------------- analysis.json

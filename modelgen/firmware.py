@@ -1,0 +1,285 @@
+"""The generated controller in a firmware loop, on the host and on an emulated Cortex-M4F.
+
+``firmware_sim/app`` holds a model-agnostic firmware (``app.c``: encoder counts -> estimate ->
+``<name>_controller_step`` -> saturated drive -> log) over a HAL (``hal.h``). This module writes
+the per-model glue header ``fw_glue.h``, builds the app with the simulated HAL (``hal_sim.c``:
+plant integrated with the generated ``<name>_rk4_step``, quantised encoders, held input) for the
+host or the Cortex-M4F (QEMU ``mps2-an386``), runs it and summarises the log.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import toolchain as tc
+from .errors import ModelError
+from .pipeline import Built
+from .render import generate
+from .simulate import Run, free_coordinates, initial_state, settle_time
+
+APP_DIR = Path(__file__).resolve().parents[1] / "firmware_sim" / "app"
+TARGETS = ("host", "cortex-m4f")
+
+
+@dataclass
+class FirmwareResult:
+    """One firmware run: the parsed log (true state ``x``, estimate ``xhat``, input ``u``, ``mode``,
+    encoder ``counts`` per tick ``t``), the summary written to JSON and the build products."""
+
+    target: str
+    t: np.ndarray
+    x: np.ndarray
+    xhat: np.ndarray
+    u: np.ndarray
+    mode: np.ndarray
+    counts: np.ndarray
+    summary: dict
+    csv: Path
+    json: Path
+    build_dir: Path
+    elf: Path | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def _lit(v: float, scalar: str) -> str:
+    if math.isinf(v):
+        return "INFINITY" if v > 0 else "-INFINITY"
+    return repr(float(v)) + ("f" if scalar == "float" else "")
+
+
+def _arr(values, scalar: str | None = None) -> str:
+    items = [str(int(v)) if scalar is None else _lit(v, scalar) for v in values]
+    return "{" + ", ".join(items) + "}"
+
+
+def csv_columns(built: Built) -> list[str]:
+    """Columns of the firmware log: t, states, ``<state>_hat``, inputs, mode, ``enc_<q>``."""
+    states = [str(s) for s in built.derived.states]
+    return (["t", *states, *(s + "_hat" for s in states), *built.spec.inputs, "mode"]
+            + [f"enc_{q}" for q in built.derived.q])
+
+
+def glue_header(built: Built, x0, ticks: int, *, scalar: str = "float", substeps: int = 10,
+                noise_counts: float = 0.0, delay_ticks: int = 0, seed: int = 1,
+                observer: str = "model", observer_bandwidth: float | None = None,
+                estimator_substeps: int | None = None, pulley_radius: float = 0.01,
+                counts_per_rev: int = 8192) -> str:
+    """``fw_glue.h``: maps ``MODEL_*`` / ``model_*`` to the model's API, encoder scales, observer
+    gains and the simulated HAL's settings.
+
+    ``observer``: "model" (predict with the generated model, correct with fixed gains) or
+    "alpha-beta" (model-free); both have a double error pole at ``observer_bandwidth`` rad/s
+    (default min(30, 0.5/dt)). ``estimator_substeps``: RK4 steps per tick of the prediction
+    (default: enough for |eig(A)| h <= 2 at the balance linearisation)."""
+    if observer not in ("model", "alpha-beta"):
+        raise ModelError("<command line>", 0, "observer", f"{observer!r}: model or alpha-beta")
+    from .laws import control_laws, periodic_coordinates
+
+    dm, p = built.derived, built.spec.name
+    dt = built.spec.control.sample_time or 0.01
+    idx = {s: i for i, s in enumerate(dm.states)}
+    per = periodic_coordinates(dm)
+    cpu = [counts_per_rev / (2 * math.pi) if q in per else counts_per_rev / (2 * math.pi *
+           pulley_radius) for q in dm.q]
+    wn = observer_bandwidth or min(30.0, 0.5 / dt)
+    lin = built.analysis.linearizations.get(built.design.equilibrium, built.analysis.linearization)
+    fastest = float(np.max(np.abs(np.linalg.eigvals(lin.A)))) if lin.A.size else 0.0
+    est_sub = estimator_substeps or max(1, math.ceil(fastest * dt / 2))
+    pole = math.exp(-wn * dt)
+    laws = control_laws(built.spec, dm, built.design)
+    z = [idx[s] for s in dm.z] if hasattr(dm, "z") else []
+    x_init = np.array(laws.x_eq, dtype=float)
+    P = p.upper()
+    lines = [
+        f"/* Glue of the firmware app for {p} (written by modelgen.firmware). */",
+        "#ifndef FW_GLUE_H", "#define FW_GLUE_H", "", "#include <math.h>", "#include MODEL_HEADER",
+        "", f"typedef {p}_real model_real;", f"typedef {p}_controller model_controller;",
+        f"#define MODEL_NX {P}_NX", f"#define MODEL_NQ {P}_NQ", f"#define MODEL_NU {P}_NU",
+        f"#define MODEL_NZ {len(z)}",
+        f"#define model_controller_init {p}_controller_init",
+        f"#define model_controller_step {p}_controller_step",
+        f"#define model_rk4_step {p}_rk4_step",
+        f"#define MODEL_DT {_lit(dt, scalar)}",
+        f"#define MODEL_Q_INDEX {_arr(idx[q] for q in dm.q)}",
+        f"#define MODEL_QD_INDEX {_arr(idx[v] for v in dm.qd)}",
+        *([f"#define MODEL_Z_INDEX {_arr(z)}"] if z else []),
+        f"/* counts per rad (angles) or per m (belt pulley of radius {pulley_radius} m), "
+        f"{counts_per_rev} counts/rev */",
+        f"#define MODEL_COUNTS_PER_UNIT {_arr(cpu, scalar)}",
+        f"#define MODEL_U_MIN {_arr(laws.u_min, scalar)}",
+        f"#define MODEL_U_MAX {_arr(laws.u_max, scalar)}",
+        f"/* alpha-beta observer, double pole at exp(-{wn:g} rad/s * dt) */",
+        f"#define FW_OBS_ALPHA {_arr([1 - pole ** 2] * dm.nq, scalar)}",
+        f"#define FW_OBS_BETA {_arr([(1 - pole) ** 2] * dm.nq, scalar)}",
+        f"#define FW_X_INIT {_arr(x_init, scalar)}",
+        f"#define FW_OBSERVER_MODEL {int(observer == 'model')}",
+        f"#define FW_EST_SUBSTEPS {est_sub}",
+        f'#define FW_CSV_HEADER "{",".join(csv_columns(built))}"',
+        "", "/* simulated HAL */",
+        f"#define SIM_X0 {_arr(x0, scalar)}", f"#define SIM_TICKS {ticks}",
+        f"#define SIM_SUBSTEPS {substeps}",
+        f"#define SIM_NOISE_COUNTS {_lit(noise_counts, scalar)}",
+        f"#define SIM_DELAY_TICKS {int(delay_ticks)}", f"#define SIM_SEED {int(seed)}u",
+        "", "#endif /* FW_GLUE_H */", ""]
+    return "\n".join(lines)
+
+
+def _build(built: Built, target: str, build_dir: Path, glue: str, hal: str, scalar: str,
+           extra_files: dict[str, str] | None = None, extra_defines: dict | None = None):
+    p = built.spec.name
+    build_dir.mkdir(parents=True, exist_ok=True)
+    files = {**generate(built, scalar=scalar), "fw_glue.h": glue, **(extra_files or {})}
+    for fname, text in files.items():
+        (build_dir / fname).write_text(text)
+    sources = [build_dir / f"{p}_model.c", build_dir / f"{p}_controller.c",
+               APP_DIR / "estimator.c", APP_DIR / "app.c", APP_DIR / hal]
+    defines = {"MODEL_HEADER": f'"{p}.h"', **(extra_defines or {})}
+    if target == "host":
+        return tc.build_host(sources, [build_dir, APP_DIR], build_dir, defines=defines,
+                             name=f"{p}_firmware")
+    return tc.build_arm(sources, [build_dir, APP_DIR], build_dir, defines=defines,
+                        name=f"{p}_firmware")
+
+
+def _parse(stdout: str) -> np.ndarray:
+    lines = [ln for ln in stdout.splitlines() if ln and not ln[0].isalpha()]
+    return np.array([[float(v) for v in ln.split(",")] for ln in lines], dtype=float)
+
+
+def run_firmware(built: Built, target: str = "host", duration: float = 5.0,
+                 out_dir: str | Path = "firmware", x0=None, *, scalar: str = "float",
+                 timeout: float = 300, **sim) -> FirmwareResult:
+    """Build the firmware app with the simulated HAL for ``target``, run it for ``duration`` s.
+
+    ``x0``: full state, or a dict of overrides of the ``down`` equilibrium (default: ``down``).
+    ``sim``: settings of `glue_header` (substeps, noise_counts, delay_ticks, seed,
+    observer_bandwidth, pulley_radius, counts_per_rev). Writes ``<name>_firmware.csv`` and
+    ``<name>_firmware.json`` to ``out_dir``; the build goes to ``out_dir/build-<target>``.
+    """
+    if target not in TARGETS:
+        raise ModelError("<command line>", 0, "--target", f"{target!r}: expected one of "
+                         + ", ".join(TARGETS))
+    if not duration > 0:
+        raise ModelError("<command line>", 0, "--duration", "must be positive")
+    if built.design is None:
+        raise built.spec.source.error("control.balance", "firmware needs a balance design")
+    p, dm = built.spec.name, built.derived
+    dt = built.spec.control.sample_time or 0.01
+    x0 = initial_state(built, x0) if x0 is None or isinstance(x0, dict) else np.asarray(x0, float)
+    ticks = int(round(duration / dt)) + 1
+    out = Path(out_dir)
+    bdir = out / f"build-{target}"
+    glue = glue_header(built, x0, ticks, scalar=scalar, **sim)
+    product = _build(built, target, bdir, glue, "hal_sim.c", scalar)
+    start = time.perf_counter()
+    res = tc.run_host(product, timeout) if target == "host" else tc.run_qemu(product.elf,
+                                                                              timeout=timeout)
+    wall = time.perf_counter() - start
+    if res.returncode != 0:
+        raise RuntimeError(f"firmware on {target} exited with {res.returncode}: {res.stderr}")
+    table = _parse(res.stdout)
+    nx, nu, nq = dm.nx, dm.nu, dm.nq
+    t, x, xhat = table[:, 0], table[:, 1:1 + nx], table[:, 1 + nx:1 + 2 * nx]
+    u, mode = table[:, 1 + 2 * nx:1 + 2 * nx + nu], table[:, 1 + 2 * nx + nu].astype(int)
+    counts = table[:, 2 + 2 * nx + nu:2 + 2 * nx + nu + nq].astype(np.int64)
+    names = [str(s) for s in dm.states]
+
+    def by_name(values) -> dict[str, float]:
+        return dict(zip(names, map(float, values), strict=True))
+
+    settled = settle_time(built, Run(t, x, u, mode),
+                          position_tol={i: 0.3 for i in free_coordinates(built)})
+    summary: dict = {
+        "model": p, "target": target, "scalar": scalar, "sample_time": dt,
+        "duration": float(t[-1]), "ticks": len(t), "x0": by_name(x0),
+        "settled": settled is not None, "settle_time": settled,
+        "final_state": by_name(x[-1]),
+        "max_estimate_error": by_name(np.max(np.abs(xhat - x), axis=0)),
+        "wall_time_s": wall, "settings": sim,
+    }
+    elf = None
+    if target == "cortex-m4f":
+        elf = product.elf
+        gen = [f"{p}_model.o", f"{p}_controller.o"]
+        sz = product.sizes
+        summary["sizes"] = {
+            "generated": {k: sum(sz[o][k] for o in gen) for k in ("text", "data", "bss")},
+            "estimator": sz["estimator.o"], "app": sz["app.o"], "hal_sim": sz["hal_sim.o"],
+            "image": sz[elf.name]}
+        summary["stack"] = {
+            root: tc.worst_stack(bdir, root).bytes
+            for root in ("fw_control_step", f"{p}_controller_step", "fw_estimator_step")}
+        bound = tc.worst_stack(bdir, "fw_control_step")
+        summary["stack_path"] = bound.path
+        summary["stack_unknown"] = sorted(bound.unknown)
+    out.mkdir(parents=True, exist_ok=True)
+    csv, js = out / f"{p}_firmware.csv", out / f"{p}_firmware.json"
+    csv.write_text(res.stdout)
+    js.write_text(json.dumps(summary, indent=2) + "\n")
+    return FirmwareResult(target, t, x, xhat, u, mode, counts, summary, csv, js, bdir, elf)
+
+
+def replay_on_host(built: Built, run: FirmwareResult, out_dir: str | Path, *,
+                   stepwise: bool = False, scalar: str = "float", **sim) -> np.ndarray:
+    """Run the host build of the same app on ``run``'s recorded encoder counts (``hal_replay.c``).
+
+    ``stepwise``: each tick also starts from ``run``'s logged estimate and input of the tick
+    before, so rounding differences cannot accumulate in the estimator. Returns the host's
+    table per tick: t, estimate (NX), input (NU), mode. ``sim`` must hold the settings ``run``
+    was made with (they fix the observer gains).
+    """
+    def table(name: str, rows, ctype: str, n: str, lit) -> str:
+        body = ",\n".join("    " + "{" + ", ".join(map(lit, r)) + "}" for r in rows)
+        return f"static const {ctype} {name}[][{n}] = {{\n{body}\n}};\n"
+
+    data = f"#define REPLAY_TICKS {len(run.counts)}\n"
+    data += table("replay_counts", run.counts, "int32_t", "MODEL_NQ", lambda v: str(int(v)))
+    if stepwise:
+        data += table("replay_xhat", run.xhat, "model_real", "MODEL_NX", lambda v: _lit(v, scalar))
+        data += table("replay_u", run.u, "model_real", "MODEL_NU", lambda v: _lit(v, scalar))
+    glue = glue_header(built, run.x[0], len(run.t), scalar=scalar, **sim)
+    exe = _build(built, "host", Path(out_dir) / f"build-replay{'-stepwise' * stepwise}", glue,
+                 "hal_replay.c", scalar, {"fw_replay_data.h": data},
+                 {"FW_REPLAY_RESTORE": "1"} if stepwise else {})
+    res = tc.run_host(exe)
+    if res.returncode != 0:
+        raise RuntimeError(f"replay exited with {res.returncode}: {res.stderr}")
+    return _parse(res.stdout)
+
+
+def _handler(args: argparse.Namespace) -> int:
+    from .cli import _x0
+    from .pipeline import build
+
+    if args.target not in TARGETS:
+        raise ModelError("<command line>", 0, "--target", f"{args.target!r}: expected one of "
+                         + ", ".join(TARGETS))
+    if not args.duration > 0:
+        raise ModelError("<command line>", 0, "--duration", "must be positive")
+    if args.target == "cortex-m4f" and tc.missing_tools():
+        raise RuntimeError("missing ARM tools: " + ", ".join(tc.missing_tools()))
+    built = build(args.model)
+    result = run_firmware(built, args.target, args.duration, args.out, _x0(built, args.x0))
+    print(json.dumps(result.summary, indent=2))
+    return 0
+
+
+def register_cli(subparsers) -> object:
+    """Add ``firmware MODEL.yaml --target host|cortex-m4f [--duration S] [--out DIR]
+    [--x0 NAME=VALUE ...]``; return its handler ``(args) -> int``."""
+    f = subparsers.add_parser("firmware", help="run the generated controller in the firmware "
+                              "loop on the host or an emulated Cortex-M4F")
+    f.add_argument("model", help="the model file (YAML)")
+    f.add_argument("--target", required=True, help="host or cortex-m4f")
+    f.add_argument("--duration", type=float, default=5.0)
+    f.add_argument("--out", default="firmware")
+    f.add_argument("--x0", nargs="*", default=[], metavar="NAME=VALUE",
+                   help="initial state entries (default: the down equilibrium)")
+    return _handler

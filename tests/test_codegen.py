@@ -1,0 +1,385 @@
+"""Hygiene of the generated C, for every model of ``models/`` and ``tests/models/``, in double
+and in float (``--scalar float``).
+
+* every ``.c`` compiles with the strict flags (``-std=c99 -Wall -Wextra -Wpedantic -Werror
+  -Wshadow -Wdouble-promotion -Wstrict-prototypes -Wmissing-prototypes``) at ``-O2`` and at
+  ``-O0``; the header compiles on its own as C99 and as C++ (its ``extern "C"``);
+* all files of a model link into a program with only ``-lm``, and that program runs;
+* ``nm -u``: only libm (and compiler-emitted ``mem*``) functions, never heap, stdio or exit;
+* ``nm``: every defined global symbol starts with ``<name>_``; no writable data at all (no
+  global mutable state);
+* ``generate`` is deterministic, in this process and in another one with another hash seed;
+* the header documents the index of every state and input and has the size macros;
+* no timestamp, date or absolute path in any file;
+* the templates come from the package (``jinja2.PackageLoader``), and a wheel built from the
+  sources carries ``modelgen/templates/*.j2`` and generates the same files when installed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+from helpers_c import (
+    ALL_MODELS,
+    DATE_PATTERNS,
+    ROOT,
+    SCALARS,
+    STRICT_CFLAGS,
+    TEST_MODELS,
+    built,
+    generated,
+    model_id,
+    need,
+    run,
+    write_files,
+)
+
+CASES = [pytest.param(p, s, id=f"{model_id(p)}-{s}") for p in ALL_MODELS for s in SCALARS]
+
+FORBIDDEN = {"malloc", "calloc", "realloc", "free", "aligned_alloc", "posix_memalign",
+             "alloca", "printf", "fprintf", "sprintf", "snprintf", "puts", "putchar", "fputs",
+             "fwrite", "exit", "_exit", "abort", "atexit", "assert", "__assert_fail",
+             "__stack_chk_fail", "longjmp", "setjmp", "time", "clock", "rand", "getenv"}
+_LIBM = ("sin cos tan asin acos atan atan2 sinh cosh tanh exp log log10 floor ceil fabs sqrt "
+         "pow fmod fmin fmax sincos hypot round trunc copysign").split()
+ALLOWED_UNDEFINED = {f for n in _LIBM for f in (n, n + "f")} | {"memset", "memcpy", "memmove"}
+WRITABLE_NM_TYPES = set("BbDdGgSsCVv")  # .bss, .data, small data, common, weak objects
+
+
+
+def _compile(src: Path, obj: Path, flags: tuple[str, ...]) -> tuple[int, str]:
+    proc = subprocess.run(["gcc", *STRICT_CFLAGS, *flags, "-c", str(src), "-o", str(obj)],
+                          capture_output=True, text=True, timeout=120)
+    return proc.returncode, proc.stdout + proc.stderr
+
+
+@pytest.fixture(scope="module")
+def other_process():
+    """Started first, so that it runs while gcc does: ``generate`` of tests/models in another
+    interpreter with another string-hash seed (0: none; this process is randomised unless
+    PYTHONHASHSEED says otherwise), printing the sha256 of every file."""
+    seed = "0" if os.environ.get("PYTHONHASHSEED", "random") != "0" else "12345"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _DIGEST_SCRIPT, seed, *map(str, TEST_MODELS)], cwd=ROOT,
+        env=dict(os.environ, PYTHONHASHSEED=seed), stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True)
+    yield proc
+    if proc.poll() is None:
+        proc.kill()
+        proc.communicate()
+
+
+@pytest.fixture(scope="module")
+def compiled(tmp_path_factory, other_process) -> dict:
+    """Every model x scalar written out and every ``.c`` compiled at -O2 and -O0, in parallel.
+
+    Maps (path, scalar) to {"dir": folder, "O2": {file: (rc, log)}, "O0": {...}}.
+    """
+    need("gcc")
+    root = tmp_path_factory.mktemp("codegen")
+    jobs, out = [], {}
+    for p in ALL_MODELS:
+        for s in SCALARS:
+            d = write_files(root / s / p.stem, generated(p, s))
+            out[(p, s)] = {"dir": d, "O2": {}, "O0": {}}
+            for c in sorted(d.glob("*.c")):
+                for level in ("O2", "O0"):
+                    obj = c.with_suffix(f".{level}.o")
+                    jobs.append(((p, s), level, c.name, c, obj, (f"-{level}",)))
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
+        futures = [(key, level, name, pool.submit(_compile, c, obj, flags))
+                   for key, level, name, c, obj, flags in jobs]
+        for key, level, name, fut in futures:
+            out[key][level][name] = fut.result()
+    return out
+
+
+def _objects(compiled: dict, path: Path, scalar: str) -> list[Path]:
+    entry = compiled[(path, scalar)]
+    failed = [n for n, (rc, _) in entry["O2"].items() if rc]
+    if failed:
+        pytest.fail(f"{model_id(path)} ({scalar}): {', '.join(failed)} did not compile")
+    return sorted(entry["dir"].glob("*.O2.o"))
+
+
+def _nm(*args: str | Path) -> list[list[str]]:
+    need("nm")
+    return [line.split() for line in run(["nm", *args]).stdout.splitlines() if line.strip()]
+
+
+# -- compiling -------------------------------------------------------------------------------
+@pytest.mark.parametrize(("path", "scalar"), CASES)
+@pytest.mark.parametrize("level", ["O2", "O0"])
+def test_strict_compile(compiled: dict, path: Path, scalar: str, level: str) -> None:
+    results = compiled[(path, scalar)][level]
+    assert results, f"{model_id(path)}: no .c file generated"
+    errors = [f"--- {name}:\n{log}" for name, (rc, log) in results.items() if rc or log.strip()]
+    assert not errors, (f"{model_id(path)} ({scalar}): gcc {' '.join(STRICT_CFLAGS)} -{level} "
+                        "-c failed or warned:\n" + "\n".join(errors))
+
+
+@pytest.mark.parametrize(("path", "scalar"), CASES)
+def test_header_alone_c_and_cxx(compiled: dict, path: Path, scalar: str) -> None:
+    """``<name>.h`` is self-contained C99 and valid C++ (extern "C"), warning-free."""
+    need("g++")
+    d, name = compiled[(path, scalar)]["dir"], built(path).spec.name
+    header = d / f"{name}.h"
+    run(["gcc", *STRICT_CFLAGS, "-x", "c", "-fsyntax-only", header])
+    run(["g++", "-std=c++11", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wshadow",
+         "-x", "c++", "-fsyntax-only", header])
+    text = header.read_text()
+    assert 'extern "C" {' in text and "#ifdef __cplusplus" in text
+
+
+def _driver(name: str, has_controller: bool) -> str:
+    """A C program calling every public function once (and checking a few results)."""
+    P, r = name.upper(), f"{name}_real"
+    ctl = f"""
+    {{
+        {name}_controller c;
+        int mode;
+        {name}_controller_init(&c);
+        mode = {name}_controller_step(&c, x, ({r})0, u);
+        if (mode < {P}_MODE_SWINGUP || mode > {P}_MODE_FAULT) return 3;
+        if ({name}_K[0] != {name}_K[0]) return 4;
+    }}""" if has_controller else ""
+    return f"""#include <math.h>
+#include "{name}.h"
+int main(void)
+{{
+    {r} x[{P}_NX] = {{0}}, u[{P}_NU] = {{0}}, xd[{P}_NX], M[{P}_NQ * {P}_NQ], h[{P}_NQ];
+    {r} B[{P}_NQ * {P}_NU], A[{P}_NX * {P}_NX], Bx[{P}_NX * {P}_NU], y[{P}_NY + 1];
+    int i;
+    for (i = 0; i < {P}_NX; ++i) x[i] = ({r})(0.1 * (i + 1));
+    {name}_dynamics(x, u, xd);
+    {name}_mass_matrix(x, M);
+    {name}_bias(x, h);
+    {name}_input_matrix(x, B);
+    {name}_jacobian(x, u, A, Bx);
+    {name}_outputs(x, u, y);
+    if ({name}_energy(x) != {name}_energy(x)) return 1;
+    {name}_rk4_step(x, u, ({r})0.001);
+    for (i = 0; i < {P}_NX; ++i) if (!isfinite(x[i]) || !isfinite(xd[i])) return 2;{ctl}
+    return 0;
+}}
+"""
+
+
+@pytest.mark.parametrize(("path", "scalar"), CASES)
+def test_links_with_only_libm_and_runs(compiled: dict, path: Path, scalar: str,
+                                       tmp_path: Path) -> None:
+    objs = _objects(compiled, path, scalar)
+    b = built(path)
+    d = compiled[(path, scalar)]["dir"]
+    main = tmp_path / "main.c"
+    main.write_text(_driver(b.spec.name, b.design is not None))
+    exe = tmp_path / "main"
+    run(["gcc", *STRICT_CFLAGS, "-O2", f"-I{d}", main, *objs, "-o", exe, "-lm"])
+    proc = subprocess.run([str(exe)], capture_output=True, timeout=30)
+    assert proc.returncode == 0, f"{model_id(path)} ({scalar}): driver exited {proc.returncode}"
+
+
+# -- symbols ---------------------------------------------------------------------------------
+@pytest.mark.parametrize(("path", "scalar"), CASES)
+def test_no_heap_stdio_or_exit(compiled: dict, path: Path, scalar: str) -> None:
+    undefined = {row[-1] for o in _objects(compiled, path, scalar) for row in _nm("-u", o)
+                 if len(row) >= 2}
+    assert not undefined & FORBIDDEN, f"{model_id(path)} ({scalar}): uses {undefined & FORBIDDEN}"
+    unexpected = undefined - ALLOWED_UNDEFINED
+    assert not unexpected, (f"{model_id(path)} ({scalar}): undefined symbols beyond libm: "
+                            f"{sorted(unexpected)}")
+
+
+@pytest.mark.parametrize(("path", "scalar"), CASES)
+def test_symbols_prefixed_and_no_mutable_state(compiled: dict, path: Path, scalar: str) -> None:
+    prefix = built(path).spec.name + "_"
+    for o in _objects(compiled, path, scalar):
+        rows = [r for r in _nm("--defined-only", o) if len(r) == 3]
+        globals_ = [name for _, typ, name in rows if typ.isupper()]
+        assert globals_, f"{o.name}: no global symbol at all"
+        bad = [n for n in globals_ if not n.startswith(prefix)]
+        assert not bad, f"{model_id(path)} ({scalar}): {o.name}: unprefixed globals {bad}"
+        writable = [(name, typ) for _, typ, name in rows if typ in WRITABLE_NM_TYPES]
+        assert not writable, (f"{model_id(path)} ({scalar}): {o.name}: writable data "
+                              f"(global mutable state) {writable}")
+
+
+@pytest.mark.parametrize(("path", "scalar"), CASES)
+def test_public_functions_defined(compiled: dict, path: Path, scalar: str) -> None:
+    """Every function of INTERFACES.md is defined (and nothing else is global)."""
+    b = built(path)
+    p = b.spec.name
+    want = {f"{p}_{f}" for f in ("dynamics", "mass_matrix", "bias", "input_matrix", "jacobian",
+                                 "rk4_step", "energy", "outputs")}
+    if b.design is not None:
+        want |= {f"{p}_K", f"{p}_controller_init", f"{p}_controller_step"}
+    have = {r[2] for o in _objects(compiled, path, scalar)
+            for r in _nm("--defined-only", "-g", o) if len(r) == 3}
+    assert have == want, (f"{model_id(path)} ({scalar}): missing {sorted(want - have)}, "
+                          f"extra {sorted(have - want)}")
+
+
+# -- text ------------------------------------------------------------------------------------
+@pytest.mark.parametrize(("path", "scalar"), CASES)
+def test_generate_is_deterministic_in_process(path: Path, scalar: str) -> None:
+    from modelgen.render import generate
+
+    first = generated(path, scalar)
+    again = generate(built(path), scalar=scalar)
+    assert sorted(again) == sorted(first)
+    for name in first:
+        assert again[name] == first[name], f"{model_id(path)} ({scalar}): {name} differs"
+
+
+def _digests(files: dict[str, str]) -> dict[str, str]:
+    return {n: hashlib.sha256(t.encode()).hexdigest() for n, t in sorted(files.items())}
+
+
+_DIGEST_SCRIPT = """
+import hashlib, json, sys
+from modelgen.pipeline import build
+from modelgen.render import generate
+out = {}
+for path in sys.argv[2:]:  # argv[1]: the hash seed, for the record
+    b = build(path)
+    for s in ("double", "float"):
+        out[path + ":" + s] = {n: hashlib.sha256(t.encode()).hexdigest()
+                               for n, t in sorted(generate(b, scalar=s).items())}
+print(json.dumps(out))
+"""
+
+
+def test_generate_is_deterministic_across_processes(other_process: subprocess.Popen) -> None:
+    """Another interpreter with another string-hash seed produces the same bytes (for
+    tests/models; test_golden.py does the same for models/ through the command line)."""
+    stdout, stderr = other_process.communicate(timeout=300)
+    assert other_process.returncode == 0, stderr
+    other = json.loads(stdout)
+    for p in TEST_MODELS:
+        for s in SCALARS:
+            mine = _digests(generated(p, s))
+            theirs = other[f"{p}:{s}"]
+            diff = sorted(n for n in set(mine) | set(theirs) if mine.get(n) != theirs.get(n))
+            assert not diff, (f"{model_id(p)} ({s}): {diff} differ between processes "
+                              f"(PYTHONHASHSEED={other_process.args[3]})")
+
+
+@pytest.mark.parametrize(("path", "scalar"), CASES)
+def test_header_documents_states_inputs_and_sizes(path: Path, scalar: str) -> None:
+    b = built(path)
+    dm, p = b.derived, b.spec.name
+    P = p.upper()
+    text = generated(path, scalar)[f"{p}.h"]
+    for i, s in enumerate(dm.states):
+        assert re.search(rf"^ \*\s+x\[{i}\]\s+{re.escape(str(s))}\s", text, re.M), (
+            f"{model_id(path)}: header comment does not list state x[{i}] = {s}")
+        assert re.search(rf"^#define {P}_X_{re.escape(str(s).upper())} {i}$", text, re.M), (
+            f"{model_id(path)}: no index macro {P}_X_{str(s).upper()} {i}")
+    for i, n in enumerate(b.spec.inputs):
+        assert re.search(rf"^ \*\s+u\[{i}\]\s+{re.escape(n)}\s", text, re.M), (
+            f"{model_id(path)}: header comment does not list input u[{i}] = {n}")
+        assert re.search(rf"^#define {P}_U_{re.escape(n.upper())} {i}$", text, re.M)
+    for macro, value in (("NX", dm.nx), ("NQ", dm.nq), ("NU", dm.nu),
+                         ("NY", len(dm.outputs))):
+        assert re.search(rf"^#define {P}_{macro} {value}$", text, re.M), f"{P}_{macro}"
+    assert f"typedef {P}_REAL {p}_real;" in text
+    assert re.search(rf"^#define {P}_REAL {scalar}$", text, re.M)
+
+
+@pytest.mark.parametrize(("path", "scalar"), CASES)
+def test_no_timestamps_or_local_paths(path: Path, scalar: str) -> None:
+    local = {str(ROOT), str(Path.home()), tempfile.gettempdir() + os.sep}
+    for name, text in generated(path, scalar).items():
+        for pat in DATE_PATTERNS:
+            m = pat.search(text)
+            assert m is None, (f"{model_id(path)} ({scalar}): {name}: timestamp-like text "
+                               f"{m.group(0)!r}")
+        for loc in local:
+            assert loc not in text, f"{model_id(path)} ({scalar}): {name} contains {loc!r}"
+
+
+def test_date_patterns_catch_dates() -> None:
+    """The patterns of the test above do find the usual date stamps."""
+    for stamp in ("2024-05-17", "17/05/2024", "Generated at 12:34:56", "May 17 2024",
+                  "17 May 2024", "__DATE__"):
+        assert any(p.search(stamp) for p in DATE_PATTERNS), stamp
+    for fine in ("0.0285376*t0", "1/150", "x[0]  theta1", "sha256 769ab96beabcd136"):
+        assert not any(p.search(fine) for p in DATE_PATTERNS), fine
+
+
+# -- packaging -------------------------------------------------------------------------------
+def _template_names() -> set[str]:
+    from importlib.resources import files
+
+    return {f.name for f in files("modelgen").joinpath("templates").iterdir()
+            if f.name.endswith(".j2")}
+
+
+def test_templates_come_from_the_package() -> None:
+    import jinja2
+
+    from modelgen.render import environment
+
+    env = environment()
+    assert isinstance(env.loader, jinja2.PackageLoader), type(env.loader)
+    assert env.loader.package_name == "modelgen"
+    names = _template_names()
+    assert {"model.h.j2", "model.c.j2", "controller.c.j2"} <= names
+    assert set(env.loader.list_templates()) == names
+    assert isinstance(env.undefined, type) and issubclass(env.undefined, jinja2.StrictUndefined)
+
+
+_WHEEL_CHECK = """
+import hashlib, json, sys
+import modelgen
+from modelgen.pipeline import build
+from modelgen.render import generate
+print(json.dumps({"file": modelgen.__file__, "digests": {
+    n: hashlib.sha256(t.encode()).hexdigest()
+    for n, t in sorted(generate(build(sys.argv[1])).items())}}))
+"""
+
+
+def test_wheel_carries_the_templates(tmp_path: Path) -> None:
+    """``pip wheel . --no-deps`` (on a copy of the sources, so that the shared checkout gets no
+    build/ or egg-info) holds every template, and the unpacked wheel generates the same C."""
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md", "LICENSE", "setup.py", "setup.cfg",
+                 "MANIFEST.in"):
+        if (ROOT / name).exists():
+            shutil.copy2(ROOT / name, src / name)
+    shutil.copytree(ROOT / "modelgen", src / "modelgen",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    wheels = tmp_path / "wheels"
+    run([sys.executable, "-m", "pip", "wheel", ".", "--no-deps", "-w", wheels, "-q"], cwd=src,
+        timeout=300)
+    (wheel,) = wheels.glob("modelgen-*.whl")
+    with zipfile.ZipFile(wheel) as z:
+        members = set(z.namelist())
+        z.extractall(tmp_path / "site")
+    want = {f"modelgen/templates/{n}" for n in _template_names()}
+    assert want <= members, f"{wheel.name} lacks {sorted(want - members)}"
+
+    model = ROOT / "models" / "pendubot.yaml"
+    env = dict(os.environ, PYTHONPATH=str(tmp_path / "site"))
+    elsewhere = tmp_path / "cwd"
+    elsewhere.mkdir()
+    proc = subprocess.run([sys.executable, "-c", _WHEEL_CHECK, str(model)], cwd=elsewhere,
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert Path(result["file"]).resolve().is_relative_to((tmp_path / "site").resolve()), (
+        f"the check imported {result['file']}, not the wheel")
+    assert result["digests"] == _digests(generated(model, "double"))

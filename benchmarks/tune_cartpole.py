@@ -1,6 +1,12 @@
 """Random search over the cart-pole energy-shaping swing-up gains (models/cartpole.yaml).
 
-    python benchmarks/tune_cartpole.py [N] [seed]
+    python benchmarks/tune_cartpole.py [N] [seed]                 # random search
+    python benchmarks/tune_cartpole.py local kE,kB,kx,kv N SPREAD  # neighbours of a point
+
+Found with: ``1000 0`` (2 of 1000 pass; best kE=5.92, kB=8.4e4, kx=12.6, kv=0.68), then
+``local 5.921,83730,12.56,0.679 200 0.2`` (53 % of +-20 % neighbours pass; the passing ones with
+the least travel have kE ~ 5, kx ~ 15), then ``local 5,85000,15.5,0.6 200 0.15``: the centre
+settles at 3.41 s with |x| <= 0.333 m and 88 % of its +-15 % neighbours pass.
 
 Law (control.swingup of the model file):
     f = -kE*(E_target - Ep)*sign(theta_dot*cos(theta)) - kB*x**11 - kx*x - kv*x_dot
@@ -46,5 +52,26 @@ def main(n=2000, seed=0):
     np.savez("/tmp/tune_cartpole.npz", G=G, **r)
 
 
+def local(center, n=200, spread=0.15, seed=1):
+    """Score ``center`` and ``n - 1`` log-uniform neighbours within a factor exp(+-spread)."""
+    c = np.array([float(v) for v in center.split(",")])
+    rng = np.random.default_rng(seed)
+    G = c * np.exp(rng.uniform(-spread, spread, (n, len(c))))
+    G[0] = c
+    with Pool(2) as p:
+        parts = p.map(_work, np.array_split(G, 4))
+    r = {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}
+    good = np.isfinite(r["settle"]) & (r["cartmax"] < 0.45)
+    print(f"centre: settle={r['settle'][0]:.2f} cart={r['cartmax'][0]:.3f}; "
+          f"{good.mean():.0%} of the neighbours pass")
+    for i in np.argsort(np.where(good, r["cartmax"], np.inf))[:8]:
+        print(" ".join(f"{k}={v:.4g}" for k, v in zip(NAMES, G[i], strict=True)),
+              f"settle={r['settle'][i]:.2f} cart={r['cartmax'][i]:.3f}")
+
+
 if __name__ == "__main__":
-    main(*(int(a) for a in sys.argv[1:3]))
+    if sys.argv[1:2] == ["local"]:
+        local(sys.argv[2], *(int(a) for a in sys.argv[3:4]),
+              *(float(a) for a in sys.argv[4:5]))
+    else:
+        main(*(int(a) for a in sys.argv[1:3]))

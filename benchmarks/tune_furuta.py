@@ -9,6 +9,10 @@ with Ep the pendulum energy (0 hanging, 2*m2*g*l2 upright); balance when
 |wrap(theta2 - pi)| < th.  Vectorised batch (benchmarks/tune_batch.py), 5 plant steps per
 controller period (the motor pole is at -939 1/s), 2 processes.  A candidate passes if it
 settles (arm within 0.3 rad) within 15 s.
+
+Found with ``400 0``: 296 of 400 pass; the file uses a rounded kE=10.88, kp=0.0817, kd=0.0054,
+th=0.3965 (settle 1.59 s in the batch; 94 % of +-20 % neighbours pass, checked with the same
+batch), i.e. kE=11, kp=0.08, kd=0.005, th=0.4: 1.91 s with the generated C controller.
 """
 import sys
 from multiprocessing import Pool

@@ -552,9 +552,9 @@ def main(argv=None) -> int:
         (RESULTS / "codegen.md").write_text(md)
         (RESULTS / "codegen.json").write_text(
             json.dumps({"meta": meta, "target": TARGET, "results": rows}, indent=2) + "\n")
-    met = all(r["ratio_ir"] <= TARGET for r in rows)
+    missed = [f"{r['model']} ({r['ratio_ir']:.2f})" for r in rows if r["ratio_ir"] > TARGET]
     print(f"target modelgen <= {TARGET} x CasADi instructions per call: "
-          f"{'met' if met else 'NOT met'} for {', '.join(args.models)}")
+          + (f"not met for {', '.join(missed)}" if missed else "met for every model"))
     return 0
 
 

@@ -271,5 +271,5 @@ def _potential_from_bias(h, q, qd, dynamic):
     V = sp.integrate(sp.expand(integrand), (s, 0, 1), conds="none")
     if V.has(sp.Integral):
         return sp.Integer(0)
-    return sp.expand(V)
+    return sp.expand(sp.cancel(sp.expand(V)))
 

@@ -282,12 +282,8 @@ def special_states(path: Path) -> list[tuple[str, np.ndarray]]:
         (name, np.asarray(x, dtype=float)) for name, x in sorted(b.analysis.equilibria.items())]
 
 
-SPECIAL_XFAIL = {
-    ("pendubot_report", "energy"): (
-        "modelgen bug: mechanics._potential_from_bias leaves V = c*(theta1 + theta2)*"
-        "sin(theta1 + theta2)/(theta1 + theta2) uncancelled (sp.expand, no sp.cancel), so "
-        "energy is NaN (0/0) wherever theta1 + theta2 = 0, e.g. at the origin"),
-}
+# (model file stem, function) -> reason: a known modelgen bug, xfail(strict) until fixed
+SPECIAL_XFAIL: dict[tuple[str, str], str] = {}
 SPECIAL_CASES = [
     pytest.param(p, f, id=f"{model_id(p)}-{f}", marks=[pytest.mark.xfail(
         strict=True, reason=SPECIAL_XFAIL[(p.stem, f)])] if (p.stem, f) in SPECIAL_XFAIL else [])

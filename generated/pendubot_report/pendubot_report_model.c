@@ -211,8 +211,7 @@ pendubot_report_real pendubot_report_energy(const pendubot_report_real x[])
     const pendubot_report_real t0 = sin(x[0]);
     const pendubot_report_real t1 = cos(x[1]);
     const pendubot_report_real t2 = 0.000489216*t1 + 0.00029964;
-    const pendubot_report_real t3 = 0.028537600000000007*(t0*t1 + cos(x[0])*sin(x[1]))/(x[0] + x[1]);
-    e = 0.12141171*t0 + x[0]*t3 + x[1]*t3 + 0.5*x[2]*(x[3]*t2 + x[2]*(0.000978432*t1 + 0.0030115529949999997)) + 0.5*x[3]*(x[2]*t2 + 0.00029964*x[3]);
+    e = 0.028537600000000007*t0*t1 + 0.12141171*t0 + 0.5*x[2]*(x[3]*t2 + x[2]*(0.000978432*t1 + 0.0030115529949999997)) + 0.5*x[3]*(x[2]*t2 + 0.00029964*x[3]) + 0.028537600000000007*cos(x[0])*sin(x[1]);
 
     return e;
 }

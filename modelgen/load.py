@@ -7,6 +7,7 @@ identifier rules before anything else so that messages name the key at fault.
 
 from __future__ import annotations
 
+import hashlib
 import keyword
 import math
 import re
@@ -82,7 +83,8 @@ def load_model(path: str | Path) -> ModelSpec:
 def load_text(text: str, file: str = "<model>") -> ModelSpec:
     """Validate model text; ``file`` is only used in messages."""
     data, lines = read_yaml(text, file)
-    return _Loader(data, Source(file, lines)).spec()
+    digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
+    return _Loader(data, Source(file, lines, digest)).spec()
 
 
 class _Loader:

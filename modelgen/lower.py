@@ -6,7 +6,6 @@ the templates only loop over what these dataclasses hold and never see sympy.
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -95,10 +94,9 @@ class ControllerView:
 def _common(b: Built, scalar: str) -> Common:
     p = b.spec.name
     lit = lambda v: c_literal(v, scalar)  # noqa: E731
-    text = Path(b.path).read_bytes() if Path(b.path).exists() else b.path.encode()
     return Common(
         p=p, P=p.upper(), real=f"{p}_real", scalar=scalar,
-        model_file=Path(b.path).name, model_hash=hashlib.sha256(text).hexdigest()[:16],
+        model_file=Path(b.path).name, model_hash=b.spec.source.sha256[:16],
         description=" ".join(b.spec.description.split()),
         nx=b.derived.nx, nq=b.derived.nq, nu=b.derived.nu, ny=len(b.derived.outputs),
         zero=lit(0.0), one=lit(1.0), two=lit(2.0), half=lit(0.5), six=lit(6.0),

@@ -21,6 +21,7 @@ class Source:
 
     file: str
     lines: Mapping[str, int] = field(default_factory=dict)
+    sha256: str = ""  # of the text that was parsed, for the generated files' provenance
 
     def line(self, key: str) -> int:
         """Line of ``key``, or of its nearest parent key that has one."""

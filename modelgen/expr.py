@@ -11,7 +11,9 @@ every failure is a one-line :class:`~modelgen.errors.ModelError`.
 from __future__ import annotations
 
 import ast
+import keyword
 import math
+import re
 import warnings
 from collections.abc import Callable, Mapping
 
@@ -271,6 +273,27 @@ class _Reader:
         return parts[0] if len(parts) == 1 else sp.And(*parts)
 
 
+#: the condition language's operators: never a declared name
+OPERATOR_WORDS = frozenset({"and", "or", "not"})
+#: a prefix no declared (ASCII) name can carry, still a Python identifier
+_ALIAS = "\u0274kw_"
+
+
+def _alias_keywords(text: str, names: Mapping[str, sp.Basic]) -> tuple[str, dict[str, sp.Basic]]:
+    """Rename declared names that are Python keywords (``lambda``, ``None``, ``True``...).
+
+    They are valid C identifiers, so the model language allows them, but :func:`ast.parse`
+    would read them as Python syntax. Each whole-word use becomes ``_ALIAS + name``.
+    """
+    hits = [n for n in names if keyword.iskeyword(n) and n not in OPERATOR_WORDS]
+    if not hits:
+        return text, dict(names)
+    pattern = re.compile(r"(?<![\w.])(" + "|".join(map(re.escape, hits)) + r")(?!\w)")
+    aliased = dict(names)
+    aliased.update({_ALIAS + n: names[n] for n in hits})
+    return pattern.sub(lambda m: _ALIAS + m.group(1), text), aliased
+
+
 def _parse(text: str, fail: Callable[[str], ModelError]) -> tuple[str, ast.Expression]:
     """Parse ``text`` (whitespace runs made single spaces) within the bounds on its size.
 
@@ -349,7 +372,7 @@ def parse_expression(
     """
 
     def fail(message: str) -> ModelError:
-        return ModelError(file, line, key, message)
+        return ModelError(file, line, key, message.replace(_ALIAS, ""))
 
     if isinstance(text, bool) or not isinstance(text, str | int | float):
         raise fail(f"expected an expression, got {type(text).__name__} {text!r:.40}")
@@ -358,6 +381,7 @@ def parse_expression(
             raise fail(f"{_CONDITION}, not the number {text!r}")
         number = sp.Integer(text) if isinstance(text, int) else sp.Float(text)
         return _Reader(str(text), names, condition, fail).checked(number, repr(text))
+    text, names = _alias_keywords(text, names)
     flat, tree = _parse(text, fail)
     reader = _Reader(flat, names, condition, fail)
     try:

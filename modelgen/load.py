@@ -8,7 +8,6 @@ identifier rules before anything else so that messages name the key at fault.
 from __future__ import annotations
 
 import hashlib
-import keyword
 import math
 import re
 from collections.abc import Iterable, Mapping
@@ -18,7 +17,7 @@ from typing import Any
 import sympy as sp
 
 from .errors import ModelError
-from .expr import parse_expression, parse_number
+from .expr import OPERATOR_WORDS, parse_expression, parse_number
 from .spec import (
     Balance,
     Body,
@@ -141,7 +140,7 @@ class _Loader:
     def declare(self, name: Any, key: str) -> str:
         if not isinstance(name, str) or not _IDENT.match(name):
             raise self.err(key, f"{name!r} is not a C identifier")
-        if name in C_KEYWORDS or keyword.iskeyword(name) and name not in ("True", "False"):
+        if name in C_KEYWORDS or name in OPERATOR_WORDS:
             raise self.err(key, f"'{name}' is a reserved word")
         if name in (TIME, "pi"):
             raise self.err(key, f"'{name}' is reserved (time and pi)")
@@ -185,7 +184,6 @@ class _Loader:
             self.declare(n, f"extra_states.{n}")
             for n in self.mapping("extra_states", d.get("extra_states", {}))
         )
-        self.names[TIME] = symbol(TIME)
 
         gravity = self.gravity()
         mech = self.mechanics(coords, len(gravity))
@@ -419,7 +417,7 @@ class _Loader:
             ps = self.seq(f"{key}.poles", raw["poles"], nx)
             poles = tuple(self.pole(p, f"{key}.poles.{i}") for i, p in enumerate(ps))
         ref = {}
-        tnames = dict(self.names)
+        tnames = self.time_names()
         for s, v in self.mapping(f"{key}.reference", raw.get("reference", {})).items():
             if s not in order:
                 raise self.err(f"{key}.reference.{s}", f"'{s}' is not a state")
@@ -463,9 +461,14 @@ class _Loader:
         options = {"kick": self.number(raw["kick"], f"{key}.kick")} if "kick" in raw else {}
         return Swingup(law, expression=out, gains=gains, options=options)
 
+    def time_names(self) -> dict[str, sp.Basic]:
+        """The declared names plus time ``t``: for the control laws only (the mechanics,
+        forces and outputs are time-invariant)."""
+        return {**self.names, TIME: symbol(TIME)}
+
     def law_names(self) -> dict[str, sp.Basic]:
         names = {n: law_symbol(n) for n in LAW_NAMES}
-        names.update(self.names)  # declared names win
+        names.update(self.time_names())  # declared names win
         return names
 
     def switch(self, raw, gains) -> Switch:

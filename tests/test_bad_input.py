@@ -163,11 +163,6 @@ class Case:
 
 
 FORCE = "  x: f - b*x_dot\n"
-TIME_BUG = (
-    "load.py:186 adds t to the names every expression may use, so t in forces/outputs gives "
-    "exit 1 (TypeError/ValueError from lambdify) and t in a body's com is accepted with the "
-    "explicit time derivative missing from T (reported)"
-)
 CASES = [
     Case(
         "yaml_syntax_error",
@@ -454,7 +449,6 @@ CASES = [
         "  x: f - b*x_dot + sin(t)\n",
         "forces.x",
         "  x: f",
-        bug=TIME_BUG,
     ),
     Case(
         "time_in_body_com",
@@ -463,7 +457,6 @@ CASES = [
         "com: [x + 0.1*t, 0]",
         "bodies.cart.com.0",
         "com: [x + 0.1*t",
-        bug=TIME_BUG,
     ),
     Case(
         "time_in_outputs",
@@ -472,7 +465,6 @@ CASES = [
         "outputs: [x, theta + t]\nstate_order:",
         "outputs.1",
         "outputs:",
-        bug=TIME_BUG,
     ),
 ]
 
@@ -731,12 +723,6 @@ def test_unpaired_complex_poles(tmp_path, method):
     np.testing.assert_allclose(got, np.sort_complex([0.9 + 0.1j, 0.9, 0.8, 0.7]), atol=1e-6)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="load.py:142 refuses Python keywords (lambda, None, ...) that are C identifiers "
-    "and not C keywords, which MODEL_FORMAT.md allows; True/False are declared but then "
-    "refused in expressions by expr.py (reported)",
-)
 @pytest.mark.parametrize("name", ["lambda", "None", "True"])
 def test_python_keyword_names(tmp_path, name):
     """A C identifier that is no C keyword is a valid name, usable in expressions."""

@@ -355,3 +355,17 @@ def mutated(draw) -> str:
 @given(mutated())
 def test_mutated_expressions_only_raise_model_error(text):
     assert_safe(text)
+
+
+def test_python_keywords_as_declared_names():
+    """Python keywords that are C identifiers (lambda, None, True) are ordinary names."""
+    kw = {n: sym.symbol(n) for n in ("lambda", "None", "True", "is")}
+    names = {**NAMES, **kw}
+    got = parse("2*lambda + None*True - is_x", names={**names, "is_x": sym.symbol("is_x")})
+    assert got == 2 * kw["lambda"] + kw["None"] * kw["True"] - sym.symbol("is_x")
+    assert parse("lambda > 1 and not None < 0", condition=True, names=names) == sp.And(
+        kw["lambda"] > 1, sp.Not(kw["None"] < 0))
+    # undeclared, a keyword is still refused, and the message names it as written
+    err = refused("2*lambda")
+    assert "lambda" in err.message
+    assert "\u0274" not in refused("lambda(", names=names).message

@@ -16,9 +16,18 @@ import re
 
 import numpy as np
 import pytest
-
-from helpers_c import ROOT, SCALARS, SEED_MODELS, TEST_MODELS, built, generated, model_id, need, run, \
-    write_files
+from helpers_c import (
+    ROOT,
+    SCALARS,
+    SEED_MODELS,
+    TEST_MODELS,
+    built,
+    generated,
+    model_id,
+    need,
+    run,
+    write_files,
+)
 
 DRIVER = ROOT / "tests" / "c" / "sanitize_driver.c"
 SANITIZE = ("-fsanitize=address,undefined,float-divide-by-zero,float-cast-overflow",

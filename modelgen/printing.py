@@ -89,6 +89,8 @@ def _exact_in(v: Fraction, scalar: str) -> bool:
 def _real(e: sp.Expr) -> sp.Float:
     """A constant expression (``pi``, ``sqrt(2)``, ``sin(1)``) as a 30-digit Float."""
     val = e.evalf(30)
+    if val.is_zero:  # evalf gives sympy's exact Zero for 0.0, 0*pi, sin(0), ...
+        return sp.Float(0, 30)
     if not val.is_Float:
         raise ValueError(f"cannot print non-real number {e}")
     return sp.Float(val, 30)

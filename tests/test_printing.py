@@ -146,6 +146,7 @@ def test_literals_round_trip_exactly() -> None:
 
 def test_numbers_in_expressions() -> None:
     assert one(sp.Integer(0)) == "o = 0.0;"
+    assert one(sp.Float(0.0)) == "o = 0.0;"  # evalf turns 0.0 into sympy's exact Zero
     assert one(sp.Integer(0), scalar="float") == "o = 0.0f;"
     assert one(A / 2) == "o = 0.5*x[0];"
     assert one(A / 3) == "o = x[0]/3.0;"

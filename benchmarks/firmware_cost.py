@@ -1,13 +1,28 @@
-"""Cost of the firmware control step on the emulated Cortex-M4F, per model.
+"""Cost of the firmware control step on the emulated Cortex-M4F, per seed model.
 
-Builds each model's firmware (balance from upright + 0.05 rad), runs it, and prints the
-generated code's size, the worst stack of fw_control_step and the instructions executed by
-fw_control_step (estimator + controller + saturation) on its first ticks (QEMU trace).
-Usage: python3 benchmarks/firmware_cost.py [MODEL ...]
+Builds each model's firmware (float, the generated EKF + controller, ``modelgen.firmware``),
+runs it under QEMU and reports:
+
+* sizes (``arm-none-eabi-size``): ``.text``/``.data``/``.bss`` of the generated code alone
+  (``<name>_model.o`` + ``<name>_estimator.o`` + ``<name>_controller.o``) and of the whole image;
+* the worst stack of ``fw_control_step`` (estimator + controller + saturation), from
+  ``-fstack-usage`` over the call graph (libm leaves not counted; the path is printed);
+* instructions executed per call of ``fw_control_step`` (QEMU exec trace, one instruction per
+  translation block: exact counts), over the first ``CALLS`` ticks from rest at the down
+  equilibrium (swing-up mode) and from upright + 0.05 rad (balance mode); the first call of a
+  run (update only, no prediction) is left out;
+* that count as a fraction of a 1 kHz period on a 168 MHz part, assuming one instruction per
+  cycle (the M4's single-cycle ALU/FPU ops; loads, branches and the FPU's 14-cycle divide and
+  square root cost more, so the cycle count is higher by a model-dependent factor; the column
+  at 2 cycles/instruction is a pessimistic bound), and as a fraction of the model's own period.
+
+Usage: ``python3 benchmarks/firmware_cost.py [MODEL ...]``; writes
+``benchmarks/results/firmware_cost.md`` when run on all three models.
 """
 
 from __future__ import annotations
 
+import statistics
 import sys
 import tempfile
 from pathlib import Path
@@ -15,27 +30,79 @@ from pathlib import Path
 import numpy as np
 
 from modelgen import toolchain as tc
-from modelgen.firmware import run_firmware
+from modelgen.firmware import GENERATED, run_firmware
 from modelgen.pipeline import build
 
 ROOT = Path(__file__).resolve().parents[1]
+MODELS = ("cartpole", "furuta", "pendubot")
 POLE = {"cartpole": 2, "pendubot": 1, "furuta": 1}
+CALLS = 20
+CLOCK_HZ = 168e6
+PERIOD_1KHZ = 1e-3
+
+
+def measure(model: str) -> dict:
+    b = build(ROOT / "models" / f"{model}.yaml")
+    dt = b.spec.control.sample_time
+    upright = np.array(b.analysis.equilibria[b.design.equilibrium], dtype=float)
+    upright[POLE[model]] += 0.05
+    counts: dict[str, list[int]] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, x0 in (("swing-up", None), ("balance", upright)):
+            r = run_firmware(b, "cortex-m4f", (CALLS + 2) * dt, Path(tmp) / label, x0)
+            counts[label] = tc.count_calls(r.elf, "fw_control_step", calls=CALLS + 1)[1:]
+        est = tc.count_calls(r.elf, f"{model}_estimator_step", calls=CALLS + 1)[1:]
+        ctl = tc.count_calls(r.elf, f"{model}_controller_step", calls=CALLS + 1)[1:]
+    worst = max(max(c) for c in counts.values())
+    return {
+        "model": model, "dt": dt, "sizes": r.summary["sizes"], "stack": r.summary["stack"],
+        "stack_path": r.summary["stack_path"], "counts": counts, "worst": worst,
+        "estimator": statistics.median(est), "controller": statistics.median(ctl),
+        "frac_1khz": worst / (CLOCK_HZ * PERIOD_1KHZ),
+        "frac_own": worst / (CLOCK_HZ * dt),
+    }
+
+
+def table(rows: list[dict]) -> str:
+    def sz(d: dict) -> str:
+        return f"{d['text']} / {d['data']} / {d['bss']}"
+
+    out = ["| model | generated .text/.data/.bss (B) | of which estimator .text | whole image "
+           ".text/.data/.bss (B) | worst stack of the control step (B) |",
+           "|---|---|---|---|---|"]
+    for r in rows:
+        s = r["sizes"]
+        out.append(f"| {r['model']} | {sz(s['generated'])} | {s['estimator']['text']} | "
+                   f"{sz(s['image'])} | {r['stack']['fw_control_step']} |")
+    out += ["", "| model | instructions per control step, worst (swing-up / balance median) | "
+            "estimator / controller (median, balance) | of a 1 kHz period at 168 MHz, "
+            "1 cycle/instr (at 2 cycles/instr) | of its own period (dt) |", "|---|---|---|---|---|"]
+    for r in rows:
+        c = r["counts"]
+        out.append(
+            f"| {r['model']} | {r['worst']} ({statistics.median(c['swing-up']):.0f} / "
+            f"{statistics.median(c['balance']):.0f}) | {r['estimator']:.0f} / "
+            f"{r['controller']:.0f} | {100 * r['frac_1khz']:.2f} % "
+            f"({200 * r['frac_1khz']:.2f} %) | {100 * r['frac_own']:.2f} % "
+            f"(dt {r['dt'] * 1e3:.3g} ms) |")
+    return "\n".join(out) + "\n"
 
 
 def main(models: list[str]) -> None:
-    for model in models or sorted(POLE):
-        b = build(ROOT / "models" / f"{model}.yaml")
-        x0 = np.array(b.analysis.equilibria[b.design.equilibrium], dtype=float)
-        x0[POLE[model]] += 0.05
-        with tempfile.TemporaryDirectory() as tmp:
-            r = run_firmware(b, "cortex-m4f", 0.05, Path(tmp), x0)
-            n = tc.count_calls(r.elf, "fw_control_step", calls=5)
-            ctl = tc.count_calls(r.elf, f"{model}_controller_step", calls=5)
-        gen = r.summary["sizes"]["generated"]
-        print(f"{model}: generated text+data {gen['text'] + gen['data']} B, "
-              f"image text {r.summary['sizes']['image']['text']} B, "
-              f"stack fw_control_step {r.summary['stack']['fw_control_step']} B, "
-              f"instructions/step {n} (controller_step {ctl}), dt {b.spec.control.sample_time:g} s")
+    rows = [measure(m) for m in models or MODELS]
+    text = table(rows)
+    print(text)
+    for r in rows:
+        path = " -> ".join(p.rsplit(":", 1)[-1] for p in r["stack_path"])
+        print(f"{r['model']}: stack path {path}")
+    if not models:
+        res = ROOT / "benchmarks" / "results" / "firmware_cost.md"
+        res.write_text("# Firmware cost on the emulated Cortex-M4F (QEMU mps2-an386)\n\n"
+                       "Made by `python3 benchmarks/firmware_cost.py` (float, -O2, "
+                       f"arm-none-eabi-gcc; generated code = {', '.join(GENERATED)}).\n"
+                       "Instruction counts are exact (QEMU exec trace); the fractions assume "
+                       "the stated cycles per instruction.\n\n" + text)
+        print(f"written {res.relative_to(ROOT)}")
 
 
 if __name__ == "__main__":

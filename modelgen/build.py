@@ -23,7 +23,7 @@ from .render import generate
 
 _CDEF = """
 typedef {scalar} {p}_real;
-typedef struct {{ int mode; }} {p}_controller;
+typedef struct {{ ...; }} {p}_controller;  /* layout from the header */
 void {p}_dynamics(const {p}_real x[], const {p}_real u[], {p}_real xdot[]);
 void {p}_mass_matrix(const {p}_real x[], {p}_real M[]);
 void {p}_bias(const {p}_real x[], {p}_real h[]);
@@ -39,6 +39,12 @@ void {p}_controller_init({p}_controller *c);
 int {p}_controller_step({p}_controller *c, const {p}_real x[], {p}_real t, {p}_real u[]);
 """
 
+_CDEF_ESTIMATOR = """
+typedef struct {{ {p}_real x[...]; {p}_real P[...]; int started; int status; ...; }} {p}_estimator;
+void {p}_estimator_init({p}_estimator *e, const {p}_real x0[]);
+int {p}_estimator_step({p}_estimator *e, const {p}_real y[], const {p}_real u[], {p}_real xhat[]);
+"""
+
 
 def cache_dir() -> Path:
     """Where built modules are kept (``$MODELGEN_CACHE`` or a folder in the temp dir)."""
@@ -46,15 +52,20 @@ def cache_dir() -> Path:
 
 
 def compile_files(name: str, files: dict[str, str], scalar: str,
-                  extra_args: tuple[str, ...] = ()) -> ModuleType:
+                  extra_args: tuple[str, ...] = (), *, cdef: str | None = None,
+                  header: str | None = None) -> ModuleType:
     """Compile the generated ``files`` of model ``name`` and import the result.
 
-    The module name carries a hash of the sources, so identical code is built once.
+    The module name carries a hash of the sources, so identical code is built once. ``cdef``
+    and ``header`` replace the default declarations (the model and controller API) and the
+    included header (``<name>.h``), e.g. for the closed-loop runner.
     """
     h = hashlib.sha256()
     for fname in sorted(files):
         h.update(fname.encode() + b"\0" + files[fname].encode() + b"\0")
     h.update(scalar.encode() + repr(extra_args).encode())
+    if cdef is not None or header is not None:
+        h.update(repr((cdef, header)).encode())
     modname = f"_mg_{name}_{h.hexdigest()[:16]}"
     root = cache_dir() / modname
     so = next(root.glob(f"{modname}*.so"), None) if root.exists() else None
@@ -63,12 +74,15 @@ def compile_files(name: str, files: dict[str, str], scalar: str,
         for fname, text in files.items():
             (root / fname).write_text(text)
         ffi = cffi.FFI()
-        cdef = _CDEF.format(p=name, scalar=scalar)
-        if f"{name}_controller.c" in files:
-            cdef += _CDEF_CONTROLLER.format(p=name)
+        if cdef is None:
+            cdef = _CDEF.format(p=name, scalar=scalar)
+            if f"{name}_controller.c" in files:
+                cdef += _CDEF_CONTROLLER.format(p=name)
+        if f"{name}_estimator.c" in files:
+            cdef += _CDEF_ESTIMATOR.format(p=name)
         ffi.cdef(cdef)
         ffi.set_source(
-            modname, f'#include "{name}.h"',
+            modname, f'#include "{header or name + ".h"}"',
             sources=[str(root / f) for f in sorted(files) if f.endswith(".c")],
             include_dirs=[str(root)],
             define_macros=[(f"{name.upper()}_REAL", scalar)],
@@ -159,6 +173,9 @@ class CModel:
     def controller(self) -> CController:
         return CController(self)
 
+    def estimator(self) -> CEstimator:
+        return CEstimator(self)
+
 
 class CController:
     """One ``<name>_controller`` instance: ``step(x, t) -> (u, mode)``."""
@@ -178,6 +195,29 @@ class CController:
             self.xbuf[i] = v
         mode = self.m._fn("controller_step")(self.state, self.xbuf, t, self.u)
         return self.m._np(self.u, self.m.nu), int(mode)
+
+
+class CEstimator:
+    """One ``<name>_estimator`` instance: ``init(x0)``, ``step(y, u) -> (xhat, status)``,
+    ``P`` its covariance (NX x NX)."""
+
+    def __init__(self, model: CModel) -> None:
+        self.m = model
+        self.state = model.ffi.new(f"{model.name}_estimator *")
+        self.xhat = model._out(model.nx)
+
+    def init(self, x0) -> None:
+        self.m._fn("estimator_init")(self.state, self.m._arr(x0, self.m.nx))
+
+    def step(self, y, u):
+        status = self.m._fn("estimator_step")(self.state, self.m._arr(y, self.m.ny),
+                                              self.m._arr(u, self.m.nu), self.xhat)
+        return self.m._np(self.xhat, self.m.nx), int(status)
+
+    @property
+    def P(self) -> np.ndarray:
+        n = self.m.nx
+        return self.m._np(self.state.P, n * n).reshape(n, n)
 
 
 def build_c(built: Built, scalar: str = "double", extra_args: tuple[str, ...] = ()) -> CModel:

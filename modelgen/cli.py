@@ -118,6 +118,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if run.diverged:
         print(f"warning: {name}: the plant state became non-finite at t = {run.t_diverged:.6g} s;"
               " the run stops there", file=sys.stderr)
+    if not args.open_loop:
+        from .tracking import tracking_errors
+
+        if tracking := tracking_errors(built, run):
+            summary["tracking"] = tracking  # per referenced state: RMS and peak error
     lin = [s for s in built.derived.q if s not in _periodic(built)]
     if lin:
         summary["peak_travel"] = {str(s): float(np.max(np.abs(run.x[:, names.index(str(s))])))
@@ -129,12 +134,23 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                       + [str(int(m))]) for t, x, u, m in zip(run.t, run.x, run.u, run.mode)]
     (out / f"{name}_simulation.csv").write_text("\n".join(rows) + "\n")
     (out / f"{name}_simulation.json").write_text(json.dumps(summary, indent=2) + "\n")
-    plot_run(run, names, inputs, f"{name}: " + ("open loop" if args.open_loop else
-                                               f"settled at {settled:.2f} s" if settled is not None
-                                               else "not settled"),
-             out / f"{name}_simulation.png")
+    title = f"{name}: " + ("open loop" if args.open_loop else
+                           f"settled at {settled:.2f} s" if settled is not None
+                           else "not settled")
+    if "tracking" in summary:
+        title = f"{name}: tracking, RMS error " + ", ".join(
+            f"{k} {v['rms']:.4g}" for k, v in summary["tracking"].items())
+    plot_run(run, names, inputs, title,
+             out / f"{name}_simulation.png",
+             references=None if args.open_loop else _references(built, run))
     print(json.dumps(summary, indent=2))
     return 0
+
+
+def _references(built, run):
+    from .tracking import reference_traces
+
+    return reference_traces(built, run)
 
 
 def _periodic(built):
@@ -174,6 +190,9 @@ def make_parser() -> argparse.ArgumentParser:
         pass
     else:
         COMMANDS["firmware"] = register_cli(sub)
+    from .robustness import register_cli as register_robustness
+
+    COMMANDS["robustness"] = register_robustness(sub)
     return p
 
 

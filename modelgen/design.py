@@ -20,6 +20,12 @@ class Gain:
     R: np.ndarray | None = None
     S: np.ndarray | None = None    # Riccati solution: cost-to-go x' S x
     poles: np.ndarray | None = None
+    #: method pid: NU x NI integral gain on the integrated state errors, u = ... - Ki z
+    Ki: np.ndarray | None = None
+    #: method pid: state index of each integrated coordinate (the order of ``Ki``'s columns)
+    integrated: tuple[int, ...] = ()
+    #: method pid: coordinate -> {kp, ki, kd} as the model file gives them
+    pid: dict | None = None
 
 
 @dataclass(frozen=True)
@@ -66,6 +72,8 @@ def design(spec: ModelSpec, an: Analysis) -> Design | None:
     R = np.array(bal.R, dtype=float) if bal.R is not None else None
     if Q is not None and R is not None:
         _check_weights(spec, Q, R)
+    if bal.method == "pid":
+        return Design(bal.equilibrium, lin.x, lin.u, _pid(spec, an), None)
     if bal.method in ("lqr", "dlqr"):
         _check_stabilisable(spec, A, B, discrete=use_discrete)
         try:
@@ -100,3 +108,51 @@ def _place(spec: ModelSpec, method: str, A, B, poles) -> Gain:
         raise spec.source.error(key, f"{method} failed: {exc}") from None
     K = np.atleast_2d(np.asarray(K, dtype=float))
     return Gain(method, K, np.linalg.eigvals(A - B @ K), poles=poles)
+
+
+def pid_closed_loop(Ad: np.ndarray, Bd: np.ndarray, K: np.ndarray, Ki: np.ndarray,
+                    integrated, dt: float) -> np.ndarray:
+    """The discrete closed loop of the summed PIDs on the augmented state ``[dx; z]``.
+
+    It is the controller exactly as generated: each tick ``z' = z + dt e`` first, then
+    ``u = -K dx - Ki z'``, where ``e`` are the errors of the ``integrated`` states. So
+    ``u = -(K + dt Ki C) dx - Ki z`` and ``z_next = z + dt C dx`` with ``C`` selecting them.
+    """
+    n, ni = Ad.shape[0], len(integrated)
+    C = np.zeros((ni, n))
+    for r, i in enumerate(integrated):
+        C[r, i] = 1.0
+    Kx = K + dt * Ki @ C
+    top = np.hstack([Ad - Bd @ Kx, -Bd @ Ki])
+    bottom = np.hstack([dt * C, np.eye(ni)])
+    return np.vstack([top, bottom])
+
+
+def _pid(spec: ModelSpec, an: Analysis) -> Gain:
+    """``method: pid``: one PID per listed coordinate on e = state - reference, summed.
+
+    K holds the PD part (kp at the coordinate, kd at its velocity: the derivative is the
+    measured velocity error), Ki the integral gains; the eigenvalues are those of the
+    augmented discrete loop (:func:`pid_closed_loop`), which must not be unstable.
+    """
+    bal = spec.control.balance
+    states = list(spec.state_order)
+    nx = len(states)
+    K = np.zeros((1, nx))
+    Ki = np.zeros((1, len(bal.pid)))
+    integrated = []
+    for r, (q, (kp, ki, kd)) in enumerate(bal.pid.items()):
+        i = states.index(q)
+        K[0, i] += kp
+        K[0, states.index(q + "_dot")] += kd
+        Ki[0, r] = ki
+        integrated.append(i)
+    d = an.discrete
+    eig = np.linalg.eigvals(pid_closed_loop(d.Ad, d.Bd, K, Ki, integrated, d.dt))
+    worst = eig[np.argmax(np.abs(eig))]
+    if abs(worst) > 1 + 1e-9:
+        raise spec.source.error(
+            "control.balance.pid", f"these gains do not stabilise the linearised loop: "
+            f"eigenvalue {worst:.6g} (|z| = {abs(worst):.6g} > 1) of the augmented system")
+    pid = {q: dict(zip(("kp", "ki", "kd"), g, strict=True)) for q, g in bal.pid.items()}
+    return Gain("pid", K, eig, Ki=Ki, integrated=tuple(integrated), pid=pid)

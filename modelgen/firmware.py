@@ -1,10 +1,11 @@
 """The generated controller in a firmware loop, on the host and on an emulated Cortex-M4F.
 
-``firmware_sim/app`` holds a model-agnostic firmware (``app.c``: encoder counts -> estimate ->
-``<name>_controller_step`` -> saturated drive -> log) over a HAL (``hal.h``). This module writes
-the per-model glue header ``fw_glue.h``, builds the app with the simulated HAL (``hal_sim.c``:
-plant integrated with the generated ``<name>_rk4_step``, quantised encoders, held input) for the
-host or the Cortex-M4F (QEMU ``mps2-an386``), runs it and summarises the log.
+``firmware_sim/app`` holds a model-agnostic firmware (``app.c``: encoder counts -> the
+generated ``<name>_estimator_step`` -> ``<name>_controller_step`` -> saturated drive -> log)
+over a HAL (``hal.h``). This module writes the per-model glue header ``fw_glue.h``, builds the
+app with the simulated HAL (``hal_sim.c``: plant integrated with the generated
+``<name>_rk4_step``, quantised encoders, held input) for the host or the Cortex-M4F (QEMU
+``mps2-an386``), runs it and summarises the log.
 """
 
 from __future__ import annotations
@@ -20,12 +21,15 @@ import numpy as np
 
 from . import toolchain as tc
 from .errors import ModelError
+from .estimator import COUNTS_PER_REV, PULLEY_RADIUS, estimator_design
 from .pipeline import Built
 from .render import generate
 from .simulate import Run, free_coordinates, initial_state, settle_time
 
 APP_DIR = Path(__file__).resolve().parents[1] / "firmware_sim" / "app"
 TARGETS = ("host", "cortex-m4f")
+#: the generated files the firmware links: ``<name>_<part>.c``
+GENERATED = ("model", "estimator", "controller")
 
 
 @dataclass
@@ -66,61 +70,79 @@ def csv_columns(built: Built) -> list[str]:
             + [f"enc_{q}" for q in built.derived.q])
 
 
+def output_coordinates(built: Built) -> list[int]:
+    """Per measured output, the index of the coordinate (encoder) it reads.
+
+    Raises
+    ------
+    ModelError
+        When an output is not a coordinate: the firmware measures encoders only.
+    """
+    dm = built.derived
+    out: list[int] = []
+    y: object
+    for i, y in enumerate(dm.outputs):
+        if y not in dm.q:
+            raise built.spec.source.error(f"outputs.{i}", f"{y} is not a coordinate: the "
+                                          "firmware measures the coordinates (encoders) only")
+        out.append(list(dm.q).index(y))
+    return out
+
+
 def glue_header(built: Built, x0, ticks: int, *, scalar: str = "float", substeps: int = 10,
                 noise_counts: float = 0.0, delay_ticks: int = 0, seed: int = 1,
-                observer: str = "model", observer_bandwidth: float | None = None,
-                estimator_substeps: int | None = None, pulley_radius: float = 0.01,
-                counts_per_rev: int = 8192) -> str:
-    """``fw_glue.h``: maps ``MODEL_*`` / ``model_*`` to the model's API, encoder scales, observer
-    gains and the simulated HAL's settings.
+                compensate_delay: bool = True, pulley_radius: float = PULLEY_RADIUS,
+                counts_per_rev: int = COUNTS_PER_REV) -> str:
+    """``fw_glue.h``: maps ``MODEL_*`` / ``model_*`` to the model's API, encoder scales and the
+    simulated HAL's settings.
 
-    ``observer``: "model" (predict with the generated model, correct with fixed gains) or
-    "alpha-beta" (model-free); both have a double error pole at ``observer_bandwidth`` rad/s
-    (default min(30, 0.5/dt)). ``estimator_substeps``: RK4 steps per tick of the prediction
-    (default: enough for |eig(A)| h <= 2 at the balance linearisation)."""
-    if observer not in ("model", "alpha-beta"):
-        raise ModelError("<command line>", 0, "observer", f"{observer!r}: model or alpha-beta")
+    ``delay_ticks``: actuator delay of the simulated plant (0 or 1 tick); with
+    ``compensate_delay`` the firmware knows it (``FW_DELAY_TICKS``): its estimator predicts with
+    the input that was applied over each tick and its controller acts on the estimate predicted
+    over the delay. ``substeps``: plant RK4 steps per tick; ``noise_counts``: std-dev of the
+    encoder noise in counts."""
+    if delay_ticks not in (0, 1):
+        raise ModelError("<command line>", 0, "--delay-ticks", f"{delay_ticks!r}: 0 or 1")
+    if not (math.isfinite(noise_counts) and noise_counts >= 0):
+        raise ModelError("<command line>", 0, "--noise-counts", "must be >= 0")
     from .laws import control_laws, periodic_coordinates
 
     dm, p = built.derived, built.spec.name
-    dt = built.spec.control.sample_time or 0.01
+    design = estimator_design(built)
+    if built.design is None:
+        raise built.spec.source.error("control.balance", "firmware needs a balance design")
+    if design is None:
+        raise built.spec.source.error("control.sample_time", "the firmware needs a sample time")
+    dt = design.dt
     idx = {s: i for i, s in enumerate(dm.states)}
     per = periodic_coordinates(dm)
     cpu = [counts_per_rev / (2 * math.pi) if q in per else counts_per_rev / (2 * math.pi *
            pulley_radius) for q in dm.q]
-    wn = observer_bandwidth or min(30.0, 0.5 / dt)
-    lin = built.analysis.linearizations.get(built.design.equilibrium, built.analysis.linearization)
-    fastest = float(np.max(np.abs(np.linalg.eigvals(lin.A)))) if lin.A.size else 0.0
-    est_sub = estimator_substeps or max(1, math.ceil(fastest * dt / 2))
-    pole = math.exp(-wn * dt)
     laws = control_laws(built.spec, dm, built.design)
-    z = [idx[s] for s in dm.z] if hasattr(dm, "z") else []
-    x_init = np.array(laws.x_eq, dtype=float)
     P = p.upper()
     lines = [
         f"/* Glue of the firmware app for {p} (written by modelgen.firmware). */",
         "#ifndef FW_GLUE_H", "#define FW_GLUE_H", "", "#include <math.h>", "#include MODEL_HEADER",
         "", f"typedef {p}_real model_real;", f"typedef {p}_controller model_controller;",
+        f"typedef {p}_estimator model_estimator;",
         f"#define MODEL_NX {P}_NX", f"#define MODEL_NQ {P}_NQ", f"#define MODEL_NU {P}_NU",
-        f"#define MODEL_NZ {len(z)}",
+        f"#define MODEL_NY {P}_NY",
         f"#define model_controller_init {p}_controller_init",
         f"#define model_controller_step {p}_controller_step",
+        f"#define model_estimator_init {p}_estimator_init",
+        f"#define model_estimator_step {p}_estimator_step",
         f"#define model_rk4_step {p}_rk4_step",
         f"#define MODEL_DT {_lit(dt, scalar)}",
         f"#define MODEL_Q_INDEX {_arr(idx[q] for q in dm.q)}",
-        f"#define MODEL_QD_INDEX {_arr(idx[v] for v in dm.qd)}",
-        *([f"#define MODEL_Z_INDEX {_arr(z)}"] if z else []),
+        f"#define MODEL_Y_COORDINATE {_arr(output_coordinates(built))}",
         f"/* counts per rad (angles) or per m (belt pulley of radius {pulley_radius} m), "
         f"{counts_per_rev} counts/rev */",
         f"#define MODEL_COUNTS_PER_UNIT {_arr(cpu, scalar)}",
         f"#define MODEL_U_MIN {_arr(laws.u_min, scalar)}",
         f"#define MODEL_U_MAX {_arr(laws.u_max, scalar)}",
-        f"/* alpha-beta observer, double pole at exp(-{wn:g} rad/s * dt) */",
-        f"#define FW_OBS_ALPHA {_arr([1 - pole ** 2] * dm.nq, scalar)}",
-        f"#define FW_OBS_BETA {_arr([(1 - pole) ** 2] * dm.nq, scalar)}",
-        f"#define FW_X_INIT {_arr(x_init, scalar)}",
-        f"#define FW_OBSERVER_MODEL {int(observer == 'model')}",
-        f"#define FW_EST_SUBSTEPS {est_sub}",
+        "/* actuator delay the firmware compensates (ticks); RK4 steps per tick of prediction */",
+        f"#define FW_DELAY_TICKS {int(delay_ticks) if compensate_delay else 0}",
+        f"#define FW_EST_SUBSTEPS {design.substeps}",
         f'#define FW_CSV_HEADER "{",".join(csv_columns(built))}"',
         "", "/* simulated HAL */",
         f"#define SIM_X0 {_arr(x0, scalar)}", f"#define SIM_TICKS {ticks}",
@@ -138,8 +160,8 @@ def _build(built: Built, target: str, build_dir: Path, glue: str, hal: str, scal
     files = {**generate(built, scalar=scalar), "fw_glue.h": glue, **(extra_files or {})}
     for fname, text in files.items():
         (build_dir / fname).write_text(text)
-    sources = [build_dir / f"{p}_model.c", build_dir / f"{p}_controller.c",
-               APP_DIR / "estimator.c", APP_DIR / "app.c", APP_DIR / hal]
+    sources = [*(build_dir / f"{p}_{part}.c" for part in GENERATED), APP_DIR / "app.c",
+               APP_DIR / hal]
     defines = {"MODEL_HEADER": f'"{p}.h"', **(extra_defines or {})}
     if target == "host":
         return tc.build_host(sources, [build_dir, APP_DIR], build_dir, defines=defines,
@@ -160,7 +182,7 @@ def run_firmware(built: Built, target: str = "host", duration: float = 5.0,
 
     ``x0``: full state, or a dict of overrides of the ``down`` equilibrium (default: ``down``).
     ``sim``: settings of `glue_header` (substeps, noise_counts, delay_ticks, seed,
-    observer_bandwidth, pulley_radius, counts_per_rev). Writes ``<name>_firmware.csv`` and
+    compensate_delay, pulley_radius, counts_per_rev). Writes ``<name>_firmware.csv`` and
     ``<name>_firmware.json`` to ``out_dir``; the build goes to ``out_dir/build-<target>``.
     """
     if target not in TARGETS:
@@ -207,15 +229,15 @@ def run_firmware(built: Built, target: str = "host", duration: float = 5.0,
     elf = None
     if target == "cortex-m4f":
         elf = product.elf
-        gen = [f"{p}_model.o", f"{p}_controller.o"]
+        gen = [f"{p}_{part}.o" for part in GENERATED]
         sz = product.sizes
         summary["sizes"] = {
             "generated": {k: sum(sz[o][k] for o in gen) for k in ("text", "data", "bss")},
-            "estimator": sz["estimator.o"], "app": sz["app.o"], "hal_sim": sz["hal_sim.o"],
-            "image": sz[elf.name]}
+            **{part: sz[f"{p}_{part}.o"] for part in GENERATED},
+            "app": sz["app.o"], "hal_sim": sz["hal_sim.o"], "image": sz[elf.name]}
         summary["stack"] = {
             root: tc.worst_stack(bdir, root).bytes
-            for root in ("fw_control_step", f"{p}_controller_step", "fw_estimator_step")}
+            for root in ("fw_control_step", f"{p}_controller_step", f"{p}_estimator_step")}
         bound = tc.worst_stack(bdir, "fw_control_step")
         summary["stack_path"] = bound.path
         summary["stack_unknown"] = sorted(bound.unknown)
@@ -233,7 +255,7 @@ def replay_on_host(built: Built, run: FirmwareResult, out_dir: str | Path, *,
     ``stepwise``: each tick also starts from ``run``'s logged estimate and input of the tick
     before, so rounding differences cannot accumulate in the estimator. Returns the host's
     table per tick: t, estimate (NX), input (NU), mode. ``sim`` must hold the settings ``run``
-    was made with (they fix the observer gains).
+    was made with (they fix the encoder scales and the delay the firmware compensates).
     """
     def table(name: str, rows, ctype: str, n: str, lit) -> str:
         body = ",\n".join("    " + "{" + ", ".join(map(lit, r)) + "}" for r in rows)
@@ -266,14 +288,16 @@ def _handler(args: argparse.Namespace) -> int:
     if args.target == "cortex-m4f" and tc.missing_tools():
         raise RuntimeError("missing ARM tools: " + ", ".join(tc.missing_tools()))
     built = build(args.model)
-    result = run_firmware(built, args.target, args.duration, args.out, _x0(built, args.x0))
+    result = run_firmware(built, args.target, args.duration, args.out, _x0(built, args.x0),
+                          noise_counts=args.noise_counts, delay_ticks=args.delay_ticks)
     print(json.dumps(result.summary, indent=2))
     return 0
 
 
 def register_cli(subparsers) -> object:
     """Add ``firmware MODEL.yaml --target host|cortex-m4f [--duration S] [--out DIR]
-    [--x0 NAME=VALUE ...]``; return its handler ``(args) -> int``."""
+    [--x0 NAME=VALUE ...] [--noise-counts N] [--delay-ticks 0|1]``; return its handler
+    ``(args) -> int``."""
     f = subparsers.add_parser("firmware", help="run the generated controller in the firmware "
                               "loop on the host or an emulated Cortex-M4F")
     f.add_argument("model", help="the model file (YAML)")
@@ -282,4 +306,9 @@ def register_cli(subparsers) -> object:
     f.add_argument("--out", default="firmware")
     f.add_argument("--x0", nargs="*", default=[], metavar="NAME=VALUE",
                    help="initial state entries (default: the down equilibrium)")
+    f.add_argument("--noise-counts", type=float, default=0.0,
+                   help="encoder noise of the simulated HAL, std-dev in counts (default 0)")
+    f.add_argument("--delay-ticks", type=int, default=0,
+                   help="actuator delay of the simulated HAL, 0 or 1 tick (the firmware "
+                        "compensates it)")
     return _handler

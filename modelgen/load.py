@@ -22,6 +22,7 @@ from .spec import (
     Balance,
     Body,
     Control,
+    Estimator,
     Mechanics,
     ModelSpec,
     Source,
@@ -43,7 +44,8 @@ TOP_KEYS = {
     "kinetic", "potential", "mass_matrix", "bias", "forces", "extra_states", "state_order",
     "outputs", "equilibria", "control",
 }
-METHODS = ("lqr", "dlqr", "place", "acker")
+METHODS = ("lqr", "dlqr", "place", "acker", "pid")
+PID_GAINS = ("kp", "ki", "kd")
 SWINGUP_LAWS = {
     "collocated_pfl_pd": {"law", "coordinate", "target", "kp", "kd"},
     "expression": {"law", "expression", "gains", "kick"},
@@ -346,7 +348,8 @@ class _Loader:
 
     def control(self, order, inputs, equilibria, coords) -> Control:
         raw = self.mapping("control", self.d.get("control", {}),
-                           {"sample_time", "limits", "balance", "swingup", "switch"})
+                           {"sample_time", "limits", "balance", "swingup", "switch",
+                            "estimator"})
         dt = None
         if "sample_time" in raw:
             dt = self.number(raw["sample_time"], "control.sample_time")
@@ -370,7 +373,9 @@ class _Loader:
         gains: dict[str, float] = {}
         swingup = self.swingup(raw["swingup"], coords, inputs, gains) if "swingup" in raw else None
         switch = self.switch(raw["switch"], gains) if "switch" in raw else None
-        return Control(dt, limits, balance, swingup, switch)
+        estimator = self.estimator(raw["estimator"], order, coords, dt) \
+            if "estimator" in raw else None
+        return Control(dt, limits, balance, swingup, switch, estimator)
 
     def matrix(self, v: Any, key: str, n: int) -> tuple[tuple[float, ...], ...]:
         if not isinstance(v, list):
@@ -391,7 +396,8 @@ class _Loader:
 
     def balance(self, raw, order, inputs, equilibria, dt) -> Balance:
         key = "control.balance"
-        raw = self.mapping(key, raw, {"equilibrium", "method", "Q", "R", "poles", "reference"})
+        raw = self.mapping(key, raw,
+                           {"equilibrium", "method", "Q", "R", "poles", "reference", "pid"})
         eq = raw.get("equilibrium")
         if eq not in equilibria:
             raise self.err(f"{key}.equilibrium",
@@ -399,8 +405,8 @@ class _Loader:
         method = raw.get("method", "lqr")
         if method not in METHODS:
             raise self.err(f"{key}.method", f"{method!r} is not one of {', '.join(METHODS)}")
-        if method == "dlqr" and dt is None:
-            raise self.err(f"{key}.method", "dlqr needs control.sample_time")
+        if method in ("dlqr", "pid") and dt is None:
+            raise self.err(f"{key}.method", f"{method} needs control.sample_time")
         if not inputs:
             raise self.err(key, "a balance design needs at least one input")
         nx, nu = len(order), len(inputs)
@@ -419,10 +425,34 @@ class _Loader:
         ref = {}
         tnames = self.time_names()
         for s, v in self.mapping(f"{key}.reference", raw.get("reference", {})).items():
-            if s not in order:
-                raise self.err(f"{key}.reference.{s}", f"'{s}' is not a state")
+            if s not in order and s not in inputs:  # an input: feedforward u_ref(t)
+                raise self.err(f"{key}.reference.{s}", f"'{s}' is not a state or an input")
             ref[s] = self.expr(v, f"{key}.reference.{s}", tnames)
-        return Balance(eq, method, Q, R, poles, ref)
+        pid = self.pid(raw, method, order, nu) if method == "pid" or "pid" in raw else {}
+        return Balance(eq, method, Q, R, poles, ref, pid)
+
+    def pid(self, raw, method, order, nu) -> dict[str, tuple[float, float, float]]:
+        """``pid: {coordinate: {kp, ki, kd}}``: one PID per coordinate, summed."""
+        key = "control.balance.pid"
+        if method != "pid":
+            raise self.err(key, f"pid gains need method: pid (the method is {method})")
+        if "pid" not in raw:
+            raise self.err(key, "missing: method pid needs pid: {COORDINATE: {kp, ki, kd}}")
+        if nu != 1:
+            raise self.err(key, f"the summed PIDs drive one input, the model has {nu}")
+        out = {}
+        for q, gains in self.mapping(key, raw["pid"]).items():
+            k = f"{key}.{q}"
+            if q not in order or velocity_name(q) not in order:
+                raise self.err(k, f"{q!r} is not a coordinate")
+            gains = self.mapping(k, gains, PID_GAINS)
+            for g in PID_GAINS:
+                if g not in gains:
+                    raise self.err(f"{k}.{g}", f"missing: a PID needs {', '.join(PID_GAINS)}")
+            out[q] = tuple(self.number(gains[g], f"{k}.{g}") for g in PID_GAINS)
+        if not out:
+            raise self.err(key, "must name at least one coordinate")
+        return out
 
     def pole(self, p: Any, key: str) -> complex:
         if isinstance(p, list):
@@ -478,3 +508,50 @@ class _Loader:
         conds = {k: self.expr(raw[k], f"{key}.{k}", names, condition=True)
                  for k in ("balance_when", "coast_when") if k in raw}
         return Switch(**conds)
+
+    def estimator(self, raw, order, coords, dt) -> Estimator:
+        """``control.estimator``: noise levels of the generated Kalman filter (an extension of
+        MODEL_FORMAT.md; defaults in :mod:`modelgen.estimator`)."""
+        key = "control.estimator"
+        raw = self.mapping(key, raw if raw is not None else {},
+                           {"process_noise", "measurement_noise", "initial_std", "substeps"})
+        if dt is None:
+            raise self.err(key, "an estimator needs control.sample_time")
+
+        def positive(v: Any, k: str) -> float:
+            x = self.number(v, k)
+            if not x > 0:
+                raise self.err(k, "must be a positive standard deviation")
+            return x
+
+        def per_state(k: str) -> dict[str, float]:
+            sub = f"{key}.{k}"
+            v = raw.get(k, {})
+            if isinstance(v, list):
+                self.seq(sub, v, len(order))
+                return {s: positive(x, f"{sub}.{i}")
+                        for i, (s, x) in enumerate(zip(order, v, strict=True))}
+            out = {}
+            for s, x in self.mapping(sub, v).items():
+                if s not in order:
+                    raise self.err(f"{sub}.{s}", f"'{s}' is not a state")
+                out[s] = positive(x, f"{sub}.{s}")
+            return out
+
+        ny = len(self.d["outputs"]) if "outputs" in self.d else len(coords)
+        meas: dict[int, float] = {}
+        if "measurement_noise" in raw:
+            sub = f"{key}.measurement_noise"
+            v = raw["measurement_noise"]
+            if isinstance(v, list):
+                self.seq(sub, v, ny)
+                meas = {i: positive(x, f"{sub}.{i}") for i, x in enumerate(v)}
+            else:
+                meas = {i: positive(v, sub) for i in range(ny)}
+        substeps = None
+        if "substeps" in raw:
+            n = raw["substeps"]
+            if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 100:
+                raise self.err(f"{key}.substeps", "expected an integer from 1 to 100")
+            substeps = n
+        return Estimator(per_state("process_noise"), meas, per_state("initial_std"), substeps)

@@ -58,6 +58,8 @@ class HeaderView:
     inputs: tuple[Entry, ...]
     outputs: tuple[Entry, ...]
     limits: tuple[tuple[str, str, str], ...]  # (input, lo, hi) as literals
+    ni: int = 0                    # integrators in the controller (method pid)
+    bounds: tuple[tuple[str, str], ...] = ()  # (state, |x| bound) the controller accepts
 
 
 @dataclass(frozen=True)
@@ -76,6 +78,23 @@ class ModelView:
 
 
 @dataclass(frozen=True)
+class GuardCheck:
+    """``g[index]`` must satisfy ``fabs(g) >= eps`` (``g >= eps`` when ``positive``)."""
+
+    index: int
+    eps: str
+    positive: bool
+
+
+@dataclass(frozen=True)
+class GuardLevel:
+    """One level of a block's guards: ``g[k] = ...`` printed together, then checked."""
+
+    block: CBlock
+    checks: tuple[GuardCheck, ...]
+
+
+@dataclass(frozen=True)
 class ControllerView:
     c: Common
     K: tuple[str, ...]            # row-major literals
@@ -89,6 +108,14 @@ class ControllerView:
     coast_when: CBlock | None
     swingup: CBlock | None        # u[i] = ...
     uses_time: bool
+    x_bound: tuple[str, ...] = ()  # |x[i]| beyond it gives FAULT
+    #: block name -> levels of guards evaluated before it (see modelgen.laws.Guard)
+    guards: dict = None  # type: ignore[assignment]
+    n_guards: dict = None  # type: ignore[assignment]
+    Ki: tuple[str, ...] = ()      # method pid: NU x NI row-major
+    integrated: tuple[int, ...] = ()
+    dt: str = ""
+    u_reference: CBlock | None = None  # uref[i] = u_ref_i(t), feedforward replacing u_eq
 
 
 def _common(b: Built, scalar: str) -> Common:
@@ -139,7 +166,14 @@ def lower_header(b: Built, scalar: str) -> HeaderView:
                     c_literal(hi, scalar) if np.isfinite(hi) else "inf")
                    for n, (lo, hi) in ((n, spec.control.limits.get(n, (-np.inf, np.inf)))
                                         for n in spec.inputs))
-    return HeaderView(c, states, inputs, outputs, limits)
+    bounds = ()
+    ni = 0
+    if b.design is not None:
+        from .laws import state_bounds
+
+        ni = len(b.design.balance.integrated)
+        bounds = tuple((str(s), f"{v:g}") for s, v in zip(dm.states, state_bounds(dm, per)))
+    return HeaderView(c, states, inputs, outputs, limits, ni, bounds)
 
 
 def lower_model(b: Built, scalar: str) -> ModelView:
@@ -182,9 +216,19 @@ def lower_controller(b: Built, scalar: str, laws: ControlLaws | None = None) -> 
     def cond(e):
         return None if e is None else _block(c, [("flag", e)], names)
 
-    blocks = [laws.reference, laws.balance_when, laws.coast_when, laws.swingup]
+    blocks = [laws.reference, laws.balance_when, laws.coast_when, laws.swingup,
+              laws.u_reference]
     uses_time = any(TIME_SYMBOL in sp.Tuple(*(b if isinstance(b, tuple) else (b,))).free_symbols
                     for b in blocks if b is not None)
+
+    def levels(guards) -> tuple[GuardLevel, ...]:
+        out = []
+        for level in sorted({g.level for g in guards}):
+            idx = [k for k, g in enumerate(guards) if g.level == level]
+            out.append(GuardLevel(
+                _block(c, [(f"g[{k}]", guards[k].expr) for k in idx], names),
+                tuple(GuardCheck(k, lit(guards[k].eps), guards[k].positive) for k in idx)))
+        return tuple(out)
     return ControllerView(
         c=c, K=tuple(lit(v) for v in laws.K.reshape(-1)), x_eq=tuple(lit(v) for v in laws.x_eq),
         u_eq=tuple(lit(v) for v in laws.u_eq), u_min=tuple(lim(v) for v in laws.u_min),
@@ -196,4 +240,94 @@ def lower_controller(b: Built, scalar: str, laws: ControlLaws | None = None) -> 
         swingup=None if laws.swingup is None else
         _block(c, _flat("u", sp.Matrix(laws.swingup)), names),
         uses_time=uses_time,
+        x_bound=tuple(lit(v) for v in laws.x_bound),
+        guards={k: levels(g) for k, g in laws.guards.items()},
+        n_guards={k: len(g) for k, g in laws.guards.items()},
+        Ki=() if laws.Ki is None else tuple(lit(v) for v in laws.Ki.reshape(-1)),
+        integrated=laws.integrated, dt="" if laws.dt is None else lit(laws.dt),
+        u_reference=None if laws.u_reference is None else
+        _block(c, _flat("uref", sp.Matrix(laws.u_reference)), names),
+    )
+
+
+@dataclass(frozen=True)
+class EstimatorView:
+    """The extended Kalman filter (``<name>_estimator.c``): tables, index maps and the printed
+    covariance algebra (straight-line C, structural zeros of ``H`` dropped)."""
+
+    c: Common
+    dt: str
+    dt_text: str                  # dt for comments (%g)
+    half_dt: str                  # dt / 2, of the transition (I - dt/2 A)^-1 (I + dt/2 A)
+    h: str                        # RK4 substep dt / substeps
+    substeps: int
+    p0: tuple[str, ...]           # initial variance per state
+    noise: tuple[tuple[str, str, str], ...]  # (state, process std, initial std) for comments
+    meas: tuple[tuple[str, str], ...]        # (output, std) for comments
+    q_index: tuple[int, ...]      # state index of each coordinate
+    qd_index: tuple[int, ...]     # state index of each velocity
+    w_index: tuple[int, ...]      # the states that are not coordinates (velocities, extras)
+    qd_in_w: tuple[int, ...]      # position of each velocity in w_index
+    spread: CBlock                # T = Phi P (P symmetric, lower triangle read)
+    propagate: CBlock             # P = T Phi' + Qd
+    gain: CBlock                  # PHt = P H', S = H P H' + R (lower triangle)
+
+
+def _symmetric(n: int, access: str) -> tuple[sp.Matrix, dict[sp.Symbol, str]]:
+    """An n x n symmetric matrix of fresh symbols over the lower triangle of C array
+    ``access`` (row-major), and the symbols' C access text."""
+    syms = {(i, j): sp.Symbol(f"{access}_{i}_{j}") for i in range(n) for j in range(i + 1)}
+    mat = sp.Matrix(n, n, lambda i, j: syms[max(i, j), min(i, j)])
+    return mat, {s: f"{access}[{i * n + j}]" for (i, j), s in syms.items()}
+
+
+def _dense(rows: int, cols: int, access: str) -> tuple[sp.Matrix, dict[sp.Symbol, str]]:
+    """A rows x cols matrix of fresh symbols over the C array ``access`` (row-major)."""
+    syms = [[sp.Symbol(f"{access}_{i}_{j}") for j in range(cols)] for i in range(rows)]
+    return sp.Matrix(syms), {syms[i][j]: f"{access}[{i * cols + j}]"
+                             for i in range(rows) for j in range(cols)}
+
+
+def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
+    """The estimator's view-model, or None when the model has no ``control.sample_time``."""
+    from .estimator import estimator_design
+
+    d = estimator_design(b)
+    if d is None:
+        return None
+    c = _common(b, scalar)
+    dm = b.derived
+    nx, ny = dm.nx, len(dm.outputs)
+    lit = lambda v: c_literal(float(v), scalar)  # noqa: E731
+    states = [str(s) for s in dm.states]
+    idx = {s: i for i, s in enumerate(dm.states)}
+    q_index = tuple(idx[s] for s in dm.q)
+    qd_index = tuple(idx[s] for s in dm.qd)
+    w_index = tuple(i for i in range(nx) if i not in q_index)
+    P, p_names = _symmetric(nx, "e->P")
+    Phi, phi_names = _dense(nx, nx, "Phi")
+    T, t_names = _dense(nx, nx, "T")
+    spread = Phi * P
+    prop = T * Phi.T + sp.diag(*[sp.Float(v) for v in d.qd])
+    H = d.H
+    PHt = P * H.T
+    S = H * PHt + sp.diag(*[sp.Float(v) for v in d.r])
+    names = {s: f"e->{a}" if a.startswith("x[") else a for s, a in _state_names(dm).items()}
+    return EstimatorView(
+        c=c, dt=lit(d.dt), dt_text=f"{d.dt:.6g}", half_dt=lit(0.5 * d.dt),
+        h=lit(d.dt / d.substeps),
+        substeps=d.substeps, p0=tuple(map(lit, d.p0)),
+        noise=tuple((s, f"{q:.4g}", f"{p:.4g}")
+                    for s, q, p in zip(states, d.process, d.initial, strict=True)),
+        meas=tuple((lab, f"{m:.4g}")
+                   for lab, m in zip(b.spec.output_labels, d.measurement, strict=True)),
+        q_index=q_index, qd_index=qd_index, w_index=w_index,
+        qd_in_w=tuple(w_index.index(i) for i in qd_index),
+        spread=_block(c, _flat("T", spread), {**phi_names, **p_names}, temp_name="s"),
+        propagate=_block(c, [(f"e->P[{k}]", prop[i, j]) for i in range(nx) for j in range(i + 1)
+                             for k in dict.fromkeys((i * nx + j, j * nx + i))],
+                         {**t_names, **phi_names}, temp_name="s"),
+        gain=_block(c, _flat("PHt", PHt) + [(f"S[{i * ny + j}]", S[i, j]) for i in range(ny)
+                                            for j in range(i + 1)],
+                    {**names, **p_names}, temp_name="s"),
     )

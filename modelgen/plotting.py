@@ -12,12 +12,17 @@ import matplotlib.pyplot as plt  # noqa: E402
 from .controller import MODE_NAMES  # noqa: E402
 
 
-def plot_run(run, state_names, input_names, title: str, path: Path) -> None:
-    """Write a three-panel PNG of ``run`` to ``path``."""
+def plot_run(run, state_names, input_names, title: str, path: Path,
+             references: dict | None = None) -> None:
+    """Write a three-panel PNG of ``run`` to ``path``; ``references`` (state name -> x_ref at
+    each tick) are drawn dashed in their state's colour."""
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True,
                              gridspec_kw={"height_ratios": [3, 1.5, 1]})
     for i, n in enumerate(state_names):
-        axes[0].plot(run.t, run.x[:, i], label=n, lw=1)
+        (line,) = axes[0].plot(run.t, run.x[:, i], label=n, lw=1)
+        if references and n in references:
+            axes[0].plot(run.t, references[n], ls="--", lw=1, color=line.get_color(),
+                         label=f"{n} reference")
     axes[0].set_ylabel("state")
     axes[0].legend(loc="upper right", fontsize=8, ncol=2)
     for j, n in enumerate(input_names):

@@ -11,7 +11,7 @@ import re
 
 import jinja2
 
-from .lower import lower_controller, lower_header, lower_model
+from .lower import lower_controller, lower_estimator, lower_header, lower_model
 from .pipeline import Built
 from .printing import CBlock, c_literal
 
@@ -49,8 +49,9 @@ def generate(built: Built, scalar: str = "double") -> dict[str, str]:
     env = environment()
     p = built.spec.name
     header = lower_header(built, scalar)
+    est = lower_estimator(built, scalar)
     files = {
-        f"{p}.h": env.get_template("model.h.j2").render(h=header),
+        f"{p}.h": env.get_template("model.h.j2").render(h=header, est=est),
         f"{p}_internal.h": env.get_template("internal.h.j2").render(
             c=header.c, pi=c_literal(math.pi, scalar), two_pi=c_literal(2 * math.pi, scalar)),
         f"{p}_model.c": env.get_template("model.c.j2").render(v=lower_model(built, scalar)),
@@ -58,4 +59,6 @@ def generate(built: Built, scalar: str = "double") -> dict[str, str]:
     if built.design is not None:
         files[f"{p}_controller.c"] = env.get_template("controller.c.j2").render(
             v=lower_controller(built, scalar))
+    if est is not None:
+        files[f"{p}_estimator.c"] = env.get_template("estimator.c.j2").render(v=est)
     return {name: _tidy(text) for name, text in files.items()}

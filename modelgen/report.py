@@ -50,6 +50,10 @@ def analysis_dict(b: Built) -> dict:
             bal["S"] = _m(g.S)
         if g.poles is not None:
             bal["poles"] = _eig(g.poles)
+        if g.Ki is not None:  # method pid: K is the PD part, the eigenvalues the augmented loop's
+            bal["pid"] = g.pid
+            bal["Ki"] = _m(g.Ki)
+            bal["integrated_states"] = [str(dm.states[i]) for i in g.integrated]
         out["balance"] = bal
         if de.pole_placement is not None:
             p = de.pole_placement

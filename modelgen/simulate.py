@@ -1,8 +1,11 @@
 """Closed-loop simulation of the generated controller on the model's plant.
 
 The controller runs every ``sample_time`` (its input held in between); the plant is integrated
-with RK4 at a finer step. The plant is the generated C (``plant="c"``, fast) or the Python
-reference (``plant="python"``, independent of the generated code).
+with RK4 at a finer step. With ``plant="c"`` the whole loop runs in one C call
+(:mod:`modelgen.closedloop`: the generated controller on the generated plant equations); with
+``plant="python"`` the plant is the Python reference (independent of the generated code),
+stepped from a Python loop. A plant that blows up is never silent: :class:`Run` carries the
+divergence flag and time.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from .pipeline import Built
 ANGLE_TOL = 0.05
 VELOCITY_TOL = 0.1
 HOLD_TIME = 3.0
+FREE_COORDINATE_TOL = 0.3  # rad, e.g. the Furuta arm
 
 
 @dataclass(frozen=True)
@@ -26,6 +30,8 @@ class Run:
     x: np.ndarray      # state at each tick, (N, NX)
     u: np.ndarray      # input applied from each tick, (N, NU)
     mode: np.ndarray   # mode at each tick, (N,)
+    diverged: bool = False            # the plant state became non-finite (the run stops there)
+    t_diverged: float | None = None   # when it did
 
 
 def initial_state(built: Built, overrides: dict[str, float] | None = None,
@@ -46,16 +52,39 @@ def simulate(built: Built, x0, duration: float, *, plant: str = "c", substeps: i
     Parameters
     ----------
     plant : "c" or "python"
-        Which implementation integrates the plant.
+        Which implementation integrates the plant: ``"c"`` runs the whole loop in C (the
+        generated controller and plant equations, :class:`~modelgen.closedloop.ClosedLoop`);
+        ``"python"`` steps the Python reference plant from a Python loop.
     substeps : int
         RK4 steps of the plant per controller period.
     controller : object with ``step(x, t) -> (u, mode)``, optional
-        Defaults to the generated C controller.
+        Defaults to the generated C controller. Given one, the loop runs in Python (with the
+        generated C plant for ``plant="c"``).
+
+    Returns
+    -------
+    Run
+        One row per controller tick; when the plant state turns non-finite the run stops after
+        the tick whose integration failed, with ``diverged`` set and ``t_diverged`` the time.
     """
-    dt = built.spec.control.sample_time or 0.01
+    if plant not in ("c", "python"):
+        raise ValueError(f"plant must be 'c' or 'python', not {plant!r}")
+    if plant == "c" and controller is None:
+        from .closedloop import closed_loop
+
+        r = closed_loop(built, substeps=substeps).run(x0, duration, open_loop=open_loop)
+        return Run(r.t, r.x, r.u, r.mode, r.diverged, r.t_diverged)
     cm = build_c(built)
     ctl = controller or cm.controller()
     stepper = cm.rk4_step if plant == "c" else built.numeric.rk4_step
+    return python_loop(built, x0, duration, stepper, ctl, substeps=substeps, open_loop=open_loop)
+
+
+def python_loop(built: Built, x0, duration: float, stepper, controller, *, substeps: int = 10,
+                open_loop: bool = False) -> Run:
+    """The closed loop stepped from Python: ``controller.step(x, t)`` every period, the input
+    held for ``substeps`` calls of ``stepper(x, u, h)``; stops at a non-finite state."""
+    dt = built.spec.control.sample_time or 0.01
     n = int(round(duration / dt)) + 1
     nx, nu = built.derived.nx, built.derived.nu
     T, X, U, MODE = np.zeros(n), np.zeros((n, nx)), np.zeros((n, nu)), np.zeros(n, dtype=int)
@@ -66,15 +95,15 @@ def simulate(built: Built, x0, duration: float, *, plant: str = "c", substeps: i
         if open_loop:
             u, mode = np.zeros(nu), 1
         else:
-            u, mode = ctl.step(x, t)
+            u, mode = controller.step(x, t)
         T[k], X[k], U[k], MODE[k] = t, x, u, mode
         if k == n - 1:
             break
-        for _ in range(substeps):
+        for s in range(substeps):
             x = stepper(x, u, h)
-        if not np.all(np.isfinite(x)):
-            T, X, U, MODE = T[: k + 1], X[: k + 1], U[: k + 1], MODE[: k + 1]
-            break
+            if not np.all(np.isfinite(x)):
+                return Run(T[: k + 1], X[: k + 1], U[: k + 1], MODE[: k + 1], True,
+                           t + (s + 1) * h)
     return Run(T, X, U, MODE)
 
 
@@ -122,3 +151,9 @@ def free_coordinates(built: Built) -> list[int]:
     idx = {s: i for i, s in enumerate(dm.states)}
     per = periodic_coordinates(dm)
     return [idx[q] for q in dm.q if q in per and not any(e.has(q) for e in exprs)]
+
+
+def position_tolerances(built: Built) -> dict[int, float]:
+    """Per-state position tolerances of the settle criterion: a free coordinate with no
+    restoring law (the Furuta arm) may settle within 0.3 rad of its start."""
+    return {i: FREE_COORDINATE_TOL for i in free_coordinates(built)}

@@ -71,11 +71,13 @@ class Balance:
     """The balance design request."""
 
     equilibrium: str
-    method: str  # lqr | dlqr | place | acker
+    method: str  # lqr | dlqr | place | acker | pid
     Q: tuple[tuple[float, ...], ...] | None = None
     R: tuple[tuple[float, ...], ...] | None = None
     poles: tuple[complex, ...] | None = None
     reference: Mapping[str, sp.Expr] = field(default_factory=dict)
+    #: method pid: coordinate -> (kp, ki, kd), in the order of the file
+    pid: Mapping[str, tuple[float, float, float]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -101,12 +103,28 @@ class Switch:
 
 
 @dataclass(frozen=True)
+class Estimator:
+    """The state estimator's noise levels (``control.estimator``); what is not given is None
+    and gets the documented default (:mod:`modelgen.estimator`).
+
+    ``process_noise`` and ``initial_std`` map state names, ``measurement_noise`` output
+    indices, to standard deviations; ``substeps`` is the number of RK4 steps per tick.
+    """
+
+    process_noise: Mapping[str, float] = field(default_factory=dict)
+    measurement_noise: Mapping[int, float] = field(default_factory=dict)
+    initial_std: Mapping[str, float] = field(default_factory=dict)
+    substeps: int | None = None
+
+
+@dataclass(frozen=True)
 class Control:
     sample_time: float | None = None
     limits: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     balance: Balance | None = None
     swingup: Swingup | None = None
     switch: Switch | None = None
+    estimator: Estimator | None = None
 
 
 @dataclass(frozen=True)

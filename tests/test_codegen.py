@@ -193,8 +193,9 @@ def test_links_with_only_libm_and_runs(compiled: dict, path: Path, scalar: str,
 # -- symbols ---------------------------------------------------------------------------------
 @pytest.mark.parametrize(("path", "scalar"), CASES)
 def test_no_heap_stdio_or_exit(compiled: dict, path: Path, scalar: str) -> None:
-    undefined = {row[-1] for o in _objects(compiled, path, scalar) for row in _nm("-u", o)
-                 if len(row) >= 2}
+    objs = _objects(compiled, path, scalar)
+    defined = {row[-1] for o in objs for row in _nm("--defined-only", o) if len(row) >= 3}
+    undefined = {row[-1] for o in objs for row in _nm("-u", o) if len(row) >= 2} - defined
     assert not undefined & FORBIDDEN, f"{model_id(path)} ({scalar}): uses {undefined & FORBIDDEN}"
     unexpected = undefined - ALLOWED_UNDEFINED
     assert not unexpected, (f"{model_id(path)} ({scalar}): undefined symbols beyond libm: "

@@ -364,6 +364,7 @@ def test_closed_loop_lockstep(path: Path, start: str) -> None:
     num = built(path).numeric
     cm = c_model(path, "double")
     cc, pc = cm.controller(), py_controller(path)
+    pc.reset()  # a stateful controller (the PID's integrators): start both from init
     dt = sample_time(path)
     nsub = plant_substeps(path, dt)
     x_c = lockstep_start(path, start)

@@ -1,6 +1,7 @@
 """The generated controller in the firmware loop (firmware_sim/app) on the host and on QEMU.
 
-Balance from near upright on both targets; the Cortex-M4F run and the host build of the same
+Swing-up from down with encoder feedback only (the generated EKF) on both targets, also with
+encoder noise and a one-tick actuator delay; the Cortex-M4F run and the host build of the same
 float code fed the same encoder counts agree tick by tick; size, heap and stack budgets of the
 generated code. Tests needing arm-none-eabi-gcc / qemu-system-arm skip without them, except in
 CI (``CI`` set), where a missing tool is a failure.
@@ -18,13 +19,13 @@ import pytest
 
 from modelgen import toolchain as tc
 from modelgen.cli import main
-from modelgen.firmware import csv_columns, replay_on_host, run_firmware
+from modelgen.firmware import GENERATED, csv_columns, replay_on_host, run_firmware
 from modelgen.pipeline import build
 
 ROOT = Path(__file__).resolve().parents[1]
-#: model -> (state index of the pole angle, seconds of a balance run)
-BALANCE = {"cartpole": (2, 5.0), "pendubot": (1, 4.0), "furuta": (1, 5.0)}
-SWINGUP_DURATION = 15.0
+#: model -> seconds of a run from rest at the down equilibrium: the settle time (1 to 3.4 s)
+#: plus the 3 s hold of the swing-up criterion, with a margin
+DURATION = {"cartpole": 7.5, "furuta": 5.0, "pendubot": 5.0}
 HEAP = {"malloc", "free", "calloc", "realloc", "_malloc_r", "_free_r", "_sbrk"}
 
 
@@ -55,37 +56,82 @@ def built(model: str):
     return _BUILT[model]
 
 
-def upright_plus(model: str) -> np.ndarray:
-    b = built(model)
-    x0 = np.array(b.analysis.equilibria[b.design.equilibrium], dtype=float)
-    x0[BALANCE[model][0]] += 0.05
-    return x0
-
-
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory):
-    """Balance runs, built and run once per (model, target)."""
+    """Swing-up runs from rest at the down equilibrium (encoder feedback only, float), built
+    and run once per (model, target)."""
     def get(model: str, target: str):
         (require_gcc if target == "host" else require_arm)()
         if (model, target) not in _RUNS:
             out = tmp_path_factory.mktemp(f"{model}-{target}")
-            _RUNS[model, target] = run_firmware(built(model), target, BALANCE[model][1], out,
-                                                upright_plus(model))
+            _RUNS[model, target] = run_firmware(built(model), target, DURATION[model], out)
         return _RUNS[model, target]
     return get
 
 
-@pytest.mark.parametrize("target", ["host", "cortex-m4f"])
-@pytest.mark.parametrize("model", sorted(BALANCE))
-def test_balance_settles(runs, model: str, target: str) -> None:
-    r = runs(model, target)
+def assert_swings_up_within_limits(model: str, r) -> None:
+    """The swing-up issue's criterion (settle_time: within 0.05 of upright, velocities below
+    0.1, in BALANCE, held to the end, which is >= 3 s later), the input within its limit and,
+    for the cart-pole, the cart within 0.5 m."""
+    b = built(model)
     assert r.summary["settled"], r.summary
-    assert r.summary["settle_time"] < 2.0
-    assert len(r.t) == int(round(BALANCE[model][1] / built(model).spec.control.sample_time)) + 1
-    assert set(r.mode) == {2}
+    assert r.summary["settle_time"] <= r.t[-1] - 3.0, r.summary
+    assert 0 in set(r.mode) and r.mode[-1] == 2
+    lo, hi = next(iter(b.spec.control.limits.values()))
+    tol = 2e-7 * max(abs(lo), abs(hi))  # the float limit, as the firmware has it, logged %.9g
+    assert np.all(r.u >= lo - tol) and np.all(r.u <= hi + tol)
+    if model == "cartpole":
+        assert np.max(np.abs(r.x[:, 0])) <= 0.5
+
+
+@pytest.mark.parametrize("target", ["host", "cortex-m4f"])
+@pytest.mark.parametrize("model", sorted(DURATION))
+def test_swingup_from_down(runs, model: str, target: str) -> None:
+    r = runs(model, target)
+    assert_swings_up_within_limits(model, r)
+    assert len(r.t) == int(round(DURATION[model] / built(model).spec.control.sample_time)) + 1
     header = r.csv.read_text().splitlines()[0].split(",")
     assert header == csv_columns(built(model))
     assert r.json.exists()
+    # the estimate (from the encoders only) tracks the simulated state once settled
+    late = r.t >= r.summary["settle_time"]
+    assert np.max(np.abs(r.xhat[late] - r.x[late])) < 0.1
+
+
+@pytest.mark.parametrize("target", ["host", "cortex-m4f"])
+def test_pendubot_with_noise_and_delay(target: str, tmp_path: Path) -> None:
+    """Encoder noise of 1 count (std-dev) and a one-tick actuator delay: the estimator
+    predicts with the input from two ticks back (the one applied while the delayed
+    measurement was taken) and the controller acts on the estimate one tick ahead."""
+    model = "pendubot"
+    (require_gcc if target == "host" else require_arm)()
+    r = run_firmware(built(model), target, DURATION[model], tmp_path, noise_counts=1.0,
+                     delay_ticks=1)
+    assert_swings_up_within_limits(model, r)
+
+
+@pytest.mark.parametrize("model", ["cartpole", "furuta"])
+def test_noise_and_delay_on_host(model: str, tmp_path: Path) -> None:
+    require_gcc()
+    r = run_firmware(built(model), "host", DURATION[model], tmp_path, noise_counts=1.0,
+                     delay_ticks=1)
+    assert_swings_up_within_limits(model, r)
+
+
+def test_delay_compensation_is_what_makes_the_estimate_right(tmp_path: Path) -> None:
+    """Furuta with a one-tick actuator delay: the estimator told of it (predicting with the
+    input from two ticks back) tracks the swing-up far better than one predicting with the
+    last command (measured: velocity RMS error 0.005-0.009 against 0.2-0.36 rad/s)."""
+    require_gcc()
+    b = built("furuta")
+    rms = {}
+    for comp in (True, False):
+        r = run_firmware(b, "host", 1.0, tmp_path / str(comp), delay_ticks=1,
+                         compensate_delay=comp)
+        swing = r.mode == 0
+        rms[comp] = np.sqrt(np.mean((r.xhat[swing] - r.x[swing]) ** 2, axis=0))
+    vel = b.numeric.iqd
+    assert np.all(rms[True][vel] * 5 < rms[False][vel]), rms
 
 
 def _mismatch(host: np.ndarray, arm: np.ndarray, rel: float) -> np.ndarray:
@@ -95,14 +141,14 @@ def _mismatch(host: np.ndarray, arm: np.ndarray, rel: float) -> np.ndarray:
     return np.argwhere(np.abs(host - arm) > tol)
 
 
-@pytest.mark.parametrize("model", sorted(BALANCE))
+@pytest.mark.parametrize("model", sorted(DURATION))
 def test_arm_and_host_agree_step_for_step(runs, model: str, tmp_path: Path) -> None:
     """Every tick of the Cortex-M4F run against the host build of the same float code, fed the
     same encoder counts and started from the same estimator state and held input.
 
     Tolerance 1e-5 * max(|a|, |b|, column scale): newlib's sinf/cosf differ from glibc's in the
-    last bits (the model-based estimator calls them), and a value crossing zero has no usable
-    relative error of its own. Observed: <= 2e-8.
+    last bits (the estimator's model calls them), and a value crossing zero has no usable
+    relative error of its own. The covariance is not restored: it evolves alike on both.
     """
     arm = runs(model, "cortex-m4f")
     host = replay_on_host(built(model), arm, tmp_path, stepwise=True)
@@ -113,11 +159,10 @@ def test_arm_and_host_agree_step_for_step(runs, model: str, tmp_path: Path) -> N
     assert bad.size == 0, f"first mismatch at tick {bad[0][0]}, column {bad[0][1]}"
 
 
-@pytest.mark.parametrize("model", sorted(BALANCE))
+@pytest.mark.parametrize("model", sorted(DURATION))
 def test_arm_and_host_agree_on_a_free_replay(runs, model: str, tmp_path: Path) -> None:
     """The host build run freely on the recorded counts: the estimator's memory accumulates the
-    libm last-bit differences (pendubot at 1 kHz: up to ~8e-5 of the column scale; cartpole
-    and furuta: bit-identical), but they stay bounded and the modes agree."""
+    libm last-bit differences, but they stay bounded and the modes agree."""
     arm = runs(model, "cortex-m4f")
     host = replay_on_host(built(model), arm, tmp_path)
     mine = np.column_stack([arm.t, arm.xhat, arm.u, arm.mode])
@@ -126,7 +171,7 @@ def test_arm_and_host_agree_on_a_free_replay(runs, model: str, tmp_path: Path) -
     assert bad.size == 0, f"first mismatch at tick {bad[0][0]}, column {bad[0][1]}"
 
 
-@pytest.mark.parametrize("model", sorted(BALANCE))
+@pytest.mark.parametrize("model", sorted(DURATION))
 def test_host_and_arm_closed_loops_both_settle_alike(runs, model: str) -> None:
     """The full closed loops (float plant on each target) drift apart once an encoder count
     flips, but settle alike."""
@@ -135,7 +180,7 @@ def test_host_and_arm_closed_loops_both_settle_alike(runs, model: str) -> None:
     np.testing.assert_array_equal(arm.counts[:50], host.counts[:50])
 
 
-@pytest.mark.parametrize("model", sorted(BALANCE))
+@pytest.mark.parametrize("model", sorted(DURATION))
 def test_generated_code_budget(runs, model: str) -> None:
     r = runs(model, "cortex-m4f")
     gen = r.summary["sizes"]["generated"]
@@ -144,18 +189,18 @@ def test_generated_code_budget(runs, model: str) -> None:
     assert image["text"] > gen["text"]
 
 
-@pytest.mark.parametrize("model", sorted(BALANCE))
+@pytest.mark.parametrize("model", sorted(DURATION))
 def test_no_heap_in_generated_and_app_objects(runs, model: str) -> None:
     r = runs(model, "cortex-m4f")
     tools = tc.arm_tools()
     assert tools is not None
-    for obj in (f"{model}_model.o", f"{model}_controller.o", "estimator.o", "app.o"):
+    for obj in (*(f"{model}_{part}.o" for part in GENERATED), "app.o"):
         undefined = subprocess.run([tools.nm, "-u", str(r.build_dir / obj)], capture_output=True,
                                    text=True, check=True).stdout.split()
         assert not HEAP & set(undefined), (obj, undefined)
 
 
-@pytest.mark.parametrize("model", sorted(BALANCE))
+@pytest.mark.parametrize("model", sorted(DURATION))
 def test_control_step_stack(runs, model: str) -> None:
     r = runs(model, "cortex-m4f")
     bound = tc.worst_stack(r.build_dir, "fw_control_step")
@@ -163,35 +208,44 @@ def test_control_step_stack(runs, model: str) -> None:
     assert 0 < bound.bytes < 1024, bound
     assert bound.bytes == r.summary["stack"]["fw_control_step"]
     assert r.summary["stack"][f"{model}_controller_step"] <= bound.bytes
-
-
-@pytest.mark.parametrize("target", ["host", "cortex-m4f"])
-@pytest.mark.parametrize("model", ["cartpole", "furuta", "pendubot"])
-def test_swingup_from_down(model: str, target: str, tmp_path: Path) -> None:
-    (require_gcc if target == "host" else require_arm)()
-    b = built(model)
-    if b.spec.control.swingup is None:
-        pytest.skip(f"{model} has no control.swingup")
-    r = run_firmware(b, target, SWINGUP_DURATION, tmp_path)  # x0: the down equilibrium
-    assert r.summary["settled"], r.summary
-    assert 0 in set(r.mode) and r.mode[-1] == 2
+    assert r.summary["stack"][f"{model}_estimator_step"] <= bound.bytes
 
 
 def test_cli_runs_on_host(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     require_gcc()
     rc = main(["firmware", str(ROOT / "models" / "cartpole.yaml"), "--target", "host",
-               "--duration", "0.5", "--out", str(tmp_path), "--x0", "theta=0.05"])
+               "--duration", "0.5", "--out", str(tmp_path), "--x0", "theta=0.05",
+               "--noise-counts", "1", "--delay-ticks", "1"])
     assert rc == 0
     assert (tmp_path / "cartpole_firmware.csv").exists()
     assert (tmp_path / "cartpole_firmware.json").exists()
-    assert '"target": "host"' in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert '"target": "host"' in out and '"delay_ticks": 1' in out
 
 
 @pytest.mark.parametrize("args", [["--target", "fpga"], ["--target", "host", "--duration", "0"],
-                                  ["--target", "host", "--x0", "nope=1"]])
+                                  ["--target", "host", "--x0", "nope=1"],
+                                  ["--target", "host", "--delay-ticks", "2"],
+                                  ["--target", "host", "--noise-counts", "-1"]])
 def test_cli_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                            args: list[str]) -> None:
     rc = main(["firmware", str(ROOT / "models" / "cartpole.yaml"), "--out", str(tmp_path), *args])
     assert rc == 2
     assert capsys.readouterr().err.startswith("error: ")
     assert not list(tmp_path.iterdir())
+
+
+def test_outputs_must_be_encoder_coordinates(tmp_path: Path) -> None:
+    """The firmware measures encoders: an output that is not a coordinate is refused at its
+    key, before anything is built."""
+    from modelgen.errors import ModelError
+    from modelgen.firmware import glue_header
+
+    text = (ROOT / "models" / "furuta.yaml").read_text().replace(
+        "outputs: [theta1, theta2]", "outputs: [theta1, sin(theta2)]")
+    model = tmp_path / "furuta.yaml"
+    model.write_text(text)
+    b = build(model)
+    with pytest.raises(ModelError) as exc:
+        glue_header(b, np.zeros(b.derived.nx), 10)
+    assert ": outputs.1: " in str(exc.value)

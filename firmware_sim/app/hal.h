@@ -24,10 +24,11 @@ void hal_write_actuator(const model_real u[]);
 void hal_log(model_real t, const model_real xhat[], const model_real u[], int mode);
 
 #if defined(FW_REPLAY_RESTORE)
-/* Test hook of hal_replay.c: before tick k > 0, overwrite the estimator state x (MODEL_NX) and
- * the held input u (MODEL_NU) with those a recorded run logged at tick k - 1, so every tick is
- * compared from the same starting point (no accumulation of libm rounding differences). */
-void hal_replay_restore(long k, model_real x[], model_real u[]);
+/* Test hook of hal_replay.c: before tick k > 0, overwrite the estimate x (MODEL_NX) and the
+ * input history u_hist (u_hist[d]: the command of tick k - 1 - d) with what a recorded run
+ * logged, so every tick is compared from the same starting point (no accumulation of libm
+ * rounding differences in the estimate). */
+void hal_replay_restore(long k, model_real x[], model_real u_hist[][MODEL_NU]);
 #endif
 
 #endif /* FW_HAL_H */

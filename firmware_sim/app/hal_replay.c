@@ -4,7 +4,8 @@
  * The counts come from fw_replay_data.h (REPLAY_TICKS rows of MODEL_NQ counts, written by
  * modelgen.firmware); stdout: CSV t, estimate, input, mode.  With FW_REPLAY_RESTORE the data
  * also hold the recorded estimate and input per tick (replay_xhat, replay_u) and every tick
- * starts from the recorded state of the tick before (hal_replay_restore).
+ * starts from the recorded estimate of the tick before and the recorded input history
+ * (hal_replay_restore); the covariance is not restored (it evolves alike on both).
  */
 #include <stdio.h>
 
@@ -29,17 +30,19 @@ void hal_read_encoders(int32_t counts[])
 }
 
 #if defined(FW_REPLAY_RESTORE)
-void hal_replay_restore(long k, model_real x[], model_real u[])
+void hal_replay_restore(long k, model_real x[], model_real u_hist[][MODEL_NU])
 {
-    int i;
+    int i, d;
     if (k <= 0) {
         return;
     }
     for (i = 0; i < MODEL_NX; ++i) {
         x[i] = replay_xhat[k - 1][i];
     }
-    for (i = 0; i < MODEL_NU; ++i) {
-        u[i] = replay_u[k - 1][i];
+    for (d = 0; d <= FW_DELAY_TICKS; ++d) {
+        for (i = 0; i < MODEL_NU; ++i) {
+            u_hist[d][i] = k - 1 - d >= 0 ? replay_u[k - 1 - d][i] : (model_real)0;
+        }
     }
 }
 #endif

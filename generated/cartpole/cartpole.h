@@ -77,9 +77,42 @@ typedef struct {
 } cartpole_controller;
 
 void cartpole_controller_init(cartpole_controller *c);
-/* u = law(x, t) for the mode the switcher picks, saturated; returns that mode */
+/*
+ * u = law(x, t) for the mode the switcher picks, saturated; returns that mode. Safe for any
+ * x and t: FAULT, with u = 0 saturated, when a state is not finite or beyond its bound
+ *   |x| <= 1000
+ *   |x_dot| <= 10000
+ *   |theta| <= 10000
+ *   |theta_dot| <= 10000
+ * when a quantity a law divides by nears zero, or when a law's output is not finite.
+ */
 int cartpole_controller_step(cartpole_controller *c, const cartpole_real x[], cartpole_real t,
                              cartpole_real u[]);
+
+/*
+ * State estimator (cartpole_estimator.c): extended Kalman filter from the measured outputs
+ * y only, sample time 0.01 s. Owned by the caller; x is the estimate, P its
+ * covariance (NX x NX, row-major, symmetric). init: start from x0 (non-finite entries taken as 0) with
+ * the initial covariance. step: predict over one sample time with u, the input that was
+ * applied over that interval (none on the first step after init), then update with y
+ * (NY, measured now); xhat gets the estimate. Returns status bits: REJECTED when y was not
+ * finite (prediction only), RESET when the estimate or covariance went bad (back to the
+ * estimate before the step and the initial covariance). xhat is always finite.
+ */
+#define CARTPOLE_EST_OK 0
+#define CARTPOLE_EST_REJECTED 1
+#define CARTPOLE_EST_RESET 2
+
+typedef struct {
+    cartpole_real x[CARTPOLE_NX]; /* the estimate */
+    cartpole_real P[CARTPOLE_NX * CARTPOLE_NX]; /* its covariance */
+    int started; /* 0 until the first step after init */
+    int status; /* status bits of the last step */
+} cartpole_estimator;
+
+void cartpole_estimator_init(cartpole_estimator *e, const cartpole_real x0[]);
+int cartpole_estimator_step(cartpole_estimator *e, const cartpole_real y[], const cartpole_real u[],
+                           cartpole_real xhat[]);
 
 #ifdef __cplusplus
 }

@@ -5,8 +5,13 @@
  */
 
 /*
- * The controller: a switcher picks the mode (balance, coast, swing-up; fault for a non-finite
- * state), the mode's law gives u, and u is saturated to the limits in every mode.
+ * The controller: a switcher picks the mode (balance, coast, swing-up), the mode's law gives
+ * u, and u is saturated to the limits in every mode.
+ *
+ * Safe for any input: FAULT (u = 0, saturated: the limit nearest 0 when 0 is outside them)
+ * when a state is not finite or beyond its bound (cartpole_x_bound), when a quantity a law
+ * divides by is near zero (its guard, checked before the division), or when a law's output
+ * is not finite. No division by a state-dependent quantity happens unchecked.
  */
 #include <math.h>
 
@@ -28,73 +33,99 @@ static const cartpole_real cartpole_u_eq[CARTPOLE_NU] = { 0.0 };
 static const cartpole_real cartpole_u_min[CARTPOLE_NU] = { -5.0 };
 static const cartpole_real cartpole_u_max[CARTPOLE_NU] = { 5.0 };
 
-static int cartpole_all_finite(const cartpole_real x[])
+/* |x[i]| the controller accepts; beyond it, or not finite, is FAULT */
+static const cartpole_real cartpole_x_bound[CARTPOLE_NX] = {
+    1000.0, 10000.0, 10000.0, 10000.0
+};
+
+/* every state finite and within its bound (a NaN fails the comparison) */
+static int cartpole_state_ok(const cartpole_real x[])
 {
     int i;
     for (i = 0; i < CARTPOLE_NX; ++i) {
-        if (!isfinite(x[i])) {
+        if (!(fabs(x[i]) <= cartpole_x_bound[i])) {
             return 0;
         }
     }
     return 1;
 }
 
-/* clamp every input to its limits; a NaN input becomes 0 (clamped) */
+/* every input finite */
+static int cartpole_output_ok(const cartpole_real u[])
+{
+    int i;
+    for (i = 0; i < CARTPOLE_NU; ++i) {
+        if (!isfinite(u[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* clamp every input to its limits */
 static void cartpole_saturate(cartpole_real u[])
 {
     int i;
     for (i = 0; i < CARTPOLE_NU; ++i) {
-        cartpole_real v = u[i] == u[i] ? u[i] : 0.0;
-        if (v < cartpole_u_min[i]) {
-            v = cartpole_u_min[i];
+        if (u[i] < cartpole_u_min[i]) {
+            u[i] = cartpole_u_min[i];
         }
-        if (v > cartpole_u_max[i]) {
-            v = cartpole_u_max[i];
+        if (u[i] > cartpole_u_max[i]) {
+            u[i] = cartpole_u_max[i];
         }
-        u[i] = v;
     }
 }
 
+/* the switcher: balance, coast, else swing-up (FAULT where a condition is singular) */
 static int cartpole_select_mode(const cartpole_real x[], cartpole_real t)
 {
     int flag;
     (void)t;
     {
-    flag = (fabs(cartpole_wrap(x[2])) < 0.5 ? 1.0 : 0.0);
+        flag = (fabs(cartpole_wrap(x[2])) < 0.5 ? 1.0 : 0.0);
     }
     if (flag) {
         return CARTPOLE_MODE_BALANCE;
     }
+
     return CARTPOLE_MODE_SWINGUP;
 }
 
-/* u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi] */
-static void cartpole_balance(const cartpole_real x[], cartpole_real t, cartpole_real u[])
+/*
+ * u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi].
+ * Returns 0 where the reference is singular.
+ */
+static int cartpole_balance(cartpole_controller *c, const cartpole_real x[], cartpole_real t, cartpole_real u[])
 {
     cartpole_real dx[CARTPOLE_NX];
     int i, j;
     const cartpole_real *xref = cartpole_x_eq;
+    const cartpole_real *uref = cartpole_u_eq;
     (void)t;
+    (void)c;
     for (i = 0; i < CARTPOLE_NX; ++i) {
         dx[i] = x[i] - xref[i];
     }
     dx[2] = cartpole_wrap(dx[2]);
     for (i = 0; i < CARTPOLE_NU; ++i) {
-        cartpole_real acc = cartpole_u_eq[i];
+        cartpole_real acc = uref[i];
         for (j = 0; j < CARTPOLE_NX; ++j) {
             acc -= cartpole_K[i * CARTPOLE_NX + j] * dx[j];
         }
         u[i] = acc;
     }
+    return 1;
 }
 
-/* the swing-up law, before saturation */
-static void cartpole_swingup(const cartpole_real x[], cartpole_real t, cartpole_real u[])
+/* the swing-up law, before saturation; returns 0 where it is singular */
+static int cartpole_swingup(const cartpole_real x[], cartpole_real t, cartpole_real u[])
 {
     (void)t; /* not needed by this model */
     const cartpole_real t0 = cos(x[2]);
     const cartpole_real t1 = 85000.0*pow(x[0], 11.0) + 15.5*x[0] + 0.6*x[1] + 5.0*(-0.3820014*t0 - 0.00696255*x[3]*x[3] + 0.3820014)*cartpole_sign(x[3]*t0);
     u[0] = (t1 == 0.0 ? 1.0 : -t1);
+
+    return 1;
 }
 
 void cartpole_controller_init(cartpole_controller *c)
@@ -105,19 +136,25 @@ void cartpole_controller_init(cartpole_controller *c)
 int cartpole_controller_step(cartpole_controller *c, const cartpole_real x[], cartpole_real t, cartpole_real u[])
 {
     int i;
-    int mode = cartpole_all_finite(x) ? cartpole_select_mode(x, t) : CARTPOLE_MODE_FAULT;
+    int mode = cartpole_state_ok(x) ? cartpole_select_mode(x, t) : CARTPOLE_MODE_FAULT;
     switch (mode) {
     case CARTPOLE_MODE_BALANCE:
-        cartpole_balance(x, t, u);
+        if (!cartpole_balance(c, x, t, u) || !cartpole_output_ok(u)) {
+            mode = CARTPOLE_MODE_FAULT;
+        }
         break;
     case CARTPOLE_MODE_SWINGUP:
-        cartpole_swingup(x, t, u);
+        if (!cartpole_swingup(x, t, u) || !cartpole_output_ok(u)) {
+            mode = CARTPOLE_MODE_FAULT;
+        }
         break;
-    default: /* coast and fault: no drive */
+    default:
+        break;
+    }
+    if (mode == CARTPOLE_MODE_COAST || mode == CARTPOLE_MODE_FAULT) { /* no drive */
         for (i = 0; i < CARTPOLE_NU; ++i) {
             u[i] = 0.0;
         }
-        break;
     }
     cartpole_saturate(u);
     c->mode = mode;

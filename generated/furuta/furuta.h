@@ -79,9 +79,43 @@ typedef struct {
 } furuta_controller;
 
 void furuta_controller_init(furuta_controller *c);
-/* u = law(x, t) for the mode the switcher picks, saturated; returns that mode */
+/*
+ * u = law(x, t) for the mode the switcher picks, saturated; returns that mode. Safe for any
+ * x and t: FAULT, with u = 0 saturated, when a state is not finite or beyond its bound
+ *   |theta1| <= 10000
+ *   |theta2| <= 10000
+ *   |theta1_dot| <= 10000
+ *   |theta2_dot| <= 10000
+ *   |i| <= 1e+06
+ * when a quantity a law divides by nears zero, or when a law's output is not finite.
+ */
 int furuta_controller_step(furuta_controller *c, const furuta_real x[], furuta_real t,
                            furuta_real u[]);
+
+/*
+ * State estimator (furuta_estimator.c): extended Kalman filter from the measured outputs
+ * y only, sample time 0.00666667 s. Owned by the caller; x is the estimate, P its
+ * covariance (NX x NX, row-major, symmetric). init: start from x0 (non-finite entries taken as 0) with
+ * the initial covariance. step: predict over one sample time with u, the input that was
+ * applied over that interval (none on the first step after init), then update with y
+ * (NY, measured now); xhat gets the estimate. Returns status bits: REJECTED when y was not
+ * finite (prediction only), RESET when the estimate or covariance went bad (back to the
+ * estimate before the step and the initial covariance). xhat is always finite.
+ */
+#define FURUTA_EST_OK 0
+#define FURUTA_EST_REJECTED 1
+#define FURUTA_EST_RESET 2
+
+typedef struct {
+    furuta_real x[FURUTA_NX]; /* the estimate */
+    furuta_real P[FURUTA_NX * FURUTA_NX]; /* its covariance */
+    int started; /* 0 until the first step after init */
+    int status; /* status bits of the last step */
+} furuta_estimator;
+
+void furuta_estimator_init(furuta_estimator *e, const furuta_real x0[]);
+int furuta_estimator_step(furuta_estimator *e, const furuta_real y[], const furuta_real u[],
+                         furuta_real xhat[]);
 
 #ifdef __cplusplus
 }

@@ -5,8 +5,13 @@
  */
 
 /*
- * The controller: a switcher picks the mode (balance, coast, swing-up; fault for a non-finite
- * state), the mode's law gives u, and u is saturated to the limits in every mode.
+ * The controller: a switcher picks the mode (balance, coast, swing-up), the mode's law gives
+ * u, and u is saturated to the limits in every mode.
+ *
+ * Safe for any input: FAULT (u = 0, saturated: the limit nearest 0 when 0 is outside them)
+ * when a state is not finite or beyond its bound (furuta_x_bound), when a quantity a law
+ * divides by is near zero (its guard, checked before the division), or when a law's output
+ * is not finite. No division by a state-dependent quantity happens unchecked.
  */
 #include <math.h>
 
@@ -29,74 +34,101 @@ static const furuta_real furuta_u_eq[FURUTA_NU] = { 0.0 };
 static const furuta_real furuta_u_min[FURUTA_NU] = { -10.0 };
 static const furuta_real furuta_u_max[FURUTA_NU] = { 10.0 };
 
-static int furuta_all_finite(const furuta_real x[])
+/* |x[i]| the controller accepts; beyond it, or not finite, is FAULT */
+static const furuta_real furuta_x_bound[FURUTA_NX] = {
+    10000.0, 10000.0, 10000.0, 10000.0,
+1000000.0
+};
+
+/* every state finite and within its bound (a NaN fails the comparison) */
+static int furuta_state_ok(const furuta_real x[])
 {
     int i;
     for (i = 0; i < FURUTA_NX; ++i) {
-        if (!isfinite(x[i])) {
+        if (!(fabs(x[i]) <= furuta_x_bound[i])) {
             return 0;
         }
     }
     return 1;
 }
 
-/* clamp every input to its limits; a NaN input becomes 0 (clamped) */
+/* every input finite */
+static int furuta_output_ok(const furuta_real u[])
+{
+    int i;
+    for (i = 0; i < FURUTA_NU; ++i) {
+        if (!isfinite(u[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* clamp every input to its limits */
 static void furuta_saturate(furuta_real u[])
 {
     int i;
     for (i = 0; i < FURUTA_NU; ++i) {
-        furuta_real v = u[i] == u[i] ? u[i] : 0.0;
-        if (v < furuta_u_min[i]) {
-            v = furuta_u_min[i];
+        if (u[i] < furuta_u_min[i]) {
+            u[i] = furuta_u_min[i];
         }
-        if (v > furuta_u_max[i]) {
-            v = furuta_u_max[i];
+        if (u[i] > furuta_u_max[i]) {
+            u[i] = furuta_u_max[i];
         }
-        u[i] = v;
     }
 }
 
+/* the switcher: balance, coast, else swing-up (FAULT where a condition is singular) */
 static int furuta_select_mode(const furuta_real x[], furuta_real t)
 {
     int flag;
     (void)t;
     {
-    flag = (fabs(furuta_wrap(x[1] - 3.141592653589793)) < 0.4 ? 1.0 : 0.0);
+        flag = (fabs(furuta_wrap(x[1] - 3.141592653589793)) < 0.4 ? 1.0 : 0.0);
     }
     if (flag) {
         return FURUTA_MODE_BALANCE;
     }
+
     return FURUTA_MODE_SWINGUP;
 }
 
-/* u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi] */
-static void furuta_balance(const furuta_real x[], furuta_real t, furuta_real u[])
+/*
+ * u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi].
+ * Returns 0 where the reference is singular.
+ */
+static int furuta_balance(furuta_controller *c, const furuta_real x[], furuta_real t, furuta_real u[])
 {
     furuta_real dx[FURUTA_NX];
     int i, j;
     const furuta_real *xref = furuta_x_eq;
+    const furuta_real *uref = furuta_u_eq;
     (void)t;
+    (void)c;
     for (i = 0; i < FURUTA_NX; ++i) {
         dx[i] = x[i] - xref[i];
     }
     dx[0] = furuta_wrap(dx[0]);
     dx[1] = furuta_wrap(dx[1]);
     for (i = 0; i < FURUTA_NU; ++i) {
-        furuta_real acc = furuta_u_eq[i];
+        furuta_real acc = uref[i];
         for (j = 0; j < FURUTA_NX; ++j) {
             acc -= furuta_K[i * FURUTA_NX + j] * dx[j];
         }
         u[i] = acc;
     }
+    return 1;
 }
 
-/* the swing-up law, before saturation */
-static void furuta_swingup(const furuta_real x[], furuta_real t, furuta_real u[])
+/* the swing-up law, before saturation; returns 0 where it is singular */
+static int furuta_swingup(const furuta_real x[], furuta_real t, furuta_real u[])
 {
     (void)t; /* not needed by this model */
     const furuta_real t0 = cos(x[1]);
     const furuta_real t1 = 3.4905660377358494*x[0] + 0.1757603773584906*x[2] + 479.9528301886793*(0.02545695*t0 - 0.00021628375*x[3]*x[3] + 0.02545695)*furuta_sign(x[3]*t0);
     u[0] = (t1 == 0.0 ? 1.0 : -t1);
+
+    return 1;
 }
 
 void furuta_controller_init(furuta_controller *c)
@@ -107,19 +139,25 @@ void furuta_controller_init(furuta_controller *c)
 int furuta_controller_step(furuta_controller *c, const furuta_real x[], furuta_real t, furuta_real u[])
 {
     int i;
-    int mode = furuta_all_finite(x) ? furuta_select_mode(x, t) : FURUTA_MODE_FAULT;
+    int mode = furuta_state_ok(x) ? furuta_select_mode(x, t) : FURUTA_MODE_FAULT;
     switch (mode) {
     case FURUTA_MODE_BALANCE:
-        furuta_balance(x, t, u);
+        if (!furuta_balance(c, x, t, u) || !furuta_output_ok(u)) {
+            mode = FURUTA_MODE_FAULT;
+        }
         break;
     case FURUTA_MODE_SWINGUP:
-        furuta_swingup(x, t, u);
+        if (!furuta_swingup(x, t, u) || !furuta_output_ok(u)) {
+            mode = FURUTA_MODE_FAULT;
+        }
         break;
-    default: /* coast and fault: no drive */
+    default:
+        break;
+    }
+    if (mode == FURUTA_MODE_COAST || mode == FURUTA_MODE_FAULT) { /* no drive */
         for (i = 0; i < FURUTA_NU; ++i) {
             u[i] = 0.0;
         }
-        break;
     }
     furuta_saturate(u);
     c->mode = mode;

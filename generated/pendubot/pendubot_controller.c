@@ -5,8 +5,13 @@
  */
 
 /*
- * The controller: a switcher picks the mode (balance, coast, swing-up; fault for a non-finite
- * state), the mode's law gives u, and u is saturated to the limits in every mode.
+ * The controller: a switcher picks the mode (balance, coast, swing-up), the mode's law gives
+ * u, and u is saturated to the limits in every mode.
+ *
+ * Safe for any input: FAULT (u = 0, saturated: the limit nearest 0 when 0 is outside them)
+ * when a state is not finite or beyond its bound (pendubot_x_bound), when a quantity a law
+ * divides by is near zero (its guard, checked before the division), or when a law's output
+ * is not finite. No division by a state-dependent quantity happens unchecked.
  */
 #include <math.h>
 
@@ -28,80 +33,116 @@ static const pendubot_real pendubot_u_eq[PENDUBOT_NU] = { 0.0 };
 static const pendubot_real pendubot_u_min[PENDUBOT_NU] = { -0.8 };
 static const pendubot_real pendubot_u_max[PENDUBOT_NU] = { 0.8 };
 
-static int pendubot_all_finite(const pendubot_real x[])
+/* |x[i]| the controller accepts; beyond it, or not finite, is FAULT */
+static const pendubot_real pendubot_x_bound[PENDUBOT_NX] = {
+    10000.0, 10000.0, 10000.0, 10000.0
+};
+
+/* every state finite and within its bound (a NaN fails the comparison) */
+static int pendubot_state_ok(const pendubot_real x[])
 {
     int i;
     for (i = 0; i < PENDUBOT_NX; ++i) {
-        if (!isfinite(x[i])) {
+        if (!(fabs(x[i]) <= pendubot_x_bound[i])) {
             return 0;
         }
     }
     return 1;
 }
 
-/* clamp every input to its limits; a NaN input becomes 0 (clamped) */
+/* every input finite */
+static int pendubot_output_ok(const pendubot_real u[])
+{
+    int i;
+    for (i = 0; i < PENDUBOT_NU; ++i) {
+        if (!isfinite(u[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* clamp every input to its limits */
 static void pendubot_saturate(pendubot_real u[])
 {
     int i;
     for (i = 0; i < PENDUBOT_NU; ++i) {
-        pendubot_real v = u[i] == u[i] ? u[i] : 0.0;
-        if (v < pendubot_u_min[i]) {
-            v = pendubot_u_min[i];
+        if (u[i] < pendubot_u_min[i]) {
+            u[i] = pendubot_u_min[i];
         }
-        if (v > pendubot_u_max[i]) {
-            v = pendubot_u_max[i];
+        if (u[i] > pendubot_u_max[i]) {
+            u[i] = pendubot_u_max[i];
         }
-        u[i] = v;
     }
 }
 
+/* the switcher: balance, coast, else swing-up (FAULT where a condition is singular) */
 static int pendubot_select_mode(const pendubot_real x[], pendubot_real t)
 {
     int flag;
     (void)t;
     {
-    const pendubot_real t0 = pendubot_wrap(x[1]);
+        const pendubot_real t0 = pendubot_wrap(x[1]);
         const pendubot_real t1 = pendubot_wrap(x[0] - 1.5707963267948966);
         flag = ((117.42212733039935*t0 + 150.95816807441685*t1 + 28.179572118894335*x[2] + 10.736721989312983*x[3])*t0 + (150.95816807441685*t0 + 214.55061888342743*t1 + 37.90426252172607*x[2] + 14.435517468708404*x[3])*t1 + x[2]*(28.179572118894335*t0 + 37.90426252172607*t1 + 7.12962673300505*x[2] + 2.714618543894509*x[3]) + x[3]*(10.736721989312983*t0 + 14.435517468708404*t1 + 2.714618543894509*x[2] + 1.0345478922537912*x[3]) < 33.5 ? 1.0 : 0.0);
     }
     if (flag) {
         return PENDUBOT_MODE_BALANCE;
     }
+
     {
-    const pendubot_real t0 = pendubot_wrap(x[1]);
+        const pendubot_real t0 = pendubot_wrap(x[1]);
         const pendubot_real t1 = pendubot_wrap(x[0] - 1.5707963267948966);
         flag = ((117.42212733039935*t0 + 150.95816807441685*t1 + 28.179572118894335*x[2] + 10.736721989312983*x[3])*t0 + (150.95816807441685*t0 + 214.55061888342743*t1 + 37.90426252172607*x[2] + 14.435517468708404*x[3])*t1 + x[2]*(28.179572118894335*t0 + 37.90426252172607*t1 + 7.12962673300505*x[2] + 2.714618543894509*x[3]) + x[3]*(10.736721989312983*t0 + 14.435517468708404*t1 + 2.714618543894509*x[2] + 1.0345478922537912*x[3]) < 67.5 ? 1.0 : 0.0);
     }
     if (flag) {
         return PENDUBOT_MODE_COAST;
     }
+
     return PENDUBOT_MODE_SWINGUP;
 }
 
-/* u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi] */
-static void pendubot_balance(const pendubot_real x[], pendubot_real t, pendubot_real u[])
+/*
+ * u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi].
+ * Returns 0 where the reference is singular.
+ */
+static int pendubot_balance(pendubot_controller *c, const pendubot_real x[], pendubot_real t, pendubot_real u[])
 {
     pendubot_real dx[PENDUBOT_NX];
     int i, j;
     const pendubot_real *xref = pendubot_x_eq;
+    const pendubot_real *uref = pendubot_u_eq;
     (void)t;
+    (void)c;
     for (i = 0; i < PENDUBOT_NX; ++i) {
         dx[i] = x[i] - xref[i];
     }
     dx[0] = pendubot_wrap(dx[0]);
     dx[1] = pendubot_wrap(dx[1]);
     for (i = 0; i < PENDUBOT_NU; ++i) {
-        pendubot_real acc = pendubot_u_eq[i];
+        pendubot_real acc = uref[i];
         for (j = 0; j < PENDUBOT_NX; ++j) {
             acc -= pendubot_K[i * PENDUBOT_NX + j] * dx[j];
         }
         u[i] = acc;
     }
+    return 1;
 }
 
-/* the swing-up law, before saturation */
-static void pendubot_swingup(const pendubot_real x[], pendubot_real t, pendubot_real u[])
+/* the swing-up law, before saturation; returns 0 where it is singular */
+static int pendubot_swingup(const pendubot_real x[], pendubot_real t, pendubot_real u[])
 {
+    {
+        pendubot_real g[1];
+        {
+            (void)t; /* not needed by this model */
+            const pendubot_real t0 = cos(x[1]);
+            g[0] = 0.000978432*t0 - (1.6326792150580696*t0 + 1.0)*(0.000489216*t0 + 0.00029964) + 0.002196192995;
+        }
+        if (!(g[0] >= 1.0978202001261516e-09)) {
+            return 0;
+        }
+    }
     (void)t; /* not needed by this model */
     const pendubot_real t0 = cos(x[0]);
     const pendubot_real t1 = sin(x[1]);
@@ -110,6 +151,8 @@ static void pendubot_swingup(const pendubot_real x[], pendubot_real t, pendubot_
     const pendubot_real t4 = 0.000489216*t1;
     const pendubot_real t5 = 1.6326792150580696*t3 + 1.0;
     u[0] = 0.028537600000000007*t0*t3 + 0.12141171*t0 - 0.000978432*x[2]*x[3]*t1 - t2 - x[3]*x[3]*t4 - (0.028537600000000007*t0*t3 - t2 + x[2]*x[2]*t4)*t5 + (0.000978432*t3 - (0.000489216*t3 + 0.00029964)*t5 + 0.002196192995)*(-75.0*x[0] - 14.5*x[2] + 109.55972450961724);
+
+    return 1;
 }
 
 void pendubot_controller_init(pendubot_controller *c)
@@ -120,19 +163,25 @@ void pendubot_controller_init(pendubot_controller *c)
 int pendubot_controller_step(pendubot_controller *c, const pendubot_real x[], pendubot_real t, pendubot_real u[])
 {
     int i;
-    int mode = pendubot_all_finite(x) ? pendubot_select_mode(x, t) : PENDUBOT_MODE_FAULT;
+    int mode = pendubot_state_ok(x) ? pendubot_select_mode(x, t) : PENDUBOT_MODE_FAULT;
     switch (mode) {
     case PENDUBOT_MODE_BALANCE:
-        pendubot_balance(x, t, u);
+        if (!pendubot_balance(c, x, t, u) || !pendubot_output_ok(u)) {
+            mode = PENDUBOT_MODE_FAULT;
+        }
         break;
     case PENDUBOT_MODE_SWINGUP:
-        pendubot_swingup(x, t, u);
+        if (!pendubot_swingup(x, t, u) || !pendubot_output_ok(u)) {
+            mode = PENDUBOT_MODE_FAULT;
+        }
         break;
-    default: /* coast and fault: no drive */
+    default:
+        break;
+    }
+    if (mode == PENDUBOT_MODE_COAST || mode == PENDUBOT_MODE_FAULT) { /* no drive */
         for (i = 0; i < PENDUBOT_NU; ++i) {
             u[i] = 0.0;
         }
-        break;
     }
     pendubot_saturate(u);
     c->mode = mode;

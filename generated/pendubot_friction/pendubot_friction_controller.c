@@ -5,8 +5,13 @@
  */
 
 /*
- * The controller: a switcher picks the mode (balance, coast, swing-up; fault for a non-finite
- * state), the mode's law gives u, and u is saturated to the limits in every mode.
+ * The controller: a switcher picks the mode (balance, coast, swing-up), the mode's law gives
+ * u, and u is saturated to the limits in every mode.
+ *
+ * Safe for any input: FAULT (u = 0, saturated: the limit nearest 0 when 0 is outside them)
+ * when a state is not finite or beyond its bound (pendubot_friction_x_bound), when a quantity a law
+ * divides by is near zero (its guard, checked before the division), or when a law's output
+ * is not finite. No division by a state-dependent quantity happens unchecked.
  */
 #include <math.h>
 
@@ -28,33 +33,50 @@ static const pendubot_friction_real pendubot_friction_u_eq[PENDUBOT_FRICTION_NU]
 static const pendubot_friction_real pendubot_friction_u_min[PENDUBOT_FRICTION_NU] = { -0.8 };
 static const pendubot_friction_real pendubot_friction_u_max[PENDUBOT_FRICTION_NU] = { 0.8 };
 
-static int pendubot_friction_all_finite(const pendubot_friction_real x[])
+/* |x[i]| the controller accepts; beyond it, or not finite, is FAULT */
+static const pendubot_friction_real pendubot_friction_x_bound[PENDUBOT_FRICTION_NX] = {
+    10000.0, 10000.0, 10000.0, 10000.0
+};
+
+/* every state finite and within its bound (a NaN fails the comparison) */
+static int pendubot_friction_state_ok(const pendubot_friction_real x[])
 {
     int i;
     for (i = 0; i < PENDUBOT_FRICTION_NX; ++i) {
-        if (!isfinite(x[i])) {
+        if (!(fabs(x[i]) <= pendubot_friction_x_bound[i])) {
             return 0;
         }
     }
     return 1;
 }
 
-/* clamp every input to its limits; a NaN input becomes 0 (clamped) */
+/* every input finite */
+static int pendubot_friction_output_ok(const pendubot_friction_real u[])
+{
+    int i;
+    for (i = 0; i < PENDUBOT_FRICTION_NU; ++i) {
+        if (!isfinite(u[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* clamp every input to its limits */
 static void pendubot_friction_saturate(pendubot_friction_real u[])
 {
     int i;
     for (i = 0; i < PENDUBOT_FRICTION_NU; ++i) {
-        pendubot_friction_real v = u[i] == u[i] ? u[i] : 0.0;
-        if (v < pendubot_friction_u_min[i]) {
-            v = pendubot_friction_u_min[i];
+        if (u[i] < pendubot_friction_u_min[i]) {
+            u[i] = pendubot_friction_u_min[i];
         }
-        if (v > pendubot_friction_u_max[i]) {
-            v = pendubot_friction_u_max[i];
+        if (u[i] > pendubot_friction_u_max[i]) {
+            u[i] = pendubot_friction_u_max[i];
         }
-        u[i] = v;
     }
 }
 
+/* the switcher: balance, coast, else swing-up (FAULT where a condition is singular) */
 static int pendubot_friction_select_mode(const pendubot_friction_real x[], pendubot_friction_real t)
 {
     (void)x;
@@ -62,25 +84,31 @@ static int pendubot_friction_select_mode(const pendubot_friction_real x[], pendu
     return PENDUBOT_FRICTION_MODE_BALANCE;
 }
 
-/* u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi] */
-static void pendubot_friction_balance(const pendubot_friction_real x[], pendubot_friction_real t, pendubot_friction_real u[])
+/*
+ * u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi].
+ * Returns 0 where the reference is singular.
+ */
+static int pendubot_friction_balance(pendubot_friction_controller *c, const pendubot_friction_real x[], pendubot_friction_real t, pendubot_friction_real u[])
 {
     pendubot_friction_real dx[PENDUBOT_FRICTION_NX];
     int i, j;
     const pendubot_friction_real *xref = pendubot_friction_x_eq;
+    const pendubot_friction_real *uref = pendubot_friction_u_eq;
     (void)t;
+    (void)c;
     for (i = 0; i < PENDUBOT_FRICTION_NX; ++i) {
         dx[i] = x[i] - xref[i];
     }
     dx[0] = pendubot_friction_wrap(dx[0]);
     dx[1] = pendubot_friction_wrap(dx[1]);
     for (i = 0; i < PENDUBOT_FRICTION_NU; ++i) {
-        pendubot_friction_real acc = pendubot_friction_u_eq[i];
+        pendubot_friction_real acc = uref[i];
         for (j = 0; j < PENDUBOT_FRICTION_NX; ++j) {
             acc -= pendubot_friction_K[i * PENDUBOT_FRICTION_NX + j] * dx[j];
         }
         u[i] = acc;
     }
+    return 1;
 }
 
 void pendubot_friction_controller_init(pendubot_friction_controller *c)
@@ -91,16 +119,20 @@ void pendubot_friction_controller_init(pendubot_friction_controller *c)
 int pendubot_friction_controller_step(pendubot_friction_controller *c, const pendubot_friction_real x[], pendubot_friction_real t, pendubot_friction_real u[])
 {
     int i;
-    int mode = pendubot_friction_all_finite(x) ? pendubot_friction_select_mode(x, t) : PENDUBOT_FRICTION_MODE_FAULT;
+    int mode = pendubot_friction_state_ok(x) ? pendubot_friction_select_mode(x, t) : PENDUBOT_FRICTION_MODE_FAULT;
     switch (mode) {
     case PENDUBOT_FRICTION_MODE_BALANCE:
-        pendubot_friction_balance(x, t, u);
+        if (!pendubot_friction_balance(c, x, t, u) || !pendubot_friction_output_ok(u)) {
+            mode = PENDUBOT_FRICTION_MODE_FAULT;
+        }
         break;
-    default: /* coast and fault: no drive */
+    default:
+        break;
+    }
+    if (mode == PENDUBOT_FRICTION_MODE_COAST || mode == PENDUBOT_FRICTION_MODE_FAULT) { /* no drive */
         for (i = 0; i < PENDUBOT_FRICTION_NU; ++i) {
             u[i] = 0.0;
         }
-        break;
     }
     pendubot_friction_saturate(u);
     c->mode = mode;

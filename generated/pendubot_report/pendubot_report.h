@@ -77,9 +77,42 @@ typedef struct {
 } pendubot_report_controller;
 
 void pendubot_report_controller_init(pendubot_report_controller *c);
-/* u = law(x, t) for the mode the switcher picks, saturated; returns that mode */
+/*
+ * u = law(x, t) for the mode the switcher picks, saturated; returns that mode. Safe for any
+ * x and t: FAULT, with u = 0 saturated, when a state is not finite or beyond its bound
+ *   |theta1| <= 10000
+ *   |theta2| <= 10000
+ *   |theta1_dot| <= 10000
+ *   |theta2_dot| <= 10000
+ * when a quantity a law divides by nears zero, or when a law's output is not finite.
+ */
 int pendubot_report_controller_step(pendubot_report_controller *c, const pendubot_report_real x[], pendubot_report_real t,
                                     pendubot_report_real u[]);
+
+/*
+ * State estimator (pendubot_report_estimator.c): extended Kalman filter from the measured outputs
+ * y only, sample time 0.001 s. Owned by the caller; x is the estimate, P its
+ * covariance (NX x NX, row-major, symmetric). init: start from x0 (non-finite entries taken as 0) with
+ * the initial covariance. step: predict over one sample time with u, the input that was
+ * applied over that interval (none on the first step after init), then update with y
+ * (NY, measured now); xhat gets the estimate. Returns status bits: REJECTED when y was not
+ * finite (prediction only), RESET when the estimate or covariance went bad (back to the
+ * estimate before the step and the initial covariance). xhat is always finite.
+ */
+#define PENDUBOT_REPORT_EST_OK 0
+#define PENDUBOT_REPORT_EST_REJECTED 1
+#define PENDUBOT_REPORT_EST_RESET 2
+
+typedef struct {
+    pendubot_report_real x[PENDUBOT_REPORT_NX]; /* the estimate */
+    pendubot_report_real P[PENDUBOT_REPORT_NX * PENDUBOT_REPORT_NX]; /* its covariance */
+    int started; /* 0 until the first step after init */
+    int status; /* status bits of the last step */
+} pendubot_report_estimator;
+
+void pendubot_report_estimator_init(pendubot_report_estimator *e, const pendubot_report_real x0[]);
+int pendubot_report_estimator_step(pendubot_report_estimator *e, const pendubot_report_real y[], const pendubot_report_real u[],
+                                  pendubot_report_real xhat[]);
 
 #ifdef __cplusplus
 }

@@ -5,8 +5,13 @@
  */
 
 /*
- * The controller: a switcher picks the mode (balance, coast, swing-up; fault for a non-finite
- * state), the mode's law gives u, and u is saturated to the limits in every mode.
+ * The controller: a switcher picks the mode (balance, coast, swing-up), the mode's law gives
+ * u, and u is saturated to the limits in every mode.
+ *
+ * Safe for any input: FAULT (u = 0, saturated: the limit nearest 0 when 0 is outside them)
+ * when a state is not finite or beyond its bound (pendubot_report_x_bound), when a quantity a law
+ * divides by is near zero (its guard, checked before the division), or when a law's output
+ * is not finite. No division by a state-dependent quantity happens unchecked.
  */
 #include <math.h>
 
@@ -28,76 +33,112 @@ static const pendubot_report_real pendubot_report_u_eq[PENDUBOT_REPORT_NU] = { 0
 static const pendubot_report_real pendubot_report_u_min[PENDUBOT_REPORT_NU] = { -0.8 };
 static const pendubot_report_real pendubot_report_u_max[PENDUBOT_REPORT_NU] = { 0.8 };
 
-static int pendubot_report_all_finite(const pendubot_report_real x[])
+/* |x[i]| the controller accepts; beyond it, or not finite, is FAULT */
+static const pendubot_report_real pendubot_report_x_bound[PENDUBOT_REPORT_NX] = {
+    10000.0, 10000.0, 10000.0, 10000.0
+};
+
+/* every state finite and within its bound (a NaN fails the comparison) */
+static int pendubot_report_state_ok(const pendubot_report_real x[])
 {
     int i;
     for (i = 0; i < PENDUBOT_REPORT_NX; ++i) {
-        if (!isfinite(x[i])) {
+        if (!(fabs(x[i]) <= pendubot_report_x_bound[i])) {
             return 0;
         }
     }
     return 1;
 }
 
-/* clamp every input to its limits; a NaN input becomes 0 (clamped) */
+/* every input finite */
+static int pendubot_report_output_ok(const pendubot_report_real u[])
+{
+    int i;
+    for (i = 0; i < PENDUBOT_REPORT_NU; ++i) {
+        if (!isfinite(u[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* clamp every input to its limits */
 static void pendubot_report_saturate(pendubot_report_real u[])
 {
     int i;
     for (i = 0; i < PENDUBOT_REPORT_NU; ++i) {
-        pendubot_report_real v = u[i] == u[i] ? u[i] : 0.0;
-        if (v < pendubot_report_u_min[i]) {
-            v = pendubot_report_u_min[i];
+        if (u[i] < pendubot_report_u_min[i]) {
+            u[i] = pendubot_report_u_min[i];
         }
-        if (v > pendubot_report_u_max[i]) {
-            v = pendubot_report_u_max[i];
+        if (u[i] > pendubot_report_u_max[i]) {
+            u[i] = pendubot_report_u_max[i];
         }
-        u[i] = v;
     }
 }
 
+/* the switcher: balance, coast, else swing-up (FAULT where a condition is singular) */
 static int pendubot_report_select_mode(const pendubot_report_real x[], pendubot_report_real t)
 {
     int flag;
     (void)t;
     {
-    flag = (fabs(pendubot_report_wrap(x[0] - 1.5707963267948966)) < 0.3839724354387525 ? 1.0 : 0.0);
+        flag = (fabs(pendubot_report_wrap(x[0] - 1.5707963267948966)) < 0.3839724354387525 ? 1.0 : 0.0);
     }
     if (flag) {
         return PENDUBOT_REPORT_MODE_BALANCE;
     }
+
     {
-    flag = (fabs(pendubot_report_wrap(x[0] - 1.5707963267948966)) < 0.4014257279586958 ? 1.0 : 0.0);
+        flag = (fabs(pendubot_report_wrap(x[0] - 1.5707963267948966)) < 0.4014257279586958 ? 1.0 : 0.0);
     }
     if (flag) {
         return PENDUBOT_REPORT_MODE_COAST;
     }
+
     return PENDUBOT_REPORT_MODE_SWINGUP;
 }
 
-/* u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi] */
-static void pendubot_report_balance(const pendubot_report_real x[], pendubot_report_real t, pendubot_report_real u[])
+/*
+ * u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi].
+ * Returns 0 where the reference is singular.
+ */
+static int pendubot_report_balance(pendubot_report_controller *c, const pendubot_report_real x[], pendubot_report_real t, pendubot_report_real u[])
 {
     pendubot_report_real dx[PENDUBOT_REPORT_NX];
     int i, j;
     const pendubot_report_real *xref = pendubot_report_x_eq;
+    const pendubot_report_real *uref = pendubot_report_u_eq;
     (void)t;
+    (void)c;
     for (i = 0; i < PENDUBOT_REPORT_NX; ++i) {
         dx[i] = x[i] - xref[i];
     }
     dx[0] = pendubot_report_wrap(dx[0]);
     dx[1] = pendubot_report_wrap(dx[1]);
     for (i = 0; i < PENDUBOT_REPORT_NU; ++i) {
-        pendubot_report_real acc = pendubot_report_u_eq[i];
+        pendubot_report_real acc = uref[i];
         for (j = 0; j < PENDUBOT_REPORT_NX; ++j) {
             acc -= pendubot_report_K[i * PENDUBOT_REPORT_NX + j] * dx[j];
         }
         u[i] = acc;
     }
+    return 1;
 }
 
-/* the swing-up law, before saturation */
-static void pendubot_report_swingup(const pendubot_report_real x[], pendubot_report_real t, pendubot_report_real u[])
+/* the swing-up law, before saturation; returns 0 where it is singular */
+static int pendubot_report_swingup(const pendubot_report_real x[], pendubot_report_real t, pendubot_report_real u[])
 {
+    {
+        pendubot_report_real g[1];
+        {
+            (void)t; /* not needed by this model */
+            const pendubot_report_real t0 = cos(x[1]);
+            g[0] = 0.000978432*t0 - (1.6326792150580696*t0 + 1.0)*(0.000489216*t0 + 0.00029964) + 0.0030115529949999997;
+        }
+        if (!(g[0] >= 1.9131802001261507e-09)) {
+            return 0;
+        }
+    }
     (void)t; /* not needed by this model */
     const pendubot_report_real t0 = cos(x[0]);
     const pendubot_report_real t1 = sin(x[1]);
@@ -106,6 +147,8 @@ static void pendubot_report_swingup(const pendubot_report_real x[], pendubot_rep
     const pendubot_report_real t4 = 0.000489216*t1;
     const pendubot_report_real t5 = 1.6326792150580696*t3 + 1.0;
     u[0] = 0.028537600000000003*t0*t3 + 0.12141171*t0 - t2 - (2.0*x[2]*x[3] + x[3]*x[3])*t4 - (0.028537600000000003*t0*t3 - t2 + x[2]*x[2]*t4)*t5 + (0.000978432*t3 - (0.000489216*t3 + 0.00029964)*t5 + 0.0030115529949999997)*(-90.0*x[0] - 12.0*x[2] + 141.3716694115407);
+
+    return 1;
 }
 
 void pendubot_report_controller_init(pendubot_report_controller *c)
@@ -116,19 +159,25 @@ void pendubot_report_controller_init(pendubot_report_controller *c)
 int pendubot_report_controller_step(pendubot_report_controller *c, const pendubot_report_real x[], pendubot_report_real t, pendubot_report_real u[])
 {
     int i;
-    int mode = pendubot_report_all_finite(x) ? pendubot_report_select_mode(x, t) : PENDUBOT_REPORT_MODE_FAULT;
+    int mode = pendubot_report_state_ok(x) ? pendubot_report_select_mode(x, t) : PENDUBOT_REPORT_MODE_FAULT;
     switch (mode) {
     case PENDUBOT_REPORT_MODE_BALANCE:
-        pendubot_report_balance(x, t, u);
+        if (!pendubot_report_balance(c, x, t, u) || !pendubot_report_output_ok(u)) {
+            mode = PENDUBOT_REPORT_MODE_FAULT;
+        }
         break;
     case PENDUBOT_REPORT_MODE_SWINGUP:
-        pendubot_report_swingup(x, t, u);
+        if (!pendubot_report_swingup(x, t, u) || !pendubot_report_output_ok(u)) {
+            mode = PENDUBOT_REPORT_MODE_FAULT;
+        }
         break;
-    default: /* coast and fault: no drive */
+    default:
+        break;
+    }
+    if (mode == PENDUBOT_REPORT_MODE_COAST || mode == PENDUBOT_REPORT_MODE_FAULT) { /* no drive */
         for (i = 0; i < PENDUBOT_REPORT_NU; ++i) {
             u[i] = 0.0;
         }
-        break;
     }
     pendubot_report_saturate(u);
     c->mode = mode;

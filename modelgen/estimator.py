@@ -1,0 +1,204 @@
+"""The state estimator: an extended Kalman filter on the generated model, and its numpy reference.
+
+One design (:func:`estimator_design`: noise levels from ``control.estimator`` with the defaults
+below, substeps, output Jacobian) feeds both the generated ``<name>_estimator.c`` (through
+:mod:`modelgen.lower`) and :class:`PyEstimator`, the reference it is checked against.
+
+One step, from the last measurement to this one (``dt`` = ``control.sample_time``):
+
+1. Predict (skipped on the first step after init): ``A = df/dx`` at the old estimate and the
+   input actually applied over the interval; the estimate by ``substeps`` RK4 steps with that
+   input held; the covariance by ``P = Phi P Phi' + Qd`` with the A-stable transition
+   ``Phi = (I - dt/2 A)^-1 (I + dt/2 A)`` (stable for the Furuta's stiff motor pole too) and
+   ``Qd = diag(process_noise^2) dt``.
+2. Update from the measured outputs only: ``H = dy/dx`` (printed from the model's outputs),
+   ``S = H P H' + diag(measurement_noise^2)``, factored by Cholesky, ``K = P H' S^-1``,
+   ``x += K (y - y(x))``, ``P -= K (P H')'``, computed as one triangle and mirrored, so ``P``
+   stays exactly symmetric in float.
+3. Safety: a non-finite input is taken as 0; a non-finite measurement is not used (the step
+   only predicts, status bit ``REJECTED``); if the estimate or the covariance is no longer
+   finite, ``S`` or ``I - dt/2 A`` is singular, or a variance is not positive, the estimate
+   goes back to the one before the step and ``P`` to its initial value (status bit ``RESET``).
+   The returned estimate is therefore always finite.
+
+Defaults (documented in the README): measurement noise of an encoder with 8192 counts per
+revolution, quantisation ``step/sqrt(12)``, ``step = 2 pi/8192`` rad on an angle (and on any
+output that is not a linear coordinate), ``2 pi 0.01/8192`` m on a linear coordinate (belt
+pulley of 1 cm radius, the firmware simulator's default); process noise (continuous white
+noise on each state's rate, in state units per sqrt(s)) 1e-3 on coordinates, 0.5 on
+velocities and extra states; initial standard deviation 0.1 on coordinates, 1 on the rest;
+substeps: enough RK4 steps that ``|eig(A)| h <= 2.5`` at every equilibrium (inside RK4's real
+stability bound of 2.78).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+
+from .laws import periodic_coordinates
+from .numeric import NumericModel, lambdify
+from .pipeline import Built
+
+COUNTS_PER_REV = 8192
+PULLEY_RADIUS = 0.01
+ANGLE_STD = 2 * math.pi / COUNTS_PER_REV / math.sqrt(12)
+LINEAR_STD = 2 * math.pi * PULLEY_RADIUS / COUNTS_PER_REV / math.sqrt(12)
+PROCESS_STD = {"coordinate": 1e-3, "velocity": 2e-3, "extra": 0.5}
+INITIAL_STD = {"coordinate": 0.1, "velocity": 1.0, "extra": 1.0}
+RK4_REACH = 2.5
+STATUS_OK, STATUS_REJECTED, STATUS_RESET = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class EstimatorDesign:
+    """Numbers of one estimator: ``dt``, RK4 ``substeps`` per tick, per-state process noise
+    (``process``, continuous, units/sqrt(s)) and ``initial`` standard deviations, per-output
+    ``measurement`` standard deviations, and ``H`` = dy/dx (sympy, NY x NX, parameters in)."""
+
+    dt: float
+    substeps: int
+    process: np.ndarray
+    measurement: np.ndarray
+    initial: np.ndarray
+    H: sp.Matrix
+
+    @property
+    def qd(self) -> np.ndarray:
+        """Process noise variance added per tick (diagonal of Qd)."""
+        return self.process ** 2 * self.dt
+
+    @property
+    def r(self) -> np.ndarray:
+        """Measurement noise variances (diagonal of R)."""
+        return self.measurement ** 2
+
+    @property
+    def p0(self) -> np.ndarray:
+        """Initial variances (diagonal of P0)."""
+        return self.initial ** 2
+
+
+def _kind(dm, s: sp.Symbol) -> str:
+    return "coordinate" if s in dm.q else "velocity" if s in dm.qd else "extra"
+
+
+def default_substeps(built: Built, dt: float) -> int:
+    """RK4 steps per tick so that ``|eig(A)| h <= 2.5`` at every equilibrium's linearisation."""
+    fastest = max((float(np.max(np.abs(np.linalg.eigvals(lin.A))))
+                   for lin in built.analysis.linearizations.values() if lin.A.size), default=0.0)
+    return max(1, math.ceil(fastest * dt / RK4_REACH))
+
+
+def estimator_design(built: Built) -> EstimatorDesign | None:
+    """The estimator of ``built``, or None when the model has no ``control.sample_time``."""
+    spec, dm = built.spec, built.derived
+    dt = spec.control.sample_time
+    if dt is None:
+        return None
+    given = spec.control.estimator
+    proc = given.process_noise if given else {}
+    init = given.initial_std if given else {}
+    meas = given.measurement_noise if given else {}
+    per = periodic_coordinates(dm)
+    names = [str(s) for s in dm.states]
+    kinds = [_kind(dm, s) for s in dm.states]
+    process = np.array([proc.get(n, PROCESS_STD[k]) for n, k in zip(names, kinds, strict=True)])
+    initial = np.array([init.get(n, INITIAL_STD[k]) for n, k in zip(names, kinds, strict=True)])
+    outputs: list[sp.Expr] = list(dm.outputs)
+
+    def default_r(y: sp.Expr) -> float:
+        return LINEAR_STD if y in dm.q and y not in per else ANGLE_STD
+
+    measurement = np.array([meas.get(i, default_r(y)) for i, y in enumerate(outputs)])
+    H = dm.numeric(sp.Matrix(outputs).jacobian(sp.Matrix(dm.states)))
+    substeps = (given.substeps if given and given.substeps else None) or default_substeps(built,
+                                                                                          dt)
+    return EstimatorDesign(float(dt), int(substeps), process, measurement, initial, H)
+
+
+class PyEstimator:
+    """The numpy reference of ``<name>_estimator``: ``init(x0)``, ``step(y, u) -> (xhat,
+    status)``, the same algorithm step for step (see the module docstring)."""
+
+    def __init__(self, built: Built, design: EstimatorDesign | None = None) -> None:
+        found = design or estimator_design(built)
+        if found is None:
+            raise ValueError(f"{built.spec.name} has no control.sample_time: no estimator")
+        self.design: EstimatorDesign = found
+        self.num: NumericModel = built.numeric
+        dm = built.derived
+        self._H = lambdify([list(dm.states), list(dm.u)], self.design.H)
+        self.nx, self.ny = dm.nx, len(dm.outputs)
+        self.init(np.zeros(self.nx))
+
+    def init(self, x0) -> None:
+        """Start from ``x0`` (non-finite entries taken as 0) with the initial covariance."""
+        x0 = np.asarray(x0, dtype=float)
+        self.x = np.where(np.isfinite(x0), x0, 0.0)
+        self.P = np.diag(self.design.p0)
+        self.started = False
+        self.status = STATUS_OK
+
+    def H(self, x, u) -> np.ndarray:
+        """dy/dx at (x, u), NY x NX."""
+        return np.asarray(self._H(x, u), dtype=float).reshape(self.ny, self.nx)
+
+    def _predict(self, u: np.ndarray) -> bool:
+        d = self.design
+        A, _ = self.num.jacobian(self.x, u)
+        h = d.dt / d.substeps
+        for _ in range(d.substeps):
+            self.x = self.num.rk4_step(self.x, u, h)
+        eye = np.eye(self.nx)
+        lhs = eye - 0.5 * d.dt * A
+        if not np.all(np.isfinite(lhs)) or abs(np.linalg.det(lhs)) == 0.0:
+            return False
+        Phi = np.linalg.solve(lhs, eye + 0.5 * d.dt * A)
+        P = Phi @ self.P @ Phi.T
+        self.P = np.tril(P) + np.tril(P, -1).T + np.diag(d.qd)
+        return True
+
+    def _update(self, y: np.ndarray, u: np.ndarray) -> bool:
+        H = self.H(self.x, u)
+        PHt = self.P @ H.T
+        S = H @ PHt + np.diag(self.design.r)
+        try:
+            L = np.linalg.cholesky(S)
+        except np.linalg.LinAlgError:
+            return False
+        if not np.all(np.isfinite(L)):
+            return False
+        K = np.linalg.solve(L.T, np.linalg.solve(L, PHt.T)).T
+        self.x = self.x + K @ (y - self.num.outputs(self.x, u))
+        P = self.P - K @ PHt.T
+        self.P = np.tril(P) + np.tril(P, -1).T
+        return True
+
+    def step(self, y, u) -> tuple[np.ndarray, int]:
+        """One tick: predict with the input ``u`` applied since the last step, update with
+        the measured outputs ``y``; returns the estimate and the status bits."""
+        y, u = np.asarray(y, dtype=float), np.asarray(u, dtype=float)
+        u = np.where(np.isfinite(u), u, 0.0)
+        before = self.x.copy()
+        status = STATUS_OK
+        ok = True
+        with np.errstate(all="ignore"):
+            if self.started:
+                ok = self._predict(u)
+            self.started = True
+            if ok and np.all(np.isfinite(y)):
+                ok = self._update(y, u)
+            elif ok:
+                status |= STATUS_REJECTED
+            ok = ok and bool(np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.P))
+                             and np.all(np.diag(self.P) > 0))
+        if not ok:
+            self.x = before
+            self.P = np.diag(self.design.p0)
+            status |= STATUS_RESET
+        self.status = status
+        return self.x.copy(), status

@@ -1,0 +1,412 @@
+"""``modelgen robustness``: how far the generated controller holds when the plant is not the model.
+
+In the manner of the RealAIGym double-pendulum benchmark: from rest at the down equilibrium,
+one criterion at a time, each swept over ``steps`` values (21 by default), one closed-loop run per
+value through the C runner (:mod:`modelgen.closedloop`), success by the swing-up issue's criterion.
+Criteria:
+
+* every mass, length, inertia and friction parameter of the plant from -25 % to +25 % (the
+  controller keeps the nominal design); which parameters these are is read from the model's
+  structure (:func:`parameter_roles`), so gravity, motor constants and the like are not swept;
+* extra viscous joint friction from 0 to the pendubot's specified mu (models/pendubot_friction.yaml:
+  0.007 and 0.002 N m s/rad) on the first and the other coordinates;
+* Gaussian measurement noise from 0 to 0.5 rad/s (m/s) on the velocities, with the position noise
+  that gives such velocity noise when velocities are differenced from positions at the sample
+  time (sigma_q = sigma_v dt / sqrt 2);
+* Gaussian input noise from 0 to 20 % of the input limit;
+* a first-order actuator lag with time constant 0 to 20 ms (RealAIGym's slowest torque response,
+  factor 0.1 per 2 ms step, is about 19 ms);
+* a transport delay of the measurement from 0 to 40 ms.
+
+Success: the state reaches, within 15 s, and then holds for 3 s every coordinate within 0.05 rad
+(m) of upright (a free coordinate such as the Furuta arm within 0.3 rad of its start) and every
+velocity below 0.1, in BALANCE mode, with the controller's input always within its limits, every
+linear coordinate (the cart) within 0.5 m, and no divergence. Score: the fraction of successes
+per criterion; the overall score is the mean of the criterion scores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+from .closedloop import ClosedLoop, Disturbances, LoopRun, closed_loop
+from .errors import ModelError
+from .pipeline import Built
+from .simulate import HOLD_TIME, Run, initial_state, position_tolerances, settle_time
+
+SETTLE_WITHIN = 15.0                      # s
+DURATION = SETTLE_WITHIN + HOLD_TIME      # s
+RAIL = 0.5                                # m, |linear coordinate| limit (the cart-pole's rail)
+PARAM_SPAN = 0.25                         # +-25 %
+PENDUBOT_MU = (0.007, 0.002)              # N m s/rad, models/pendubot_friction.yaml
+VELOCITY_NOISE = 0.5                      # rad/s (m/s), top of the sweep
+INPUT_NOISE = 0.2                         # of the input limit, top of the sweep
+LAG = 0.02                                # s, top of the sweep
+DELAY = 0.04                              # s, top of the sweep
+PLANT_STEP = 0.5e-3                       # s, at most: the plant's RK4 step
+DEFAULT_STEPS = 21
+
+
+@dataclass(frozen=True)
+class Criterion:
+    """One swept criterion: its name, what is swept, the swept values and how a value becomes
+    a :class:`~modelgen.closedloop.Disturbances`."""
+
+    name: str
+    kind: str  # parameter | friction | measurement_noise | input_noise | lag | delay
+    unit: str
+    values: tuple[float, ...]     # the swept quantity per step (in ``unit``)
+    disturbances: tuple[Disturbances, ...] = field(repr=False)
+    detail: str = ""
+
+
+def parameter_roles(built: Built) -> dict[str, str]:
+    """Which parameters are masses, lengths, inertias or frictions, by where they stand.
+
+    A parameter in a body's ``mass`` is a mass, in its ``inertia`` an inertia, in its ``com``
+    (the geometry) a length; a parameter whose generalised force depends on a velocity through
+    it (``-b*x_dot``) is a friction. Gravity and everything else (motor constants, ...) have no
+    role and are not swept. Models without bodies (energies or equations forms) fall back on the
+    conventional names: ``m*``/``M*`` mass, ``l*``/``L*`` length, ``I*``/``J*``/``j*`` inertia,
+    ``b*``/``mu*`` friction.
+    """
+    spec, dm = built.spec, built.derived
+    names = set(spec.parameters)
+    roles: dict[str, str] = {}
+
+    def mark(exprs, role):
+        for e in exprs:
+            for s in sp.sympify(e).free_symbols:
+                if s.name in names and s.name not in roles:
+                    roles[s.name] = role
+
+    bodies = spec.mechanics.bodies
+    for b in bodies:
+        mark([b.mass], "mass")
+    for b in bodies:
+        if b.inertia is not None:
+            mark(list(sp.Matrix(b.inertia)) if isinstance(b.inertia, sp.MatrixBase)
+                 else [b.inertia], "inertia")
+    for b in bodies:
+        mark(b.com, "length")
+    velocities = {s.name: s for s in dm.qd}
+    for force in spec.forces.values():
+        for v in velocities.values():
+            mark([sp.diff(force, v)], "friction")
+    gravity = set().union(*(sp.sympify(g).free_symbols for g in spec.gravity))
+    for s in gravity:
+        roles.pop(s.name, None)
+    if not bodies:
+        for n in names - {s.name for s in gravity}:
+            for prefixes, role in ((("mu", "b"), "friction"), (("m", "M"), "mass"),
+                                   (("I", "J", "j"), "inertia"), (("l", "L"), "length")):
+                if n.startswith(prefixes) and n not in roles:
+                    roles[n] = role
+    order = list(spec.parameters)
+    return {k: roles[k] for k in sorted(roles, key=order.index)}
+
+
+def plant_step_substeps(built: Built) -> int:
+    """Plant RK4 steps per controller period: a plant step of at most 0.5 ms, at least 2."""
+    dt = float(built.spec.control.sample_time or 0.01)
+    return max(2, math.ceil(dt / PLANT_STEP - 1e-9))
+
+
+def criteria(built: Built, steps: int = DEFAULT_STEPS, seed: int = 1) -> list[Criterion]:
+    """The swept criteria of ``built`` (see the module docstring); the noise runs are seeded
+    ``seed``, ``seed + 1``, ... in order."""
+    spec, dm = built.spec, built.derived
+    dt = float(spec.control.sample_time or 0.01)
+    seeds = iter(range(seed, seed + 10**9))
+    out: list[Criterion] = []
+    for name, role in parameter_roles(built).items():
+        nominal = spec.parameters[name]
+        rel = np.linspace(-PARAM_SPAN, PARAM_SPAN, steps)
+        vals = tuple(float(nominal * (1 + r)) for r in rel)
+        out.append(Criterion(name, "parameter", role, vals,
+                             tuple(Disturbances(params={name: v}) for v in vals),
+                             f"{role} {name} = {nominal:g} -25 %..+25 %"))
+    mu = np.array([PENDUBOT_MU[min(i, 1)] for i in range(dm.nq)])
+    frac = np.linspace(0.0, 1.0, steps)
+    out.append(Criterion("joint friction", "friction", "fraction of mu", tuple(map(float, frac)),
+                         tuple(Disturbances(friction=tuple(f * mu)) for f in frac),
+                         "viscous " + ", ".join(f"{q}: 0..{m:g}"
+                                                for q, m in zip(dm.q, mu, strict=True))))
+    idx = {s: i for i, s in enumerate(dm.states)}
+    sig_v = np.linspace(0.0, VELOCITY_NOISE, steps)
+
+    def meas(sv: float) -> tuple[float, ...]:
+        std = np.zeros(dm.nx)
+        for q, v in zip(dm.q, dm.qd, strict=True):
+            std[idx[v]] = sv
+            std[idx[q]] = sv * dt / math.sqrt(2.0)
+        return tuple(map(float, std))
+
+    out.append(Criterion("measurement noise", "measurement_noise", "velocity std",
+                         tuple(map(float, sig_v)),
+                         tuple(Disturbances(meas_std=meas(s), seed=next(seeds)) for s in sig_v),
+                         f"velocities 0..{VELOCITY_NOISE:g}, "
+                         f"positions 0..{VELOCITY_NOISE * dt / math.sqrt(2):.3g}"))
+    lim = np.array([max(abs(v) for v in spec.control.limits.get(n, (1.0, 1.0)))
+                    if all(math.isfinite(v) for v in spec.control.limits.get(n, (1.0, 1.0)))
+                    else 1.0 for n in spec.inputs])
+    frac = np.linspace(0.0, INPUT_NOISE, steps)
+    out.append(Criterion("input noise", "input_noise", "fraction of limit",
+                         tuple(map(float, frac)),
+                         tuple(Disturbances(u_std=tuple(f * lim), seed=next(seeds))
+                               for f in frac),
+                         f"std 0..{INPUT_NOISE:g} x limit ({', '.join(f'{v:g}' for v in lim)})"))
+    lag = np.linspace(0.0, LAG, steps)
+    out.append(Criterion("actuator lag", "lag", "s", tuple(map(float, lag)),
+                         tuple(Disturbances(lag=float(v)) for v in lag),
+                         f"first-order, time constant 0..{LAG * 1e3:g} ms"))
+    delay = np.linspace(0.0, DELAY, steps)
+    out.append(Criterion("delay", "delay", "s", tuple(map(float, delay)),
+                         tuple(Disturbances(delay=float(v)) for v in delay),
+                         f"measurement, 0..{DELAY * 1e3:g} ms"))
+    return out
+
+
+def success(built: Built, run: LoopRun,
+            tol: dict[int, float] | None = None) -> tuple[bool, float | None]:
+    """(passed, settle time) of one run by the swing-up criterion (module docstring)."""
+    if run.diverged:
+        return False, None
+    ts = settle_time(built, Run(run.t, run.x, run.u, run.mode),
+                     position_tol=position_tolerances(built) if tol is None else tol)
+    ok = ts is not None and ts <= SETTLE_WITHIN + 1e-9
+    lim = built.spec.control.limits
+    for j, n in enumerate(built.spec.inputs):
+        lo, hi = lim.get(n, (-math.inf, math.inf))
+        ok &= bool(np.all(run.u[:, j] >= lo - 1e-9) and np.all(run.u[:, j] <= hi + 1e-9))
+    from .laws import periodic_coordinates
+
+    per = periodic_coordinates(built.derived)
+    idx = {s: i for i, s in enumerate(built.derived.states)}
+    for q in built.derived.q:
+        if q not in per:
+            ok &= bool(np.max(np.abs(run.x[:, idx[q]])) <= RAIL)
+    return bool(ok), ts
+
+
+def failure(built: Built, run: LoopRun, ok: bool) -> str | None:
+    """Why a run failed, the first that applies: ``diverged``; ``rail`` (a linear coordinate
+    beyond 0.5 m); ``no balance`` (never in BALANCE mode); ``lost balance`` (BALANCE reached but
+    not kept through the last 3 s); ``velocity`` or ``position`` (in BALANCE to the end, but a
+    velocity above 0.1 or a coordinate off upright). None for a success."""
+    if ok:
+        return None
+    if run.diverged:
+        return "diverged"
+    from .laws import periodic_coordinates
+
+    dm = built.derived
+    per = periodic_coordinates(dm)
+    idx = {s: i for i, s in enumerate(dm.states)}
+    if any(np.max(np.abs(run.x[:, idx[q]])) > RAIL for q in dm.q if q not in per):
+        return "rail"
+    if not np.any(run.mode == 2):
+        return "no balance"
+    dt = run.t[1] - run.t[0] if len(run.t) > 1 else 1.0
+    tail = slice(len(run.t) - int(round(HOLD_TIME / dt)), None)
+    if not np.all(run.mode[tail] == 2):
+        return "lost balance"
+    if any(np.max(np.abs(run.x[tail, idx[v]])) >= 0.1 for v in dm.qd):
+        return "velocity"
+    return "position"
+
+
+# -- the sweep, over processes -------------------------------------------------------------------
+_WORKER: dict = {}
+
+
+def _init_worker(built: Built, substeps: int, crits: list[Criterion]) -> None:
+    _WORKER.update(built=built, loop=closed_loop(built, substeps=substeps), crits=crits,
+                   x0=initial_state(built), tol=position_tolerances(built))
+
+
+def _one(task: tuple[int, int]) -> tuple[int, int, bool, float | None, bool, str | None]:
+    ci, si = task
+    w = _WORKER
+    loop: ClosedLoop = w["loop"]
+    run = loop.run(w["x0"], DURATION, w["crits"][ci].disturbances[si])
+    ok, ts = success(w["built"], run, w["tol"])
+    return ci, si, ok, ts, run.diverged, failure(w["built"], run, ok)
+
+
+@dataclass
+class Result:
+    """All runs of one sweep."""
+
+    built: Built
+    crits: list[Criterion]
+    ok: np.ndarray          # (criteria, steps) bool
+    settle: np.ndarray      # (criteria, steps) float, nan where not settled
+    diverged: np.ndarray    # (criteria, steps) bool
+    substeps: int
+    reasons: list[list[str | None]] = field(default_factory=list)  # per criterion and step
+
+    @property
+    def scores(self) -> np.ndarray:
+        return self.ok.mean(axis=1)
+
+    @property
+    def mean(self) -> float:
+        return float(self.scores.mean())
+
+
+def sweep(built: Built, steps: int = DEFAULT_STEPS, jobs: int | None = None,
+          progress: bool = True, substeps: int | None = None, seed: int = 1) -> Result:
+    """Run every criterion at every step, over ``jobs`` processes (default: all cores)."""
+    from tqdm import tqdm
+
+    substeps = substeps or plant_step_substeps(built)
+    crits = criteria(built, steps, seed)
+    closed_loop(built, substeps=substeps)  # compile once, before the workers start
+    tasks = [(ci, si) for ci in range(len(crits)) for si in range(steps)]
+    ok = np.zeros((len(crits), steps), dtype=bool)
+    settle = np.full((len(crits), steps), np.nan)
+    div = np.zeros((len(crits), steps), dtype=bool)
+    jobs = jobs or os.cpu_count() or 1
+    bar = tqdm(total=len(tasks), desc=f"robustness {built.spec.name}", unit="run",
+               file=sys.stderr, disable=not progress)
+
+    reasons: list[list[str | None]] = [[None] * steps for _ in crits]
+
+    def record(r):
+        ci, si, good, ts, dv, why = r
+        ok[ci, si], div[ci, si] = good, dv
+        reasons[ci][si] = why
+        settle[ci, si] = np.nan if ts is None else ts
+        bar.update()
+
+    if jobs == 1:
+        _init_worker(built, substeps, crits)
+        for t in tasks:
+            record(_one(t))
+    else:
+        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        with ctx.Pool(jobs, initializer=_init_worker, initargs=(built, substeps, crits)) as pool:
+            for r in pool.imap_unordered(_one, tasks, chunksize=max(1, len(tasks) // (8 * jobs))):
+                record(r)
+    bar.close()
+    return Result(built, crits, ok, settle, div, substeps, reasons)
+
+
+# -- output ---------------------------------------------------------------------------------
+def to_json(res: Result, command: str) -> dict:
+    """The content of ``robustness.json``."""
+    b = res.built
+    crit = []
+    for c, ok, st, dv, sc, why in zip(res.crits, res.ok, res.settle, res.diverged, res.scores,
+                                      res.reasons, strict=True):
+        crit.append({
+            "name": c.name, "kind": c.kind, "unit": c.unit, "detail": c.detail,
+            "values": list(c.values), "success": [bool(v) for v in ok],
+            "settle_time": [None if np.isnan(v) else float(v) for v in st],
+            "diverged": [bool(v) for v in dv], "failure": list(why), "score": float(sc),
+        })
+    return {
+        "model": b.spec.name, "command": command, "steps": int(res.ok.shape[1]),
+        "x0": "down", "duration": DURATION, "settle_within": SETTLE_WITHIN, "hold": HOLD_TIME,
+        "sample_time": float(b.spec.control.sample_time or 0.01),
+        "plant_substeps": res.substeps, "criteria": crit, "mean_score": res.mean,
+        "min_score": float(res.scores.min()),
+    }
+
+
+def to_markdown(res: Result, command: str) -> str:
+    """A table: criterion, what is swept, score, success per step (``#`` pass, ``.`` fail)."""
+    lines = [f"# Robustness of {res.built.spec.name}", "",
+             f"`{command}`: from rest at the down equilibrium, one criterion at a time, "
+             f"{res.ok.shape[1]} steps each; success = settled within {SETTLE_WITHIN:g} s and "
+             f"held {HOLD_TIME:g} s.", "",
+             "| criterion | swept | score | per step (# pass, . fail) | failures |",
+             "|---|---|---|---|---|"]
+    for c, ok, sc, why in zip(res.crits, res.ok, res.scores, res.reasons, strict=True):
+        marks = "".join("#" if v else "." for v in ok)
+        counts = {r: why.count(r) for r in dict.fromkeys(w for w in why if w)}
+        fails = ", ".join(f"{r} {k}" for r, k in counts.items()) or "-"
+        lines.append(f"| {c.name} | {c.detail} | {sc:.2f} | `{marks}` | {fails} |")
+    lines += ["", f"Mean score: **{res.mean:.3f}** (lowest criterion {res.scores.min():.2f})", "",
+              "Failures: *no balance* never reached BALANCE; *lost balance* reached it but did not "
+              "keep it to the end; *velocity* / *position* balanced to the end but a velocity "
+              "above 0.1 (a coordinate off upright) in the last 3 s; *rail* |x| > 0.5 m; "
+              "*diverged* non-finite state.", ""]
+    return "\n".join(lines)
+
+
+def plot(res: Result, path: Path) -> None:
+    """Heat map of success per criterion and step."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+
+    n, steps = res.ok.shape
+    fig, ax = plt.subplots(figsize=(9, 0.45 * n + 1.6))
+    ax.imshow(res.ok.astype(float), cmap=ListedColormap(["#d62728", "#2ca02c"]), vmin=0, vmax=1,
+              aspect="auto", interpolation="nearest")
+    ax.set_yticks(range(n), [(f"{c.unit} {c.name}" if c.kind == "parameter" else c.name)
+                             + f"  {s:.2f}" for c, s in zip(res.crits, res.scores, strict=True)])
+    ticks = sorted({0, steps // 2, steps - 1})
+    ax.set_xticks(ticks, ["min" if t == 0 else "max" if t == steps - 1 else "mid"
+                          for t in ticks])
+    ax.set_xlabel("step of the sweep (parameters: -25 % .. +25 %; disturbances: 0 .. max)")
+    ax.set_title(f"{res.built.spec.name}: robustness, mean score {res.mean:.3f} "
+                 "(green: swung up and balanced)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# -- command line ---------------------------------------------------------------------------
+def cmd_robustness(args: argparse.Namespace) -> int:
+    from .pipeline import build
+
+    if args.steps < 2:
+        raise ModelError("<command line>", 0, "--steps", "must be at least 2")
+    if args.jobs is not None and args.jobs < 1:
+        raise ModelError("<command line>", 0, "--jobs", "must be at least 1")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ModelError("<command line>", 0, "--out", f"{args.out} is not a directory")
+    built = build(args.model)
+    if built.design is None:
+        raise built.spec.source.error("control.balance", "robustness needs a balance design")
+    command = "modelgen robustness " + " ".join(
+        [str(args.model)] + (["--steps", str(args.steps)] if args.steps != DEFAULT_STEPS else [])
+        + ["--out", str(args.out)])  # --jobs does not change the results (seeded per run)
+    res = sweep(built, args.steps, args.jobs, progress=not args.quiet)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "robustness.json").write_text(json.dumps(to_json(res, command), indent=2) + "\n")
+    (out / "robustness.md").write_text(to_markdown(res, command))
+    plot(res, out / "robustness.png")
+    for c, sc, ok in zip(res.crits, res.scores, res.ok, strict=True):
+        print(f"{c.name:>20s}  {sc:.2f}  {''.join('#' if v else '.' for v in ok)}")
+    print(f"{'mean':>20s}  {res.mean:.3f}   wrote {out}/robustness.json, .md, .png")
+    return 0
+
+
+def register_cli(sub) -> object:
+    """Add ``robustness`` to the ``modelgen`` subcommands; returns its handler."""
+    r = sub.add_parser("robustness", help="success of the controller under model error, noise, "
+                       "lag and delay")
+    r.add_argument("model", help="the model file (YAML)")
+    r.add_argument("--out", default="robustness", help="output folder (default: robustness)")
+    r.add_argument("--jobs", type=int, default=None, help="processes (default: all cores)")
+    r.add_argument("--steps", type=int, default=DEFAULT_STEPS,
+                   help=f"values per criterion (default: {DEFAULT_STEPS})")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    return cmd_robustness

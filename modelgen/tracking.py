@@ -1,0 +1,51 @@
+"""Tracking errors of a closed-loop run against the model's ``control.balance.reference``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .laws import TIME_SYMBOL, control_laws
+from .numeric import lambdify
+
+
+def reference_traces(built, run) -> dict[str, np.ndarray]:
+    """x_ref(t) at each tick of ``run`` for each state the model's reference names."""
+    bal = built.spec.control.balance
+    if bal is None or built.design is None:
+        return {}
+    dm = built.derived
+    laws = control_laws(built.spec, dm, built.design)
+    if laws.reference is None:
+        return {}
+    ref = lambdify([list(dm.states), TIME_SYMBOL], list(laws.reference))
+    xr = np.array([np.asarray(ref(x, t), dtype=float) for x, t in zip(run.x, run.t, strict=True)])
+    return {str(s): xr[:, i] for i, s in enumerate(dm.states) if str(s) in bal.reference}
+
+
+def tracking_errors(built, run) -> dict[str, dict[str, float]]:
+    """Per referenced state: RMS and peak of x - x_ref(t) over the run (angles wrapped).
+
+    Parameters
+    ----------
+    built : Built
+    run : modelgen.simulate.Run
+
+    Returns
+    -------
+    dict
+        ``{state: {"rms": ..., "max": ...}}`` for each state the reference names; empty
+        without a reference.
+    """
+    traces = reference_traces(built, run)
+    if not traces:
+        return {}
+    laws = control_laws(built.spec, built.derived, built.design)
+    names = [str(s) for s in built.derived.states]
+    out = {}
+    for n, xr in traces.items():
+        i = names.index(n)
+        e = run.x[:, i] - xr
+        if laws.periodic[i]:
+            e = np.mod(e + np.pi, 2 * np.pi) - np.pi
+        out[n] = {"rms": float(np.sqrt(np.mean(e ** 2))), "max": float(np.max(np.abs(e)))}
+    return out

@@ -1,0 +1,227 @@
+"""The closed-loop runner in C (modelgen.closedloop) against the Python loop and the reference.
+
+Zero disturbances: the same loop as ``simulate``'s Python loop over the generated C plant and
+controller, step for step. Each disturbance does what it claims (delay, lag, noise, divergence)
+and a perturbed plant equals the numpy reference built with the perturbed parameters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+from conftest import modelgen_cli
+
+from modelgen.build import build_c
+from modelgen.closedloop import Disturbances, closed_loop
+from modelgen.numeric import NumericModel
+from modelgen.simulate import initial_state, python_loop, simulate
+from modelgen.sym import symbol
+
+
+def _numeric_with(built_model, params):
+    dm = built_model.derived
+    new = dict(dm.params)
+    for k, v in params.items():
+        new[symbol(k)] = v
+    return NumericModel(dataclasses.replace(dm, params=new))
+
+
+@pytest.mark.parametrize("name,duration,substeps", [
+    ("pendubot", 3.0, 2), ("cartpole", 6.0, 10), ("furuta", 4.0, 10)])
+def test_zero_disturbances_equal_python_loop(built, name, duration, substeps):
+    b = built(name)
+    x0 = initial_state(b)
+    cm = build_c(b)
+    ref = python_loop(b, x0, duration, cm.rk4_step, cm.controller(), substeps=substeps)
+    run = closed_loop(b, substeps=substeps).run(x0, duration)
+    assert not run.diverged and len(run.t) == len(ref.t)
+    np.testing.assert_array_equal(run.t, ref.t)
+    np.testing.assert_array_equal(run.mode, ref.mode)
+    np.testing.assert_allclose(run.x, ref.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(run.u, ref.u, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(run.xm, run.x)   # no noise, no delay: measured = true
+    np.testing.assert_array_equal(run.ua, run.u)   # no lag, no noise: applied = commanded
+    assert len(set(run.mode)) > 1  # it really switched (swing-up, then balance)
+
+
+def test_simulate_c_uses_the_runner(built):
+    b = built("cartpole")
+    x0 = initial_state(b)
+    run = simulate(b, x0, 2.0, plant="c", substeps=10)
+    direct = closed_loop(b, substeps=10).run(x0, 2.0)
+    np.testing.assert_array_equal(run.x, direct.x)
+    assert run.diverged is False and run.t_diverged is None
+
+
+def test_plant_dynamics_equal_perturbed_reference(built):
+    b = built("furuta")
+    cl = closed_loop(b, substeps=10)
+    changed = {"m2": 0.03 * 1.2, "L1": 0.15 * 0.8, "b1": 3.7e-6 * 1.25, "j2": 2.081e-4 * 0.75}
+    num = _numeric_with(b, changed)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        x = rng.uniform(-3, 3, b.derived.nx)
+        u = rng.uniform(-10, 10, b.derived.nu)
+        ref = num.dynamics(x, u)
+        np.testing.assert_allclose(cl.plant_dynamics(x, u, changed), ref, rtol=1e-11,
+                                   atol=1e-11 * np.max(np.abs(ref)))
+        assert not np.allclose(cl.plant_dynamics(x, u), ref)  # the change mattered
+
+
+def test_perturbed_run_equals_reference_loop(built):
+    b = built("cartpole")
+    changed = {"M": 0.463 * 1.2, "l": 0.165 * 0.9, "b": 0.1 * 1.25}
+    num = _numeric_with(b, changed)
+    x0 = initial_state(b)
+    ref = python_loop(b, x0, 5.0, num.rk4_step, build_c(b).controller(), substeps=10)
+    run = closed_loop(b, substeps=10).run(x0, 5.0, Disturbances(params=changed))
+    np.testing.assert_array_equal(run.mode, ref.mode)
+    np.testing.assert_allclose(run.x, ref.x, rtol=0, atol=1e-8)
+    nominal = closed_loop(b, substeps=10).run(x0, 5.0)
+    assert np.max(np.abs(nominal.x - run.x)) > 1e-3
+
+
+def test_joint_friction_is_the_friction_model(built):
+    """The pendubot plant with extra friction (0.007, 0.002) is models/pendubot_friction.yaml."""
+    b, bf = built("pendubot"), built("pendubot_friction")
+    cl = closed_loop(b, substeps=2)
+    mu = (0.007, 0.002)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        x = rng.uniform(-5, 5, 4)
+        u = rng.uniform(-0.8, 0.8, 1)
+        np.testing.assert_allclose(cl.plant_dynamics(x, u, friction=mu),
+                                   bf.numeric.dynamics(x, u), rtol=1e-11, atol=1e-11)
+    x0 = initial_state(b)
+    ref = python_loop(b, x0, 2.0, bf.numeric.rk4_step, build_c(b).controller(), substeps=2)
+    run = cl.run(x0, 2.0, Disturbances(friction=mu))
+    np.testing.assert_array_equal(run.mode, ref.mode)
+    np.testing.assert_allclose(run.x, ref.x, rtol=0, atol=1e-8)
+
+
+def test_delay_shifts_the_measurement(built):
+    b = built("cartpole")
+    cl = closed_loop(b, substeps=10)
+    x0 = initial_state(b)
+    ticks = 3
+    run = cl.run(x0, 4.0, Disturbances(delay=ticks * cl.dt))
+    # the controller sees the state of exactly `ticks` periods ago (x0 before the start)
+    np.testing.assert_array_equal(run.xm[ticks:], run.x[:-ticks])
+    np.testing.assert_array_equal(run.xm[:ticks], np.tile(x0, (ticks, 1)))
+    # a delay of part of a period (7 plant steps): the state 7 steps before each tick
+    sub = cl.run(x0, 1.0, Disturbances(delay=7 * cl.h))
+    h = cl.h
+    cm = build_c(b)
+    x = np.asarray(x0, float)
+    states = [x.copy()]
+    for k in range(len(sub.t) - 1):
+        for _ in range(cl.substeps):
+            x = cm.rk4_step(x, sub.ua[k], h)
+            states.append(x.copy())
+    states = np.array(states)
+    for k in range(1, len(sub.t)):
+        np.testing.assert_allclose(sub.xm[k], states[k * cl.substeps - 7], rtol=0, atol=1e-9)
+    # and the closed-loop response changes
+    assert np.max(np.abs(run.x - cl.run(x0, 4.0).x)) > 1e-3
+
+
+def test_lag_is_a_first_order_filter(built):
+    b = built("cartpole")
+    cl = closed_loop(b, substeps=10)
+    tau = 0.03
+    run = cl.run(initial_state(b), 3.0, Disturbances(lag=tau, actuator_limits=False))
+    a = math.exp(-cl.dt / tau)
+    # over one period with the command held: ua_k - u_k = (ua_{k-1} - u_k) exp(-dt/tau)
+    np.testing.assert_allclose(run.ua[1:] - run.u[1:], (run.ua[:-1] - run.u[1:]) * a,
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(run.ua[0], run.u[0] * (1 - a), rtol=0, atol=1e-12)
+    assert np.max(np.abs(run.ua - run.u)) > 0.1
+
+
+def test_noise_reproducible_with_set_std(built):
+    b = built("cartpole")
+    cl = closed_loop(b, substeps=10)
+    x0 = initial_state(b)  # at rest hanging: open loop, the plant stays exactly there
+    std = (0.01, 0.5, 0.02, 0.4)
+    d = Disturbances(meas_std=std, u_std=(0.7,), seed=11, actuator_limits=False)
+    r1 = cl.run(x0, 30.0, d, open_loop=True)
+    r2 = cl.run(x0, 30.0, d, open_loop=True)
+    r3 = cl.run(x0, 30.0, dataclasses.replace(d, seed=12), open_loop=True)
+    np.testing.assert_array_equal(r1.xm, r2.xm)
+    np.testing.assert_array_equal(r1.ua, r2.ua)
+    assert not np.array_equal(r1.xm, r3.xm)
+    err = r1.xm - r1.x
+    n = len(err)
+    np.testing.assert_allclose(err.std(axis=0), std, rtol=4 / math.sqrt(2 * n))
+    assert np.all(np.abs(err.mean(axis=0)) < 4 * np.array(std) / math.sqrt(n))
+    # input noise: open loop commands 0, the actuator applies the noise
+    assert np.all(r1.u == 0)
+    np.testing.assert_allclose(r1.ua[:, 0].std(), 0.7, rtol=4 / math.sqrt(2 * n))
+    # white: no correlation between successive samples
+    e = err[:, 1]
+    assert abs(np.corrcoef(e[1:], e[:-1])[0, 1]) < 4 / math.sqrt(n)
+
+
+def test_divergence_is_flagged(built):
+    b = built("pendubot")
+    cl = closed_loop(b, substeps=2)
+    massless = {k: 0.0 for k in ("m1", "m2", "I1", "I2")}  # M = 0: no finite acceleration
+    run = cl.run(initial_state(b), 5.0, Disturbances(params=massless))
+    assert run.diverged and run.t_diverged == pytest.approx(cl.h)
+    assert len(run.t) == 1
+    ok = cl.run(initial_state(b), 0.5)
+    assert not ok.diverged and ok.t_diverged is None
+
+
+def test_python_loop_flags_divergence(built):
+    b = built("cartpole")
+
+    def blows_up(x, u, h):
+        return np.full_like(x, np.nan)
+
+    run = python_loop(b, initial_state(b), 1.0, blows_up, build_c(b).controller(), substeps=10)
+    assert run.diverged and run.t_diverged == pytest.approx(b.spec.control.sample_time / 10)
+
+
+def test_simulate_cli_reports_divergence_flag(tmp_path):
+    p = modelgen_cli("simulate", "models/cartpole.yaml", "--duration", "1", "--out", tmp_path)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 0, err
+    summary = json.loads((tmp_path / "cartpole_simulation.json").read_text())
+    assert summary["diverged"] is False and summary["diverged_at"] is None
+    assert "warning" not in err
+
+
+def test_bad_configuration_raises(built):
+    b = built("cartpole")
+    cl = closed_loop(b, substeps=10)
+    with pytest.raises(ValueError):
+        cl.run(initial_state(b), 1.0, Disturbances(delay=-1.0))
+    with pytest.raises(ValueError):
+        cl.run(initial_state(b), 1.0, Disturbances(meas_std=(1.0, 2.0)))
+    with pytest.raises(KeyError):
+        cl.run(initial_state(b), 1.0, Disturbances(params={"nope": 1.0}))
+
+
+def test_simulate_cli_warns_on_divergence(tmp_path, monkeypatch, capsys):
+    """A run that blew up is reported in the summary JSON and by a warning line on stderr."""
+    import modelgen.simulate as sim
+    from modelgen.cli import main
+
+    real = sim.simulate
+
+    def blown(built_model, x0, duration, **kw):
+        r = real(built_model, x0, 0.5, **kw)
+        return sim.Run(r.t, r.x, r.u, r.mode, True, 0.5)
+
+    monkeypatch.setattr(sim, "simulate", blown)
+    assert main(["simulate", "models/cartpole.yaml", "--duration", "2", "--out",
+                 str(tmp_path)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("warning: cartpole:") and "0.5 s" in err[0]
+    summary = json.loads((tmp_path / "cartpole_simulation.json").read_text())
+    assert summary["diverged"] is True and summary["diverged_at"] == 0.5

@@ -1,0 +1,236 @@
+"""The generated extended Kalman filter (``<name>_estimator.c``) against its numpy reference.
+
+Step for step on a closed-loop swing-up with encoder-quantised measurements (double: 1e-10
+relative, float: loose), convergence from a wrong start, the safety of the step for
+non-finite and absurd inputs, and the ``control.estimator`` key of the model file.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from modelgen.build import build_c
+from modelgen.errors import ModelError
+from modelgen.estimator import (
+    ANGLE_STD,
+    COUNTS_PER_REV,
+    LINEAR_STD,
+    PULLEY_RADIUS,
+    STATUS_REJECTED,
+    STATUS_RESET,
+    PyEstimator,
+    estimator_design,
+)
+from modelgen.laws import periodic_coordinates
+from modelgen.load import load_text
+from modelgen.pipeline import build
+from modelgen.render import generate
+from modelgen.simulate import initial_state, simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ("cartpole", "furuta", "pendubot")
+#: seconds of the swing-up run the filters are compared on
+DURATION = {"cartpole": 2.0, "furuta": 1.5, "pendubot": 1.0}
+_BUILT: dict = {}
+_RUNS: dict = {}
+
+
+def built(model: str):
+    if model not in _BUILT:
+        _BUILT[model] = build(ROOT / "models" / f"{model}.yaml")
+    return _BUILT[model]
+
+
+def measurements(model: str):
+    """A closed-loop swing-up (C plant, C controller) and its encoder readings: each output
+    quantised to 8192 counts/rev (cart through a 1 cm pulley), at the centre of the count."""
+    if model not in _RUNS:
+        b = built(model)
+        run = simulate(b, initial_state(b), DURATION[model], plant="c")
+        per = periodic_coordinates(b.derived)
+        step = np.array([2 * math.pi / COUNTS_PER_REV * (1 if y in per else PULLEY_RADIUS)
+                         for y in b.derived.outputs])
+        y = np.array([b.numeric.outputs(x) for x in run.x])
+        y = (np.floor(y / step) + 0.5) * step
+        u_prev = np.vstack([np.zeros((1, b.derived.nu)), run.u[:-1]])
+        _RUNS[model] = (run, y, u_prev)
+    return _RUNS[model]
+
+
+def x_start(model: str) -> np.ndarray:
+    """The down equilibrium with the velocities and extra states unknown (0)."""
+    b = built(model)
+    x0 = np.zeros(b.derived.nx)
+    iq = b.numeric.iq
+    x0[iq] = initial_state(b)[iq]
+    return x0
+
+
+@pytest.mark.parametrize("scalar, rel", [("double", 1e-10), ("float", 5e-3)])
+@pytest.mark.parametrize("model", MODELS)
+def test_generated_filter_equals_the_reference(model: str, scalar: str, rel: float) -> None:
+    """Every step of a swing-up: C estimate and covariance against the numpy reference.
+
+    Tolerance: |c - py| <= rel * max(|py|, 1) per element (state units). Observed on these
+    runs: double <= 1e-13, float <= 4e-4 (single precision covariance updates).
+    """
+    b = built(model)
+    run, y, u_prev = measurements(model)
+    ce, pe = build_c(b, scalar).estimator(), PyEstimator(b)
+    ce.init(x_start(model))
+    pe.init(x_start(model))
+    for k in range(len(run.t)):
+        xc, sc = ce.step(y[k], u_prev[k])
+        xp, sp = pe.step(y[k], u_prev[k])
+        assert sc == sp == 0, (k, sc, sp)
+        bad = np.abs(xc - xp) > rel * np.maximum(np.abs(xp), 1.0)
+        assert not bad.any(), f"step {k}, state {np.flatnonzero(bad)[0]}: {xc} vs {xp}"
+        if scalar == "double":
+            Pc, Pp = ce.P, pe.P
+            np.testing.assert_allclose(Pc, Pp, rtol=1e-8, atol=1e-12 * np.max(np.abs(Pp)),
+                                       err_msg=f"covariance at step {k}")
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_filter_converges_on_quantised_measurements(model: str) -> None:
+    """From a wrong start (velocities and extra states 0, coordinates 0.02 off), with the
+    plant swinging up, the float filter's error shrinks to a few encoder counts on the
+    coordinates and a small fraction of the swing's speed on the rest."""
+    b = built(model)
+    run, y, u_prev = measurements(model)
+    ce = build_c(b, "float").estimator()
+    iq = b.numeric.iq
+    rest = np.setdiff1d(np.arange(b.derived.nx), iq)
+    x0 = x_start(model)
+    x0[iq] += 0.02
+    ce.init(x0)
+    xh = np.array([ce.step(y[k], u_prev[k])[0] for k in range(len(run.t))])
+    err = np.abs(xh - run.x)
+    late = run.t >= 0.5
+    assert err[0, iq].max() < 1e-3  # the first update moves the coordinates onto y
+    assert np.all(err[late][:, iq].max(axis=0) < 10 * ANGLE_STD * math.sqrt(12)), err[late].max(0)
+    speed = np.abs(run.x[:, rest]).max(axis=0)
+    assert np.all(err[late][:, rest].max(axis=0) < 0.05 * speed), (err[late].max(0), speed)
+    P = ce.P
+    assert np.allclose(P, P.T) and np.all(np.linalg.eigvalsh(P.astype(float)) > 0)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_non_finite_measurement_is_rejected_not_propagated(model: str) -> None:
+    b = built(model)
+    for scalar in ("double", "float"):
+        ce = build_c(b, scalar).estimator()
+        ce.init(x_start(model))
+        ny = len(b.derived.outputs)
+        y0 = b.numeric.outputs(x_start(model))
+        ce.step(y0, np.zeros(b.derived.nu))
+        for bad in (math.nan, math.inf, -math.inf):
+            y = y0.copy()
+            y[ny - 1] = bad
+            x, status = ce.step(y, np.zeros(b.derived.nu))
+            assert status == STATUS_REJECTED and np.all(np.isfinite(x)), (scalar, bad, x)
+        x, status = ce.step(y0, np.full(b.derived.nu, math.nan))  # NaN input taken as 0
+        assert status == 0 and np.all(np.isfinite(x))
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_covariance_gone_bad_resets(model: str) -> None:
+    """A corrupted covariance (NaN, or a huge estimate the model cannot integrate) gives a
+    RESET: the estimate before the step, finite, and the initial covariance."""
+    b = built(model)
+    d = estimator_design(b)
+    cm = build_c(b, "float")
+    ce = cm.estimator()
+    ce.init(x_start(model))
+    y0 = b.numeric.outputs(x_start(model))
+    u0 = np.zeros(b.derived.nu)
+    ce.step(y0, u0)
+    before = ce.step(y0, u0)[0]
+    ce.state.P[0] = math.nan
+    x, status = ce.step(y0, u0)
+    assert status & STATUS_RESET and np.array_equal(x, before)
+    np.testing.assert_allclose(np.diag(ce.P), d.p0, rtol=1e-6)
+    for i in range(cm.nx):  # velocities of 1e30: the prediction overflows
+        ce.state.x[i] = 1e30
+    x, status = ce.step(y0, u0)
+    assert status & STATUS_RESET and np.all(np.isfinite(x))
+    x, status = ce.step(y0, u0)  # and it goes on from there
+    assert np.all(np.isfinite(x))
+    pe = PyEstimator(b)
+    pe.init(x_start(model))
+    pe.step(y0, u0)
+    pe.x[:] = 1e30
+    assert pe.step(y0, u0)[1] & STATUS_RESET
+
+
+def test_init_replaces_non_finite_entries() -> None:
+    b = built("furuta")
+    ce = build_c(b, "double").estimator()
+    ce.init([math.nan, 1.0, math.inf, 0.0, 0.0])
+    x, _ = ce.step([0.0, 1.0], [0.0])
+    assert np.all(np.isfinite(x))
+
+
+def test_defaults_and_files() -> None:
+    """Documented defaults; emitted beside the other files with the prefix, in both types."""
+    d = estimator_design(built("cartpole"))
+    assert d.measurement[0] == pytest.approx(LINEAR_STD)  # x, through the pulley
+    assert d.measurement[1] == pytest.approx(ANGLE_STD)  # theta
+    assert ANGLE_STD == pytest.approx(2 * math.pi / 8192 / math.sqrt(12))
+    assert estimator_design(built("furuta")).substeps == 3  # motor pole -939 1/s at 150 Hz
+    assert estimator_design(built("pendubot")).substeps == 1
+    for scalar in ("double", "float"):
+        files = generate(built("furuta"), scalar)
+        text = files["furuta_estimator.c"]
+        assert "furuta_estimator_step(furuta_estimator *e" in text
+        assert "furuta_estimator;" in files["furuta.h"]
+        assert ("1.0f" in text) == (scalar == "float")
+        assert "malloc" not in text and "static " in text
+
+
+BASE = """name: m
+coordinates: [th]
+inputs: [u]
+parameters: {g: 9.81, l: 1.0, m: 1.0}
+gravity: [0, -g]
+bodies:
+  b: {mass: m, com: [l*sin(th), -l*cos(th)]}
+forces: {th: u}
+control:
+  sample_time: 0.01
+"""
+
+
+def test_estimator_key_sets_the_noise_levels() -> None:
+    spec = load_text(BASE + "  estimator:\n    process_noise: {th_dot: 0.3}\n"
+                     "    measurement_noise: 0.001\n    initial_std: [0.5, 2]\n    substeps: 4\n")
+    est = spec.control.estimator
+    assert est.process_noise == {"th_dot": 0.3}
+    assert est.measurement_noise == {0: 0.001}
+    assert est.initial_std == {"th": 0.5, "th_dot": 2.0}
+    assert est.substeps == 4
+
+
+@pytest.mark.parametrize("tail, key", [
+    ("  estimator:\n    process_noise: {nope: 1}\n", "control.estimator.process_noise.nope"),
+    ("  estimator:\n    process_noise: {th: -1}\n", "control.estimator.process_noise.th"),
+    ("  estimator:\n    measurement_noise: [1, 2]\n", "control.estimator.measurement_noise"),
+    ("  estimator:\n    initial_std: [1]\n", "control.estimator.initial_std"),
+    ("  estimator:\n    substeps: 0\n", "control.estimator.substeps"),
+    ("  estimator:\n    gain: 3\n", "control.estimator.gain"),
+])
+def test_bad_estimator_key(tail: str, key: str) -> None:
+    with pytest.raises(ModelError) as exc:
+        load_text(BASE + tail, "m.yaml")
+    assert f": {key}: " in str(exc.value)
+
+
+def test_estimator_needs_a_sample_time() -> None:
+    text = BASE.replace("  sample_time: 0.01\n", "  estimator: {}\n")
+    with pytest.raises(ModelError) as exc:
+        load_text(text, "m.yaml")
+    assert "control.estimator: an estimator needs control.sample_time" in str(exc.value)

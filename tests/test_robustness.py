@@ -1,0 +1,110 @@
+"""``modelgen robustness``: the criteria, the success test and the command line."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import modelgen_cli
+
+from modelgen.closedloop import Disturbances, closed_loop
+from modelgen.robustness import (
+    DURATION,
+    criteria,
+    failure,
+    parameter_roles,
+    plant_step_substeps,
+    success,
+)
+from modelgen.simulate import initial_state
+
+
+def test_parameter_roles_by_structure(built):
+    assert parameter_roles(built("pendubot")) == {
+        "m1": "mass", "m2": "mass", "L1": "length", "l1": "length", "l2": "length",
+        "I1": "inertia", "I2": "inertia"}
+    assert parameter_roles(built("cartpole")) == {
+        "M": "mass", "m": "mass", "l": "length", "I": "inertia", "b": "friction"}
+    roles = parameter_roles(built("furuta"))
+    assert {k for k, v in roles.items() if v == "friction"} == {"b1", "b2"}
+    assert not {"g", "Rm", "Km", "Lm"} & set(roles)  # gravity and the motor are not swept
+
+
+def test_criteria_span_the_issue_ranges(built):
+    b = built("pendubot")
+    cs = {c.name: c for c in criteria(b, 21)}
+    assert cs["m1"].values[0] == pytest.approx(0.0555 * 0.75)
+    assert cs["m1"].values[10] == pytest.approx(0.0555)
+    assert cs["m1"].values[-1] == pytest.approx(0.0555 * 1.25)
+    assert cs["joint friction"].disturbances[-1].friction == pytest.approx((0.007, 0.002))
+    assert cs["measurement noise"].disturbances[-1].meas_std[2:] == pytest.approx((0.5, 0.5))
+    assert cs["delay"].values[-1] == pytest.approx(0.04)
+    assert all(len(c.values) == 21 == len(c.disturbances) for c in cs.values())
+
+
+def test_success_criterion(built):
+    b = built("cartpole")
+    cl = closed_loop(b, substeps=plant_step_substeps(b))
+    x0 = initial_state(b)
+    ok, ts = success(b, cl.run(x0, DURATION))
+    assert ok and 0 < ts <= 15
+    assert failure(b, cl.run(x0, DURATION), ok) is None
+    # open loop it never balances
+    idle = cl.run(x0, DURATION, open_loop=True)
+    assert success(b, idle) == (False, None) and failure(b, idle, False) == "no balance"
+    # a plant that blows up fails
+    boom = cl.run(x0, DURATION, Disturbances(params={"M": 0.0, "m": 0.0, "I": 0.0}))
+    assert boom.diverged and not success(b, boom)[0] and failure(b, boom, False) == "diverged"
+    # balanced, but shaken by input noise: the velocities exceed 0.1
+    shaken = cl.run(x0, DURATION, Disturbances(u_std=(1.0,), seed=3))
+    assert not success(b, shaken)[0] and failure(b, shaken, False) == "velocity"
+
+
+def test_cli_writes_json_md_png(tmp_path):
+    out = tmp_path / "rob"
+    p = modelgen_cli("robustness", "models/cartpole.yaml", "--steps", "3", "--jobs", "2",
+                     "--out", out)
+    stdout, stderr = p.communicate(timeout=300)
+    assert p.returncode == 0, stderr
+    data = json.loads((out / "robustness.json").read_text())
+    assert data["model"] == "cartpole" and data["steps"] == 3
+    names = [c["name"] for c in data["criteria"]]
+    assert names[:5] == ["M", "m", "l", "I", "b"]
+    assert {"joint friction", "measurement noise", "input noise", "actuator lag",
+            "delay"} <= set(names)
+    for c in data["criteria"]:
+        assert len(c["values"]) == len(c["success"]) == 3
+        assert c["score"] == pytest.approx(np.mean(c["success"]))
+        if c["kind"] == "parameter":
+            assert c["success"][1]  # the middle step is the nominal plant, which balances
+        else:
+            assert c["success"][0]  # no disturbance at all
+    assert data["mean_score"] == pytest.approx(np.mean([c["score"] for c in data["criteria"]]))
+    assert (out / "robustness.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "| criterion |" in (out / "robustness.md").read_text()
+    assert "robustness cartpole" in stderr  # the progress bar
+
+
+@pytest.mark.parametrize("args,key", [
+    (["--steps", "1"], "--steps"), (["--jobs", "0"], "--jobs"), (["--steps", "x"], "steps")])
+def test_cli_bad_arguments(tmp_path, args, key):
+    out = tmp_path / "rob"
+    p = modelgen_cli("robustness", "models/cartpole.yaml", "--out", out, *args)
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode == 2
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and key in lines[0]
+    assert not out.exists()
+
+
+def test_cli_out_is_a_file_and_missing_model(tmp_path):
+    f = tmp_path / "file"
+    f.write_text("x")
+    p = modelgen_cli("robustness", "models/cartpole.yaml", "--out", f)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 2 and err.startswith("error:")
+    p = modelgen_cli("robustness", tmp_path / "missing.yaml", "--out", tmp_path / "o")
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 2 and err.startswith("error:")
+    assert not (tmp_path / "o").exists()

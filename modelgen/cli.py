@@ -166,8 +166,23 @@ def _arm_tol(built) -> dict[int, float]:
     return position_tolerances(built)
 
 
+def cmd_firmware(args: argparse.Namespace) -> int:
+    from .firmware import cmd_firmware as run
+
+    return run(args)
+
+
+def cmd_robustness(args: argparse.Namespace) -> int:
+    from .robustness import cmd_robustness as run
+
+    return run(args)
+
+
+# The parsers are declared here and the modules behind them imported only when their command
+# runs, so that `modelgen --help` or a bad argument answers without loading numpy/scipy/control.
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
-    "derive": cmd_derive, "simulate": cmd_simulate}
+    "derive": cmd_derive, "simulate": cmd_simulate, "firmware": cmd_firmware,
+    "robustness": cmd_robustness}
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -184,15 +199,27 @@ def make_parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=float, default=15.0)
     s.add_argument("--out", default="simulation")
     s.add_argument("--open-loop", action="store_true", help="u = 0: show the equilibria")
-    try:
-        from .firmware import register_cli
-    except ImportError:
-        pass
-    else:
-        COMMANDS["firmware"] = register_cli(sub)
-    from .robustness import register_cli as register_robustness
-
-    COMMANDS["robustness"] = register_robustness(sub)
+    f = sub.add_parser("firmware", help="run the generated controller in the firmware loop on "
+                       "the host or an emulated Cortex-M4F")
+    f.add_argument("model", help="the model file (YAML)")
+    f.add_argument("--target", required=True, help="host or cortex-m4f")
+    f.add_argument("--duration", type=float, default=5.0)
+    f.add_argument("--out", default="firmware")
+    f.add_argument("--x0", nargs="*", default=[], metavar="NAME=VALUE",
+                   help="initial state entries (default: the down equilibrium)")
+    f.add_argument("--noise-counts", type=float, default=0.0,
+                   help="encoder noise of the simulated HAL, std-dev in counts (default 0)")
+    f.add_argument("--delay-ticks", type=int, default=0,
+                   help="actuator delay of the simulated HAL, 0 or 1 tick (the firmware "
+                        "compensates it)")
+    r = sub.add_parser("robustness", help="success of the controller under model error, noise, "
+                       "lag and delay")
+    r.add_argument("model", help="the model file (YAML)")
+    r.add_argument("--out", default="robustness", help="output folder (default: robustness)")
+    r.add_argument("--jobs", type=int, default=None, help="processes (default: all cores)")
+    r.add_argument("--steps", type=int, default=None,
+                   help="values per criterion (default: 21)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
 

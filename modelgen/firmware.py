@@ -276,7 +276,8 @@ def replay_on_host(built: Built, run: FirmwareResult, out_dir: str | Path, *,
     return _parse(res.stdout)
 
 
-def _handler(args: argparse.Namespace) -> int:
+def cmd_firmware(args: argparse.Namespace) -> int:
+    """``modelgen firmware`` (arguments declared in :mod:`modelgen.cli`)."""
     from .cli import _x0
     from .pipeline import build
 
@@ -292,23 +293,3 @@ def _handler(args: argparse.Namespace) -> int:
                           noise_counts=args.noise_counts, delay_ticks=args.delay_ticks)
     print(json.dumps(result.summary, indent=2))
     return 0
-
-
-def register_cli(subparsers) -> object:
-    """Add ``firmware MODEL.yaml --target host|cortex-m4f [--duration S] [--out DIR]
-    [--x0 NAME=VALUE ...] [--noise-counts N] [--delay-ticks 0|1]``; return its handler
-    ``(args) -> int``."""
-    f = subparsers.add_parser("firmware", help="run the generated controller in the firmware "
-                              "loop on the host or an emulated Cortex-M4F")
-    f.add_argument("model", help="the model file (YAML)")
-    f.add_argument("--target", required=True, help="host or cortex-m4f")
-    f.add_argument("--duration", type=float, default=5.0)
-    f.add_argument("--out", default="firmware")
-    f.add_argument("--x0", nargs="*", default=[], metavar="NAME=VALUE",
-                   help="initial state entries (default: the down equilibrium)")
-    f.add_argument("--noise-counts", type=float, default=0.0,
-                   help="encoder noise of the simulated HAL, std-dev in counts (default 0)")
-    f.add_argument("--delay-ticks", type=int, default=0,
-                   help="actuator delay of the simulated HAL, 0 or 1 tick (the firmware "
-                        "compensates it)")
-    return _handler

@@ -373,8 +373,11 @@ def plot(res: Result, path: Path) -> None:
 
 # -- command line ---------------------------------------------------------------------------
 def cmd_robustness(args: argparse.Namespace) -> int:
+    """``modelgen robustness`` (arguments declared in :mod:`modelgen.cli`)."""
     from .pipeline import build
 
+    if args.steps is None:
+        args.steps = DEFAULT_STEPS
     if args.steps < 2:
         raise ModelError("<command line>", 0, "--steps", "must be at least 2")
     if args.jobs is not None and args.jobs < 1:
@@ -397,16 +400,3 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         print(f"{c.name:>20s}  {sc:.2f}  {''.join('#' if v else '.' for v in ok)}")
     print(f"{'mean':>20s}  {res.mean:.3f}   wrote {out}/robustness.json, .md, .png")
     return 0
-
-
-def register_cli(sub) -> object:
-    """Add ``robustness`` to the ``modelgen`` subcommands; returns its handler."""
-    r = sub.add_parser("robustness", help="success of the controller under model error, noise, "
-                       "lag and delay")
-    r.add_argument("model", help="the model file (YAML)")
-    r.add_argument("--out", default="robustness", help="output folder (default: robustness)")
-    r.add_argument("--jobs", type=int, default=None, help="processes (default: all cores)")
-    r.add_argument("--steps", type=int, default=DEFAULT_STEPS,
-                   help=f"values per criterion (default: {DEFAULT_STEPS})")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
-    return cmd_robustness

@@ -87,3 +87,26 @@ def test_derive_removes_stale_generated_files(tmp_path, capsys):
     assert not stale.exists()
     assert mine.exists()
     assert (folder / "cartpole.h").is_file()
+
+
+def test_help_and_bad_arguments_load_no_heavy_module():
+    """``--help`` and a bad argument answer without importing numpy, sympy or python-control
+    (the modules behind a command load only when it runs)."""
+    code = (
+        "import sys\n"
+        "from modelgen.cli import main\n"
+        "for argv in (['--help'], ['robustness', '--help'], ['firmware', 'm.yaml']):\n"
+        "    try:\n"
+        "        main(argv)\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        "heavy = sorted(m for m in ('numpy', 'sympy', 'control', 'scipy', 'cffi')"
+        " if m in sys.modules)\n"
+        "print('heavy:', heavy)\n"
+    )
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 0, p.stderr
+    assert "heavy: []" in p.stdout, p.stdout
+    assert "error: <command line>:0: firmware: the following arguments are required: --target" \
+        in p.stderr, p.stderr

@@ -5,7 +5,9 @@
  * -fno-sanitize-recover=all, so that any report aborts the run. Compiled with
  *   -DMG_HEADER="name.h" -DMG_PREFIX=name -DMG_NX=.. -DMG_NU=.. -DMG_NQ=.. -DMG_NY=..
  * It prints one line per controller call, "mode u[0] u[1] ...", for the test to check that
- * the output is finite and within the limits in every case.
+ * the output is finite and within the limits in every case. With -DMG_HAS_ESTIMATOR the
+ * estimator is fed hostile measurements and inputs too, and the last line counts the steps
+ * whose estimate was not finite: "estimator_nonfinite N".
  */
 #include <float.h>
 #include <math.h>
@@ -75,6 +77,12 @@ int main(void)
     volatile real sink = 0;
     int k, j;
 
+#ifdef MG_HAS_ESTIMATOR
+    MG(estimator) est;
+    real yin[MG_NY], xhat[MG_NX];
+    long est_nonfinite = 0;
+#endif
+
     MG(controller_init)(&c);
     for (k = 0; k < 4000; ++k) {
         make_state(k, x);
@@ -108,7 +116,24 @@ int main(void)
             }
             printf("\n");
         }
+#ifdef MG_HAS_ESTIMATOR
+        /* the estimator restarts from a hostile state every 50 cases, and is otherwise fed
+         * hostile measurements (the outputs of the hostile state, or raw specials) */
+        if (k % 50 == 0) {
+            MG(estimator_init)(&est, x);
+        }
+        for (j = 0; j < MG_NY; ++j) {
+            yin[j] = k % 2 ? y[j] : to_real(SPECIAL[(k + j) % N_SPECIAL]);
+        }
+        MG(estimator_step)(&est, yin, uin, xhat);
+        for (j = 0; j < MG_NX; ++j) {
+            est_nonfinite += !isfinite(xhat[j]);
+        }
+#endif
     }
+#ifdef MG_HAS_ESTIMATOR
+    printf("estimator_nonfinite %ld\n", est_nonfinite);
+#endif
     (void)sink;
     return 0;
 }

@@ -92,10 +92,10 @@ int pendubot_controller_step(pendubot_controller *c, const pendubot_real x[], pe
 /*
  * State estimator (pendubot_estimator.c): extended Kalman filter from the measured outputs
  * y only, sample time 0.001 s. Owned by the caller; x is the estimate, P its
- * covariance (NX x NX, row-major, symmetric). init: start from x0 (non-finite entries taken as 0) with
- * the initial covariance. step: predict over one sample time with u, the input that was
- * applied over that interval (none on the first step after init), then update with y
- * (NY, measured now); xhat gets the estimate. Returns status bits: REJECTED when y was not
+ * covariance (NX x NX, row-major, symmetric). init: start from x0 (non-finite entries taken
+ * as 0) with the initial covariance. step: predict over one sample time with u, the input
+ * that was applied over that interval (none on the first step after init), then update with
+ * y (NY, measured now); xhat gets the estimate. Returns status bits: REJECTED when y was not
  * finite (prediction only), RESET when the estimate or covariance went bad (back to the
  * estimate before the step and the initial covariance). xhat is always finite.
  */

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from modelgen import toolchain as tc
+from modelgen import icount
 from modelgen.firmware import GENERATED, run_firmware
 from modelgen.pipeline import build
 
@@ -50,9 +50,9 @@ def measure(model: str) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         for label, x0 in (("swing-up", None), ("balance", upright)):
             r = run_firmware(b, "cortex-m4f", (CALLS + 2) * dt, Path(tmp) / label, x0)
-            counts[label] = tc.count_calls(r.elf, "fw_control_step", calls=CALLS + 1)[1:]
-        est = tc.count_calls(r.elf, f"{model}_estimator_step", calls=CALLS + 1)[1:]
-        ctl = tc.count_calls(r.elf, f"{model}_controller_step", calls=CALLS + 1)[1:]
+            counts[label] = icount.count_calls(r.elf, "fw_control_step", calls=CALLS + 1)[1:]
+        est = icount.count_calls(r.elf, f"{model}_estimator_step", calls=CALLS + 1)[1:]
+        ctl = icount.count_calls(r.elf, f"{model}_controller_step", calls=CALLS + 1)[1:]
     worst = max(max(c) for c in counts.values())
     return {
         "model": model, "dt": dt, "sizes": r.summary["sizes"], "stack": r.summary["stack"],

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import stackusage
 from . import toolchain as tc
 from .errors import ModelError
 from .estimator import COUNTS_PER_REV, PULLEY_RADIUS, estimator_design
@@ -236,9 +237,9 @@ def run_firmware(built: Built, target: str = "host", duration: float = 5.0,
             **{part: sz[f"{p}_{part}.o"] for part in GENERATED},
             "app": sz["app.o"], "hal_sim": sz["hal_sim.o"], "image": sz[elf.name]}
         summary["stack"] = {
-            root: tc.worst_stack(bdir, root).bytes
+            root: stackusage.worst_stack(bdir, root).bytes
             for root in ("fw_control_step", f"{p}_controller_step", f"{p}_estimator_step")}
-        bound = tc.worst_stack(bdir, "fw_control_step")
+        bound = stackusage.worst_stack(bdir, "fw_control_step")
         summary["stack_path"] = bound.path
         summary["stack_unknown"] = sorted(bound.unknown)
     out.mkdir(parents=True, exist_ok=True)

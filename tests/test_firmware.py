@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from modelgen import stackusage
 from modelgen import toolchain as tc
 from modelgen.cli import main
 from modelgen.firmware import GENERATED, csv_columns, replay_on_host, run_firmware
@@ -203,7 +204,7 @@ def test_no_heap_in_generated_and_app_objects(runs, model: str) -> None:
 @pytest.mark.parametrize("model", sorted(DURATION))
 def test_control_step_stack(runs, model: str) -> None:
     r = runs(model, "cortex-m4f")
-    bound = tc.worst_stack(r.build_dir, "fw_control_step")
+    bound = stackusage.worst_stack(r.build_dir, "fw_control_step")
     assert not bound.cycle and not bound.dynamic, bound
     assert 0 < bound.bytes < 1024, bound
     assert bound.bytes == r.summary["stack"]["fw_control_step"]

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from modelgen import icount, stackusage
 from modelgen import toolchain as tc
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -117,10 +118,10 @@ def test_sizes_parsed(demo_arm: tuple[tc.ArmImage, Path]) -> None:
 
 def test_stack_usage_parsed(demo_arm: tuple[tc.ArmImage, Path]) -> None:
     _img, out = demo_arm
-    frames = tc.stack_usage(out, DEMO_FUNCS)
+    frames = stackusage.stack_usage(out, DEMO_FUNCS)
     assert all(frames[f] > 0 for f in DEMO_FUNCS), frames
-    assert {q for _b, q in tc.read_su(out).values()} == {"static"}
-    bound = tc.worst_stack(out, "main")
+    assert {q for _b, q in stackusage.read_su(out).values()} == {"static"}
+    bound = stackusage.worst_stack(out, "main")
     assert bound.path == ["main", "pendulum_rk4_step", "pendulum_deriv"]
     assert bound.bytes == sum(frames.values())
     assert "sinf" in bound.unknown and not bound.cycle and not bound.dynamic
@@ -130,7 +131,7 @@ def test_recursion_reported(tmp_path: Path) -> None:
     require_arm()
     img = tc.build_arm([_c_file(tmp_path, "rec", RECURSIVE_C)], [], tmp_path, name="rec")
     assert tc.run_qemu(img.elf).stdout.strip() == "55"
-    assert tc.worst_stack(tmp_path, "fib").cycle == ["fib", "fib"]
+    assert stackusage.worst_stack(tmp_path, "fib").cycle == ["fib", "fib"]
 
 
 def test_demo_object_has_no_heap_calls(demo_arm: tuple[tc.ArmImage, Path]) -> None:
@@ -147,17 +148,17 @@ def test_instruction_counting_calibrated(tmp_path: Path) -> None:
     require_arm()
     img = tc.build_arm([_c_file(tmp_path, "calib", CALIB_C)], [], tmp_path, name="calib")
     assert tc.run_qemu(img.elf).returncode == 0
-    empty, call = tc.count_instructions(img.elf, regions=2)
+    empty, call = icount.count_instructions(img.elf, regions=2)
     assert empty == 0
-    assert tc.count_calls(img.elf, "add3", calls=2) == [2, 2]  # adds r0, #3; bx lr
+    assert icount.count_calls(img.elf, "add3", calls=2) == [2, 2]  # adds r0, #3; bx lr
     assert 2 < call < 12  # load v, bl, add3's 2, store v
 
 
 def test_demo_rk4_step_instructions(demo_arm: tuple[tc.ArmImage, Path]) -> None:
     img, _out = demo_arm
-    (region,) = tc.count_instructions(img.elf)
-    per_call = tc.count_calls(img.elf, "pendulum_rk4_step", calls=3)
-    deriv = tc.count_calls(img.elf, "pendulum_deriv", calls=4)
+    (region,) = icount.count_instructions(img.elf)
+    per_call = icount.count_calls(img.elf, "pendulum_rk4_step", calls=3)
+    deriv = icount.count_calls(img.elf, "pendulum_deriv", calls=4)
     assert len(set(per_call)) == 1 and 0 < per_call[0] < region < per_call[0] + 16
     assert per_call[0] > sum(deriv)
 

@@ -18,18 +18,14 @@ import sympy as sp
 
 from .errors import ModelError
 from .expr import OPERATOR_WORDS, parse_expression, parse_number
+from .load_control import ControlReader
 from .spec import (
-    Balance,
     Body,
-    Control,
-    Estimator,
     Mechanics,
     ModelSpec,
     Source,
-    Swingup,
-    Switch,
 )
-from .sym import LAW_NAMES, TIME, law_symbol, symbol, velocity_name
+from .sym import TIME, symbol, velocity_name
 from .yamlsrc import read_yaml
 
 C_KEYWORDS = frozenset(
@@ -43,12 +39,6 @@ TOP_KEYS = {
     "name", "description", "coordinates", "inputs", "parameters", "gravity", "bodies",
     "kinetic", "potential", "mass_matrix", "bias", "forces", "extra_states", "state_order",
     "outputs", "equilibria", "control",
-}
-METHODS = ("lqr", "dlqr", "place", "acker", "pid")
-PID_GAINS = ("kp", "ki", "kd")
-SWINGUP_LAWS = {
-    "collocated_pfl_pd": {"law", "coordinate", "target", "kp", "kd"},
-    "expression": {"law", "expression", "gains", "kick"},
 }
 
 
@@ -195,7 +185,7 @@ class _Loader:
         order = self.state_order(states_default)
         outputs, labels = self.outputs(coords)
         equilibria = self.equilibria(coords, extra_names, inputs)
-        control = self.control(order, inputs, equilibria, coords)
+        control = ControlReader(self).control(order, inputs, equilibria, coords)
         return ModelSpec(
             name=name, description=description, coordinates=coords, inputs=inputs,
             parameters=params, gravity=gravity, mechanics=mech, forces=forces,
@@ -345,213 +335,3 @@ class _Loader:
                                   set(coords) | set(extra) | set(inputs))
             out[ename] = {n: self.number(v, f"{key}.{n}", names=pnames) for n, v in values.items()}
         return out
-
-    def control(self, order, inputs, equilibria, coords) -> Control:
-        raw = self.mapping("control", self.d.get("control", {}),
-                           {"sample_time", "limits", "balance", "swingup", "switch",
-                            "estimator"})
-        dt = None
-        if "sample_time" in raw:
-            dt = self.number(raw["sample_time"], "control.sample_time")
-            if dt <= 0:
-                raise self.err("control.sample_time", "must be positive")
-        limits = {}
-        for u, v in self.mapping("control.limits", raw.get("limits", {})).items():
-            key = f"control.limits.{u}"
-            if u not in inputs:
-                raise self.err(key, f"'{u}' is not an input")
-            if isinstance(v, list):
-                lo, hi = (self.number(x, f"{key}.{i}") for i, x in enumerate(self.seq(key, v, 2)))
-            else:
-                hi = self.number(v, key)
-                lo = -hi
-            if not lo < hi:
-                raise self.err(key, "the limits must satisfy lo < hi (a symmetric limit > 0)")
-            limits[u] = (lo, hi)
-        balance = self.balance(raw["balance"], order, inputs, equilibria, dt) \
-            if "balance" in raw else None
-        gains: dict[str, float] = {}
-        swingup = self.swingup(raw["swingup"], coords, inputs, gains) if "swingup" in raw else None
-        switch = self.switch(raw["switch"], gains) if "switch" in raw else None
-        estimator = self.estimator(raw["estimator"], order, coords, dt) \
-            if "estimator" in raw else None
-        return Control(dt, limits, balance, swingup, switch, estimator)
-
-    def matrix(self, v: Any, key: str, n: int) -> tuple[tuple[float, ...], ...]:
-        if not isinstance(v, list):
-            x = self.number(v, key)
-            if n != 1:
-                raise self.err(key, f"expected {n} diagonal entries or a {n}x{n} matrix")
-            return ((x,),)
-        if len(v) != n:
-            raise self.err(key, f"expected {n} diagonal entries or a {n}x{n} matrix, "
-                                f"got {len(v)} entries")
-        if all(isinstance(r, list) for r in v):
-            rows = [[self.number(x, f"{key}.{i}.{j}") for j, x in
-                     enumerate(self.seq(f"{key}.{i}", r, n))] for i, r in enumerate(v)]
-        else:
-            diag = [self.number(x, f"{key}.{i}") for i, x in enumerate(v)]
-            rows = [[diag[i] if i == j else 0.0 for j in range(n)] for i in range(n)]
-        return tuple(tuple(r) for r in rows)
-
-    def balance(self, raw, order, inputs, equilibria, dt) -> Balance:
-        key = "control.balance"
-        raw = self.mapping(key, raw,
-                           {"equilibrium", "method", "Q", "R", "poles", "reference", "pid"})
-        eq = raw.get("equilibrium")
-        if eq not in equilibria:
-            raise self.err(f"{key}.equilibrium",
-                           f"{eq!r} is not one of the equilibria ({', '.join(equilibria)})")
-        method = raw.get("method", "lqr")
-        if method not in METHODS:
-            raise self.err(f"{key}.method", f"{method!r} is not one of {', '.join(METHODS)}")
-        if method in ("dlqr", "pid") and dt is None:
-            raise self.err(f"{key}.method", f"{method} needs control.sample_time")
-        if not inputs:
-            raise self.err(key, "a balance design needs at least one input")
-        nx, nu = len(order), len(inputs)
-        Q = R = poles = None
-        if method in ("lqr", "dlqr") or "Q" in raw:
-            for k in ("Q", "R"):
-                if k not in raw:
-                    raise self.err(f"{key}.{k}", f"missing: {method} needs Q and R")
-            Q = self.matrix(raw["Q"], f"{key}.Q", nx)
-            R = self.matrix(raw["R"], f"{key}.R", nu)
-        if method in ("place", "acker") or "poles" in raw:
-            if "poles" not in raw:
-                raise self.err(f"{key}.poles", f"missing: {method} needs poles")
-            ps = self.seq(f"{key}.poles", raw["poles"], nx)
-            poles = tuple(self.pole(p, f"{key}.poles.{i}") for i, p in enumerate(ps))
-        ref = {}
-        tnames = self.time_names()
-        for s, v in self.mapping(f"{key}.reference", raw.get("reference", {})).items():
-            if s not in order and s not in inputs:  # an input: feedforward u_ref(t)
-                raise self.err(f"{key}.reference.{s}", f"'{s}' is not a state or an input")
-            ref[s] = self.expr(v, f"{key}.reference.{s}", tnames)
-        pid = self.pid(raw, method, order, nu) if method == "pid" or "pid" in raw else {}
-        return Balance(eq, method, Q, R, poles, ref, pid)
-
-    def pid(self, raw, method, order, nu) -> dict[str, tuple[float, float, float]]:
-        """``pid: {coordinate: {kp, ki, kd}}``: one PID per coordinate, summed."""
-        key = "control.balance.pid"
-        if method != "pid":
-            raise self.err(key, f"pid gains need method: pid (the method is {method})")
-        if "pid" not in raw:
-            raise self.err(key, "missing: method pid needs pid: {COORDINATE: {kp, ki, kd}}")
-        if nu != 1:
-            raise self.err(key, f"the summed PIDs drive one input, the model has {nu}")
-        out = {}
-        for q, gains in self.mapping(key, raw["pid"]).items():
-            k = f"{key}.{q}"
-            if q not in order or velocity_name(q) not in order:
-                raise self.err(k, f"{q!r} is not a coordinate")
-            gains = self.mapping(k, gains, PID_GAINS)
-            for g in PID_GAINS:
-                if g not in gains:
-                    raise self.err(f"{k}.{g}", f"missing: a PID needs {', '.join(PID_GAINS)}")
-            out[q] = tuple(self.number(gains[g], f"{k}.{g}") for g in PID_GAINS)
-        if not out:
-            raise self.err(key, "must name at least one coordinate")
-        return out
-
-    def pole(self, p: Any, key: str) -> complex:
-        if isinstance(p, list):
-            re_, im = (self.number(x, f"{key}.{i}") for i, x in enumerate(self.seq(key, p, 2)))
-            return complex(re_, im)
-        return complex(self.number(p, key), 0.0)
-
-    def swingup(self, raw, coords, inputs, gains) -> Swingup:
-        key = "control.swingup"
-        raw = self.mapping(key, raw)
-        law = raw.get("law")
-        if law not in SWINGUP_LAWS:
-            raise self.err(f"{key}.law", f"{law!r} is not one of {', '.join(SWINGUP_LAWS)}")
-        self.mapping(key, raw, SWINGUP_LAWS[law])
-        if law == "collocated_pfl_pd":
-            for k in ("coordinate", "target", "kp", "kd"):
-                if k not in raw:
-                    raise self.err(f"{key}.{k}", f"missing: {law} needs {k}")
-            q = raw["coordinate"]
-            if q not in coords:
-                raise self.err(f"{key}.coordinate", f"{q!r} is not a coordinate")
-            if len(inputs) != 1:
-                raise self.err(key, f"{law} needs exactly one input")
-            return Swingup(law, coordinate=q, target=self.expr(raw["target"], f"{key}.target"),
-                           kp=self.number(raw["kp"], f"{key}.kp"),
-                           kd=self.number(raw["kd"], f"{key}.kd"))
-        for g, v in self.mapping(f"{key}.gains", raw.get("gains", {})).items():
-            gains[self.declare(g, f"{key}.gains.{g}")] = self.number(v, f"{key}.gains.{g}")
-        exprs = self.mapping(f"{key}.expression", raw.get("expression"))
-        out = {}
-        names = self.law_names()
-        for u, v in exprs.items():
-            if u not in inputs:
-                raise self.err(f"{key}.expression.{u}", f"'{u}' is not an input")
-            out[u] = self.expr(v, f"{key}.expression.{u}", names)
-        options = {"kick": self.number(raw["kick"], f"{key}.kick")} if "kick" in raw else {}
-        return Swingup(law, expression=out, gains=gains, options=options)
-
-    def time_names(self) -> dict[str, sp.Basic]:
-        """The declared names plus time ``t``: for the control laws only (the mechanics,
-        forces and outputs are time-invariant)."""
-        return {**self.names, TIME: symbol(TIME)}
-
-    def law_names(self) -> dict[str, sp.Basic]:
-        names = {n: law_symbol(n) for n in LAW_NAMES}
-        names.update(self.time_names())  # declared names win
-        return names
-
-    def switch(self, raw, gains) -> Switch:
-        key = "control.switch"
-        raw = self.mapping(key, raw, {"balance_when", "coast_when"})
-        names = self.law_names()
-        conds = {k: self.expr(raw[k], f"{key}.{k}", names, condition=True)
-                 for k in ("balance_when", "coast_when") if k in raw}
-        return Switch(**conds)
-
-    def estimator(self, raw, order, coords, dt) -> Estimator:
-        """``control.estimator``: noise levels of the generated Kalman filter (an extension of
-        MODEL_FORMAT.md; defaults in :mod:`modelgen.estimator`)."""
-        key = "control.estimator"
-        raw = self.mapping(key, raw if raw is not None else {},
-                           {"process_noise", "measurement_noise", "initial_std", "substeps"})
-        if dt is None:
-            raise self.err(key, "an estimator needs control.sample_time")
-
-        def positive(v: Any, k: str) -> float:
-            x = self.number(v, k)
-            if not x > 0:
-                raise self.err(k, "must be a positive standard deviation")
-            return x
-
-        def per_state(k: str) -> dict[str, float]:
-            sub = f"{key}.{k}"
-            v = raw.get(k, {})
-            if isinstance(v, list):
-                self.seq(sub, v, len(order))
-                return {s: positive(x, f"{sub}.{i}")
-                        for i, (s, x) in enumerate(zip(order, v, strict=True))}
-            out = {}
-            for s, x in self.mapping(sub, v).items():
-                if s not in order:
-                    raise self.err(f"{sub}.{s}", f"'{s}' is not a state")
-                out[s] = positive(x, f"{sub}.{s}")
-            return out
-
-        ny = len(self.d["outputs"]) if "outputs" in self.d else len(coords)
-        meas: dict[int, float] = {}
-        if "measurement_noise" in raw:
-            sub = f"{key}.measurement_noise"
-            v = raw["measurement_noise"]
-            if isinstance(v, list):
-                self.seq(sub, v, ny)
-                meas = {i: positive(x, f"{sub}.{i}") for i, x in enumerate(v)}
-            else:
-                meas = {i: positive(v, sub) for i in range(ny)}
-        substeps = None
-        if "substeps" in raw:
-            n = raw["substeps"]
-            if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 100:
-                raise self.err(f"{key}.substeps", "expected an integer from 1 to 100")
-            substeps = n
-        return Estimator(per_state("process_noise"), meas, per_state("initial_std"), substeps)

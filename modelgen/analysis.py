@@ -68,7 +68,8 @@ def obsv_rank(A: np.ndarray, C: np.ndarray) -> int:
     return int(np.linalg.matrix_rank(control.obsv(A, C))) if C.size else 0
 
 
-def equilibrium_point(spec: ModelSpec, dm: DerivedModel, name: str) -> tuple[np.ndarray, np.ndarray]:
+def equilibrium_point(spec: ModelSpec, dm: DerivedModel,
+                      name: str) -> tuple[np.ndarray, np.ndarray]:
     """The state and input vectors of equilibrium ``name`` (unnamed entries are 0)."""
     values = spec.equilibria[name]
     x = np.array([values.get(str(s), 0.0) for s in dm.states], dtype=float)
@@ -104,7 +105,8 @@ def analyse(spec: ModelSpec, dm: DerivedModel, model: NumericModel) -> Analysis:
         r = model.dynamics(x, u)
         scale = 1.0 + float(np.max(np.abs(model.bias(np.zeros_like(x)))))
         if not np.all(np.isfinite(r)) or np.max(np.abs(r)) > EQUILIBRIUM_TOL * scale:
-            res = ", ".join(f"{s}'={v:.6g}" for s, v in zip(dm.states, r) if abs(v) > 0)
+            res = ", ".join(f"{s}'={v:.6g}" for s, v in zip(dm.states, r, strict=True)
+                            if abs(v) > 0)
             raise src.error(f"equilibria.{name}", f"not an equilibrium: residual {res}")
         A, B = model.jacobian(x, u)
         C = np.asarray(out_C(x, u), dtype=float).reshape(ny, dm.nx)

@@ -108,11 +108,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     name = built.spec.name
     settled = None if args.open_loop else settle_time(built, run, position_tol=_arm_tol(built))
     summary = {
-        "model": name, "duration": float(run.t[-1]), "x0": dict(zip(names, map(float, x0))),
+        "model": name, "duration": float(run.t[-1]),
+        "x0": dict(zip(names, map(float, x0), strict=True)),
         "open_loop": bool(args.open_loop), "settled": settled is not None,
         "settle_time": settled,
         "peak_input": {n: float(np.max(np.abs(run.u[:, j]))) for j, n in enumerate(inputs)},
-        "final_state": dict(zip(names, map(float, run.x[-1]))),
+        "final_state": dict(zip(names, map(float, run.x[-1]), strict=True)),
         "diverged": bool(run.diverged), "diverged_at": run.t_diverged,
     }
     if run.diverged:
@@ -131,7 +132,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     rows = ["t," + ",".join(names + inputs + ["mode"])]
     rows += [",".join([repr(float(t))] + [repr(float(v)) for v in x] + [repr(float(v)) for v in u]
-                      + [str(int(m))]) for t, x, u, m in zip(run.t, run.x, run.u, run.mode)]
+                      + [str(int(m))])
+             for t, x, u, m in zip(run.t, run.x, run.u, run.mode, strict=True)]
     (out / f"{name}_simulation.csv").write_text("\n".join(rows) + "\n")
     (out / f"{name}_simulation.json").write_text(json.dumps(summary, indent=2) + "\n")
     title = f"{name}: " + ("open loop" if args.open_loop else

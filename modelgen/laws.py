@@ -108,7 +108,7 @@ def periodic_coordinates(dm: DerivedModel) -> set[sp.Symbol]:
 
 def state_error(dm: DerivedModel, x_ref, periodic) -> list[sp.Expr]:
     """dx_i = x_i - x_ref_i, wrapped for periodic states."""
-    return [wrap(s - r) if p else s - r for s, r, p in zip(dm.states, x_ref, periodic)]
+    return [wrap(s - r) if p else s - r for s, r, p in zip(dm.states, x_ref, periodic, strict=True)]
 
 
 def control_laws(spec: ModelSpec, dm: DerivedModel, de: Design) -> ControlLaws:
@@ -210,7 +210,7 @@ def _substitutions(spec, dm, de, x_eq, periodic) -> dict:
     """Numbers and expressions for the law-language names."""
     num = dm.numeric
     E = num(dm.energy)
-    E_target = E.xreplace(dict(zip(dm.states, (sp.Float(v) for v in x_eq))))
+    E_target = E.xreplace(dict(zip(dm.states, (sp.Float(v) for v in x_eq), strict=True)))
     subs = {law_symbol("E"): E, law_symbol("E_target"): sp.Float(float(E_target)),
             law_symbol("T"): num(dm.kinetic), law_symbol("V"): num(dm.potential)}
     if spec.control.swingup is not None:

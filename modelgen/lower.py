@@ -149,7 +149,7 @@ def lower_header(b: Built, scalar: str) -> HeaderView:
     c = _common(b, scalar)
     dm, spec = b.derived, b.spec
     per = periodic_coordinates(dm)
-    qd_of = dict(zip(dm.qd, dm.q))
+    qd_of = dict(zip(dm.qd, dm.q, strict=True))
 
     def unit(s: sp.Symbol) -> str:
         if s in dm.q:
@@ -172,7 +172,8 @@ def lower_header(b: Built, scalar: str) -> HeaderView:
         from .laws import state_bounds
 
         ni = len(b.design.balance.integrated)
-        bounds = tuple((str(s), f"{v:g}") for s, v in zip(dm.states, state_bounds(dm, per)))
+        bounds = tuple((str(s), f"{v:g}")
+                       for s, v in zip(dm.states, state_bounds(dm, per), strict=True))
     return HeaderView(c, states, inputs, outputs, limits, ni, bounds)
 
 

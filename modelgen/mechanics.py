@@ -8,8 +8,8 @@ solve ``M qdd = B u - h`` numerically, in Python or in C, for any number of coor
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
@@ -133,7 +133,7 @@ def derive(spec: ModelSpec) -> DerivedModel:
 
     Q = sp.Matrix([spec.forces.get(n, sp.Integer(0)) for n in spec.coordinates])
     B = Q.jacobian(u) if u else sp.zeros(len(q), 0)
-    for n, row in zip(spec.coordinates, B.tolist()):
+    for n, row in zip(spec.coordinates, B.tolist(), strict=True):
         if any(sp.diff(e, ui) != 0 for e in row for ui in u):
             raise src.error(f"forces.{n}", "forces must be affine in the inputs")
     Q0 = Q.subs({ui: 0 for ui in u})
@@ -267,7 +267,7 @@ def _potential_from_bias(h, q, qd, dynamic):
             return sp.Integer(0)
     s = sp.Dummy("s")
     integrand = sum(qi * gi.subs({c: s * c for c in q}, simultaneous=True)
-                    for qi, gi in zip(q, G))
+                    for qi, gi in zip(q, G, strict=True))
     V = sp.integrate(sp.expand(integrand), (s, 0, 1), conds="none")
     if V.has(sp.Integral):
         return sp.Integer(0)

@@ -30,7 +30,7 @@ def analysis_dict(b: Built) -> dict:
         "inputs": list(spec.inputs),
         "outputs": list(spec.output_labels),
         "parameters": dict(spec.parameters),
-        "equilibria": {n: {str(s): float(v) for s, v in zip(dm.states, x)}
+        "equilibria": {n: {str(s): float(v) for s, v in zip(dm.states, x, strict=True)}
                        for n, x in an.equilibria.items()},
         "linearization": _lin(lin),
         "linearizations": {n: _lin(v) for n, v in an.linearizations.items()},
@@ -99,9 +99,11 @@ def summary(b: Built) -> str:
     lines = [f"model {d['name']}: {len(d['states'])} states [{', '.join(d['states'])}], "
              f"inputs [{', '.join(d['inputs'])}], outputs [{', '.join(d['outputs'])}]"]
     for name, lin in d["linearizations"].items():
-        eig = ", ".join(f"{re:.5g}" + (f"{im:+.5g}j" if im else "") for re, im in lin["eigenvalues"])
+        eig = ", ".join(f"{re:.5g}" + (f"{im:+.5g}j" if im else "")
+                        for re, im in lin["eigenvalues"])
         lines.append(f"  at {name}: eigenvalues {{{eig}}}; controllability rank "
-                     f"{lin['controllability_rank']}, observability rank {lin['observability_rank']}")
+                     f"{lin['controllability_rank']}, "
+                     f"observability rank {lin['observability_rank']}")
     if "discrete" in d:
         dd = d["discrete"]
         lines.append(f"  ZOH at dt = {dd['dt']:.6g} s: ranks {dd['controllability_rank']} "

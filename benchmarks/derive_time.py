@@ -142,8 +142,8 @@ def main() -> None:
     rows = ["| model | modelgen derive (load, derive, analyse, design) [s] | "
             "sympy.physics.mechanics (M, forcing only) [s] |", "|---|---|---|"]
     for name in ("pendubot", "pendubot_report", "cartpole", "furuta"):
-        tm = timed(lambda: build(ROOT / "models" / f"{name}.yaml"))
-        ref = timed(lambda: mechanics_seed(name)) if name != "pendubot_report" else None
+        tm = timed(lambda name=name: build(ROOT / "models" / f"{name}.yaml"))
+        ref = timed(lambda name=name: mechanics_seed(name)) if name != "pendubot_report" else None
         rows.append(f"| {name} | {tm:.2f} | {'-' if ref is None else f'{ref:.2f}'} |")
         print(rows[-1], flush=True)
     rows += ["", "| n-link pendulum on a cart | modelgen [s] | sympy.physics.mechanics [s] |",
@@ -152,8 +152,8 @@ def main() -> None:
         for n in range(1, 5):
             path = Path(tmp) / f"cart{n}.yaml"
             path.write_text(n_link_cart_yaml(n))
-            tm = timed(lambda: build(path), repeat=1)
-            ref = timed(lambda: mechanics_n_link_cart(n), repeat=1)
+            tm = timed(lambda path=path: build(path), repeat=1)
+            ref = timed(lambda n=n: mechanics_n_link_cart(n), repeat=1)
             rows.append(f"| n = {n} | {tm:.2f} | {ref:.2f} |")
             print(rows[-1], flush=True)
     out = ROOT / "benchmarks" / "results" / "derive_time.md"

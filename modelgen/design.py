@@ -58,6 +58,21 @@ def _check_stabilisable(spec: ModelSpec, A, B, discrete: bool) -> None:
                     f"not stabilisable: the mode {lam:.6g} cannot be moved by the inputs")
 
 
+def _check_detectable(spec: ModelSpec, closed_loop, discrete: bool) -> None:
+    """An LQR closed loop must be asymptotically stable. It is not when (A, Q^1/2) is not
+    detectable: a mode on the stability boundary (a free cart position, say) that Q does not
+    weigh stays there, and the Riccati solution exists without stabilising it."""
+    for lam in closed_loop:
+        marginal = abs(lam) >= 1 - 1e-9 if discrete else lam.real >= -1e-9
+        if marginal:
+            lam = complex(lam)
+            shown = f"{lam.real:.6g}" if abs(lam.imag) < 1e-12 else f"{lam:.6g}"
+            raise spec.source.error(
+                "control.balance.Q",
+                f"the closed loop keeps the mode {shown} on the stability boundary: "
+                "Q must weigh every marginally stable mode ((A, Q) detectable)")
+
+
 def design(spec: ModelSpec, an: Analysis) -> Design | None:
     """The balance design the model file asks for (None without ``control.balance``)."""
     bal = spec.control.balance
@@ -81,6 +96,7 @@ def design(spec: ModelSpec, an: Analysis) -> Design | None:
             K, S, E = solve(A, B, Q, R)
         except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
             raise src.error("control.balance", f"{bal.method} failed: {exc}") from None
+        _check_detectable(spec, np.asarray(E), discrete=use_discrete)
         gain = Gain(bal.method, np.asarray(K), np.asarray(E), Q, R, np.asarray(S))
     else:
         gain = _place(spec, bal.method, A, B, np.array(bal.poles))

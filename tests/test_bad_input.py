@@ -466,6 +466,26 @@ CASES = [
         "outputs.1",
         "outputs:",
     ),
+    # LQR whose Q leaves the free cart position (a mode at 0, z = 1) unweighted: the Riccati
+    # solution exists but the closed loop is not asymptotically stable
+    Case(
+        "dlqr_not_detectable",
+        "cartpole",
+        "Q: [20, 0, 9, 0]",
+        "Q: [0, 0, 9, 0]",
+        "control.balance.Q",
+        "    Q:",
+        "detectable",
+    ),
+    Case(
+        "lqr_not_detectable",
+        "cartpole",
+        "method: dlqr\n    Q: [20, 0, 9, 0]",
+        "method: lqr\n    Q: [0, 0, 9, 0]",
+        "control.balance.Q",
+        "    Q:",
+        "stability boundary",
+    ),
 ]
 
 

@@ -12,45 +12,24 @@
 
 /*
  * Solve M s = b in place (b becomes s) for the symmetric positive definite M by an LDL^T
- * factorisation, also in place (M's lower triangle becomes L, its diagonal D).
+ * factorisation, also in place: M's lower triangle becomes L (Lij = M[i*NQ + j], i > j, unit
+ * diagonal implied) and its diagonal D (Dj = M[j*NQ + j]).
  */
 static void pendubot_ldl_factor(pendubot_real M[])
 {
-    const int n = PENDUBOT_NQ;
-    int i, j, k;
-    for (j = 0; j < n; ++j) {
-        pendubot_real d = M[j * n + j];
-        for (k = 0; k < j; ++k) {
-            d -= M[j * n + k] * M[j * n + k] * M[k * n + k];
-        }
-        M[j * n + j] = d;
-        for (i = j + 1; i < n; ++i) {
-            pendubot_real s = M[i * n + j];
-            for (k = 0; k < j; ++k) {
-                s -= M[i * n + k] * M[j * n + k] * M[k * n + k];
-            }
-            M[i * n + j] = s / d;
-        }
-    }
+    M[2] /= M[0]; /* L10 */
+    M[3] -= M[2] * M[2] * M[0]; /* D1 */
 }
 
 static void pendubot_ldl_solve(const pendubot_real LD[], pendubot_real b[])
 {
-    const int n = PENDUBOT_NQ;
-    int i, k;
-    for (i = 0; i < n; ++i) {
-        for (k = 0; k < i; ++k) {
-            b[i] -= LD[i * n + k] * b[k];
-        }
-    }
-    for (i = 0; i < n; ++i) {
-        b[i] /= LD[i * n + i];
-    }
-    for (i = n - 1; i >= 0; --i) {
-        for (k = i + 1; k < n; ++k) {
-            b[i] -= LD[k * n + i] * b[k];
-        }
-    }
+    /* L y = b */
+    b[1] -= LD[2] * b[0];
+    /* D z = y */
+    b[0] /= LD[0];
+    b[1] /= LD[3];
+    /* L' s = z */
+    b[0] -= LD[2] * b[1];
 }
 
 void pendubot_dynamics(const pendubot_real x[], const pendubot_real u[], pendubot_real xdot[])

@@ -1,17 +1,27 @@
 """Random search of balance weights, swing-up gains and switch thresholds for robustness.
 
-Run: python3 benchmarks/robustness_tune.py MODEL [N] [SEED]   (e.g. ``pendubot 40 1``)
+Run: python3 benchmarks/robustness_tune.py MODEL [N] [SEED] [OUT.json]   (e.g. ``pendubot 40 1``)
+or   python3 benchmarks/robustness_tune.py friction   (the pendubot on its friction plant, see
+:func:`friction`)
+or   python3 benchmarks/robustness_tune.py pv MODEL PV...   (the estimator's velocity process
+noise alone, see :func:`scan_pv`)
 
-MODEL is ``pendubot`` (swing-up gains and switch only: its Q and R are REFERENCE.md's design),
-``pendubot-lqr`` (the pendubot with Q and R free too), ``cartpole`` or ``furuta`` (Q, R, the
+MODEL is ``pendubot`` (swing-up gains and switch only, on REFERENCE.md's continuous LQR, as
+the model file was before its discrete design), ``pendubot-lqr`` (that continuous LQR with Q
+and R free too), ``pendubot-dlqr`` (a discrete LQR at the 1 ms sample time, Q, R and the
+switch free), ``cartpole`` or ``furuta`` (Q, R, the
 swing-up gains and the switch threshold).
 
 Each candidate is the model file with its ``control`` numbers replaced (LQR ``Q``/``R``, the
 swing-up gains, the switch threshold), built and swept by ``modelgen.robustness.sweep`` over
 all 21 steps of every criterion -- with noise seeds (1000, 1001, ...) that differ from the ones
 of the reported ``modelgen robustness`` run (1, 2, ...), so that the choice is validated on
-noise it was not picked on. Objective: the mean criterion score, minus the shortfall of every
-criterion below 0.5. Candidate 0 is the model file as it stands. Prints the ranking and writes
+noise it was not picked on. Both configurations are swept, the controller alone and the
+controller + generated estimator (``sweep(..., estimator=True)``); objective: the average over
+the two of (the mean criterion score minus the shortfall of every criterion below 0.5). The
+candidates also set the estimator's process noise on the velocities (``pv``,
+``control.estimator.process_noise``: how far the EKF trusts its nominal model). Candidate 0
+is the model file as it stands. Prints the ranking and writes
 ``benchmarks/results/robustness_tune_<MODEL>.json``.
 """
 
@@ -53,8 +63,9 @@ def _q(text: str, q, r) -> str:
 
 
 def pendubot(rng, text: str, base: bool):
-    c = {"Q": [20, 30, 5, 1], "R": 3.0, "kp": 75.0, "kd": 14.5, "off": 0.11, "bal": 33.5,
-         "ratio": 67.5 / 33.5}
+    # the continuous design models/pendubot.yaml had before it moved to a discrete LQR
+    c = {"method": "lqr", "Q": [20, 30, 5, 1], "R": 3.0, "kp": 75.0, "kd": 14.5, "off": 0.11,
+         "bal": 33.5, "ratio": 67.5 / 33.5}
     if not base:
         # Q and R stay the REFERENCE.md design (its verified K is held by
         # tests/test_reference.py). A wide search (kp, kd x 10^+-0.15, any threshold, and Q, R
@@ -69,8 +80,9 @@ def pendubot(rng, text: str, base: bool):
 
 def pendubot_lqr(rng, text: str, base: bool):
     """The pendubot with its balance weights free too (changes REFERENCE.md's design)."""
-    c = {"Q": [20, 30, 5, 1], "R": 3.0, "kp": 75.0, "kd": 14.5, "off": 0.11, "bal": 33.5,
-         "ratio": 67.5 / 33.5}
+    # the continuous design models/pendubot.yaml had before it moved to a discrete LQR
+    c = {"method": "lqr", "Q": [20, 30, 5, 1], "R": 3.0, "kp": 75.0, "kd": 14.5, "off": 0.11,
+         "bal": 33.5, "ratio": 67.5 / 33.5}
     if not base:
         c["Q"] = [v * 10 ** rng.uniform(-0.5, 0.5) for v in c["Q"]]
         c["R"] = 3.0 * 10 ** rng.uniform(-0.5, 1.5)
@@ -82,7 +94,57 @@ def pendubot_lqr(rng, text: str, base: bool):
     return c, apply_pendubot(text, c)
 
 
+def pendubot_dlqr(rng, text: str, base: bool):
+    """The pendubot with a discrete LQR at its 1 ms sample time (``method: dlqr``), Q and R
+    free around the document's weights, the switch thresholds around the continuous design's
+    scaled by 1000 (the discrete cost-to-go sums x'Qx per 1 ms tick: S_d ~ S_c / dt)."""
+    c = {"method": "dlqr", "Q": [20, 30, 5, 1], "R": 3.0, "kp": 75.0, "kd": 14.5, "off": 0.11,
+         "bal": 33500.0, "ratio": 67.5 / 33.5, "pv": 2e-3}
+    if not base:
+        # R up to 10^4 x the document's: a linear pre-screen (the discrete loop with a
+        # measurement delay of D ticks) found the delay margin growing from 2 ms (Q, R as in
+        # the document) to ~30 ms as the gains shrink towards the minimum-energy stabiliser.
+        c["Q"] = [v * 10 ** rng.uniform(-2, 2) for v in c["Q"]]
+        c["R"] = 3.0 * 10 ** rng.uniform(0, 4)
+        # the switch threshold in units of S[0,0] (the cost of a theta1 error alone): the
+        # continuous design's 33.5 is 0.156 S[0,0]
+        c["bal"] = _s00(text, c) * 0.156 * 10 ** rng.uniform(-0.7, 0.7)
+        c["ratio"] = rng.uniform(1.3, 3.0)
+        # the estimator's velocity process noise. The recorded first run (``pendubot-dlqr 60
+        # 3``, seed 3) searched 10^(-2.7..1); every other seed searches only up to 0.032,
+        # because above ~0.03 the firmware loop with 8192-count encoders no longer settles
+        # (see models/pendubot.yaml). Seed 3 keeps the wide range so that run reproduces.
+        c["pv"] = 10 ** rng.uniform(-2.7, -1.5) if len(sys.argv) > 3 and sys.argv[3] != "3" \
+            else 10 ** rng.uniform(-2.7, 1)
+    return c, apply_pendubot(text, c)
+
+
+def _s00(text: str, c: dict) -> float:
+    """S[0,0] of the discrete LQR of candidate ``c`` (thresholds are relative to it)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "pendubot.yaml"
+        path.write_text(apply_pendubot(text, dict(c, bal=1.0, ratio=2.0)))
+        return float(build(path).design.balance.S[0, 0])
+
+
+def _estimator(text: str, velocities, pv: float) -> str:
+    """``control.estimator.process_noise`` of the velocities set to ``pv`` (rad/s/sqrt(s)):
+    how much the EKF trusts its nominal model against the measured outputs."""
+    body = ("  estimator:\n    process_noise: {"
+            + ", ".join(f"{v}: {_num(pv)}" for v in velocities) + "}\n")
+    if re.search(r"^  estimator:\n    process_noise: \{.*\}\n", text, flags=re.M):
+        return re.sub(r"^  estimator:\n    process_noise: \{.*\}\n", body, text, count=1,
+                      flags=re.M)
+    if not text.endswith("\n"):
+        text += "\n"
+    return text + body  # control is the last section of the model files
+
+
 def apply_pendubot(text: str, c: dict) -> str:
+    if "pv" in c:
+        text = _estimator(text, ("theta1_dot", "theta2_dot"), c["pv"])
+    if "method" in c:
+        text = _sub(text, r"^(\s+)method: (lqr|dlqr)$", r"\1method: " + c["method"])
     text = _q(text, c["Q"], c["R"])
     text = _sub(text, r"^(\s+)target: .*$", r"\1target: pi/2 - " + _num(c["off"]))
     text = _sub(text, r"^(\s+)kp: .*$", r"\1kp: " + _num(c["kp"]))
@@ -94,7 +156,7 @@ def apply_pendubot(text: str, c: dict) -> str:
 
 
 def cartpole(rng, text: str, base: bool):
-    c = {"Q": [20, 0, 9, 0], "R": 1.0, "kE": 5.0, "kx": 15.5, "kv": 0.6, "th": 0.5}
+    c = {"Q": [20, 0, 9, 0], "R": 1.0, "kE": 5.0, "kx": 15.5, "kv": 0.6, "th": 0.5, "pv": 2e-3}
     if not base:
         c["Q"] = [20 * 10 ** rng.uniform(-1, 1), 10 ** rng.uniform(-2, 1),
                   9 * 10 ** rng.uniform(-1, 1), 10 ** rng.uniform(-2, 1)]
@@ -102,10 +164,12 @@ def cartpole(rng, text: str, base: bool):
         for k in ("kE", "kx", "kv"):
             c[k] *= 10 ** rng.uniform(-0.1, 0.1)
         c["th"] = rng.uniform(0.3, 0.7)
+        c["pv"] = 10 ** rng.uniform(-2.7, 1)
     return c, apply_cartpole(text, c)
 
 
 def apply_cartpole(text: str, c: dict) -> str:
+    text = _estimator(text, ("x_dot", "theta_dot"), c.get("pv", 2e-3))
     text = _q(text, c["Q"], c["R"])
     text = _sub(text, r"^(\s+)gains: \{kE: .*\}$",
                 rf"\1gains: {{kE: {_num(c['kE'])}, kB: 85000, kx: {_num(c['kx'])}, "
@@ -116,7 +180,8 @@ def apply_cartpole(text: str, c: dict) -> str:
 
 
 def furuta(rng, text: str, base: bool):
-    c = {"Q": [5, 50, 0.5, 1, 0], "R": 1.0, "kE": 11.0, "kp": 0.08, "kd": 0.005, "th": 0.4}
+    c = {"Q": [5, 50, 0.5, 1, 0], "R": 1.0, "kE": 11.0, "kp": 0.08, "kd": 0.005, "th": 0.4,
+         "pv": 2e-3}
     if not base:
         c["Q"] = [5 * 10 ** rng.uniform(-1, 1), 50 * 10 ** rng.uniform(-1, 1),
                   0.5 * 10 ** rng.uniform(-1, 1), 10 ** rng.uniform(-1, 1), 0]
@@ -124,10 +189,12 @@ def furuta(rng, text: str, base: bool):
         for k in ("kE", "kp", "kd"):
             c[k] *= 10 ** rng.uniform(-0.1, 0.1)
         c["th"] = rng.uniform(0.25, 0.6)
+        c["pv"] = 10 ** rng.uniform(-2.7, 1)
     return c, apply_furuta(text, c)
 
 
 def apply_furuta(text: str, c: dict) -> str:
+    text = _estimator(text, ("theta1_dot", "theta2_dot"), c.get("pv", 2e-3))
     text = _q(text, c["Q"], c["R"])
     text = _sub(text, r"^(\s+)gains: \{kE: .*\}$",
                 rf"\1gains: {{kE: {_num(c['kE'])}, kp: {_num(c['kp'])}, "
@@ -135,7 +202,8 @@ def apply_furuta(text: str, c: dict) -> str:
     return text
 
 
-CANDIDATES = {"pendubot": pendubot, "pendubot-lqr": pendubot_lqr, "cartpole": cartpole,
+CANDIDATES = {"pendubot": pendubot, "pendubot-lqr": pendubot_lqr,
+              "pendubot-dlqr": pendubot_dlqr, "cartpole": cartpole,
               "furuta": furuta}
 
 
@@ -143,8 +211,147 @@ def objective(scores: np.ndarray) -> float:
     return float(scores.mean() - np.clip(0.5 - scores, 0, None).sum())
 
 
+def _control_section(text: str) -> str:
+    i = text.index("\ncontrol:\n")
+    return text[i + 1:]
+
+
+def friction() -> None:
+    """``python3 benchmarks/robustness_tune.py friction``: the pendubot designed on
+    models/pendubot.yaml, on the models/pendubot_friction.yaml plant (the frictionless design's
+    controller, the plant's friction added at run time), against the friction-aware design (
+    pendubot_friction.yaml's plant with pendubot.yaml's control section, so its LQR and the
+    PFL's alpha and beta include mu1, mu2) on that same plant; both from rest at down, both
+    configurations (controller alone, + generated estimator). Writes
+    ``benchmarks/results/robustness_friction.json``."""
+    from modelgen.closedloop import Disturbances, closed_loop
+    from modelgen.robustness import DURATION, failure, plant_step_substeps, success
+    from modelgen.simulate import initial_state
+
+    plain = build(ROOT / "models" / "pendubot.yaml")
+    fr_text = (ROOT / "models" / "pendubot_friction.yaml").read_text()
+    mu = [0.007, 0.002]  # models/pendubot_friction.yaml, checked just below
+    fb = build(ROOT / "models" / "pendubot_friction.yaml")
+    assert [fb.spec.parameters["mu1"], fb.spec.parameters["mu2"]] == mu
+    out: dict = {"command": "python3 benchmarks/robustness_tune.py friction", "mu": mu}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "pendubot_friction.yaml"
+        path.write_text(fr_text[:fr_text.index("\ncontrol:\n") + 1]
+                        + _control_section((ROOT / "models" / "pendubot.yaml").read_text()))
+        aware = build(path)
+    # the frictionless K on the friction plant, linearised and sampled at upright
+    K = plain.design.balance.K
+    d = fb.analysis.discrete
+    out["frictionless_K_on_friction_plant_max_abs_z"] = float(
+        np.abs(np.linalg.eigvals(d.Ad - d.Bd @ K)).max())
+    out["friction_aware_K"] = aware.design.balance.K.tolist()
+    out["frictionless_K"] = K.tolist()
+    for label, b, dist in (("frictionless design", plain, Disturbances(friction=tuple(mu))),
+                           ("friction-aware design", aware, Disturbances())):
+        loop = closed_loop(b, substeps=plant_step_substeps(b))
+        for conf, est in (("controller alone", False), ("controller + estimator", True)):
+            run = loop.run(initial_state(b), DURATION,
+                           Disturbances(**{**dist.__dict__, "estimator": est}))
+            ok, ts = success(b, run)
+            first = np.flatnonzero(run.mode == 2)
+            out[f"{label}, {conf}"] = {
+                "success": ok, "settle_time": ts, "failure": failure(b, run, ok),
+                "first_balance": float(run.t[first[0]]) if first.size else None,
+                "max_abs_u": float(np.abs(run.u).max())}
+            print(label, conf, out[f"{label}, {conf}"], flush=True)
+    print("frictionless K on the friction plant: max |z| =",
+          out["frictionless_K_on_friction_plant_max_abs_z"])
+    (ROOT / "benchmarks" / "results" / "robustness_friction.json").write_text(
+        json.dumps(out, indent=1) + "\n")
+
+
+def friction_search(n: int, seed: int) -> None:
+    """``python3 benchmarks/robustness_tune.py friction-search N SEED``: the friction-aware
+    design (pendubot_friction.yaml's plant, pendubot.yaml's control section) with its swing-up
+    gains and switch thresholds searched (kp, kd x 10^+-0.15, target offset +-0.05, threshold x
+    10^+-1 in units of its own S[0,0], ratio 1.3..3) for a nominal swing-up from rest at down
+    on its own (friction) plant, then the full robustness sweep (both configurations, tuning
+    seeds) of the passing ones. Writes ``benchmarks/results/robustness_friction_search.json``."""
+    from modelgen.closedloop import closed_loop
+    from modelgen.robustness import DURATION, success
+    from modelgen.simulate import initial_state
+
+    rng = np.random.default_rng(seed)
+    fr_text = (ROOT / "models" / "pendubot_friction.yaml").read_text()
+    src = fr_text[:fr_text.index("\ncontrol:\n") + 1] + _control_section(
+        (ROOT / "models" / "pendubot.yaml").read_text())
+    c0 = {"Q": [0.6428, 4.615, 4.681, 24.99], "R": 2.178e4, "kp": 75.0, "kd": 14.5,
+          "off": 0.11, "bal": 7.443e5, "ratio": 1.238e6 / 7.443e5}  # pendubot.yaml as shipped
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "pendubot_friction.yaml"
+        path.write_text(src)
+        s00 = float(build(path).design.balance.S[0, 0])
+        for i in range(n):
+            c = dict(c0)
+            if i:
+                c["kp"] *= 10 ** rng.uniform(-0.15, 0.15)
+                c["kd"] *= 10 ** rng.uniform(-0.15, 0.15)
+                c["off"] += rng.uniform(-0.05, 0.05)
+                c["bal"] = s00 * 0.305 * 10 ** rng.uniform(-1, 1)
+                c["ratio"] = rng.uniform(1.3, 3.0)
+            path.write_text(apply_pendubot(src, c))
+            b = build(path)
+            run = closed_loop(b, substeps=2).run(initial_state(b), DURATION)
+            ok, ts = success(b, run)
+            if not ok:
+                continue
+            res = sweep(b, jobs=2, progress=False, seed=TUNE_SEED)
+            est = sweep(b, jobs=2, progress=False, seed=TUNE_SEED, estimator=True)
+            rows.append({"i": i, "candidate": c, "settle_time": ts, "mean": res.mean,
+                         "mean_estimator": est.mean,
+                         "objective": 0.5 * (objective(res.scores) + objective(est.scores))})
+            print(json.dumps(rows[-1]), flush=True)
+    rows.sort(key=lambda r: -r["objective"])
+    (ROOT / "benchmarks" / "results" / "robustness_friction_search.json").write_text(
+        json.dumps({"command": "python3 benchmarks/robustness_tune.py " + " ".join(sys.argv[1:]),
+                    "candidates": n, "passing": len(rows), "top": rows[:10]}, indent=1) + "\n")
+    print(f"{len(rows)} of {n} swing up and balance", flush=True)
+
+
+VELOCITIES = {"pendubot": ("theta1_dot", "theta2_dot"), "cartpole": ("x_dot", "theta_dot"),
+              "furuta": ("theta1_dot", "theta2_dot")}
+
+
+def scan_pv(model: str, values: list[float]) -> None:
+    """``python3 benchmarks/robustness_tune.py pv MODEL PV...``: the model file as it stands with
+    only the estimator's velocity process noise set to each PV, the "controller + generated
+    estimator" sweep on the tuning seeds for each. Writes
+    ``benchmarks/results/robustness_tune_<MODEL>-pv.json``."""
+    src = (ROOT / "models" / f"{model}.yaml").read_text()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for pv in values:
+            path = Path(tmp) / f"{model}.yaml"
+            path.write_text(_estimator(src, VELOCITIES[model], pv))
+            est = sweep(build(path), jobs=2, progress=False, seed=TUNE_SEED, estimator=True)
+            rows.append({"pv": pv, "mean_estimator": est.mean,
+                         "objective_estimator": objective(est.scores),
+                         "scores_estimator": {c.name: float(v)
+                                              for c, v in zip(est.crits, est.scores,
+                                                              strict=True)}})
+            print(json.dumps(rows[-1]), flush=True)
+    (ROOT / "benchmarks" / "results" / f"robustness_tune_{model}-pv.json").write_text(
+        json.dumps({"command": "python3 benchmarks/robustness_tune.py " + " ".join(sys.argv[1:]),
+                    "noise_seed": TUNE_SEED, "rows": rows}, indent=1) + "\n")
+
+
 def main() -> None:
     name = sys.argv[1]
+    if name == "friction":
+        friction()
+        return
+    if name == "friction-search":
+        friction_search(int(sys.argv[2]), int(sys.argv[3]))
+        return
+    if name == "pv":
+        scan_pv(sys.argv[2], [float(v) for v in sys.argv[3:]])
+        return
     n = int(sys.argv[2]) if len(sys.argv) > 2 else 40
     rng = np.random.default_rng(int(sys.argv[3]) if len(sys.argv) > 3 else 0)
     model = name.split("-")[0]
@@ -159,17 +366,26 @@ def main() -> None:
             try:
                 b = build(path)
                 res = sweep(b, jobs=2, progress=False, seed=TUNE_SEED)
+                est = sweep(b, jobs=2, progress=False, seed=TUNE_SEED, estimator=True)
             except ModelError as exc:
                 print(f"{i:3d} rejected: {exc.format()}", flush=True)
                 continue
-            sc = res.scores
-            rows.append({"i": i, "objective": objective(sc), "mean": float(sc.mean()),
-                         "min": float(sc.min()), "candidate": cand,
-                         "scores": {c.name: float(s) for c, s in zip(res.crits, sc, strict=True)}})
-            print(f"{i:3d} obj {rows[-1]['objective']:.3f} mean {sc.mean():.3f} "
-                  f"min {sc.min():.2f} ({time.time() - t0:.1f} s) {cand}", flush=True)
+            sc, se = res.scores, est.scores
+            rows.append({"i": i, "objective": 0.5 * (objective(sc) + objective(se)),
+                         "mean": float(sc.mean()), "min": float(sc.min()),
+                         "mean_estimator": float(se.mean()), "min_estimator": float(se.min()),
+                         "candidate": cand,
+                         "scores": {c.name: float(s) for c, s in zip(res.crits, sc, strict=True)},
+                         "scores_estimator": {c.name: float(s)
+                                              for c, s in zip(est.crits, se, strict=True)}})
+            print(f"{i:3d} obj {rows[-1]['objective']:.3f} alone {sc.mean():.3f} "
+                  f"min {sc.min():.2f} | +estimator {se.mean():.3f} min {se.min():.2f} "
+                  f"({time.time() - t0:.1f} s) {cand}", flush=True)
     rows.sort(key=lambda r: -r["objective"])
-    out = ROOT / "benchmarks" / "results" / f"robustness_tune_{name}.json"
+    # a fourth argument names the output file (so that a second search of the same MODEL does
+    # not overwrite the one a model file quotes)
+    out = ROOT / "benchmarks" / "results" / (sys.argv[4] if len(sys.argv) > 4
+                                             else f"robustness_tune_{name}.json")
     out.write_text(json.dumps({"command": "python3 benchmarks/robustness_tune.py "
                                + " ".join(sys.argv[1:]), "noise_seed": TUNE_SEED,
                                "top": rows[:10]}, indent=1) + "\n")

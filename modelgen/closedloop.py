@@ -11,7 +11,10 @@ header API) is compiled together with
   ``<name>_controller_step``, adds optional Gaussian input noise, passes the command through an
   optional first-order actuator lag and the actuator limits, holds it for ``substeps`` RK4 steps,
   logs t/x/measured x/u/applied u/mode into the caller's arrays and stops, flagged, at a
-  non-finite state. The noise comes from a xorshift64* generator seeded per run.
+  non-finite state. The noise comes from a xorshift64* generator seeded per run. Optionally
+  (``Disturbances.estimator``) the generated ``<name>_estimator_step`` sits between the
+  measurement and the controller, as in the firmware: it gets the outputs ``y`` of the
+  measured state (never its velocities) and the controller gets its estimate.
 
 Built with cffi once per model and generated text (cached by hash, :func:`build.compile_files`).
 This is a simulation harness, not firmware: it is never written to ``generated/``.
@@ -46,6 +49,7 @@ class PlantView:
     qd_index: tuple[int, ...]
     z_index: tuple[int, ...]
     forward: CBlock               # M[], rhs[] = B u - h - fr .* qd, zdot[]
+    has_estimator: bool = False   # the model's generated C has <name>_estimator.c
 
 
 @dataclass(frozen=True)
@@ -72,6 +76,12 @@ class Disturbances:
         Seed of the noise generator.
     actuator_limits : bool
         Clip the applied input to the model's limits (the actuator cannot exceed them either).
+    estimator : bool
+        Run the model's generated estimator in the loop, as the firmware does: each tick the
+        outputs ``y`` of the measured (delayed, noisy) state -- the velocities of ``meas_std``
+        never reach it -- go to ``<name>_estimator_step`` (with the controller's command of the
+        last tick), whose estimate is what the controller gets. False: the controller gets the
+        measured state itself.
     """
 
     params: Mapping[str, float] = field(default_factory=dict)
@@ -82,6 +92,7 @@ class Disturbances:
     delay: float = 0.0
     seed: int = 0
     actuator_limits: bool = True
+    estimator: bool = False
 
 
 @dataclass(frozen=True)
@@ -97,6 +108,7 @@ class LoopRun:
     mode: np.ndarray
     diverged: bool
     t_diverged: float | None
+    xhat: np.ndarray | None = None   # the estimate per tick (estimator runs only)
 
 
 def plant_symbols(built: Built) -> tuple[list[sp.Symbol], list[sp.Symbol]]:
@@ -140,10 +152,13 @@ def generate_closed_loop(built: Built, scalar: str = "double") -> dict[str, str]
 
     if built.design is None:
         raise built.spec.source.error("control.balance", "the closed loop needs a controller")
+    import dataclasses
+
     env = environment()
-    v = lower_plant(built, scalar)
     p = built.spec.name
     files = dict(generate(built, scalar=scalar))
+    v = dataclasses.replace(lower_plant(built, scalar),
+                            has_estimator=f"{p}_estimator.c" in files)
     files[f"{p}_closed_loop.h"] = _tidy(env.get_template("closed_loop.h.j2").render(v=v))
     files[f"{p}_plant_param.c"] = _tidy(env.get_template("plant_param.c.j2").render(v=v))
     files[f"{p}_closed_loop.c"] = _tidy(env.get_template("closed_loop.c.j2").render(v=v))
@@ -156,7 +171,7 @@ typedef struct {{
     int ticks; int substeps; {p}_real dt; int open_loop;
     const {p}_real *params; const {p}_real *friction; const {p}_real *meas_std;
     const {p}_real *u_std; {p}_real lag_tau; int delay; {p}_real *history;
-    const {p}_real *u_lo; const {p}_real *u_hi; uint64_t seed;
+    const {p}_real *u_lo; const {p}_real *u_hi; uint64_t seed; int estimate; {p}_real *xhat;
 }} {p}_cl_config;
 typedef struct {{ int ticks; int diverged; {p}_real t_diverged; }} {p}_cl_result;
 void {p}_plant_dynamics(const {p}_real prm[], const {p}_real fr[], const {p}_real x[],
@@ -198,6 +213,7 @@ class ClosedLoop:
         if substeps < 1:
             raise ValueError("substeps must be at least 1")
         self.substeps = int(substeps)
+        self.has_estimator = f"{p}_estimator.c" in files
         lim = built.spec.control.limits
         self.u_lo = np.array([lim.get(n, (-math.inf, math.inf))[0] for n in built.spec.inputs])
         self.u_hi = np.array([lim.get(n, (-math.inf, math.inf))[1] for n in built.spec.inputs])
@@ -254,6 +270,9 @@ class ClosedLoop:
         U = np.zeros((ticks, self.nu), dtype=dt)
         UA = np.zeros((ticks, self.nu), dtype=dt)
         MODE = np.zeros(ticks, dtype=np.intc)
+        if d.estimator and not self.has_estimator:
+            raise ValueError(f"{self.name} has no generated estimator (no control.sample_time)")
+        XH = np.zeros((ticks, self.nx), dtype=dt) if d.estimator else None
         x0a = np.ascontiguousarray(np.asarray(x0, dtype=float).reshape(-1), dtype=dt)
         if x0a.shape != (self.nx,):
             raise ValueError(f"x0: expected {self.nx} values")
@@ -269,6 +288,8 @@ class ClosedLoop:
         cfg.u_lo, cfg.u_hi = buf["u_lo"], buf["u_hi"]
         cfg.lag_tau, cfg.delay = float(d.lag), delay
         cfg.seed = int(d.seed) % (1 << 64)
+        cfg.estimate = int(bool(d.estimator))
+        cfg.xhat = ffi.from_buffer(real, XH) if XH is not None else ffi.NULL
         res = ffi.new(f"{self.name}_cl_result *")
         n = getattr(self.lib, f"{self.name}_closed_loop")(
             cfg, ffi.from_buffer(real, x0a), ffi.from_buffer(real, T), ffi.from_buffer(real, X),
@@ -278,7 +299,8 @@ class ClosedLoop:
             raise ValueError("invalid closed-loop configuration")
         f = lambda a: a[:n].astype(float)  # noqa: E731
         return LoopRun(f(T), f(X), f(XM), f(U), f(UA), MODE[:n].astype(int),
-                       bool(res.diverged), float(res.t_diverged) if res.diverged else None)
+                       bool(res.diverged), float(res.t_diverged) if res.diverged else None,
+                       None if XH is None else f(XH))
 
     def plant_dynamics(self, x, u, params: Mapping[str, float] | None = None,
                        friction=None) -> np.ndarray:

@@ -33,7 +33,7 @@ import math
 import multiprocessing as mp
 import os
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -230,16 +230,20 @@ def failure(built: Built, run: LoopRun, ok: bool) -> str | None:
 _WORKER: dict = {}
 
 
-def _init_worker(built: Built, substeps: int, crits: list[Criterion]) -> None:
+def _init_worker(built: Built, substeps: int, crits: list[Criterion],
+                 estimator: bool = False) -> None:
     _WORKER.update(built=built, loop=closed_loop(built, substeps=substeps), crits=crits,
-                   x0=initial_state(built), tol=position_tolerances(built))
+                   x0=initial_state(built), tol=position_tolerances(built), estimator=estimator)
 
 
 def _one(task: tuple[int, int]) -> tuple[int, int, bool, float | None, bool, str | None]:
     ci, si = task
     w = _WORKER
     loop: ClosedLoop = w["loop"]
-    run = loop.run(w["x0"], DURATION, w["crits"][ci].disturbances[si])
+    d = w["crits"][ci].disturbances[si]
+    if w["estimator"]:
+        d = replace(d, estimator=True)
+    run = loop.run(w["x0"], DURATION, d)
     ok, ts = success(w["built"], run, w["tol"])
     return ci, si, ok, ts, run.diverged, failure(w["built"], run, ok)
 
@@ -255,6 +259,7 @@ class Result:
     diverged: np.ndarray    # (criteria, steps) bool
     substeps: int
     reasons: list[list[str | None]] = field(default_factory=list)  # per criterion and step
+    estimator: bool = False   # the generated estimator in the loop (see :func:`sweep`)
 
     @property
     def scores(self) -> np.ndarray:
@@ -266,8 +271,14 @@ class Result:
 
 
 def sweep(built: Built, steps: int = DEFAULT_STEPS, jobs: int | None = None,
-          progress: bool = True, substeps: int | None = None, seed: int = 1) -> Result:
-    """Run every criterion at every step, over ``jobs`` processes (default: all cores)."""
+          progress: bool = True, substeps: int | None = None, seed: int = 1,
+          estimator: bool = False) -> Result:
+    """Run every criterion at every step, over ``jobs`` processes (default: all cores).
+
+    ``estimator``: the configuration "controller + generated estimator" -- the measured state
+    (delayed, noisy) reaches the controller only through the model's outputs and the generated
+    ``<name>_estimator_step`` (:class:`~modelgen.closedloop.Disturbances`); False: "controller
+    alone", fed the measured full state."""
     from tqdm import tqdm
 
     substeps = substeps or plant_step_substeps(built)
@@ -278,7 +289,8 @@ def sweep(built: Built, steps: int = DEFAULT_STEPS, jobs: int | None = None,
     settle = np.full((len(crits), steps), np.nan)
     div = np.zeros((len(crits), steps), dtype=bool)
     jobs = jobs or os.cpu_count() or 1
-    bar = tqdm(total=len(tasks), desc=f"robustness {built.spec.name}", unit="run",
+    bar = tqdm(total=len(tasks), desc=f"robustness {built.spec.name}"
+               + (" + estimator" if estimator else ""), unit="run",
                file=sys.stderr, disable=not progress)
 
     reasons: list[list[str | None]] = [[None] * steps for _ in crits]
@@ -291,22 +303,26 @@ def sweep(built: Built, steps: int = DEFAULT_STEPS, jobs: int | None = None,
         bar.update()
 
     if jobs == 1:
-        _init_worker(built, substeps, crits)
+        _init_worker(built, substeps, crits, estimator)
         for t in tasks:
             record(_one(t))
     else:
         ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        with ctx.Pool(jobs, initializer=_init_worker, initargs=(built, substeps, crits)) as pool:
+        with ctx.Pool(jobs, initializer=_init_worker,
+                      initargs=(built, substeps, crits, estimator)) as pool:
             for r in pool.imap_unordered(_one, tasks, chunksize=max(1, len(tasks) // (8 * jobs))):
                 record(r)
     bar.close()
-    return Result(built, crits, ok, settle, div, substeps, reasons)
+    return Result(built, crits, ok, settle, div, substeps, reasons, estimator)
 
 
 # -- output ---------------------------------------------------------------------------------
-def to_json(res: Result, command: str) -> dict:
-    """The content of ``robustness.json``."""
-    b = res.built
+CONFIG_ALONE = "controller alone (fed the measured full state)"
+CONFIG_ESTIMATOR = ("controller + generated estimator (fed the estimate from the measured "
+                    "outputs only)")
+
+
+def _criteria_json(res: Result) -> list[dict]:
     crit = []
     for c, ok, st, dv, sc, why in zip(res.crits, res.ok, res.settle, res.diverged, res.scores,
                                       res.reasons, strict=True):
@@ -316,32 +332,68 @@ def to_json(res: Result, command: str) -> dict:
             "settle_time": [None if np.isnan(v) else float(v) for v in st],
             "diverged": [bool(v) for v in dv], "failure": list(why), "score": float(sc),
         })
-    return {
+    return crit
+
+
+def to_json(res: Result, command: str, with_estimator: Result | None = None) -> dict:
+    """The content of ``robustness.json``: the configuration "controller alone" at the top
+    level, "controller + generated estimator" under ``with_estimator`` when given."""
+    b = res.built
+    crit = _criteria_json(res)
+    out = {
         "model": b.spec.name, "command": command, "steps": int(res.ok.shape[1]),
         "x0": "down", "duration": DURATION, "settle_within": SETTLE_WITHIN, "hold": HOLD_TIME,
         "sample_time": float(b.spec.control.sample_time or 0.01),
-        "plant_substeps": res.substeps, "criteria": crit, "mean_score": res.mean,
-        "min_score": float(res.scores.min()),
+        "plant_substeps": res.substeps, "configuration": CONFIG_ALONE,
+        "criteria": crit, "mean_score": res.mean, "min_score": float(res.scores.min()),
     }
+    if with_estimator is not None:
+        e = with_estimator
+        out["with_estimator"] = {
+            "configuration": CONFIG_ESTIMATOR, "criteria": _criteria_json(e),
+            "mean_score": e.mean, "min_score": float(e.scores.min()),
+            "note": "measurement noise: only the outputs (positions) of the noisy measured "
+                    "state reach the estimator, so the velocity noise of the sweep does not "
+                    "apply in this configuration; the position noise does",
+        }
+    return out
 
 
-def to_markdown(res: Result, command: str) -> str:
-    """A table: criterion, what is swept, score, success per step (``#`` pass, ``.`` fail)."""
-    lines = [f"# Robustness of {res.built.spec.name}", "",
-             f"`{command}`: from rest at the down equilibrium, one criterion at a time, "
-             f"{res.ok.shape[1]} steps each; success = settled within {SETTLE_WITHIN:g} s and "
-             f"held {HOLD_TIME:g} s.", "",
-             "| criterion | swept | score | per step (# pass, . fail) | failures |",
+def _table(res: Result) -> list[str]:
+    lines = ["| criterion | swept | score | per step (# pass, . fail) | failures |",
              "|---|---|---|---|---|"]
     for c, ok, sc, why in zip(res.crits, res.ok, res.scores, res.reasons, strict=True):
         marks = "".join("#" if v else "." for v in ok)
         counts = {r: why.count(r) for r in dict.fromkeys(w for w in why if w)}
         fails = ", ".join(f"{r} {k}" for r, k in counts.items()) or "-"
-        lines.append(f"| {c.name} | {c.detail} | {sc:.2f} | `{marks}` | {fails} |")
-    lines += ["", f"Mean score: **{res.mean:.3f}** (lowest criterion {res.scores.min():.2f})", "",
-              "Failures: *no balance* never reached BALANCE; *lost balance* reached it but did not "
-              "keep it to the end; *velocity* / *position* balanced to the end but a velocity "
-              "above 0.1 (a coordinate off upright) in the last 3 s; *rail* |x| > 0.5 m; "
+        detail = c.detail
+        if res.estimator and c.kind == "measurement_noise":
+            detail += " (only the position noise reaches the estimator)"
+        lines.append(f"| {c.name} | {detail} | {sc:.2f} | `{marks}` | {fails} |")
+    lines += ["", f"Mean score: **{res.mean:.3f}** (lowest criterion {res.scores.min():.2f})"]
+    return lines
+
+
+def to_markdown(res: Result, command: str, with_estimator: Result | None = None) -> str:
+    """Tables: criterion, what is swept, score, success per step (``#`` pass, ``.`` fail), one
+    per configuration."""
+    lines = [f"# Robustness of {res.built.spec.name}", "",
+             f"`{command}`: from rest at the down equilibrium, one criterion at a time, "
+             f"{res.ok.shape[1]} steps each; success = settled within {SETTLE_WITHIN:g} s and "
+             f"held {HOLD_TIME:g} s.", "", f"## {CONFIG_ALONE[0].upper()}{CONFIG_ALONE[1:]}",
+             "", *_table(res)]
+    if with_estimator is not None:
+        lines += ["", f"## {CONFIG_ESTIMATOR[0].upper()}{CONFIG_ESTIMATOR[1:]}", "",
+                  "As flashed (firmware_sim/): each tick the outputs y of the measured state "
+                  "(delayed, with noise) go to the generated `_estimator_step`, whose estimate "
+                  "the controller gets. The estimator measures no velocity: the measurement-"
+                  "noise sweep's velocity noise does not reach it, only its position noise "
+                  "(the noise that would give that velocity noise if the velocities were "
+                  "differenced); that criterion's velocity-noise reading holds only for the "
+                  "controller alone.", "", *_table(with_estimator)]
+    lines += ["", "Failures: *no balance* never reached BALANCE; *lost balance* reached it but "
+              "did not keep it to the end; *velocity* / *position* balanced to the end but a "
+              "velocity above 0.1 (a coordinate off upright) in the last 3 s; *rail* |x| > 0.5 m; "
               "*diverged* non-finite state.", ""]
     return "\n".join(lines)
 
@@ -364,8 +416,9 @@ def plot(res: Result, path: Path) -> None:
     ax.set_xticks(ticks, ["min" if t == 0 else "max" if t == steps - 1 else "mid"
                           for t in ticks])
     ax.set_xlabel("step of the sweep (parameters: -25 % .. +25 %; disturbances: 0 .. max)")
-    ax.set_title(f"{res.built.spec.name}: robustness, mean score {res.mean:.3f} "
-                 "(green: swung up and balanced)")
+    ax.set_title(f"{res.built.spec.name}"
+                 + (" + estimator" if res.estimator else ", controller alone")
+                 + f": robustness, mean score {res.mean:.3f} (green: swung up and balanced)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -392,11 +445,22 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         [str(args.model)] + (["--steps", str(args.steps)] if args.steps != DEFAULT_STEPS else [])
         + ["--out", str(args.out)])  # --jobs does not change the results (seeded per run)
     res = sweep(built, args.steps, args.jobs, progress=not args.quiet)
+    est = None
+    if closed_loop(built, substeps=res.substeps).has_estimator:
+        est = sweep(built, args.steps, args.jobs, progress=not args.quiet, estimator=True)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "robustness.json").write_text(json.dumps(to_json(res, command), indent=2) + "\n")
-    (out / "robustness.md").write_text(to_markdown(res, command))
+    (out / "robustness.json").write_text(json.dumps(to_json(res, command, est), indent=2)
+                                         + "\n")
+    (out / "robustness.md").write_text(to_markdown(res, command, est))
     plot(res, out / "robustness.png")
-    for c, sc, ok in zip(res.crits, res.scores, res.ok, strict=True):
-        print(f"{c.name:>20s}  {sc:.2f}  {''.join('#' if v else '.' for v in ok)}")
-    print(f"{'mean':>20s}  {res.mean:.3f}   wrote {out}/robustness.json, .md, .png")
+    if est is not None:
+        plot(est, out / "robustness_estimator.png")
+    for r in (res, est):
+        if r is None:
+            continue
+        print(CONFIG_ESTIMATOR if r.estimator else CONFIG_ALONE)
+        for c, sc, ok in zip(r.crits, r.scores, r.ok, strict=True):
+            print(f"{c.name:>20s}  {sc:.2f}  {''.join('#' if v else '.' for v in ok)}")
+        print(f"{'mean':>20s}  {r.mean:.3f}")
+    print(f"wrote {out}/robustness.json, .md, .png")
     return 0

@@ -225,3 +225,62 @@ def test_simulate_cli_warns_on_divergence(tmp_path, monkeypatch, capsys):
     assert len(err) == 1 and err[0].startswith("warning: cartpole:") and "0.5 s" in err[0]
     summary = json.loads((tmp_path / "cartpole_simulation.json").read_text())
     assert summary["diverged"] is True and summary["diverged_at"] == 0.5
+
+
+class _EstimatedController:
+    """The firmware's composition, written independently of the C runner: outputs of the
+    measured state -> generated estimator (with the last command) -> generated controller."""
+
+    def __init__(self, cm, x0):
+        self.cm, self.est, self.ctl = cm, cm.estimator(), cm.controller()
+        self.est.init(x0)
+        self.uprev = np.zeros(cm.nu)
+        self.xhat = []
+
+    def step(self, x, t):
+        y = self.cm.outputs(x, self.uprev)
+        xh, _ = self.est.step(y, self.uprev)
+        self.xhat.append(xh.copy())
+        u, mode = self.ctl.step(xh, t)
+        self.uprev = u.copy()
+        return u, mode
+
+
+@pytest.mark.parametrize("name,duration,substeps", [
+    ("pendubot", 3.0, 2), ("cartpole", 6.0, 10), ("furuta", 4.0, 10)])
+def test_estimator_loop_equals_python_composition(built, name, duration, substeps):
+    b = built(name)
+    x0 = initial_state(b)
+    cm = build_c(b)
+    comp = _EstimatedController(cm, x0)
+    ref = python_loop(b, x0, duration, cm.rk4_step, comp, substeps=substeps)
+    run = closed_loop(b, substeps=substeps).run(x0, duration, Disturbances(estimator=True))
+    assert not run.diverged and len(run.t) == len(ref.t)
+    np.testing.assert_array_equal(run.mode, ref.mode)
+    np.testing.assert_allclose(run.x, ref.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(run.u, ref.u, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(run.xhat, np.array(comp.xhat), rtol=0, atol=1e-9)
+    assert len(set(run.mode)) > 1  # it really swung up and switched on the estimate
+
+
+def test_estimator_loop_sees_only_the_outputs(built):
+    """Velocity noise alone does not reach the estimator (it gets the outputs, positions), so
+    the estimator run is unchanged by it; the controller-alone run is not."""
+    b = built("cartpole")
+    x0 = initial_state(b)
+    cl = closed_loop(b, substeps=10)
+    dm = b.derived
+    idx = {s: i for i, s in enumerate(dm.states)}
+    std = np.zeros(dm.nx)
+    for v in dm.qd:
+        std[idx[v]] = 0.5
+    clean = cl.run(x0, 2.0, Disturbances(estimator=True))
+    noisy = cl.run(x0, 2.0, Disturbances(estimator=True, meas_std=tuple(std), seed=5))
+    np.testing.assert_array_equal(noisy.x, clean.x)
+    alone = cl.run(x0, 2.0, Disturbances(meas_std=tuple(std), seed=5))
+    assert np.max(np.abs(alone.x - cl.run(x0, 2.0).x)) > 1e-3
+    # position noise does reach it
+    std[idx[dm.q[1]]] = 1e-3
+    pos = cl.run(x0, 2.0, Disturbances(estimator=True, meas_std=tuple(std), seed=5))
+    assert np.max(np.abs(pos.x - clean.x)) > 1e-6
+    assert clean.xhat is not None and alone.xhat is None

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import textwrap
 from pathlib import Path
 
@@ -100,9 +101,37 @@ def test_pendubot_physical_model(analysis, derive_runs, source):
     assert_printed(A[:2], "0 0 1 0; 0 0 0 1", 9, "pendubot A rows 1-2")
     assert_printed(A[2:], "68.152 -42.441 0 0; -84.184 206.974 0 0", 3, "pendubot A rows 3-4")
     assert_printed(np.array(lin["B"]).T, "0 0 910.90 -2398.10", 2, "pendubot B")
-    assert_printed(d["balance"]["K"], "-30.310 -26.347 -5.190 -2.737", 3, "pendubot K")
+
+
+def _with_document_balance(text: str) -> str:
+    """models/pendubot.yaml with its balance section replaced by the document's design: a
+    continuous LQR, Q = diag(20, 30, 5, 1), R = 3 (the shipped model runs a discrete LQR at its
+    1 ms sample time instead; see its comments)."""
+    m = re.search(r"^  balance:\n(?:    .*\n)+", text, flags=re.M)
+    assert m, "no balance section in models/pendubot.yaml"
+    doc = ("  balance:\n    equilibrium: upright\n    method: lqr\n"
+           "    Q: [20, 30, 5, 1]\n    R: 3\n")
+    return text[:m.start()] + doc + text[m.end():]
+
+
+def test_pendubot_physical_model_document_K(tmp_path):
+    """REFERENCE.md's K for the document's weights on the physical model, computed by the
+    product's own design (load -> derive -> analysis -> design) from the shipped model's bodies
+    and parameters, with only the balance section set to the document's."""
+    path = tmp_path / "pendubot.yaml"
+    path.write_text(_with_document_balance((MODELS_DIR / "pendubot.yaml").read_text()))
+    b = build(path)
+    d = json.loads(json.dumps(analysis_dict(b)))
+    assert d["balance"]["method"] == "lqr"
     assert d["balance"]["Q"] == np.diag([20.0, 30, 5, 1]).tolist()
     assert d["balance"]["R"] == [[3.0]]
+    assert_printed(d["balance"]["K"], "-30.310 -26.347 -5.190 -2.737", 3, "pendubot K")
+    # the same plant as the shipped model (its A, B are checked above)
+    shipped = build(MODELS_DIR / "pendubot.yaml")
+    np.testing.assert_array_equal(b.analysis.linearizations["upright"].A,
+                                  shipped.analysis.linearizations["upright"].A)
+    np.testing.assert_array_equal(b.analysis.linearizations["upright"].B,
+                                  shipped.analysis.linearizations["upright"].B)
 
 
 # --------------------------------------------------------------------------- 2. Cart-pole

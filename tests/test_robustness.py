@@ -81,6 +81,17 @@ def test_cli_writes_json_md_png(tmp_path):
         else:
             assert c["success"][0]  # no disturbance at all
     assert data["mean_score"] == pytest.approx(np.mean([c["score"] for c in data["criteria"]]))
+    # the second configuration: the generated estimator in the loop, reported apart
+    assert data["configuration"].startswith("controller alone")
+    est = data["with_estimator"]
+    assert est["configuration"].startswith("controller + generated estimator")
+    assert [c["name"] for c in est["criteria"]] == names
+    for c in est["criteria"]:
+        assert c["score"] == pytest.approx(np.mean(c["success"]))
+        assert c["success"][1 if c["kind"] == "parameter" else 0]
+    assert est["mean_score"] == pytest.approx(np.mean([c["score"] for c in est["criteria"]]))
+    assert (out / "robustness_estimator.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "generated estimator" in (out / "robustness.md").read_text()
     assert (out / "robustness.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "| criterion |" in (out / "robustness.md").read_text()
     assert "robustness cartpole" in stderr  # the progress bar

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from helpers_c import ALL_MODELS, SCALARS, built, c_model, model_id
 
 from modelgen.controller import MODE_BALANCE, MODE_NAMES, PyController
@@ -351,15 +352,16 @@ def _has_swingup(path: Path) -> bool:
 
 
 LOCKSTEP_CASES = [pytest.param(p, "upright", id=f"{model_id(p)}-upright") for p in ALL_MODELS]
-LOCKSTEP_CASES += [pytest.param(p, "down", id=f"{model_id(p)}-down") for p in ALL_MODELS]
+# from down only where the model file has a swing-up law (read cheaply at collection)
+LOCKSTEP_CASES += [pytest.param(p, "down", id=f"{model_id(p)}-down") for p in ALL_MODELS
+                   if "swingup" in (yaml.safe_load(p.read_text()).get("control") or {})]
 
 
 @pytest.mark.parametrize(("path", "start"), LOCKSTEP_CASES)
 def test_closed_loop_lockstep(path: Path, start: str) -> None:
     if built(path).design is None:
         pytest.skip("model has no balance design, hence no controller")
-    if start == "down" and not _has_swingup(path):
-        pytest.skip("no swing-up law")
+    assert start == "upright" or _has_swingup(path)
     model = model_id(path)
     num = built(path).numeric
     cm = c_model(path, "double")

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import sympy as sp
@@ -19,17 +18,11 @@ import sympy.physics.mechanics as me
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from timing import best_of  # noqa: E402
 
 from modelgen.pipeline import build  # noqa: E402
-
-
-def timed(fn, repeat: int = 3) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def n_link_cart_yaml(n: int) -> str:
@@ -142,8 +135,8 @@ def main() -> None:
     rows = ["| model | modelgen derive (load, derive, analyse, design) [s] | "
             "sympy.physics.mechanics (M, forcing only) [s] |", "|---|---|---|"]
     for name in ("pendubot", "pendubot_report", "cartpole", "furuta"):
-        tm = timed(lambda name=name: build(ROOT / "models" / f"{name}.yaml"))
-        ref = timed(lambda name=name: mechanics_seed(name)) if name != "pendubot_report" else None
+        tm = best_of(lambda name=name: build(ROOT / "models" / f"{name}.yaml"))
+        ref = best_of(lambda name=name: mechanics_seed(name)) if name != "pendubot_report" else None
         rows.append(f"| {name} | {tm:.2f} | {'-' if ref is None else f'{ref:.2f}'} |")
         print(rows[-1], flush=True)
     rows += ["", "| n-link pendulum on a cart | modelgen [s] | sympy.physics.mechanics [s] |",
@@ -152,8 +145,8 @@ def main() -> None:
         for n in range(1, 5):
             path = Path(tmp) / f"cart{n}.yaml"
             path.write_text(n_link_cart_yaml(n))
-            tm = timed(lambda path=path: build(path), repeat=1)
-            ref = timed(lambda n=n: mechanics_n_link_cart(n), repeat=1)
+            tm = best_of(lambda path=path: build(path), repeat=1)
+            ref = best_of(lambda n=n: mechanics_n_link_cart(n), repeat=1)
             rows.append(f"| n = {n} | {tm:.2f} | {ref:.2f} |")
             print(rows[-1], flush=True)
     out = ROOT / "benchmarks" / "results" / "derive_time.md"

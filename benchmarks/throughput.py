@@ -19,13 +19,15 @@ from __future__ import annotations
 
 import platform
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from timing import best_of  # noqa: E402
 
 from modelgen.closedloop import closed_loop  # noqa: E402
 from modelgen.controller import PyController  # noqa: E402
@@ -37,15 +39,6 @@ from modelgen.simulate import initial_state, python_loop  # noqa: E402
 MODELS = ("pendubot", "cartpole", "furuta")
 C_DURATION = 18.0      # s simulated per C call (one robustness run)
 NUMPY_DURATION = 1.0   # s simulated by the numpy loop (it is slow)
-
-
-def best_of(fn, repeat: int) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def measure(name: str) -> dict:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import helpers_c
 import numpy as np
 import pytest
 
@@ -27,7 +28,6 @@ from modelgen.estimator import (
 )
 from modelgen.laws import periodic_coordinates
 from modelgen.load import load_text
-from modelgen.pipeline import build
 from modelgen.render import generate
 from modelgen.simulate import initial_state, simulate
 
@@ -35,14 +35,12 @@ ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("cartpole", "furuta", "pendubot")
 #: seconds of the swing-up run the filters are compared on
 DURATION = {"cartpole": 2.0, "furuta": 1.5, "pendubot": 1.0}
-_BUILT: dict = {}
 _RUNS: dict = {}
 
 
 def built(model: str):
-    if model not in _BUILT:
-        _BUILT[model] = build(ROOT / "models" / f"{model}.yaml")
-    return _BUILT[model]
+    """``models/<model>.yaml`` built once per process (``helpers_c.built``)."""
+    return helpers_c.built(ROOT / "models" / f"{model}.yaml")
 
 
 def measurements(model: str):

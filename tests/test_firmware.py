@@ -14,6 +14,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import helpers_c
 import numpy as np
 import pytest
 
@@ -47,14 +48,12 @@ def require_gcc() -> None:
         pytest.skip("no host gcc")
 
 
-_BUILT: dict = {}
 _RUNS: dict = {}
 
 
 def built(model: str):
-    if model not in _BUILT:
-        _BUILT[model] = build(ROOT / "models" / f"{model}.yaml")
-    return _BUILT[model]
+    """``models/<model>.yaml`` built once per process (``helpers_c.built``)."""
+    return helpers_c.built(ROOT / "models" / f"{model}.yaml")
 
 
 @pytest.fixture(scope="module")

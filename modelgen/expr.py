@@ -302,6 +302,8 @@ def _parse(text: str, fail: Callable[[str], ModelError]) -> tuple[str, ast.Expre
     """
     if len(text) > MAX_LENGTH:
         raise fail(f"expression is longer than {MAX_LENGTH} characters")
+    if "#" in text:  # Python would read the rest as a comment and drop it silently
+        raise fail("'#' is not part of the expression language (no comments in expressions)")
     text = " ".join(text.split())
     depth = 0
     for ch in text:

@@ -118,13 +118,22 @@ class ControllerView:
     u_reference: CBlock | None = None  # uref[i] = u_ref_i(t), feedforward replacing u_eq
 
 
+def comment_safe(text: str) -> str:
+    """Free text (the model's description, its file name) made safe inside a C block comment:
+    a stranger's ``*/`` must not end the comment and let what follows be compiled."""
+    text = "".join(ch if ch.isprintable() else " " for ch in text)
+    while "*/" in text or "/*" in text:
+        text = text.replace("*/", "* /").replace("/*", "/ *")
+    return text
+
+
 def _common(b: Built, scalar: str) -> Common:
     p = b.spec.name
     lit = lambda v: c_literal(v, scalar)  # noqa: E731
     return Common(
         p=p, P=p.upper(), real=f"{p}_real", scalar=scalar,
-        model_file=Path(b.path).name, model_hash=b.spec.source.sha256[:16],
-        description=" ".join(b.spec.description.split()),
+        model_file=comment_safe(Path(b.path).name), model_hash=b.spec.source.sha256[:16],
+        description=comment_safe(" ".join(b.spec.description.split())),
         nx=b.derived.nx, nq=b.derived.nq, nu=b.derived.nu, ny=len(b.derived.outputs),
         zero=lit(0.0), one=lit(1.0), two=lit(2.0), half=lit(0.5), six=lit(6.0),
         math_suffix="f" if scalar == "float" else "",
@@ -161,7 +170,8 @@ def lower_header(b: Built, scalar: str) -> HeaderView:
     states = tuple(Entry(i, str(s), f"{c.P}_X_{str(s).upper()}", unit(s))
                    for i, s in enumerate(dm.states))
     inputs = tuple(Entry(i, n, f"{c.P}_U_{n.upper()}", "-") for i, n in enumerate(spec.inputs))
-    outputs = tuple(Entry(i, lab, f"{c.P}_Y{i}", "-") for i, lab in enumerate(spec.output_labels))
+    outputs = tuple(Entry(i, comment_safe(lab), f"{c.P}_Y{i}", "-")
+                    for i, lab in enumerate(spec.output_labels))
     limits = tuple((n, c_literal(lo, scalar) if np.isfinite(lo) else "-inf",
                     c_literal(hi, scalar) if np.isfinite(hi) else "inf")
                    for n, (lo, hi) in ((n, spec.control.limits.get(n, (-np.inf, np.inf)))
@@ -321,7 +331,8 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
         noise=tuple((s, f"{q:.4g}", f"{p:.4g}")
                     for s, q, p in zip(states, d.process, d.initial, strict=True)),
         meas=tuple((lab, f"{m:.4g}")
-                   for lab, m in zip(b.spec.output_labels, d.measurement, strict=True)),
+                   for lab, m in zip(map(comment_safe, b.spec.output_labels), d.measurement,
+                                     strict=True)),
         q_index=q_index, qd_index=qd_index, w_index=w_index,
         qd_in_w=tuple(w_index.index(i) for i in qd_index),
         spread=_block(c, _flat("T", spread), {**phi_names, **p_names}, temp_name="s"),

@@ -36,8 +36,48 @@ def environment() -> jinja2.Environment:
     return env
 
 
+#: longest line the generated C aims for
+LINE_LENGTH = 100
+_SIGNATURE = re.compile(r"[A-Za-z_][\w \*]*\b\w+\(")
+
+
+def _wrap_signature(line: str) -> str:
+    """A function declaration or definition longer than LINE_LENGTH, its parameters broken at
+    ``, `` and aligned after the opening parenthesis (as clang-format's AlignAfterOpenBracket)."""
+    m = _SIGNATURE.match(line)
+    if len(line) <= LINE_LENGTH or m is None or "=" in line:
+        return line
+    head, params = line[: m.end()], line[m.end():].split(", ")
+    indent = " " * len(head)
+    lines, cur = [], head + params[0]
+    for prm in params[1:]:
+        if len(cur) + 2 + len(prm) <= LINE_LENGTH:
+            cur += ", " + prm
+        else:
+            lines.append(cur + ",")
+            cur = indent + prm
+    return "\n".join(lines + [cur])
+
+
+_DECLARATION = re.compile(r"(\s+)((?:const )?\w+) ([^=;(]+);\s*(/\*.*\*/)?")
+
+
+def _wrap_declaration(line: str) -> str:
+    """A local declaration longer than LINE_LENGTH (``T a[N], b[M]; /* c */``): its comment on
+    the line above, one declarator per line."""
+    m = _DECLARATION.fullmatch(line)
+    if len(line) <= LINE_LENGTH or m is None:
+        return line
+    indent, ctype, decls, comment = m.groups()
+    out = [indent + comment] if comment else []
+    out += [f"{indent}{ctype} {d};" for d in decls.split(", ")]
+    return "\n".join(out)
+
+
 def _tidy(text: str) -> str:
-    """No trailing spaces, at most one blank line in a row, one final newline."""
+    """Long signatures and declarations wrapped at LINE_LENGTH, no trailing spaces, at most one
+    blank line in a row, one final newline."""
+    text = "\n".join(_wrap_declaration(_wrap_signature(line)) for line in text.split("\n"))
     text = re.sub(r"[ \t]+\n", "\n", text)
     text = re.sub(r"\n{3,}", "\n\n", text)
     text = re.sub(r"\n\n(\s*\})", r"\n\1", text)

@@ -110,3 +110,24 @@ def test_help_and_bad_arguments_load_no_heavy_module():
     assert "heavy: []" in p.stdout, p.stdout
     assert "error: <command line>:0: firmware: the following arguments are required: --target" \
         in p.stderr, p.stderr
+
+
+def test_free_text_cannot_leave_its_c_comment(tmp_path, capsys):
+    """A description holding ``*/`` stays inside the header's comment: nothing of it compiles."""
+    text = (ROOT / "models" / "cartpole.yaml").read_text()
+    start = text.index("description: >")
+    end = text.index("coordinates:")
+    evil = 'description: "x */ int pwned = 1; /* y"\n'
+    model = tmp_path / "evil.yaml"
+    model.write_text(text[:start] + evil + text[end:])
+    assert main(["derive", str(model), "--out", str(tmp_path / "out")]) == 0
+    capsys.readouterr()
+    folder = tmp_path / "out" / "cartpole"
+    header = (folder / "cartpole.h").read_text()
+    assert "pwned" in header and "*/ int pwned" not in header
+    # compiled with the injected text defining a symbol it must not define
+    obj = tmp_path / "m.o"
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", "-c", f"-I{folder}",
+                    str(folder / "cartpole_model.c"), "-o", str(obj)], check=True)
+    syms = subprocess.run(["nm", str(obj)], capture_output=True, text=True, check=True).stdout
+    assert "pwned" not in syms

@@ -369,3 +369,9 @@ def test_python_keywords_as_declared_names():
     err = refused("2*lambda")
     assert "lambda" in err.message
     assert "\u0274" not in refused("lambda(", names=names).message
+
+
+def test_hash_is_refused_not_read_as_a_comment():
+    """Python would drop everything after '#': the reader refuses it instead."""
+    err = refused("theta1 # */ int pwned = 1; /*")
+    assert "'#'" in err.message

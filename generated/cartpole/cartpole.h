@@ -12,7 +12,8 @@ extern "C" {
 #endif
 
 /*
- * Inverted pendulum on a belt-driven cart (PUC-Rio thesis). theta = 0 is upright; the pole's centre of mass is at (x + l sin(theta), l cos(theta)). Viscous cart friction b.
+ * Inverted pendulum on a belt-driven cart (PUC-Rio thesis). theta = 0 is upright; the pole's
+ * centre of mass is at (x + l sin(theta), l cos(theta)). Viscous cart friction b.
  *
  * State x (CARTPOLE_NX = 4):
  *   x[0]  x            m

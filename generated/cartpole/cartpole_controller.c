@@ -95,7 +95,8 @@ static int cartpole_select_mode(const cartpole_real x[], cartpole_real t)
  * u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi].
  * Returns 0 where the reference is singular.
  */
-static int cartpole_balance(cartpole_controller *c, const cartpole_real x[], cartpole_real t, cartpole_real u[])
+static int cartpole_balance(cartpole_controller *c, const cartpole_real x[], cartpole_real t,
+                            cartpole_real u[])
 {
     cartpole_real dx[CARTPOLE_NX];
     int i, j;
@@ -133,7 +134,8 @@ void cartpole_controller_init(cartpole_controller *c)
     c->mode = CARTPOLE_MODE_SWINGUP;
 }
 
-int cartpole_controller_step(cartpole_controller *c, const cartpole_real x[], cartpole_real t, cartpole_real u[])
+int cartpole_controller_step(cartpole_controller *c, const cartpole_real x[], cartpole_real t,
+                             cartpole_real u[])
 {
     int i;
     int mode = cartpole_state_ok(x) ? cartpole_select_mode(x, t) : CARTPOLE_MODE_FAULT;

@@ -76,7 +76,8 @@ void cartpole_input_matrix(const cartpole_real x[], cartpole_real B[])
     B[1] = 0.0;
 }
 
-void cartpole_jacobian(const cartpole_real x[], const cartpole_real u[], cartpole_real A[], cartpole_real B[])
+void cartpole_jacobian(const cartpole_real x[], const cartpole_real u[], cartpole_real A[],
+                       cartpole_real B[])
 {
     cartpole_real M[CARTPOLE_NQ * CARTPOLE_NQ];
     cartpole_real rhs[CARTPOLE_NQ];

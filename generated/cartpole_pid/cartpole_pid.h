@@ -12,7 +12,10 @@ extern "C" {
 #endif
 
 /*
- * The cart-pole of cartpole.yaml balanced by the thesis's first controller (sec. 4.3.1): a PID on theta and a PID on x, summed, f = -(PID_theta(e_theta) + PID_x(e_x)), e = state - reference, the derivative from the measured velocity. It tracks the thesis's steps 0.25 / -0.25 / 0.15 m at 0 / 5 / 10 s. Balance only: start upright (modelgen simulate models/cartpole_pid.yaml --x0 theta=0).
+ * The cart-pole of cartpole.yaml balanced by the thesis's first controller (sec. 4.3.1): a PID on
+ * theta and a PID on x, summed, f = -(PID_theta(e_theta) + PID_x(e_x)), e = state - reference, the
+ * derivative from the measured velocity. It tracks the thesis's steps 0.25 / -0.25 / 0.15 m at 0 /
+ * 5 / 10 s. Balance only: start upright (modelgen simulate models/cartpole_pid.yaml --x0 theta=0).
  *
  * State x (CARTPOLE_PID_NX = 4):
  *   x[0]  x            m
@@ -51,7 +54,8 @@ typedef CARTPOLE_PID_REAL cartpole_pid_real;
 #define CARTPOLE_PID_MODE_FAULT 3
 
 /* x_dot = f(x, u) */
-void cartpole_pid_dynamics(const cartpole_pid_real x[], const cartpole_pid_real u[], cartpole_pid_real xdot[]);
+void cartpole_pid_dynamics(const cartpole_pid_real x[], const cartpole_pid_real u[],
+                           cartpole_pid_real xdot[]);
 /* M(q), NQ x NQ */
 void cartpole_pid_mass_matrix(const cartpole_pid_real x[], cartpole_pid_real M[]);
 /* h(q, q_dot, z), NQ: M q_ddot + h = B u */
@@ -62,11 +66,13 @@ void cartpole_pid_input_matrix(const cartpole_pid_real x[], cartpole_pid_real B[
 void cartpole_pid_jacobian(const cartpole_pid_real x[], const cartpole_pid_real u[],
                            cartpole_pid_real A[], cartpole_pid_real B[]);
 /* one classical Runge-Kutta step of length dt with u held, x updated in place */
-void cartpole_pid_rk4_step(cartpole_pid_real x[], const cartpole_pid_real u[], cartpole_pid_real dt);
+void cartpole_pid_rk4_step(cartpole_pid_real x[], const cartpole_pid_real u[],
+                           cartpole_pid_real dt);
 /* total energy T + V */
 cartpole_pid_real cartpole_pid_energy(const cartpole_pid_real x[]);
 /* measured outputs y(x, u), NY */
-void cartpole_pid_outputs(const cartpole_pid_real x[], const cartpole_pid_real u[], cartpole_pid_real y[]);
+void cartpole_pid_outputs(const cartpole_pid_real x[], const cartpole_pid_real u[],
+                          cartpole_pid_real y[]);
 
 /* balance gain, NU x NX: u = u_eq - K (x - x_eq) */
 extern const cartpole_pid_real cartpole_pid_K[];
@@ -90,7 +96,8 @@ void cartpole_pid_controller_init(cartpole_pid_controller *c);
  *   |theta_dot| <= 10000
  * when a quantity a law divides by nears zero, or when a law's output is not finite.
  */
-int cartpole_pid_controller_step(cartpole_pid_controller *c, const cartpole_pid_real x[], cartpole_pid_real t,
+int cartpole_pid_controller_step(cartpole_pid_controller *c, const cartpole_pid_real x[],
+                                 cartpole_pid_real t,
                                  cartpole_pid_real u[]);
 
 /*
@@ -115,7 +122,8 @@ typedef struct {
 } cartpole_pid_estimator;
 
 void cartpole_pid_estimator_init(cartpole_pid_estimator *e, const cartpole_pid_real x0[]);
-int cartpole_pid_estimator_step(cartpole_pid_estimator *e, const cartpole_pid_real y[], const cartpole_pid_real u[],
+int cartpole_pid_estimator_step(cartpole_pid_estimator *e, const cartpole_pid_real y[],
+                                const cartpole_pid_real u[],
                                cartpole_pid_real xhat[]);
 
 #ifdef __cplusplus

@@ -95,7 +95,8 @@ static int cartpole_pid_select_mode(const cartpole_pid_real x[], cartpole_pid_re
  * (anti-windup by conditional integration), else the output is made from the old z.
  * Returns 0 where the reference is singular.
  */
-static int cartpole_pid_balance(cartpole_pid_controller *c, const cartpole_pid_real x[], cartpole_pid_real t, cartpole_pid_real u[])
+static int cartpole_pid_balance(cartpole_pid_controller *c, const cartpole_pid_real x[],
+                                cartpole_pid_real t, cartpole_pid_real u[])
 {
     cartpole_pid_real dx[CARTPOLE_PID_NX];
     int i, j;
@@ -153,7 +154,8 @@ void cartpole_pid_controller_init(cartpole_pid_controller *c)
     c->mode = CARTPOLE_PID_MODE_SWINGUP;
 }
 
-int cartpole_pid_controller_step(cartpole_pid_controller *c, const cartpole_pid_real x[], cartpole_pid_real t, cartpole_pid_real u[])
+int cartpole_pid_controller_step(cartpole_pid_controller *c, const cartpole_pid_real x[],
+                                 cartpole_pid_real t, cartpole_pid_real u[])
 {
     int i;
     int mode = cartpole_pid_state_ok(x) ? cartpole_pid_select_mode(x, t) : CARTPOLE_PID_MODE_FAULT;

@@ -81,7 +81,8 @@ static int cartpole_pid_transition(const cartpole_pid_real A[], cartpole_pid_rea
 {
     const int n = CARTPOLE_PID_NX, m = CARTPOLE_PID_EST_NW;
     const cartpole_pid_real c = 0.005;
-    cartpole_pid_real Mw[CARTPOLE_PID_EST_NW * CARTPOLE_PID_EST_NW], Rw[CARTPOLE_PID_EST_NW * CARTPOLE_PID_NX];
+    cartpole_pid_real Mw[CARTPOLE_PID_EST_NW * CARTPOLE_PID_EST_NW];
+    cartpole_pid_real Rw[CARTPOLE_PID_EST_NW * CARTPOLE_PID_NX];
     int a, b, i, j, k;
     for (a = 0; a < m; ++a) {
         const int w = cartpole_pid_est_iw[a];
@@ -215,11 +216,14 @@ static int cartpole_pid_predict(cartpole_pid_estimator *e, const cartpole_pid_re
 }
 
 /* update with the measured outputs y; returns 0 when S is not positive definite */
-static int cartpole_pid_update(cartpole_pid_estimator *e, const cartpole_pid_real y[], const cartpole_pid_real u[])
+static int cartpole_pid_update(cartpole_pid_estimator *e, const cartpole_pid_real y[],
+                               const cartpole_pid_real u[])
 {
     const int n = CARTPOLE_PID_NX, ny = CARTPOLE_PID_NY;
     cartpole_pid_real PHt[CARTPOLE_PID_NX * CARTPOLE_PID_NY];
-    cartpole_pid_real S[CARTPOLE_PID_NY * CARTPOLE_PID_NY], K[CARTPOLE_PID_NX * CARTPOLE_PID_NY], r[CARTPOLE_PID_NY];
+    cartpole_pid_real S[CARTPOLE_PID_NY * CARTPOLE_PID_NY];
+    cartpole_pid_real K[CARTPOLE_PID_NX * CARTPOLE_PID_NY];
+    cartpole_pid_real r[CARTPOLE_PID_NY];
     int i, j, k;
     cartpole_pid_outputs(e->x, u, r);
     for (i = 0; i < ny; ++i) {
@@ -308,7 +312,8 @@ void cartpole_pid_estimator_init(cartpole_pid_estimator *e, const cartpole_pid_r
     e->status = CARTPOLE_PID_EST_OK;
 }
 
-int cartpole_pid_estimator_step(cartpole_pid_estimator *e, const cartpole_pid_real y[], const cartpole_pid_real u[],
+int cartpole_pid_estimator_step(cartpole_pid_estimator *e, const cartpole_pid_real y[],
+                                const cartpole_pid_real u[],
                                  cartpole_pid_real xhat[])
 {
     cartpole_pid_real before[CARTPOLE_PID_NX], ua[CARTPOLE_PID_NU];

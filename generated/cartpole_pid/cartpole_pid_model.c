@@ -32,7 +32,8 @@ static void cartpole_pid_ldl_solve(const cartpole_pid_real LD[], cartpole_pid_re
     b[0] -= LD[2] * b[1];
 }
 
-void cartpole_pid_dynamics(const cartpole_pid_real x[], const cartpole_pid_real u[], cartpole_pid_real xdot[])
+void cartpole_pid_dynamics(const cartpole_pid_real x[], const cartpole_pid_real u[],
+                           cartpole_pid_real xdot[])
 {
     cartpole_pid_real M[CARTPOLE_PID_NQ * CARTPOLE_PID_NQ];
     cartpole_pid_real rhs[CARTPOLE_PID_NQ]; /* B u - h */
@@ -76,11 +77,13 @@ void cartpole_pid_input_matrix(const cartpole_pid_real x[], cartpole_pid_real B[
     B[1] = 0.0;
 }
 
-void cartpole_pid_jacobian(const cartpole_pid_real x[], const cartpole_pid_real u[], cartpole_pid_real A[], cartpole_pid_real B[])
+void cartpole_pid_jacobian(const cartpole_pid_real x[], const cartpole_pid_real u[],
+                           cartpole_pid_real A[], cartpole_pid_real B[])
 {
     cartpole_pid_real M[CARTPOLE_PID_NQ * CARTPOLE_PID_NQ];
     cartpole_pid_real rhs[CARTPOLE_PID_NQ];
-    cartpole_pid_real rjx[CARTPOLE_PID_NQ * CARTPOLE_PID_NX]; /* d(B u - h - M qdd)/dx at fixed qdd */
+    /* d(B u - h - M qdd)/dx at fixed qdd */
+    cartpole_pid_real rjx[CARTPOLE_PID_NQ * CARTPOLE_PID_NX];
     cartpole_pid_real Bq[CARTPOLE_PID_NQ * CARTPOLE_PID_NU];
     cartpole_pid_real col[CARTPOLE_PID_NQ];
     const cartpole_pid_real *qdd = rhs;
@@ -141,7 +144,10 @@ void cartpole_pid_jacobian(const cartpole_pid_real x[], const cartpole_pid_real 
 
 void cartpole_pid_rk4_step(cartpole_pid_real x[], const cartpole_pid_real u[], cartpole_pid_real dt)
 {
-    cartpole_pid_real k1[CARTPOLE_PID_NX], k2[CARTPOLE_PID_NX], k3[CARTPOLE_PID_NX], k4[CARTPOLE_PID_NX];
+    cartpole_pid_real k1[CARTPOLE_PID_NX];
+    cartpole_pid_real k2[CARTPOLE_PID_NX];
+    cartpole_pid_real k3[CARTPOLE_PID_NX];
+    cartpole_pid_real k4[CARTPOLE_PID_NX];
     cartpole_pid_real xs[CARTPOLE_PID_NX];
     const cartpole_pid_real h2 = 0.5 * dt;
     const cartpole_pid_real h6 = dt / 6.0;
@@ -174,7 +180,8 @@ cartpole_pid_real cartpole_pid_energy(const cartpole_pid_real x[])
     return e;
 }
 
-void cartpole_pid_outputs(const cartpole_pid_real x[], const cartpole_pid_real u[], cartpole_pid_real y[])
+void cartpole_pid_outputs(const cartpole_pid_real x[], const cartpole_pid_real u[],
+                          cartpole_pid_real y[])
 {
     (void)u; /* not needed by this model */
     y[0] = x[0];

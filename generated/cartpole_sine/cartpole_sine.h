@@ -12,7 +12,10 @@ extern "C" {
 #endif
 
 /*
- * The cart-pole of cartpole.yaml tracking the thesis's sinusoidal cart trajectory (sec. 5.2.2): x_ref = 0.3 sin(2t), with the thesis's discrete LQR (Q1 = diag(20, 0, 9, 0), Q2 = 1), u = -K (x - x_ref). Balance only: start upright (modelgen simulate models/cartpole_sine.yaml --x0 theta=0).
+ * The cart-pole of cartpole.yaml tracking the thesis's sinusoidal cart trajectory (sec. 5.2.2):
+ * x_ref = 0.3 sin(2t), with the thesis's discrete LQR (Q1 = diag(20, 0, 9, 0), Q2 = 1), u = -K (x
+ * - x_ref). Balance only: start upright (modelgen simulate models/cartpole_sine.yaml --x0
+ * theta=0).
  *
  * State x (CARTPOLE_SINE_NX = 4):
  *   x[0]  x            m
@@ -51,7 +54,8 @@ typedef CARTPOLE_SINE_REAL cartpole_sine_real;
 #define CARTPOLE_SINE_MODE_FAULT 3
 
 /* x_dot = f(x, u) */
-void cartpole_sine_dynamics(const cartpole_sine_real x[], const cartpole_sine_real u[], cartpole_sine_real xdot[]);
+void cartpole_sine_dynamics(const cartpole_sine_real x[], const cartpole_sine_real u[],
+                            cartpole_sine_real xdot[]);
 /* M(q), NQ x NQ */
 void cartpole_sine_mass_matrix(const cartpole_sine_real x[], cartpole_sine_real M[]);
 /* h(q, q_dot, z), NQ: M q_ddot + h = B u */
@@ -62,11 +66,13 @@ void cartpole_sine_input_matrix(const cartpole_sine_real x[], cartpole_sine_real
 void cartpole_sine_jacobian(const cartpole_sine_real x[], const cartpole_sine_real u[],
                             cartpole_sine_real A[], cartpole_sine_real B[]);
 /* one classical Runge-Kutta step of length dt with u held, x updated in place */
-void cartpole_sine_rk4_step(cartpole_sine_real x[], const cartpole_sine_real u[], cartpole_sine_real dt);
+void cartpole_sine_rk4_step(cartpole_sine_real x[], const cartpole_sine_real u[],
+                            cartpole_sine_real dt);
 /* total energy T + V */
 cartpole_sine_real cartpole_sine_energy(const cartpole_sine_real x[]);
 /* measured outputs y(x, u), NY */
-void cartpole_sine_outputs(const cartpole_sine_real x[], const cartpole_sine_real u[], cartpole_sine_real y[]);
+void cartpole_sine_outputs(const cartpole_sine_real x[], const cartpole_sine_real u[],
+                           cartpole_sine_real y[]);
 
 /* balance gain, NU x NX: u = u_eq - K (x - x_eq) */
 extern const cartpole_sine_real cartpole_sine_K[];
@@ -86,7 +92,8 @@ void cartpole_sine_controller_init(cartpole_sine_controller *c);
  *   |theta_dot| <= 10000
  * when a quantity a law divides by nears zero, or when a law's output is not finite.
  */
-int cartpole_sine_controller_step(cartpole_sine_controller *c, const cartpole_sine_real x[], cartpole_sine_real t,
+int cartpole_sine_controller_step(cartpole_sine_controller *c, const cartpole_sine_real x[],
+                                  cartpole_sine_real t,
                                   cartpole_sine_real u[]);
 
 /*
@@ -111,7 +118,8 @@ typedef struct {
 } cartpole_sine_estimator;
 
 void cartpole_sine_estimator_init(cartpole_sine_estimator *e, const cartpole_sine_real x0[]);
-int cartpole_sine_estimator_step(cartpole_sine_estimator *e, const cartpole_sine_real y[], const cartpole_sine_real u[],
+int cartpole_sine_estimator_step(cartpole_sine_estimator *e, const cartpole_sine_real y[],
+                                 const cartpole_sine_real u[],
                                 cartpole_sine_real xhat[]);
 
 #ifdef __cplusplus

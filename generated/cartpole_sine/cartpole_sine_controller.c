@@ -84,7 +84,8 @@ static int cartpole_sine_select_mode(const cartpole_sine_real x[], cartpole_sine
  * u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi].
  * Returns 0 where the reference is singular.
  */
-static int cartpole_sine_balance(cartpole_sine_controller *c, const cartpole_sine_real x[], cartpole_sine_real t, cartpole_sine_real u[])
+static int cartpole_sine_balance(cartpole_sine_controller *c, const cartpole_sine_real x[],
+                                 cartpole_sine_real t, cartpole_sine_real u[])
 {
     cartpole_sine_real dx[CARTPOLE_SINE_NX];
     int i, j;
@@ -125,7 +126,8 @@ void cartpole_sine_controller_init(cartpole_sine_controller *c)
     c->mode = CARTPOLE_SINE_MODE_SWINGUP;
 }
 
-int cartpole_sine_controller_step(cartpole_sine_controller *c, const cartpole_sine_real x[], cartpole_sine_real t, cartpole_sine_real u[])
+int cartpole_sine_controller_step(cartpole_sine_controller *c, const cartpole_sine_real x[],
+                                  cartpole_sine_real t, cartpole_sine_real u[])
 {
     int i;
     int mode = cartpole_sine_state_ok(x) ? cartpole_sine_select_mode(x, t) : CARTPOLE_SINE_MODE_FAULT;

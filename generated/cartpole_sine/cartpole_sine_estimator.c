@@ -81,7 +81,8 @@ static int cartpole_sine_transition(const cartpole_sine_real A[], cartpole_sine_
 {
     const int n = CARTPOLE_SINE_NX, m = CARTPOLE_SINE_EST_NW;
     const cartpole_sine_real c = 0.005;
-    cartpole_sine_real Mw[CARTPOLE_SINE_EST_NW * CARTPOLE_SINE_EST_NW], Rw[CARTPOLE_SINE_EST_NW * CARTPOLE_SINE_NX];
+    cartpole_sine_real Mw[CARTPOLE_SINE_EST_NW * CARTPOLE_SINE_EST_NW];
+    cartpole_sine_real Rw[CARTPOLE_SINE_EST_NW * CARTPOLE_SINE_NX];
     int a, b, i, j, k;
     for (a = 0; a < m; ++a) {
         const int w = cartpole_sine_est_iw[a];
@@ -158,7 +159,8 @@ static int cartpole_sine_transition(const cartpole_sine_real A[], cartpole_sine_
 /* predict over one tick with u held; returns 0 when the transition is undefined */
 static int cartpole_sine_predict(cartpole_sine_estimator *e, const cartpole_sine_real u[])
 {
-    cartpole_sine_real A[CARTPOLE_SINE_NX * CARTPOLE_SINE_NX], Bu[CARTPOLE_SINE_NX * CARTPOLE_SINE_NU];
+    cartpole_sine_real A[CARTPOLE_SINE_NX * CARTPOLE_SINE_NX];
+    cartpole_sine_real Bu[CARTPOLE_SINE_NX * CARTPOLE_SINE_NU];
     cartpole_sine_real Phi[CARTPOLE_SINE_NX * CARTPOLE_SINE_NX];
     cartpole_sine_real *const T = A; /* A is spent once Phi is known */
     int i;
@@ -215,11 +217,14 @@ static int cartpole_sine_predict(cartpole_sine_estimator *e, const cartpole_sine
 }
 
 /* update with the measured outputs y; returns 0 when S is not positive definite */
-static int cartpole_sine_update(cartpole_sine_estimator *e, const cartpole_sine_real y[], const cartpole_sine_real u[])
+static int cartpole_sine_update(cartpole_sine_estimator *e, const cartpole_sine_real y[],
+                                const cartpole_sine_real u[])
 {
     const int n = CARTPOLE_SINE_NX, ny = CARTPOLE_SINE_NY;
     cartpole_sine_real PHt[CARTPOLE_SINE_NX * CARTPOLE_SINE_NY];
-    cartpole_sine_real S[CARTPOLE_SINE_NY * CARTPOLE_SINE_NY], K[CARTPOLE_SINE_NX * CARTPOLE_SINE_NY], r[CARTPOLE_SINE_NY];
+    cartpole_sine_real S[CARTPOLE_SINE_NY * CARTPOLE_SINE_NY];
+    cartpole_sine_real K[CARTPOLE_SINE_NX * CARTPOLE_SINE_NY];
+    cartpole_sine_real r[CARTPOLE_SINE_NY];
     int i, j, k;
     cartpole_sine_outputs(e->x, u, r);
     for (i = 0; i < ny; ++i) {
@@ -308,7 +313,8 @@ void cartpole_sine_estimator_init(cartpole_sine_estimator *e, const cartpole_sin
     e->status = CARTPOLE_SINE_EST_OK;
 }
 
-int cartpole_sine_estimator_step(cartpole_sine_estimator *e, const cartpole_sine_real y[], const cartpole_sine_real u[],
+int cartpole_sine_estimator_step(cartpole_sine_estimator *e, const cartpole_sine_real y[],
+                                 const cartpole_sine_real u[],
                                   cartpole_sine_real xhat[])
 {
     cartpole_sine_real before[CARTPOLE_SINE_NX], ua[CARTPOLE_SINE_NU];

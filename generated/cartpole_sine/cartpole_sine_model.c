@@ -32,7 +32,8 @@ static void cartpole_sine_ldl_solve(const cartpole_sine_real LD[], cartpole_sine
     b[0] -= LD[2] * b[1];
 }
 
-void cartpole_sine_dynamics(const cartpole_sine_real x[], const cartpole_sine_real u[], cartpole_sine_real xdot[])
+void cartpole_sine_dynamics(const cartpole_sine_real x[], const cartpole_sine_real u[],
+                            cartpole_sine_real xdot[])
 {
     cartpole_sine_real M[CARTPOLE_SINE_NQ * CARTPOLE_SINE_NQ];
     cartpole_sine_real rhs[CARTPOLE_SINE_NQ]; /* B u - h */
@@ -76,11 +77,13 @@ void cartpole_sine_input_matrix(const cartpole_sine_real x[], cartpole_sine_real
     B[1] = 0.0;
 }
 
-void cartpole_sine_jacobian(const cartpole_sine_real x[], const cartpole_sine_real u[], cartpole_sine_real A[], cartpole_sine_real B[])
+void cartpole_sine_jacobian(const cartpole_sine_real x[], const cartpole_sine_real u[],
+                            cartpole_sine_real A[], cartpole_sine_real B[])
 {
     cartpole_sine_real M[CARTPOLE_SINE_NQ * CARTPOLE_SINE_NQ];
     cartpole_sine_real rhs[CARTPOLE_SINE_NQ];
-    cartpole_sine_real rjx[CARTPOLE_SINE_NQ * CARTPOLE_SINE_NX]; /* d(B u - h - M qdd)/dx at fixed qdd */
+    /* d(B u - h - M qdd)/dx at fixed qdd */
+    cartpole_sine_real rjx[CARTPOLE_SINE_NQ * CARTPOLE_SINE_NX];
     cartpole_sine_real Bq[CARTPOLE_SINE_NQ * CARTPOLE_SINE_NU];
     cartpole_sine_real col[CARTPOLE_SINE_NQ];
     const cartpole_sine_real *qdd = rhs;
@@ -139,9 +142,13 @@ void cartpole_sine_jacobian(const cartpole_sine_real x[], const cartpole_sine_re
     (void)qdd;
 }
 
-void cartpole_sine_rk4_step(cartpole_sine_real x[], const cartpole_sine_real u[], cartpole_sine_real dt)
+void cartpole_sine_rk4_step(cartpole_sine_real x[], const cartpole_sine_real u[],
+                            cartpole_sine_real dt)
 {
-    cartpole_sine_real k1[CARTPOLE_SINE_NX], k2[CARTPOLE_SINE_NX], k3[CARTPOLE_SINE_NX], k4[CARTPOLE_SINE_NX];
+    cartpole_sine_real k1[CARTPOLE_SINE_NX];
+    cartpole_sine_real k2[CARTPOLE_SINE_NX];
+    cartpole_sine_real k3[CARTPOLE_SINE_NX];
+    cartpole_sine_real k4[CARTPOLE_SINE_NX];
     cartpole_sine_real xs[CARTPOLE_SINE_NX];
     const cartpole_sine_real h2 = 0.5 * dt;
     const cartpole_sine_real h6 = dt / 6.0;
@@ -174,7 +181,8 @@ cartpole_sine_real cartpole_sine_energy(const cartpole_sine_real x[])
     return e;
 }
 
-void cartpole_sine_outputs(const cartpole_sine_real x[], const cartpole_sine_real u[], cartpole_sine_real y[])
+void cartpole_sine_outputs(const cartpole_sine_real x[], const cartpole_sine_real u[],
+                           cartpole_sine_real y[])
 {
     (void)u; /* not needed by this model */
     y[0] = x[0];

@@ -12,7 +12,10 @@ extern "C" {
 #endif
 
 /*
- * The cart-pole of cartpole.yaml tracking the thesis's point-to-point cart trajectory (sec. 5.2.1, eq. 5-1): x_ref = 0.25 m for 0-5 s, -0.25 m for 5-10 s, 0.15 m from 10 s, with the thesis's discrete LQR (Q1 = diag(20, 0, 9, 0), Q2 = 1), u = -K (x - x_ref). Balance only: start upright (modelgen simulate models/cartpole_steps.yaml --x0 theta=0).
+ * The cart-pole of cartpole.yaml tracking the thesis's point-to-point cart trajectory (sec. 5.2.1,
+ * eq. 5-1): x_ref = 0.25 m for 0-5 s, -0.25 m for 5-10 s, 0.15 m from 10 s, with the thesis's
+ * discrete LQR (Q1 = diag(20, 0, 9, 0), Q2 = 1), u = -K (x - x_ref). Balance only: start upright
+ * (modelgen simulate models/cartpole_steps.yaml --x0 theta=0).
  *
  * State x (CARTPOLE_STEPS_NX = 4):
  *   x[0]  x            m
@@ -51,7 +54,8 @@ typedef CARTPOLE_STEPS_REAL cartpole_steps_real;
 #define CARTPOLE_STEPS_MODE_FAULT 3
 
 /* x_dot = f(x, u) */
-void cartpole_steps_dynamics(const cartpole_steps_real x[], const cartpole_steps_real u[], cartpole_steps_real xdot[]);
+void cartpole_steps_dynamics(const cartpole_steps_real x[], const cartpole_steps_real u[],
+                             cartpole_steps_real xdot[]);
 /* M(q), NQ x NQ */
 void cartpole_steps_mass_matrix(const cartpole_steps_real x[], cartpole_steps_real M[]);
 /* h(q, q_dot, z), NQ: M q_ddot + h = B u */
@@ -62,11 +66,13 @@ void cartpole_steps_input_matrix(const cartpole_steps_real x[], cartpole_steps_r
 void cartpole_steps_jacobian(const cartpole_steps_real x[], const cartpole_steps_real u[],
                              cartpole_steps_real A[], cartpole_steps_real B[]);
 /* one classical Runge-Kutta step of length dt with u held, x updated in place */
-void cartpole_steps_rk4_step(cartpole_steps_real x[], const cartpole_steps_real u[], cartpole_steps_real dt);
+void cartpole_steps_rk4_step(cartpole_steps_real x[], const cartpole_steps_real u[],
+                             cartpole_steps_real dt);
 /* total energy T + V */
 cartpole_steps_real cartpole_steps_energy(const cartpole_steps_real x[]);
 /* measured outputs y(x, u), NY */
-void cartpole_steps_outputs(const cartpole_steps_real x[], const cartpole_steps_real u[], cartpole_steps_real y[]);
+void cartpole_steps_outputs(const cartpole_steps_real x[], const cartpole_steps_real u[],
+                            cartpole_steps_real y[]);
 
 /* balance gain, NU x NX: u = u_eq - K (x - x_eq) */
 extern const cartpole_steps_real cartpole_steps_K[];
@@ -86,7 +92,8 @@ void cartpole_steps_controller_init(cartpole_steps_controller *c);
  *   |theta_dot| <= 10000
  * when a quantity a law divides by nears zero, or when a law's output is not finite.
  */
-int cartpole_steps_controller_step(cartpole_steps_controller *c, const cartpole_steps_real x[], cartpole_steps_real t,
+int cartpole_steps_controller_step(cartpole_steps_controller *c, const cartpole_steps_real x[],
+                                   cartpole_steps_real t,
                                    cartpole_steps_real u[]);
 
 /*
@@ -111,7 +118,8 @@ typedef struct {
 } cartpole_steps_estimator;
 
 void cartpole_steps_estimator_init(cartpole_steps_estimator *e, const cartpole_steps_real x0[]);
-int cartpole_steps_estimator_step(cartpole_steps_estimator *e, const cartpole_steps_real y[], const cartpole_steps_real u[],
+int cartpole_steps_estimator_step(cartpole_steps_estimator *e, const cartpole_steps_real y[],
+                                  const cartpole_steps_real u[],
                                  cartpole_steps_real xhat[]);
 
 #ifdef __cplusplus

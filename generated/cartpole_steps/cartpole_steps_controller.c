@@ -85,7 +85,8 @@ static int cartpole_steps_select_mode(const cartpole_steps_real x[], cartpole_st
  * u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi].
  * Returns 0 where the reference is singular.
  */
-static int cartpole_steps_balance(cartpole_steps_controller *c, const cartpole_steps_real x[], cartpole_steps_real t, cartpole_steps_real u[])
+static int cartpole_steps_balance(cartpole_steps_controller *c, const cartpole_steps_real x[],
+                                  cartpole_steps_real t, cartpole_steps_real u[])
 {
     cartpole_steps_real dx[CARTPOLE_STEPS_NX];
     int i, j;
@@ -118,7 +119,8 @@ void cartpole_steps_controller_init(cartpole_steps_controller *c)
     c->mode = CARTPOLE_STEPS_MODE_SWINGUP;
 }
 
-int cartpole_steps_controller_step(cartpole_steps_controller *c, const cartpole_steps_real x[], cartpole_steps_real t, cartpole_steps_real u[])
+int cartpole_steps_controller_step(cartpole_steps_controller *c, const cartpole_steps_real x[],
+                                   cartpole_steps_real t, cartpole_steps_real u[])
 {
     int i;
     int mode = cartpole_steps_state_ok(x) ? cartpole_steps_select_mode(x, t) : CARTPOLE_STEPS_MODE_FAULT;

@@ -81,7 +81,8 @@ static int cartpole_steps_transition(const cartpole_steps_real A[], cartpole_ste
 {
     const int n = CARTPOLE_STEPS_NX, m = CARTPOLE_STEPS_EST_NW;
     const cartpole_steps_real c = 0.005;
-    cartpole_steps_real Mw[CARTPOLE_STEPS_EST_NW * CARTPOLE_STEPS_EST_NW], Rw[CARTPOLE_STEPS_EST_NW * CARTPOLE_STEPS_NX];
+    cartpole_steps_real Mw[CARTPOLE_STEPS_EST_NW * CARTPOLE_STEPS_EST_NW];
+    cartpole_steps_real Rw[CARTPOLE_STEPS_EST_NW * CARTPOLE_STEPS_NX];
     int a, b, i, j, k;
     for (a = 0; a < m; ++a) {
         const int w = cartpole_steps_est_iw[a];
@@ -158,7 +159,8 @@ static int cartpole_steps_transition(const cartpole_steps_real A[], cartpole_ste
 /* predict over one tick with u held; returns 0 when the transition is undefined */
 static int cartpole_steps_predict(cartpole_steps_estimator *e, const cartpole_steps_real u[])
 {
-    cartpole_steps_real A[CARTPOLE_STEPS_NX * CARTPOLE_STEPS_NX], Bu[CARTPOLE_STEPS_NX * CARTPOLE_STEPS_NU];
+    cartpole_steps_real A[CARTPOLE_STEPS_NX * CARTPOLE_STEPS_NX];
+    cartpole_steps_real Bu[CARTPOLE_STEPS_NX * CARTPOLE_STEPS_NU];
     cartpole_steps_real Phi[CARTPOLE_STEPS_NX * CARTPOLE_STEPS_NX];
     cartpole_steps_real *const T = A; /* A is spent once Phi is known */
     int i;
@@ -215,11 +217,14 @@ static int cartpole_steps_predict(cartpole_steps_estimator *e, const cartpole_st
 }
 
 /* update with the measured outputs y; returns 0 when S is not positive definite */
-static int cartpole_steps_update(cartpole_steps_estimator *e, const cartpole_steps_real y[], const cartpole_steps_real u[])
+static int cartpole_steps_update(cartpole_steps_estimator *e, const cartpole_steps_real y[],
+                                 const cartpole_steps_real u[])
 {
     const int n = CARTPOLE_STEPS_NX, ny = CARTPOLE_STEPS_NY;
     cartpole_steps_real PHt[CARTPOLE_STEPS_NX * CARTPOLE_STEPS_NY];
-    cartpole_steps_real S[CARTPOLE_STEPS_NY * CARTPOLE_STEPS_NY], K[CARTPOLE_STEPS_NX * CARTPOLE_STEPS_NY], r[CARTPOLE_STEPS_NY];
+    cartpole_steps_real S[CARTPOLE_STEPS_NY * CARTPOLE_STEPS_NY];
+    cartpole_steps_real K[CARTPOLE_STEPS_NX * CARTPOLE_STEPS_NY];
+    cartpole_steps_real r[CARTPOLE_STEPS_NY];
     int i, j, k;
     cartpole_steps_outputs(e->x, u, r);
     for (i = 0; i < ny; ++i) {
@@ -308,7 +313,8 @@ void cartpole_steps_estimator_init(cartpole_steps_estimator *e, const cartpole_s
     e->status = CARTPOLE_STEPS_EST_OK;
 }
 
-int cartpole_steps_estimator_step(cartpole_steps_estimator *e, const cartpole_steps_real y[], const cartpole_steps_real u[],
+int cartpole_steps_estimator_step(cartpole_steps_estimator *e, const cartpole_steps_real y[],
+                                  const cartpole_steps_real u[],
                                    cartpole_steps_real xhat[])
 {
     cartpole_steps_real before[CARTPOLE_STEPS_NX], ua[CARTPOLE_STEPS_NU];

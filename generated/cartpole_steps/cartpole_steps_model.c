@@ -32,7 +32,8 @@ static void cartpole_steps_ldl_solve(const cartpole_steps_real LD[], cartpole_st
     b[0] -= LD[2] * b[1];
 }
 
-void cartpole_steps_dynamics(const cartpole_steps_real x[], const cartpole_steps_real u[], cartpole_steps_real xdot[])
+void cartpole_steps_dynamics(const cartpole_steps_real x[], const cartpole_steps_real u[],
+                             cartpole_steps_real xdot[])
 {
     cartpole_steps_real M[CARTPOLE_STEPS_NQ * CARTPOLE_STEPS_NQ];
     cartpole_steps_real rhs[CARTPOLE_STEPS_NQ]; /* B u - h */
@@ -76,11 +77,13 @@ void cartpole_steps_input_matrix(const cartpole_steps_real x[], cartpole_steps_r
     B[1] = 0.0;
 }
 
-void cartpole_steps_jacobian(const cartpole_steps_real x[], const cartpole_steps_real u[], cartpole_steps_real A[], cartpole_steps_real B[])
+void cartpole_steps_jacobian(const cartpole_steps_real x[], const cartpole_steps_real u[],
+                             cartpole_steps_real A[], cartpole_steps_real B[])
 {
     cartpole_steps_real M[CARTPOLE_STEPS_NQ * CARTPOLE_STEPS_NQ];
     cartpole_steps_real rhs[CARTPOLE_STEPS_NQ];
-    cartpole_steps_real rjx[CARTPOLE_STEPS_NQ * CARTPOLE_STEPS_NX]; /* d(B u - h - M qdd)/dx at fixed qdd */
+    /* d(B u - h - M qdd)/dx at fixed qdd */
+    cartpole_steps_real rjx[CARTPOLE_STEPS_NQ * CARTPOLE_STEPS_NX];
     cartpole_steps_real Bq[CARTPOLE_STEPS_NQ * CARTPOLE_STEPS_NU];
     cartpole_steps_real col[CARTPOLE_STEPS_NQ];
     const cartpole_steps_real *qdd = rhs;
@@ -139,9 +142,13 @@ void cartpole_steps_jacobian(const cartpole_steps_real x[], const cartpole_steps
     (void)qdd;
 }
 
-void cartpole_steps_rk4_step(cartpole_steps_real x[], const cartpole_steps_real u[], cartpole_steps_real dt)
+void cartpole_steps_rk4_step(cartpole_steps_real x[], const cartpole_steps_real u[],
+                             cartpole_steps_real dt)
 {
-    cartpole_steps_real k1[CARTPOLE_STEPS_NX], k2[CARTPOLE_STEPS_NX], k3[CARTPOLE_STEPS_NX], k4[CARTPOLE_STEPS_NX];
+    cartpole_steps_real k1[CARTPOLE_STEPS_NX];
+    cartpole_steps_real k2[CARTPOLE_STEPS_NX];
+    cartpole_steps_real k3[CARTPOLE_STEPS_NX];
+    cartpole_steps_real k4[CARTPOLE_STEPS_NX];
     cartpole_steps_real xs[CARTPOLE_STEPS_NX];
     const cartpole_steps_real h2 = 0.5 * dt;
     const cartpole_steps_real h6 = dt / 6.0;
@@ -174,7 +181,8 @@ cartpole_steps_real cartpole_steps_energy(const cartpole_steps_real x[])
     return e;
 }
 
-void cartpole_steps_outputs(const cartpole_steps_real x[], const cartpole_steps_real u[], cartpole_steps_real y[])
+void cartpole_steps_outputs(const cartpole_steps_real x[], const cartpole_steps_real u[],
+                            cartpole_steps_real y[])
 {
     (void)u; /* not needed by this model */
     y[0] = x[0];

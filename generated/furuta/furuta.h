@@ -12,7 +12,10 @@ extern "C" {
 #endif
 
 /*
- * Furuta (rotary) pendulum with DC-motor electrics (UPTC paper). theta1 is the arm angle about the vertical axis, theta2 the pendulum angle (0 hanging down, pi upright), i the motor current; the input is the motor voltage V. Spatial bodies: the arm rotates by Rz(theta1), the pendulum by Rz(theta1) Rx(theta2), gravity along -z. Only the angles are measured.
+ * Furuta (rotary) pendulum with DC-motor electrics (UPTC paper). theta1 is the arm angle about the
+ * vertical axis, theta2 the pendulum angle (0 hanging down, pi upright), i the motor current; the
+ * input is the motor voltage V. Spatial bodies: the arm rotates by Rz(theta1), the pendulum by
+ * Rz(theta1) Rx(theta2), gravity along -z. Only the angles are measured.
  *
  * State x (FURUTA_NX = 5):
  *   x[0]  theta1       rad

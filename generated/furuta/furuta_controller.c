@@ -97,7 +97,8 @@ static int furuta_select_mode(const furuta_real x[], furuta_real t)
  * u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi].
  * Returns 0 where the reference is singular.
  */
-static int furuta_balance(furuta_controller *c, const furuta_real x[], furuta_real t, furuta_real u[])
+static int furuta_balance(furuta_controller *c, const furuta_real x[], furuta_real t,
+                          furuta_real u[])
 {
     furuta_real dx[FURUTA_NX];
     int i, j;
@@ -136,7 +137,8 @@ void furuta_controller_init(furuta_controller *c)
     c->mode = FURUTA_MODE_SWINGUP;
 }
 
-int furuta_controller_step(furuta_controller *c, const furuta_real x[], furuta_real t, furuta_real u[])
+int furuta_controller_step(furuta_controller *c, const furuta_real x[], furuta_real t,
+                           furuta_real u[])
 {
     int i;
     int mode = furuta_state_ok(x) ? furuta_select_mode(x, t) : FURUTA_MODE_FAULT;

@@ -12,7 +12,9 @@ extern "C" {
 #endif
 
 /*
- * Pendubot (UFSC report): two-link planar arm, motor at the shoulder. theta1 is the shoulder angle from the horizontal, theta2 the elbow angle relative to link 1. Derived physically from the bodies (the report's appendix mass matrix adds a spurious m2*L2^2; see pendubot_report.yaml).
+ * Pendubot (UFSC report): two-link planar arm, motor at the shoulder. theta1 is the shoulder angle
+ * from the horizontal, theta2 the elbow angle relative to link 1. Derived physically from the
+ * bodies (the report's appendix mass matrix adds a spurious m2*L2^2; see pendubot_report.yaml).
  *
  * State x (PENDUBOT_NX = 4):
  *   x[0]  theta1       rad

@@ -106,7 +106,8 @@ static int pendubot_select_mode(const pendubot_real x[], pendubot_real t)
  * u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi].
  * Returns 0 where the reference is singular.
  */
-static int pendubot_balance(pendubot_controller *c, const pendubot_real x[], pendubot_real t, pendubot_real u[])
+static int pendubot_balance(pendubot_controller *c, const pendubot_real x[], pendubot_real t,
+                            pendubot_real u[])
 {
     pendubot_real dx[PENDUBOT_NX];
     int i, j;
@@ -160,7 +161,8 @@ void pendubot_controller_init(pendubot_controller *c)
     c->mode = PENDUBOT_MODE_SWINGUP;
 }
 
-int pendubot_controller_step(pendubot_controller *c, const pendubot_real x[], pendubot_real t, pendubot_real u[])
+int pendubot_controller_step(pendubot_controller *c, const pendubot_real x[], pendubot_real t,
+                             pendubot_real u[])
 {
     int i;
     int mode = pendubot_state_ok(x) ? pendubot_select_mode(x, t) : PENDUBOT_MODE_FAULT;

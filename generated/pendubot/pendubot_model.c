@@ -86,7 +86,8 @@ void pendubot_input_matrix(const pendubot_real x[], pendubot_real B[])
     B[1] = 0.0;
 }
 
-void pendubot_jacobian(const pendubot_real x[], const pendubot_real u[], pendubot_real A[], pendubot_real B[])
+void pendubot_jacobian(const pendubot_real x[], const pendubot_real u[], pendubot_real A[],
+                       pendubot_real B[])
 {
     pendubot_real M[PENDUBOT_NQ * PENDUBOT_NQ];
     pendubot_real rhs[PENDUBOT_NQ];

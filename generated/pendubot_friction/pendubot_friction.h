@@ -12,7 +12,8 @@ extern "C" {
 #endif
 
 /*
- * The physical pendubot of pendubot.yaml with the joint friction its specification gives (mu1 = 0.007, mu2 = 0.002 N m s/rad), which the UFSC report leaves out of its design.
+ * The physical pendubot of pendubot.yaml with the joint friction its specification gives (mu1 =
+ * 0.007, mu2 = 0.002 N m s/rad), which the UFSC report leaves out of its design.
  *
  * State x (PENDUBOT_FRICTION_NX = 4):
  *   x[0]  theta1       rad
@@ -51,7 +52,8 @@ typedef PENDUBOT_FRICTION_REAL pendubot_friction_real;
 #define PENDUBOT_FRICTION_MODE_FAULT 3
 
 /* x_dot = f(x, u) */
-void pendubot_friction_dynamics(const pendubot_friction_real x[], const pendubot_friction_real u[], pendubot_friction_real xdot[]);
+void pendubot_friction_dynamics(const pendubot_friction_real x[], const pendubot_friction_real u[],
+                                pendubot_friction_real xdot[]);
 /* M(q), NQ x NQ */
 void pendubot_friction_mass_matrix(const pendubot_friction_real x[], pendubot_friction_real M[]);
 /* h(q, q_dot, z), NQ: M q_ddot + h = B u */
@@ -62,11 +64,13 @@ void pendubot_friction_input_matrix(const pendubot_friction_real x[], pendubot_f
 void pendubot_friction_jacobian(const pendubot_friction_real x[], const pendubot_friction_real u[],
                                 pendubot_friction_real A[], pendubot_friction_real B[]);
 /* one classical Runge-Kutta step of length dt with u held, x updated in place */
-void pendubot_friction_rk4_step(pendubot_friction_real x[], const pendubot_friction_real u[], pendubot_friction_real dt);
+void pendubot_friction_rk4_step(pendubot_friction_real x[], const pendubot_friction_real u[],
+                                pendubot_friction_real dt);
 /* total energy T + V */
 pendubot_friction_real pendubot_friction_energy(const pendubot_friction_real x[]);
 /* measured outputs y(x, u), NY */
-void pendubot_friction_outputs(const pendubot_friction_real x[], const pendubot_friction_real u[], pendubot_friction_real y[]);
+void pendubot_friction_outputs(const pendubot_friction_real x[], const pendubot_friction_real u[],
+                               pendubot_friction_real y[]);
 
 /* balance gain, NU x NX: u = u_eq - K (x - x_eq) */
 extern const pendubot_friction_real pendubot_friction_K[];
@@ -86,7 +90,8 @@ void pendubot_friction_controller_init(pendubot_friction_controller *c);
  *   |theta2_dot| <= 10000
  * when a quantity a law divides by nears zero, or when a law's output is not finite.
  */
-int pendubot_friction_controller_step(pendubot_friction_controller *c, const pendubot_friction_real x[], pendubot_friction_real t,
+int pendubot_friction_controller_step(pendubot_friction_controller *c,
+                                      const pendubot_friction_real x[], pendubot_friction_real t,
                                       pendubot_friction_real u[]);
 
 /*
@@ -110,8 +115,11 @@ typedef struct {
     int status; /* status bits of the last step */
 } pendubot_friction_estimator;
 
-void pendubot_friction_estimator_init(pendubot_friction_estimator *e, const pendubot_friction_real x0[]);
-int pendubot_friction_estimator_step(pendubot_friction_estimator *e, const pendubot_friction_real y[], const pendubot_friction_real u[],
+void pendubot_friction_estimator_init(pendubot_friction_estimator *e,
+                                      const pendubot_friction_real x0[]);
+int pendubot_friction_estimator_step(pendubot_friction_estimator *e,
+                                     const pendubot_friction_real y[],
+                                     const pendubot_friction_real u[],
                                     pendubot_friction_real xhat[]);
 
 #ifdef __cplusplus

@@ -88,7 +88,9 @@ static int pendubot_friction_select_mode(const pendubot_friction_real x[], pendu
  * u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi].
  * Returns 0 where the reference is singular.
  */
-static int pendubot_friction_balance(pendubot_friction_controller *c, const pendubot_friction_real x[], pendubot_friction_real t, pendubot_friction_real u[])
+static int pendubot_friction_balance(pendubot_friction_controller *c,
+                                     const pendubot_friction_real x[], pendubot_friction_real t,
+                                     pendubot_friction_real u[])
 {
     pendubot_friction_real dx[PENDUBOT_FRICTION_NX];
     int i, j;
@@ -116,7 +118,9 @@ void pendubot_friction_controller_init(pendubot_friction_controller *c)
     c->mode = PENDUBOT_FRICTION_MODE_SWINGUP;
 }
 
-int pendubot_friction_controller_step(pendubot_friction_controller *c, const pendubot_friction_real x[], pendubot_friction_real t, pendubot_friction_real u[])
+int pendubot_friction_controller_step(pendubot_friction_controller *c,
+                                      const pendubot_friction_real x[], pendubot_friction_real t,
+                                      pendubot_friction_real u[])
 {
     int i;
     int mode = pendubot_friction_state_ok(x) ? pendubot_friction_select_mode(x, t) : PENDUBOT_FRICTION_MODE_FAULT;

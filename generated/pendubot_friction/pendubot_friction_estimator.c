@@ -77,11 +77,13 @@ static void pendubot_friction_covariance_init(pendubot_friction_real Pm[])
  * (E: the velocity column of each coordinate) by Gauss-Jordan elimination with partial
  * pivoting. Returns 0 (Phi undefined) when that system is singular or not finite.
  */
-static int pendubot_friction_transition(const pendubot_friction_real A[], pendubot_friction_real Phi[])
+static int pendubot_friction_transition(const pendubot_friction_real A[],
+                                        pendubot_friction_real Phi[])
 {
     const int n = PENDUBOT_FRICTION_NX, m = PENDUBOT_FRICTION_EST_NW;
     const pendubot_friction_real c = 0.0005;
-    pendubot_friction_real Mw[PENDUBOT_FRICTION_EST_NW * PENDUBOT_FRICTION_EST_NW], Rw[PENDUBOT_FRICTION_EST_NW * PENDUBOT_FRICTION_NX];
+    pendubot_friction_real Mw[PENDUBOT_FRICTION_EST_NW * PENDUBOT_FRICTION_EST_NW];
+    pendubot_friction_real Rw[PENDUBOT_FRICTION_EST_NW * PENDUBOT_FRICTION_NX];
     int a, b, i, j, k;
     for (a = 0; a < m; ++a) {
         const int w = pendubot_friction_est_iw[a];
@@ -156,9 +158,11 @@ static int pendubot_friction_transition(const pendubot_friction_real A[], pendub
 }
 
 /* predict over one tick with u held; returns 0 when the transition is undefined */
-static int pendubot_friction_predict(pendubot_friction_estimator *e, const pendubot_friction_real u[])
+static int pendubot_friction_predict(pendubot_friction_estimator *e,
+                                     const pendubot_friction_real u[])
 {
-    pendubot_friction_real A[PENDUBOT_FRICTION_NX * PENDUBOT_FRICTION_NX], Bu[PENDUBOT_FRICTION_NX * PENDUBOT_FRICTION_NU];
+    pendubot_friction_real A[PENDUBOT_FRICTION_NX * PENDUBOT_FRICTION_NX];
+    pendubot_friction_real Bu[PENDUBOT_FRICTION_NX * PENDUBOT_FRICTION_NU];
     pendubot_friction_real Phi[PENDUBOT_FRICTION_NX * PENDUBOT_FRICTION_NX];
     pendubot_friction_real *const T = A; /* A is spent once Phi is known */
     int i;
@@ -215,11 +219,14 @@ static int pendubot_friction_predict(pendubot_friction_estimator *e, const pendu
 }
 
 /* update with the measured outputs y; returns 0 when S is not positive definite */
-static int pendubot_friction_update(pendubot_friction_estimator *e, const pendubot_friction_real y[], const pendubot_friction_real u[])
+static int pendubot_friction_update(pendubot_friction_estimator *e, const pendubot_friction_real y[],
+                                    const pendubot_friction_real u[])
 {
     const int n = PENDUBOT_FRICTION_NX, ny = PENDUBOT_FRICTION_NY;
     pendubot_friction_real PHt[PENDUBOT_FRICTION_NX * PENDUBOT_FRICTION_NY];
-    pendubot_friction_real S[PENDUBOT_FRICTION_NY * PENDUBOT_FRICTION_NY], K[PENDUBOT_FRICTION_NX * PENDUBOT_FRICTION_NY], r[PENDUBOT_FRICTION_NY];
+    pendubot_friction_real S[PENDUBOT_FRICTION_NY * PENDUBOT_FRICTION_NY];
+    pendubot_friction_real K[PENDUBOT_FRICTION_NX * PENDUBOT_FRICTION_NY];
+    pendubot_friction_real r[PENDUBOT_FRICTION_NY];
     int i, j, k;
     pendubot_friction_outputs(e->x, u, r);
     for (i = 0; i < ny; ++i) {
@@ -297,7 +304,8 @@ static int pendubot_friction_update(pendubot_friction_estimator *e, const pendub
     return 1;
 }
 
-void pendubot_friction_estimator_init(pendubot_friction_estimator *e, const pendubot_friction_real x0[])
+void pendubot_friction_estimator_init(pendubot_friction_estimator *e,
+                                      const pendubot_friction_real x0[])
 {
     int i;
     for (i = 0; i < PENDUBOT_FRICTION_NX; ++i) {
@@ -308,7 +316,9 @@ void pendubot_friction_estimator_init(pendubot_friction_estimator *e, const pend
     e->status = PENDUBOT_FRICTION_EST_OK;
 }
 
-int pendubot_friction_estimator_step(pendubot_friction_estimator *e, const pendubot_friction_real y[], const pendubot_friction_real u[],
+int pendubot_friction_estimator_step(pendubot_friction_estimator *e,
+                                     const pendubot_friction_real y[],
+                                     const pendubot_friction_real u[],
                                       pendubot_friction_real xhat[])
 {
     pendubot_friction_real before[PENDUBOT_FRICTION_NX], ua[PENDUBOT_FRICTION_NU];

@@ -21,7 +21,8 @@ static void pendubot_friction_ldl_factor(pendubot_friction_real M[])
     M[3] -= M[2] * M[2] * M[0]; /* D1 */
 }
 
-static void pendubot_friction_ldl_solve(const pendubot_friction_real LD[], pendubot_friction_real b[])
+static void pendubot_friction_ldl_solve(const pendubot_friction_real LD[],
+                                        pendubot_friction_real b[])
 {
     /* L y = b */
     b[1] -= LD[2] * b[0];
@@ -32,7 +33,8 @@ static void pendubot_friction_ldl_solve(const pendubot_friction_real LD[], pendu
     b[0] -= LD[2] * b[1];
 }
 
-void pendubot_friction_dynamics(const pendubot_friction_real x[], const pendubot_friction_real u[], pendubot_friction_real xdot[])
+void pendubot_friction_dynamics(const pendubot_friction_real x[], const pendubot_friction_real u[],
+                                pendubot_friction_real xdot[])
 {
     pendubot_friction_real M[PENDUBOT_FRICTION_NQ * PENDUBOT_FRICTION_NQ];
     pendubot_friction_real rhs[PENDUBOT_FRICTION_NQ]; /* B u - h */
@@ -86,11 +88,13 @@ void pendubot_friction_input_matrix(const pendubot_friction_real x[], pendubot_f
     B[1] = 0.0;
 }
 
-void pendubot_friction_jacobian(const pendubot_friction_real x[], const pendubot_friction_real u[], pendubot_friction_real A[], pendubot_friction_real B[])
+void pendubot_friction_jacobian(const pendubot_friction_real x[], const pendubot_friction_real u[],
+                                pendubot_friction_real A[], pendubot_friction_real B[])
 {
     pendubot_friction_real M[PENDUBOT_FRICTION_NQ * PENDUBOT_FRICTION_NQ];
     pendubot_friction_real rhs[PENDUBOT_FRICTION_NQ];
-    pendubot_friction_real rjx[PENDUBOT_FRICTION_NQ * PENDUBOT_FRICTION_NX]; /* d(B u - h - M qdd)/dx at fixed qdd */
+    /* d(B u - h - M qdd)/dx at fixed qdd */
+    pendubot_friction_real rjx[PENDUBOT_FRICTION_NQ * PENDUBOT_FRICTION_NX];
     pendubot_friction_real Bq[PENDUBOT_FRICTION_NQ * PENDUBOT_FRICTION_NU];
     pendubot_friction_real col[PENDUBOT_FRICTION_NQ];
     const pendubot_friction_real *qdd = rhs;
@@ -160,9 +164,13 @@ void pendubot_friction_jacobian(const pendubot_friction_real x[], const pendubot
     (void)qdd;
 }
 
-void pendubot_friction_rk4_step(pendubot_friction_real x[], const pendubot_friction_real u[], pendubot_friction_real dt)
+void pendubot_friction_rk4_step(pendubot_friction_real x[], const pendubot_friction_real u[],
+                                pendubot_friction_real dt)
 {
-    pendubot_friction_real k1[PENDUBOT_FRICTION_NX], k2[PENDUBOT_FRICTION_NX], k3[PENDUBOT_FRICTION_NX], k4[PENDUBOT_FRICTION_NX];
+    pendubot_friction_real k1[PENDUBOT_FRICTION_NX];
+    pendubot_friction_real k2[PENDUBOT_FRICTION_NX];
+    pendubot_friction_real k3[PENDUBOT_FRICTION_NX];
+    pendubot_friction_real k4[PENDUBOT_FRICTION_NX];
     pendubot_friction_real xs[PENDUBOT_FRICTION_NX];
     const pendubot_friction_real h2 = 0.5 * dt;
     const pendubot_friction_real h6 = dt / 6.0;
@@ -196,7 +204,8 @@ pendubot_friction_real pendubot_friction_energy(const pendubot_friction_real x[]
     return e;
 }
 
-void pendubot_friction_outputs(const pendubot_friction_real x[], const pendubot_friction_real u[], pendubot_friction_real y[])
+void pendubot_friction_outputs(const pendubot_friction_real x[], const pendubot_friction_real u[],
+                               pendubot_friction_real y[])
 {
     (void)u; /* not needed by this model */
     y[0] = x[0];

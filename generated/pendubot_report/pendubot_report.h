@@ -12,7 +12,10 @@ extern "C" {
 #endif
 
 /*
- * The UFSC pendubot report's appendix equations taken literally (equations form), including its m11 term m2*(l2^2 + L2^2), to show that the report's published A, B and K follow from them. theta1 from the horizontal, theta2 relative. The report's swing-up (collocated PFL + PD, Kp = 90, Kd = 12) and its switcher (22 and 23 degrees, table read the right way round).
+ * The UFSC pendubot report's appendix equations taken literally (equations form), including its
+ * m11 term m2*(l2^2 + L2^2), to show that the report's published A, B and K follow from them.
+ * theta1 from the horizontal, theta2 relative. The report's swing-up (collocated PFL + PD, Kp =
+ * 90, Kd = 12) and its switcher (22 and 23 degrees, table read the right way round).
  *
  * State x (PENDUBOT_REPORT_NX = 4):
  *   x[0]  theta1       rad
@@ -51,7 +54,8 @@ typedef PENDUBOT_REPORT_REAL pendubot_report_real;
 #define PENDUBOT_REPORT_MODE_FAULT 3
 
 /* x_dot = f(x, u) */
-void pendubot_report_dynamics(const pendubot_report_real x[], const pendubot_report_real u[], pendubot_report_real xdot[]);
+void pendubot_report_dynamics(const pendubot_report_real x[], const pendubot_report_real u[],
+                              pendubot_report_real xdot[]);
 /* M(q), NQ x NQ */
 void pendubot_report_mass_matrix(const pendubot_report_real x[], pendubot_report_real M[]);
 /* h(q, q_dot, z), NQ: M q_ddot + h = B u */
@@ -62,11 +66,13 @@ void pendubot_report_input_matrix(const pendubot_report_real x[], pendubot_repor
 void pendubot_report_jacobian(const pendubot_report_real x[], const pendubot_report_real u[],
                               pendubot_report_real A[], pendubot_report_real B[]);
 /* one classical Runge-Kutta step of length dt with u held, x updated in place */
-void pendubot_report_rk4_step(pendubot_report_real x[], const pendubot_report_real u[], pendubot_report_real dt);
+void pendubot_report_rk4_step(pendubot_report_real x[], const pendubot_report_real u[],
+                              pendubot_report_real dt);
 /* total energy T + V */
 pendubot_report_real pendubot_report_energy(const pendubot_report_real x[]);
 /* measured outputs y(x, u), NY */
-void pendubot_report_outputs(const pendubot_report_real x[], const pendubot_report_real u[], pendubot_report_real y[]);
+void pendubot_report_outputs(const pendubot_report_real x[], const pendubot_report_real u[],
+                             pendubot_report_real y[]);
 
 /* balance gain, NU x NX: u = u_eq - K (x - x_eq) */
 extern const pendubot_report_real pendubot_report_K[];
@@ -86,7 +92,8 @@ void pendubot_report_controller_init(pendubot_report_controller *c);
  *   |theta2_dot| <= 10000
  * when a quantity a law divides by nears zero, or when a law's output is not finite.
  */
-int pendubot_report_controller_step(pendubot_report_controller *c, const pendubot_report_real x[], pendubot_report_real t,
+int pendubot_report_controller_step(pendubot_report_controller *c, const pendubot_report_real x[],
+                                    pendubot_report_real t,
                                     pendubot_report_real u[]);
 
 /*
@@ -111,7 +118,8 @@ typedef struct {
 } pendubot_report_estimator;
 
 void pendubot_report_estimator_init(pendubot_report_estimator *e, const pendubot_report_real x0[]);
-int pendubot_report_estimator_step(pendubot_report_estimator *e, const pendubot_report_real y[], const pendubot_report_real u[],
+int pendubot_report_estimator_step(pendubot_report_estimator *e, const pendubot_report_real y[],
+                                   const pendubot_report_real u[],
                                   pendubot_report_real xhat[]);
 
 #ifdef __cplusplus

@@ -102,7 +102,8 @@ static int pendubot_report_select_mode(const pendubot_report_real x[], pendubot_
  * u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi].
  * Returns 0 where the reference is singular.
  */
-static int pendubot_report_balance(pendubot_report_controller *c, const pendubot_report_real x[], pendubot_report_real t, pendubot_report_real u[])
+static int pendubot_report_balance(pendubot_report_controller *c, const pendubot_report_real x[],
+                                   pendubot_report_real t, pendubot_report_real u[])
 {
     pendubot_report_real dx[PENDUBOT_REPORT_NX];
     int i, j;
@@ -126,7 +127,8 @@ static int pendubot_report_balance(pendubot_report_controller *c, const pendubot
 }
 
 /* the swing-up law, before saturation; returns 0 where it is singular */
-static int pendubot_report_swingup(const pendubot_report_real x[], pendubot_report_real t, pendubot_report_real u[])
+static int pendubot_report_swingup(const pendubot_report_real x[], pendubot_report_real t,
+                                   pendubot_report_real u[])
 {
     {
         pendubot_report_real g[1];
@@ -156,7 +158,8 @@ void pendubot_report_controller_init(pendubot_report_controller *c)
     c->mode = PENDUBOT_REPORT_MODE_SWINGUP;
 }
 
-int pendubot_report_controller_step(pendubot_report_controller *c, const pendubot_report_real x[], pendubot_report_real t, pendubot_report_real u[])
+int pendubot_report_controller_step(pendubot_report_controller *c, const pendubot_report_real x[],
+                                    pendubot_report_real t, pendubot_report_real u[])
 {
     int i;
     int mode = pendubot_report_state_ok(x) ? pendubot_report_select_mode(x, t) : PENDUBOT_REPORT_MODE_FAULT;

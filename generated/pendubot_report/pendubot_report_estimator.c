@@ -81,7 +81,8 @@ static int pendubot_report_transition(const pendubot_report_real A[], pendubot_r
 {
     const int n = PENDUBOT_REPORT_NX, m = PENDUBOT_REPORT_EST_NW;
     const pendubot_report_real c = 0.0005;
-    pendubot_report_real Mw[PENDUBOT_REPORT_EST_NW * PENDUBOT_REPORT_EST_NW], Rw[PENDUBOT_REPORT_EST_NW * PENDUBOT_REPORT_NX];
+    pendubot_report_real Mw[PENDUBOT_REPORT_EST_NW * PENDUBOT_REPORT_EST_NW];
+    pendubot_report_real Rw[PENDUBOT_REPORT_EST_NW * PENDUBOT_REPORT_NX];
     int a, b, i, j, k;
     for (a = 0; a < m; ++a) {
         const int w = pendubot_report_est_iw[a];
@@ -158,7 +159,8 @@ static int pendubot_report_transition(const pendubot_report_real A[], pendubot_r
 /* predict over one tick with u held; returns 0 when the transition is undefined */
 static int pendubot_report_predict(pendubot_report_estimator *e, const pendubot_report_real u[])
 {
-    pendubot_report_real A[PENDUBOT_REPORT_NX * PENDUBOT_REPORT_NX], Bu[PENDUBOT_REPORT_NX * PENDUBOT_REPORT_NU];
+    pendubot_report_real A[PENDUBOT_REPORT_NX * PENDUBOT_REPORT_NX];
+    pendubot_report_real Bu[PENDUBOT_REPORT_NX * PENDUBOT_REPORT_NU];
     pendubot_report_real Phi[PENDUBOT_REPORT_NX * PENDUBOT_REPORT_NX];
     pendubot_report_real *const T = A; /* A is spent once Phi is known */
     int i;
@@ -215,11 +217,14 @@ static int pendubot_report_predict(pendubot_report_estimator *e, const pendubot_
 }
 
 /* update with the measured outputs y; returns 0 when S is not positive definite */
-static int pendubot_report_update(pendubot_report_estimator *e, const pendubot_report_real y[], const pendubot_report_real u[])
+static int pendubot_report_update(pendubot_report_estimator *e, const pendubot_report_real y[],
+                                  const pendubot_report_real u[])
 {
     const int n = PENDUBOT_REPORT_NX, ny = PENDUBOT_REPORT_NY;
     pendubot_report_real PHt[PENDUBOT_REPORT_NX * PENDUBOT_REPORT_NY];
-    pendubot_report_real S[PENDUBOT_REPORT_NY * PENDUBOT_REPORT_NY], K[PENDUBOT_REPORT_NX * PENDUBOT_REPORT_NY], r[PENDUBOT_REPORT_NY];
+    pendubot_report_real S[PENDUBOT_REPORT_NY * PENDUBOT_REPORT_NY];
+    pendubot_report_real K[PENDUBOT_REPORT_NX * PENDUBOT_REPORT_NY];
+    pendubot_report_real r[PENDUBOT_REPORT_NY];
     int i, j, k;
     pendubot_report_outputs(e->x, u, r);
     for (i = 0; i < ny; ++i) {
@@ -308,7 +313,8 @@ void pendubot_report_estimator_init(pendubot_report_estimator *e, const pendubot
     e->status = PENDUBOT_REPORT_EST_OK;
 }
 
-int pendubot_report_estimator_step(pendubot_report_estimator *e, const pendubot_report_real y[], const pendubot_report_real u[],
+int pendubot_report_estimator_step(pendubot_report_estimator *e, const pendubot_report_real y[],
+                                   const pendubot_report_real u[],
                                     pendubot_report_real xhat[])
 {
     pendubot_report_real before[PENDUBOT_REPORT_NX], ua[PENDUBOT_REPORT_NU];

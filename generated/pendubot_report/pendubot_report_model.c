@@ -32,7 +32,8 @@ static void pendubot_report_ldl_solve(const pendubot_report_real LD[], pendubot_
     b[0] -= LD[2] * b[1];
 }
 
-void pendubot_report_dynamics(const pendubot_report_real x[], const pendubot_report_real u[], pendubot_report_real xdot[])
+void pendubot_report_dynamics(const pendubot_report_real x[], const pendubot_report_real u[],
+                              pendubot_report_real xdot[])
 {
     pendubot_report_real M[PENDUBOT_REPORT_NQ * PENDUBOT_REPORT_NQ];
     pendubot_report_real rhs[PENDUBOT_REPORT_NQ]; /* B u - h */
@@ -86,11 +87,13 @@ void pendubot_report_input_matrix(const pendubot_report_real x[], pendubot_repor
     B[1] = 0.0;
 }
 
-void pendubot_report_jacobian(const pendubot_report_real x[], const pendubot_report_real u[], pendubot_report_real A[], pendubot_report_real B[])
+void pendubot_report_jacobian(const pendubot_report_real x[], const pendubot_report_real u[],
+                              pendubot_report_real A[], pendubot_report_real B[])
 {
     pendubot_report_real M[PENDUBOT_REPORT_NQ * PENDUBOT_REPORT_NQ];
     pendubot_report_real rhs[PENDUBOT_REPORT_NQ];
-    pendubot_report_real rjx[PENDUBOT_REPORT_NQ * PENDUBOT_REPORT_NX]; /* d(B u - h - M qdd)/dx at fixed qdd */
+    /* d(B u - h - M qdd)/dx at fixed qdd */
+    pendubot_report_real rjx[PENDUBOT_REPORT_NQ * PENDUBOT_REPORT_NX];
     pendubot_report_real Bq[PENDUBOT_REPORT_NQ * PENDUBOT_REPORT_NU];
     pendubot_report_real col[PENDUBOT_REPORT_NQ];
     const pendubot_report_real *qdd = rhs;
@@ -159,9 +162,13 @@ void pendubot_report_jacobian(const pendubot_report_real x[], const pendubot_rep
     (void)qdd;
 }
 
-void pendubot_report_rk4_step(pendubot_report_real x[], const pendubot_report_real u[], pendubot_report_real dt)
+void pendubot_report_rk4_step(pendubot_report_real x[], const pendubot_report_real u[],
+                              pendubot_report_real dt)
 {
-    pendubot_report_real k1[PENDUBOT_REPORT_NX], k2[PENDUBOT_REPORT_NX], k3[PENDUBOT_REPORT_NX], k4[PENDUBOT_REPORT_NX];
+    pendubot_report_real k1[PENDUBOT_REPORT_NX];
+    pendubot_report_real k2[PENDUBOT_REPORT_NX];
+    pendubot_report_real k3[PENDUBOT_REPORT_NX];
+    pendubot_report_real k4[PENDUBOT_REPORT_NX];
     pendubot_report_real xs[PENDUBOT_REPORT_NX];
     const pendubot_report_real h2 = 0.5 * dt;
     const pendubot_report_real h6 = dt / 6.0;
@@ -195,7 +202,8 @@ pendubot_report_real pendubot_report_energy(const pendubot_report_real x[])
     return e;
 }
 
-void pendubot_report_outputs(const pendubot_report_real x[], const pendubot_report_real u[], pendubot_report_real y[])
+void pendubot_report_outputs(const pendubot_report_real x[], const pendubot_report_real u[],
+                             pendubot_report_real y[])
 {
     (void)u; /* not needed by this model */
     y[0] = x[0];

@@ -50,18 +50,6 @@ static int cartpole_state_ok(const cartpole_real x[])
     return 1;
 }
 
-/* every input finite */
-static int cartpole_output_ok(const cartpole_real u[])
-{
-    int i;
-    for (i = 0; i < CARTPOLE_NU; ++i) {
-        if (!isfinite(u[i])) {
-            return 0;
-        }
-    }
-    return 1;
-}
-
 /* clamp every input to its limits */
 static void cartpole_saturate(cartpole_real u[])
 {
@@ -141,12 +129,12 @@ int cartpole_controller_step(cartpole_controller *c, const cartpole_real x[], ca
     int mode = cartpole_state_ok(x) ? cartpole_select_mode(x, t) : CARTPOLE_MODE_FAULT;
     switch (mode) {
     case CARTPOLE_MODE_BALANCE:
-        if (!cartpole_balance(c, x, t, u) || !cartpole_output_ok(u)) {
+        if (!cartpole_balance(c, x, t, u) || !cartpole_all_finite(u, CARTPOLE_NU)) {
             mode = CARTPOLE_MODE_FAULT;
         }
         break;
     case CARTPOLE_MODE_SWINGUP:
-        if (!cartpole_swingup(x, t, u) || !cartpole_output_ok(u)) {
+        if (!cartpole_swingup(x, t, u) || !cartpole_all_finite(u, CARTPOLE_NU)) {
             mode = CARTPOLE_MODE_FAULT;
         }
         break;

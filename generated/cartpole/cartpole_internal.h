@@ -38,4 +38,16 @@ static inline cartpole_real cartpole_wrap(cartpole_real a)
     return r == -CARTPOLE_PI ? CARTPOLE_PI : r;
 }
 
+/* 1 when every one of the n entries of a is finite */
+static inline int cartpole_all_finite(const cartpole_real a[], int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(a[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
 #endif /* CARTPOLE_INTERNAL_H */

@@ -54,18 +54,6 @@ static int cartpole_pid_state_ok(const cartpole_pid_real x[])
     return 1;
 }
 
-/* every input finite */
-static int cartpole_pid_output_ok(const cartpole_pid_real u[])
-{
-    int i;
-    for (i = 0; i < CARTPOLE_PID_NU; ++i) {
-        if (!isfinite(u[i])) {
-            return 0;
-        }
-    }
-    return 1;
-}
-
 /* clamp every input to its limits */
 static void cartpole_pid_saturate(cartpole_pid_real u[])
 {
@@ -166,7 +154,7 @@ int cartpole_pid_controller_step(cartpole_pid_controller *c, const cartpole_pid_
                 c->z[i] = 0.0;
             }
         }
-        if (!cartpole_pid_balance(c, x, t, u) || !cartpole_pid_output_ok(u)) {
+        if (!cartpole_pid_balance(c, x, t, u) || !cartpole_pid_all_finite(u, CARTPOLE_PID_NU)) {
             mode = CARTPOLE_PID_MODE_FAULT;
         }
         break;

@@ -47,17 +47,6 @@ static const int cartpole_pid_est_iv[CARTPOLE_PID_NQ] = { 1, 3 };
 static const int cartpole_pid_est_iw[CARTPOLE_PID_EST_NW] = { 1, 3 };
 static const int cartpole_pid_est_ivw[CARTPOLE_PID_NQ] = { 0, 1 };
 
-static int cartpole_pid_all_finite(const cartpole_pid_real a[], int n)
-{
-    int i;
-    for (i = 0; i < n; ++i) {
-        if (!isfinite(a[i])) {
-            return 0;
-        }
-    }
-    return 1;
-}
-
 static void cartpole_pid_covariance_init(cartpole_pid_real Pm[])
 {
     int i;

@@ -38,4 +38,16 @@ static inline cartpole_pid_real cartpole_pid_wrap(cartpole_pid_real a)
     return r == -CARTPOLE_PID_PI ? CARTPOLE_PID_PI : r;
 }
 
+/* 1 when every one of the n entries of a is finite */
+static inline int cartpole_pid_all_finite(const cartpole_pid_real a[], int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(a[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
 #endif /* CARTPOLE_PID_INTERNAL_H */

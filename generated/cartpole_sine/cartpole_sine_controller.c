@@ -46,18 +46,6 @@ static int cartpole_sine_state_ok(const cartpole_sine_real x[])
     return 1;
 }
 
-/* every input finite */
-static int cartpole_sine_output_ok(const cartpole_sine_real u[])
-{
-    int i;
-    for (i = 0; i < CARTPOLE_SINE_NU; ++i) {
-        if (!isfinite(u[i])) {
-            return 0;
-        }
-    }
-    return 1;
-}
-
 /* clamp every input to its limits */
 static void cartpole_sine_saturate(cartpole_sine_real u[])
 {
@@ -133,7 +121,7 @@ int cartpole_sine_controller_step(cartpole_sine_controller *c, const cartpole_si
     int mode = cartpole_sine_state_ok(x) ? cartpole_sine_select_mode(x, t) : CARTPOLE_SINE_MODE_FAULT;
     switch (mode) {
     case CARTPOLE_SINE_MODE_BALANCE:
-        if (!cartpole_sine_balance(c, x, t, u) || !cartpole_sine_output_ok(u)) {
+        if (!cartpole_sine_balance(c, x, t, u) || !cartpole_sine_all_finite(u, CARTPOLE_SINE_NU)) {
             mode = CARTPOLE_SINE_MODE_FAULT;
         }
         break;

@@ -38,4 +38,16 @@ static inline cartpole_sine_real cartpole_sine_wrap(cartpole_sine_real a)
     return r == -CARTPOLE_SINE_PI ? CARTPOLE_SINE_PI : r;
 }
 
+/* 1 when every one of the n entries of a is finite */
+static inline int cartpole_sine_all_finite(const cartpole_sine_real a[], int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(a[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
 #endif /* CARTPOLE_SINE_INTERNAL_H */

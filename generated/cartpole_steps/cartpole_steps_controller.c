@@ -47,18 +47,6 @@ static int cartpole_steps_state_ok(const cartpole_steps_real x[])
     return 1;
 }
 
-/* every input finite */
-static int cartpole_steps_output_ok(const cartpole_steps_real u[])
-{
-    int i;
-    for (i = 0; i < CARTPOLE_STEPS_NU; ++i) {
-        if (!isfinite(u[i])) {
-            return 0;
-        }
-    }
-    return 1;
-}
-
 /* clamp every input to its limits */
 static void cartpole_steps_saturate(cartpole_steps_real u[])
 {
@@ -126,7 +114,7 @@ int cartpole_steps_controller_step(cartpole_steps_controller *c, const cartpole_
     int mode = cartpole_steps_state_ok(x) ? cartpole_steps_select_mode(x, t) : CARTPOLE_STEPS_MODE_FAULT;
     switch (mode) {
     case CARTPOLE_STEPS_MODE_BALANCE:
-        if (!cartpole_steps_balance(c, x, t, u) || !cartpole_steps_output_ok(u)) {
+        if (!cartpole_steps_balance(c, x, t, u) || !cartpole_steps_all_finite(u, CARTPOLE_STEPS_NU)) {
             mode = CARTPOLE_STEPS_MODE_FAULT;
         }
         break;

@@ -47,17 +47,6 @@ static const int cartpole_steps_est_iv[CARTPOLE_STEPS_NQ] = { 1, 3 };
 static const int cartpole_steps_est_iw[CARTPOLE_STEPS_EST_NW] = { 1, 3 };
 static const int cartpole_steps_est_ivw[CARTPOLE_STEPS_NQ] = { 0, 1 };
 
-static int cartpole_steps_all_finite(const cartpole_steps_real a[], int n)
-{
-    int i;
-    for (i = 0; i < n; ++i) {
-        if (!isfinite(a[i])) {
-            return 0;
-        }
-    }
-    return 1;
-}
-
 static void cartpole_steps_covariance_init(cartpole_steps_real Pm[])
 {
     int i;

@@ -38,4 +38,16 @@ static inline cartpole_steps_real cartpole_steps_wrap(cartpole_steps_real a)
     return r == -CARTPOLE_STEPS_PI ? CARTPOLE_STEPS_PI : r;
 }
 
+/* 1 when every one of the n entries of a is finite */
+static inline int cartpole_steps_all_finite(const cartpole_steps_real a[], int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(a[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
 #endif /* CARTPOLE_STEPS_INTERNAL_H */

@@ -52,18 +52,6 @@ static int furuta_state_ok(const furuta_real x[])
     return 1;
 }
 
-/* every input finite */
-static int furuta_output_ok(const furuta_real u[])
-{
-    int i;
-    for (i = 0; i < FURUTA_NU; ++i) {
-        if (!isfinite(u[i])) {
-            return 0;
-        }
-    }
-    return 1;
-}
-
 /* clamp every input to its limits */
 static void furuta_saturate(furuta_real u[])
 {
@@ -144,12 +132,12 @@ int furuta_controller_step(furuta_controller *c, const furuta_real x[], furuta_r
     int mode = furuta_state_ok(x) ? furuta_select_mode(x, t) : FURUTA_MODE_FAULT;
     switch (mode) {
     case FURUTA_MODE_BALANCE:
-        if (!furuta_balance(c, x, t, u) || !furuta_output_ok(u)) {
+        if (!furuta_balance(c, x, t, u) || !furuta_all_finite(u, FURUTA_NU)) {
             mode = FURUTA_MODE_FAULT;
         }
         break;
     case FURUTA_MODE_SWINGUP:
-        if (!furuta_swingup(x, t, u) || !furuta_output_ok(u)) {
+        if (!furuta_swingup(x, t, u) || !furuta_all_finite(u, FURUTA_NU)) {
             mode = FURUTA_MODE_FAULT;
         }
         break;

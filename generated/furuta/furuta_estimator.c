@@ -49,17 +49,6 @@ static const int furuta_est_iv[FURUTA_NQ] = { 2, 3 };
 static const int furuta_est_iw[FURUTA_EST_NW] = { 2, 3, 4 };
 static const int furuta_est_ivw[FURUTA_NQ] = { 0, 1 };
 
-static int furuta_all_finite(const furuta_real a[], int n)
-{
-    int i;
-    for (i = 0; i < n; ++i) {
-        if (!isfinite(a[i])) {
-            return 0;
-        }
-    }
-    return 1;
-}
-
 static void furuta_covariance_init(furuta_real Pm[])
 {
     int i;

@@ -38,4 +38,16 @@ static inline furuta_real furuta_wrap(furuta_real a)
     return r == -FURUTA_PI ? FURUTA_PI : r;
 }
 
+/* 1 when every one of the n entries of a is finite */
+static inline int furuta_all_finite(const furuta_real a[], int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(a[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
 #endif /* FURUTA_INTERNAL_H */

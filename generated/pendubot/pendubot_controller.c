@@ -50,18 +50,6 @@ static int pendubot_state_ok(const pendubot_real x[])
     return 1;
 }
 
-/* every input finite */
-static int pendubot_output_ok(const pendubot_real u[])
-{
-    int i;
-    for (i = 0; i < PENDUBOT_NU; ++i) {
-        if (!isfinite(u[i])) {
-            return 0;
-        }
-    }
-    return 1;
-}
-
 /* clamp every input to its limits */
 static void pendubot_saturate(pendubot_real u[])
 {
@@ -168,12 +156,12 @@ int pendubot_controller_step(pendubot_controller *c, const pendubot_real x[], pe
     int mode = pendubot_state_ok(x) ? pendubot_select_mode(x, t) : PENDUBOT_MODE_FAULT;
     switch (mode) {
     case PENDUBOT_MODE_BALANCE:
-        if (!pendubot_balance(c, x, t, u) || !pendubot_output_ok(u)) {
+        if (!pendubot_balance(c, x, t, u) || !pendubot_all_finite(u, PENDUBOT_NU)) {
             mode = PENDUBOT_MODE_FAULT;
         }
         break;
     case PENDUBOT_MODE_SWINGUP:
-        if (!pendubot_swingup(x, t, u) || !pendubot_output_ok(u)) {
+        if (!pendubot_swingup(x, t, u) || !pendubot_all_finite(u, PENDUBOT_NU)) {
             mode = PENDUBOT_MODE_FAULT;
         }
         break;

@@ -47,17 +47,6 @@ static const int pendubot_est_iv[PENDUBOT_NQ] = { 2, 3 };
 static const int pendubot_est_iw[PENDUBOT_EST_NW] = { 2, 3 };
 static const int pendubot_est_ivw[PENDUBOT_NQ] = { 0, 1 };
 
-static int pendubot_all_finite(const pendubot_real a[], int n)
-{
-    int i;
-    for (i = 0; i < n; ++i) {
-        if (!isfinite(a[i])) {
-            return 0;
-        }
-    }
-    return 1;
-}
-
 static void pendubot_covariance_init(pendubot_real Pm[])
 {
     int i;

@@ -38,4 +38,16 @@ static inline pendubot_real pendubot_wrap(pendubot_real a)
     return r == -PENDUBOT_PI ? PENDUBOT_PI : r;
 }
 
+/* 1 when every one of the n entries of a is finite */
+static inline int pendubot_all_finite(const pendubot_real a[], int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(a[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
 #endif /* PENDUBOT_INTERNAL_H */

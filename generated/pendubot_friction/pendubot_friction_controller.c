@@ -50,18 +50,6 @@ static int pendubot_friction_state_ok(const pendubot_friction_real x[])
     return 1;
 }
 
-/* every input finite */
-static int pendubot_friction_output_ok(const pendubot_friction_real u[])
-{
-    int i;
-    for (i = 0; i < PENDUBOT_FRICTION_NU; ++i) {
-        if (!isfinite(u[i])) {
-            return 0;
-        }
-    }
-    return 1;
-}
-
 /* clamp every input to its limits */
 static void pendubot_friction_saturate(pendubot_friction_real u[])
 {
@@ -126,7 +114,7 @@ int pendubot_friction_controller_step(pendubot_friction_controller *c,
     int mode = pendubot_friction_state_ok(x) ? pendubot_friction_select_mode(x, t) : PENDUBOT_FRICTION_MODE_FAULT;
     switch (mode) {
     case PENDUBOT_FRICTION_MODE_BALANCE:
-        if (!pendubot_friction_balance(c, x, t, u) || !pendubot_friction_output_ok(u)) {
+        if (!pendubot_friction_balance(c, x, t, u) || !pendubot_friction_all_finite(u, PENDUBOT_FRICTION_NU)) {
             mode = PENDUBOT_FRICTION_MODE_FAULT;
         }
         break;

@@ -38,4 +38,16 @@ static inline pendubot_friction_real pendubot_friction_wrap(pendubot_friction_re
     return r == -PENDUBOT_FRICTION_PI ? PENDUBOT_FRICTION_PI : r;
 }
 
+/* 1 when every one of the n entries of a is finite */
+static inline int pendubot_friction_all_finite(const pendubot_friction_real a[], int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(a[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
 #endif /* PENDUBOT_FRICTION_INTERNAL_H */

@@ -50,18 +50,6 @@ static int pendubot_report_state_ok(const pendubot_report_real x[])
     return 1;
 }
 
-/* every input finite */
-static int pendubot_report_output_ok(const pendubot_report_real u[])
-{
-    int i;
-    for (i = 0; i < PENDUBOT_REPORT_NU; ++i) {
-        if (!isfinite(u[i])) {
-            return 0;
-        }
-    }
-    return 1;
-}
-
 /* clamp every input to its limits */
 static void pendubot_report_saturate(pendubot_report_real u[])
 {
@@ -165,12 +153,12 @@ int pendubot_report_controller_step(pendubot_report_controller *c, const pendubo
     int mode = pendubot_report_state_ok(x) ? pendubot_report_select_mode(x, t) : PENDUBOT_REPORT_MODE_FAULT;
     switch (mode) {
     case PENDUBOT_REPORT_MODE_BALANCE:
-        if (!pendubot_report_balance(c, x, t, u) || !pendubot_report_output_ok(u)) {
+        if (!pendubot_report_balance(c, x, t, u) || !pendubot_report_all_finite(u, PENDUBOT_REPORT_NU)) {
             mode = PENDUBOT_REPORT_MODE_FAULT;
         }
         break;
     case PENDUBOT_REPORT_MODE_SWINGUP:
-        if (!pendubot_report_swingup(x, t, u) || !pendubot_report_output_ok(u)) {
+        if (!pendubot_report_swingup(x, t, u) || !pendubot_report_all_finite(u, PENDUBOT_REPORT_NU)) {
             mode = PENDUBOT_REPORT_MODE_FAULT;
         }
         break;

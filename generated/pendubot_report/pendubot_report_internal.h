@@ -38,4 +38,16 @@ static inline pendubot_report_real pendubot_report_wrap(pendubot_report_real a)
     return r == -PENDUBOT_REPORT_PI ? PENDUBOT_REPORT_PI : r;
 }
 
+/* 1 when every one of the n entries of a is finite */
+static inline int pendubot_report_all_finite(const pendubot_report_real a[], int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(a[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
 #endif /* PENDUBOT_REPORT_INTERNAL_H */

@@ -189,14 +189,16 @@ def success(built: Built, run: LoopRun,
     for j, n in enumerate(built.spec.inputs):
         lo, hi = lim.get(n, (-math.inf, math.inf))
         ok &= bool(np.all(run.u[:, j] >= lo - 1e-9) and np.all(run.u[:, j] <= hi + 1e-9))
+    return bool(ok and not off_the_rail(built, run)), ts
+
+
+def off_the_rail(built: Built, run: LoopRun) -> bool:
+    """Whether a linear (non-angle) coordinate went beyond RAIL at any tick."""
     from .laws import periodic_coordinates
 
-    per = periodic_coordinates(built.derived)
-    idx = {s: i for i, s in enumerate(built.derived.states)}
-    for q in built.derived.q:
-        if q not in per:
-            ok &= bool(np.max(np.abs(run.x[:, idx[q]])) <= RAIL)
-    return bool(ok), ts
+    dm = built.derived
+    per = periodic_coordinates(dm)
+    return any(np.max(np.abs(run.x[:, dm.states.index(q)])) > RAIL for q in dm.q if q not in per)
 
 
 def failure(built: Built, run: LoopRun, ok: bool) -> str | None:
@@ -208,13 +210,10 @@ def failure(built: Built, run: LoopRun, ok: bool) -> str | None:
         return None
     if run.diverged:
         return "diverged"
-    from .laws import periodic_coordinates
-
-    dm = built.derived
-    per = periodic_coordinates(dm)
-    idx = {s: i for i, s in enumerate(dm.states)}
-    if any(np.max(np.abs(run.x[:, idx[q]])) > RAIL for q in dm.q if q not in per):
+    if off_the_rail(built, run):
         return "rail"
+    dm = built.derived
+    idx = {s: i for i, s in enumerate(dm.states)}
     if not np.any(run.mode == 2):
         return "no balance"
     dt = run.t[1] - run.t[0] if len(run.t) > 1 else 1.0

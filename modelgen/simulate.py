@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .build import build_c
+from .numeric import wrap_angle
 from .pipeline import Built
 
 #: the settle criterion of the swing-up issue
@@ -115,14 +116,14 @@ def settle_time(built: Built, run: Run, *, position_tol: dict[int, float] | None
     velocity below 0.1, BALANCE mode. ``position_tol`` overrides the tolerance per state index
     (e.g. the Furuta arm may settle anywhere within 0.3 rad of its start).
     """
-    from .laws import control_laws
+    from .laws import periodic_coordinates
 
-    laws = control_laws(built.spec, built.derived, built.design)
     dm = built.derived
     idx = {s: i for i, s in enumerate(dm.states)}
-    err = run.x - laws.x_eq
-    per = np.array(laws.periodic)
-    err[:, per] = np.mod(err[:, per] + np.pi, 2 * np.pi) - np.pi
+    err = run.x - np.asarray(built.design.x_eq, dtype=float)
+    angles = periodic_coordinates(dm)
+    per = np.array([s in angles for s in dm.states], dtype=bool)
+    err[:, per] = wrap_angle(err[:, per])
     ok = run.mode == 2
     for s in dm.q:
         i = idx[s]

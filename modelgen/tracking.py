@@ -4,17 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from .laws import TIME_SYMBOL, control_laws
-from .numeric import lambdify
+from .laws import TIME_SYMBOL, ControlLaws, control_laws
+from .numeric import lambdify, wrap_angle
 
 
-def reference_traces(built, run) -> dict[str, np.ndarray]:
-    """x_ref(t) at each tick of ``run`` for each state the model's reference names."""
+def reference_traces(built, run, laws: ControlLaws | None = None) -> dict[str, np.ndarray]:
+    """x_ref(t) at each tick of ``run`` for each state the model's reference names
+    (``laws``: the model's control laws, when the caller has them)."""
     bal = built.spec.control.balance
     if bal is None or built.design is None:
         return {}
     dm = built.derived
-    laws = control_laws(built.spec, dm, built.design)
+    laws = laws or control_laws(built.spec, dm, built.design)
     if laws.reference is None:
         return {}
     ref = lambdify([list(dm.states), TIME_SYMBOL], list(laws.reference))
@@ -36,16 +37,18 @@ def tracking_errors(built, run) -> dict[str, dict[str, float]]:
         ``{state: {"rms": ..., "max": ...}}`` for each state the reference names; empty
         without a reference.
     """
-    traces = reference_traces(built, run)
-    if not traces:
+    if built.design is None:
         return {}
     laws = control_laws(built.spec, built.derived, built.design)
+    traces = reference_traces(built, run, laws)
+    if not traces:
+        return {}
     names = [str(s) for s in built.derived.states]
     out = {}
     for n, xr in traces.items():
         i = names.index(n)
         e = run.x[:, i] - xr
         if laws.periodic[i]:
-            e = np.mod(e + np.pi, 2 * np.pi) - np.pi
+            e = wrap_angle(e)
         out[n] = {"rms": float(np.sqrt(np.mean(e ** 2))), "max": float(np.max(np.abs(e)))}
     return out

@@ -24,6 +24,7 @@ from . import toolchain as tc
 from .errors import ModelError
 from .estimator import COUNTS_PER_REV, PULLEY_RADIUS, estimator_design
 from .pipeline import Built
+from .printing import c_bound
 from .render import generate
 from .simulate import Run, free_coordinates, initial_state, settle_time
 
@@ -53,14 +54,8 @@ class FirmwareResult:
     extra: dict = field(default_factory=dict)
 
 
-def _lit(v: float, scalar: str) -> str:
-    if math.isinf(v):
-        return "INFINITY" if v > 0 else "-INFINITY"
-    return repr(float(v)) + ("f" if scalar == "float" else "")
-
-
 def _arr(values, scalar: str | None = None) -> str:
-    items = [str(int(v)) if scalar is None else _lit(v, scalar) for v in values]
+    items = [str(int(v)) if scalar is None else c_bound(v, scalar) for v in values]
     return "{" + ", ".join(items) + "}"
 
 
@@ -133,7 +128,7 @@ def glue_header(built: Built, x0, ticks: int, *, scalar: str = "float", substeps
         f"#define model_estimator_init {p}_estimator_init",
         f"#define model_estimator_step {p}_estimator_step",
         f"#define model_rk4_step {p}_rk4_step",
-        f"#define MODEL_DT {_lit(dt, scalar)}",
+        f"#define MODEL_DT {c_bound(dt, scalar)}",
         f"#define MODEL_Q_INDEX {_arr(idx[q] for q in dm.q)}",
         f"#define MODEL_Y_COORDINATE {_arr(output_coordinates(built))}",
         f"/* counts per rad (angles) or per m (belt pulley of radius {pulley_radius} m), "
@@ -148,7 +143,7 @@ def glue_header(built: Built, x0, ticks: int, *, scalar: str = "float", substeps
         "", "/* simulated HAL */",
         f"#define SIM_X0 {_arr(x0, scalar)}", f"#define SIM_TICKS {ticks}",
         f"#define SIM_SUBSTEPS {substeps}",
-        f"#define SIM_NOISE_COUNTS {_lit(noise_counts, scalar)}",
+        f"#define SIM_NOISE_COUNTS {c_bound(noise_counts, scalar)}",
         f"#define SIM_DELAY_TICKS {int(delay_ticks)}", f"#define SIM_SEED {int(seed)}u",
         "", "#endif /* FW_GLUE_H */", ""]
     return "\n".join(lines)
@@ -265,8 +260,11 @@ def replay_on_host(built: Built, run: FirmwareResult, out_dir: str | Path, *,
     data = f"#define REPLAY_TICKS {len(run.counts)}\n"
     data += table("replay_counts", run.counts, "int32_t", "MODEL_NQ", lambda v: str(int(v)))
     if stepwise:
-        data += table("replay_xhat", run.xhat, "model_real", "MODEL_NX", lambda v: _lit(v, scalar))
-        data += table("replay_u", run.u, "model_real", "MODEL_NU", lambda v: _lit(v, scalar))
+        def lit(v: float) -> str:
+            return c_bound(v, scalar)
+
+        data += table("replay_xhat", run.xhat, "model_real", "MODEL_NX", lit)
+        data += table("replay_u", run.u, "model_real", "MODEL_NU", lit)
     glue = glue_header(built, run.x[0], len(run.t), scalar=scalar, **sim)
     exe = _build(built, "host", Path(out_dir) / f"build-replay{'-stepwise' * stepwise}", glue,
                  "hal_replay.c", scalar, {"fw_replay_data.h": data},

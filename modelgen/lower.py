@@ -15,7 +15,7 @@ import sympy as sp
 from .laws import TIME_SYMBOL, ControlLaws, control_laws, periodic_coordinates
 from .mechanics import DerivedModel
 from .pipeline import Built
-from .printing import CBlock, c_literal, print_block
+from .printing import CBlock, c_bound, c_literal, print_block
 
 
 @dataclass(frozen=True)
@@ -220,10 +220,6 @@ def lower_controller(b: Built, scalar: str, laws: ControlLaws | None = None) -> 
     names[TIME_SYMBOL] = "t"
     lit = lambda v: c_literal(float(v), scalar)  # noqa: E731
 
-    def lim(v: float) -> str:
-        return lit(v) if np.isfinite(v) else ("-HUGE_VAL" if v < 0 else "HUGE_VAL") + (
-            "F" if scalar == "float" else "")
-
     def cond(e):
         return None if e is None else _block(c, [("flag", e)], names)
 
@@ -242,8 +238,8 @@ def lower_controller(b: Built, scalar: str, laws: ControlLaws | None = None) -> 
         return tuple(out)
     return ControllerView(
         c=c, K=tuple(lit(v) for v in laws.K.reshape(-1)), x_eq=tuple(lit(v) for v in laws.x_eq),
-        u_eq=tuple(lit(v) for v in laws.u_eq), u_min=tuple(lim(v) for v in laws.u_min),
-        u_max=tuple(lim(v) for v in laws.u_max),
+        u_eq=tuple(lit(v) for v in laws.u_eq), u_min=tuple(c_bound(v, scalar) for v in laws.u_min),
+        u_max=tuple(c_bound(v, scalar) for v in laws.u_max),
         periodic=tuple(i for i, p in enumerate(laws.periodic) if p),
         reference=None if laws.reference is None else
         _block(c, _flat("xref", sp.Matrix(laws.reference)), names),

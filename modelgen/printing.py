@@ -80,6 +80,15 @@ def c_literal(value: float, scalar: str) -> str:
     return repr(v) + ("f" if scalar == "float" else "")
 
 
+def c_bound(value: float, scalar: str) -> str:
+    """:func:`c_literal`, or ``HUGE_VAL`` (``HUGE_VALF`` in float, <math.h>) with its sign for an
+    infinite bound such as a missing saturation limit."""
+    v = float(value)
+    if math.isinf(v):
+        return ("-" if v < 0 else "") + ("HUGE_VALF" if scalar == "float" else "HUGE_VAL")
+    return c_literal(v, scalar)
+
+
 def _exact_in(v: Fraction, scalar: str) -> bool:
     """Whether ``v`` is exactly representable in the scalar type."""
     f = float(v)

@@ -172,7 +172,8 @@ def apply_cartpole(text: str, c: dict) -> str:
     text = _estimator(text, ("x_dot", "theta_dot"), c.get("pv", 2e-3))
     text = _q(text, c["Q"], c["R"])
     text = _sub(text, r"^(\s+)gains: \{kE: .*\}$",
-                rf"\1gains: {{kE: {_num(c['kE'])}, kB: 85000, kx: {_num(c['kx'])}, "
+                rf"\1gains: {{kE: {_num(c['kE'])}, kT: {_num(c.get('kT', 1.0))}, kB: 85000, "
+                rf"kx: {_num(c['kx'])}, "
                 rf"kv: {_num(c['kv'])}}}")
     text = _sub(text, r"^(\s+)balance_when: .*$",
                 r"\1balance_when: abs(wrap(theta)) < " + _num(c["th"]))
@@ -197,14 +198,50 @@ def apply_furuta(text: str, c: dict) -> str:
     text = _estimator(text, ("theta1_dot", "theta2_dot"), c.get("pv", 2e-3))
     text = _q(text, c["Q"], c["R"])
     text = _sub(text, r"^(\s+)gains: \{kE: .*\}$",
-                rf"\1gains: {{kE: {_num(c['kE'])}, kp: {_num(c['kp'])}, "
+                rf"\1gains: {{kE: {_num(c['kE'])}, kT: {_num(c.get('kT', 1.0))}, "
+                rf"kp: {_num(c['kp'])}, "
                 rf"kd: {_num(c['kd'])}, th: {_num(c['th'])}}}")
     return text
 
 
+def _local(rng, c: dict, base: bool, span: float, gains: tuple[str, ...],
+           th: tuple[float, float]) -> dict:
+    """``c`` perturbed around itself: Q, R x 10^+-span, ``gains`` x 10^+-0.05 (the swing-ups
+    are tuned: wider fails), the energy target factor kT in 1..1.3 (an energy overshoot that lets the swing reach the top against friction the
+    law does not know), the switch angle in ``th`` and the estimator's velocity process noise
+    in 10^-2.7..10^0."""
+    c = dict(c)
+    if not base:
+        c["Q"] = [q * 10 ** rng.uniform(-span, span) for q in c["Q"]]
+        c["R"] *= 10 ** rng.uniform(-span, span)
+        for k in gains:
+            c[k] *= 10 ** rng.uniform(-0.05, 0.05)
+        c["kT"] = rng.uniform(1.0, 1.3)
+        c["th"] = rng.uniform(*th)
+        c["pv"] = 10 ** rng.uniform(-2.7, 0)
+    return c
+
+
+def cartpole_local(rng, text: str, base: bool):
+    c = {"Q": [20, 0, 9, 0], "R": 1.0, "kE": 5.0, "kT": 1.0, "kx": 15.5, "kv": 0.6,
+         "th": 0.5, "pv": 2e-3}
+    c = _local(rng, c, base, 0.3, ("kE", "kx", "kv"), (0.3, 0.6))
+    # the velocities are not weighted in the model file: try weights from 0 (base) to ~1
+    c["Q"][1], c["Q"][3] = (0, 0) if base else (10 ** rng.uniform(-3, 0), 10 ** rng.uniform(-3, 0))
+    return c, apply_cartpole(text, c)
+
+
+def furuta_local(rng, text: str, base: bool):
+    c = {"Q": [5, 50, 0.5, 1, 0], "R": 1.0, "kE": 11.0, "kT": 1.0, "kp": 0.08,
+         "kd": 0.005, "th": 0.4, "pv": 2e-3}
+    c = _local(rng, c, base, 0.3, ("kE", "kp", "kd"), (0.3, 0.6))
+    c["Q"][4] = 0
+    return c, apply_furuta(text, c)
+
+
 CANDIDATES = {"pendubot": pendubot, "pendubot-lqr": pendubot_lqr,
               "pendubot-dlqr": pendubot_dlqr, "cartpole": cartpole,
-              "furuta": furuta}
+              "furuta": furuta, "cartpole-local": cartpole_local, "furuta-local": furuta_local}
 
 
 def objective(scores: np.ndarray) -> float:

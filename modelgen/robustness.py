@@ -13,7 +13,11 @@ Criteria:
 * Gaussian measurement noise from 0 to 0.5 rad/s (m/s) on the velocities, with the position noise
   that gives such velocity noise when velocities are differenced from positions at the sample
   time (sigma_q = sigma_v dt / sqrt 2);
-* Gaussian input noise from 0 to 20 % of the input limit;
+* Gaussian input noise, white and held over each control period, from 0 to the *feasibility
+  bound* of :func:`input_noise_bound`: the level at which even an ideal controller (one that
+  cancels each period's noise at the next sample) keeps the most sensitive velocity below the
+  criterion's 0.1 through the 3 s hold only half the time. Beyond it no causal controller can
+  pass more often than not, so the sweep spans the range in which the criterion can be met;
 * a first-order actuator lag with time constant 0 to 20 ms (RealAIGym's slowest torque response,
   factor 0.1 per 2 ms step, is about 19 ms);
 * a transport delay of the measurement from 0 to 40 ms.
@@ -42,7 +46,14 @@ import sympy as sp
 from .closedloop import ClosedLoop, Disturbances, LoopRun, closed_loop
 from .errors import ModelError
 from .pipeline import Built
-from .simulate import HOLD_TIME, Run, initial_state, position_tolerances, settle_time
+from .simulate import (
+    HOLD_TIME,
+    VELOCITY_TOL,
+    Run,
+    initial_state,
+    position_tolerances,
+    settle_time,
+)
 
 SETTLE_WITHIN = 15.0                      # s
 DURATION = SETTLE_WITHIN + HOLD_TIME      # s
@@ -50,7 +61,7 @@ RAIL = 0.5                                # m, |linear coordinate| limit (the ca
 PARAM_SPAN = 0.25                         # +-25 %
 PENDUBOT_MU = (0.007, 0.002)              # N m s/rad, models/pendubot_friction.yaml
 VELOCITY_NOISE = 0.5                      # rad/s (m/s), top of the sweep
-INPUT_NOISE = 0.2                         # of the input limit, top of the sweep
+FEASIBLE = 0.5                            # ideal controller's hold probability at the top
 LAG = 0.02                                # s, top of the sweep
 DELAY = 0.04                              # s, top of the sweep
 PLANT_STEP = 0.5e-3                       # s, at most: the plant's RK4 step
@@ -157,15 +168,17 @@ def criteria(built: Built, steps: int = DEFAULT_STEPS, seed: int = 1) -> list[Cr
                          tuple(Disturbances(meas_std=meas(s), seed=next(seeds)) for s in sig_v),
                          f"velocities 0..{VELOCITY_NOISE:g}, "
                          f"positions 0..{VELOCITY_NOISE * dt / math.sqrt(2):.3g}"))
-    lim = np.array([max(abs(v) for v in spec.control.limits.get(n, (1.0, 1.0)))
-                    if all(math.isfinite(v) for v in spec.control.limits.get(n, (1.0, 1.0)))
-                    else 1.0 for n in spec.inputs])
-    frac = np.linspace(0.0, INPUT_NOISE, steps)
-    out.append(Criterion("input noise", "input_noise", "fraction of limit",
+    top = input_noise_bound(built)
+    lim = input_limits(built)
+    frac = np.linspace(0.0, 1.0, steps)
+    out.append(Criterion("input noise", "input_noise", "fraction of the feasibility bound",
                          tuple(map(float, frac)),
-                         tuple(Disturbances(u_std=tuple(f * lim), seed=next(seeds))
+                         tuple(Disturbances(u_std=tuple(map(float, f * top)), seed=next(seeds))
                                for f in frac),
-                         f"std 0..{INPUT_NOISE:g} x limit ({', '.join(f'{v:g}' for v in lim)})"))
+                         "std 0.." + ", ".join(
+                             f"{t:.3g} ({100 * t / m:.2g} % of the limit {m:g})"
+                             for t, m in zip(top, lim, strict=True))
+                         + ", the feasibility bound"))
     lag = np.linspace(0.0, LAG, steps)
     out.append(Criterion("actuator lag", "lag", "s", tuple(map(float, lag)),
                          tuple(Disturbances(lag=float(v)) for v in lag),
@@ -175,6 +188,41 @@ def criteria(built: Built, steps: int = DEFAULT_STEPS, seed: int = 1) -> list[Cr
                          tuple(Disturbances(delay=float(v)) for v in delay),
                          f"measurement, 0..{DELAY * 1e3:g} ms"))
     return out
+
+
+def input_limits(built: Built) -> np.ndarray:
+    """Per input, the magnitude of its limit (1 where unlimited)."""
+    spec = built.spec
+    out = []
+    for n in spec.inputs:
+        lo, hi = spec.control.limits.get(n, (-math.inf, math.inf))
+        out.append(max(abs(lo), abs(hi)) if math.isfinite(lo) and math.isfinite(hi) else 1.0)
+    return np.array(out, dtype=float)
+
+
+def input_noise_bound(built: Built, hold: float = HOLD_TIME,
+                      probability: float = FEASIBLE) -> np.ndarray:
+    """Per input, the std of white input noise beyond which no controller meets the criterion.
+
+    Noise ``n`` held over one control period moves the state, at the next sample, by
+    ``Bd n`` (``Bd`` of the ZOH model at the balance equilibrium), whatever the controller
+    does: the controller acts on what it has measured, and ``n`` is independent of that. The
+    best any controller can do is to put each velocity's predictable part at 0, so that each
+    sample's velocity is ``Bd[v, j] n`` alone; over the ``N = hold / dt`` samples of the hold,
+    all stay below the criterion's ``VELOCITY_TOL`` with probability
+    ``(2 Phi(VELOCITY_TOL / (|Bd[v, j]| sigma)) - 1)^N``. This returns, per input ``j`` alone,
+    the ``sigma`` that makes that ``probability`` for its most sensitive velocity ``v``: an upper
+    bound on what any causal controller can hold (other velocities, plant steps between samples
+    and a longer hold only make it harder).
+    """
+    from scipy.stats import norm
+
+    dm, disc = built.derived, built.analysis.discrete
+    vel = [dm.states.index(v) for v in dm.qd]
+    n = max(1, int(round(hold / disc.dt)))
+    c = float(norm.ppf((1.0 + probability ** (1.0 / n)) / 2.0))
+    kick = np.max(np.abs(disc.Bd[vel, :]), axis=0)
+    return VELOCITY_TOL / (c * kick)
 
 
 def success(built: Built, run: LoopRun,

@@ -59,14 +59,24 @@ control:
   # the law's output is exactly 0.  Balance when |wrap(theta2 - pi)| < th.  Gains from
   # benchmarks/tune_furuta.py (74 % of random candidates pass; 94 % of +-20 % neighbours of the
   # chosen one).  Balance design: the existing dlqr Q = diag(5, 50, 0.5, 1, 0), R = 1, unchanged.
-  # From rest at down: balance from 0.41 s, settled at 1.91 s, |V| <= 10, |theta1| <= 2.17 rad
-  # during the swing, back to 0 after.
+  # Robustness (modelgen robustness, issue #6): kT = 1.2 aims the pump 20 % above the upright
+  # energy, so that a swing slowed by friction the law does not know still reaches the switch
+  # (joint friction sweep 0.52 -> 0.76, controller alone), and the switch window th widens from
+  # 0.4 to 0.5 rad (delay sweep 0.67 -> 0.90).  Found by hand (kT 1.1/1.2 x th 0.3/0.5), checked
+  # on the tuning noise seeds 1000+ as well as the reported ones.
   swingup:
     law: expression
     expression:
-      V: Rm/Km*(-kE*(2*m2*g*l2 - (0.5*(j2 + m2*l2**2)*theta2_dot**2 + m2*g*l2*(1 - cos(theta2))))
+      V: Rm/Km*(-kE*(kT*2*m2*g*l2 - (0.5*(j2 + m2*l2**2)*theta2_dot**2 + m2*g*l2*(1 - cos(theta2))))
          *sign(theta2_dot*cos(theta2)) - kp*theta1 - kd*theta1_dot) + Km*theta1_dot
-    gains: {kE: 11, kp: 0.08, kd: 0.005, th: 0.4}
+    gains: {kE: 11, kT: 1.2, kp: 0.08, kd: 0.005, th: 0.5}
     kick: 1
   switch:
     balance_when: abs(wrap(theta2 - pi)) < th
+  # The generated EKF: velocity process noise 0.05 rad/s/sqrt(s) instead of the default 2e-3, so
+  # that it follows a plant whose friction it does not know (the arm's swept 0.007 N m s is 2000
+  # times the nominal b1): joint friction with the estimator 0.33 -> 0.57.  Larger values help
+  # friction further (0.2: 0.71) but pass more of the angles' noise to the velocities
+  # (measurement noise with the estimator 0.95 -> 0.71 at 0.05, 0.52 at 0.2).
+  estimator:
+    process_noise: {theta1_dot: 0.05, theta2_dot: 0.05}

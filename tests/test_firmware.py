@@ -27,7 +27,7 @@ from modelgen.pipeline import build
 ROOT = Path(__file__).resolve().parents[1]
 #: model -> seconds of a run from rest at the down equilibrium: the settle time (1 to 3.4 s)
 #: plus the 3 s hold of the swing-up criterion, with a margin
-DURATION = {"cartpole": 7.5, "furuta": 5.0, "pendubot": 5.0}
+DURATION = {"cartpole": 7.5, "furuta": 6.5, "pendubot": 5.0}
 HEAP = {"malloc", "free", "calloc", "realloc", "_malloc_r", "_free_r", "_sbrk"}
 
 

@@ -13,6 +13,7 @@ from modelgen.robustness import (
     DURATION,
     criteria,
     failure,
+    input_noise_bound,
     parameter_roles,
     plant_step_substeps,
     success,
@@ -40,7 +41,39 @@ def test_criteria_span_the_issue_ranges(built):
     assert cs["joint friction"].disturbances[-1].friction == pytest.approx((0.007, 0.002))
     assert cs["measurement noise"].disturbances[-1].meas_std[2:] == pytest.approx((0.5, 0.5))
     assert cs["delay"].values[-1] == pytest.approx(0.04)
+    assert cs["input noise"].disturbances[-1].u_std == pytest.approx(input_noise_bound(b))
     assert all(len(c.values) == 21 == len(c.disturbances) for c in cs.values())
+
+
+@pytest.mark.parametrize("name", ["pendubot", "cartpole", "furuta"])
+def test_input_noise_bound_is_where_an_ideal_controller_holds_half_the_time(built, name):
+    """Monte Carlo of the ideal controller the bound assumes (each sample's velocity is one
+    period's noise kick Bd n alone): at the bound about half of the 3 s holds keep every
+    sample of the most sensitive velocity below 0.1; at twice the bound almost none do."""
+    b = built(name)
+    disc, dm = b.analysis.discrete, b.derived
+    sigma = input_noise_bound(b)
+    assert sigma.shape == (len(b.spec.inputs),) and np.all(sigma > 0)
+    kick = np.abs(disc.Bd[[dm.states.index(v) for v in dm.qd], 0]).max()
+    n = int(round(3.0 / disc.dt))
+    rng = np.random.default_rng(7)
+    held = [np.mean([np.all(np.abs(kick * s * rng.standard_normal(n)) < 0.1)
+                     for _ in range(400)]) for s in (sigma[0], 2 * sigma[0])]
+    assert held[0] == pytest.approx(0.5, abs=0.08)
+    assert held[1] < 0.01
+
+
+def test_no_controller_beats_the_bound(built):
+    """The generated controller, on its own plant, at twice the bound: the velocities leave
+    the criterion's 0.1 (as the bound says any controller's must); at a tenth of it, it holds."""
+    b = built("cartpole")
+    cl = closed_loop(b, substeps=plant_step_substeps(b))
+    x0 = initial_state(b)
+    top = tuple(input_noise_bound(b))
+    loud = cl.run(x0, DURATION, Disturbances(u_std=tuple(2 * v for v in top), seed=5))
+    assert failure(b, loud, success(b, loud)[0]) == "velocity"
+    quiet = cl.run(x0, DURATION, Disturbances(u_std=tuple(0.1 * v for v in top), seed=5))
+    assert success(b, quiet)[0]
 
 
 def test_success_criterion(built):

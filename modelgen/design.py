@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import control
 import numpy as np
+import scipy.linalg
 
 from .analysis import Analysis
 from .spec import ModelSpec
@@ -100,11 +101,32 @@ def design(spec: ModelSpec, an: Analysis) -> Design | None:
         gain = Gain(bal.method, np.asarray(K), np.asarray(E), Q, R, np.asarray(S))
     else:
         gain = _place(spec, bal.method, A, B, np.array(bal.poles))
+        if Q is not None and R is not None:
+            gain = replace(gain, Q=Q, R=R, S=_cost_to_go(spec, A, B, gain.K, Q, R,
+                                                          use_discrete))
     pp = None
     if bal.poles is not None and bal.method in ("lqr", "dlqr"):
         Ap, Bp = (an.discrete.Ad, an.discrete.Bd) if an.discrete else (lin.A, lin.B)
         pp = _place(spec, "acker" if B.shape[1] == 1 else "place", Ap, Bp, np.array(bal.poles))
     return Design(bal.equilibrium, lin.x, lin.u, gain, pp)
+
+
+def _cost_to_go(spec: ModelSpec, A, B, K, Q, R, discrete: bool) -> np.ndarray:
+    """S of the cost-to-go x' S x of the gain ``K`` (u = -K x) under the weights Q, R: the sum
+    (discrete) or integral of x'Qx + u'Ru along the closed loop, so that a placed gain has a
+    ``cost`` as an LQR has (for the LQR's own K this S is the Riccati solution)."""
+    Acl = A - B @ K
+    W = Q + K.T @ R @ K
+    if discrete:
+        S = scipy.linalg.solve_discrete_lyapunov(Acl.T, W)
+    else:
+        S = scipy.linalg.solve_continuous_lyapunov(Acl.T, -W)
+    S = (S + S.T) / 2
+    if not np.all(np.isfinite(S)) or np.min(np.linalg.eigvalsh(S)) < -1e-9 * max(
+            1.0, float(np.abs(S).max())):
+        raise spec.source.error("control.balance.poles",
+                                "the placed loop is not stable: it has no finite cost-to-go")
+    return S
 
 
 def _place(spec: ModelSpec, method: str, A, B, poles) -> Gain:

@@ -138,6 +138,7 @@ def control_laws(spec: ModelSpec, dm: DerivedModel, de: Design) -> ControlLaws:
     swingup, positive = _swingup(spec, dm, subs)
     blocks = {"balance_when": (conds[0],), "coast_when": (conds[1],),
               "reference": (reference or ()) + (u_reference or ()), "swingup": swingup}
+    _check_cost_defined(spec, blocks)
     at_eq = dict(zip(dm.states, (sp.Float(v) for v in x_eq), strict=True))
     at_eq[TIME_SYMBOL] = sp.Integer(0)
     guards = {k: find_guards([e for e in (v or ()) if e is not None], at_eq,
@@ -218,9 +219,19 @@ def _substitutions(spec, dm, de, x_eq, periodic) -> dict:
     if de.balance.S is not None:
         dx = sp.Matrix(state_error(dm, [sp.Float(v) for v in x_eq], periodic))
         subs[law_symbol("cost")] = (dx.T * sp.Matrix(de.balance.S.tolist()) * dx)[0]
-    else:
-        subs[law_symbol("cost")] = sp.Integer(0)
     return subs
+
+
+def _check_cost_defined(spec: ModelSpec, blocks: dict) -> None:
+    """``cost`` left unsubstituted: the design has no cost-to-go (pole placement without Q
+    and R) -- refused rather than read as 0, which would make ``cost < c`` always true."""
+    cost = law_symbol("cost")
+    for name, exprs in blocks.items():
+        if any(e is not None and cost in sp.sympify(e).free_symbols for e in exprs):
+            key = {"swingup": "control.swingup",
+                   "reference": "control.balance.reference"}.get(name, f"control.switch.{name}")
+            raise spec.source.error(key, "'cost' needs a cost-to-go: an LQR design, or Q and R "
+                                         "next to the poles of a placed gain")
 
 
 def _swingup(spec: ModelSpec, dm: DerivedModel, subs):

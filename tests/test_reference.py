@@ -292,6 +292,56 @@ def test_double_integrator_lqr(tmp_path, q1, q2, r):
     )
 
 
+DOUBLE_INTEGRATOR = """\
+    name: double_integrator
+    coordinates: [x]
+    inputs: [u]
+    parameters: {m: 1}
+    gravity: [0, -9.81]
+    bodies:
+      cart: {mass: m, com: [x, 0]}
+    forces: {x: u}
+    equilibria:
+      origin: {x: 0}
+    control:
+"""
+
+
+@pytest.mark.parametrize("q1, q2, r", [(1.0, 0.0, 1.0), (4.0, 1.0, 0.25), (10.0, 3.0, 2.0)])
+def test_placed_gain_cost_to_go_is_the_riccati_solution(tmp_path, q1, q2, r):
+    """Poles placed where the LQR puts them, with the LQR's Q and R: the placed gain's
+    cost-to-go (a Lyapunov solution) is the closed-form Riccati S of x'' = u,
+    S = [[b c / r, b], [b, c]] with b = sqrt(q1 r), c = sqrt(r (q2 + 2 b))."""
+    b_, c_ = math.sqrt(q1 * r), 0.0
+    c_ = math.sqrt(r * (q2 + 2 * b_))
+    k1, k2 = b_ / r, c_ / r
+    poles = np.roots([1, k2, k1])
+    written = ", ".join(f"[{float(p.real)!r}, {float(p.imag)!r}]" for p in poles)
+    text = DOUBLE_INTEGRATOR + (f"      balance: {{equilibrium: origin, method: place, "
+                                f"poles: [{written}], Q: [{q1}, {q2}], R: {r}}}\n")
+    g = build(write_model(tmp_path, "double_integrator", text)).design.balance
+    np.testing.assert_allclose(g.K, [[k1, k2]], rtol=1e-9)
+    np.testing.assert_allclose(g.S, [[b_ * c_ / r, b_], [b_, c_]], rtol=1e-9)
+
+
+def test_cost_without_a_cost_to_go_is_refused(tmp_path):
+    """``cost`` in a switch of a placed gain without Q and R: one located error, not a cost
+    read as 0 (which made ``cost < c`` always true)."""
+    from modelgen.errors import ModelError
+    from modelgen.laws import control_laws
+
+    text = DOUBLE_INTEGRATOR + """\
+      balance: {equilibrium: origin, method: place, poles: [-1, -2]}
+      swingup: {law: expression, expression: {u: -x}}
+      switch: {balance_when: cost < 1}
+    """
+    b = build(write_model(tmp_path, "double_integrator", text))
+    with pytest.raises(ModelError) as exc:
+        control_laws(b.spec, b.derived, b.design)
+    assert "control.switch.balance_when" in exc.value.format()
+    assert "cost" in exc.value.format()
+
+
 def test_double_pendulum_conserves_energy(tmp_path):
     """Unforced double pendulum of rigid links, RK4 at 1e-4 s for 1 s: E constant to 1e-8."""
     p = dict(m1=1.0, m2=0.7, L1=0.5, l1=0.25, l2=0.3, I1=0.02, I2=0.01, g=9.81)

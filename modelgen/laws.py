@@ -227,7 +227,7 @@ def _check_cost_defined(spec: ModelSpec, blocks: dict) -> None:
     and R) -- refused rather than read as 0, which would make ``cost < c`` always true."""
     cost = law_symbol("cost")
     for name, exprs in blocks.items():
-        if any(e is not None and cost in sp.sympify(e).free_symbols for e in exprs):
+        if any(e is not None and cost in sp.sympify(e).free_symbols for e in exprs or ()):
             key = {"swingup": "control.swingup",
                    "reference": "control.balance.reference"}.get(name, f"control.switch.{name}")
             raise spec.source.error(key, "'cost' needs a cost-to-go: an LQR design, or Q and R "

@@ -10,7 +10,9 @@ One step, from the last measurement to this one (``dt`` = ``control.sample_time`
    input actually applied over the interval; the estimate by ``substeps`` RK4 steps with that
    input held; the covariance by ``P = Phi P Phi' + Qd`` with the A-stable transition
    ``Phi = (I - dt/2 A)^-1 (I + dt/2 A)`` (stable for the Furuta's stiff motor pole too) and
-   ``Qd = diag(process_noise^2) dt``.
+   ``Qd = diag(process_noise^2) dt + G diag(input_noise^2) G'``, the second term the
+   actuator's noise (white, held over each tick) through ``G = Bd``, the ZOH input matrix at
+   the balance equilibrium: the covariance that noise adds in one tick near that equilibrium.
 2. Update from the measured outputs only: ``H = dy/dx`` (printed from the model's outputs),
    ``S = H P H' + diag(measurement_noise^2)``, factored by Cholesky, ``K = P H' S^-1``,
    ``x += K (y - y(x))``, ``P -= K (P H')'``, computed as one triangle and mirrored, so ``P``
@@ -25,8 +27,8 @@ Defaults (documented in the README): measurement noise of an encoder with 8192 c
 revolution, quantisation ``step/sqrt(12)``, ``step = 2 pi/8192`` rad on an angle (and on any
 output that is not a linear coordinate), ``2 pi 0.01/8192`` m on a linear coordinate (belt
 pulley of 1 cm radius, the firmware simulator's default); process noise (continuous white
-noise on each state's rate, in state units per sqrt(s)) 1e-3 on coordinates, 0.5 on
-velocities and extra states; initial standard deviation 0.1 on coordinates, 1 on the rest;
+noise on each state's rate, in state units per sqrt(s)) 1e-3 on coordinates, 2e-3 on
+velocities, 0.5 on extra states; no input noise; initial standard deviation 0.1 on coordinates, 1 on the rest;
 substeps: enough RK4 steps that ``|eig(A)| h <= 2.5`` at every equilibrium (inside RK4's real
 stability bound of 2.78).
 """
@@ -57,7 +59,8 @@ STATUS_OK, STATUS_REJECTED, STATUS_RESET = 0, 1, 2
 class EstimatorDesign:
     """Numbers of one estimator: ``dt``, RK4 ``substeps`` per tick, per-state process noise
     (``process``, continuous, units/sqrt(s)) and ``initial`` standard deviations, per-output
-    ``measurement`` standard deviations, and ``H`` = dy/dx (sympy, NY x NX, parameters in)."""
+    ``measurement`` standard deviations, ``H`` = dy/dx (sympy, NY x NX, parameters in), and
+    ``input_cov``, the covariance per tick of the actuator's noise through ``Bd`` (NX x NX)."""
 
     dt: float
     substeps: int
@@ -65,11 +68,17 @@ class EstimatorDesign:
     measurement: np.ndarray
     initial: np.ndarray
     H: sp.Matrix
+    input_cov: np.ndarray
 
     @property
     def qd(self) -> np.ndarray:
-        """Process noise variance added per tick (diagonal of Qd)."""
+        """Process noise variance added per tick by ``process`` alone (diagonal)."""
         return self.process ** 2 * self.dt
+
+    @property
+    def Qd(self) -> np.ndarray:
+        """The process noise covariance added per tick (symmetric NX x NX)."""
+        return np.diag(self.qd) + self.input_cov
 
     @property
     def r(self) -> np.ndarray:
@@ -117,7 +126,12 @@ def estimator_design(built: Built) -> EstimatorDesign | None:
     H = dm.numeric(sp.Matrix(outputs).jacobian(sp.Matrix(dm.states)))
     substeps = (given.substeps if given and given.substeps else None) or default_substeps(built,
                                                                                           dt)
-    return EstimatorDesign(float(dt), int(substeps), process, measurement, initial, H)
+    unoise = np.array([(given.input_noise if given else {}).get(n, 0.0) for n in spec.inputs])
+    G = built.analysis.discrete.Bd if built.analysis.discrete is not None \
+        else np.zeros((dm.nx, len(spec.inputs)))
+    input_cov = G @ np.diag(unoise ** 2) @ G.T
+    return EstimatorDesign(float(dt), int(substeps), process, measurement, initial, H,
+                           (input_cov + input_cov.T) / 2)
 
 
 class PyEstimator:
@@ -159,7 +173,7 @@ class PyEstimator:
             return False
         Phi = np.linalg.solve(lhs, eye + 0.5 * d.dt * A)
         P = Phi @ self.P @ Phi.T
-        self.P = np.tril(P) + np.tril(P, -1).T + np.diag(d.qd)
+        self.P = np.tril(P) + np.tril(P, -1).T + d.Qd
         return True
 
     def _update(self, y: np.ndarray, u: np.ndarray) -> bool:

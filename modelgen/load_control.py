@@ -55,7 +55,7 @@ class ControlReader:
         gains: dict[str, float] = {}
         swingup = self.swingup(raw["swingup"], coords, inputs, gains) if "swingup" in raw else None
         switch = self.switch(raw["switch"], gains) if "switch" in raw else None
-        estimator = self.estimator(raw["estimator"], order, coords, dt) \
+        estimator = self.estimator(raw["estimator"], order, coords, dt, inputs) \
             if "estimator" in raw else None
         return Control(dt, limits, balance, swingup, switch, estimator)
 
@@ -196,12 +196,13 @@ class ControlReader:
                  for k in ("balance_when", "coast_when") if k in raw}
         return Switch(**conds)
 
-    def estimator(self, raw, order, coords, dt) -> Estimator:
+    def estimator(self, raw, order, coords, dt, inputs=()) -> Estimator:
         """``control.estimator``: noise levels of the generated Kalman filter (an extension of
         MODEL_FORMAT.md; defaults in :mod:`modelgen.estimator`)."""
         key = "control.estimator"
         raw = self.ld.mapping(key, raw if raw is not None else {},
-                           {"process_noise", "measurement_noise", "initial_std", "substeps"})
+                           {"process_noise", "measurement_noise", "initial_std", "substeps",
+                            "input_noise"})
         if dt is None:
             raise self.ld.err(key, "an estimator needs control.sample_time")
 
@@ -241,4 +242,10 @@ class ControlReader:
             if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 100:
                 raise self.ld.err(f"{key}.substeps", "expected an integer from 1 to 100")
             substeps = n
-        return Estimator(per_state("process_noise"), meas, per_state("initial_std"), substeps)
+        unoise = {}
+        for u, x in self.ld.mapping(f"{key}.input_noise", raw.get("input_noise", {})).items():
+            if u not in inputs:
+                raise self.ld.err(f"{key}.input_noise.{u}", f"'{u}' is not an input")
+            unoise[u] = positive(x, f"{key}.input_noise.{u}")
+        return Estimator(per_state("process_noise"), meas, per_state("initial_std"), substeps,
+                         unoise)

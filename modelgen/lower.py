@@ -271,6 +271,7 @@ class EstimatorView:
     p0: tuple[str, ...]           # initial variance per state
     noise: tuple[tuple[str, str, str], ...]  # (state, process std, initial std) for comments
     meas: tuple[tuple[str, str], ...]        # (output, std) for comments
+    input_noise: tuple[tuple[str, str, str], ...]  # (input, std, equilibrium of Bd), comments
     q_index: tuple[int, ...]      # state index of each coordinate
     qd_index: tuple[int, ...]     # state index of each velocity
     w_index: tuple[int, ...]      # the states that are not coordinates (velocities, extras)
@@ -315,7 +316,8 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
     Phi, phi_names = _dense(nx, nx, "Phi")
     T, t_names = _dense(nx, nx, "T")
     spread = Phi * P
-    prop = T * Phi.T + sp.diag(*[sp.Float(v) for v in d.qd])
+    prop = T * Phi.T + sp.Matrix(nx, nx, lambda i, j: sp.Float(d.Qd[i, j]) if d.Qd[i, j] != 0
+                                 else sp.Integer(0))
     H = d.H
     PHt = P * H.T
     S = H * PHt + sp.diag(*[sp.Float(v) for v in d.r])
@@ -329,6 +331,9 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
         meas=tuple((lab, f"{m:.4g}")
                    for lab, m in zip(map(comment_safe, b.spec.output_labels), d.measurement,
                                      strict=True)),
+        input_noise=tuple((u, f"{s:.4g}", b.analysis.primary) for u, s in
+                          (b.spec.control.estimator.input_noise.items()
+                           if b.spec.control.estimator else ())),
         q_index=q_index, qd_index=qd_index, w_index=w_index,
         qd_in_w=tuple(w_index.index(i) for i in qd_index),
         spread=_block(c, _flat("T", spread), {**phi_names, **p_names}, temp_name="s"),

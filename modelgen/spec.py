@@ -108,13 +108,16 @@ class Estimator:
     and gets the documented default (:mod:`modelgen.estimator`).
 
     ``process_noise`` and ``initial_std`` map state names, ``measurement_noise`` output
-    indices, to standard deviations; ``substeps`` is the number of RK4 steps per tick.
+    indices, to standard deviations; ``substeps`` is the number of RK4 steps per tick;
+    ``input_noise`` maps input names to the standard deviation of the actuator's noise (white,
+    held over each tick, in the input's units).
     """
 
     process_noise: Mapping[str, float] = field(default_factory=dict)
     measurement_noise: Mapping[int, float] = field(default_factory=dict)
     initial_std: Mapping[str, float] = field(default_factory=dict)
     substeps: int | None = None
+    input_noise: Mapping[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -93,6 +93,38 @@ def test_generated_filter_equals_the_reference(model: str, scalar: str, rel: flo
                                        err_msg=f"covariance at step {k}")
 
 
+def test_input_noise_enters_the_covariance_through_bd(tmp_path: Path) -> None:
+    """``control.estimator.input_noise``: Qd = diag(process^2) dt + Bd diag(sigma_u^2) Bd',
+    Bd the ZOH input matrix at the balance equilibrium; the generated filter with it equals
+    the reference step for step (double) on the pendubot's swing-up."""
+    text = (ROOT / "models" / "pendubot.yaml").read_text()
+    old = "    process_noise: {theta1_dot: 0.02, theta2_dot: 0.02}\n"
+    assert old in text
+    path = tmp_path / "pendubot.yaml"
+    path.write_text(text.replace(old, old + "    input_noise: {tau: 0.01}\n"))
+    b = helpers_c.built(path)
+    d = estimator_design(b)
+    Bd = b.analysis.discrete.Bd
+    np.testing.assert_allclose(d.Qd, np.diag(d.process ** 2 * d.dt) + 1e-4 * Bd @ Bd.T,
+                               rtol=1e-12, atol=1e-24)
+    assert d.Qd[3, 3] > 10 * d.qd[3]  # the elbow velocity's kick dominates its variance
+    run, y, u_prev = measurements("pendubot")
+    ce, pe = build_c(b, "double").estimator(), PyEstimator(b)
+    ce.init(x_start("pendubot"))
+    pe.init(x_start("pendubot"))
+    for k in range(len(run.t)):
+        xc, _ = ce.step(y[k], u_prev[k])
+        xp, _ = pe.step(y[k], u_prev[k])
+        np.testing.assert_allclose(xc, xp, rtol=1e-10, atol=1e-10, err_msg=f"step {k}")
+        np.testing.assert_allclose(ce.P, pe.P, rtol=1e-8, atol=1e-12 * np.max(np.abs(pe.P)))
+    # and it changes the filter: without it the estimate differs
+    plain = PyEstimator(built("pendubot"))
+    plain.init(x_start("pendubot"))
+    for k in range(len(run.t)):
+        xq, _ = plain.step(y[k], u_prev[k])
+    assert np.max(np.abs(xq - xp)) > 1e-6
+
+
 @pytest.mark.parametrize("model", MODELS)
 def test_filter_converges_on_quantised_measurements(model: str) -> None:
     """From a wrong start (velocities and extra states 0, coordinates 0.02 off), with the
@@ -205,12 +237,14 @@ control:
 
 def test_estimator_key_sets_the_noise_levels() -> None:
     spec = load_text(BASE + "  estimator:\n    process_noise: {th_dot: 0.3}\n"
-                     "    measurement_noise: 0.001\n    initial_std: [0.5, 2]\n    substeps: 4\n")
+                     "    measurement_noise: 0.001\n    initial_std: [0.5, 2]\n    substeps: 4\n"
+                     "    input_noise: {u: 0.1}\n")
     est = spec.control.estimator
     assert est.process_noise == {"th_dot": 0.3}
     assert est.measurement_noise == {0: 0.001}
     assert est.initial_std == {"th": 0.5, "th_dot": 2.0}
     assert est.substeps == 4
+    assert est.input_noise == {"u": 0.1}
 
 
 @pytest.mark.parametrize("tail, key", [
@@ -220,6 +254,8 @@ def test_estimator_key_sets_the_noise_levels() -> None:
     ("  estimator:\n    initial_std: [1]\n", "control.estimator.initial_std"),
     ("  estimator:\n    substeps: 0\n", "control.estimator.substeps"),
     ("  estimator:\n    gain: 3\n", "control.estimator.gain"),
+    ("  estimator:\n    input_noise: {th: 1}\n", "control.estimator.input_noise.th"),
+    ("  estimator:\n    input_noise: {u: 0}\n", "control.estimator.input_noise.u"),
 ])
 def test_bad_estimator_key(tail: str, key: str) -> None:
     with pytest.raises(ModelError) as exc:

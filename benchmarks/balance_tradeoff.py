@@ -1,6 +1,7 @@
 """Linear screen of discrete LQR balance gains: joint friction range against delay margin.
 
-Run: python3 benchmarks/balance_tradeoff.py [MODEL] [N] [SEED]   (default: pendubot 1500 5)
+Run: python3 benchmarks/balance_tradeoff.py [MODEL] [N] [SEED] [--sweep]
+(default: pendubot 1500 5)
 
 For a gain K the screen asks what the robustness sweep's friction and delay criteria ask of
 the balance loop alone, linearised at upright and sampled at the model's sample time (ZOH):
@@ -14,14 +15,24 @@ the balance loop alone, linearised at upright and sampled at the model's sample 
 Each is the fraction of its 21 steps that are stable: an upper bound on what the sweep can score
 for that criterion (the sweep also needs the swing-up and the catch to work). It prints the
 model file's own K and the best of N random weightings (Q x 10^+-2, R x 10^-3..1 around the
-model file's), all designed on the nominal (frictionless) model, and writes
+model file's), all designed on the nominal (frictionless) model, then gains optimised directly
+for both (Nelder-Mead on the largest spectral radius over the friction steps and the delays up
+to D ticks, from the model file's K and two front gains), and writes
 ``benchmarks/results/balance_tradeoff_<MODEL>.json``.
+
+``--sweep`` also runs the full robustness sweep (both configurations, the reported noise seeds)
+for the front gains with friction between 0.5 and 0.9 and for the direct ones: each gain goes
+into the model file as ``method: place`` at its own closed-loop poles (with the file's Q and R,
+so that the cost switch has the gain's own cost-to-go) and the switch thresholds keep their
+ratio to S[0,0].
 """
 
 from __future__ import annotations
 
 import json
+import re
 import sys
+import tempfile
 from pathlib import Path
 
 import control
@@ -31,7 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from modelgen.pipeline import build  # noqa: E402
-from modelgen.robustness import DELAY, PENDUBOT_MU  # noqa: E402
+from modelgen.robustness import DELAY, PENDUBOT_MU, sweep  # noqa: E402
 
 STEPS = 21
 
@@ -73,10 +84,56 @@ def screen(built, K: np.ndarray, plants=None) -> tuple[float, float]:
     return float(fr), float(de)
 
 
+def direct(built, K0: np.ndarray, ticks: int, plants) -> np.ndarray:
+    """K minimising the largest spectral radius over the friction steps (every 4th) and the
+    delays of 0..``ticks`` (every other sweep step), from ``K0`` (Nelder-Mead)."""
+    from scipy.optimize import minimize
+
+    dt = float(built.spec.control.sample_time)
+    delays = [int(d) for d in np.round(np.linspace(0, DELAY, STEPS) / dt) if d <= ticks][::2]
+
+    def worst(k):
+        K = k.reshape(K0.shape)
+        r = [max(abs(np.linalg.eigvals(A - B @ K))) for A, B in plants[::4]]
+        return max(r + [delayed_radius(*plants[0], K, d) for d in delays])
+
+    res = minimize(worst, K0.ravel(), method="Nelder-Mead",
+                   options={"maxiter": 600, "xatol": 1e-5, "fatol": 1e-7})
+    return res.x.reshape(K0.shape)
+
+
+def _pole(z: complex) -> str:
+    return repr(float(z.real)) if abs(z.imag) < 1e-14 else f"[{float(z.real)!r}, {float(z.imag)!r}]"
+
+
+def swept(built, K: np.ndarray) -> tuple[float, float]:
+    """Mean scores (alone, with the estimator) of the model file with its balance gain ``K``
+    (``method: place`` at K's closed-loop poles; thresholds scaled to K's cost-to-go)."""
+    g = built.design.balance
+    Ad, Bd = built.analysis.discrete.Ad, built.analysis.discrete.Bd
+    poles = sorted(np.linalg.eigvals(Ad - Bd @ K), key=lambda z: (z.real, z.imag))
+    text = Path(built.path).read_text()
+    text = text.replace("    method: dlqr\n", "    method: place\n    poles: ["
+                        + ", ".join(map(_pole, poles)) + "]\n", 1)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / Path(built.path).name
+        path.write_text(text)
+        scale = build(path).design.balance.S[0, 0] / g.S[0, 0]
+        for key in ("balance_when", "coast_when"):
+            text = re.sub(rf"({key}: cost < )(\S+)",
+                          lambda m: m.group(1) + f"{float(m.group(2)) * scale:.4g}", text)
+        path.write_text(text)
+        b = build(path)
+        return (sweep(b, progress=False).mean,
+                sweep(b, progress=False, estimator=True).mean)
+
+
 def main() -> None:
-    name = sys.argv[1] if len(sys.argv) > 1 else "pendubot"
-    n = int(sys.argv[2]) if len(sys.argv) > 2 else 1500
-    rng = np.random.default_rng(int(sys.argv[3]) if len(sys.argv) > 3 else 5)
+    args = [a for a in sys.argv[1:] if a != "--sweep"]
+    full = "--sweep" in sys.argv
+    name = args[0] if args else "pendubot"
+    n = int(args[1]) if len(args) > 1 else 1500
+    rng = np.random.default_rng(int(args[2]) if len(args) > 2 else 5)
     b = build(ROOT / "models" / f"{name}.yaml")
     g = b.design.balance
     plants = friction_plants(b, np.linspace(0, 1, STEPS))
@@ -105,12 +162,35 @@ def main() -> None:
     for r in front:
         print(f"friction {r['friction']:.2f} delay {r['delay']:.2f} "
               f"K {np.round(r['K'], 3).tolist()}")
+    dt = float(b.spec.control.sample_time)
+    starts = [g.K] + [np.array(r["K"]).reshape(g.K.shape) for r in front
+                      if 0.6 <= r["friction"] <= 0.8][:2]
+    opt = []
+    for ms in (16, 20, 24):
+        K = min((direct(b, k0, int(round(ms * 1e-3 / dt)), plants) for k0 in starts),
+                key=lambda k: -sum(screen(b, k, plants)))
+        fr, de = screen(b, K, plants)
+        slow = float(max(abs(np.linalg.eigvals(Ad - Bd @ K))))
+        opt.append({"delay_target_ms": ms, "friction": fr, "delay": de,
+                    "slowest_abs_z": slow, "K": K.ravel().tolist()})
+        print(f"direct, delays to {ms} ms: friction {fr:.2f} delay {de:.2f} slowest |z| "
+              f"{slow:.6f} K {np.round(K, 4).tolist()}")
+    own_sweep = None
+    if full:
+        own_sweep = swept(b, g.K)
+        print(f"sweep, model file K: {own_sweep[0]:.3f} / {own_sweep[1]:.3f}")
+        for r in [r for r in front if 0.5 <= r["friction"] <= 0.9] + opt:
+            r["sweep_mean"] = swept(b, np.array(r["K"]).reshape(g.K.shape))
+            print(f"sweep, friction {r['friction']:.2f} delay {r['delay']:.2f}: "
+                  f"{r['sweep_mean'][0]:.3f} / {r['sweep_mean'][1]:.3f}", flush=True)
     out = ROOT / "benchmarks" / "results" / f"balance_tradeoff_{name}.json"
     out.write_text(json.dumps({"command": "python3 benchmarks/balance_tradeoff.py "
                                + " ".join(sys.argv[1:]),
                                "model_file": {"friction": own[0], "delay": own[1],
-                                              "K": g.K.ravel().tolist()},
-                               "candidates": len(rows), "pareto_front": front}, indent=1) + "\n")
+                                              "K": g.K.ravel().tolist(),
+                                              "sweep_mean": own_sweep},
+                               "candidates": len(rows), "pareto_front": front,
+                               "direct": opt}, indent=1) + "\n")
     print(f"wrote {out.relative_to(ROOT)}")
 
 

@@ -11,6 +11,9 @@ runs it under QEMU and reports:
   translation block: exact counts), over the first ``CALLS`` ticks from rest at the down
   equilibrium (swing-up mode) and from upright + 0.05 rad (balance mode); the first call of a
   run (update only, no prediction) is left out;
+* the settle time by the swing-up criterion from rest at down (encoders only), on the host and
+  on the M4F, clean and with 1 count of encoder noise plus a 1-tick actuator delay (the runs of
+  ``tests/test_firmware.py``, same durations);
 * that count as a fraction of a 1 kHz period on a 168 MHz part, assuming one instruction per
   cycle (the M4's single-cycle ALU/FPU ops; loads, branches and the FPU's 14-cycle divide and
   square root cost more, so the cycle count is higher by a model-dependent factor; the column
@@ -29,16 +32,20 @@ from pathlib import Path
 
 import numpy as np
 
-from modelgen import icount
-from modelgen.firmware import GENERATED, run_firmware
-from modelgen.pipeline import build
-
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from modelgen import icount  # noqa: E402
+from modelgen.firmware import GENERATED, run_firmware  # noqa: E402
+from modelgen.pipeline import build  # noqa: E402
+
 MODELS = ("cartpole", "furuta", "pendubot")
 POLE = {"cartpole": 2, "pendubot": 1, "furuta": 1}
 CALLS = 20
 CLOCK_HZ = 168e6
 PERIOD_1KHZ = 1e-3
+#: seconds of each settle-time run (tests/test_firmware.py's)
+SETTLE_RUN = {"cartpole": 7.5, "furuta": 6.5, "pendubot": 5.0}
 
 
 def measure(model: str) -> dict:
@@ -53,13 +60,21 @@ def measure(model: str) -> dict:
             counts[label] = icount.count_calls(r.elf, "fw_control_step", calls=CALLS + 1)[1:]
         est = icount.count_calls(r.elf, f"{model}_estimator_step", calls=CALLS + 1)[1:]
         ctl = icount.count_calls(r.elf, f"{model}_controller_step", calls=CALLS + 1)[1:]
+        settle = {}
+        for target in ("host", "cortex-m4f"):
+            for label, sim in (("clean", {}), ("noise + delay", {"noise_counts": 1.0,
+                                                                 "delay_ticks": 1})):
+                rs = run_firmware(b, target, SETTLE_RUN[model], Path(tmp) / f"{target}{label}",
+                                  **sim)
+                settle[(target, label)] = rs.summary["settle_time"] \
+                    if rs.summary["settled"] else None
     worst = max(max(c) for c in counts.values())
     return {
         "model": model, "dt": dt, "sizes": r.summary["sizes"], "stack": r.summary["stack"],
         "stack_path": r.summary["stack_path"], "counts": counts, "worst": worst,
         "estimator": statistics.median(est), "controller": statistics.median(ctl),
         "frac_1khz": worst / (CLOCK_HZ * PERIOD_1KHZ),
-        "frac_own": worst / (CLOCK_HZ * dt),
+        "frac_own": worst / (CLOCK_HZ * dt), "settle": settle,
     }
 
 
@@ -85,6 +100,13 @@ def table(rows: list[dict]) -> str:
             f"{r['controller']:.0f} | {100 * r['frac_1khz']:.2f} % "
             f"({200 * r['frac_1khz']:.2f} %) | {100 * r['frac_own']:.2f} % "
             f"(dt {r['dt'] * 1e3:.3g} ms) |")
+    out += ["", "| model | settle time, host | Cortex-M4F | host, noise 1 count + 1-tick delay | "
+            "Cortex-M4F, noise + delay |", "|---|---|---|---|---|"]
+    for r in rows:
+        cells = [("-" if v is None else f"{v:.2f} s") for v in (
+            r["settle"][(t, lab)] for t in ("host", "cortex-m4f")
+            for lab in ("clean", "noise + delay"))]
+        out.append(f"| {r['model']} | {cells[0]} | {cells[2]} | {cells[1]} | {cells[3]} |")
     return "\n".join(out) + "\n"
 
 

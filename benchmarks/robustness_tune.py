@@ -175,8 +175,11 @@ def apply_cartpole(text: str, c: dict) -> str:
                 rf"\1gains: {{kE: {_num(c['kE'])}, kT: {_num(c.get('kT', 1.0))}, kB: 85000, "
                 rf"kx: {_num(c['kx'])}, "
                 rf"kv: {_num(c['kv'])}}}")
-    text = _sub(text, r"^(\s+)balance_when: .*$",
-                r"\1balance_when: abs(wrap(theta)) < " + _num(c["th"]))
+    if "cost" in c:  # the model file's switch on the LQR cost-to-go
+        text = _sub(text, r"^(\s+)balance_when: .*$", r"\1balance_when: cost < " + _num(c["cost"]))
+    else:
+        text = _sub(text, r"^(\s+)balance_when: .*$",
+                    r"\1balance_when: abs(wrap(theta)) < " + _num(c["th"]))
     return text
 
 
@@ -207,9 +210,9 @@ def apply_furuta(text: str, c: dict) -> str:
 def _local(rng, c: dict, base: bool, span: float, gains: tuple[str, ...],
            th: tuple[float, float]) -> dict:
     """``c`` perturbed around itself: Q, R x 10^+-span, ``gains`` x 10^+-0.05 (the swing-ups
-    are tuned: wider fails), the energy target factor kT in 1..1.3 (an energy overshoot that lets the swing reach the top against friction the
-    law does not know), the switch angle in ``th`` and the estimator's velocity process noise
-    in 10^-2.7..10^0."""
+    are tuned: wider fails), the energy target factor kT in 1..1.3 (an energy overshoot that
+    lets the swing reach the top against friction the law does not know), the switch angle in
+    ``th`` and the estimator's velocity process noise in 10^-2.7..10^0."""
     c = dict(c)
     if not base:
         c["Q"] = [q * 10 ** rng.uniform(-span, span) for q in c["Q"]]
@@ -224,16 +227,19 @@ def _local(rng, c: dict, base: bool, span: float, gains: tuple[str, ...],
 
 def cartpole_local(rng, text: str, base: bool):
     c = {"Q": [20, 0, 9, 0], "R": 1.0, "kE": 5.0, "kT": 1.0, "kx": 15.5, "kv": 0.6,
-         "th": 0.5, "pv": 2e-3}
+         "th": 0.5, "pv": 2e-3}  # th: drawn by _local, then replaced by the cost switch
     c = _local(rng, c, base, 0.3, ("kE", "kx", "kv"), (0.3, 0.6))
     # the velocities are not weighted in the model file: try weights from 0 (base) to ~1
     c["Q"][1], c["Q"][3] = (0, 0) if base else (10 ** rng.uniform(-3, 0), 10 ** rng.uniform(-3, 0))
+    # the switch: the cost-to-go threshold of the model file, x 10^+-0.3
+    c["cost"] = 500.0 * (1 if base else 10 ** rng.uniform(-0.3, 0.3))
+    c.pop("th")
     return c, apply_cartpole(text, c)
 
 
 def furuta_local(rng, text: str, base: bool):
-    c = {"Q": [5, 50, 0.5, 1, 0], "R": 1.0, "kE": 11.0, "kT": 1.0, "kp": 0.08,
-         "kd": 0.005, "th": 0.4, "pv": 2e-3}
+    c = {"Q": [5, 50, 0.5, 1, 0], "R": 1.0, "kE": 11.0, "kT": 1.2, "kp": 0.08,
+         "kd": 0.005, "th": 0.5, "pv": 0.05}
     c = _local(rng, c, base, 0.3, ("kE", "kp", "kd"), (0.3, 0.6))
     c["Q"][4] = 0
     return c, apply_furuta(text, c)

@@ -393,6 +393,13 @@ def to_json(res: Result, command: str, with_estimator: Result | None = None) -> 
         "sample_time": float(b.spec.control.sample_time or 0.01),
         "plant_substeps": res.substeps, "configuration": CONFIG_ALONE,
         "criteria": crit, "mean_score": res.mean, "min_score": float(res.scores.min()),
+        "input_noise_bound": {
+            "std": dict(zip(b.spec.inputs, map(float, input_noise_bound(b)), strict=True)),
+            "note": "the top of the input-noise sweep: white noise held over each control "
+                    "period at which even an ideal controller keeps the most sensitive "
+                    f"velocity below {VELOCITY_TOL:g} through the {HOLD_TIME:g} s hold only "
+                    f"with probability {FEASIBLE:g}",
+        },
     }
     if with_estimator is not None:
         e = with_estimator

@@ -39,12 +39,14 @@ control:
     poles: [0.95, 0.95, 0.95, 0.95]
   # Swing-up: the thesis's energy shaping (sec. 4), with theta = 0 upright.  Ep is the pole's
   # energy (0.5*(I + m*l^2)*theta_dot^2 + m*g*l*cos(theta); dEp/dt = -m*l*cos(theta)*theta_dot*x_ddot),
-  # E_target = m*g*l (upright at rest; the cart's kinetic energy is left out of Ep on purpose).
+  # E_target = m*g*l (upright at rest; the cart's kinetic energy is left out of Ep on purpose),
+  # scaled by kT (1: the thesis's target; robustness_tune.py cartpole-local searches 1..1.3).
   # Added to the thesis's -kB*x^11 rail term: a cart spring/damper -kx*x - kv*x_dot, without which
   # the 5 N swing needs ~0.9 m of rail.  kick: 1 N when the law's output is exactly 0 (at rest
   # hanging, sign(0) = 0).  Gains from benchmarks/tune_cartpole.py (random search, then a local
   # search: 88 % of +-15 % neighbours also pass with |x| < 0.45 m).  Switch: the thesis's 0.5 rad.
-  # From rest at down: balance from 1.66 s, settled at 3.41 s, |f| <= 5 N, |x| <= 0.334 m.
+  # From rest at down: balance from 1.43 s, settled at 3.21 s, |f| <= 5 N, |x| <= 0.334 m
+  # (with the thesis's angle switch: 1.66 s and 3.41 s; see switch below).
   swingup:
     law: expression
     expression:

@@ -52,7 +52,7 @@ control:
     Q: [5, 50, 0.5, 1, 0]
     R: 1
   # Swing-up: Astrom-Furuta energy control through the motor.  A torque command
-  #   tau = -kE*(Ep_target - Ep)*sign(theta2_dot*cos(theta2)) - kp*theta1 - kd*theta1_dot
+  #   tau = -kE*(kT*Ep_target - Ep)*sign(theta2_dot*cos(theta2)) - kp*theta1 - kd*theta1_dot
   # (Ep = 0.5*J2*theta2_dot^2 + m2*g*l2*(1 - cos(theta2)), the pendulum's energy, 0 hanging,
   # Ep_target = 2*m2*g*l2 upright; kp, kd keep the arm near 0) becomes a voltage through the motor
   # model in steady state, V = Rm/Km*tau + Km*theta1_dot (back-EMF compensated).  kick: 1 V when
@@ -63,7 +63,9 @@ control:
   # energy, so that a swing slowed by friction the law does not know still reaches the switch
   # (joint friction sweep 0.52 -> 0.76, controller alone), and the switch window th widens from
   # 0.4 to 0.5 rad (delay sweep 0.67 -> 0.90).  Found by hand (kT 1.1/1.2 x th 0.3/0.5), checked
-  # on the tuning noise seeds 1000+ as well as the reported ones.
+  # on the tuning noise seeds 1000+ as well as the reported ones.  From rest at down: balance
+  # from 0.34 s, settled at 2.61 s (1.91 s with kT = 1, th = 0.4), |V| <= 10, |theta1| <= 3.48
+  # rad during the swing, back near 0 after.
   swingup:
     law: expression
     expression:

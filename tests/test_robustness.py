@@ -114,6 +114,8 @@ def test_cli_writes_json_md_png(tmp_path):
         else:
             assert c["success"][0]  # no disturbance at all
     assert data["mean_score"] == pytest.approx(np.mean([c["score"] for c in data["criteria"]]))
+    noisy = next(c for c in data["criteria"] if c["name"] == "input noise")
+    assert noisy["values"][-1] == 1.0 and data["input_noise_bound"]["std"]["f"] > 0
     # the second configuration: the generated estimator in the loop, reported apart
     assert data["configuration"].startswith("controller alone")
     est = data["with_estimator"]

@@ -28,9 +28,9 @@ revolution, quantisation ``step/sqrt(12)``, ``step = 2 pi/8192`` rad on an angle
 output that is not a linear coordinate), ``2 pi 0.01/8192`` m on a linear coordinate (belt
 pulley of 1 cm radius, the firmware simulator's default); process noise (continuous white
 noise on each state's rate, in state units per sqrt(s)) 1e-3 on coordinates, 2e-3 on
-velocities, 0.5 on extra states; no input noise; initial standard deviation 0.1 on coordinates, 1 on the rest;
-substeps: enough RK4 steps that ``|eig(A)| h <= 2.5`` at every equilibrium (inside RK4's real
-stability bound of 2.78).
+velocities, 0.5 on extra states; no input noise; initial standard deviation 0.1 on
+coordinates, 1 on the rest; substeps: enough RK4 steps that ``|eig(A)| h <= 2.5`` at every
+equilibrium (inside RK4's real stability bound of 2.78).
 """
 
 from __future__ import annotations

@@ -44,7 +44,8 @@ control:
   # Added to the thesis's -kB*x^11 rail term: a cart spring/damper -kx*x - kv*x_dot, without which
   # the 5 N swing needs ~0.9 m of rail.  kick: 1 N when the law's output is exactly 0 (at rest
   # hanging, sign(0) = 0).  Gains from benchmarks/tune_cartpole.py (random search, then a local
-  # search: 88 % of +-15 % neighbours also pass with |x| < 0.45 m).  Switch: the thesis's 0.5 rad.
+  # search: 88 % of +-15 % neighbours also pass with |x| < 0.45 m; that was with the thesis's
+  # 0.5 rad switch, since replaced by the cost switch below).
   # From rest at down: balance from 1.43 s, settled at 3.21 s, |f| <= 5 N, |x| <= 0.334 m
   # (with the thesis's angle switch: 1.66 s and 3.41 s; see switch below).
   swingup:

@@ -5,6 +5,8 @@ or   python3 benchmarks/robustness_tune.py friction   (the pendubot on its frict
 :func:`friction`)
 or   python3 benchmarks/robustness_tune.py pv MODEL PV...   (the estimator's velocity process
 noise alone, see :func:`scan_pv`)
+or   python3 benchmarks/robustness_tune.py latency MODEL SECONDS...   (the latency the estimator
+configuration compensates, see :func:`scan_latency`)
 
 MODEL is ``pendubot`` (swing-up gains and switch only, on REFERENCE.md's continuous LQR, as
 the model file was before its discrete design), ``pendubot-lqr`` (that continuous LQR with Q
@@ -361,27 +363,50 @@ VELOCITIES = {"pendubot": ("theta1_dot", "theta2_dot"), "cartpole": ("x_dot", "t
               "furuta": ("theta1_dot", "theta2_dot")}
 
 
-def scan_pv(model: str, values: list[float]) -> None:
-    """``python3 benchmarks/robustness_tune.py pv MODEL PV...``: the model file as it stands with
-    only the estimator's velocity process noise set to each PV, the "controller + generated
-    estimator" sweep on the tuning seeds for each. Writes
-    ``benchmarks/results/robustness_tune_<MODEL>-pv.json``."""
+def _scan(model: str, label: str, values: list[float], edit) -> None:
+    """The model file as it stands with one number set to each of ``values`` by
+    ``edit(text, value)``; the "controller + generated estimator" sweep on the tuning seeds for
+    each. Writes ``benchmarks/results/robustness_tune_<MODEL>-<label>.json``."""
     src = (ROOT / "models" / f"{model}.yaml").read_text()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for pv in values:
+        for v in values:
             path = Path(tmp) / f"{model}.yaml"
-            path.write_text(_estimator(src, VELOCITIES[model], pv))
+            path.write_text(edit(src, v))
             est = sweep(build(path), jobs=2, progress=False, seed=TUNE_SEED, estimator=True)
-            rows.append({"pv": pv, "mean_estimator": est.mean,
+            rows.append({label: v, "mean_estimator": est.mean,
                          "objective_estimator": objective(est.scores),
-                         "scores_estimator": {c.name: float(v)
-                                              for c, v in zip(est.crits, est.scores,
+                         "scores_estimator": {c.name: float(x)
+                                              for c, x in zip(est.crits, est.scores,
                                                               strict=True)}})
             print(json.dumps(rows[-1]), flush=True)
-    (ROOT / "benchmarks" / "results" / f"robustness_tune_{model}-pv.json").write_text(
+    (ROOT / "benchmarks" / "results" / f"robustness_tune_{model}-{label}.json").write_text(
         json.dumps({"command": "python3 benchmarks/robustness_tune.py " + " ".join(sys.argv[1:]),
                     "noise_seed": TUNE_SEED, "rows": rows}, indent=1) + "\n")
+
+
+def scan_pv(model: str, values: list[float]) -> None:
+    """``python3 benchmarks/robustness_tune.py pv MODEL PV...``: only the estimator's velocity
+    process noise set to each PV (``benchmarks/results/robustness_tune_<MODEL>-pv.json``)."""
+    _scan(model, "pv", values, lambda text, pv: _estimator(text, VELOCITIES[model], pv))
+
+
+def _latency(text: str, seconds: float) -> str:
+    """``control.estimator.latency`` set to ``seconds`` (after the process noise line, which
+    every seed model's estimator section has or gets)."""
+    text = re.sub(r"^    latency: .*\n", "", text, flags=re.M)
+    line = re.search(r"^  estimator:\n(    .*\n)*", text, flags=re.M)
+    if line is None:
+        text = text.rstrip("\n") + "\n  estimator:\n"
+        line = re.search(r"^  estimator:\n(    .*\n)*", text, flags=re.M)
+    return text[:line.end()] + f"    latency: {seconds!r}\n" + text[line.end():]
+
+
+def scan_latency(model: str, values: list[float]) -> None:
+    """``python3 benchmarks/robustness_tune.py latency MODEL SECONDS...``: only the latency the
+    estimator configuration compensates set to each value
+    (``benchmarks/results/robustness_tune_<MODEL>-latency.json``)."""
+    _scan(model, "latency", values, _latency)
 
 
 def main() -> None:
@@ -394,6 +419,9 @@ def main() -> None:
         return
     if name == "pv":
         scan_pv(sys.argv[2], [float(v) for v in sys.argv[3:]])
+        return
+    if name == "latency":
+        scan_latency(sys.argv[2], [float(v) for v in sys.argv[3:]])
         return
     n = int(sys.argv[2]) if len(sys.argv) > 2 else 40
     rng = np.random.default_rng(int(sys.argv[3]) if len(sys.argv) > 3 else 0)

@@ -50,6 +50,8 @@ class PlantView:
     z_index: tuple[int, ...]
     forward: CBlock               # M[], rhs[] = B u - h - fr .* qd, zdot[]
     has_estimator: bool = False   # the model's generated C has <name>_estimator.c
+    latency: int = 0              # ticks the estimate is predicted ahead (as the firmware app)
+    est_substeps: int = 1         # RK4 steps per tick of that prediction
 
 
 @dataclass(frozen=True)
@@ -148,6 +150,7 @@ def lower_plant(built: Built, scalar: str = "double") -> PlantView:
 
 def generate_closed_loop(built: Built, scalar: str = "double") -> dict[str, str]:
     """The model's generated C plus the parametric plant and the runner: file name -> text."""
+    from .estimator import estimator_design
     from .render import _tidy
 
     if built.design is None:
@@ -157,8 +160,10 @@ def generate_closed_loop(built: Built, scalar: str = "double") -> dict[str, str]
     env = environment()
     p = built.spec.name
     files = dict(generate(built, scalar=scalar))
-    v = dataclasses.replace(lower_plant(built, scalar),
-                            has_estimator=f"{p}_estimator.c" in files)
+    est = estimator_design(built) if f"{p}_estimator.c" in files else None
+    v = dataclasses.replace(lower_plant(built, scalar), has_estimator=est is not None,
+                            latency=est.latency if est else 0,
+                            est_substeps=est.substeps if est else 1)
     files[f"{p}_closed_loop.h"] = _tidy(env.get_template("closed_loop.h.j2").render(v=v))
     files[f"{p}_plant_param.c"] = _tidy(env.get_template("plant_param.c.j2").render(v=v))
     files[f"{p}_closed_loop.c"] = _tidy(env.get_template("closed_loop.c.j2").render(v=v))

@@ -60,7 +60,8 @@ class EstimatorDesign:
     """Numbers of one estimator: ``dt``, RK4 ``substeps`` per tick, per-state process noise
     (``process``, continuous, units/sqrt(s)) and ``initial`` standard deviations, per-output
     ``measurement`` standard deviations, ``H`` = dy/dx (sympy, NY x NX, parameters in), and
-    ``input_cov``, the covariance per tick of the actuator's noise through ``Bd`` (NX x NX)."""
+    ``input_cov``, the covariance per tick of the actuator's noise through ``Bd`` (NX x NX), and
+    ``latency``, the ticks of loop latency the firmware compensates (``control.estimator``)."""
 
     dt: float
     substeps: int
@@ -69,6 +70,7 @@ class EstimatorDesign:
     initial: np.ndarray
     H: sp.Matrix
     input_cov: np.ndarray
+    latency: int = 0
 
     @property
     def qd(self) -> np.ndarray:
@@ -130,8 +132,9 @@ def estimator_design(built: Built) -> EstimatorDesign | None:
     G = built.analysis.discrete.Bd if built.analysis.discrete is not None \
         else np.zeros((dm.nx, len(spec.inputs)))
     input_cov = G @ np.diag(unoise ** 2) @ G.T
+    latency = int(round((given.latency if given else 0.0) / dt))
     return EstimatorDesign(float(dt), int(substeps), process, measurement, initial, H,
-                           (input_cov + input_cov.T) / 2)
+                           (input_cov + input_cov.T) / 2, latency)
 
 
 class PyEstimator:

@@ -85,6 +85,15 @@ def output_coordinates(built: Built) -> list[int]:
     return out
 
 
+def compensated_ticks(design, delay_ticks: int, compensate_delay: bool) -> int:
+    """The delay the firmware compensates (``FW_DELAY_TICKS``): the model's
+    ``control.estimator.latency`` when it sets one, else the simulated plant's delay when the
+    firmware is told it."""
+    if design.latency:
+        return int(design.latency)
+    return int(delay_ticks) if compensate_delay else 0
+
+
 def glue_header(built: Built, x0, ticks: int, *, scalar: str = "float", substeps: int = 10,
                 noise_counts: float = 0.0, delay_ticks: int = 0, seed: int = 1,
                 compensate_delay: bool = True, pulley_radius: float = PULLEY_RADIUS,
@@ -95,8 +104,9 @@ def glue_header(built: Built, x0, ticks: int, *, scalar: str = "float", substeps
     ``delay_ticks``: actuator delay of the simulated plant (0 or 1 tick); with
     ``compensate_delay`` the firmware knows it (``FW_DELAY_TICKS``): its estimator predicts with
     the input that was applied over each tick and its controller acts on the estimate predicted
-    over the delay. ``substeps``: plant RK4 steps per tick; ``noise_counts``: std-dev of the
-    encoder noise in counts."""
+    over the delay. A model that sets ``control.estimator.latency`` fixes the delay the firmware
+    compensates to that (its design value), whatever the simulated plant's. ``substeps``: plant
+    RK4 steps per tick; ``noise_counts``: std-dev of the encoder noise in counts."""
     if delay_ticks not in (0, 1):
         raise ModelError("<command line>", 0, "--delay-ticks", f"{delay_ticks!r}: 0 or 1")
     if not (math.isfinite(noise_counts) and noise_counts >= 0):
@@ -137,7 +147,7 @@ def glue_header(built: Built, x0, ticks: int, *, scalar: str = "float", substeps
         f"#define MODEL_U_MIN {_arr(laws.u_min, scalar)}",
         f"#define MODEL_U_MAX {_arr(laws.u_max, scalar)}",
         "/* actuator delay the firmware compensates (ticks); RK4 steps per tick of prediction */",
-        f"#define FW_DELAY_TICKS {int(delay_ticks) if compensate_delay else 0}",
+        f"#define FW_DELAY_TICKS {compensated_ticks(design, delay_ticks, compensate_delay)}",
         f"#define FW_EST_SUBSTEPS {design.substeps}",
         f'#define FW_CSV_HEADER "{",".join(csv_columns(built))}"',
         "", "/* simulated HAL */",

@@ -15,6 +15,8 @@ from .spec import Balance, Control, Estimator, Swingup, Switch
 from .sym import LAW_NAMES, TIME, law_symbol, symbol, velocity_name
 
 METHODS = ("lqr", "dlqr", "place", "acker", "pid")
+#: control.estimator.latency, at most (ticks): the prediction runs this many RK4 steps
+MAX_LATENCY_TICKS = 64
 PID_GAINS = ("kp", "ki", "kd")
 SWINGUP_LAWS = {
     "collocated_pfl_pd": {"law", "coordinate", "target", "kp", "kd"},
@@ -202,7 +204,7 @@ class ControlReader:
         key = "control.estimator"
         raw = self.ld.mapping(key, raw if raw is not None else {},
                            {"process_noise", "measurement_noise", "initial_std", "substeps",
-                            "input_noise"})
+                            "input_noise", "latency"})
         if dt is None:
             raise self.ld.err(key, "an estimator needs control.sample_time")
 
@@ -247,5 +249,14 @@ class ControlReader:
             if u not in inputs:
                 raise self.ld.err(f"{key}.input_noise.{u}", f"'{u}' is not an input")
             unoise[u] = positive(x, f"{key}.input_noise.{u}")
+        latency = 0.0
+        if "latency" in raw:
+            k = f"{key}.latency"
+            latency = self.ld.number(raw["latency"], k)
+            ticks = latency / dt
+            if not (latency >= 0 and abs(ticks - round(ticks)) <= 1e-6 * max(1.0, ticks)):
+                raise self.ld.err(k, f"must be 0 or a whole number of sample times ({dt:g} s)")
+            if round(ticks) > MAX_LATENCY_TICKS:
+                raise self.ld.err(k, f"at most {MAX_LATENCY_TICKS} sample times")
         return Estimator(per_state("process_noise"), meas, per_state("initial_std"), substeps,
-                         unoise)
+                         unoise, latency)

@@ -110,7 +110,9 @@ class Estimator:
     ``process_noise`` and ``initial_std`` map state names, ``measurement_noise`` output
     indices, to standard deviations; ``substeps`` is the number of RK4 steps per tick;
     ``input_noise`` maps input names to the standard deviation of the actuator's noise (white,
-    held over each tick, in the input's units).
+    held over each tick, in the input's units); ``latency`` (s, a whole number of sample
+    times) is the loop latency the firmware compensates: the estimate is predicted that far
+    ahead with the commands still in flight before the controller acts on it.
     """
 
     process_noise: Mapping[str, float] = field(default_factory=dict)
@@ -118,6 +120,7 @@ class Estimator:
     initial_std: Mapping[str, float] = field(default_factory=dict)
     substeps: int | None = None
     input_noise: Mapping[str, float] = field(default_factory=dict)
+    latency: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,8 @@ from modelgen.closedloop import Disturbances, closed_loop
 from modelgen.numeric import NumericModel
 from modelgen.simulate import initial_state, python_loop, simulate
 from modelgen.sym import symbol
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _numeric_with(built_model, params):
@@ -229,20 +232,27 @@ def test_simulate_cli_warns_on_divergence(tmp_path, monkeypatch, capsys):
 
 class _EstimatedController:
     """The firmware's composition, written independently of the C runner: outputs of the
-    measured state -> generated estimator (with the last command) -> generated controller."""
+    measured state -> generated estimator (with the command of ``latency + 1`` ticks ago) ->
+    the estimate predicted ``latency`` ticks ahead with the commands since (RK4, ``substeps``
+    per tick of ``dt``) -> generated controller at ``t + latency dt``."""
 
-    def __init__(self, cm, x0):
+    def __init__(self, cm, x0, latency=0, substeps=1, dt=0.0):
         self.cm, self.est, self.ctl = cm, cm.estimator(), cm.controller()
         self.est.init(x0)
-        self.uprev = np.zeros(cm.nu)
+        self.uh = [np.zeros(cm.nu) for _ in range(latency + 1)]  # uh[d]: d + 1 ticks ago
+        self.latency, self.substeps, self.dt = latency, substeps, dt
         self.xhat = []
 
     def step(self, x, t):
-        y = self.cm.outputs(x, self.uprev)
-        xh, _ = self.est.step(y, self.uprev)
+        y = self.cm.outputs(x, self.uh[0])
+        xh, _ = self.est.step(y, self.uh[self.latency])
         self.xhat.append(xh.copy())
-        u, mode = self.ctl.step(xh, t)
-        self.uprev = u.copy()
+        xc = xh.copy()
+        for d in range(self.latency - 1, -1, -1):
+            for _ in range(self.substeps):
+                xc = self.cm.rk4_step(xc, self.uh[d], self.dt / self.substeps)
+        u, mode = self.ctl.step(xc, t + self.latency * self.dt)
+        self.uh = [u.copy()] + self.uh[:-1]
         return u, mode
 
 
@@ -261,6 +271,34 @@ def test_estimator_loop_equals_python_composition(built, name, duration, substep
     np.testing.assert_allclose(run.u, ref.u, rtol=0, atol=1e-9)
     np.testing.assert_allclose(run.xhat, np.array(comp.xhat), rtol=0, atol=1e-9)
     assert len(set(run.mode)) > 1  # it really swung up and switched on the estimate
+
+
+def test_estimator_loop_with_latency_equals_python_composition(tmp_path):
+    """``control.estimator.latency``: the runner's estimator configuration predicts the estimate
+    over it, as the firmware app does with FW_DELAY_TICKS; against the composition above."""
+    from modelgen.estimator import estimator_design
+    from modelgen.pipeline import build
+
+    text = (ROOT / "models" / "pendubot.yaml").read_text()
+    old = "    process_noise: {theta1_dot: 0.02, theta2_dot: 0.02}\n"
+    path = tmp_path / "pendubot.yaml"
+    path.write_text(text.replace(old, old + "    latency: 0.005\n"))
+    b = build(path)
+    d = estimator_design(b)
+    assert d.latency == 5
+    x0 = initial_state(b)
+    cm = build_c(b)
+    comp = _EstimatedController(cm, x0, latency=5, substeps=d.substeps, dt=d.dt)
+    ref = python_loop(b, x0, 2.0, cm.rk4_step, comp, substeps=2)
+    run = closed_loop(b, substeps=2).run(x0, 2.0, Disturbances(estimator=True))
+    np.testing.assert_array_equal(run.mode, ref.mode)
+    np.testing.assert_allclose(run.x, ref.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(run.xhat, np.array(comp.xhat), rtol=0, atol=1e-9)
+    assert len(set(run.mode)) > 1
+    # and the prediction matters: without it the same loop runs differently
+    nominal = build(ROOT / "models" / "pendubot.yaml")
+    other = closed_loop(nominal, substeps=2).run(x0, 2.0, Disturbances(estimator=True))
+    assert np.max(np.abs(other.u - run.u)) > 1e-3
 
 
 def test_estimator_loop_sees_only_the_outputs(built):

@@ -238,13 +238,14 @@ control:
 def test_estimator_key_sets_the_noise_levels() -> None:
     spec = load_text(BASE + "  estimator:\n    process_noise: {th_dot: 0.3}\n"
                      "    measurement_noise: 0.001\n    initial_std: [0.5, 2]\n    substeps: 4\n"
-                     "    input_noise: {u: 0.1}\n")
+                     "    input_noise: {u: 0.1}\n    latency: 0.02\n")
     est = spec.control.estimator
     assert est.process_noise == {"th_dot": 0.3}
     assert est.measurement_noise == {0: 0.001}
     assert est.initial_std == {"th": 0.5, "th_dot": 2.0}
     assert est.substeps == 4
     assert est.input_noise == {"u": 0.1}
+    assert est.latency == 0.02
 
 
 @pytest.mark.parametrize("tail, key", [
@@ -256,6 +257,9 @@ def test_estimator_key_sets_the_noise_levels() -> None:
     ("  estimator:\n    gain: 3\n", "control.estimator.gain"),
     ("  estimator:\n    input_noise: {th: 1}\n", "control.estimator.input_noise.th"),
     ("  estimator:\n    input_noise: {u: 0}\n", "control.estimator.input_noise.u"),
+    ("  estimator:\n    latency: 0.015\n", "control.estimator.latency"),
+    ("  estimator:\n    latency: -0.01\n", "control.estimator.latency"),
+    ("  estimator:\n    latency: 0.65\n", "control.estimator.latency"),
 ])
 def test_bad_estimator_key(tail: str, key: str) -> None:
     with pytest.raises(ModelError) as exc:

@@ -249,3 +249,26 @@ def test_outputs_must_be_encoder_coordinates(tmp_path: Path) -> None:
     with pytest.raises(ModelError) as exc:
         glue_header(b, np.zeros(b.derived.nx), 10)
     assert ": outputs.1: " in str(exc.value)
+
+
+def test_model_latency_sets_the_compensated_delay(tmp_path: Path) -> None:
+    """``control.estimator.latency``: the firmware compensates that many ticks whatever the
+    simulated plant's delay (0 or 1 otherwise, when told), and with 5 ms of it on a plant
+    without delay the pendubot still swings up and balances on the host."""
+    from modelgen.firmware import glue_header
+
+    require_gcc()
+    plain = built("pendubot")
+    x0 = np.zeros(plain.derived.nx)
+    assert "#define FW_DELAY_TICKS 0\n" in glue_header(plain, x0, 10)
+    assert "#define FW_DELAY_TICKS 1\n" in glue_header(plain, x0, 10, delay_ticks=1)
+    assert "#define FW_DELAY_TICKS 0\n" in glue_header(plain, x0, 10, delay_ticks=1,
+                                                       compensate_delay=False)
+    text = (ROOT / "models" / "pendubot.yaml").read_text()
+    old = "    process_noise: {theta1_dot: 0.02, theta2_dot: 0.02}\n"
+    model = tmp_path / "pendubot.yaml"
+    model.write_text(text.replace(old, old + "    latency: 0.005\n"))
+    b = build(model)
+    assert "#define FW_DELAY_TICKS 5\n" in glue_header(b, x0, 10, delay_ticks=1)
+    r = run_firmware(b, "host", DURATION["pendubot"], tmp_path / "fw")
+    assert_swings_up_within_limits("pendubot", r)

@@ -65,3 +65,10 @@ control:
   # (controller alone).
   switch:
     balance_when: cost < 500
+  # The generated EKF: the actuator's noise, 0.05 N std per tick, in its covariance through Bd at
+  # upright (control.estimator.input_noise), so that it follows a force kick in one or two ticks
+  # instead of several.  Robustness with the estimator (modelgen robustness): input noise 0.24 ->
+  # 0.38 (tuning seeds 1000+: 0.29 -> 0.43), at the price of M 1.00 -> 0.95 and m 1.00 -> 0.90;
+  # the mean is unchanged (0.890; 0.03 and 0.07 give the same), the lowest criterion higher.
+  estimator:
+    input_noise: {f: 0.05}

@@ -74,10 +74,38 @@ def _wrap_declaration(line: str) -> str:
     return "\n".join(out)
 
 
+_STATEMENT = re.compile(r"(\s*)([^=]*\S = )(.*;)")
+_BINARY = re.compile(r"(?= (?:[+-]|&&|\|\||\?|:) )")
+
+
+def _wrap_expression(line: str) -> str:
+    """An assignment longer than LINE_LENGTH, broken before its `` + ``, `` - ``, `` && ``,
+    `` || ``, `` ? `` and `` : `` (the operator starts the continuation line), continuations
+    aligned after ``= `` (or indented 8 more where the left side is long). Lines with a comment or a
+    preprocessor directive are left as they are; a single term longer than the line stays
+    whole."""
+    m = _STATEMENT.fullmatch(line)
+    if len(line) <= LINE_LENGTH or m is None or "/*" in line or line.lstrip().startswith("#"):
+        return line
+    indent, lhs, rhs = m.groups()
+    head = indent + lhs
+    cont = " " * len(head) if len(head) <= LINE_LENGTH // 2 else indent + " " * 8
+    pieces = _BINARY.split(rhs)
+    lines, cur = [], head + pieces[0]
+    for piece in pieces[1:]:
+        if len(cur) + len(piece) <= LINE_LENGTH:
+            cur += piece
+        else:
+            lines.append(cur)
+            cur = cont + piece.lstrip()
+    return "\n".join(lines + [cur])
+
+
 def _tidy(text: str) -> str:
-    """Long signatures and declarations wrapped at LINE_LENGTH, no trailing spaces, at most one
-    blank line in a row, one final newline."""
-    text = "\n".join(_wrap_declaration(_wrap_signature(line)) for line in text.split("\n"))
+    """Long signatures, declarations and printed assignments wrapped at LINE_LENGTH, no
+    trailing spaces, at most one blank line in a row, one final newline."""
+    text = "\n".join(_wrap_expression(_wrap_declaration(_wrap_signature(line)))
+                     for line in text.split("\n"))
     text = re.sub(r"[ \t]+\n", "\n", text)
     text = re.sub(r"\n{3,}", "\n\n", text)
     text = re.sub(r"\n\n(\s*\})", r"\n\1", text)

@@ -318,6 +318,23 @@ def test_date_patterns_catch_dates() -> None:
         assert not any(p.search(fine) for p in DATE_PATTERNS), fine
 
 
+def test_long_assignments_are_wrapped_without_changing_a_token() -> None:
+    """A printed sum longer than the line: broken before its operators, every line within
+    LINE_LENGTH, the tokens unchanged; short lines, comments and directives untouched."""
+    from modelgen.render import LINE_LENGTH, _tidy
+
+    terms = [f"{1000.0 + i}*x[{i % 4}]" for i in range(12)]
+    line = "        const double s0 = " + " + ".join(terms) + " - 2.5*t0;"
+    assert len(line) > LINE_LENGTH
+    wrapped = _tidy(line).rstrip("\n").split("\n")
+    assert len(wrapped) > 1 and all(len(w) <= LINE_LENGTH for w in wrapped)
+    assert all(w.lstrip().startswith(("+ ", "- ")) for w in wrapped[1:])
+    assert " ".join(" ".join(wrapped).split()) == " ".join(line.split())
+    for keep in ("    y = a + b;", "#define M_LONG " + " + ".join(terms),
+                 "    z = " + " + ".join(terms) + "; /* a comment */"):
+        assert _tidy(keep) == keep + "\n"
+
+
 # -- packaging -------------------------------------------------------------------------------
 def _template_names() -> set[str]:
     from importlib.resources import files

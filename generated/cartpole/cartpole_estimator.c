@@ -178,12 +178,18 @@ static int cartpole_predict(cartpole_estimator *e, const cartpole_real u[])
         T[15] = Phi[12]*e->P[12] + Phi[13]*e->P[13] + Phi[14]*e->P[14] + Phi[15]*e->P[15];
     }
     {   /* P = T Phi' + Qd: one triangle, mirrored */
-        const cartpole_real s0 = Phi[0]*T[4] + Phi[1]*T[5] + Phi[2]*T[6] + Phi[3]*T[7] + 3.5849893963891617e-09;
-        const cartpole_real s1 = Phi[0]*T[8] + Phi[1]*T[9] + Phi[2]*T[10] + Phi[3]*T[11] - 5.0148635508171737e-11;
-        const cartpole_real s2 = Phi[4]*T[8] + Phi[5]*T[9] + Phi[6]*T[10] + Phi[7]*T[11] - 1.0027318262177995e-08;
-        const cartpole_real s3 = Phi[0]*T[12] + Phi[1]*T[13] + Phi[2]*T[14] + Phi[3]*T[15] - 1.0029611662136494e-08;
-        const cartpole_real s4 = Phi[4]*T[12] + Phi[5]*T[13] + Phi[6]*T[14] + Phi[7]*T[15] - 2.005440570081049e-06;
-        const cartpole_real s5 = Phi[8]*T[12] + Phi[9]*T[13] + Phi[10]*T[14] + Phi[11]*T[15] + 2.8053111756366678e-08;
+        const cartpole_real s0 = Phi[0]*T[4] + Phi[1]*T[5] + Phi[2]*T[6] + Phi[3]*T[7]
+                                 + 3.5849893963891617e-09;
+        const cartpole_real s1 = Phi[0]*T[8] + Phi[1]*T[9] + Phi[2]*T[10] + Phi[3]*T[11]
+                                 - 5.0148635508171737e-11;
+        const cartpole_real s2 = Phi[4]*T[8] + Phi[5]*T[9] + Phi[6]*T[10] + Phi[7]*T[11]
+                                 - 1.0027318262177995e-08;
+        const cartpole_real s3 = Phi[0]*T[12] + Phi[1]*T[13] + Phi[2]*T[14] + Phi[3]*T[15]
+                                 - 1.0029611662136494e-08;
+        const cartpole_real s4 = Phi[4]*T[12] + Phi[5]*T[13] + Phi[6]*T[14] + Phi[7]*T[15]
+                                 - 2.005440570081049e-06;
+        const cartpole_real s5 = Phi[8]*T[12] + Phi[9]*T[13] + Phi[10]*T[14] + Phi[11]*T[15]
+                                 + 2.8053111756366678e-08;
         e->P[0] = Phi[0]*T[0] + Phi[1]*T[1] + Phi[2]*T[2] + Phi[3]*T[3] + 1.0017929253050469e-08;
         e->P[4] = s0;
         e->P[1] = s0;
@@ -192,14 +198,16 @@ static int cartpole_predict(cartpole_estimator *e, const cartpole_real u[])
         e->P[2] = s1;
         e->P[9] = s2;
         e->P[6] = s2;
-        e->P[10] = Phi[8]*T[8] + Phi[9]*T[9] + Phi[10]*T[10] + Phi[11]*T[11] + 1.0140267173219782e-08;
+        e->P[10] = Phi[8]*T[8] + Phi[9]*T[9] + Phi[10]*T[10] + Phi[11]*T[11]
+                   + 1.0140267173219782e-08;
         e->P[12] = s3;
         e->P[3] = s3;
         e->P[13] = s4;
         e->P[7] = s4;
         e->P[14] = s5;
         e->P[11] = s5;
-        e->P[15] = Phi[12]*T[12] + Phi[13]*T[13] + Phi[14]*T[14] + Phi[15]*T[15] + 5.650557774498682e-06;
+        e->P[15] = Phi[12]*T[12] + Phi[13]*T[13] + Phi[14]*T[14] + Phi[15]*T[15]
+                   + 5.650557774498682e-06;
     }
     return 1;
 }
@@ -319,7 +327,8 @@ int cartpole_estimator_step(cartpole_estimator *e, const cartpole_real y[], cons
         status |= CARTPOLE_EST_REJECTED;
     }
     if (ok) {
-        ok = cartpole_all_finite(e->x, CARTPOLE_NX) && cartpole_all_finite(e->P, CARTPOLE_NX * CARTPOLE_NX);
+        ok = cartpole_all_finite(e->x, CARTPOLE_NX)
+             && cartpole_all_finite(e->P, CARTPOLE_NX * CARTPOLE_NX);
         for (i = 0; i < CARTPOLE_NX; ++i) {
             ok = ok && e->P[i * CARTPOLE_NX + i] > 0.0;
         }

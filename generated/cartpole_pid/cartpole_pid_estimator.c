@@ -323,7 +323,8 @@ int cartpole_pid_estimator_step(cartpole_pid_estimator *e, const cartpole_pid_re
         status |= CARTPOLE_PID_EST_REJECTED;
     }
     if (ok) {
-        ok = cartpole_pid_all_finite(e->x, CARTPOLE_PID_NX) && cartpole_pid_all_finite(e->P, CARTPOLE_PID_NX * CARTPOLE_PID_NX);
+        ok = cartpole_pid_all_finite(e->x, CARTPOLE_PID_NX)
+             && cartpole_pid_all_finite(e->P, CARTPOLE_PID_NX * CARTPOLE_PID_NX);
         for (i = 0; i < CARTPOLE_PID_NX; ++i) {
             ok = ok && e->P[i * CARTPOLE_PID_NX + i] > 0.0;
         }

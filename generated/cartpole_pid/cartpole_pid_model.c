@@ -175,7 +175,8 @@ cartpole_pid_real cartpole_pid_energy(const cartpole_pid_real x[])
     cartpole_pid_real e;
     const cartpole_pid_real t0 = cos(x[2]);
     const cartpole_pid_real t1 = 0.03894*t0;
-    e = 0.3820014*t0 + 0.5*x[3]*(x[1]*t1 + 0.0139251*x[3]) + 0.5*x[1]*(x[3]*t1 + 0.6990000000000001*x[1]);
+    e = 0.3820014*t0 + 0.5*x[3]*(x[1]*t1 + 0.0139251*x[3]) + 0.5*x[1]*(x[3]*t1
+        + 0.6990000000000001*x[1]);
 
     return e;
 }

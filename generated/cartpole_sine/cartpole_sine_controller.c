@@ -118,7 +118,8 @@ int cartpole_sine_controller_step(cartpole_sine_controller *c, const cartpole_si
                                   cartpole_sine_real t, cartpole_sine_real u[])
 {
     int i;
-    int mode = cartpole_sine_state_ok(x) ? cartpole_sine_select_mode(x, t) : CARTPOLE_SINE_MODE_FAULT;
+    int mode = cartpole_sine_state_ok(x) ? cartpole_sine_select_mode(x, t)
+               : CARTPOLE_SINE_MODE_FAULT;
     switch (mode) {
     case CARTPOLE_SINE_MODE_BALANCE:
         if (!cartpole_sine_balance(c, x, t, u) || !cartpole_sine_all_finite(u, CARTPOLE_SINE_NU)) {

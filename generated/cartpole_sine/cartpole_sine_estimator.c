@@ -324,7 +324,8 @@ int cartpole_sine_estimator_step(cartpole_sine_estimator *e, const cartpole_sine
         status |= CARTPOLE_SINE_EST_REJECTED;
     }
     if (ok) {
-        ok = cartpole_sine_all_finite(e->x, CARTPOLE_SINE_NX) && cartpole_sine_all_finite(e->P, CARTPOLE_SINE_NX * CARTPOLE_SINE_NX);
+        ok = cartpole_sine_all_finite(e->x, CARTPOLE_SINE_NX)
+             && cartpole_sine_all_finite(e->P, CARTPOLE_SINE_NX * CARTPOLE_SINE_NX);
         for (i = 0; i < CARTPOLE_SINE_NX; ++i) {
             ok = ok && e->P[i * CARTPOLE_SINE_NX + i] > 0.0;
         }

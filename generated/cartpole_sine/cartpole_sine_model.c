@@ -176,7 +176,8 @@ cartpole_sine_real cartpole_sine_energy(const cartpole_sine_real x[])
     cartpole_sine_real e;
     const cartpole_sine_real t0 = cos(x[2]);
     const cartpole_sine_real t1 = 0.03894*t0;
-    e = 0.3820014*t0 + 0.5*x[3]*(x[1]*t1 + 0.0139251*x[3]) + 0.5*x[1]*(x[3]*t1 + 0.6990000000000001*x[1]);
+    e = 0.3820014*t0 + 0.5*x[3]*(x[1]*t1 + 0.0139251*x[3]) + 0.5*x[1]*(x[3]*t1
+        + 0.6990000000000001*x[1]);
 
     return e;
 }

@@ -111,7 +111,8 @@ int cartpole_steps_controller_step(cartpole_steps_controller *c, const cartpole_
                                    cartpole_steps_real t, cartpole_steps_real u[])
 {
     int i;
-    int mode = cartpole_steps_state_ok(x) ? cartpole_steps_select_mode(x, t) : CARTPOLE_STEPS_MODE_FAULT;
+    int mode = cartpole_steps_state_ok(x) ? cartpole_steps_select_mode(x, t)
+               : CARTPOLE_STEPS_MODE_FAULT;
     switch (mode) {
     case CARTPOLE_STEPS_MODE_BALANCE:
         if (!cartpole_steps_balance(c, x, t, u) || !cartpole_steps_all_finite(u, CARTPOLE_STEPS_NU)) {

@@ -324,7 +324,8 @@ int cartpole_steps_estimator_step(cartpole_steps_estimator *e, const cartpole_st
         status |= CARTPOLE_STEPS_EST_REJECTED;
     }
     if (ok) {
-        ok = cartpole_steps_all_finite(e->x, CARTPOLE_STEPS_NX) && cartpole_steps_all_finite(e->P, CARTPOLE_STEPS_NX * CARTPOLE_STEPS_NX);
+        ok = cartpole_steps_all_finite(e->x, CARTPOLE_STEPS_NX)
+             && cartpole_steps_all_finite(e->P, CARTPOLE_STEPS_NX * CARTPOLE_STEPS_NX);
         for (i = 0; i < CARTPOLE_STEPS_NX; ++i) {
             ok = ok && e->P[i * CARTPOLE_STEPS_NX + i] > 0.0;
         }

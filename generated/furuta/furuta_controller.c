@@ -114,7 +114,9 @@ static int furuta_swingup(const furuta_real x[], furuta_real t, furuta_real u[])
 {
     (void)t; /* not needed by this model */
     const furuta_real t0 = cos(x[1]);
-    const furuta_real t1 = 3.4905660377358494*x[0] + 0.1757603773584906*x[2] + 479.9528301886793*(0.02545695*t0 - 0.00021628375*x[3]*x[3] + 0.035639729999999994)*furuta_sign(x[3]*t0);
+    const furuta_real t1 = 3.4905660377358494*x[0] + 0.1757603773584906*x[2]
+                           + 479.9528301886793*(0.02545695*t0 - 0.00021628375*x[3]*x[3]
+                           + 0.035639729999999994)*furuta_sign(x[3]*t0);
     u[0] = (t1 == 0.0 ? 1.0 : -t1);
 
     return 1;

@@ -161,59 +161,97 @@ static int furuta_predict(furuta_estimator *e, const furuta_real u[])
         return 0;
     }
     {   /* T = Phi P */
-        T[0] = Phi[0]*e->P[0] + Phi[1]*e->P[5] + Phi[2]*e->P[10] + Phi[3]*e->P[15] + Phi[4]*e->P[20];
-        T[1] = Phi[0]*e->P[5] + Phi[1]*e->P[6] + Phi[2]*e->P[11] + Phi[3]*e->P[16] + Phi[4]*e->P[21];
-        T[2] = Phi[0]*e->P[10] + Phi[1]*e->P[11] + Phi[2]*e->P[12] + Phi[3]*e->P[17] + Phi[4]*e->P[22];
-        T[3] = Phi[0]*e->P[15] + Phi[1]*e->P[16] + Phi[2]*e->P[17] + Phi[3]*e->P[18] + Phi[4]*e->P[23];
-        T[4] = Phi[0]*e->P[20] + Phi[1]*e->P[21] + Phi[2]*e->P[22] + Phi[3]*e->P[23] + Phi[4]*e->P[24];
-        T[5] = Phi[5]*e->P[0] + Phi[6]*e->P[5] + Phi[7]*e->P[10] + Phi[8]*e->P[15] + Phi[9]*e->P[20];
-        T[6] = Phi[5]*e->P[5] + Phi[6]*e->P[6] + Phi[7]*e->P[11] + Phi[8]*e->P[16] + Phi[9]*e->P[21];
-        T[7] = Phi[5]*e->P[10] + Phi[6]*e->P[11] + Phi[7]*e->P[12] + Phi[8]*e->P[17] + Phi[9]*e->P[22];
-        T[8] = Phi[5]*e->P[15] + Phi[6]*e->P[16] + Phi[7]*e->P[17] + Phi[8]*e->P[18] + Phi[9]*e->P[23];
-        T[9] = Phi[5]*e->P[20] + Phi[6]*e->P[21] + Phi[7]*e->P[22] + Phi[8]*e->P[23] + Phi[9]*e->P[24];
-        T[10] = Phi[10]*e->P[0] + Phi[11]*e->P[5] + Phi[12]*e->P[10] + Phi[13]*e->P[15] + Phi[14]*e->P[20];
-        T[11] = Phi[10]*e->P[5] + Phi[11]*e->P[6] + Phi[12]*e->P[11] + Phi[13]*e->P[16] + Phi[14]*e->P[21];
-        T[12] = Phi[10]*e->P[10] + Phi[11]*e->P[11] + Phi[12]*e->P[12] + Phi[13]*e->P[17] + Phi[14]*e->P[22];
-        T[13] = Phi[10]*e->P[15] + Phi[11]*e->P[16] + Phi[12]*e->P[17] + Phi[13]*e->P[18] + Phi[14]*e->P[23];
-        T[14] = Phi[10]*e->P[20] + Phi[11]*e->P[21] + Phi[12]*e->P[22] + Phi[13]*e->P[23] + Phi[14]*e->P[24];
-        T[15] = Phi[15]*e->P[0] + Phi[16]*e->P[5] + Phi[17]*e->P[10] + Phi[18]*e->P[15] + Phi[19]*e->P[20];
-        T[16] = Phi[15]*e->P[5] + Phi[16]*e->P[6] + Phi[17]*e->P[11] + Phi[18]*e->P[16] + Phi[19]*e->P[21];
-        T[17] = Phi[15]*e->P[10] + Phi[16]*e->P[11] + Phi[17]*e->P[12] + Phi[18]*e->P[17] + Phi[19]*e->P[22];
-        T[18] = Phi[15]*e->P[15] + Phi[16]*e->P[16] + Phi[17]*e->P[17] + Phi[18]*e->P[18] + Phi[19]*e->P[23];
-        T[19] = Phi[15]*e->P[20] + Phi[16]*e->P[21] + Phi[17]*e->P[22] + Phi[18]*e->P[23] + Phi[19]*e->P[24];
-        T[20] = Phi[20]*e->P[0] + Phi[21]*e->P[5] + Phi[22]*e->P[10] + Phi[23]*e->P[15] + Phi[24]*e->P[20];
-        T[21] = Phi[20]*e->P[5] + Phi[21]*e->P[6] + Phi[22]*e->P[11] + Phi[23]*e->P[16] + Phi[24]*e->P[21];
-        T[22] = Phi[20]*e->P[10] + Phi[21]*e->P[11] + Phi[22]*e->P[12] + Phi[23]*e->P[17] + Phi[24]*e->P[22];
-        T[23] = Phi[20]*e->P[15] + Phi[21]*e->P[16] + Phi[22]*e->P[17] + Phi[23]*e->P[18] + Phi[24]*e->P[23];
-        T[24] = Phi[20]*e->P[20] + Phi[21]*e->P[21] + Phi[22]*e->P[22] + Phi[23]*e->P[23] + Phi[24]*e->P[24];
+        T[0] = Phi[0]*e->P[0] + Phi[1]*e->P[5] + Phi[2]*e->P[10] + Phi[3]*e->P[15]
+               + Phi[4]*e->P[20];
+        T[1] = Phi[0]*e->P[5] + Phi[1]*e->P[6] + Phi[2]*e->P[11] + Phi[3]*e->P[16]
+               + Phi[4]*e->P[21];
+        T[2] = Phi[0]*e->P[10] + Phi[1]*e->P[11] + Phi[2]*e->P[12] + Phi[3]*e->P[17]
+               + Phi[4]*e->P[22];
+        T[3] = Phi[0]*e->P[15] + Phi[1]*e->P[16] + Phi[2]*e->P[17] + Phi[3]*e->P[18]
+               + Phi[4]*e->P[23];
+        T[4] = Phi[0]*e->P[20] + Phi[1]*e->P[21] + Phi[2]*e->P[22] + Phi[3]*e->P[23]
+               + Phi[4]*e->P[24];
+        T[5] = Phi[5]*e->P[0] + Phi[6]*e->P[5] + Phi[7]*e->P[10] + Phi[8]*e->P[15]
+               + Phi[9]*e->P[20];
+        T[6] = Phi[5]*e->P[5] + Phi[6]*e->P[6] + Phi[7]*e->P[11] + Phi[8]*e->P[16]
+               + Phi[9]*e->P[21];
+        T[7] = Phi[5]*e->P[10] + Phi[6]*e->P[11] + Phi[7]*e->P[12] + Phi[8]*e->P[17]
+               + Phi[9]*e->P[22];
+        T[8] = Phi[5]*e->P[15] + Phi[6]*e->P[16] + Phi[7]*e->P[17] + Phi[8]*e->P[18]
+               + Phi[9]*e->P[23];
+        T[9] = Phi[5]*e->P[20] + Phi[6]*e->P[21] + Phi[7]*e->P[22] + Phi[8]*e->P[23]
+               + Phi[9]*e->P[24];
+        T[10] = Phi[10]*e->P[0] + Phi[11]*e->P[5] + Phi[12]*e->P[10] + Phi[13]*e->P[15]
+                + Phi[14]*e->P[20];
+        T[11] = Phi[10]*e->P[5] + Phi[11]*e->P[6] + Phi[12]*e->P[11] + Phi[13]*e->P[16]
+                + Phi[14]*e->P[21];
+        T[12] = Phi[10]*e->P[10] + Phi[11]*e->P[11] + Phi[12]*e->P[12] + Phi[13]*e->P[17]
+                + Phi[14]*e->P[22];
+        T[13] = Phi[10]*e->P[15] + Phi[11]*e->P[16] + Phi[12]*e->P[17] + Phi[13]*e->P[18]
+                + Phi[14]*e->P[23];
+        T[14] = Phi[10]*e->P[20] + Phi[11]*e->P[21] + Phi[12]*e->P[22] + Phi[13]*e->P[23]
+                + Phi[14]*e->P[24];
+        T[15] = Phi[15]*e->P[0] + Phi[16]*e->P[5] + Phi[17]*e->P[10] + Phi[18]*e->P[15]
+                + Phi[19]*e->P[20];
+        T[16] = Phi[15]*e->P[5] + Phi[16]*e->P[6] + Phi[17]*e->P[11] + Phi[18]*e->P[16]
+                + Phi[19]*e->P[21];
+        T[17] = Phi[15]*e->P[10] + Phi[16]*e->P[11] + Phi[17]*e->P[12] + Phi[18]*e->P[17]
+                + Phi[19]*e->P[22];
+        T[18] = Phi[15]*e->P[15] + Phi[16]*e->P[16] + Phi[17]*e->P[17] + Phi[18]*e->P[18]
+                + Phi[19]*e->P[23];
+        T[19] = Phi[15]*e->P[20] + Phi[16]*e->P[21] + Phi[17]*e->P[22] + Phi[18]*e->P[23]
+                + Phi[19]*e->P[24];
+        T[20] = Phi[20]*e->P[0] + Phi[21]*e->P[5] + Phi[22]*e->P[10] + Phi[23]*e->P[15]
+                + Phi[24]*e->P[20];
+        T[21] = Phi[20]*e->P[5] + Phi[21]*e->P[6] + Phi[22]*e->P[11] + Phi[23]*e->P[16]
+                + Phi[24]*e->P[21];
+        T[22] = Phi[20]*e->P[10] + Phi[21]*e->P[11] + Phi[22]*e->P[12] + Phi[23]*e->P[17]
+                + Phi[24]*e->P[22];
+        T[23] = Phi[20]*e->P[15] + Phi[21]*e->P[16] + Phi[22]*e->P[17] + Phi[23]*e->P[18]
+                + Phi[24]*e->P[23];
+        T[24] = Phi[20]*e->P[20] + Phi[21]*e->P[21] + Phi[22]*e->P[22] + Phi[23]*e->P[23]
+                + Phi[24]*e->P[24];
     }
     {   /* P = T Phi' + Qd: one triangle, mirrored */
         const furuta_real s0 = Phi[0]*T[5] + Phi[1]*T[6] + Phi[2]*T[7] + Phi[3]*T[8] + Phi[4]*T[9];
-        const furuta_real s1 = Phi[0]*T[10] + Phi[1]*T[11] + Phi[2]*T[12] + Phi[3]*T[13] + Phi[4]*T[14];
-        const furuta_real s2 = Phi[5]*T[10] + Phi[6]*T[11] + Phi[7]*T[12] + Phi[8]*T[13] + Phi[9]*T[14];
-        const furuta_real s3 = Phi[0]*T[15] + Phi[1]*T[16] + Phi[2]*T[17] + Phi[3]*T[18] + Phi[4]*T[19];
-        const furuta_real s4 = Phi[5]*T[15] + Phi[6]*T[16] + Phi[7]*T[17] + Phi[8]*T[18] + Phi[9]*T[19];
-        const furuta_real s5 = Phi[10]*T[15] + Phi[11]*T[16] + Phi[12]*T[17] + Phi[13]*T[18] + Phi[14]*T[19];
-        const furuta_real s6 = Phi[0]*T[20] + Phi[1]*T[21] + Phi[2]*T[22] + Phi[3]*T[23] + Phi[4]*T[24];
-        const furuta_real s7 = Phi[5]*T[20] + Phi[6]*T[21] + Phi[7]*T[22] + Phi[8]*T[23] + Phi[9]*T[24];
-        const furuta_real s8 = Phi[10]*T[20] + Phi[11]*T[21] + Phi[12]*T[22] + Phi[13]*T[23] + Phi[14]*T[24];
-        const furuta_real s9 = Phi[15]*T[20] + Phi[16]*T[21] + Phi[17]*T[22] + Phi[18]*T[23] + Phi[19]*T[24];
-        e->P[0] = Phi[0]*T[0] + Phi[1]*T[1] + Phi[2]*T[2] + Phi[3]*T[3] + Phi[4]*T[4] + 6.666666666666667e-09;
+        const furuta_real s1 = Phi[0]*T[10] + Phi[1]*T[11] + Phi[2]*T[12] + Phi[3]*T[13]
+                               + Phi[4]*T[14];
+        const furuta_real s2 = Phi[5]*T[10] + Phi[6]*T[11] + Phi[7]*T[12] + Phi[8]*T[13]
+                               + Phi[9]*T[14];
+        const furuta_real s3 = Phi[0]*T[15] + Phi[1]*T[16] + Phi[2]*T[17] + Phi[3]*T[18]
+                               + Phi[4]*T[19];
+        const furuta_real s4 = Phi[5]*T[15] + Phi[6]*T[16] + Phi[7]*T[17] + Phi[8]*T[18]
+                               + Phi[9]*T[19];
+        const furuta_real s5 = Phi[10]*T[15] + Phi[11]*T[16] + Phi[12]*T[17] + Phi[13]*T[18]
+                               + Phi[14]*T[19];
+        const furuta_real s6 = Phi[0]*T[20] + Phi[1]*T[21] + Phi[2]*T[22] + Phi[3]*T[23]
+                               + Phi[4]*T[24];
+        const furuta_real s7 = Phi[5]*T[20] + Phi[6]*T[21] + Phi[7]*T[22] + Phi[8]*T[23]
+                               + Phi[9]*T[24];
+        const furuta_real s8 = Phi[10]*T[20] + Phi[11]*T[21] + Phi[12]*T[22] + Phi[13]*T[23]
+                               + Phi[14]*T[24];
+        const furuta_real s9 = Phi[15]*T[20] + Phi[16]*T[21] + Phi[17]*T[22] + Phi[18]*T[23]
+                               + Phi[19]*T[24];
+        e->P[0] = Phi[0]*T[0] + Phi[1]*T[1] + Phi[2]*T[2] + Phi[3]*T[3] + Phi[4]*T[4]
+                  + 6.666666666666667e-09;
         e->P[5] = s0;
         e->P[1] = s0;
-        e->P[6] = Phi[5]*T[5] + Phi[6]*T[6] + Phi[7]*T[7] + Phi[8]*T[8] + Phi[9]*T[9] + 6.666666666666667e-09;
+        e->P[6] = Phi[5]*T[5] + Phi[6]*T[6] + Phi[7]*T[7] + Phi[8]*T[8] + Phi[9]*T[9]
+                  + 6.666666666666667e-09;
         e->P[10] = s1;
         e->P[2] = s1;
         e->P[11] = s2;
         e->P[7] = s2;
-        e->P[12] = Phi[10]*T[10] + Phi[11]*T[11] + Phi[12]*T[12] + Phi[13]*T[13] + Phi[14]*T[14] + 1.666666666666667e-05;
+        e->P[12] = Phi[10]*T[10] + Phi[11]*T[11] + Phi[12]*T[12] + Phi[13]*T[13] + Phi[14]*T[14]
+                   + 1.666666666666667e-05;
         e->P[15] = s3;
         e->P[3] = s3;
         e->P[16] = s4;
         e->P[8] = s4;
         e->P[17] = s5;
         e->P[13] = s5;
-        e->P[18] = Phi[15]*T[15] + Phi[16]*T[16] + Phi[17]*T[17] + Phi[18]*T[18] + Phi[19]*T[19] + 1.666666666666667e-05;
+        e->P[18] = Phi[15]*T[15] + Phi[16]*T[16] + Phi[17]*T[17] + Phi[18]*T[18] + Phi[19]*T[19]
+                   + 1.666666666666667e-05;
         e->P[20] = s6;
         e->P[4] = s6;
         e->P[21] = s7;
@@ -222,7 +260,8 @@ static int furuta_predict(furuta_estimator *e, const furuta_real u[])
         e->P[14] = s8;
         e->P[23] = s9;
         e->P[19] = s9;
-        e->P[24] = Phi[20]*T[20] + Phi[21]*T[21] + Phi[22]*T[22] + Phi[23]*T[23] + Phi[24]*T[24] + 0.0016666666666666668;
+        e->P[24] = Phi[20]*T[20] + Phi[21]*T[21] + Phi[22]*T[22] + Phi[23]*T[23] + Phi[24]*T[24]
+                   + 0.0016666666666666668;
     }
     return 1;
 }

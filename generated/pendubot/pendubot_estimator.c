@@ -191,14 +191,16 @@ static int pendubot_predict(pendubot_estimator *e, const pendubot_real u[])
         e->P[2] = s1;
         e->P[9] = s2;
         e->P[6] = s2;
-        e->P[10] = Phi[8]*T[8] + Phi[9]*T[9] + Phi[10]*T[10] + Phi[11]*T[11] + 4.0000000000000003e-07;
+        e->P[10] = Phi[8]*T[8] + Phi[9]*T[9] + Phi[10]*T[10] + Phi[11]*T[11]
+                   + 4.0000000000000003e-07;
         e->P[12] = s3;
         e->P[3] = s3;
         e->P[13] = s4;
         e->P[7] = s4;
         e->P[14] = s5;
         e->P[11] = s5;
-        e->P[15] = Phi[12]*T[12] + Phi[13]*T[13] + Phi[14]*T[14] + Phi[15]*T[15] + 4.0000000000000003e-07;
+        e->P[15] = Phi[12]*T[12] + Phi[13]*T[13] + Phi[14]*T[14] + Phi[15]*T[15]
+                   + 4.0000000000000003e-07;
     }
     return 1;
 }
@@ -318,7 +320,8 @@ int pendubot_estimator_step(pendubot_estimator *e, const pendubot_real y[], cons
         status |= PENDUBOT_EST_REJECTED;
     }
     if (ok) {
-        ok = pendubot_all_finite(e->x, PENDUBOT_NX) && pendubot_all_finite(e->P, PENDUBOT_NX * PENDUBOT_NX);
+        ok = pendubot_all_finite(e->x, PENDUBOT_NX)
+             && pendubot_all_finite(e->P, PENDUBOT_NX * PENDUBOT_NX);
         for (i = 0; i < PENDUBOT_NX; ++i) {
             ok = ok && e->P[i * PENDUBOT_NX + i] > 0.0;
         }

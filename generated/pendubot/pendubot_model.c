@@ -47,7 +47,8 @@ void pendubot_dynamics(const pendubot_real x[], const pendubot_real u[], pendubo
     M[1] = t1;
     M[2] = t1;
     M[3] = 0.00029964;
-    rhs[0] = -0.12141171*t2 + 0.028537600000000007*t3*t4 + 0.000978432*x[2]*x[3]*t4 - t5 + x[3]*x[3]*t6 + u[0];
+    rhs[0] = -0.12141171*t2 + 0.028537600000000007*t3*t4 + 0.000978432*x[2]*x[3]*t4 - t5
+             + x[3]*x[3]*t6 + u[0];
     rhs[1] = 0.028537600000000007*t3*t4 - t5 - x[2]*x[2]*t6;
 
     pendubot_ldl_factor(M);
@@ -75,7 +76,8 @@ void pendubot_bias(const pendubot_real x[], pendubot_real h[])
     const pendubot_real t2 = 0.028537600000000007*t1*sin(x[0]);
     const pendubot_real t3 = cos(x[1]);
     const pendubot_real t4 = 0.000489216*t1;
-    h[0] = 0.028537600000000007*t0*t3 + 0.12141171*t0 - 0.000978432*x[2]*x[3]*t1 - t2 - x[3]*x[3]*t4;
+    h[0] = 0.028537600000000007*t0*t3 + 0.12141171*t0 - 0.000978432*x[2]*x[3]*t1 - t2
+           - x[3]*x[3]*t4;
     h[1] = 0.028537600000000007*t0*t3 - t2 + x[2]*x[2]*t4;
 }
 
@@ -107,7 +109,8 @@ void pendubot_jacobian(const pendubot_real x[], const pendubot_real u[], pendubo
     M[1] = t1;
     M[2] = t1;
     M[3] = 0.00029964;
-    rhs[0] = -0.12141171*t2 + 0.028537600000000007*t3*t4 + 0.000978432*x[2]*x[3]*t4 - t5 + x[3]*x[3]*t6 + u[0];
+    rhs[0] = -0.12141171*t2 + 0.028537600000000007*t3*t4 + 0.000978432*x[2]*x[3]*t4 - t5
+             + x[3]*x[3]*t6 + u[0];
     rhs[1] = 0.028537600000000007*t3*t4 - t5 - x[2]*x[2]*t6;
 
     pendubot_ldl_factor(M);
@@ -192,7 +195,9 @@ pendubot_real pendubot_energy(const pendubot_real x[])
     const pendubot_real t0 = sin(x[0]);
     const pendubot_real t1 = cos(x[1]);
     const pendubot_real t2 = 0.000489216*t1 + 0.00029964;
-    e = 0.028537600000000007*t0*t1 + 0.12141171*t0 + 0.5*x[2]*(x[3]*t2 + x[2]*(0.000978432*t1 + 0.002196192995)) + 0.5*x[3]*(x[2]*t2 + 0.00029964*x[3]) + 0.028537600000000007*cos(x[0])*sin(x[1]);
+    e = 0.028537600000000007*t0*t1 + 0.12141171*t0 + 0.5*x[2]*(x[3]*t2 + x[2]*(0.000978432*t1
+        + 0.002196192995)) + 0.5*x[3]*(x[2]*t2 + 0.00029964*x[3])
+        + 0.028537600000000007*cos(x[0])*sin(x[1]);
 
     return e;
 }

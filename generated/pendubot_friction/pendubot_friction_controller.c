@@ -111,7 +111,8 @@ int pendubot_friction_controller_step(pendubot_friction_controller *c,
                                       pendubot_friction_real u[])
 {
     int i;
-    int mode = pendubot_friction_state_ok(x) ? pendubot_friction_select_mode(x, t) : PENDUBOT_FRICTION_MODE_FAULT;
+    int mode = pendubot_friction_state_ok(x) ? pendubot_friction_select_mode(x, t)
+               : PENDUBOT_FRICTION_MODE_FAULT;
     switch (mode) {
     case PENDUBOT_FRICTION_MODE_BALANCE:
         if (!pendubot_friction_balance(c, x, t, u) || !pendubot_friction_all_finite(u, PENDUBOT_FRICTION_NU)) {

@@ -186,7 +186,8 @@ static int pendubot_friction_predict(pendubot_friction_estimator *e,
         const pendubot_friction_real s2 = Phi[4]*T[8] + Phi[5]*T[9] + Phi[6]*T[10] + Phi[7]*T[11];
         const pendubot_friction_real s3 = Phi[0]*T[12] + Phi[1]*T[13] + Phi[2]*T[14] + Phi[3]*T[15];
         const pendubot_friction_real s4 = Phi[4]*T[12] + Phi[5]*T[13] + Phi[6]*T[14] + Phi[7]*T[15];
-        const pendubot_friction_real s5 = Phi[8]*T[12] + Phi[9]*T[13] + Phi[10]*T[14] + Phi[11]*T[15];
+        const pendubot_friction_real s5 = Phi[8]*T[12] + Phi[9]*T[13] + Phi[10]*T[14]
+                                          + Phi[11]*T[15];
         e->P[0] = Phi[0]*T[0] + Phi[1]*T[1] + Phi[2]*T[2] + Phi[3]*T[3] + 1e-09;
         e->P[4] = s0;
         e->P[1] = s0;
@@ -328,7 +329,8 @@ int pendubot_friction_estimator_step(pendubot_friction_estimator *e,
         status |= PENDUBOT_FRICTION_EST_REJECTED;
     }
     if (ok) {
-        ok = pendubot_friction_all_finite(e->x, PENDUBOT_FRICTION_NX) && pendubot_friction_all_finite(e->P, PENDUBOT_FRICTION_NX * PENDUBOT_FRICTION_NX);
+        ok = pendubot_friction_all_finite(e->x, PENDUBOT_FRICTION_NX)
+             && pendubot_friction_all_finite(e->P, PENDUBOT_FRICTION_NX * PENDUBOT_FRICTION_NX);
         for (i = 0; i < PENDUBOT_FRICTION_NX; ++i) {
             ok = ok && e->P[i * PENDUBOT_FRICTION_NX + i] > 0.0;
         }

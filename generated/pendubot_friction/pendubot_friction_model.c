@@ -49,7 +49,8 @@ void pendubot_friction_dynamics(const pendubot_friction_real x[], const pendubot
     M[1] = t1;
     M[2] = t1;
     M[3] = 0.00029964;
-    rhs[0] = -0.12141171*t2 + 0.028537600000000007*t3*t4 + 0.000978432*x[2]*x[3]*t4 - t5 + x[3]*x[3]*t6 + u[0] - 0.007*x[2];
+    rhs[0] = -0.12141171*t2 + 0.028537600000000007*t3*t4 + 0.000978432*x[2]*x[3]*t4 - t5
+             + x[3]*x[3]*t6 + u[0] - 0.007*x[2];
     rhs[1] = 0.028537600000000007*t3*t4 - t5 - x[2]*x[2]*t6 - 0.002*x[3];
 
     pendubot_friction_ldl_factor(M);
@@ -77,7 +78,8 @@ void pendubot_friction_bias(const pendubot_friction_real x[], pendubot_friction_
     const pendubot_friction_real t2 = 0.028537600000000007*t1*sin(x[0]);
     const pendubot_friction_real t3 = cos(x[1]);
     const pendubot_friction_real t4 = 0.000489216*t1;
-    h[0] = 0.028537600000000007*t0*t3 + 0.12141171*t0 - 0.000978432*x[2]*x[3]*t1 - t2 - x[3]*x[3]*t4 + 0.007*x[2];
+    h[0] = 0.028537600000000007*t0*t3 + 0.12141171*t0 - 0.000978432*x[2]*x[3]*t1 - t2 - x[3]*x[3]*t4
+           + 0.007*x[2];
     h[1] = 0.028537600000000007*t0*t3 - t2 + x[2]*x[2]*t4 + 0.002*x[3];
 }
 
@@ -110,7 +112,8 @@ void pendubot_friction_jacobian(const pendubot_friction_real x[], const pendubot
     M[1] = t1;
     M[2] = t1;
     M[3] = 0.00029964;
-    rhs[0] = -0.12141171*t2 + 0.028537600000000007*t3*t4 + 0.000978432*x[2]*x[3]*t4 - t5 + x[3]*x[3]*t6 + u[0] - 0.007*x[2];
+    rhs[0] = -0.12141171*t2 + 0.028537600000000007*t3*t4 + 0.000978432*x[2]*x[3]*t4 - t5
+             + x[3]*x[3]*t6 + u[0] - 0.007*x[2];
     rhs[1] = 0.028537600000000007*t3*t4 - t5 - x[2]*x[2]*t6 - 0.002*x[3];
 
     pendubot_friction_ldl_factor(M);
@@ -119,7 +122,8 @@ void pendubot_friction_jacobian(const pendubot_friction_real x[], const pendubot
     const pendubot_friction_real s0 = sin(x[0]);
         const pendubot_friction_real s1 = cos(x[1]);
         const pendubot_friction_real s2 = sin(x[1]);
-        const pendubot_friction_real s3 = 0.028537600000000007*s0*s1 + 0.028537600000000007*s2*cos(x[0]);
+        const pendubot_friction_real s3 = 0.028537600000000007*s0*s1
+                                          + 0.028537600000000007*s2*cos(x[0]);
         const pendubot_friction_real s4 = 0.000489216*s1;
         const pendubot_friction_real s5 = 0.000489216*s2;
         const pendubot_friction_real s6 = 0.000978432*s2;
@@ -199,7 +203,9 @@ pendubot_friction_real pendubot_friction_energy(const pendubot_friction_real x[]
     const pendubot_friction_real t0 = sin(x[0]);
     const pendubot_friction_real t1 = cos(x[1]);
     const pendubot_friction_real t2 = 0.000489216*t1 + 0.00029964;
-    e = 0.028537600000000007*t0*t1 + 0.12141171*t0 + 0.5*x[2]*(x[3]*t2 + x[2]*(0.000978432*t1 + 0.002196192995)) + 0.5*x[3]*(x[2]*t2 + 0.00029964*x[3]) + 0.028537600000000007*cos(x[0])*sin(x[1]);
+    e = 0.028537600000000007*t0*t1 + 0.12141171*t0 + 0.5*x[2]*(x[3]*t2 + x[2]*(0.000978432*t1
+        + 0.002196192995)) + 0.5*x[3]*(x[2]*t2 + 0.00029964*x[3])
+        + 0.028537600000000007*cos(x[0])*sin(x[1]);
 
     return e;
 }

@@ -70,14 +70,16 @@ static int pendubot_report_select_mode(const pendubot_report_real x[], pendubot_
     int flag;
     (void)t;
     {
-        flag = (fabs(pendubot_report_wrap(x[0] - 1.5707963267948966)) < 0.3839724354387525 ? 1.0 : 0.0);
+        flag = (fabs(pendubot_report_wrap(x[0] - 1.5707963267948966)) < 0.3839724354387525 ? 1.0
+               : 0.0);
     }
     if (flag) {
         return PENDUBOT_REPORT_MODE_BALANCE;
     }
 
     {
-        flag = (fabs(pendubot_report_wrap(x[0] - 1.5707963267948966)) < 0.4014257279586958 ? 1.0 : 0.0);
+        flag = (fabs(pendubot_report_wrap(x[0] - 1.5707963267948966)) < 0.4014257279586958 ? 1.0
+               : 0.0);
     }
     if (flag) {
         return PENDUBOT_REPORT_MODE_COAST;
@@ -123,7 +125,8 @@ static int pendubot_report_swingup(const pendubot_report_real x[], pendubot_repo
         {
             (void)t; /* not needed by this model */
             const pendubot_report_real t0 = cos(x[1]);
-            g[0] = 0.000978432*t0 - (1.6326792150580696*t0 + 1.0)*(0.000489216*t0 + 0.00029964) + 0.0030115529949999997;
+            g[0] = 0.000978432*t0 - (1.6326792150580696*t0 + 1.0)*(0.000489216*t0 + 0.00029964)
+                   + 0.0030115529949999997;
         }
         if (!(g[0] >= 1.9131802001261507e-09)) {
             return 0;
@@ -136,7 +139,9 @@ static int pendubot_report_swingup(const pendubot_report_real x[], pendubot_repo
     const pendubot_report_real t3 = cos(x[1]);
     const pendubot_report_real t4 = 0.000489216*t1;
     const pendubot_report_real t5 = 1.6326792150580696*t3 + 1.0;
-    u[0] = 0.028537600000000003*t0*t3 + 0.12141171*t0 - t2 - (2.0*x[2]*x[3] + x[3]*x[3])*t4 - (0.028537600000000003*t0*t3 - t2 + x[2]*x[2]*t4)*t5 + (0.000978432*t3 - (0.000489216*t3 + 0.00029964)*t5 + 0.0030115529949999997)*(-90.0*x[0] - 12.0*x[2] + 141.3716694115407);
+    u[0] = 0.028537600000000003*t0*t3 + 0.12141171*t0 - t2 - (2.0*x[2]*x[3] + x[3]*x[3])*t4
+           - (0.028537600000000003*t0*t3 - t2 + x[2]*x[2]*t4)*t5 + (0.000978432*t3 - (0.000489216*t3
+           + 0.00029964)*t5 + 0.0030115529949999997)*(-90.0*x[0] - 12.0*x[2] + 141.3716694115407);
 
     return 1;
 }
@@ -150,7 +155,8 @@ int pendubot_report_controller_step(pendubot_report_controller *c, const pendubo
                                     pendubot_report_real t, pendubot_report_real u[])
 {
     int i;
-    int mode = pendubot_report_state_ok(x) ? pendubot_report_select_mode(x, t) : PENDUBOT_REPORT_MODE_FAULT;
+    int mode = pendubot_report_state_ok(x) ? pendubot_report_select_mode(x, t)
+               : PENDUBOT_REPORT_MODE_FAULT;
     switch (mode) {
     case PENDUBOT_REPORT_MODE_BALANCE:
         if (!pendubot_report_balance(c, x, t, u) || !pendubot_report_all_finite(u, PENDUBOT_REPORT_NU)) {

@@ -324,7 +324,8 @@ int pendubot_report_estimator_step(pendubot_report_estimator *e, const pendubot_
         status |= PENDUBOT_REPORT_EST_REJECTED;
     }
     if (ok) {
-        ok = pendubot_report_all_finite(e->x, PENDUBOT_REPORT_NX) && pendubot_report_all_finite(e->P, PENDUBOT_REPORT_NX * PENDUBOT_REPORT_NX);
+        ok = pendubot_report_all_finite(e->x, PENDUBOT_REPORT_NX)
+             && pendubot_report_all_finite(e->P, PENDUBOT_REPORT_NX * PENDUBOT_REPORT_NX);
         for (i = 0; i < PENDUBOT_REPORT_NX; ++i) {
             ok = ok && e->P[i * PENDUBOT_REPORT_NX + i] > 0.0;
         }

@@ -48,7 +48,8 @@ void pendubot_report_dynamics(const pendubot_report_real x[], const pendubot_rep
     M[1] = t1;
     M[2] = t1;
     M[3] = 0.00029964;
-    rhs[0] = -0.12141171*t2 + 0.028537600000000003*t3*t4 - t5 + (2.0*x[2]*x[3] + x[3]*x[3])*t6 + u[0];
+    rhs[0] = -0.12141171*t2 + 0.028537600000000003*t3*t4 - t5 + (2.0*x[2]*x[3] + x[3]*x[3])*t6
+             + u[0];
     rhs[1] = 0.028537600000000003*t3*t4 - t5 - x[2]*x[2]*t6;
 
     pendubot_report_ldl_factor(M);
@@ -109,7 +110,8 @@ void pendubot_report_jacobian(const pendubot_report_real x[], const pendubot_rep
     M[1] = t1;
     M[2] = t1;
     M[3] = 0.00029964;
-    rhs[0] = -0.12141171*t2 + 0.028537600000000003*t3*t4 - t5 + (2.0*x[2]*x[3] + x[3]*x[3])*t6 + u[0];
+    rhs[0] = -0.12141171*t2 + 0.028537600000000003*t3*t4 - t5 + (2.0*x[2]*x[3] + x[3]*x[3])*t6
+             + u[0];
     rhs[1] = 0.028537600000000003*t3*t4 - t5 - x[2]*x[2]*t6;
 
     pendubot_report_ldl_factor(M);
@@ -118,7 +120,8 @@ void pendubot_report_jacobian(const pendubot_report_real x[], const pendubot_rep
     const pendubot_report_real s0 = sin(x[0]);
         const pendubot_report_real s1 = cos(x[1]);
         const pendubot_report_real s2 = sin(x[1]);
-        const pendubot_report_real s3 = 0.028537600000000003*s0*s1 + 0.028537600000000003*s2*cos(x[0]);
+        const pendubot_report_real s3 = 0.028537600000000003*s0*s1
+                                        + 0.028537600000000003*s2*cos(x[0]);
         const pendubot_report_real s4 = 2.0*x[2];
         const pendubot_report_real s5 = 0.000489216*s1;
         const pendubot_report_real s6 = 0.000489216*s2;
@@ -197,7 +200,9 @@ pendubot_report_real pendubot_report_energy(const pendubot_report_real x[])
     const pendubot_report_real t0 = sin(x[0]);
     const pendubot_report_real t1 = cos(x[1]);
     const pendubot_report_real t2 = 0.000489216*t1 + 0.00029964;
-    e = 0.028537600000000007*t0*t1 + 0.12141171*t0 + 0.5*x[2]*(x[3]*t2 + x[2]*(0.000978432*t1 + 0.0030115529949999997)) + 0.5*x[3]*(x[2]*t2 + 0.00029964*x[3]) + 0.028537600000000007*cos(x[0])*sin(x[1]);
+    e = 0.028537600000000007*t0*t1 + 0.12141171*t0 + 0.5*x[2]*(x[3]*t2 + x[2]*(0.000978432*t1
+        + 0.0030115529949999997)) + 0.5*x[3]*(x[2]*t2 + 0.00029964*x[3])
+        + 0.028537600000000007*cos(x[0])*sin(x[1]);
 
     return e;
 }

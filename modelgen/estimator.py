@@ -52,6 +52,8 @@ LINEAR_STD = 2 * math.pi * PULLEY_RADIUS / COUNTS_PER_REV / math.sqrt(12)
 PROCESS_STD = {"coordinate": 1e-3, "velocity": 2e-3, "extra": 0.5}
 INITIAL_STD = {"coordinate": 0.1, "velocity": 1.0, "extra": 1.0}
 RK4_REACH = 2.5
+#: largest variance the printed covariance algebra may hold (float's range is 3.4e38)
+MAX_VARIANCE = 1e30
 STATUS_OK, STATUS_REJECTED, STATUS_RESET = 0, 1, 2
 
 
@@ -133,6 +135,9 @@ def estimator_design(built: Built) -> EstimatorDesign | None:
         else np.zeros((dm.nx, len(spec.inputs)))
     input_cov = G @ np.diag(unoise ** 2) @ G.T
     latency = int(round((given.latency if given else 0.0) / dt))
+    if not np.all(np.abs(input_cov) <= MAX_VARIANCE):
+        raise spec.source.error("control.estimator.input_noise",
+                                f"its variance per tick through Bd exceeds {MAX_VARIANCE:g}")
     return EstimatorDesign(float(dt), int(substeps), process, measurement, initial, H,
                            (input_cov + input_cov.T) / 2, latency)
 

@@ -17,6 +17,8 @@ from .sym import LAW_NAMES, TIME, law_symbol, symbol, velocity_name
 METHODS = ("lqr", "dlqr", "place", "acker", "pid")
 #: control.estimator.latency, at most (ticks): the prediction runs this many RK4 steps
 MAX_LATENCY_TICKS = 64
+#: control.estimator's standard deviations, at most: their variances must print as float
+MAX_STD = 1e6
 PID_GAINS = ("kp", "ki", "kd")
 SWINGUP_LAWS = {
     "collocated_pfl_pd": {"law", "coordinate", "target", "kp", "kd"},
@@ -210,8 +212,9 @@ class ControlReader:
 
         def positive(v: Any, k: str) -> float:
             x = self.ld.number(v, k)
-            if not x > 0:
-                raise self.ld.err(k, "must be a positive standard deviation")
+            if not 0 < x <= MAX_STD:
+                raise self.ld.err(k, "must be a positive standard deviation of at most "
+                                     f"{MAX_STD:g}")
             return x
 
         def per_state(k: str) -> dict[str, float]:

@@ -258,6 +258,8 @@ def test_estimator_key_sets_the_noise_levels() -> None:
     ("  estimator:\n    input_noise: {th: 1}\n", "control.estimator.input_noise.th"),
     ("  estimator:\n    input_noise: {u: 0}\n", "control.estimator.input_noise.u"),
     ("  estimator:\n    latency: 0.015\n", "control.estimator.latency"),
+    ("  estimator:\n    process_noise: {th: 1e7}\n", "control.estimator.process_noise.th"),
+    ("  estimator:\n    initial_std: [1, 1e300]\n", "control.estimator.initial_std.1"),
     ("  estimator:\n    latency: -0.01\n", "control.estimator.latency"),
     ("  estimator:\n    latency: 0.65\n", "control.estimator.latency"),
 ])
@@ -265,6 +267,20 @@ def test_bad_estimator_key(tail: str, key: str) -> None:
     with pytest.raises(ModelError) as exc:
         load_text(BASE + tail, "m.yaml")
     assert f": {key}: " in str(exc.value)
+
+
+def test_input_noise_whose_variance_overflows_is_refused(tmp_path: Path) -> None:
+    """An actuator noise that Bd turns into a variance beyond what float prints (a 1e-20 kg
+    pendulum): one located error, not a C file with an out-of-range literal."""
+    from modelgen.pipeline import build
+
+    text = BASE.replace("m: 1.0", "m: 1e-20") + (
+        "  estimator:\n    input_noise: {u: 1}\nequilibria:\n  down: {th: 0}\n")
+    path = tmp_path / "m.yaml"
+    path.write_text(text)
+    with pytest.raises(ModelError) as exc:
+        estimator_design(build(path))
+    assert ": control.estimator.input_noise: " in str(exc.value)
 
 
 def test_estimator_needs_a_sample_time() -> None:

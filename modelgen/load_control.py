@@ -19,6 +19,8 @@ METHODS = ("lqr", "dlqr", "place", "acker", "pid")
 MAX_LATENCY_TICKS = 64
 #: control.estimator's standard deviations, at most: their variances must print as float
 MAX_STD = 1e6
+#: control.sample_time, s: a microsecond to a minute
+MIN_SAMPLE_TIME, MAX_SAMPLE_TIME = 1e-6, 60.0
 PID_GAINS = ("kp", "ki", "kd")
 SWINGUP_LAWS = {
     "collocated_pfl_pd": {"law", "coordinate", "target", "kp", "kd"},
@@ -39,8 +41,9 @@ class ControlReader:
         dt = None
         if "sample_time" in raw:
             dt = self.ld.number(raw["sample_time"], "control.sample_time")
-            if dt <= 0:
-                raise self.ld.err("control.sample_time", "must be positive")
+            if not MIN_SAMPLE_TIME <= dt <= MAX_SAMPLE_TIME:
+                raise self.ld.err("control.sample_time", f"must be from {MIN_SAMPLE_TIME:g} to "
+                                                         f"{MAX_SAMPLE_TIME:g} s")
         limits = {}
         for u, v in self.ld.mapping("control.limits", raw.get("limits", {})).items():
             key = f"control.limits.{u}"

@@ -64,19 +64,25 @@ class CBlock:
     ops: OpCount
 
 
+#: largest finite float (FLT_MAX)
+FLOAT_MAX = 3.4028234663852886e38
+
+
 def c_literal(value: float, scalar: str) -> str:
     """Exact C literal: ``repr`` of the double (``2.0``, ``1e-05``), ``f``-suffixed for float.
 
     Raises
     ------
     ValueError
-        For a non-finite value or an unknown scalar type.
+        For a non-finite value, one beyond float's range in float, or an unknown scalar type.
     """
     if scalar not in _MANTISSA:
         raise ValueError(f"scalar must be 'double' or 'float', not {scalar!r}")
     v = float(value)
     if not math.isfinite(v):
         raise ValueError(f"cannot print non-finite literal {v!r}")
+    if scalar == "float" and abs(v) > FLOAT_MAX:
+        raise ValueError(f"the constant {v!r} is beyond float's range")
     return repr(v) + ("f" if scalar == "float" else "")
 
 

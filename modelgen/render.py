@@ -11,6 +11,7 @@ import re
 
 import jinja2
 
+from .errors import ModelError
 from .lower import lower_controller, lower_estimator, lower_header, lower_model
 from .pipeline import Built
 from .printing import CBlock, c_literal
@@ -113,7 +114,22 @@ def _tidy(text: str) -> str:
 
 
 def generate(built: Built, scalar: str = "double") -> dict[str, str]:
-    """All C files of ``built``: file name -> text."""
+    """All C files of ``built``: file name -> text.
+
+    Raises
+    ------
+    ModelError
+        When a constant of the model cannot be printed in ``scalar`` (beyond float's range, or
+        not finite once derived): one line at the model file, key ``--scalar``.
+    """
+    try:
+        return _generate(built, scalar)
+    except ValueError as exc:
+        raise ModelError(built.spec.source.file, 0, "--scalar",
+                         f"cannot print the C in {scalar}: {exc}") from None
+
+
+def _generate(built: Built, scalar: str) -> dict[str, str]:
     env = environment()
     p = built.spec.name
     header = lower_header(built, scalar)

@@ -351,6 +351,10 @@ CASES = [
     ),
     Case("R_zero", "cartpole", "    R: 1", "    R: 0", "control.balance.R", "    R:"),
     Case("R_negative", "pendulum", "    R: 1", "    R: -2", "control.balance.R", "    R:"),
+    Case("sample_time_huge", "cartpole", "  sample_time: 0.01", "  sample_time: 1e300",
+         "control.sample_time", "  sample_time:", "from 1e-06 to 60 s"),
+    Case("sample_time_zero", "cartpole", "  sample_time: 0.01", "  sample_time: 0",
+         "control.sample_time", "  sample_time:", "from 1e-06 to 60 s"),
     Case(
         "dlqr_without_sample_time",
         "cartpole",

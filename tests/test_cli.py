@@ -131,3 +131,18 @@ def test_free_text_cannot_leave_its_c_comment(tmp_path, capsys):
                     str(folder / "cartpole_model.c"), "-o", str(obj)], check=True)
     syms = subprocess.run(["nm", str(obj)], capture_output=True, text=True, check=True).stdout
     assert "pwned" not in syms
+
+
+def test_constant_beyond_float_is_one_error_line(tmp_path, capsys):
+    """A model number that fits in double but not in float (a 1e300 gain) with --scalar float:
+    one located line, exit 2, nothing written; in double the same model derives."""
+    text = (ROOT / "models" / "pendubot.yaml").read_text().replace("kp: 75", "kp: 1e300")
+    model = tmp_path / "pendubot.yaml"
+    model.write_text(text)
+    out = tmp_path / "out"
+    assert main(["derive", str(model), "--scalar", "float", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: {model}:0: --scalar: ")
+    assert "beyond float's range" in err[0]
+    assert not out.exists()
+    assert main(["derive", str(model), "--out", str(out)]) == 0

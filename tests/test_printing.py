@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from modelgen.printing import CBlock, c_literal, print_block
+from modelgen.printing import FLOAT_MAX, CBlock, c_literal, print_block
 from modelgen.sym import sat, step, symbol, wrap
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -134,7 +134,11 @@ def test_literals_round_trip_exactly() -> None:
         s = c_literal(v, "double")
         assert float(s) == v and math.copysign(1, float(s)) == math.copysign(1, v)
         assert re.fullmatch(r"-?\d+(\.\d*)?(e[+-]\d+)?", s) and ("." in s or "e" in s)
-        assert c_literal(v, "float") == s + "f"
+        if abs(v) <= FLOAT_MAX:
+            assert c_literal(v, "float") == s + "f"
+        else:  # it would not compile (-Werror=overflow): refused
+            with pytest.raises(ValueError, match="beyond float's range"):
+                c_literal(v, "float")
     assert [c_literal(v, "double") for v in (2, 0.0555, 1e-5)] == ["2.0", "0.0555", "1e-05"]
     assert c_literal(2, "float") == "2.0f"
     for bad in (math.inf, math.nan):

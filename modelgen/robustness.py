@@ -213,16 +213,27 @@ def input_noise_bound(built: Built, hold: float = HOLD_TIME,
     ``(2 Phi(VELOCITY_TOL / (|Bd[v, j]| sigma)) - 1)^N``. This returns, per input ``j`` alone,
     the ``sigma`` that makes that ``probability`` for its most sensitive velocity ``v``: an upper
     bound on what any causal controller can hold (other velocities, plant steps between samples
-    and a longer hold only make it harder).
+    and a longer hold only make it harder). A model without a sample time is taken at the
+    sweep's 0.01 s; an input that does not reach any velocity within one period has no such
+    bound, and its sweep goes up to its limit (1 where unlimited) instead.
     """
+    import control
     from scipy.stats import norm
 
     dm, disc = built.derived, built.analysis.discrete
+    if disc is not None:
+        dt, Bd = disc.dt, disc.Bd
+    else:
+        dt = float(built.spec.control.sample_time or 0.01)
+        lin = built.analysis.linearization
+        Bd = np.asarray(control.c2d(control.ss(lin.A, lin.B, np.eye(dm.nx), 0), dt).B)
     vel = [dm.states.index(v) for v in dm.qd]
-    n = max(1, int(round(hold / disc.dt)))
+    n = max(1, int(round(hold / dt)))
     c = float(norm.ppf((1.0 + probability ** (1.0 / n)) / 2.0))
-    kick = np.max(np.abs(disc.Bd[vel, :]), axis=0)
-    return VELOCITY_TOL / (c * kick)
+    kick = np.max(np.abs(Bd[vel, :]), axis=0)
+    with np.errstate(divide="ignore"):
+        bound = VELOCITY_TOL / (c * kick)
+    return np.where(kick > 0, bound, input_limits(built))
 
 
 def success(built: Built, run: LoopRun,

@@ -63,6 +63,20 @@ def test_input_noise_bound_is_where_an_ideal_controller_holds_half_the_time(buil
     assert held[1] < 0.01
 
 
+def test_input_noise_bound_without_a_kick_falls_back_to_the_limit(built):
+    """An input that reaches no velocity within one period has no finite bound: its sweep
+    goes to its limit instead (never an infinite noise)."""
+    import dataclasses
+
+    b = built("cartpole")
+    disc = dataclasses.replace(b.analysis.discrete, Bd=np.zeros_like(b.analysis.discrete.Bd))
+    flat = dataclasses.replace(b, analysis=dataclasses.replace(b.analysis, discrete=disc))
+    assert input_noise_bound(flat) == pytest.approx([5.0])
+    # without a sample time the bound is taken at the sweep's 0.01 s: cart-pole's own
+    loose = dataclasses.replace(b, analysis=dataclasses.replace(b.analysis, discrete=None))
+    assert input_noise_bound(loose) == pytest.approx(input_noise_bound(b), rel=1e-9)
+
+
 def test_no_controller_beats_the_bound(built):
     """The generated controller, on its own plant, at twice the bound: the velocities leave
     the criterion's 0.1 (as the bound says any controller's must); at a tenth of it, it holds."""

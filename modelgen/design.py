@@ -117,6 +117,10 @@ def _cost_to_go(spec: ModelSpec, A, B, K, Q, R, discrete: bool) -> np.ndarray:
     ``cost`` as an LQR has (for the LQR's own K this S is the Riccati solution)."""
     Acl = A - B @ K
     W = Q + K.T @ R @ K
+    eig = np.linalg.eigvals(Acl)
+    if (np.max(np.abs(eig)) >= 1.0) if discrete else (np.max(eig.real) >= 0.0):
+        raise spec.source.error("control.balance.poles",
+                                "the placed loop is not stable: it has no finite cost-to-go")
     if discrete:
         S = scipy.linalg.solve_discrete_lyapunov(Acl.T, W)
     else:

@@ -324,6 +324,18 @@ def test_placed_gain_cost_to_go_is_the_riccati_solution(tmp_path, q1, q2, r):
     np.testing.assert_allclose(g.S, [[b_ * c_ / r, b_], [b_, c_]], rtol=1e-9)
 
 
+def test_unstable_placed_gain_has_no_cost_to_go(tmp_path):
+    """Poles placed in the right half-plane with Q and R: refused at the poles (no finite
+    cost-to-go), not a cost-to-go that is not one."""
+    from modelgen.errors import ModelError
+
+    text = DOUBLE_INTEGRATOR + ("      balance: {equilibrium: origin, method: place, "
+                                "poles: [1, -2], Q: [1, 1], R: 1}\n")
+    with pytest.raises(ModelError) as exc:
+        build(write_model(tmp_path, "double_integrator", text))
+    assert ": control.balance.poles: the placed loop is not stable" in str(exc.value)
+
+
 def test_cost_without_a_cost_to_go_is_refused(tmp_path):
     """``cost`` in a switch of a placed gain without Q and R: one located error, not a cost
     read as 0 (which made ``cost < c`` always true)."""

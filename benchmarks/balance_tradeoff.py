@@ -41,8 +41,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from modelgen.analysis import zoh  # noqa: E402
 from modelgen.pipeline import build  # noqa: E402
-from modelgen.robustness import DELAY, PENDUBOT_MU, sweep  # noqa: E402
+from modelgen.robustness import DELAY, joint_friction_mu, sweep  # noqa: E402
 
 STEPS = 21
 
@@ -52,14 +53,13 @@ def friction_plants(built, fractions) -> list[tuple[np.ndarray, np.ndarray]]:
     dm, lin = built.derived, built.analysis.linearization
     dt = float(built.spec.control.sample_time)
     minv = np.linalg.inv(built.numeric.mass_matrix(lin.x))
-    mu = np.array([PENDUBOT_MU[min(i, 1)] for i in range(dm.nq)])
+    mu = joint_friction_mu(built)
     vel = [dm.states.index(v) for v in dm.qd]
     out = []
     for f in fractions:
         A = lin.A.copy()
         A[np.ix_(vel, vel)] -= minv @ np.diag(f * mu)
-        sysd = control.c2d(control.ss(A, lin.B, np.eye(dm.nx), 0), dt, method="zoh")
-        out.append((np.asarray(sysd.A), np.asarray(sysd.B)))
+        out.append(zoh(A, lin.B, dt))
     return out
 
 

@@ -68,6 +68,12 @@ def obsv_rank(A: np.ndarray, C: np.ndarray) -> int:
     return int(np.linalg.matrix_rank(control.obsv(A, C))) if C.size else 0
 
 
+def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad, Bd) of x' = A x + B u sampled at ``dt`` with the input held (python-control)."""
+    sysd = control.c2d(control.ss(A, B, np.eye(A.shape[0]), 0), dt, method="zoh")
+    return np.asarray(sysd.A), np.asarray(sysd.B)
+
+
 def equilibrium_point(spec: ModelSpec, dm: DerivedModel,
                       name: str) -> tuple[np.ndarray, np.ndarray]:
     """The state and input vectors of equilibrium ``name`` (unnamed entries are 0)."""
@@ -122,8 +128,7 @@ def analyse(spec: ModelSpec, dm: DerivedModel, model: NumericModel) -> Analysis:
     discrete = None
     dt = spec.control.sample_time
     if dt is not None and dm.nu:
-        sysd = control.c2d(control.ss(lin.A, lin.B, lin.C, lin.D), dt, method="zoh")
-        Ad, Bd = np.asarray(sysd.A), np.asarray(sysd.B)
+        Ad, Bd = zoh(lin.A, lin.B, dt)
         discrete = Discrete(dt, Ad, Bd, ctrb_rank(Ad, Bd), obsv_rank(Ad, lin.C))
     tfs = []
     for j, uname in enumerate(spec.inputs):

@@ -68,21 +68,28 @@ class CBlock:
 FLOAT_MAX = 3.4028234663852886e38
 
 
+class UnprintableNumber(ValueError):
+    """A constant of the model that has no C literal in the scalar type (not finite, not
+    real, or beyond float's range): the model's numbers, not the generator, are at fault."""
+
+
 def c_literal(value: float, scalar: str) -> str:
     """Exact C literal: ``repr`` of the double (``2.0``, ``1e-05``), ``f``-suffixed for float.
 
     Raises
     ------
+    UnprintableNumber
+        For a non-finite value, or one beyond float's range in float.
     ValueError
-        For a non-finite value, one beyond float's range in float, or an unknown scalar type.
+        For an unknown scalar type.
     """
     if scalar not in _MANTISSA:
         raise ValueError(f"scalar must be 'double' or 'float', not {scalar!r}")
     v = float(value)
     if not math.isfinite(v):
-        raise ValueError(f"cannot print non-finite literal {v!r}")
+        raise UnprintableNumber(f"cannot print non-finite literal {v!r}")
     if scalar == "float" and abs(v) > FLOAT_MAX:
-        raise ValueError(f"the constant {v!r} is beyond float's range")
+        raise UnprintableNumber(f"the constant {v!r} is beyond float's range")
     return repr(v) + ("f" if scalar == "float" else "")
 
 
@@ -107,7 +114,7 @@ def _real(e: sp.Expr) -> sp.Float:
     if val.is_zero:  # evalf gives sympy's exact Zero for 0.0, 0*pi, sin(0), ...
         return sp.Float(0, 30)
     if not val.is_Float:
-        raise ValueError(f"cannot print non-real number {e}")
+        raise UnprintableNumber(f"cannot print non-real number {e}")
     return sp.Float(val, 30)
 
 

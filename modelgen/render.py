@@ -14,7 +14,7 @@ import jinja2
 from .errors import ModelError
 from .lower import lower_controller, lower_estimator, lower_header, lower_model
 from .pipeline import Built
-from .printing import CBlock, c_literal
+from .printing import CBlock, UnprintableNumber, c_literal
 
 
 def _mentioning(block: CBlock, name: str) -> bool:
@@ -124,7 +124,7 @@ def generate(built: Built, scalar: str = "double") -> dict[str, str]:
     """
     try:
         return _generate(built, scalar)
-    except ValueError as exc:
+    except UnprintableNumber as exc:
         raise ModelError(built.spec.source.file, 0, "--scalar",
                          f"cannot print the C in {scalar}: {exc}") from None
 

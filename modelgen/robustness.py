@@ -133,6 +133,12 @@ def plant_step_substeps(built: Built) -> int:
     return max(2, math.ceil(dt / PLANT_STEP - 1e-9))
 
 
+def joint_friction_mu(built: Built) -> np.ndarray:
+    """The top of the joint-friction sweep per coordinate: the pendubot's specified mu, the
+    first value on the first coordinate, the second on every other."""
+    return np.array([PENDUBOT_MU[min(i, 1)] for i in range(built.derived.nq)])
+
+
 def criteria(built: Built, steps: int = DEFAULT_STEPS, seed: int = 1) -> list[Criterion]:
     """The swept criteria of ``built`` (see the module docstring); the noise runs are seeded
     ``seed``, ``seed + 1``, ... in order."""
@@ -147,7 +153,7 @@ def criteria(built: Built, steps: int = DEFAULT_STEPS, seed: int = 1) -> list[Cr
         out.append(Criterion(name, "parameter", role, vals,
                              tuple(Disturbances(params={name: v}) for v in vals),
                              f"{role} {name} = {nominal:g} -25 %..+25 %"))
-    mu = np.array([PENDUBOT_MU[min(i, 1)] for i in range(dm.nq)])
+    mu = joint_friction_mu(built)
     frac = np.linspace(0.0, 1.0, steps)
     out.append(Criterion("joint friction", "friction", "fraction of mu", tuple(map(float, frac)),
                          tuple(Disturbances(friction=tuple(f * mu)) for f in frac),
@@ -217,8 +223,9 @@ def input_noise_bound(built: Built, hold: float = HOLD_TIME,
     sweep's 0.01 s; an input that does not reach any velocity within one period has no such
     bound, and its sweep goes up to its limit (1 where unlimited) instead.
     """
-    import control
     from scipy.stats import norm
+
+    from .analysis import zoh
 
     dm, disc = built.derived, built.analysis.discrete
     if disc is not None:
@@ -226,7 +233,7 @@ def input_noise_bound(built: Built, hold: float = HOLD_TIME,
     else:
         dt = float(built.spec.control.sample_time or 0.01)
         lin = built.analysis.linearization
-        Bd = np.asarray(control.c2d(control.ss(lin.A, lin.B, np.eye(dm.nx), 0), dt).B)
+        Bd = zoh(lin.A, lin.B, dt)[1]
     vel = [dm.states.index(v) for v in dm.qd]
     n = max(1, int(round(hold / dt)))
     c = float(norm.ppf((1.0 + probability ** (1.0 / n)) / 2.0))

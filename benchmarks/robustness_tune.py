@@ -129,17 +129,23 @@ def _s00(text: str, c: dict) -> float:
         return float(build(path).design.balance.S[0, 0])
 
 
+def _estimator_key(text: str, key: str, value: str) -> str:
+    """``control.estimator.<key>`` set to ``value`` (YAML text), replacing the key where the
+    estimator section has it, else adding it to the section (made at the end of the file, where
+    the seed models' control section ends, when there is none)."""
+    text = re.sub(rf"^    {key}: .*\n", "", text, flags=re.M)
+    block = re.search(r"^  estimator:\n(    .*\n)*", text, flags=re.M)
+    if block is None:
+        text = text.rstrip("\n") + "\n  estimator:\n"
+        block = re.search(r"^  estimator:\n(    .*\n)*", text, flags=re.M)
+    return text[:block.end()] + f"    {key}: {value}\n" + text[block.end():]
+
+
 def _estimator(text: str, velocities, pv: float) -> str:
     """``control.estimator.process_noise`` of the velocities set to ``pv`` (rad/s/sqrt(s)):
     how much the EKF trusts its nominal model against the measured outputs."""
-    body = ("  estimator:\n    process_noise: {"
-            + ", ".join(f"{v}: {_num(pv)}" for v in velocities) + "}\n")
-    if re.search(r"^  estimator:\n    process_noise: \{.*\}\n", text, flags=re.M):
-        return re.sub(r"^  estimator:\n    process_noise: \{.*\}\n", body, text, count=1,
-                      flags=re.M)
-    if not text.endswith("\n"):
-        text += "\n"
-    return text + body  # control is the last section of the model files
+    return _estimator_key(text, "process_noise",
+                          "{" + ", ".join(f"{v}: {_num(pv)}" for v in velocities) + "}")
 
 
 def apply_pendubot(text: str, c: dict) -> str:
@@ -392,14 +398,8 @@ def scan_pv(model: str, values: list[float]) -> None:
 
 
 def _latency(text: str, seconds: float) -> str:
-    """``control.estimator.latency`` set to ``seconds`` (after the process noise line, which
-    every seed model's estimator section has or gets)."""
-    text = re.sub(r"^    latency: .*\n", "", text, flags=re.M)
-    line = re.search(r"^  estimator:\n(    .*\n)*", text, flags=re.M)
-    if line is None:
-        text = text.rstrip("\n") + "\n  estimator:\n"
-        line = re.search(r"^  estimator:\n(    .*\n)*", text, flags=re.M)
-    return text[:line.end()] + f"    latency: {seconds!r}\n" + text[line.end():]
+    """``control.estimator.latency`` set to ``seconds``."""
+    return _estimator_key(text, "latency", repr(seconds))
 
 
 def scan_latency(model: str, values: list[float]) -> None:

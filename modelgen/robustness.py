@@ -27,6 +27,13 @@ Success: the state reaches, within 15 s, and then holds for 3 s every coordinate
 velocity below 0.1, in BALANCE mode, with the controller's input always within its limits, every
 linear coordinate (the cart) within 0.5 m, and no divergence. Score: the fraction of successes
 per criterion; the overall score is the mean of the criterion scores.
+
+Beside it, from the same runs, the score by the RealAIGym leaderboard's own success test
+(:func:`final_state_success`): only the *final* state counts, each coordinate within 0.35 rad
+(m) of upright and each velocity within 1.0 rad/s (its ``eps = [0.35, 0.35, 1.0, 1.0]`` with
+``check_only_final_state = True``), the input and rail limits as above. It is 7 to 10 times
+looser than the swing-up criterion and does not ask for a hold, so it is reported for comparison
+with that leaderboard's scores only; the swing-up criterion stays the score.
 """
 
 from __future__ import annotations
@@ -50,6 +57,7 @@ from .simulate import (
     HOLD_TIME,
     VELOCITY_TOL,
     Run,
+    balance_error,
     initial_state,
     position_tolerances,
     settle_time,
@@ -66,6 +74,8 @@ LAG = 0.02                                # s, top of the sweep
 DELAY = 0.04                              # s, top of the sweep
 PLANT_STEP = 0.5e-3                       # s, at most: the plant's RK4 step
 DEFAULT_STEPS = 21
+FINAL_POSITION_EPS = 0.35                 # rad (m), RealAIGym leaderboard: final state only
+FINAL_VELOCITY_EPS = 1.0                  # rad/s (m/s)
 
 
 @dataclass(frozen=True)
@@ -251,11 +261,33 @@ def success(built: Built, run: LoopRun,
     ts = settle_time(built, Run(run.t, run.x, run.u, run.mode),
                      position_tol=position_tolerances(built) if tol is None else tol)
     ok = ts is not None and ts <= SETTLE_WITHIN + 1e-9
+    return bool(ok and _within_limits(built, run)), ts
+
+
+def final_state_success(built: Built, run: LoopRun) -> bool:
+    """The RealAIGym leaderboard's success test (module docstring), for comparison: the last
+    state within ``FINAL_POSITION_EPS`` of upright on every coordinate and within
+    ``FINAL_VELOCITY_EPS`` on every velocity, whatever the mode, with the input within its
+    limits and no linear coordinate off the rail."""
+    if run.diverged or not len(run.t):
+        return False
+    dm = built.derived
+    err = np.abs(balance_error(built, run.x[-1]))
+    pos = [dm.states.index(q) for q in dm.q]
+    vel = [dm.states.index(v) for v in dm.qd]
+    near = bool(np.all(err[pos] < FINAL_POSITION_EPS) and np.all(err[vel] < FINAL_VELOCITY_EPS))
+    return near and _within_limits(built, run)
+
+
+def _within_limits(built: Built, run: LoopRun) -> bool:
+    """The controller's input within its limits at every tick and no linear coordinate off
+    the rail."""
     lim = built.spec.control.limits
     for j, n in enumerate(built.spec.inputs):
         lo, hi = lim.get(n, (-math.inf, math.inf))
-        ok &= bool(np.all(run.u[:, j] >= lo - 1e-9) and np.all(run.u[:, j] <= hi + 1e-9))
-    return bool(ok and not off_the_rail(built, run)), ts
+        if not (np.all(run.u[:, j] >= lo - 1e-9) and np.all(run.u[:, j] <= hi + 1e-9)):
+            return False
+    return not off_the_rail(built, run)
 
 
 def off_the_rail(built: Built, run: LoopRun) -> bool:
@@ -301,7 +333,8 @@ def _init_worker(built: Built, substeps: int, crits: list[Criterion],
                    x0=initial_state(built), tol=position_tolerances(built), estimator=estimator)
 
 
-def _one(task: tuple[int, int]) -> tuple[int, int, bool, float | None, bool, str | None]:
+def _one(task: tuple[int, int]) -> tuple[int, int, bool, float | None, bool, str | None,
+                                         bool]:
     ci, si = task
     w = _WORKER
     loop: ClosedLoop = w["loop"]
@@ -310,7 +343,8 @@ def _one(task: tuple[int, int]) -> tuple[int, int, bool, float | None, bool, str
         d = replace(d, estimator=True)
     run = loop.run(w["x0"], DURATION, d)
     ok, ts = success(w["built"], run, w["tol"])
-    return ci, si, ok, ts, run.diverged, failure(w["built"], run, ok)
+    return (ci, si, ok, ts, run.diverged, failure(w["built"], run, ok),
+            final_state_success(w["built"], run))
 
 
 @dataclass
@@ -325,6 +359,7 @@ class Result:
     substeps: int
     reasons: list[list[str | None]] = field(default_factory=list)  # per criterion and step
     estimator: bool = False   # the generated estimator in the loop (see :func:`sweep`)
+    ok_final: np.ndarray | None = None  # (criteria, steps) bool, by final_state_success
 
     @property
     def scores(self) -> np.ndarray:
@@ -333,6 +368,11 @@ class Result:
     @property
     def mean(self) -> float:
         return float(self.scores.mean())
+
+    @property
+    def final_scores(self) -> np.ndarray:
+        """Per criterion, the fraction of runs that pass :func:`final_state_success`."""
+        return self.ok_final.mean(axis=1)
 
 
 def sweep(built: Built, steps: int = DEFAULT_STEPS, jobs: int | None = None,
@@ -353,6 +393,7 @@ def sweep(built: Built, steps: int = DEFAULT_STEPS, jobs: int | None = None,
     ok = np.zeros((len(crits), steps), dtype=bool)
     settle = np.full((len(crits), steps), np.nan)
     div = np.zeros((len(crits), steps), dtype=bool)
+    final = np.zeros((len(crits), steps), dtype=bool)
     jobs = jobs or os.cpu_count() or 1
     bar = tqdm(total=len(tasks), desc=f"robustness {built.spec.name}"
                + (" + estimator" if estimator else ""), unit="run",
@@ -361,8 +402,8 @@ def sweep(built: Built, steps: int = DEFAULT_STEPS, jobs: int | None = None,
     reasons: list[list[str | None]] = [[None] * steps for _ in crits]
 
     def record(r):
-        ci, si, good, ts, dv, why = r
-        ok[ci, si], div[ci, si] = good, dv
+        ci, si, good, ts, dv, why, fin = r
+        ok[ci, si], div[ci, si], final[ci, si] = good, dv, fin
         reasons[ci][si] = why
         settle[ci, si] = np.nan if ts is None else ts
         bar.update()
@@ -378,7 +419,7 @@ def sweep(built: Built, steps: int = DEFAULT_STEPS, jobs: int | None = None,
             for r in pool.imap_unordered(_one, tasks, chunksize=max(1, len(tasks) // (8 * jobs))):
                 record(r)
     bar.close()
-    return Result(built, crits, ok, settle, div, substeps, reasons, estimator)
+    return Result(built, crits, ok, settle, div, substeps, reasons, estimator, final)
 
 
 # -- output ---------------------------------------------------------------------------------
@@ -389,15 +430,29 @@ CONFIG_ESTIMATOR = ("controller + generated estimator (fed the estimate from the
 
 def _criteria_json(res: Result) -> list[dict]:
     crit = []
-    for c, ok, st, dv, sc, why in zip(res.crits, res.ok, res.settle, res.diverged, res.scores,
-                                      res.reasons, strict=True):
+    for c, ok, st, dv, sc, why, fin, fsc in zip(res.crits, res.ok, res.settle, res.diverged,
+                                                res.scores, res.reasons, res.ok_final,
+                                                res.final_scores, strict=True):
         crit.append({
             "name": c.name, "kind": c.kind, "unit": c.unit, "detail": c.detail,
             "values": list(c.values), "success": [bool(v) for v in ok],
             "settle_time": [None if np.isnan(v) else float(v) for v in st],
             "diverged": [bool(v) for v in dv], "failure": list(why), "score": float(sc),
+            "success_final_state": [bool(v) for v in fin], "score_final_state": float(fsc),
         })
     return crit
+
+
+FINAL_STATE_NOTE = (
+    f"for comparison with the RealAIGym leaderboard only: its success test, the final state "
+    f"alone within {FINAL_POSITION_EPS:g} rad (m) of upright on every coordinate and "
+    f"{FINAL_VELOCITY_EPS:g} rad/s on every velocity (eps = [0.35, 0.35, 1.0, 1.0], "
+    f"check_only_final_state), on the same runs; the score is the swing-up criterion's")
+
+
+def _final_json(res: Result) -> dict:
+    return {"mean_score": float(res.final_scores.mean()),
+            "min_score": float(res.final_scores.min()), "note": FINAL_STATE_NOTE}
 
 
 def to_json(res: Result, command: str, with_estimator: Result | None = None) -> dict:
@@ -411,6 +466,7 @@ def to_json(res: Result, command: str, with_estimator: Result | None = None) -> 
         "sample_time": float(b.spec.control.sample_time or 0.01),
         "plant_substeps": res.substeps, "configuration": CONFIG_ALONE,
         "criteria": crit, "mean_score": res.mean, "min_score": float(res.scores.min()),
+        "final_state": _final_json(res),
         "input_noise_bound": {
             "std": dict(zip(b.spec.inputs, map(float, input_noise_bound(b)), strict=True)),
             "note": "the top of the input-noise sweep: white noise held over each control "
@@ -424,6 +480,7 @@ def to_json(res: Result, command: str, with_estimator: Result | None = None) -> 
         out["with_estimator"] = {
             "configuration": CONFIG_ESTIMATOR, "criteria": _criteria_json(e),
             "mean_score": e.mean, "min_score": float(e.scores.min()),
+            "final_state": _final_json(e),
             "note": "measurement noise: only the outputs (positions) of the noisy measured "
                     "state reach the estimator, so the velocity noise of the sweep does not "
                     "apply in this configuration; the position noise does",
@@ -432,17 +489,21 @@ def to_json(res: Result, command: str, with_estimator: Result | None = None) -> 
 
 
 def _table(res: Result) -> list[str]:
-    lines = ["| criterion | swept | score | per step (# pass, . fail) | failures |",
-             "|---|---|---|---|---|"]
-    for c, ok, sc, why in zip(res.crits, res.ok, res.scores, res.reasons, strict=True):
+    lines = ["| criterion | swept | score | per step (# pass, . fail) | failures "
+             "| final state only (RealAIGym) |", "|---|---|---|---|---|---|"]
+    for c, ok, sc, why, fsc in zip(res.crits, res.ok, res.scores, res.reasons,
+                                   res.final_scores, strict=True):
         marks = "".join("#" if v else "." for v in ok)
         counts = {r: why.count(r) for r in dict.fromkeys(w for w in why if w)}
         fails = ", ".join(f"{r} {k}" for r, k in counts.items()) or "-"
         detail = c.detail
         if res.estimator and c.kind == "measurement_noise":
             detail += " (only the position noise reaches the estimator)"
-        lines.append(f"| {c.name} | {detail} | {sc:.2f} | `{marks}` | {fails} |")
-    lines += ["", f"Mean score: **{res.mean:.3f}** (lowest criterion {res.scores.min():.2f})"]
+        lines.append(f"| {c.name} | {detail} | {sc:.2f} | `{marks}` | {fails} | {fsc:.2f} |")
+    f = res.final_scores
+    lines += ["", f"Mean score: **{res.mean:.3f}** (lowest criterion {res.scores.min():.2f}); "
+              f"by the RealAIGym leaderboard's final-state test {f.mean():.3f} (lowest "
+              f"{f.min():.2f})"]
     return lines
 
 
@@ -466,7 +527,8 @@ def to_markdown(res: Result, command: str, with_estimator: Result | None = None)
     lines += ["", "Failures: *no balance* never reached BALANCE; *lost balance* reached it but "
               "did not keep it to the end; *velocity* / *position* balanced to the end but a "
               "velocity above 0.1 (a coordinate off upright) in the last 3 s; *rail* |x| > 0.5 m; "
-              "*diverged* non-finite state.", ""]
+              "*diverged* non-finite state.", "",
+              f"Final state only (RealAIGym): {FINAL_STATE_NOTE}.", ""]
     return "\n".join(lines)
 
 

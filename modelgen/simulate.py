@@ -108,6 +108,19 @@ def python_loop(built: Built, x0, duration: float, stepper, controller, *, subst
     return Run(T, X, U, MODE)
 
 
+def balance_error(built: Built, x: np.ndarray) -> np.ndarray:
+    """``x - x_eq`` of the balance equilibrium per row of ``x`` (or for one state), angles
+    wrapped to (-pi, pi] so that upright is upright after any number of turns."""
+    from .laws import periodic_coordinates
+
+    dm = built.derived
+    err = np.asarray(x, dtype=float) - np.asarray(built.design.x_eq, dtype=float)
+    angles = periodic_coordinates(dm)
+    per = np.array([s in angles for s in dm.states], dtype=bool)
+    err[..., per] = wrap_angle(err[..., per])
+    return err
+
+
 def settle_time(built: Built, run: Run, *, position_tol: dict[int, float] | None = None,
                 hold: float = HOLD_TIME) -> float | None:
     """First time from which the state stays settled at the balance equilibrium for ``hold`` s.
@@ -116,14 +129,9 @@ def settle_time(built: Built, run: Run, *, position_tol: dict[int, float] | None
     velocity below 0.1, BALANCE mode. ``position_tol`` overrides the tolerance per state index
     (e.g. the Furuta arm may settle anywhere within 0.3 rad of its start).
     """
-    from .laws import periodic_coordinates
-
     dm = built.derived
     idx = {s: i for i, s in enumerate(dm.states)}
-    err = run.x - np.asarray(built.design.x_eq, dtype=float)
-    angles = periodic_coordinates(dm)
-    per = np.array([s in angles for s in dm.states], dtype=bool)
-    err[:, per] = wrap_angle(err[:, per])
+    err = balance_error(built, run.x)
     ok = run.mode == 2
     for s in dm.q:
         i = idx[s]

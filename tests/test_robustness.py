@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 from conftest import modelgen_cli
 
-from modelgen.closedloop import Disturbances, closed_loop
+from modelgen.closedloop import Disturbances, LoopRun, closed_loop
 from modelgen.robustness import (
     DURATION,
     criteria,
     failure,
+    final_state_success,
     input_noise_bound,
     parameter_roles,
     plant_step_substeps,
@@ -108,6 +109,47 @@ def test_success_criterion(built):
     assert not success(b, shaken)[0] and failure(b, shaken, False) == "velocity"
 
 
+def _ending_at(b, x_last, mode=1, u=0.0, diverged=False):
+    """A two-tick run from the balance equilibrium whose last state is ``x_last``."""
+    x_eq = np.asarray(b.design.x_eq, dtype=float)
+    x = np.array([x_eq, x_last], dtype=float)
+    nu = len(b.spec.inputs)
+    return LoopRun(np.array([0.0, 0.01]), x, x.copy(), np.full((2, nu), u), np.zeros((2, nu)),
+                   np.array([2, mode]), diverged, None)
+
+
+def test_final_state_success_is_realaigyms_test(built):
+    """RealAIGym's leaderboard test: the last state only, each coordinate within 0.35 of upright
+    and each velocity within 1.0, whatever the mode; the limits still hold."""
+    b = built("cartpole")  # states x, x_dot, theta, theta_dot; upright theta = 0
+    assert final_state_success(b, _ending_at(b, [0.3, -0.9, 0.34, 0.99]))
+    assert final_state_success(b, _ending_at(b, [0.0, 0.0, 2 * np.pi + 0.3, 0.0]))  # a turn on
+    for bad in ([0.0, 0.0, 0.36, 0.0], [0.0, 1.01, 0.0, 0.0], [0.0, 0.0, 0.0, -1.01],
+                [-0.36, 0.0, 0.0, 0.0], [0.0, 0.0, np.pi, 0.0]):
+        assert not final_state_success(b, _ending_at(b, bad)), bad
+    assert not final_state_success(b, _ending_at(b, [0.0] * 4, u=5.5))      # beyond |f| <= 5
+    assert not final_state_success(b, _ending_at(b, [0.0] * 4, diverged=True))
+    rail = _ending_at(b, [0.0] * 4)
+    rail.x[0, 0] = 0.6                                                       # off the rail
+    assert not final_state_success(b, rail)
+    # the swing-up criterion asks far more: the same end, held, in BALANCE mode
+    p = built("pendubot")  # upright at theta1 = pi/2, theta2 = 0
+    end = np.asarray(p.design.x_eq, dtype=float) + [0.3, -0.3, 0.5, -0.5]
+    assert final_state_success(p, _ending_at(p, end)) and not success(p, _ending_at(p, end))[0]
+
+
+def test_swingup_success_implies_final_state_success(built):
+    """Each run the swing-up criterion passes also passes the looser final-state test (both from
+    the same sweep), and the final-state test passes runs the other fails under noise."""
+    from modelgen.robustness import sweep
+
+    res = sweep(built("cartpole"), steps=3, jobs=1, progress=False)
+    assert res.ok_final.shape == res.ok.shape
+    assert np.all(res.ok_final[res.ok])
+    noisy = [i for i, c in enumerate(res.crits) if c.kind == "input_noise"][0]
+    assert res.final_scores[noisy] >= res.scores[noisy]
+
+
 def test_cli_writes_json_md_png(tmp_path):
     out = tmp_path / "rob"
     p = modelgen_cli("robustness", "models/cartpole.yaml", "--steps", "3", "--jobs", "2",
@@ -123,11 +165,16 @@ def test_cli_writes_json_md_png(tmp_path):
     for c in data["criteria"]:
         assert len(c["values"]) == len(c["success"]) == 3
         assert c["score"] == pytest.approx(np.mean(c["success"]))
+        assert c["score_final_state"] == pytest.approx(np.mean(c["success_final_state"]))
+        assert all(f for s, f in zip(c["success"], c["success_final_state"], strict=True) if s)
         if c["kind"] == "parameter":
             assert c["success"][1]  # the middle step is the nominal plant, which balances
         else:
             assert c["success"][0]  # no disturbance at all
     assert data["mean_score"] == pytest.approx(np.mean([c["score"] for c in data["criteria"]]))
+    assert data["final_state"]["mean_score"] == pytest.approx(
+        np.mean([c["score_final_state"] for c in data["criteria"]]))
+    assert "RealAIGym" in data["final_state"]["note"]
     noisy = next(c for c in data["criteria"] if c["name"] == "input noise")
     assert noisy["values"][-1] == 1.0 and data["input_noise_bound"]["std"]["f"] > 0
     # the second configuration: the generated estimator in the loop, reported apart
@@ -139,6 +186,8 @@ def test_cli_writes_json_md_png(tmp_path):
         assert c["score"] == pytest.approx(np.mean(c["success"]))
         assert c["success"][1 if c["kind"] == "parameter" else 0]
     assert est["mean_score"] == pytest.approx(np.mean([c["score"] for c in est["criteria"]]))
+    assert est["final_state"]["mean_score"] == pytest.approx(
+        np.mean([c["score_final_state"] for c in est["criteria"]]))
     assert (out / "robustness_estimator.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "generated estimator" in (out / "robustness.md").read_text()
     assert (out / "robustness.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

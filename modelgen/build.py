@@ -43,6 +43,9 @@ _CDEF_ESTIMATOR = """
 typedef struct {{ {p}_real x[...]; {p}_real P[...]; int started; int status; ...; }} {p}_estimator;
 void {p}_estimator_init({p}_estimator *e, const {p}_real x0[]);
 int {p}_estimator_step({p}_estimator *e, const {p}_real y[], const {p}_real u[], {p}_real xhat[]);
+int {p}_estimator_predict(const {p}_real xhat[], const {p}_real u_hist[], int ticks,
+                          {p}_real x_ahead[]);
+void {p}_command_push({p}_real u_hist[], int ticks, const {p}_real u[]);
 """
 
 
@@ -218,6 +221,24 @@ class CEstimator:
     def P(self) -> np.ndarray:
         n = self.m.nx
         return self.m._np(self.state.P, n * n).reshape(n, n)
+
+    def predict(self, xhat, u_hist) -> tuple[np.ndarray, int]:
+        """``<name>_estimator_predict``: ``xhat`` carried ``len(u_hist) - 1`` ticks ahead over
+        the command history ``u_hist`` (rows: 1, 2, ... ticks ago); (x_ahead, status)."""
+        m = self.m
+        hist = np.asarray(u_hist, dtype=float).reshape(-1, m.nu)
+        out = m._out(m.nx)
+        status = m._fn("estimator_predict")(m._arr(xhat, m.nx), m._arr(hist.ravel(), hist.size),
+                                            hist.shape[0] - 1, out)
+        return m._np(out, m.nx), int(status)
+
+    def push(self, u_hist, u) -> np.ndarray:
+        """``<name>_command_push`` on a copy of the history ``u_hist``; returns it."""
+        m = self.m
+        hist = np.asarray(u_hist, dtype=float).reshape(-1, m.nu)
+        buf = m._arr(hist.ravel(), hist.size)
+        m._fn("command_push")(buf, hist.shape[0] - 1, m._arr(u, m.nu))
+        return m._np(buf, hist.size).reshape(hist.shape)
 
 
 def build_c(built: Built, scalar: str = "double", extra_args: tuple[str, ...] = ()) -> CModel:

@@ -51,7 +51,6 @@ class PlantView:
     forward: CBlock               # M[], rhs[] = B u - h - fr .* qd, zdot[]
     has_estimator: bool = False   # the model's generated C has <name>_estimator.c
     latency: int = 0              # ticks the estimate is predicted ahead (as the firmware app)
-    est_substeps: int = 1         # RK4 steps per tick of that prediction
 
 
 @dataclass(frozen=True)
@@ -162,8 +161,7 @@ def generate_closed_loop(built: Built, scalar: str = "double") -> dict[str, str]
     files = dict(generate(built, scalar=scalar))
     est = estimator_design(built) if f"{p}_estimator.c" in files else None
     v = dataclasses.replace(lower_plant(built, scalar), has_estimator=est is not None,
-                            latency=est.latency if est else 0,
-                            est_substeps=est.substeps if est else 1)
+                            latency=est.latency if est else 0)
     files[f"{p}_closed_loop.h"] = _tidy(env.get_template("closed_loop.h.j2").render(v=v))
     files[f"{p}_plant_param.c"] = _tidy(env.get_template("plant_param.c.j2").render(v=v))
     files[f"{p}_closed_loop.c"] = _tidy(env.get_template("closed_loop.c.j2").render(v=v))

@@ -200,6 +200,25 @@ class PyEstimator:
         self.P = np.tril(P) + np.tril(P, -1).T
         return True
 
+    def predict(self, xhat, u_hist) -> tuple[np.ndarray, int]:
+        """The reference of ``<name>_estimator_predict``: ``xhat`` carried ``len(u_hist) - 1``
+        ticks ahead over the commands still in flight (``u_hist[d]``: the command of ``d + 1``
+        ticks ago; the oldest in flight, ``u_hist[ticks - 1]``, first), each held one sample
+        time over ``substeps`` RK4 steps, non-finite entries taken as 0. Returns (x_ahead,
+        status); a prediction that is not finite gives ``xhat`` back and ``STATUS_RESET``."""
+        d = self.design
+        hist = np.asarray(u_hist, dtype=float).reshape(-1, self.num.nu)
+        x = np.asarray(xhat, dtype=float).copy()
+        h = d.dt / d.substeps
+        with np.errstate(all="ignore"):
+            for ud in hist[-2::-1] if len(hist) > 1 else ():
+                ud = np.where(np.isfinite(ud), ud, 0.0)
+                for _ in range(d.substeps):
+                    x = self.num.rk4_step(x, ud, h)
+        if not np.all(np.isfinite(x)):
+            return np.asarray(xhat, dtype=float).copy(), STATUS_RESET
+        return x, STATUS_OK
+
     def step(self, y, u) -> tuple[np.ndarray, int]:
         """One tick: predict with the input ``u`` applied since the last step, update with
         the measured outputs ``y``; returns the estimate and the status bits."""

@@ -288,3 +288,49 @@ def test_estimator_needs_a_sample_time() -> None:
     with pytest.raises(ModelError) as exc:
         load_text(text, "m.yaml")
     assert "control.estimator: an estimator needs control.sample_time" in str(exc.value)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_latency_prediction_equals_the_reference(model: str) -> None:
+    """``<name>_estimator_predict`` against ``PyEstimator.predict`` (and both against RK4 by
+    hand for one case), over 0..4 ticks of random command history, and the history push."""
+    b = built(model)
+    ce, pe = build_c(b).estimator(), PyEstimator(b)
+    d, num = pe.design, b.numeric
+    rng = np.random.default_rng(3)
+    x_eq = np.asarray(b.design.x_eq, dtype=float)
+    lim = np.array([b.spec.control.limits.get(n, (-1.0, 1.0))[1] for n in b.spec.inputs])
+    for ticks in range(5):
+        for _ in range(3):
+            xhat = x_eq + 0.2 * rng.standard_normal(b.derived.nx)
+            hist = lim * rng.uniform(-1, 1, (ticks + 1, b.derived.nu))
+            xc, sc = ce.predict(xhat, hist)
+            xp, sp = pe.predict(xhat, hist)
+            assert sc == sp == 0
+            np.testing.assert_allclose(xc, xp, rtol=1e-12, atol=1e-12)
+            if ticks == 0:
+                np.testing.assert_array_equal(xc, xhat)
+    # by hand: two ticks ahead is the older command first, then the newer, substeps each
+    xhat = x_eq + 0.1
+    hist = np.outer([0.3, -0.2, 0.9], lim)
+    x = xhat.copy()
+    for u in (hist[1], hist[0]):
+        for _ in range(d.substeps):
+            x = num.rk4_step(x, u, d.dt / d.substeps)
+    np.testing.assert_allclose(ce.predict(xhat, hist)[0], x, rtol=1e-12, atol=1e-12)
+    # a non-finite command in flight is taken as 0, the one of the last tick is not used
+    bad = hist.copy()
+    bad[1] = np.nan
+    bad[2] = np.inf
+    zero = hist.copy()
+    zero[1] = 0.0
+    np.testing.assert_allclose(ce.predict(xhat, bad)[0], ce.predict(xhat, zero)[0], rtol=0,
+                               atol=0)
+    np.testing.assert_array_equal(pe.predict(xhat, bad)[0], pe.predict(xhat, zero)[0])
+    # a prediction that overflows gives the estimate back, flagged
+    huge = x_eq + 1e300
+    for x_ahead, status in (ce.predict(huge, hist), pe.predict(huge, hist)):
+        assert status == 2 and np.array_equal(x_ahead, huge)
+    # push: the history one tick older, the new command first
+    new = lim * 0.5
+    np.testing.assert_array_equal(ce.push(hist, new), np.vstack([new, hist[:-1]]))

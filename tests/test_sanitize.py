@@ -3,7 +3,8 @@
 ``tests/c/sanitize_driver.c`` calls every public function of a generated model (dynamics, mass
 matrix, bias, input matrix, Jacobian, outputs, energy, RK4 step, controller, estimator) on 4000
 states: ordinary, large, huge (up to DBL_MAX), tiny and subnormal, signed zeros, NaN and +-inf,
-and the estimator on hostile measurements too (its estimate must stay finite). Built with
+and the estimator on hostile measurements too (its estimate must stay finite), and its latency
+prediction on hostile command histories (finite from any finite start). Built with
 ``-fsanitize=address,undefined,float-divide-by-zero,float-cast-overflow
 -fno-sanitize-recover=all``: any report aborts the run and fails the test. The controller's
 output is checked on every call: finite, within the model's limits, and FAULT (3) whenever the
@@ -64,15 +65,15 @@ def test_generated_code_is_clean_under_sanitizers(tmp_path, path, scalar):
     run([gcc, "-std=c99", "-O1", "-g", *SANITIZE, f"-I{tmp_path}",
          f'-DMG_HEADER="{name}.h"', f"-DMG_PREFIX={name}",
          *(f"-DMG_{k}={v}" for k, v in sizes.items()),
-         *(["-DMG_HAS_ESTIMATOR=1"] if has_estimator else []),
+         *(["-DMG_HAS_ESTIMATOR=1", "-DMG_HIST=3"] if has_estimator else []),
          str(DRIVER), *sources, "-o", str(exe), "-lm"])
     proc = run([exe], timeout=300)
     assert "runtime error" not in proc.stderr and "Sanitizer" not in proc.stderr, proc.stderr
 
     rows = [line.split() for line in proc.stdout.splitlines()]
     if has_estimator:
-        assert rows[-1] == ["estimator_nonfinite", "0"], rows[-1]
-        rows = rows[:-1]
+        assert rows[-2:] == [["estimator_nonfinite", "0"], ["predict_nonfinite", "0"]], rows[-2:]
+        rows = rows[:-2]
     assert len(rows) == 4000
     mode = np.array([int(r[0]) for r in rows])
     u = np.array([[float(v) for v in r[1:]] for r in rows])

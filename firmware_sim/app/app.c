@@ -7,8 +7,8 @@
  * Per tick: encoder counts -> coordinates -> measured outputs y, the generated extended Kalman
  * filter (predicting with the input that was applied to the plant over the last tick, i.e.
  * FW_DELAY_TICKS + 1 ticks after it was commanded), the estimate predicted FW_DELAY_TICKS ticks
- * ahead with the commands still in flight (the state the new command will act on), controller
- * step, saturation, drive, log.  No heap, no recursion; all state lives in main's frame.
+ * ahead with the commands still in flight (the state the new command will act on; the
+ * generated <name>_estimator_predict), controller step, saturation, drive, log.  No heap, no recursion; all state lives in main's frame.
  */
 #include <math.h>
 #include <stdint.h>
@@ -60,7 +60,6 @@ __attribute__((noinline)) int fw_control_step(model_estimator *est, model_contro
     int i, mode;
 #if FW_DELAY_TICKS > 0
     model_real xc[MODEL_NX];
-    int d;
 #else
     model_real *const xc = xhat;
 #endif
@@ -72,14 +71,7 @@ __attribute__((noinline)) int fw_control_step(model_estimator *est, model_contro
     model_estimator_step(est, y, u_hist[FW_DELAY_TICKS], xhat);
 #if FW_DELAY_TICKS > 0
     /* the commands still in flight move the plant on before the new one takes effect */
-    for (i = 0; i < MODEL_NX; ++i) {
-        xc[i] = xhat[i];
-    }
-    for (d = FW_DELAY_TICKS - 1; d >= 0; --d) {
-        for (i = 0; i < FW_EST_SUBSTEPS; ++i) {
-            model_rk4_step(xc, u_hist[d], (model_real)MODEL_DT / (model_real)FW_EST_SUBSTEPS);
-        }
-    }
+    (void)model_estimator_predict(xhat, &u_hist[0][0], FW_DELAY_TICKS, xc);
     t += (model_real)FW_DELAY_TICKS * (model_real)MODEL_DT;
 #endif
     mode = model_controller_step(ctl, xc, t, u);
@@ -87,16 +79,7 @@ __attribute__((noinline)) int fw_control_step(model_estimator *est, model_contro
         model_real v = u[i] == u[i] ? u[i] : (model_real)0;
         u[i] = v < fw_u_min[i] ? fw_u_min[i] : (v > fw_u_max[i] ? fw_u_max[i] : v);
     }
-#if FW_DELAY_TICKS > 0
-    for (d = FW_DELAY_TICKS; d > 0; --d) {
-        for (i = 0; i < MODEL_NU; ++i) {
-            u_hist[d][i] = u_hist[d - 1][i];
-        }
-    }
-#endif
-    for (i = 0; i < MODEL_NU; ++i) {
-        u_hist[0][i] = u[i];
-    }
+    model_command_push(&u_hist[0][0], FW_DELAY_TICKS, u);
     return mode;
 }
 

@@ -346,3 +346,46 @@ int cartpole_estimator_step(cartpole_estimator *e, const cartpole_real y[], cons
     }
     return status;
 }
+
+int cartpole_estimator_predict(const cartpole_real xhat[], const cartpole_real u_hist[], int ticks,
+                              cartpole_real x_ahead[])
+{
+    cartpole_real x[CARTPOLE_NX], ua[CARTPOLE_NU];
+    int d, i, j;
+    for (i = 0; i < CARTPOLE_NX; ++i) {
+        x[i] = xhat[i];
+    }
+    /* the oldest command in flight first, the newest last */
+    for (d = ticks - 1; d >= 0; --d) {
+        for (j = 0; j < CARTPOLE_NU; ++j) {
+            const cartpole_real v = u_hist[d * CARTPOLE_NU + j];
+            ua[j] = isfinite(v) ? v : 0.0;
+        }
+        for (i = 0; i < CARTPOLE_EST_SUBSTEPS; ++i) {
+            cartpole_rk4_step(x, ua, 0.01);
+        }
+    }
+    if (!cartpole_all_finite(x, CARTPOLE_NX)) {
+        for (i = 0; i < CARTPOLE_NX; ++i) {
+            x_ahead[i] = xhat[i];
+        }
+        return CARTPOLE_EST_RESET;
+    }
+    for (i = 0; i < CARTPOLE_NX; ++i) {
+        x_ahead[i] = x[i];
+    }
+    return CARTPOLE_EST_OK;
+}
+
+void cartpole_command_push(cartpole_real u_hist[], int ticks, const cartpole_real u[])
+{
+    int d, j;
+    for (d = ticks; d > 0; --d) {
+        for (j = 0; j < CARTPOLE_NU; ++j) {
+            u_hist[d * CARTPOLE_NU + j] = u_hist[(d - 1) * CARTPOLE_NU + j];
+        }
+    }
+    for (j = 0; j < CARTPOLE_NU; ++j) {
+        u_hist[j] = u[j];
+    }
+}

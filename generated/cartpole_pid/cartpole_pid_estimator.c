@@ -342,3 +342,47 @@ int cartpole_pid_estimator_step(cartpole_pid_estimator *e, const cartpole_pid_re
     }
     return status;
 }
+
+int cartpole_pid_estimator_predict(const cartpole_pid_real xhat[], const cartpole_pid_real u_hist[],
+                                   int ticks,
+                                  cartpole_pid_real x_ahead[])
+{
+    cartpole_pid_real x[CARTPOLE_PID_NX], ua[CARTPOLE_PID_NU];
+    int d, i, j;
+    for (i = 0; i < CARTPOLE_PID_NX; ++i) {
+        x[i] = xhat[i];
+    }
+    /* the oldest command in flight first, the newest last */
+    for (d = ticks - 1; d >= 0; --d) {
+        for (j = 0; j < CARTPOLE_PID_NU; ++j) {
+            const cartpole_pid_real v = u_hist[d * CARTPOLE_PID_NU + j];
+            ua[j] = isfinite(v) ? v : 0.0;
+        }
+        for (i = 0; i < CARTPOLE_PID_EST_SUBSTEPS; ++i) {
+            cartpole_pid_rk4_step(x, ua, 0.01);
+        }
+    }
+    if (!cartpole_pid_all_finite(x, CARTPOLE_PID_NX)) {
+        for (i = 0; i < CARTPOLE_PID_NX; ++i) {
+            x_ahead[i] = xhat[i];
+        }
+        return CARTPOLE_PID_EST_RESET;
+    }
+    for (i = 0; i < CARTPOLE_PID_NX; ++i) {
+        x_ahead[i] = x[i];
+    }
+    return CARTPOLE_PID_EST_OK;
+}
+
+void cartpole_pid_command_push(cartpole_pid_real u_hist[], int ticks, const cartpole_pid_real u[])
+{
+    int d, j;
+    for (d = ticks; d > 0; --d) {
+        for (j = 0; j < CARTPOLE_PID_NU; ++j) {
+            u_hist[d * CARTPOLE_PID_NU + j] = u_hist[(d - 1) * CARTPOLE_PID_NU + j];
+        }
+    }
+    for (j = 0; j < CARTPOLE_PID_NU; ++j) {
+        u_hist[j] = u[j];
+    }
+}

@@ -122,6 +122,23 @@ int cartpole_sine_estimator_step(cartpole_sine_estimator *e, const cartpole_sine
                                  const cartpole_sine_real u[],
                                 cartpole_sine_real xhat[]);
 
+/*
+ * Latency compensation, for a loop whose command acts `ticks` sample times after the
+ * measurement it was computed from (control.estimator.latency, the firmware's FW_DELAY_TICKS).
+ * u_hist holds ticks + 1 commands, NU each, row-major: u_hist[d * NU + j] is input j of the
+ * command of d + 1 ticks ago (d = 0 the newest; d = ticks the one applied over the last tick,
+ * the u of estimator_step). predict: x_ahead gets xhat carried ticks sample times ahead over
+ * the commands still in flight (the oldest first, each held one sample time, non-finite
+ * entries taken as 0), the state the next command acts on; ticks <= 0 copies xhat. Returns
+ * EST_RESET, with x_ahead = xhat, when the prediction is not finite, else EST_OK. xhat and
+ * x_ahead may be the same array. push: the history one tick older, u the newest.
+ */
+int cartpole_sine_estimator_predict(const cartpole_sine_real xhat[],
+                                    const cartpole_sine_real u_hist[], int ticks,
+                                   cartpole_sine_real x_ahead[]);
+void cartpole_sine_command_push(cartpole_sine_real u_hist[], int ticks,
+                                const cartpole_sine_real u[]);
+
 #ifdef __cplusplus
 }
 #endif

@@ -343,3 +343,48 @@ int cartpole_sine_estimator_step(cartpole_sine_estimator *e, const cartpole_sine
     }
     return status;
 }
+
+int cartpole_sine_estimator_predict(const cartpole_sine_real xhat[],
+                                    const cartpole_sine_real u_hist[], int ticks,
+                                   cartpole_sine_real x_ahead[])
+{
+    cartpole_sine_real x[CARTPOLE_SINE_NX], ua[CARTPOLE_SINE_NU];
+    int d, i, j;
+    for (i = 0; i < CARTPOLE_SINE_NX; ++i) {
+        x[i] = xhat[i];
+    }
+    /* the oldest command in flight first, the newest last */
+    for (d = ticks - 1; d >= 0; --d) {
+        for (j = 0; j < CARTPOLE_SINE_NU; ++j) {
+            const cartpole_sine_real v = u_hist[d * CARTPOLE_SINE_NU + j];
+            ua[j] = isfinite(v) ? v : 0.0;
+        }
+        for (i = 0; i < CARTPOLE_SINE_EST_SUBSTEPS; ++i) {
+            cartpole_sine_rk4_step(x, ua, 0.01);
+        }
+    }
+    if (!cartpole_sine_all_finite(x, CARTPOLE_SINE_NX)) {
+        for (i = 0; i < CARTPOLE_SINE_NX; ++i) {
+            x_ahead[i] = xhat[i];
+        }
+        return CARTPOLE_SINE_EST_RESET;
+    }
+    for (i = 0; i < CARTPOLE_SINE_NX; ++i) {
+        x_ahead[i] = x[i];
+    }
+    return CARTPOLE_SINE_EST_OK;
+}
+
+void cartpole_sine_command_push(cartpole_sine_real u_hist[], int ticks,
+                                const cartpole_sine_real u[])
+{
+    int d, j;
+    for (d = ticks; d > 0; --d) {
+        for (j = 0; j < CARTPOLE_SINE_NU; ++j) {
+            u_hist[d * CARTPOLE_SINE_NU + j] = u_hist[(d - 1) * CARTPOLE_SINE_NU + j];
+        }
+    }
+    for (j = 0; j < CARTPOLE_SINE_NU; ++j) {
+        u_hist[j] = u[j];
+    }
+}

@@ -343,3 +343,48 @@ int cartpole_steps_estimator_step(cartpole_steps_estimator *e, const cartpole_st
     }
     return status;
 }
+
+int cartpole_steps_estimator_predict(const cartpole_steps_real xhat[],
+                                     const cartpole_steps_real u_hist[], int ticks,
+                                    cartpole_steps_real x_ahead[])
+{
+    cartpole_steps_real x[CARTPOLE_STEPS_NX], ua[CARTPOLE_STEPS_NU];
+    int d, i, j;
+    for (i = 0; i < CARTPOLE_STEPS_NX; ++i) {
+        x[i] = xhat[i];
+    }
+    /* the oldest command in flight first, the newest last */
+    for (d = ticks - 1; d >= 0; --d) {
+        for (j = 0; j < CARTPOLE_STEPS_NU; ++j) {
+            const cartpole_steps_real v = u_hist[d * CARTPOLE_STEPS_NU + j];
+            ua[j] = isfinite(v) ? v : 0.0;
+        }
+        for (i = 0; i < CARTPOLE_STEPS_EST_SUBSTEPS; ++i) {
+            cartpole_steps_rk4_step(x, ua, 0.01);
+        }
+    }
+    if (!cartpole_steps_all_finite(x, CARTPOLE_STEPS_NX)) {
+        for (i = 0; i < CARTPOLE_STEPS_NX; ++i) {
+            x_ahead[i] = xhat[i];
+        }
+        return CARTPOLE_STEPS_EST_RESET;
+    }
+    for (i = 0; i < CARTPOLE_STEPS_NX; ++i) {
+        x_ahead[i] = x[i];
+    }
+    return CARTPOLE_STEPS_EST_OK;
+}
+
+void cartpole_steps_command_push(cartpole_steps_real u_hist[], int ticks,
+                                 const cartpole_steps_real u[])
+{
+    int d, j;
+    for (d = ticks; d > 0; --d) {
+        for (j = 0; j < CARTPOLE_STEPS_NU; ++j) {
+            u_hist[d * CARTPOLE_STEPS_NU + j] = u_hist[(d - 1) * CARTPOLE_STEPS_NU + j];
+        }
+    }
+    for (j = 0; j < CARTPOLE_STEPS_NU; ++j) {
+        u_hist[j] = u[j];
+    }
+}

@@ -401,3 +401,46 @@ int furuta_estimator_step(furuta_estimator *e, const furuta_real y[], const furu
     }
     return status;
 }
+
+int furuta_estimator_predict(const furuta_real xhat[], const furuta_real u_hist[], int ticks,
+                            furuta_real x_ahead[])
+{
+    furuta_real x[FURUTA_NX], ua[FURUTA_NU];
+    int d, i, j;
+    for (i = 0; i < FURUTA_NX; ++i) {
+        x[i] = xhat[i];
+    }
+    /* the oldest command in flight first, the newest last */
+    for (d = ticks - 1; d >= 0; --d) {
+        for (j = 0; j < FURUTA_NU; ++j) {
+            const furuta_real v = u_hist[d * FURUTA_NU + j];
+            ua[j] = isfinite(v) ? v : 0.0;
+        }
+        for (i = 0; i < FURUTA_EST_SUBSTEPS; ++i) {
+            furuta_rk4_step(x, ua, 0.0022222222222222222);
+        }
+    }
+    if (!furuta_all_finite(x, FURUTA_NX)) {
+        for (i = 0; i < FURUTA_NX; ++i) {
+            x_ahead[i] = xhat[i];
+        }
+        return FURUTA_EST_RESET;
+    }
+    for (i = 0; i < FURUTA_NX; ++i) {
+        x_ahead[i] = x[i];
+    }
+    return FURUTA_EST_OK;
+}
+
+void furuta_command_push(furuta_real u_hist[], int ticks, const furuta_real u[])
+{
+    int d, j;
+    for (d = ticks; d > 0; --d) {
+        for (j = 0; j < FURUTA_NU; ++j) {
+            u_hist[d * FURUTA_NU + j] = u_hist[(d - 1) * FURUTA_NU + j];
+        }
+    }
+    for (j = 0; j < FURUTA_NU; ++j) {
+        u_hist[j] = u[j];
+    }
+}

@@ -339,3 +339,46 @@ int pendubot_estimator_step(pendubot_estimator *e, const pendubot_real y[], cons
     }
     return status;
 }
+
+int pendubot_estimator_predict(const pendubot_real xhat[], const pendubot_real u_hist[], int ticks,
+                              pendubot_real x_ahead[])
+{
+    pendubot_real x[PENDUBOT_NX], ua[PENDUBOT_NU];
+    int d, i, j;
+    for (i = 0; i < PENDUBOT_NX; ++i) {
+        x[i] = xhat[i];
+    }
+    /* the oldest command in flight first, the newest last */
+    for (d = ticks - 1; d >= 0; --d) {
+        for (j = 0; j < PENDUBOT_NU; ++j) {
+            const pendubot_real v = u_hist[d * PENDUBOT_NU + j];
+            ua[j] = isfinite(v) ? v : 0.0;
+        }
+        for (i = 0; i < PENDUBOT_EST_SUBSTEPS; ++i) {
+            pendubot_rk4_step(x, ua, 0.001);
+        }
+    }
+    if (!pendubot_all_finite(x, PENDUBOT_NX)) {
+        for (i = 0; i < PENDUBOT_NX; ++i) {
+            x_ahead[i] = xhat[i];
+        }
+        return PENDUBOT_EST_RESET;
+    }
+    for (i = 0; i < PENDUBOT_NX; ++i) {
+        x_ahead[i] = x[i];
+    }
+    return PENDUBOT_EST_OK;
+}
+
+void pendubot_command_push(pendubot_real u_hist[], int ticks, const pendubot_real u[])
+{
+    int d, j;
+    for (d = ticks; d > 0; --d) {
+        for (j = 0; j < PENDUBOT_NU; ++j) {
+            u_hist[d * PENDUBOT_NU + j] = u_hist[(d - 1) * PENDUBOT_NU + j];
+        }
+    }
+    for (j = 0; j < PENDUBOT_NU; ++j) {
+        u_hist[j] = u[j];
+    }
+}

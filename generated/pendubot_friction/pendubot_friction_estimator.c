@@ -348,3 +348,48 @@ int pendubot_friction_estimator_step(pendubot_friction_estimator *e,
     }
     return status;
 }
+
+int pendubot_friction_estimator_predict(const pendubot_friction_real xhat[],
+                                        const pendubot_friction_real u_hist[], int ticks,
+                                       pendubot_friction_real x_ahead[])
+{
+    pendubot_friction_real x[PENDUBOT_FRICTION_NX], ua[PENDUBOT_FRICTION_NU];
+    int d, i, j;
+    for (i = 0; i < PENDUBOT_FRICTION_NX; ++i) {
+        x[i] = xhat[i];
+    }
+    /* the oldest command in flight first, the newest last */
+    for (d = ticks - 1; d >= 0; --d) {
+        for (j = 0; j < PENDUBOT_FRICTION_NU; ++j) {
+            const pendubot_friction_real v = u_hist[d * PENDUBOT_FRICTION_NU + j];
+            ua[j] = isfinite(v) ? v : 0.0;
+        }
+        for (i = 0; i < PENDUBOT_FRICTION_EST_SUBSTEPS; ++i) {
+            pendubot_friction_rk4_step(x, ua, 0.001);
+        }
+    }
+    if (!pendubot_friction_all_finite(x, PENDUBOT_FRICTION_NX)) {
+        for (i = 0; i < PENDUBOT_FRICTION_NX; ++i) {
+            x_ahead[i] = xhat[i];
+        }
+        return PENDUBOT_FRICTION_EST_RESET;
+    }
+    for (i = 0; i < PENDUBOT_FRICTION_NX; ++i) {
+        x_ahead[i] = x[i];
+    }
+    return PENDUBOT_FRICTION_EST_OK;
+}
+
+void pendubot_friction_command_push(pendubot_friction_real u_hist[], int ticks,
+                                    const pendubot_friction_real u[])
+{
+    int d, j;
+    for (d = ticks; d > 0; --d) {
+        for (j = 0; j < PENDUBOT_FRICTION_NU; ++j) {
+            u_hist[d * PENDUBOT_FRICTION_NU + j] = u_hist[(d - 1) * PENDUBOT_FRICTION_NU + j];
+        }
+    }
+    for (j = 0; j < PENDUBOT_FRICTION_NU; ++j) {
+        u_hist[j] = u[j];
+    }
+}

@@ -343,3 +343,48 @@ int pendubot_report_estimator_step(pendubot_report_estimator *e, const pendubot_
     }
     return status;
 }
+
+int pendubot_report_estimator_predict(const pendubot_report_real xhat[],
+                                      const pendubot_report_real u_hist[], int ticks,
+                                     pendubot_report_real x_ahead[])
+{
+    pendubot_report_real x[PENDUBOT_REPORT_NX], ua[PENDUBOT_REPORT_NU];
+    int d, i, j;
+    for (i = 0; i < PENDUBOT_REPORT_NX; ++i) {
+        x[i] = xhat[i];
+    }
+    /* the oldest command in flight first, the newest last */
+    for (d = ticks - 1; d >= 0; --d) {
+        for (j = 0; j < PENDUBOT_REPORT_NU; ++j) {
+            const pendubot_report_real v = u_hist[d * PENDUBOT_REPORT_NU + j];
+            ua[j] = isfinite(v) ? v : 0.0;
+        }
+        for (i = 0; i < PENDUBOT_REPORT_EST_SUBSTEPS; ++i) {
+            pendubot_report_rk4_step(x, ua, 0.001);
+        }
+    }
+    if (!pendubot_report_all_finite(x, PENDUBOT_REPORT_NX)) {
+        for (i = 0; i < PENDUBOT_REPORT_NX; ++i) {
+            x_ahead[i] = xhat[i];
+        }
+        return PENDUBOT_REPORT_EST_RESET;
+    }
+    for (i = 0; i < PENDUBOT_REPORT_NX; ++i) {
+        x_ahead[i] = x[i];
+    }
+    return PENDUBOT_REPORT_EST_OK;
+}
+
+void pendubot_report_command_push(pendubot_report_real u_hist[], int ticks,
+                                  const pendubot_report_real u[])
+{
+    int d, j;
+    for (d = ticks; d > 0; --d) {
+        for (j = 0; j < PENDUBOT_REPORT_NU; ++j) {
+            u_hist[d * PENDUBOT_REPORT_NU + j] = u_hist[(d - 1) * PENDUBOT_REPORT_NU + j];
+        }
+    }
+    for (j = 0; j < PENDUBOT_REPORT_NU; ++j) {
+        u_hist[j] = u[j];
+    }
+}

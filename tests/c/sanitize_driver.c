@@ -5,9 +5,11 @@
  * -fno-sanitize-recover=all, so that any report aborts the run. Compiled with
  *   -DMG_HEADER="name.h" -DMG_PREFIX=name -DMG_NX=.. -DMG_NU=.. -DMG_NQ=.. -DMG_NY=..
  * It prints one line per controller call, "mode u[0] u[1] ...", for the test to check that
- * the output is finite and within the limits in every case. With -DMG_HAS_ESTIMATOR the
- * estimator is fed hostile measurements and inputs too, and the last line counts the steps
- * whose estimate was not finite: "estimator_nonfinite N".
+ * the output is finite and within the limits in every case. With -DMG_HAS_ESTIMATOR (and
+ * -DMG_HIST=H) the estimator is fed hostile measurements and inputs too, and its latency
+ * prediction hostile command histories of up to H ticks; the last two lines count the
+ * estimate entries that were not finite, "estimator_nonfinite N", and the predicted entries
+ * that were not finite from a finite start, "predict_nonfinite N".
  */
 #include <float.h>
 #include <math.h>
@@ -79,8 +81,9 @@ int main(void)
 
 #ifdef MG_HAS_ESTIMATOR
     MG(estimator) est;
-    real yin[MG_NY], xhat[MG_NX];
-    long est_nonfinite = 0;
+    real yin[MG_NY], xhat[MG_NX], xahead[MG_NX];
+    real uhist[(MG_HIST + 1) * MG_NU];
+    long est_nonfinite = 0, predict_nonfinite = 0;
 #endif
 
     MG(controller_init)(&c);
@@ -129,10 +132,24 @@ int main(void)
         for (j = 0; j < MG_NX; ++j) {
             est_nonfinite += !isfinite(xhat[j]);
         }
+        /* latency compensation: the command history takes the hostile inputs, the prediction
+         * starts from the estimate or, every third case, from the hostile state itself, over
+         * 0..MG_HIST ticks; its result must stay finite */
+        if (k == 0) {
+            for (j = 0; j < (MG_HIST + 1) * MG_NU; ++j) {
+                uhist[j] = to_real(0.0);
+            }
+        }
+        MG(command_push)(uhist, MG_HIST, uin);
+        MG(estimator_predict)(k % 3 ? xhat : x, uhist, k % (MG_HIST + 1), xahead);
+        for (j = 0; j < MG_NX; ++j) {
+            predict_nonfinite += (k % 3 ? 1 : isfinite(x[j])) && !isfinite(xahead[j]);
+        }
 #endif
     }
 #ifdef MG_HAS_ESTIMATOR
     printf("estimator_nonfinite %ld\n", est_nonfinite);
+    printf("predict_nonfinite %ld\n", predict_nonfinite);
 #endif
     (void)sink;
     return 0;

@@ -180,7 +180,8 @@ def apply_cartpole(text: str, c: dict) -> str:
     text = _estimator(text, ("x_dot", "theta_dot"), c.get("pv", 2e-3))
     text = _q(text, c["Q"], c["R"])
     text = _sub(text, r"^(\s+)gains: \{kE: .*\}$",
-                rf"\1gains: {{kE: {_num(c['kE'])}, kT: {_num(c.get('kT', 1.0))}, kB: 85000, "
+                rf"\1gains: {{kE: {_num(c['kE'])}, kT: {_num(c.get('kT', 1.0))}, "
+                rf"kB: {_num(c.get('kB', 85000))}, "
                 rf"kx: {_num(c['kx'])}, "
                 rf"kv: {_num(c['kv'])}}}")
     if "cost" in c:  # the model file's switch on the LQR cost-to-go

@@ -45,15 +45,24 @@ control:
   # the 5 N swing needs ~0.9 m of rail.  kick: 1 N when the law's output is exactly 0 (at rest
   # hanging, sign(0) = 0).  Gains from benchmarks/tune_cartpole.py (random search, then a local
   # search: 88 % of +-15 % neighbours also pass with |x| < 0.45 m; that was with the thesis's
-  # 0.5 rad switch, since replaced by the cost switch below).
-  # From rest at down: balance from 1.43 s, settled at 3.21 s, |f| <= 5 N, |x| <= 0.334 m
-  # (with the thesis's angle switch: 1.66 s and 3.41 s; see switch below).
+  # 0.5 rad switch, since replaced by the cost switch below).  kB was 85000 from that search; it
+  # is 700000 since (modelgen robustness): the delay sweep's failures were the *swing* leaving
+  # the rail (mode SWINGUP, beyond 26 ms the x^11 wall acts too late on a delayed x), and a
+  # wall further in keeps it on (the term reaches 1 N at 0.29 m and the 5 N limit at 0.34 m;
+  # with 85000 at 0.36 m and 0.41 m): delay 0.71 -> 0.86 alone, 0.67 -> 0.81 with the
+  # estimator; means 0.824 -> 0.838 and 0.890 -> 0.914 (tuning seeds 1000+: 0.810 -> 0.824,
+  # 0.895 -> 0.919); 300000 to 1000000 all give 0.900 to 0.914 with the estimator. The wall is
+  # written on sat(x, -1, 1), flat beyond 1 m where the 0.5 m rail ends anyway: 700000 x^11
+  # alone overflows float from |x| = 930 m, and the float controller would then FAULT on
+  # absurd states where the double one does not (tests/test_controller_safety.py).
+  # From rest at down: balance from 1.43 s, settled at 3.26 s, |f| <= 5 N, |x| <= 0.334 m
+  # (with kB 85000 3.21 s; with the thesis's angle switch: 1.66 s and 3.41 s; see switch below).
   swingup:
     law: expression
     expression:
       f: -kE*(kT*E_target - (0.5*(I + m*l**2)*theta_dot**2 + m*g*l*cos(theta)))*sign(theta_dot*cos(theta))
-         - kB*x**11 - kx*x - kv*x_dot
-    gains: {kE: 5.0, kT: 1, kB: 85000, kx: 15.5, kv: 0.6}
+         - kB*sat(x, -1, 1)**11 - kx*x - kv*x_dot
+    gains: {kE: 5.0, kT: 1, kB: 700000, kx: 15.5, kv: 0.6}
     kick: 1
   # Switch: on the LQR cost-to-go dx' S dx (as the pendubot's), not the thesis's |theta| < 0.5.
   # The angle alone hands over a pole that is still fast or a cart already running towards the

@@ -83,6 +83,10 @@ class Disturbances:
         never reach it -- go to ``<name>_estimator_step`` (with the controller's command of the
         last tick), whose estimate is what the controller gets. False: the controller gets the
         measured state itself.
+    counts_per_unit : sequence of float, optional
+        Encoder resolution per coordinate, counts per rad (m). With ``estimator``, the measured
+        coordinates are read as the firmware's encoders read them (``floor(q * cpu)``, at the
+        centre of the count) before the outputs are formed; None: not quantised.
     """
 
     params: Mapping[str, float] = field(default_factory=dict)
@@ -94,6 +98,7 @@ class Disturbances:
     seed: int = 0
     actuator_limits: bool = True
     estimator: bool = False
+    counts_per_unit: Sequence[float] | None = None
 
 
 @dataclass(frozen=True)
@@ -175,6 +180,7 @@ typedef struct {{
     const {p}_real *params; const {p}_real *friction; const {p}_real *meas_std;
     const {p}_real *u_std; {p}_real lag_tau; int delay; {p}_real *history;
     const {p}_real *u_lo; const {p}_real *u_hi; uint64_t seed; int estimate; {p}_real *xhat;
+    const {p}_real *counts_per_unit;
 }} {p}_cl_config;
 typedef struct {{ int ticks; int diverged; {p}_real t_diverged; }} {p}_cl_result;
 void {p}_plant_dynamics(const {p}_real prm[], const {p}_real fr[], const {p}_real x[],
@@ -267,6 +273,11 @@ class ClosedLoop:
             keep["meas_std"] = self._vec(d.meas_std, self.nx, "meas_std")
         if d.u_std is not None:
             keep["u_std"] = self._vec(d.u_std, self.nu, "u_std")
+        if d.counts_per_unit is not None:
+            cpu = self._vec(d.counts_per_unit, self.nq, "counts_per_unit")
+            if not np.all(cpu > 0):
+                raise ValueError("counts_per_unit must be positive")
+            keep["counts_per_unit"] = cpu
         T = np.zeros(ticks, dtype=dt)
         X = np.zeros((ticks, self.nx), dtype=dt)
         XM = np.zeros((ticks, self.nx), dtype=dt)
@@ -293,6 +304,7 @@ class ClosedLoop:
         cfg.seed = int(d.seed) % (1 << 64)
         cfg.estimate = int(bool(d.estimator))
         cfg.xhat = ffi.from_buffer(real, XH) if XH is not None else ffi.NULL
+        cfg.counts_per_unit = buf.get("counts_per_unit", ffi.NULL)
         res = ffi.new(f"{self.name}_cl_result *")
         n = getattr(self.lib, f"{self.name}_closed_loop")(
             cfg, ffi.from_buffer(real, x0a), ffi.from_buffer(real, T), ffi.from_buffer(real, X),

@@ -106,6 +106,17 @@ def default_substeps(built: Built, dt: float) -> int:
     return max(1, math.ceil(fastest * dt / RK4_REACH))
 
 
+def counts_per_unit(built: Built, counts_per_rev: int = COUNTS_PER_REV,
+                    pulley_radius: float = PULLEY_RADIUS) -> np.ndarray:
+    """Encoder counts per rad (angles) or per m (a linear coordinate, through a belt pulley of
+    ``pulley_radius``) of each coordinate: the encoders the defaults above assume and the
+    firmware simulator reads."""
+    dm = built.derived
+    per = periodic_coordinates(dm)
+    return np.array([counts_per_rev / (2 * math.pi) if q in per
+                     else counts_per_rev / (2 * math.pi * pulley_radius) for q in dm.q])
+
+
 def estimator_design(built: Built) -> EstimatorDesign | None:
     """The estimator of ``built``, or None when the model has no ``control.sample_time``."""
     spec, dm = built.spec, built.derived

@@ -22,7 +22,7 @@ import numpy as np
 from . import stackusage
 from . import toolchain as tc
 from .errors import ModelError
-from .estimator import COUNTS_PER_REV, PULLEY_RADIUS, estimator_design
+from .estimator import COUNTS_PER_REV, PULLEY_RADIUS, counts_per_unit, estimator_design
 from .pipeline import Built
 from .printing import c_bound
 from .render import generate
@@ -111,7 +111,7 @@ def glue_header(built: Built, x0, ticks: int, *, scalar: str = "float", substeps
         raise ModelError("<command line>", 0, "--delay-ticks", f"{delay_ticks!r}: 0 or 1")
     if not (math.isfinite(noise_counts) and noise_counts >= 0):
         raise ModelError("<command line>", 0, "--noise-counts", "must be >= 0")
-    from .laws import control_laws, periodic_coordinates
+    from .laws import control_laws
 
     dm, p = built.derived, built.spec.name
     design = estimator_design(built)
@@ -121,9 +121,7 @@ def glue_header(built: Built, x0, ticks: int, *, scalar: str = "float", substeps
         raise built.spec.source.error("control.sample_time", "the firmware needs a sample time")
     dt = design.dt
     idx = {s: i for i, s in enumerate(dm.states)}
-    per = periodic_coordinates(dm)
-    cpu = [counts_per_rev / (2 * math.pi) if q in per else counts_per_rev / (2 * math.pi *
-           pulley_radius) for q in dm.q]
+    cpu = counts_per_unit(built, counts_per_rev, pulley_radius)
     laws = control_laws(built.spec, dm, built.design)
     P = p.upper()
     lines = [

@@ -329,8 +329,11 @@ _WORKER: dict = {}
 
 def _init_worker(built: Built, substeps: int, crits: list[Criterion],
                  estimator: bool = False) -> None:
+    from .estimator import counts_per_unit
+
     _WORKER.update(built=built, loop=closed_loop(built, substeps=substeps), crits=crits,
-                   x0=initial_state(built), tol=position_tolerances(built), estimator=estimator)
+                   x0=initial_state(built), tol=position_tolerances(built), estimator=estimator,
+                   cpu=tuple(map(float, counts_per_unit(built))))
 
 
 def _one(task: tuple[int, int]) -> tuple[int, int, bool, float | None, bool, str | None,
@@ -339,8 +342,8 @@ def _one(task: tuple[int, int]) -> tuple[int, int, bool, float | None, bool, str
     w = _WORKER
     loop: ClosedLoop = w["loop"]
     d = w["crits"][ci].disturbances[si]
-    if w["estimator"]:
-        d = replace(d, estimator=True)
+    if w["estimator"]:  # as flashed: the estimator reads 8192-count encoders
+        d = replace(d, estimator=True, counts_per_unit=w["cpu"])
     run = loop.run(w["x0"], DURATION, d)
     ok, ts = success(w["built"], run, w["tol"])
     return (ci, si, ok, ts, run.diverged, failure(w["built"], run, ok),
@@ -381,9 +384,10 @@ def sweep(built: Built, steps: int = DEFAULT_STEPS, jobs: int | None = None,
     """Run every criterion at every step, over ``jobs`` processes (default: all cores).
 
     ``estimator``: the configuration "controller + generated estimator" -- the measured state
-    (delayed, noisy) reaches the controller only through the model's outputs and the generated
-    ``<name>_estimator_step`` (:class:`~modelgen.closedloop.Disturbances`); False: "controller
-    alone", fed the measured full state."""
+    (delayed, noisy) reaches the controller only through the model's outputs, of its coordinates
+    read by the firmware's 8192-count encoders (:func:`~modelgen.estimator.counts_per_unit`),
+    and the generated ``<name>_estimator_step`` (:class:`~modelgen.closedloop.Disturbances`);
+    False: "controller alone", fed the measured full state."""
     from tqdm import tqdm
 
     substeps = substeps or plant_step_substeps(built)
@@ -518,7 +522,8 @@ def to_markdown(res: Result, command: str, with_estimator: Result | None = None)
     if with_estimator is not None:
         lines += ["", f"## {CONFIG_ESTIMATOR[0].upper()}{CONFIG_ESTIMATOR[1:]}", "",
                   "As flashed (firmware_sim/): each tick the outputs y of the measured state "
-                  "(delayed, with noise) go to the generated `_estimator_step`, whose estimate "
+                  "(delayed, with noise), its coordinates read by 8192-count encoders as the "
+                  "firmware's are, go to the generated `_estimator_step`, whose estimate "
                   "the controller gets. The estimator measures no velocity: the measurement-"
                   "noise sweep's velocity noise does not reach it, only its position noise "
                   "(the noise that would give that velocity noise if the velocities were "

@@ -236,14 +236,19 @@ class _EstimatedController:
     the estimate predicted ``latency`` ticks ahead with the commands since (RK4, ``substeps``
     per tick of ``dt``) -> generated controller at ``t + latency dt``."""
 
-    def __init__(self, cm, x0, latency=0, substeps=1, dt=0.0):
+    def __init__(self, cm, x0, latency=0, substeps=1, dt=0.0, encoders=None):
         self.cm, self.est, self.ctl = cm, cm.estimator(), cm.controller()
+        self.encoders = encoders  # (state index of each coordinate, counts per unit) or None
         self.est.init(x0)
         self.uh = [np.zeros(cm.nu) for _ in range(latency + 1)]  # uh[d]: d + 1 ticks ago
         self.latency, self.substeps, self.dt = latency, substeps, dt
         self.xhat = []
 
     def step(self, x, t):
+        if self.encoders is not None:  # read as the firmware's HAL and app read encoders
+            x = np.array(x, dtype=float)
+            iq, cpu = self.encoders
+            x[iq] = (np.floor(x[iq] * cpu) + 0.5) / cpu
         y = self.cm.outputs(x, self.uh[0])
         xh, _ = self.est.step(y, self.uh[self.latency])
         self.xhat.append(xh.copy())
@@ -271,6 +276,35 @@ def test_estimator_loop_equals_python_composition(built, name, duration, substep
     np.testing.assert_allclose(run.u, ref.u, rtol=0, atol=1e-9)
     np.testing.assert_allclose(run.xhat, np.array(comp.xhat), rtol=0, atol=1e-9)
     assert len(set(run.mode)) > 1  # it really swung up and switched on the estimate
+
+
+@pytest.mark.parametrize("name", ["cartpole", "furuta"])
+def test_estimator_loop_on_encoders_equals_python_composition(built, name):
+    """``counts_per_unit``: the estimator configuration reads the measured coordinates as the
+    firmware's encoders do (floor of q * counts per unit, at the centre of the count), as
+    the robustness sweep runs it; against the composition above, and it differs from the
+    unquantised loop."""
+    from modelgen.estimator import counts_per_unit
+
+    b = built(name)
+    x0 = initial_state(b)
+    cm = build_c(b)
+    cpu = counts_per_unit(b)
+    loop = closed_loop(b, substeps=4)
+    run = loop.run(x0, 3.0, Disturbances(estimator=True, counts_per_unit=tuple(cpu)))
+    # the composition is fed the runner's own measured states: a quantiser is discontinuous,
+    # so a plant integrated apart (1 ulp off at a count boundary) would read another count
+    comp = _EstimatedController(cm, x0, encoders=(b.numeric.iq, cpu))
+    for k, t in enumerate(run.t):
+        u, mode = comp.step(run.xm[k], t)
+        assert mode == run.mode[k], k
+        np.testing.assert_allclose(u, run.u[k], rtol=0, atol=1e-9, err_msg=f"tick {k}")
+    np.testing.assert_allclose(run.xhat, np.array(comp.xhat), rtol=0, atol=1e-9)
+    assert len(set(run.mode)) > 1
+    plain = loop.run(x0, 3.0, Disturbances(estimator=True))
+    assert np.max(np.abs(plain.xhat - run.xhat)) > 1e-6
+    with pytest.raises(ValueError, match="counts_per_unit"):
+        loop.run(x0, 0.1, Disturbances(estimator=True, counts_per_unit=(0.0,) * b.derived.nq))
 
 
 def test_estimator_loop_with_latency_equals_python_composition(tmp_path):

@@ -2,6 +2,8 @@
 
 Run: python3 benchmarks/balance_tradeoff.py [MODEL] [N] [SEED] [--sweep]
 (default: pendubot 1500 5)
+or   python3 benchmarks/balance_tradeoff.py MODEL --design-friction F...   (see
+:func:`design_friction`)
 
 For a gain K the screen asks what the robustness sweep's friction and delay criteria ask of
 the balance loop alone, linearised at upright and sampled at the model's sample time (ZOH):
@@ -128,7 +130,58 @@ def swept(built, K: np.ndarray) -> tuple[float, float]:
                 sweep(b, progress=False, estimator=True).mean)
 
 
+def design_friction(name: str, fractions: list[float]) -> None:
+    """The model file's Q and R, the discrete LQR designed on the plant *with* ``f * mu`` of
+    joint friction for each f (the controller then assumes friction the nominal model does not
+    have): the linear screen, and the full sweep (both configurations, the reported seeds) as
+    :func:`swept` runs it. Also the screen of the model file's own K with the friction on each
+    coordinate alone, to see which joint's friction the loop cannot take. Writes
+    ``benchmarks/results/balance_tradeoff_<MODEL>-design-friction.json``."""
+    b = build(ROOT / "models" / f"{name}.yaml")
+    g = b.design.balance
+    mu = joint_friction_mu(b)
+    plants = friction_plants(b, np.linspace(0, 1, STEPS))
+    rows = []
+    for f in fractions:
+        Ad, Bd = friction_plants(b, [f])[0]
+        K = np.asarray(control.dlqr(Ad, Bd, np.asarray(g.Q), np.asarray(g.R))[0])
+        fr, de = screen(b, K, plants)
+        alone, est = swept(b, K)
+        rows.append({"design_friction": f, "friction": fr, "delay": de, "sweep_mean": [alone, est],
+                     "K": K.ravel().tolist()})
+        print(f"designed with {f:g} mu: friction {fr:.2f} delay {de:.2f}, sweep {alone:.3f} / "
+              f"{est:.3f}", flush=True)
+    split = {}
+    for i, q in enumerate(b.derived.q):
+        only = np.zeros_like(mu)
+        only[i] = mu[i]
+        A0 = b.analysis.linearization
+        radius = []
+        for f in np.linspace(0, 1, STEPS):
+            dm = b.derived
+            vel = [dm.states.index(v) for v in dm.qd]
+            A = A0.A.copy()
+            A[np.ix_(vel, vel)] -= np.linalg.inv(b.numeric.mass_matrix(A0.x)) @ np.diag(f * only)
+            Ad, Bd = zoh(A, A0.B, float(b.spec.control.sample_time))
+            radius.append(float(max(abs(np.linalg.eigvals(Ad - Bd @ g.K)))))
+        split[str(q)] = radius
+        print(f"model file K, friction on {q} only: stable at "
+              f"{np.mean(np.array(radius) < 1):.2f} of the steps, radius at mu {radius[-1]:.5f}")
+    own = swept(b, g.K)
+    print(f"model file K: sweep {own[0]:.3f} / {own[1]:.3f}")
+    out = ROOT / "benchmarks" / "results" / f"balance_tradeoff_{name}-design-friction.json"
+    out.write_text(json.dumps({"command": "python3 benchmarks/balance_tradeoff.py "
+                               + " ".join(sys.argv[1:]), "model_file_sweep_mean": own,
+                               "designs": rows, "model_file_radius_friction_on_one": split},
+                              indent=1) + "\n")
+    print(f"wrote {out.relative_to(ROOT)}")
+
+
 def main() -> None:
+    if "--design-friction" in sys.argv:
+        at = sys.argv.index("--design-friction")
+        design_friction(sys.argv[1], [float(v) for v in sys.argv[at + 1:]])
+        return
     args = [a for a in sys.argv[1:] if a != "--sweep"]
     full = "--sweep" in sys.argv
     name = args[0] if args else "pendubot"

@@ -21,12 +21,13 @@ Lagrangian of ``benchmarks/codegen.py`` (checked there against the model's own e
 ending at +pi or -pi) from a growing-swing initial guess.
 
 IPOPT's "infeasible" is local: it says that this start found no trajectory, not that none
-exists. A solved case shows one exists: its input sequence is replayed through modelgen's own
-equations of the model (:func:`replay`, RK4 at 40 steps per interval, the friction added as
-the sweep adds it) and the pendulum's final distance from upright and the largest final
-velocity are recorded beside it. A case no start solves is evidence, not proof, of a physical
-limit. Writes ``benchmarks/results/swingup_feasibility_furuta.json`` (with each solution's
-input sequence ``V``).
+exists. A solved case counts (``confirmed``) only when its input sequence, replayed through
+modelgen's own equations of the model (:func:`replay`, RK4 at 40 steps per interval, the
+friction added as the sweep adds it), ends within 0.01 rad of upright with every velocity below
+0.05: a solution the collocation resolves too coarsely (a fast-spinning arm) fails that and is
+not counted. A case no start confirms is evidence, not proof, of a physical limit. Writes
+``benchmarks/results/swingup_feasibility_furuta.json`` (with each solution's input sequence
+``V``).
 """
 
 from __future__ import annotations
@@ -52,6 +53,8 @@ from modelgen.robustness import joint_friction_mu  # noqa: E402
 INTERVALS_PER_S = 50
 DEGREE = 3
 GUESS_PERIOD = 0.8  # s, of the initial guess's swing (the pendulum's small-swing period ~0.6 s)
+REPLAY_ANGLE_TOL = 0.01     # rad: a replayed solution must end this close to upright
+REPLAY_VELOCITY_TOL = 0.05  # rad/s: and this close to rest
 
 
 def radau_coefficients(degree: int) -> tuple[list[float], np.ndarray]:
@@ -167,9 +170,11 @@ def main() -> None:
                     vel = [built.derived.states.index(v) for v in built.derived.qd]
                     r["replay_theta2_error"] = float(abs(x[1] - sign * np.pi))
                     r["replay_max_abs_velocity"] = float(np.max(np.abs(x[vel])))
+                r["confirmed"] = bool(r["solved"] and r["replay_theta2_error"] < REPLAY_ANGLE_TOL
+                                      and r["replay_max_abs_velocity"] < REPLAY_VELOCITY_TOL)
                 rows.append(r)
                 print(json.dumps({k: v for k, v in r.items() if k != "V"}), flush=True)
-    summary = {f: any(r["solved"] for r in rows if r["friction_fraction"] == f)
+    summary = {f: any(r["confirmed"] for r in rows if r["friction_fraction"] == f)
                for f in args.fractions}
     print("swing-up found:", ", ".join(f"{f:g}: {'yes' if s else 'no'}"
                                        for f, s in summary.items()))

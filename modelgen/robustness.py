@@ -601,5 +601,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         for c, sc, ok in zip(r.crits, r.scores, r.ok, strict=True):
             print(f"{c.name:>20s}  {sc:.2f}  {''.join('#' if v else '.' for v in ok)}")
         print(f"{'mean':>20s}  {r.mean:.3f}")
+        print(f"{'final state only':>20s}  {r.final_scores.mean():.3f}  (RealAIGym's test, "
+              "for comparison)")
     print(f"wrote {out}/robustness.json, .md, .png")
     return 0

@@ -7,6 +7,8 @@ or   python3 benchmarks/robustness_tune.py pv MODEL PV...   (the estimator's vel
 noise alone, see :func:`scan_pv`)
 or   python3 benchmarks/robustness_tune.py latency MODEL SECONDS...   (the latency the estimator
 configuration compensates, see :func:`scan_latency`)
+or   python3 benchmarks/robustness_tune.py variants MODEL NAME [--seed S] EDIT...   (hand-made
+variants of the model file, see :func:`variants`)
 
 MODEL is ``pendubot`` (swing-up gains and switch only, on REFERENCE.md's continuous LQR, as
 the model file was before its discrete design), ``pendubot-lqr`` (that continuous LQR with Q
@@ -410,8 +412,54 @@ def scan_latency(model: str, values: list[float]) -> None:
     _scan(model, "latency", values, _latency)
 
 
+def variants(model: str, label: str, edits: list[str], seed: int) -> None:
+    """``variants MODEL NAME [--seed S] EDIT...``: the model file as it stands, then one variant
+    per EDIT, each swept in full in both configurations on noise seeds ``S, S + 1, ...`` (1:
+    the reported ones, the default; 1000: the tuning ones). An EDIT is ``PATTERN=>REPLACEMENT``
+    (a regular expression, ``^`` and ``$`` at line ends, its first match replaced; a backslash
+    and ``n`` in REPLACEMENT make a new line), or several joined by ``;;``. Writes
+    ``benchmarks/results/robustness_variants_<MODEL>-<NAME>.json``."""
+    src = (ROOT / "models" / f"{model}.yaml").read_text()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for edit in ["", *edits]:
+            text = src
+            for one in filter(None, edit.split(";;")):
+                pattern, repl = one.split("=>", 1)
+                text = _sub(text, pattern, repl.replace("\\n", "\n"))
+            path = Path(tmp) / f"{model}.yaml"
+            path.write_text(text)
+            b = build(path)
+            res = sweep(b, jobs=2, progress=False, seed=seed)
+            est = sweep(b, jobs=2, progress=False, seed=seed, estimator=True)
+            rows.append({"edit": edit or "(the model file)",
+                         "mean": res.mean, "min": float(res.scores.min()),
+                         "mean_estimator": est.mean, "min_estimator": float(est.scores.min()),
+                         "scores": {c.name: float(x) for c, x in
+                                    zip(res.crits, res.scores, strict=True)},
+                         "scores_estimator": {c.name: float(x) for c, x in
+                                              zip(est.crits, est.scores, strict=True)}})
+            low = {k: (round(v, 2), round(rows[-1]["scores_estimator"][k], 2))
+                   for k, v in rows[-1]["scores"].items()
+                   if min(v, rows[-1]["scores_estimator"][k]) < 1}
+            print(f"{res.mean:.3f} / {est.mean:.3f}  {edit or '(the model file)'}  {low}",
+                  flush=True)
+    out = ROOT / "benchmarks" / "results" / f"robustness_variants_{model}-{label}.json"
+    out.write_text(json.dumps({"command": "python3 benchmarks/robustness_tune.py "
+                               + " ".join(sys.argv[1:]), "noise_seed": seed, "rows": rows},
+                              indent=1) + "\n")
+    print(f"wrote {out.relative_to(ROOT)}")
+
+
 def main() -> None:
     name = sys.argv[1]
+    if name == "variants":
+        args = sys.argv[4:]
+        seed = 1
+        if args[:1] == ["--seed"]:
+            seed, args = int(args[1]), args[2:]
+        variants(sys.argv[2], sys.argv[3], args, seed)
+        return
     if name == "friction":
         friction()
         return

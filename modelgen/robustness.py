@@ -23,8 +23,9 @@ Criteria:
 * a transport delay of the measurement from 0 to 40 ms.
 
 Success: the state reaches, within 15 s, and then holds for 3 s every coordinate within 0.05 rad
-(m) of upright (a free coordinate such as the Furuta arm within 0.3 rad of its start) and every
-velocity below 0.1, in BALANCE mode, with the controller's input always within its limits, every
+(m) of upright (a free coordinate such as the Furuta arm within 0.3 rad of its start; angles,
+the arm's too, modulo a full turn, as the controller counts them) and every velocity below 0.1,
+in BALANCE mode, with the controller's input always within its limits, every
 linear coordinate (the cart) within 0.5 m, and no divergence. Score: the fraction of successes
 per criterion; the overall score is the mean of the criterion scores.
 
@@ -517,8 +518,8 @@ def to_markdown(res: Result, command: str, with_estimator: Result | None = None)
     lines = [f"# Robustness of {res.built.spec.name}", "",
              f"`{command}`: from rest at the down equilibrium, one criterion at a time, "
              f"{res.ok.shape[1]} steps each; success = settled within {SETTLE_WITHIN:g} s and "
-             f"held {HOLD_TIME:g} s.", "", f"## {CONFIG_ALONE[0].upper()}{CONFIG_ALONE[1:]}",
-             "", *_table(res)]
+             f"held {HOLD_TIME:g} s (angles modulo a full turn).", "",
+             f"## {CONFIG_ALONE[0].upper()}{CONFIG_ALONE[1:]}", "", *_table(res)]
     if with_estimator is not None:
         lines += ["", f"## {CONFIG_ESTIMATOR[0].upper()}{CONFIG_ESTIMATOR[1:]}", "",
                   "As flashed (firmware_sim/): each tick the outputs y of the measured state "

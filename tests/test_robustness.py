@@ -138,6 +138,25 @@ def test_final_state_success_is_realaigyms_test(built):
     assert final_state_success(p, _ending_at(p, end)) and not success(p, _ending_at(p, end))[0]
 
 
+def test_arm_counts_modulo_a_turn(built):
+    """The sweep's criterion counts the Furuta arm modulo a full turn (as the controller does):
+    a balanced hold with the arm one turn from its start passes, 0.4 rad off it does not (the
+    nominal swing-up test, test_furuta_arm_settles_near_its_start, asks for no net turn)."""
+    b = built("furuta")
+    x_eq = np.asarray(b.design.x_eq, dtype=float)
+    n = int(round(4.0 / 0.01))
+    t = np.arange(n) * 0.01
+
+    def hold(arm):
+        x = np.tile(x_eq, (n, 1))
+        x[:, b.derived.states.index(b.derived.q[0])] = arm
+        return LoopRun(t, x, x.copy(), np.zeros((n, 1)), np.zeros((n, 1)),
+                       np.full(n, 2), False, None)
+
+    assert success(b, hold(2 * np.pi + 0.2))[0]
+    assert not success(b, hold(2 * np.pi + 0.4))[0] and not success(b, hold(0.4))[0]
+
+
 def test_swingup_success_implies_final_state_success(built):
     """Each run the swing-up criterion passes also passes the looser final-state test (both from
     the same sweep), and the final-state test passes runs the other fails under noise."""

@@ -50,12 +50,13 @@ from modelgen.robustness import DELAY, joint_friction_mu, sweep  # noqa: E402
 STEPS = 21
 
 
-def friction_plants(built, fractions) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(Ad, Bd) at the balance equilibrium with viscous friction ``f * mu`` per fraction."""
+def friction_plants(built, fractions, mu=None) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(Ad, Bd) at the balance equilibrium with viscous friction ``f * mu`` per fraction (``mu``
+    per coordinate, the sweep's top by default)."""
     dm, lin = built.derived, built.analysis.linearization
     dt = float(built.spec.control.sample_time)
     minv = np.linalg.inv(built.numeric.mass_matrix(lin.x))
-    mu = joint_friction_mu(built)
+    mu = joint_friction_mu(built) if mu is None else np.asarray(mu, dtype=float)
     vel = [dm.states.index(v) for v in dm.qd]
     out = []
     for f in fractions:
@@ -155,15 +156,8 @@ def design_friction(name: str, fractions: list[float]) -> None:
     for i, q in enumerate(b.derived.q):
         only = np.zeros_like(mu)
         only[i] = mu[i]
-        A0 = b.analysis.linearization
-        radius = []
-        for f in np.linspace(0, 1, STEPS):
-            dm = b.derived
-            vel = [dm.states.index(v) for v in dm.qd]
-            A = A0.A.copy()
-            A[np.ix_(vel, vel)] -= np.linalg.inv(b.numeric.mass_matrix(A0.x)) @ np.diag(f * only)
-            Ad, Bd = zoh(A, A0.B, float(b.spec.control.sample_time))
-            radius.append(float(max(abs(np.linalg.eigvals(Ad - Bd @ g.K)))))
+        radius = [float(max(abs(np.linalg.eigvals(Ad - Bd @ g.K))))
+                  for Ad, Bd in friction_plants(b, np.linspace(0, 1, STEPS), only)]
         split[str(q)] = radius
         print(f"model file K, friction on {q} only: stable at "
               f"{np.mean(np.array(radius) < 1):.2f} of the steps, radius at mu {radius[-1]:.5f}")

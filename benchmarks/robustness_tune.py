@@ -261,6 +261,11 @@ CANDIDATES = {"pendubot": pendubot, "pendubot-lqr": pendubot_lqr,
               "furuta": furuta, "cartpole-local": cartpole_local, "furuta-local": furuta_local}
 
 
+def _by_name(res) -> dict[str, float]:
+    """A sweep's score per criterion name."""
+    return {c.name: float(x) for c, x in zip(res.crits, res.scores, strict=True)}
+
+
 def objective(scores: np.ndarray) -> float:
     return float(scores.mean() - np.clip(0.5 - scores, 0, None).sum())
 
@@ -385,9 +390,7 @@ def _scan(model: str, label: str, values: list[float], edit) -> None:
             est = sweep(build(path), jobs=2, progress=False, seed=TUNE_SEED, estimator=True)
             rows.append({label: v, "mean_estimator": est.mean,
                          "objective_estimator": objective(est.scores),
-                         "scores_estimator": {c.name: float(x)
-                                              for c, x in zip(est.crits, est.scores,
-                                                              strict=True)}})
+                         "scores_estimator": _by_name(est)})
             print(json.dumps(rows[-1]), flush=True)
     (ROOT / "benchmarks" / "results" / f"robustness_tune_{model}-{label}.json").write_text(
         json.dumps({"command": "python3 benchmarks/robustness_tune.py " + " ".join(sys.argv[1:]),
@@ -435,10 +438,7 @@ def variants(model: str, label: str, edits: list[str], seed: int) -> None:
             rows.append({"edit": edit or "(the model file)",
                          "mean": res.mean, "min": float(res.scores.min()),
                          "mean_estimator": est.mean, "min_estimator": float(est.scores.min()),
-                         "scores": {c.name: float(x) for c, x in
-                                    zip(res.crits, res.scores, strict=True)},
-                         "scores_estimator": {c.name: float(x) for c, x in
-                                              zip(est.crits, est.scores, strict=True)}})
+                         "scores": _by_name(res), "scores_estimator": _by_name(est)})
             low = {k: (round(v, 2), round(rows[-1]["scores_estimator"][k], 2))
                    for k, v in rows[-1]["scores"].items()
                    if min(v, rows[-1]["scores_estimator"][k]) < 1}
@@ -495,9 +495,7 @@ def main() -> None:
                          "mean": float(sc.mean()), "min": float(sc.min()),
                          "mean_estimator": float(se.mean()), "min_estimator": float(se.min()),
                          "candidate": cand,
-                         "scores": {c.name: float(s) for c, s in zip(res.crits, sc, strict=True)},
-                         "scores_estimator": {c.name: float(s)
-                                              for c, s in zip(est.crits, se, strict=True)}})
+                         "scores": _by_name(res), "scores_estimator": _by_name(est)})
             print(f"{i:3d} obj {rows[-1]['objective']:.3f} alone {sc.mean():.3f} "
                   f"min {sc.min():.2f} | +estimator {se.mean():.3f} min {se.min():.2f} "
                   f"({time.time() - t0:.1f} s) {cand}", flush=True)

@@ -222,7 +222,7 @@ class PyEstimator:
         x = np.asarray(xhat, dtype=float).copy()
         h = d.dt / d.substeps
         with np.errstate(all="ignore"):
-            for ud in hist[-2::-1] if len(hist) > 1 else ():
+            for ud in hist[:-1][::-1]:  # the commands in flight, the oldest first
                 ud = np.where(np.isfinite(ud), ud, 0.0)
                 for _ in range(d.substeps):
                     x = self.num.rk4_step(x, ud, h)

@@ -13,7 +13,9 @@ or the swing-up: :func:`hold_probability` runs many noise draws of that loop at 
 the equilibrium, and counts those that keep every velocity below 0.1 and every coordinate
 within its tolerance through ``hold`` seconds after ``burn`` seconds of settling. The estimator
 is its steady-state Kalman filter (:func:`kalman_gain`, the EKF's covariance at its fixed point)
-on the model's outputs, quantised by the encoders the sweep assumes; the controller alone gets
+or, with ``control.estimator.adapt``, the same filter with its measurement noise tuned online
+(:class:`AdaptiveFilter`), on the model's outputs, quantised by the encoders the sweep assumes;
+the controller alone gets
 the noisy full state. :func:`scores` averages that probability over the sweep's own 21 steps of
 each criterion, so it predicts the sweep's score (printed side by side with the last committed
 ``docs/robustness/<model>/robustness.json`` when it exists).
@@ -113,11 +115,12 @@ class SteadyFilter:
 
 class AdaptiveFilter:
     """The time-varying Kalman filter with each output's measurement-noise variance tuned by the
-    whiteness of its innovations: with ``m2`` and ``m1`` exponential averages (factor ``beta``)
+    whiteness of its innovations, as the generated one with ``control.estimator.adapt``
+    (:mod:`modelgen.estimator`): with ``m2`` and ``m1`` exponential averages (weight ``beta``)
     of ``nu_k^2`` and ``nu_k nu_{k-1}``, the lag-1 correlation ``rho = m1 / m2`` is negative when
     the filter trusts the outputs too much (white noise differenced) and positive when it lags;
-    ``log(r / r_nominal)`` moves by ``-gain * rho`` per tick, within ``[0, log(r_max /
-    r_nominal)]``. One covariance per draw."""
+    ``log(r / r_nominal)`` moves by ``-gain * rho`` per tick (``gain`` = rate dt), within
+    ``[0, log(r_max / r_nominal)]``. One covariance per draw."""
 
     def __init__(self, loop: LinearLoop, Qd: np.ndarray, r: np.ndarray, beta: float,
                  r_max: np.ndarray, gain: float = 0.05) -> None:
@@ -145,13 +148,15 @@ class AdaptiveFilter:
         self.m2 = (1 - self.beta) * self.m2 + self.beta * nu ** 2
         self.m1 = (1 - self.beta) * self.m1 + self.beta * nu * self.last
         self.last = nu
-        self.lam = np.clip(self.lam - self.gain * self.m1 / self.m2, 0.0, self.top)
+        rho = np.clip(self.m1 / self.m2, -1.0, 1.0)
+        self.lam = np.clip(self.lam - self.gain * rho, 0.0, self.top)
         r = self.r0 * np.exp(self.lam)
         PHt = np.einsum("nij,kj->nik", self.P, lp.H)
         S = np.einsum("ki,nil->nkl", lp.H, PHt) + r[:, :, None] * np.eye(len(self.r0))[None]
         G = np.linalg.solve(S, np.transpose(PHt, (0, 2, 1))).transpose(0, 2, 1)
         self.xh = xp + np.einsum("nij,nj->ni", G, nu)
-        self.P = self.P - np.einsum("nij,nkj->nik", G, PHt)
+        P = self.P - np.einsum("nij,nkj->nik", G, PHt)
+        self.P = (P + np.transpose(P, (0, 2, 1))) / 2
         return self.xh
 
 
@@ -227,6 +232,15 @@ def filter_gain(built: Built, loop: LinearLoop) -> np.ndarray:
     return kalman_gain(loop.Ad, loop.H, ed.Qd, np.diag(ed.r))
 
 
+def model_filter(built: Built, loop: LinearLoop):
+    """The model's generated estimator, linear at upright: :class:`AdaptiveFilter` with its
+    ``control.estimator.adapt`` numbers when it has them, else its steady-state gain."""
+    ed = estimator_design(built)
+    if ed.adapt is None:
+        return filter_gain(built, loop)
+    return AdaptiveFilter(loop, ed.Qd, ed.r, ed.beta, ed.r_max, ed.adapt_step)
+
+
 def _committed(path: Path) -> dict[str, dict[str, float]]:
     """The last committed sweep's noise scores, per configuration, if there is one."""
     f = ROOT / "docs" / "robustness" / path.stem / "robustness.json"
@@ -251,7 +265,7 @@ def screen(arg: str, trials: int = 200) -> None:
     ref = _committed(path)
     print(f"{built.spec.name}: predicted (input noise, measurement noise), "
           f"{trials} draws per level; the committed sweep's beside it")
-    for key, L in (("controller", None), ("estimator", filter_gain(built, loop))):
+    for key, L in (("controller", None), ("estimator", model_filter(built, loop))):
         t0 = time.perf_counter()
         inp, meas = scores(loop, K, L, trials)
         got = ref.get(key, {})

@@ -40,7 +40,8 @@ int {p}_controller_step({p}_controller *c, const {p}_real x[], {p}_real t, {p}_r
 """
 
 _CDEF_ESTIMATOR = """
-typedef struct {{ {p}_real x[...]; {p}_real P[...]; int started; int status; ...; }} {p}_estimator;
+typedef struct {{ {p}_real x[...]; {p}_real P[...]; {p}_real R[...]; int started; int status;
+                 ...; }} {p}_estimator;
 void {p}_estimator_init({p}_estimator *e, const {p}_real x0[]);
 int {p}_estimator_step({p}_estimator *e, const {p}_real y[], const {p}_real u[], {p}_real xhat[]);
 int {p}_estimator_predict(const {p}_real xhat[], const {p}_real u_hist[], int ticks,
@@ -221,6 +222,11 @@ class CEstimator:
     def P(self) -> np.ndarray:
         n = self.m.nx
         return self.m._np(self.state.P, n * n).reshape(n, n)
+
+    @property
+    def R(self) -> np.ndarray:
+        """The measurement-noise variances in use (diagonal of R)."""
+        return self.m._np(self.state.R, self.m.ny)
 
     def predict(self, xhat, u_hist) -> tuple[np.ndarray, int]:
         """``<name>_estimator_predict``: ``xhat`` carried ``len(u_hist) - 1`` ticks ahead over

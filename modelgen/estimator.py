@@ -14,21 +14,39 @@ One step, from the last measurement to this one (``dt`` = ``control.sample_time`
    actuator's noise (white, held over each tick) through ``G = Bd``, the ZOH input matrix at
    the balance equilibrium: the covariance that noise adds in one tick near that equilibrium.
 2. Update from the measured outputs only: ``H = dy/dx`` (printed from the model's outputs),
-   ``S = H P H' + diag(measurement_noise^2)``, factored by Cholesky, ``K = P H' S^-1``,
-   ``x += K (y - y(x))``, ``P -= K (P H')'``, computed as one triangle and mirrored, so ``P``
-   stays exactly symmetric in float.
+   the innovation ``nu = y - y(x)``, ``S = H P H' + diag(R)``, factored by Cholesky,
+   ``K = P H' S^-1``, ``x += K nu``, ``P = (I - K H) P (I - K H)' + K R K'`` (Joseph's form,
+   which stays positive semi-definite in float where ``P -= K (P H')'`` cancels: a
+   coordinate's variance after an update is the encoder's, 1e-12 m^2 on the cart, beside its
+   velocity's 1e-4), computed as one triangle and mirrored, so ``P`` stays exactly symmetric.
+   ``R`` is ``measurement_noise^2``, or, with ``control.estimator.adapt``, tuned first (below).
 3. Safety: a non-finite input is taken as 0; a non-finite measurement is not used (the step
    only predicts, status bit ``REJECTED``); if the estimate or the covariance is no longer
    finite, ``S`` or ``I - dt/2 A`` is singular, or a variance is not positive, the estimate
-   goes back to the one before the step and ``P`` to its initial value (status bit ``RESET``).
-   The returned estimate is therefore always finite.
+   goes back to the one before the step, ``P`` to its initial value and ``R`` to the design's
+   (status bit ``RESET``). The returned estimate is therefore always finite.
+
+Measurement-noise tuning (``control.estimator.adapt``: ``window``, ``rate``, ``max_ratio``):
+the filter's ``R`` is right when its innovations are white. Per output ``i``, exponential
+averages over ``window`` (weight ``beta = dt / window`` of the newest) of ``nu_i^2`` (from
+``R_i``) and of ``nu_i(k) nu_i(k-1)`` (from 0) give the lag-1 correlation ``rho`` (clipped to
+[-1, 1]): negative when the estimate follows noise the outputs have and ``R`` does not (white
+noise, differenced by the update), positive when the estimate lags the plant (``R`` too large).
+Each update, before ``S``, multiplies ``R_i`` by ``exp(-rate dt rho)`` and clips it to
+``[measurement_noise_i^2, (max_ratio measurement_noise_i)^2]``: never more trust than the
+sensor's own resolution. An average that overflows or underflows starts again. This is the
+classic innovation-whiteness test of Mehra (1970) used as a slow, bounded feedback on the noise
+level, for sensors noisier than the design says (``modelgen robustness``'s measurement-noise
+criterion) without giving up the fast filter the input-noise criterion needs (see
+``benchmarks/noise_screen.py``).
 
 Defaults (documented in the README): measurement noise of an encoder with 8192 counts per
 revolution, quantisation ``step/sqrt(12)``, ``step = 2 pi/8192`` rad on an angle (and on any
 output that is not a linear coordinate), ``2 pi 0.01/8192`` m on a linear coordinate (belt
 pulley of 1 cm radius, the firmware simulator's default); process noise (continuous white
 noise on each state's rate, in state units per sqrt(s)) 1e-3 on coordinates, 2e-3 on
-velocities, 0.5 on extra states; no input noise; initial standard deviation 0.1 on
+velocities, 0.5 on extra states; no input noise; no tuning of R (``adapt: true``: window
+0.5 s, rate 15 1/s, max_ratio 1e4); initial standard deviation 0.1 on
 coordinates, 1 on the rest; substeps: enough RK4 steps that ``|eig(A)| h <= 2.5`` at every
 equilibrium (inside RK4's real stability bound of 2.78).
 """
@@ -44,6 +62,7 @@ import sympy as sp
 from .laws import periodic_coordinates
 from .numeric import NumericModel, lambdify
 from .pipeline import Built
+from .spec import Adapt
 
 COUNTS_PER_REV = 8192
 PULLEY_RADIUS = 0.01
@@ -62,8 +81,9 @@ class EstimatorDesign:
     """Numbers of one estimator: ``dt``, RK4 ``substeps`` per tick, per-state process noise
     (``process``, continuous, units/sqrt(s)) and ``initial`` standard deviations, per-output
     ``measurement`` standard deviations, ``H`` = dy/dx (sympy, NY x NX, parameters in), and
-    ``input_cov``, the covariance per tick of the actuator's noise through ``Bd`` (NX x NX), and
-    ``latency``, the ticks of loop latency the firmware compensates (``control.estimator``)."""
+    ``input_cov``, the covariance per tick of the actuator's noise through ``Bd`` (NX x NX),
+    ``latency``, the ticks of loop latency the firmware compensates, and ``adapt``, the online
+    tuning of the measurement noise, or None (``control.estimator``)."""
 
     dt: float
     substeps: int
@@ -73,6 +93,7 @@ class EstimatorDesign:
     H: sp.Matrix
     input_cov: np.ndarray
     latency: int = 0
+    adapt: Adapt | None = None
 
     @property
     def qd(self) -> np.ndarray:
@@ -93,6 +114,21 @@ class EstimatorDesign:
     def p0(self) -> np.ndarray:
         """Initial variances (diagonal of P0)."""
         return self.initial ** 2
+
+    @property
+    def beta(self) -> float:
+        """The innovation averages' weight of the newest sample, ``dt / window``."""
+        return self.dt / self.adapt.window
+
+    @property
+    def adapt_step(self) -> float:
+        """Per tick, the most the log of a tuned variance moves (``rate dt``)."""
+        return self.adapt.rate * self.dt
+
+    @property
+    def r_max(self) -> np.ndarray:
+        """The largest tuned variance per output, ``(max_ratio measurement)^2``."""
+        return (self.adapt.max_ratio * self.measurement) ** 2
 
 
 def _kind(dm, s: sp.Symbol) -> str:
@@ -150,7 +186,7 @@ def estimator_design(built: Built) -> EstimatorDesign | None:
         raise spec.source.error("control.estimator.input_noise",
                                 f"its variance per tick through Bd exceeds {MAX_VARIANCE:g}")
     return EstimatorDesign(float(dt), int(substeps), process, measurement, initial, H,
-                           (input_cov + input_cov.T) / 2, latency)
+                           (input_cov + input_cov.T) / 2, latency, given.adapt if given else None)
 
 
 class PyEstimator:
@@ -175,6 +211,29 @@ class PyEstimator:
         self.P = np.diag(self.design.p0)
         self.started = False
         self.status = STATUS_OK
+        self._adapt_init()
+
+    def _adapt_init(self) -> None:
+        """The measurement-noise variances in use back to the design's, the innovation
+        statistics to their start (square average ``r``, lag-1 product 0, no last one)."""
+        r = self.design.r
+        self.R = r.copy()
+        self.nu_sq, self.nu_lag, self.nu_last = r.copy(), np.zeros_like(r), np.zeros_like(r)
+
+    def _adapt(self, nu: np.ndarray) -> None:
+        """Tune ``R`` by the whiteness of the innovations ``nu`` (module docstring)."""
+        d = self.design
+        b = d.beta
+        self.nu_sq = (1 - b) * self.nu_sq + b * nu * nu
+        self.nu_lag = (1 - b) * self.nu_lag + b * nu * self.nu_last
+        self.nu_last = nu.copy()
+        for i in range(len(nu)):
+            if not (np.isfinite(self.nu_sq[i]) and np.isfinite(self.nu_lag[i])
+                    and self.nu_sq[i] > 0):
+                self.nu_sq[i], self.nu_lag[i], self.nu_last[i] = d.r[i], 0.0, 0.0
+                continue
+            rho = min(max(self.nu_lag[i] / self.nu_sq[i], -1.0), 1.0)
+            self.R[i] = min(max(self.R[i] * math.exp(-d.adapt_step * rho), d.r[i]), d.r_max[i])
 
     def H(self, x, u) -> np.ndarray:
         """dy/dx at (x, u), NY x NX."""
@@ -197,8 +256,11 @@ class PyEstimator:
 
     def _update(self, y: np.ndarray, u: np.ndarray) -> bool:
         H = self.H(self.x, u)
+        nu = y - self.num.outputs(self.x, u)
+        if self.design.adapt is not None:
+            self._adapt(nu)
         PHt = self.P @ H.T
-        S = H @ PHt + np.diag(self.design.r)
+        S = H @ PHt + np.diag(self.R)
         try:
             L = np.linalg.cholesky(S)
         except np.linalg.LinAlgError:
@@ -206,8 +268,9 @@ class PyEstimator:
         if not np.all(np.isfinite(L)):
             return False
         K = np.linalg.solve(L.T, np.linalg.solve(L, PHt.T)).T
-        self.x = self.x + K @ (y - self.num.outputs(self.x, u))
-        P = self.P - K @ PHt.T
+        self.x = self.x + K @ nu
+        IKH = np.eye(self.nx) - K @ H
+        P = IKH @ self.P @ IKH.T + K @ np.diag(self.R) @ K.T
         self.P = np.tril(P) + np.tril(P, -1).T
         return True
 
@@ -251,6 +314,7 @@ class PyEstimator:
         if not ok:
             self.x = before
             self.P = np.diag(self.design.p0)
+            self._adapt_init()
             status |= STATUS_RESET
         self.status = status
         return self.x.copy(), status

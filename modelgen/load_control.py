@@ -11,7 +11,7 @@ from typing import Any
 
 import sympy as sp
 
-from .spec import Balance, Control, Estimator, Swingup, Switch
+from .spec import Adapt, Balance, Control, Estimator, Swingup, Switch
 from .sym import LAW_NAMES, TIME, law_symbol, symbol, velocity_name
 
 METHODS = ("lqr", "dlqr", "place", "acker", "pid")
@@ -19,6 +19,9 @@ METHODS = ("lqr", "dlqr", "place", "acker", "pid")
 MAX_LATENCY_TICKS = 64
 #: control.estimator's standard deviations, at most: their variances must print as float
 MAX_STD = 1e6
+#: control.estimator.adapt.max_ratio, at most: the tuned variance stays printable as float
+#: (MAX_STD times it, squared, is 1e30)
+MAX_ADAPT_RATIO = 1e9
 #: control.sample_time, s: a microsecond to a minute
 MIN_SAMPLE_TIME, MAX_SAMPLE_TIME = 1e-6, 60.0
 PID_GAINS = ("kp", "ki", "kd")
@@ -209,7 +212,7 @@ class ControlReader:
         key = "control.estimator"
         raw = self.ld.mapping(key, raw if raw is not None else {},
                            {"process_noise", "measurement_noise", "initial_std", "substeps",
-                            "input_noise", "latency"})
+                            "input_noise", "latency", "adapt"})
         if dt is None:
             raise self.ld.err(key, "an estimator needs control.sample_time")
 
@@ -264,5 +267,33 @@ class ControlReader:
                 raise self.ld.err(k, f"must be 0 or a whole number of sample times ({dt:g} s)")
             if round(ticks) > MAX_LATENCY_TICKS:
                 raise self.ld.err(k, f"at most {MAX_LATENCY_TICKS} sample times")
+        adapt = self.adapt(raw["adapt"], dt) if "adapt" in raw else None
         return Estimator(per_state("process_noise"), meas, per_state("initial_std"), substeps,
-                         unoise, latency)
+                         unoise, latency, adapt)
+
+    def adapt(self, raw, dt: float) -> Adapt | None:
+        """``control.estimator.adapt``: ``true`` (the defaults of :class:`~modelgen.spec.Adapt`),
+        ``false`` (none) or a mapping of ``window`` (s, one sample time to an hour), ``rate``
+        (1/s, positive, at most one unit of log-variance per sample time) and ``max_ratio``
+        (1 to MAX_ADAPT_RATIO)."""
+        key = "control.estimator.adapt"
+        if isinstance(raw, bool):
+            return Adapt() if raw else None
+        raw = self.ld.mapping(key, raw, {"window", "rate", "max_ratio"})
+        out = Adapt()
+        window, rate, ratio = out.window, out.rate, out.max_ratio
+        if "window" in raw:
+            window = self.ld.number(raw["window"], f"{key}.window")
+            if not dt <= window <= 3600.0:
+                raise self.ld.err(f"{key}.window", f"must be from the sample time ({dt:g} s) "
+                                                   "to 3600 s")
+        if "rate" in raw:
+            rate = self.ld.number(raw["rate"], f"{key}.rate")
+            if not 0 < rate <= 1.0 / dt:
+                raise self.ld.err(f"{key}.rate", "must be positive and at most 1/sample_time "
+                                                 f"({1.0 / dt:g} 1/s)")
+        if "max_ratio" in raw:
+            ratio = self.ld.number(raw["max_ratio"], f"{key}.max_ratio")
+            if not 1.0 <= ratio <= MAX_ADAPT_RATIO:
+                raise self.ld.err(f"{key}.max_ratio", f"must be from 1 to {MAX_ADAPT_RATIO:g}")
+        return Adapt(float(window), float(rate), float(ratio))

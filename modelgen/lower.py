@@ -258,6 +258,19 @@ def lower_controller(b: Built, scalar: str, laws: ControlLaws | None = None) -> 
 
 
 @dataclass(frozen=True)
+class EstimatorAdapt:
+    """The literals of the measurement-noise tuning (``control.estimator.adapt``)."""
+
+    window_text: str              # window, s, for comments (%g)
+    rate_text: str                # rate, 1/s, for comments (%g)
+    ratio_text: str               # max_ratio, for comments (%g)
+    beta: str                     # weight of the newest innovation, dt / window
+    keep: str                     # 1 - beta
+    step: str                     # rate dt: the most log(R) moves per tick
+    r_max: tuple[str, ...]        # the largest variance per output
+
+
+@dataclass(frozen=True)
 class EstimatorView:
     """The extended Kalman filter (``<name>_estimator.c``): tables, index maps and the printed
     covariance algebra (straight-line C, structural zeros of ``H`` dropped)."""
@@ -269,6 +282,8 @@ class EstimatorView:
     h: str                        # RK4 substep dt / substeps
     substeps: int
     p0: tuple[str, ...]           # initial variance per state
+    r: tuple[str, ...]            # the design's measurement-noise variance per output
+    adapt: EstimatorAdapt | None  # control.estimator.adapt: R tuned online, or None
     noise: tuple[tuple[str, str, str], ...]  # (state, process std, initial std) for comments
     meas: tuple[tuple[str, str], ...]        # (output, std) for comments
     input_noise: tuple[tuple[str, str, str], ...]  # (input, std, equilibrium of Bd), comments
@@ -278,7 +293,7 @@ class EstimatorView:
     qd_in_w: tuple[int, ...]      # position of each velocity in w_index
     spread: CBlock                # T = Phi P (P symmetric, lower triangle read)
     propagate: CBlock             # P = T Phi' + Qd
-    gain: CBlock                  # PHt = P H', S = H P H' + R (lower triangle)
+    gain: CBlock                  # PHt = P H', S = H P H' + R (lower triangle), Hm = H
 
 
 def _symmetric(n: int, access: str) -> tuple[sp.Matrix, dict[sp.Symbol, str]]:
@@ -320,12 +335,19 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
                                  else sp.Integer(0))
     H = d.H
     PHt = P * H.T
-    S = H * PHt + sp.diag(*[sp.Float(v) for v in d.r])
+    R = [sp.Symbol(f"R_{i}") for i in range(ny)]
+    S = H * PHt + sp.diag(*R)
+    r_names = {r: f"e->R[{i}]" for i, r in enumerate(R)}
+    ad = d.adapt
+    adapt = None if ad is None else EstimatorAdapt(
+        window_text=f"{ad.window:g}", rate_text=f"{ad.rate:g}", ratio_text=f"{ad.max_ratio:g}",
+        beta=lit(d.beta), keep=lit(1.0 - d.beta), step=lit(d.adapt_step),
+        r_max=tuple(map(lit, d.r_max)))
     names = {s: f"e->{a}" if a.startswith("x[") else a for s, a in _state_names(dm).items()}
     return EstimatorView(
         c=c, dt=lit(d.dt), dt_text=f"{d.dt:.6g}", half_dt=lit(0.5 * d.dt),
         h=lit(d.dt / d.substeps),
-        substeps=d.substeps, p0=tuple(map(lit, d.p0)),
+        substeps=d.substeps, p0=tuple(map(lit, d.p0)), r=tuple(map(lit, d.r)), adapt=adapt,
         noise=tuple((s, f"{q:.4g}", f"{p:.4g}")
                     for s, q, p in zip(states, d.process, d.initial, strict=True)),
         meas=tuple((lab, f"{m:.4g}")
@@ -341,6 +363,6 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
                              for k in dict.fromkeys((i * nx + j, j * nx + i))],
                          {**t_names, **phi_names}, temp_name="s"),
         gain=_block(c, _flat("PHt", PHt) + [(f"S[{i * ny + j}]", S[i, j]) for i in range(ny)
-                                            for j in range(i + 1)],
-                    {**names, **p_names}, temp_name="s"),
+                                            for j in range(i + 1)] + _flat("Hm", H),
+                    {**names, **p_names, **r_names}, temp_name="s"),
     )

@@ -112,7 +112,8 @@ class Estimator:
     ``input_noise`` maps input names to the standard deviation of the actuator's noise (white,
     held over each tick, in the input's units); ``latency`` (s, a whole number of sample
     times) is the loop latency the firmware compensates: the estimate is predicted that far
-    ahead with the commands still in flight before the controller acts on it.
+    ahead with the commands still in flight before the controller acts on it; ``adapt``, when
+    given, tunes each output's measurement noise online (:class:`Adapt`).
     """
 
     process_noise: Mapping[str, float] = field(default_factory=dict)
@@ -121,6 +122,20 @@ class Estimator:
     substeps: int | None = None
     input_noise: Mapping[str, float] = field(default_factory=dict)
     latency: float = 0.0
+    adapt: Adapt | None = None
+
+
+@dataclass(frozen=True)
+class Adapt:
+    """``control.estimator.adapt``: each output's measurement-noise variance tuned by the
+    whiteness of its innovations (:mod:`modelgen.estimator`). ``window`` (s): the averaging
+    time of the innovations' square and lag-1 product; ``rate`` (1/s): how fast the log of the
+    variance moves per unit of lag-1 correlation; ``max_ratio``: the largest standard
+    deviation, as a multiple of the output's ``measurement_noise`` (the least is that)."""
+
+    window: float = 0.5
+    rate: float = 15.0
+    max_ratio: float = 1e4
 
 
 @dataclass(frozen=True)

@@ -31,11 +31,19 @@ equilibria:
 control:
   sample_time: 0.01
   limits: {f: 5}
+  # Balance: a discrete LQR, as the thesis's (sec. 2.6: Q = diag(20, 0, 9, 0), R = 1, whose K
+  # tests/test_reference.py reproduces), with the velocities weighted and the input cheaper for
+  # a faster loop: Q = diag(20, 30, 9, 3), R = 0.5 (modelgen robustness, issue #6, picked from
+  # 57 variants on the tuning noise seeds 1000+, with the estimator's adapt below; benchmarks/
+  # results/robustness_variants_cartpole-adapt-*.json).  A filter alone cannot lift the
+  # input-noise criterion past what the gain holds on the exact state (0.48 for the thesis's
+  # K); this one holds 0.67 on the exact state and 0.62 with the estimator.  Heavier velocity
+  # weights or R 0.3 do better on input noise but catch worse (mass and delay sweeps).
   balance:
     equilibrium: upright
     method: dlqr
-    Q: [20, 0, 9, 0]
-    R: 1
+    Q: [20, 30, 9, 3]
+    R: 0.5
     poles: [0.95, 0.95, 0.95, 0.95]
   # Swing-up: the thesis's energy shaping (sec. 4), with theta = 0 upright.  Ep is the pole's
   # energy (0.5*(I + m*l^2)*theta_dot^2 + m*g*l*cos(theta); dEp/dt = -m*l*cos(theta)*theta_dot*x_ddot),
@@ -55,8 +63,9 @@ control:
   # written on sat(x, -1, 1), flat beyond 1 m where the 0.5 m rail ends anyway: 700000 x^11
   # alone overflows float from |x| = 930 m, and the float controller would then FAULT on
   # absurd states where the double one does not (tests/test_controller_safety.py).
-  # From rest at down: balance from 1.43 s, settled at 3.26 s, |f| <= 5 N, |x| <= 0.334 m
-  # (with kB 85000 3.21 s; with the thesis's angle switch: 1.66 s and 3.41 s; see switch below).
+  # From rest at down: balance from 1.53 s, settled at 4.17 s, |f| <= 5 N, |x| <= 0.334 m
+  # (with the thesis's K and a cost switch at 500: 1.43 s and 3.26 s; with kB 85000 3.21 s; with
+  # the thesis's angle switch: 1.66 s and 3.41 s; see switch below).
   swingup:
     law: expression
     expression:
@@ -72,12 +81,19 @@ control:
   # without the angle condition, on the reported and the tuning noise seeds: actuator lag
   # 0.52 -> 1.00, delay 0.29 -> 0.71, mass and length sweeps 0.62..0.86 -> 0.90..1.00
   # (controller alone).
+  # (500 was for the thesis's K; 1064 = 500 times the new S[theta, theta] over the old one, the
+  # same catch region in angle.)
   switch:
-    balance_when: cost < 500
-  # The generated EKF: the actuator's noise, 0.05 N std per tick, in its covariance through Bd at
-  # upright (control.estimator.input_noise), so that it follows a force kick in one or two ticks
-  # instead of several.  Robustness with the estimator (modelgen robustness): input noise 0.24 ->
-  # 0.38 (tuning seeds 1000+: 0.29 -> 0.43), at the price of M 1.00 -> 0.95 and m 1.00 -> 0.90;
-  # the mean is unchanged (0.890; 0.03 and 0.07 give the same), the lowest criterion higher.
+    balance_when: cost < 1064
+  # The generated EKF: the actuator's noise, 0.69 N std per tick (the top of the robustness
+  # sweep's input noise), in its covariance through Bd at upright (control.estimator.input_noise),
+  # so that it follows a force kick at once; and its measurement noise tuned online by the
+  # whiteness of the innovations (adapt), so that the same fast filter smooths outputs noisier
+  # than the encoders' resolution instead of passing that noise into the velocities.  A fixed
+  # filter must choose: told 0.05 N (as before), measurement noise 1.00 but input noise 0.38;
+  # told more, the reverse (benchmarks/noise_screen.py).  With both, and the gain above: input
+  # noise 0.38 -> 0.62, measurement noise 1.00, mean 0.905 -> 0.933 (tuning seeds: 0.910 ->
+  # 0.929; seeds 2000+: 0.900 -> 0.924).
   estimator:
-    input_noise: {f: 0.05}
+    input_noise: {f: 0.69}
+    adapt: true

@@ -30,6 +30,7 @@ from modelgen.laws import periodic_coordinates
 from modelgen.load import load_text
 from modelgen.render import generate
 from modelgen.simulate import initial_state, simulate
+from modelgen.spec import Adapt
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("cartpole", "furuta", "pendubot")
@@ -334,3 +335,105 @@ def test_latency_prediction_equals_the_reference(model: str) -> None:
     # push: the history one tick older, the new command first
     new = lim * 0.5
     np.testing.assert_array_equal(ce.push(hist, new), np.vstack([new, hist[:-1]]))
+
+
+def _adaptive(tmp_path: Path, adapt: str = "true"):
+    """models/pendubot.yaml with ``control.estimator.adapt`` set."""
+    text = (ROOT / "models" / "pendubot.yaml").read_text()
+    old = "    process_noise: {theta1_dot: 0.02, theta2_dot: 0.02}\n"
+    assert old in text
+    path = tmp_path / "pendubot.yaml"
+    path.write_text(text.replace(old, old + f"    adapt: {adapt}\n"))
+    return helpers_c.built(path)
+
+
+@pytest.mark.parametrize("scalar, rel", [("double", 1e-10), ("float", 5e-2)])
+def test_adaptive_filter_equals_the_reference(tmp_path: Path, scalar: str, rel: float) -> None:
+    """``control.estimator.adapt``: over the pendubot's swing-up with white noise of 20 encoder
+    quantisation steps on its outputs, the generated filter's estimate and tuned R equal the
+    reference's at every step, and R has risen to several times the design's.
+
+    Float's tolerance is the fixed filter's on these noisy outputs: it too is 1.8 % off at the
+    third tick, where the gain of the initial covariance (about 1/dt on the velocities) carries
+    float's rounding of y - y(x) into them."""
+    b = _adaptive(tmp_path)
+    d = estimator_design(b)
+    assert d.adapt is not None and d.beta == pytest.approx(0.001 / 0.5)
+    run, y, u_prev = measurements("pendubot")
+    y = y + 20 * ANGLE_STD * np.random.default_rng(5).standard_normal(y.shape)
+    ce, pe = build_c(b, scalar).estimator(), PyEstimator(b)
+    ce.init(x_start("pendubot"))
+    pe.init(x_start("pendubot"))
+    for k in range(len(run.t)):
+        xc, sc = ce.step(y[k], u_prev[k])
+        xp, sp = pe.step(y[k], u_prev[k])
+        assert sc == sp == 0, (k, sc, sp)
+        bad = np.abs(xc - xp) > rel * np.maximum(np.abs(xp), 1.0)
+        assert not bad.any(), f"step {k}, state {np.flatnonzero(bad)[0]}: {xc} vs {xp}"
+        np.testing.assert_allclose(ce.R, pe.R, rtol=10 * rel, err_msg=f"R at step {k}")
+    assert np.all(pe.R > 3 * d.r), pe.R / d.r  # 4.6 and 7.8 times, in 1 s at 15 1/s
+    assert np.all(pe.R <= d.r_max)
+
+
+def test_adaptation_follows_white_noise_and_returns_when_the_filter_lags(tmp_path) -> None:
+    """The two directions of the whiteness rule, on the generated double filter.
+
+    White noise of 30 quantisation steps on the outputs of a pendulum hanging at rest: the
+    innovations alternate, R rises (by more than 30^2 / 10 of the design's) and the velocity
+    estimate is quieter than with the design's R. Then the swing-up's clean, quantised
+    outputs, from an estimate 0.02 rad off, with R started at its largest: the filter lags,
+    its innovations persist, and R comes back down to within 10 times the design's."""
+    b = _adaptive(tmp_path, "{rate: 1000}")
+    d = estimator_design(b)
+    fixed = build_c(built("pendubot"), "double").estimator()
+    ce = build_c(b, "double").estimator()
+    x0 = np.zeros(b.derived.nx)
+    x0[b.numeric.iq] = initial_state(b)[b.numeric.iq]   # hanging at rest, outputs constant
+    y0 = b.numeric.outputs(x0)
+    rng = np.random.default_rng(7)
+    ce.init(x0)
+    fixed.init(x0)
+    vel = [b.derived.states.index(v) for v in b.derived.qd]
+    err_a, err_f = [], []
+    for _ in range(3000):
+        y = y0 + 30 * ANGLE_STD * rng.standard_normal(len(y0))
+        err_a.append(ce.step(y, np.zeros(1))[0][vel])
+        err_f.append(fixed.step(y, np.zeros(1))[0][vel])
+    assert np.all(ce.R > 90 * d.r), ce.R / d.r
+    rms = lambda e: float(np.sqrt(np.mean(np.square(e[-1000:]))))  # noqa: E731
+    assert rms(np.array(err_a)) < 0.5 * rms(np.array(err_f))
+    run, y, u_prev = measurements("pendubot")
+    wrong = x_start("pendubot")
+    wrong[b.numeric.iq] += 0.02
+    ce.init(wrong)
+    for i in range(len(d.r)):
+        ce.state.R[i] = d.r_max[i]
+    for k in range(len(run.t)):
+        ce.step(y[k], u_prev[k])
+    assert np.all(ce.R < 10 * d.r), ce.R / d.r
+
+
+def test_adapt_key() -> None:
+    """``adapt: true`` gives the defaults, ``false`` none, a mapping its values."""
+    est = lambda tail: load_text(BASE + "  estimator:\n" + tail, "m.yaml").control.estimator  # noqa: E731
+    assert est("    adapt: true\n").adapt == Adapt()
+    assert est("    adapt: false\n").adapt is None
+    assert est("    measurement_noise: 0.001\n").adapt is None
+    got = est("    adapt: {window: 0.2, rate: 5, max_ratio: 100}\n").adapt
+    assert got == Adapt(window=0.2, rate=5.0, max_ratio=100.0)
+
+
+@pytest.mark.parametrize("tail, key", [
+    ("    adapt: {window: 0.001}\n", "control.estimator.adapt.window"),
+    ("    adapt: {window: 4000}\n", "control.estimator.adapt.window"),
+    ("    adapt: {rate: 0}\n", "control.estimator.adapt.rate"),
+    ("    adapt: {rate: 101}\n", "control.estimator.adapt.rate"),
+    ("    adapt: {max_ratio: 0.5}\n", "control.estimator.adapt.max_ratio"),
+    ("    adapt: {max_ratio: 1e10}\n", "control.estimator.adapt.max_ratio"),
+    ("    adapt: {speed: 1}\n", "control.estimator.adapt.speed"),
+    ("    adapt: 3\n", "control.estimator.adapt"),
+])
+def test_bad_adapt_key(tail: str, key: str) -> None:
+    with pytest.raises(ModelError) as exc:
+        load_text(BASE + "  estimator:\n" + tail, "m.yaml")
+    assert f": {key}: " in str(exc.value)

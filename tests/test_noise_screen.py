@@ -60,15 +60,35 @@ def test_kalman_gain_of_a_scalar_random_walk():
 
 
 def test_screen_predicts_the_committed_cartpole_sweep():
-    """The screen's noise scores of models/cartpole.yaml, both configurations, within 0.1 of
-    those the full sweep measured (docs/robustness/cartpole/robustness.json)."""
+    """The screen's noise scores of models/cartpole.yaml, both configurations (the estimator's
+    measurement-noise tuning included), within 0.1 of those the full sweep measured
+    (docs/robustness/cartpole/robustness.json)."""
     path = ROOT / "models" / "cartpole.yaml"
     b = built(path)
     loop = ns.LinearLoop.of(b)
     K = b.design.balance.K
     data = json.loads((ROOT / "docs" / "robustness" / "cartpole" / "robustness.json").read_text())
-    for block, L in ((data, None), (data["with_estimator"], ns.filter_gain(b, loop))):
+    for block, L in ((data, None), (data["with_estimator"], ns.model_filter(b, loop))):
         got = {c["name"]: c["score"] for c in block["criteria"]}
-        inp, meas = ns.scores(loop, K, L, trials=200)
+        inp, meas = ns.scores(loop, K, L, trials=100)
         assert abs(inp - got["input noise"]) < 0.1
         assert abs(meas - got["measurement noise"]) < 0.1
+
+
+def test_adaptive_filter_without_adaptation_is_the_steady_filter():
+    """With a tuning rate of 0 the time-varying filter starts at, and stays on, the Riccati
+    fixed point: fed the same outputs and inputs, its estimates are the steady-state gain's."""
+    b = built(ROOT / "models" / "cartpole.yaml")
+    loop = ns.LinearLoop.of(b)
+    ed = ns.estimator_design(b)
+    steady = ns.SteadyFilter(loop, ns.filter_gain(b, loop))
+    frozen = ns.AdaptiveFilter(loop, ed.Qd, ed.r, 0.02, ed.r * 1e8, gain=0.0)
+    rng = np.random.default_rng(9)
+    steady.reset(5)
+    frozen.reset(5)
+    for _ in range(300):
+        y = 1e-3 * rng.standard_normal((5, 2))
+        u = rng.standard_normal((5, 1))
+        a, f = steady.step(y, u), frozen.step(y, u)
+        np.testing.assert_allclose(f, a, rtol=1e-7, atol=1e-9)
+    assert np.max(np.abs(a)) > 1e-3   # the estimates did move

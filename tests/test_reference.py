@@ -103,15 +103,19 @@ def test_pendubot_physical_model(analysis, derive_runs, source):
     assert_printed(np.array(lin["B"]).T, "0 0 910.90 -2398.10", 2, "pendubot B")
 
 
+def _with_balance(text: str, doc: str) -> str:
+    """A model file's text with its balance section replaced by ``doc``."""
+    m = re.search(r"^  balance:\n(?:    .*\n)+", text, flags=re.M)
+    assert m, "no balance section in the model file"
+    return text[:m.start()] + doc + text[m.end():]
+
+
 def _with_document_balance(text: str) -> str:
     """models/pendubot.yaml with its balance section replaced by the document's design: a
     continuous LQR, Q = diag(20, 30, 5, 1), R = 3 (the shipped model runs a discrete LQR at its
     1 ms sample time instead; see its comments)."""
-    m = re.search(r"^  balance:\n(?:    .*\n)+", text, flags=re.M)
-    assert m, "no balance section in models/pendubot.yaml"
-    doc = ("  balance:\n    equilibrium: upright\n    method: lqr\n"
-           "    Q: [20, 30, 5, 1]\n    R: 3\n")
-    return text[:m.start()] + doc + text[m.end():]
+    return _with_balance(text, "  balance:\n    equilibrium: upright\n    method: lqr\n"
+                               "    Q: [20, 30, 5, 1]\n    R: 3\n")
 
 
 def test_pendubot_physical_model_document_K(tmp_path):
@@ -164,12 +168,26 @@ def test_cartpole(analysis, derive_runs, source):
     )
     assert_printed(disc["Bd"], "0.0001; 0.0169; -0.0002; -0.0474", 4, "cart-pole Gamma")
     assert (disc["controllability_rank"], disc["observability_rank"]) == (4, 4)
-    bal = d["balance"]
-    assert bal["method"] == "dlqr"
-    assert_printed(bal["K"], "-4.1495 -3.9784 -24.6329 -4.4688", 4, "cart-pole discrete LQR K")
+    assert d["balance"]["method"] == "dlqr"  # the thesis's K: test_cartpole_thesis_K
     pp = d["pole_placement"]
     assert_printed(pp["K"], "-13.4523 -10.6600 -42.3008 -7.8775", 4, "cart-pole Ackermann K*")
     assert pp["poles"] == [[0.95, 0.0]] * 4
+
+
+def test_cartpole_thesis_K(tmp_path):
+    """The thesis's discrete LQR, Q = diag(20, 0, 9, 0), R = 1 at T = 10 ms, by the product's own
+    design on the shipped model's bodies and parameters, with only the balance weights set to
+    the thesis's (models/cartpole.yaml weights the velocities for robustness; see its
+    comments)."""
+    path = tmp_path / "cartpole.yaml"
+    path.write_text(_with_balance((MODELS_DIR / "cartpole.yaml").read_text(),
+                                  "  balance:\n    equilibrium: upright\n    method: dlqr\n"
+                                  "    Q: [20, 0, 9, 0]\n    R: 1\n"
+                                  "    poles: [0.95, 0.95, 0.95, 0.95]\n"))
+    d = json.loads(json.dumps(analysis_dict(build(path))))
+    assert d["balance"]["method"] == "dlqr" and d["discrete"]["dt"] == 0.01
+    assert_printed(d["balance"]["K"], "-4.1495 -3.9784 -24.6329 -4.4688", 4,
+                   "cart-pole discrete LQR K")
 
 
 def test_cartpole_phi_is_not_for_100ms(built):
@@ -515,7 +533,7 @@ def test_analysis_json_keys(derive_runs):
     bal = d["balance"]
     assert set(bal) >= {"method", "K", "Q", "R", "closed_loop_eigenvalues"}
     assert _is_matrix(bal["K"], nu, nx)
-    assert bal["Q"] == np.diag([20.0, 0, 9, 0]).tolist() and bal["R"] == [[1.0]]
+    assert bal["Q"] == np.diag([20.0, 30, 9, 3]).tolist() and bal["R"] == [[0.5]]  # the file's
     assert _is_eigenvalues(bal["closed_loop_eigenvalues"], nx)
     # u = -K (x - x_eq): the closed loop of the discrete design is Ad - Bd K
     cl = np.linalg.eigvals(np.array(disc["Ad"]) - np.array(disc["Bd"]) @ np.array(bal["K"]))

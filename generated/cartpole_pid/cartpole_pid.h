@@ -109,6 +109,7 @@ int cartpole_pid_controller_step(cartpole_pid_controller *c, const cartpole_pid_
  * y (NY, measured now); xhat gets the estimate. Returns status bits: REJECTED when y was not
  * finite (prediction only), RESET when the estimate or covariance went bad (back to the
  * estimate before the step and the initial covariance). xhat is always finite.
+ * R is the design's (control.estimator.measurement_noise), constant.
  */
 #define CARTPOLE_PID_EST_OK 0
 #define CARTPOLE_PID_EST_REJECTED 1
@@ -117,6 +118,7 @@ int cartpole_pid_controller_step(cartpole_pid_controller *c, const cartpole_pid_
 typedef struct {
     cartpole_pid_real x[CARTPOLE_PID_NX]; /* the estimate */
     cartpole_pid_real P[CARTPOLE_PID_NX * CARTPOLE_PID_NX]; /* its covariance */
+    cartpole_pid_real R[CARTPOLE_PID_NY]; /* measurement-noise variance per output, in use */
     int started; /* 0 until the first step after init */
     int status; /* status bits of the last step */
 } cartpole_pid_estimator;

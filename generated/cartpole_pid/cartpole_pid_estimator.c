@@ -10,7 +10,9 @@
  * Step (dt = 0.01 s): predict with A = df/dx at the old estimate and the input
  * applied over the interval (1 RK4 step(s) of the estimate; P = Phi P Phi' + Qd with
  * Phi = (I - dt/2 A)^-1 (I + dt/2 A)), then update with y: S = H P H' + R (Cholesky),
- * K = P H' S^-1, x += K (y - y(x)), P -= K (P H')' as one triangle, mirrored.
+ * K = P H' S^-1, x += K (y - y(x)), P = (I - K H) P (I - K H)' + K R K' (Joseph's form: it
+ * stays positive semi-definite in float where a coordinate's variance is far below its
+ * velocity's) as one triangle, mirrored.
  * Non-finite y: predict only (REJECTED). Estimate or covariance gone bad: back to the estimate
  * before the step and the initial covariance (RESET). The estimate is always finite.
  *
@@ -30,8 +32,8 @@
 #define CARTPOLE_PID_EST_SUBSTEPS 1
 #define CARTPOLE_PID_EST_NW 2 /* states that are not coordinates */
 
-/* Qd (process noise variance per tick) and R (measurement noise variance) are printed into
- * the covariance algebra below. */
+/* Qd (process noise variance per tick) is printed into the covariance algebra below; R is
+ * e->R, the design's variance per output. */
 /* initial variance, per state (diagonal of P0) */
 static const cartpole_pid_real cartpole_pid_est_p0[CARTPOLE_PID_NX] = {
     0.010000000000000002, /* x */
@@ -46,6 +48,21 @@ static const int cartpole_pid_est_iq[CARTPOLE_PID_NQ] = { 0, 2 };
 static const int cartpole_pid_est_iv[CARTPOLE_PID_NQ] = { 1, 3 };
 static const int cartpole_pid_est_iw[CARTPOLE_PID_EST_NW] = { 1, 3 };
 static const int cartpole_pid_est_ivw[CARTPOLE_PID_NQ] = { 0, 1 };
+
+/* measurement-noise variance per output, the design's (diagonal of R) */
+static const cartpole_pid_real cartpole_pid_est_r[CARTPOLE_PID_NY] = {
+    4.902285536671361e-12, /* y[0] x */
+    4.9022855366713596e-08, /* y[1] theta */
+};
+
+/* R back to the design's */
+static void cartpole_pid_noise_init(cartpole_pid_estimator *e)
+{
+    int i;
+    for (i = 0; i < CARTPOLE_PID_NY; ++i) {
+        e->R[i] = cartpole_pid_est_r[i];
+    }
+}
 
 static void cartpole_pid_covariance_init(cartpole_pid_real Pm[])
 {
@@ -209,16 +226,17 @@ static int cartpole_pid_update(cartpole_pid_estimator *e, const cartpole_pid_rea
                                const cartpole_pid_real u[])
 {
     const int n = CARTPOLE_PID_NX, ny = CARTPOLE_PID_NY;
-    cartpole_pid_real PHt[CARTPOLE_PID_NX * CARTPOLE_PID_NY];
+    cartpole_pid_real PHt[CARTPOLE_PID_NX * CARTPOLE_PID_NY], Hm[CARTPOLE_PID_NY * CARTPOLE_PID_NX];
     cartpole_pid_real S[CARTPOLE_PID_NY * CARTPOLE_PID_NY];
     cartpole_pid_real K[CARTPOLE_PID_NX * CARTPOLE_PID_NY];
-    cartpole_pid_real r[CARTPOLE_PID_NY];
+    cartpole_pid_real nu[CARTPOLE_PID_NY];
+    cartpole_pid_real IKH[CARTPOLE_PID_NX * CARTPOLE_PID_NX], T[CARTPOLE_PID_NX * CARTPOLE_PID_NX];
     int i, j, k;
-    cartpole_pid_outputs(e->x, u, r);
+    cartpole_pid_outputs(e->x, u, nu);
     for (i = 0; i < ny; ++i) {
-        r[i] = y[i] - r[i]; /* innovation */
+        nu[i] = y[i] - nu[i]; /* innovation */
     }
-    {   /* PHt = P H', S = H P H' + R (lower triangle), H = dy/dx */
+    {   /* PHt = P H', S = H P H' + R (lower triangle), Hm = H = dy/dx */
         (void)u; /* not needed by this model */
         PHt[0] = e->P[0];
         PHt[1] = e->P[8];
@@ -228,9 +246,17 @@ static int cartpole_pid_update(cartpole_pid_estimator *e, const cartpole_pid_rea
         PHt[5] = e->P[10];
         PHt[6] = e->P[12];
         PHt[7] = e->P[14];
-        S[0] = e->P[0] + 4.902285536671361e-12;
+        S[0] = e->R[0] + e->P[0];
         S[2] = e->P[8];
-        S[3] = e->P[10] + 4.9022855366713596e-08;
+        S[3] = e->R[1] + e->P[10];
+        Hm[0] = 1.0;
+        Hm[1] = 0.0;
+        Hm[2] = 0.0;
+        Hm[3] = 0.0;
+        Hm[4] = 0.0;
+        Hm[5] = 0.0;
+        Hm[6] = 1.0;
+        Hm[7] = 0.0;
     }
     /* S = L L' (Cholesky, L in the lower triangle of S) */
     for (j = 0; j < ny; ++j) {
@@ -269,19 +295,41 @@ static int cartpole_pid_update(cartpole_pid_estimator *e, const cartpole_pid_rea
             kr[j] = s / S[j * ny + j];
         }
     }
-    /* x += K r; P -= K PHt', lower triangle, mirrored */
+    /* x += K nu */
     for (i = 0; i < n; ++i) {
         cartpole_pid_real s = 0.0;
         for (k = 0; k < ny; ++k) {
-            s += K[i * ny + k] * r[k];
+            s += K[i * ny + k] * nu[k];
         }
         e->x[i] += s;
     }
+    /* P = IKH P IKH' + K R K' with IKH = I - K H: T = IKH P, then the lower triangle, mirrored */
+    for (i = 0; i < n; ++i) {
+        for (j = 0; j < n; ++j) {
+            cartpole_pid_real s = (i == j ? 1.0 : 0.0);
+            for (k = 0; k < ny; ++k) {
+                s -= K[i * ny + k] * Hm[k * n + j];
+            }
+            IKH[i * n + j] = s;
+        }
+    }
+    for (i = 0; i < n; ++i) {
+        for (j = 0; j < n; ++j) {
+            cartpole_pid_real s = 0.0;
+            for (k = 0; k < n; ++k) {
+                s += IKH[i * n + k] * e->P[k * n + j];
+            }
+            T[i * n + j] = s;
+        }
+    }
     for (i = 0; i < n; ++i) {
         for (j = 0; j <= i; ++j) {
-            cartpole_pid_real s = e->P[i * n + j];
+            cartpole_pid_real s = 0.0;
+            for (k = 0; k < n; ++k) {
+                s += T[i * n + k] * IKH[j * n + k];
+            }
             for (k = 0; k < ny; ++k) {
-                s -= K[i * ny + k] * PHt[j * ny + k];
+                s += K[i * ny + k] * e->R[k] * K[j * ny + k];
             }
             e->P[i * n + j] = s;
             e->P[j * n + i] = s;
@@ -297,6 +345,7 @@ void cartpole_pid_estimator_init(cartpole_pid_estimator *e, const cartpole_pid_r
         e->x[i] = isfinite(x0[i]) ? x0[i] : 0.0;
     }
     cartpole_pid_covariance_init(e->P);
+    cartpole_pid_noise_init(e);
     e->started = 0;
     e->status = CARTPOLE_PID_EST_OK;
 }
@@ -334,6 +383,7 @@ int cartpole_pid_estimator_step(cartpole_pid_estimator *e, const cartpole_pid_re
             e->x[i] = before[i];
         }
         cartpole_pid_covariance_init(e->P);
+        cartpole_pid_noise_init(e);
         status |= CARTPOLE_PID_EST_RESET;
     }
     e->status = status;

@@ -105,6 +105,7 @@ int cartpole_sine_controller_step(cartpole_sine_controller *c, const cartpole_si
  * y (NY, measured now); xhat gets the estimate. Returns status bits: REJECTED when y was not
  * finite (prediction only), RESET when the estimate or covariance went bad (back to the
  * estimate before the step and the initial covariance). xhat is always finite.
+ * R is the design's (control.estimator.measurement_noise), constant.
  */
 #define CARTPOLE_SINE_EST_OK 0
 #define CARTPOLE_SINE_EST_REJECTED 1
@@ -113,6 +114,7 @@ int cartpole_sine_controller_step(cartpole_sine_controller *c, const cartpole_si
 typedef struct {
     cartpole_sine_real x[CARTPOLE_SINE_NX]; /* the estimate */
     cartpole_sine_real P[CARTPOLE_SINE_NX * CARTPOLE_SINE_NX]; /* its covariance */
+    cartpole_sine_real R[CARTPOLE_SINE_NY]; /* measurement-noise variance per output, in use */
     int started; /* 0 until the first step after init */
     int status; /* status bits of the last step */
 } cartpole_sine_estimator;

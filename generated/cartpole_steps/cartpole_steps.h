@@ -105,6 +105,7 @@ int cartpole_steps_controller_step(cartpole_steps_controller *c, const cartpole_
  * y (NY, measured now); xhat gets the estimate. Returns status bits: REJECTED when y was not
  * finite (prediction only), RESET when the estimate or covariance went bad (back to the
  * estimate before the step and the initial covariance). xhat is always finite.
+ * R is the design's (control.estimator.measurement_noise), constant.
  */
 #define CARTPOLE_STEPS_EST_OK 0
 #define CARTPOLE_STEPS_EST_REJECTED 1
@@ -113,6 +114,7 @@ int cartpole_steps_controller_step(cartpole_steps_controller *c, const cartpole_
 typedef struct {
     cartpole_steps_real x[CARTPOLE_STEPS_NX]; /* the estimate */
     cartpole_steps_real P[CARTPOLE_STEPS_NX * CARTPOLE_STEPS_NX]; /* its covariance */
+    cartpole_steps_real R[CARTPOLE_STEPS_NY]; /* measurement-noise variance per output, in use */
     int started; /* 0 until the first step after init */
     int status; /* status bits of the last step */
 } cartpole_steps_estimator;

@@ -10,7 +10,9 @@
  * Step (dt = 0.01 s): predict with A = df/dx at the old estimate and the input
  * applied over the interval (1 RK4 step(s) of the estimate; P = Phi P Phi' + Qd with
  * Phi = (I - dt/2 A)^-1 (I + dt/2 A)), then update with y: S = H P H' + R (Cholesky),
- * K = P H' S^-1, x += K (y - y(x)), P -= K (P H')' as one triangle, mirrored.
+ * K = P H' S^-1, x += K (y - y(x)), P = (I - K H) P (I - K H)' + K R K' (Joseph's form: it
+ * stays positive semi-definite in float where a coordinate's variance is far below its
+ * velocity's) as one triangle, mirrored.
  * Non-finite y: predict only (REJECTED). Estimate or covariance gone bad: back to the estimate
  * before the step and the initial covariance (RESET). The estimate is always finite.
  *
@@ -30,8 +32,8 @@
 #define CARTPOLE_STEPS_EST_SUBSTEPS 1
 #define CARTPOLE_STEPS_EST_NW 2 /* states that are not coordinates */
 
-/* Qd (process noise variance per tick) and R (measurement noise variance) are printed into
- * the covariance algebra below. */
+/* Qd (process noise variance per tick) is printed into the covariance algebra below; R is
+ * e->R, the design's variance per output. */
 /* initial variance, per state (diagonal of P0) */
 static const cartpole_steps_real cartpole_steps_est_p0[CARTPOLE_STEPS_NX] = {
     0.010000000000000002, /* x */
@@ -46,6 +48,21 @@ static const int cartpole_steps_est_iq[CARTPOLE_STEPS_NQ] = { 0, 2 };
 static const int cartpole_steps_est_iv[CARTPOLE_STEPS_NQ] = { 1, 3 };
 static const int cartpole_steps_est_iw[CARTPOLE_STEPS_EST_NW] = { 1, 3 };
 static const int cartpole_steps_est_ivw[CARTPOLE_STEPS_NQ] = { 0, 1 };
+
+/* measurement-noise variance per output, the design's (diagonal of R) */
+static const cartpole_steps_real cartpole_steps_est_r[CARTPOLE_STEPS_NY] = {
+    4.902285536671361e-12, /* y[0] x */
+    4.9022855366713596e-08, /* y[1] theta */
+};
+
+/* R back to the design's */
+static void cartpole_steps_noise_init(cartpole_steps_estimator *e)
+{
+    int i;
+    for (i = 0; i < CARTPOLE_STEPS_NY; ++i) {
+        e->R[i] = cartpole_steps_est_r[i];
+    }
+}
 
 static void cartpole_steps_covariance_init(cartpole_steps_real Pm[])
 {
@@ -211,15 +228,18 @@ static int cartpole_steps_update(cartpole_steps_estimator *e, const cartpole_ste
 {
     const int n = CARTPOLE_STEPS_NX, ny = CARTPOLE_STEPS_NY;
     cartpole_steps_real PHt[CARTPOLE_STEPS_NX * CARTPOLE_STEPS_NY];
+    cartpole_steps_real Hm[CARTPOLE_STEPS_NY * CARTPOLE_STEPS_NX];
     cartpole_steps_real S[CARTPOLE_STEPS_NY * CARTPOLE_STEPS_NY];
     cartpole_steps_real K[CARTPOLE_STEPS_NX * CARTPOLE_STEPS_NY];
-    cartpole_steps_real r[CARTPOLE_STEPS_NY];
+    cartpole_steps_real nu[CARTPOLE_STEPS_NY];
+    cartpole_steps_real IKH[CARTPOLE_STEPS_NX * CARTPOLE_STEPS_NX];
+    cartpole_steps_real T[CARTPOLE_STEPS_NX * CARTPOLE_STEPS_NX];
     int i, j, k;
-    cartpole_steps_outputs(e->x, u, r);
+    cartpole_steps_outputs(e->x, u, nu);
     for (i = 0; i < ny; ++i) {
-        r[i] = y[i] - r[i]; /* innovation */
+        nu[i] = y[i] - nu[i]; /* innovation */
     }
-    {   /* PHt = P H', S = H P H' + R (lower triangle), H = dy/dx */
+    {   /* PHt = P H', S = H P H' + R (lower triangle), Hm = H = dy/dx */
         (void)u; /* not needed by this model */
         PHt[0] = e->P[0];
         PHt[1] = e->P[8];
@@ -229,9 +249,17 @@ static int cartpole_steps_update(cartpole_steps_estimator *e, const cartpole_ste
         PHt[5] = e->P[10];
         PHt[6] = e->P[12];
         PHt[7] = e->P[14];
-        S[0] = e->P[0] + 4.902285536671361e-12;
+        S[0] = e->R[0] + e->P[0];
         S[2] = e->P[8];
-        S[3] = e->P[10] + 4.9022855366713596e-08;
+        S[3] = e->R[1] + e->P[10];
+        Hm[0] = 1.0;
+        Hm[1] = 0.0;
+        Hm[2] = 0.0;
+        Hm[3] = 0.0;
+        Hm[4] = 0.0;
+        Hm[5] = 0.0;
+        Hm[6] = 1.0;
+        Hm[7] = 0.0;
     }
     /* S = L L' (Cholesky, L in the lower triangle of S) */
     for (j = 0; j < ny; ++j) {
@@ -270,19 +298,41 @@ static int cartpole_steps_update(cartpole_steps_estimator *e, const cartpole_ste
             kr[j] = s / S[j * ny + j];
         }
     }
-    /* x += K r; P -= K PHt', lower triangle, mirrored */
+    /* x += K nu */
     for (i = 0; i < n; ++i) {
         cartpole_steps_real s = 0.0;
         for (k = 0; k < ny; ++k) {
-            s += K[i * ny + k] * r[k];
+            s += K[i * ny + k] * nu[k];
         }
         e->x[i] += s;
     }
+    /* P = IKH P IKH' + K R K' with IKH = I - K H: T = IKH P, then the lower triangle, mirrored */
+    for (i = 0; i < n; ++i) {
+        for (j = 0; j < n; ++j) {
+            cartpole_steps_real s = (i == j ? 1.0 : 0.0);
+            for (k = 0; k < ny; ++k) {
+                s -= K[i * ny + k] * Hm[k * n + j];
+            }
+            IKH[i * n + j] = s;
+        }
+    }
+    for (i = 0; i < n; ++i) {
+        for (j = 0; j < n; ++j) {
+            cartpole_steps_real s = 0.0;
+            for (k = 0; k < n; ++k) {
+                s += IKH[i * n + k] * e->P[k * n + j];
+            }
+            T[i * n + j] = s;
+        }
+    }
     for (i = 0; i < n; ++i) {
         for (j = 0; j <= i; ++j) {
-            cartpole_steps_real s = e->P[i * n + j];
+            cartpole_steps_real s = 0.0;
+            for (k = 0; k < n; ++k) {
+                s += T[i * n + k] * IKH[j * n + k];
+            }
             for (k = 0; k < ny; ++k) {
-                s -= K[i * ny + k] * PHt[j * ny + k];
+                s += K[i * ny + k] * e->R[k] * K[j * ny + k];
             }
             e->P[i * n + j] = s;
             e->P[j * n + i] = s;
@@ -298,6 +348,7 @@ void cartpole_steps_estimator_init(cartpole_steps_estimator *e, const cartpole_s
         e->x[i] = isfinite(x0[i]) ? x0[i] : 0.0;
     }
     cartpole_steps_covariance_init(e->P);
+    cartpole_steps_noise_init(e);
     e->started = 0;
     e->status = CARTPOLE_STEPS_EST_OK;
 }
@@ -335,6 +386,7 @@ int cartpole_steps_estimator_step(cartpole_steps_estimator *e, const cartpole_st
             e->x[i] = before[i];
         }
         cartpole_steps_covariance_init(e->P);
+        cartpole_steps_noise_init(e);
         status |= CARTPOLE_STEPS_EST_RESET;
     }
     e->status = status;

@@ -104,6 +104,7 @@ int furuta_controller_step(furuta_controller *c, const furuta_real x[], furuta_r
  * y (NY, measured now); xhat gets the estimate. Returns status bits: REJECTED when y was not
  * finite (prediction only), RESET when the estimate or covariance went bad (back to the
  * estimate before the step and the initial covariance). xhat is always finite.
+ * R is the design's (control.estimator.measurement_noise), constant.
  */
 #define FURUTA_EST_OK 0
 #define FURUTA_EST_REJECTED 1
@@ -112,6 +113,7 @@ int furuta_controller_step(furuta_controller *c, const furuta_real x[], furuta_r
 typedef struct {
     furuta_real x[FURUTA_NX]; /* the estimate */
     furuta_real P[FURUTA_NX * FURUTA_NX]; /* its covariance */
+    furuta_real R[FURUTA_NY]; /* measurement-noise variance per output, in use */
     int started; /* 0 until the first step after init */
     int status; /* status bits of the last step */
 } furuta_estimator;

@@ -10,7 +10,9 @@
  * Step (dt = 0.00666667 s): predict with A = df/dx at the old estimate and the input
  * applied over the interval (3 RK4 step(s) of the estimate; P = Phi P Phi' + Qd with
  * Phi = (I - dt/2 A)^-1 (I + dt/2 A)), then update with y: S = H P H' + R (Cholesky),
- * K = P H' S^-1, x += K (y - y(x)), P -= K (P H')' as one triangle, mirrored.
+ * K = P H' S^-1, x += K (y - y(x)), P = (I - K H) P (I - K H)' + K R K' (Joseph's form: it
+ * stays positive semi-definite in float where a coordinate's variance is far below its
+ * velocity's) as one triangle, mirrored.
  * Non-finite y: predict only (REJECTED). Estimate or covariance gone bad: back to the estimate
  * before the step and the initial covariance (RESET). The estimate is always finite.
  *
@@ -31,8 +33,8 @@
 #define FURUTA_EST_SUBSTEPS 3
 #define FURUTA_EST_NW 3 /* states that are not coordinates */
 
-/* Qd (process noise variance per tick) and R (measurement noise variance) are printed into
- * the covariance algebra below. */
+/* Qd (process noise variance per tick) is printed into the covariance algebra below; R is
+ * e->R, the design's variance per output. */
 /* initial variance, per state (diagonal of P0) */
 static const furuta_real furuta_est_p0[FURUTA_NX] = {
     0.010000000000000002, /* theta1 */
@@ -48,6 +50,21 @@ static const int furuta_est_iq[FURUTA_NQ] = { 0, 1 };
 static const int furuta_est_iv[FURUTA_NQ] = { 2, 3 };
 static const int furuta_est_iw[FURUTA_EST_NW] = { 2, 3, 4 };
 static const int furuta_est_ivw[FURUTA_NQ] = { 0, 1 };
+
+/* measurement-noise variance per output, the design's (diagonal of R) */
+static const furuta_real furuta_est_r[FURUTA_NY] = {
+    4.9022855366713596e-08, /* y[0] theta1 */
+    4.9022855366713596e-08, /* y[1] theta2 */
+};
+
+/* R back to the design's */
+static void furuta_noise_init(furuta_estimator *e)
+{
+    int i;
+    for (i = 0; i < FURUTA_NY; ++i) {
+        e->R[i] = furuta_est_r[i];
+    }
+}
 
 static void furuta_covariance_init(furuta_real Pm[])
 {
@@ -270,14 +287,15 @@ static int furuta_predict(furuta_estimator *e, const furuta_real u[])
 static int furuta_update(furuta_estimator *e, const furuta_real y[], const furuta_real u[])
 {
     const int n = FURUTA_NX, ny = FURUTA_NY;
-    furuta_real PHt[FURUTA_NX * FURUTA_NY];
-    furuta_real S[FURUTA_NY * FURUTA_NY], K[FURUTA_NX * FURUTA_NY], r[FURUTA_NY];
+    furuta_real PHt[FURUTA_NX * FURUTA_NY], Hm[FURUTA_NY * FURUTA_NX];
+    furuta_real S[FURUTA_NY * FURUTA_NY], K[FURUTA_NX * FURUTA_NY], nu[FURUTA_NY];
+    furuta_real IKH[FURUTA_NX * FURUTA_NX], T[FURUTA_NX * FURUTA_NX];
     int i, j, k;
-    furuta_outputs(e->x, u, r);
+    furuta_outputs(e->x, u, nu);
     for (i = 0; i < ny; ++i) {
-        r[i] = y[i] - r[i]; /* innovation */
+        nu[i] = y[i] - nu[i]; /* innovation */
     }
-    {   /* PHt = P H', S = H P H' + R (lower triangle), H = dy/dx */
+    {   /* PHt = P H', S = H P H' + R (lower triangle), Hm = H = dy/dx */
         (void)u; /* not needed by this model */
         PHt[0] = e->P[0];
         PHt[1] = e->P[5];
@@ -289,9 +307,19 @@ static int furuta_update(furuta_estimator *e, const furuta_real y[], const furut
         PHt[7] = e->P[16];
         PHt[8] = e->P[20];
         PHt[9] = e->P[21];
-        S[0] = e->P[0] + 4.9022855366713596e-08;
+        S[0] = e->R[0] + e->P[0];
         S[2] = e->P[5];
-        S[3] = e->P[6] + 4.9022855366713596e-08;
+        S[3] = e->R[1] + e->P[6];
+        Hm[0] = 1.0;
+        Hm[1] = 0.0;
+        Hm[2] = 0.0;
+        Hm[3] = 0.0;
+        Hm[4] = 0.0;
+        Hm[5] = 0.0;
+        Hm[6] = 1.0;
+        Hm[7] = 0.0;
+        Hm[8] = 0.0;
+        Hm[9] = 0.0;
     }
     /* S = L L' (Cholesky, L in the lower triangle of S) */
     for (j = 0; j < ny; ++j) {
@@ -330,19 +358,41 @@ static int furuta_update(furuta_estimator *e, const furuta_real y[], const furut
             kr[j] = s / S[j * ny + j];
         }
     }
-    /* x += K r; P -= K PHt', lower triangle, mirrored */
+    /* x += K nu */
     for (i = 0; i < n; ++i) {
         furuta_real s = 0.0;
         for (k = 0; k < ny; ++k) {
-            s += K[i * ny + k] * r[k];
+            s += K[i * ny + k] * nu[k];
         }
         e->x[i] += s;
     }
+    /* P = IKH P IKH' + K R K' with IKH = I - K H: T = IKH P, then the lower triangle, mirrored */
+    for (i = 0; i < n; ++i) {
+        for (j = 0; j < n; ++j) {
+            furuta_real s = (i == j ? 1.0 : 0.0);
+            for (k = 0; k < ny; ++k) {
+                s -= K[i * ny + k] * Hm[k * n + j];
+            }
+            IKH[i * n + j] = s;
+        }
+    }
+    for (i = 0; i < n; ++i) {
+        for (j = 0; j < n; ++j) {
+            furuta_real s = 0.0;
+            for (k = 0; k < n; ++k) {
+                s += IKH[i * n + k] * e->P[k * n + j];
+            }
+            T[i * n + j] = s;
+        }
+    }
     for (i = 0; i < n; ++i) {
         for (j = 0; j <= i; ++j) {
-            furuta_real s = e->P[i * n + j];
+            furuta_real s = 0.0;
+            for (k = 0; k < n; ++k) {
+                s += T[i * n + k] * IKH[j * n + k];
+            }
             for (k = 0; k < ny; ++k) {
-                s -= K[i * ny + k] * PHt[j * ny + k];
+                s += K[i * ny + k] * e->R[k] * K[j * ny + k];
             }
             e->P[i * n + j] = s;
             e->P[j * n + i] = s;
@@ -358,6 +408,7 @@ void furuta_estimator_init(furuta_estimator *e, const furuta_real x0[])
         e->x[i] = isfinite(x0[i]) ? x0[i] : 0.0;
     }
     furuta_covariance_init(e->P);
+    furuta_noise_init(e);
     e->started = 0;
     e->status = FURUTA_EST_OK;
 }
@@ -393,6 +444,7 @@ int furuta_estimator_step(furuta_estimator *e, const furuta_real y[], const furu
             e->x[i] = before[i];
         }
         furuta_covariance_init(e->P);
+        furuta_noise_init(e);
         status |= FURUTA_EST_RESET;
     }
     e->status = status;

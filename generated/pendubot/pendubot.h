@@ -100,6 +100,7 @@ int pendubot_controller_step(pendubot_controller *c, const pendubot_real x[], pe
  * y (NY, measured now); xhat gets the estimate. Returns status bits: REJECTED when y was not
  * finite (prediction only), RESET when the estimate or covariance went bad (back to the
  * estimate before the step and the initial covariance). xhat is always finite.
+ * R is the design's (control.estimator.measurement_noise), constant.
  */
 #define PENDUBOT_EST_OK 0
 #define PENDUBOT_EST_REJECTED 1
@@ -108,6 +109,7 @@ int pendubot_controller_step(pendubot_controller *c, const pendubot_real x[], pe
 typedef struct {
     pendubot_real x[PENDUBOT_NX]; /* the estimate */
     pendubot_real P[PENDUBOT_NX * PENDUBOT_NX]; /* its covariance */
+    pendubot_real R[PENDUBOT_NY]; /* measurement-noise variance per output, in use */
     int started; /* 0 until the first step after init */
     int status; /* status bits of the last step */
 } pendubot_estimator;

@@ -103,6 +103,7 @@ int pendubot_friction_controller_step(pendubot_friction_controller *c,
  * y (NY, measured now); xhat gets the estimate. Returns status bits: REJECTED when y was not
  * finite (prediction only), RESET when the estimate or covariance went bad (back to the
  * estimate before the step and the initial covariance). xhat is always finite.
+ * R is the design's (control.estimator.measurement_noise), constant.
  */
 #define PENDUBOT_FRICTION_EST_OK 0
 #define PENDUBOT_FRICTION_EST_REJECTED 1
@@ -111,6 +112,8 @@ int pendubot_friction_controller_step(pendubot_friction_controller *c,
 typedef struct {
     pendubot_friction_real x[PENDUBOT_FRICTION_NX]; /* the estimate */
     pendubot_friction_real P[PENDUBOT_FRICTION_NX * PENDUBOT_FRICTION_NX]; /* its covariance */
+    /* measurement-noise variance per output, in use */
+    pendubot_friction_real R[PENDUBOT_FRICTION_NY];
     int started; /* 0 until the first step after init */
     int status; /* status bits of the last step */
 } pendubot_friction_estimator;

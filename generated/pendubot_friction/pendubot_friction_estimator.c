@@ -10,7 +10,9 @@
  * Step (dt = 0.001 s): predict with A = df/dx at the old estimate and the input
  * applied over the interval (1 RK4 step(s) of the estimate; P = Phi P Phi' + Qd with
  * Phi = (I - dt/2 A)^-1 (I + dt/2 A)), then update with y: S = H P H' + R (Cholesky),
- * K = P H' S^-1, x += K (y - y(x)), P -= K (P H')' as one triangle, mirrored.
+ * K = P H' S^-1, x += K (y - y(x)), P = (I - K H) P (I - K H)' + K R K' (Joseph's form: it
+ * stays positive semi-definite in float where a coordinate's variance is far below its
+ * velocity's) as one triangle, mirrored.
  * Non-finite y: predict only (REJECTED). Estimate or covariance gone bad: back to the estimate
  * before the step and the initial covariance (RESET). The estimate is always finite.
  *
@@ -30,8 +32,8 @@
 #define PENDUBOT_FRICTION_EST_SUBSTEPS 1
 #define PENDUBOT_FRICTION_EST_NW 2 /* states that are not coordinates */
 
-/* Qd (process noise variance per tick) and R (measurement noise variance) are printed into
- * the covariance algebra below. */
+/* Qd (process noise variance per tick) is printed into the covariance algebra below; R is
+ * e->R, the design's variance per output. */
 /* initial variance, per state (diagonal of P0) */
 static const pendubot_friction_real pendubot_friction_est_p0[PENDUBOT_FRICTION_NX] = {
     0.010000000000000002, /* theta1 */
@@ -46,6 +48,21 @@ static const int pendubot_friction_est_iq[PENDUBOT_FRICTION_NQ] = { 0, 1 };
 static const int pendubot_friction_est_iv[PENDUBOT_FRICTION_NQ] = { 2, 3 };
 static const int pendubot_friction_est_iw[PENDUBOT_FRICTION_EST_NW] = { 2, 3 };
 static const int pendubot_friction_est_ivw[PENDUBOT_FRICTION_NQ] = { 0, 1 };
+
+/* measurement-noise variance per output, the design's (diagonal of R) */
+static const pendubot_friction_real pendubot_friction_est_r[PENDUBOT_FRICTION_NY] = {
+    4.9022855366713596e-08, /* y[0] theta1 */
+    4.9022855366713596e-08, /* y[1] theta2 */
+};
+
+/* R back to the design's */
+static void pendubot_friction_noise_init(pendubot_friction_estimator *e)
+{
+    int i;
+    for (i = 0; i < PENDUBOT_FRICTION_NY; ++i) {
+        e->R[i] = pendubot_friction_est_r[i];
+    }
+}
 
 static void pendubot_friction_covariance_init(pendubot_friction_real Pm[])
 {
@@ -214,15 +231,18 @@ static int pendubot_friction_update(pendubot_friction_estimator *e, const pendub
 {
     const int n = PENDUBOT_FRICTION_NX, ny = PENDUBOT_FRICTION_NY;
     pendubot_friction_real PHt[PENDUBOT_FRICTION_NX * PENDUBOT_FRICTION_NY];
+    pendubot_friction_real Hm[PENDUBOT_FRICTION_NY * PENDUBOT_FRICTION_NX];
     pendubot_friction_real S[PENDUBOT_FRICTION_NY * PENDUBOT_FRICTION_NY];
     pendubot_friction_real K[PENDUBOT_FRICTION_NX * PENDUBOT_FRICTION_NY];
-    pendubot_friction_real r[PENDUBOT_FRICTION_NY];
+    pendubot_friction_real nu[PENDUBOT_FRICTION_NY];
+    pendubot_friction_real IKH[PENDUBOT_FRICTION_NX * PENDUBOT_FRICTION_NX];
+    pendubot_friction_real T[PENDUBOT_FRICTION_NX * PENDUBOT_FRICTION_NX];
     int i, j, k;
-    pendubot_friction_outputs(e->x, u, r);
+    pendubot_friction_outputs(e->x, u, nu);
     for (i = 0; i < ny; ++i) {
-        r[i] = y[i] - r[i]; /* innovation */
+        nu[i] = y[i] - nu[i]; /* innovation */
     }
-    {   /* PHt = P H', S = H P H' + R (lower triangle), H = dy/dx */
+    {   /* PHt = P H', S = H P H' + R (lower triangle), Hm = H = dy/dx */
         (void)u; /* not needed by this model */
         PHt[0] = e->P[0];
         PHt[1] = e->P[4];
@@ -232,9 +252,17 @@ static int pendubot_friction_update(pendubot_friction_estimator *e, const pendub
         PHt[5] = e->P[9];
         PHt[6] = e->P[12];
         PHt[7] = e->P[13];
-        S[0] = e->P[0] + 4.9022855366713596e-08;
+        S[0] = e->R[0] + e->P[0];
         S[2] = e->P[4];
-        S[3] = e->P[5] + 4.9022855366713596e-08;
+        S[3] = e->R[1] + e->P[5];
+        Hm[0] = 1.0;
+        Hm[1] = 0.0;
+        Hm[2] = 0.0;
+        Hm[3] = 0.0;
+        Hm[4] = 0.0;
+        Hm[5] = 1.0;
+        Hm[6] = 0.0;
+        Hm[7] = 0.0;
     }
     /* S = L L' (Cholesky, L in the lower triangle of S) */
     for (j = 0; j < ny; ++j) {
@@ -273,19 +301,41 @@ static int pendubot_friction_update(pendubot_friction_estimator *e, const pendub
             kr[j] = s / S[j * ny + j];
         }
     }
-    /* x += K r; P -= K PHt', lower triangle, mirrored */
+    /* x += K nu */
     for (i = 0; i < n; ++i) {
         pendubot_friction_real s = 0.0;
         for (k = 0; k < ny; ++k) {
-            s += K[i * ny + k] * r[k];
+            s += K[i * ny + k] * nu[k];
         }
         e->x[i] += s;
     }
+    /* P = IKH P IKH' + K R K' with IKH = I - K H: T = IKH P, then the lower triangle, mirrored */
+    for (i = 0; i < n; ++i) {
+        for (j = 0; j < n; ++j) {
+            pendubot_friction_real s = (i == j ? 1.0 : 0.0);
+            for (k = 0; k < ny; ++k) {
+                s -= K[i * ny + k] * Hm[k * n + j];
+            }
+            IKH[i * n + j] = s;
+        }
+    }
+    for (i = 0; i < n; ++i) {
+        for (j = 0; j < n; ++j) {
+            pendubot_friction_real s = 0.0;
+            for (k = 0; k < n; ++k) {
+                s += IKH[i * n + k] * e->P[k * n + j];
+            }
+            T[i * n + j] = s;
+        }
+    }
     for (i = 0; i < n; ++i) {
         for (j = 0; j <= i; ++j) {
-            pendubot_friction_real s = e->P[i * n + j];
+            pendubot_friction_real s = 0.0;
+            for (k = 0; k < n; ++k) {
+                s += T[i * n + k] * IKH[j * n + k];
+            }
             for (k = 0; k < ny; ++k) {
-                s -= K[i * ny + k] * PHt[j * ny + k];
+                s += K[i * ny + k] * e->R[k] * K[j * ny + k];
             }
             e->P[i * n + j] = s;
             e->P[j * n + i] = s;
@@ -302,6 +352,7 @@ void pendubot_friction_estimator_init(pendubot_friction_estimator *e,
         e->x[i] = isfinite(x0[i]) ? x0[i] : 0.0;
     }
     pendubot_friction_covariance_init(e->P);
+    pendubot_friction_noise_init(e);
     e->started = 0;
     e->status = PENDUBOT_FRICTION_EST_OK;
 }
@@ -340,6 +391,7 @@ int pendubot_friction_estimator_step(pendubot_friction_estimator *e,
             e->x[i] = before[i];
         }
         pendubot_friction_covariance_init(e->P);
+        pendubot_friction_noise_init(e);
         status |= PENDUBOT_FRICTION_EST_RESET;
     }
     e->status = status;

@@ -105,6 +105,7 @@ int pendubot_report_controller_step(pendubot_report_controller *c, const pendubo
  * y (NY, measured now); xhat gets the estimate. Returns status bits: REJECTED when y was not
  * finite (prediction only), RESET when the estimate or covariance went bad (back to the
  * estimate before the step and the initial covariance). xhat is always finite.
+ * R is the design's (control.estimator.measurement_noise), constant.
  */
 #define PENDUBOT_REPORT_EST_OK 0
 #define PENDUBOT_REPORT_EST_REJECTED 1
@@ -113,6 +114,7 @@ int pendubot_report_controller_step(pendubot_report_controller *c, const pendubo
 typedef struct {
     pendubot_report_real x[PENDUBOT_REPORT_NX]; /* the estimate */
     pendubot_report_real P[PENDUBOT_REPORT_NX * PENDUBOT_REPORT_NX]; /* its covariance */
+    pendubot_report_real R[PENDUBOT_REPORT_NY]; /* measurement-noise variance per output, in use */
     int started; /* 0 until the first step after init */
     int status; /* status bits of the last step */
 } pendubot_report_estimator;

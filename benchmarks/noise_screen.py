@@ -2,6 +2,8 @@
 
 Run: python3 benchmarks/noise_screen.py MODEL            (the model file as it stands)
 or   python3 benchmarks/noise_screen.py search MODEL N [SEED]   (random search, see :func:`search`)
+or   python3 benchmarks/noise_screen.py ceiling MODEL [--counts C1,C2] [Q1,...,Qn,R ...]
+     (the best the estimator configuration's noise criteria can reach, see :func:`ceiling`)
 
 MODEL is a name under models/ (``cartpole``, ``furuta``, ``pendubot``) or a path.
 
@@ -42,7 +44,12 @@ from scipy.linalg import solve_discrete_are
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from modelgen.estimator import counts_per_unit, estimator_design  # noqa: E402
+from modelgen.estimator import (  # noqa: E402
+    COUNTS_PER_REV,
+    PROCESS_STD,
+    counts_per_unit,
+    estimator_design,
+)
 from modelgen.pipeline import Built, build  # noqa: E402
 from modelgen.robustness import (  # noqa: E402
     DEFAULT_STEPS,
@@ -332,11 +339,91 @@ def search(arg: str, n: int, seed: int = 1, trials: int = 100) -> list[dict]:
     return rows
 
 
+def oracle_scores(loop: LinearLoop, K: np.ndarray, ed, trials: int = 150,
+                  steps: int = DEFAULT_STEPS) -> tuple[float, float]:
+    """(input-noise, measurement-noise) scores of the *oracle* filter: at every step of each
+    criterion, the steady-state Kalman filter told that step's true noise (input noise through
+    ``Bd`` into ``Qd``; position noise added to ``R``) -- no fixed or adaptive filter can know
+    more. With the encoders' quantisation in ``R`` and in the outputs, as the sweep's; the
+    process noise besides is the estimator's default (the model is right: the linear plant
+    here has no other noise), not the model file's."""
+    frac = np.linspace(0.0, 1.0, steps)
+    nx, nu = loop.Ad.shape[0], loop.Bd.shape[1]
+    std = np.full(nx, PROCESS_STD["extra"])
+    std[loop.pos], std[loop.vel] = PROCESS_STD["coordinate"], PROCESS_STD["velocity"]
+    qd = std ** 2 * loop.dt
+    inp, meas = [], []
+    for i, f in enumerate(frac):
+        su = f * loop.u_bound
+        Qd = np.diag(qd) + loop.Bd @ np.diag(su ** 2) @ loop.Bd.T
+        L = kalman_gain(loop.Ad, loop.H, Qd, np.diag(ed.r))
+        inp.append(hold_probability(loop, K, L, su[None, :], np.zeros(1), trials, 5 + i)[0])
+        sq = f * VELOCITY_NOISE * loop.dt / math.sqrt(2.0)
+        L = kalman_gain(loop.Ad, loop.H, np.diag(qd), np.diag(ed.r + sq ** 2))
+        meas.append(hold_probability(loop, K, L, np.zeros((1, nu)), np.array([f * VELOCITY_NOISE]),
+                                     trials, 500 + i)[0])
+    return float(np.mean(inp)), float(np.mean(meas))
+
+
+def ceiling(arg: str, counts: list[int], gains: list[str], trials: int = 150) -> list[dict]:
+    """What the estimator configuration's noise criteria can reach at best, per encoder
+    resolution (counts per revolution; the sweep's is 8192) and balance gain (the model's, and
+    each ``Q1,...,Qn,R`` of ``gains``, a discrete LQR with those diagonal weights): the exact
+    state's input-noise score (the gain's own limit) and the oracle filter's two scores
+    (:func:`oracle_scores`: the information limit of position-only, quantised measurements).
+    Writes ``benchmarks/results/noise_screen_ceiling_<model>.json``."""
+    from dataclasses import replace
+
+    import control
+
+    path = model_path(arg)
+    built = build(path)
+    base = LinearLoop.of(built)
+    ed = estimator_design(built)
+    Ks = [("model file", built.design.balance.K)]
+    nx, nu = base.Ad.shape[0], base.Bd.shape[1]
+    for g in gains:
+        w = [float(v) for v in g.split(",")]
+        if len(w) != nx + 1:
+            raise SystemExit(f"gain {g}: expected {nx} state weights and R")
+        Ks.append((f"dlqr Q {w[:nx]} R {w[nx]}",
+                   control.dlqr(base.Ad, base.Bd, np.diag(w[:nx]), np.diag([w[nx]] * nu))[0]))
+    rows = []
+    for cpr in counts:
+        scale = cpr / COUNTS_PER_REV
+        loop = replace(base, counts=base.counts * scale)
+        edc = replace(ed, measurement=ed.measurement / scale)
+        for label, K in Ks:
+            exact_inp, _ = scores(loop, K, None, trials)
+            inp, meas = oracle_scores(loop, K, edc, trials)
+            rows.append({"counts_per_rev": cpr, "gain": label, "K": K.tolist(),
+                         "input_exact_state": exact_inp, "input_oracle": inp,
+                         "measurement_oracle": meas})
+            print(f"{cpr:8d} counts/rev  {label:40s} exact-state input {exact_inp:.2f}   "
+                  f"oracle filter: input {inp:.2f}, measurement {meas:.2f}", flush=True)
+    out = ROOT / "benchmarks" / "results" / f"noise_screen_ceiling_{path.stem}.json"
+    out.write_text(json.dumps({"command": "python3 benchmarks/noise_screen.py "
+                               + " ".join(sys.argv[1:]), "trials": trials, "rows": rows},
+                              indent=1) + "\n")
+    print(f"wrote {out.relative_to(ROOT)}")
+    return rows
+
+
 def main(argv: list[str]) -> int:
     if not argv:
         print(__doc__)
         return 2
-    if argv[0] == "search":
+    if argv[0] == "ceiling":
+        import argparse
+
+        ap = argparse.ArgumentParser(prog="noise_screen.py ceiling")
+        ap.add_argument("model")
+        ap.add_argument("gains", nargs="*", help="Q1,...,Qn,R of a discrete LQR")
+        ap.add_argument("--counts", default=str(COUNTS_PER_REV),
+                        help="encoder counts per revolution, comma-separated")
+        a = ap.parse_args(argv[1:])
+        ceiling(a.model, [int(v) for v in a.counts.split(",")], a.gains)
+    elif argv[0] == "search":
         search(argv[1], int(argv[2]) if len(argv) > 2 else 30,
                int(argv[3]) if len(argv) > 3 else 1)
     else:

@@ -293,7 +293,8 @@ class EstimatorView:
     qd_in_w: tuple[int, ...]      # position of each velocity in w_index
     spread: CBlock                # T = Phi P (P symmetric, lower triangle read)
     propagate: CBlock             # P = T Phi' + Qd
-    gain: CBlock                  # PHt = P H', S = H P H' + R (lower triangle), Hm = H
+    gain: CBlock                  # PHt = P H', S = H P H' + R (lower triangle)
+    joseph: CBlock                # P = T - (T H') K' + K R K', T = (I - K H) P
 
 
 def _symmetric(n: int, access: str) -> tuple[sp.Matrix, dict[sp.Symbol, str]]:
@@ -338,6 +339,10 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
     R = [sp.Symbol(f"R_{i}") for i in range(ny)]
     S = H * PHt + sp.diag(*R)
     r_names = {r: f"e->R[{i}]" for i, r in enumerate(R)}
+    # Joseph's form, P = (I - K H) P (I - K H)' + K R K', from T = (I - K H) P (a loop):
+    # P = T - (T H') K' + K R K', H's structural zeros dropped
+    Kg, k_names = _dense(nx, ny, "K")
+    joseph = T - (T * H.T) * Kg.T + Kg * sp.diag(*R) * Kg.T
     ad = d.adapt
     adapt = None if ad is None else EstimatorAdapt(
         window_text=f"{ad.window:g}", rate_text=f"{ad.rate:g}", ratio_text=f"{ad.max_ratio:g}",
@@ -363,6 +368,9 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
                              for k in dict.fromkeys((i * nx + j, j * nx + i))],
                          {**t_names, **phi_names}, temp_name="s"),
         gain=_block(c, _flat("PHt", PHt) + [(f"S[{i * ny + j}]", S[i, j]) for i in range(ny)
-                                            for j in range(i + 1)] + _flat("Hm", H),
+                                            for j in range(i + 1)],
                     {**names, **p_names, **r_names}, temp_name="s"),
+        joseph=_block(c, [(f"e->P[{k}]", joseph[i, j]) for i in range(nx) for j in range(i + 1)
+                          for k in dict.fromkeys((i * nx + j, j * nx + i))],
+                      {**names, **t_names, **k_names, **r_names}, temp_name="s"),
     )

@@ -32,13 +32,15 @@ control:
   sample_time: 0.01
   limits: {f: 5}
   # Balance: a discrete LQR, as the thesis's (sec. 2.6: Q = diag(20, 0, 9, 0), R = 1, whose K
-  # tests/test_reference.py reproduces), with the velocities weighted and the input cheaper for
-  # a faster loop: Q = diag(20, 30, 9, 3), R = 0.5 (modelgen robustness, issue #6, picked from
-  # 57 variants on the tuning noise seeds 1000+, with the estimator's adapt below; benchmarks/
-  # results/robustness_variants_cartpole-adapt-*.json).  A filter alone cannot lift the
-  # input-noise criterion past what the gain holds on the exact state (0.48 for the thesis's
-  # K); this one holds 0.67 on the exact state and 0.62 with the estimator.  Heavier velocity
-  # weights or R 0.3 do better on input noise but catch worse (mass and delay sweeps).
+  # tests/test_reference.py reproduces), with the velocities weighted and the input cheaper,
+  # a stiffer velocity loop: Q = diag(20, 30, 9, 3), R = 0.5 (modelgen robustness, issue #6,
+  # picked from 57 variants on the tuning noise seeds 1000+, with the estimator's adapt below;
+  # benchmarks/results/robustness_variants_cartpole-adapt-*.json).  A filter alone cannot lift the
+  # input-noise criterion past what the gain holds on the exact state (about 0.5 for the
+  # thesis's K); this one holds 0.67 on the exact state and 0.57 with the estimator.  Heavier velocity
+  # weights or R 0.3 do better on input noise but catch worse (mass and delay sweeps).  The
+  # price: from theta = 0.2 rad it saturates at 5 N and settles in 2.42 s (the thesis's K 1.76 s,
+  # benchmarks/cartpole_tracking.py).
   balance:
     equilibrium: upright
     method: dlqr
@@ -92,7 +94,7 @@ control:
   # than the encoders' resolution instead of passing that noise into the velocities.  A fixed
   # filter must choose: told 0.05 N (as before), measurement noise 1.00 but input noise 0.38;
   # told more, the reverse (benchmarks/noise_screen.py).  With both, and the gain above: input
-  # noise 0.38 -> 0.62, measurement noise 1.00, mean 0.905 -> 0.933 (tuning seeds: 0.910 ->
+  # noise 0.38 -> 0.57, measurement noise 1.00, mean 0.905 -> 0.929 (tuning seeds: 0.910 ->
   # 0.929; seeds 2000+: 0.900 -> 0.924).
   estimator:
     input_noise: {f: 0.69}

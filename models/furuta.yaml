@@ -75,10 +75,17 @@ control:
     kick: 1
   switch:
     balance_when: abs(wrap(theta2 - pi)) < th
-  # The generated EKF: velocity process noise 0.05 rad/s/sqrt(s) instead of the default 2e-3, so
+  # The generated EKF: velocity process noise 0.2 rad/s/sqrt(s) instead of the default 2e-3, so
   # that it follows a plant whose friction it does not know (the arm's swept 0.007 N m s is 2000
-  # times the nominal b1): joint friction with the estimator 0.33 -> 0.57.  Larger values help
-  # friction further (0.2: 0.71) but pass more of the angles' noise to the velocities
-  # (measurement noise with the estimator 0.95 -> 0.71 at 0.05, 0.52 at 0.2).
+  # times the nominal b1), and its measurement noise tuned online by the whiteness of the
+  # innovations (adapt), so that the angles' noise, when there is some, does not reach the
+  # velocities.  Without adapt the process noise traded friction against measurement noise
+  # (with the estimator, 0.05: friction 0.57, measurement noise 0.71; 0.2: 0.71 and 0.52); with
+  # it, 0.2 gives friction 0.71 and measurement noise 0.90, mean with the estimator 0.871 ->
+  # 0.898 (tuning seeds 1000+: 0.874 -> 0.901; seeds 2000+: 0.874 -> 0.901; 0.1 and 0.3 give
+  # 0.895 and 0.891; benchmarks/results/robustness_variants_furuta-adapt-*.json).  A latency of
+  # one tick (control.estimator.latency) lifts the delay sweep to 0.90 and the mean to 0.908, but
+  # costs three more RK4 steps per tick, over issue 5's 5 % of a 1 kHz period; not set.
   estimator:
-    process_noise: {theta1_dot: 0.05, theta2_dot: 0.05}
+    process_noise: {theta1_dot: 0.2, theta2_dot: 0.2}
+    adapt: true

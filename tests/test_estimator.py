@@ -263,6 +263,14 @@ def test_estimator_key_sets_the_noise_levels() -> None:
     ("  estimator:\n    initial_std: [1, 1e300]\n", "control.estimator.initial_std.1"),
     ("  estimator:\n    latency: -0.01\n", "control.estimator.latency"),
     ("  estimator:\n    latency: 0.65\n", "control.estimator.latency"),
+    ("  estimator:\n    adapt: {window: 0.001}\n", "control.estimator.adapt.window"),
+    ("  estimator:\n    adapt: {window: 4000}\n", "control.estimator.adapt.window"),
+    ("  estimator:\n    adapt: {rate: 0}\n", "control.estimator.adapt.rate"),
+    ("  estimator:\n    adapt: {rate: 101}\n", "control.estimator.adapt.rate"),
+    ("  estimator:\n    adapt: {max_ratio: 0.5}\n", "control.estimator.adapt.max_ratio"),
+    ("  estimator:\n    adapt: {max_ratio: 1e10}\n", "control.estimator.adapt.max_ratio"),
+    ("  estimator:\n    adapt: {speed: 1}\n", "control.estimator.adapt.speed"),
+    ("  estimator:\n    adapt: 3\n", "control.estimator.adapt"),
 ])
 def test_bad_estimator_key(tail: str, key: str) -> None:
     with pytest.raises(ModelError) as exc:
@@ -422,18 +430,3 @@ def test_adapt_key() -> None:
     got = est("    adapt: {window: 0.2, rate: 5, max_ratio: 100}\n").adapt
     assert got == Adapt(window=0.2, rate=5.0, max_ratio=100.0)
 
-
-@pytest.mark.parametrize("tail, key", [
-    ("    adapt: {window: 0.001}\n", "control.estimator.adapt.window"),
-    ("    adapt: {window: 4000}\n", "control.estimator.adapt.window"),
-    ("    adapt: {rate: 0}\n", "control.estimator.adapt.rate"),
-    ("    adapt: {rate: 101}\n", "control.estimator.adapt.rate"),
-    ("    adapt: {max_ratio: 0.5}\n", "control.estimator.adapt.max_ratio"),
-    ("    adapt: {max_ratio: 1e10}\n", "control.estimator.adapt.max_ratio"),
-    ("    adapt: {speed: 1}\n", "control.estimator.adapt.speed"),
-    ("    adapt: 3\n", "control.estimator.adapt"),
-])
-def test_bad_adapt_key(tail: str, key: str) -> None:
-    with pytest.raises(ModelError) as exc:
-        load_text(BASE + "  estimator:\n" + tail, "m.yaml")
-    assert f": {key}: " in str(exc.value)

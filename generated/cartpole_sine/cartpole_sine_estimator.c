@@ -228,18 +228,16 @@ static int cartpole_sine_update(cartpole_sine_estimator *e, const cartpole_sine_
 {
     const int n = CARTPOLE_SINE_NX, ny = CARTPOLE_SINE_NY;
     cartpole_sine_real PHt[CARTPOLE_SINE_NX * CARTPOLE_SINE_NY];
-    cartpole_sine_real Hm[CARTPOLE_SINE_NY * CARTPOLE_SINE_NX];
+    cartpole_sine_real T[CARTPOLE_SINE_NX * CARTPOLE_SINE_NX];
     cartpole_sine_real S[CARTPOLE_SINE_NY * CARTPOLE_SINE_NY];
     cartpole_sine_real K[CARTPOLE_SINE_NX * CARTPOLE_SINE_NY];
     cartpole_sine_real nu[CARTPOLE_SINE_NY];
-    cartpole_sine_real IKH[CARTPOLE_SINE_NX * CARTPOLE_SINE_NX];
-    cartpole_sine_real T[CARTPOLE_SINE_NX * CARTPOLE_SINE_NX];
     int i, j, k;
     cartpole_sine_outputs(e->x, u, nu);
     for (i = 0; i < ny; ++i) {
         nu[i] = y[i] - nu[i]; /* innovation */
     }
-    {   /* PHt = P H', S = H P H' + R (lower triangle), Hm = H = dy/dx */
+    {   /* PHt = P H', S = H P H' + R (lower triangle), H = dy/dx */
         (void)u; /* not needed by this model */
         PHt[0] = e->P[0];
         PHt[1] = e->P[8];
@@ -252,14 +250,6 @@ static int cartpole_sine_update(cartpole_sine_estimator *e, const cartpole_sine_
         S[0] = e->R[0] + e->P[0];
         S[2] = e->P[8];
         S[3] = e->R[1] + e->P[10];
-        Hm[0] = 1.0;
-        Hm[1] = 0.0;
-        Hm[2] = 0.0;
-        Hm[3] = 0.0;
-        Hm[4] = 0.0;
-        Hm[5] = 0.0;
-        Hm[6] = 1.0;
-        Hm[7] = 0.0;
     }
     /* S = L L' (Cholesky, L in the lower triangle of S) */
     for (j = 0; j < ny; ++j) {
@@ -298,6 +288,46 @@ static int cartpole_sine_update(cartpole_sine_estimator *e, const cartpole_sine_
             kr[j] = s / S[j * ny + j];
         }
     }
+    /* Joseph's form P = (I - K H) P (I - K H)' + K R K' (at the estimate before this update):
+     * T = (I - K H) P = P - K PHt', then P = T - (T H') K' + K R K', lower triangle, mirrored */
+    for (i = 0; i < n; ++i) {
+        for (j = 0; j < n; ++j) {
+            cartpole_sine_real s = e->P[i * n + j];
+            for (k = 0; k < ny; ++k) {
+                s -= K[i * ny + k] * PHt[j * ny + k];
+            }
+            T[i * n + j] = s;
+        }
+    }
+    {
+        const cartpole_sine_real s0 = K[0]*e->R[0];
+        const cartpole_sine_real s1 = K[1]*e->R[1];
+        const cartpole_sine_real s2 = K[2]*s0 + K[3]*s1 - K[0]*T[4] - K[1]*T[6] + T[4];
+        const cartpole_sine_real s3 = K[4]*s0 + K[5]*s1 - K[0]*T[8] - K[1]*T[10] + T[8];
+        const cartpole_sine_real s4 = K[2]*e->R[0];
+        const cartpole_sine_real s5 = K[3]*e->R[1];
+        const cartpole_sine_real s6 = K[4]*s4 + K[5]*s5 - K[2]*T[8] - K[3]*T[10] + T[9];
+        const cartpole_sine_real s7 = K[6]*s0 + K[7]*s1 - K[0]*T[12] - K[1]*T[14] + T[12];
+        const cartpole_sine_real s8 = K[6]*s4 + K[7]*s5 - K[2]*T[12] - K[3]*T[14] + T[13];
+        const cartpole_sine_real s9 = K[4]*K[6]*e->R[0] - K[4]*T[12] + K[5]*K[7]*e->R[1]
+                                      - K[5]*T[14] + T[14];
+        e->P[0] = e->R[0]*K[0]*K[0] - K[0]*T[0] + e->R[1]*K[1]*K[1] - K[1]*T[2] + T[0];
+        e->P[4] = s2;
+        e->P[1] = s2;
+        e->P[5] = e->R[0]*K[2]*K[2] - K[2]*T[4] + e->R[1]*K[3]*K[3] - K[3]*T[6] + T[5];
+        e->P[8] = s3;
+        e->P[2] = s3;
+        e->P[9] = s6;
+        e->P[6] = s6;
+        e->P[10] = e->R[0]*K[4]*K[4] - K[4]*T[8] + e->R[1]*K[5]*K[5] - K[5]*T[10] + T[10];
+        e->P[12] = s7;
+        e->P[3] = s7;
+        e->P[13] = s8;
+        e->P[7] = s8;
+        e->P[14] = s9;
+        e->P[11] = s9;
+        e->P[15] = e->R[0]*K[6]*K[6] - K[6]*T[12] + e->R[1]*K[7]*K[7] - K[7]*T[14] + T[15];
+    }
     /* x += K nu */
     for (i = 0; i < n; ++i) {
         cartpole_sine_real s = 0.0;
@@ -305,38 +335,6 @@ static int cartpole_sine_update(cartpole_sine_estimator *e, const cartpole_sine_
             s += K[i * ny + k] * nu[k];
         }
         e->x[i] += s;
-    }
-    /* P = IKH P IKH' + K R K' with IKH = I - K H: T = IKH P, then the lower triangle, mirrored */
-    for (i = 0; i < n; ++i) {
-        for (j = 0; j < n; ++j) {
-            cartpole_sine_real s = (i == j ? 1.0 : 0.0);
-            for (k = 0; k < ny; ++k) {
-                s -= K[i * ny + k] * Hm[k * n + j];
-            }
-            IKH[i * n + j] = s;
-        }
-    }
-    for (i = 0; i < n; ++i) {
-        for (j = 0; j < n; ++j) {
-            cartpole_sine_real s = 0.0;
-            for (k = 0; k < n; ++k) {
-                s += IKH[i * n + k] * e->P[k * n + j];
-            }
-            T[i * n + j] = s;
-        }
-    }
-    for (i = 0; i < n; ++i) {
-        for (j = 0; j <= i; ++j) {
-            cartpole_sine_real s = 0.0;
-            for (k = 0; k < n; ++k) {
-                s += T[i * n + k] * IKH[j * n + k];
-            }
-            for (k = 0; k < ny; ++k) {
-                s += K[i * ny + k] * e->R[k] * K[j * ny + k];
-            }
-            e->P[i * n + j] = s;
-            e->P[j * n + i] = s;
-        }
     }
     return 1;
 }

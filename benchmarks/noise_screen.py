@@ -2,6 +2,8 @@
 
 Run: python3 benchmarks/noise_screen.py MODEL            (the model file as it stands)
 or   python3 benchmarks/noise_screen.py search MODEL N [SEED]   (random search, see :func:`search`)
+or   python3 benchmarks/noise_screen.py adapt MODEL [--rates R1,R2] [--windows W1,W2]
+     (the estimator's measurement-noise tuning varied, see :func:`adapt_scan`)
 or   python3 benchmarks/noise_screen.py ceiling MODEL [--counts C1,C2] [Q1,...,Qn,R ...]
      (the best the estimator configuration's noise criteria can reach, see :func:`ceiling`)
 
@@ -409,6 +411,33 @@ def ceiling(arg: str, counts: list[int], gains: list[str], trials: int = 150) ->
     return rows
 
 
+def adapt_scan(arg: str, rates: list[float], windows: list[float],
+               trials: int = 100) -> list[dict]:
+    """The model's estimator with ``control.estimator.adapt``'s ``rate`` (1/s) and ``window``
+    (s) varied, the rest of the design as the model file has it: the two predicted noise
+    scores per pair (how the defaults were chosen). Writes
+    ``benchmarks/results/noise_screen_adapt_<model>.json``."""
+    path = model_path(arg)
+    built = build(path)
+    loop = LinearLoop.of(built)
+    ed = estimator_design(built)
+    K = built.design.balance.K
+    rows = []
+    for w in windows:
+        for r in rates:
+            f = AdaptiveFilter(loop, ed.Qd, ed.r, ed.dt / w, ed.r * 1e8, r * ed.dt)
+            inp, meas = scores(loop, K, f, trials)
+            rows.append({"window": w, "rate": r, "input": inp, "measurement": meas})
+            print(f"window {w:g} s, rate {r:g} 1/s: input {inp:.2f}, measurement {meas:.2f}",
+                  flush=True)
+    out = ROOT / "benchmarks" / "results" / f"noise_screen_adapt_{path.stem}.json"
+    out.write_text(json.dumps({"command": "python3 benchmarks/noise_screen.py "
+                               + " ".join(sys.argv[1:]), "trials": trials, "rows": rows},
+                              indent=1) + "\n")
+    print(f"wrote {out.relative_to(ROOT)}")
+    return rows
+
+
 def main(argv: list[str]) -> int:
     if not argv:
         print(__doc__)
@@ -423,6 +452,16 @@ def main(argv: list[str]) -> int:
                         help="encoder counts per revolution, comma-separated")
         a = ap.parse_args(argv[1:])
         ceiling(a.model, [int(v) for v in a.counts.split(",")], a.gains)
+    elif argv[0] == "adapt":
+        import argparse
+
+        ap = argparse.ArgumentParser(prog="noise_screen.py adapt")
+        ap.add_argument("model")
+        ap.add_argument("--rates", default="5,10,15,25,50,100", help="1/s, comma-separated")
+        ap.add_argument("--windows", default="0.5", help="s, comma-separated")
+        a = ap.parse_args(argv[1:])
+        adapt_scan(a.model, [float(v) for v in a.rates.split(",")],
+                   [float(v) for v in a.windows.split(",")])
     elif argv[0] == "search":
         search(argv[1], int(argv[2]) if len(argv) > 2 else 30,
                int(argv[3]) if len(argv) > 3 else 1)

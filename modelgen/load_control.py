@@ -279,6 +279,9 @@ class ControlReader:
         key = "control.estimator.adapt"
         if isinstance(raw, bool):
             return Adapt() if raw else None
+        if not isinstance(raw, dict):
+            raise self.ld.err(key, "expected true, false or a mapping of window, rate, "
+                                   "max_ratio")
         raw = self.ld.mapping(key, raw, {"window", "rate", "max_ratio"})
         out = Adapt()
         window, rate, ratio = out.window, out.rate, out.max_ratio

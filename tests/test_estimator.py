@@ -271,6 +271,7 @@ def test_estimator_key_sets_the_noise_levels() -> None:
     ("  estimator:\n    adapt: {max_ratio: 1e10}\n", "control.estimator.adapt.max_ratio"),
     ("  estimator:\n    adapt: {speed: 1}\n", "control.estimator.adapt.speed"),
     ("  estimator:\n    adapt: 3\n", "control.estimator.adapt"),
+    ("  estimator:\n    adapt: null\n", "control.estimator.adapt"),
 ])
 def test_bad_estimator_key(tail: str, key: str) -> None:
     with pytest.raises(ModelError) as exc:

@@ -50,6 +50,7 @@ from modelgen.estimator import (  # noqa: E402
     COUNTS_PER_REV,
     PROCESS_STD,
     counts_per_unit,
+    encoders,
     estimator_design,
 )
 from modelgen.pipeline import Built, build  # noqa: E402
@@ -392,7 +393,7 @@ def ceiling(arg: str, counts: list[int], gains: list[str], trials: int = 150) ->
                    control.dlqr(base.Ad, base.Bd, np.diag(w[:nx]), np.diag([w[nx]] * nu))[0]))
     rows = []
     for cpr in counts:
-        scale = cpr / COUNTS_PER_REV
+        scale = cpr / encoders(built)[0]
         loop = replace(base, counts=base.counts * scale)
         edc = replace(ed, measurement=ed.measurement / scale)
         for label, K in Ks:

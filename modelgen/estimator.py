@@ -41,9 +41,10 @@ criterion) without giving up the fast filter the input-noise criterion needs (se
 ``benchmarks/noise_screen.py``).
 
 Defaults (documented in the README): measurement noise of an encoder with 8192 counts per
-revolution, quantisation ``step/sqrt(12)``, ``step = 2 pi/8192`` rad on an angle (and on any
-output that is not a linear coordinate), ``2 pi 0.01/8192`` m on a linear coordinate (belt
-pulley of 1 cm radius, the firmware simulator's default); process noise (continuous white
+revolution (``control.estimator.encoder_counts``), quantisation ``step/sqrt(12)``, ``step = 2
+pi/8192`` rad on an angle (and on any output that is not a linear coordinate), ``2 pi
+0.01/8192`` m on a linear coordinate (belt pulley of 1 cm radius, ``pulley_radius``, the
+firmware simulator's default); process noise (continuous white
 noise on each state's rate, in state units per sqrt(s)) 1e-3 on coordinates, 2e-3 on
 velocities, 0.5 on extra states; no input noise; no tuning of R (``adapt: true``: window
 0.5 s, rate 15 1/s, max_ratio 1e4); initial standard deviation 0.1 on
@@ -142,12 +143,24 @@ def default_substeps(built: Built, dt: float) -> int:
     return max(1, math.ceil(fastest * dt / RK4_REACH))
 
 
-def counts_per_unit(built: Built, counts_per_rev: int = COUNTS_PER_REV,
-                    pulley_radius: float = PULLEY_RADIUS) -> np.ndarray:
+def encoders(built: Built) -> tuple[int, float]:
+    """(counts per revolution, belt pulley radius in m) of the model's encoders:
+    ``control.estimator.encoder_counts`` and ``pulley_radius``, by default 8192 and 0.01."""
+    given = built.spec.control.estimator
+    cpr = given.encoder_counts if given and given.encoder_counts else COUNTS_PER_REV
+    radius = given.pulley_radius if given and given.pulley_radius else PULLEY_RADIUS
+    return int(cpr), float(radius)
+
+
+def counts_per_unit(built: Built, counts_per_rev: int | None = None,
+                    pulley_radius: float | None = None) -> np.ndarray:
     """Encoder counts per rad (angles) or per m (a linear coordinate, through a belt pulley of
-    ``pulley_radius``) of each coordinate: the encoders the defaults above assume and the
-    firmware simulator reads."""
+    ``pulley_radius``) of each coordinate: the model's encoders (:func:`encoders`) unless
+    given, the ones the default measurement noise assumes and the firmware simulator reads."""
     dm = built.derived
+    cpr, radius = encoders(built)
+    counts_per_rev = counts_per_rev or cpr
+    pulley_radius = pulley_radius or radius
     per = periodic_coordinates(dm)
     return np.array([counts_per_rev / (2 * math.pi) if q in per
                      else counts_per_rev / (2 * math.pi * pulley_radius) for q in dm.q])
@@ -170,8 +183,12 @@ def estimator_design(built: Built) -> EstimatorDesign | None:
     initial = np.array([init.get(n, INITIAL_STD[k]) for n, k in zip(names, kinds, strict=True)])
     outputs: list[sp.Expr] = list(dm.outputs)
 
+    cpr, radius = encoders(built)
+    angle_std = 2 * math.pi / cpr / math.sqrt(12)
+    linear_std = 2 * math.pi * radius / cpr / math.sqrt(12)
+
     def default_r(y: sp.Expr) -> float:
-        return LINEAR_STD if y in dm.q and y not in per else ANGLE_STD
+        return linear_std if y in dm.q and y not in per else angle_std
 
     measurement = np.array([meas.get(i, default_r(y)) for i, y in enumerate(outputs)])
     H = dm.numeric(sp.Matrix(outputs).jacobian(sp.Matrix(dm.states)))

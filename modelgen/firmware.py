@@ -22,7 +22,7 @@ import numpy as np
 from . import stackusage
 from . import toolchain as tc
 from .errors import ModelError
-from .estimator import COUNTS_PER_REV, PULLEY_RADIUS, counts_per_unit, estimator_design
+from .estimator import counts_per_unit, encoders, estimator_design
 from .pipeline import Built
 from .printing import c_bound
 from .render import generate
@@ -96,8 +96,8 @@ def compensated_ticks(design, delay_ticks: int, compensate_delay: bool) -> int:
 
 def glue_header(built: Built, x0, ticks: int, *, scalar: str = "float", substeps: int = 10,
                 noise_counts: float = 0.0, delay_ticks: int = 0, seed: int = 1,
-                compensate_delay: bool = True, pulley_radius: float = PULLEY_RADIUS,
-                counts_per_rev: int = COUNTS_PER_REV) -> str:
+                compensate_delay: bool = True, pulley_radius: float | None = None,
+                counts_per_rev: int | None = None) -> str:
     """``fw_glue.h``: maps ``MODEL_*`` / ``model_*`` to the model's API, encoder scales and the
     simulated HAL's settings.
 
@@ -121,6 +121,8 @@ def glue_header(built: Built, x0, ticks: int, *, scalar: str = "float", substeps
         raise built.spec.source.error("control.sample_time", "the firmware needs a sample time")
     dt = design.dt
     idx = {s: i for i, s in enumerate(dm.states)}
+    model_cpr, model_radius = encoders(built)
+    counts_per_rev, pulley_radius = counts_per_rev or model_cpr, pulley_radius or model_radius
     cpu = counts_per_unit(built, counts_per_rev, pulley_radius)
     laws = control_laws(built.spec, dm, built.design)
     P = p.upper()

@@ -22,6 +22,8 @@ MAX_STD = 1e6
 #: control.estimator.adapt.max_ratio, at most: the tuned variance stays printable as float
 #: (MAX_STD times it, squared, is 1e30)
 MAX_ADAPT_RATIO = 1e9
+#: control.estimator.encoder_counts, at most (per revolution): 32-bit position counters
+MAX_ENCODER_COUNTS = 2 ** 31
 #: control.sample_time, s: a microsecond to a minute
 MIN_SAMPLE_TIME, MAX_SAMPLE_TIME = 1e-6, 60.0
 PID_GAINS = ("kp", "ki", "kd")
@@ -212,7 +214,8 @@ class ControlReader:
         key = "control.estimator"
         raw = self.ld.mapping(key, raw if raw is not None else {},
                            {"process_noise", "measurement_noise", "initial_std", "substeps",
-                            "input_noise", "latency", "adapt"})
+                            "input_noise", "latency", "adapt", "encoder_counts",
+                            "pulley_radius"})
         if dt is None:
             raise self.ld.err(key, "an estimator needs control.sample_time")
 
@@ -268,8 +271,20 @@ class ControlReader:
             if round(ticks) > MAX_LATENCY_TICKS:
                 raise self.ld.err(k, f"at most {MAX_LATENCY_TICKS} sample times")
         adapt = self.adapt(raw["adapt"], dt) if "adapt" in raw else None
+        counts = None
+        if "encoder_counts" in raw:
+            n = raw["encoder_counts"]
+            if isinstance(n, bool) or not isinstance(n, int) or not 4 <= n <= MAX_ENCODER_COUNTS:
+                raise self.ld.err(f"{key}.encoder_counts",
+                                  f"expected an integer from 4 to {MAX_ENCODER_COUNTS}")
+            counts = n
+        radius = None
+        if "pulley_radius" in raw:
+            radius = self.ld.number(raw["pulley_radius"], f"{key}.pulley_radius")
+            if not 1e-4 <= radius <= 10.0:
+                raise self.ld.err(f"{key}.pulley_radius", "must be from 1e-4 to 10 m")
         return Estimator(per_state("process_noise"), meas, per_state("initial_std"), substeps,
-                         unoise, latency, adapt)
+                         unoise, latency, adapt, counts, radius)
 
     def adapt(self, raw, dt: float) -> Adapt | None:
         """``control.estimator.adapt``: ``true`` (the defaults of :class:`~modelgen.spec.Adapt`),

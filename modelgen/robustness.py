@@ -53,6 +53,7 @@ import sympy as sp
 
 from .closedloop import ClosedLoop, Disturbances, LoopRun, closed_loop
 from .errors import ModelError
+from .estimator import encoders
 from .pipeline import Built
 from .simulate import (
     HOLD_TIME,
@@ -343,7 +344,7 @@ def _one(task: tuple[int, int]) -> tuple[int, int, bool, float | None, bool, str
     w = _WORKER
     loop: ClosedLoop = w["loop"]
     d = w["crits"][ci].disturbances[si]
-    if w["estimator"]:  # as flashed: the estimator reads 8192-count encoders
+    if w["estimator"]:  # as flashed: the estimator reads the model's encoders
         d = replace(d, estimator=True, counts_per_unit=w["cpu"])
     run = loop.run(w["x0"], DURATION, d)
     ok, ts = success(w["built"], run, w["tol"])
@@ -386,7 +387,8 @@ def sweep(built: Built, steps: int = DEFAULT_STEPS, jobs: int | None = None,
 
     ``estimator``: the configuration "controller + generated estimator" -- the measured state
     (delayed, noisy) reaches the controller only through the model's outputs, of its coordinates
-    read by the firmware's 8192-count encoders (:func:`~modelgen.estimator.counts_per_unit`),
+    read by the model's encoders, 8192 counts by default
+    (:func:`~modelgen.estimator.counts_per_unit`),
     and the generated ``<name>_estimator_step`` (:class:`~modelgen.closedloop.Disturbances`);
     False: "controller alone", fed the measured full state."""
     from tqdm import tqdm
@@ -523,7 +525,8 @@ def to_markdown(res: Result, command: str, with_estimator: Result | None = None)
     if with_estimator is not None:
         lines += ["", f"## {CONFIG_ESTIMATOR[0].upper()}{CONFIG_ESTIMATOR[1:]}", "",
                   "As flashed (firmware_sim/): each tick the outputs y of the measured state "
-                  "(delayed, with noise), its coordinates read by 8192-count encoders as the "
+                  "(delayed, with noise), its coordinates read by "
+                  f"{encoders(res.built)[0]}-count encoders as the "
                   "firmware's are, go to the generated `_estimator_step`, whose estimate "
                   "the controller gets. The estimator measures no velocity: the measurement-"
                   "noise sweep's velocity noise does not reach it, only its position noise "

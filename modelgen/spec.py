@@ -113,7 +113,10 @@ class Estimator:
     held over each tick, in the input's units); ``latency`` (s, a whole number of sample
     times) is the loop latency the firmware compensates: the estimate is predicted that far
     ahead with the commands still in flight before the controller acts on it; ``adapt``, when
-    given, tunes each output's measurement noise online (:class:`Adapt`).
+    given, tunes each output's measurement noise online (:class:`Adapt`); ``encoder_counts``
+    (per revolution) and ``pulley_radius`` (m, the belt pulley of a linear coordinate) describe
+    the encoders the coordinates are read by: the default measurement noise is their
+    quantisation, and the firmware simulator and the robustness sweep read them so.
     """
 
     process_noise: Mapping[str, float] = field(default_factory=dict)
@@ -123,6 +126,8 @@ class Estimator:
     input_noise: Mapping[str, float] = field(default_factory=dict)
     latency: float = 0.0
     adapt: Adapt | None = None
+    encoder_counts: int | None = None
+    pulley_radius: float | None = None
 
 
 @dataclass(frozen=True)

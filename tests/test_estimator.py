@@ -272,6 +272,11 @@ def test_estimator_key_sets_the_noise_levels() -> None:
     ("  estimator:\n    adapt: {speed: 1}\n", "control.estimator.adapt.speed"),
     ("  estimator:\n    adapt: 3\n", "control.estimator.adapt"),
     ("  estimator:\n    adapt: null\n", "control.estimator.adapt"),
+    ("  estimator:\n    encoder_counts: 2\n", "control.estimator.encoder_counts"),
+    ("  estimator:\n    encoder_counts: 4096.5\n", "control.estimator.encoder_counts"),
+    ("  estimator:\n    encoder_counts: 4294967296\n", "control.estimator.encoder_counts"),
+    ("  estimator:\n    pulley_radius: 0\n", "control.estimator.pulley_radius"),
+    ("  estimator:\n    pulley_radius: 100\n", "control.estimator.pulley_radius"),
 ])
 def test_bad_estimator_key(tail: str, key: str) -> None:
     with pytest.raises(ModelError) as exc:
@@ -431,3 +436,24 @@ def test_adapt_key() -> None:
     got = est("    adapt: {window: 0.2, rate: 5, max_ratio: 100}\n").adapt
     assert got == Adapt(window=0.2, rate=5.0, max_ratio=100.0)
 
+
+
+def test_encoder_keys_set_the_quantisation_everywhere(tmp_path: Path) -> None:
+    """``encoder_counts`` and ``pulley_radius``: the default measurement noise is their
+    quantisation, and the counts the firmware glue and the robustness sweep read are theirs."""
+    from modelgen.estimator import counts_per_unit, encoders
+    from modelgen.firmware import glue_header
+
+    text = (ROOT / "models" / "cartpole.yaml").read_text()
+    old = "    adapt: true\n"
+    assert old in text
+    path = tmp_path / "cartpole.yaml"
+    path.write_text(text.replace(old, old + "    encoder_counts: 65536\n    pulley_radius: 0.02\n"))
+    b, plain = helpers_c.built(path), built("cartpole")
+    assert encoders(b) == (65536, 0.02) and encoders(plain) == (8192, 0.01)
+    d, d0 = estimator_design(b), estimator_design(plain)
+    assert d.measurement[1] == pytest.approx(d0.measurement[1] / 8)            # theta
+    assert d.measurement[0] == pytest.approx(d0.measurement[0] * 2 / 8)        # x, pulley
+    np.testing.assert_allclose(counts_per_unit(b), counts_per_unit(plain) * [4, 8])
+    glue = glue_header(b, np.zeros(b.derived.nx), 10)
+    assert "65536 counts/rev" in glue and "0.02 m" in glue

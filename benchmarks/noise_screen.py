@@ -231,6 +231,14 @@ def scores(loop: LinearLoop, K: np.ndarray, L, trials: int = 200,
     return float(inp.mean()), float(meas.mean())
 
 
+def _write(name: str, payload: dict) -> None:
+    """``benchmarks/results/<name>``: ``payload`` with the command that made it."""
+    out = ROOT / "benchmarks" / "results" / name
+    out.write_text(json.dumps({"command": "python3 benchmarks/noise_screen.py "
+                               + " ".join(sys.argv[1:]), **payload}, indent=1) + "\n")
+    print(f"wrote {out.relative_to(ROOT)}")
+
+
 def model_path(arg: str) -> Path:
     p = Path(arg)
     return p if p.suffix in (".yaml", ".yml") else ROOT / "models" / f"{arg}.yaml"
@@ -335,10 +343,9 @@ def search(arg: str, n: int, seed: int = 1, trials: int = 100) -> list[dict]:
         print(f"{i:3d} input {inp:.2f} meas {meas:.2f} (exact-state input {ex_inp:.2f}) "
               f"obj {row['objective']:.3f}", flush=True)
     rows.sort(key=lambda r: -r["objective"])
-    out = ROOT / "benchmarks" / "results" / f"noise_screen_{path.stem}.json"
-    out.write_text(json.dumps({"model": str(path.relative_to(ROOT)), "seed": seed,
-                               "trials": trials, "ranking": rows}, indent=1) + "\n")
-    print(f"wrote {out.relative_to(ROOT)}; best: {json.dumps(rows[0])}")
+    _write(f"noise_screen_{path.stem}.json", {"model": str(path.relative_to(ROOT)), "seed": seed,
+                                              "trials": trials, "ranking": rows})
+    print(f"best: {json.dumps(rows[0])}")
     return rows
 
 
@@ -404,11 +411,7 @@ def ceiling(arg: str, counts: list[int], gains: list[str], trials: int = 150) ->
                          "measurement_oracle": meas})
             print(f"{cpr:8d} counts/rev  {label:40s} exact-state input {exact_inp:.2f}   "
                   f"oracle filter: input {inp:.2f}, measurement {meas:.2f}", flush=True)
-    out = ROOT / "benchmarks" / "results" / f"noise_screen_ceiling_{path.stem}.json"
-    out.write_text(json.dumps({"command": "python3 benchmarks/noise_screen.py "
-                               + " ".join(sys.argv[1:]), "trials": trials, "rows": rows},
-                              indent=1) + "\n")
-    print(f"wrote {out.relative_to(ROOT)}")
+    _write(f"noise_screen_ceiling_{path.stem}.json", {"trials": trials, "rows": rows})
     return rows
 
 
@@ -431,11 +434,7 @@ def adapt_scan(arg: str, rates: list[float], windows: list[float],
             rows.append({"window": w, "rate": r, "input": inp, "measurement": meas})
             print(f"window {w:g} s, rate {r:g} 1/s: input {inp:.2f}, measurement {meas:.2f}",
                   flush=True)
-    out = ROOT / "benchmarks" / "results" / f"noise_screen_adapt_{path.stem}.json"
-    out.write_text(json.dumps({"command": "python3 benchmarks/noise_screen.py "
-                               + " ".join(sys.argv[1:]), "trials": trials, "rows": rows},
-                              indent=1) + "\n")
-    print(f"wrote {out.relative_to(ROOT)}")
+    _write(f"noise_screen_adapt_{path.stem}.json", {"trials": trials, "rows": rows})
     return rows
 
 

@@ -69,6 +69,19 @@ def x_start(model: str) -> np.ndarray:
     return x0
 
 
+def _lockstep(ce, pe, y, u_prev, rel: float):
+    """Step the generated filter ``ce`` and the reference ``pe`` together over the outputs
+    ``y`` (inputs ``u_prev``): both status 0 and the estimates within ``rel * max(|py|, 1)``
+    at every step, which is yielded for further checks."""
+    for k in range(len(y)):
+        xc, sc = ce.step(y[k], u_prev[k])
+        xp, sp = pe.step(y[k], u_prev[k])
+        assert sc == sp == 0, (k, sc, sp)
+        bad = np.abs(xc - xp) > rel * np.maximum(np.abs(xp), 1.0)
+        assert not bad.any(), f"step {k}, state {np.flatnonzero(bad)[0]}: {xc} vs {xp}"
+        yield k
+
+
 @pytest.mark.parametrize("scalar, rel", [("double", 1e-10), ("float", 5e-3)])
 @pytest.mark.parametrize("model", MODELS)
 def test_generated_filter_equals_the_reference(model: str, scalar: str, rel: float) -> None:
@@ -82,12 +95,7 @@ def test_generated_filter_equals_the_reference(model: str, scalar: str, rel: flo
     ce, pe = build_c(b, scalar).estimator(), PyEstimator(b)
     ce.init(x_start(model))
     pe.init(x_start(model))
-    for k in range(len(run.t)):
-        xc, sc = ce.step(y[k], u_prev[k])
-        xp, sp = pe.step(y[k], u_prev[k])
-        assert sc == sp == 0, (k, sc, sp)
-        bad = np.abs(xc - xp) > rel * np.maximum(np.abs(xp), 1.0)
-        assert not bad.any(), f"step {k}, state {np.flatnonzero(bad)[0]}: {xc} vs {xp}"
+    for k in _lockstep(ce, pe, y, u_prev, rel):
         if scalar == "double":
             Pc, Pp = ce.P, pe.P
             np.testing.assert_allclose(Pc, Pp, rtol=1e-8, atol=1e-12 * np.max(np.abs(Pp)),
@@ -378,12 +386,7 @@ def test_adaptive_filter_equals_the_reference(tmp_path: Path, scalar: str, rel: 
     ce, pe = build_c(b, scalar).estimator(), PyEstimator(b)
     ce.init(x_start("pendubot"))
     pe.init(x_start("pendubot"))
-    for k in range(len(run.t)):
-        xc, sc = ce.step(y[k], u_prev[k])
-        xp, sp = pe.step(y[k], u_prev[k])
-        assert sc == sp == 0, (k, sc, sp)
-        bad = np.abs(xc - xp) > rel * np.maximum(np.abs(xp), 1.0)
-        assert not bad.any(), f"step {k}, state {np.flatnonzero(bad)[0]}: {xc} vs {xp}"
+    for k in _lockstep(ce, pe, y, u_prev, rel):
         np.testing.assert_allclose(ce.R, pe.R, rtol=10 * rel, err_msg=f"R at step {k}")
     assert np.all(pe.R > 3 * d.r), pe.R / d.r  # 4.6 and 7.8 times, in 1 s at 15 1/s
     assert np.all(pe.R <= d.r_max)

@@ -37,7 +37,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -315,7 +315,7 @@ def search(arg: str, n: int, seed: int = 1, trials: int = 100) -> list[dict]:
     for i in range(n + 1):
         if i == 0:
             q, r, pv, su, rs = q0, r0, ed.process[vel], None, 1.0
-            K, L = built.design.balance.K, filter_gain(built, loop)
+            K, L = built.design.balance.K, model_filter(built, loop)
         else:
             q = q0 * 10 ** rng.uniform(-1, 1, len(q0))
             q = np.where(q0 == 0, 10 ** rng.uniform(-2, 1, len(q0)) * (rng.random(len(q0)) < 0.5),
@@ -327,8 +327,8 @@ def search(arg: str, n: int, seed: int = 1, trials: int = 100) -> list[dict]:
             K = control.dlqr(loop.Ad, loop.Bd, np.diag(q), np.diag(r))[0]
             proc = ed.process.copy()
             proc[vel] = pv
-            Qd = np.diag(proc ** 2 * ed.dt) + loop.Bd @ np.diag(su ** 2) @ loop.Bd.T
-            L = kalman_gain(loop.Ad, loop.H, Qd, np.diag(ed.r * rs ** 2))
+            cand = replace(ed, process=proc, input_cov=loop.Bd @ np.diag(su ** 2) @ loop.Bd.T)
+            L = kalman_gain(loop.Ad, loop.H, cand.Qd, np.diag(ed.r * rs ** 2))
         if np.max(np.abs(np.linalg.eigvals(loop.Ad - loop.Bd @ K))) >= 1.0:
             continue
         inp, meas = scores(loop, K, L, trials, seed=1000 + i)
@@ -361,7 +361,7 @@ def oracle_scores(loop: LinearLoop, K: np.ndarray, ed, trials: int = 150,
     nx, nu = loop.Ad.shape[0], loop.Bd.shape[1]
     std = np.full(nx, PROCESS_STD["extra"])
     std[loop.pos], std[loop.vel] = PROCESS_STD["coordinate"], PROCESS_STD["velocity"]
-    qd = std ** 2 * loop.dt
+    qd = replace(ed, process=std).qd
     inp, meas = [], []
     for i, f in enumerate(frac):
         su = f * loop.u_bound

@@ -67,8 +67,16 @@ from .spec import Adapt
 
 COUNTS_PER_REV = 8192
 PULLEY_RADIUS = 0.01
-ANGLE_STD = 2 * math.pi / COUNTS_PER_REV / math.sqrt(12)
-LINEAR_STD = 2 * math.pi * PULLEY_RADIUS / COUNTS_PER_REV / math.sqrt(12)
+
+
+def quantisation_std(counts_per_rev: int, radius: float = 1.0) -> float:
+    """Standard deviation of an encoder's quantisation, ``step / sqrt(12)``: ``step = 2 pi
+    radius / counts_per_rev`` (rad for ``radius`` 1, m through a pulley of ``radius`` m)."""
+    return 2 * math.pi * radius / counts_per_rev / math.sqrt(12)
+
+
+ANGLE_STD = quantisation_std(COUNTS_PER_REV)
+LINEAR_STD = quantisation_std(COUNTS_PER_REV, PULLEY_RADIUS)
 PROCESS_STD = {"coordinate": 1e-3, "velocity": 2e-3, "extra": 0.5}
 INITIAL_STD = {"coordinate": 0.1, "velocity": 1.0, "extra": 1.0}
 RK4_REACH = 2.5
@@ -143,24 +151,23 @@ def default_substeps(built: Built, dt: float) -> int:
     return max(1, math.ceil(fastest * dt / RK4_REACH))
 
 
-def encoders(built: Built) -> tuple[int, float]:
-    """(counts per revolution, belt pulley radius in m) of the model's encoders:
-    ``control.estimator.encoder_counts`` and ``pulley_radius``, by default 8192 and 0.01."""
+def encoders(built: Built, counts_per_rev: int | None = None,
+             pulley_radius: float | None = None) -> tuple[int, float]:
+    """(counts per revolution, belt pulley radius in m) of the encoders: those given, else the
+    model's ``control.estimator.encoder_counts`` and ``pulley_radius``, else 8192 and 0.01."""
     given = built.spec.control.estimator
-    cpr = given.encoder_counts if given and given.encoder_counts else COUNTS_PER_REV
-    radius = given.pulley_radius if given and given.pulley_radius else PULLEY_RADIUS
+    cpr = counts_per_rev or (given and given.encoder_counts) or COUNTS_PER_REV
+    radius = pulley_radius or (given and given.pulley_radius) or PULLEY_RADIUS
     return int(cpr), float(radius)
 
 
 def counts_per_unit(built: Built, counts_per_rev: int | None = None,
                     pulley_radius: float | None = None) -> np.ndarray:
     """Encoder counts per rad (angles) or per m (a linear coordinate, through a belt pulley of
-    ``pulley_radius``) of each coordinate: the model's encoders (:func:`encoders`) unless
-    given, the ones the default measurement noise assumes and the firmware simulator reads."""
+    ``pulley_radius``) of each coordinate: the encoders of :func:`encoders`, the ones the
+    default measurement noise assumes and the firmware simulator reads."""
     dm = built.derived
-    cpr, radius = encoders(built)
-    counts_per_rev = counts_per_rev or cpr
-    pulley_radius = pulley_radius or radius
+    counts_per_rev, pulley_radius = encoders(built, counts_per_rev, pulley_radius)
     per = periodic_coordinates(dm)
     return np.array([counts_per_rev / (2 * math.pi) if q in per
                      else counts_per_rev / (2 * math.pi * pulley_radius) for q in dm.q])
@@ -184,8 +191,7 @@ def estimator_design(built: Built) -> EstimatorDesign | None:
     outputs: list[sp.Expr] = list(dm.outputs)
 
     cpr, radius = encoders(built)
-    angle_std = 2 * math.pi / cpr / math.sqrt(12)
-    linear_std = 2 * math.pi * radius / cpr / math.sqrt(12)
+    angle_std, linear_std = quantisation_std(cpr), quantisation_std(cpr, radius)
 
     def default_r(y: sp.Expr) -> float:
         return linear_std if y in dm.q and y not in per else angle_std

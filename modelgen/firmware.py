@@ -121,8 +121,7 @@ def glue_header(built: Built, x0, ticks: int, *, scalar: str = "float", substeps
         raise built.spec.source.error("control.sample_time", "the firmware needs a sample time")
     dt = design.dt
     idx = {s: i for i, s in enumerate(dm.states)}
-    model_cpr, model_radius = encoders(built)
-    counts_per_rev, pulley_radius = counts_per_rev or model_cpr, pulley_radius or model_radius
+    counts_per_rev, pulley_radius = encoders(built, counts_per_rev, pulley_radius)
     cpu = counts_per_unit(built, counts_per_rev, pulley_radius)
     laws = control_laws(built.spec, dm, built.design)
     P = p.upper()

@@ -53,7 +53,7 @@ import sympy as sp
 
 from .closedloop import ClosedLoop, Disturbances, LoopRun, closed_loop
 from .errors import ModelError
-from .estimator import encoders
+from .estimator import counts_per_unit, encoders
 from .pipeline import Built
 from .simulate import (
     HOLD_TIME,
@@ -331,8 +331,6 @@ _WORKER: dict = {}
 
 def _init_worker(built: Built, substeps: int, crits: list[Criterion],
                  estimator: bool = False) -> None:
-    from .estimator import counts_per_unit
-
     _WORKER.update(built=built, loop=closed_loop(built, substeps=substeps), crits=crits,
                    x0=initial_state(built), tol=position_tolerances(built), estimator=estimator,
                    cpu=tuple(map(float, counts_per_unit(built))))

@@ -1,13 +1,16 @@
 """View-models -> C text, through one strict Jinja2 environment.
 
-The templates live in ``modelgen/templates`` (package data, so an installed wheel finds them as
-well as an editable install). They only loop over the view-models of :mod:`modelgen.lower`.
+The templates live in the top-level ``templates/`` folder, shipped inside the wheel (see
+:mod:`modelgen.resources`). A user may put a folder of their own in front of them (``derive
+--templates DIR``): a template found there replaces the shipped one of the same name. Templates
+only loop over the view-models of :mod:`modelgen.lower`.
 """
 
 from __future__ import annotations
 
 import math
 import re
+from pathlib import Path
 
 import jinja2
 
@@ -15,6 +18,7 @@ from .errors import ModelError
 from .lower import lower_controller, lower_estimator, lower_header, lower_model
 from .pipeline import Built
 from .printing import CBlock, UnprintableNumber, c_literal
+from .resources import templates_dir
 
 
 def _mentioning(block: CBlock, name: str) -> bool:
@@ -23,10 +27,17 @@ def _mentioning(block: CBlock, name: str) -> bool:
     return any(pat.search(a.rhs) for a in block.temporaries + block.outputs)
 
 
-def environment() -> jinja2.Environment:
-    """The one Jinja environment: strict undefined, trimmed blocks, no autoescape."""
+def environment(templates: Path | None = None) -> jinja2.Environment:
+    """The one Jinja environment: strict undefined, trimmed blocks, no autoescape.
+
+    Parameters
+    ----------
+    templates : Path, optional
+        A folder searched before the shipped templates (a user's customised copies).
+    """
+    search = ([str(templates)] if templates is not None else []) + [str(templates_dir())]
     env = jinja2.Environment(
-        loader=jinja2.PackageLoader("modelgen", "templates"),
+        loader=jinja2.FileSystemLoader(search),
         undefined=jinja2.StrictUndefined,
         trim_blocks=True,
         lstrip_blocks=True,
@@ -113,8 +124,11 @@ def _tidy(text: str) -> str:
     return text.strip("\n") + "\n"
 
 
-def generate(built: Built, scalar: str = "double") -> dict[str, str]:
+def generate(built: Built, scalar: str = "double",
+             templates: Path | None = None) -> dict[str, str]:
     """All C files of ``built``: file name -> text.
+
+    ``templates`` is a folder searched before the shipped templates (see :func:`environment`).
 
     Raises
     ------
@@ -123,14 +137,14 @@ def generate(built: Built, scalar: str = "double") -> dict[str, str]:
         not finite once derived): one line at the model file, key ``--scalar``.
     """
     try:
-        return _generate(built, scalar)
+        return _generate(built, scalar, templates)
     except UnprintableNumber as exc:
         raise ModelError(built.spec.source.file, 0, "--scalar",
                          f"cannot print the C in {scalar}: {exc}") from None
 
 
-def _generate(built: Built, scalar: str) -> dict[str, str]:
-    env = environment()
+def _generate(built: Built, scalar: str, templates: Path | None) -> dict[str, str]:
+    env = environment(templates)
     p = built.spec.name
     header = lower_header(built, scalar)
     est = lower_estimator(built, scalar)

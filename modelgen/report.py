@@ -14,10 +14,30 @@ def _m(a) -> list:
     return [[float(v) for v in row] for row in np.atleast_2d(np.asarray(a, dtype=float))]
 
 
+#: eigenvalue parts smaller than this fraction of the largest eigenvalue are LAPACK's rounding
+EIG_ZERO = 1e-12
+#: significant digits (of the largest eigenvalue) that decide the printed order
+EIG_ORDER_DIGITS = 9
+
+
 def _eig(v) -> list:
-    v = np.asarray(v, dtype=complex)
-    v = v[np.lexsort((v.imag, v.real))]
-    return [[float(z.real), float(z.imag)] for z in v]
+    """Eigenvalues as ``[re, im]`` pairs, ascending by real then imaginary part.
+
+    A real or imaginary part below ``EIG_ZERO`` times the largest modulus is printed as 0 (a
+    frictionless model's oscillatory modes are purely imaginary; LAPACK leaves 1e-16 there, of
+    either sign, which would turn with every build of it). The order is decided on the parts
+    rounded to ``EIG_ORDER_DIGITS`` digits of that scale, so that rounding does not reorder
+    equal real parts.
+    """
+    v = np.asarray(v, dtype=complex).ravel()
+    scale = float(np.max(np.abs(v))) if v.size else 0.0
+    if scale == 0.0:
+        return [[0.0, 0.0] for _ in v]
+    re = np.where(np.abs(v.real) < EIG_ZERO * scale, 0.0, v.real)
+    im = np.where(np.abs(v.imag) < EIG_ZERO * scale, 0.0, v.imag)
+    quantum = scale * 10.0 ** -EIG_ORDER_DIGITS
+    order = np.lexsort((np.round(im / quantum), np.round(re / quantum)))
+    return [[float(re[i]) + 0.0, float(im[i]) + 0.0] for i in order]
 
 
 def analysis_dict(b: Built) -> dict:

@@ -10,9 +10,9 @@ and in float (``--scalar float``).
   global mutable state);
 * ``generate`` is deterministic, in this process and in another one with another hash seed;
 * the header documents the index of every state and input and has the size macros;
-* no timestamp, date or absolute path in any file;
-* the templates come from the package (``jinja2.PackageLoader``), and a wheel built from the
-  sources carries ``modelgen/templates/*.j2`` and generates the same files when installed.
+* no timestamp, date or absolute path in any file.
+
+The wheel and what an installed modelgen does are in ``test_install.py``.
 """
 
 from __future__ import annotations
@@ -21,11 +21,9 @@ import hashlib
 import json
 import os
 import re
-import shutil
 import subprocess
 import sys
 import tempfile
-import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -333,70 +331,3 @@ def test_long_assignments_are_wrapped_without_changing_a_token() -> None:
     for keep in ("    y = a + b;", "#define M_LONG " + " + ".join(terms),
                  "    z = " + " + ".join(terms) + "; /* a comment */"):
         assert _tidy(keep) == keep + "\n"
-
-
-# -- packaging -------------------------------------------------------------------------------
-def _template_names() -> set[str]:
-    from importlib.resources import files
-
-    return {f.name for f in files("modelgen").joinpath("templates").iterdir()
-            if f.name.endswith(".j2")}
-
-
-def test_templates_come_from_the_package() -> None:
-    import jinja2
-
-    from modelgen.render import environment
-
-    env = environment()
-    assert isinstance(env.loader, jinja2.PackageLoader), type(env.loader)
-    assert env.loader.package_name == "modelgen"
-    names = _template_names()
-    assert {"model.h.j2", "model.c.j2", "controller.c.j2"} <= names
-    assert set(env.loader.list_templates()) == names
-    assert isinstance(env.undefined, type) and issubclass(env.undefined, jinja2.StrictUndefined)
-
-
-_WHEEL_CHECK = """
-import hashlib, json, sys
-import modelgen
-from modelgen.pipeline import build
-from modelgen.render import generate
-print(json.dumps({"file": modelgen.__file__, "digests": {
-    n: hashlib.sha256(t.encode()).hexdigest()
-    for n, t in sorted(generate(build(sys.argv[1])).items())}}))
-"""
-
-
-def test_wheel_carries_the_templates(tmp_path: Path) -> None:
-    """``pip wheel . --no-deps`` (on a copy of the sources, so that the shared checkout gets no
-    build/ or egg-info) holds every template, and the unpacked wheel generates the same C."""
-    src = tmp_path / "src"
-    src.mkdir()
-    for name in ("pyproject.toml", "README.md", "LICENSE", "setup.py", "setup.cfg",
-                 "MANIFEST.in"):
-        if (ROOT / name).exists():
-            shutil.copy2(ROOT / name, src / name)
-    shutil.copytree(ROOT / "modelgen", src / "modelgen",
-                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-    wheels = tmp_path / "wheels"
-    run([sys.executable, "-m", "pip", "wheel", ".", "--no-deps", "-w", wheels, "-q"], cwd=src,
-        timeout=300)
-    (wheel,) = wheels.glob("modelgen-*.whl")
-    with zipfile.ZipFile(wheel) as z:
-        members = set(z.namelist())
-        z.extractall(tmp_path / "site")
-    want = {f"modelgen/templates/{n}" for n in _template_names()}
-    assert want <= members, f"{wheel.name} lacks {sorted(want - members)}"
-
-    model = ROOT / "models" / "pendubot.yaml"
-    env = dict(os.environ, PYTHONPATH=str(tmp_path / "site"))
-    elsewhere = tmp_path / "cwd"
-    elsewhere.mkdir()
-    proc = subprocess.run([sys.executable, "-c", _WHEEL_CHECK, str(model)], cwd=elsewhere,
-                          env=env, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    result = json.loads(proc.stdout)
-    assert Path(result["file"]).resolve().is_relative_to((tmp_path / "site").resolve()), (
-        f"the check imported {result['file']}, not the wheel")
-    assert result["digests"] == _digests(generated(model, "double"))

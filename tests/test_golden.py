@@ -1,11 +1,14 @@
 """Golden files: ``generated/<name>/`` is committed for every model of ``models/`` and must be
-exactly what the command line produces today.
+what the command line produces today.
 
 Each model is regenerated the way the committed files were made, ``modelgen derive
 models/<name>.yaml`` from the repository root, but with ``--out`` a temporary folder (all models
-at once, in parallel processes), and every file is compared byte for byte. A failure names the
-file and the command that updates the committed copy. A folder in ``generated/`` whose model
-file is gone fails too.
+at once, in parallel processes). Every file is compared exactly in structure and text, and the
+numbers of numerical design to a stated relative precision (:mod:`golden_compare`), so that a
+patch release of LAPACK, numpy, scipy or python-control does not turn it red. On one environment
+the output is byte for byte the same run after run (tested here too); ``constraints.txt`` names
+the versions the committed files were made with. A failure names the file and the command that
+updates the committed copy. A folder in ``generated/`` whose model file is gone fails too.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from golden_compare import RTOL, compare_file, compare_text
 from helpers_c import DATE_PATTERNS, ROOT, SEED_MODELS
 
 GENERATED = ROOT / "generated"
@@ -74,12 +78,48 @@ def test_golden_files_match(regenerated, path: Path) -> None:
     assert not old - new, (f"generated/{model_name(path)}/ has {sorted(old - new)}, which "
                            f"`{cmd}` no longer writes: delete them (or the folder) and run `{cmd}`")
     for name in sorted(new):
-        a, b = (committed / name).read_bytes(), (fresh / name).read_bytes()
-        if a != b:
+        a, b = (committed / name).read_text(), (fresh / name).read_text()
+        if why := compare_file(name, a, b):
             pytest.fail(f"generated/{model_name(path)}/{name} differs from what `{cmd}` writes "
-                        f"now; run `{cmd}` from the repository root and commit the result\n"
-                        + _first_difference(a.decode(errors="replace"),
-                                            b.decode(errors="replace"), name))
+                        f"now (beyond a relative {RTOL:g} in designed numbers): {why}\n"
+                        f"run `{cmd}` from the repository root and commit the result\n"
+                        + _first_difference(a, b, name))
+
+
+def test_regeneration_is_byte_identical(regenerated, tmp_path: Path) -> None:
+    """On one environment, a second run writes exactly the same bytes (no dates, no hash-order
+    or set-order dependence, no stale state)."""
+    path = ROOT / "models" / "pendubot.yaml"
+    first = regenerated[path][1]
+    proc = subprocess.run([sys.executable, "-m", "modelgen", "derive",
+                           path.relative_to(ROOT).as_posix(), "--out", str(tmp_path)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    second = tmp_path / model_name(path)
+    assert sorted(f.name for f in first.iterdir()) == sorted(f.name for f in second.iterdir())
+    for f in sorted(first.iterdir()):
+        assert f.read_bytes() == (second / f.name).read_bytes(), f"{f.name} differs run to run"
+
+
+# -- the comparison itself ---------------------------------------------------------------
+def test_comparison_tolerates_designed_digits_only() -> None:
+    c = "static const double K[4] = {-1.071973089837928, 2.5};\n"
+    assert compare_text(c, c.replace("-1.071973089837928", "-1.0719730900186948")) is None
+    assert compare_text(c, c.replace("-1.071973089837928", "-1.0719")) is not None
+    assert compare_text(c, c.replace("K[4]", "K[5]")) is not None        # an integer: exact
+    assert compare_text(c, c.replace("const double", "double")) is not None
+    assert compare_text(c, c + "/* more */\n") is not None
+    assert compare_text("u = q1 + 2.0;", "u = q2 + 2.0;") is not None     # a name, not a number
+    assert compare_text("x = 1.5f;", "x = 1.5000000001f;") is None
+
+
+def test_comparison_of_json_trees() -> None:
+    old = '{"eigenvalues": [[-8.88e-16, -12.68], [0.5, 0.0]], "rank": 4, "name": "p"}'
+    assert compare_file("a.json", old, old.replace("-8.88e-16", "1.1e-16")) is None  # noise
+    assert compare_file("a.json", old, old.replace("0.5", "0.6")) is not None
+    assert compare_file("a.json", old, old.replace('"rank": 4', '"rank": 3')) is not None
+    assert compare_file("a.json", old, old.replace('"p"', '"q"')) is not None
+    assert compare_file("a.json", old, old.replace("[0.5, 0.0]", "[0.5]")) is not None
 
 
 def test_no_golden_folder_without_a_model() -> None:

@@ -234,18 +234,18 @@ static int cartpole_predict(cartpole_estimator *e, const cartpole_real u[])
     }
     {   /* P = T Phi' + Qd: one triangle, mirrored */
         const cartpole_real s0 = Phi[0]*T[4] + Phi[1]*T[5] + Phi[2]*T[6] + Phi[3]*T[7]
-                                 + 6.827253806483517e-07;
+                                 + 6.827253806483518e-07;
         const cartpole_real s1 = Phi[0]*T[8] + Phi[1]*T[9] + Phi[2]*T[10] + Phi[3]*T[11]
-                                 - 9.550306146176222e-09;
+                                 - 9.550306146176224e-09;
         const cartpole_real s2 = Phi[4]*T[8] + Phi[5]*T[9] + Phi[6]*T[10] + Phi[7]*T[11]
                                  - 1.909602489849177e-06;
         const cartpole_real s3 = Phi[0]*T[12] + Phi[1]*T[13] + Phi[2]*T[14] + Phi[3]*T[15]
-                                 - 1.9100392449372733e-06;
+                                 - 1.9100392449372737e-06;
         const cartpole_real s4 = Phi[4]*T[12] + Phi[5]*T[13] + Phi[6]*T[14] + Phi[7]*T[15]
                                  - 0.00038191610216623483;
         const cartpole_real s5 = Phi[8]*T[12] + Phi[9]*T[13] + Phi[10]*T[14] + Phi[11]*T[15]
                                  + 5.342434602882468e-06;
-        e->P[0] = Phi[0]*T[0] + Phi[1]*T[1] + Phi[2]*T[2] + Phi[3]*T[3] + 1.341444695093136e-08;
+        e->P[0] = Phi[0]*T[0] + Phi[1]*T[1] + Phi[2]*T[2] + Phi[3]*T[3] + 1.3414446950931362e-08;
         e->P[4] = s0;
         e->P[1] = s0;
         e->P[5] = Phi[4]*T[4] + Phi[5]*T[5] + Phi[6]*T[6] + Phi[7]*T[7] + 0.00013655228210012014;

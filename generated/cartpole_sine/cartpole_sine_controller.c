@@ -20,7 +20,7 @@
 
 /* balance gain, NU x NX row-major: u = u_eq - K (x - x_eq) */
 const cartpole_sine_real cartpole_sine_K[CARTPOLE_SINE_NU * CARTPOLE_SINE_NX] = {
-    -4.149486278852476, -3.978433716950582, -24.63285133421551, -4.468774304237249
+    -4.149486278844682, -3.9784337169450206, -24.63285133419411, -4.468774304233163
 };
 
 /* the balance input (the state reference x_ref(t) is in cartpole_sine_balance) */

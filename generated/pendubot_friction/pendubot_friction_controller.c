@@ -20,7 +20,7 @@
 
 /* balance gain, NU x NX row-major: u = u_eq - K (x - x_eq) */
 const pendubot_friction_real pendubot_friction_K[PENDUBOT_FRICTION_NU * PENDUBOT_FRICTION_NX] = {
-    -97.34291530613507, -93.38003913819037, -16.24287405022006, -6.924910064582075
+    -97.34291530639166, -93.3800391384284, -16.242874050272803, -6.924910064599922
 };
 
 /* the balance equilibrium */

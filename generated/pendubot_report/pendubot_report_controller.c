@@ -20,7 +20,7 @@
 
 /* balance gain, NU x NX row-major: u = u_eq - K (x - x_eq) */
 const pendubot_report_real pendubot_report_K[PENDUBOT_REPORT_NU * PENDUBOT_REPORT_NX] = {
-    -30.416918496179708, -26.454042328226908, -5.202549585483074, -2.747800130660059
+    -30.416918496186554, -26.454042328231175, -5.202549585483666, -2.7478001306605315
 };
 
 /* the balance equilibrium */

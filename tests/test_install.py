@@ -1,0 +1,144 @@
+"""modelgen as a user installs it: a wheel built from the sources, installed into a fresh venv
+outside the repository, every command run from another working directory on a model file given
+by path.
+
+The wheel is built without network access (``--no-build-isolation``, setuptools is a test
+extra). The venv gets modelgen only from that wheel; its dependencies come from the interpreter
+that runs the tests (a ``.pth`` file naming its site-packages, searched after the venv's own),
+so nothing is downloaded and the test checks that the imported modelgen is the wheel's.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import zipfile
+from pathlib import Path
+
+import pytest
+from helpers_c import ROOT
+
+#: what a wheel must carry besides the Python modules
+DATA = {
+    "templates": ("*.j2",),
+    "firmware_sim": ("app/*.c", "app/*.h", "board/*", "demo/*.c"),
+}
+SOURCES = ("pyproject.toml", "README.md", "modelgen", "templates", "firmware_sim")
+
+
+def _run(cmd: list, cwd: Path, timeout: float = 600,
+         pythonpath: Path | None = None) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    if pythonpath is not None:
+        env["PYTHONPATH"] = str(pythonpath)
+    proc = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=timeout)
+    assert proc.returncode == 0, (f"`{' '.join(map(str, cmd))}` exited {proc.returncode}:\n"
+                                  f"{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}")
+    return proc
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    """``pip wheel`` on a copy of the sources (the checkout gets no build/ or egg-info)."""
+    tmp = tmp_path_factory.mktemp("wheel")
+    src = tmp / "src"
+    src.mkdir()
+    for name in SOURCES:
+        if (ROOT / name).is_dir():
+            shutil.copytree(ROOT / name, src / name,
+                            ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info"))
+        else:
+            shutil.copy2(ROOT / name, src / name)
+    _run([sys.executable, "-m", "pip", "wheel", ".", "--no-deps", "--no-build-isolation",
+          "--no-index", "-w", tmp / "dist", "-q"], cwd=src)
+    (found,) = (tmp / "dist").glob("modelgen-*.whl")
+    return found
+
+
+@pytest.fixture(scope="module")
+def venv(wheel: Path, tmp_path_factory) -> Path:
+    """A fresh venv holding the wheel; returns its ``bin`` folder."""
+    root = tmp_path_factory.mktemp("venv") / "env"
+    _run([sys.executable, "-m", "venv", root], cwd=root.parent)
+    bindir = root / "bin"
+    purelib = Path(_run([bindir / "python", "-c",
+                         "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                        cwd=root).stdout.strip())
+    ours = {sysconfig.get_paths()[k] for k in ("purelib", "platlib")}
+    (purelib / "zz_test_dependencies.pth").write_text("\n".join(sorted(ours)) + "\n")
+    _run([bindir / "python", "-m", "pip", "install", "--no-deps", "--no-index", "-q", wheel],
+         cwd=root)
+    return bindir
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory) -> Path:
+    """A working directory outside the repository, holding a copy of one model file."""
+    work = tmp_path_factory.mktemp("user")
+    (work / "models").mkdir()
+    shutil.copy2(ROOT / "models" / "pendubot.yaml", work / "models" / "pendubot.yaml")
+    return work
+
+
+def test_wheel_carries_templates_and_firmware(wheel: Path) -> None:
+    with zipfile.ZipFile(wheel) as z:
+        members = set(z.namelist())
+    for folder, patterns in DATA.items():
+        want = {f"modelgen/{folder}/{p.relative_to(ROOT / folder).as_posix()}"
+                for pat in patterns for p in (ROOT / folder).glob(pat) if p.is_file()}
+        assert want, f"nothing matches {patterns} in {folder}/"
+        assert want <= members, f"{wheel.name} lacks {sorted(want - members)}"
+
+
+def test_installed_modelgen_is_the_wheels(venv: Path, workdir: Path) -> None:
+    out = _run([venv / "python", "-c", "import modelgen.resources as r; import modelgen; "
+                "print(modelgen.__file__); print(r.templates_dir()); "
+                "print(r.firmware_dir('app'))"], cwd=workdir).stdout.split("\n")
+    for line in out[:3]:
+        assert Path(line).resolve().is_relative_to(venv.parent.resolve()), (
+            f"{line} is not inside the venv: the test did not import the wheel")
+    version = _run([venv / "modelgen", "--version"], cwd=workdir).stdout
+    assert version.split() == ["modelgen", "0.1.0"], version
+
+
+def test_derive_from_the_wheel_writes_what_the_checkout_writes(venv: Path, workdir: Path,
+                                                               tmp_path: Path) -> None:
+    proc = _run([venv / "modelgen", "derive", "models/pendubot.yaml", "--out", "gen"],
+                cwd=workdir)
+    assert "wrote" in proc.stdout
+    ours = tmp_path / "ours"
+    _run([sys.executable, "-m", "modelgen", "derive", "models/pendubot.yaml", "--out", ours],
+         cwd=workdir, pythonpath=ROOT)
+    theirs = workdir / "gen" / "pendubot"
+    names = sorted(f.name for f in (ours / "pendubot").iterdir())
+    assert names == sorted(f.name for f in theirs.iterdir())
+    for n in names:
+        assert (theirs / n).read_bytes() == (ours / "pendubot" / n).read_bytes(), n
+
+
+def test_simulate_from_the_wheel(venv: Path, workdir: Path) -> None:
+    proc = _run([venv / "modelgen", "simulate", "models/pendubot.yaml", "--out", "sim"],
+                cwd=workdir)
+    for ext in ("csv", "json", "png"):
+        assert (workdir / "sim" / f"pendubot_simulation.{ext}").is_file(), proc.stdout
+    summary = json.loads((workdir / "sim" / "pendubot_simulation.json").read_text())
+    assert summary["settled"], summary
+
+
+def test_firmware_on_host_from_the_wheel(venv: Path, workdir: Path) -> None:
+    proc = _run([venv / "modelgen", "firmware", "models/pendubot.yaml", "--target", "host",
+                 "--duration", "3", "--out", "fw"], cwd=workdir)
+    written = sorted(p.name for p in (workdir / "fw").rglob("*") if p.is_file())
+    assert any(n.endswith(".json") for n in written), (written, proc.stdout)
+
+
+def test_robustness_from_the_wheel(venv: Path, workdir: Path) -> None:
+    _run([venv / "modelgen", "robustness", "models/pendubot.yaml", "--steps", "3", "--jobs", "2",
+          "--quiet", "--out", "rob"], cwd=workdir)
+    report = json.loads((workdir / "rob" / "robustness.json").read_text())
+    assert report["criteria"], report

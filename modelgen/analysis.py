@@ -1,5 +1,6 @@
-"""DerivedModel -> Analysis: equilibria checked, linearised, discretised, ranks and SISO
-transfer functions. Numbers from here on."""
+"""DerivedModel -> Analysis: equilibria checked (M(q) positive definite at and near each, the
+state derivative zero), linearised, discretised, ranks and SISO transfer functions. Numbers from
+here on."""
 
 from __future__ import annotations
 
@@ -14,6 +15,16 @@ from .spec import ModelSpec
 
 #: an equilibrium whose state derivative exceeds this (relative to the model's scale) is refused
 EQUILIBRIUM_TOL = 1e-9
+#: M(q) is not positive definite when its smallest eigenvalue is at most this times its largest
+#: (the bound of the singularity check, cond(M) > 1e12)
+DEFINITE_TOL = 1e-12
+#: M(q) is also checked at NEAR_STATES configurations around each equilibrium, every coordinate
+#: moved by up to NEAR_STEP (rad or m), drawn from NEAR_SEED so that the verdict never varies
+NEAR_STATES = 8
+NEAR_STEP = 0.3
+NEAR_SEED = 0
+#: the key a mass-matrix error names, per mechanics form
+MECHANICS_KEY = {"bodies": "bodies", "energies": "kinetic", "equations": "mass_matrix"}
 
 
 @dataclass(frozen=True)
@@ -83,6 +94,50 @@ def equilibrium_point(spec: ModelSpec, dm: DerivedModel,
     return x, u
 
 
+def near_states(model: NumericModel, x: np.ndarray) -> np.ndarray:
+    """NEAR_STATES states around ``x``: each coordinate moved by a uniform draw from
+    [-NEAR_STEP, NEAR_STEP], velocities and extra states as in ``x`` (the same draws for every
+    equilibrium and every run)."""
+    rng = np.random.default_rng(NEAR_SEED)
+    out = np.repeat(x[None, :], NEAR_STATES, axis=0)
+    out[:, model.iq] += rng.uniform(-NEAR_STEP, NEAR_STEP, size=(NEAR_STATES, model.nq))
+    return out
+
+
+def smallest_eigenvalue(M: np.ndarray) -> float | None:
+    """None when M is positive definite (qd' M qd > 0 for every qd != 0, to DEFINITE_TOL), else
+    the smallest eigenvalue of its symmetric part (NaN when M is not finite)."""
+    if not np.all(np.isfinite(M)):
+        return float("nan")
+    eig = np.linalg.eigvalsh((M + M.T) / 2)
+    return None if eig[0] > DEFINITE_TOL * float(np.max(np.abs(eig))) else float(eig[0])
+
+
+def check_mass_matrix(spec: ModelSpec, dm: DerivedModel, model: NumericModel, name: str,
+                      x: np.ndarray) -> None:
+    """Refuse an M(q) that is not positive definite at equilibrium ``name`` or near it.
+
+    Raises
+    ------
+    ModelError
+        At the mechanics key (``bodies``, ``kinetic`` or ``mass_matrix``), naming the
+        equilibrium, the configuration and the smallest eigenvalue.
+    """
+    key = MECHANICS_KEY[spec.mechanics.kind]
+    for i, xi in enumerate([x, *near_states(model, x)]):
+        lam = smallest_eigenvalue(model.mass_matrix(xi))
+        if lam is None:
+            continue
+        where = f"at equilibrium '{name}'"
+        if i:
+            q = ", ".join(f"{s}={xi[j]:.6g}" for s, j in zip(dm.q, model.iq, strict=True))
+            where = f"near equilibrium '{name}', at {q}"
+        if np.isnan(lam):
+            raise spec.source.error(key, f"the mass matrix is not finite {where}")
+        raise spec.source.error(key, f"the mass matrix is not positive definite {where} "
+                                     f"(smallest eigenvalue {lam:.6g})")
+
+
 def analyse(spec: ModelSpec, dm: DerivedModel, model: NumericModel) -> Analysis:
     """Check every equilibrium and linearise the model there.
 
@@ -90,10 +145,10 @@ def analyse(spec: ModelSpec, dm: DerivedModel, model: NumericModel) -> Analysis:
     ------
     ModelError
         At ``equilibria.NAME`` when the state derivative does not vanish (with the residual),
-        or at the mechanics key when the mass matrix is singular there.
+        or at the mechanics key when the mass matrix is singular there or not positive definite
+        there or near it (:func:`check_mass_matrix`).
     """
     src = spec.source
-    mech_key = {"bodies": "bodies", "energies": "kinetic", "equations": "mass_matrix"}
     out_C = lambdify([list(dm.states), list(dm.u)], dm.numeric(dm.outputs.jacobian(dm.states)))
     if dm.u:
         out_D = lambdify([list(dm.states), list(dm.u)], dm.numeric(dm.outputs.jacobian(dm.u)))
@@ -106,8 +161,9 @@ def analyse(spec: ModelSpec, dm: DerivedModel, model: NumericModel) -> Analysis:
         x, u = equilibrium_point(spec, dm, name)
         Mx = model.mass_matrix(x)
         if not np.all(np.isfinite(Mx)) or np.linalg.cond(Mx) > 1e12:
-            raise src.error(mech_key[spec.mechanics.kind],
+            raise src.error(MECHANICS_KEY[spec.mechanics.kind],
                             f"the mass matrix is singular at equilibrium '{name}'")
+        check_mass_matrix(spec, dm, model, name, x)
         r = model.dynamics(x, u)
         scale = 1.0 + float(np.max(np.abs(model.bias(np.zeros_like(x)))))
         if not np.all(np.isfinite(r)) or np.max(np.abs(r)) > EQUILIBRIUM_TOL * scale:

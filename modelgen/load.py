@@ -14,6 +14,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import sympy as sp
 
 from .errors import ModelError
@@ -35,6 +36,8 @@ C_KEYWORDS = frozenset(
 )
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 MAX_NAMES = 500
+#: a spatial inertia's eigenvalue below -INERTIA_TOL times its largest is negative, not rounding
+INERTIA_TOL = 1e-12
 TOP_KEYS = {
     "name", "description", "coordinates", "inputs", "parameters", "gravity", "bodies",
     "kinetic", "potential", "mass_matrix", "bias", "forces", "extra_states", "state_order",
@@ -88,6 +91,7 @@ class _Loader:
         self.d = data
         self.declared: dict[str, str] = {}  # name -> key where it was declared
         self.names: dict[str, sp.Basic] = {}
+        self.values: dict[sp.Basic, sp.Float] = {}  # parameter symbol -> its value
 
     # -- helpers -----------------------------------------------------------------------------
     def err(self, key: str, msg: str) -> ModelError:
@@ -202,11 +206,49 @@ class _Loader:
             if isinstance(v, bool) or not isinstance(v, (int, float, str)):
                 raise self.err(key, "parameters are numbers")
             out[n] = self.number(v, key, names={})
+            self.values[self.names[n]] = sp.Float(out[n])
         return out
 
+    def constant(self, e: sp.Basic) -> complex | None:
+        """The value of ``e`` with the parameters' values in, or None when it depends on more
+        (coordinates, say) or does not reduce to a number."""
+        e = e.xreplace(self.values)
+        if e.free_symbols:
+            return None
+        try:
+            return complex(sp.N(e))
+        except (TypeError, ValueError, OverflowError):  # zoo, nan, a relation, ...
+            return complex(math.nan)
+
+    def positive(self, e: sp.Basic, key: str, what: str, strict: bool = True) -> None:
+        """Refuse a constant ``e`` that is not positive (``strict``) or is negative; an ``e``
+        that depends on the state is left to the mass-matrix check of the analysis."""
+        v = self.constant(e)
+        if v is None:
+            return
+        if v.imag == 0 and math.isfinite(v.real) and (v.real > 0 or (not strict and v.real == 0)):
+            return
+        shown = f"{v.real:.6g}" if v.imag == 0 else f"the complex value {v:.6g}"
+        rule = "must be positive" if strict else "must not be negative"
+        raise self.err(key, f"{what} {rule}, got {shown}{self.origin(e)}")
+
+    def origin(self, e: sp.Basic) -> str:
+        """`` (parameter m1)`` for a bare parameter, `` (from parameters l1, m1)`` for an
+        expression of parameters, else nothing: where a bad value came from."""
+        if e in self.values:
+            return f" (parameter {e})"
+        params = sorted(str(s) for s in e.free_symbols if s in self.values)
+        if params:
+            return f" (from parameter{'s' if len(params) > 1 else ''} {', '.join(params)})"
+        return ""
+
     def gravity(self) -> tuple[sp.Expr, ...]:
+        """The gravity vector; required by the bodies form only (the energies and equations
+        forms give the potential themselves), ``()`` when omitted there."""
         if "gravity" not in self.d:
-            raise self.err("gravity", "missing required key")
+            if "bodies" in self.d:
+                raise self.err("gravity", "missing required key")
+            return ()
         g = self.seq("gravity", self.d["gravity"])
         if len(g) not in (2, 3):
             raise self.err("gravity", "expected 2 entries (planar) or 3 (spatial)")
@@ -258,12 +300,15 @@ class _Loader:
         if "mass" not in b or "com" not in b:
             raise self.err(key, "a body needs 'mass' and 'com'")
         mass = self.expr(b["mass"], f"{key}.mass")
+        self.positive(mass, f"{key}.mass", "mass")
         com = tuple(self.expr(v, f"{key}.com.{i}")
                     for i, v in enumerate(self.seq(f"{key}.com", b["com"], dim)))
         if dim == 2:
             if ("inertia" in b) != ("angle" in b):
                 raise self.err(key, "a planar rigid body needs both 'inertia' and 'angle'")
             inertia = self.expr(b["inertia"], f"{key}.inertia") if "inertia" in b else None
+            if inertia is not None:
+                self.positive(inertia, f"{key}.inertia", "inertia")
             angle = self.expr(b["angle"], f"{key}.angle") if "angle" in b else None
             return Body(bname, mass, com, inertia, angle=angle)
         rotation = None
@@ -283,15 +328,42 @@ class _Loader:
         return Body(bname, mass, com, inertia, rotation=rotation)
 
     def inertia3(self, v: Any, key: str) -> sp.ImmutableMatrix:
+        """A spatial inertia: principal moments or a symmetric 3x3, positive semidefinite (a
+        slender rod has a zero moment about its axis) and not zero (a point mass omits it)."""
         v = self.seq(key, v, 3)
         if all(not isinstance(r, list) for r in v):
-            return sp.ImmutableMatrix(sp.diag(*[self.expr(x, f"{key}.{i}") for i, x in
-                                                enumerate(v)]))
-        m = sp.ImmutableMatrix([[self.expr(x, f"{key}.{i}.{j}") for j, x in
-                                 enumerate(self.seq(f"{key}.{i}", r, 3))] for i, r in enumerate(v)])
-        if m != m.T:
-            raise self.err(key, "the inertia matrix must be symmetric")
-        return m
+            moments = [self.expr(x, f"{key}.{i}") for i, x in enumerate(v)]
+            for i, m in enumerate(moments):
+                self.positive(m, f"{key}.{i}", "a principal moment of inertia", strict=False)
+            inertia = sp.ImmutableMatrix(sp.diag(*moments))
+        else:
+            inertia = sp.ImmutableMatrix([[self.expr(x, f"{key}.{i}.{j}") for j, x in
+                                           enumerate(self.seq(f"{key}.{i}", r, 3))]
+                                          for i, r in enumerate(v)])
+            if inertia != inertia.T:
+                raise self.err(key, "the inertia matrix must be symmetric")
+        self.semidefinite(inertia, key)
+        return inertia
+
+    def semidefinite(self, inertia: sp.ImmutableMatrix, key: str) -> None:
+        """Refuse a constant spatial inertia that has a negative eigenvalue or is zero."""
+        values = []
+        for e in inertia:
+            v = self.constant(e)
+            if v is None:
+                return
+            if v.imag != 0 or not math.isfinite(v.real):
+                raise self.err(key, "the inertia matrix must be real and finite")
+            values.append(v.real)
+        eig = np.linalg.eigvalsh(np.array(values).reshape(3, 3))
+        scale = float(np.max(np.abs(eig)))
+        if scale == 0:
+            raise self.err(key, "the inertia is zero (a point mass omits 'inertia')")
+        if eig[0] < -INERTIA_TOL * scale:
+            shown = ", ".join(f"{e if abs(e) > INERTIA_TOL * scale else 0.0:.6g}"
+                              for e in eig[::-1])
+            raise self.err(key, f"the inertia matrix must be positive semidefinite, its "
+                                f"principal moments are {shown}")
 
     def forces(self, coords: tuple[str, ...]) -> dict[str, sp.Expr]:
         raw = self.mapping("forces", self.d.get("forces", {}))

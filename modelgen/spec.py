@@ -162,7 +162,7 @@ class ModelSpec:
     coordinates: tuple[str, ...]
     inputs: tuple[str, ...]
     parameters: Mapping[str, float]
-    gravity: tuple[sp.Expr, ...]
+    gravity: tuple[sp.Expr, ...]  # () when omitted (energies and equations forms)
     mechanics: Mechanics
     forces: Mapping[str, sp.Expr]
     extra_states: Mapping[str, sp.Expr]
@@ -179,4 +179,5 @@ class ModelSpec:
 
     @property
     def spatial(self) -> bool:
+        """Whether the bodies are spatial (3 gravity entries); False without gravity."""
         return len(self.gravity) == 3

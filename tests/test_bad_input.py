@@ -1,9 +1,9 @@
 """Bad model files and bad arguments, through the real command line.
 
-Each case starts from a small valid model written inline (a cart-pole, a single pendulum, or the
-cart-pole in equations form) and changes one thing. ``modelgen derive`` must then exit with
-status 2 and one line ``error: FILE:LINE: KEY: what is wrong`` on stderr, naming the key at
-fault and its line, with no traceback and nothing written.
+Each case starts from a small valid model written inline (a cart-pole, a single pendulum, a
+spatial pendulum, or the cart-pole in the equations or the energies form) and changes one thing.
+``modelgen derive`` must then exit with status 2 and one line ``error: FILE:LINE: KEY: what is
+wrong`` on stderr, naming the key at fault and its line, with no traceback and nothing written.
 
 Each ``python -m modelgen`` costs 2-3 s of CPU in imports alone (python-control and scipy.signal
 are imported before the file is read), which for ~40 cases would blow the suite's time budget. So
@@ -125,7 +125,46 @@ CARTPOLE_EQUATIONS = textwrap.dedent("""\
       balance: {equilibrium: upright, method: lqr, Q: [20, 0, 9, 0], R: 1}
     """)
 
-BASES = {"cartpole": CARTPOLE, "pendulum": PENDULUM, "cartpole_equations": CARTPOLE_EQUATIONS}
+#: the cart-pole in the energies form, without ``gravity``: that form gives its potential itself
+CARTPOLE_ENERGIES = textwrap.dedent("""\
+    name: cpen
+    coordinates: [x, theta]
+    inputs: [f]
+    parameters: {M: 0.463, m: 0.236, l: 0.165, I: 0.0075, b: 0.1, g: 9.81}
+    kinetic: (M + m)*x_dot**2/2 + m*l*cos(theta)*x_dot*theta_dot + (I + m*l**2)*theta_dot**2/2
+    potential: m*g*l*cos(theta)
+    forces:
+      x: f - b*x_dot
+    equilibria:
+      upright: {x: 0, theta: 0}
+    control:
+      balance: {equilibrium: upright, method: lqr, Q: [20, 0, 9, 0], R: 1}
+    """)
+
+#: a rod swinging about the world x axis, a spatial body; its moment about its own axis is 0
+SPATIAL_PENDULUM = textwrap.dedent("""\
+    name: spend
+    coordinates: [theta]
+    inputs: [u]
+    parameters: {m: 0.2, l: 0.3, j: 0.0015, b: 0.01, g: 9.81}
+    gravity: [0, 0, -g]
+    bodies:
+      rod:
+        mass: m
+        com: [0, l*sin(theta), -l*cos(theta)]
+        rotation: [[x, theta]]
+        inertia: [j, j, 0]
+    forces:
+      theta: u - b*theta_dot
+    equilibria:
+      down: {theta: 0}
+      upright: {theta: pi}
+    control:
+      balance: {equilibrium: upright, method: lqr, Q: [10, 1], R: 1}
+    """)
+
+BASES = {"cartpole": CARTPOLE, "pendulum": PENDULUM, "cartpole_equations": CARTPOLE_EQUATIONS,
+         "cartpole_energies": CARTPOLE_ENERGIES, "spatial_pendulum": SPATIAL_PENDULUM}
 
 INJECTION = "__import__('os').system('touch PWNED')"
 BILLION_LAUGHS = "".join(
@@ -163,6 +202,7 @@ class Case:
 
 
 FORCE = "  x: f - b*x_dot\n"
+POLE_INERTIA_ROW = "  - [m*l*cos(theta), I + m*l**2]"
 CASES = [
     Case(
         "yaml_syntax_error",
@@ -490,6 +530,47 @@ CASES = [
         "    Q:",
         "stability boundary",
     ),
+    # physical sanity: masses and inertias positive (a point mass omits its inertia), spatial
+    # inertias positive semidefinite, M(q) positive definite at and near every equilibrium
+    Case("negative_mass", "cartpole", "  m: 0.236\n", "  m: -0.236\n", "bodies.pole.mass",
+         "mass: m", "mass must be positive, got -0.236 (parameter m)"),
+    Case("zero_mass", "pendulum", "  m: 0.2\n", "  m: 0\n", "bodies.bob.mass", "mass: m",
+         "mass must be positive, got 0 (parameter m)"),
+    Case("negative_mass_expression", "cartpole", "mass: M", "mass: m - M", "bodies.cart.mass",
+         "mass: m - M", "mass must be positive, got -0.227 (from parameters M, m)"),
+    Case("negative_planar_inertia", "cartpole", "  I: 0.0075\n", "  I: -0.0075\n",
+         "bodies.pole.inertia", "inertia: I",
+         "inertia must be positive, got -0.0075 (parameter I)"),
+    Case("negative_principal_moment", "spatial_pendulum", "inertia: [j, j, 0]",
+         "inertia: [j, -j, 0]", "bodies.rod.inertia.1", "inertia:",
+         "principal moment of inertia must not be negative, got -0.0015 (from parameter j)"),
+    # symmetric, but its principal moments are 3j, 0 and -j
+    Case("spatial_inertia_indefinite", "spatial_pendulum", "inertia: [j, j, 0]",
+         "inertia: [[j, 2*j, 0], [2*j, j, 0], [0, 0, 0]]", "bodies.rod.inertia", "inertia:",
+         "must be positive semidefinite, its principal moments are 0.0045, 0, -0.0015"),
+    Case("spatial_inertia_zero", "spatial_pendulum", "inertia: [j, j, 0]", "inertia: [0, 0, 0]",
+         "bodies.rod.inertia", "inertia:", "a point mass omits 'inertia'"),
+    # the loader leaves a mass that depends on q to the analysis: M = m l^2 cos(theta) is
+    # positive at 'down' and around it, negative at 'upright'
+    Case("mass_depending_on_q", "pendulum", "mass: m", "mass: m*cos(theta)", "bodies",
+         "bodies:", "not positive definite at equilibrium 'upright' (smallest eigenvalue -0.018)"),
+    # the pole's term with the wrong sign: I - m l^2 > 0, but M's determinant is negative
+    Case("mass_matrix_indefinite", "cartpole_equations", POLE_INERTIA_ROW,
+         "  - [m*l*cos(theta), I - m*l**2]", "mass_matrix", "mass_matrix:",
+         "not positive definite at equilibrium 'upright' (smallest eigenvalue -0.00109"),
+    # positive definite at the equilibrium (only the states near it can tell), but the pole's
+    # term vanishes at |theta| = 0.14 rad and M is indefinite from |theta| = 0.13 on either
+    # side: over half of the +-0.3 rad the check draws its 8 states from (the fixed draw has
+    # all 8 there), so the case does not hang on a lucky draw
+    Case("mass_matrix_indefinite_near_equilibrium", "cartpole_equations", POLE_INERTIA_ROW,
+         "  - [m*l*cos(theta), (I + m*l**2)*(1 - 50*theta**2)]", "mass_matrix", "mass_matrix:",
+         "not positive definite near equilibrium 'upright', at x="),
+    Case("kinetic_not_positive_definite", "cartpole_energies", "kinetic: (M + m)*x_dot**2/2",
+         "kinetic: -(M + m)*x_dot**2/2", "kinetic", "kinetic:",
+         "not positive definite at equilibrium 'upright'"),
+    # gravity is optional in the energies and equations forms only
+    Case("bodies_without_gravity", "pendulum", "gravity: [0, -g]\n", "", "gravity", None,
+         "missing required key"),
 ]
 
 
@@ -681,6 +762,29 @@ def test_bases_are_valid(tmp_path, base):
     b = build(path)
     assert b.design is not None
     assert main(["derive", str(path), "--out", str(tmp_path / "out")]) == 0
+
+
+@pytest.mark.parametrize("base", ["cartpole_equations", "cartpole_energies"])
+def test_gravity_optional_outside_bodies(tmp_path, base):
+    """The energies and equations forms give the potential themselves: without ``gravity`` they
+    load, analyse the same as with it, and derive their files."""
+    without = BASES[base].replace("gravity: [0, -g]\n", "")
+    assert "gravity" not in without
+    texts = {"without": without,
+             "with": without.replace("inputs: [f]\n", "inputs: [f]\ngravity: [0, -g]\n")}
+    paths = {label: tmp_path / f"{label}.yaml" for label in texts}
+    for label, text in texts.items():
+        paths[label].write_text(text)
+    b, ref = build(paths["without"]), build(paths["with"])
+    assert b.spec.gravity == () and len(ref.spec.gravity) == 2
+    lin, want = b.analysis.linearization, ref.analysis.linearization
+    np.testing.assert_array_equal(lin.A, want.A)
+    np.testing.assert_array_equal(lin.B, want.B)
+    np.testing.assert_array_equal(b.design.balance.K, ref.design.balance.K)
+    assert main(["derive", str(paths["without"]), "--out", str(tmp_path / "out")]) == 0
+    written = {p.name for p in (tmp_path / "out" / b.spec.name).iterdir()}
+    assert {"analysis.json", "report.md"} <= written
+    assert any(n.endswith(".c") for n in written), written
 
 
 def test_enough_cases():

@@ -29,3 +29,24 @@ class ModelError(Exception):
 
     def format(self) -> str:
         return f"error: {self.file}:{self.line}: {self.key}: {self.message}"
+
+
+class UsageError(Exception):
+    """A problem on the user's side that is not in the model file: a missing tool, a compiler or
+    emulator refusing or not finishing the build, a path that cannot be written.
+
+    Printed by the CLI as ``error: MESSAGE`` with exit status 2.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong and, where there is one, what to do about it; whitespace (newlines
+        included) is collapsed so that it prints as one line.
+    """
+
+    def __init__(self, message: str) -> None:
+        self.message = " ".join(str(message).split())
+        super().__init__(self.message)
+
+    def format(self) -> str:
+        return f"error: {self.message}"

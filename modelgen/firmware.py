@@ -21,14 +21,15 @@ import numpy as np
 
 from . import stackusage
 from . import toolchain as tc
-from .errors import ModelError
+from .cli import FIRMWARE_DURATION, _x0
 from .estimator import counts_per_unit, encoders, estimator_design
 from .pipeline import Built
 from .printing import c_bound
 from .render import generate
+from .resources import firmware_dir
 from .simulate import Run, free_coordinates, initial_state, settle_time
 
-APP_DIR = Path(__file__).resolve().parents[1] / "firmware_sim" / "app"
+APP_DIR = firmware_dir("app")
 TARGETS = ("host", "cortex-m4f")
 #: the generated files the firmware links: ``<name>_<part>.c``
 GENERATED = ("model", "estimator", "controller")
@@ -106,11 +107,19 @@ def glue_header(built: Built, x0, ticks: int, *, scalar: str = "float", substeps
     the input that was applied over each tick and its controller acts on the estimate predicted
     over the delay. A model that sets ``control.estimator.latency`` fixes the delay the firmware
     compensates to that (its design value), whatever the simulated plant's. ``substeps``: plant
-    RK4 steps per tick; ``noise_counts``: std-dev of the encoder noise in counts."""
+    RK4 steps per tick; ``noise_counts``: std-dev of the encoder noise in counts.
+
+    Raises
+    ------
+    ValueError
+        For a ``delay_ticks`` other than 0 or 1 or a negative or non-finite ``noise_counts``.
+    ModelError
+        When the model has no balance design or sample time, or an output is not a coordinate.
+    """
     if delay_ticks not in (0, 1):
-        raise ModelError("<command line>", 0, "--delay-ticks", f"{delay_ticks!r}: 0 or 1")
+        raise ValueError(f"delay_ticks must be 0 or 1, not {delay_ticks!r}")
     if not (math.isfinite(noise_counts) and noise_counts >= 0):
-        raise ModelError("<command line>", 0, "--noise-counts", "must be >= 0")
+        raise ValueError(f"noise_counts must be finite and >= 0, not {noise_counts!r}")
     from .laws import control_laws
 
     dm, p = built.derived, built.spec.name
@@ -182,7 +191,7 @@ def _parse(stdout: str) -> np.ndarray:
     return np.array([[float(v) for v in ln.split(",")] for ln in lines], dtype=float)
 
 
-def run_firmware(built: Built, target: str = "host", duration: float = 5.0,
+def run_firmware(built: Built, target: str = "host", duration: float = FIRMWARE_DURATION,
                  out_dir: str | Path = "firmware", x0=None, *, scalar: str = "float",
                  timeout: float = 300, **sim) -> FirmwareResult:
     """Build the firmware app with the simulated HAL for ``target``, run it for ``duration`` s.
@@ -191,12 +200,20 @@ def run_firmware(built: Built, target: str = "host", duration: float = 5.0,
     ``sim``: settings of `glue_header` (substeps, noise_counts, delay_ticks, seed,
     compensate_delay, pulley_radius, counts_per_rev). Writes ``<name>_firmware.csv`` and
     ``<name>_firmware.json`` to ``out_dir``; the build goes to ``out_dir/build-<target>``.
+
+    Raises
+    ------
+    ValueError
+        For a ``target`` not in `TARGETS`, a ``duration`` that is not positive and finite, or
+        bad ``sim`` settings.
+    modelgen.toolchain.ToolError
+        When a tool is missing, the build fails or the firmware exits non-zero
+        (`~modelgen.toolchain.ToolTimeout` when it does not finish within ``timeout`` s).
     """
     if target not in TARGETS:
-        raise ModelError("<command line>", 0, "--target", f"{target!r}: expected one of "
-                         + ", ".join(TARGETS))
-    if not duration > 0:
-        raise ModelError("<command line>", 0, "--duration", "must be positive")
+        raise ValueError(f"target must be one of {', '.join(TARGETS)}, not {target!r}")
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"duration must be positive and finite, not {duration!r}")
     if built.design is None:
         raise built.spec.source.error("control.balance", "firmware needs a balance design")
     p, dm = built.spec.name, built.derived
@@ -207,12 +224,14 @@ def run_firmware(built: Built, target: str = "host", duration: float = 5.0,
     bdir = out / f"build-{target}"
     glue = glue_header(built, x0, ticks, scalar=scalar, **sim)
     product = _build(built, target, bdir, glue, "hal_sim.c", scalar)
+    program = product if target == "host" else product.elf
     start = time.perf_counter()
-    res = tc.run_host(product, timeout) if target == "host" else tc.run_qemu(product.elf,
+    res = tc.run_host(program, timeout) if target == "host" else tc.run_qemu(program,
                                                                               timeout=timeout)
     wall = time.perf_counter() - start
     if res.returncode != 0:
-        raise RuntimeError(f"firmware on {target} exited with {res.returncode}: {res.stderr}")
+        raise tc.ToolError(f"the firmware on {target} ({program}) exited with status "
+                           f"{res.returncode}: {tc.first_diagnostic(res.stderr)}")
     table = _parse(res.stdout)
     nx, nu, nq = dm.nx, dm.nu, dm.nq
     t, x, xhat = table[:, 0], table[:, 1:1 + nx], table[:, 1 + nx:1 + 2 * nx]
@@ -282,24 +301,20 @@ def replay_on_host(built: Built, run: FirmwareResult, out_dir: str | Path, *,
                  {"FW_REPLAY_RESTORE": "1"} if stepwise else {})
     res = tc.run_host(exe)
     if res.returncode != 0:
-        raise RuntimeError(f"replay exited with {res.returncode}: {res.stderr}")
+        raise tc.ToolError(f"the replay on the host ({exe}) exited with status "
+                           f"{res.returncode}: {tc.first_diagnostic(res.stderr)}")
     return _parse(res.stdout)
 
 
 def cmd_firmware(args: argparse.Namespace) -> int:
-    """``modelgen firmware`` (arguments declared in :mod:`modelgen.cli`)."""
-    from .cli import _x0
+    """``modelgen firmware`` (arguments declared and checked in :mod:`modelgen.cli`): build,
+    run, print the summary and, last, where the log and the summary went."""
     from .pipeline import build
 
-    if args.target not in TARGETS:
-        raise ModelError("<command line>", 0, "--target", f"{args.target!r}: expected one of "
-                         + ", ".join(TARGETS))
-    if not args.duration > 0:
-        raise ModelError("<command line>", 0, "--duration", "must be positive")
-    if args.target == "cortex-m4f" and tc.missing_tools():
-        raise RuntimeError("missing ARM tools: " + ", ".join(tc.missing_tools()))
     built = build(args.model)
     result = run_firmware(built, args.target, args.duration, args.out, _x0(built, args.x0),
                           noise_counts=args.noise_counts, delay_ticks=args.delay_ticks)
     print(json.dumps(result.summary, indent=2))
+    stem = result.csv.with_suffix("")
+    print(f"wrote {stem}.{{csv,json}} (build in {result.build_dir}/)")
     return 0

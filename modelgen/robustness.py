@@ -52,7 +52,6 @@ import numpy as np
 import sympy as sp
 
 from .closedloop import ClosedLoop, Disturbances, LoopRun, closed_loop
-from .errors import ModelError
 from .estimator import counts_per_unit, encoders
 from .pipeline import Built
 from .simulate import (
@@ -567,18 +566,12 @@ def plot(res: Result, path: Path) -> None:
 
 # -- command line ---------------------------------------------------------------------------
 def cmd_robustness(args: argparse.Namespace) -> int:
-    """``modelgen robustness`` (arguments declared in :mod:`modelgen.cli`)."""
+    """``modelgen robustness`` (arguments declared and checked in :mod:`modelgen.cli`)."""
     from .pipeline import build
 
     if args.steps is None:
         args.steps = DEFAULT_STEPS
-    if args.steps < 2:
-        raise ModelError("<command line>", 0, "--steps", "must be at least 2")
-    if args.jobs is not None and args.jobs < 1:
-        raise ModelError("<command line>", 0, "--jobs", "must be at least 1")
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ModelError("<command line>", 0, "--out", f"{args.out} is not a directory")
     built = build(args.model)
     if built.design is None:
         raise built.spec.source.error("control.balance", "robustness needs a balance design")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import os
 import re
 import shutil
 import subprocess
@@ -93,6 +94,35 @@ def need(tool: str) -> str:
     if found is None:
         pytest.skip(f"{tool} is not installed")
     return found
+
+
+def require_arm() -> None:
+    """Skip the calling test when a tool of the Cortex-M4F target is missing, with the reason
+    ``modelgen firmware --target cortex-m4f`` gives (``toolchain.missing_tools_message``); in
+    CI (``CI`` set) fail it instead, so that a missing tool can never pass as a skip."""
+    import pytest
+
+    from modelgen import toolchain as tc
+
+    missing = tc.missing_tools()
+    if missing:
+        msg = tc.missing_tools_message(missing)
+        if os.environ.get("CI"):
+            pytest.fail(msg + " (CI must have them)")
+        pytest.skip(msg)
+
+
+def require_gcc() -> None:
+    """Skip the calling test without a host gcc (fail it in CI, like `require_arm`)."""
+    import pytest
+
+    from modelgen import toolchain as tc
+
+    why = tc.target_problem("host")
+    if why is not None:
+        if os.environ.get("CI"):
+            pytest.fail(why + " (CI must have it)")
+        pytest.skip(why)
 
 
 def write_files(directory: Path, files: dict[str, str]) -> Path:

@@ -3,25 +3,27 @@
 Swing-up from down with encoder feedback only (the generated EKF) on both targets, also with
 encoder noise and a one-tick actuator delay; the Cortex-M4F run and the host build of the same
 float code fed the same encoder counts agree tick by tick; size, heap and stack budgets of the
-generated code. Tests needing arm-none-eabi-gcc / qemu-system-arm skip without them, except in
-CI (``CI`` set), where a missing tool is a failure.
+generated code; the command line. Tests needing arm-none-eabi-gcc / qemu-system-arm skip
+without them (with the reason ``modelgen firmware --target cortex-m4f`` gives), except in CI
+(``CI`` set), where a missing tool is a failure (``helpers_c.require_arm``).
 """
 
 from __future__ import annotations
 
-import os
-import shutil
+import inspect
 import subprocess
 from pathlib import Path
 
 import helpers_c
 import numpy as np
 import pytest
+import yaml
+from helpers_c import require_arm, require_gcc
 
 from modelgen import stackusage
 from modelgen import toolchain as tc
-from modelgen.cli import main
-from modelgen.firmware import GENERATED, csv_columns, replay_on_host, run_firmware
+from modelgen.cli import FIRMWARE_DURATION, main, make_parser
+from modelgen.firmware import GENERATED, csv_columns, glue_header, replay_on_host, run_firmware
 from modelgen.pipeline import build
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,23 +31,9 @@ ROOT = Path(__file__).resolve().parents[1]
 #: plus the 3 s hold of the swing-up criterion, with a margin
 DURATION = {"cartpole": 7.5, "furuta": 6.5, "pendubot": 5.0}
 HEAP = {"malloc", "free", "calloc", "realloc", "_malloc_r", "_free_r", "_sbrk"}
-
-
-def require_arm() -> None:
-    """Skip (locally) or fail (in CI) when an ARM tool is missing."""
-    missing = tc.missing_tools()
-    if missing:
-        msg = "missing ARM tools: " + ", ".join(missing)
-        if os.environ.get("CI"):
-            pytest.fail(msg + " (CI must have them)")
-        pytest.skip(msg)
-
-
-def require_gcc() -> None:
-    if shutil.which("gcc") is None:
-        if os.environ.get("CI"):
-            pytest.fail("no host gcc (CI must have it)")
-        pytest.skip("no host gcc")
+#: the shipped models with a swing-up: the ones a run from the default x0 (down) can settle
+SWINGUP_MODELS = sorted(p.stem for p in helpers_c.SEED_MODELS
+                        if "swingup" in yaml.safe_load(p.read_text())["control"])
 
 
 _RUNS: dict = {}
@@ -211,7 +199,21 @@ def test_control_step_stack(runs, model: str) -> None:
     assert r.summary["stack"][f"{model}_estimator_step"] <= bound.bytes
 
 
-def test_cli_runs_on_host(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.fixture
+def cached_build(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The command line's ``pipeline.build`` served from ``helpers_c.built``'s cache."""
+    import modelgen.pipeline
+
+    def cached(path):
+        with monkeypatch.context() as m:  # helpers_c builds through the real one
+            m.setattr(modelgen.pipeline, "build", build)
+            return helpers_c.built(Path(path))
+
+    monkeypatch.setattr(modelgen.pipeline, "build", cached)
+
+
+def test_cli_runs_on_host(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                          cached_build: None) -> None:
     require_gcc()
     rc = main(["firmware", str(ROOT / "models" / "cartpole.yaml"), "--target", "host",
                "--duration", "0.5", "--out", str(tmp_path), "--x0", "theta=0.05",
@@ -221,18 +223,139 @@ def test_cli_runs_on_host(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert (tmp_path / "cartpole_firmware.json").exists()
     out = capsys.readouterr().out
     assert '"target": "host"' in out and '"delay_ticks": 1' in out
+    assert out.splitlines()[-1] == (f"wrote {tmp_path}/cartpole_firmware.{{csv,json}} "
+                                    f"(build in {tmp_path}/build-host/)")
 
 
-@pytest.mark.parametrize("args", [["--target", "fpga"], ["--target", "host", "--duration", "0"],
-                                  ["--target", "host", "--x0", "nope=1"],
-                                  ["--target", "host", "--delay-ticks", "2"],
-                                  ["--target", "host", "--noise-counts", "-1"]])
+def test_default_duration() -> None:
+    """The command line's and the library's default are one, and (test below) enough."""
+    args = make_parser().parse_args(["firmware", "m.yaml", "--target", "host"])
+    default = inspect.signature(run_firmware).parameters["duration"].default
+    assert args.duration == FIRMWARE_DURATION == default
+    assert SWINGUP_MODELS and "cartpole" in SWINGUP_MODELS
+
+
+@pytest.mark.parametrize("model", SWINGUP_MODELS)
+def test_default_duration_shows_every_swingup_settled(model: str, tmp_path: Path) -> None:
+    """Each shipped model with a swing-up, from down (the default x0) at the default duration
+    on the host: settled (swung up, within the tolerances from the settle time on, held for
+    the criterion's 3 s to the end). Measured: cartpole 4.1 s, furuta 2.6 s, pendubot 1.5 s,
+    pendubot_report 1.3 s; the balance-only models (no swing-up) do not start from down."""
+    require_gcc()
+    r = run_firmware(built(model), "host", FIRMWARE_DURATION, tmp_path)
+    assert r.summary["settled"], r.summary
+    assert r.summary["settle_time"] <= FIRMWARE_DURATION - 3.0
+
+
+def _one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("error: ")
+    return err[0]
+
+
+@pytest.mark.parametrize("args,key", [
+    (["--target", "fpga"], "--target"), (["--target", "host", "--duration", "0"], "--duration"),
+    (["--target", "host", "--duration", "inf"], "--duration"),
+    (["--target", "host", "--duration", "nan"], "--duration"),
+    (["--target", "host", "--x0", "nope=1"], "--x0"),
+    (["--target", "host", "--delay-ticks", "2"], "--delay-ticks"),
+    (["--target", "host", "--noise-counts", "-1"], "--noise-counts"),
+    (["--target", "host", "--noise-counts", "nan"], "--noise-counts")])
 def test_cli_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                           args: list[str]) -> None:
+                           cached_build: None, args: list[str], key: str) -> None:
     rc = main(["firmware", str(ROOT / "models" / "cartpole.yaml"), "--out", str(tmp_path), *args])
     assert rc == 2
-    assert capsys.readouterr().err.startswith("error: ")
+    assert key in _one_error_line(capsys)
     assert not list(tmp_path.iterdir())
+
+
+def test_cli_without_arm_tools(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--target cortex-m4f`` without the ARM tools: one line naming them and the Debian
+    packages, exit 2, before the model is even loaded; nothing written."""
+    import modelgen.pipeline
+
+    monkeypatch.setenv("PATH", str(tmp_path / "no-tools"))
+    monkeypatch.setattr(modelgen.pipeline, "build", lambda path: pytest.fail("built"))
+    out = tmp_path / "out"
+    rc = main(["firmware", str(ROOT / "models" / "cartpole.yaml"), "--target", "cortex-m4f",
+               "--out", str(out)])
+    assert rc == 2
+    line = _one_error_line(capsys)
+    assert line == f"error: --target cortex-m4f: {tc.missing_tools_message()}"
+    assert line.startswith("error: --target cortex-m4f: needs arm-none-eabi-gcc and "
+                           "qemu-system-arm (missing: arm-none-eabi-gcc, ")
+    assert line.endswith("; install them with: apt-get install gcc-arm-none-eabi "
+                         "libnewlib-arm-none-eabi qemu-system-arm")
+    assert not out.exists()
+
+
+def test_cli_compile_error_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                       monkeypatch: pytest.MonkeyPatch,
+                                       cached_build: None) -> None:
+    """The compiler refusing the generated code: one line with its first error and where the
+    whole output is, exit 2."""
+    import modelgen.firmware
+
+    require_gcc()
+    real = modelgen.firmware.generate
+
+    def broken(b, scalar: str = "double") -> dict[str, str]:
+        files = dict(real(b, scalar=scalar))
+        files["cartpole_model.c"] += "\nnot C at all;\n"
+        return files
+
+    monkeypatch.setattr(modelgen.firmware, "generate", broken)
+    rc = main(["firmware", str(ROOT / "models" / "cartpole.yaml"), "--target", "host",
+               "--out", str(tmp_path)])
+    assert rc == 2
+    line = _one_error_line(capsys)
+    log = tmp_path / "build-host" / "cartpole_firmware.log"
+    assert line.startswith(f"error: gcc failed (exit status 1): {tmp_path}/build-host/"
+                           "cartpole_model.c:") and " error: " in line
+    assert line.endswith(f"(the command and its whole output: {log})")
+    assert "not C at all" in log.read_text()
+
+
+def test_cli_timeout_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                 monkeypatch: pytest.MonkeyPatch, cached_build: None) -> None:
+    """The firmware not finishing in time: killed, one line, exit 2."""
+    require_gcc()
+    real = tc.run_host
+    monkeypatch.setattr(tc, "run_host", lambda exe, timeout=60: real(exe, timeout=0.001))
+    rc = main(["firmware", str(ROOT / "models" / "cartpole.yaml"), "--target", "host",
+               "--out", str(tmp_path)])
+    assert rc == 2
+    assert _one_error_line(capsys) == (f"error: {tmp_path}/build-host/cartpole_firmware did not "
+                                       "finish within 0.001 s (killed)")
+
+
+def test_cli_firmware_failing_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                          monkeypatch: pytest.MonkeyPatch,
+                                          cached_build: None) -> None:
+    require_gcc()
+    monkeypatch.setattr(tc, "run_host", lambda exe, timeout=60: tc.RunResult(
+        "", 3, "board: fault\nat pc 0x0\n"))
+    rc = main(["firmware", str(ROOT / "models" / "cartpole.yaml"), "--target", "host",
+               "--out", str(tmp_path)])
+    assert rc == 2
+    assert _one_error_line(capsys) == (f"error: the firmware on host ({tmp_path}/build-host/"
+                                       "cartpole_firmware) exited with status 3: board: fault")
+
+
+def test_library_checks_its_own_arguments() -> None:
+    """The library refuses bad settings in its own terms (ValueError), naming no option of the
+    command line (cli.py checks those)."""
+    b = built("pendubot")
+    x0 = np.zeros(b.derived.nx)
+    for call in (lambda: glue_header(b, x0, 10, delay_ticks=2),
+                 lambda: glue_header(b, x0, 10, noise_counts=-1.0),
+                 lambda: run_firmware(b, "fpga", 1.0),
+                 lambda: run_firmware(b, "host", 0.0)):
+        with pytest.raises(ValueError) as exc:
+            call()
+        assert "--" not in str(exc.value), exc.value
 
 
 def test_outputs_must_be_encoder_coordinates(tmp_path: Path) -> None:

@@ -142,3 +142,36 @@ def test_robustness_from_the_wheel(venv: Path, workdir: Path) -> None:
           "--quiet", "--out", "rob"], cwd=workdir)
     report = json.loads((workdir / "rob" / "robustness.json").read_text())
     assert report["criteria"], report
+
+
+def test_derive_with_customised_templates(venv: Path, workdir: Path) -> None:
+    """``derive --templates DIR``: a user's copy of one shipped template replaces it; the other
+    files are the shipped templates' output, unchanged."""
+    ours = workdir / "my_templates"
+    ours.mkdir()
+    shipped = (ROOT / "templates" / "model.c.j2").read_text()
+    marker = "/* Reviewed for the bench, board rev. B. */\n"
+    (ours / "model.c.j2").write_text(shipped.replace("#include", marker + "#include", 1))
+    _run([venv / "modelgen", "derive", "models/pendubot.yaml", "--out", "plain"], cwd=workdir)
+    _run([venv / "modelgen", "derive", "models/pendubot.yaml", "--out", "custom", "--templates",
+          ours], cwd=workdir)
+    plain, custom = workdir / "plain" / "pendubot", workdir / "custom" / "pendubot"
+    assert marker in (custom / "pendubot_model.c").read_text()
+    assert marker not in (plain / "pendubot_model.c").read_text()
+    for f in sorted(plain.iterdir()):
+        if f.name != "pendubot_model.c":
+            assert f.read_bytes() == (custom / f.name).read_bytes(), f.name
+
+
+def test_templates_folder_is_checked(venv: Path, workdir: Path) -> None:
+    bogus = workdir / "bogus"
+    bogus.mkdir(exist_ok=True)
+    (bogus / "nonsense.c.j2").write_text("x")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    proc = subprocess.run([str(venv / "modelgen"), "derive", "models/pendubot.yaml", "--out",
+                           "never", "--templates", str(bogus)], cwd=workdir, env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "--templates" in proc.stderr, proc.stderr
+    assert "nonsense.c.j2" in proc.stderr
+    assert not (workdir / "never").exists()

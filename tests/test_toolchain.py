@@ -1,20 +1,21 @@
 """Host and Cortex-M4F (QEMU mps2-an386) builds of the firmware_sim demo agree.
 
-Tests needing arm-none-eabi-gcc / qemu-system-arm skip without them, except in
-CI (``CI`` set), where a missing tool is a failure.
+Tests needing arm-none-eabi-gcc / qemu-system-arm skip without them (with the reason
+``modelgen firmware --target cortex-m4f`` gives), except in CI (``CI`` set), where a missing tool
+is a failure (``helpers_c.require_arm``).
 """
 
 from __future__ import annotations
 
-import os
-import shutil
 import subprocess
 from pathlib import Path
 
 import pytest
+from helpers_c import require_arm, require_gcc
 
 from modelgen import icount, stackusage
 from modelgen import toolchain as tc
+from modelgen.errors import UsageError
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "firmware_sim" / "demo" / "demo.c"
@@ -44,16 +45,6 @@ FOREVER_C = "int main(void) { for (volatile int i = 0;; ++i) {} }\n"
 TRAP_C = "int main(void) { __builtin_trap(); }\n"
 
 
-def require_arm() -> None:
-    """Skip (locally) or fail (in CI) when an ARM tool is missing."""
-    missing = tc.missing_tools()
-    if missing:
-        msg = "missing ARM tools: " + ", ".join(missing)
-        if os.environ.get("CI"):
-            pytest.fail(msg + " (CI must have them)")
-        pytest.skip(msg)
-
-
 @pytest.fixture(scope="module")
 def demo_arm(tmp_path_factory: pytest.TempPathFactory) -> tuple[tc.ArmImage, Path]:
     require_arm()
@@ -63,8 +54,7 @@ def demo_arm(tmp_path_factory: pytest.TempPathFactory) -> tuple[tc.ArmImage, Pat
 
 @pytest.fixture(scope="module")
 def demo_host(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    if shutil.which("gcc") is None:
-        pytest.skip("no host gcc")
+    require_gcc()
     return tc.build_host([DEMO], [], tmp_path_factory.mktemp("host"), name="demo")
 
 
@@ -164,10 +154,101 @@ def test_demo_rk4_step_instructions(demo_arm: tuple[tc.ArmImage, Path]) -> None:
 
 
 def test_qemu_timeout_kills(tmp_path: Path) -> None:
+    """A TimeoutError still, and a one-line UsageError for the command line."""
     require_arm()
     img = tc.build_arm([_c_file(tmp_path, "forever", FOREVER_C)], [], tmp_path, name="forever")
-    with pytest.raises(TimeoutError):
+    with pytest.raises(TimeoutError) as exc:
         tc.run_qemu(img.elf, timeout=2)
+    assert isinstance(exc.value, UsageError) and isinstance(exc.value, tc.ToolTimeout)
+    assert exc.value.format() == (f"error: qemu-system-arm running {img.elf} did not finish "
+                                  "within 2 s (killed)")
+
+
+def test_host_timeout_kills(tmp_path: Path) -> None:
+    require_gcc()
+    exe = tc.build_host([_c_file(tmp_path, "forever", FOREVER_C)], [], tmp_path, name="forever")
+    with pytest.raises(tc.ToolTimeout) as exc:
+        tc.run_host(exe, timeout=0.5)
+    assert exc.value.format() == f"error: {exe} did not finish within 0.5 s (killed)"
+
+
+def test_compile_error_is_one_line_with_the_log(tmp_path: Path) -> None:
+    """A failing compile: one line naming the tool and the first error (file and line), the
+    whole output in ``<name>.log``; still a RuntimeError for callers of the module."""
+    require_gcc()
+    src = _c_file(tmp_path, "broken", "int main(void) { return nope; }\n")
+    with pytest.raises(RuntimeError) as exc:
+        tc.build_host([src], [], tmp_path / "out", name="broken")
+    assert isinstance(exc.value, tc.ToolError)
+    line = exc.value.format()
+    assert "\n" not in line
+    assert line.startswith(f"error: gcc failed (exit status 1): {src}:1:")
+    assert "nope" in line
+    log = tmp_path / "out" / "broken.log"
+    assert line.endswith(f"(the command and its whole output: {log})")
+    assert log.read_text().startswith("$ gcc ") and "nope" in log.read_text()
+
+
+def test_first_diagnostic() -> None:
+    out = ("x.o: in function `main':\nx.c:(.text+0x4): undefined reference to `f'\n"
+           "collect2: error: ld returned 1 exit status\n")
+    assert tc.first_diagnostic(out) == "x.c:(.text+0x4): undefined reference to `f'"
+    assert tc.first_diagnostic("\n  just this\n") == "just this"
+    assert tc.first_diagnostic("") == "no output"
+
+
+def _fake_tools(folder: Path, newlib: bool) -> None:
+    """Stand-ins for the ARM tools; the gcc answers ``-print-file-name`` as gcc does."""
+    folder.mkdir()
+    for exe in ("arm-none-eabi-gcc", "arm-none-eabi-size", "arm-none-eabi-nm",
+                "arm-none-eabi-objdump", "qemu-system-arm"):
+        answer = "/opt/arm/lib/librdimon.a" if newlib else "librdimon.a"
+        (folder / exe).write_text(f"#!/bin/sh\necho {answer}\n")
+        (folder / exe).chmod(0o755)
+
+
+def test_missing_tools_and_their_message(tmp_path: Path, monkeypatch) -> None:
+    """What is missing, and one line naming it and the Debian packages to install."""
+    install = ("install them with: apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi "
+               "qemu-system-arm")
+    monkeypatch.setenv("PATH", str(tmp_path / "nothing"))
+    assert tc.missing_tools() == ["arm-none-eabi-gcc", "arm-none-eabi-size", "arm-none-eabi-nm",
+                                  "arm-none-eabi-objdump", "qemu-system-arm"]
+    msg = tc.missing_tools_message()
+    assert msg.startswith("needs arm-none-eabi-gcc and qemu-system-arm (missing: "
+                          "arm-none-eabi-gcc, ") and msg.endswith("; " + install)
+    assert tc.target_problem("cortex-m4f") == msg
+    assert tc.target_problem("host") == "needs gcc; install it with: apt-get install gcc"
+    with pytest.raises(tc.ToolError) as exc:
+        tc.require_arm_tools()
+    assert exc.value.format() == "error: " + msg
+    with pytest.raises(tc.ToolError):
+        tc.build_host([DEMO], [], tmp_path / "out", name="demo")
+    # the tools there, but gcc finds no newlib: the package to install is named all the same
+    _fake_tools(tmp_path / "no_newlib", newlib=False)
+    monkeypatch.setenv("PATH", str(tmp_path / "no_newlib"))
+    assert tc.missing_tools() == [tc.NEWLIB]
+    assert tc.missing_tools_message().endswith(f"(missing: {tc.NEWLIB}); {install}")
+    _fake_tools(tmp_path / "all", newlib=True)
+    monkeypatch.setenv("PATH", str(tmp_path / "all"))
+    assert tc.missing_tools() == [] and tc.target_problem("cortex-m4f") is None
+
+
+def test_missing_tools_skip_here_and_fail_in_ci(tmp_path: Path, monkeypatch) -> None:
+    """``require_arm`` skips with the command line's reason, but fails when ``CI`` is set: CI
+    cannot pass with the firmware tests skipped."""
+    monkeypatch.setenv("PATH", str(tmp_path))
+    msg = tc.missing_tools_message()
+    monkeypatch.delenv("CI", raising=False)
+    with pytest.raises(pytest.skip.Exception) as skipped:
+        require_arm()
+    assert str(skipped.value.msg) == msg
+    monkeypatch.setenv("CI", "true")
+    with pytest.raises(pytest.fail.Exception) as failed:
+        require_arm()
+    assert str(failed.value.msg) == msg + " (CI must have them)"
+    with pytest.raises(pytest.fail.Exception):
+        require_gcc()
 
 
 def test_fault_exits_with_message(tmp_path: Path) -> None:

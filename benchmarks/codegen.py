@@ -4,7 +4,7 @@ Run: python3 benchmarks/codegen.py   (writes benchmarks/results/codegen.md and c
 
 For each seed model the same function x_dot = f(x, u) is generated twice:
 
-* modelgen: ``<name>_dynamics`` of ``modelgen.render.generate`` (double);
+* modelgen: ``<name>_dynamics`` of ``modelgen.codegen.render.generate`` (double);
 * CasADi, the way a CasADi user writes it: the Lagrangian L = T - V typed in SX from the same
   bodies and parameter values (the equations form of pendubot_report: its M and h typed in),
   ``M = hessian(T, qd)``, ``h = jacobian(dL/dqd, q) qd - dL/dq - Q(x)`` by CasADi's AD,
@@ -21,7 +21,7 @@ modelgen's run over its C body), instructions per call under ``valgrind --tool=c
 time per call (clock_gettime loop). Also measured: modelgen's ``<name>_jacobian`` (beside a
 CasADi ``jacobian`` of the same x_dot) and ``<name>_controller_step``.
 
-Target (the issue): modelgen <= 0.7 x CasADi's instructions per call, every seed model, double.
+Target: modelgen <= 0.7 x CasADi's instructions per call, every seed model, double.
 """
 
 from __future__ import annotations
@@ -44,11 +44,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from modelgen.laws import periodic_coordinates  # noqa: E402
-from modelgen.lower import lower_model  # noqa: E402
+from modelgen.codegen.lower import lower_model  # noqa: E402
+from modelgen.codegen.printing import count_ops  # noqa: E402
+from modelgen.codegen.render import generate  # noqa: E402
+from modelgen.control.laws import periodic_coordinates  # noqa: E402
 from modelgen.pipeline import Built, build  # noqa: E402
-from modelgen.printing import count_ops  # noqa: E402
-from modelgen.render import generate  # noqa: E402
 
 SEEDS = ("pendubot", "pendubot_report", "cartpole", "furuta")
 RESULTS = ROOT / "benchmarks" / "results"

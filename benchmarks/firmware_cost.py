@@ -1,6 +1,6 @@
 """Cost of the firmware control step on the emulated Cortex-M4F, per seed model.
 
-Builds each model's firmware (float, the generated EKF + controller, ``modelgen.firmware``),
+Builds each model's firmware (float, the generated EKF + controller, ``modelgen.firmware.run``),
 runs it under QEMU and reports:
 
 * sizes (``arm-none-eabi-size``): ``.text``/``.data``/``.bss`` of the generated code alone
@@ -35,8 +35,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from modelgen import icount  # noqa: E402
-from modelgen.firmware import GENERATED, run_firmware  # noqa: E402
+from modelgen.firmware import icount  # noqa: E402
+from modelgen.firmware.run import GENERATED, run_firmware  # noqa: E402
 from modelgen.pipeline import build  # noqa: E402
 
 MODELS = ("cartpole", "furuta", "pendubot")

@@ -4,12 +4,12 @@ Run: python3 benchmarks/throughput.py   (writes benchmarks/results/throughput.md
 
 The same loop both ways, per seed model, from rest at the down equilibrium (swing-up, then
 balance), the controller at the model's sample time, the plant integrated by RK4 with the
-robustness sweep's plant step (``modelgen.robustness.plant_step_substeps``):
+robustness sweep's plant step (``modelgen.sim.robustness.plant_step_substeps``):
 
-* C: ``modelgen.closedloop.ClosedLoop.run`` -- the generated controller and the parametric
+* C: ``modelgen.sim.closedloop.ClosedLoop.run`` -- the generated controller and the parametric
   plant, the whole simulation in one C call;
-* numpy: ``modelgen.simulate.python_loop`` with ``modelgen.controller.PyController`` and
-  ``modelgen.numeric.NumericModel.rk4_step`` (lambdified sympy, numpy.linalg.solve).
+* numpy: ``modelgen.sim.simulate.python_loop`` with ``modelgen.control.reference.PyController`` and
+  ``modelgen.dynamics.numeric.NumericModel.rk4_step`` (lambdified sympy, numpy.linalg.solve).
 
 Reported: closed-loop steps (controller ticks, each with its plant substeps) per second, best
 of several repeats, and the ratio. The two runs are checked to agree before timing.
@@ -29,12 +29,11 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from timing import best_of  # noqa: E402
 
-from modelgen.closedloop import closed_loop  # noqa: E402
-from modelgen.controller import PyController  # noqa: E402
-from modelgen.laws import control_laws  # noqa: E402
+from modelgen.control.reference import PyController  # noqa: E402
 from modelgen.pipeline import build  # noqa: E402
-from modelgen.robustness import plant_step_substeps  # noqa: E402
-from modelgen.simulate import initial_state, python_loop  # noqa: E402
+from modelgen.sim.closedloop import closed_loop  # noqa: E402
+from modelgen.sim.robustness import plant_step_substeps  # noqa: E402
+from modelgen.sim.simulate import initial_state, python_loop  # noqa: E402
 
 MODELS = ("pendubot", "cartpole", "furuta")
 C_DURATION = 18.0      # s simulated per C call (one robustness run)
@@ -45,7 +44,7 @@ def measure(name: str) -> dict:
     b = build(ROOT / "models" / f"{name}.yaml")
     substeps = plant_step_substeps(b)
     cl = closed_loop(b, substeps=substeps)
-    ctl = PyController(b.derived, control_laws(b.spec, b.derived, b.design))
+    ctl = PyController(b.derived, b.laws)
     x0 = initial_state(b)
     # same loop: compare the first second before timing
     ref = python_loop(b, x0, NUMPY_DURATION, b.numeric.rk4_step, ctl, substeps=substeps)
@@ -67,7 +66,7 @@ def main() -> None:
         "`python3 benchmarks/throughput.py` on "
         f"{platform.machine()} / Python {platform.python_version()} / numpy {np.__version__}.",
         "Closed-loop steps (controller ticks, each with its RK4 plant substeps) per second, the "
-        "same loop through the C runner (`modelgen.closedloop`) and in pure numpy "
+        "same loop through the C runner (`modelgen.sim.closedloop`) and in pure numpy "
         "(`PyController` + `NumericModel.rk4_step`), best of repeats.", "",
         "| model | dt (s) | plant substeps | C steps/s | numpy steps/s | C / numpy | max state "
         "difference over 1 s |",
@@ -76,7 +75,7 @@ def main() -> None:
     for r in rows:
         lines.append(f"| {r['model']} | {r['dt']:.4g} | {r['substeps']} | {r['c']:,.0f} | "
                      f"{r['numpy']:,.0f} | {r['c'] / r['numpy']:,.0f} x | {r['agree']:.1e} |")
-    lines += ["", "Target of issue 4: at least 100 x.", ""]
+    lines += ["", "Target: the C runner at least 100 x the numpy loop.", ""]
     text = "\n".join(lines)
     out = ROOT / "benchmarks" / "results" / "throughput.md"
     out.write_text(text)

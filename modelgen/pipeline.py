@@ -1,7 +1,8 @@
-"""The whole flow in one place: file -> spec -> equations -> analysis -> design.
+"""The whole flow in one place: file -> spec -> equations -> analysis -> design -> laws and
+estimator.
 
-Each step is one call; :class:`Built` carries the results forward so that simulate, firmware
-and robustness consume a built model and never re-derive it.
+Each step is one call; :class:`Built` carries the results forward so that code generation,
+simulate, firmware and robustness consume a built model and never re-derive it.
 """
 
 from __future__ import annotations
@@ -9,22 +10,32 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from .analysis import Analysis, analyse
-from .design import Design, design
-from .load import load_model
-from .mechanics import DerivedModel, derive
-from .numeric import NumericModel
-from .spec import ModelSpec
+from .control.design import Design, design
+from .control.estimator import EstimatorDesign, estimator_design
+from .control.laws import ControlLaws, control_laws
+from .dynamics.analysis import Analysis, analyse
+from .dynamics.mechanics import DerivedModel, derive
+from .dynamics.numeric import NumericModel
+from .model.load import load_model
+from .model.spec import ModelSpec
 
 
 @dataclass(frozen=True)
 class Built:
+    """Everything known of one model file, stage by stage.
+
+    ``design`` and ``laws`` are None without ``control.balance``; ``estimator`` is None without
+    ``control.sample_time``.
+    """
+
     path: str
     spec: ModelSpec
     derived: DerivedModel
     numeric: NumericModel
     analysis: Analysis
     design: Design | None
+    laws: ControlLaws | None
+    estimator: EstimatorDesign | None
 
 
 def build(path: str | Path) -> Built:
@@ -33,4 +44,6 @@ def build(path: str | Path) -> Built:
     dm = derive(spec)
     num = NumericModel(dm)
     an = analyse(spec, dm, num)
-    return Built(str(path), spec, dm, num, an, design(spec, an))
+    de = design(spec, an)
+    laws = control_laws(spec, dm, de) if de is not None else None
+    return Built(str(path), spec, dm, num, an, de, laws, estimator_design(spec, dm, an))

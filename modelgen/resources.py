@@ -40,8 +40,10 @@ def data_dir(name: str) -> Path:
     for candidate in (package / name, package.parent / name):
         if candidate.is_dir():
             return candidate
-    raise FileNotFoundError(f"modelgen's {name}/ folder is missing from {package} (and from "
-                            "its parent): reinstall modelgen")
+    raise FileNotFoundError(
+        f"modelgen's {name}/ folder is missing from {package} (and from "
+        "its parent): reinstall modelgen"
+    )
 
 
 def templates_dir() -> Path:

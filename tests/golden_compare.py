@@ -81,8 +81,12 @@ def _compare_tree(old, new, where: str) -> str | None:
             if why := _compare_tree(x, y, f"{where}[{i}]"):
                 return why
         return None
-    if isinstance(old, float | int) and isinstance(new, float | int) \
-            and not isinstance(old, bool) and not isinstance(new, bool):
+    if (
+        isinstance(old, float | int)
+        and isinstance(new, float | int)
+        and not isinstance(old, bool)
+        and not isinstance(new, bool)
+    ):
         why = _numbers_match([repr(old)], [repr(new)])
         return f"{where}: {why}" if why else None
     if type(old) is not type(new) or old != new:

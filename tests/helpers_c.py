@@ -24,15 +24,22 @@ SCALARS = ("double", "float")
 
 # The hygiene flags of the issue: what a careful firmware build turns on.
 STRICT_CFLAGS = (
-    "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wshadow", "-Wdouble-promotion",
-    "-Wstrict-prototypes", "-Wmissing-prototypes",
+    "-std=c99",
+    "-Wall",
+    "-Wextra",
+    "-Wpedantic",
+    "-Werror",
+    "-Wshadow",
+    "-Wdouble-promotion",
+    "-Wstrict-prototypes",
+    "-Wmissing-prototypes",
 )
 
 # Timestamp-like text: generated files carry a content hash, never a date.
 DATE_PATTERNS = [
-    re.compile(r"\b\d{4}-\d{1,2}-\d{1,2}\b"),                     # 2024-05-17
-    re.compile(r"\b\d{1,2}[/.]\d{1,2}[/.]\d{2,4}\b"),              # 17/05/2024, 17.05.24
-    re.compile(r"\b\d{1,2}:\d{2}(:\d{2})?\b"),                     # 12:34(:56)
+    re.compile(r"\b\d{4}-\d{1,2}-\d{1,2}\b"),  # 2024-05-17
+    re.compile(r"\b\d{1,2}[/.]\d{1,2}[/.]\d{2,4}\b"),  # 17/05/2024, 17.05.24
+    re.compile(r"\b\d{1,2}:\d{2}(:\d{2})?\b"),  # 12:34(:56)
     re.compile(r"\b(Jan|Feb|Mar|Apr|May|Jun|Jul|Aug|Sep|Oct|Nov|Dec)[a-z]*\.?\s+\d{1,2}\b"),
     re.compile(r"\b\d{1,2}\s+(Jan|Feb|Mar|Apr|May|Jun|Jul|Aug|Sep|Oct|Nov|Dec)[a-z]*\b"),
     re.compile(r"__(DATE|TIME|TIMESTAMP)__"),
@@ -63,25 +70,25 @@ def _built(path: Path, digest: str):
 
 
 def generated(path: Path, scalar: str) -> dict[str, str]:
-    """``modelgen.render.generate`` of the model in ``path``: file name -> text."""
+    """``modelgen.codegen.render.generate`` of the model in ``path``: file name -> text."""
     return _generated(path, _digest(path), scalar)
 
 
 @functools.cache
 def _generated(path: Path, digest: str, scalar: str) -> dict[str, str]:
-    from modelgen.render import generate
+    from modelgen.codegen.render import generate
 
     return generate(_built(path, digest), scalar=scalar)
 
 
 def c_model(path: Path, scalar: str):
-    """The cffi wrapper (``modelgen.build.build_c``) of the model in ``path``."""
+    """The cffi wrapper (``modelgen.codegen.build.build_c``) of the model in ``path``."""
     return _c_model(path, _digest(path), scalar)
 
 
 @functools.cache
 def _c_model(path: Path, digest: str, scalar: str):
-    from modelgen.build import build_c
+    from modelgen.codegen.build import build_c
 
     return build_c(_built(path, digest), scalar=scalar)
 
@@ -102,7 +109,7 @@ def require_arm() -> None:
     CI (``CI`` set) fail it instead, so that a missing tool can never pass as a skip."""
     import pytest
 
-    from modelgen import toolchain as tc
+    from modelgen.firmware import toolchain as tc
 
     missing = tc.missing_tools()
     if missing:
@@ -116,7 +123,7 @@ def require_gcc() -> None:
     """Skip the calling test without a host gcc (fail it in CI, like `require_arm`)."""
     import pytest
 
-    from modelgen import toolchain as tc
+    from modelgen.firmware import toolchain as tc
 
     why = tc.target_problem("host")
     if why is not None:
@@ -133,13 +140,16 @@ def write_files(directory: Path, files: dict[str, str]) -> Path:
     return directory
 
 
-def run(cmd: Sequence[str | Path], cwd: Path | None = None,
-        timeout: float = 120) -> subprocess.CompletedProcess:
+def run(
+    cmd: Sequence[str | Path], cwd: Path | None = None, timeout: float = 120
+) -> subprocess.CompletedProcess:
     """Run ``cmd``; on a non-zero exit raise AssertionError with the command and its output."""
-    proc = subprocess.run([str(c) for c in cmd], cwd=cwd, capture_output=True, text=True,
-                          timeout=timeout)
+    proc = subprocess.run(
+        [str(c) for c in cmd], cwd=cwd, capture_output=True, text=True, timeout=timeout
+    )
     if proc.returncode != 0:
         raise AssertionError(
             f"command failed ({proc.returncode}): {' '.join(map(str, cmd))}\n"
-            f"{proc.stdout}{proc.stderr}")
+            f"{proc.stdout}{proc.stderr}"
+        )
     return proc

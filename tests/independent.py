@@ -115,13 +115,22 @@ def _energies(frame, origin, up, g, bodies):
 
 
 def _finish(name, q, u, M, F, T, V, qs, us=(), z=(), zdot=None):
-    M, = _to_model_symbols([M], qs, us)
-    F, = _to_model_symbols([F], qs, us)
+    (M,) = _to_model_symbols([M], qs, us)
+    (F,) = _to_model_symbols([F], qs, us)
     T, V = _to_model_symbols([T, V], qs, us)
     zd = sp.zeros(0, 1) if zdot is None else sp.Matrix(_to_model_symbols(list(zdot), qs, us))
-    return Independent(name=name, q=q, u=u, M=sp.Matrix(M), forcing=sp.Matrix(F),
-                       T=sp.expand(T), V=sp.expand(V), z=z, zdot=zd,
-                       params=yaml_parameters(name))
+    return Independent(
+        name=name,
+        q=q,
+        u=u,
+        M=sp.Matrix(M),
+        forcing=sp.Matrix(F),
+        T=sp.expand(T),
+        V=sp.expand(V),
+        z=z,
+        zdot=zd,
+        params=yaml_parameters(name),
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -129,7 +138,8 @@ def _finish(name, q, u, M, F, T, V, qs, us=(), z=(), zdot=None):
 def acrobot() -> Independent:
     th1, th2 = dynamicsymbols("theta1 theta2")
     m1, m2, l1, l2, lc1, lc2, b1, b2, g, tau = (
-        S(n) for n in "m1 m2 l1 l2 lc1 lc2 b1 b2 g tau".split())
+        S(n) for n in "m1 m2 l1 l2 lc1 lc2 b1 b2 g tau".split()
+    )
     N = ReferenceFrame("N")
     A = N.orientnew("A", "Axis", (th1, N.z))
     B = A.orientnew("B", "Axis", (th2, A.z))
@@ -162,7 +172,8 @@ def acrobot() -> Independent:
 def double_cartpole() -> Independent:
     x, th1, th2 = dynamicsymbols("x theta1 theta2")
     mc, m1, m2, l1, lc1, lc2, J1, J2, bc, b1, b2, g, f = (
-        S(n) for n in "mc m1 m2 l1 lc1 lc2 J1 J2 bc b1 b2 g f".split())
+        S(n) for n in "mc m1 m2 l1 lc1 lc2 J1 J2 bc b1 b2 g f".split()
+    )
     N = ReferenceFrame("N")
     Cf = N.orientnew("Cf", "Axis", (0, N.z))
     A = N.orientnew("A", "Axis", (-th1, N.z))  # A.y = sin(th1) N.x + cos(th1) N.y
@@ -200,8 +211,7 @@ def double_cartpole() -> Independent:
 # 3. Reaction-wheel pendulum (Kane): theta from downward vertical, phi absolute wheel angle.
 def reaction_wheel() -> Independent:
     th, ph = dynamicsymbols("theta phi")
-    mp, lp, Jp, mw, lw, Iw, bp, bw, g, tau = (
-        S(n) for n in "mp lp Jp mw lw Iw bp bw g tau".split())
+    mp, lp, Jp, mw, lw, Iw, bp, bw, g, tau = (S(n) for n in "mp lp Jp mw lw Iw bp bw g tau".split())
     N = ReferenceFrame("N")
     A = N.orientnew("A", "Axis", (th, N.z))
     W = N.orientnew("W", "Axis", (ph, N.z))
@@ -275,7 +285,8 @@ def explicit_pendulum() -> Independent:
 def motor_pendulum() -> Independent:
     th = dynamicsymbols("theta")
     m, ell, J, mr, Jr, n, Kt, Ke, Ra, La, b, g = (
-        S(k) for k in "m l J mr Jr n Kt Ke Ra La b g".split())
+        S(k) for k in "m l J mr Jr n Kt Ke Ra La b g".split()
+    )
     i, V = S("i"), S("V")
     N = ReferenceFrame("N")
     A = N.orientnew("A", "Axis", (th, N.z))
@@ -290,14 +301,13 @@ def motor_pendulum() -> Independent:
     loads = [
         (P, -m * g * N.y),
         (O_, -mr * g * N.y),
-        (R, Kt * i * N.z),               # motor torque on the rotor (stator is the ground)
-        (A, -b * A.ang_vel_in(N)),       # pivot friction
+        (R, Kt * i * N.z),  # motor torque on the rotor (stator is the ground)
+        (A, -b * A.ang_vel_in(N)),  # pivot friction
     ]
     M, F = _lagrange([pend, rotor], loads, [th], N)
     T, Vp = _energies(N, O_, N.y, g, [pend, rotor])
     zdot = sp.Matrix([(V - Ra * i - Ke * w_rotor) / La])
-    return _finish("motor_pendulum", ("theta",), ("V",), M, F, T, Vp, [th],
-                   z=("i",), zdot=zdot)
+    return _finish("motor_pendulum", ("theta",), ("V",), M, F, T, Vp, [th], z=("i",), zdot=zdot)
 
 
 BUILDERS = {
@@ -317,8 +327,11 @@ def numeric(ind: Independent):
     pv = {S(k): v for k, v in ind.params.items()}
     args = [S(n) for n in ind.q + ind.qd + ind.z + ind.u]
     f = {
-        "M": ind.M.subs(pv), "h": ind.h().subs(pv), "B": ind.B().subs(pv),
-        "zdot": ind.zdot.subs(pv), "E": (ind.T + ind.V).subs(pv),
+        "M": ind.M.subs(pv),
+        "h": ind.h().subs(pv),
+        "B": ind.B().subs(pv),
+        "zdot": ind.zdot.subs(pv),
+        "E": (ind.T + ind.V).subs(pv),
     }
     return {k: sp.lambdify(args, v, "numpy") for k, v in f.items()}, args
 
@@ -335,8 +348,9 @@ def linearise(M, h, B, zdot, q, qd, z, u, at: dict, order=None):
     M0 = np.array(sp.Matrix(M).subs(at).evalf(), dtype=float)
     dh = np.array(sp.Matrix(h).jacobian(x).subs(at).evalf(), dtype=float)
     B0 = np.array(sp.Matrix(B).subs(at).evalf(), dtype=float) if u else np.zeros((nq, 0))
-    dhu = (np.array(sp.Matrix(h).jacobian(u).subs(at).evalf(), dtype=float)
-           if u else np.zeros((nq, 0)))
+    dhu = (
+        np.array(sp.Matrix(h).jacobian(u).subs(at).evalf(), dtype=float) if u else np.zeros((nq, 0))
+    )
     Minv = np.linalg.inv(M0)
     n = len(x)
     A = np.zeros((n, n))

@@ -163,8 +163,13 @@ SPATIAL_PENDULUM = textwrap.dedent("""\
       balance: {equilibrium: upright, method: lqr, Q: [10, 1], R: 1}
     """)
 
-BASES = {"cartpole": CARTPOLE, "pendulum": PENDULUM, "cartpole_equations": CARTPOLE_EQUATIONS,
-         "cartpole_energies": CARTPOLE_ENERGIES, "spatial_pendulum": SPATIAL_PENDULUM}
+BASES = {
+    "cartpole": CARTPOLE,
+    "pendulum": PENDULUM,
+    "cartpole_equations": CARTPOLE_EQUATIONS,
+    "cartpole_energies": CARTPOLE_ENERGIES,
+    "spatial_pendulum": SPATIAL_PENDULUM,
+}
 
 INJECTION = "__import__('os').system('touch PWNED')"
 BILLION_LAUGHS = "".join(
@@ -391,10 +396,24 @@ CASES = [
     ),
     Case("R_zero", "cartpole", "    R: 1", "    R: 0", "control.balance.R", "    R:"),
     Case("R_negative", "pendulum", "    R: 1", "    R: -2", "control.balance.R", "    R:"),
-    Case("sample_time_huge", "cartpole", "  sample_time: 0.01", "  sample_time: 1e300",
-         "control.sample_time", "  sample_time:", "from 1e-06 to 60 s"),
-    Case("sample_time_zero", "cartpole", "  sample_time: 0.01", "  sample_time: 0",
-         "control.sample_time", "  sample_time:", "from 1e-06 to 60 s"),
+    Case(
+        "sample_time_huge",
+        "cartpole",
+        "  sample_time: 0.01",
+        "  sample_time: 1e300",
+        "control.sample_time",
+        "  sample_time:",
+        "from 1e-06 to 60 s",
+    ),
+    Case(
+        "sample_time_zero",
+        "cartpole",
+        "  sample_time: 0.01",
+        "  sample_time: 0",
+        "control.sample_time",
+        "  sample_time:",
+        "from 1e-06 to 60 s",
+    ),
     Case(
         "dlqr_without_sample_time",
         "cartpole",
@@ -532,45 +551,123 @@ CASES = [
     ),
     # physical sanity: masses and inertias positive (a point mass omits its inertia), spatial
     # inertias positive semidefinite, M(q) positive definite at and near every equilibrium
-    Case("negative_mass", "cartpole", "  m: 0.236\n", "  m: -0.236\n", "bodies.pole.mass",
-         "mass: m", "mass must be positive, got -0.236 (parameter m)"),
-    Case("zero_mass", "pendulum", "  m: 0.2\n", "  m: 0\n", "bodies.bob.mass", "mass: m",
-         "mass must be positive, got 0 (parameter m)"),
-    Case("negative_mass_expression", "cartpole", "mass: M", "mass: m - M", "bodies.cart.mass",
-         "mass: m - M", "mass must be positive, got -0.227 (from parameters M, m)"),
-    Case("negative_planar_inertia", "cartpole", "  I: 0.0075\n", "  I: -0.0075\n",
-         "bodies.pole.inertia", "inertia: I",
-         "inertia must be positive, got -0.0075 (parameter I)"),
-    Case("negative_principal_moment", "spatial_pendulum", "inertia: [j, j, 0]",
-         "inertia: [j, -j, 0]", "bodies.rod.inertia.1", "inertia:",
-         "principal moment of inertia must not be negative, got -0.0015 (from parameter j)"),
+    Case(
+        "negative_mass",
+        "cartpole",
+        "  m: 0.236\n",
+        "  m: -0.236\n",
+        "bodies.pole.mass",
+        "mass: m",
+        "mass must be positive, got -0.236 (parameter m)",
+    ),
+    Case(
+        "zero_mass",
+        "pendulum",
+        "  m: 0.2\n",
+        "  m: 0\n",
+        "bodies.bob.mass",
+        "mass: m",
+        "mass must be positive, got 0 (parameter m)",
+    ),
+    Case(
+        "negative_mass_expression",
+        "cartpole",
+        "mass: M",
+        "mass: m - M",
+        "bodies.cart.mass",
+        "mass: m - M",
+        "mass must be positive, got -0.227 (from parameters M, m)",
+    ),
+    Case(
+        "negative_planar_inertia",
+        "cartpole",
+        "  I: 0.0075\n",
+        "  I: -0.0075\n",
+        "bodies.pole.inertia",
+        "inertia: I",
+        "inertia must be positive, got -0.0075 (parameter I)",
+    ),
+    Case(
+        "negative_principal_moment",
+        "spatial_pendulum",
+        "inertia: [j, j, 0]",
+        "inertia: [j, -j, 0]",
+        "bodies.rod.inertia.1",
+        "inertia:",
+        "principal moment of inertia must not be negative, got -0.0015 (from parameter j)",
+    ),
     # symmetric, but its principal moments are 3j, 0 and -j
-    Case("spatial_inertia_indefinite", "spatial_pendulum", "inertia: [j, j, 0]",
-         "inertia: [[j, 2*j, 0], [2*j, j, 0], [0, 0, 0]]", "bodies.rod.inertia", "inertia:",
-         "must be positive semidefinite, its principal moments are 0.0045, 0, -0.0015"),
-    Case("spatial_inertia_zero", "spatial_pendulum", "inertia: [j, j, 0]", "inertia: [0, 0, 0]",
-         "bodies.rod.inertia", "inertia:", "a point mass omits 'inertia'"),
+    Case(
+        "spatial_inertia_indefinite",
+        "spatial_pendulum",
+        "inertia: [j, j, 0]",
+        "inertia: [[j, 2*j, 0], [2*j, j, 0], [0, 0, 0]]",
+        "bodies.rod.inertia",
+        "inertia:",
+        "must be positive semidefinite, its principal moments are 0.0045, 0, -0.0015",
+    ),
+    Case(
+        "spatial_inertia_zero",
+        "spatial_pendulum",
+        "inertia: [j, j, 0]",
+        "inertia: [0, 0, 0]",
+        "bodies.rod.inertia",
+        "inertia:",
+        "a point mass omits 'inertia'",
+    ),
     # the loader leaves a mass that depends on q to the analysis: M = m l^2 cos(theta) is
     # positive at 'down' and around it, negative at 'upright'
-    Case("mass_depending_on_q", "pendulum", "mass: m", "mass: m*cos(theta)", "bodies",
-         "bodies:", "not positive definite at equilibrium 'upright' (smallest eigenvalue -0.018)"),
+    Case(
+        "mass_depending_on_q",
+        "pendulum",
+        "mass: m",
+        "mass: m*cos(theta)",
+        "bodies",
+        "bodies:",
+        "not positive definite at equilibrium 'upright' (smallest eigenvalue -0.018)",
+    ),
     # the pole's term with the wrong sign: I - m l^2 > 0, but M's determinant is negative
-    Case("mass_matrix_indefinite", "cartpole_equations", POLE_INERTIA_ROW,
-         "  - [m*l*cos(theta), I - m*l**2]", "mass_matrix", "mass_matrix:",
-         "not positive definite at equilibrium 'upright' (smallest eigenvalue -0.00109"),
+    Case(
+        "mass_matrix_indefinite",
+        "cartpole_equations",
+        POLE_INERTIA_ROW,
+        "  - [m*l*cos(theta), I - m*l**2]",
+        "mass_matrix",
+        "mass_matrix:",
+        "not positive definite at equilibrium 'upright' (smallest eigenvalue -0.00109",
+    ),
     # positive definite at the equilibrium (only the states near it can tell), but the pole's
     # term vanishes at |theta| = 0.14 rad and M is indefinite from |theta| = 0.13 on either
     # side: over half of the +-0.3 rad the check draws its 8 states from (the fixed draw has
     # all 8 there), so the case does not hang on a lucky draw
-    Case("mass_matrix_indefinite_near_equilibrium", "cartpole_equations", POLE_INERTIA_ROW,
-         "  - [m*l*cos(theta), (I + m*l**2)*(1 - 50*theta**2)]", "mass_matrix", "mass_matrix:",
-         "not positive definite near equilibrium 'upright', at x="),
-    Case("kinetic_not_positive_definite", "cartpole_energies", "kinetic: (M + m)*x_dot**2/2",
-         "kinetic: -(M + m)*x_dot**2/2", "kinetic", "kinetic:",
-         "not positive definite at equilibrium 'upright'"),
+    Case(
+        "mass_matrix_indefinite_near_equilibrium",
+        "cartpole_equations",
+        POLE_INERTIA_ROW,
+        "  - [m*l*cos(theta), (I + m*l**2)*(1 - 50*theta**2)]",
+        "mass_matrix",
+        "mass_matrix:",
+        "not positive definite near equilibrium 'upright', at x=",
+    ),
+    Case(
+        "kinetic_not_positive_definite",
+        "cartpole_energies",
+        "kinetic: (M + m)*x_dot**2/2",
+        "kinetic: -(M + m)*x_dot**2/2",
+        "kinetic",
+        "kinetic:",
+        "not positive definite at equilibrium 'upright'",
+    ),
     # gravity is optional in the energies and equations forms only
-    Case("bodies_without_gravity", "pendulum", "gravity: [0, -g]\n", "", "gravity", None,
-         "missing required key"),
+    Case(
+        "bodies_without_gravity",
+        "pendulum",
+        "gravity: [0, -g]\n",
+        "",
+        "gravity",
+        None,
+        "missing required key",
+    ),
 ]
 
 
@@ -587,7 +684,7 @@ LITERAL = {"missing_file", "injection_in_forces"}
 #: Children fork from that parent, never from each other.
 ZYGOTE = r"""
 import json, os, runpy, signal, sys, time, traceback
-import modelgen.cli, modelgen.pipeline, modelgen.report
+import modelgen.cli, modelgen.pipeline, modelgen.codegen.report
 spec = json.loads(sys.stdin.read())
 modelgen.cli.make_parser()  # its lazy imports
 modelgen.pipeline.build(spec["warmup"])  # sympy's and python-control's first-call costs
@@ -770,8 +867,10 @@ def test_gravity_optional_outside_bodies(tmp_path, base):
     load, analyse the same as with it, and derive their files."""
     without = BASES[base].replace("gravity: [0, -g]\n", "")
     assert "gravity" not in without
-    texts = {"without": without,
-             "with": without.replace("inputs: [f]\n", "inputs: [f]\ngravity: [0, -g]\n")}
+    texts = {
+        "without": without,
+        "with": without.replace("inputs: [f]\n", "inputs: [f]\ngravity: [0, -g]\n"),
+    }
     paths = {label: tmp_path / f"{label}.yaml" for label in texts}
     for label, text in texts.items():
         paths[label].write_text(text)

@@ -1,4 +1,4 @@
-"""The closed-loop runner in C (modelgen.closedloop) against the Python loop and the reference.
+"""The closed-loop runner in C (modelgen.sim.closedloop) against the Python loop and the reference.
 
 Zero disturbances: the same loop as ``simulate``'s Python loop over the generated C plant and
 controller, step for step. Each disturbance does what it claims (delay, lag, noise, divergence)
@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 from conftest import modelgen_cli
 
-from modelgen.build import build_c
-from modelgen.closedloop import Disturbances, closed_loop
-from modelgen.numeric import NumericModel
-from modelgen.simulate import initial_state, python_loop, simulate
-from modelgen.sym import symbol
+from modelgen.codegen.build import build_c
+from modelgen.dynamics.numeric import NumericModel
+from modelgen.model.sym import symbol
+from modelgen.sim.closedloop import Disturbances, closed_loop
+from modelgen.sim.simulate import initial_state, python_loop, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,8 +33,9 @@ def _numeric_with(built_model, params):
     return NumericModel(dataclasses.replace(dm, params=new))
 
 
-@pytest.mark.parametrize("name,duration,substeps", [
-    ("pendubot", 3.0, 2), ("cartpole", 6.0, 10), ("furuta", 4.0, 10)])
+@pytest.mark.parametrize(
+    "name,duration,substeps", [("pendubot", 3.0, 2), ("cartpole", 6.0, 10), ("furuta", 4.0, 10)]
+)
 def test_zero_disturbances_equal_python_loop(built, name, duration, substeps):
     b = built(name)
     x0 = initial_state(b)
@@ -46,8 +47,8 @@ def test_zero_disturbances_equal_python_loop(built, name, duration, substeps):
     np.testing.assert_array_equal(run.mode, ref.mode)
     np.testing.assert_allclose(run.x, ref.x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(run.u, ref.u, rtol=0, atol=1e-9)
-    np.testing.assert_array_equal(run.xm, run.x)   # no noise, no delay: measured = true
-    np.testing.assert_array_equal(run.ua, run.u)   # no lag, no noise: applied = commanded
+    np.testing.assert_array_equal(run.xm, run.x)  # no noise, no delay: measured = true
+    np.testing.assert_array_equal(run.ua, run.u)  # no lag, no noise: applied = commanded
     assert len(set(run.mode)) > 1  # it really switched (swing-up, then balance)
 
 
@@ -70,8 +71,9 @@ def test_plant_dynamics_equal_perturbed_reference(built):
         x = rng.uniform(-3, 3, b.derived.nx)
         u = rng.uniform(-10, 10, b.derived.nu)
         ref = num.dynamics(x, u)
-        np.testing.assert_allclose(cl.plant_dynamics(x, u, changed), ref, rtol=1e-11,
-                                   atol=1e-11 * np.max(np.abs(ref)))
+        np.testing.assert_allclose(
+            cl.plant_dynamics(x, u, changed), ref, rtol=1e-11, atol=1e-11 * np.max(np.abs(ref))
+        )
         assert not np.allclose(cl.plant_dynamics(x, u), ref)  # the change mattered
 
 
@@ -97,8 +99,9 @@ def test_joint_friction_is_the_friction_model(built):
     for _ in range(20):
         x = rng.uniform(-5, 5, 4)
         u = rng.uniform(-0.8, 0.8, 1)
-        np.testing.assert_allclose(cl.plant_dynamics(x, u, friction=mu),
-                                   bf.numeric.dynamics(x, u), rtol=1e-11, atol=1e-11)
+        np.testing.assert_allclose(
+            cl.plant_dynamics(x, u, friction=mu), bf.numeric.dynamics(x, u), rtol=1e-11, atol=1e-11
+        )
     x0 = initial_state(b)
     ref = python_loop(b, x0, 2.0, bf.numeric.rk4_step, build_c(b).controller(), substeps=2)
     run = cl.run(x0, 2.0, Disturbances(friction=mu))
@@ -139,8 +142,9 @@ def test_lag_is_a_first_order_filter(built):
     run = cl.run(initial_state(b), 3.0, Disturbances(lag=tau, actuator_limits=False))
     a = math.exp(-cl.dt / tau)
     # over one period with the command held: ua_k - u_k = (ua_{k-1} - u_k) exp(-dt/tau)
-    np.testing.assert_allclose(run.ua[1:] - run.u[1:], (run.ua[:-1] - run.u[1:]) * a,
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        run.ua[1:] - run.u[1:], (run.ua[:-1] - run.u[1:]) * a, rtol=0, atol=1e-12
+    )
     np.testing.assert_allclose(run.ua[0], run.u[0] * (1 - a), rtol=0, atol=1e-12)
     assert np.max(np.abs(run.ua - run.u)) > 0.1
 
@@ -212,7 +216,7 @@ def test_bad_configuration_raises(built):
 
 def test_simulate_cli_warns_on_divergence(tmp_path, monkeypatch, capsys):
     """A run that blew up is reported in the summary JSON and by a warning line on stderr."""
-    import modelgen.simulate as sim
+    import modelgen.sim.simulate as sim
     from modelgen.cli import main
 
     real = sim.simulate
@@ -222,8 +226,9 @@ def test_simulate_cli_warns_on_divergence(tmp_path, monkeypatch, capsys):
         return sim.Run(r.t, r.x, r.u, r.mode, True, 0.5)
 
     monkeypatch.setattr(sim, "simulate", blown)
-    assert main(["simulate", "models/cartpole.yaml", "--duration", "2", "--out",
-                 str(tmp_path)]) == 0
+    assert (
+        main(["simulate", "models/cartpole.yaml", "--duration", "2", "--out", str(tmp_path)]) == 0
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("warning: cartpole:") and "0.5 s" in err[0]
     summary = json.loads((tmp_path / "cartpole_simulation.json").read_text())
@@ -261,8 +266,9 @@ class _EstimatedController:
         return u, mode
 
 
-@pytest.mark.parametrize("name,duration,substeps", [
-    ("pendubot", 3.0, 2), ("cartpole", 6.0, 10), ("furuta", 4.0, 10)])
+@pytest.mark.parametrize(
+    "name,duration,substeps", [("pendubot", 3.0, 2), ("cartpole", 6.0, 10), ("furuta", 4.0, 10)]
+)
 def test_estimator_loop_equals_python_composition(built, name, duration, substeps):
     b = built(name)
     x0 = initial_state(b)
@@ -284,12 +290,12 @@ def test_estimator_loop_on_encoders_equals_python_composition(built, name):
     firmware's encoders do (floor of q * counts per unit, at the centre of the count), as
     the robustness sweep runs it; against the composition above, and it differs from the
     unquantised loop."""
-    from modelgen.estimator import counts_per_unit
+    from modelgen.control.estimator import counts_per_unit
 
     b = built(name)
     x0 = initial_state(b)
     cm = build_c(b)
-    cpu = counts_per_unit(b)
+    cpu = counts_per_unit(b.spec, b.derived)
     loop = closed_loop(b, substeps=4)
     run = loop.run(x0, 3.0, Disturbances(estimator=True, counts_per_unit=tuple(cpu)))
     # the composition is fed the runner's own measured states: a quantiser is discontinuous,
@@ -310,7 +316,6 @@ def test_estimator_loop_on_encoders_equals_python_composition(built, name):
 def test_estimator_loop_with_latency_equals_python_composition(tmp_path):
     """``control.estimator.latency``: the runner's estimator configuration predicts the estimate
     over it, as the firmware app does with FW_DELAY_TICKS; against the composition above."""
-    from modelgen.estimator import estimator_design
     from modelgen.pipeline import build
 
     text = (ROOT / "models" / "pendubot.yaml").read_text()
@@ -318,7 +323,7 @@ def test_estimator_loop_with_latency_equals_python_composition(tmp_path):
     path = tmp_path / "pendubot.yaml"
     path.write_text(text.replace(old, old + "    latency: 0.005\n"))
     b = build(path)
-    d = estimator_design(b)
+    d = b.estimator
     assert d.latency == 5
     x0 = initial_state(b)
     cm = build_c(b)

@@ -45,20 +45,51 @@ from helpers_c import (
 
 CASES = [pytest.param(p, s, id=f"{model_id(p)}-{s}") for p in ALL_MODELS for s in SCALARS]
 
-FORBIDDEN = {"malloc", "calloc", "realloc", "free", "aligned_alloc", "posix_memalign",
-             "alloca", "printf", "fprintf", "sprintf", "snprintf", "puts", "putchar", "fputs",
-             "fwrite", "exit", "_exit", "abort", "atexit", "assert", "__assert_fail",
-             "__stack_chk_fail", "longjmp", "setjmp", "time", "clock", "rand", "getenv"}
-_LIBM = ("sin cos tan asin acos atan atan2 sinh cosh tanh exp log log10 floor ceil fabs sqrt "
-         "pow fmod fmin fmax sincos hypot round trunc copysign").split()
+FORBIDDEN = {
+    "malloc",
+    "calloc",
+    "realloc",
+    "free",
+    "aligned_alloc",
+    "posix_memalign",
+    "alloca",
+    "printf",
+    "fprintf",
+    "sprintf",
+    "snprintf",
+    "puts",
+    "putchar",
+    "fputs",
+    "fwrite",
+    "exit",
+    "_exit",
+    "abort",
+    "atexit",
+    "assert",
+    "__assert_fail",
+    "__stack_chk_fail",
+    "longjmp",
+    "setjmp",
+    "time",
+    "clock",
+    "rand",
+    "getenv",
+}
+_LIBM = (
+    "sin cos tan asin acos atan atan2 sinh cosh tanh exp log log10 floor ceil fabs sqrt "
+    "pow fmod fmin fmax sincos hypot round trunc copysign"
+).split()
 ALLOWED_UNDEFINED = {f for n in _LIBM for f in (n, n + "f")} | {"memset", "memcpy", "memmove"}
 WRITABLE_NM_TYPES = set("BbDdGgSsCVv")  # .bss, .data, small data, common, weak objects
 
 
-
 def _compile(src: Path, obj: Path, flags: tuple[str, ...]) -> tuple[int, str]:
-    proc = subprocess.run(["gcc", *STRICT_CFLAGS, *flags, "-c", str(src), "-o", str(obj)],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        ["gcc", *STRICT_CFLAGS, *flags, "-c", str(src), "-o", str(obj)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     return proc.returncode, proc.stdout + proc.stderr
 
 
@@ -69,9 +100,13 @@ def other_process():
     PYTHONHASHSEED says otherwise), printing the sha256 of every file."""
     seed = "0" if os.environ.get("PYTHONHASHSEED", "random") != "0" else "12345"
     proc = subprocess.Popen(
-        [sys.executable, "-c", _DIGEST_SCRIPT, seed, *map(str, TEST_MODELS)], cwd=ROOT,
-        env=dict(os.environ, PYTHONHASHSEED=seed), stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True)
+        [sys.executable, "-c", _DIGEST_SCRIPT, seed, *map(str, TEST_MODELS)],
+        cwd=ROOT,
+        env=dict(os.environ, PYTHONHASHSEED=seed),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     yield proc
     if proc.poll() is None:
         proc.kill()
@@ -96,8 +131,10 @@ def compiled(tmp_path_factory, other_process) -> dict:
                     obj = c.with_suffix(f".{level}.o")
                     jobs.append(((p, s), level, c.name, c, obj, (f"-{level}",)))
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
-        futures = [(key, level, name, pool.submit(_compile, c, obj, flags))
-                   for key, level, name, c, obj, flags in jobs]
+        futures = [
+            (key, level, name, pool.submit(_compile, c, obj, flags))
+            for key, level, name, c, obj, flags in jobs
+        ]
         for key, level, name, fut in futures:
             out[key][level][name] = fut.result()
     return out
@@ -123,8 +160,10 @@ def test_strict_compile(compiled: dict, path: Path, scalar: str, level: str) -> 
     results = compiled[(path, scalar)][level]
     assert results, f"{model_id(path)}: no .c file generated"
     errors = [f"--- {name}:\n{log}" for name, (rc, log) in results.items() if rc or log.strip()]
-    assert not errors, (f"{model_id(path)} ({scalar}): gcc {' '.join(STRICT_CFLAGS)} -{level} "
-                        "-c failed or warned:\n" + "\n".join(errors))
+    assert not errors, (
+        f"{model_id(path)} ({scalar}): gcc {' '.join(STRICT_CFLAGS)} -{level} "
+        "-c failed or warned:\n" + "\n".join(errors)
+    )
 
 
 @pytest.mark.parametrize(("path", "scalar"), CASES)
@@ -134,8 +173,21 @@ def test_header_alone_c_and_cxx(compiled: dict, path: Path, scalar: str) -> None
     d, name = compiled[(path, scalar)]["dir"], built(path).spec.name
     header = d / f"{name}.h"
     run(["gcc", *STRICT_CFLAGS, "-x", "c", "-fsyntax-only", header])
-    run(["g++", "-std=c++11", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wshadow",
-         "-x", "c++", "-fsyntax-only", header])
+    run(
+        [
+            "g++",
+            "-std=c++11",
+            "-Wall",
+            "-Wextra",
+            "-Wpedantic",
+            "-Werror",
+            "-Wshadow",
+            "-x",
+            "c++",
+            "-fsyntax-only",
+            header,
+        ]
+    )
     text = header.read_text()
     assert 'extern "C" {' in text and "#ifdef __cplusplus" in text
 
@@ -143,7 +195,8 @@ def test_header_alone_c_and_cxx(compiled: dict, path: Path, scalar: str) -> None
 def _driver(name: str, has_controller: bool) -> str:
     """A C program calling every public function once (and checking a few results)."""
     P, r = name.upper(), f"{name}_real"
-    ctl = f"""
+    ctl = (
+        f"""
     {{
         {name}_controller c;
         int mode;
@@ -151,7 +204,10 @@ def _driver(name: str, has_controller: bool) -> str:
         mode = {name}_controller_step(&c, x, ({r})0, u);
         if (mode < {P}_MODE_SWINGUP || mode > {P}_MODE_FAULT) return 3;
         if ({name}_K[0] != {name}_K[0]) return 4;
-    }}""" if has_controller else ""
+    }}"""
+        if has_controller
+        else ""
+    )
     return f"""#include <math.h>
 #include "{name}.h"
 int main(void)
@@ -175,8 +231,9 @@ int main(void)
 
 
 @pytest.mark.parametrize(("path", "scalar"), CASES)
-def test_links_with_only_libm_and_runs(compiled: dict, path: Path, scalar: str,
-                                       tmp_path: Path) -> None:
+def test_links_with_only_libm_and_runs(
+    compiled: dict, path: Path, scalar: str, tmp_path: Path
+) -> None:
     objs = _objects(compiled, path, scalar)
     b = built(path)
     d = compiled[(path, scalar)]["dir"]
@@ -196,8 +253,9 @@ def test_no_heap_stdio_or_exit(compiled: dict, path: Path, scalar: str) -> None:
     undefined = {row[-1] for o in objs for row in _nm("-u", o) if len(row) >= 2} - defined
     assert not undefined & FORBIDDEN, f"{model_id(path)} ({scalar}): uses {undefined & FORBIDDEN}"
     unexpected = undefined - ALLOWED_UNDEFINED
-    assert not unexpected, (f"{model_id(path)} ({scalar}): undefined symbols beyond libm: "
-                            f"{sorted(unexpected)}")
+    assert not unexpected, (
+        f"{model_id(path)} ({scalar}): undefined symbols beyond libm: {sorted(unexpected)}"
+    )
 
 
 @pytest.mark.parametrize(("path", "scalar"), CASES)
@@ -210,8 +268,10 @@ def test_symbols_prefixed_and_no_mutable_state(compiled: dict, path: Path, scala
         bad = [n for n in globals_ if not n.startswith(prefix)]
         assert not bad, f"{model_id(path)} ({scalar}): {o.name}: unprefixed globals {bad}"
         writable = [(name, typ) for _, typ, name in rows if typ in WRITABLE_NM_TYPES]
-        assert not writable, (f"{model_id(path)} ({scalar}): {o.name}: writable data "
-                              f"(global mutable state) {writable}")
+        assert not writable, (
+            f"{model_id(path)} ({scalar}): {o.name}: writable data "
+            f"(global mutable state) {writable}"
+        )
 
 
 @pytest.mark.parametrize(("path", "scalar"), CASES)
@@ -219,19 +279,34 @@ def test_public_functions_defined(compiled: dict, path: Path, scalar: str) -> No
     """Every function of INTERFACES.md (and ``_outputs``) is defined."""
     b = built(path)
     p = b.spec.name
-    want = {f"{p}_{f}" for f in ("dynamics", "mass_matrix", "bias", "input_matrix", "jacobian",
-                                 "rk4_step", "energy", "outputs")}
+    want = {
+        f"{p}_{f}"
+        for f in (
+            "dynamics",
+            "mass_matrix",
+            "bias",
+            "input_matrix",
+            "jacobian",
+            "rk4_step",
+            "energy",
+            "outputs",
+        )
+    }
     if b.design is not None:
         want |= {f"{p}_K", f"{p}_controller_init", f"{p}_controller_step"}
-    have = {r[2] for o in _objects(compiled, path, scalar)
-            for r in _nm("--defined-only", "-g", o) if len(r) == 3}
+    have = {
+        r[2]
+        for o in _objects(compiled, path, scalar)
+        for r in _nm("--defined-only", "-g", o)
+        if len(r) == 3
+    }
     assert want <= have, f"{model_id(path)} ({scalar}): missing {sorted(want - have)}"
 
 
 # -- text ------------------------------------------------------------------------------------
 @pytest.mark.parametrize(("path", "scalar"), CASES)
 def test_generate_is_deterministic_in_process(path: Path, scalar: str) -> None:
-    from modelgen.render import generate
+    from modelgen.codegen.render import generate
 
     first = generated(path, scalar)
     again = generate(built(path), scalar=scalar)
@@ -247,7 +322,7 @@ def _digests(files: dict[str, str]) -> dict[str, str]:
 _DIGEST_SCRIPT = """
 import hashlib, json, sys
 from modelgen.pipeline import build
-from modelgen.render import generate
+from modelgen.codegen.render import generate
 out = {}
 for path in sys.argv[2:]:  # argv[1]: the hash seed, for the record
     b = build(path)
@@ -269,8 +344,10 @@ def test_generate_is_deterministic_across_processes(other_process: subprocess.Po
             mine = _digests(generated(p, s))
             theirs = other[f"{p}:{s}"]
             diff = sorted(n for n in set(mine) | set(theirs) if mine.get(n) != theirs.get(n))
-            assert not diff, (f"{model_id(p)} ({s}): {diff} differ between processes "
-                              f"(PYTHONHASHSEED={other_process.args[3]})")
+            assert not diff, (
+                f"{model_id(p)} ({s}): {diff} differ between processes "
+                f"(PYTHONHASHSEED={other_process.args[3]})"
+            )
 
 
 @pytest.mark.parametrize(("path", "scalar"), CASES)
@@ -281,15 +358,17 @@ def test_header_documents_states_inputs_and_sizes(path: Path, scalar: str) -> No
     text = generated(path, scalar)[f"{p}.h"]
     for i, s in enumerate(dm.states):
         assert re.search(rf"^ \*\s+x\[{i}\]\s+{re.escape(str(s))}\s", text, re.M), (
-            f"{model_id(path)}: header comment does not list state x[{i}] = {s}")
+            f"{model_id(path)}: header comment does not list state x[{i}] = {s}"
+        )
         assert re.search(rf"^#define {P}_X_{re.escape(str(s).upper())} {i}$", text, re.M), (
-            f"{model_id(path)}: no index macro {P}_X_{str(s).upper()} {i}")
+            f"{model_id(path)}: no index macro {P}_X_{str(s).upper()} {i}"
+        )
     for i, n in enumerate(b.spec.inputs):
         assert re.search(rf"^ \*\s+u\[{i}\]\s+{re.escape(n)}\s", text, re.M), (
-            f"{model_id(path)}: header comment does not list input u[{i}] = {n}")
+            f"{model_id(path)}: header comment does not list input u[{i}] = {n}"
+        )
         assert re.search(rf"^#define {P}_U_{re.escape(n.upper())} {i}$", text, re.M)
-    for macro, value in (("NX", dm.nx), ("NQ", dm.nq), ("NU", dm.nu),
-                         ("NY", len(dm.outputs))):
+    for macro, value in (("NX", dm.nx), ("NQ", dm.nq), ("NU", dm.nu), ("NY", len(dm.outputs))):
         assert re.search(rf"^#define {P}_{macro} {value}$", text, re.M), f"{P}_{macro}"
     assert f"typedef {P}_REAL {p}_real;" in text
     assert re.search(rf"^#define {P}_REAL {scalar}$", text, re.M)
@@ -301,16 +380,23 @@ def test_no_timestamps_or_local_paths(path: Path, scalar: str) -> None:
     for name, text in generated(path, scalar).items():
         for pat in DATE_PATTERNS:
             m = pat.search(text)
-            assert m is None, (f"{model_id(path)} ({scalar}): {name}: timestamp-like text "
-                               f"{m.group(0)!r}")
+            assert m is None, (
+                f"{model_id(path)} ({scalar}): {name}: timestamp-like text {m.group(0)!r}"
+            )
         for loc in local:
             assert loc not in text, f"{model_id(path)} ({scalar}): {name} contains {loc!r}"
 
 
 def test_date_patterns_catch_dates() -> None:
     """The patterns of the test above do find the usual date stamps."""
-    for stamp in ("2024-05-17", "17/05/2024", "Generated at 12:34:56", "May 17 2024",
-                  "17 May 2024", "__DATE__"):
+    for stamp in (
+        "2024-05-17",
+        "17/05/2024",
+        "Generated at 12:34:56",
+        "May 17 2024",
+        "17 May 2024",
+        "__DATE__",
+    ):
         assert any(p.search(stamp) for p in DATE_PATTERNS), stamp
     for fine in ("0.0285376*t0", "1/150", "x[0]  theta1", "sha256 769ab96beabcd136"):
         assert not any(p.search(fine) for p in DATE_PATTERNS), fine
@@ -319,15 +405,18 @@ def test_date_patterns_catch_dates() -> None:
 def test_long_assignments_are_wrapped_without_changing_a_token() -> None:
     """A printed sum longer than the line: broken before its operators, every line within
     LINE_LENGTH, the tokens unchanged; short lines, comments and directives untouched."""
-    from modelgen.render import LINE_LENGTH, _tidy
+    from modelgen.codegen.render import LINE_LENGTH, tidy
 
     terms = [f"{1000.0 + i}*x[{i % 4}]" for i in range(12)]
     line = "        const double s0 = " + " + ".join(terms) + " - 2.5*t0;"
     assert len(line) > LINE_LENGTH
-    wrapped = _tidy(line).rstrip("\n").split("\n")
+    wrapped = tidy(line).rstrip("\n").split("\n")
     assert len(wrapped) > 1 and all(len(w) <= LINE_LENGTH for w in wrapped)
     assert all(w.lstrip().startswith(("+ ", "- ")) for w in wrapped[1:])
     assert " ".join(" ".join(wrapped).split()) == " ".join(line.split())
-    for keep in ("    y = a + b;", "#define M_LONG " + " + ".join(terms),
-                 "    z = " + " + ".join(terms) + "; /* a comment */"):
-        assert _tidy(keep) == keep + "\n"
+    for keep in (
+        "    y = a + b;",
+        "#define M_LONG " + " + ".join(terms),
+        "    z = " + " + ".join(terms) + "; /* a comment */",
+    ):
+        assert tidy(keep) == keep + "\n"

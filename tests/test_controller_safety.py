@@ -19,8 +19,7 @@ import numpy as np
 import pytest
 from helpers_c import ROOT, SEED_MODELS, built, c_model, model_id
 
-from modelgen.controller import MODE_BALANCE, MODE_FAULT, MODE_SWINGUP, PyController
-from modelgen.laws import control_laws
+from modelgen.control.reference import MODE_BALANCE, MODE_FAULT, MODE_SWINGUP, PyController
 
 N_RANDOM = 150
 
@@ -38,7 +37,9 @@ def guarded_models() -> tuple[Path, ...]:
 
     tmp = Path(tempfile.mkdtemp(prefix="mg_safety_"))
     dcp = (ROOT / "tests" / "models" / "double_cartpole.yaml").read_text()
-    dcp = dcp.replace("name: double_cartpole", "name: dcp_pfl") + """  swingup:
+    dcp = (
+        dcp.replace("name: double_cartpole", "name: dcp_pfl")
+        + """  swingup:
     law: collocated_pfl_pd
     coordinate: x
     target: 0
@@ -47,19 +48,25 @@ def guarded_models() -> tuple[Path, ...]:
   switch:
     balance_when: abs(wrap(theta1)) + abs(wrap(theta2)) < 0.3
 """
+    )
     cp = (ROOT / "models" / "cartpole.yaml").read_text().replace("name: cartpole", "name: cp_div")
-    cp = cp[:cp.index("  swingup:")] + """  swingup:
+    cp = (
+        cp[: cp.index("  swingup:")]
+        + """  swingup:
     law: expression
     expression: {f: 0.1*sin(theta)/cos(theta) - 2*x}
   switch:
     balance_when: abs(wrap(theta)) < 0.5
 """
+    )
     return (_write(tmp, "dcp_pfl", dcp), _write(tmp, "cp_div", cp))
 
 
 def _models():
     return [pytest.param(p, id=model_id(p)) for p in SEED_MODELS] + [
-        pytest.param("dcp_pfl", id="dcp_pfl"), pytest.param("cp_div", id="cp_div")]
+        pytest.param("dcp_pfl", id="dcp_pfl"),
+        pytest.param("cp_div", id="cp_div"),
+    ]
 
 
 def _path(p) -> Path:
@@ -70,7 +77,7 @@ def _path(p) -> Path:
 
 def _laws(path: Path):
     b = built(path)
-    return control_laws(b.spec, b.derived, b.design)
+    return b.laws
 
 
 def hostile_states(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -81,10 +88,11 @@ def hostile_states(path: Path) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(zlib.crc32(path.stem.encode()))
     rows = [rng.uniform(-4, 4, size=(N_RANDOM, nx))]
     scale = 10.0 ** rng.uniform(-320, 308, size=(N_RANDOM, nx))
-    rows.append(rng.choice([-1.0, 1.0], size=(N_RANDOM, nx)) * scale)       # any magnitude
-    rows.append(rng.uniform(-1, 1, size=(N_RANDOM, nx)) * bound)             # within bounds
-    specials = np.array([np.nan, np.inf, -np.inf, 0.0, -0.0, 5e-324, -1e-310, 1e-30,
-                         1e300, -1e300, 3.4e38, 1e-45])
+    rows.append(rng.choice([-1.0, 1.0], size=(N_RANDOM, nx)) * scale)  # any magnitude
+    rows.append(rng.uniform(-1, 1, size=(N_RANDOM, nx)) * bound)  # within bounds
+    specials = np.array(
+        [np.nan, np.inf, -np.inf, 0.0, -0.0, 5e-324, -1e-310, 1e-30, 1e300, -1e300, 3.4e38, 1e-45]
+    )
     mixed = rng.uniform(-3, 3, size=(N_RANDOM, nx))
     pos = rng.integers(0, nx, size=N_RANDOM)
     mixed[np.arange(N_RANDOM), pos] = rng.choice(specials, size=N_RANDOM)
@@ -127,8 +135,9 @@ def test_double_agrees_with_python_and_is_safe(model) -> None:
         assert m_c == m_p, f"{what}: mode C {m_c}, Python {m_p}"
         _check_output(u_c, lo, hi, what + " (C)")
         _check_output(u_p, lo, hi, what + " (Python)")
-        np.testing.assert_allclose(u_c, u_p, rtol=1e-9, atol=1e-9 * (1 + np.abs(u_p).max()),
-                                   err_msg=what)
+        np.testing.assert_allclose(
+            u_c, u_p, rtol=1e-9, atol=1e-9 * (1 + np.abs(u_p).max()), err_msg=what
+        )
         if not np.all(np.abs(x) <= laws.x_bound):
             assert m_c == MODE_FAULT, what
         if m_c == MODE_FAULT:
@@ -144,8 +153,10 @@ def test_float_is_safe_and_faults_where_python_does(model) -> None:
     laws = _laws(path)
     py = PyController(b.derived, laws)
     cc = c_model(path, "float").controller()
-    lo, hi = (laws.u_min.astype(np.float32).astype(float),  # the float build's limits
-              laws.u_max.astype(np.float32).astype(float))
+    lo, hi = (
+        laws.u_min.astype(np.float32).astype(float),  # the float build's limits
+        laws.u_max.astype(np.float32).astype(float),
+    )
     xs, ts = hostile_states(path)
     with np.errstate(over="ignore"):
         xs = xs.astype(np.float32).astype(float)  # what the float build sees, exactly
@@ -196,7 +207,7 @@ def test_guards_are_found_in_the_laws() -> None:
     (d,) = _laws(cp).guards["swingup"]
     import sympy as sp
 
-    from modelgen.sym import symbol
+    from modelgen.model.sym import symbol
 
     assert sp.simplify(d.expr - sp.cos(symbol("theta"))) == 0 and not d.positive
     assert d.eps == pytest.approx(1e-6)  # 1e-6 of |cos(0)|, its value at upright
@@ -215,8 +226,11 @@ def test_vanishing_denominator_faults(scalar) -> None:
     py = PyController(b.derived, laws)
     cc = c_model(cp, scalar).controller()
     half_pi = np.float32(np.pi / 2) if scalar == "float" else np.pi / 2
-    for theta, want in ((float(half_pi), MODE_FAULT), (1.3, MODE_SWINGUP),
-                        (float(half_pi) + 0.01, MODE_SWINGUP)):
+    for theta, want in (
+        (float(half_pi), MODE_FAULT),
+        (1.3, MODE_SWINGUP),
+        (float(half_pi) + 0.01, MODE_SWINGUP),
+    ):
         x = np.array([0.0, 0.0, theta, 0.0])
         u_c, m_c = cc.step(x, 0.0)
         u_p, m_p = py.step(x, 0.0)
@@ -230,8 +244,9 @@ def test_vanishing_denominator_faults(scalar) -> None:
 
 
 def test_fault_gives_the_limit_nearest_zero_when_zero_is_outside(tmp_path) -> None:
-    text = (ROOT / "models" / "cartpole.yaml").read_text().replace("name: cartpole",
-                                                                  "name: cp_offset")
+    text = (
+        (ROOT / "models" / "cartpole.yaml").read_text().replace("name: cartpole", "name: cp_offset")
+    )
     text = text.replace("limits: {f: 5}", "limits: {f: [0.5, 5]}")
     path = _write(tmp_path, "cp_offset", text)
     cc = c_model(path, "double").controller()

@@ -1,4 +1,4 @@
-"""The generated C against the Python reference, through cffi (``modelgen.build.build_c``).
+"""The generated C against the Python reference, through cffi (``modelgen.codegen.build.build_c``).
 
 For every model of ``models/`` and ``tests/models/``, in double and in float:
 
@@ -34,8 +34,8 @@ import pytest
 import yaml
 from helpers_c import ALL_MODELS, SCALARS, built, c_model, model_id
 
-from modelgen.controller import MODE_BALANCE, MODE_NAMES, PyController
-from modelgen.laws import control_laws, periodic_coordinates
+from modelgen.control.laws import periodic_coordinates
+from modelgen.control.reference import MODE_BALANCE, MODE_NAMES, PyController
 
 N_SAMPLES = 1000
 TOL = {"double": 1e-12, "float": 1e-4}
@@ -47,8 +47,19 @@ DEFAULT_DT = 1e-3  # sample time of the lockstep runs for models without control
 OFFSET = 0.05  # initial offset of each coordinate from the balance equilibrium (rad or m)
 RK4_STABLE = 2.0  # |lambda| dt below this keeps RK4 (real-axis limit 2.785) well inside
 
-FUNCS = ("dynamics", "mass_matrix", "bias", "input_matrix", "jacobian_A", "jacobian_B",
-         "rk4_step", "energy", "outputs", "controller_u", "controller_mode")
+FUNCS = (
+    "dynamics",
+    "mass_matrix",
+    "bias",
+    "input_matrix",
+    "jacobian_A",
+    "jacobian_B",
+    "rk4_step",
+    "energy",
+    "outputs",
+    "controller_u",
+    "controller_mode",
+)
 
 
 # -- data ------------------------------------------------------------------------------------
@@ -57,7 +68,7 @@ class Samples:
     x: np.ndarray  # N x NX
     u: np.ndarray  # N x NU
     t: np.ndarray  # N
-    dt: float      # RK4 step
+    dt: float  # RK4 step
 
 
 def _f32(a):
@@ -112,7 +123,7 @@ def py_controller(path: Path) -> PyController | None:
     b = built(path)
     if b.design is None:
         return None
-    return PyController(b.derived, control_laws(b.spec, b.derived, b.design))
+    return PyController(b.derived, b.laws)
 
 
 def _evaluate(path: Path, xs, us, ts, dt, fns) -> dict[str, np.ndarray]:
@@ -143,8 +154,11 @@ class _Reference:
     def __init__(self, path: Path) -> None:
         num = built(path).numeric
         self.dynamics, self.mass_matrix, self.bias = num.dynamics, num.mass_matrix, num.bias
-        self.input_matrix, self.jacobian, self.rk4_step = (num.input_matrix, num.jacobian,
-                                                           num.rk4_step)
+        self.input_matrix, self.jacobian, self.rk4_step = (
+            num.input_matrix,
+            num.jacobian,
+            num.rk4_step,
+        )
         self.energy, self.outputs = num.energy, num.outputs
         self.controller = py_controller(path)
 
@@ -180,8 +194,7 @@ def finite_difference_jacobian(path: Path, x, u) -> tuple[np.ndarray, np.ndarray
             h = FD_STEP * max(1.0, abs(v[j]))
             e = np.zeros(len(v))
             e[j] = h
-            plus, minus = ((f(x + e, u), f(x - e, u)) if wrt == "x" else
-                           (f(x, u + e), f(x, u - e)))
+            plus, minus = (f(x + e, u), f(x - e, u)) if wrt == "x" else (f(x, u + e), f(x, u - e))
             J.append((plus - minus) / (2 * h))
         cols.append(np.array(J).T.reshape(len(x), len(v)))
     return cols[0], cols[1]
@@ -196,8 +209,9 @@ def mismatches(got, want, tol: float) -> np.ndarray:
     return ~ok
 
 
-def assert_close(model: str, func: str, got, want, tol: float, what: str = "sample",
-                 detail=None) -> None:
+def assert_close(
+    model: str, func: str, got, want, tol: float, what: str = "sample", detail=None
+) -> None:
     """Fail with the first failing sample and element (and how many fail) when not close."""
     got, want = np.asarray(got, float), np.asarray(want, float)
     assert got.shape == want.shape, f"{model}: {func}: shape {got.shape} != {want.shape}"
@@ -215,7 +229,8 @@ def assert_close(model: str, func: str, got, want, tol: float, what: str = "samp
         f"{model}: {func}: {what} {k}, element {elem if elem else '(scalar)'}: "
         f"C = {float(g)!r}, reference = {float(w)!r}, |diff| = {abs(g - w):.3e} > "
         f"{tol:g} * (1 + |ref|); {n_bad} of {len(got)} {what}s fail, worst "
-        f"|diff| / (1 + |ref|) = {ratio:.3e}{extra}")
+        f"|diff| / (1 + |ref|) = {ratio:.3e}{extra}"
+    )
 
 
 def _sample_detail(path: Path):
@@ -223,12 +238,17 @@ def _sample_detail(path: Path):
 
     def detail(k: int) -> str:
         return f"x = {s.x[k].tolist()}, u = {s.u[k].tolist()}, t = {float(s.t[k])!r}"
+
     return detail
 
 
 # -- one-step checks -------------------------------------------------------------------------
-CASES = [pytest.param(p, s, f, id=f"{model_id(p)}-{s}-{f}")
-         for p in ALL_MODELS for s in SCALARS for f in FUNCS]
+CASES = [
+    pytest.param(p, s, f, id=f"{model_id(p)}-{s}-{f}")
+    for p in ALL_MODELS
+    for s in SCALARS
+    for f in FUNCS
+]
 
 
 @pytest.mark.parametrize(("path", "scalar", "func"), CASES)
@@ -241,13 +261,16 @@ def test_one_step(path: Path, scalar: str, func: str) -> None:
         bad = np.flatnonzero(got != want)
         if bad.size:
             k = int(bad[0])
-            pytest.fail(f"{model_id(path)}: controller mode ({scalar}): sample {k}: "
-                        f"C {MODE_NAMES.get(int(got[k]))}, reference "
-                        f"{MODE_NAMES.get(int(want[k]))}; {bad.size} of {len(got)} differ; "
-                        f"{_sample_detail(path)(k)}")
+            pytest.fail(
+                f"{model_id(path)}: controller mode ({scalar}): sample {k}: "
+                f"C {MODE_NAMES.get(int(got[k]))}, reference "
+                f"{MODE_NAMES.get(int(want[k]))}; {bad.size} of {len(got)} differ; "
+                f"{_sample_detail(path)(k)}"
+            )
         return
-    assert_close(model_id(path), f"{func} ({scalar})", got, want, TOL[scalar],
-                 detail=_sample_detail(path))
+    assert_close(
+        model_id(path), f"{func} ({scalar})", got, want, TOL[scalar], detail=_sample_detail(path)
+    )
 
 
 @pytest.mark.parametrize("path", ALL_MODELS, ids=model_id)
@@ -269,10 +292,22 @@ def test_jacobian_against_finite_differences(path: Path) -> None:
     fd = [finite_difference_jacobian(path, x, u) for x, u in zip(s.x, s.u, strict=True)]
     got = c_results(path, "double")
     detail = _sample_detail(path)
-    assert_close(model_id(path), "jacobian_A vs finite differences", got["jacobian_A"],
-                 np.array([a for a, _ in fd]), FD_TOL, detail=detail)
-    assert_close(model_id(path), "jacobian_B vs finite differences", got["jacobian_B"],
-                 np.array([b for _, b in fd]), FD_TOL, detail=detail)
+    assert_close(
+        model_id(path),
+        "jacobian_A vs finite differences",
+        got["jacobian_A"],
+        np.array([a for a, _ in fd]),
+        FD_TOL,
+        detail=detail,
+    )
+    assert_close(
+        model_id(path),
+        "jacobian_B vs finite differences",
+        got["jacobian_B"],
+        np.array([b for _, b in fd]),
+        FD_TOL,
+        detail=detail,
+    )
 
 
 # -- special states --------------------------------------------------------------------------
@@ -280,15 +315,25 @@ def special_states(path: Path) -> list[tuple[str, np.ndarray]]:
     """The origin and every equilibrium of the model file (full state vectors)."""
     b = built(path)
     return [("origin", np.zeros(b.derived.nx))] + [
-        (name, np.asarray(x, dtype=float)) for name, x in sorted(b.analysis.equilibria.items())]
+        (name, np.asarray(x, dtype=float)) for name, x in sorted(b.analysis.equilibria.items())
+    ]
 
 
 # (model file stem, function) -> reason: a known modelgen bug, xfail(strict) until fixed
 SPECIAL_XFAIL: dict[tuple[str, str], str] = {}
 SPECIAL_CASES = [
-    pytest.param(p, f, id=f"{model_id(p)}-{f}", marks=[pytest.mark.xfail(
-        strict=True, reason=SPECIAL_XFAIL[(p.stem, f)])] if (p.stem, f) in SPECIAL_XFAIL else [])
-    for p in ALL_MODELS for f in FUNCS if not f.startswith("controller")]
+    pytest.param(
+        p,
+        f,
+        id=f"{model_id(p)}-{f}",
+        marks=[pytest.mark.xfail(strict=True, reason=SPECIAL_XFAIL[(p.stem, f)])]
+        if (p.stem, f) in SPECIAL_XFAIL
+        else [],
+    )
+    for p in ALL_MODELS
+    for f in FUNCS
+    if not f.startswith("controller")
+]
 
 
 @functools.cache
@@ -313,9 +358,17 @@ def test_special_states(path: Path, func: str) -> None:
         for label, v in (("C", got[k]), ("reference", want[k])):
             assert np.all(np.isfinite(v)), (
                 f"{model_id(path)}: {func} at {name} (x = {xs[k].tolist()}): {label} gives "
-                f"non-finite {np.asarray(v).tolist()}")
-    assert_close(model_id(path), func, got, want, TOL["double"], what="special state",
-                 detail=lambda k: f"{names[k]}, x = {xs[k].tolist()}")
+                f"non-finite {np.asarray(v).tolist()}"
+            )
+    assert_close(
+        model_id(path),
+        func,
+        got,
+        want,
+        TOL["double"],
+        what="special state",
+        detail=lambda k: f"{names[k]}, x = {xs[k].tolist()}",
+    )
 
 
 # -- closed loop in lockstep -----------------------------------------------------------------
@@ -353,8 +406,11 @@ def _has_swingup(path: Path) -> bool:
 
 LOCKSTEP_CASES = [pytest.param(p, "upright", id=f"{model_id(p)}-upright") for p in ALL_MODELS]
 # from down only where the model file has a swing-up law (read cheaply at collection)
-LOCKSTEP_CASES += [pytest.param(p, "down", id=f"{model_id(p)}-down") for p in ALL_MODELS
-                   if "swingup" in (yaml.safe_load(p.read_text()).get("control") or {})]
+LOCKSTEP_CASES += [
+    pytest.param(p, "down", id=f"{model_id(p)}-down")
+    for p in ALL_MODELS
+    if "swingup" in (yaml.safe_load(p.read_text()).get("control") or {})
+]
 
 
 @pytest.mark.parametrize(("path", "start"), LOCKSTEP_CASES)
@@ -377,23 +433,29 @@ def test_closed_loop_lockstep(path: Path, start: str) -> None:
         u_c, m_c = cc.step(x_c, t)
         u_p, m_p = pc.step(x_p, t)
         if m_c != m_p:
-            pytest.fail(f"{model}: lockstep from {start}: step {k} (t = {t:.6g} s): mode C "
-                        f"{MODE_NAMES[m_c]}, Python {MODE_NAMES[m_p]}; x_C = {x_c.tolist()}")
+            pytest.fail(
+                f"{model}: lockstep from {start}: step {k} (t = {t:.6g} s): mode C "
+                f"{MODE_NAMES[m_c]}, Python {MODE_NAMES[m_p]}; x_C = {x_c.tolist()}"
+            )
         modes.append(m_c)
         bad = mismatches(u_c, u_p, LOCKSTEP_TOL)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            pytest.fail(f"{model}: lockstep from {start}: step {k} (t = {t:.6g} s): input "
-                        f"{i}: C {u_c[i]!r}, Python {u_p[i]!r}")
+            pytest.fail(
+                f"{model}: lockstep from {start}: step {k} (t = {t:.6g} s): input "
+                f"{i}: C {u_c[i]!r}, Python {u_p[i]!r}"
+            )
         for _ in range(nsub):
             x_c = cm.rk4_step(x_c, u_c, dt / nsub)
             x_p = num.rk4_step(x_p, u_p, dt / nsub)
         bad = mismatches(x_c, x_p, LOCKSTEP_TOL)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            pytest.fail(f"{model}: lockstep from {start}: step {k} (t = {t + dt:.6g} s): "
-                        f"state {i}: C {x_c[i]!r}, Python {x_p[i]!r}, |diff| = "
-                        f"{abs(x_c[i] - x_p[i]):.3e} > {LOCKSTEP_TOL:g} * (1 + |Python|)")
+            pytest.fail(
+                f"{model}: lockstep from {start}: step {k} (t = {t + dt:.6g} s): "
+                f"state {i}: C {x_c[i]!r}, Python {x_p[i]!r}, |diff| = "
+                f"{abs(x_c[i] - x_p[i]):.3e} > {LOCKSTEP_TOL:g} * (1 + |Python|)"
+            )
     # the run was meaningful: finite throughout, and near upright the balance law ran
     assert np.all(np.isfinite(x_p)), f"{model}: lockstep from {start}: state left the reals"
     if start == "upright":

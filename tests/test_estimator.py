@@ -14,9 +14,9 @@ import helpers_c
 import numpy as np
 import pytest
 
-from modelgen.build import build_c
-from modelgen.errors import ModelError
-from modelgen.estimator import (
+from modelgen.codegen.build import build_c
+from modelgen.codegen.render import generate
+from modelgen.control.estimator import (
     ANGLE_STD,
     COUNTS_PER_REV,
     LINEAR_STD,
@@ -24,13 +24,12 @@ from modelgen.estimator import (
     STATUS_REJECTED,
     STATUS_RESET,
     PyEstimator,
-    estimator_design,
 )
-from modelgen.laws import periodic_coordinates
-from modelgen.load import load_text
-from modelgen.render import generate
-from modelgen.simulate import initial_state, simulate
-from modelgen.spec import Adapt
+from modelgen.control.laws import periodic_coordinates
+from modelgen.errors import ModelError
+from modelgen.model.load import load_text
+from modelgen.model.spec import Adapt
+from modelgen.sim.simulate import initial_state, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("cartpole", "furuta", "pendubot")
@@ -51,8 +50,12 @@ def measurements(model: str):
         b = built(model)
         run = simulate(b, initial_state(b), DURATION[model], plant="c")
         per = periodic_coordinates(b.derived)
-        step = np.array([2 * math.pi / COUNTS_PER_REV * (1 if y in per else PULLEY_RADIUS)
-                         for y in b.derived.outputs])
+        step = np.array(
+            [
+                2 * math.pi / COUNTS_PER_REV * (1 if y in per else PULLEY_RADIUS)
+                for y in b.derived.outputs
+            ]
+        )
         y = np.array([b.numeric.outputs(x) for x in run.x])
         y = (np.floor(y / step) + 0.5) * step
         u_prev = np.vstack([np.zeros((1, b.derived.nu)), run.u[:-1]])
@@ -92,14 +95,19 @@ def test_generated_filter_equals_the_reference(model: str, scalar: str, rel: flo
     """
     b = built(model)
     run, y, u_prev = measurements(model)
-    ce, pe = build_c(b, scalar).estimator(), PyEstimator(b)
+    ce, pe = build_c(b, scalar).estimator(), PyEstimator(b.numeric, b.estimator)
     ce.init(x_start(model))
     pe.init(x_start(model))
     for k in _lockstep(ce, pe, y, u_prev, rel):
         if scalar == "double":
             Pc, Pp = ce.P, pe.P
-            np.testing.assert_allclose(Pc, Pp, rtol=1e-8, atol=1e-12 * np.max(np.abs(Pp)),
-                                       err_msg=f"covariance at step {k}")
+            np.testing.assert_allclose(
+                Pc,
+                Pp,
+                rtol=1e-8,
+                atol=1e-12 * np.max(np.abs(Pp)),
+                err_msg=f"covariance at step {k}",
+            )
 
 
 def test_input_noise_enters_the_covariance_through_bd(tmp_path: Path) -> None:
@@ -112,13 +120,14 @@ def test_input_noise_enters_the_covariance_through_bd(tmp_path: Path) -> None:
     path = tmp_path / "pendubot.yaml"
     path.write_text(text.replace(old, old + "    input_noise: {tau: 0.01}\n"))
     b = helpers_c.built(path)
-    d = estimator_design(b)
+    d = b.estimator
     Bd = b.analysis.discrete.Bd
-    np.testing.assert_allclose(d.Qd, np.diag(d.process ** 2 * d.dt) + 1e-4 * Bd @ Bd.T,
-                               rtol=1e-12, atol=1e-24)
+    np.testing.assert_allclose(
+        d.Qd, np.diag(d.process**2 * d.dt) + 1e-4 * Bd @ Bd.T, rtol=1e-12, atol=1e-24
+    )
     assert d.Qd[3, 3] > 10 * d.qd[3]  # the elbow velocity's kick dominates its variance
     run, y, u_prev = measurements("pendubot")
-    ce, pe = build_c(b, "double").estimator(), PyEstimator(b)
+    ce, pe = build_c(b, "double").estimator(), PyEstimator(b.numeric, b.estimator)
     ce.init(x_start("pendubot"))
     pe.init(x_start("pendubot"))
     for k in range(len(run.t)):
@@ -127,7 +136,7 @@ def test_input_noise_enters_the_covariance_through_bd(tmp_path: Path) -> None:
         np.testing.assert_allclose(xc, xp, rtol=1e-10, atol=1e-10, err_msg=f"step {k}")
         np.testing.assert_allclose(ce.P, pe.P, rtol=1e-8, atol=1e-12 * np.max(np.abs(pe.P)))
     # and it changes the filter: without it the estimate differs
-    plain = PyEstimator(built("pendubot"))
+    plain = PyEstimator(built("pendubot").numeric, built("pendubot").estimator)
     plain.init(x_start("pendubot"))
     for k in range(len(run.t)):
         xq, _ = plain.step(y[k], u_prev[k])
@@ -181,7 +190,7 @@ def test_covariance_gone_bad_resets(model: str) -> None:
     """A corrupted covariance (NaN, or a huge estimate the model cannot integrate) gives a
     RESET: the estimate before the step, finite, and the initial covariance."""
     b = built(model)
-    d = estimator_design(b)
+    d = b.estimator
     cm = build_c(b, "float")
     ce = cm.estimator()
     ce.init(x_start(model))
@@ -199,7 +208,7 @@ def test_covariance_gone_bad_resets(model: str) -> None:
     assert status & STATUS_RESET and np.all(np.isfinite(x))
     x, status = ce.step(y0, u0)  # and it goes on from there
     assert np.all(np.isfinite(x))
-    pe = PyEstimator(b)
+    pe = PyEstimator(b.numeric, b.estimator)
     pe.init(x_start(model))
     pe.step(y0, u0)
     pe.x[:] = 1e30
@@ -216,12 +225,12 @@ def test_init_replaces_non_finite_entries() -> None:
 
 def test_defaults_and_files() -> None:
     """Documented defaults; emitted beside the other files with the prefix, in both types."""
-    d = estimator_design(built("cartpole"))
+    d = built("cartpole").estimator
     assert d.measurement[0] == pytest.approx(LINEAR_STD)  # x, through the pulley
     assert d.measurement[1] == pytest.approx(ANGLE_STD)  # theta
     assert ANGLE_STD == pytest.approx(2 * math.pi / 8192 / math.sqrt(12))
-    assert estimator_design(built("furuta")).substeps == 3  # motor pole -939 1/s at 150 Hz
-    assert estimator_design(built("pendubot")).substeps == 1
+    assert built("furuta").estimator.substeps == 3  # motor pole -939 1/s at 150 Hz
+    assert built("pendubot").estimator.substeps == 1
     for scalar in ("double", "float"):
         files = generate(built("furuta"), scalar)
         text = files["furuta_estimator.c"]
@@ -245,9 +254,11 @@ control:
 
 
 def test_estimator_key_sets_the_noise_levels() -> None:
-    spec = load_text(BASE + "  estimator:\n    process_noise: {th_dot: 0.3}\n"
-                     "    measurement_noise: 0.001\n    initial_std: [0.5, 2]\n    substeps: 4\n"
-                     "    input_noise: {u: 0.1}\n    latency: 0.02\n")
+    spec = load_text(
+        BASE + "  estimator:\n    process_noise: {th_dot: 0.3}\n"
+        "    measurement_noise: 0.001\n    initial_std: [0.5, 2]\n    substeps: 4\n"
+        "    input_noise: {u: 0.1}\n    latency: 0.02\n"
+    )
     est = spec.control.estimator
     assert est.process_noise == {"th_dot": 0.3}
     assert est.measurement_noise == {0: 0.001}
@@ -257,35 +268,38 @@ def test_estimator_key_sets_the_noise_levels() -> None:
     assert est.latency == 0.02
 
 
-@pytest.mark.parametrize("tail, key", [
-    ("  estimator:\n    process_noise: {nope: 1}\n", "control.estimator.process_noise.nope"),
-    ("  estimator:\n    process_noise: {th: -1}\n", "control.estimator.process_noise.th"),
-    ("  estimator:\n    measurement_noise: [1, 2]\n", "control.estimator.measurement_noise"),
-    ("  estimator:\n    initial_std: [1]\n", "control.estimator.initial_std"),
-    ("  estimator:\n    substeps: 0\n", "control.estimator.substeps"),
-    ("  estimator:\n    gain: 3\n", "control.estimator.gain"),
-    ("  estimator:\n    input_noise: {th: 1}\n", "control.estimator.input_noise.th"),
-    ("  estimator:\n    input_noise: {u: 0}\n", "control.estimator.input_noise.u"),
-    ("  estimator:\n    latency: 0.015\n", "control.estimator.latency"),
-    ("  estimator:\n    process_noise: {th: 1e7}\n", "control.estimator.process_noise.th"),
-    ("  estimator:\n    initial_std: [1, 1e300]\n", "control.estimator.initial_std.1"),
-    ("  estimator:\n    latency: -0.01\n", "control.estimator.latency"),
-    ("  estimator:\n    latency: 0.65\n", "control.estimator.latency"),
-    ("  estimator:\n    adapt: {window: 0.001}\n", "control.estimator.adapt.window"),
-    ("  estimator:\n    adapt: {window: 4000}\n", "control.estimator.adapt.window"),
-    ("  estimator:\n    adapt: {rate: 0}\n", "control.estimator.adapt.rate"),
-    ("  estimator:\n    adapt: {rate: 101}\n", "control.estimator.adapt.rate"),
-    ("  estimator:\n    adapt: {max_ratio: 0.5}\n", "control.estimator.adapt.max_ratio"),
-    ("  estimator:\n    adapt: {max_ratio: 1e10}\n", "control.estimator.adapt.max_ratio"),
-    ("  estimator:\n    adapt: {speed: 1}\n", "control.estimator.adapt.speed"),
-    ("  estimator:\n    adapt: 3\n", "control.estimator.adapt"),
-    ("  estimator:\n    adapt: null\n", "control.estimator.adapt"),
-    ("  estimator:\n    encoder_counts: 2\n", "control.estimator.encoder_counts"),
-    ("  estimator:\n    encoder_counts: 4096.5\n", "control.estimator.encoder_counts"),
-    ("  estimator:\n    encoder_counts: 4294967296\n", "control.estimator.encoder_counts"),
-    ("  estimator:\n    pulley_radius: 0\n", "control.estimator.pulley_radius"),
-    ("  estimator:\n    pulley_radius: 100\n", "control.estimator.pulley_radius"),
-])
+@pytest.mark.parametrize(
+    "tail, key",
+    [
+        ("  estimator:\n    process_noise: {nope: 1}\n", "control.estimator.process_noise.nope"),
+        ("  estimator:\n    process_noise: {th: -1}\n", "control.estimator.process_noise.th"),
+        ("  estimator:\n    measurement_noise: [1, 2]\n", "control.estimator.measurement_noise"),
+        ("  estimator:\n    initial_std: [1]\n", "control.estimator.initial_std"),
+        ("  estimator:\n    substeps: 0\n", "control.estimator.substeps"),
+        ("  estimator:\n    gain: 3\n", "control.estimator.gain"),
+        ("  estimator:\n    input_noise: {th: 1}\n", "control.estimator.input_noise.th"),
+        ("  estimator:\n    input_noise: {u: 0}\n", "control.estimator.input_noise.u"),
+        ("  estimator:\n    latency: 0.015\n", "control.estimator.latency"),
+        ("  estimator:\n    process_noise: {th: 1e7}\n", "control.estimator.process_noise.th"),
+        ("  estimator:\n    initial_std: [1, 1e300]\n", "control.estimator.initial_std.1"),
+        ("  estimator:\n    latency: -0.01\n", "control.estimator.latency"),
+        ("  estimator:\n    latency: 0.65\n", "control.estimator.latency"),
+        ("  estimator:\n    adapt: {window: 0.001}\n", "control.estimator.adapt.window"),
+        ("  estimator:\n    adapt: {window: 4000}\n", "control.estimator.adapt.window"),
+        ("  estimator:\n    adapt: {rate: 0}\n", "control.estimator.adapt.rate"),
+        ("  estimator:\n    adapt: {rate: 101}\n", "control.estimator.adapt.rate"),
+        ("  estimator:\n    adapt: {max_ratio: 0.5}\n", "control.estimator.adapt.max_ratio"),
+        ("  estimator:\n    adapt: {max_ratio: 1e10}\n", "control.estimator.adapt.max_ratio"),
+        ("  estimator:\n    adapt: {speed: 1}\n", "control.estimator.adapt.speed"),
+        ("  estimator:\n    adapt: 3\n", "control.estimator.adapt"),
+        ("  estimator:\n    adapt: null\n", "control.estimator.adapt"),
+        ("  estimator:\n    encoder_counts: 2\n", "control.estimator.encoder_counts"),
+        ("  estimator:\n    encoder_counts: 4096.5\n", "control.estimator.encoder_counts"),
+        ("  estimator:\n    encoder_counts: 4294967296\n", "control.estimator.encoder_counts"),
+        ("  estimator:\n    pulley_radius: 0\n", "control.estimator.pulley_radius"),
+        ("  estimator:\n    pulley_radius: 100\n", "control.estimator.pulley_radius"),
+    ],
+)
 def test_bad_estimator_key(tail: str, key: str) -> None:
     with pytest.raises(ModelError) as exc:
         load_text(BASE + tail, "m.yaml")
@@ -298,11 +312,12 @@ def test_input_noise_whose_variance_overflows_is_refused(tmp_path: Path) -> None
     from modelgen.pipeline import build
 
     text = BASE.replace("m: 1.0", "m: 1e-20") + (
-        "  estimator:\n    input_noise: {u: 1}\nequilibria:\n  down: {th: 0}\n")
+        "  estimator:\n    input_noise: {u: 1}\nequilibria:\n  down: {th: 0}\n"
+    )
     path = tmp_path / "m.yaml"
     path.write_text(text)
     with pytest.raises(ModelError) as exc:
-        estimator_design(build(path))
+        build(path)
     assert ": control.estimator.input_noise: " in str(exc.value)
 
 
@@ -318,7 +333,7 @@ def test_latency_prediction_equals_the_reference(model: str) -> None:
     """``<name>_estimator_predict`` against ``PyEstimator.predict`` (and both against RK4 by
     hand for one case), over 0..4 ticks of random command history, and the history push."""
     b = built(model)
-    ce, pe = build_c(b).estimator(), PyEstimator(b)
+    ce, pe = build_c(b).estimator(), PyEstimator(b.numeric, b.estimator)
     d, num = pe.design, b.numeric
     rng = np.random.default_rng(3)
     x_eq = np.asarray(b.design.x_eq, dtype=float)
@@ -347,8 +362,7 @@ def test_latency_prediction_equals_the_reference(model: str) -> None:
     bad[2] = np.inf
     zero = hist.copy()
     zero[1] = 0.0
-    np.testing.assert_allclose(ce.predict(xhat, bad)[0], ce.predict(xhat, zero)[0], rtol=0,
-                               atol=0)
+    np.testing.assert_allclose(ce.predict(xhat, bad)[0], ce.predict(xhat, zero)[0], rtol=0, atol=0)
     np.testing.assert_array_equal(pe.predict(xhat, bad)[0], pe.predict(xhat, zero)[0])
     # a prediction that overflows gives the estimate back, flagged
     huge = x_eq + 1e300
@@ -379,11 +393,11 @@ def test_adaptive_filter_equals_the_reference(tmp_path: Path, scalar: str, rel: 
     third tick, where the gain of the initial covariance (about 1/dt on the velocities) carries
     float's rounding of y - y(x) into them."""
     b = _adaptive(tmp_path)
-    d = estimator_design(b)
+    d = b.estimator
     assert d.adapt is not None and d.beta == pytest.approx(0.001 / 0.5)
     run, y, u_prev = measurements("pendubot")
     y = y + 20 * ANGLE_STD * np.random.default_rng(5).standard_normal(y.shape)
-    ce, pe = build_c(b, scalar).estimator(), PyEstimator(b)
+    ce, pe = build_c(b, scalar).estimator(), PyEstimator(b.numeric, b.estimator)
     ce.init(x_start("pendubot"))
     pe.init(x_start("pendubot"))
     for k in _lockstep(ce, pe, y, u_prev, rel):
@@ -401,11 +415,11 @@ def test_adaptation_follows_white_noise_and_returns_when_the_filter_lags(tmp_pat
     outputs, from an estimate 0.02 rad off, with R started at its largest: the filter lags,
     its innovations persist, and R comes back down to within 10 times the design's."""
     b = _adaptive(tmp_path, "{rate: 1000}")
-    d = estimator_design(b)
+    d = b.estimator
     fixed = build_c(built("pendubot"), "double").estimator()
     ce = build_c(b, "double").estimator()
     x0 = np.zeros(b.derived.nx)
-    x0[b.numeric.iq] = initial_state(b)[b.numeric.iq]   # hanging at rest, outputs constant
+    x0[b.numeric.iq] = initial_state(b)[b.numeric.iq]  # hanging at rest, outputs constant
     y0 = b.numeric.outputs(x0)
     rng = np.random.default_rng(7)
     ce.init(x0)
@@ -440,12 +454,11 @@ def test_adapt_key() -> None:
     assert got == Adapt(window=0.2, rate=5.0, max_ratio=100.0)
 
 
-
 def test_encoder_keys_set_the_quantisation_everywhere(tmp_path: Path) -> None:
     """``encoder_counts`` and ``pulley_radius``: the default measurement noise is their
     quantisation, and the counts the firmware glue and the robustness sweep read are theirs."""
-    from modelgen.estimator import counts_per_unit, encoders
-    from modelgen.firmware import glue_header
+    from modelgen.control.estimator import counts_per_unit, encoders
+    from modelgen.firmware.run import glue_header
 
     text = (ROOT / "models" / "cartpole.yaml").read_text()
     old = "    adapt: true\n"
@@ -453,10 +466,12 @@ def test_encoder_keys_set_the_quantisation_everywhere(tmp_path: Path) -> None:
     path = tmp_path / "cartpole.yaml"
     path.write_text(text.replace(old, old + "    encoder_counts: 65536\n    pulley_radius: 0.02\n"))
     b, plain = helpers_c.built(path), built("cartpole")
-    assert encoders(b) == (65536, 0.02) and encoders(plain) == (8192, 0.01)
-    d, d0 = estimator_design(b), estimator_design(plain)
-    assert d.measurement[1] == pytest.approx(d0.measurement[1] / 8)            # theta
-    assert d.measurement[0] == pytest.approx(d0.measurement[0] * 2 / 8)        # x, pulley
-    np.testing.assert_allclose(counts_per_unit(b), counts_per_unit(plain) * [4, 8])
+    assert encoders(b.spec) == (65536, 0.02) and encoders(plain.spec) == (8192, 0.01)
+    d, d0 = b.estimator, plain.estimator
+    assert d.measurement[1] == pytest.approx(d0.measurement[1] / 8)  # theta
+    assert d.measurement[0] == pytest.approx(d0.measurement[0] * 2 / 8)  # x, pulley
+    np.testing.assert_allclose(
+        counts_per_unit(b.spec, b.derived), counts_per_unit(plain.spec, plain.derived) * [4, 8]
+    )
     glue = glue_header(b, np.zeros(b.derived.nx), 10)
     assert "65536 counts/rev" in glue and "0.02 m" in glue

@@ -1,4 +1,4 @@
-"""Tests of the safe expression reader :mod:`modelgen.expr`."""
+"""Tests of the safe expression reader :mod:`modelgen.model.expr`."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ import sympy as sp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from modelgen import sym
 from modelgen.errors import ModelError
-from modelgen.expr import parse_expression, parse_number
+from modelgen.model import sym
+from modelgen.model.expr import parse_expression, parse_number
 
 DECLARED = [
     "x", "theta1", "theta2", "theta1_dot", "tau", "t", "m", "g", "l",
@@ -364,7 +364,8 @@ def test_python_keywords_as_declared_names():
     got = parse("2*lambda + None*True - is_x", names={**names, "is_x": sym.symbol("is_x")})
     assert got == 2 * kw["lambda"] + kw["None"] * kw["True"] - sym.symbol("is_x")
     assert parse("lambda > 1 and not None < 0", condition=True, names=names) == sp.And(
-        kw["lambda"] > 1, sp.Not(kw["None"] < 0))
+        kw["lambda"] > 1, sp.Not(kw["None"] < 0)
+    )
     # undeclared, a keyword is still refused, and the message names it as written
     err = refused("2*lambda")
     assert "lambda" in err.message

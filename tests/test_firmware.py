@@ -20,10 +20,10 @@ import pytest
 import yaml
 from helpers_c import require_arm, require_gcc
 
-from modelgen import stackusage
-from modelgen import toolchain as tc
 from modelgen.cli import FIRMWARE_DURATION, main, make_parser
-from modelgen.firmware import GENERATED, csv_columns, glue_header, replay_on_host, run_firmware
+from modelgen.firmware import stackusage
+from modelgen.firmware import toolchain as tc
+from modelgen.firmware.run import GENERATED, csv_columns, glue_header, replay_on_host, run_firmware
 from modelgen.pipeline import build
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,8 +32,9 @@ ROOT = Path(__file__).resolve().parents[1]
 DURATION = {"cartpole": 7.5, "furuta": 6.5, "pendubot": 5.0}
 HEAP = {"malloc", "free", "calloc", "realloc", "_malloc_r", "_free_r", "_sbrk"}
 #: the shipped models with a swing-up: the ones a run from the default x0 (down) can settle
-SWINGUP_MODELS = sorted(p.stem for p in helpers_c.SEED_MODELS
-                        if "swingup" in yaml.safe_load(p.read_text())["control"])
+SWINGUP_MODELS = sorted(
+    p.stem for p in helpers_c.SEED_MODELS if "swingup" in yaml.safe_load(p.read_text())["control"]
+)
 
 
 _RUNS: dict = {}
@@ -48,12 +49,14 @@ def built(model: str):
 def runs(tmp_path_factory: pytest.TempPathFactory):
     """Swing-up runs from rest at the down equilibrium (encoder feedback only, float), built
     and run once per (model, target)."""
+
     def get(model: str, target: str):
         (require_gcc if target == "host" else require_arm)()
         if (model, target) not in _RUNS:
             out = tmp_path_factory.mktemp(f"{model}-{target}")
             _RUNS[model, target] = run_firmware(built(model), target, DURATION[model], out)
         return _RUNS[model, target]
+
     return get
 
 
@@ -93,16 +96,18 @@ def test_pendubot_with_noise_and_delay(target: str, tmp_path: Path) -> None:
     measurement was taken) and the controller acts on the estimate one tick ahead."""
     model = "pendubot"
     (require_gcc if target == "host" else require_arm)()
-    r = run_firmware(built(model), target, DURATION[model], tmp_path, noise_counts=1.0,
-                     delay_ticks=1)
+    r = run_firmware(
+        built(model), target, DURATION[model], tmp_path, noise_counts=1.0, delay_ticks=1
+    )
     assert_swings_up_within_limits(model, r)
 
 
 @pytest.mark.parametrize("model", ["cartpole", "furuta"])
 def test_noise_and_delay_on_host(model: str, tmp_path: Path) -> None:
     require_gcc()
-    r = run_firmware(built(model), "host", DURATION[model], tmp_path, noise_counts=1.0,
-                     delay_ticks=1)
+    r = run_firmware(
+        built(model), "host", DURATION[model], tmp_path, noise_counts=1.0, delay_ticks=1
+    )
     assert_swings_up_within_limits(model, r)
 
 
@@ -114,8 +119,7 @@ def test_delay_compensation_is_what_makes_the_estimate_right(tmp_path: Path) -> 
     b = built("furuta")
     rms = {}
     for comp in (True, False):
-        r = run_firmware(b, "host", 1.0, tmp_path / str(comp), delay_ticks=1,
-                         compensate_delay=comp)
+        r = run_firmware(b, "host", 1.0, tmp_path / str(comp), delay_ticks=1, compensate_delay=comp)
         swing = r.mode == 0
         rms[comp] = np.sqrt(np.mean((r.xhat[swing] - r.x[swing]) ** 2, axis=0))
     vel = b.numeric.iqd
@@ -183,8 +187,9 @@ def test_no_heap_in_generated_and_app_objects(runs, model: str) -> None:
     tools = tc.arm_tools()
     assert tools is not None
     for obj in (*(f"{model}_{part}.o" for part in GENERATED), "app.o"):
-        undefined = subprocess.run([tools.nm, "-u", str(r.build_dir / obj)], capture_output=True,
-                                   text=True, check=True).stdout.split()
+        undefined = subprocess.run(
+            [tools.nm, "-u", str(r.build_dir / obj)], capture_output=True, text=True, check=True
+        ).stdout.split()
         assert not HEAP & set(undefined), (obj, undefined)
 
 
@@ -212,19 +217,36 @@ def cached_build(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(modelgen.pipeline, "build", cached)
 
 
-def test_cli_runs_on_host(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                          cached_build: None) -> None:
+def test_cli_runs_on_host(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], cached_build: None
+) -> None:
     require_gcc()
-    rc = main(["firmware", str(ROOT / "models" / "cartpole.yaml"), "--target", "host",
-               "--duration", "0.5", "--out", str(tmp_path), "--x0", "theta=0.05",
-               "--noise-counts", "1", "--delay-ticks", "1"])
+    rc = main(
+        [
+            "firmware",
+            str(ROOT / "models" / "cartpole.yaml"),
+            "--target",
+            "host",
+            "--duration",
+            "0.5",
+            "--out",
+            str(tmp_path),
+            "--x0",
+            "theta=0.05",
+            "--noise-counts",
+            "1",
+            "--delay-ticks",
+            "1",
+        ]
+    )
     assert rc == 0
     assert (tmp_path / "cartpole_firmware.csv").exists()
     assert (tmp_path / "cartpole_firmware.json").exists()
     out = capsys.readouterr().out
     assert '"target": "host"' in out and '"delay_ticks": 1' in out
-    assert out.splitlines()[-1] == (f"wrote {tmp_path}/cartpole_firmware.{{csv,json}} "
-                                    f"(build in {tmp_path}/build-host/)")
+    assert out.splitlines()[-1] == (
+        f"wrote {tmp_path}/cartpole_firmware.{{csv,json}} (build in {tmp_path}/build-host/)"
+    )
 
 
 def test_default_duration() -> None:
@@ -254,24 +276,35 @@ def _one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
     return err[0]
 
 
-@pytest.mark.parametrize("args,key", [
-    (["--target", "fpga"], "--target"), (["--target", "host", "--duration", "0"], "--duration"),
-    (["--target", "host", "--duration", "inf"], "--duration"),
-    (["--target", "host", "--duration", "nan"], "--duration"),
-    (["--target", "host", "--x0", "nope=1"], "--x0"),
-    (["--target", "host", "--delay-ticks", "2"], "--delay-ticks"),
-    (["--target", "host", "--noise-counts", "-1"], "--noise-counts"),
-    (["--target", "host", "--noise-counts", "nan"], "--noise-counts")])
-def test_cli_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                           cached_build: None, args: list[str], key: str) -> None:
+@pytest.mark.parametrize(
+    "args,key",
+    [
+        (["--target", "fpga"], "--target"),
+        (["--target", "host", "--duration", "0"], "--duration"),
+        (["--target", "host", "--duration", "inf"], "--duration"),
+        (["--target", "host", "--duration", "nan"], "--duration"),
+        (["--target", "host", "--x0", "nope=1"], "--x0"),
+        (["--target", "host", "--delay-ticks", "2"], "--delay-ticks"),
+        (["--target", "host", "--noise-counts", "-1"], "--noise-counts"),
+        (["--target", "host", "--noise-counts", "nan"], "--noise-counts"),
+    ],
+)
+def test_cli_bad_arguments(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    cached_build: None,
+    args: list[str],
+    key: str,
+) -> None:
     rc = main(["firmware", str(ROOT / "models" / "cartpole.yaml"), "--out", str(tmp_path), *args])
     assert rc == 2
     assert key in _one_error_line(capsys)
     assert not list(tmp_path.iterdir())
 
 
-def test_cli_without_arm_tools(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                               monkeypatch: pytest.MonkeyPatch) -> None:
+def test_cli_without_arm_tools(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     """``--target cortex-m4f`` without the ARM tools: one line naming them and the Debian
     packages, exit 2, before the model is even loaded; nothing written."""
     import modelgen.pipeline
@@ -279,69 +312,123 @@ def test_cli_without_arm_tools(tmp_path: Path, capsys: pytest.CaptureFixture[str
     monkeypatch.setenv("PATH", str(tmp_path / "no-tools"))
     monkeypatch.setattr(modelgen.pipeline, "build", lambda path: pytest.fail("built"))
     out = tmp_path / "out"
-    rc = main(["firmware", str(ROOT / "models" / "cartpole.yaml"), "--target", "cortex-m4f",
-               "--out", str(out)])
+    rc = main(
+        [
+            "firmware",
+            str(ROOT / "models" / "cartpole.yaml"),
+            "--target",
+            "cortex-m4f",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 2
     line = _one_error_line(capsys)
     assert line == f"error: --target cortex-m4f: {tc.missing_tools_message()}"
-    assert line.startswith("error: --target cortex-m4f: needs arm-none-eabi-gcc and "
-                           "qemu-system-arm (missing: arm-none-eabi-gcc, ")
-    assert line.endswith("; install them with: apt-get install gcc-arm-none-eabi "
-                         "libnewlib-arm-none-eabi qemu-system-arm")
+    assert line.startswith(
+        "error: --target cortex-m4f: needs arm-none-eabi-gcc and "
+        "qemu-system-arm (missing: arm-none-eabi-gcc, "
+    )
+    assert line.endswith(
+        "; install them with: apt-get install gcc-arm-none-eabi "
+        "libnewlib-arm-none-eabi qemu-system-arm"
+    )
     assert not out.exists()
 
 
-def test_cli_compile_error_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                       monkeypatch: pytest.MonkeyPatch,
-                                       cached_build: None) -> None:
+def test_cli_compile_error_is_one_line(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    cached_build: None,
+) -> None:
     """The compiler refusing the generated code: one line with its first error and where the
     whole output is, exit 2."""
-    import modelgen.firmware
+    import modelgen.firmware.run
 
     require_gcc()
-    real = modelgen.firmware.generate
+    real = modelgen.firmware.run.generate
 
     def broken(b, scalar: str = "double") -> dict[str, str]:
         files = dict(real(b, scalar=scalar))
         files["cartpole_model.c"] += "\nnot C at all;\n"
         return files
 
-    monkeypatch.setattr(modelgen.firmware, "generate", broken)
-    rc = main(["firmware", str(ROOT / "models" / "cartpole.yaml"), "--target", "host",
-               "--out", str(tmp_path)])
+    monkeypatch.setattr(modelgen.firmware.run, "generate", broken)
+    rc = main(
+        [
+            "firmware",
+            str(ROOT / "models" / "cartpole.yaml"),
+            "--target",
+            "host",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert rc == 2
     line = _one_error_line(capsys)
     log = tmp_path / "build-host" / "cartpole_firmware.log"
-    assert line.startswith(f"error: gcc failed (exit status 1): {tmp_path}/build-host/"
-                           "cartpole_model.c:") and " error: " in line
+    assert (
+        line.startswith(
+            f"error: gcc failed (exit status 1): {tmp_path}/build-host/cartpole_model.c:"
+        )
+        and " error: " in line
+    )
     assert line.endswith(f"(the command and its whole output: {log})")
     assert "not C at all" in log.read_text()
 
 
-def test_cli_timeout_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                 monkeypatch: pytest.MonkeyPatch, cached_build: None) -> None:
+def test_cli_timeout_is_one_line(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    cached_build: None,
+) -> None:
     """The firmware not finishing in time: killed, one line, exit 2."""
     require_gcc()
     real = tc.run_host
     monkeypatch.setattr(tc, "run_host", lambda exe, timeout=60: real(exe, timeout=0.001))
-    rc = main(["firmware", str(ROOT / "models" / "cartpole.yaml"), "--target", "host",
-               "--out", str(tmp_path)])
+    rc = main(
+        [
+            "firmware",
+            str(ROOT / "models" / "cartpole.yaml"),
+            "--target",
+            "host",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert rc == 2
-    assert _one_error_line(capsys) == (f"error: {tmp_path}/build-host/cartpole_firmware did not "
-                                       "finish within 0.001 s (killed)")
+    assert _one_error_line(capsys) == (
+        f"error: {tmp_path}/build-host/cartpole_firmware did not finish within 0.001 s (killed)"
+    )
 
 
-def test_cli_firmware_failing_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                          monkeypatch: pytest.MonkeyPatch,
-                                          cached_build: None) -> None:
+def test_cli_firmware_failing_is_one_line(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    cached_build: None,
+) -> None:
     require_gcc()
-    monkeypatch.setattr(tc, "run_host", lambda exe, timeout=60: tc.RunResult(
-        "", 3, "board: fault\nat pc 0x0\n"))
-    rc = main(["firmware", str(ROOT / "models" / "cartpole.yaml"), "--target", "host",
-               "--out", str(tmp_path)])
+    monkeypatch.setattr(
+        tc, "run_host", lambda exe, timeout=60: tc.RunResult("", 3, "board: fault\nat pc 0x0\n")
+    )
+    rc = main(
+        [
+            "firmware",
+            str(ROOT / "models" / "cartpole.yaml"),
+            "--target",
+            "host",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert rc == 2
-    assert _one_error_line(capsys) == (f"error: the firmware on host ({tmp_path}/build-host/"
-                                       "cartpole_firmware) exited with status 3: board: fault")
+    assert _one_error_line(capsys) == (
+        f"error: the firmware on host ({tmp_path}/build-host/"
+        "cartpole_firmware) exited with status 3: board: fault"
+    )
 
 
 def test_library_checks_its_own_arguments() -> None:
@@ -349,10 +436,12 @@ def test_library_checks_its_own_arguments() -> None:
     command line (cli.py checks those)."""
     b = built("pendubot")
     x0 = np.zeros(b.derived.nx)
-    for call in (lambda: glue_header(b, x0, 10, delay_ticks=2),
-                 lambda: glue_header(b, x0, 10, noise_counts=-1.0),
-                 lambda: run_firmware(b, "fpga", 1.0),
-                 lambda: run_firmware(b, "host", 0.0)):
+    for call in (
+        lambda: glue_header(b, x0, 10, delay_ticks=2),
+        lambda: glue_header(b, x0, 10, noise_counts=-1.0),
+        lambda: run_firmware(b, "fpga", 1.0),
+        lambda: run_firmware(b, "host", 0.0),
+    ):
         with pytest.raises(ValueError) as exc:
             call()
         assert "--" not in str(exc.value), exc.value
@@ -362,10 +451,13 @@ def test_outputs_must_be_encoder_coordinates(tmp_path: Path) -> None:
     """The firmware measures encoders: an output that is not a coordinate is refused at its
     key, before anything is built."""
     from modelgen.errors import ModelError
-    from modelgen.firmware import glue_header
+    from modelgen.firmware.run import glue_header
 
-    text = (ROOT / "models" / "furuta.yaml").read_text().replace(
-        "outputs: [theta1, theta2]", "outputs: [theta1, sin(theta2)]")
+    text = (
+        (ROOT / "models" / "furuta.yaml")
+        .read_text()
+        .replace("outputs: [theta1, theta2]", "outputs: [theta1, sin(theta2)]")
+    )
     model = tmp_path / "furuta.yaml"
     model.write_text(text)
     b = build(model)
@@ -378,15 +470,16 @@ def test_model_latency_sets_the_compensated_delay(tmp_path: Path) -> None:
     """``control.estimator.latency``: the firmware compensates that many ticks whatever the
     simulated plant's delay (0 or 1 otherwise, when told), and with 5 ms of it on a plant
     without delay the pendubot still swings up and balances on the host."""
-    from modelgen.firmware import glue_header
+    from modelgen.firmware.run import glue_header
 
     require_gcc()
     plain = built("pendubot")
     x0 = np.zeros(plain.derived.nx)
     assert "#define FW_DELAY_TICKS 0\n" in glue_header(plain, x0, 10)
     assert "#define FW_DELAY_TICKS 1\n" in glue_header(plain, x0, 10, delay_ticks=1)
-    assert "#define FW_DELAY_TICKS 0\n" in glue_header(plain, x0, 10, delay_ticks=1,
-                                                       compensate_delay=False)
+    assert "#define FW_DELAY_TICKS 0\n" in glue_header(
+        plain, x0, 10, delay_ticks=1, compensate_delay=False
+    )
     text = (ROOT / "models" / "pendubot.yaml").read_text()
     old = "    process_noise: {theta1_dot: 0.02, theta2_dot: 0.02}\n"
     model = tmp_path / "pendubot.yaml"

@@ -23,21 +23,79 @@ from hypothesis import strategies as st
 
 from modelgen.cli import main
 from modelgen.errors import ModelError
-from modelgen.load import load_text
+from modelgen.model.load import load_text
 
 ROOT = Path(__file__).resolve().parent.parent
 BASES = {p.name: p.read_text() for p in sorted((ROOT / "models").glob("*.yaml"))}
-BASES.update({f"tests/{p.name}": p.read_text()
-              for p in sorted((ROOT / "tests" / "models").glob("*.yaml"))})
+BASES.update(
+    {f"tests/{p.name}": p.read_text() for p in sorted((ROOT / "tests" / "models").glob("*.yaml"))}
+)
 
 #: fragments a hostile or careless author might put anywhere
 FRAGMENTS = [
-    "", " ", ":", "- ", "[", "]", "{", "}", ",", "&a ", "*a", "!!python/object:os.system ",
-    "!!binary ", "? ", "|", ">", "#", "'", '"', "\t", "\\", "%", "@", "`", "~", "null", "yes",
-    "1e309", "-1e309", "nan", ".inf", "-.inf", "0", "-0", "1e-320", "10**400", "2**64**64",
-    "9" * 400, "__import__('os')", "x.__class__", "lambda: 0", "sin", "sin(", "t", "pi",
-    "int", "double", "lambda", "None", "E", "I", "x_dot_dot", "theta1_ddot", "wrap(", "sat(1)",
-    "step", "(" * 120, ")" * 120, "[" * 80, "a" * 300, "\u00e9", "\u0274kw_lambda", "\x00",
+    "",
+    " ",
+    ":",
+    "- ",
+    "[",
+    "]",
+    "{",
+    "}",
+    ",",
+    "&a ",
+    "*a",
+    "!!python/object:os.system ",
+    "!!binary ",
+    "? ",
+    "|",
+    ">",
+    "#",
+    "'",
+    '"',
+    "\t",
+    "\\",
+    "%",
+    "@",
+    "`",
+    "~",
+    "null",
+    "yes",
+    "1e309",
+    "-1e309",
+    "nan",
+    ".inf",
+    "-.inf",
+    "0",
+    "-0",
+    "1e-320",
+    "10**400",
+    "2**64**64",
+    "9" * 400,
+    "__import__('os')",
+    "x.__class__",
+    "lambda: 0",
+    "sin",
+    "sin(",
+    "t",
+    "pi",
+    "int",
+    "double",
+    "lambda",
+    "None",
+    "E",
+    "I",
+    "x_dot_dot",
+    "theta1_ddot",
+    "wrap(",
+    "sat(1)",
+    "step",
+    "(" * 120,
+    ")" * 120,
+    "[" * 80,
+    "a" * 300,
+    "\u00e9",
+    "\u0274kw_lambda",
+    "\x00",
 ]
 NUMBERS = ["0", "-1", "1e309", "nan", "1e-300", "1e300", "2", "-0.0", "1/0", "0**0", "(-8)**(1/3)"]
 
@@ -57,8 +115,11 @@ def mutated(draw) -> tuple[str, str]:
     lines = BASES[name].split("\n")
     for _ in range(draw(st.integers(1, 4))):
         i = draw(st.integers(0, len(lines) - 1))
-        op = draw(st.sampled_from(["replace_value", "delete", "duplicate", "insert", "number",
-                                   "splice", "indent"]))
+        op = draw(
+            st.sampled_from(
+                ["replace_value", "delete", "duplicate", "insert", "number", "splice", "indent"]
+            )
+        )
         line = lines[i]
         if op == "replace_value" and ":" in line:
             head = line.split(":", 1)[0]
@@ -75,7 +136,7 @@ def mutated(draw) -> tuple[str, str]:
             digits = [k for k, c in enumerate(line) if c.isdigit()]
             if digits:
                 k = draw(st.sampled_from(digits))
-                lines[i] = line[:k] + draw(st.sampled_from(NUMBERS)) + line[k + 1:]
+                lines[i] = line[:k] + draw(st.sampled_from(NUMBERS)) + line[k + 1 :]
         elif op == "splice":
             other = BASES[draw(st.sampled_from(sorted(BASES)))].split("\n")
             lines[i] = draw(st.sampled_from(other))
@@ -94,6 +155,7 @@ def _one_located_line(exc: ModelError, file: str) -> None:
 @contextlib.contextmanager
 def _time_limit(seconds: int):
     """Fail instead of hanging (SIGALRM: main thread, POSIX)."""
+
     def on_alarm(signum, frame):
         raise TimeoutError(f"no answer within {seconds} s")
 
@@ -146,8 +208,11 @@ def test_derive_never_crashes_nor_writes_outside_out(tmp_path_factory, case):
     old = Path.cwd()
     os.chdir(work)
     try:
-        with _time_limit(120), contextlib.redirect_stderr(err), \
-                contextlib.redirect_stdout(io.StringIO()):
+        with (
+            _time_limit(120),
+            contextlib.redirect_stderr(err),
+            contextlib.redirect_stdout(io.StringIO()),
+        ):
             rc = main(["derive", "model.yaml", "--out", "out"])
     finally:
         os.chdir(old)

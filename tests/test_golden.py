@@ -42,23 +42,43 @@ def regenerated(tmp_path_factory) -> dict[Path, tuple[subprocess.CompletedProces
     out = tmp_path_factory.mktemp("golden")
     procs = {
         p: subprocess.Popen(
-            [sys.executable, "-m", "modelgen", "derive", p.relative_to(ROOT).as_posix(),
-             "--out", str(out)],
-            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            [
+                sys.executable,
+                "-m",
+                "modelgen",
+                "derive",
+                p.relative_to(ROOT).as_posix(),
+                "--out",
+                str(out),
+            ],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         for p in SEED_MODELS
     }
     results = {}
     for p, proc in procs.items():
         stdout, stderr = proc.communicate(timeout=600)
-        results[p] = (subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr),
-                      out / model_name(p))
+        results[p] = (
+            subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr),
+            out / model_name(p),
+        )
     return results
 
 
 def _first_difference(old: str, new: str, name: str) -> str:
-    diff = list(difflib.unified_diff(old.splitlines(), new.splitlines(),
-                                     f"committed/{name}", f"regenerated/{name}", n=1,
-                                     lineterm=""))
+    diff = list(
+        difflib.unified_diff(
+            old.splitlines(),
+            new.splitlines(),
+            f"committed/{name}",
+            f"regenerated/{name}",
+            n=1,
+            lineterm="",
+        )
+    )
     return "\n".join(diff[:12] + (["..."] if len(diff) > 12 else []))
 
 
@@ -66,24 +86,32 @@ def _first_difference(old: str, new: str, name: str) -> str:
 def test_golden_files_match(regenerated, path: Path) -> None:
     result, fresh = regenerated[path]
     cmd = update_command(path)
-    assert result.returncode == 0, (f"`{cmd} --out TMP` failed ({result.returncode}):\n"
-                                    f"{result.stderr}")
+    assert result.returncode == 0, (
+        f"`{cmd} --out TMP` failed ({result.returncode}):\n{result.stderr}"
+    )
     committed = GENERATED / model_name(path)
-    assert committed.is_dir(), (f"generated/{model_name(path)}/ is missing: run `{cmd}` from "
-                                "the repository root and commit it")
+    assert committed.is_dir(), (
+        f"generated/{model_name(path)}/ is missing: run `{cmd}` from "
+        "the repository root and commit it"
+    )
     new = {f.name for f in fresh.iterdir()}
     old = {f.name for f in committed.iterdir()}
-    assert not new - old, (f"generated/{model_name(path)}/ lacks {sorted(new - old)}: run "
-                           f"`{cmd}` and commit")
-    assert not old - new, (f"generated/{model_name(path)}/ has {sorted(old - new)}, which "
-                           f"`{cmd}` no longer writes: delete them (or the folder) and run `{cmd}`")
+    assert not new - old, (
+        f"generated/{model_name(path)}/ lacks {sorted(new - old)}: run `{cmd}` and commit"
+    )
+    assert not old - new, (
+        f"generated/{model_name(path)}/ has {sorted(old - new)}, which "
+        f"`{cmd}` no longer writes: delete them (or the folder) and run `{cmd}`"
+    )
     for name in sorted(new):
         a, b = (committed / name).read_text(), (fresh / name).read_text()
         if why := compare_file(name, a, b):
-            pytest.fail(f"generated/{model_name(path)}/{name} differs from what `{cmd}` writes "
-                        f"now (beyond a relative {RTOL:g} in designed numbers): {why}\n"
-                        f"run `{cmd}` from the repository root and commit the result\n"
-                        + _first_difference(a, b, name))
+            pytest.fail(
+                f"generated/{model_name(path)}/{name} differs from what `{cmd}` writes "
+                f"now (beyond a relative {RTOL:g} in designed numbers): {why}\n"
+                f"run `{cmd}` from the repository root and commit the result\n"
+                + _first_difference(a, b, name)
+            )
 
 
 def test_regeneration_is_byte_identical(regenerated, tmp_path: Path) -> None:
@@ -91,9 +119,21 @@ def test_regeneration_is_byte_identical(regenerated, tmp_path: Path) -> None:
     or set-order dependence, no stale state)."""
     path = ROOT / "models" / "pendubot.yaml"
     first = regenerated[path][1]
-    proc = subprocess.run([sys.executable, "-m", "modelgen", "derive",
-                           path.relative_to(ROOT).as_posix(), "--out", str(tmp_path)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "modelgen",
+            "derive",
+            path.relative_to(ROOT).as_posix(),
+            "--out",
+            str(tmp_path),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     second = tmp_path / model_name(path)
     assert sorted(f.name for f in first.iterdir()) == sorted(f.name for f in second.iterdir())
@@ -106,10 +146,10 @@ def test_comparison_tolerates_designed_digits_only() -> None:
     c = "static const double K[4] = {-1.071973089837928, 2.5};\n"
     assert compare_text(c, c.replace("-1.071973089837928", "-1.0719730900186948")) is None
     assert compare_text(c, c.replace("-1.071973089837928", "-1.0719")) is not None
-    assert compare_text(c, c.replace("K[4]", "K[5]")) is not None        # an integer: exact
+    assert compare_text(c, c.replace("K[4]", "K[5]")) is not None  # an integer: exact
     assert compare_text(c, c.replace("const double", "double")) is not None
     assert compare_text(c, c + "/* more */\n") is not None
-    assert compare_text("u = q1 + 2.0;", "u = q2 + 2.0;") is not None     # a name, not a number
+    assert compare_text("u = q1 + 2.0;", "u = q2 + 2.0;") is not None  # a name, not a number
     assert compare_text("x = 1.5f;", "x = 1.5000000001f;") is None
 
 
@@ -126,8 +166,10 @@ def test_no_golden_folder_without_a_model() -> None:
     assert GENERATED.is_dir(), "generated/ is missing: run `modelgen derive models/X.yaml`"
     names = {model_name(p): p for p in SEED_MODELS}
     stale = sorted(d.name for d in GENERATED.iterdir() if d.is_dir() and d.name not in names)
-    assert not stale, (f"generated/ has folders for models that no longer exist in models/: "
-                       f"{stale}; delete them (git rm -r generated/<name>)")
+    assert not stale, (
+        f"generated/ has folders for models that no longer exist in models/: "
+        f"{stale}; delete them (git rm -r generated/<name>)"
+    )
     strays = sorted(f.name for f in GENERATED.iterdir() if not f.is_dir())
     assert not strays, f"generated/ holds files outside any model folder: {strays}"
 

@@ -9,7 +9,7 @@ For every model file in ``tests/models/`` (written to MODEL_FORMAT.md, none a se
   with it at 20 random states (rtol = atol = 1e-10);
 * the linearisation at the equilibria is checked against closed forms where they exist.
 
-Nothing is skipped when ``modelgen.mechanics`` is missing: those tests simply error.
+Nothing is skipped when ``modelgen.dynamics.mechanics`` is missing: those tests simply error.
 """
 
 from __future__ import annotations
@@ -45,8 +45,8 @@ def independent_numeric(name):
 
 @functools.cache
 def derived(name):
-    from modelgen.load import load_model
-    from modelgen.mechanics import derive
+    from modelgen.dynamics.mechanics import derive
+    from modelgen.model.load import load_model
 
     spec = load_model(MODELS / f"{name}.yaml")
     return spec, derive(spec)
@@ -121,15 +121,15 @@ def hand(name):
         ph1 = (m1 * lc1 + m2 * l1) * g * sp.sin(q1) + m2 * lc2 * g * sp.sin(q1 + q2)
         ph2 = m2 * lc2 * g * sp.sin(q1 + q2)
         M = sp.Matrix([[d11, d12], [d12, d22]])
-        h = sp.Matrix([-hh * (2 * w1 * w2 + w2**2) + ph1 + b1 * w1,
-                       hh * w1**2 + ph2 + b2 * w2])
+        h = sp.Matrix([-hh * (2 * w1 * w2 + w2**2) + ph1 + b1 * w1, hh * w1**2 + ph2 + b2 * w2])
         return M, h, sp.Matrix([[0], [1]]), sp.zeros(0, 1)
     if name == "reaction_wheel":
         mp, lp, Jp, mw, lw, Iw, bp, bw, g = (s(n) for n in "mp lp Jp mw lw Iw bp bw g".split())
         th, wt, wp = s("theta"), s("theta_dot"), s("phi_dot")
         M = sp.diag(Jp + mp * lp**2 + mw * lw**2, Iw)
-        h = sp.Matrix([(mp * lp + mw * lw) * g * sp.sin(th) + bp * wt - bw * (wp - wt),
-                       bw * (wp - wt)])
+        h = sp.Matrix(
+            [(mp * lp + mw * lw) * g * sp.sin(th) + bp * wt - bw * (wp - wt), bw * (wp - wt)]
+        )
         return M, h, sp.Matrix([[-1], [1]]), sp.zeros(0, 1)
     if name == "weird_names":
         I_, E_, N_, S_, beta, gamma = (s(n) for n in "I E N S beta gamma".split())
@@ -140,32 +140,45 @@ def hand(name):
     if name == "explicit_pendulum":
         m, ell, c, g = (s(n) for n in "m l c g".split())
         th, wd = s("theta"), s("theta_dot")
-        return (sp.Matrix([[m * ell**2]]), sp.Matrix([c * wd + m * g * ell * sp.sin(th)]),
-                sp.Matrix([[1]]), sp.zeros(0, 1))
+        return (
+            sp.Matrix([[m * ell**2]]),
+            sp.Matrix([c * wd + m * g * ell * sp.sin(th)]),
+            sp.Matrix([[1]]),
+            sp.zeros(0, 1),
+        )
     if name == "motor_pendulum":
         m, ell, J, mr, Jr, n, Kt, Ke, Ra, La, b, g = (
-            s(k) for k in "m l J mr Jr n Kt Ke Ra La b g".split())
+            s(k) for k in "m l J mr Jr n Kt Ke Ra La b g".split()
+        )
         th, wd, i, V = s("theta"), s("theta_dot"), s("i"), s("V")
-        return (sp.Matrix([[m * ell**2 + J + n**2 * Jr]]),
-                sp.Matrix([b * wd + m * g * ell * sp.sin(th) - n * Kt * i]),
-                sp.Matrix([[0]]), sp.Matrix([(V - Ra * i - Ke * n * wd) / La]))
+        return (
+            sp.Matrix([[m * ell**2 + J + n**2 * Jr]]),
+            sp.Matrix([b * wd + m * g * ell * sp.sin(th) - n * Kt * i]),
+            sp.Matrix([[0]]),
+            sp.Matrix([(V - Ra * i - Ke * n * wd) / La]),
+        )
     if name == "double_cartpole":  # plain Euler-Lagrange from the COM positions, by hand
         mc, m1, m2, l1, lc1, lc2, J1, J2, bc, b1, b2, g = (
-            s(k) for k in "mc m1 m2 l1 lc1 lc2 J1 J2 bc b1 b2 g".split())
+            s(k) for k in "mc m1 m2 l1 lc1 lc2 J1 J2 bc b1 b2 g".split()
+        )
         t1, t2 = s("theta1"), s("theta2")
         xd, w1, w2 = s("x_dot"), s("theta1_dot"), s("theta2_dot")
         c1, s1, c2, s2 = sp.cos(t1), sp.sin(t1), sp.cos(t2), sp.sin(t2)
         a = m1 * lc1 + m2 * l1
-        M = sp.Matrix([
-            [mc + m1 + m2, a * c1, m2 * lc2 * c2],
-            [a * c1, J1 + m1 * lc1**2 + m2 * l1**2, m2 * l1 * lc2 * sp.cos(t1 - t2)],
-            [m2 * lc2 * c2, m2 * l1 * lc2 * sp.cos(t1 - t2), J2 + m2 * lc2**2],
-        ])
-        h = sp.Matrix([
-            -a * s1 * w1**2 - m2 * lc2 * s2 * w2**2 + bc * xd,
-            m2 * l1 * lc2 * sp.sin(t1 - t2) * w2**2 - a * g * s1 + b1 * w1 - b2 * (w2 - w1),
-            -m2 * l1 * lc2 * sp.sin(t1 - t2) * w1**2 - m2 * lc2 * g * s2 + b2 * (w2 - w1),
-        ])
+        M = sp.Matrix(
+            [
+                [mc + m1 + m2, a * c1, m2 * lc2 * c2],
+                [a * c1, J1 + m1 * lc1**2 + m2 * l1**2, m2 * l1 * lc2 * sp.cos(t1 - t2)],
+                [m2 * lc2 * c2, m2 * l1 * lc2 * sp.cos(t1 - t2), J2 + m2 * lc2**2],
+            ]
+        )
+        h = sp.Matrix(
+            [
+                -a * s1 * w1**2 - m2 * lc2 * s2 * w2**2 + bc * xd,
+                m2 * l1 * lc2 * sp.sin(t1 - t2) * w2**2 - a * g * s1 + b1 * w1 - b2 * (w2 - w1),
+                -m2 * l1 * lc2 * sp.sin(t1 - t2) * w1**2 - m2 * lc2 * g * s2 + b2 * (w2 - w1),
+            ]
+        )
         return M, h, sp.Matrix([[1], [0], [0]]), sp.zeros(0, 1)
     raise KeyError(name)
 
@@ -176,8 +189,12 @@ def test_independent_matches_hand(name):
     ind = independent(name)
     Mh, hh, Bh, zh = hand(name)
     # the acrobot's inertias are expressions of parameters: compare symbolically throughout
-    for got, want, what in ((ind.M, Mh, "M"), (ind.h(), hh, "h"), (ind.B(), Bh, "B"),
-                            (ind.zdot, zh, "zdot")):
+    for got, want, what in (
+        (ind.M, Mh, "M"),
+        (ind.h(), hh, "h"),
+        (ind.B(), Bh, "B"),
+        (ind.zdot, zh, "zdot"),
+    ):
         assert got.shape == want.shape, (name, what)
         diff = sp.simplify(sp.expand_trig(sp.expand(got - want)))
         assert diff == sp.zeros(*want.shape), f"{name}: independent {what} vs hand: {diff}"
@@ -230,7 +247,7 @@ def closed_form_eigs(name, eq):
         # det [[(N+S) s^2 + beta s, +-S E s^2], [+-S E s^2, (I + S E^2) s^2 - +-S gamma E]]
         cart = np.poly1d([N_ + S_, beta, 0])
         pole = np.poly1d([I_ + S_ * E_**2, 0, -sg * S_ * gamma * E_])
-        poly = (cart * pole - np.poly1d([(S_ * E_) ** 2, 0, 0, 0, 0]))
+        poly = cart * pole - np.poly1d([(S_ * E_) ** 2, 0, 0, 0, 0])
         return poly.roots
     return None
 
@@ -241,8 +258,9 @@ def _ind_linear(name, eq_values):
     for n in ind.q + ind.qd + ind.z + ind.u:
         at[S(n)] = eq_values.get(n, 0.0)
     sy = lambda names: [S(n) for n in names]  # noqa: E731
-    return indep.linearise(ind.M, ind.h(), ind.B(), ind.zdot, sy(ind.q), sy(ind.qd), sy(ind.z),
-                           sy(ind.u), at)
+    return indep.linearise(
+        ind.M, ind.h(), ind.B(), ind.zdot, sy(ind.q), sy(ind.qd), sy(ind.z), sy(ind.u), at
+    )
 
 
 def _dm_linear(name, eq):
@@ -256,15 +274,24 @@ def _dm_linear(name, eq):
 
 EXPECTED_EQUILIBRIA = {
     "acrobot": {"down": {}, "upright": {"theta1": np.pi}},
-    "double_cartpole": {"upright": {}, "down": {"theta1": np.pi, "theta2": np.pi},
-                        "folded": {"theta1": np.pi}},
+    "double_cartpole": {
+        "upright": {},
+        "down": {"theta1": np.pi, "theta2": np.pi},
+        "folded": {"theta1": np.pi},
+    },
     "reaction_wheel": {"down": {}, "upright": {"theta": np.pi}},
     "weird_names": {"upright": {}, "down": {"theta": np.pi}},
     "explicit_pendulum": {"down": {}, "upright": {"theta": np.pi}},
     "motor_pendulum": {"down": {}, "upright": {"theta": np.pi}},
 }
-UPRIGHT = {"acrobot": "upright", "double_cartpole": "upright", "reaction_wheel": "upright",
-           "weird_names": "upright", "explicit_pendulum": "upright", "motor_pendulum": "upright"}
+UPRIGHT = {
+    "acrobot": "upright",
+    "double_cartpole": "upright",
+    "reaction_wheel": "upright",
+    "weird_names": "upright",
+    "explicit_pendulum": "upright",
+    "motor_pendulum": "upright",
+}
 
 
 def _check_upright_structure(name, A):
@@ -334,7 +361,8 @@ def test_equations_match_independent(name, key):
         if not np.allclose(got, want, **TOL):
             raise AssertionError(
                 f"{name}: {key} differs at state {d}:\nmodelgen    = {got.tolist()}\n"
-                f"independent = {want.tolist()}\ndiff = {(got - want).tolist()}")
+                f"independent = {want.tolist()}\ndiff = {(got - want).tolist()}"
+            )
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -344,10 +372,13 @@ def test_full_dynamics_match_independent(name):
     ind = independent(name)
     for d in sample_states(name):
         u = np.array([d[n] for n in ind.u])
-        qdd_m = np.linalg.solve(mc["M"](d), mc["B"](d).reshape(len(ind.q), -1) @ u
-                                - mc["h"](d).reshape(-1))
-        qdd_i = np.linalg.solve(_ind_eval(name, "M", d),
-                                _ind_eval(name, "B", d) @ u - _ind_eval(name, "h", d).reshape(-1))
+        qdd_m = np.linalg.solve(
+            mc["M"](d), mc["B"](d).reshape(len(ind.q), -1) @ u - mc["h"](d).reshape(-1)
+        )
+        qdd_i = np.linalg.solve(
+            _ind_eval(name, "M", d),
+            _ind_eval(name, "B", d) @ u - _ind_eval(name, "h", d).reshape(-1),
+        )
         assert np.allclose(qdd_m, qdd_i, **TOL), (name, d, qdd_m, qdd_i)
         if ind.z:
             zm = mc["zdot"](d).reshape(-1)
@@ -424,9 +455,9 @@ def test_control_section(name):
 # ------------------------------------------------------------------ analysis and design
 @functools.cache
 def analysed(name):
-    from modelgen.analysis import analyse
-    from modelgen.design import design
-    from modelgen.numeric import NumericModel
+    from modelgen.control.design import design
+    from modelgen.dynamics.analysis import analyse
+    from modelgen.dynamics.numeric import NumericModel
 
     spec, dm = derived(name)
     an = analyse(spec, dm, NumericModel(dm))
@@ -442,13 +473,24 @@ def _ind_linear_ordered(name, eq):
     for n in ind.q + ind.qd + ind.z + ind.u:
         at[S(n)] = vals.get(n, 0.0)
     sy = lambda names: [S(n) for n in names]  # noqa: E731
-    return indep.linearise(ind.M, ind.h(), ind.B(), ind.zdot, sy(ind.q), sy(ind.qd),
-                           sy(ind.z), sy(ind.u), at, order=sy(order))
+    return indep.linearise(
+        ind.M,
+        ind.h(),
+        ind.B(),
+        ind.zdot,
+        sy(ind.q),
+        sy(ind.qd),
+        sy(ind.z),
+        sy(ind.u),
+        at,
+        order=sy(order),
+    )
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_analysis_linearisations_match_independent(name):
-    """modelgen.analysis's A, B (in state order) at every equilibrium equal the independent ones."""
+    """modelgen.dynamics.analysis's A, B (in state order) at every equilibrium equal the
+    independent ones."""
     an, _ = analysed(name)
     for eq in EXPECTED_EQUILIBRIA[name]:
         lin = an.linearizations[eq]

@@ -30,15 +30,19 @@ DATA = {
 SOURCES = ("pyproject.toml", "README.md", "modelgen", "templates", "firmware_sim")
 
 
-def _run(cmd: list, cwd: Path, timeout: float = 600,
-         pythonpath: Path | None = None) -> subprocess.CompletedProcess:
+def _run(
+    cmd: list, cwd: Path, timeout: float = 600, pythonpath: Path | None = None
+) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
     if pythonpath is not None:
         env["PYTHONPATH"] = str(pythonpath)
-    proc = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True,
-                          text=True, timeout=timeout)
-    assert proc.returncode == 0, (f"`{' '.join(map(str, cmd))}` exited {proc.returncode}:\n"
-                                  f"{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}")
+    proc = subprocess.run(
+        [str(c) for c in cmd], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout
+    )
+    assert proc.returncode == 0, (
+        f"`{' '.join(map(str, cmd))}` exited {proc.returncode}:\n"
+        f"{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}"
+    )
     return proc
 
 
@@ -50,12 +54,29 @@ def wheel(tmp_path_factory) -> Path:
     src.mkdir()
     for name in SOURCES:
         if (ROOT / name).is_dir():
-            shutil.copytree(ROOT / name, src / name,
-                            ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info"))
+            shutil.copytree(
+                ROOT / name,
+                src / name,
+                ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info"),
+            )
         else:
             shutil.copy2(ROOT / name, src / name)
-    _run([sys.executable, "-m", "pip", "wheel", ".", "--no-deps", "--no-build-isolation",
-          "--no-index", "-w", tmp / "dist", "-q"], cwd=src)
+    _run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            ".",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "-w",
+            tmp / "dist",
+            "-q",
+        ],
+        cwd=src,
+    )
     (found,) = (tmp / "dist").glob("modelgen-*.whl")
     return found
 
@@ -66,13 +87,20 @@ def venv(wheel: Path, tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("venv") / "env"
     _run([sys.executable, "-m", "venv", root], cwd=root.parent)
     bindir = root / "bin"
-    purelib = Path(_run([bindir / "python", "-c",
-                         "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                        cwd=root).stdout.strip())
+    purelib = Path(
+        _run(
+            [bindir / "python", "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+            cwd=root,
+        ).stdout.strip()
+    )
+    # the wheel first: once the dependencies' .pth is in, pip would see the tested checkout's
+    # own modelgen there as "already satisfied"
+    _run(
+        [bindir / "python", "-m", "pip", "install", "--no-deps", "--no-index", "-q", wheel],
+        cwd=root,
+    )
     ours = {sysconfig.get_paths()[k] for k in ("purelib", "platlib")}
     (purelib / "zz_test_dependencies.pth").write_text("\n".join(sorted(ours)) + "\n")
-    _run([bindir / "python", "-m", "pip", "install", "--no-deps", "--no-index", "-q", wheel],
-         cwd=root)
     return bindir
 
 
@@ -89,31 +117,46 @@ def test_wheel_carries_templates_and_firmware(wheel: Path) -> None:
     with zipfile.ZipFile(wheel) as z:
         members = set(z.namelist())
     for folder, patterns in DATA.items():
-        want = {f"modelgen/{folder}/{p.relative_to(ROOT / folder).as_posix()}"
-                for pat in patterns for p in (ROOT / folder).glob(pat) if p.is_file()}
+        want = {
+            f"modelgen/{folder}/{p.relative_to(ROOT / folder).as_posix()}"
+            for pat in patterns
+            for p in (ROOT / folder).glob(pat)
+            if p.is_file()
+        }
         assert want, f"nothing matches {patterns} in {folder}/"
         assert want <= members, f"{wheel.name} lacks {sorted(want - members)}"
 
 
 def test_installed_modelgen_is_the_wheels(venv: Path, workdir: Path) -> None:
-    out = _run([venv / "python", "-c", "import modelgen.resources as r; import modelgen; "
-                "print(modelgen.__file__); print(r.templates_dir()); "
-                "print(r.firmware_dir('app'))"], cwd=workdir).stdout.split("\n")
+    out = _run(
+        [
+            venv / "python",
+            "-c",
+            "import modelgen.resources as r; import modelgen; "
+            "print(modelgen.__file__); print(r.templates_dir()); "
+            "print(r.firmware_dir('app'))",
+        ],
+        cwd=workdir,
+    ).stdout.split("\n")
     for line in out[:3]:
         assert Path(line).resolve().is_relative_to(venv.parent.resolve()), (
-            f"{line} is not inside the venv: the test did not import the wheel")
+            f"{line} is not inside the venv: the test did not import the wheel"
+        )
     version = _run([venv / "modelgen", "--version"], cwd=workdir).stdout
     assert version.split() == ["modelgen", "0.1.0"], version
 
 
-def test_derive_from_the_wheel_writes_what_the_checkout_writes(venv: Path, workdir: Path,
-                                                               tmp_path: Path) -> None:
-    proc = _run([venv / "modelgen", "derive", "models/pendubot.yaml", "--out", "gen"],
-                cwd=workdir)
+def test_derive_from_the_wheel_writes_what_the_checkout_writes(
+    venv: Path, workdir: Path, tmp_path: Path
+) -> None:
+    proc = _run([venv / "modelgen", "derive", "models/pendubot.yaml", "--out", "gen"], cwd=workdir)
     assert "wrote" in proc.stdout
     ours = tmp_path / "ours"
-    _run([sys.executable, "-m", "modelgen", "derive", "models/pendubot.yaml", "--out", ours],
-         cwd=workdir, pythonpath=ROOT)
+    _run(
+        [sys.executable, "-m", "modelgen", "derive", "models/pendubot.yaml", "--out", ours],
+        cwd=workdir,
+        pythonpath=ROOT,
+    )
     theirs = workdir / "gen" / "pendubot"
     names = sorted(f.name for f in (ours / "pendubot").iterdir())
     assert names == sorted(f.name for f in theirs.iterdir())
@@ -122,8 +165,9 @@ def test_derive_from_the_wheel_writes_what_the_checkout_writes(venv: Path, workd
 
 
 def test_simulate_from_the_wheel(venv: Path, workdir: Path) -> None:
-    proc = _run([venv / "modelgen", "simulate", "models/pendubot.yaml", "--out", "sim"],
-                cwd=workdir)
+    proc = _run(
+        [venv / "modelgen", "simulate", "models/pendubot.yaml", "--out", "sim"], cwd=workdir
+    )
     for ext in ("csv", "json", "png"):
         assert (workdir / "sim" / f"pendubot_simulation.{ext}").is_file(), proc.stdout
     summary = json.loads((workdir / "sim" / "pendubot_simulation.json").read_text())
@@ -131,15 +175,40 @@ def test_simulate_from_the_wheel(venv: Path, workdir: Path) -> None:
 
 
 def test_firmware_on_host_from_the_wheel(venv: Path, workdir: Path) -> None:
-    proc = _run([venv / "modelgen", "firmware", "models/pendubot.yaml", "--target", "host",
-                 "--duration", "3", "--out", "fw"], cwd=workdir)
+    proc = _run(
+        [
+            venv / "modelgen",
+            "firmware",
+            "models/pendubot.yaml",
+            "--target",
+            "host",
+            "--duration",
+            "3",
+            "--out",
+            "fw",
+        ],
+        cwd=workdir,
+    )
     written = sorted(p.name for p in (workdir / "fw").rglob("*") if p.is_file())
     assert any(n.endswith(".json") for n in written), (written, proc.stdout)
 
 
 def test_robustness_from_the_wheel(venv: Path, workdir: Path) -> None:
-    _run([venv / "modelgen", "robustness", "models/pendubot.yaml", "--steps", "3", "--jobs", "2",
-          "--quiet", "--out", "rob"], cwd=workdir)
+    _run(
+        [
+            venv / "modelgen",
+            "robustness",
+            "models/pendubot.yaml",
+            "--steps",
+            "3",
+            "--jobs",
+            "2",
+            "--quiet",
+            "--out",
+            "rob",
+        ],
+        cwd=workdir,
+    )
     report = json.loads((workdir / "rob" / "robustness.json").read_text())
     assert report["criteria"], report
 
@@ -153,8 +222,18 @@ def test_derive_with_customised_templates(venv: Path, workdir: Path) -> None:
     marker = "/* Reviewed for the bench, board rev. B. */\n"
     (ours / "model.c.j2").write_text(shipped.replace("#include", marker + "#include", 1))
     _run([venv / "modelgen", "derive", "models/pendubot.yaml", "--out", "plain"], cwd=workdir)
-    _run([venv / "modelgen", "derive", "models/pendubot.yaml", "--out", "custom", "--templates",
-          ours], cwd=workdir)
+    _run(
+        [
+            venv / "modelgen",
+            "derive",
+            "models/pendubot.yaml",
+            "--out",
+            "custom",
+            "--templates",
+            ours,
+        ],
+        cwd=workdir,
+    )
     plain, custom = workdir / "plain" / "pendubot", workdir / "custom" / "pendubot"
     assert marker in (custom / "pendubot_model.c").read_text()
     assert marker not in (plain / "pendubot_model.c").read_text()
@@ -168,9 +247,22 @@ def test_templates_folder_is_checked(venv: Path, workdir: Path) -> None:
     bogus.mkdir(exist_ok=True)
     (bogus / "nonsense.c.j2").write_text("x")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    proc = subprocess.run([str(venv / "modelgen"), "derive", "models/pendubot.yaml", "--out",
-                           "never", "--templates", str(bogus)], cwd=workdir, env=env,
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [
+            str(venv / "modelgen"),
+            "derive",
+            "models/pendubot.yaml",
+            "--out",
+            "never",
+            "--templates",
+            str(bogus),
+        ],
+        cwd=workdir,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.count("\n") == 1 and "--templates" in proc.stderr, proc.stderr
     assert "nonsense.c.j2" in proc.stderr

@@ -1,5 +1,5 @@
-"""Tests of modelgen.printing: exact literals, products for powers, shared trig, determinism,
-and numeric agreement of the compiled C (double and float) with sympy.lambdify."""
+"""Tests of modelgen.codegen.printing: exact literals, products for powers, shared trig,
+determinism, and numeric agreement of the compiled C (double and float) with sympy.lambdify."""
 
 from __future__ import annotations
 
@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from modelgen.printing import FLOAT_MAX, CBlock, c_literal, print_block
-from modelgen.sym import sat, step, symbol, wrap
+from modelgen.codegen.printing import FLOAT_MAX, CBlock, c_literal, print_block
+from modelgen.model.sym import sat, step, symbol, wrap
 
 ROOT = Path(__file__).resolve().parents[1]
 A, B, C = symbol("a"), symbol("b"), symbol("c")
@@ -29,8 +29,17 @@ STATE = (Q1, Q2, DQ1, DQ2, TAU)
 PARAMS = (M1, M2, L1, L2, G)
 ALL = STATE + PARAMS
 INPUTS = {s: f"x[{i}]" for i, s in enumerate(ALL)}
-CFLAGS = ["-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror",
-          "-Wdouble-promotion", "-Wfloat-conversion"]
+CFLAGS = [
+    "-shared",
+    "-fPIC",
+    "-O2",
+    "-std=c99",
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+    "-Wdouble-promotion",
+    "-Wfloat-conversion",
+]
 
 
 def text(block: CBlock) -> str:
@@ -47,12 +56,21 @@ def one(expr: sp.Expr, **kw) -> str:
 def pendulum() -> tuple[tuple[str, sp.Expr], ...]:
     """2-link pendulum (relative angles): mass matrix, gravity, Coriolis and accelerations."""
     c2 = sp.cos(Q2)
-    mass = sp.Matrix([[M1 * L1**2 + M2 * (L1**2 + L2**2 + 2 * L1 * L2 * c2),
-                       M2 * (L2**2 + L1 * L2 * c2)], [M2 * (L2**2 + L1 * L2 * c2), M2 * L2**2]])
-    grav = sp.Matrix([(M1 + M2) * G * L1 * sp.sin(Q1) + M2 * G * L2 * sp.sin(Q1 + Q2),
-                      M2 * G * L2 * sp.sin(Q1 + Q2)])
-    h = sp.Matrix([M2 * L1 * L2 * sp.sin(Q2) * (-2 * DQ1 * DQ2 - DQ2**2),
-                   M2 * L1 * L2 * sp.sin(Q2) * DQ1**2])
+    mass = sp.Matrix(
+        [
+            [M1 * L1**2 + M2 * (L1**2 + L2**2 + 2 * L1 * L2 * c2), M2 * (L2**2 + L1 * L2 * c2)],
+            [M2 * (L2**2 + L1 * L2 * c2), M2 * L2**2],
+        ]
+    )
+    grav = sp.Matrix(
+        [
+            (M1 + M2) * G * L1 * sp.sin(Q1) + M2 * G * L2 * sp.sin(Q1 + Q2),
+            M2 * G * L2 * sp.sin(Q1 + Q2),
+        ]
+    )
+    h = sp.Matrix(
+        [M2 * L1 * L2 * sp.sin(Q2) * (-2 * DQ1 * DQ2 - DQ2**2), M2 * L1 * L2 * sp.sin(Q2) * DQ1**2]
+    )
     acc = mass.LUsolve(sp.Matrix([TAU, 0]) - h - grav)
     outs = [(f"M[{i}]", mass[i]) for i in range(4)]
     outs += [(f"G[{i}]", grav[i]) for i in range(2)] + [(f"qdd[{i}]", acc[i]) for i in range(2)]
@@ -63,13 +81,33 @@ def pendulum() -> tuple[tuple[str, sp.Expr], ...]:
 def random_exprs(n: int, seed: int) -> tuple[sp.Expr, ...]:
     """Random well-defined expression trees over the state and parameter symbols."""
     rng = random.Random(seed)
-    unary = [sp.sin, sp.cos, sp.atan, sp.tanh, lambda e: sp.exp(sp.sin(e)),
-             lambda e: sp.sqrt(1 + e**2), lambda e: sp.log(2 + sp.cos(e)),
-             lambda e: 1 / (1 + e**2), lambda e: e**3, lambda e: -e, sp.Abs, wrap, step, sp.sign]
-    binary = [sp.Add, sp.Mul, lambda x, y: x - y, lambda x, y: sp.atan2(x, 1 + y**2),
-              lambda x, y: sp.Min(x, y, 1), lambda x, y: sat(x, -1, y**2),
-              lambda x, y: sp.Piecewise((x, x > y), (y**2, sp.And(y > 0, x < 1)), (x * y, True)),
-              lambda x, y: x / (2 + sp.cos(y)), lambda x, y: sp.Rational(2, 3) * x + y / 7]
+    unary = [
+        sp.sin,
+        sp.cos,
+        sp.atan,
+        sp.tanh,
+        lambda e: sp.exp(sp.sin(e)),
+        lambda e: sp.sqrt(1 + e**2),
+        lambda e: sp.log(2 + sp.cos(e)),
+        lambda e: 1 / (1 + e**2),
+        lambda e: e**3,
+        lambda e: -e,
+        sp.Abs,
+        wrap,
+        step,
+        sp.sign,
+    ]
+    binary = [
+        sp.Add,
+        sp.Mul,
+        lambda x, y: x - y,
+        lambda x, y: sp.atan2(x, 1 + y**2),
+        lambda x, y: sp.Min(x, y, 1),
+        lambda x, y: sat(x, -1, y**2),
+        lambda x, y: sp.Piecewise((x, x > y), (y**2, sp.And(y > 0, x < 1)), (x * y, True)),
+        lambda x, y: x / (2 + sp.cos(y)),
+        lambda x, y: sp.Rational(2, 3) * x + y / 7,
+    ]
 
     def build(depth: int) -> sp.Expr:
         if depth == 0 or rng.random() < 0.15:
@@ -115,8 +153,9 @@ def compile_c(source: str, tmp: Path, scalar: str, names: list[str]):
     cffi = pytest.importorskip("cffi")
     (tmp / "gen.c").write_text(source)
     so = tmp / "gen.so"
-    res = subprocess.run(["gcc", *CFLAGS, str(tmp / "gen.c"), "-o", str(so), "-lm"],
-                         capture_output=True, text=True)
+    res = subprocess.run(
+        ["gcc", *CFLAGS, str(tmp / "gen.c"), "-o", str(so), "-lm"], capture_output=True, text=True
+    )
     assert res.returncode == 0, res.stderr + "\n" + source
     assert res.stderr == "", res.stderr
     ffi = cffi.FFI()
@@ -170,14 +209,15 @@ def test_powers_are_products() -> None:
     assert one(A**-2) == "o = 1.0/(x[0]*x[0]);"
     assert one(C / (A * B**2)) == "o = x[2]/(x[0]*x[1]*x[1]);"
     assert one(1 / (A * B)) == "o = 1.0/(x[0]*x[1]);"
-    assert one(sp.sqrt(A) + A**sp.Float(0.5)) == "o = 2.0*sqrt(x[0]);"
-    assert one(A**sp.Float(2.0)) == "o = x[0]*x[0];"
+    assert one(sp.sqrt(A) + A ** sp.Float(0.5)) == "o = 2.0*sqrt(x[0]);"
+    assert one(A ** sp.Float(2.0)) == "o = x[0]*x[0];"
     assert one(A ** sp.Rational(3, 2)) == "o = pow(x[0], 1.5);"
     assert one(A**9) == "o = pow(x[0], 9.0);"
     assert one(A**B) == "o = pow(x[0], x[1]);"
     out = one((A + B) ** 2 + sp.sin(C) ** 3)
-    assert out == ("const double t0 = x[0] + x[1];\nconst double t1 = sin(x[2]);\n"
-                   "o = t0*t0 + t1*t1*t1;")
+    assert out == (
+        "const double t0 = x[0] + x[1];\nconst double t1 = sin(x[2]);\no = t0*t0 + t1*t1*t1;"
+    )
     for n in range(2, 9):
         assert "pow(" not in one(A**n + (A + B) ** -n)
 
@@ -201,7 +241,11 @@ def test_trig_expanded_and_shared() -> None:
     block = print_block(pendulum(), INPUTS, prefix="pm")
     body = text(block)
     assert sorted(re.findall(r"\b(?:sin|cos)\([^)]*\)", body)) == [
-        "cos(x[0])", "cos(x[1])", "sin(x[0])", "sin(x[1])"]
+        "cos(x[0])",
+        "cos(x[1])",
+        "sin(x[0])",
+        "sin(x[1])",
+    ]
 
 
 def test_unknown_symbol_and_bad_names() -> None:
@@ -230,16 +274,24 @@ def test_deterministic_across_hash_seeds() -> None:
     script = (
         "import sys\nfrom sympy import *\n"
         "from sympy.functions.elementary.piecewise import ExprCondPair\n"
-        "from modelgen.sym import wrap, step\n"
-        "from modelgen.printing import print_block\n"
+        "from modelgen.model.sym import wrap, step\n"
+        "from modelgen.codegen.printing import print_block\n"
         "lhs, exprs, inputs = eval(sys.stdin.read())\n"
         "b = print_block(list(zip(lhs, exprs)), dict(inputs), prefix='pm')\n"
         "print('\\n'.join(f'{a.lhs} = {a.rhs};' for a in b.temporaries + b.outputs), b.ops)\n"
     )
-    procs = [subprocess.Popen([sys.executable, "-c", script], cwd=ROOT, stdin=subprocess.PIPE,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                              env={**os.environ, "PYTHONHASHSEED": seed})
-             for seed in ("0", "4242")]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", script],
+            cwd=ROOT,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env={**os.environ, "PYTHONHASHSEED": seed},
+        )
+        for seed in ("0", "4242")
+    ]
     results = [p.communicate(payload, timeout=120) for p in procs]
     assert all(p.returncode == 0 for p in procs), [err for _, err in results]
     b = print_block(outs, INPUTS, prefix="pm")
@@ -255,15 +307,25 @@ def test_compiled_c_matches_sympy(scalar: str, tmp_path: Path) -> None:
     cases["random"] = [(f"o[{i}]", e) for i, e in enumerate(random_exprs(12, 7))]
     cases["special"] = [
         ("o[0]", wrap(Q1 + 3 * Q2) + sp.sign(DQ1) * sp.Max(Q1, Q2, DQ2) - step(TAU)),
-        ("o[1]", sp.Piecewise((sp.sin(Q1 - Q2), sp.Or(Q1 > 0, TAU < -1)),
-                              (sp.cos(3 * Q1), ~(Q2 > 0)), (1 / (M1 * L1**2), True))),
+        (
+            "o[1]",
+            sp.Piecewise(
+                (sp.sin(Q1 - Q2), sp.Or(Q1 > 0, TAU < -1)),
+                (sp.cos(3 * Q1), ~(Q2 > 0)),
+                (1 / (M1 * L1**2), True),
+            ),
+        ),
         ("o[2]", sat(TAU, -G, G) / (M2 * L2) ** 2 + sp.pi * sp.sqrt(2) * L1 ** sp.Rational(-1, 2)),
-        ("o[3]", DQ1 > DQ2), ("o[4]", sp.Integer(0)), ("o[5]", sp.exp(-Q1**2) * sp.atan2(Q2, L1)),
+        ("o[3]", DQ1 > DQ2),
+        ("o[4]", sp.Integer(0)),
+        ("o[5]", sp.exp(-(Q1**2)) * sp.atan2(Q2, L1)),
         ("o[6]", Q1 / L1**2 - DQ1 / (1 + Q2**2) ** 2 + 1 / (M1 * L2**3) - (Q1 - Q2) / 3),
         ("o[7]", -Q2 / (M1 * sp.sqrt(L1)) + (Q1 + 1) ** -3 * M2 ** sp.Rational(-3, 2) - 1 / DQ2),
     ]
-    blocks = [(name, print_block(outs, INPUTS, prefix="pm", scalar=scalar))
-              for name, outs in cases.items()]
+    blocks = [
+        (name, print_block(outs, INPUTS, prefix="pm", scalar=scalar))
+        for name, outs in cases.items()
+    ]
     ffi, lib = compile_c(harness(scalar, blocks), tmp_path, scalar, list(cases))
     body = "\n".join(a.rhs for _, b in blocks for a in b.temporaries + b.outputs)
     if scalar == "float":
@@ -277,8 +339,14 @@ def test_compiled_c_matches_sympy(scalar: str, tmp_path: Path) -> None:
         for _ in range(25):
             point = np.concatenate([rng.uniform(-3, 3, 5), rng.uniform(0.5, 2, 5)]).astype(dtype)
             out = np.zeros(len(outs), dtype=dtype)
-            getattr(lib, name)(ffi.cast(f"{scalar} *", point.ctypes.data),
-                               ffi.cast(f"{scalar} *", out.ctypes.data))
+            getattr(lib, name)(
+                ffi.cast(f"{scalar} *", point.ctypes.data), ffi.cast(f"{scalar} *", out.ctypes.data)
+            )
             ref = np.array([float(f(*map(float, point))) for f in funcs])
-            np.testing.assert_allclose(out, ref, rtol=rtol, atol=rtol * max(1.0, *abs(ref)),
-                                       err_msg=f"{name} at {point.tolist()}")
+            np.testing.assert_allclose(
+                out,
+                ref,
+                rtol=rtol,
+                atol=rtol * max(1.0, *abs(ref)),
+                err_msg=f"{name} at {point.tolist()}",
+            )

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from modelgen.codegen.report import analysis_dict
 from modelgen.pipeline import build
-from modelgen.report import analysis_dict
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 
@@ -107,15 +107,17 @@ def _with_balance(text: str, doc: str) -> str:
     """A model file's text with its balance section replaced by ``doc``."""
     m = re.search(r"^  balance:\n(?:    .*\n)+", text, flags=re.M)
     assert m, "no balance section in the model file"
-    return text[:m.start()] + doc + text[m.end():]
+    return text[: m.start()] + doc + text[m.end() :]
 
 
 def _with_document_balance(text: str) -> str:
     """models/pendubot.yaml with its balance section replaced by the document's design: a
     continuous LQR, Q = diag(20, 30, 5, 1), R = 3 (the shipped model runs a discrete LQR at its
     1 ms sample time instead; see its comments)."""
-    return _with_balance(text, "  balance:\n    equilibrium: upright\n    method: lqr\n"
-                               "    Q: [20, 30, 5, 1]\n    R: 3\n")
+    return _with_balance(
+        text,
+        "  balance:\n    equilibrium: upright\n    method: lqr\n    Q: [20, 30, 5, 1]\n    R: 3\n",
+    )
 
 
 def test_pendubot_physical_model_document_K(tmp_path):
@@ -132,10 +134,12 @@ def test_pendubot_physical_model_document_K(tmp_path):
     assert_printed(d["balance"]["K"], "-30.310 -26.347 -5.190 -2.737", 3, "pendubot K")
     # the same plant as the shipped model (its A, B are checked above)
     shipped = build(MODELS_DIR / "pendubot.yaml")
-    np.testing.assert_array_equal(b.analysis.linearizations["upright"].A,
-                                  shipped.analysis.linearizations["upright"].A)
-    np.testing.assert_array_equal(b.analysis.linearizations["upright"].B,
-                                  shipped.analysis.linearizations["upright"].B)
+    np.testing.assert_array_equal(
+        b.analysis.linearizations["upright"].A, shipped.analysis.linearizations["upright"].A
+    )
+    np.testing.assert_array_equal(
+        b.analysis.linearizations["upright"].B, shipped.analysis.linearizations["upright"].B
+    )
 
 
 # --------------------------------------------------------------------------- 2. Cart-pole
@@ -180,14 +184,19 @@ def test_cartpole_thesis_K(tmp_path):
     the thesis's (models/cartpole.yaml weights the velocities for robustness; see its
     comments)."""
     path = tmp_path / "cartpole.yaml"
-    path.write_text(_with_balance((MODELS_DIR / "cartpole.yaml").read_text(),
-                                  "  balance:\n    equilibrium: upright\n    method: dlqr\n"
-                                  "    Q: [20, 0, 9, 0]\n    R: 1\n"
-                                  "    poles: [0.95, 0.95, 0.95, 0.95]\n"))
+    path.write_text(
+        _with_balance(
+            (MODELS_DIR / "cartpole.yaml").read_text(),
+            "  balance:\n    equilibrium: upright\n    method: dlqr\n"
+            "    Q: [20, 0, 9, 0]\n    R: 1\n"
+            "    poles: [0.95, 0.95, 0.95, 0.95]\n",
+        )
+    )
     d = json.loads(json.dumps(analysis_dict(build(path))))
     assert d["balance"]["method"] == "dlqr" and d["discrete"]["dt"] == 0.01
-    assert_printed(d["balance"]["K"], "-4.1495 -3.9784 -24.6329 -4.4688", 4,
-                   "cart-pole discrete LQR K")
+    assert_printed(
+        d["balance"]["K"], "-4.1495 -3.9784 -24.6329 -4.4688", 4, "cart-pole discrete LQR K"
+    )
 
 
 def test_cartpole_phi_is_not_for_100ms(built):
@@ -335,8 +344,10 @@ def test_placed_gain_cost_to_go_is_the_riccati_solution(tmp_path, q1, q2, r):
     k1, k2 = b_ / r, c_ / r
     poles = np.roots([1, k2, k1])
     written = ", ".join(f"[{float(p.real)!r}, {float(p.imag)!r}]" for p in poles)
-    text = DOUBLE_INTEGRATOR + (f"      balance: {{equilibrium: origin, method: place, "
-                                f"poles: [{written}], Q: [{q1}, {q2}], R: {r}}}\n")
+    text = DOUBLE_INTEGRATOR + (
+        f"      balance: {{equilibrium: origin, method: place, "
+        f"poles: [{written}], Q: [{q1}, {q2}], R: {r}}}\n"
+    )
     g = build(write_model(tmp_path, "double_integrator", text)).design.balance
     np.testing.assert_allclose(g.K, [[k1, k2]], rtol=1e-9)
     np.testing.assert_allclose(g.S, [[b_ * c_ / r, b_], [b_, c_]], rtol=1e-9)
@@ -347,8 +358,9 @@ def test_unstable_placed_gain_has_no_cost_to_go(tmp_path):
     cost-to-go), not a cost-to-go that is not one."""
     from modelgen.errors import ModelError
 
-    text = DOUBLE_INTEGRATOR + ("      balance: {equilibrium: origin, method: place, "
-                                "poles: [1, -2], Q: [1, 1], R: 1}\n")
+    text = DOUBLE_INTEGRATOR + (
+        "      balance: {equilibrium: origin, method: place, poles: [1, -2], Q: [1, 1], R: 1}\n"
+    )
     with pytest.raises(ModelError) as exc:
         build(write_model(tmp_path, "double_integrator", text))
     assert ": control.balance.poles: the placed loop is not stable" in str(exc.value)
@@ -358,16 +370,17 @@ def test_cost_without_a_cost_to_go_is_refused(tmp_path):
     """``cost`` in a switch of a placed gain without Q and R: one located error, not a cost
     read as 0 (which made ``cost < c`` always true)."""
     from modelgen.errors import ModelError
-    from modelgen.laws import control_laws
 
-    text = DOUBLE_INTEGRATOR + """\
+    text = (
+        DOUBLE_INTEGRATOR
+        + """\
       balance: {equilibrium: origin, method: place, poles: [-1, -2]}
       swingup: {law: expression, expression: {u: -x}}
       switch: {balance_when: cost < 1}
     """
-    b = build(write_model(tmp_path, "double_integrator", text))
+    )
     with pytest.raises(ModelError) as exc:
-        control_laws(b.spec, b.derived, b.design)
+        build(write_model(tmp_path, "double_integrator", text))
     assert "control.switch.balance_when" in exc.value.format()
     assert "cost" in exc.value.format()
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from conftest import modelgen_cli
 
-from modelgen.closedloop import Disturbances, LoopRun, closed_loop
-from modelgen.robustness import (
+from modelgen.sim.closedloop import Disturbances, LoopRun, closed_loop
+from modelgen.sim.robustness import (
     DURATION,
     criteria,
     failure,
@@ -19,15 +19,26 @@ from modelgen.robustness import (
     plant_step_substeps,
     success,
 )
-from modelgen.simulate import initial_state
+from modelgen.sim.simulate import initial_state
 
 
 def test_parameter_roles_by_structure(built):
     assert parameter_roles(built("pendubot")) == {
-        "m1": "mass", "m2": "mass", "L1": "length", "l1": "length", "l2": "length",
-        "I1": "inertia", "I2": "inertia"}
+        "m1": "mass",
+        "m2": "mass",
+        "L1": "length",
+        "l1": "length",
+        "l2": "length",
+        "I1": "inertia",
+        "I2": "inertia",
+    }
     assert parameter_roles(built("cartpole")) == {
-        "M": "mass", "m": "mass", "l": "length", "I": "inertia", "b": "friction"}
+        "M": "mass",
+        "m": "mass",
+        "l": "length",
+        "I": "inertia",
+        "b": "friction",
+    }
     roles = parameter_roles(built("furuta"))
     assert {k for k, v in roles.items() if v == "friction"} == {"b1", "b2"}
     assert not {"g", "Rm", "Km", "Lm"} & set(roles)  # gravity and the motor are not swept
@@ -58,8 +69,10 @@ def test_input_noise_bound_is_where_an_ideal_controller_holds_half_the_time(buil
     kick = np.abs(disc.Bd[[dm.states.index(v) for v in dm.qd], 0]).max()
     n = int(round(3.0 / disc.dt))
     rng = np.random.default_rng(7)
-    held = [np.mean([np.all(np.abs(kick * s * rng.standard_normal(n)) < 0.1)
-                     for _ in range(400)]) for s in (sigma[0], 2 * sigma[0])]
+    held = [
+        np.mean([np.all(np.abs(kick * s * rng.standard_normal(n)) < 0.1) for _ in range(400)])
+        for s in (sigma[0], 2 * sigma[0])
+    ]
     assert held[0] == pytest.approx(0.5, abs=0.08)
     assert held[1] < 0.01
 
@@ -114,8 +127,16 @@ def _ending_at(b, x_last, mode=1, u=0.0, diverged=False):
     x_eq = np.asarray(b.design.x_eq, dtype=float)
     x = np.array([x_eq, x_last], dtype=float)
     nu = len(b.spec.inputs)
-    return LoopRun(np.array([0.0, 0.01]), x, x.copy(), np.full((2, nu), u), np.zeros((2, nu)),
-                   np.array([2, mode]), diverged, None)
+    return LoopRun(
+        np.array([0.0, 0.01]),
+        x,
+        x.copy(),
+        np.full((2, nu), u),
+        np.zeros((2, nu)),
+        np.array([2, mode]),
+        diverged,
+        None,
+    )
 
 
 def test_final_state_success_is_realaigyms_test(built):
@@ -124,13 +145,18 @@ def test_final_state_success_is_realaigyms_test(built):
     b = built("cartpole")  # states x, x_dot, theta, theta_dot; upright theta = 0
     assert final_state_success(b, _ending_at(b, [0.3, -0.9, 0.34, 0.99]))
     assert final_state_success(b, _ending_at(b, [0.0, 0.0, 2 * np.pi + 0.3, 0.0]))  # a turn on
-    for bad in ([0.0, 0.0, 0.36, 0.0], [0.0, 1.01, 0.0, 0.0], [0.0, 0.0, 0.0, -1.01],
-                [-0.36, 0.0, 0.0, 0.0], [0.0, 0.0, np.pi, 0.0]):
+    for bad in (
+        [0.0, 0.0, 0.36, 0.0],
+        [0.0, 1.01, 0.0, 0.0],
+        [0.0, 0.0, 0.0, -1.01],
+        [-0.36, 0.0, 0.0, 0.0],
+        [0.0, 0.0, np.pi, 0.0],
+    ):
         assert not final_state_success(b, _ending_at(b, bad)), bad
-    assert not final_state_success(b, _ending_at(b, [0.0] * 4, u=5.5))      # beyond |f| <= 5
+    assert not final_state_success(b, _ending_at(b, [0.0] * 4, u=5.5))  # beyond |f| <= 5
     assert not final_state_success(b, _ending_at(b, [0.0] * 4, diverged=True))
     rail = _ending_at(b, [0.0] * 4)
-    rail.x[0, 0] = 0.6                                                       # off the rail
+    rail.x[0, 0] = 0.6  # off the rail
     assert not final_state_success(b, rail)
     # the swing-up criterion asks far more: the same end, held, in BALANCE mode
     p = built("pendubot")  # upright at theta1 = pi/2, theta2 = 0
@@ -150,8 +176,9 @@ def test_arm_counts_modulo_a_turn(built):
     def hold(arm):
         x = np.tile(x_eq, (n, 1))
         x[:, b.derived.states.index(b.derived.q[0])] = arm
-        return LoopRun(t, x, x.copy(), np.zeros((n, 1)), np.zeros((n, 1)),
-                       np.full(n, 2), False, None)
+        return LoopRun(
+            t, x, x.copy(), np.zeros((n, 1)), np.zeros((n, 1)), np.full(n, 2), False, None
+        )
 
     assert success(b, hold(2 * np.pi + 0.2))[0]
     assert not success(b, hold(2 * np.pi + 0.4))[0] and not success(b, hold(0.4))[0]
@@ -160,7 +187,7 @@ def test_arm_counts_modulo_a_turn(built):
 def test_swingup_success_implies_final_state_success(built):
     """Each run the swing-up criterion passes also passes the looser final-state test (both from
     the same sweep), and the final-state test passes runs the other fails under noise."""
-    from modelgen.robustness import sweep
+    from modelgen.sim.robustness import sweep
 
     res = sweep(built("cartpole"), steps=3, jobs=1, progress=False)
     assert res.ok_final.shape == res.ok.shape
@@ -171,16 +198,18 @@ def test_swingup_success_implies_final_state_success(built):
 
 def test_cli_writes_json_md_png(tmp_path):
     out = tmp_path / "rob"
-    p = modelgen_cli("robustness", "models/cartpole.yaml", "--steps", "3", "--jobs", "2",
-                     "--out", out)
+    p = modelgen_cli(
+        "robustness", "models/cartpole.yaml", "--steps", "3", "--jobs", "2", "--out", out
+    )
     stdout, stderr = p.communicate(timeout=300)
     assert p.returncode == 0, stderr
     data = json.loads((out / "robustness.json").read_text())
     assert data["model"] == "cartpole" and data["steps"] == 3
     names = [c["name"] for c in data["criteria"]]
     assert names[:5] == ["M", "m", "l", "I", "b"]
-    assert {"joint friction", "measurement noise", "input noise", "actuator lag",
-            "delay"} <= set(names)
+    assert {"joint friction", "measurement noise", "input noise", "actuator lag", "delay"} <= set(
+        names
+    )
     for c in data["criteria"]:
         assert len(c["values"]) == len(c["success"]) == 3
         assert c["score"] == pytest.approx(np.mean(c["success"]))
@@ -192,7 +221,8 @@ def test_cli_writes_json_md_png(tmp_path):
             assert c["success"][0]  # no disturbance at all
     assert data["mean_score"] == pytest.approx(np.mean([c["score"] for c in data["criteria"]]))
     assert data["final_state"]["mean_score"] == pytest.approx(
-        np.mean([c["score_final_state"] for c in data["criteria"]]))
+        np.mean([c["score_final_state"] for c in data["criteria"]])
+    )
     assert "RealAIGym" in data["final_state"]["note"]
     noisy = next(c for c in data["criteria"] if c["name"] == "input noise")
     assert noisy["values"][-1] == 1.0 and data["input_noise_bound"]["std"]["f"] > 0
@@ -206,7 +236,8 @@ def test_cli_writes_json_md_png(tmp_path):
         assert c["success"][1 if c["kind"] == "parameter" else 0]
     assert est["mean_score"] == pytest.approx(np.mean([c["score"] for c in est["criteria"]]))
     assert est["final_state"]["mean_score"] == pytest.approx(
-        np.mean([c["score_final_state"] for c in est["criteria"]]))
+        np.mean([c["score_final_state"] for c in est["criteria"]])
+    )
     assert (out / "robustness_estimator.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "generated estimator" in (out / "robustness.md").read_text()
     assert (out / "robustness.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -214,8 +245,10 @@ def test_cli_writes_json_md_png(tmp_path):
     assert "robustness cartpole" in stderr  # the progress bar
 
 
-@pytest.mark.parametrize("args,key", [
-    (["--steps", "1"], "--steps"), (["--jobs", "0"], "--jobs"), (["--steps", "x"], "steps")])
+@pytest.mark.parametrize(
+    "args,key",
+    [(["--steps", "1"], "--steps"), (["--jobs", "0"], "--jobs"), (["--steps", "x"], "steps")],
+)
 def test_cli_bad_arguments(tmp_path, args, key):
     out = tmp_path / "rob"
     p = modelgen_cli("robustness", "models/cartpole.yaml", "--out", out, *args)

@@ -32,8 +32,11 @@ from helpers_c import (
 )
 
 DRIVER = ROOT / "tests" / "c" / "sanitize_driver.c"
-SANITIZE = ("-fsanitize=address,undefined,float-divide-by-zero,float-cast-overflow",
-            "-fno-sanitize-recover=all", "-fno-omit-frame-pointer")
+SANITIZE = (
+    "-fsanitize=address,undefined,float-divide-by-zero,float-cast-overflow",
+    "-fno-sanitize-recover=all",
+    "-fno-omit-frame-pointer",
+)
 MODE_FAULT = 3
 #: the driver's state kinds 4, 5, 6 (see make_state) hold a NaN or an infinity
 NON_FINITE_KINDS = (4, 5, 6)
@@ -62,11 +65,25 @@ def test_generated_code_is_clean_under_sanitizers(tmp_path, path, scalar):
     has_estimator = f"{name}_estimator.c" in files
     sources = sorted(str(tmp_path / f) for f in files if f.endswith(".c"))
     exe = tmp_path / "driver"
-    run([gcc, "-std=c99", "-O1", "-g", *SANITIZE, f"-I{tmp_path}",
-         f'-DMG_HEADER="{name}.h"', f"-DMG_PREFIX={name}",
-         *(f"-DMG_{k}={v}" for k, v in sizes.items()),
-         *(["-DMG_HAS_ESTIMATOR=1", "-DMG_HIST=3"] if has_estimator else []),
-         str(DRIVER), *sources, "-o", str(exe), "-lm"])
+    run(
+        [
+            gcc,
+            "-std=c99",
+            "-O1",
+            "-g",
+            *SANITIZE,
+            f"-I{tmp_path}",
+            f'-DMG_HEADER="{name}.h"',
+            f"-DMG_PREFIX={name}",
+            *(f"-DMG_{k}={v}" for k, v in sizes.items()),
+            *(["-DMG_HAS_ESTIMATOR=1", "-DMG_HIST=3"] if has_estimator else []),
+            str(DRIVER),
+            *sources,
+            "-o",
+            str(exe),
+            "-lm",
+        ]
+    )
     proc = run([exe], timeout=300)
     assert "runtime error" not in proc.stderr and "Sanitizer" not in proc.stderr, proc.stderr
 
@@ -81,8 +98,7 @@ def test_generated_code_is_clean_under_sanitizers(tmp_path, path, scalar):
     lo = np.array([lim[0] for lim in lims])
     hi = np.array([lim[1] for lim in lims])
     assert np.all(np.isfinite(u)), "the controller output a non-finite input"
-    tol = 1e-6 * np.maximum(1.0, np.abs(np.r_[lo, hi][np.isfinite(np.r_[lo, hi])])).max(
-        initial=1.0)
+    tol = 1e-6 * np.maximum(1.0, np.abs(np.r_[lo, hi][np.isfinite(np.r_[lo, hi])])).max(initial=1.0)
     assert np.all(u >= lo - tol) and np.all(u <= hi + tol), "an input beyond its limits"
     kinds = np.arange(4000) % 8
     non_finite = np.isin(kinds, NON_FINITE_KINDS)

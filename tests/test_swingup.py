@@ -13,16 +13,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from modelgen.controller import MODE_BALANCE
-from modelgen.simulate import HOLD_TIME, free_coordinates, initial_state, settle_time, simulate
+from modelgen.control.reference import MODE_BALANCE
+from modelgen.sim.simulate import HOLD_TIME, free_coordinates, initial_state, settle_time, simulate
 
 SETTLE_WITHIN = 15.0
 #: model -> plant RK4 substeps per controller period (plant step)
 CASES = {
-    "cartpole": 10,         # 10 ms controller, 1 ms plant
-    "furuta": 10,           # 6.7 ms controller, 0.67 ms plant (motor pole at -939 1/s)
-    "pendubot": 2,          # 1 ms controller, 0.5 ms plant
-    "pendubot_report": 2,   # the report's own model, law and switcher
+    "cartpole": 10,  # 10 ms controller, 1 ms plant
+    "furuta": 10,  # 6.7 ms controller, 0.67 ms plant (motor pole at -939 1/s)
+    "pendubot": 2,  # 1 ms controller, 0.5 ms plant
+    "pendubot_report": 2,  # the report's own model, law and switcher
 }
 
 
@@ -62,7 +62,9 @@ def test_report_law_fails_on_physical_pendubot(built, tmp_path):
     src = built("pendubot").path
     text = open(src).read()
     head = text[: text.index("  swingup:")]
-    (tmp_path / "pendubot_doc.yaml").write_text(head + """  swingup:
+    (tmp_path / "pendubot_doc.yaml").write_text(
+        head
+        + """  swingup:
     law: collocated_pfl_pd
     coordinate: theta1
     target: pi/2
@@ -71,7 +73,8 @@ def test_report_law_fails_on_physical_pendubot(built, tmp_path):
   switch:
     balance_when: abs(wrap(theta1 - pi/2)) < 22*pi/180
     coast_when: abs(wrap(theta1 - pi/2)) < 23*pi/180
-""")
+"""
+    )
     b = build(tmp_path / "pendubot_doc.yaml")
     run = simulate(b, initial_state(b), SETTLE_WITHIN + HOLD_TIME, plant="c", substeps=2)
     assert settle_time(b, run) is None

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 from helpers_c import require_arm, require_gcc
 
-from modelgen import icount, stackusage
-from modelgen import toolchain as tc
 from modelgen.errors import UsageError
+from modelgen.firmware import icount, stackusage
+from modelgen.firmware import toolchain as tc
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "firmware_sim" / "demo" / "demo.c"
@@ -92,8 +92,9 @@ def test_demo_runs_on_host(demo_host: Path) -> None:
 
 def test_exit_code_comes_back(tmp_path: Path) -> None:
     require_arm()
-    img = tc.build_arm([DEMO], [], tmp_path, name="demo3",
-                       defines={"DEMO_EXIT_CODE": "3", "DEMO_STEPS": "2"})
+    img = tc.build_arm(
+        [DEMO], [], tmp_path, name="demo3", defines={"DEMO_EXIT_CODE": "3", "DEMO_STEPS": "2"}
+    )
     res = tc.run_qemu(img.elf)
     assert res.returncode == 3
     assert len(res.stdout.splitlines()) == 2
@@ -128,8 +129,9 @@ def test_demo_object_has_no_heap_calls(demo_arm: tuple[tc.ArmImage, Path]) -> No
     img, _out = demo_arm
     tools = tc.arm_tools()
     assert tools is not None
-    undefined = subprocess.run([tools.nm, "-u", str(img.objects[0])], capture_output=True,
-                               text=True, check=True).stdout.split()
+    undefined = subprocess.run(
+        [tools.nm, "-u", str(img.objects[0])], capture_output=True, text=True, check=True
+    ).stdout.split()
     assert "sinf" in undefined
     assert not {"malloc", "free", "calloc", "realloc"} & set(undefined)
 
@@ -160,8 +162,9 @@ def test_qemu_timeout_kills(tmp_path: Path) -> None:
     with pytest.raises(TimeoutError) as exc:
         tc.run_qemu(img.elf, timeout=2)
     assert isinstance(exc.value, UsageError) and isinstance(exc.value, tc.ToolTimeout)
-    assert exc.value.format() == (f"error: qemu-system-arm running {img.elf} did not finish "
-                                  "within 2 s (killed)")
+    assert exc.value.format() == (
+        f"error: qemu-system-arm running {img.elf} did not finish within 2 s (killed)"
+    )
 
 
 def test_host_timeout_kills(tmp_path: Path) -> None:
@@ -190,8 +193,10 @@ def test_compile_error_is_one_line_with_the_log(tmp_path: Path) -> None:
 
 
 def test_first_diagnostic() -> None:
-    out = ("x.o: in function `main':\nx.c:(.text+0x4): undefined reference to `f'\n"
-           "collect2: error: ld returned 1 exit status\n")
+    out = (
+        "x.o: in function `main':\nx.c:(.text+0x4): undefined reference to `f'\n"
+        "collect2: error: ld returned 1 exit status\n"
+    )
     assert tc.first_diagnostic(out) == "x.c:(.text+0x4): undefined reference to `f'"
     assert tc.first_diagnostic("\n  just this\n") == "just this"
     assert tc.first_diagnostic("") == "no output"
@@ -200,8 +205,13 @@ def test_first_diagnostic() -> None:
 def _fake_tools(folder: Path, newlib: bool) -> None:
     """Stand-ins for the ARM tools; the gcc answers ``-print-file-name`` as gcc does."""
     folder.mkdir()
-    for exe in ("arm-none-eabi-gcc", "arm-none-eabi-size", "arm-none-eabi-nm",
-                "arm-none-eabi-objdump", "qemu-system-arm"):
+    for exe in (
+        "arm-none-eabi-gcc",
+        "arm-none-eabi-size",
+        "arm-none-eabi-nm",
+        "arm-none-eabi-objdump",
+        "qemu-system-arm",
+    ):
         answer = "/opt/arm/lib/librdimon.a" if newlib else "librdimon.a"
         (folder / exe).write_text(f"#!/bin/sh\necho {answer}\n")
         (folder / exe).chmod(0o755)
@@ -209,14 +219,22 @@ def _fake_tools(folder: Path, newlib: bool) -> None:
 
 def test_missing_tools_and_their_message(tmp_path: Path, monkeypatch) -> None:
     """What is missing, and one line naming it and the Debian packages to install."""
-    install = ("install them with: apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi "
-               "qemu-system-arm")
+    install = (
+        "install them with: apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi "
+        "qemu-system-arm"
+    )
     monkeypatch.setenv("PATH", str(tmp_path / "nothing"))
-    assert tc.missing_tools() == ["arm-none-eabi-gcc", "arm-none-eabi-size", "arm-none-eabi-nm",
-                                  "arm-none-eabi-objdump", "qemu-system-arm"]
+    assert tc.missing_tools() == [
+        "arm-none-eabi-gcc",
+        "arm-none-eabi-size",
+        "arm-none-eabi-nm",
+        "arm-none-eabi-objdump",
+        "qemu-system-arm",
+    ]
     msg = tc.missing_tools_message()
-    assert msg.startswith("needs arm-none-eabi-gcc and qemu-system-arm (missing: "
-                          "arm-none-eabi-gcc, ") and msg.endswith("; " + install)
+    assert msg.startswith(
+        "needs arm-none-eabi-gcc and qemu-system-arm (missing: arm-none-eabi-gcc, "
+    ) and msg.endswith("; " + install)
     assert tc.target_problem("cortex-m4f") == msg
     assert tc.target_problem("host") == "needs gcc; install it with: apt-get install gcc"
     with pytest.raises(tc.ToolError) as exc:

@@ -4,7 +4,7 @@ Closed loop: the generated C controller at 100 Hz, the plant integrated by
 ``NumericModel.rk4_step`` (independent of the generated C) at 1 ms, from upright at rest.
 Criteria of the issue: each step of the reference reached within 0.02 m in 4 s of its change,
 the pole within 0.2 rad throughout; the sine tracked with the pole upright and the RMS error
-reported (by ``modelgen.tracking``, which the ``modelgen simulate`` summary uses).
+reported (by ``modelgen.sim.tracking``, which the ``modelgen simulate`` summary uses).
 """
 
 from __future__ import annotations
@@ -16,10 +16,9 @@ import pytest
 from helpers_c import ROOT, built
 
 from modelgen.cli import main
-from modelgen.controller import MODE_BALANCE, PyController
-from modelgen.laws import control_laws
-from modelgen.simulate import initial_state, simulate
-from modelgen.tracking import tracking_errors
+from modelgen.control.reference import MODE_BALANCE, PyController
+from modelgen.sim.simulate import initial_state, simulate
+from modelgen.sim.tracking import tracking_errors
 
 MODELS = ROOT / "models"
 STEPS = (0.0, 5.0, 10.0)  # the reference changes here
@@ -28,19 +27,19 @@ REACH_TIME, REACH_TOL, POLE_TOL = 4.0, 0.02, 0.2
 
 def _run(name: str, duration: float = 15.0):
     b = built(MODELS / f"{name}.yaml")
-    return b, simulate(b, initial_state(b, {"theta": 0.0}), duration, plant="python",
-                       substeps=10)
+    return b, simulate(b, initial_state(b, {"theta": 0.0}), duration, plant="python", substeps=10)
 
 
 def _reference(b, run) -> np.ndarray:
     """x_ref(t) of the cart from the model's reference expression (sympy, evaluated here)."""
     import sympy as sp
 
-    from modelgen.sym import symbol
+    from modelgen.model.sym import symbol
 
     expr = b.spec.control.balance.reference["x"]
-    f = sp.lambdify(symbol("t"), expr, modules=[{"step": lambda a: np.where(a < 0, 0.0, 1.0)},
-                                                 "numpy"])
+    f = sp.lambdify(
+        symbol("t"), expr, modules=[{"step": lambda a: np.where(a < 0, 0.0, 1.0)}, "numpy"]
+    )
     return np.broadcast_to(np.asarray(f(run.t), dtype=float), run.t.shape)
 
 
@@ -57,7 +56,8 @@ def test_steps_reached_within_4_s(name: str) -> None:
         hold = (run.t >= t0 + REACH_TIME) & (run.t < t0 + 5.0)
         assert np.all(err[hold] <= REACH_TOL), (
             f"{name}: after the change at {t0} s the cart is {err[hold].max():.4f} m off at "
-            f"{REACH_TIME} s and later")
+            f"{REACH_TIME} s and later"
+        )
     assert np.max(np.abs(run.x[:, 2])) < POLE_TOL
     assert np.all(run.mode == MODE_BALANCE)
     assert np.max(np.abs(run.u)) <= 5.0
@@ -70,7 +70,7 @@ def test_sine_tracked_with_the_pole_upright(capsys) -> None:
     xr = 0.3 * np.sin(2.0 * run.t)
     err = run.x[:, 0] - xr
     got = tracking_errors(b, run)
-    assert got["x"]["rms"] == pytest.approx(float(np.sqrt(np.mean(err ** 2))), rel=1e-12)
+    assert got["x"]["rms"] == pytest.approx(float(np.sqrt(np.mean(err**2))), rel=1e-12)
     assert got["x"]["max"] == pytest.approx(float(np.max(np.abs(err))), rel=1e-12)
     assert set(got) == {"x", "x_dot", "theta", "theta_dot"}
     assert np.max(np.abs(run.x[:, 2])) < POLE_TOL
@@ -78,19 +78,34 @@ def test_sine_tracked_with_the_pole_upright(capsys) -> None:
     assert np.max(np.abs(err[late])) < 0.01
     assert got["x"]["rms"] < 0.1
     with capsys.disabled():
-        print(f"\ncartpole_sine: RMS x error {got['x']['rms']:.4f} m over 15 s, "
-              f"{np.sqrt(np.mean(err[late] ** 2)):.5f} m after 5 s")
+        print(
+            f"\ncartpole_sine: RMS x error {got['x']['rms']:.4f} m over 15 s, "
+            f"{np.sqrt(np.mean(err[late] ** 2)):.5f} m after 5 s"
+        )
 
 
 def test_simulate_summary_reports_tracking_rms(tmp_path, capsys) -> None:
-    assert main(["simulate", str(MODELS / "cartpole_steps.yaml"), "--x0", "theta=0",
-                 "--duration", "6", "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                str(MODELS / "cartpole_steps.yaml"),
+                "--x0",
+                "theta=0",
+                "--duration",
+                "6",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     summary = json.loads((tmp_path / "cartpole_steps_simulation.json").read_text())
     b, run = _run("cartpole_steps", 6.0)
     err = run.x[:, 0] - _reference(b, run)
     # the command runs the C plant, this the Python one: the same run within integration noise
-    assert summary["tracking"]["x"]["rms"] == pytest.approx(np.sqrt(np.mean(err ** 2)), rel=1e-6)
+    assert summary["tracking"]["x"]["rms"] == pytest.approx(np.sqrt(np.mean(err**2)), rel=1e-6)
     assert set(summary["tracking"]) == {"x"}
 
 
@@ -98,7 +113,7 @@ def test_pid_integrators_reset_and_antiwindup() -> None:
     """The integrators start at zero on entering balance, hold while the output saturates,
     and C and Python agree step for step through saturation."""
     b = built(MODELS / "cartpole_pid.yaml")
-    laws = control_laws(b.spec, b.derived, b.design)
+    laws = b.laws
     py = PyController(b.derived, laws)
     from helpers_c import c_model
 
@@ -141,20 +156,44 @@ def test_pid_design_in_analysis_json(tmp_path) -> None:
 
 
 BAD_PID = [
-    ("method: dlqr\n    Q: [20, 0, 9, 0]\n    R: 1\n", "    pid: {x: {kp: 1, ki: 0, kd: 1}}\n",
-     "control.balance.pid", "pid gains need method: pid"),
-    ("method: pid\n    pid: {theta: {kp: 1, kd: 1}}\n", "", "control.balance.pid.theta.ki",
-     "missing"),
-    ("method: pid\n    pid: {theta: {kp: 1, ki: 0, kd: 1, kf: 2}}\n", "",
-     "control.balance.pid.theta.kf", "unknown key"),
-    ("method: pid\n    pid: {x_dot: {kp: 1, ki: 0, kd: 1}}\n", "", "control.balance.pid.x_dot",
-     "not a coordinate"),
-    ("method: pid\n    pid: {theta: {kp: one, ki: 0, kd: 1}}\n", "",
-     "control.balance.pid.theta.kp", ""),
+    (
+        "method: dlqr\n    Q: [20, 0, 9, 0]\n    R: 1\n",
+        "    pid: {x: {kp: 1, ki: 0, kd: 1}}\n",
+        "control.balance.pid",
+        "pid gains need method: pid",
+    ),
+    (
+        "method: pid\n    pid: {theta: {kp: 1, kd: 1}}\n",
+        "",
+        "control.balance.pid.theta.ki",
+        "missing",
+    ),
+    (
+        "method: pid\n    pid: {theta: {kp: 1, ki: 0, kd: 1, kf: 2}}\n",
+        "",
+        "control.balance.pid.theta.kf",
+        "unknown key",
+    ),
+    (
+        "method: pid\n    pid: {x_dot: {kp: 1, ki: 0, kd: 1}}\n",
+        "",
+        "control.balance.pid.x_dot",
+        "not a coordinate",
+    ),
+    (
+        "method: pid\n    pid: {theta: {kp: one, ki: 0, kd: 1}}\n",
+        "",
+        "control.balance.pid.theta.kp",
+        "",
+    ),
     ("method: pid\n", "", "control.balance.pid", "missing"),
     ("method: pid\n    pid: {}\n", "", "control.balance.pid", "at least one"),
-    ("method: pid\n    pid: {theta: {kp: 28.63, ki: 0, kd: 5.238}}\n", "",
-     "control.balance.pid", "do not stabilise"),
+    (
+        "method: pid\n    pid: {theta: {kp: 28.63, ki: 0, kd: 5.238}}\n",
+        "",
+        "control.balance.pid",
+        "do not stabilise",
+    ),
 ]
 
 

@@ -1,0 +1,463 @@
+"""Built model -> one small view-model per generated C file.
+
+Every decision about names, types and literals is made here and in :mod:`modelgen.codegen.printing`;
+the templates only loop over what these dataclasses hold and never see sympy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+from ..control.laws import TIME_SYMBOL, ControlLaws, periodic_coordinates
+from ..dynamics.mechanics import DerivedModel
+from ..pipeline import Built
+from .printing import CBlock, c_bound, c_literal, print_block
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One documented vector element: index macro, name and unit."""
+
+    index: int
+    name: str
+    macro: str
+    unit: str
+
+
+@dataclass(frozen=True)
+class Common:
+    """What every file shares: prefix, scalar type, provenance and literals."""
+
+    p: str  # symbol prefix, e.g. "pendubot"
+    P: str  # macro prefix, e.g. "PENDUBOT"
+    real: str  # "pendubot_real"
+    scalar: str  # "double" | "float"
+    model_file: str
+    model_hash: str
+    description: str
+    nx: int
+    nq: int
+    nu: int
+    ny: int
+    zero: str
+    one: str
+    two: str
+    half: str
+    six: str
+    math_suffix: str  # "" or "f": sin / sinf for hand-written calls in templates
+
+
+@dataclass(frozen=True)
+class HeaderView:
+    c: Common
+    states: tuple[Entry, ...]
+    inputs: tuple[Entry, ...]
+    outputs: tuple[Entry, ...]
+    limits: tuple[tuple[str, str, str], ...]  # (input, lo, hi) as literals
+    ni: int = 0  # integrators in the controller (method pid)
+    bounds: tuple[tuple[str, str], ...] = ()  # (state, |x| bound) the controller accepts
+
+
+@dataclass(frozen=True)
+class ModelView:
+    c: Common
+    q_index: tuple[int, ...]  # state index of each coordinate
+    qd_index: tuple[int, ...]  # state index of each velocity
+    z_index: tuple[int, ...]  # state index of each extra state
+    forward: CBlock  # M[], rhs[] = B u - h, zdot[]
+    mass_matrix: CBlock
+    bias: CBlock
+    input_matrix: CBlock
+    jacobian: CBlock  # after qdd is known: rjx[], Bq[], zjx[], zju[]
+    energy: CBlock
+    outputs: CBlock
+
+
+@dataclass(frozen=True)
+class GuardCheck:
+    """``g[index]`` must satisfy ``fabs(g) >= eps`` (``g >= eps`` when ``positive``)."""
+
+    index: int
+    eps: str
+    positive: bool
+
+
+@dataclass(frozen=True)
+class GuardLevel:
+    """One level of a block's guards: ``g[k] = ...`` printed together, then checked."""
+
+    block: CBlock
+    checks: tuple[GuardCheck, ...]
+
+
+@dataclass(frozen=True)
+class ControllerView:
+    c: Common
+    K: tuple[str, ...]  # row-major literals
+    x_eq: tuple[str, ...]
+    u_eq: tuple[str, ...]
+    u_min: tuple[str, ...]
+    u_max: tuple[str, ...]
+    periodic: tuple[int, ...]  # indices of wrapped states
+    reference: CBlock | None  # xref[i] = x_ref_i(t)
+    balance_when: CBlock | None  # flag = ...
+    coast_when: CBlock | None
+    swingup: CBlock | None  # u[i] = ...
+    uses_time: bool
+    x_bound: tuple[str, ...] = ()  # |x[i]| beyond it gives FAULT
+    #: block name -> levels of guards evaluated before it (see modelgen.control.laws.Guard)
+    guards: dict = None  # type: ignore[assignment]
+    n_guards: dict = None  # type: ignore[assignment]
+    Ki: tuple[str, ...] = ()  # method pid: NU x NI row-major
+    integrated: tuple[int, ...] = ()
+    dt: str = ""
+    u_reference: CBlock | None = None  # uref[i] = u_ref_i(t), feedforward replacing u_eq
+
+
+def comment_safe(text: str) -> str:
+    """Free text (the model's description, its file name) made safe inside a C block comment:
+    a stranger's ``*/`` must not end the comment and let what follows be compiled."""
+    text = "".join(ch if ch.isprintable() else " " for ch in text)
+    while "*/" in text or "/*" in text:
+        text = text.replace("*/", "* /").replace("/*", "/ *")
+    return text
+
+
+def common_view(b: Built, scalar: str) -> Common:
+    p = b.spec.name
+    lit = lambda v: c_literal(v, scalar)  # noqa: E731
+    return Common(
+        p=p,
+        P=p.upper(),
+        real=f"{p}_real",
+        scalar=scalar,
+        model_file=comment_safe(Path(b.path).name),
+        model_hash=b.spec.source.sha256[:16],
+        description=comment_safe(" ".join(b.spec.description.split())),
+        nx=b.derived.nx,
+        nq=b.derived.nq,
+        nu=b.derived.nu,
+        ny=len(b.derived.outputs),
+        zero=lit(0.0),
+        one=lit(1.0),
+        two=lit(2.0),
+        half=lit(0.5),
+        six=lit(6.0),
+        math_suffix="f" if scalar == "float" else "",
+    )
+
+
+def _state_names(dm: DerivedModel) -> dict[sp.Symbol, str]:
+    names = {s: f"x[{i}]" for i, s in enumerate(dm.states)}
+    names.update({s: f"u[{i}]" for i, s in enumerate(dm.u)})
+    return names
+
+
+def _block(c: Common, outputs, names, **kw) -> CBlock:
+    return print_block(outputs, names, scalar=c.scalar, prefix=c.p, **kw)
+
+
+def _flat(lhs: str, matrix) -> list[tuple[str, sp.Expr]]:
+    return [(f"{lhs}[{k}]", e) for k, e in enumerate(sp.Matrix(matrix))]
+
+
+def lower_header(b: Built, scalar: str) -> HeaderView:
+    c = common_view(b, scalar)
+    dm, spec = b.derived, b.spec
+    per = periodic_coordinates(dm)
+    qd_of = dict(zip(dm.qd, dm.q, strict=True))
+
+    def unit(s: sp.Symbol) -> str:
+        if s in dm.q:
+            return "rad" if s in per else "m"
+        if s in qd_of:
+            return "rad/s" if qd_of[s] in per else "m/s"
+        return "-"
+
+    states = tuple(
+        Entry(i, str(s), f"{c.P}_X_{str(s).upper()}", unit(s)) for i, s in enumerate(dm.states)
+    )
+    inputs = tuple(Entry(i, n, f"{c.P}_U_{n.upper()}", "-") for i, n in enumerate(spec.inputs))
+    outputs = tuple(
+        Entry(i, comment_safe(lab), f"{c.P}_Y{i}", "-") for i, lab in enumerate(spec.output_labels)
+    )
+    limits = tuple(
+        (
+            n,
+            c_literal(lo, scalar) if np.isfinite(lo) else "-inf",
+            c_literal(hi, scalar) if np.isfinite(hi) else "inf",
+        )
+        for n, (lo, hi) in ((n, spec.control.limits.get(n, (-np.inf, np.inf))) for n in spec.inputs)
+    )
+    bounds = ()
+    ni = 0
+    if b.design is not None:
+        from ..control.laws import state_bounds
+
+        ni = len(b.design.balance.integrated)
+        bounds = tuple(
+            (str(s), f"{v:g}") for s, v in zip(dm.states, state_bounds(dm, per), strict=True)
+        )
+    return HeaderView(c, states, inputs, outputs, limits, ni, bounds)
+
+
+def lower_model(b: Built, scalar: str) -> ModelView:
+    c = common_view(b, scalar)
+    dm = b.derived
+    num = dm.numeric
+    names = _state_names(dm)
+    M, h, B = num(dm.M), num(dm.h), num(dm.B)
+    rhs = (B * sp.Matrix(dm.u) if dm.u else sp.zeros(dm.nq, 1)) - h
+    zdot = num(dm.zdot)
+    forward = _block(c, _flat("M", M) + _flat("rhs", rhs) + _flat("zdot", zdot), names)
+    jnames = dict(names)
+    jnames.update({s: f"qdd[{i}]" for i, s in enumerate(dm.qdd)})
+    jac = _block(
+        c,
+        _flat("rjx", num(dm.residual_jac_x))
+        + _flat("Bq", B)
+        + _flat("zjx", num(dm.zdot_jac_x))
+        + _flat("zju", num(dm.zdot_jac_u)),
+        jnames,
+        temp_name="s",
+    )
+    idx = {s: i for i, s in enumerate(dm.states)}
+    return ModelView(
+        c=c,
+        q_index=tuple(idx[s] for s in dm.q),
+        qd_index=tuple(idx[s] for s in dm.qd),
+        z_index=tuple(idx[s] for s in dm.z),
+        forward=forward,
+        mass_matrix=_block(c, _flat("M", M), names),
+        bias=_block(c, _flat("h", h), names),
+        input_matrix=_block(c, _flat("B", B), names),
+        jacobian=jac,
+        energy=_block(c, [("e", num(dm.energy))], names),
+        outputs=_block(c, _flat("y", num(dm.outputs)), names),
+    )
+
+
+def lower_controller(b: Built, scalar: str, laws: ControlLaws | None = None) -> ControllerView:
+    c = common_view(b, scalar)
+    dm = b.derived
+    laws = laws or b.laws
+    names = _state_names(dm)
+    names[TIME_SYMBOL] = "t"
+    lit = lambda v: c_literal(float(v), scalar)  # noqa: E731
+
+    def cond(e):
+        return None if e is None else _block(c, [("flag", e)], names)
+
+    blocks = [laws.reference, laws.balance_when, laws.coast_when, laws.swingup, laws.u_reference]
+    uses_time = any(
+        TIME_SYMBOL in sp.Tuple(*(b if isinstance(b, tuple) else (b,))).free_symbols
+        for b in blocks
+        if b is not None
+    )
+
+    def levels(guards) -> tuple[GuardLevel, ...]:
+        out = []
+        for level in sorted({g.level for g in guards}):
+            idx = [k for k, g in enumerate(guards) if g.level == level]
+            out.append(
+                GuardLevel(
+                    _block(c, [(f"g[{k}]", guards[k].expr) for k in idx], names),
+                    tuple(GuardCheck(k, lit(guards[k].eps), guards[k].positive) for k in idx),
+                )
+            )
+        return tuple(out)
+
+    return ControllerView(
+        c=c,
+        K=tuple(lit(v) for v in laws.K.reshape(-1)),
+        x_eq=tuple(lit(v) for v in laws.x_eq),
+        u_eq=tuple(lit(v) for v in laws.u_eq),
+        u_min=tuple(c_bound(v, scalar) for v in laws.u_min),
+        u_max=tuple(c_bound(v, scalar) for v in laws.u_max),
+        periodic=tuple(i for i, p in enumerate(laws.periodic) if p),
+        reference=None
+        if laws.reference is None
+        else _block(c, _flat("xref", sp.Matrix(laws.reference)), names),
+        balance_when=cond(laws.balance_when),
+        coast_when=cond(laws.coast_when),
+        swingup=None
+        if laws.swingup is None
+        else _block(c, _flat("u", sp.Matrix(laws.swingup)), names),
+        uses_time=uses_time,
+        x_bound=tuple(lit(v) for v in laws.x_bound),
+        guards={k: levels(g) for k, g in laws.guards.items()},
+        n_guards={k: len(g) for k, g in laws.guards.items()},
+        Ki=() if laws.Ki is None else tuple(lit(v) for v in laws.Ki.reshape(-1)),
+        integrated=laws.integrated,
+        dt="" if laws.dt is None else lit(laws.dt),
+        u_reference=None
+        if laws.u_reference is None
+        else _block(c, _flat("uref", sp.Matrix(laws.u_reference)), names),
+    )
+
+
+@dataclass(frozen=True)
+class EstimatorAdapt:
+    """The literals of the measurement-noise tuning (``control.estimator.adapt``)."""
+
+    window_text: str  # window, s, for comments (%g)
+    rate_text: str  # rate, 1/s, for comments (%g)
+    ratio_text: str  # max_ratio, for comments (%g)
+    beta: str  # weight of the newest innovation, dt / window
+    keep: str  # 1 - beta
+    step: str  # rate dt: the most log(R) moves per tick
+    r_max: tuple[str, ...]  # the largest variance per output
+
+
+@dataclass(frozen=True)
+class EstimatorView:
+    """The extended Kalman filter (``<name>_estimator.c``): tables, index maps and the printed
+    covariance algebra (straight-line C, structural zeros of ``H`` dropped)."""
+
+    c: Common
+    dt: str
+    dt_text: str  # dt for comments (%g)
+    half_dt: str  # dt / 2, of the transition (I - dt/2 A)^-1 (I + dt/2 A)
+    h: str  # RK4 substep dt / substeps
+    substeps: int
+    p0: tuple[str, ...]  # initial variance per state
+    r: tuple[str, ...]  # the design's measurement-noise variance per output
+    adapt: EstimatorAdapt | None  # control.estimator.adapt: R tuned online, or None
+    noise: tuple[tuple[str, str, str], ...]  # (state, process std, initial std) for comments
+    meas: tuple[tuple[str, str], ...]  # (output, std) for comments
+    input_noise: tuple[tuple[str, str, str], ...]  # (input, std, equilibrium of Bd), comments
+    q_index: tuple[int, ...]  # state index of each coordinate
+    qd_index: tuple[int, ...]  # state index of each velocity
+    w_index: tuple[int, ...]  # the states that are not coordinates (velocities, extras)
+    qd_in_w: tuple[int, ...]  # position of each velocity in w_index
+    spread: CBlock  # T = Phi P (P symmetric, lower triangle read)
+    propagate: CBlock  # P = T Phi' + Qd
+    gain: CBlock  # PHt = P H', S = H P H' + R (lower triangle)
+    joseph: CBlock  # P = T - (T H') K' + K R K', T = (I - K H) P
+
+
+def _symmetric(n: int, access: str) -> tuple[sp.Matrix, dict[sp.Symbol, str]]:
+    """An n x n symmetric matrix of fresh symbols over the lower triangle of C array
+    ``access`` (row-major), and the symbols' C access text."""
+    syms = {(i, j): sp.Symbol(f"{access}_{i}_{j}") for i in range(n) for j in range(i + 1)}
+    mat = sp.Matrix(n, n, lambda i, j: syms[max(i, j), min(i, j)])
+    return mat, {s: f"{access}[{i * n + j}]" for (i, j), s in syms.items()}
+
+
+def _dense(rows: int, cols: int, access: str) -> tuple[sp.Matrix, dict[sp.Symbol, str]]:
+    """A rows x cols matrix of fresh symbols over the C array ``access`` (row-major)."""
+    syms = [[sp.Symbol(f"{access}_{i}_{j}") for j in range(cols)] for i in range(rows)]
+    return sp.Matrix(syms), {
+        syms[i][j]: f"{access}[{i * cols + j}]" for i in range(rows) for j in range(cols)
+    }
+
+
+def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
+    """The estimator's view-model, or None when the model has no ``control.sample_time``."""
+
+    d = b.estimator
+    if d is None:
+        return None
+    c = common_view(b, scalar)
+    dm = b.derived
+    nx, ny = dm.nx, len(dm.outputs)
+    lit = lambda v: c_literal(float(v), scalar)  # noqa: E731
+    states = [str(s) for s in dm.states]
+    idx = {s: i for i, s in enumerate(dm.states)}
+    q_index = tuple(idx[s] for s in dm.q)
+    qd_index = tuple(idx[s] for s in dm.qd)
+    w_index = tuple(i for i in range(nx) if i not in q_index)
+    P, p_names = _symmetric(nx, "e->P")
+    Phi, phi_names = _dense(nx, nx, "Phi")
+    T, t_names = _dense(nx, nx, "T")
+    spread = Phi * P
+    prop = T * Phi.T + sp.Matrix(
+        nx, nx, lambda i, j: sp.Float(d.Qd[i, j]) if d.Qd[i, j] != 0 else sp.Integer(0)
+    )
+    H = d.H
+    PHt = P * H.T
+    R = [sp.Symbol(f"R_{i}") for i in range(ny)]
+    S = H * PHt + sp.diag(*R)
+    r_names = {r: f"e->R[{i}]" for i, r in enumerate(R)}
+    # Joseph's form, P = (I - K H) P (I - K H)' + K R K', from T = (I - K H) P (a loop):
+    # P = T - (T H') K' + K R K', H's structural zeros dropped
+    Kg, k_names = _dense(nx, ny, "K")
+    joseph = T - (T * H.T) * Kg.T + Kg * sp.diag(*R) * Kg.T
+    ad = d.adapt
+    adapt = (
+        None
+        if ad is None
+        else EstimatorAdapt(
+            window_text=f"{ad.window:g}",
+            rate_text=f"{ad.rate:g}",
+            ratio_text=f"{ad.max_ratio:g}",
+            beta=lit(d.beta),
+            keep=lit(1.0 - d.beta),
+            step=lit(d.adapt_step),
+            r_max=tuple(map(lit, d.r_max)),
+        )
+    )
+    names = {s: f"e->{a}" if a.startswith("x[") else a for s, a in _state_names(dm).items()}
+    return EstimatorView(
+        c=c,
+        dt=lit(d.dt),
+        dt_text=f"{d.dt:.6g}",
+        half_dt=lit(0.5 * d.dt),
+        h=lit(d.dt / d.substeps),
+        substeps=d.substeps,
+        p0=tuple(map(lit, d.p0)),
+        r=tuple(map(lit, d.r)),
+        adapt=adapt,
+        noise=tuple(
+            (s, f"{q:.4g}", f"{p:.4g}")
+            for s, q, p in zip(states, d.process, d.initial, strict=True)
+        ),
+        meas=tuple(
+            (lab, f"{m:.4g}")
+            for lab, m in zip(map(comment_safe, b.spec.output_labels), d.measurement, strict=True)
+        ),
+        input_noise=tuple(
+            (u, f"{s:.4g}", b.analysis.primary)
+            for u, s in (
+                b.spec.control.estimator.input_noise.items() if b.spec.control.estimator else ()
+            )
+        ),
+        q_index=q_index,
+        qd_index=qd_index,
+        w_index=w_index,
+        qd_in_w=tuple(w_index.index(i) for i in qd_index),
+        spread=_block(c, _flat("T", spread), {**phi_names, **p_names}, temp_name="s"),
+        propagate=_block(
+            c,
+            [
+                (f"e->P[{k}]", prop[i, j])
+                for i in range(nx)
+                for j in range(i + 1)
+                for k in dict.fromkeys((i * nx + j, j * nx + i))
+            ],
+            {**t_names, **phi_names},
+            temp_name="s",
+        ),
+        gain=_block(
+            c,
+            _flat("PHt", PHt)
+            + [(f"S[{i * ny + j}]", S[i, j]) for i in range(ny) for j in range(i + 1)],
+            {**names, **p_names, **r_names},
+            temp_name="s",
+        ),
+        joseph=_block(
+            c,
+            [
+                (f"e->P[{k}]", joseph[i, j])
+                for i in range(nx)
+                for j in range(i + 1)
+                for k in dict.fromkeys((i * nx + j, j * nx + i))
+            ],
+            {**names, **t_names, **k_names, **r_names},
+            temp_name="s",
+        ),
+    )

@@ -1,0 +1,289 @@
+"""Built model -> analysis.json (INTERFACES.md), report.md and the terminal summary."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import sympy as sp
+
+from ..pipeline import Built
+
+
+def _m(a) -> list:
+    return [[float(v) for v in row] for row in np.atleast_2d(np.asarray(a, dtype=float))]
+
+
+#: eigenvalue parts smaller than this fraction of the largest eigenvalue are LAPACK's rounding
+EIG_ZERO = 1e-12
+#: significant digits (of the largest eigenvalue) that decide the printed order
+EIG_ORDER_DIGITS = 9
+
+
+def _eig(v) -> list:
+    """Eigenvalues as ``[re, im]`` pairs, ascending by real then imaginary part.
+
+    A real or imaginary part below ``EIG_ZERO`` times the largest modulus is printed as 0 (a
+    frictionless model's oscillatory modes are purely imaginary; LAPACK leaves 1e-16 there, of
+    either sign, which would turn with every build of it). The order is decided on the parts
+    rounded to ``EIG_ORDER_DIGITS`` digits of that scale, so that rounding does not reorder
+    equal real parts.
+    """
+    v = np.asarray(v, dtype=complex).ravel()
+    scale = float(np.max(np.abs(v))) if v.size else 0.0
+    if scale == 0.0:
+        return [[0.0, 0.0] for _ in v]
+    re = np.where(np.abs(v.real) < EIG_ZERO * scale, 0.0, v.real)
+    im = np.where(np.abs(v.imag) < EIG_ZERO * scale, 0.0, v.imag)
+    quantum = scale * 10.0**-EIG_ORDER_DIGITS
+    order = np.lexsort((np.round(im / quantum), np.round(re / quantum)))
+    return [[float(re[i]) + 0.0, float(im[i]) + 0.0] for i in order]
+
+
+def analysis_dict(b: Built) -> dict:
+    """The analysis.json content, keys as INTERFACES.md promises (plus extensions)."""
+    spec, dm, an, de = b.spec, b.derived, b.analysis, b.design
+    lin = an.linearization
+    out: dict = {
+        "name": spec.name,
+        "states": [str(s) for s in dm.states],
+        "inputs": list(spec.inputs),
+        "outputs": list(spec.output_labels),
+        "parameters": dict(spec.parameters),
+        "equilibria": {
+            n: {str(s): float(v) for s, v in zip(dm.states, x, strict=True)}
+            for n, x in an.equilibria.items()
+        },
+        "linearization": _lin(lin),
+        "linearizations": {n: _lin(v) for n, v in an.linearizations.items()},
+    }
+    if an.discrete is not None:
+        d = an.discrete
+        out["discrete"] = {
+            "dt": d.dt,
+            "Ad": _m(d.Ad),
+            "Bd": _m(d.Bd),
+            "controllability_rank": d.controllability_rank,
+            "observability_rank": d.observability_rank,
+        }
+    if de is not None:
+        g = de.balance
+        bal = {
+            "method": g.method,
+            "equilibrium": de.equilibrium,
+            "K": _m(g.K),
+            "Q": _m(g.Q) if g.Q is not None else None,
+            "R": _m(g.R) if g.R is not None else None,
+            "closed_loop_eigenvalues": _eig(g.closed_loop_eigenvalues),
+        }
+        if g.S is not None:
+            bal["S"] = _m(g.S)
+        if g.poles is not None:
+            bal["poles"] = _eig(g.poles)
+        if g.Ki is not None:  # method pid: K is the PD part, the eigenvalues the augmented loop's
+            bal["pid"] = g.pid
+            bal["Ki"] = _m(g.Ki)
+            bal["integrated_states"] = [str(dm.states[i]) for i in g.integrated]
+        out["balance"] = bal
+        if de.pole_placement is not None:
+            p = de.pole_placement
+            out["pole_placement"] = {
+                "method": p.method,
+                "poles": _eig(p.poles),
+                "K": _m(p.K),
+                "closed_loop_eigenvalues": _eig(p.closed_loop_eigenvalues),
+            }
+    out["transfer_functions"] = [
+        {"input": t.input, "output": t.output, "num": t.num, "den": t.den}
+        for t in an.transfer_functions
+    ]
+    return out
+
+
+def _lin(lin) -> dict:
+    return {
+        "equilibrium": lin.equilibrium,
+        "A": _m(lin.A),
+        "B": _m(lin.B),
+        "C": _m(lin.C),
+        "D": _m(lin.D),
+        "eigenvalues": _eig(lin.eigenvalues),
+        "controllability_rank": lin.controllability_rank,
+        "observability_rank": lin.observability_rank,
+    }
+
+
+def analysis_json(b: Built) -> str:
+    return json.dumps(analysis_dict(b), indent=2) + "\n"
+
+
+def _fmt_row(row) -> str:
+    return "[" + ", ".join(f"{v: .5g}" for v in row) + "]"
+
+
+def _poly(c) -> str:
+    """Polynomial coefficients (highest power first) as text in s."""
+    n = len(c) - 1
+    out = ""
+    for i, v in enumerate(c):
+        if v == 0:
+            continue
+        p = n - i
+        mag = f"{abs(v):.6g}" + (f" s^{p}" if p > 1 else (" s" if p == 1 else ""))
+        out += (("- " if v < 0 else "+ ") if out else ("-" if v < 0 else "")) + mag + " "
+    return out.strip() or "0"
+
+
+def summary(b: Built) -> str:
+    """A short, readable terminal summary."""
+    d = analysis_dict(b)
+    lines = [
+        f"model {d['name']}: {len(d['states'])} states [{', '.join(d['states'])}], "
+        f"inputs [{', '.join(d['inputs'])}], outputs [{', '.join(d['outputs'])}]"
+    ]
+    for name, lin in d["linearizations"].items():
+        eig = ", ".join(
+            f"{re:.5g}" + (f"{im:+.5g}j" if im else "") for re, im in lin["eigenvalues"]
+        )
+        lines.append(
+            f"  at {name}: eigenvalues {{{eig}}}; controllability rank "
+            f"{lin['controllability_rank']}, "
+            f"observability rank {lin['observability_rank']}"
+        )
+    if "discrete" in d:
+        dd = d["discrete"]
+        lines.append(
+            f"  ZOH at dt = {dd['dt']:.6g} s: ranks {dd['controllability_rank']} "
+            f"(controllability), {dd['observability_rank']} (observability)"
+        )
+    if "balance" in d:
+        bal = d["balance"]
+        lines.append(
+            f"  balance ({bal['method']} at {bal['equilibrium']}): K = "
+            + "; ".join(_fmt_row(r) for r in bal["K"])
+        )
+    if "pole_placement" in d:
+        pp = d["pole_placement"]
+        lines.append(
+            f"  pole placement ({pp['method']}): K = " + "; ".join(_fmt_row(r) for r in pp["K"])
+        )
+    for t in d["transfer_functions"]:
+        lines.append(f"  {t['output']}/{t['input']}(s) = ({_poly(t['num'])}) / ({_poly(t['den'])})")
+    return "\n".join(lines) + "\n"
+
+
+def report_markdown(b: Built) -> str:
+    """report.md: the derived equations in LaTeX and the analysis tables."""
+    spec, dm = b.spec, b.derived
+    d = analysis_dict(b)
+    out = [
+        f"# {spec.name}",
+        "",
+        spec.description.strip(),
+        "",
+        f"Model file: `{b.path}`. State `x = [{', '.join(d['states'])}]`, "
+        f"input `u = [{', '.join(d['inputs'])}]`.",
+        "",
+        "## Equations of motion",
+        "",
+        r"$$M(q)\,\ddot q + h(q, \dot q, z) = B(q)\,u$$",
+        "",
+        f"$$M = {sp.latex(dm.M)}$$",
+        "",
+        f"$$h = {sp.latex(dm.h)}$$",
+        "",
+        f"$$B = {sp.latex(dm.B)}$$",
+        "",
+        r"The forward dynamics solve $M \ddot q = B u - h$ numerically (in C by a fixed-size "
+        "factorisation); no symbolic inverse of M is formed.",
+        "",
+    ]
+    if dm.z:
+        out += [f"$$\\dot z = {sp.latex(dm.zdot)}$$", ""]
+    out += [
+        f"Energy: $$E = T + V,\\quad T = {sp.latex(dm.kinetic)},\\quad "
+        f"V = {sp.latex(dm.potential)}$$",
+        "",
+        "## Parameters",
+        "",
+        "| name | value |",
+        "|---|---|",
+    ]
+    out += [f"| {k} | {v!r} |" for k, v in spec.parameters.items()]
+    for name, lin in d["linearizations"].items():
+        out += [
+            "",
+            f"## Linearisation at `{name}`",
+            "",
+            "A =",
+            "",
+            _md_matrix(lin["A"]),
+            "",
+            "B =",
+            "",
+            _md_matrix(lin["B"]),
+            "",
+            "Eigenvalues: "
+            + ", ".join(
+                f"{re:.6g}" + (f" {im:+.6g}j" if im else "") for re, im in lin["eigenvalues"]
+            ),
+            "",
+            f"Controllability rank {lin['controllability_rank']}, observability rank "
+            f"{lin['observability_rank']}.",
+        ]
+    if "discrete" in d:
+        dd = d["discrete"]
+        out += [
+            "",
+            f"## Zero-order hold at {dd['dt']:.6g} s",
+            "",
+            "Ad =",
+            "",
+            _md_matrix(dd["Ad"]),
+            "",
+            "Bd =",
+            "",
+            _md_matrix(dd["Bd"]),
+            "",
+            f"Controllability rank {dd['controllability_rank']}, observability rank "
+            f"{dd['observability_rank']}.",
+        ]
+    if d["transfer_functions"]:
+        out += [
+            "",
+            "## Transfer functions",
+            "",
+            "| output/input | numerator | denominator |",
+            "|---|---|---|",
+        ]
+        out += [
+            f"| {t['output']}/{t['input']} | {_poly(t['num'])} | {_poly(t['den'])} |"
+            for t in d["transfer_functions"]
+        ]
+    for key, title in (("balance", "Balance gain"), ("pole_placement", "Pole placement")):
+        if key in d:
+            g = d[key]
+            out += [
+                "",
+                f"## {title} ({g['method']})",
+                "",
+                "K =",
+                "",
+                _md_matrix(g["K"]),
+                "",
+                "Closed-loop eigenvalues: "
+                + ", ".join(
+                    f"{re:.6g}" + (f" {im:+.6g}j" if im else "")
+                    for re, im in g["closed_loop_eigenvalues"]
+                ),
+            ]
+    return "\n".join(out) + "\n"
+
+
+def _md_matrix(rows) -> str:
+    n = len(rows[0]) if rows and rows[0] else 0
+    if n == 0:
+        return "(empty)"
+    head = "| " + " | ".join(f"{j}" for j in range(n)) + " |\n|" + "---|" * n
+    body = "\n".join("| " + " | ".join(f"{v:.6g}" for v in r) + " |" for r in rows)
+    return head + "\n" + body

@@ -1,0 +1,326 @@
+"""Design -> ControlLaws: every control law of the model as a sympy expression with numbers in.
+
+One source for both evaluators: the C printer (generated controller) and
+:mod:`modelgen.control.reference` (the Python reference), so the two cannot drift apart.
+Expressions are over the state symbols and ``t`` only: parameters, gains, the energy names
+(E, E_target, T, V) and the LQR cost-to-go (``cost`` = dx' S dx) are substituted here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import sympy as sp
+
+from ..dynamics.mechanics import DerivedModel
+from ..model.spec import ModelSpec
+from ..model.sym import TIME, law_symbol, symbol, wrap
+from .design import Design
+
+_TRIG = (sp.sin, sp.cos, sp.tan)
+
+#: Default bound on |x_i| per kind of state; beyond it (or not finite) the controller faults.
+STATE_BOUNDS = {"angle": 1e4, "position": 1e3, "velocity": 1e4, "extra": 1e6}
+#: A guarded quantity is singular below this fraction of its value at the balance equilibrium
+GUARD_RELATIVE = 1e-6
+#: ... or below this where that value is 0 (representable as a normal float)
+GUARD_ABSOLUTE = 1e-30
+#: The blocks of a controller that can carry guards, in the order the controller evaluates them
+GUARDED_BLOCKS = ("balance_when", "coast_when", "reference", "swingup")
+
+
+@dataclass(frozen=True)
+class Guard:
+    """A quantity a law divides by (or, ``positive``, one that must stay positive).
+
+    The controller evaluates it before the law and faults when ``|expr| < eps`` (``expr < eps``
+    for a positive one) or it is not finite, so the law never divides by (near) zero.
+    ``level`` orders nested denominators: a guard of level k divides only by guards of levels
+    below k, which are checked first.
+    """
+
+    expr: sp.Expr
+    eps: float
+    positive: bool = False
+    level: int = 0
+
+
+@dataclass(frozen=True)
+class ControlLaws:
+    """The controller, as expressions and tables.
+
+    Attributes
+    ----------
+    x_eq, u_eq : ndarray
+        The balance equilibrium.
+    K : ndarray
+        NU x NX gain, ``u = u_eq - K dx``.
+    periodic : tuple of bool
+        Per state: an angle whose error is wrapped to (-pi, pi] in the balance law.
+    reference : tuple of Expr or None
+        x_ref(t) per state when ``control.balance.reference`` tracks something.
+    u_reference : tuple of Expr or None
+        u_ref(t) per input (feedforward, replacing u_eq) when the reference names an input.
+    balance_when, coast_when : Boolean or None
+        The switcher's conditions (None: balance always, no coast).
+    swingup : tuple of Expr or None
+        Raw swing-up input per input, before saturation.
+    u_min, u_max : ndarray
+        Saturation limits (infinite where the model gives none).
+    """
+
+    x_eq: np.ndarray
+    u_eq: np.ndarray
+    K: np.ndarray
+    S: np.ndarray | None
+    periodic: tuple[bool, ...]
+    reference: tuple[sp.Expr, ...] | None
+    balance_when: sp.Basic | None
+    coast_when: sp.Basic | None
+    swingup: tuple[sp.Expr, ...] | None
+    u_min: np.ndarray
+    u_max: np.ndarray
+    E_target: float
+    #: per state: |x_i| beyond this (or a non-finite x_i) gives FAULT
+    x_bound: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: block name (:data:`GUARDED_BLOCKS`) -> its guards, inner ones first
+    guards: dict = field(default_factory=dict)
+    #: method pid: NU x NI integral gain, the integrated state indices, and the sample time
+    Ki: np.ndarray | None = None
+    integrated: tuple[int, ...] = ()
+    dt: float | None = None
+    u_reference: tuple[sp.Expr, ...] | None = None
+
+
+def periodic_coordinates(dm: DerivedModel) -> set[sp.Symbol]:
+    """Angles: coordinates that turn a body, or enter the equations and energy only through
+    sin, cos and tan."""
+    exprs = list(dm.M) + list(dm.h) + list(dm.B) + list(dm.zdot) + [dm.energy]
+    out = set(dm.rotations)
+    for q in dm.q:
+
+        def hide(e, q=q):
+            return e.replace(lambda a: isinstance(a, _TRIG) and a.has(q), lambda a: sp.Integer(0))
+
+        if any(e.has(q) for e in exprs) and not any(hide(e).has(q) for e in exprs):
+            out.add(q)
+    return out
+
+
+def state_error(dm: DerivedModel, x_ref, periodic) -> list[sp.Expr]:
+    """dx_i = x_i - x_ref_i, wrapped for periodic states."""
+    return [wrap(s - r) if p else s - r for s, r, p in zip(dm.states, x_ref, periodic, strict=True)]
+
+
+def control_laws(spec: ModelSpec, dm: DerivedModel, de: Design) -> ControlLaws:
+    """Collect the controller of ``spec`` as expressions (see :class:`ControlLaws`)."""
+    per = periodic_coordinates(dm)
+    periodic = tuple(s in per for s in dm.states)
+    x_eq = np.asarray(de.x_eq, dtype=float)
+    K = np.asarray(de.balance.K, dtype=float)
+    subs = _substitutions(spec, dm, de, x_eq, periodic)
+    ctl = spec.control
+    bal = ctl.balance
+    reference = u_reference = None
+    names = [str(s) for s in dm.states]
+    if bal is not None and any(k in names for k in bal.reference):
+        reference = tuple(
+            dm.numeric(bal.reference[str(s)]).xreplace(subs)
+            if str(s) in bal.reference
+            else _number(v)
+            for s, v in zip(dm.states, x_eq, strict=True)
+        )
+    if bal is not None and any(k in spec.inputs for k in bal.reference):
+        u_reference = tuple(
+            dm.numeric(bal.reference[n]).xreplace(subs) if n in bal.reference else _number(v)
+            for n, v in zip(spec.inputs, de.u_eq, strict=True)
+        )
+    sw = ctl.switch
+    conds = [
+        None if sw is None or c is None else dm.numeric(c).xreplace(subs)
+        for c in ((sw.balance_when, sw.coast_when) if sw else (None, None))
+    ]
+    lo = np.array([ctl.limits.get(n, (-np.inf, np.inf))[0] for n in spec.inputs], dtype=float)
+    hi = np.array([ctl.limits.get(n, (-np.inf, np.inf))[1] for n in spec.inputs], dtype=float)
+    swingup, positive = _swingup(spec, dm, subs)
+    blocks = {
+        "balance_when": (conds[0],),
+        "coast_when": (conds[1],),
+        "reference": (reference or ()) + (u_reference or ()),
+        "swingup": swingup,
+    }
+    _check_cost_defined(spec, blocks)
+    at_eq = dict(zip(dm.states, (sp.Float(v) for v in x_eq), strict=True))
+    at_eq[TIME_SYMBOL] = sp.Integer(0)
+    guards = {
+        k: find_guards(
+            [e for e in (v or ()) if e is not None], at_eq, positive if k == "swingup" else ()
+        )
+        for k, v in blocks.items()
+    }
+    g = de.balance
+    return ControlLaws(
+        x_eq=x_eq,
+        u_eq=np.asarray(de.u_eq, dtype=float),
+        K=K,
+        S=g.S,
+        periodic=periodic,
+        reference=reference,
+        balance_when=conds[0],
+        coast_when=conds[1],
+        swingup=swingup,
+        u_min=lo,
+        u_max=hi,
+        u_reference=u_reference,
+        E_target=float(subs[law_symbol("E_target")]),
+        x_bound=state_bounds(dm, per),
+        guards={k: v for k, v in guards.items() if v},
+        Ki=g.Ki,
+        integrated=g.integrated,
+        dt=ctl.sample_time if g.Ki is not None else None,
+    )
+
+
+def _number(v: float) -> sp.Expr:
+    """``v`` as a sympy number (an exact 0, which the C printer takes, for zero)."""
+    return sp.Integer(0) if v == 0 else sp.Float(float(v))
+
+
+def state_bounds(dm: DerivedModel, per: set) -> np.ndarray:
+    """|x_i| the controller accepts, per state (:data:`STATE_BOUNDS` by kind of state)."""
+    kind = {}
+    for q, qd in zip(dm.q, dm.qd, strict=True):
+        kind[q] = "angle" if q in per else "position"
+        kind[qd] = "velocity"
+    return np.array([STATE_BOUNDS[kind.get(s, "extra")] for s in dm.states], dtype=float)
+
+
+def denominators(e: sp.Basic) -> list[sp.Expr]:
+    """The non-constant denominators of ``e``, inner ones before the ones containing them."""
+    out: list[sp.Expr] = []
+
+    def visit(a: sp.Basic) -> None:
+        for b in a.args:
+            visit(b)
+        if (
+            isinstance(a, sp.Pow)
+            and a.exp.is_number
+            and a.exp.is_negative
+            and a.base.free_symbols
+            and a.base not in out
+        ):
+            out.append(a.base)
+
+    visit(e)
+    return out
+
+
+def find_guards(exprs, at_eq: dict, positive=()) -> tuple[Guard, ...]:
+    """Guards for every denominator of ``exprs`` (found in the expressions) and for each
+    expression of ``positive``; eps from their values at the balance equilibrium."""
+    found: list[tuple[sp.Expr, bool]] = []
+    for e in list(positive) + list(exprs):
+        for d in denominators(e):
+            if all(d != f for f, _ in found):
+                found.append((d, False))
+    found += [(p, True) for p in positive]
+    out: list[Guard] = []
+    for d, pos in found:
+        inner = [g for g in out if any(g.expr == b for b in denominators(d))]
+        level = 1 + max((g.level for g in inner), default=-1)
+        try:
+            nominal = abs(complex(d.xreplace(at_eq).evalf()))
+        except (TypeError, ValueError):
+            nominal = float("nan")
+        eps = GUARD_RELATIVE * nominal if np.isfinite(nominal) and nominal > 0 else GUARD_ABSOLUTE
+        out.append(Guard(d, float(max(eps, GUARD_ABSOLUTE)), pos, level))
+    return tuple(sorted(out, key=lambda g: g.level))
+
+
+def _substitutions(spec, dm, de, x_eq, periodic) -> dict:
+    """Numbers and expressions for the law-language names."""
+    num = dm.numeric
+    E = num(dm.energy)
+    E_target = E.xreplace(dict(zip(dm.states, (sp.Float(v) for v in x_eq), strict=True)))
+    subs = {
+        law_symbol("E"): E,
+        law_symbol("E_target"): sp.Float(float(E_target)),
+        law_symbol("T"): num(dm.kinetic),
+        law_symbol("V"): num(dm.potential),
+    }
+    if spec.control.swingup is not None:
+        subs.update({symbol(g): sp.Float(v) for g, v in spec.control.swingup.gains.items()})
+    if de.balance.S is not None:
+        dx = sp.Matrix(state_error(dm, [sp.Float(v) for v in x_eq], periodic))
+        subs[law_symbol("cost")] = (dx.T * sp.Matrix(de.balance.S.tolist()) * dx)[0]
+    return subs
+
+
+def _check_cost_defined(spec: ModelSpec, blocks: dict) -> None:
+    """``cost`` left unsubstituted: the design has no cost-to-go (pole placement without Q
+    and R) -- refused rather than read as 0, which would make ``cost < c`` always true."""
+    cost = law_symbol("cost")
+    for name, exprs in blocks.items():
+        if any(e is not None and cost in sp.sympify(e).free_symbols for e in exprs or ()):
+            key = {"swingup": "control.swingup", "reference": "control.balance.reference"}.get(
+                name, f"control.switch.{name}"
+            )
+            raise spec.source.error(
+                key,
+                "'cost' needs a cost-to-go: an LQR design, or Q and R "
+                "next to the poles of a placed gain",
+            )
+
+
+def _swingup(spec: ModelSpec, dm: DerivedModel, subs):
+    """(raw swing-up input per input or None, the quantities the law needs positive)."""
+    law = spec.control.swingup
+    if law is None:
+        return None, ()
+    if law.law == "expression":
+        raw = [
+            dm.numeric(law.expression[n]).xreplace(subs) if n in law.expression else sp.Integer(0)
+            for n in spec.inputs
+        ]
+        kick = law.options.get("kick")
+        if kick is not None:
+            # a pendulum at rest exactly at the bottom gives an energy law nothing to work
+            # with (sign(0) = 0): push with `kick` whenever the law's output is exactly zero
+            raw = [sp.Piecewise((sp.Float(kick), sp.Eq(e, 0)), (e, True)) for e in raw]
+        return tuple(raw), ()
+    if law.law == "collocated_pfl_pd":
+        u, beta = collocated_pfl(spec, dm, law.coordinate, law.target, law.kp, law.kd)
+        return (u,), (beta,)
+    raise spec.source.error("control.swingup.law", f"no generator for law {law.law!r}")
+
+
+def collocated_pfl(spec, dm, coordinate, target, kp, kd) -> tuple[sp.Expr, sp.Expr]:
+    """u making q_a'' = v, v = kp (target - q_a) - kd q_a' (Spong's collocated PFL).
+
+    With a the actuated coordinate and r the rest, ``u = (beta v - alpha) / B_a`` where
+    ``beta = M_aa - M_ar M_rr^-1 M_ra`` and ``alpha = -h_a + M_ar M_rr^-1 h_r``.
+    Returns ``(u, beta)``: beta, the Schur complement of M_rr, is positive while M is
+    positive definite, and the controller faults where it is not.
+    """
+    key = "control.swingup"
+    a = spec.coordinates.index(coordinate)
+    rest = [i for i in range(dm.nq) if i != a]
+    M, h, B = dm.numeric(dm.M), dm.numeric(dm.h), dm.numeric(dm.B)
+    if len(rest) > 2:
+        raise spec.source.error(key, "collocated PFL is generated for up to 3 coordinates")
+    if any(B[i, 0] != 0 for i in rest) or B[a, 0] == 0:
+        raise spec.source.error(
+            f"{key}.coordinate", f"the input must act on '{coordinate}' alone for collocated PFL"
+        )
+    Mrr = M.extract(rest, rest)
+    Mar = M.extract([a], rest)
+    Mrr_inv = Mrr.inv() if rest else Mrr
+    beta = M[a, a] - (Mar * Mrr_inv * Mar.T)[0] if rest else M[a, a]
+    alpha = -h[a] + (Mar * Mrr_inv * h.extract(rest, [0]))[0] if rest else -h[a]
+    q, qd = dm.q[a], dm.qd[a]
+    v = sp.Float(kp) * (dm.numeric(target) - q) - sp.Float(kd) * qd
+    return (beta * v - alpha) / B[a, 0], beta
+
+
+TIME_SYMBOL = symbol(TIME)

@@ -1,0 +1,136 @@
+"""The Python reference of the generated controller: same laws, same state machine.
+
+Evaluates :class:`~modelgen.control.laws.ControlLaws` with numpy (lambdify), independently of the C
+printer, so that the generated ``<name>_controller_step`` can be checked step for step. The
+order of the checks and of the integrator update is the C template's, step for step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..dynamics.mechanics import DerivedModel
+from ..dynamics.numeric import lambdify, wrap_angle
+from .laws import GUARDED_BLOCKS, TIME_SYMBOL, ControlLaws
+
+MODE_SWINGUP, MODE_COAST, MODE_BALANCE, MODE_FAULT = 0, 1, 2, 3
+MODE_NAMES = {
+    MODE_SWINGUP: "swingup",
+    MODE_COAST: "coast",
+    MODE_BALANCE: "balance",
+    MODE_FAULT: "fault",
+}
+
+
+class PyController:
+    """``step(x, t) -> (u, mode)``, mirroring ``<name>_controller_step``.
+
+    Safety, as in the C: a state that is not finite or beyond ``laws.x_bound``, a guarded
+    quantity near zero (a denominator of a law, the PFL's beta) or a non-finite law output
+    gives FAULT, and the output is then 0 saturated to the limits.
+    """
+
+    def __init__(self, dm: DerivedModel, laws: ControlLaws) -> None:
+        self.laws = laws
+        args = [list(dm.states), TIME_SYMBOL]
+        self._balance_when = (
+            lambdify(args, laws.balance_when) if laws.balance_when is not None else None
+        )
+        self._coast_when = lambdify(args, laws.coast_when) if laws.coast_when is not None else None
+        self._swingup = lambdify(args, list(laws.swingup)) if laws.swingup is not None else None
+        self._reference = lambdify(args, list(laws.reference)) if laws.reference else None
+        self._u_reference = lambdify(args, list(laws.u_reference)) if laws.u_reference else None
+        self._periodic = np.array(laws.periodic, dtype=bool)
+        self._guards = {
+            name: [(lambdify(args, g.expr), g.eps, g.positive) for g in laws.guards[name]]
+            for name in GUARDED_BLOCKS
+            if name in laws.guards
+        }
+        self._Ki = laws.Ki
+        self.reset()
+
+    def reset(self) -> None:
+        """As ``<name>_controller_init``: integrators zero, last mode swing-up."""
+        self.z = np.zeros(len(self.laws.integrated))
+        self.last_mode = MODE_SWINGUP
+
+    def _guards_ok(self, name: str, x: np.ndarray, t: float) -> bool:
+        for f, eps, positive in self._guards.get(name, ()):
+            v = float(f(x, t))
+            if not (v >= eps if positive else abs(v) >= eps):  # NaN fails both
+                return False
+        return True
+
+    def state_ok(self, x: np.ndarray) -> bool:
+        """Every state finite and within its bound."""
+        return bool(np.all(np.abs(x) <= self.laws.x_bound))
+
+    def mode(self, x: np.ndarray, t: float) -> int:
+        if not self.state_ok(x):
+            return MODE_FAULT
+        if self._balance_when is None:
+            return MODE_BALANCE
+        if not self._guards_ok("balance_when", x, t):
+            return MODE_FAULT
+        if bool(self._balance_when(x, t)):
+            return MODE_BALANCE
+        if self._coast_when is not None:
+            if not self._guards_ok("coast_when", x, t):
+                return MODE_FAULT
+            if bool(self._coast_when(x, t)):
+                return MODE_COAST
+        return MODE_SWINGUP if self._swingup is not None else MODE_COAST
+
+    def balance(self, x: np.ndarray, t: float) -> np.ndarray | None:
+        """u = u_eq - K dx (- Ki z with the summed PIDs); None where the reference is singular.
+
+        The integrators: ``z' = z + dt e`` and the output from ``z'``; ``z'`` is kept only when
+        that output is finite and within the limits (anti-windup by conditional integration),
+        else the output is made from the old ``z``.
+        """
+        if not self._guards_ok("reference", x, t):
+            return None
+        ref = (
+            self.laws.x_eq
+            if self._reference is None
+            else np.asarray(self._reference(x, t), dtype=float)
+        )
+        dx = x - ref
+        dx[self._periodic] = wrap_angle(dx[self._periodic])
+        u_ref = (
+            self.laws.u_eq
+            if self._u_reference is None
+            else np.asarray(self._u_reference(x, t), dtype=float)
+        )
+        u = u_ref - self.laws.K @ dx
+        if self._Ki is None:
+            return u
+        zt = self.z + self.laws.dt * dx[list(self.laws.integrated)]
+        ut = u - self._Ki @ zt
+        if (
+            np.all(np.isfinite(ut))
+            and np.all(ut >= self.laws.u_min)
+            and np.all(ut <= self.laws.u_max)
+        ):
+            self.z = zt
+            return ut
+        return u - self._Ki @ self.z
+
+    def step(self, x, t: float) -> tuple[np.ndarray, int]:
+        x = np.asarray(x, dtype=float)
+        nu = len(self.laws.u_min)
+        with np.errstate(all="ignore"):
+            mode = self.mode(x, t)
+            u = None
+            if mode == MODE_BALANCE:
+                if self.last_mode != MODE_BALANCE:
+                    self.z = np.zeros_like(self.z)
+                u = self.balance(x, t)
+            elif mode == MODE_SWINGUP and self._guards_ok("swingup", x, t):
+                u = np.asarray(self._swingup(x, t), dtype=float).reshape(-1)
+            if mode in (MODE_BALANCE, MODE_SWINGUP) and (u is None or not np.all(np.isfinite(u))):
+                mode = MODE_FAULT
+            if mode in (MODE_COAST, MODE_FAULT):
+                u = np.zeros(nu)
+        self.last_mode = mode
+        return np.clip(u, self.laws.u_min, self.laws.u_max), mode

@@ -1,0 +1,211 @@
+"""DerivedModel -> Analysis: equilibria checked (M(q) positive definite at and near each, the
+state derivative zero), linearised, discretised, ranks and SISO transfer functions. Numbers from
+here on."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+
+from ..model.spec import ModelSpec
+from .mechanics import DerivedModel
+from .numeric import NumericModel, lambdify
+
+#: an equilibrium whose state derivative exceeds this (relative to the model's scale) is refused
+EQUILIBRIUM_TOL = 1e-9
+#: M(q) is not positive definite when its smallest eigenvalue is at most this times its largest
+#: (the bound of the singularity check, cond(M) > 1e12)
+DEFINITE_TOL = 1e-12
+#: M(q) is also checked at NEAR_STATES configurations around each equilibrium, every coordinate
+#: moved by up to NEAR_STEP (rad or m), drawn from NEAR_SEED so that the verdict never varies
+NEAR_STATES = 8
+NEAR_STEP = 0.3
+NEAR_SEED = 0
+#: the key a mass-matrix error names, per mechanics form
+MECHANICS_KEY = {"bodies": "bodies", "energies": "kinetic", "equations": "mass_matrix"}
+
+
+@dataclass(frozen=True)
+class Linearization:
+    equilibrium: str
+    x: np.ndarray
+    u: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    eigenvalues: np.ndarray
+    controllability_rank: int
+    observability_rank: int
+
+
+@dataclass(frozen=True)
+class Discrete:
+    dt: float
+    Ad: np.ndarray
+    Bd: np.ndarray
+    controllability_rank: int
+    observability_rank: int
+
+
+@dataclass(frozen=True)
+class TransferFunction:
+    input: str
+    output: str
+    num: list[float]
+    den: list[float]
+
+
+@dataclass(frozen=True)
+class Analysis:
+    equilibria: dict[str, np.ndarray]
+    linearizations: dict[str, Linearization]
+    primary: str  # which linearization INTERFACES.md's `linearization` reports
+    discrete: Discrete | None
+    transfer_functions: list[TransferFunction] = field(default_factory=list)
+
+    @property
+    def linearization(self) -> Linearization:
+        return self.linearizations[self.primary]
+
+
+def ctrb_rank(A: np.ndarray, B: np.ndarray) -> int:
+    return int(np.linalg.matrix_rank(control.ctrb(A, B))) if B.size else 0
+
+
+def obsv_rank(A: np.ndarray, C: np.ndarray) -> int:
+    return int(np.linalg.matrix_rank(control.obsv(A, C))) if C.size else 0
+
+
+def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad, Bd) of x' = A x + B u sampled at ``dt`` with the input held (python-control)."""
+    sysd = control.c2d(control.ss(A, B, np.eye(A.shape[0]), 0), dt, method="zoh")
+    return np.asarray(sysd.A), np.asarray(sysd.B)
+
+
+def equilibrium_point(
+    spec: ModelSpec, dm: DerivedModel, name: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """The state and input vectors of equilibrium ``name`` (unnamed entries are 0)."""
+    values = spec.equilibria[name]
+    x = np.array([values.get(str(s), 0.0) for s in dm.states], dtype=float)
+    u = np.array([values.get(str(s), 0.0) for s in dm.u], dtype=float)
+    return x, u
+
+
+def near_states(model: NumericModel, x: np.ndarray) -> np.ndarray:
+    """NEAR_STATES states around ``x``: each coordinate moved by a uniform draw from
+    [-NEAR_STEP, NEAR_STEP], velocities and extra states as in ``x`` (the same draws for every
+    equilibrium and every run)."""
+    rng = np.random.default_rng(NEAR_SEED)
+    out = np.repeat(x[None, :], NEAR_STATES, axis=0)
+    out[:, model.iq] += rng.uniform(-NEAR_STEP, NEAR_STEP, size=(NEAR_STATES, model.nq))
+    return out
+
+
+def smallest_eigenvalue(M: np.ndarray) -> float | None:
+    """None when M is positive definite (qd' M qd > 0 for every qd != 0, to DEFINITE_TOL), else
+    the smallest eigenvalue of its symmetric part (NaN when M is not finite)."""
+    if not np.all(np.isfinite(M)):
+        return float("nan")
+    eig = np.linalg.eigvalsh((M + M.T) / 2)
+    return None if eig[0] > DEFINITE_TOL * float(np.max(np.abs(eig))) else float(eig[0])
+
+
+def check_mass_matrix(
+    spec: ModelSpec, dm: DerivedModel, model: NumericModel, name: str, x: np.ndarray
+) -> None:
+    """Refuse an M(q) that is not positive definite at equilibrium ``name`` or near it.
+
+    Raises
+    ------
+    ModelError
+        At the mechanics key (``bodies``, ``kinetic`` or ``mass_matrix``), naming the
+        equilibrium, the configuration and the smallest eigenvalue.
+    """
+    key = MECHANICS_KEY[spec.mechanics.kind]
+    for i, xi in enumerate([x, *near_states(model, x)]):
+        lam = smallest_eigenvalue(model.mass_matrix(xi))
+        if lam is None:
+            continue
+        where = f"at equilibrium '{name}'"
+        if i:
+            q = ", ".join(f"{s}={xi[j]:.6g}" for s, j in zip(dm.q, model.iq, strict=True))
+            where = f"near equilibrium '{name}', at {q}"
+        if np.isnan(lam):
+            raise spec.source.error(key, f"the mass matrix is not finite {where}")
+        raise spec.source.error(
+            key, f"the mass matrix is not positive definite {where} (smallest eigenvalue {lam:.6g})"
+        )
+
+
+def analyse(spec: ModelSpec, dm: DerivedModel, model: NumericModel) -> Analysis:
+    """Check every equilibrium and linearise the model there.
+
+    Raises
+    ------
+    ModelError
+        At ``equilibria.NAME`` when the state derivative does not vanish (with the residual),
+        or at the mechanics key when the mass matrix is singular there or not positive definite
+        there or near it (:func:`check_mass_matrix`).
+    """
+    src = spec.source
+    out_C = lambdify([list(dm.states), list(dm.u)], dm.numeric(dm.outputs.jacobian(dm.states)))
+    if dm.u:
+        out_D = lambdify([list(dm.states), list(dm.u)], dm.numeric(dm.outputs.jacobian(dm.u)))
+    else:
+
+        def out_D(x, u):
+            return np.zeros((len(dm.outputs), 0))
+
+    ny = len(dm.outputs)
+    points, lins = {}, {}
+    for name in spec.equilibria:
+        x, u = equilibrium_point(spec, dm, name)
+        Mx = model.mass_matrix(x)
+        if not np.all(np.isfinite(Mx)) or np.linalg.cond(Mx) > 1e12:
+            raise src.error(
+                MECHANICS_KEY[spec.mechanics.kind],
+                f"the mass matrix is singular at equilibrium '{name}'",
+            )
+        check_mass_matrix(spec, dm, model, name, x)
+        r = model.dynamics(x, u)
+        scale = 1.0 + float(np.max(np.abs(model.bias(np.zeros_like(x)))))
+        if not np.all(np.isfinite(r)) or np.max(np.abs(r)) > EQUILIBRIUM_TOL * scale:
+            res = ", ".join(
+                f"{s}'={v:.6g}" for s, v in zip(dm.states, r, strict=True) if abs(v) > 0
+            )
+            raise src.error(f"equilibria.{name}", f"not an equilibrium: residual {res}")
+        A, B = model.jacobian(x, u)
+        C = np.asarray(out_C(x, u), dtype=float).reshape(ny, dm.nx)
+        D = np.asarray(out_D(x, u), dtype=float).reshape(ny, dm.nu)
+        points[name] = x
+        lins[name] = Linearization(
+            name, x, u, A, B, C, D, np.linalg.eigvals(A), ctrb_rank(A, B), obsv_rank(A, C)
+        )
+    if not lins:
+        raise src.error("equilibria", "at least one equilibrium is needed")
+    balance = spec.control.balance
+    primary = balance.equilibrium if balance else next(iter(lins))
+    lin = lins[primary]
+    discrete = None
+    dt = spec.control.sample_time
+    if dt is not None and dm.nu:
+        Ad, Bd = zoh(lin.A, lin.B, dt)
+        discrete = Discrete(dt, Ad, Bd, ctrb_rank(Ad, Bd), obsv_rank(Ad, lin.C))
+    tfs = []
+    for j, uname in enumerate(spec.inputs):
+        for i, yname in enumerate(spec.output_labels):
+            tf = control.ss2tf(lin.A, lin.B[:, [j]], lin.C[[i], :], lin.D[[i]][:, [j]])
+            tfs.append(TransferFunction(uname, yname, _trim(tf.num[0][0]), _trim(tf.den[0][0])))
+    return Analysis(points, lins, primary, discrete, tfs)
+
+
+def _trim(p) -> list[float]:
+    p = np.atleast_1d(np.squeeze(np.asarray(p, dtype=float)))
+    scale = max(1.0, float(np.max(np.abs(p)))) if p.size else 1.0
+    p = np.where(np.abs(p) < 1e-9 * scale, 0.0, p)
+    nz = np.flatnonzero(p)
+    return [float(v) for v in p[nz[0] :]] if nz.size else [0.0]

@@ -1,0 +1,384 @@
+"""The generated controller in a firmware loop, on the host and on an emulated Cortex-M4F.
+
+``firmware_sim/app`` holds a model-agnostic firmware (``app.c``: encoder counts -> the
+generated ``<name>_estimator_step`` -> ``<name>_controller_step`` -> saturated drive -> log)
+over a HAL (``hal.h``). This module writes the per-model glue header ``fw_glue.h``, builds the
+app with the simulated HAL (``hal_sim.c``: plant integrated with the generated
+``<name>_rk4_step``, quantised encoders, held input) for the host or the Cortex-M4F (QEMU
+``mps2-an386``), runs it and summarises the log.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..codegen.printing import c_bound
+from ..codegen.render import generate
+from ..control.estimator import counts_per_unit, encoders
+from ..pipeline import Built
+from ..resources import firmware_dir
+from ..sim.simulate import Run, free_coordinates, initial_state, settle_time
+from . import FIRMWARE_DURATION, stackusage
+from . import toolchain as tc
+
+APP_DIR = firmware_dir("app")
+TARGETS = ("host", "cortex-m4f")
+#: the generated files the firmware links: ``<name>_<part>.c``
+GENERATED = ("model", "estimator", "controller")
+
+
+@dataclass
+class FirmwareResult:
+    """One firmware run: the parsed log (true state ``x``, estimate ``xhat``, input ``u``, ``mode``,
+    encoder ``counts`` per tick ``t``), the summary written to JSON and the build products."""
+
+    target: str
+    t: np.ndarray
+    x: np.ndarray
+    xhat: np.ndarray
+    u: np.ndarray
+    mode: np.ndarray
+    counts: np.ndarray
+    summary: dict
+    csv: Path
+    json: Path
+    build_dir: Path
+    elf: Path | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def _arr(values, scalar: str | None = None) -> str:
+    items = [str(int(v)) if scalar is None else c_bound(v, scalar) for v in values]
+    return "{" + ", ".join(items) + "}"
+
+
+def csv_columns(built: Built) -> list[str]:
+    """Columns of the firmware log: t, states, ``<state>_hat``, inputs, mode, ``enc_<q>``."""
+    states = [str(s) for s in built.derived.states]
+    return ["t", *states, *(s + "_hat" for s in states), *built.spec.inputs, "mode"] + [
+        f"enc_{q}" for q in built.derived.q
+    ]
+
+
+def output_coordinates(built: Built) -> list[int]:
+    """Per measured output, the index of the coordinate (encoder) it reads.
+
+    Raises
+    ------
+    ModelError
+        When an output is not a coordinate: the firmware measures encoders only.
+    """
+    dm = built.derived
+    out: list[int] = []
+    y: object
+    for i, y in enumerate(dm.outputs):
+        if y not in dm.q:
+            raise built.spec.source.error(
+                f"outputs.{i}",
+                f"{y} is not a coordinate: the firmware measures the coordinates (encoders) only",
+            )
+        out.append(list(dm.q).index(y))
+    return out
+
+
+def compensated_ticks(design, delay_ticks: int, compensate_delay: bool) -> int:
+    """The delay the firmware compensates (``FW_DELAY_TICKS``): the model's
+    ``control.estimator.latency`` when it sets one, else the simulated plant's delay when the
+    firmware is told it."""
+    if design.latency:
+        return int(design.latency)
+    return int(delay_ticks) if compensate_delay else 0
+
+
+def glue_header(
+    built: Built,
+    x0,
+    ticks: int,
+    *,
+    scalar: str = "float",
+    substeps: int = 10,
+    noise_counts: float = 0.0,
+    delay_ticks: int = 0,
+    seed: int = 1,
+    compensate_delay: bool = True,
+    pulley_radius: float | None = None,
+    counts_per_rev: int | None = None,
+) -> str:
+    """``fw_glue.h``: maps ``MODEL_*`` / ``model_*`` to the model's API, encoder scales and the
+    simulated HAL's settings.
+
+    ``delay_ticks``: actuator delay of the simulated plant (0 or 1 tick); with
+    ``compensate_delay`` the firmware knows it (``FW_DELAY_TICKS``): its estimator predicts with
+    the input that was applied over each tick and its controller acts on the estimate predicted
+    over the delay. A model that sets ``control.estimator.latency`` fixes the delay the firmware
+    compensates to that (its design value), whatever the simulated plant's. ``substeps``: plant
+    RK4 steps per tick; ``noise_counts``: std-dev of the encoder noise in counts.
+
+    Raises
+    ------
+    ValueError
+        For a ``delay_ticks`` other than 0 or 1 or a negative or non-finite ``noise_counts``.
+    ModelError
+        When the model has no balance design or sample time, or an output is not a coordinate.
+    """
+    if delay_ticks not in (0, 1):
+        raise ValueError(f"delay_ticks must be 0 or 1, not {delay_ticks!r}")
+    if not (math.isfinite(noise_counts) and noise_counts >= 0):
+        raise ValueError(f"noise_counts must be finite and >= 0, not {noise_counts!r}")
+
+    dm, p = built.derived, built.spec.name
+    design = built.estimator
+    if built.design is None:
+        raise built.spec.source.error("control.balance", "firmware needs a balance design")
+    if design is None:
+        raise built.spec.source.error("control.sample_time", "the firmware needs a sample time")
+    dt = design.dt
+    idx = {s: i for i, s in enumerate(dm.states)}
+    counts_per_rev, pulley_radius = encoders(built.spec, counts_per_rev, pulley_radius)
+    cpu = counts_per_unit(built.spec, built.derived, counts_per_rev, pulley_radius)
+    laws = built.laws
+    P = p.upper()
+    lines = [
+        f"/* Glue of the firmware app for {p} (written by modelgen.firmware.run). */",
+        "#ifndef FW_GLUE_H",
+        "#define FW_GLUE_H",
+        "",
+        "#include <math.h>",
+        "#include MODEL_HEADER",
+        "",
+        f"typedef {p}_real model_real;",
+        f"typedef {p}_controller model_controller;",
+        f"typedef {p}_estimator model_estimator;",
+        f"#define MODEL_NX {P}_NX",
+        f"#define MODEL_NQ {P}_NQ",
+        f"#define MODEL_NU {P}_NU",
+        f"#define MODEL_NY {P}_NY",
+        f"#define model_controller_init {p}_controller_init",
+        f"#define model_controller_step {p}_controller_step",
+        f"#define model_estimator_init {p}_estimator_init",
+        f"#define model_estimator_step {p}_estimator_step",
+        f"#define model_estimator_predict {p}_estimator_predict",
+        f"#define model_command_push {p}_command_push",
+        f"#define model_rk4_step {p}_rk4_step",
+        f"#define MODEL_DT {c_bound(dt, scalar)}",
+        f"#define MODEL_Q_INDEX {_arr(idx[q] for q in dm.q)}",
+        f"#define MODEL_Y_COORDINATE {_arr(output_coordinates(built))}",
+        f"/* counts per rad (angles) or per m (belt pulley of radius {pulley_radius} m), "
+        f"{counts_per_rev} counts/rev */",
+        f"#define MODEL_COUNTS_PER_UNIT {_arr(cpu, scalar)}",
+        f"#define MODEL_U_MIN {_arr(laws.u_min, scalar)}",
+        f"#define MODEL_U_MAX {_arr(laws.u_max, scalar)}",
+        "/* actuator delay the firmware compensates (ticks), predicted over by "
+        "model_estimator_predict */",
+        f"#define FW_DELAY_TICKS {compensated_ticks(design, delay_ticks, compensate_delay)}",
+        f'#define FW_CSV_HEADER "{",".join(csv_columns(built))}"',
+        "",
+        "/* simulated HAL */",
+        f"#define SIM_X0 {_arr(x0, scalar)}",
+        f"#define SIM_TICKS {ticks}",
+        f"#define SIM_SUBSTEPS {substeps}",
+        f"#define SIM_NOISE_COUNTS {c_bound(noise_counts, scalar)}",
+        f"#define SIM_DELAY_TICKS {int(delay_ticks)}",
+        f"#define SIM_SEED {int(seed)}u",
+        "",
+        "#endif /* FW_GLUE_H */",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _build(
+    built: Built,
+    target: str,
+    build_dir: Path,
+    glue: str,
+    hal: str,
+    scalar: str,
+    extra_files: dict[str, str] | None = None,
+    extra_defines: dict | None = None,
+):
+    p = built.spec.name
+    build_dir.mkdir(parents=True, exist_ok=True)
+    files = {**generate(built, scalar=scalar), "fw_glue.h": glue, **(extra_files or {})}
+    for fname, text in files.items():
+        (build_dir / fname).write_text(text)
+    sources = [
+        *(build_dir / f"{p}_{part}.c" for part in GENERATED),
+        APP_DIR / "app.c",
+        APP_DIR / hal,
+    ]
+    defines = {"MODEL_HEADER": f'"{p}.h"', **(extra_defines or {})}
+    if target == "host":
+        return tc.build_host(
+            sources, [build_dir, APP_DIR], build_dir, defines=defines, name=f"{p}_firmware"
+        )
+    return tc.build_arm(
+        sources, [build_dir, APP_DIR], build_dir, defines=defines, name=f"{p}_firmware"
+    )
+
+
+def _parse(stdout: str) -> np.ndarray:
+    lines = [ln for ln in stdout.splitlines() if ln and not ln[0].isalpha()]
+    return np.array([[float(v) for v in ln.split(",")] for ln in lines], dtype=float)
+
+
+def run_firmware(
+    built: Built,
+    target: str = "host",
+    duration: float = FIRMWARE_DURATION,
+    out_dir: str | Path = "firmware",
+    x0=None,
+    *,
+    scalar: str = "float",
+    timeout: float = 300,
+    **sim,
+) -> FirmwareResult:
+    """Build the firmware app with the simulated HAL for ``target``, run it for ``duration`` s.
+
+    ``x0``: full state, or a dict of overrides of the ``down`` equilibrium (default: ``down``).
+    ``sim``: settings of `glue_header` (substeps, noise_counts, delay_ticks, seed,
+    compensate_delay, pulley_radius, counts_per_rev). Writes ``<name>_firmware.csv`` and
+    ``<name>_firmware.json`` to ``out_dir``; the build goes to ``out_dir/build-<target>``.
+
+    Raises
+    ------
+    ValueError
+        For a ``target`` not in `TARGETS`, a ``duration`` that is not positive and finite, or
+        bad ``sim`` settings.
+    modelgen.firmware.toolchain.ToolError
+        When a tool is missing, the build fails or the firmware exits non-zero
+        (`~modelgen.firmware.toolchain.ToolTimeout` when it does not finish within ``timeout`` s).
+    """
+    if target not in TARGETS:
+        raise ValueError(f"target must be one of {', '.join(TARGETS)}, not {target!r}")
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"duration must be positive and finite, not {duration!r}")
+    if built.design is None:
+        raise built.spec.source.error("control.balance", "firmware needs a balance design")
+    p, dm = built.spec.name, built.derived
+    dt = built.spec.control.sample_time or 0.01
+    x0 = initial_state(built, x0) if x0 is None or isinstance(x0, dict) else np.asarray(x0, float)
+    ticks = int(round(duration / dt)) + 1
+    out = Path(out_dir)
+    bdir = out / f"build-{target}"
+    glue = glue_header(built, x0, ticks, scalar=scalar, **sim)
+    product = _build(built, target, bdir, glue, "hal_sim.c", scalar)
+    program = product if target == "host" else product.elf
+    start = time.perf_counter()
+    res = (
+        tc.run_host(program, timeout) if target == "host" else tc.run_qemu(program, timeout=timeout)
+    )
+    wall = time.perf_counter() - start
+    if res.returncode != 0:
+        raise tc.ToolError(
+            f"the firmware on {target} ({program}) exited with status "
+            f"{res.returncode}: {tc.first_diagnostic(res.stderr)}"
+        )
+    table = _parse(res.stdout)
+    nx, nu, nq = dm.nx, dm.nu, dm.nq
+    t, x, xhat = table[:, 0], table[:, 1 : 1 + nx], table[:, 1 + nx : 1 + 2 * nx]
+    u, mode = table[:, 1 + 2 * nx : 1 + 2 * nx + nu], table[:, 1 + 2 * nx + nu].astype(int)
+    counts = table[:, 2 + 2 * nx + nu : 2 + 2 * nx + nu + nq].astype(np.int64)
+    names = [str(s) for s in dm.states]
+
+    def by_name(values) -> dict[str, float]:
+        return dict(zip(names, map(float, values), strict=True))
+
+    settled = settle_time(
+        built, Run(t, x, u, mode), position_tol={i: 0.3 for i in free_coordinates(built)}
+    )
+    summary: dict = {
+        "model": p,
+        "target": target,
+        "scalar": scalar,
+        "sample_time": dt,
+        "duration": float(t[-1]),
+        "ticks": len(t),
+        "x0": by_name(x0),
+        "settled": settled is not None,
+        "settle_time": settled,
+        "final_state": by_name(x[-1]),
+        "max_estimate_error": by_name(np.max(np.abs(xhat - x), axis=0)),
+        "wall_time_s": wall,
+        "settings": sim,
+    }
+    elf = None
+    if target == "cortex-m4f":
+        elf = product.elf
+        gen = [f"{p}_{part}.o" for part in GENERATED]
+        sz = product.sizes
+        summary["sizes"] = {
+            "generated": {k: sum(sz[o][k] for o in gen) for k in ("text", "data", "bss")},
+            **{part: sz[f"{p}_{part}.o"] for part in GENERATED},
+            "app": sz["app.o"],
+            "hal_sim": sz["hal_sim.o"],
+            "image": sz[elf.name],
+        }
+        summary["stack"] = {
+            root: stackusage.worst_stack(bdir, root).bytes
+            for root in ("fw_control_step", f"{p}_controller_step", f"{p}_estimator_step")
+        }
+        bound = stackusage.worst_stack(bdir, "fw_control_step")
+        summary["stack_path"] = bound.path
+        summary["stack_unknown"] = sorted(bound.unknown)
+    out.mkdir(parents=True, exist_ok=True)
+    csv, js = out / f"{p}_firmware.csv", out / f"{p}_firmware.json"
+    csv.write_text(res.stdout)
+    js.write_text(json.dumps(summary, indent=2) + "\n")
+    return FirmwareResult(target, t, x, xhat, u, mode, counts, summary, csv, js, bdir, elf)
+
+
+def replay_on_host(
+    built: Built,
+    run: FirmwareResult,
+    out_dir: str | Path,
+    *,
+    stepwise: bool = False,
+    scalar: str = "float",
+    **sim,
+) -> np.ndarray:
+    """Run the host build of the same app on ``run``'s recorded encoder counts (``hal_replay.c``).
+
+    ``stepwise``: each tick also starts from ``run``'s logged estimate and input of the tick
+    before, so rounding differences cannot accumulate in the estimator. Returns the host's
+    table per tick: t, estimate (NX), input (NU), mode. ``sim`` must hold the settings ``run``
+    was made with (they fix the encoder scales and the delay the firmware compensates).
+    """
+
+    def table(name: str, rows, ctype: str, n: str, lit) -> str:
+        body = ",\n".join("    " + "{" + ", ".join(map(lit, r)) + "}" for r in rows)
+        return f"static const {ctype} {name}[][{n}] = {{\n{body}\n}};\n"
+
+    data = f"#define REPLAY_TICKS {len(run.counts)}\n"
+    data += table("replay_counts", run.counts, "int32_t", "MODEL_NQ", lambda v: str(int(v)))
+    if stepwise:
+
+        def lit(v: float) -> str:
+            return c_bound(v, scalar)
+
+        data += table("replay_xhat", run.xhat, "model_real", "MODEL_NX", lit)
+        data += table("replay_u", run.u, "model_real", "MODEL_NU", lit)
+    glue = glue_header(built, run.x[0], len(run.t), scalar=scalar, **sim)
+    exe = _build(
+        built,
+        "host",
+        Path(out_dir) / f"build-replay{'-stepwise' * stepwise}",
+        glue,
+        "hal_replay.c",
+        scalar,
+        {"fw_replay_data.h": data},
+        {"FW_REPLAY_RESTORE": "1"} if stepwise else {},
+    )
+    res = tc.run_host(exe)
+    if res.returncode != 0:
+        raise tc.ToolError(
+            f"the replay on the host ({exe}) exited with status "
+            f"{res.returncode}: {tc.first_diagnostic(res.stderr)}"
+        )
+    return _parse(res.stdout)

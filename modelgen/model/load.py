@@ -1,0 +1,464 @@
+"""Model file -> :class:`~modelgen.model.spec.ModelSpec`: every key of MODEL_FORMAT.md validated.
+
+Each check raises :class:`~modelgen.errors.ModelError` located at the offending key. Expressions
+go through :mod:`modelgen.model.expr` (never evaluated as Python); names are checked against the C
+identifier rules before anything else so that messages name the key at fault.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+from ..errors import ModelError
+from .control_section import ControlReader
+from .expr import OPERATOR_WORDS, parse_expression, parse_number
+from .spec import (
+    Body,
+    Mechanics,
+    ModelSpec,
+    Source,
+)
+from .sym import TIME, symbol, velocity_name
+from .yamlsrc import read_yaml
+
+C_KEYWORDS = frozenset(
+    "auto break case char const continue default do double else enum extern float for goto if "
+    "inline int long register restrict return short signed sizeof static struct switch typedef "
+    "union unsigned void volatile while _Bool _Complex _Imaginary".split()
+)
+_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+MAX_NAMES = 500
+#: a spatial inertia's eigenvalue below -INERTIA_TOL times its largest is negative, not rounding
+INERTIA_TOL = 1e-12
+TOP_KEYS = {
+    "name",
+    "description",
+    "coordinates",
+    "inputs",
+    "parameters",
+    "gravity",
+    "bodies",
+    "kinetic",
+    "potential",
+    "mass_matrix",
+    "bias",
+    "forces",
+    "extra_states",
+    "state_order",
+    "outputs",
+    "equilibria",
+    "control",
+}
+
+
+def load_model(path: str | Path) -> ModelSpec:
+    """Read and validate a model file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The YAML model file.
+
+    Returns
+    -------
+    ModelSpec
+
+    Raises
+    ------
+    ModelError
+        For anything that does not follow MODEL_FORMAT.md, located at the key.
+    """
+    file = str(path)
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as exc:
+        raise ModelError(file, 0, "file", f"cannot read: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ModelError(file, 1, "file", "not UTF-8 text") from None
+    return load_text(text, file)
+
+
+def load_text(text: str, file: str = "<model>") -> ModelSpec:
+    """Validate model text; ``file`` is only used in messages."""
+    data, lines = read_yaml(text, file)
+    digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
+    return _Loader(data, Source(file, lines, digest)).spec()
+
+
+class _Loader:
+    """One pass over the raw mapping; methods named after the keys they read."""
+
+    def __init__(self, data: Any, source: Source) -> None:
+        self.src = source
+        if not isinstance(data, dict):
+            raise source.error("file", "the model file must be a mapping of keys")
+        self.d = data
+        self.declared: dict[str, str] = {}  # name -> key where it was declared
+        self.names: dict[str, sp.Basic] = {}
+        self.values: dict[sp.Basic, sp.Float] = {}  # parameter symbol -> its value
+
+    # -- helpers -----------------------------------------------------------------------------
+    def err(self, key: str, msg: str) -> ModelError:
+        return self.src.error(key, msg)
+
+    def expr(
+        self,
+        value: Any,
+        key: str,
+        names: Mapping[str, sp.Basic] | None = None,
+        condition: bool = False,
+    ) -> sp.Basic:
+        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+            raise self.err(key, "expected an expression")
+        return parse_expression(
+            value,
+            self.names if names is None else names,
+            file=self.src.file,
+            line=self.src.line(key),
+            key=key,
+            condition=condition,
+        )
+
+    def number(self, value: Any, key: str, names: Mapping[str, sp.Basic] | None = None) -> float:
+        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+            raise self.err(key, "expected a number")
+        v = parse_number(value, file=self.src.file, line=self.src.line(key), key=key, names=names)
+        if not math.isfinite(v):
+            raise self.err(key, f"not a finite number: {value!r}")
+        return v
+
+    def mapping(self, key: str, value: Any, allowed: Iterable[str] | None = None) -> dict:
+        if not isinstance(value, dict):
+            raise self.err(key, "expected a mapping")
+        if allowed is not None:
+            allowed = set(allowed)
+            for k in value:
+                if k not in allowed:
+                    raise self.err(
+                        f"{key}.{k}" if key else k,
+                        f"unknown key '{k}' (expected one of: {', '.join(sorted(allowed))})",
+                    )
+        return value
+
+    def seq(self, key: str, value: Any, length: int | None = None) -> list:
+        if not isinstance(value, list):
+            raise self.err(key, "expected a list")
+        if length is not None and len(value) != length:
+            raise self.err(key, f"expected {length} entries, got {len(value)}")
+        return value
+
+    def declare(self, name: Any, key: str) -> str:
+        if not isinstance(name, str) or not _IDENT.match(name):
+            raise self.err(key, f"{name!r} is not a C identifier")
+        if name in C_KEYWORDS or name in OPERATOR_WORDS:
+            raise self.err(key, f"'{name}' is a reserved word")
+        if name in (TIME, "pi"):
+            raise self.err(key, f"'{name}' is reserved (time and pi)")
+        if name in self.declared:
+            raise self.err(key, f"'{name}' is already declared at {self.declared[name]}")
+        if len(self.declared) >= MAX_NAMES:
+            raise self.err(key, f"more than {MAX_NAMES} names")
+        self.declared[name] = key
+        self.names[name] = symbol(name)
+        return name
+
+    def names_list(self, key: str, required: bool = True) -> tuple[str, ...]:
+        if key not in self.d:
+            if required:
+                raise self.err(key, "missing required key")
+            return ()
+        items = self.seq(key, self.d[key])
+        if required and not items:
+            raise self.err(key, "must not be empty")
+        return tuple(self.declare(n, f"{key}.{i}") for i, n in enumerate(items))
+
+    # -- the keys ----------------------------------------------------------------------------
+    def spec(self) -> ModelSpec:
+        d = self.d
+        self.mapping("", d, TOP_KEYS)
+        name = d.get("name")
+        if "name" not in d:
+            raise self.err("name", "missing required key")
+        if not isinstance(name, str) or not _IDENT.match(name) or name in C_KEYWORDS:
+            raise self.err("name", f"{name!r} is not a C identifier")
+        description = d.get("description", "")
+        if not isinstance(description, str):
+            raise self.err("description", "expected text")
+
+        coords = self.names_list("coordinates")
+        for i, q in enumerate(coords):
+            self.declare(velocity_name(q), f"coordinates.{i}")
+        inputs = self.names_list("inputs", required=False)
+        params = self.parameters()
+        extra_names = tuple(
+            self.declare(n, f"extra_states.{n}")
+            for n in self.mapping("extra_states", d.get("extra_states", {}))
+        )
+
+        gravity = self.gravity()
+        mech = self.mechanics(coords, len(gravity))
+        forces = self.forces(coords)
+        extra = {n: self.expr(d["extra_states"][n], f"extra_states.{n}") for n in extra_names}
+        states_default = coords + tuple(velocity_name(q) for q in coords) + extra_names
+        order = self.state_order(states_default)
+        outputs, labels = self.outputs(coords)
+        equilibria = self.equilibria(coords, extra_names, inputs)
+        control = ControlReader(self).control(order, inputs, equilibria, coords)
+        return ModelSpec(
+            name=name,
+            description=description,
+            coordinates=coords,
+            inputs=inputs,
+            parameters=params,
+            gravity=gravity,
+            mechanics=mech,
+            forces=forces,
+            extra_states=extra,
+            state_order=order,
+            outputs=outputs,
+            output_labels=labels,
+            equilibria=equilibria,
+            control=control,
+            source=self.src,
+        )
+
+    def parameters(self) -> dict[str, float]:
+        raw = self.mapping("parameters", self.d.get("parameters", {}))
+        out: dict[str, float] = {}
+        for n, v in raw.items():
+            key = f"parameters.{n}"
+            self.declare(n, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+                raise self.err(key, "parameters are numbers")
+            out[n] = self.number(v, key, names={})
+            self.values[self.names[n]] = sp.Float(out[n])
+        return out
+
+    def constant(self, e: sp.Basic) -> complex | None:
+        """The value of ``e`` with the parameters' values in, or None when it depends on more
+        (coordinates, say) or does not reduce to a number."""
+        e = e.xreplace(self.values)
+        if e.free_symbols:
+            return None
+        try:
+            return complex(sp.N(e))
+        except (TypeError, ValueError, OverflowError):  # zoo, nan, a relation, ...
+            return complex(math.nan)
+
+    def positive(self, e: sp.Basic, key: str, what: str, strict: bool = True) -> None:
+        """Refuse a constant ``e`` that is not positive (``strict``) or is negative; an ``e``
+        that depends on the state is left to the mass-matrix check of the analysis."""
+        v = self.constant(e)
+        if v is None:
+            return
+        if v.imag == 0 and math.isfinite(v.real) and (v.real > 0 or (not strict and v.real == 0)):
+            return
+        shown = f"{v.real:.6g}" if v.imag == 0 else f"the complex value {v:.6g}"
+        rule = "must be positive" if strict else "must not be negative"
+        raise self.err(key, f"{what} {rule}, got {shown}{self.origin(e)}")
+
+    def origin(self, e: sp.Basic) -> str:
+        """`` (parameter m1)`` for a bare parameter, `` (from parameters l1, m1)`` for an
+        expression of parameters, else nothing: where a bad value came from."""
+        if e in self.values:
+            return f" (parameter {e})"
+        params = sorted(str(s) for s in e.free_symbols if s in self.values)
+        if params:
+            return f" (from parameter{'s' if len(params) > 1 else ''} {', '.join(params)})"
+        return ""
+
+    def gravity(self) -> tuple[sp.Expr, ...]:
+        """The gravity vector; required by the bodies form only (the energies and equations
+        forms give the potential themselves), ``()`` when omitted there."""
+        if "gravity" not in self.d:
+            if "bodies" in self.d:
+                raise self.err("gravity", "missing required key")
+            return ()
+        g = self.seq("gravity", self.d["gravity"])
+        if len(g) not in (2, 3):
+            raise self.err("gravity", "expected 2 entries (planar) or 3 (spatial)")
+        pnames = {n: self.names[n] for n in self.declared if self.declared[n].startswith("param")}
+        return tuple(self.expr(v, f"gravity.{i}", pnames) for i, v in enumerate(g))
+
+    def mechanics(self, coords: tuple[str, ...], dim: int) -> Mechanics:
+        d = self.d
+        forms = [k for k in ("bodies", "kinetic", "mass_matrix") if k in d]
+        for k, partner in (("potential", "kinetic"), ("bias", "mass_matrix")):
+            if k in d and partner not in d:
+                raise self.err(k, f"'{k}' needs '{partner}'")
+        if len(forms) != 1:
+            what = "none" if not forms else " and ".join(forms)
+            raise self.err(
+                forms[1] if len(forms) > 1 else "bodies",
+                f"give the mechanics in exactly one form (bodies, kinetic/potential, "
+                f"or mass_matrix/bias), got {what}",
+            )
+        form = forms[0]
+        if form == "bodies":
+            raw = self.mapping("bodies", d["bodies"])
+            if not raw:
+                raise self.err("bodies", "must not be empty")
+            bodies = []
+            for bname, b in raw.items():
+                self.declare(bname, f"bodies.{bname}")
+                bodies.append(self.body(bname, b, dim))
+            return Mechanics("bodies", bodies=tuple(bodies))
+        if form == "kinetic":
+            kin = self.expr(d["kinetic"], "kinetic")
+            pot = self.expr(d.get("potential", 0), "potential")
+            return Mechanics("energies", kinetic=kin, potential=pot)
+        n = len(coords)
+        rows = self.seq("mass_matrix", d["mass_matrix"], n)
+        M = sp.ImmutableMatrix(
+            [
+                [
+                    self.expr(v, f"mass_matrix.{i}.{j}")
+                    for j, v in enumerate(self.seq(f"mass_matrix.{i}", r, n))
+                ]
+                for i, r in enumerate(rows)
+            ]
+        )
+        if "bias" not in d:
+            raise self.err("bias", "missing: the equations form needs mass_matrix and bias")
+        bias = sp.ImmutableMatrix(
+            [self.expr(v, f"bias.{i}") for i, v in enumerate(self.seq("bias", d["bias"], n))]
+        )
+        return Mechanics("equations", mass_matrix=M, bias=bias)
+
+    def body(self, bname: str, b: Any, dim: int) -> Body:
+        key = f"bodies.{bname}"
+        allowed = {"mass", "com", "inertia"} | ({"angle"} if dim == 2 else {"rotation"})
+        b = self.mapping(key, b, allowed)
+        if "mass" not in b or "com" not in b:
+            raise self.err(key, "a body needs 'mass' and 'com'")
+        mass = self.expr(b["mass"], f"{key}.mass")
+        self.positive(mass, f"{key}.mass", "mass")
+        com = tuple(
+            self.expr(v, f"{key}.com.{i}")
+            for i, v in enumerate(self.seq(f"{key}.com", b["com"], dim))
+        )
+        if dim == 2:
+            if ("inertia" in b) != ("angle" in b):
+                raise self.err(key, "a planar rigid body needs both 'inertia' and 'angle'")
+            inertia = self.expr(b["inertia"], f"{key}.inertia") if "inertia" in b else None
+            if inertia is not None:
+                self.positive(inertia, f"{key}.inertia", "inertia")
+            angle = self.expr(b["angle"], f"{key}.angle") if "angle" in b else None
+            return Body(bname, mass, com, inertia, angle=angle)
+        rotation = None
+        if "rotation" in b:
+            rot = []
+            for i, r in enumerate(self.seq(f"{key}.rotation", b["rotation"])):
+                r = self.seq(f"{key}.rotation.{i}", r, 2)
+                if r[0] not in ("x", "y", "z"):
+                    raise self.err(f"{key}.rotation.{i}", "axis must be x, y or z")
+                rot.append((r[0], self.expr(r[1], f"{key}.rotation.{i}")))
+            rotation = tuple(rot)
+        inertia = None
+        if "inertia" in b:
+            inertia = self.inertia3(b["inertia"], f"{key}.inertia")
+            if rotation is None:
+                raise self.err(key, "a spatial rigid body needs 'rotation' with its 'inertia'")
+        return Body(bname, mass, com, inertia, rotation=rotation)
+
+    def inertia3(self, v: Any, key: str) -> sp.ImmutableMatrix:
+        """A spatial inertia: principal moments or a symmetric 3x3, positive semidefinite (a
+        slender rod has a zero moment about its axis) and not zero (a point mass omits it)."""
+        v = self.seq(key, v, 3)
+        if all(not isinstance(r, list) for r in v):
+            moments = [self.expr(x, f"{key}.{i}") for i, x in enumerate(v)]
+            for i, m in enumerate(moments):
+                self.positive(m, f"{key}.{i}", "a principal moment of inertia", strict=False)
+            inertia = sp.ImmutableMatrix(sp.diag(*moments))
+        else:
+            inertia = sp.ImmutableMatrix(
+                [
+                    [
+                        self.expr(x, f"{key}.{i}.{j}")
+                        for j, x in enumerate(self.seq(f"{key}.{i}", r, 3))
+                    ]
+                    for i, r in enumerate(v)
+                ]
+            )
+            if inertia != inertia.T:
+                raise self.err(key, "the inertia matrix must be symmetric")
+        self.semidefinite(inertia, key)
+        return inertia
+
+    def semidefinite(self, inertia: sp.ImmutableMatrix, key: str) -> None:
+        """Refuse a constant spatial inertia that has a negative eigenvalue or is zero."""
+        values = []
+        for e in inertia:
+            v = self.constant(e)
+            if v is None:
+                return
+            if v.imag != 0 or not math.isfinite(v.real):
+                raise self.err(key, "the inertia matrix must be real and finite")
+            values.append(v.real)
+        eig = np.linalg.eigvalsh(np.array(values).reshape(3, 3))
+        scale = float(np.max(np.abs(eig)))
+        if scale == 0:
+            raise self.err(key, "the inertia is zero (a point mass omits 'inertia')")
+        if eig[0] < -INERTIA_TOL * scale:
+            shown = ", ".join(
+                f"{e if abs(e) > INERTIA_TOL * scale else 0.0:.6g}" for e in eig[::-1]
+            )
+            raise self.err(
+                key,
+                f"the inertia matrix must be positive semidefinite, its "
+                f"principal moments are {shown}",
+            )
+
+    def forces(self, coords: tuple[str, ...]) -> dict[str, sp.Expr]:
+        raw = self.mapping("forces", self.d.get("forces", {}))
+        out = {}
+        for q, v in raw.items():
+            if q not in coords:
+                raise self.err(f"forces.{q}", f"'{q}' is not a coordinate")
+            out[q] = self.expr(v, f"forces.{q}")
+        return out
+
+    def state_order(self, default: tuple[str, ...]) -> tuple[str, ...]:
+        if "state_order" not in self.d:
+            return default
+        order = self.seq("state_order", self.d["state_order"])
+        for i, n in enumerate(order):
+            if n not in default:
+                raise self.err(f"state_order.{i}", f"'{n}' is not a state")
+        if sorted(order) != sorted(default) or len(set(order)) != len(order):
+            missing = sorted(set(default) - set(order))
+            raise self.err("state_order", f"must list every state once (missing: {missing})")
+        return tuple(order)
+
+    def outputs(self, coords: tuple[str, ...]) -> tuple[tuple[sp.Expr, ...], tuple[str, ...]]:
+        if "outputs" not in self.d:
+            return tuple(symbol(q) for q in coords), coords
+        outs = self.seq("outputs", self.d["outputs"])
+        if not outs:
+            raise self.err("outputs", "must not be empty")
+        exprs = tuple(self.expr(v, f"outputs.{i}") for i, v in enumerate(outs))
+        return exprs, tuple(str(v) for v in outs)
+
+    def equilibria(self, coords, extra, inputs) -> dict[str, dict[str, float]]:
+        raw = self.mapping("equilibria", self.d.get("equilibria", {}))
+        pnames = {n: self.names[n] for n, k in self.declared.items() if k.startswith("param")}
+        out = {}
+        for ename, values in raw.items():
+            key = f"equilibria.{ename}"
+            if not isinstance(ename, str) or not _IDENT.match(ename):
+                raise self.err(key, f"{ename!r} is not a C identifier")
+            values = self.mapping(
+                key, values if values is not None else {}, set(coords) | set(extra) | set(inputs)
+            )
+            out[ename] = {n: self.number(v, f"{key}.{n}", names=pnames) for n, v in values.items()}
+        return out

@@ -1,0 +1,183 @@
+"""The validated model: frozen dataclasses, the only thing later stages see of the YAML file.
+
+Expressions are sympy objects built by :mod:`modelgen.model.expr` over the symbols of
+:mod:`modelgen.model.sym`; numbers are Python floats. Source lines are kept in :class:`Source` so
+that later stages (equilibrium check, design) can still report ``FILE:LINE: KEY``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+from ..errors import ModelError
+
+
+@dataclass(frozen=True)
+class Source:
+    """Where each key of the model file stands: dotted key path -> 1-based line."""
+
+    file: str
+    lines: Mapping[str, int] = field(default_factory=dict)
+    sha256: str = ""  # of the text that was parsed, for the generated files' provenance
+
+    def line(self, key: str) -> int:
+        """Line of ``key``, or of its nearest parent key that has one."""
+        k = key
+        while k:
+            if k in self.lines:
+                return self.lines[k]
+            k = k.rpartition(".")[0]
+        return 1
+
+    def error(self, key: str, message: str) -> ModelError:
+        """A :class:`ModelError` located at ``key``."""
+        return ModelError(self.file, self.line(key), key, message)
+
+
+@dataclass(frozen=True)
+class Body:
+    """A rigid body (or a point mass when ``inertia`` is None).
+
+    Planar bodies have a scalar ``inertia`` about the COM and an absolute ``angle``;
+    spatial bodies have ``rotation`` (body-to-world, applied left to right) and a 3x3
+    ``inertia`` about the COM in body axes.
+    """
+
+    name: str
+    mass: sp.Expr
+    com: tuple[sp.Expr, ...]
+    inertia: sp.Expr | sp.ImmutableMatrix | None = None
+    angle: sp.Expr | None = None
+    rotation: tuple[tuple[str, sp.Expr], ...] | None = None
+
+
+@dataclass(frozen=True)
+class Mechanics:
+    """Exactly one of the three forms of MODEL_FORMAT.md."""
+
+    kind: str  # "bodies" | "energies" | "equations"
+    bodies: tuple[Body, ...] = ()
+    kinetic: sp.Expr | None = None
+    potential: sp.Expr | None = None
+    mass_matrix: sp.ImmutableMatrix | None = None
+    bias: sp.ImmutableMatrix | None = None
+
+
+@dataclass(frozen=True)
+class Balance:
+    """The balance design request."""
+
+    equilibrium: str
+    method: str  # lqr | dlqr | place | acker | pid
+    Q: tuple[tuple[float, ...], ...] | None = None
+    R: tuple[tuple[float, ...], ...] | None = None
+    poles: tuple[complex, ...] | None = None
+    reference: Mapping[str, sp.Expr] = field(default_factory=dict)
+    #: method pid: coordinate -> (kp, ki, kd), in the order of the file
+    pid: Mapping[str, tuple[float, float, float]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Swingup:
+    """A swing-up law. ``law`` selects it; the other fields are the law's options."""
+
+    law: str
+    coordinate: str | None = None
+    target: sp.Expr | None = None
+    kp: float | None = None
+    kd: float | None = None
+    expression: Mapping[str, sp.Expr] = field(default_factory=dict)
+    gains: Mapping[str, float] = field(default_factory=dict)
+    options: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Switch:
+    """Mode conditions, tested in the order balance, coast, else swing-up."""
+
+    balance_when: sp.Basic | None = None
+    coast_when: sp.Basic | None = None
+
+
+@dataclass(frozen=True)
+class Estimator:
+    """The state estimator's noise levels (``control.estimator``); what is not given is None
+    and gets the documented default (:mod:`modelgen.control.estimator`).
+
+    ``process_noise`` and ``initial_std`` map state names, ``measurement_noise`` output
+    indices, to standard deviations; ``substeps`` is the number of RK4 steps per tick;
+    ``input_noise`` maps input names to the standard deviation of the actuator's noise (white,
+    held over each tick, in the input's units); ``latency`` (s, a whole number of sample
+    times) is the loop latency the firmware compensates: the estimate is predicted that far
+    ahead with the commands still in flight before the controller acts on it; ``adapt``, when
+    given, tunes each output's measurement noise online (:class:`Adapt`); ``encoder_counts``
+    (per revolution) and ``pulley_radius`` (m, the belt pulley of a linear coordinate) describe
+    the encoders the coordinates are read by: the default measurement noise is their
+    quantisation, and the firmware simulator and the robustness sweep read them so.
+    """
+
+    process_noise: Mapping[str, float] = field(default_factory=dict)
+    measurement_noise: Mapping[int, float] = field(default_factory=dict)
+    initial_std: Mapping[str, float] = field(default_factory=dict)
+    substeps: int | None = None
+    input_noise: Mapping[str, float] = field(default_factory=dict)
+    latency: float = 0.0
+    adapt: Adapt | None = None
+    encoder_counts: int | None = None
+    pulley_radius: float | None = None
+
+
+@dataclass(frozen=True)
+class Adapt:
+    """``control.estimator.adapt``: each output's measurement-noise variance tuned by the
+    whiteness of its innovations (:mod:`modelgen.control.estimator`). ``window`` (s): the averaging
+    time of the innovations' square and lag-1 product; ``rate`` (1/s): how fast the log of the
+    variance moves per unit of lag-1 correlation; ``max_ratio``: the largest standard
+    deviation, as a multiple of the output's ``measurement_noise`` (the least is that)."""
+
+    window: float = 0.5
+    rate: float = 15.0
+    max_ratio: float = 1e4
+
+
+@dataclass(frozen=True)
+class Control:
+    sample_time: float | None = None
+    limits: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    balance: Balance | None = None
+    swingup: Swingup | None = None
+    switch: Switch | None = None
+    estimator: Estimator | None = None
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A model file, validated. Names are strings; expressions are sympy over ``sym.symbol``."""
+
+    name: str
+    description: str
+    coordinates: tuple[str, ...]
+    inputs: tuple[str, ...]
+    parameters: Mapping[str, float]
+    gravity: tuple[sp.Expr, ...]  # () when omitted (energies and equations forms)
+    mechanics: Mechanics
+    forces: Mapping[str, sp.Expr]
+    extra_states: Mapping[str, sp.Expr]
+    state_order: tuple[str, ...]
+    outputs: tuple[sp.Expr, ...]
+    output_labels: tuple[str, ...]
+    equilibria: Mapping[str, Mapping[str, float]]
+    control: Control
+    source: Source
+
+    @property
+    def velocities(self) -> tuple[str, ...]:
+        return tuple(q + "_dot" for q in self.coordinates)
+
+    @property
+    def spatial(self) -> bool:
+        """Whether the bodies are spatial (3 gravity entries); False without gravity."""
+        return len(self.gravity) == 3

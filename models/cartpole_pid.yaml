@@ -40,7 +40,7 @@ control:
     # The thesis gives no PID gains. These are dlqr on the augmented discrete system (ZOH at
     # 10 ms, integrators of x and theta) with Q = diag(20, 0, 9, 0, 20, 0), R = 1, whose
     # state feedback is exactly the two summed PIDs, rounded to 4 digits:
-    # `python3 benchmarks/cartpole_tracking.py --pid-gains`. The theta integral cannot be
+    # `python3 research/cartpole_tracking.py --pid-gains`. The theta integral cannot be
     # moved (theta/f has a zero at s = 0), so ki on theta is 0: that PID is a PD.
     pid:
       theta: {kp: -28.63, ki: 0, kd: -5.238}

@@ -41,8 +41,8 @@ control:
     # The thesis's X_d(t) = 0.3 sin(2t) as a whole state trajectory plus the input that makes
     # the linearised model follow it (feedforward, u = f_ref - K (x - x_ref)); the coefficients
     # are the steady state at 2 rad/s of the linearisation at upright, printed by
-    # `python3 benchmarks/cartpole_tracking.py --sine-reference`. With x alone as the reference
-    # the RMS error is ~0.32 m (the table in the README).
+    # `python3 research/cartpole_tracking.py --sine-reference`. With x alone as the reference
+    # the RMS error is ~0.32 m.
     reference:
       x: 0.3*sin(2*t)
       x_dot: 0.6*cos(2*t)

@@ -51,21 +51,13 @@ control:
     method: dlqr
     Q: [5, 50, 0.5, 1, 0]
     R: 1
-  # Swing-up: Astrom-Furuta energy control through the motor.  A torque command
+  # Swing-up: Astrom-Furuta energy control through the motor. A torque command
   #   tau = -kE*(kT*Ep_target - Ep)*sign(theta2_dot*cos(theta2)) - kp*theta1 - kd*theta1_dot
-  # (Ep = 0.5*J2*theta2_dot^2 + m2*g*l2*(1 - cos(theta2)), the pendulum's energy, 0 hanging,
-  # Ep_target = 2*m2*g*l2 upright; kp, kd keep the arm near 0) becomes a voltage through the motor
-  # model in steady state, V = Rm/Km*tau + Km*theta1_dot (back-EMF compensated).  kick: 1 V when
-  # the law's output is exactly 0.  Balance when |wrap(theta2 - pi)| < th.  Gains from
-  # benchmarks/tune_furuta.py (74 % of random candidates pass; 94 % of +-20 % neighbours of the
-  # chosen one).  Balance design: the existing dlqr Q = diag(5, 50, 0.5, 1, 0), R = 1, unchanged.
-  # Robustness (modelgen robustness, issue #6): kT = 1.2 aims the pump 20 % above the upright
-  # energy, so that a swing slowed by friction the law does not know still reaches the switch
-  # (joint friction sweep 0.52 -> 0.76, controller alone), and the switch window th widens from
-  # 0.4 to 0.5 rad (delay sweep 0.67 -> 0.90).  Found by hand (kT 1.1/1.2 x th 0.3/0.5), checked
-  # on the tuning noise seeds 1000+ as well as the reported ones.  From rest at down: balance
-  # from 0.34 s, settled at 2.61 s (1.91 s with kT = 1, th = 0.4), |V| <= 10, |theta1| <= 3.48
-  # rad during the swing, back near 0 after.
+  # (Ep the pendulum's energy, 0 hanging; Ep_target = 2*m2*g*l2 upright; kp, kd keep the arm
+  # near 0) becomes a voltage through the motor model in steady state,
+  # V = Rm/Km*tau + Km*theta1_dot. kT = 1.2 aims 20 % above the upright energy so that a swing
+  # slowed by unmodelled friction still reaches the switch window th. kick: 1 V when the law's
+  # output is exactly 0. Gains from a random search (research/tune_furuta.py).
   swingup:
     law: expression
     expression:
@@ -75,17 +67,9 @@ control:
     kick: 1
   switch:
     balance_when: abs(wrap(theta2 - pi)) < th
-  # The generated EKF: velocity process noise 0.2 rad/s/sqrt(s) instead of the default 2e-3, so
-  # that it follows a plant whose friction it does not know (the arm's swept 0.007 N m s is 2000
-  # times the nominal b1), and its measurement noise tuned online by the whiteness of the
-  # innovations (adapt), so that the angles' noise, when there is some, does not reach the
-  # velocities.  Without adapt the process noise traded friction against measurement noise
-  # (with the estimator, 0.05: friction 0.57, measurement noise 0.71; 0.2: 0.71 and 0.52); with
-  # it, 0.2 gives friction 0.71 and measurement noise 0.90, mean with the estimator 0.871 ->
-  # 0.898 (tuning seeds 1000+: 0.874 -> 0.901; seeds 2000+: 0.874 -> 0.901; 0.1 and 0.3 give
-  # 0.895 and 0.891; benchmarks/results/robustness_variants_furuta-adapt-*.json).  A latency of
-  # one tick (control.estimator.latency) lifts the delay sweep to 0.90 and the mean to 0.908, but
-  # costs three more RK4 steps per tick, over issue 5's 5 % of a 1 kHz period; not set.
+  # The generated EKF: velocity process noise 0.2 rad/s/sqrt(s) (default 2e-3), so that it
+  # follows a plant whose friction it does not know, and the measurement noise tuned online by
+  # the whiteness of the innovations (adapt).
   estimator:
     process_noise: {theta1_dot: 0.2, theta2_dot: 0.2}
     adapt: true

@@ -34,61 +34,32 @@ equilibria:
 control:
   sample_time: 0.001
   limits: {tau: 0.8}
-  # Balance: a discrete LQR at the 1 ms sample time.  The document's continuous LQR (Q = diag(20,
-  # 30, 5, 1), R = 3; REFERENCE.md's K = -30.310 -26.347 -5.190 -2.737, still checked by
-  # tests/test_reference.py from this file's bodies) has a closed-loop pole at -1817 1/s: run at
-  # 1 kHz its fastest mode has |z| = 0.834 nominally and goes unstable for small plant changes
-  # (m1 -25 %: a 30 Hz limit cycle) and from 2 ms of delay.  These weights were found by
-  # benchmarks/robustness_tune.py (python3 benchmarks/robustness_tune.py pendubot-dlqr 60 3:
-  # a random search of Q x 10^+-2, R x 10^0..4 around the document's, the switch threshold and
-  # the estimator's velocity process noise (see below), each candidate scored by the full sweep,
-  # both configurations, on noise seeds 1000+, not the reported ones; candidate 11 of 60,
-  # benchmarks/results/robustness_tune_pendubot-dlqr.json).  K = -1.072 -1.077 -0.184 -0.110,
-  # closed-loop |z| <= 0.9967, fastest pole z = 0.918 (-85 1/s), stable with up to 5 ticks of
-  # measurement delay in the linear loop (the document's K: unstable from 1 tick).
+  # Balance: a discrete LQR at the 1 ms sample time, weights chosen by the robustness sweep
+  # (research/robustness_tune.py; the document's Q = diag(20, 30, 5, 1), R = 3 is still checked
+  # by tests/test_reference.py, but its closed-loop pole at -1817 1/s is too fast for 1 kHz).
+  # K = -1.072 -1.077 -0.184 -0.110; closed loop |z| <= 0.9967.
   balance:
     equilibrium: upright
     method: dlqr
     Q: [0.6428, 4.615, 4.681, 24.99]
     R: 2.178e+04
   # Swing-up: the report's collocated PFL of theta1 (tau = beta*v - alpha,
-  # v = kp*(target - theta1) - kd*theta1_dot), but its gains (kp = 90, kd = 12, target pi/2) and
-  # its theta1-only switcher (22/23 deg) do not balance this physically derived arm.  Found by
-  # benchmarks/tune_pendubot.py (python benchmarks/tune_pendubot.py 1000 0): a random search of
-  # 1000 candidates over kp 20..400, kd 2..40, target pi/2 +- 0.4 and a switcher on the LQR
-  # cost-to-go (cost = dx' S dx: the region of attraction is far better described by the cost
-  # than by theta1 alone): balance when cost < c, coast when cost < r*c; 406 pass, the chosen one
-  # (kp = 74.56, kd = 14.56, target = 1.461, c = 33.49, r = 2.02, rounded here) settles fastest
-  # among the top ten with all of 40 neighbours (+-10 % gains, target +-0.05) also passing.
-  # (With the cost switcher even the report's kp = 90, kd = 12 balance here, but only after
-  # ~4 s of chaotic spinning, sensitive to the third digit of the thresholds.)  These gains were
-  # kept with the discrete balance design below; only the switch thresholds changed.  From rest
-  # at down (modelgen simulate models/pendubot.yaml): one swing, balance from 0.25 s, settled at
-  # 1.53 s, |tau| <= 0.27 N m.
+  # v = kp*(target - theta1) - kd*theta1_dot). The report's gains (kp = 90, kd = 12, target pi/2)
+  # do not balance this physically derived arm; these come from a random search of 1000
+  # candidates in which all 40 neighbours (gains +-10 %) also pass (research/tune_pendubot.py).
   swingup:
     law: collocated_pfl_pd
     coordinate: theta1
     target: pi/2 - 0.11
     kp: 75
     kd: 14.5
-  # Switch (retuned with the discrete design's S, same search as the balance weights): balance
-  # when cost < 7.443e5, coast when cost < 1.238e6 (ratio 1.66).  The continuous design's
-  # 33.5 / 67.5 were 0.156 S[0,0]; 7.443e5 is 0.305 of this S[0,0] = 2.439e6.
+  # Switch on the LQR cost-to-go cost = dx' S dx: balance inside the catch region, coast (u = 0)
+  # just outside it. 7.443e5 is 0.305 of S[theta1, theta1] = 2.439e6.
   switch:
     balance_when: cost < 7.443e+05
     coast_when: cost < 1.238e+06
-  # The generated EKF (pendubot_estimator.c, run by firmware_sim/ and by the robustness sweep's
-  # "controller + generated estimator" configuration): process noise on the velocities 0.02
-  # rad/s/sqrt(s) instead of the default 2e-3.  It lets the filter follow the plant when the
-  # plant is not its nominal model (the +-25 % sweeps) at the price of a noisier velocity
-  # estimate.  The search above picked 0.2072, but with it the firmware loop (8192-count
-  # encoders, float; tests/test_firmware.py) no longer settles: the quantised angles make the
-  # velocity estimate too noisy.  A scan of this one number on the tuning seeds
-  # (python3 benchmarks/robustness_tune.py pv pendubot 0.002 0.02 0.05 0.1 0.2072,
-  # benchmarks/results/robustness_tune_pendubot-pv.json) gave estimator-configuration means
-  # 0.579, 0.806, 0.825, 0.821, 0.806.  0.05 fails the firmware test with 1 count of encoder
-  # noise and a 1-tick delay (tests/test_firmware.py::test_pendubot_with_noise_and_delay; 0.03
-  # settles there at 1.86 s, 0.02 at 1.57 s, 0.002 at 1.51 s), so 0.02, the largest value with
-  # a margin there.
+  # The generated EKF: velocity process noise 0.02 rad/s/sqrt(s) (default 2e-3) so that it
+  # follows a plant that is not its nominal model; larger values no longer settle in the
+  # firmware loop with one count of encoder noise and a tick of delay (tests/test_firmware.py).
   estimator:
     process_noise: {theta1_dot: 0.02, theta2_dot: 0.02}

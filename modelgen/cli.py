@@ -1,4 +1,4 @@
-"""The ``modelgen`` command line (INTERFACES.md).
+"""The ``modelgen`` command line (docs/cli.md).
 
 Exit status: 0 done; 2 the user's to fix, as one ``error: ...`` line on stderr: a bad model or
 bad arguments (``error: FILE:LINE: KEY: ...``, nothing written), or a problem of the machine or
@@ -347,7 +347,8 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     write_report(results, command, out)
     for r in results:
         print(r.table())
-    print(f"wrote {out}/robustness.json, .md, .png")
+    pngs = ", robustness_estimator.png" if len(results) > 1 else ""
+    print(f"wrote {out}/robustness.{{json,md,png}}{pngs}")
     return 0
 
 

@@ -11,7 +11,7 @@
 
 #if defined(__ARM_ARCH)
 /* One-instruction marker functions (startup.S).  The host-side instruction
- * counter (modelgen.toolchain.count_instructions) counts the instructions
+ * counter (modelgen.firmware.icount.count_instructions) counts the instructions
  * executed between a call of board_mark_begin() and the next board_mark_end(). */
 void board_mark_begin(void);
 void board_mark_end(void);

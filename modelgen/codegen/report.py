@@ -1,4 +1,4 @@
-"""Built model -> analysis.json (INTERFACES.md), report.md and the terminal summary."""
+"""Built model -> analysis.json (docs/analysis-json.md), report.md and the terminal summary."""
 
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ def _eig(v) -> list:
 
 
 def analysis_dict(b: Built) -> dict:
-    """The analysis.json content, keys as INTERFACES.md promises (plus extensions)."""
+    """The analysis.json content, keys as docs/analysis-json.md documents (plus extensions)."""
     spec, dm, an, de = b.spec, b.derived, b.analysis, b.design
     lin = an.linearization
     out: dict = {

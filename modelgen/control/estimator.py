@@ -40,7 +40,7 @@ level, for sensors noisier than the design says (``modelgen robustness``'s measu
 criterion) without giving up the fast filter the input-noise criterion needs (see
 ``research/noise_screen.py``).
 
-Defaults (documented in the README): measurement noise of an encoder with 8192 counts per
+Defaults (documented in docs/estimator.md): measurement noise of an encoder with 8192 counts per
 revolution (``control.estimator.encoder_counts``), quantisation ``step/sqrt(12)``, ``step = 2
 pi/8192`` rad on an angle (and on any output that is not a linear coordinate), ``2 pi
 0.01/8192`` m on a linear coordinate (belt pulley of 1 cm radius, ``pulley_radius``, the

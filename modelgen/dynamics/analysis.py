@@ -62,7 +62,7 @@ class TransferFunction:
 class Analysis:
     equilibria: dict[str, np.ndarray]
     linearizations: dict[str, Linearization]
-    primary: str  # which linearization INTERFACES.md's `linearization` reports
+    primary: str  # which linearization docs/analysis-json.md's `linearization` reports
     discrete: Discrete | None
     transfer_functions: list[TransferFunction] = field(default_factory=list)
 

@@ -236,7 +236,7 @@ class ControlReader:
 
     def estimator(self, raw, order, coords, dt, inputs=()) -> Estimator:
         """``control.estimator``: noise levels of the generated Kalman filter (an extension of
-        MODEL_FORMAT.md; defaults in :mod:`modelgen.control.estimator`)."""
+        docs/model-format.md; defaults in :mod:`modelgen.control.estimator`)."""
         key = "control.estimator"
         raw = self.ld.mapping(
             key,

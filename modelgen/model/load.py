@@ -1,4 +1,4 @@
-"""Model file -> :class:`~modelgen.model.spec.ModelSpec`: every key of MODEL_FORMAT.md validated.
+"""Model file -> :class:`~modelgen.model.spec.ModelSpec`: every key of docs/model-format.md validated.
 
 Each check raises :class:`~modelgen.errors.ModelError` located at the offending key. Expressions
 go through :mod:`modelgen.model.expr` (never evaluated as Python); names are checked against the C
@@ -74,7 +74,7 @@ def load_model(path: str | Path) -> ModelSpec:
     Raises
     ------
     ModelError
-        For anything that does not follow MODEL_FORMAT.md, located at the key.
+        For anything that does not follow docs/model-format.md, located at the key.
     """
     file = str(path)
     try:

@@ -56,7 +56,7 @@ class Body:
 
 @dataclass(frozen=True)
 class Mechanics:
-    """Exactly one of the three forms of MODEL_FORMAT.md."""
+    """Exactly one of the three forms of docs/model-format.md."""
 
     kind: str  # "bodies" | "energies" | "equations"
     bodies: tuple[Body, ...] = ()

@@ -420,3 +420,34 @@ def test_long_assignments_are_wrapped_without_changing_a_token() -> None:
         "    z = " + " + ".join(terms) + "; /* a comment */",
     ):
         assert tidy(keep) == keep + "\n"
+
+
+@pytest.mark.parametrize(("path", "scalar"), CASES)
+def test_controller_reads_like_hand_written_code(path: Path, scalar: str) -> None:
+    """The cost-to-go is one table and one helper, not an expanded polynomial; temporaries do
+    not look like the time ``t``; no ``(void)`` cast of a parameter a function could drop."""
+    p = built(path).spec.name
+    text = generated(path, scalar).get(f"{p}_controller.c")
+    if text is None:
+        return
+    assert not re.search(r"\bt\d+\b", text), "CSE temporaries named like the time t"
+    assert "(void)c;" not in text
+    assert text.count("(void)t;") <= 1
+    uses_cost = f"{p}_cost(dx_eq)" in text
+    assert uses_cost == (f"static const {p}_real {p}_S[" in text)
+    if uses_cost:
+        assert text.count(f"static {p}_real {p}_cost(") == 1
+        # the S entries (the long ones, which cannot be other constants) are only in the table
+        head, rest = text.split(f"{p}_S[", 1)
+        table, tail = rest.split("};", 1)
+        for lit in set(re.findall(r"\d+\.\d{8,}(?:e[+-]?\d+)?", table)):
+            assert lit not in head + tail, lit
+
+
+def test_pendubot_switcher_calls_the_cost_helper() -> None:
+    """The pendubot's switch conditions read ``cost < c`` through pendubot_cost."""
+    text = generated(ROOT / "models" / "pendubot.yaml", "double")["pendubot_controller.c"]
+    body = text.split("static int pendubot_select_mode(", 1)[1].split("\n}\n", 1)[0]
+    assert "cost = pendubot_cost(dx_eq);" in body
+    assert "flag = (cost < 744300.0 ? 1.0 : 0.0);" in body
+    assert "flag = (cost < 1238000.0 ? 1.0 : 0.0);" in body

@@ -216,7 +216,7 @@ def test_powers_are_products() -> None:
     assert one(A**B) == "o = pow(x[0], x[1]);"
     out = one((A + B) ** 2 + sp.sin(C) ** 3)
     assert out == (
-        "const double t0 = x[0] + x[1];\nconst double t1 = sin(x[2]);\no = t0*t0 + t1*t1*t1;"
+        "const double w0 = x[0] + x[1];\nconst double w1 = sin(x[2]);\no = w0*w0 + w1*w1*w1;"
     )
     for n in range(2, 9):
         assert "pow(" not in one(A**n + (A + B) ** -n)
@@ -252,7 +252,7 @@ def test_unknown_symbol_and_bad_names() -> None:
     with pytest.raises(ValueError, match="zeta"):
         one(A + symbol("zeta"))
     with pytest.raises(ValueError, match="clash"):
-        print_block([("o", A)], {A: "t0"}, prefix="pm")
+        print_block([("o", A)], {A: "w0"}, prefix="pm")
     with pytest.raises(ValueError, match="assumptions"):
         one(sp.Symbol("a"))
     for bad in (sp.Function("f")(A), sp.Mod(A, 2), sp.I * A):

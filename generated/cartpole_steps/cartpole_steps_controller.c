@@ -61,11 +61,20 @@ static void cartpole_steps_saturate(cartpole_steps_real u[])
     }
 }
 
-/* the switcher: balance, coast, else swing-up (FAULT where a condition is singular) */
-static int cartpole_steps_select_mode(const cartpole_steps_real x[], cartpole_steps_real t)
+/* dx = x - xref, angle errors wrapped to (-pi, pi] */
+static void cartpole_steps_state_error(const cartpole_steps_real x[],
+                                       const cartpole_steps_real xref[], cartpole_steps_real dx[])
 {
-    (void)x;
-    (void)t;
+    int i;
+    for (i = 0; i < CARTPOLE_STEPS_NX; ++i) {
+        dx[i] = x[i] - xref[i];
+    }
+    dx[2] = cartpole_steps_wrap(dx[2]);
+}
+
+/* the switcher: balance, coast, else swing-up (FAULT where a condition is singular) */
+static int cartpole_steps_select_mode(void)
+{
     return CARTPOLE_STEPS_MODE_BALANCE;
 }
 
@@ -73,25 +82,20 @@ static int cartpole_steps_select_mode(const cartpole_steps_real x[], cartpole_st
  * u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi].
  * Returns 0 where the reference is singular.
  */
-static int cartpole_steps_balance(cartpole_steps_controller *c, const cartpole_steps_real x[],
-                                  cartpole_steps_real t, cartpole_steps_real u[])
+static int cartpole_steps_balance(const cartpole_steps_real x[], cartpole_steps_real t,
+                                  cartpole_steps_real u[])
 {
     cartpole_steps_real dx[CARTPOLE_STEPS_NX];
     int i, j;
     cartpole_steps_real xref[CARTPOLE_STEPS_NX];
     const cartpole_steps_real *uref = cartpole_steps_u_eq;
     {
-        (void)x; /* not needed by this model */
         xref[0] = 0.4*cartpole_steps_step(t - 10.0) - 0.5*cartpole_steps_step(t - 5.0) + 0.25;
         xref[1] = 0.0;
         xref[2] = 0.0;
         xref[3] = 0.0;
     }
-    (void)c;
-    for (i = 0; i < CARTPOLE_STEPS_NX; ++i) {
-        dx[i] = x[i] - xref[i];
-    }
-    dx[2] = cartpole_steps_wrap(dx[2]);
+    cartpole_steps_state_error(x, xref, dx);
     for (i = 0; i < CARTPOLE_STEPS_NU; ++i) {
         cartpole_steps_real acc = uref[i];
         for (j = 0; j < CARTPOLE_STEPS_NX; ++j) {
@@ -111,11 +115,11 @@ int cartpole_steps_controller_step(cartpole_steps_controller *c, const cartpole_
                                    cartpole_steps_real t, cartpole_steps_real u[])
 {
     int i;
-    int mode = cartpole_steps_state_ok(x) ? cartpole_steps_select_mode(x, t)
+    int mode = cartpole_steps_state_ok(x) ? cartpole_steps_select_mode()
                : CARTPOLE_STEPS_MODE_FAULT;
     switch (mode) {
     case CARTPOLE_STEPS_MODE_BALANCE:
-        if (!cartpole_steps_balance(c, x, t, u) || !cartpole_steps_all_finite(u, CARTPOLE_STEPS_NU)) {
+        if (!cartpole_steps_balance(x, t, u) || !cartpole_steps_all_finite(u, CARTPOLE_STEPS_NU)) {
             mode = CARTPOLE_STEPS_MODE_FAULT;
         }
         break;

@@ -37,14 +37,14 @@ void cartpole_steps_dynamics(const cartpole_steps_real x[], const cartpole_steps
 {
     cartpole_steps_real M[CARTPOLE_STEPS_NQ * CARTPOLE_STEPS_NQ];
     cartpole_steps_real rhs[CARTPOLE_STEPS_NQ]; /* B u - h */
-    const cartpole_steps_real t0 = 0.03894*cos(x[2]);
-    const cartpole_steps_real t1 = sin(x[2]);
+    const cartpole_steps_real w0 = 0.03894*cos(x[2]);
+    const cartpole_steps_real w1 = sin(x[2]);
     M[0] = 0.6990000000000001;
-    M[1] = t0;
-    M[2] = t0;
+    M[1] = w0;
+    M[2] = w0;
     M[3] = 0.0139251;
-    rhs[0] = 0.03894*x[3]*x[3]*t1 + u[0] - 0.1*x[1];
-    rhs[1] = 0.3820014*t1;
+    rhs[0] = 0.03894*x[3]*x[3]*w1 + u[0] - 0.1*x[1];
+    rhs[1] = 0.3820014*w1;
 
     cartpole_steps_ldl_factor(M);
     cartpole_steps_ldl_solve(M, rhs);
@@ -56,18 +56,18 @@ void cartpole_steps_dynamics(const cartpole_steps_real x[], const cartpole_steps
 
 void cartpole_steps_mass_matrix(const cartpole_steps_real x[], cartpole_steps_real M[])
 {
-    const cartpole_steps_real t0 = 0.03894*cos(x[2]);
+    const cartpole_steps_real w0 = 0.03894*cos(x[2]);
     M[0] = 0.6990000000000001;
-    M[1] = t0;
-    M[2] = t0;
+    M[1] = w0;
+    M[2] = w0;
     M[3] = 0.0139251;
 }
 
 void cartpole_steps_bias(const cartpole_steps_real x[], cartpole_steps_real h[])
 {
-    const cartpole_steps_real t0 = sin(x[2]);
-    h[0] = -0.03894*x[3]*x[3]*t0 + 0.1*x[1];
-    h[1] = -0.3820014*t0;
+    const cartpole_steps_real w0 = sin(x[2]);
+    h[0] = -0.03894*x[3]*x[3]*w0 + 0.1*x[1];
+    h[1] = -0.3820014*w0;
 }
 
 void cartpole_steps_input_matrix(const cartpole_steps_real x[], cartpole_steps_real B[])
@@ -88,14 +88,14 @@ void cartpole_steps_jacobian(const cartpole_steps_real x[], const cartpole_steps
     cartpole_steps_real col[CARTPOLE_STEPS_NQ];
     const cartpole_steps_real *qdd = rhs;
     int i, j;
-    const cartpole_steps_real t0 = 0.03894*cos(x[2]);
-    const cartpole_steps_real t1 = sin(x[2]);
+    const cartpole_steps_real w0 = 0.03894*cos(x[2]);
+    const cartpole_steps_real w1 = sin(x[2]);
     M[0] = 0.6990000000000001;
-    M[1] = t0;
-    M[2] = t0;
+    M[1] = w0;
+    M[2] = w0;
     M[3] = 0.0139251;
-    rhs[0] = 0.03894*x[3]*x[3]*t1 + u[0] - 0.1*x[1];
-    rhs[1] = 0.3820014*t1;
+    rhs[0] = 0.03894*x[3]*x[3]*w1 + u[0] - 0.1*x[1];
+    rhs[1] = 0.3820014*w1;
 
     cartpole_steps_ldl_factor(M);
     cartpole_steps_ldl_solve(M, rhs);
@@ -174,9 +174,9 @@ void cartpole_steps_rk4_step(cartpole_steps_real x[], const cartpole_steps_real 
 cartpole_steps_real cartpole_steps_energy(const cartpole_steps_real x[])
 {
     cartpole_steps_real e;
-    const cartpole_steps_real t0 = cos(x[2]);
-    const cartpole_steps_real t1 = 0.03894*t0;
-    e = 0.3820014*t0 + 0.5*x[3]*(x[1]*t1 + 0.0139251*x[3]) + 0.5*x[1]*(x[3]*t1
+    const cartpole_steps_real w0 = cos(x[2]);
+    const cartpole_steps_real w1 = 0.03894*w0;
+    e = 0.3820014*w0 + 0.5*x[3]*(x[1]*w1 + 0.0139251*x[3]) + 0.5*x[1]*(x[3]*w1
         + 0.6990000000000001*x[1]);
 
     return e;

@@ -64,11 +64,22 @@ static void pendubot_friction_saturate(pendubot_friction_real u[])
     }
 }
 
-/* the switcher: balance, coast, else swing-up (FAULT where a condition is singular) */
-static int pendubot_friction_select_mode(const pendubot_friction_real x[], pendubot_friction_real t)
+/* dx = x - xref, angle errors wrapped to (-pi, pi] */
+static void pendubot_friction_state_error(const pendubot_friction_real x[],
+                                          const pendubot_friction_real xref[],
+                                          pendubot_friction_real dx[])
 {
-    (void)x;
-    (void)t;
+    int i;
+    for (i = 0; i < PENDUBOT_FRICTION_NX; ++i) {
+        dx[i] = x[i] - xref[i];
+    }
+    dx[0] = pendubot_friction_wrap(dx[0]);
+    dx[1] = pendubot_friction_wrap(dx[1]);
+}
+
+/* the switcher: balance, coast, else swing-up (FAULT where a condition is singular) */
+static int pendubot_friction_select_mode(void)
+{
     return PENDUBOT_FRICTION_MODE_BALANCE;
 }
 
@@ -76,21 +87,13 @@ static int pendubot_friction_select_mode(const pendubot_friction_real x[], pendu
  * u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi].
  * Returns 0 where the reference is singular.
  */
-static int pendubot_friction_balance(pendubot_friction_controller *c,
-                                     const pendubot_friction_real x[], pendubot_friction_real t,
-                                     pendubot_friction_real u[])
+static int pendubot_friction_balance(const pendubot_friction_real x[], pendubot_friction_real u[])
 {
     pendubot_friction_real dx[PENDUBOT_FRICTION_NX];
     int i, j;
     const pendubot_friction_real *xref = pendubot_friction_x_eq;
     const pendubot_friction_real *uref = pendubot_friction_u_eq;
-    (void)t;
-    (void)c;
-    for (i = 0; i < PENDUBOT_FRICTION_NX; ++i) {
-        dx[i] = x[i] - xref[i];
-    }
-    dx[0] = pendubot_friction_wrap(dx[0]);
-    dx[1] = pendubot_friction_wrap(dx[1]);
+    pendubot_friction_state_error(x, xref, dx);
     for (i = 0; i < PENDUBOT_FRICTION_NU; ++i) {
         pendubot_friction_real acc = uref[i];
         for (j = 0; j < PENDUBOT_FRICTION_NX; ++j) {
@@ -111,11 +114,12 @@ int pendubot_friction_controller_step(pendubot_friction_controller *c,
                                       pendubot_friction_real u[])
 {
     int i;
-    int mode = pendubot_friction_state_ok(x) ? pendubot_friction_select_mode(x, t)
+    int mode = pendubot_friction_state_ok(x) ? pendubot_friction_select_mode()
                : PENDUBOT_FRICTION_MODE_FAULT;
+    (void)t; /* the laws of this model do not depend on the time */
     switch (mode) {
     case PENDUBOT_FRICTION_MODE_BALANCE:
-        if (!pendubot_friction_balance(c, x, t, u) || !pendubot_friction_all_finite(u, PENDUBOT_FRICTION_NU)) {
+        if (!pendubot_friction_balance(x, u) || !pendubot_friction_all_finite(u, PENDUBOT_FRICTION_NU)) {
             mode = PENDUBOT_FRICTION_MODE_FAULT;
         }
         break;

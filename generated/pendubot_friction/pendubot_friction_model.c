@@ -38,20 +38,20 @@ void pendubot_friction_dynamics(const pendubot_friction_real x[], const pendubot
 {
     pendubot_friction_real M[PENDUBOT_FRICTION_NQ * PENDUBOT_FRICTION_NQ];
     pendubot_friction_real rhs[PENDUBOT_FRICTION_NQ]; /* B u - h */
-    const pendubot_friction_real t0 = cos(x[1]);
-    const pendubot_friction_real t1 = 0.000489216*t0 + 0.00029964;
-    const pendubot_friction_real t2 = cos(x[0]);
-    const pendubot_friction_real t3 = sin(x[0]);
-    const pendubot_friction_real t4 = sin(x[1]);
-    const pendubot_friction_real t5 = 0.028537600000000007*t0*t2;
-    const pendubot_friction_real t6 = 0.000489216*t4;
-    M[0] = 0.000978432*t0 + 0.002196192995;
-    M[1] = t1;
-    M[2] = t1;
+    const pendubot_friction_real w0 = cos(x[1]);
+    const pendubot_friction_real w1 = 0.000489216*w0 + 0.00029964;
+    const pendubot_friction_real w2 = cos(x[0]);
+    const pendubot_friction_real w3 = sin(x[0]);
+    const pendubot_friction_real w4 = sin(x[1]);
+    const pendubot_friction_real w5 = 0.028537600000000007*w0*w2;
+    const pendubot_friction_real w6 = 0.000489216*w4;
+    M[0] = 0.000978432*w0 + 0.002196192995;
+    M[1] = w1;
+    M[2] = w1;
     M[3] = 0.00029964;
-    rhs[0] = -0.12141171*t2 + 0.028537600000000007*t3*t4 + 0.000978432*x[2]*x[3]*t4 - t5
-             + x[3]*x[3]*t6 + u[0] - 0.007*x[2];
-    rhs[1] = 0.028537600000000007*t3*t4 - t5 - x[2]*x[2]*t6 - 0.002*x[3];
+    rhs[0] = -0.12141171*w2 + 0.028537600000000007*w3*w4 + 0.000978432*x[2]*x[3]*w4 - w5
+             + x[3]*x[3]*w6 + u[0] - 0.007*x[2];
+    rhs[1] = 0.028537600000000007*w3*w4 - w5 - x[2]*x[2]*w6 - 0.002*x[3];
 
     pendubot_friction_ldl_factor(M);
     pendubot_friction_ldl_solve(M, rhs);
@@ -63,24 +63,24 @@ void pendubot_friction_dynamics(const pendubot_friction_real x[], const pendubot
 
 void pendubot_friction_mass_matrix(const pendubot_friction_real x[], pendubot_friction_real M[])
 {
-    const pendubot_friction_real t0 = cos(x[1]);
-    const pendubot_friction_real t1 = 0.000489216*t0 + 0.00029964;
-    M[0] = 0.000978432*t0 + 0.002196192995;
-    M[1] = t1;
-    M[2] = t1;
+    const pendubot_friction_real w0 = cos(x[1]);
+    const pendubot_friction_real w1 = 0.000489216*w0 + 0.00029964;
+    M[0] = 0.000978432*w0 + 0.002196192995;
+    M[1] = w1;
+    M[2] = w1;
     M[3] = 0.00029964;
 }
 
 void pendubot_friction_bias(const pendubot_friction_real x[], pendubot_friction_real h[])
 {
-    const pendubot_friction_real t0 = cos(x[0]);
-    const pendubot_friction_real t1 = sin(x[1]);
-    const pendubot_friction_real t2 = 0.028537600000000007*t1*sin(x[0]);
-    const pendubot_friction_real t3 = cos(x[1]);
-    const pendubot_friction_real t4 = 0.000489216*t1;
-    h[0] = 0.028537600000000007*t0*t3 + 0.12141171*t0 - 0.000978432*x[2]*x[3]*t1 - t2 - x[3]*x[3]*t4
+    const pendubot_friction_real w0 = cos(x[0]);
+    const pendubot_friction_real w1 = sin(x[1]);
+    const pendubot_friction_real w2 = 0.028537600000000007*w1*sin(x[0]);
+    const pendubot_friction_real w3 = cos(x[1]);
+    const pendubot_friction_real w4 = 0.000489216*w1;
+    h[0] = 0.028537600000000007*w0*w3 + 0.12141171*w0 - 0.000978432*x[2]*x[3]*w1 - w2 - x[3]*x[3]*w4
            + 0.007*x[2];
-    h[1] = 0.028537600000000007*t0*t3 - t2 + x[2]*x[2]*t4 + 0.002*x[3];
+    h[1] = 0.028537600000000007*w0*w3 - w2 + x[2]*x[2]*w4 + 0.002*x[3];
 }
 
 void pendubot_friction_input_matrix(const pendubot_friction_real x[], pendubot_friction_real B[])
@@ -101,20 +101,20 @@ void pendubot_friction_jacobian(const pendubot_friction_real x[], const pendubot
     pendubot_friction_real col[PENDUBOT_FRICTION_NQ];
     const pendubot_friction_real *qdd = rhs;
     int i, j;
-    const pendubot_friction_real t0 = cos(x[1]);
-    const pendubot_friction_real t1 = 0.000489216*t0 + 0.00029964;
-    const pendubot_friction_real t2 = cos(x[0]);
-    const pendubot_friction_real t3 = sin(x[0]);
-    const pendubot_friction_real t4 = sin(x[1]);
-    const pendubot_friction_real t5 = 0.028537600000000007*t0*t2;
-    const pendubot_friction_real t6 = 0.000489216*t4;
-    M[0] = 0.000978432*t0 + 0.002196192995;
-    M[1] = t1;
-    M[2] = t1;
+    const pendubot_friction_real w0 = cos(x[1]);
+    const pendubot_friction_real w1 = 0.000489216*w0 + 0.00029964;
+    const pendubot_friction_real w2 = cos(x[0]);
+    const pendubot_friction_real w3 = sin(x[0]);
+    const pendubot_friction_real w4 = sin(x[1]);
+    const pendubot_friction_real w5 = 0.028537600000000007*w0*w2;
+    const pendubot_friction_real w6 = 0.000489216*w4;
+    M[0] = 0.000978432*w0 + 0.002196192995;
+    M[1] = w1;
+    M[2] = w1;
     M[3] = 0.00029964;
-    rhs[0] = -0.12141171*t2 + 0.028537600000000007*t3*t4 + 0.000978432*x[2]*x[3]*t4 - t5
-             + x[3]*x[3]*t6 + u[0] - 0.007*x[2];
-    rhs[1] = 0.028537600000000007*t3*t4 - t5 - x[2]*x[2]*t6 - 0.002*x[3];
+    rhs[0] = -0.12141171*w2 + 0.028537600000000007*w3*w4 + 0.000978432*x[2]*x[3]*w4 - w5
+             + x[3]*x[3]*w6 + u[0] - 0.007*x[2];
+    rhs[1] = 0.028537600000000007*w3*w4 - w5 - x[2]*x[2]*w6 - 0.002*x[3];
 
     pendubot_friction_ldl_factor(M);
     pendubot_friction_ldl_solve(M, rhs);
@@ -200,11 +200,11 @@ void pendubot_friction_rk4_step(pendubot_friction_real x[], const pendubot_frict
 pendubot_friction_real pendubot_friction_energy(const pendubot_friction_real x[])
 {
     pendubot_friction_real e;
-    const pendubot_friction_real t0 = sin(x[0]);
-    const pendubot_friction_real t1 = cos(x[1]);
-    const pendubot_friction_real t2 = 0.000489216*t1 + 0.00029964;
-    e = 0.028537600000000007*t0*t1 + 0.12141171*t0 + 0.5*x[2]*(x[3]*t2 + x[2]*(0.000978432*t1
-        + 0.002196192995)) + 0.5*x[3]*(x[2]*t2 + 0.00029964*x[3])
+    const pendubot_friction_real w0 = sin(x[0]);
+    const pendubot_friction_real w1 = cos(x[1]);
+    const pendubot_friction_real w2 = 0.000489216*w1 + 0.00029964;
+    e = 0.028537600000000007*w0*w1 + 0.12141171*w0 + 0.5*x[2]*(x[3]*w2 + x[2]*(0.000978432*w1
+        + 0.002196192995)) + 0.5*x[3]*(x[2]*w2 + 0.00029964*x[3])
         + 0.028537600000000007*cos(x[0])*sin(x[1]);
 
     return e;

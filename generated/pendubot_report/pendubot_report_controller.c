@@ -64,23 +64,29 @@ static void pendubot_report_saturate(pendubot_report_real u[])
     }
 }
 
+/* dx = x - xref, angle errors wrapped to (-pi, pi] */
+static void pendubot_report_state_error(const pendubot_report_real x[],
+                                        const pendubot_report_real xref[],
+                                        pendubot_report_real dx[])
+{
+    int i;
+    for (i = 0; i < PENDUBOT_REPORT_NX; ++i) {
+        dx[i] = x[i] - xref[i];
+    }
+    dx[0] = pendubot_report_wrap(dx[0]);
+    dx[1] = pendubot_report_wrap(dx[1]);
+}
+
 /* the switcher: balance, coast, else swing-up (FAULT where a condition is singular) */
-static int pendubot_report_select_mode(const pendubot_report_real x[], pendubot_report_real t)
+static int pendubot_report_select_mode(const pendubot_report_real x[])
 {
     int flag;
-    (void)t;
-    {
-        flag = (fabs(pendubot_report_wrap(x[0] - 1.5707963267948966)) < 0.3839724354387525 ? 1.0
-               : 0.0);
-    }
+    flag = (fabs(pendubot_report_wrap(x[0] - 1.5707963267948966)) < 0.3839724354387525 ? 1.0 : 0.0);
     if (flag) {
         return PENDUBOT_REPORT_MODE_BALANCE;
     }
 
-    {
-        flag = (fabs(pendubot_report_wrap(x[0] - 1.5707963267948966)) < 0.4014257279586958 ? 1.0
-               : 0.0);
-    }
+    flag = (fabs(pendubot_report_wrap(x[0] - 1.5707963267948966)) < 0.4014257279586958 ? 1.0 : 0.0);
     if (flag) {
         return PENDUBOT_REPORT_MODE_COAST;
     }
@@ -92,20 +98,13 @@ static int pendubot_report_select_mode(const pendubot_report_real x[], pendubot_
  * u = u_eq - K dx, dx = x - x_ref with angle errors wrapped to (-pi, pi].
  * Returns 0 where the reference is singular.
  */
-static int pendubot_report_balance(pendubot_report_controller *c, const pendubot_report_real x[],
-                                   pendubot_report_real t, pendubot_report_real u[])
+static int pendubot_report_balance(const pendubot_report_real x[], pendubot_report_real u[])
 {
     pendubot_report_real dx[PENDUBOT_REPORT_NX];
     int i, j;
     const pendubot_report_real *xref = pendubot_report_x_eq;
     const pendubot_report_real *uref = pendubot_report_u_eq;
-    (void)t;
-    (void)c;
-    for (i = 0; i < PENDUBOT_REPORT_NX; ++i) {
-        dx[i] = x[i] - xref[i];
-    }
-    dx[0] = pendubot_report_wrap(dx[0]);
-    dx[1] = pendubot_report_wrap(dx[1]);
+    pendubot_report_state_error(x, xref, dx);
     for (i = 0; i < PENDUBOT_REPORT_NU; ++i) {
         pendubot_report_real acc = uref[i];
         for (j = 0; j < PENDUBOT_REPORT_NX; ++j) {
@@ -117,31 +116,28 @@ static int pendubot_report_balance(pendubot_report_controller *c, const pendubot
 }
 
 /* the swing-up law, before saturation; returns 0 where it is singular */
-static int pendubot_report_swingup(const pendubot_report_real x[], pendubot_report_real t,
-                                   pendubot_report_real u[])
+static int pendubot_report_swingup(const pendubot_report_real x[], pendubot_report_real u[])
 {
     {
         pendubot_report_real g[1];
         {
-            (void)t; /* not needed by this model */
-            const pendubot_report_real t0 = cos(x[1]);
-            g[0] = 0.000978432*t0 - (1.6326792150580696*t0 + 1.0)*(0.000489216*t0 + 0.00029964)
+            const pendubot_report_real w0 = cos(x[1]);
+            g[0] = 0.000978432*w0 - (1.6326792150580696*w0 + 1.0)*(0.000489216*w0 + 0.00029964)
                    + 0.0030115529949999997;
         }
         if (!(g[0] >= 1.9131802001261507e-09)) {
             return 0;
         }
     }
-    (void)t; /* not needed by this model */
-    const pendubot_report_real t0 = cos(x[0]);
-    const pendubot_report_real t1 = sin(x[1]);
-    const pendubot_report_real t2 = 0.028537600000000003*t1*sin(x[0]);
-    const pendubot_report_real t3 = cos(x[1]);
-    const pendubot_report_real t4 = 0.000489216*t1;
-    const pendubot_report_real t5 = 1.6326792150580696*t3 + 1.0;
-    u[0] = 0.028537600000000003*t0*t3 + 0.12141171*t0 - t2 - (2.0*x[2]*x[3] + x[3]*x[3])*t4
-           - (0.028537600000000003*t0*t3 - t2 + x[2]*x[2]*t4)*t5 + (0.000978432*t3 - (0.000489216*t3
-           + 0.00029964)*t5 + 0.0030115529949999997)*(-90.0*x[0] - 12.0*x[2] + 141.3716694115407);
+    const pendubot_report_real w0 = cos(x[0]);
+    const pendubot_report_real w1 = sin(x[1]);
+    const pendubot_report_real w2 = 0.028537600000000003*w1*sin(x[0]);
+    const pendubot_report_real w3 = cos(x[1]);
+    const pendubot_report_real w4 = 0.000489216*w1;
+    const pendubot_report_real w5 = 1.6326792150580696*w3 + 1.0;
+    u[0] = 0.028537600000000003*w0*w3 + 0.12141171*w0 - w2 - (2.0*x[2]*x[3] + x[3]*x[3])*w4
+           - (0.028537600000000003*w0*w3 - w2 + x[2]*x[2]*w4)*w5 + (0.000978432*w3 - (0.000489216*w3
+           + 0.00029964)*w5 + 0.0030115529949999997)*(-90.0*x[0] - 12.0*x[2] + 141.3716694115407);
 
     return 1;
 }
@@ -155,16 +151,17 @@ int pendubot_report_controller_step(pendubot_report_controller *c, const pendubo
                                     pendubot_report_real t, pendubot_report_real u[])
 {
     int i;
-    int mode = pendubot_report_state_ok(x) ? pendubot_report_select_mode(x, t)
+    int mode = pendubot_report_state_ok(x) ? pendubot_report_select_mode(x)
                : PENDUBOT_REPORT_MODE_FAULT;
+    (void)t; /* the laws of this model do not depend on the time */
     switch (mode) {
     case PENDUBOT_REPORT_MODE_BALANCE:
-        if (!pendubot_report_balance(c, x, t, u) || !pendubot_report_all_finite(u, PENDUBOT_REPORT_NU)) {
+        if (!pendubot_report_balance(x, u) || !pendubot_report_all_finite(u, PENDUBOT_REPORT_NU)) {
             mode = PENDUBOT_REPORT_MODE_FAULT;
         }
         break;
     case PENDUBOT_REPORT_MODE_SWINGUP:
-        if (!pendubot_report_swingup(x, t, u) || !pendubot_report_all_finite(u, PENDUBOT_REPORT_NU)) {
+        if (!pendubot_report_swingup(x, u) || !pendubot_report_all_finite(u, PENDUBOT_REPORT_NU)) {
             mode = PENDUBOT_REPORT_MODE_FAULT;
         }
         break;

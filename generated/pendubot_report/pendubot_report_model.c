@@ -37,20 +37,20 @@ void pendubot_report_dynamics(const pendubot_report_real x[], const pendubot_rep
 {
     pendubot_report_real M[PENDUBOT_REPORT_NQ * PENDUBOT_REPORT_NQ];
     pendubot_report_real rhs[PENDUBOT_REPORT_NQ]; /* B u - h */
-    const pendubot_report_real t0 = cos(x[1]);
-    const pendubot_report_real t1 = 0.000489216*t0 + 0.00029964;
-    const pendubot_report_real t2 = cos(x[0]);
-    const pendubot_report_real t3 = sin(x[0]);
-    const pendubot_report_real t4 = sin(x[1]);
-    const pendubot_report_real t5 = 0.028537600000000003*t0*t2;
-    const pendubot_report_real t6 = 0.000489216*t4;
-    M[0] = 0.000978432*t0 + 0.0030115529949999997;
-    M[1] = t1;
-    M[2] = t1;
+    const pendubot_report_real w0 = cos(x[1]);
+    const pendubot_report_real w1 = 0.000489216*w0 + 0.00029964;
+    const pendubot_report_real w2 = cos(x[0]);
+    const pendubot_report_real w3 = sin(x[0]);
+    const pendubot_report_real w4 = sin(x[1]);
+    const pendubot_report_real w5 = 0.028537600000000003*w0*w2;
+    const pendubot_report_real w6 = 0.000489216*w4;
+    M[0] = 0.000978432*w0 + 0.0030115529949999997;
+    M[1] = w1;
+    M[2] = w1;
     M[3] = 0.00029964;
-    rhs[0] = -0.12141171*t2 + 0.028537600000000003*t3*t4 - t5 + (2.0*x[2]*x[3] + x[3]*x[3])*t6
+    rhs[0] = -0.12141171*w2 + 0.028537600000000003*w3*w4 - w5 + (2.0*x[2]*x[3] + x[3]*x[3])*w6
              + u[0];
-    rhs[1] = 0.028537600000000003*t3*t4 - t5 - x[2]*x[2]*t6;
+    rhs[1] = 0.028537600000000003*w3*w4 - w5 - x[2]*x[2]*w6;
 
     pendubot_report_ldl_factor(M);
     pendubot_report_ldl_solve(M, rhs);
@@ -62,23 +62,23 @@ void pendubot_report_dynamics(const pendubot_report_real x[], const pendubot_rep
 
 void pendubot_report_mass_matrix(const pendubot_report_real x[], pendubot_report_real M[])
 {
-    const pendubot_report_real t0 = cos(x[1]);
-    const pendubot_report_real t1 = 0.000489216*t0 + 0.00029964;
-    M[0] = 0.000978432*t0 + 0.0030115529949999997;
-    M[1] = t1;
-    M[2] = t1;
+    const pendubot_report_real w0 = cos(x[1]);
+    const pendubot_report_real w1 = 0.000489216*w0 + 0.00029964;
+    M[0] = 0.000978432*w0 + 0.0030115529949999997;
+    M[1] = w1;
+    M[2] = w1;
     M[3] = 0.00029964;
 }
 
 void pendubot_report_bias(const pendubot_report_real x[], pendubot_report_real h[])
 {
-    const pendubot_report_real t0 = cos(x[0]);
-    const pendubot_report_real t1 = sin(x[1]);
-    const pendubot_report_real t2 = 0.028537600000000003*t1*sin(x[0]);
-    const pendubot_report_real t3 = cos(x[1]);
-    const pendubot_report_real t4 = 0.000489216*t1;
-    h[0] = 0.028537600000000003*t0*t3 + 0.12141171*t0 - t2 - (2.0*x[2]*x[3] + x[3]*x[3])*t4;
-    h[1] = 0.028537600000000003*t0*t3 - t2 + x[2]*x[2]*t4;
+    const pendubot_report_real w0 = cos(x[0]);
+    const pendubot_report_real w1 = sin(x[1]);
+    const pendubot_report_real w2 = 0.028537600000000003*w1*sin(x[0]);
+    const pendubot_report_real w3 = cos(x[1]);
+    const pendubot_report_real w4 = 0.000489216*w1;
+    h[0] = 0.028537600000000003*w0*w3 + 0.12141171*w0 - w2 - (2.0*x[2]*x[3] + x[3]*x[3])*w4;
+    h[1] = 0.028537600000000003*w0*w3 - w2 + x[2]*x[2]*w4;
 }
 
 void pendubot_report_input_matrix(const pendubot_report_real x[], pendubot_report_real B[])
@@ -99,20 +99,20 @@ void pendubot_report_jacobian(const pendubot_report_real x[], const pendubot_rep
     pendubot_report_real col[PENDUBOT_REPORT_NQ];
     const pendubot_report_real *qdd = rhs;
     int i, j;
-    const pendubot_report_real t0 = cos(x[1]);
-    const pendubot_report_real t1 = 0.000489216*t0 + 0.00029964;
-    const pendubot_report_real t2 = cos(x[0]);
-    const pendubot_report_real t3 = sin(x[0]);
-    const pendubot_report_real t4 = sin(x[1]);
-    const pendubot_report_real t5 = 0.028537600000000003*t0*t2;
-    const pendubot_report_real t6 = 0.000489216*t4;
-    M[0] = 0.000978432*t0 + 0.0030115529949999997;
-    M[1] = t1;
-    M[2] = t1;
+    const pendubot_report_real w0 = cos(x[1]);
+    const pendubot_report_real w1 = 0.000489216*w0 + 0.00029964;
+    const pendubot_report_real w2 = cos(x[0]);
+    const pendubot_report_real w3 = sin(x[0]);
+    const pendubot_report_real w4 = sin(x[1]);
+    const pendubot_report_real w5 = 0.028537600000000003*w0*w2;
+    const pendubot_report_real w6 = 0.000489216*w4;
+    M[0] = 0.000978432*w0 + 0.0030115529949999997;
+    M[1] = w1;
+    M[2] = w1;
     M[3] = 0.00029964;
-    rhs[0] = -0.12141171*t2 + 0.028537600000000003*t3*t4 - t5 + (2.0*x[2]*x[3] + x[3]*x[3])*t6
+    rhs[0] = -0.12141171*w2 + 0.028537600000000003*w3*w4 - w5 + (2.0*x[2]*x[3] + x[3]*x[3])*w6
              + u[0];
-    rhs[1] = 0.028537600000000003*t3*t4 - t5 - x[2]*x[2]*t6;
+    rhs[1] = 0.028537600000000003*w3*w4 - w5 - x[2]*x[2]*w6;
 
     pendubot_report_ldl_factor(M);
     pendubot_report_ldl_solve(M, rhs);
@@ -197,11 +197,11 @@ void pendubot_report_rk4_step(pendubot_report_real x[], const pendubot_report_re
 pendubot_report_real pendubot_report_energy(const pendubot_report_real x[])
 {
     pendubot_report_real e;
-    const pendubot_report_real t0 = sin(x[0]);
-    const pendubot_report_real t1 = cos(x[1]);
-    const pendubot_report_real t2 = 0.000489216*t1 + 0.00029964;
-    e = 0.028537600000000007*t0*t1 + 0.12141171*t0 + 0.5*x[2]*(x[3]*t2 + x[2]*(0.000978432*t1
-        + 0.0030115529949999997)) + 0.5*x[3]*(x[2]*t2 + 0.00029964*x[3])
+    const pendubot_report_real w0 = sin(x[0]);
+    const pendubot_report_real w1 = cos(x[1]);
+    const pendubot_report_real w2 = 0.000489216*w1 + 0.00029964;
+    e = 0.028537600000000007*w0*w1 + 0.12141171*w0 + 0.5*x[2]*(x[3]*w2 + x[2]*(0.000978432*w1
+        + 0.0030115529949999997)) + 0.5*x[3]*(x[2]*w2 + 0.00029964*x[3])
         + 0.028537600000000007*cos(x[0])*sin(x[1]);
 
     return e;

@@ -12,7 +12,13 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
-from ..control.laws import TIME_SYMBOL, ControlLaws, periodic_coordinates
+from ..control.laws import (
+    TIME_SYMBOL,
+    ControlLaws,
+    periodic_coordinates,
+    state_bounds,
+    state_error,
+)
 from ..dynamics.mechanics import DerivedModel
 from ..pipeline import Built
 from .printing import CBlock, c_bound, c_literal, print_block
@@ -95,9 +101,21 @@ class GuardLevel:
 
 
 @dataclass(frozen=True)
+class Needs:
+    """What a static function of the controller reads: the time ``t`` (then it takes it as a
+    parameter), the cost-to-go (then it computes ``cost = <p>_cost(dx_eq)``) and the state
+    ``x`` (always a parameter: cast to void where a law does not read it)."""
+
+    time: bool
+    cost: bool
+    state: bool
+
+
+@dataclass(frozen=True)
 class ControllerView:
     c: Common
     K: tuple[str, ...]  # row-major literals
+    S: tuple[str, ...]  # the LQR cost-to-go matrix, NX x NX row-major (empty without one)
     x_eq: tuple[str, ...]
     u_eq: tuple[str, ...]
     u_min: tuple[str, ...]
@@ -107,11 +125,12 @@ class ControllerView:
     balance_when: CBlock | None  # flag = ...
     coast_when: CBlock | None
     swingup: CBlock | None  # u[i] = ...
-    uses_time: bool
-    x_bound: tuple[str, ...] = ()  # |x[i]| beyond it gives FAULT
+    #: "select", "balance", "swingup" -> what that function reads (see Needs)
+    needs: dict[str, Needs]
+    x_bound: tuple[str, ...]  # |x[i]| beyond it gives FAULT
     #: block name -> levels of guards evaluated before it (see modelgen.control.laws.Guard)
-    guards: dict = None  # type: ignore[assignment]
-    n_guards: dict = None  # type: ignore[assignment]
+    guards: dict[str, tuple[GuardLevel, ...]]
+    n_guards: dict[str, int]
     Ki: tuple[str, ...] = ()  # method pid: NU x NI row-major
     integrated: tuple[int, ...] = ()
     dt: str = ""
@@ -161,6 +180,19 @@ def _block(c: Common, outputs, names, **kw) -> CBlock:
     return print_block(outputs, names, scalar=c.scalar, prefix=c.p, **kw)
 
 
+#: the cost-to-go dx' S dx inside the laws' expressions, printed as the C variable ``cost``
+COST_SYMBOL = sp.Dummy("cost")
+
+
+def cost_expression(dm: DerivedModel, laws: ControlLaws) -> sp.Expr | None:
+    """``dx' S dx`` built exactly as :mod:`modelgen.control.laws` substitutes it for ``cost``
+    (so that it is found in the laws' expressions), or None without a cost-to-go."""
+    if laws.S is None:
+        return None
+    dx = sp.Matrix(state_error(dm, [sp.Float(v) for v in laws.x_eq], laws.periodic))
+    return (dx.T * sp.Matrix(laws.S.tolist()) * dx)[0]
+
+
 def _flat(lhs: str, matrix) -> list[tuple[str, sp.Expr]]:
     return [(f"{lhs}[{k}]", e) for k, e in enumerate(sp.Matrix(matrix))]
 
@@ -196,8 +228,6 @@ def lower_header(b: Built, scalar: str) -> HeaderView:
     bounds = ()
     ni = 0
     if b.design is not None:
-        from ..control.laws import state_bounds
-
         ni = len(b.design.balance.integrated)
         bounds = tuple(
             (str(s), f"{v:g}") for s, v in zip(dm.states, state_bounds(dm, per), strict=True)
@@ -241,23 +271,28 @@ def lower_model(b: Built, scalar: str) -> ModelView:
     )
 
 
-def lower_controller(b: Built, scalar: str, laws: ControlLaws | None = None) -> ControllerView:
+def lower_controller(b: Built, scalar: str) -> ControllerView:
     c = common_view(b, scalar)
     dm = b.derived
-    laws = laws or b.laws
+    laws = b.laws
     names = _state_names(dm)
     names[TIME_SYMBOL] = "t"
+    names[COST_SYMBOL] = "cost"
     lit = lambda v: c_literal(float(v), scalar)  # noqa: E731
+    cost = cost_expression(dm, laws)
+    # dx' S dx, where it appears whole, becomes the variable `cost` (= <p>_cost(dx) in C)
+    rule = {} if cost is None else {cost: COST_SYMBOL}
+
+    def named(e):
+        return None if e is None else sp.sympify(e).xreplace(rule)
+
+    def vector(lhs, exprs):
+        if exprs is None:
+            return None
+        return _block(c, _flat(lhs, sp.Matrix([named(e) for e in exprs])), names)
 
     def cond(e):
-        return None if e is None else _block(c, [("flag", e)], names)
-
-    blocks = [laws.reference, laws.balance_when, laws.coast_when, laws.swingup, laws.u_reference]
-    uses_time = any(
-        TIME_SYMBOL in sp.Tuple(*(b if isinstance(b, tuple) else (b,))).free_symbols
-        for b in blocks
-        if b is not None
-    )
+        return None if e is None else _block(c, [("flag", named(e))], names)
 
     def levels(guards) -> tuple[GuardLevel, ...]:
         out = []
@@ -265,38 +300,53 @@ def lower_controller(b: Built, scalar: str, laws: ControlLaws | None = None) -> 
             idx = [k for k, g in enumerate(guards) if g.level == level]
             out.append(
                 GuardLevel(
-                    _block(c, [(f"g[{k}]", guards[k].expr) for k in idx], names),
+                    _block(c, [(f"g[{k}]", named(guards[k].expr)) for k in idx], names),
                     tuple(GuardCheck(k, lit(guards[k].eps), guards[k].positive) for k in idx),
                 )
             )
         return tuple(out)
 
+    def needs(*blocks) -> Needs:
+        exprs = [named(e) for blk in blocks for e in (blk if isinstance(blk, tuple) else (blk,))]
+        free = set().union(*(e.free_symbols for e in exprs if e is not None))
+        return Needs(
+            time=TIME_SYMBOL in free,
+            cost=COST_SYMBOL in free,
+            state=COST_SYMBOL in free or any(s in free for s in dm.states),
+        )
+
+    def guarded(name):
+        return tuple(g.expr for g in laws.guards.get(name, ()))
+
+    uses = {
+        "select": needs(
+            laws.balance_when, laws.coast_when, guarded("balance_when"), guarded("coast_when")
+        ),
+        "balance": needs(laws.reference, laws.u_reference, guarded("reference")),
+        "swingup": needs(laws.swingup, guarded("swingup")),
+    }
     return ControllerView(
         c=c,
         K=tuple(lit(v) for v in laws.K.reshape(-1)),
+        # S and <p>_cost only where a law reads the cost (an unused static is a warning)
+        S=tuple(lit(v) for v in laws.S.reshape(-1)) if any(n.cost for n in uses.values()) else (),
         x_eq=tuple(lit(v) for v in laws.x_eq),
         u_eq=tuple(lit(v) for v in laws.u_eq),
         u_min=tuple(c_bound(v, scalar) for v in laws.u_min),
         u_max=tuple(c_bound(v, scalar) for v in laws.u_max),
         periodic=tuple(i for i, p in enumerate(laws.periodic) if p),
-        reference=None
-        if laws.reference is None
-        else _block(c, _flat("xref", sp.Matrix(laws.reference)), names),
+        reference=vector("xref", laws.reference),
         balance_when=cond(laws.balance_when),
         coast_when=cond(laws.coast_when),
-        swingup=None
-        if laws.swingup is None
-        else _block(c, _flat("u", sp.Matrix(laws.swingup)), names),
-        uses_time=uses_time,
+        swingup=vector("u", laws.swingup),
+        needs=uses,
         x_bound=tuple(lit(v) for v in laws.x_bound),
         guards={k: levels(g) for k, g in laws.guards.items()},
         n_guards={k: len(g) for k, g in laws.guards.items()},
         Ki=() if laws.Ki is None else tuple(lit(v) for v in laws.Ki.reshape(-1)),
         integrated=laws.integrated,
         dt="" if laws.dt is None else lit(laws.dt),
-        u_reference=None
-        if laws.u_reference is None
-        else _block(c, _flat("uref", sp.Matrix(laws.u_reference)), names),
+        u_reference=vector("uref", laws.u_reference),
     )
 
 

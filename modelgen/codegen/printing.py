@@ -1,8 +1,9 @@
 """C99 text for sympy expressions, produced before any template runs (SymForce style).
 
-:func:`print_block` turns output expressions into a :class:`CBlock` of temporaries ``t0,
-t1, ...`` (CSE over all outputs) and output assignments, which a template renders as
-``const {{ real }} {{ a.lhs }} = {{ a.rhs }};`` and ``{{ a.lhs }} = {{ a.rhs }};``.
+:func:`print_block` turns output expressions into a :class:`CBlock` of temporaries ``w0,
+w1, ...`` (CSE over all outputs; not ``t0``, which reads as the time ``t``) and output
+assignments, which a template renders as ``const {{ real }} {{ a.lhs }} = {{ a.rhs }};`` and
+``{{ a.lhs }} = {{ a.rhs }};``.
 Literals are exact, small integer powers are products, sin/cos of sums are expanded so each
 ``sin(q)``/``cos(q)`` is computed once, and the float build is ``-Wdouble-promotion`` clean.
 """
@@ -336,7 +337,7 @@ def print_block(
     *,
     scalar: str = "double",
     prefix: str,
-    temp_name: str = "t",
+    temp_name: str = "w",
     expand_trig: bool = True,
 ) -> CBlock:
     """Print output expressions as C, sharing common subexpressions as temporaries.

@@ -22,7 +22,7 @@ TEST_MODELS = sorted((ROOT / "tests" / "models").glob("*.yaml"))
 ALL_MODELS = SEED_MODELS + TEST_MODELS
 SCALARS = ("double", "float")
 
-# The hygiene flags of the issue: what a careful firmware build turns on.
+# The hygiene flags: what a careful firmware build turns on.
 STRICT_CFLAGS = (
     "-std=c99",
     "-Wall",

@@ -347,17 +347,16 @@ def test_estimator_loop_sees_only_the_outputs(built):
     x0 = initial_state(b)
     cl = closed_loop(b, substeps=10)
     dm = b.derived
-    idx = {s: i for i, s in enumerate(dm.states)}
     std = np.zeros(dm.nx)
     for v in dm.qd:
-        std[idx[v]] = 0.5
+        std[dm.state_index(v)] = 0.5
     clean = cl.run(x0, 2.0, Disturbances(estimator=True))
     noisy = cl.run(x0, 2.0, Disturbances(estimator=True, meas_std=tuple(std), seed=5))
     np.testing.assert_array_equal(noisy.x, clean.x)
     alone = cl.run(x0, 2.0, Disturbances(meas_std=tuple(std), seed=5))
     assert np.max(np.abs(alone.x - cl.run(x0, 2.0).x)) > 1e-3
     # position noise does reach it
-    std[idx[dm.q[1]]] = 1e-3
+    std[dm.state_index(dm.q[1])] = 1e-3
     pos = cl.run(x0, 2.0, Disturbances(estimator=True, meas_std=tuple(std), seed=5))
     assert np.max(np.abs(pos.x - clean.x)) > 1e-6
     assert clean.xhat is not None and alone.xhat is None

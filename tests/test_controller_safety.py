@@ -1,4 +1,4 @@
-"""The generated controller is safe for any input (issue 6).
+"""The generated controller is safe for any input.
 
 Random, huge, tiny, subnormal, NaN and infinite states (and times) go into the generated C
 controller (through cffi, double and float) and into ``PyController``: the output is always
@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from helpers_c import ROOT, SEED_MODELS, built, c_model, model_id
 
-from modelgen.control.reference import MODE_BALANCE, MODE_FAULT, MODE_SWINGUP, PyController
+from modelgen.control.reference import Mode, PyController
 
 N_RANDOM = 150
 
@@ -139,11 +139,11 @@ def test_double_agrees_with_python_and_is_safe(model) -> None:
             u_c, u_p, rtol=1e-9, atol=1e-9 * (1 + np.abs(u_p).max()), err_msg=what
         )
         if not np.all(np.abs(x) <= laws.x_bound):
-            assert m_c == MODE_FAULT, what
-        if m_c == MODE_FAULT:
+            assert m_c == Mode.FAULT, what
+        if m_c == Mode.FAULT:
             assert np.array_equal(u_c, _zero_saturated(lo, hi)), what
         seen.add(m_c)
-    assert MODE_FAULT in seen and len(seen) >= 2, f"only modes {seen}: the samples miss the laws"
+    assert Mode.FAULT in seen and len(seen) >= 2, f"only modes {seen}: the samples miss the laws"
 
 
 @pytest.mark.parametrize("model", _models())
@@ -170,8 +170,8 @@ def test_float_is_safe_and_faults_where_python_does(model) -> None:
         what = f"{model_id(path)} float sample {k}: x = {x.tolist()}, t = {t}"
         _check_output(u_c, lo, hi, what)
         if not np.all(np.abs(x) <= laws.x_bound):  # the state check is exact in float too
-            assert m_c == m_p == MODE_FAULT, what
-        if m_c == MODE_FAULT:
+            assert m_c == m_p == Mode.FAULT, what
+        if m_c == Mode.FAULT:
             assert np.array_equal(u_c, _zero_saturated(lo, hi)), what
         agree += m_c == m_p
     # elsewhere float rounding may flip a switch condition or overflow a law (-> FAULT) that
@@ -227,20 +227,20 @@ def test_vanishing_denominator_faults(scalar) -> None:
     cc = c_model(cp, scalar).controller()
     half_pi = np.float32(np.pi / 2) if scalar == "float" else np.pi / 2
     for theta, want in (
-        (float(half_pi), MODE_FAULT),
-        (1.3, MODE_SWINGUP),
-        (float(half_pi) + 0.01, MODE_SWINGUP),
+        (float(half_pi), Mode.FAULT),
+        (1.3, Mode.SWINGUP),
+        (float(half_pi) + 0.01, Mode.SWINGUP),
     ):
         x = np.array([0.0, 0.0, theta, 0.0])
         u_c, m_c = cc.step(x, 0.0)
         u_p, m_p = py.step(x, 0.0)
         assert m_c == m_p == want, (theta, m_c, m_p)
-        if want == MODE_FAULT:
+        if want == Mode.FAULT:
             assert u_c[0] == 0.0 and u_p[0] == 0.0
         else:
             assert np.isfinite(u_c[0]) and abs(u_c[0]) <= 5.0
     x = np.array([0.0, 0.0, 0.0, 0.0])
-    assert cc.step(x, 0.0)[1] == MODE_BALANCE
+    assert cc.step(x, 0.0)[1] == Mode.BALANCE
 
 
 def test_fault_gives_the_limit_nearest_zero_when_zero_is_outside(tmp_path) -> None:
@@ -252,6 +252,6 @@ def test_fault_gives_the_limit_nearest_zero_when_zero_is_outside(tmp_path) -> No
     cc = c_model(path, "double").controller()
     py = PyController(built(path).derived, _laws(path))
     for x in (np.full(4, np.nan), np.array([1e9, 0, 0, 0])):
-        assert cc.step(x, 0.0) == (pytest.approx([0.5]), MODE_FAULT)
+        assert cc.step(x, 0.0) == (pytest.approx([0.5]), Mode.FAULT)
         u, m = py.step(x, 0.0)
-        assert m == MODE_FAULT and u[0] == 0.5
+        assert m == Mode.FAULT and u[0] == 0.5

@@ -35,7 +35,7 @@ import yaml
 from helpers_c import ALL_MODELS, SCALARS, built, c_model, model_id
 
 from modelgen.control.laws import periodic_coordinates
-from modelgen.control.reference import MODE_BALANCE, MODE_NAMES, PyController
+from modelgen.control.reference import MODE_NAMES, Mode, PyController
 
 N_SAMPLES = 1000
 TOL = {"double": 1e-12, "float": 1e-4}
@@ -392,7 +392,7 @@ def lockstep_start(path: Path, start: str) -> np.ndarray:
         return dict(special_states(path))["down"]
     dx = np.zeros(dm.nx)
     for k, q in enumerate(dm.q):
-        dx[dm.states.index(q)] = OFFSET * (1 if k % 2 == 0 else -1)
+        dx[dm.state_index(q)] = OFFSET * (1 if k % 2 == 0 else -1)
     u_first = np.abs(laws.K @ dx)
     limit = np.minimum(np.abs(laws.u_min), np.abs(laws.u_max))
     scale = float(np.min(np.where(u_first > limit, limit / np.maximum(u_first, 1e-300), 1.0)))
@@ -459,4 +459,4 @@ def test_closed_loop_lockstep(path: Path, start: str) -> None:
     # the run was meaningful: finite throughout, and near upright the balance law ran
     assert np.all(np.isfinite(x_p)), f"{model}: lockstep from {start}: state left the reals"
     if start == "upright":
-        assert MODE_BALANCE in modes, f"{model}: balance never ran: modes {sorted(set(modes))}"
+        assert Mode.BALANCE in modes, f"{model}: balance never ran: modes {sorted(set(modes))}"

@@ -424,7 +424,7 @@ def test_adaptation_follows_white_noise_and_returns_when_the_filter_lags(tmp_pat
     rng = np.random.default_rng(7)
     ce.init(x0)
     fixed.init(x0)
-    vel = [b.derived.states.index(v) for v in b.derived.qd]
+    vel = [b.derived.state_index(v) for v in b.derived.qd]
     err_a, err_f = [], []
     for _ in range(3000):
         y = y0 + 30 * ANGLE_STD * rng.standard_normal(len(y0))

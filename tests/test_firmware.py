@@ -21,6 +21,7 @@ import yaml
 from helpers_c import require_arm, require_gcc
 
 from modelgen.cli import FIRMWARE_DURATION, main, make_parser
+from modelgen.control.reference import Mode
 from modelgen.firmware import stackusage
 from modelgen.firmware import toolchain as tc
 from modelgen.firmware.run import GENERATED, csv_columns, glue_header, replay_on_host, run_firmware
@@ -61,13 +62,13 @@ def runs(tmp_path_factory: pytest.TempPathFactory):
 
 
 def assert_swings_up_within_limits(model: str, r) -> None:
-    """The swing-up issue's criterion (settle_time: within 0.05 of upright, velocities below
+    """The settle criterion (settle_time: within 0.05 of upright, velocities below
     0.1, in BALANCE, held to the end, which is >= 3 s later), the input within its limit and,
     for the cart-pole, the cart within 0.5 m."""
     b = built(model)
     assert r.summary["settled"], r.summary
     assert r.summary["settle_time"] <= r.t[-1] - 3.0, r.summary
-    assert 0 in set(r.mode) and r.mode[-1] == 2
+    assert Mode.SWINGUP in set(r.mode) and r.mode[-1] == Mode.BALANCE
     lo, hi = next(iter(b.spec.control.limits.values()))
     tol = 2e-7 * max(abs(lo), abs(hi))  # the float limit, as the firmware has it, logged %.9g
     assert np.all(r.u >= lo - tol) and np.all(r.u <= hi + tol)
@@ -120,7 +121,7 @@ def test_delay_compensation_is_what_makes_the_estimate_right(tmp_path: Path) -> 
     rms = {}
     for comp in (True, False):
         r = run_firmware(b, "host", 1.0, tmp_path / str(comp), delay_ticks=1, compensate_delay=comp)
-        swing = r.mode == 0
+        swing = r.mode == Mode.SWINGUP
         rms[comp] = np.sqrt(np.mean((r.xhat[swing] - r.x[swing]) ** 2, axis=0))
     vel = b.numeric.iqd
     assert np.all(rms[True][vel] * 5 < rms[False][vel]), rms

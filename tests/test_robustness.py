@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from conftest import modelgen_cli
 
+from modelgen.control.reference import Mode
 from modelgen.sim.closedloop import Disturbances, LoopRun, closed_loop
 from modelgen.sim.robustness import (
     DURATION,
@@ -44,7 +45,7 @@ def test_parameter_roles_by_structure(built):
     assert not {"g", "Rm", "Km", "Lm"} & set(roles)  # gravity and the motor are not swept
 
 
-def test_criteria_span_the_issue_ranges(built):
+def test_criteria_span_their_ranges(built):
     b = built("pendubot")
     cs = {c.name: c for c in criteria(b, 21)}
     assert cs["m1"].values[0] == pytest.approx(0.0555 * 0.75)
@@ -66,7 +67,7 @@ def test_input_noise_bound_is_where_an_ideal_controller_holds_half_the_time(buil
     disc, dm = b.analysis.discrete, b.derived
     sigma = input_noise_bound(b)
     assert sigma.shape == (len(b.spec.inputs),) and np.all(sigma > 0)
-    kick = np.abs(disc.Bd[[dm.states.index(v) for v in dm.qd], 0]).max()
+    kick = np.abs(disc.Bd[[dm.state_index(v) for v in dm.qd], 0]).max()
     n = int(round(3.0 / disc.dt))
     rng = np.random.default_rng(7)
     held = [
@@ -122,7 +123,7 @@ def test_success_criterion(built):
     assert not success(b, shaken)[0] and failure(b, shaken, False) == "velocity"
 
 
-def _ending_at(b, x_last, mode=1, u=0.0, diverged=False):
+def _ending_at(b, x_last, mode=Mode.COAST, u=0.0, diverged=False):
     """A two-tick run from the balance equilibrium whose last state is ``x_last``."""
     x_eq = np.asarray(b.design.x_eq, dtype=float)
     x = np.array([x_eq, x_last], dtype=float)
@@ -133,7 +134,7 @@ def _ending_at(b, x_last, mode=1, u=0.0, diverged=False):
         x.copy(),
         np.full((2, nu), u),
         np.zeros((2, nu)),
-        np.array([2, mode]),
+        np.array([Mode.BALANCE, mode]),
         diverged,
         None,
     )
@@ -175,7 +176,7 @@ def test_arm_counts_modulo_a_turn(built):
 
     def hold(arm):
         x = np.tile(x_eq, (n, 1))
-        x[:, b.derived.states.index(b.derived.q[0])] = arm
+        x[:, b.derived.state_index(b.derived.q[0])] = arm
         return LoopRun(
             t, x, x.copy(), np.zeros((n, 1)), np.zeros((n, 1)), np.full(n, 2), False, None
         )

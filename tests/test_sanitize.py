@@ -7,7 +7,7 @@ and the estimator on hostile measurements too (its estimate must stay finite), a
 prediction on hostile command histories (finite from any finite start). Built with
 ``-fsanitize=address,undefined,float-divide-by-zero,float-cast-overflow
 -fno-sanitize-recover=all``: any report aborts the run and fails the test. The controller's
-output is checked on every call: finite, within the model's limits, and FAULT (3) whenever the
+output is checked on every call: finite, within the model's limits, and FAULT whenever the
 state is not finite.
 """
 
@@ -31,13 +31,14 @@ from helpers_c import (
     write_files,
 )
 
+from modelgen.control.reference import Mode
+
 DRIVER = ROOT / "tests" / "c" / "sanitize_driver.c"
 SANITIZE = (
     "-fsanitize=address,undefined,float-divide-by-zero,float-cast-overflow",
     "-fno-sanitize-recover=all",
     "-fno-omit-frame-pointer",
 )
-MODE_FAULT = 3
 #: the driver's state kinds 4, 5, 6 (see make_state) hold a NaN or an infinity
 NON_FINITE_KINDS = (4, 5, 6)
 MODELS = SEED_MODELS + [p for p in TEST_MODELS if p.stem in ("acrobot", "double_cartpole")]
@@ -102,5 +103,5 @@ def test_generated_code_is_clean_under_sanitizers(tmp_path, path, scalar):
     assert np.all(u >= lo - tol) and np.all(u <= hi + tol), "an input beyond its limits"
     kinds = np.arange(4000) % 8
     non_finite = np.isin(kinds, NON_FINITE_KINDS)
-    assert np.all(mode[non_finite] == MODE_FAULT), "a non-finite state not in FAULT"
-    assert set(np.unique(mode)) <= {0, 1, 2, 3}
+    assert np.all(mode[non_finite] == Mode.FAULT), "a non-finite state not in FAULT"
+    assert set(np.unique(mode)) <= set(Mode)

@@ -2,7 +2,7 @@
 
 Closed loop: the generated C controller at the model's sample time; the plant integrated by the
 Python reference (``plant="python"``, independent of the generated C) with a step finer than the
-controller period.  Criterion of the issue: within 15 s the state reaches and then holds for at
+controller period.  Criterion: within 15 s the state reaches and then holds for at
 least 3 s every coordinate within 0.05 rad (m) of upright (the Furuta arm: 0.3 rad of its start)
 and every velocity below 0.1, in BALANCE mode; the input always within its limit; the cart never
 beyond |x| = 0.5 m.
@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from modelgen.control.reference import MODE_BALANCE
+from modelgen.control.reference import Mode
 from modelgen.sim.simulate import HOLD_TIME, free_coordinates, initial_state, settle_time, simulate
 
 SETTLE_WITHIN = 15.0
@@ -37,12 +37,12 @@ def test_swings_up_and_balances(built, name):
     ts = settle_time(b, run, position_tol=tol)
     assert ts is not None and ts <= SETTLE_WITHIN, f"{name}: not settled (t_s = {ts})"
     assert run.t[-1] - ts >= HOLD_TIME
-    assert run.mode[-1] == MODE_BALANCE
+    assert run.mode[-1] == Mode.BALANCE
     for j, u in enumerate(b.spec.inputs):
         lo, hi = lim[u]
         assert np.all(run.u[:, j] >= lo - 1e-12) and np.all(run.u[:, j] <= hi + 1e-12)
     # it really swung: the run started in swing-up, far from upright
-    assert run.mode[0] != MODE_BALANCE
+    assert run.mode[0] != Mode.BALANCE
     if name == "cartpole":
         assert np.max(np.abs(run.x[:, 0])) <= 0.5
 

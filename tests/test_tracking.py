@@ -1,8 +1,8 @@
-"""Tracking and the summed PIDs on the cart-pole (issue 4), on the Python reference plant.
+"""Tracking and the summed PIDs on the cart-pole, on the Python reference plant.
 
 Closed loop: the generated C controller at 100 Hz, the plant integrated by
 ``NumericModel.rk4_step`` (independent of the generated C) at 1 ms, from upright at rest.
-Criteria of the issue: each step of the reference reached within 0.02 m in 4 s of its change,
+Criteria: each step of the reference reached within 0.02 m in 4 s of its change,
 the pole within 0.2 rad throughout; the sine tracked with the pole upright and the RMS error
 reported (by ``modelgen.sim.tracking``, which the ``modelgen simulate`` summary uses).
 """
@@ -16,7 +16,7 @@ import pytest
 from helpers_c import ROOT, built
 
 from modelgen.cli import main
-from modelgen.control.reference import MODE_BALANCE, PyController
+from modelgen.control.reference import Mode, PyController
 from modelgen.sim.simulate import initial_state, simulate
 from modelgen.sim.tracking import tracking_errors
 
@@ -59,7 +59,7 @@ def test_steps_reached_within_4_s(name: str) -> None:
             f"{REACH_TIME} s and later"
         )
     assert np.max(np.abs(run.x[:, 2])) < POLE_TOL
-    assert np.all(run.mode == MODE_BALANCE)
+    assert np.all(run.mode == Mode.BALANCE)
     assert np.max(np.abs(run.u)) <= 5.0
     assert np.max(np.abs(run.x[:, 0])) < 0.5  # the rail
 
@@ -127,7 +127,7 @@ def test_pid_integrators_reset_and_antiwindup() -> None:
         z_before = py.z.copy()
         u_p, m_p = py.step(xk, t)
         u_c, m_c = cc.step(xk, t)
-        assert m_p == m_c == MODE_BALANCE
+        assert m_p == m_c == Mode.BALANCE
         assert u_c == pytest.approx(u_p, rel=1e-12, abs=1e-12)
         if abs(u_p[0]) >= 5.0:
             saturated += 1

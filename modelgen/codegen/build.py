@@ -1,7 +1,8 @@
 """Generated C -> an importable Python module through cffi, cached by content hash.
 
 Used by the tests (C against the Python reference) and by ``simulate``/``robustness``, which
-step the generated controller from Python at C speed.
+step the generated controller from Python at C speed. The cffi declarations are read from the
+generated headers (:func:`header_cdef`), never restated by hand.
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import os
+import re
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -18,36 +20,107 @@ from types import ModuleType
 import cffi
 import numpy as np
 
+from ..control.reference import Mode
 from ..pipeline import Built
 from .render import generate
 
-_CDEF = """
-typedef {scalar} {p}_real;
-typedef struct {{ ...; }} {p}_controller;  /* layout from the header */
-void {p}_dynamics(const {p}_real x[], const {p}_real u[], {p}_real xdot[]);
-void {p}_mass_matrix(const {p}_real x[], {p}_real M[]);
-void {p}_bias(const {p}_real x[], {p}_real h[]);
-void {p}_input_matrix(const {p}_real x[], {p}_real B[]);
-void {p}_jacobian(const {p}_real x[], const {p}_real u[], {p}_real A[], {p}_real B[]);
-void {p}_rk4_step({p}_real x[], const {p}_real u[], {p}_real dt);
-{p}_real {p}_energy(const {p}_real x[]);
-void {p}_outputs(const {p}_real x[], const {p}_real u[], {p}_real y[]);
-"""
-_CDEF_CONTROLLER = """
-extern const {p}_real {p}_K[];
-void {p}_controller_init({p}_controller *c);
-int {p}_controller_step({p}_controller *c, const {p}_real x[], {p}_real t, {p}_real u[]);
-"""
+#: bump when :func:`header_cdef` changes what it makes of the same header text
+_CDEF_VERSION = b"header-cdef-1"
 
-_CDEF_ESTIMATOR = """
-typedef struct {{ {p}_real x[...]; {p}_real P[...]; {p}_real R[...]; int started; int status;
-                 ...; }} {p}_estimator;
-void {p}_estimator_init({p}_estimator *e, const {p}_real x0[]);
-int {p}_estimator_step({p}_estimator *e, const {p}_real y[], const {p}_real u[], {p}_real xhat[]);
-int {p}_estimator_predict(const {p}_real xhat[], const {p}_real u_hist[], int ticks,
-                          {p}_real x_ahead[]);
-void {p}_command_push({p}_real u_hist[], int ticks, const {p}_real u[]);
-"""
+_INT_DEFINE = re.compile(r"#\s*define\s+([A-Za-z_]\w*)\s+(-?\d+)\s*$")
+_OBJ_DEFINE = re.compile(r"#\s*define\s+([A-Za-z_]\w*)\s+(\S.*?)\s*$")
+
+
+def _declarations(text: str) -> tuple[list[str], dict[str, str], list[str]]:
+    """The C declarations of a header (comments, preprocessor lines and the ``extern "C"``
+    guard removed), its object-like macros by name (value text) and the names of those with an
+    integer value, in order."""
+    text = re.sub(r"/\*.*?\*/", " ", text, flags=re.S)
+    text = re.sub(r"//[^\n]*", "", text)
+    text = text.replace("\\\n", " ")
+    body, macros, ints = [], {}, []
+    skip = 0  # depth inside #ifdef __cplusplus
+    depth = 0  # of conditionals inside it
+    for line in text.splitlines():
+        ln = line.strip()
+        if not ln.startswith("#"):
+            if not skip:
+                body.append(line)
+            continue
+        word = ln[1:].split(None, 1)[0] if ln[1:].strip() else ""
+        if skip:
+            if word in ("if", "ifdef", "ifndef"):
+                depth += 1
+            elif word == "endif":
+                if depth:
+                    depth -= 1
+                else:
+                    skip = 0
+            continue
+        if word == "ifdef" and ln.split()[-1] == "__cplusplus":
+            skip = 1
+            continue
+        m = _OBJ_DEFINE.match(ln)
+        if m and "(" not in m.group(1):
+            macros[m.group(1)] = m.group(2)
+            if _INT_DEFINE.match(ln):
+                ints.append(m.group(1))
+    decls, cur, braces = [], [], 0
+    for ch in "\n".join(body):
+        cur.append(ch)
+        braces += (ch == "{") - (ch == "}")
+        if ch == ";" and braces == 0:
+            decls.append(" ".join("".join(cur).split()))
+            cur = []
+    if "".join(cur).strip():
+        raise ValueError(f"header: unterminated declaration {''.join(cur).strip()!r}")
+    return decls, macros, ints
+
+
+def _declared_name(decl: str) -> str | None:
+    """The function or object a non-typedef declaration declares."""
+    m = re.search(r"([A-Za-z_]\w*)\s*[\(\[]", decl)
+    return m.group(1) if m else None
+
+
+def _defined(name: str, sources: list[str]) -> bool:
+    """Whether one of the C ``sources`` defines function or array ``name``."""
+    fn = re.compile(rf"\b{name}\s*\([^;{{}}]*\)\s*\{{")
+    arr = re.compile(rf"\b{name}\s*\[[^\]]*\]\s*=")
+    return any(fn.search(src) or arr.search(src) for src in sources)
+
+
+def header_cdef(headers: list[str], sources: list[str], macros: dict[str, str]) -> str:
+    """The ``ffi.cdef`` text of the generated ``headers``, taken from their text.
+
+    Typedefs, structs and the prototypes of what ``sources`` define (the controller API of a
+    model without a controller is declared but not defined), the integer macros as
+    ``#define NAME value``; the other object-like macros (``<NAME>_REAL``) are substituted,
+    ``macros`` (the compiler's ``-D``) before the header's own values.
+    """
+    out_decls, out_ints, values = [], [], {}
+    for text in headers:
+        decls, found, ints = _declarations(text)
+        values.update(found)
+        out_decls += decls
+        out_ints += [n for n in ints if n not in out_ints]
+    values.update(macros)
+    subst = values  # the integer macros too: array sizes become constant expressions
+    ident = re.compile(r"\b[A-Za-z_]\w*\b")
+
+    def expand(s: str, n: int = 0) -> str:
+        r = ident.sub(lambda m: subst.get(m.group(0), m.group(0)), s)
+        return r if r == s or n > 8 else expand(r, n + 1)
+
+    lines = [f"#define {n} {values[n]}" for n in out_ints]
+    for d in out_decls:
+        d = expand(d)
+        if not d.startswith("typedef"):
+            name = _declared_name(d)
+            if name is None or not _defined(name, sources):
+                continue
+        lines.append(d)
+    return "\n".join(lines) + "\n"
 
 
 def cache_dir() -> Path:
@@ -61,21 +134,20 @@ def compile_files(
     scalar: str,
     extra_args: tuple[str, ...] = (),
     *,
-    cdef: str | None = None,
     header: str | None = None,
 ) -> ModuleType:
     """Compile the generated ``files`` of model ``name`` and import the result.
 
-    The module name carries a hash of the sources, so identical code is built once. ``cdef``
-    and ``header`` replace the default declarations (the model and controller API) and the
-    included header (``<name>.h``), e.g. for the closed-loop runner.
+    The module name carries a hash of the sources, so identical code is built once. The cffi
+    declarations are those of the generated headers (:func:`header_cdef`): ``<name>.h`` and
+    ``header``, the one included instead of it (e.g. ``<name>_closed_loop.h`` for the
+    closed-loop runner).
     """
     h = hashlib.sha256()
     for fname in sorted(files):
         h.update(fname.encode() + b"\0" + files[fname].encode() + b"\0")
     h.update(scalar.encode() + repr(extra_args).encode())
-    if cdef is not None or header is not None:
-        h.update(repr((cdef, header)).encode())
+    h.update(repr(header).encode() + _CDEF_VERSION)
     modname = f"_mg_{name}_{h.hexdigest()[:16]}"
     root = cache_dir() / modname
     so = next(root.glob(f"{modname}*.so"), None) if root.exists() else None
@@ -84,19 +156,21 @@ def compile_files(
         for fname, text in files.items():
             (root / fname).write_text(text)
         ffi = cffi.FFI()
-        if cdef is None:
-            cdef = _CDEF.format(p=name, scalar=scalar)
-            if f"{name}_controller.c" in files:
-                cdef += _CDEF_CONTROLLER.format(p=name)
-        if f"{name}_estimator.c" in files:
-            cdef += _CDEF_ESTIMATOR.format(p=name)
-        ffi.cdef(cdef)
+        headers = list(dict.fromkeys([f"{name}.h", header or f"{name}.h"]))
+        defines = {f"{name.upper()}_REAL": scalar}
+        ffi.cdef(
+            header_cdef(
+                [files[f] for f in headers],
+                [files[f] for f in sorted(files) if f.endswith(".c")],
+                defines,
+            )
+        )
         ffi.set_source(
             modname,
-            f'#include "{header or name + ".h"}"',
+            f'#include "{headers[-1]}"',
             sources=[str(root / f) for f in sorted(files) if f.endswith(".c")],
             include_dirs=[str(root)],
-            define_macros=[(f"{name.upper()}_REAL", scalar)],
+            define_macros=list(defines.items()),
             extra_compile_args=["-std=c99", "-O2", *extra_args],
         )
         so = Path(ffi.compile(tmpdir=str(root), verbose=False))
@@ -264,10 +338,20 @@ class CEstimator:
         return m._np(buf, hist.size).reshape(hist.shape)
 
 
+def check_modes(lib, name: str) -> None:
+    """The generated header's ``<NAME>_MODE_*`` macros are :class:`Mode`'s values."""
+    P = name.upper()
+    header = {k[len(P) + 6 :]: getattr(lib, k) for k in dir(lib) if k.startswith(f"{P}_MODE_")}
+    python = {m.name: int(m) for m in Mode}
+    if header != python:
+        raise RuntimeError(f"{name}.h modes {header} differ from control.reference.Mode {python}")
+
+
 def build_c(built: Built, scalar: str = "double", extra_args: tuple[str, ...] = ()) -> CModel:
     """Generate and compile ``built``'s C; return the wrapper."""
     files = generate(built, scalar=scalar)
     mod = compile_files(built.spec.name, files, scalar, extra_args)
+    check_modes(mod.lib, built.spec.name)
     dm = built.derived
     return CModel(
         mod.lib,

@@ -7,19 +7,30 @@ order of the checks and of the integrator update is the C template's, step for s
 
 from __future__ import annotations
 
+from enum import IntEnum
+
 import numpy as np
 
 from ..dynamics.mechanics import DerivedModel
 from ..dynamics.numeric import lambdify, wrap_angle
 from .laws import GUARDED_BLOCKS, TIME_SYMBOL, ControlLaws
 
-MODE_SWINGUP, MODE_COAST, MODE_BALANCE, MODE_FAULT = 0, 1, 2, 3
-MODE_NAMES = {
-    MODE_SWINGUP: "swingup",
-    MODE_COAST: "coast",
-    MODE_BALANCE: "balance",
-    MODE_FAULT: "fault",
-}
+
+class Mode(IntEnum):
+    """The controller modes: the return value of ``<name>_controller_step``.
+
+    The one definition in Python; the values are the generated header's ``<NAME>_MODE_*``
+    macros (templates/model.h.j2), which :func:`modelgen.codegen.build.build_c` checks.
+    """
+
+    SWINGUP = 0
+    COAST = 1
+    BALANCE = 2
+    FAULT = 3
+
+
+#: display name of each mode (``Mode -> "swingup"``, ...)
+MODE_NAMES = {m: m.name.lower() for m in Mode}
 
 
 class PyController:
@@ -52,7 +63,7 @@ class PyController:
     def reset(self) -> None:
         """As ``<name>_controller_init``: integrators zero, last mode swing-up."""
         self.z = np.zeros(len(self.laws.integrated))
-        self.last_mode = MODE_SWINGUP
+        self.last_mode = Mode.SWINGUP
 
     def _guards_ok(self, name: str, x: np.ndarray, t: float) -> bool:
         for f, eps, positive in self._guards.get(name, ()):
@@ -67,19 +78,19 @@ class PyController:
 
     def mode(self, x: np.ndarray, t: float) -> int:
         if not self.state_ok(x):
-            return MODE_FAULT
+            return Mode.FAULT
         if self._balance_when is None:
-            return MODE_BALANCE
+            return Mode.BALANCE
         if not self._guards_ok("balance_when", x, t):
-            return MODE_FAULT
+            return Mode.FAULT
         if bool(self._balance_when(x, t)):
-            return MODE_BALANCE
+            return Mode.BALANCE
         if self._coast_when is not None:
             if not self._guards_ok("coast_when", x, t):
-                return MODE_FAULT
+                return Mode.FAULT
             if bool(self._coast_when(x, t)):
-                return MODE_COAST
-        return MODE_SWINGUP if self._swingup is not None else MODE_COAST
+                return Mode.COAST
+        return Mode.SWINGUP if self._swingup is not None else Mode.COAST
 
     def balance(self, x: np.ndarray, t: float) -> np.ndarray | None:
         """u = u_eq - K dx (- Ki z with the summed PIDs); None where the reference is singular.
@@ -122,15 +133,15 @@ class PyController:
         with np.errstate(all="ignore"):
             mode = self.mode(x, t)
             u = None
-            if mode == MODE_BALANCE:
-                if self.last_mode != MODE_BALANCE:
+            if mode == Mode.BALANCE:
+                if self.last_mode != Mode.BALANCE:
                     self.z = np.zeros_like(self.z)
                 u = self.balance(x, t)
-            elif mode == MODE_SWINGUP and self._guards_ok("swingup", x, t):
+            elif mode == Mode.SWINGUP and self._guards_ok("swingup", x, t):
                 u = np.asarray(self._swingup(x, t), dtype=float).reshape(-1)
-            if mode in (MODE_BALANCE, MODE_SWINGUP) and (u is None or not np.all(np.isfinite(u))):
-                mode = MODE_FAULT
-            if mode in (MODE_COAST, MODE_FAULT):
+            if mode in (Mode.BALANCE, Mode.SWINGUP) and (u is None or not np.all(np.isfinite(u))):
+                mode = Mode.FAULT
+            if mode in (Mode.COAST, Mode.FAULT):
                 u = np.zeros(nu)
         self.last_mode = mode
         return np.clip(u, self.laws.u_min, self.laws.u_max), mode

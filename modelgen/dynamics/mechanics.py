@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import sympy as sp
@@ -87,8 +88,20 @@ class DerivedModel:
         """``expr`` with every parameter replaced by its value (an exact sympy Float)."""
         return expr.xreplace({s: sp.Float(v) for s, v in self.params.items()})
 
-    def state_index(self, sym: sp.Symbol) -> int:
-        return self.states.index(sym)
+    def state_index(self, s: sp.Symbol | str) -> int:
+        """The position of state ``s`` (its symbol or its name) in ``x``: the one state index
+        map of the Python code."""
+        try:
+            return self._state_positions[s]
+        except KeyError:
+            names = ", ".join(map(str, self.states))
+            raise KeyError(f"{s} is not a state; one of {names}") from None
+
+    @cached_property
+    def _state_positions(self) -> dict[sp.Symbol | str, int]:
+        pos: dict[sp.Symbol | str, int] = {s: i for i, s in enumerate(self.states)}
+        pos.update({str(s): i for i, s in enumerate(self.states)})
+        return pos
 
 
 def derive(spec: ModelSpec) -> DerivedModel:

@@ -139,7 +139,6 @@ def glue_header(
     if design is None:
         raise built.spec.source.error("control.sample_time", "the firmware needs a sample time")
     dt = design.dt
-    idx = {s: i for i, s in enumerate(dm.states)}
     counts_per_rev, pulley_radius = encoders(built.spec, counts_per_rev, pulley_radius)
     cpu = counts_per_unit(built.spec, built.derived, counts_per_rev, pulley_radius)
     laws = built.laws
@@ -167,7 +166,7 @@ def glue_header(
         f"#define model_command_push {p}_command_push",
         f"#define model_rk4_step {p}_rk4_step",
         f"#define MODEL_DT {c_bound(dt, scalar)}",
-        f"#define MODEL_Q_INDEX {_arr(idx[q] for q in dm.q)}",
+        f"#define MODEL_Q_INDEX {_arr(dm.state_index(q) for q in dm.q)}",
         f"#define MODEL_Y_COORDINATE {_arr(output_coordinates(built))}",
         f"/* counts per rad (angles) or per m (belt pulley of radius {pulley_radius} m), "
         f"{counts_per_rev} counts/rev */",

@@ -16,7 +16,8 @@ header API) is compiled together with
   measurement and the controller, as in the firmware: it gets the outputs ``y`` of the
   measured state (never its velocities) and the controller gets its estimate.
 
-Built with cffi once per model and generated text (cached by hash, :func:`build.compile_files`).
+Built with cffi once per model and generated text (cached by hash, :func:`build.compile_files`;
+the declarations are those of the generated headers).
 This is a simulation harness, not firmware: it is never written to ``generated/``.
 """
 
@@ -29,14 +30,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
-from ..codegen.build import compile_files
+from ..codegen.build import check_modes, compile_files
 from ..codegen.lower import Common, common_view
 from ..codegen.printing import CBlock, print_block
 from ..codegen.render import environment, generate
 from ..pipeline import Built
-
-#: controller modes (as in the generated header)
-MODE_COAST = 1
 
 
 @dataclass(frozen=True)
@@ -136,7 +134,7 @@ def lower_plant(built: Built, scalar: str = "double") -> PlantView:
     c = common_view(built, scalar)
     dm = built.derived
     params, fr = plant_symbols(built)
-    names = {s: f"x[{i}]" for i, s in enumerate(dm.states)}
+    names = {s: f"x[{dm.state_index(s)}]" for s in dm.states}
     names.update({s: f"u[{i}]" for i, s in enumerate(dm.u)})
     names.update({s: f"prm[{i}]" for i, s in enumerate(params)})
     names.update({s: f"fr[{i}]" for i, s in enumerate(fr)})
@@ -148,13 +146,12 @@ def lower_plant(built: Built, scalar: str = "double") -> PlantView:
         + [(f"zdot[{k}]", e) for k, e in enumerate(sp.Matrix(dm.zdot))]
     )
     forward = print_block(outputs, names, scalar=scalar, prefix=c.p)
-    idx = {s: i for i, s in enumerate(dm.states)}
     return PlantView(
         c=c,
         params=tuple(s.name for s in params),
-        q_index=tuple(idx[s] for s in dm.q),
-        qd_index=tuple(idx[s] for s in dm.qd),
-        z_index=tuple(idx[s] for s in dm.z),
+        q_index=tuple(dm.state_index(s) for s in dm.q),
+        qd_index=tuple(dm.state_index(s) for s in dm.qd),
+        z_index=tuple(dm.state_index(s) for s in dm.z),
         forward=forward,
     )
 
@@ -180,26 +177,6 @@ def generate_closed_loop(built: Built, scalar: str = "double") -> dict[str, str]
     return files
 
 
-_CDEF = """
-typedef {scalar} {p}_real;
-typedef struct {{
-    int ticks; int substeps; {p}_real dt; int open_loop;
-    const {p}_real *params; const {p}_real *friction; const {p}_real *meas_std;
-    const {p}_real *u_std; {p}_real lag_tau; int delay; {p}_real *history;
-    const {p}_real *u_lo; const {p}_real *u_hi; uint64_t seed; int estimate; {p}_real *xhat;
-    const {p}_real *counts_per_unit;
-}} {p}_cl_config;
-typedef struct {{ int ticks; int diverged; {p}_real t_diverged; }} {p}_cl_result;
-void {p}_plant_dynamics(const {p}_real prm[], const {p}_real fr[], const {p}_real x[],
-                        const {p}_real u[], {p}_real xdot[]);
-void {p}_plant_rk4_step(const {p}_real prm[], const {p}_real fr[], {p}_real x[],
-                        const {p}_real u[], {p}_real dt);
-int {p}_closed_loop(const {p}_cl_config *cfg, const {p}_real x0[], {p}_real t[], {p}_real x[],
-                    {p}_real xm[], {p}_real u[], {p}_real ua[], int mode[],
-                    {p}_cl_result *res);
-"""
-
-
 class ClosedLoop:
     """The compiled runner of one built model: :meth:`run` one simulation per call.
 
@@ -216,9 +193,8 @@ class ClosedLoop:
     def __init__(self, built: Built, scalar: str = "double", substeps: int = 10) -> None:
         files = generate_closed_loop(built, scalar)
         p = built.spec.name
-        mod = compile_files(
-            p, files, scalar, cdef=_CDEF.format(p=p, scalar=scalar), header=f"{p}_closed_loop.h"
-        )
+        mod = compile_files(p, files, scalar, header=f"{p}_closed_loop.h")
+        check_modes(mod.lib, p)
         self.lib, self.ffi, self.name = mod.lib, mod.ffi, p
         self.built = built
         self.dtype = np.float64 if scalar == "double" else np.float32

@@ -51,6 +51,7 @@ import numpy as np
 import sympy as sp
 
 from ..control.estimator import counts_per_unit, encoders
+from ..control.reference import Mode
 from ..pipeline import Built
 from .closedloop import ClosedLoop, Disturbances, LoopRun, closed_loop
 from .simulate import (
@@ -188,14 +189,13 @@ def criteria(built: Built, steps: int = DEFAULT_STEPS, seed: int = 1) -> list[Cr
             "viscous " + ", ".join(f"{q}: 0..{m:g}" for q, m in zip(dm.q, mu, strict=True)),
         )
     )
-    idx = {s: i for i, s in enumerate(dm.states)}
     sig_v = np.linspace(0.0, VELOCITY_NOISE, steps)
 
     def meas(sv: float) -> tuple[float, ...]:
         std = np.zeros(dm.nx)
         for q, v in zip(dm.q, dm.qd, strict=True):
-            std[idx[v]] = sv
-            std[idx[q]] = sv * dt / math.sqrt(2.0)
+            std[dm.state_index(v)] = sv
+            std[dm.state_index(q)] = sv * dt / math.sqrt(2.0)
         return tuple(map(float, std))
 
     out.append(
@@ -291,7 +291,7 @@ def input_noise_bound(
         dt = float(built.spec.control.sample_time or 0.01)
         lin = built.analysis.linearization
         Bd = zoh(lin.A, lin.B, dt)[1]
-    vel = [dm.states.index(v) for v in dm.qd]
+    vel = [dm.state_index(v) for v in dm.qd]
     n = max(1, int(round(hold / dt)))
     c = float(norm.ppf((1.0 + probability ** (1.0 / n)) / 2.0))
     kick = np.max(np.abs(Bd[vel, :]), axis=0)
@@ -324,8 +324,8 @@ def final_state_success(built: Built, run: LoopRun) -> bool:
         return False
     dm = built.derived
     err = np.abs(balance_error(built, run.x[-1]))
-    pos = [dm.states.index(q) for q in dm.q]
-    vel = [dm.states.index(v) for v in dm.qd]
+    pos = [dm.state_index(q) for q in dm.q]
+    vel = [dm.state_index(v) for v in dm.qd]
     near = bool(np.all(err[pos] < FINAL_POSITION_EPS) and np.all(err[vel] < FINAL_VELOCITY_EPS))
     return near and _within_limits(built, run)
 
@@ -347,7 +347,7 @@ def off_the_rail(built: Built, run: LoopRun) -> bool:
 
     dm = built.derived
     per = periodic_coordinates(dm)
-    return any(np.max(np.abs(run.x[:, dm.states.index(q)])) > RAIL for q in dm.q if q not in per)
+    return any(np.max(np.abs(run.x[:, dm.state_index(q)])) > RAIL for q in dm.q if q not in per)
 
 
 def failure(built: Built, run: LoopRun, ok: bool) -> str | None:
@@ -362,14 +362,13 @@ def failure(built: Built, run: LoopRun, ok: bool) -> str | None:
     if off_the_rail(built, run):
         return "rail"
     dm = built.derived
-    idx = {s: i for i, s in enumerate(dm.states)}
-    if not np.any(run.mode == 2):
+    if not np.any(run.mode == Mode.BALANCE):
         return "no balance"
     dt = run.t[1] - run.t[0] if len(run.t) > 1 else 1.0
     tail = slice(len(run.t) - int(round(HOLD_TIME / dt)), None)
-    if not np.all(run.mode[tail] == 2):
+    if not np.all(run.mode[tail] == Mode.BALANCE):
         return "lost balance"
-    if any(np.max(np.abs(run.x[tail, idx[v]])) >= 0.1 for v in dm.qd):
+    if any(np.max(np.abs(run.x[tail, dm.state_index(v)])) >= 0.1 for v in dm.qd):
         return "velocity"
     return "position"
 

@@ -15,10 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..codegen.build import build_c
+from ..control.reference import Mode
 from ..dynamics.numeric import wrap_angle
 from ..pipeline import Built
 
-#: the settle criterion of the swing-up issue
+#: the settle criterion
 ANGLE_TOL = 0.05
 VELOCITY_TOL = 0.1
 HOLD_TIME = 3.0
@@ -41,9 +42,8 @@ def initial_state(
     """The ``down`` equilibrium (or the first one) with ``overrides`` by state name."""
     an = built.analysis
     x = np.array(an.equilibria.get(equilibrium, next(iter(an.equilibria.values()))), dtype=float)
-    names = [str(s) for s in built.derived.states]
     for k, v in (overrides or {}).items():
-        x[names.index(k)] = v
+        x[built.derived.state_index(k)] = v
     return x
 
 
@@ -111,7 +111,7 @@ def python_loop(
     for k in range(n):
         t = k * dt
         if open_loop:
-            u, mode = np.zeros(nu), 1
+            u, mode = np.zeros(nu), Mode.COAST
         else:
             u, mode = controller.step(x, t)
         T[k], X[k], U[k], MODE[k] = t, x, u, mode
@@ -147,15 +147,14 @@ def settle_time(
     (e.g. the Furuta arm may settle anywhere within 0.3 rad of its start).
     """
     dm = built.derived
-    idx = {s: i for i, s in enumerate(dm.states)}
     err = balance_error(built, run.x)
-    ok = run.mode == 2
+    ok = run.mode == Mode.BALANCE
     for s in dm.q:
-        i = idx[s]
+        i = dm.state_index(s)
         tol = (position_tol or {}).get(i, ANGLE_TOL)
         ok &= np.abs(err[:, i]) <= tol
     for s in dm.qd:
-        ok &= np.abs(run.x[:, idx[s]]) < VELOCITY_TOL
+        ok &= np.abs(run.x[:, dm.state_index(s)]) < VELOCITY_TOL
     dt = run.t[1] - run.t[0] if len(run.t) > 1 else 1.0
     need = int(round(hold / dt))
     bad = np.flatnonzero(~ok)
@@ -174,9 +173,8 @@ def free_coordinates(built: Built) -> list[int]:
 
     dm = built.derived
     exprs = list(dm.M) + list(dm.h) + list(dm.B) + list(dm.zdot)
-    idx = {s: i for i, s in enumerate(dm.states)}
     per = periodic_coordinates(dm)
-    return [idx[q] for q in dm.q if q in per and not any(e.has(q) for e in exprs)]
+    return [dm.state_index(q) for q in dm.q if q in per and not any(e.has(q) for e in exprs)]
 
 
 def position_tolerances(built: Built) -> dict[int, float]:

@@ -20,7 +20,7 @@ def reference_traces(built, run, laws: ControlLaws | None = None) -> dict[str, n
         return {}
     ref = lambdify([list(dm.states), TIME_SYMBOL], list(laws.reference))
     xr = np.array([np.asarray(ref(x, t), dtype=float) for x, t in zip(run.x, run.t, strict=True)])
-    return {str(s): xr[:, i] for i, s in enumerate(dm.states) if str(s) in bal.reference}
+    return {str(s): xr[:, dm.state_index(s)] for s in dm.states if str(s) in bal.reference}
 
 
 def tracking_errors(built, run) -> dict[str, dict[str, float]]:
@@ -43,10 +43,9 @@ def tracking_errors(built, run) -> dict[str, dict[str, float]]:
     traces = reference_traces(built, run, laws)
     if not traces:
         return {}
-    names = [str(s) for s in built.derived.states]
     out = {}
     for n, xr in traces.items():
-        i = names.index(n)
+        i = built.derived.state_index(n)
         e = run.x[:, i] - xr
         if laws.periodic[i]:
             e = wrap_angle(e)

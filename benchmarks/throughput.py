@@ -32,7 +32,7 @@ from timing import best_of  # noqa: E402
 from modelgen.control.reference import PyController  # noqa: E402
 from modelgen.pipeline import build  # noqa: E402
 from modelgen.sim.closedloop import closed_loop  # noqa: E402
-from modelgen.sim.robustness import plant_step_substeps  # noqa: E402
+from modelgen.sim.criteria import plant_step_substeps  # noqa: E402
 from modelgen.sim.simulate import initial_state, python_loop  # noqa: E402
 
 MODELS = ("pendubot", "cartpole", "furuta")

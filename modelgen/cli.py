@@ -354,11 +354,88 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
 # The parsers are declared here and the modules behind them imported only when their command
 # runs, so that `modelgen --help` or a bad argument answers without loading numpy/scipy/control.
+def _executor(args: argparse.Namespace):
+    """Where the sweeps' runs go: ``--scheduler`` (a Dask cluster) or ``--jobs`` local
+    processes."""
+    import os
+
+    from .sim.executors import DaskCluster, LocalProcesses
+
+    if args.scheduler is None:
+        return LocalProcesses(args.jobs or os.cpu_count() or 1)
+    try:
+        return DaskCluster.connect(args.scheduler)
+    except (OSError, TimeoutError) as exc:
+        raise UsageError(f"--scheduler {args.scheduler}: cannot reach it: {exc}") from None
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    if args.trials < 1:
+        raise _argument("--trials", f"{args.trials}: must be at least 1")
+    if args.steps is not None and args.steps < 2:
+        raise _argument("--steps", f"{args.steps}: must be at least 2")
+    if args.jobs is not None and args.jobs < 1:
+        raise _argument("--jobs", f"{args.jobs}: must be at least 1")
+    if args.scheduler is not None and args.jobs is not None:
+        raise _argument("--jobs", "give --jobs or --scheduler, not both")
+    if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://")):
+        raise _argument("--scheduler", f"{args.scheduler}: expected tcp://HOST:PORT")
+    _check_out(args.out)
+    from .model.load import read_model_text
+    from .sim.robustness import DEFAULT_STEPS
+    from .tune import report
+    from .tune.search import SearchExists, TuneSettings, run_search
+
+    settings = TuneSettings(
+        trials=args.trials,
+        steps=DEFAULT_STEPS if args.steps is None else args.steps,
+        seed=args.seed,
+        resume=args.resume,
+    )
+    from .model.load import load_text
+
+    text = read_model_text(args.model)
+    name = load_text(text, str(args.model)).name  # a bad file (or tune section): nothing starts
+    out = Path(args.out)
+    command = " ".join(
+        ["modelgen tune", str(args.model), "--trials", str(args.trials), "--out", str(args.out)]
+        + (["--steps", str(settings.steps)] if settings.steps != DEFAULT_STEPS else [])
+    )
+    from tqdm import tqdm
+
+    bar = tqdm(total=args.trials, desc="tune", unit="trial", file=sys.stderr, disable=args.quiet)
+
+    def on_trial(trial, best) -> None:
+        bar.update()
+        bar.set_postfix_str(f"best {best.score:.3f} (trial {best.number})")
+
+    executor = _executor(args)
+    try:
+        trials = run_search(Path(args.model), out, settings, executor, on_trial)
+    except SearchExists as exc:
+        raise UsageError(
+            f"{exc}: already holds this search; continue it with --resume or choose another --out"
+        ) from None
+    finally:
+        bar.close()
+    paths = report.write(trials, text, name, command, out)
+    best = report.best_trial(trials)
+    print(
+        f"best: trial {best.number}, score {best.score:.3f} "
+        + ", ".join(f"{k} {v:.3f}" for k, v in best.means.items())
+    )
+    for key, value in best.values.items():
+        print(f"  {key} = {value:.4g}")
+    print("wrote " + ", ".join(str(p) for p in paths) + f" (trials in {out}/tune.db)")
+    return 0
+
+
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "derive": cmd_derive,
     "simulate": cmd_simulate,
     "firmware": cmd_firmware,
     "robustness": cmd_robustness,
+    "tune": cmd_tune,
 }
 
 
@@ -482,6 +559,51 @@ def make_parser() -> argparse.ArgumentParser:
         "--steps", type=int, default=None, help="values per criterion, at least 2 (default: 21)"
     )
     r.add_argument("--quiet", action="store_true", help="no progress bar (default: off)")
+    t = sub.add_parser(
+        "tune",
+        help="search the model's design numbers for the best robustness score",
+        parents=[debug],
+    )
+    t.add_argument("model", help="the model file (YAML), with an optional tune section")
+    t.add_argument(
+        "--trials",
+        type=int,
+        default=20,
+        help="finished trials wanted in the store, at least 1 (default: %(default)s)",
+    )
+    t.add_argument("--out", default="tune", help="output folder (default: %(default)s)")
+    t.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="values per criterion in each sweep, at least 2 (default: 21)",
+    )
+    t.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help="local processes for the sweeps' runs, at least 1 (default: all cores)",
+    )
+    t.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="a Dask scheduler, tcp://HOST:PORT, whose workers run the sweeps (default: none, "
+        "local processes)",
+    )
+    t.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the search stored in --out (default: off; a stored search is refused)",
+    )
+    t.add_argument(
+        "--seed",
+        type=int,
+        default=1000,
+        help="first noise seed of the sweeps and the sampler's seed (default: %(default)s; the "
+        "reported sweeps use 1)",
+    )
+    t.add_argument("--quiet", action="store_true", help="no progress bar (default: off)")
     return p
 
 

@@ -16,7 +16,7 @@ from .control.laws import ControlLaws, control_laws
 from .dynamics.analysis import Analysis, analyse
 from .dynamics.mechanics import DerivedModel, derive
 from .dynamics.numeric import NumericModel
-from .model.load import load_model
+from .model.load import load_text, read_model_text
 from .model.spec import ModelSpec
 
 
@@ -36,14 +36,20 @@ class Built:
     design: Design | None
     laws: ControlLaws | None
     estimator: EstimatorDesign | None
+    text: str = ""  # the model file's text, for processes that rebuild it (distributed runs)
 
 
 def build(path: str | Path) -> Built:
     """Load, derive, analyse and design the model in ``path`` (raises ModelError)."""
-    spec = load_model(path)
+    return build_text(read_model_text(path), str(path))
+
+
+def build_text(text: str, file: str = "<model>") -> Built:
+    """:func:`build` on model text; ``file`` names it in messages and provenance."""
+    spec = load_text(text, file)
     dm = derive(spec)
     num = NumericModel(dm)
     an = analyse(spec, dm, num)
     de = design(spec, an)
     laws = control_laws(spec, dm, de) if de is not None else None
-    return Built(str(path), spec, dm, num, an, de, laws, estimator_design(spec, dm, an))
+    return Built(file, spec, dm, num, an, de, laws, estimator_design(spec, dm, an), text)

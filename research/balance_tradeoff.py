@@ -45,7 +45,8 @@ sys.path.insert(0, str(ROOT))
 
 from modelgen.dynamics.analysis import zoh  # noqa: E402
 from modelgen.pipeline import build  # noqa: E402
-from modelgen.sim.robustness import DELAY, joint_friction_mu, sweep  # noqa: E402
+from modelgen.sim.criteria import DELAY, joint_friction_mu  # noqa: E402
+from modelgen.sim.robustness import sweep  # noqa: E402
 
 STEPS = 21
 

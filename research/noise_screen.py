@@ -53,7 +53,7 @@ from modelgen.control.estimator import (  # noqa: E402
     encoders,
 )
 from modelgen.pipeline import Built, build  # noqa: E402
-from modelgen.sim.robustness import (  # noqa: E402
+from modelgen.sim.criteria import (  # noqa: E402
     DEFAULT_STEPS,
     VELOCITY_NOISE,
     input_noise_bound,

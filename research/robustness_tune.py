@@ -284,7 +284,7 @@ def friction() -> None:
     configurations (controller alone, + generated estimator). Writes
     ``research/results/robustness_friction.json``."""
     from modelgen.sim.closedloop import Disturbances, closed_loop
-    from modelgen.sim.robustness import DURATION, failure, plant_step_substeps, success
+    from modelgen.sim.criteria import DURATION, failure, plant_step_substeps, success
     from modelgen.sim.simulate import initial_state
 
     plain = build(ROOT / "models" / "pendubot.yaml")
@@ -332,7 +332,7 @@ def friction_search(n: int, seed: int) -> None:
     on its own (friction) plant, then the full robustness sweep (both configurations, tuning
     seeds) of the passing ones. Writes ``research/results/robustness_friction_search.json``."""
     from modelgen.sim.closedloop import closed_loop
-    from modelgen.sim.robustness import DURATION, success
+    from modelgen.sim.criteria import DURATION, success
     from modelgen.sim.simulate import initial_state
 
     rng = np.random.default_rng(seed)

@@ -48,7 +48,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from codegen import casadi_furuta  # noqa: E402
 
 from modelgen.pipeline import build  # noqa: E402
-from modelgen.sim.robustness import joint_friction_mu  # noqa: E402
+from modelgen.sim.criteria import joint_friction_mu  # noqa: E402
 
 INTERVALS_PER_S = 50
 DEGREE = 3

@@ -2,7 +2,7 @@
 
 ``modelgen/`` holds one subpackage per stage, in this order::
 
-    model -> dynamics -> control -> pipeline -> codegen -> sim -> firmware -> cli
+    model -> dynamics -> control -> pipeline -> codegen -> sim -> tune -> firmware -> cli
 
 with ``errors`` and ``resources`` below them all. A module may import from its own stage and
 the ones before it, never after (so there is no cycle between stages and no step reaches back);
@@ -31,6 +31,7 @@ STAGES = (
     "pipeline",
     "codegen",
     "sim",
+    "tune",
     "firmware",
     "cli",
     "__main__",

@@ -10,7 +10,7 @@ from conftest import modelgen_cli
 
 from modelgen.control.reference import Mode
 from modelgen.sim.closedloop import Disturbances, LoopRun, closed_loop
-from modelgen.sim.robustness import (
+from modelgen.sim.criteria import (
     DURATION,
     criteria,
     failure,

@@ -1,4 +1,4 @@
-"""Model file -> :class:`~modelgen.model.spec.ModelSpec`: every key of docs/model-format.md validated.
+"""Model file -> :class:`~modelgen.model.spec.ModelSpec`: every key of the model format validated.
 
 Each check raises :class:`~modelgen.errors.ModelError` located at the offending key. Expressions
 go through :mod:`modelgen.model.expr` (never evaluated as Python); names are checked against the C
@@ -27,6 +27,7 @@ from .spec import (
     Source,
 )
 from .sym import TIME, symbol, velocity_name
+from .tune_section import read_tune
 from .yamlsrc import read_yaml
 
 C_KEYWORDS = frozenset(
@@ -56,6 +57,7 @@ TOP_KEYS = {
     "outputs",
     "equilibria",
     "control",
+    "tune",
 }
 
 
@@ -76,16 +78,20 @@ def load_model(path: str | Path) -> ModelSpec:
     ModelError
         For anything that does not follow docs/model-format.md, located at the key.
     """
+    return load_text(read_model_text(path), str(path))
+
+
+def read_model_text(path: str | Path) -> str:
+    """The text of the model file ``path`` (raises ModelError when unreadable or not UTF-8)."""
     file = str(path)
     try:
         raw = Path(path).read_bytes()
     except OSError as exc:
         raise ModelError(file, 0, "file", f"cannot read: {exc.strerror}") from None
     try:
-        text = raw.decode("utf-8")
+        return raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ModelError(file, 1, "file", "not UTF-8 text") from None
-    return load_text(text, file)
 
 
 def load_text(text: str, file: str = "<model>") -> ModelSpec:
@@ -230,6 +236,7 @@ class _Loader:
             equilibria=equilibria,
             control=control,
             source=self.src,
+            tune=read_tune(d, self.src),
         )
 
     def parameters(self) -> dict[str, float]:

@@ -154,6 +154,17 @@ class Control:
 
 
 @dataclass(frozen=True)
+class TuneParam:
+    """One number of the model file that ``modelgen tune`` may change, and its range."""
+
+    key: str  # dotted key of the number in the file, e.g. ``control.balance.Q.1``
+    low: float
+    high: float
+    log: bool  # searched on a log scale
+    value: float  # the value the file holds
+
+
+@dataclass(frozen=True)
 class ModelSpec:
     """A model file, validated. Names are strings; expressions are sympy over ``sym.symbol``."""
 
@@ -172,6 +183,7 @@ class ModelSpec:
     equilibria: Mapping[str, Mapping[str, float]]
     control: Control
     source: Source
+    tune: tuple[TuneParam, ...] = ()  # the ``tune`` section (empty when absent)
 
     @property
     def velocities(self) -> tuple[str, ...]:

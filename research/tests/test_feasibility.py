@@ -18,7 +18,7 @@ sys.path.insert(0, str(ROOT / "research"))
 import swingup_feasibility as sf  # noqa: E402
 
 from modelgen.pipeline import build as built  # noqa: E402
-from modelgen.sim.robustness import joint_friction_mu  # noqa: E402
+from modelgen.sim.criteria import joint_friction_mu  # noqa: E402
 
 
 def test_radau_differentiates_cubics_exactly():

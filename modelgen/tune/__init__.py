@@ -1,0 +1,1 @@
+"""``modelgen tune``: the search space, candidates as edited model text, the search, its report."""

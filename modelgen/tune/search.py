@@ -1,0 +1,219 @@
+"""``modelgen tune``: a search of the model's design numbers, scored by the robustness sweep.
+
+Each trial is a candidate model file: the user's text with the searched numbers replaced
+(:mod:`modelgen.tune.edit`), read by the ordinary loader. Its score is the robustness sweep's
+mean score, averaged over both configurations (controller alone, and with the generated
+estimator when the model has one), on noise seeds other than the reported ones; a candidate
+whose nominal swing-up does not settle, or that the loader or the design refuses, scores 0 and
+says why.
+
+The search is Optuna's (TPE sampler, seeded), its trials kept in an SQLite store in the output
+folder: a trial is stored the moment it finishes, so a search killed at any point and run
+again with ``resume`` keeps every finished trial and runs the interrupted one again. The runs
+of each sweep go to an :class:`~modelgen.sim.executors.Executor`: local processes, or the
+workers of a Dask cluster.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..errors import ModelError
+from ..model.yamlsrc import read_yaml
+from ..pipeline import build_text
+from ..sim.criteria import nominal_success
+from ..sim.executors import Executor
+from ..sim.robustness import DEFAULT_STEPS, sweep
+from .edit import replace_numbers
+from .space import search_space
+
+#: noise seeds of the tuning sweeps (the reported sweeps use 1, 2, ...)
+TUNING_SEED = 1000
+#: significant digits a searched number is rounded to before it is tried (and written)
+DIGITS = 4
+STORE = "tune.db"
+
+
+class SearchExists(Exception):
+    """The store already holds a search of this model (resume it, or use another store)."""
+
+
+@dataclass(frozen=True)
+class TuneSettings:
+    """How a search runs."""
+
+    trials: int = 20  # finished trials wanted in the store
+    steps: int = DEFAULT_STEPS  # values per criterion in each sweep
+    seed: int = TUNING_SEED  # first noise seed of the sweeps; also the sampler's seed
+    resume: bool = False
+
+
+@dataclass
+class Trial:
+    """One finished candidate."""
+
+    number: int
+    score: float
+    values: dict[str, float]
+    means: dict[str, float] = field(default_factory=dict)  # per configuration
+    criteria: dict[str, dict[str, float]] = field(default_factory=dict)  # config -> name -> score
+    reason: str | None = None  # why a candidate scored 0
+
+
+def rounded(x: float, digits: int = DIGITS) -> float:
+    """``x`` to ``digits`` significant digits."""
+    return float(f"{x:.{digits - 1}e}") if x != 0 and math.isfinite(x) else x
+
+
+def study_name(text: str) -> str:
+    """The store's name for a search of this model text (its search space included)."""
+    return "modelgen-" + hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def evaluate(
+    text: str, file: str, values: dict[str, float], settings: TuneSettings, executor: Executor
+) -> Trial:
+    """Score the candidate ``text`` with ``values`` substituted (see the module docstring)."""
+    candidate = replace_numbers(text, values)
+    trial = Trial(-1, 0.0, dict(values))
+    try:
+        built = build_text(candidate, file)
+    except ModelError as exc:
+        trial.reason = f"refused: {exc.key}: {exc.message}"
+        return trial
+    if not nominal_success(built):
+        trial.reason = "the nominal swing-up does not settle"
+        return trial
+    results = [sweep(built, settings.steps, seed=settings.seed, executor=executor, progress=False)]
+    if built.estimator is not None:
+        results.append(
+            sweep(
+                built,
+                settings.steps,
+                seed=settings.seed,
+                executor=executor,
+                progress=False,
+                estimator=True,
+            )
+        )
+    for r in results:
+        config = "estimator" if r.estimator else "alone"
+        trial.means[config] = r.mean
+        trial.criteria[config] = {c.name: float(s) for c, s in zip(r.crits, r.scores, strict=True)}
+    trial.score = sum(trial.means.values()) / len(trial.means)
+    return trial
+
+
+def run_search(
+    path: Path,
+    out: Path,
+    settings: TuneSettings,
+    executor: Executor,
+    on_trial: Callable[[Trial, Trial], None] | None = None,
+) -> list[Trial]:
+    """Search until ``settings.trials`` trials are finished in ``out``'s store.
+
+    ``on_trial(trial, best)`` is called after each finished trial. Returns every finished
+    trial, in the order they were started.
+
+    Raises
+    ------
+    SearchExists
+        When the store already holds this search and ``resume`` is not set.
+    """
+    import optuna
+
+    text = path.read_text(encoding="utf-8")
+    data, _ = read_yaml(text, str(path))
+    base = build_text(text, str(path))  # validates the file (and its tune section)
+    spec = base.spec
+    if base.design is None:
+        raise spec.source.error("control.balance", "tune needs a balance design")
+    space = search_space(spec, data)
+    if not space:
+        raise spec.source.error(
+            "tune",
+            "nothing to tune: no tune section and no default parameters for this model's laws",
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    storage = f"sqlite:///{out / STORE}"
+    name = study_name(text)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    existing = {s.study_name for s in optuna.get_all_study_summaries(storage)}
+    if name in existing and not settings.resume:
+        raise SearchExists(out / STORE)
+    # seeded by the trials already stored, so that a resumed search does not draw the same
+    # candidates again, and a fresh one is the same every time
+    started = (
+        len(optuna.load_study(study_name=name, storage=storage).trials) if (name in existing) else 0
+    )
+    study = optuna.create_study(
+        study_name=name,
+        storage=storage,
+        direction="maximize",
+        sampler=optuna.samplers.TPESampler(seed=settings.seed + started),
+        load_if_exists=True,
+    )
+    _requeue_interrupted(study)
+    if not study.trials:  # the file's own numbers are the first candidate
+        study.enqueue_trial({p.key: rounded(p.value) for p in space})
+
+    def objective(ot: optuna.trial.Trial) -> float:
+        values = {p.key: rounded(ot.suggest_float(p.key, p.low, p.high, log=p.log)) for p in space}
+        t = evaluate(text, str(path), values, settings, executor)
+        ot.set_user_attr("values", t.values)
+        ot.set_user_attr("means", t.means)
+        ot.set_user_attr("criteria", t.criteria)
+        ot.set_user_attr("reason", t.reason)
+        return t.score
+
+    def callback(study: optuna.Study, frozen: optuna.trial.FrozenTrial) -> None:
+        if on_trial is not None and frozen.state == optuna.trial.TrialState.COMPLETE:
+            trials = finished(study)
+            on_trial(_trial(frozen), max(trials, key=lambda t: (t.score, -t.number)))
+
+    remaining = settings.trials - len(finished(study))
+    if remaining > 0:
+        study.optimize(objective, n_trials=remaining, callbacks=[callback])
+    return finished(study)
+
+
+def _requeue_interrupted(study: Any) -> None:
+    """Trials left RUNNING by a killed search are marked failed and their parameters queued
+    again, so that the next run repeats exactly them (one search per store at a time)."""
+    import optuna
+
+    for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+        study._storage.set_trial_state_values(t._trial_id, optuna.trial.TrialState.FAIL)
+        if t.params:
+            study.enqueue_trial(t.params, skip_if_exists=False)
+
+
+def finished(study: Any) -> list[Trial]:
+    """The study's finished trials, as :class:`Trial`, by trial number."""
+    import optuna
+
+    done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+    return [_trial(t) for t in sorted(done, key=lambda t: t.number)]
+
+
+def _trial(t: Any) -> Trial:
+    a = t.user_attrs
+    return Trial(
+        t.number,
+        float(t.value),
+        dict(a.get("values", {})),
+        dict(a.get("means", {})),
+        dict(a.get("criteria", {})),
+        a.get("reason"),
+    )
+
+
+def best_trial(trials: list[Trial]) -> Trial:
+    """The highest score; the earliest among equals."""
+    return max(trials, key=lambda t: (t.score, -t.number))

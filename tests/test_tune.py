@@ -1,0 +1,363 @@
+"""``modelgen tune``: the search space, candidates as edited text, the search and its store, the
+executors (in process, local processes, a Dask cluster) and what survives a kill.
+
+The model is a small torque-limited pendulum with an energy swing-up (written here), so that a
+trial (build, nominal swing-up, two sweeps of 2 steps) takes about two seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers_c import ROOT
+
+from modelgen.cli import main
+from modelgen.model.load import load_text
+from modelgen.model.yamlsrc import read_yaml
+from modelgen.pipeline import build, build_text
+from modelgen.sim.executors import DaskCluster, InProcess, LocalProcesses
+from modelgen.sim.robustness import sweep
+from modelgen.tune.edit import literal, replace_numbers
+from modelgen.tune.search import TuneSettings, evaluate, rounded
+from modelgen.tune.space import search_space
+
+PENDULUM = """\
+name: tune_pendulum
+description: A point-mass pendulum on a torque motor, theta = 0 hanging.
+coordinates: [theta]
+inputs: [tau]
+parameters:
+  m: 0.2        # kg
+  l: 0.3        # m
+  g: 9.81       # m/s^2
+gravity: [0, -g]
+bodies:
+  bob: {mass: m, com: [l*sin(theta), -l*cos(theta)]}
+forces:
+  theta: tau
+equilibria:
+  down: {theta: 0}
+  upright: {theta: pi}
+control:
+  sample_time: 0.005
+  limits: {tau: 0.3}
+  balance:
+    equilibrium: upright
+    method: dlqr
+    Q: [10, 1]   # angle, rate
+    R: 1
+  swingup:
+    law: expression
+    expression:
+      tau: kE*(m*g*l*(1 + kT) - (0.5*m*l**2*theta_dot**2 + m*g*l*(1 - cos(theta))))
+           *sign(theta_dot*cos(theta))
+    gains: {kE: 2.0, kT: 1.0}
+    kick: 0.1
+  switch:
+    balance_when: abs(wrap(theta - pi)) < 0.4
+"""
+STEPS = 2
+
+
+@pytest.fixture()
+def model(tmp_path: Path) -> Path:
+    path = tmp_path / "pendulum.yaml"
+    path.write_text(PENDULUM)
+    return path
+
+
+@pytest.fixture(scope="module")
+def pendulum(tmp_path_factory):
+    path = tmp_path_factory.mktemp("pendulum") / "pendulum.yaml"
+    path.write_text(PENDULUM)
+    return build(path)
+
+
+# -- candidates as edited text ---------------------------------------------------------------
+def test_replace_numbers_keeps_the_file_and_marks_changes() -> None:
+    new = replace_numbers(
+        PENDULUM, {"control.balance.Q.1": 2.5, "control.balance.R": 0.25}, mark=True
+    )
+    old_lines, new_lines = PENDULUM.split("\n"), new.split("\n")
+    changed = [(a, b) for a, b in zip(old_lines, new_lines, strict=True) if a != b]
+    assert changed == [
+        (
+            "    Q: [10, 1]   # angle, rate",
+            "    Q: [10, 2.5]   # angle, rate  # tuned: control.balance.Q.1 was 1",
+        ),
+        ("    R: 1", "    R: 0.25  # tuned: control.balance.R was 1"),
+    ]
+    spec = load_text(new)
+    assert spec.control.balance.Q[1][1] == 2.5 and spec.control.balance.R[0][0] == 0.25
+    with pytest.raises(KeyError):
+        replace_numbers(PENDULUM, {"control.balance.Q.7": 1.0})
+
+
+@pytest.mark.parametrize("value", [1e5, 2.178e4, 0.1 + 0.2, -3.0, 7e-12, 123456789.0])
+def test_literals_read_back_exactly(value: float) -> None:
+    data, _ = read_yaml(f"x: {literal(value)}\n", "<t>")
+    assert isinstance(data["x"], float | int) and data["x"] == value
+
+
+def test_rounded_to_four_digits() -> None:
+    assert rounded(3.14159265) == 3.142 and rounded(0.000123456) == 0.0001235
+    assert rounded(0.0) == 0.0
+
+
+# -- the search space -------------------------------------------------------------------------
+def test_default_space_per_law() -> None:
+    data, _ = read_yaml(PENDULUM, "<t>")
+    space = {p.key: p for p in search_space(load_text(PENDULUM), data)}
+    assert sorted(space) == [
+        "control.balance.Q.0",
+        "control.balance.Q.1",
+        "control.balance.R",
+        "control.swingup.gains.kE",
+        "control.swingup.gains.kT",
+    ]
+    q0 = space["control.balance.Q.0"]
+    assert (q0.low, q0.high, q0.log, q0.value) == (1.0, 100.0, True, 10.0)
+    ke = space["control.swingup.gains.kE"]
+    assert (ke.low, ke.high, ke.log) == (1.0, 3.0, False)
+
+
+def test_tune_section_replaces_the_defaults() -> None:
+    text = PENDULUM + "tune:\n  control.balance.R: {low: 0.1, high: 10, scale: log}\n"
+    data, _ = read_yaml(text, "<t>")
+    (p,) = search_space(load_text(text), data)
+    assert (p.key, p.low, p.high, p.log, p.value) == ("control.balance.R", 0.1, 10.0, True, 1.0)
+
+
+@pytest.mark.parametrize(
+    "section, key, words",
+    [
+        ("  control.balance.Q.5: {low: 1, high: 2}", "tune.control.balance.Q.5", "plain number"),
+        ("  control.balance.R: {low: 2, high: 1}", "tune.control.balance.R", "below"),
+        ("  control.balance.R: {low: 0, high: 1, scale: log}", "tune.control.balance.R.low", "log"),
+        (
+            "  control.balance.R: {low: 1, high: 2, scale: cubic}",
+            "tune.control.balance.R.scale",
+            "linear or log",
+        ),
+        ("  control.balance.R: {low: 1}", "tune.control.balance.R", "expected"),
+        ("  name: {low: 1, high: 2}", "tune.name", "plain number"),
+    ],
+)
+def test_bad_tune_section_is_one_line(tmp_path, capsys, section, key, words) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(PENDULUM + "tune:\n" + section + "\n")
+    assert main(["tune", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().split("\n")
+    assert len(err) == 1 and f": {key}: " in err[0] and words in err[0], err
+    assert not (tmp_path / "out").exists()
+
+
+# -- executors give the same sweep -----------------------------------------------------------
+def _same(a, b) -> None:
+    assert np.array_equal(a.ok, b.ok) and np.array_equal(a.diverged, b.diverged)
+    assert np.array_equal(a.settle, b.settle, equal_nan=True)
+    assert a.reasons == b.reasons
+
+
+def test_local_processes_equal_in_process(pendulum) -> None:
+    one = sweep(pendulum, STEPS, seed=1000, executor=InProcess(), progress=False)
+    two = sweep(pendulum, STEPS, seed=1000, executor=LocalProcesses(2), progress=False)
+    _same(one, two)
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    distributed = pytest.importorskip("distributed")
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as lc,
+        distributed.Client(lc) as client,
+    ):
+        yield client
+
+
+def test_dask_cluster_equals_in_process(pendulum, cluster) -> None:
+    one = sweep(pendulum, STEPS, seed=1000, executor=InProcess(), progress=False, estimator=True)
+    dask = sweep(
+        pendulum, STEPS, seed=1000, executor=DaskCluster(cluster), progress=False, estimator=True
+    )
+    _same(one, dask)
+
+
+class _KillAWorker(DaskCluster):
+    """Kills one worker process (SIGKILL) as soon as the first result arrives."""
+
+    killed: list[int]
+
+    def map(self, job, built, tasks, record):
+        self.killed = []
+
+        def kill_then_record(r):
+            if not self.killed:
+                pids = self.client.run(os.getpid)
+                victim = sorted(pids.values())[0]
+                os.kill(victim, signal.SIGKILL)
+                self.killed.append(victim)
+            record(r)
+
+        super().map(job, built, tasks, kill_then_record)
+
+
+def test_a_worker_that_dies_mid_sweep_changes_nothing(pendulum, cluster) -> None:
+    one = sweep(pendulum, 3, seed=1000, executor=InProcess(), progress=False)
+    ex = _KillAWorker(cluster)
+    dask = sweep(pendulum, 3, seed=1000, executor=ex, progress=False)
+    assert ex.killed, "no worker was killed"
+    _same(one, dask)
+
+
+# -- the search and its store -------------------------------------------------------------------
+def test_search_writes_the_best_model_and_its_score_reproduces(model, tmp_path, capsys) -> None:
+    out = tmp_path / "out"
+    assert (
+        main(
+            [
+                "tune",
+                str(model),
+                "--trials",
+                "3",
+                "--steps",
+                str(STEPS),
+                "--jobs",
+                "1",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    stdout = capsys.readouterr().out
+    assert "wrote" in stdout and "tune_pendulum_tuned.yaml" in stdout
+    summary = json.loads((out / "tune.json").read_text())
+    trials = summary["trials"]
+    assert [t["number"] for t in trials] == [0, 1, 2]
+    first = trials[0]["values"]  # the file's own numbers are tried first
+    assert first == {
+        "control.balance.Q.0": 10.0,
+        "control.balance.Q.1": 1.0,
+        "control.balance.R": 1.0,
+        "control.swingup.gains.kE": 2.0,
+        "control.swingup.gains.kT": 1.0,
+    }
+    best = max(trials, key=lambda t: (t["score"], -t["number"]))
+    assert summary["best"] == best["number"]
+    tuned = (out / "tune_pendulum_tuned.yaml").read_text()
+    assert "# angle, rate" in tuned  # the user's comments stay
+    spec = load_text(tuned)
+    assert spec.control.swingup.gains["kE"] == best["values"]["control.swingup.gains.kE"]
+    again = evaluate(
+        PENDULUM, "pendulum.yaml", best["values"], TuneSettings(steps=STEPS), InProcess()
+    )
+    assert again.score == best["score"] and again.means == best["means"]
+    assert (out / "tune.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "**best**" in (out / "tune.md").read_text()
+    # a second search into the same store is refused without --resume
+    assert main(["tune", str(model), "--trials", "3", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().split("\n")
+    assert len(err) == 1 and "--resume" in err[0], err
+
+
+def _complete(out: Path) -> list[tuple[int, dict, float]]:
+    import optuna
+
+    storage = f"sqlite:///{out / 'tune.db'}"
+    summaries = optuna.get_all_study_summaries(storage)
+    if not summaries:  # the store is there, the study not yet
+        return []
+    (summary,) = summaries
+    study = optuna.load_study(study_name=summary.study_name, storage=storage)
+    done = study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
+    return sorted((t.number, t.params, t.value) for t in done)
+
+
+def _count(out: Path, state: str) -> int:
+    """Trials in ``state`` in the store, read without touching its schema (the search may be
+    creating it right now)."""
+    import sqlite3
+
+    try:
+        with sqlite3.connect(f"file:{out / 'tune.db'}?mode=ro", uri=True) as db:
+            return db.execute("SELECT count(*) FROM trials WHERE state = ?", (state,)).fetchone()[0]
+    except sqlite3.Error:
+        return 0
+
+
+def test_kill_9_then_resume_loses_and_repeats_no_finished_trial(model, tmp_path) -> None:
+    out = tmp_path / "out"
+    cmd = [
+        sys.executable,
+        "-m",
+        "modelgen",
+        "tune",
+        str(model),
+        "--trials",
+        "5",
+        "--steps",
+        str(STEPS),
+        "--jobs",
+        "1",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(
+        cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            pytest.fail(f"the search ended before it was killed: {proc.stderr.read()}")
+        if _count(out, "COMPLETE") >= 2 and _count(out, "RUNNING") == 1:  # killed mid-trial
+            break
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = _complete(out)
+    assert 2 <= len(before) < 5
+    resumed = subprocess.run(
+        [*cmd, "--resume"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    after = _complete(out)
+    assert len(after) == 5
+    assert after[: len(before)] == before  # every finished trial kept, unchanged
+    params = [json.dumps(p, sort_keys=True) for _, p, _ in after]
+    assert len(set(params)) == len(params), "a finished trial was run again"
+    import optuna
+
+    storage = f"sqlite:///{out / 'tune.db'}"
+    (summary,) = optuna.get_all_study_summaries(storage)
+    trials = optuna.load_study(study_name=summary.study_name, storage=storage).trials
+    (interrupted,) = [t for t in trials if t.state == optuna.trial.TrialState.FAIL]
+    assert json.dumps(interrupted.params, sort_keys=True) in params, "not run again"
+
+
+def test_scheduler_address_is_checked(model, tmp_path, capsys) -> None:
+    assert (
+        main(["tune", str(model), "--scheduler", "localhost:1", "--out", str(tmp_path / "o")]) == 2
+    )
+    assert "tcp://" in capsys.readouterr().err
+
+
+def test_a_candidate_the_design_refuses_scores_zero(tmp_path) -> None:
+    t = evaluate(
+        PENDULUM, "p.yaml", {"control.balance.R": -1.0}, TuneSettings(steps=STEPS), InProcess()
+    )
+    assert t.score == 0.0 and t.reason and "control.balance.R" in t.reason
+    assert build_text(PENDULUM).design is not None

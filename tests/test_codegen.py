@@ -451,3 +451,71 @@ def test_pendubot_switcher_calls_the_cost_helper() -> None:
     assert "cost = pendubot_cost(dx_eq);" in body
     assert "flag = (cost < 744300.0 ? 1.0 : 0.0);" in body
     assert "flag = (cost < 1238000.0 ? 1.0 : 0.0);" in body
+
+
+#: literals too common to be one constant's (a kT of 1 multiplies where 1.0 also appears)
+_COMMON_LITERALS = {0.0, 1.0, -1.0, 2.0, 0.5}
+
+
+def _literal_count(text: str, lit: str) -> int:
+    return len(re.findall(rf"(?<![\w.]){re.escape(lit)}(?![\w.])", text))
+
+
+@pytest.mark.parametrize("scalar", SCALARS)
+def test_law_constants_are_named_static_consts(scalar: str) -> None:
+    """The laws' named constants (swing-up gains, the PFL's kp, kd and target, the kick) are
+    ``static const <p>_<name>`` at file scope, read by name in the laws: their literal is
+    declared once and not folded into the laws' code (the functions; a saturation limit of
+    the same value is another table's)."""
+    from modelgen.codegen.printing import c_literal
+
+    f = "f" if scalar == "float" else ""
+    want = {
+        "pendubot": {"target": None, "kp": "75.0", "kd": "14.5"},
+        "cartpole": {"kE": "5.0", "kT": "1.0", "kB": "700000.0", "kx": "15.5", "kv": "0.6"},
+        "furuta": {"kE": "11.0", "kT": "1.2", "kp": "0.08", "kd": "0.005", "th": "0.5"},
+    }
+    for p, consts in want.items():
+        text = generated(ROOT / "models" / f"{p}.yaml", scalar)[f"{p}_controller.c"]
+        for name, lit in consts.items():
+            decl = re.search(
+                rf"^static const {p}_real {p}_{name} = (\S+); /\* from control\.swingup\.",
+                text,
+                re.M,
+            )
+            assert decl, f"{p}: no static const {p}_{name}"
+            if lit is not None:
+                assert decl.group(1) == lit + f
+            assert len(re.findall(rf"\b{p}_{name}\b", text)) >= 2, f"{p}_{name} is not read"
+        code = text.split(f"static int {p}_state_ok(", 1)[1]  # the functions
+        laws = built(ROOT / "models" / f"{p}.yaml").laws
+        assert [c.name.rsplit(".", 1)[-1] for c, _ in laws.constants][: len(consts)] == list(consts)
+        for _, v in laws.constants:
+            if v not in _COMMON_LITERALS:
+                lit = c_literal(v, scalar)
+                assert _literal_count(code, lit) == 0, f"{p}: {lit} folded into the laws"
+                decls = re.findall(
+                    rf"^static const {p}_real {p}_\w+ = {re.escape(lit)};", text, re.M
+                )
+                assert len(decls) == 1, f"{p}: {lit} declared {len(decls)} times"
+    pendubot = generated(ROOT / "models" / "pendubot.yaml", scalar)["pendubot_controller.c"]
+    assert "109.559" not in pendubot, "kp * target folded into one literal"
+    furuta = generated(ROOT / "models" / "furuta.yaml", scalar)["furuta_controller.c"]
+    assert f"< furuta_th ? 1.0{f} : 0.0{f}" in furuta, "the switch reads the named threshold"
+
+
+def test_law_constant_names_avoid_the_generated_identifiers() -> None:
+    """A gain named like a generated identifier (``K``, ``cost``) gets ``<p>_law_<name>``."""
+    import sympy as sp
+
+    from modelgen.codegen.lower import constant_names
+    from modelgen.control.laws import constant_symbol
+
+    class Laws:
+        constants = tuple(
+            (constant_symbol(f"control.swingup.gains.{n}"), 1.0) for n in ("K", "kE", "x_eq")
+        )
+
+    names = constant_names("cp", Laws)  # type: ignore[arg-type]
+    assert list(names.values()) == ["cp_law_K", "cp_kE", "cp_law_x_eq"]
+    assert all(isinstance(s, sp.Symbol) for s in names)

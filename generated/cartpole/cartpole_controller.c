@@ -18,6 +18,14 @@
 #include "cartpole.h"
 #include "cartpole_internal.h"
 
+/* the control laws' named constants, as in the model file */
+static const cartpole_real cartpole_kE = 5.0; /* from control.swingup.gains.kE */
+static const cartpole_real cartpole_kT = 1.0; /* from control.swingup.gains.kT */
+static const cartpole_real cartpole_kB = 700000.0; /* from control.swingup.gains.kB */
+static const cartpole_real cartpole_kx = 15.5; /* from control.swingup.gains.kx */
+static const cartpole_real cartpole_kv = 0.6; /* from control.swingup.gains.kv */
+static const cartpole_real cartpole_kick = 1.0; /* from control.swingup.kick */
+
 /* balance gain, NU x NX row-major: u = u_eq - K (x - x_eq) */
 const cartpole_real cartpole_K[CARTPOLE_NU * CARTPOLE_NX] = {
     -5.514256370402206, -9.521089246636581, -45.23438041126803, -8.673295295584705
@@ -142,10 +150,11 @@ static int cartpole_balance(const cartpole_real x[], cartpole_real u[])
 static int cartpole_swingup(const cartpole_real x[], cartpole_real u[])
 {
     const cartpole_real w0 = cos(x[2]);
-    const cartpole_real w1 = 15.5*x[0] + 0.6*x[1] + 5.0*(-0.3820014*w0 - 0.00696255*x[3]*x[3]
-                             + 0.3820014)*cartpole_sign(x[3]*w0)
-                             + 700000.0*pow(fmin(1.0, fmax(-1.0, x[0])), 11.0);
-    u[0] = (w1 == 0.0 ? 1.0 : -w1);
+    const cartpole_real w1 = cartpole_kB*pow(fmin(1.0, fmax(-1.0, x[0])), 11.0)
+                             + cartpole_kE*(-0.3820014*w0 + 0.3820014*cartpole_kT
+                             - 0.00696255*x[3]*x[3])*cartpole_sign(x[3]*w0) + cartpole_kv*x[1]
+                             + cartpole_kx*x[0];
+    u[0] = (w1 == 0.0 ? cartpole_kick : -w1);
 
     return 1;
 }

@@ -18,6 +18,14 @@
 #include "furuta.h"
 #include "furuta_internal.h"
 
+/* the control laws' named constants, as in the model file */
+static const furuta_real furuta_kE = 11.0; /* from control.swingup.gains.kE */
+static const furuta_real furuta_kT = 1.2; /* from control.swingup.gains.kT */
+static const furuta_real furuta_kp = 0.08; /* from control.swingup.gains.kp */
+static const furuta_real furuta_kd = 0.005; /* from control.swingup.gains.kd */
+static const furuta_real furuta_th = 0.5; /* from control.swingup.gains.th */
+static const furuta_real furuta_kick = 1.0; /* from control.swingup.kick */
+
 /* balance gain, NU x NX row-major: u = u_eq - K (x - x_eq) */
 const furuta_real furuta_K[FURUTA_NU * FURUTA_NX] = {
     -2.0330946193383697, 34.838797089427096, -1.5083978453228133, 4.35759180123901, 0.05342824907880448
@@ -81,7 +89,7 @@ static void furuta_state_error(const furuta_real x[], const furuta_real xref[], 
 static int furuta_select_mode(const furuta_real x[])
 {
     int flag;
-    flag = (fabs(furuta_wrap(x[1] - 3.141592653589793)) < 0.5 ? 1.0 : 0.0);
+    flag = (fabs(furuta_wrap(x[1] - 3.141592653589793)) < furuta_th ? 1.0 : 0.0);
     if (flag) {
         return FURUTA_MODE_BALANCE;
     }
@@ -114,10 +122,11 @@ static int furuta_balance(const furuta_real x[], furuta_real u[])
 static int furuta_swingup(const furuta_real x[], furuta_real u[])
 {
     const furuta_real w0 = cos(x[1]);
-    const furuta_real w1 = 3.4905660377358494*x[0] + 0.1757603773584906*x[2]
-                           + 479.9528301886793*(0.02545695*w0 - 0.00021628375*x[3]*x[3]
-                           + 0.035639729999999994)*furuta_sign(x[3]*w0);
-    u[0] = (w1 == 0.0 ? 1.0 : -w1);
+    const furuta_real w1 = 43.632075471698116*furuta_kE*(0.02545695*w0 + 0.0509139*furuta_kT
+                           - 0.00021628375*x[3]*x[3] - 0.02545695)*furuta_sign(x[3]*w0)
+                           + 43.632075471698116*furuta_kd*x[2] + 43.632075471698116*furuta_kp*x[0]
+                           - 0.0424*x[2];
+    u[0] = (w1 == 0.0 ? furuta_kick : -w1);
 
     return 1;
 }

@@ -18,6 +18,11 @@
 #include "pendubot.h"
 #include "pendubot_internal.h"
 
+/* the control laws' named constants, as in the model file */
+static const pendubot_real pendubot_target = 1.4607963267948967; /* from control.swingup.target */
+static const pendubot_real pendubot_kp = 75.0; /* from control.swingup.kp */
+static const pendubot_real pendubot_kd = 14.5; /* from control.swingup.kd */
+
 /* balance gain, NU x NX row-major: u = u_eq - K (x - x_eq) */
 const pendubot_real pendubot_K[PENDUBOT_NU * PENDUBOT_NX] = {
     -1.0719730900186948, -1.0769859809825444, -0.18448818911869594, -0.11030784664651637
@@ -165,8 +170,9 @@ static int pendubot_swingup(const pendubot_real x[], pendubot_real u[])
     const pendubot_real w4 = 0.000489216*w1;
     const pendubot_real w5 = 1.6326792150580696*w3 + 1.0;
     u[0] = 0.028537600000000007*w0*w3 + 0.12141171*w0 - 0.000978432*x[2]*x[3]*w1 - w2 - x[3]*x[3]*w4
-           - (0.028537600000000007*w0*w3 - w2 + x[2]*x[2]*w4)*w5 + (0.000978432*w3 - (0.000489216*w3
-           + 0.00029964)*w5 + 0.002196192995)*(-75.0*x[0] - 14.5*x[2] + 109.55972450961724);
+           - (0.028537600000000007*w0*w3 - w2 + x[2]*x[2]*w4)*w5 + (-pendubot_kd*x[2]
+           + pendubot_kp*(pendubot_target - x[0]))*(0.000978432*w3 - (0.000489216*w3
+           + 0.00029964)*w5 + 0.002196192995);
 
     return 1;
 }

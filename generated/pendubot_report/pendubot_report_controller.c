@@ -18,6 +18,11 @@
 #include "pendubot_report.h"
 #include "pendubot_report_internal.h"
 
+/* the control laws' named constants, as in the model file */
+static const pendubot_report_real pendubot_report_target = 1.5707963267948966; /* from control.swingup.target */
+static const pendubot_report_real pendubot_report_kp = 90.0; /* from control.swingup.kp */
+static const pendubot_report_real pendubot_report_kd = 12.0; /* from control.swingup.kd */
+
 /* balance gain, NU x NX row-major: u = u_eq - K (x - x_eq) */
 const pendubot_report_real pendubot_report_K[PENDUBOT_REPORT_NU * PENDUBOT_REPORT_NX] = {
     -30.416918496186554, -26.454042328231175, -5.202549585483666, -2.7478001306605315
@@ -130,14 +135,14 @@ static int pendubot_report_swingup(const pendubot_report_real x[], pendubot_repo
         }
     }
     const pendubot_report_real w0 = cos(x[0]);
-    const pendubot_report_real w1 = sin(x[1]);
-    const pendubot_report_real w2 = 0.028537600000000003*w1*sin(x[0]);
-    const pendubot_report_real w3 = cos(x[1]);
-    const pendubot_report_real w4 = 0.000489216*w1;
-    const pendubot_report_real w5 = 1.6326792150580696*w3 + 1.0;
-    u[0] = 0.028537600000000003*w0*w3 + 0.12141171*w0 - w2 - (2.0*x[2]*x[3] + x[3]*x[3])*w4
-           - (0.028537600000000003*w0*w3 - w2 + x[2]*x[2]*w4)*w5 + (0.000978432*w3 - (0.000489216*w3
-           + 0.00029964)*w5 + 0.0030115529949999997)*(-90.0*x[0] - 12.0*x[2] + 141.3716694115407);
+    const pendubot_report_real w1 = cos(x[1]);
+    const pendubot_report_real w2 = 1.6326792150580696*w1 + 1.0;
+    const pendubot_report_real w3 = sin(x[1]);
+    const pendubot_report_real w4 = 0.000489216*w3;
+    const pendubot_report_real w5 = 0.028537600000000003*w0*w1 - 0.028537600000000003*w3*sin(x[0]);
+    u[0] = 0.12141171*w0 - (x[2]*x[2]*w4 + w5)*w2 - (2.0*x[2]*x[3] + x[3]*x[3])*w4 + w5
+           + (-pendubot_report_kd*x[2] + pendubot_report_kp*(pendubot_report_target
+           - x[0]))*(0.000978432*w1 - (0.000489216*w1 + 0.00029964)*w2 + 0.0030115529949999997);
 
     return 1;
 }

@@ -15,6 +15,7 @@ import sympy as sp
 from ..control.laws import (
     TIME_SYMBOL,
     ControlLaws,
+    constant_name,
     periodic_coordinates,
     state_bounds,
     state_error,
@@ -112,6 +113,15 @@ class Needs:
 
 
 @dataclass(frozen=True)
+class LawConstant:
+    """``static const <real> <name> = <value>; /* from <source> */``: a named constant of a law."""
+
+    name: str  # C name, <p>_<short name>
+    value: str  # literal, repr-exact
+    source: str  # its key in the model file, e.g. control.swingup.gains.kE
+
+
+@dataclass(frozen=True)
 class ControllerView:
     c: Common
     K: tuple[str, ...]  # row-major literals
@@ -135,6 +145,33 @@ class ControllerView:
     integrated: tuple[int, ...] = ()
     dt: str = ""
     u_reference: CBlock | None = None  # uref[i] = u_ref_i(t), feedforward replacing u_eq
+    constants: tuple[LawConstant, ...] = ()  # the laws' named constants, model-file order
+
+
+#: what the generated C files (the controller and the headers it includes, the estimator, the
+#: closed loop) name ``<p>_<suffix>`` at file scope, and the printer's helpers: a law constant
+#: of one of these names gets ``<p>_law_<name>`` instead
+CONTROLLER_NAMES = frozenset(
+    "K Ki S all_finite balance bias cl_config cl_finite cl_gauss cl_result cl_rng cl_seed "
+    "cl_uniform closed_loop command_push controller controller_init controller_step cost "
+    "covariance_init dynamics energy est_iq est_iv est_ivw est_iw est_p0 est_r est_r_max "
+    "estimator estimator_init estimator_predict estimator_step input_matrix integrated "
+    "internal jacobian ldl_factor ldl_solve mass_matrix noise_adapt noise_init outputs "
+    "plant_dynamics plant_rk4_step predict rk4_step saturate select_mode state_error state_ok "
+    "swingup transition u_eq u_max u_min update wrap x_bound x_eq real sign step".split()
+)
+
+
+def constant_names(p: str, laws: ControlLaws) -> dict[sp.Symbol, str]:
+    """C name of each named constant of the laws: ``<p>_<name>`` (``pendubot_kp``), with
+    ``law_`` inserted before a name the controller already uses."""
+    out: dict[sp.Symbol, str] = {}
+    for sym, _ in laws.constants:
+        short = constant_name(sym)
+        while short in CONTROLLER_NAMES or f"{p}_{short}" in out.values():
+            short = "law_" + short
+        out[sym] = f"{p}_{short}"
+    return out
 
 
 def comment_safe(text: str) -> str:
@@ -171,7 +208,7 @@ def common_view(b: Built, scalar: str) -> Common:
 
 
 def _state_names(dm: DerivedModel) -> dict[sp.Symbol, str]:
-    names = {s: f"x[{i}]" for i, s in enumerate(dm.states)}
+    names = {s: f"x[{dm.state_index(s)}]" for s in dm.states}
     names.update({s: f"u[{i}]" for i, s in enumerate(dm.u)})
     return names
 
@@ -255,12 +292,11 @@ def lower_model(b: Built, scalar: str) -> ModelView:
         jnames,
         temp_name="s",
     )
-    idx = {s: i for i, s in enumerate(dm.states)}
     return ModelView(
         c=c,
-        q_index=tuple(idx[s] for s in dm.q),
-        qd_index=tuple(idx[s] for s in dm.qd),
-        z_index=tuple(idx[s] for s in dm.z),
+        q_index=tuple(dm.state_index(s) for s in dm.q),
+        qd_index=tuple(dm.state_index(s) for s in dm.qd),
+        z_index=tuple(dm.state_index(s) for s in dm.z),
         forward=forward,
         mass_matrix=_block(c, _flat("M", M), names),
         bias=_block(c, _flat("h", h), names),
@@ -278,6 +314,8 @@ def lower_controller(b: Built, scalar: str) -> ControllerView:
     names = _state_names(dm)
     names[TIME_SYMBOL] = "t"
     names[COST_SYMBOL] = "cost"
+    cnames = constant_names(c.p, laws)
+    names.update(cnames)  # the laws' named constants print as their static consts
     lit = lambda v: c_literal(float(v), scalar)  # noqa: E731
     cost = cost_expression(dm, laws)
     # dx' S dx, where it appears whole, becomes the variable `cost` (= <p>_cost(dx) in C)
@@ -347,6 +385,9 @@ def lower_controller(b: Built, scalar: str) -> ControllerView:
         integrated=laws.integrated,
         dt="" if laws.dt is None else lit(laws.dt),
         u_reference=vector("uref", laws.u_reference),
+        constants=tuple(
+            LawConstant(cnames[sym], lit(v), comment_safe(sym.name)) for sym, v in laws.constants
+        ),
     )
 
 
@@ -417,9 +458,8 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
     nx, ny = dm.nx, len(dm.outputs)
     lit = lambda v: c_literal(float(v), scalar)  # noqa: E731
     states = [str(s) for s in dm.states]
-    idx = {s: i for i, s in enumerate(dm.states)}
-    q_index = tuple(idx[s] for s in dm.q)
-    qd_index = tuple(idx[s] for s in dm.qd)
+    q_index = tuple(dm.state_index(s) for s in dm.q)
+    qd_index = tuple(dm.state_index(s) for s in dm.qd)
     w_index = tuple(i for i in range(nx) if i not in q_index)
     P, p_names = _symmetric(nx, "e->P")
     Phi, phi_names = _dense(nx, nx, "Phi")

@@ -2,8 +2,11 @@
 
 One source for both evaluators: the C printer (generated controller) and
 :mod:`modelgen.control.reference` (the Python reference), so the two cannot drift apart.
-Expressions are over the state symbols and ``t`` only: parameters, gains, the energy names
-(E, E_target, T, V) and the LQR cost-to-go (``cost`` = dx' S dx) are substituted here.
+Expressions are over the state symbols, ``t`` and the law's named constants
+(:attr:`ControlLaws.constants`: the swing-up gains, the PFL's kp, kd and target, the kick),
+which stay symbols so that the generated C declares them by name; the model parameters, the
+energy names (E, E_target, T, V) and the LQR cost-to-go (``cost`` = dx' S dx) are substituted
+here. Evaluate with :meth:`ControlLaws.numeric` for the constants' values.
 """
 
 from __future__ import annotations
@@ -68,6 +71,11 @@ class ControlLaws:
         Raw swing-up input per input, before saturation.
     u_min, u_max : ndarray
         Saturation limits (infinite where the model gives none).
+    constants : tuple of (Symbol, float)
+        The law's named constants, in the model file's order: each symbol is named by its key
+        in the model file (``control.swingup.gains.kE``, ``control.swingup.kp``; a dotted name
+        no model identifier can take) and appears in the expressions above in place of its
+        value. Only the constants some expression reads are listed.
     """
 
     x_eq: np.ndarray
@@ -91,6 +99,23 @@ class ControlLaws:
     integrated: tuple[int, ...] = ()
     dt: float | None = None
     u_reference: tuple[sp.Expr, ...] | None = None
+    constants: tuple[tuple[sp.Symbol, float], ...] = ()
+
+    def numeric(self, expr):
+        """``expr`` (an expression, or None) with the named constants replaced by their values."""
+        if expr is None or not self.constants:
+            return expr
+        return sp.sympify(expr).xreplace({s: sp.Float(v) for s, v in self.constants})
+
+
+def constant_symbol(key: str) -> sp.Symbol:
+    """The symbol of the law constant at ``key`` in the model file (``control.swingup.kp``)."""
+    return symbol(key)
+
+
+def constant_name(c: sp.Symbol) -> str:
+    """The short name of a law constant (``kp`` of ``control.swingup.kp``)."""
+    return c.name.rsplit(".", 1)[-1]
 
 
 def periodic_coordinates(dm: DerivedModel) -> set[sp.Symbol]:
@@ -119,7 +144,9 @@ def control_laws(spec: ModelSpec, dm: DerivedModel, de: Design) -> ControlLaws:
     periodic = tuple(s in per for s in dm.states)
     x_eq = np.asarray(de.x_eq, dtype=float)
     K = np.asarray(de.balance.K, dtype=float)
+    constants = _constants(spec, dm)
     subs = _substitutions(spec, dm, de, x_eq, periodic)
+    subs.update({_key_symbol(c): c for c, _ in constants if _key_symbol(c) is not None})
     ctl = spec.control
     bal = ctl.balance
     reference = u_reference = None
@@ -143,7 +170,7 @@ def control_laws(spec: ModelSpec, dm: DerivedModel, de: Design) -> ControlLaws:
     ]
     lo = np.array([ctl.limits.get(n, (-np.inf, np.inf))[0] for n in spec.inputs], dtype=float)
     hi = np.array([ctl.limits.get(n, (-np.inf, np.inf))[1] for n in spec.inputs], dtype=float)
-    swingup, positive = _swingup(spec, dm, subs)
+    swingup, positive = _swingup(spec, dm, subs, dict(constants))
     blocks = {
         "balance_when": (conds[0],),
         "coast_when": (conds[1],),
@@ -151,11 +178,20 @@ def control_laws(spec: ModelSpec, dm: DerivedModel, de: Design) -> ControlLaws:
         "swingup": swingup,
     }
     _check_cost_defined(spec, blocks)
+    used = set().union(
+        *(sp.sympify(e).free_symbols for v in blocks.values() for e in v or () if e is not None)
+    )
+    constants = tuple((c, v) for c, v in constants if c in used)
     at_eq = dict(zip(dm.states, (sp.Float(v) for v in x_eq), strict=True))
     at_eq[TIME_SYMBOL] = sp.Integer(0)
+    at_eq.update({c: sp.Float(v) for c, v in constants})
+    known = frozenset(c for c, _ in constants)
     guards = {
         k: find_guards(
-            [e for e in (v or ()) if e is not None], at_eq, positive if k == "swingup" else ()
+            [e for e in (v or ()) if e is not None],
+            at_eq,
+            positive if k == "swingup" else (),
+            constants=known,
         )
         for k, v in blocks.items()
     }
@@ -179,6 +215,7 @@ def control_laws(spec: ModelSpec, dm: DerivedModel, de: Design) -> ControlLaws:
         Ki=g.Ki,
         integrated=g.integrated,
         dt=ctl.sample_time if g.Ki is not None else None,
+        constants=constants,
     )
 
 
@@ -196,8 +233,11 @@ def state_bounds(dm: DerivedModel, per: set) -> np.ndarray:
     return np.array([STATE_BOUNDS[kind.get(s, "extra")] for s in dm.states], dtype=float)
 
 
-def denominators(e: sp.Basic) -> list[sp.Expr]:
-    """The non-constant denominators of ``e``, inner ones before the ones containing them."""
+def denominators(e: sp.Basic, constants: frozenset = frozenset()) -> list[sp.Expr]:
+    """The non-constant denominators of ``e``, inner ones before the ones containing them.
+
+    A denominator over numbers and ``constants`` (the law's named constants) alone is constant.
+    """
     out: list[sp.Expr] = []
 
     def visit(a: sp.Basic) -> None:
@@ -207,7 +247,7 @@ def denominators(e: sp.Basic) -> list[sp.Expr]:
             isinstance(a, sp.Pow)
             and a.exp.is_number
             and a.exp.is_negative
-            and a.base.free_symbols
+            and a.base.free_symbols - constants
             and a.base not in out
         ):
             out.append(a.base)
@@ -216,18 +256,19 @@ def denominators(e: sp.Basic) -> list[sp.Expr]:
     return out
 
 
-def find_guards(exprs, at_eq: dict, positive=()) -> tuple[Guard, ...]:
+def find_guards(exprs, at_eq: dict, positive=(), constants=frozenset()) -> tuple[Guard, ...]:
     """Guards for every denominator of ``exprs`` (found in the expressions) and for each
-    expression of ``positive``; eps from their values at the balance equilibrium."""
+    expression of ``positive``; eps from their values at the balance equilibrium (``at_eq``
+    gives the states, ``t`` and the named ``constants`` their values)."""
     found: list[tuple[sp.Expr, bool]] = []
     for e in list(positive) + list(exprs):
-        for d in denominators(e):
+        for d in denominators(e, constants):
             if all(d != f for f, _ in found):
                 found.append((d, False))
     found += [(p, True) for p in positive]
     out: list[Guard] = []
     for d, pos in found:
-        inner = [g for g in out if any(g.expr == b for b in denominators(d))]
+        inner = [g for g in out if any(g.expr == b for b in denominators(d, constants))]
         level = 1 + max((g.level for g in inner), default=-1)
         try:
             nominal = abs(complex(d.xreplace(at_eq).evalf()))
@@ -249,12 +290,39 @@ def _substitutions(spec, dm, de, x_eq, periodic) -> dict:
         law_symbol("T"): num(dm.kinetic),
         law_symbol("V"): num(dm.potential),
     }
-    if spec.control.swingup is not None:
-        subs.update({symbol(g): sp.Float(v) for g, v in spec.control.swingup.gains.items()})
     if de.balance.S is not None:
         dx = sp.Matrix(state_error(dm, [sp.Float(v) for v in x_eq], periodic))
         subs[law_symbol("cost")] = (dx.T * sp.Matrix(de.balance.S.tolist()) * dx)[0]
     return subs
+
+
+def _constants(spec: ModelSpec, dm: DerivedModel) -> list[tuple[sp.Symbol, float]]:
+    """The swing-up law's named constants, in the model file's order (see
+    :attr:`ControlLaws.constants`): an expression law's gains then its kick, the collocated
+    PFL's target (when it is a number: it may name the state), kp and kd."""
+    law = spec.control.swingup
+    key = "control.swingup"
+    out: list[tuple[sp.Symbol, float]] = []
+    if law is None:
+        return out
+    if law.law == "collocated_pfl_pd":
+        target = dm.numeric(sp.sympify(law.target))
+        if not target.free_symbols:
+            out.append((constant_symbol(f"{key}.target"), float(target)))
+        out += [(constant_symbol(f"{key}.kp"), float(law.kp))]
+        out += [(constant_symbol(f"{key}.kd"), float(law.kd))]
+        return out
+    out += [(constant_symbol(f"{key}.gains.{g}"), float(v)) for g, v in law.gains.items()]
+    if law.options.get("kick") is not None:
+        out.append((constant_symbol(f"{key}.kick"), float(law.options["kick"])))
+    return out
+
+
+def _key_symbol(c: sp.Symbol) -> sp.Symbol | None:
+    """The model-language symbol a gain constant stands for (``kE`` of
+    ``control.swingup.gains.kE``), or None for the other constants."""
+    prefix = "control.swingup.gains."
+    return symbol(c.name[len(prefix) :]) if c.name.startswith(prefix) else None
 
 
 def _check_cost_defined(spec: ModelSpec, blocks: dict) -> None:
@@ -273,8 +341,9 @@ def _check_cost_defined(spec: ModelSpec, blocks: dict) -> None:
             )
 
 
-def _swingup(spec: ModelSpec, dm: DerivedModel, subs):
-    """(raw swing-up input per input or None, the quantities the law needs positive)."""
+def _swingup(spec: ModelSpec, dm: DerivedModel, subs, constants: dict):
+    """(raw swing-up input per input or None, the quantities the law needs positive);
+    ``constants`` maps the law's named constants (:func:`_constants`) to their values."""
     law = spec.control.swingup
     if law is None:
         return None, ()
@@ -283,20 +352,24 @@ def _swingup(spec: ModelSpec, dm: DerivedModel, subs):
             dm.numeric(law.expression[n]).xreplace(subs) if n in law.expression else sp.Integer(0)
             for n in spec.inputs
         ]
-        kick = law.options.get("kick")
-        if kick is not None:
+        if law.options.get("kick") is not None:
             # a pendulum at rest exactly at the bottom gives an energy law nothing to work
             # with (sign(0) = 0): push with `kick` whenever the law's output is exactly zero
-            raw = [sp.Piecewise((sp.Float(kick), sp.Eq(e, 0)), (e, True)) for e in raw]
+            kick = constant_symbol("control.swingup.kick")
+            raw = [sp.Piecewise((kick, sp.Eq(e, 0)), (e, True)) for e in raw]
         return tuple(raw), ()
     if law.law == "collocated_pfl_pd":
-        u, beta = collocated_pfl(spec, dm, law.coordinate, law.target, law.kp, law.kd)
+        names = {constant_name(c): c for c in constants}
+        target = names.get("target", law.target)
+        u, beta = collocated_pfl(spec, dm, law.coordinate, target, names["kp"], names["kd"])
         return (u,), (beta,)
     raise spec.source.error("control.swingup.law", f"no generator for law {law.law!r}")
 
 
 def collocated_pfl(spec, dm, coordinate, target, kp, kd) -> tuple[sp.Expr, sp.Expr]:
     """u making q_a'' = v, v = kp (target - q_a) - kd q_a' (Spong's collocated PFL).
+
+    ``target``, ``kp`` and ``kd`` are numbers or (the law's named constants) symbols.
 
     With a the actuated coordinate and r the rest, ``u = (beta v - alpha) / B_a`` where
     ``beta = M_aa - M_ar M_rr^-1 M_ra`` and ``alpha = -h_a + M_ar M_rr^-1 h_r``.
@@ -319,8 +392,13 @@ def collocated_pfl(spec, dm, coordinate, target, kp, kd) -> tuple[sp.Expr, sp.Ex
     beta = M[a, a] - (Mar * Mrr_inv * Mar.T)[0] if rest else M[a, a]
     alpha = -h[a] + (Mar * Mrr_inv * h.extract(rest, [0]))[0] if rest else -h[a]
     q, qd = dm.q[a], dm.qd[a]
-    v = sp.Float(kp) * (dm.numeric(target) - q) - sp.Float(kd) * qd
+    v = _value(kp) * (dm.numeric(sp.sympify(target)) - q) - _value(kd) * qd
     return (beta * v - alpha) / B[a, 0], beta
+
+
+def _value(k) -> sp.Expr:
+    """A gain: a symbol as it is, a number as a Float."""
+    return k if isinstance(k, sp.Symbol) else sp.Float(k)
 
 
 TIME_SYMBOL = symbol(TIME)

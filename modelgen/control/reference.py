@@ -44,16 +44,22 @@ class PyController:
     def __init__(self, dm: DerivedModel, laws: ControlLaws) -> None:
         self.laws = laws
         args = [list(dm.states), TIME_SYMBOL]
-        self._balance_when = (
-            lambdify(args, laws.balance_when) if laws.balance_when is not None else None
-        )
-        self._coast_when = lambdify(args, laws.coast_when) if laws.coast_when is not None else None
-        self._swingup = lambdify(args, list(laws.swingup)) if laws.swingup is not None else None
-        self._reference = lambdify(args, list(laws.reference)) if laws.reference else None
-        self._u_reference = lambdify(args, list(laws.u_reference)) if laws.u_reference else None
+        num = laws.numeric  # the named constants' values in (as the C's static consts)
+
+        def fn(e):
+            return None if e is None else lambdify(args, num(e))
+
+        def vec(es):
+            return lambdify(args, [num(e) for e in es]) if es else None
+
+        self._balance_when = fn(laws.balance_when)
+        self._coast_when = fn(laws.coast_when)
+        self._swingup = vec(laws.swingup)
+        self._reference = vec(laws.reference)
+        self._u_reference = vec(laws.u_reference)
         self._periodic = np.array(laws.periodic, dtype=bool)
         self._guards = {
-            name: [(lambdify(args, g.expr), g.eps, g.positive) for g in laws.guards[name]]
+            name: [(fn(g.expr), g.eps, g.positive) for g in laws.guards[name]]
             for name in GUARDED_BLOCKS
             if name in laws.guards
         }

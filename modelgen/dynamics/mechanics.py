@@ -41,8 +41,8 @@ class DerivedModel:
         T and V; ``energy`` is their sum.
     outputs : ImmutableMatrix
         NY x 1 measured outputs.
-    residual_jac_x, residual_jac_u : ImmutableMatrix
-        d r/dx (NQ x NX) and d r/du (NQ x NU) of r = B u - h - M qdd, qdd held fixed.
+    residual_jac_x : ImmutableMatrix
+        d r/dx (NQ x NX) of r = B u - h - M qdd, qdd held fixed (d r/du is B).
     zdot_jac_x, zdot_jac_u : ImmutableMatrix
         d zdot/dx (NZ x NX), d zdot/du (NZ x NU).
     """
@@ -63,7 +63,6 @@ class DerivedModel:
     potential: sp.Expr
     outputs: Matrix
     residual_jac_x: Matrix
-    residual_jac_u: Matrix
     zdot_jac_x: Matrix
     zdot_jac_u: Matrix
     rotations: frozenset = frozenset()  # coordinates that turn a body (angle or rotation)
@@ -157,7 +156,6 @@ def derive(spec: ModelSpec) -> DerivedModel:
     states = tuple(names[n] for n in spec.state_order)
     r = sp.Matrix(B) * sp.Matrix(u) - h - M * sp.Matrix(qdd) if u else -h - M * sp.Matrix(qdd)
     jx = r.jacobian(states).applyfunc(strip_distributions)
-    ju = r.jacobian(u) if u else sp.zeros(len(q), 0)
     zjx = zdot.jacobian(states).applyfunc(strip_distributions) if z else sp.zeros(0, len(states))
     zju = zdot.jacobian(u).applyfunc(strip_distributions) if z and u else sp.zeros(len(z), len(u))
 
@@ -178,7 +176,6 @@ def derive(spec: ModelSpec) -> DerivedModel:
         potential=V,
         outputs=Matrix(spec.outputs),
         residual_jac_x=Matrix(jx),
-        residual_jac_u=Matrix(ju),
         zdot_jac_x=Matrix(zjx),
         zdot_jac_u=Matrix(zju),
         rotations=frozenset(_rotation_coordinates(mech, q)),

@@ -57,10 +57,9 @@ class NumericModel:
         self._zju = lambdify([x, u], num(dm.zdot_jac_u))
         self._energy = lambdify([x], num(dm.energy))
         self._outputs = lambdify([x, u], num(dm.outputs))
-        idx = {s: i for i, s in enumerate(dm.states)}
-        self.iq = np.array([idx[s] for s in dm.q], dtype=int)
-        self.iqd = np.array([idx[s] for s in dm.qd], dtype=int)
-        self.iz = np.array([idx[s] for s in dm.z], dtype=int)
+        self.iq = np.array([dm.state_index(s) for s in dm.q], dtype=int)
+        self.iqd = np.array([dm.state_index(s) for s in dm.qd], dtype=int)
+        self.iz = np.array([dm.state_index(s) for s in dm.z], dtype=int)
         self.nx, self.nq, self.nu = dm.nx, dm.nq, dm.nu
 
     # -- pieces ------------------------------------------------------------------------------

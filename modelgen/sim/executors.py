@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import multiprocessing as mp
+import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -125,7 +126,9 @@ class DaskCluster(Executor):
         from distributed import as_completed
 
         chunks = [list(tasks[i : i + RUNS_PER_TASK]) for i in range(0, len(tasks), RUNS_PER_TASK)]
-        keys = [f"modelgen-sweep-{job.key}-{i}" for i in range(len(chunks))]
+        # a key per sweep and chunk: named for the dashboard, never shared with another sweep
+        sweep_id = uuid.uuid4().hex[:8]
+        keys = [f"modelgen-sweep-{job.key}-{sweep_id}-{i}" for i in range(len(chunks))]
         futures = [
             self.client.submit(run_chunk, job, c, key=k, pure=False)
             for c, k in zip(chunks, keys, strict=True)

@@ -220,27 +220,27 @@ def test_a_worker_that_dies_mid_sweep_changes_nothing(pendulum, cluster) -> None
     _same(one, dask)
 
 
+def _tune_args(model: Path, out: Path, trials: int) -> list[str]:
+    """``tune`` on the small pendulum: short sweeps, one process, no progress bar."""
+    return [
+        "tune",
+        str(model),
+        "--trials",
+        str(trials),
+        "--steps",
+        str(STEPS),
+        "--jobs",
+        "1",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
+
+
 # -- the search and its store -------------------------------------------------------------------
 def test_search_writes_the_best_model_and_its_score_reproduces(model, tmp_path, capsys) -> None:
     out = tmp_path / "out"
-    assert (
-        main(
-            [
-                "tune",
-                str(model),
-                "--trials",
-                "3",
-                "--steps",
-                str(STEPS),
-                "--jobs",
-                "1",
-                "--out",
-                str(out),
-                "--quiet",
-            ]
-        )
-        == 0
-    )
+    assert main(_tune_args(model, out, trials=3)) == 0
     stdout = capsys.readouterr().out
     assert "wrote" in stdout and "tune_pendulum_tuned.yaml" in stdout
     summary = json.loads((out / "tune.json").read_text())
@@ -299,22 +299,7 @@ def _count(out: Path, state: str) -> int:
 
 def test_kill_9_then_resume_loses_and_repeats_no_finished_trial(model, tmp_path) -> None:
     out = tmp_path / "out"
-    cmd = [
-        sys.executable,
-        "-m",
-        "modelgen",
-        "tune",
-        str(model),
-        "--trials",
-        "5",
-        "--steps",
-        str(STEPS),
-        "--jobs",
-        "1",
-        "--out",
-        str(out),
-        "--quiet",
-    ]
+    cmd = [sys.executable, "-m", "modelgen", *_tune_args(model, out, trials=5)]
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen(
         cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE

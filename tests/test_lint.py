@@ -1,4 +1,5 @@
-"""The sources pass the project's linter and formatter (ruff, configured in pyproject.toml).
+"""The sources pass the project's linter, formatter and type checker (ruff and mypy, configured in
+pyproject.toml).
 
 Update with ``ruff format modelgen tests`` and ``ruff check --fix modelgen tests benchmarks
 research``.
@@ -31,3 +32,11 @@ def _ruff(*args: str) -> subprocess.CompletedProcess:
 def test_ruff(args: tuple[str, ...]) -> None:
     proc = _ruff(*args)
     assert proc.returncode == 0, f"`ruff {' '.join(args)}` failed:\n{proc.stdout}{proc.stderr}"
+
+
+def test_mypy() -> None:
+    """``mypy`` (configured by [tool.mypy] in pyproject.toml) finds no errors in modelgen."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "mypy"], cwd=ROOT, capture_output=True, text=True, timeout=600
+    )
+    assert proc.returncode == 0, f"`mypy` failed:\n{proc.stdout}{proc.stderr}"

@@ -16,6 +16,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import cffi
 import numpy as np
@@ -186,8 +187,9 @@ def compile_files(
 class CModel:
     """numpy-friendly wrapper around the compiled functions of one model."""
 
-    lib: object
-    ffi: object
+    # the compiled module's lib and _cffi_backend.FFI instance: cffi ships no type stubs
+    lib: Any
+    ffi: Any
     name: str
     nx: int
     nq: int

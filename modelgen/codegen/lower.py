@@ -262,7 +262,7 @@ def lower_header(b: Built, scalar: str) -> HeaderView:
         )
         for n, (lo, hi) in ((n, spec.control.limits.get(n, (-np.inf, np.inf))) for n in spec.inputs)
     )
-    bounds = ()
+    bounds: tuple[tuple[str, str], ...] = ()
     ni = 0
     if b.design is not None:
         ni = len(b.design.balance.integrated)
@@ -311,6 +311,8 @@ def lower_controller(b: Built, scalar: str) -> ControllerView:
     c = common_view(b, scalar)
     dm = b.derived
     laws = b.laws
+    if laws is None:
+        raise ValueError("the controller needs control laws (a balance design)")
     names = _state_names(dm)
     names[TIME_SYMBOL] = "t"
     names[COST_SYMBOL] = "cost"
@@ -363,11 +365,15 @@ def lower_controller(b: Built, scalar: str) -> ControllerView:
         "balance": needs(laws.reference, laws.u_reference, guarded("reference")),
         "swingup": needs(laws.swingup, guarded("swingup")),
     }
+    # S and <p>_cost only where a law reads the cost (an unused static is a warning)
+    S: tuple[str, ...] = ()
+    if any(n.cost for n in uses.values()):
+        assert laws.S is not None  # a law reads the cost only with a cost-to-go (laws.py)
+        S = tuple(lit(v) for v in laws.S.reshape(-1))
     return ControllerView(
         c=c,
         K=tuple(lit(v) for v in laws.K.reshape(-1)),
-        # S and <p>_cost only where a law reads the cost (an unused static is a warning)
-        S=tuple(lit(v) for v in laws.S.reshape(-1)) if any(n.cost for n in uses.values()) else (),
+        S=S,
         x_eq=tuple(lit(v) for v in laws.x_eq),
         u_eq=tuple(lit(v) for v in laws.u_eq),
         u_min=tuple(c_bound(v, scalar) for v in laws.u_min),

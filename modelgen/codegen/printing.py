@@ -172,11 +172,11 @@ class _CPrinter(C99CodePrinter):
             return _ADD
         return _MUL if e.is_Mul or _neg_pow(e) or _small_pow(e) else _ATOM
 
-    def parenthesize(self, item, level, strict=False):  # type: ignore[override]
+    def parenthesize(self, item, level, strict=False):
         text = self._print(item)
         return f"({text})" if self.prec(item) < level else text
 
-    def _print(self, expr, **kwargs) -> str:  # type: ignore[override]
+    def _print(self, expr, **kwargs) -> str:
         name = type(expr).__name__
         if expr is sp.true or expr is sp.false:
             return "1" if expr else "0"
@@ -201,7 +201,7 @@ class _CPrinter(C99CodePrinter):
     _print_math_func = _print_Mod = _print_not_supported  # C99's: no float variants / fmod
 
     def _print_Add(self, expr: sp.Add, order=None) -> str:
-        out = []
+        out: list[str] = []
         for term in expr.as_ordered_terms():
             neg = term.as_coeff_Mul()[0].is_negative
             text = self.parenthesize(-term, _MUL) if neg else self.parenthesize(term, _ADD)
@@ -395,9 +395,9 @@ def print_block(
         e = _hoist(e, memo, temps, fresh)
         temps.append((sym, e))
     reduced = [_hoist(e.xreplace(inline), memo, temps, fresh) for e in reduced]
-    names = dict(inputs) | {s: f"{temp_name}{k}" for k, (s, _) in enumerate(temps)}
-    printer = _CPrinter(names, scalar, prefix)
-    temporaries = tuple(CAssign(names[s], printer.value(e)) for s, e in temps)
+    c_names = dict(inputs) | {s: f"{temp_name}{k}" for k, (s, _) in enumerate(temps)}
+    printer = _CPrinter(c_names, scalar, prefix)
+    temporaries = tuple(CAssign(c_names[s], printer.value(e)) for s, e in temps)
     outs = tuple(
         CAssign(lhs, printer.value(e)) for (lhs, _), e in zip(outputs, reduced, strict=True)
     )

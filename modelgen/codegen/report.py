@@ -68,7 +68,7 @@ def analysis_dict(b: Built) -> dict:
         }
     if de is not None:
         g = de.balance
-        bal = {
+        bal: dict[str, object] = {
             "method": g.method,
             "equilibrium": de.equilibrium,
             "K": _m(g.K),

@@ -177,6 +177,7 @@ def _pid(spec: ModelSpec, an: Analysis) -> Gain:
     augmented discrete loop (:func:`pid_closed_loop`), which must not be unstable.
     """
     bal = spec.control.balance
+    assert bal is not None  # called by design() only with a balance request
     states = list(spec.state_order)
     nx = len(states)
     K = np.zeros((1, nx))
@@ -189,6 +190,8 @@ def _pid(spec: ModelSpec, an: Analysis) -> Gain:
         Ki[0, r] = ki
         integrated.append(i)
     d = an.discrete
+    if d is None:
+        raise ValueError("method pid needs a discretised model (control.sample_time, an input)")
     eig = np.linalg.eigvals(pid_closed_loop(d.Ad, d.Bd, K, Ki, integrated, d.dt))
     worst = eig[np.argmax(np.abs(eig))]
     if abs(worst) > 1 + 1e-9:

@@ -125,20 +125,26 @@ class EstimatorDesign:
         """Initial variances (diagonal of P0)."""
         return self.initial**2
 
+    def _tuning(self) -> Adapt:
+        """``adapt``, which the online tuning's numbers below need."""
+        if self.adapt is None:
+            raise ValueError("the online noise tuning needs control.estimator.adapt")
+        return self.adapt
+
     @property
     def beta(self) -> float:
         """The innovation averages' weight of the newest sample, ``dt / window``."""
-        return self.dt / self.adapt.window
+        return self.dt / self._tuning().window
 
     @property
     def adapt_step(self) -> float:
         """Per tick, the most the log of a tuned variance moves (``rate dt``)."""
-        return self.adapt.rate * self.dt
+        return self._tuning().rate * self.dt
 
     @property
     def r_max(self) -> np.ndarray:
         """The largest tuned variance per output, ``(max_ratio measurement)^2``."""
-        return (self.adapt.max_ratio * self.measurement) ** 2
+        return (self._tuning().max_ratio * self.measurement) ** 2
 
 
 def _kind(dm, s: sp.Symbol) -> str:

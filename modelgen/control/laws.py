@@ -181,11 +181,11 @@ def control_laws(spec: ModelSpec, dm: DerivedModel, de: Design) -> ControlLaws:
     used = set().union(
         *(sp.sympify(e).free_symbols for v in blocks.values() for e in v or () if e is not None)
     )
-    constants = tuple((c, v) for c, v in constants if c in used)
+    kept = tuple((c, v) for c, v in constants if c in used)
     at_eq = dict(zip(dm.states, (sp.Float(v) for v in x_eq), strict=True))
     at_eq[TIME_SYMBOL] = sp.Integer(0)
-    at_eq.update({c: sp.Float(v) for c, v in constants})
-    known = frozenset(c for c, _ in constants)
+    at_eq.update({c: sp.Float(v) for c, v in kept})
+    known = frozenset(c for c, _ in kept)
     guards = {
         k: find_guards(
             [e for e in (v or ()) if e is not None],
@@ -215,7 +215,7 @@ def control_laws(spec: ModelSpec, dm: DerivedModel, de: Design) -> ControlLaws:
         Ki=g.Ki,
         integrated=g.integrated,
         dt=ctl.sample_time if g.Ki is not None else None,
-        constants=constants,
+        constants=kept,
     )
 
 
@@ -306,6 +306,7 @@ def _constants(spec: ModelSpec, dm: DerivedModel) -> list[tuple[sp.Symbol, float
     if law is None:
         return out
     if law.law == "collocated_pfl_pd":
+        assert law.kp is not None and law.kd is not None  # required keys of this law (load)
         target = dm.numeric(sp.sympify(law.target))
         if not target.free_symbols:
             out.append((constant_symbol(f"{key}.target"), float(target)))

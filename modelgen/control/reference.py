@@ -82,7 +82,7 @@ class PyController:
         """Every state finite and within its bound."""
         return bool(np.all(np.abs(x) <= self.laws.x_bound))
 
-    def mode(self, x: np.ndarray, t: float) -> int:
+    def mode(self, x: np.ndarray, t: float) -> Mode:
         if not self.state_ok(x):
             return Mode.FAULT
         if self._balance_when is None:
@@ -149,5 +149,6 @@ class PyController:
                 mode = Mode.FAULT
             if mode in (Mode.COAST, Mode.FAULT):
                 u = np.zeros(nu)
+        assert u is not None  # every mode without an output became FAULT, which outputs zeros
         self.last_mode = mode
         return np.clip(u, self.laws.u_min, self.laws.u_max), mode

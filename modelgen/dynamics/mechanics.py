@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TypeAlias
 
 import numpy as np
 import sympy as sp
@@ -18,7 +19,7 @@ import sympy as sp
 from ..model.spec import Body, ModelSpec
 from ..model.sym import TIME, strip_distributions, symbol, velocity_name
 
-Matrix = sp.ImmutableMatrix
+Matrix: TypeAlias = sp.ImmutableMatrix
 
 
 @dataclass(frozen=True)
@@ -128,6 +129,7 @@ def derive(spec: ModelSpec) -> DerivedModel:
         h_free = _lagrange_bias(M, V, q, qd)
     elif mech.kind == "energies":
         T, V = mech.kinetic, mech.potential
+        assert T is not None and V is not None  # the energies form sets both (model.load)
         if t in (T.free_symbols | V.free_symbols):
             raise src.error("kinetic", "time may not appear in the energies")
         if V.free_symbols & (set(qd) | set(u) | set(z)):

@@ -72,10 +72,11 @@ def _trace(elf: Path, timeout: float) -> Iterator[Iterator[int]]:
 
     timer = threading.Timer(timeout, kill)
     timer.start()
-    assert proc.stderr is not None
+    trace = proc.stderr
+    assert trace is not None  # stderr=subprocess.PIPE
 
     def pcs() -> Iterator[int]:
-        for line in proc.stderr:  # "Trace 0: 0xHOST [cs_base/PC/flags/cflags] func"
+        for line in trace:  # "Trace 0: 0xHOST [cs_base/PC/flags/cflags] func"
             if line.startswith("Trace"):
                 yield int(line.split("[", 1)[1].split("/", 2)[1], 16)
 

@@ -142,6 +142,7 @@ def glue_header(
     counts_per_rev, pulley_radius = encoders(built.spec, counts_per_rev, pulley_radius)
     cpu = counts_per_unit(built.spec, built.derived, counts_per_rev, pulley_radius)
     laws = built.laws
+    assert laws is not None  # made with the design (pipeline.build_text)
     P = p.upper()
     lines = [
         f"/* Glue of the firmware app for {p} (written by modelgen.firmware.run). */",

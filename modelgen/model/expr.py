@@ -452,7 +452,7 @@ def parse_number(
         else v
         for k, v in (names or {}).items()
     }
-    expr = parse_expression(value, symbols, file=file, line=line, key=key)  # type: ignore[arg-type]
+    expr = parse_expression(value, symbols, file=file, line=line, key=key)
     if expr.free_symbols:
         free = ", ".join(sorted(str(s) for s in expr.free_symbols))
         raise fail(f"expected a number or a constant expression, but it depends on {free}")

@@ -29,7 +29,7 @@ class wrap(sp.Function):  # noqa: N801 - the model language's name
     nargs = 1
 
     @classmethod
-    def eval(cls, a):  # type: ignore[override]
+    def eval(cls, a):
         if a.is_Number:
             v = sp.Float(a) if not a.is_Rational else a
             two_pi = 2 * sp.pi
@@ -40,7 +40,7 @@ class wrap(sp.Function):  # noqa: N801 - the model language's name
             return r
         return None
 
-    def fdiff(self, argindex=1):  # type: ignore[override]
+    def fdiff(self, argindex=1):
         return sp.Integer(1)
 
 
@@ -50,12 +50,12 @@ class step(sp.Function):  # noqa: N801 - the model language's name
     nargs = 1
 
     @classmethod
-    def eval(cls, a):  # type: ignore[override]
+    def eval(cls, a):
         if a.is_Number:
             return sp.Integer(0) if a < 0 else sp.Integer(1)
         return None
 
-    def fdiff(self, argindex=1):  # type: ignore[override]
+    def fdiff(self, argindex=1):
         return sp.Integer(0)
 
 

@@ -130,6 +130,8 @@ def balance_error(built: Built, x: np.ndarray) -> np.ndarray:
     from ..control.laws import periodic_coordinates
 
     dm = built.derived
+    if built.design is None:
+        raise ValueError("the balance error needs a balance design (control.balance)")
     err = np.asarray(x, dtype=float) - np.asarray(built.design.x_eq, dtype=float)
     angles = periodic_coordinates(dm)
     per = np.array([s in angles for s in dm.states], dtype=bool)

@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 from modelgen.pipeline import build  # noqa: E402
 from modelgen.sim.executors import DaskCluster, InProcess, LocalProcesses  # noqa: E402
 from modelgen.sim.robustness import sweep  # noqa: E402
-from modelgen.tune.search import TUNING_SEED  # noqa: E402
+from modelgen.tune import TUNING_SEED  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results" / "distribution.md"
 

@@ -7,8 +7,8 @@ over the batch), integrated with RK4 at ``substeps`` per controller period, the 
 being the same state machine as the generated C (balance, coast, swing-up; saturation after
 every law).
 
-Used by ``research/tune_*.py`` to scan thousands of candidates cheaply; the winners are then
-checked with the real generated C controller (``modelgen.sim.simulate``).
+Used by ``research/tune_pendubot.py`` to scan thousands of candidates cheaply; the winners
+are then checked with the real generated C controller (``modelgen.sim.simulate``).
 """
 
 from __future__ import annotations
@@ -51,18 +51,18 @@ class Batch:
             spec, control=dataclasses.replace(spec.control,
                                               swingup=dataclasses.replace(sw, gains=free)))
         self.gain_syms = [symbol(g) for g in gain_names]
+        laws = control_laws(spec2, dm, de)
+        self.laws = laws
+        # the laws keep their named constants as symbols: the gains not searched as their values
         if sw.law == "collocated_pfl_pd":
             su = [self._pfl(spec2, dm, sw)]
         else:
-            laws0 = control_laws(spec2, dm, de)
-            su = list(laws0.swingup)
-        laws = control_laws(spec2, dm, de)
-        self.laws = laws
+            su = [laws.numeric(e) for e in laws.swingup]
         x = list(dm.states)
         args = [x, *self.gain_syms]
         self.f_su = _vec(args, su)
-        bw = laws.balance_when if balance_when is None else balance_when(laws)
-        cw = laws.coast_when if coast_when is None else coast_when(laws)
+        bw = laws.numeric(laws.balance_when if balance_when is None else balance_when(laws))
+        cw = laws.numeric(laws.coast_when if coast_when is None else coast_when(laws))
         self.f_bal = lambdify(args, bw) if bw is not None else None
         self.f_coast = lambdify(args, cw) if cw is not None else None
         num = dm.numeric

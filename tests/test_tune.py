@@ -297,7 +297,8 @@ def _count(out: Path, state: str) -> int:
         return 0
 
 
-def test_kill_9_then_resume_loses_and_repeats_no_finished_trial(model, tmp_path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["kill-9", "ctrl-c"])
+def test_stopped_then_resumed_loses_and_repeats_no_finished_trial(model, tmp_path, sig) -> None:
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "modelgen", *_tune_args(model, out, trials=5)]
     env = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -311,8 +312,11 @@ def test_kill_9_then_resume_loses_and_repeats_no_finished_trial(model, tmp_path)
         if _count(out, "COMPLETE") >= 2 and _count(out, "RUNNING") == 1:  # killed mid-trial
             break
         time.sleep(0.2)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+    os.kill(proc.pid, sig)
+    proc.wait(timeout=120)
+    if sig == signal.SIGINT:  # Ctrl-C: one line, the shell's status for an interrupt
+        err = proc.stderr.read().decode().strip().split("\n")
+        assert proc.returncode == 130 and err == ["error: interrupted"], (proc.returncode, err)
     before = _complete(out)
     assert 2 <= len(before) < 5
     resumed = subprocess.run(

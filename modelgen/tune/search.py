@@ -29,11 +29,10 @@ from ..pipeline import build_text
 from ..sim.criteria import nominal_success
 from ..sim.executors import Executor
 from ..sim.robustness import DEFAULT_STEPS, sweep
+from . import TUNING_SEED
 from .edit import replace_numbers
 from .space import search_space
 
-#: noise seeds of the tuning sweeps (the reported sweeps use 1, 2, ...)
-TUNING_SEED = 1000
 #: significant digits a searched number is rounded to before it is tried (and written)
 DIGITS = 4
 STORE = "tune.db"
@@ -143,7 +142,8 @@ def run_search(
     out.mkdir(parents=True, exist_ok=True)
     storage = f"sqlite:///{out / STORE}"
     name = study_name(text)
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    # its own messages would break the one-line errors (an interrupted trial logs a traceback)
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
     existing = {s.study_name for s in optuna.get_all_study_summaries(storage)}
     if name in existing and not settings.resume:
         raise SearchExists(out / STORE)
@@ -184,14 +184,25 @@ def run_search(
 
 
 def _requeue_interrupted(study: Any) -> None:
-    """Trials left RUNNING by a killed search are marked failed and their parameters queued
-    again, so that the next run repeats exactly them (one search per store at a time)."""
+    """Trials a search did not finish are run again, exactly: those left RUNNING by a killed
+    search are marked failed, and every failed trial (killed, interrupted with Ctrl-C) whose
+    parameters no finished or queued trial holds is queued again (one search per store at a
+    time)."""
     import optuna
 
-    for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
-        study._storage.set_trial_state_values(t._trial_id, optuna.trial.TrialState.FAIL)
-        if t.params:
+    state = optuna.trial.TrialState
+    for t in study.get_trials(deepcopy=False, states=(state.RUNNING,)):
+        study._storage.set_trial_state_values(t._trial_id, state.FAIL)
+    trials = study.get_trials(deepcopy=False)
+    held = {_key(t.params) for t in trials if t.state in (state.COMPLETE, state.WAITING)}
+    for t in trials:
+        if t.state == state.FAIL and t.params and _key(t.params) not in held:
             study.enqueue_trial(t.params, skip_if_exists=False)
+            held.add(_key(t.params))
+
+
+def _key(params: dict) -> tuple:
+    return tuple(sorted(params.items()))
 
 
 def finished(study: Any) -> list[Trial]:

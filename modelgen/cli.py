@@ -18,9 +18,11 @@ import sys
 import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any, NoReturn
 
 from .errors import ModelError, UsageError
 from .firmware import FIRMWARE_DURATION  # noqa: F401 - the firmware command's default, shown here
+from .tune import TUNING_SEED
 
 #: ``modelgen simulate --duration``: seconds
 SIMULATE_DURATION = 15.0
@@ -29,7 +31,7 @@ SIMULATE_DURATION = 15.0
 class _Parser(argparse.ArgumentParser):
     """argparse, but bad arguments give the project's one-line error and exit 2."""
 
-    def error(self, message: str):  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         raise ModelError("<command line>", 0, self.prog.split()[-1], message)
 
 
@@ -209,7 +211,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     inputs = list(built.spec.inputs)
     name = built.spec.name
     settled = None if args.open_loop else settle_time(built, run, position_tol=_arm_tol(built))
-    summary = {
+    summary: dict[str, Any] = {  # JSON
         "model": name,
         "duration": float(run.t[-1]),
         "x0": dict(zip(names, map(float, x0), strict=True)),
@@ -337,6 +339,20 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     built = build(args.model)
     if built.design is None:
         raise built.spec.source.error("control.balance", "robustness needs a balance design")
+    if getattr(args, "protocol", "own") == "realaigym":
+        from .sim import realaigym
+
+        rsteps = realaigym.STEPS if args.steps is None else args.steps
+        rcommand = "modelgen robustness " + " ".join(
+            [str(args.model), "--protocol", "realaigym"]
+            + (["--steps", str(rsteps)] if rsteps != realaigym.STEPS else [])
+            + ["--out", str(args.out)]
+        )
+        rep = realaigym.run_protocol(built, rsteps, args.jobs, progress=not args.quiet)
+        realaigym.write_report(rep, rcommand, Path(args.out))
+        print(realaigym.table(rep))
+        print(f"wrote {args.out}/realaigym.{{json,md}}")
+        return 0
     command = "modelgen robustness " + " ".join(
         [str(args.model)]
         + (["--steps", str(steps)] if steps != DEFAULT_STEPS else [])
@@ -391,6 +407,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         steps=DEFAULT_STEPS if args.steps is None else args.steps,
         seed=args.seed,
         resume=args.resume,
+        protocol=args.protocol,
     )
     from .model.load import load_text
 
@@ -400,6 +417,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
     command = " ".join(
         ["modelgen tune", str(args.model), "--trials", str(args.trials), "--out", str(args.out)]
         + (["--steps", str(settings.steps)] if settings.steps != DEFAULT_STEPS else [])
+        + (["--seed", str(settings.seed)] if settings.seed != TUNING_SEED else [])
+        + (["--protocol", settings.protocol] if settings.protocol != "own" else [])
     )
     from tqdm import tqdm
 
@@ -430,12 +449,44 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_import(args: argparse.Namespace) -> int:
+    """``modelgen import urdf|realaigym``: another format into a model file (docs/importers.md);
+    the model is checked by deriving it before anything is written."""
+    from .importers import import_realaigym, import_urdf
+    from .pipeline import build_text
+
+    if args.format == "urdf":
+        text = import_urdf(args.source, actuated=args.actuated or None)
+    else:
+        if args.torque_limit is not None and not (
+            args.torque_limit > 0 and math.isfinite(args.torque_limit)
+        ):
+            raise _argument("--torque-limit", f"{args.torque_limit:g}: must be a positive N m")
+        command = f"modelgen import realaigym {args.source} --robot {args.robot}"
+        if args.torque_limit is not None:
+            command += f" --torque-limit {args.torque_limit:g}"
+        if args.output:
+            command += f" -o {args.output}"
+        text = import_realaigym(args.source, args.robot, args.torque_limit, command=command)
+    build_text(text, args.output or "<imported model>")
+    if args.output:
+        out = Path(args.output)
+        if out.is_dir():
+            raise _argument("-o", f"{args.output} is a directory")
+        out.write_text(text)
+        print(f"wrote {out}")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "derive": cmd_derive,
     "simulate": cmd_simulate,
     "firmware": cmd_firmware,
     "robustness": cmd_robustness,
     "tune": cmd_tune,
+    "import": cmd_import,
 }
 
 
@@ -559,6 +610,13 @@ def make_parser() -> argparse.ArgumentParser:
         "--steps", type=int, default=None, help="values per criterion, at least 2 (default: 21)"
     )
     r.add_argument("--quiet", action="store_true", help="no progress bar (default: off)")
+    r.add_argument(
+        "--protocol",
+        choices=("own", "realaigym"),
+        default="own",
+        help="own criteria, or the RealAIGym v2 robustness protocol as published "
+        "(docs/realaigym.md) (default: %(default)s)",
+    )
     t = sub.add_parser(
         "tune",
         help="search the model's design numbers for the best robustness score",
@@ -599,11 +657,50 @@ def make_parser() -> argparse.ArgumentParser:
     t.add_argument(
         "--seed",
         type=int,
-        default=1000,
+        default=TUNING_SEED,
         help="first noise seed of the sweeps and the sampler's seed (default: %(default)s; the "
         "reported sweeps use 1)",
     )
+    t.add_argument(
+        "--protocol",
+        choices=("own", "realaigym"),
+        default="own",
+        help="the score: the own robustness sweep (both configurations) or the RealAIGym v2 "
+        "protocol (default: %(default)s)",
+    )
     t.add_argument("--quiet", action="store_true", help="no progress bar (default: off)")
+    i = sub.add_parser(
+        "import",
+        help="turn a URDF or a RealAIGym parameter file into a model file",
+        parents=[debug],
+    )
+    isub = i.add_subparsers(dest="format", required=True, parser_class=_Parser)
+    iu = isub.add_parser("urdf", help="a serial-chain URDF (bodies form)", parents=[debug])
+    iu.add_argument("source", metavar="ROBOT.urdf", help="the URDF file")
+    iu.add_argument(
+        "--actuated",
+        nargs="+",
+        metavar="JOINT",
+        help="the joints that get an input (default: the joints of its <transmission>s)",
+    )
+    iu.add_argument("-o", "--output", metavar="MODEL.yaml", help="write here (default: stdout)")
+    ir = isub.add_parser(
+        "realaigym", help="a RealAIGym model_parameters.yml (their conventions)", parents=[debug]
+    )
+    ir.add_argument("source", metavar="model_parameters.yml", help="the parameter file")
+    ir.add_argument(
+        "--robot",
+        required=True,
+        choices=["pendubot", "acrobot"],
+        help="pendubot: motor at joint 1; acrobot: at joint 2 (required)",
+    )
+    ir.add_argument(
+        "--torque-limit",
+        type=float,
+        metavar="N",
+        help="N m on the actuated joint (default: the file's tl1 or tl2)",
+    )
+    ir.add_argument("-o", "--output", metavar="MODEL.yaml", help="write here (default: stdout)")
     return p
 
 

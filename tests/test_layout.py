@@ -26,6 +26,7 @@ STAGES = (
     "errors",
     "resources",
     "model",
+    "importers",
     "dynamics",
     "control",
     "pipeline",

@@ -11,7 +11,9 @@ header API) is compiled together with
   ``<name>_controller_step``, adds optional Gaussian input noise, passes the command through an
   optional first-order actuator lag and the actuator limits, holds it for ``substeps`` RK4 steps,
   logs t/x/measured x/u/applied u/mode into the caller's arrays and stops, flagged, at a
-  non-finite state. The noise comes from a xorshift64* generator seeded per run. Optionally
+  non-finite state. For the RealAIGym protocol (:mod:`modelgen.sim.realaigym`) it also has
+  their torque response (``u_last + k (u - u_last)`` per tick) and additive torque pulses.
+  The noise comes from a xorshift64* generator seeded per run. Optionally
   (``Disturbances.estimator``) the generated ``<name>_estimator_step`` sits between the
   measurement and the controller, as in the firmware: it gets the outputs ``y`` of the
   measured state (never its velocities) and the controller gets its estimate.
@@ -85,6 +87,17 @@ class Disturbances:
         Encoder resolution per coordinate, counts per rad (m). With ``estimator``, the measured
         coordinates are read as the firmware's encoders read them (``floor(q * cpu)``, at the
         centre of the count) before the outputs are formed; None: not quantised.
+    u_response : float
+        Torque response ``k`` of the RealAIGym benchmark (> 0; 1: none): once per controller
+        tick the command becomes ``u_last + k (u - u_last)``, ``u_last`` the input applied
+        (within the limits) over the previous tick, before the input noise.
+    pulse : sequence of float, optional
+        Torque pulses added to the applied input after the limits (a push, not the motor),
+        ``ticks * substeps * nu`` values: per plant substep, per input (flattened row-major);
+        None: none. See :func:`pulse_samples`.
+    signed_friction : bool
+        Allow negative ``friction`` values (the RealAIGym sweep of the viscous friction
+        ``b`` goes from -0.1 to 0.1, energy put in); False: ``friction`` must be >= 0.
     """
 
     params: Mapping[str, float] = field(default_factory=dict)
@@ -97,6 +110,9 @@ class Disturbances:
     actuator_limits: bool = True
     estimator: bool = False
     counts_per_unit: Sequence[float] | None = None
+    u_response: float = 1.0
+    pulse: Sequence[float] | None = None
+    signed_friction: bool = False
 
 
 @dataclass(frozen=True)
@@ -225,12 +241,14 @@ class ClosedLoop:
             prm[self.param_names.index(k)] = float(val)
         return prm
 
-    def _vec(self, values, n: int, what: str) -> np.ndarray:
-        a = np.ascontiguousarray(np.asarray(values, dtype=float).reshape(-1), dtype=self.dtype)
+    def _vec(self, values, n: int, what: str, signed: bool = False) -> np.ndarray:
+        a: np.ndarray = np.ascontiguousarray(
+            np.asarray(values, dtype=float).reshape(-1), dtype=self.dtype
+        )
         if a.shape != (n,):
             raise ValueError(f"{what}: expected {n} values, got {a.size}")
-        if not np.all(np.isfinite(a)) or np.any(a < 0):
-            raise ValueError(f"{what}: must be finite and non-negative")
+        if not np.all(np.isfinite(a)) or (not signed and np.any(a < 0)):
+            raise ValueError(f"{what}: must be finite" + ("" if signed else " and non-negative"))
         return a
 
     def run(
@@ -260,7 +278,7 @@ class ClosedLoop:
             ),
         }
         if d.friction is not None:
-            keep["friction"] = self._vec(d.friction, self.nq, "friction")
+            keep["friction"] = self._vec(d.friction, self.nq, "friction", d.signed_friction)
         if d.meas_std is not None:
             keep["meas_std"] = self._vec(d.meas_std, self.nx, "meas_std")
         if d.u_std is not None:
@@ -270,6 +288,10 @@ class ClosedLoop:
             if not np.all(cpu > 0):
                 raise ValueError("counts_per_unit must be positive")
             keep["counts_per_unit"] = cpu
+        if not (d.u_response > 0 and math.isfinite(d.u_response)):
+            raise ValueError("u_response must be finite and positive")
+        if d.pulse is not None:
+            keep["pulse"] = self._vec(d.pulse, ticks * self.substeps * self.nu, "pulse", True)
         T = np.zeros(ticks, dtype=dt)
         X = np.zeros((ticks, self.nx), dtype=dt)
         XM = np.zeros((ticks, self.nx), dtype=dt)
@@ -297,6 +319,8 @@ class ClosedLoop:
         cfg.estimate = int(bool(d.estimator))
         cfg.xhat = ffi.from_buffer(real, XH) if XH is not None else ffi.NULL
         cfg.counts_per_unit = buf.get("counts_per_unit", ffi.NULL)
+        cfg.u_response = float(d.u_response)
+        cfg.pulse = buf.get("pulse", ffi.NULL)
         res = ffi.new(f"{self.name}_cl_result *")
         n = getattr(self.lib, f"{self.name}_closed_loop")(
             cfg,
@@ -339,6 +363,21 @@ class ClosedLoop:
         ]
         getattr(self.lib, f"{self.name}_plant_dynamics")(*(ffi.from_buffer(real, a) for a in arrs))
         return arrs[-1].astype(float)
+
+
+def pulse_samples(
+    loop: ClosedLoop, duration: float, pulses: Mapping[int, Sequence[float]]
+) -> tuple[float, ...]:
+    """The ``pulse`` of :class:`Disturbances` for a run of ``duration`` s on ``loop``: per
+    input ``j`` in ``pulses``, the torque at the start of each plant substep (``n h``,
+    ``n = 0, 1, ...``), given as a sequence of one value per substep; other inputs 0."""
+    ticks = int(round(duration / loop.dt)) + 1
+    n = ticks * loop.substeps
+    out = np.zeros((n, loop.nu))
+    for j, vals in pulses.items():
+        v = np.asarray(vals, dtype=float)[:n]
+        out[: len(v), j] = v
+    return tuple(map(float, out.reshape(-1)))
 
 
 _CACHE: dict[tuple[int, str, int], tuple[Built, ClosedLoop]] = {}

@@ -414,6 +414,16 @@ def run_task(task: Task) -> RunResult:
     )
 
 
+def prepare(built: Built, job) -> None:
+    """The protocol interface of :mod:`modelgen.sim.executors`: ready this process for the runs
+    of ``job`` (a :class:`~modelgen.sim.executors.SweepJob`) on ``built``."""
+    prepare_worker(built, job.substeps, criteria(built, job.steps, job.seed), job.estimator)
+
+
+#: the protocol interface's run: one task of the prepared job
+run = run_task
+
+
 def nominal_success(built: Built, substeps: int | None = None) -> bool:
     """Whether the controller swings up and settles on the nominal plant, from down, by the
     sweep's success test."""

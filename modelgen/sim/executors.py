@@ -1,18 +1,22 @@
 """Where a robustness sweep's closed-loop runs execute: this process, local processes, or the
 workers of a Dask cluster.
 
-A run is a pure function of the model text, the sweep's settings and its (criterion, step):
+A run is a pure function of the model text, the sweep's settings and its task indices:
 the noise of each run is seeded by the sweep, never by the process. So a sweep gives the same
 scores on any executor, and a run lost with a dying worker is simply run again elsewhere (Dask
 reschedules the tasks of a worker that dies).
 
 :class:`SweepJob` is what a process needs to rebuild the model and the sweep on its own, since
-a :class:`~modelgen.pipeline.Built` (compiled C, lambdified functions) does not travel.
+a :class:`~modelgen.pipeline.Built` (compiled C, lambdified functions) does not travel. It names
+its *protocol*: a module with ``prepare(built, job)`` (ready this process for the job's runs)
+and ``run(task) -> result`` -- :mod:`modelgen.sim.criteria` (the robustness sweep, the default)
+or :mod:`modelgen.sim.realaigym` (the RealAIGym protocol).
 """
 
 from __future__ import annotations
 
 import hashlib
+import importlib
 import multiprocessing as mp
 import uuid
 from collections.abc import Callable, Sequence
@@ -20,7 +24,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..pipeline import Built, build_text
-from .criteria import RunResult, Task, criteria, prepare_worker, run_task
+from .criteria import RunResult, Task
 
 #: runs per Dask task: large enough that scheduling costs little beside the runs, small
 #: enough that a lost worker costs little and that both workers stay busy
@@ -37,12 +41,23 @@ class SweepJob:
     steps: int
     seed: int
     estimator: bool
+    protocol: str = "modelgen.sim.criteria"  # the module that prepares and runs the tasks
+    options: tuple[tuple[str, Any], ...] = ()  # the protocol's own settings
 
     @property
     def key(self) -> str:
         """A digest of the job: equal jobs give equal runs."""
         h = hashlib.sha256(self.text.encode("utf-8"))
-        h.update(repr((self.file, self.substeps, self.steps, self.seed, self.estimator)).encode())
+        settings = (
+            self.file,
+            self.substeps,
+            self.steps,
+            self.seed,
+            self.estimator,
+            self.protocol,
+            self.options,
+        )
+        h.update(repr(settings).encode())
         return h.hexdigest()[:16]
 
 
@@ -53,12 +68,17 @@ def _prepare(job: SweepJob, built: Built | None = None) -> None:
     """Make this process ready for ``job`` (once per job and process)."""
     if _PREPARED.get("key") == job.key:
         return
-    built = built or build_text(job.text, job.file)
-    prepare_worker(built, job.substeps, criteria(built, job.steps, job.seed), job.estimator)
-    _PREPARED["key"] = job.key
+    protocol = importlib.import_module(job.protocol)
+    protocol.prepare(built or build_text(job.text, job.file), job)
+    _PREPARED.update(key=job.key, run=protocol.run)
 
 
-def run_chunk(job: SweepJob, tasks: Sequence[Task]) -> list[RunResult]:
+def run_task(task: Task) -> Any:
+    """One task of the job this process is prepared for."""
+    return _PREPARED["run"](task)
+
+
+def run_chunk(job: SweepJob, tasks: Sequence[Task]) -> list[Any]:
     """Run ``tasks`` of ``job`` in this process (the function a Dask worker executes)."""
     _prepare(job)
     return [run_task(t) for t in tasks]

@@ -63,7 +63,13 @@ class Result:
     @property
     def final_scores(self) -> np.ndarray:
         """Per criterion, the fraction of runs that pass :func:`final_state_success`."""
-        return self.ok_final.mean(axis=1)
+        return self.final_verdicts().mean(axis=1)
+
+    def final_verdicts(self) -> np.ndarray:
+        """``ok_final``, which the final-state scores need (set by :func:`sweep`)."""
+        if self.ok_final is None:
+            raise ValueError("this result has no final-state verdicts (ok_final)")
+        return self.ok_final
 
     def table(self) -> str:
         """The terminal summary: the configuration, a line per criterion, the means."""
@@ -148,7 +154,7 @@ def _criteria_json(res: Result) -> list[dict]:
         res.diverged,
         res.scores,
         res.reasons,
-        res.ok_final,
+        res.final_verdicts(),
         res.final_scores,
         strict=True,
     ):

@@ -50,6 +50,7 @@ class TuneSettings:
     steps: int = DEFAULT_STEPS  # values per criterion in each sweep
     seed: int = TUNING_SEED  # first noise seed of the sweeps; also the sampler's seed
     resume: bool = False
+    protocol: str = "own"  # the score: "own" (the robustness sweep) or "realaigym"
 
 
 @dataclass
@@ -85,6 +86,8 @@ def evaluate(
     except ModelError as exc:
         trial.reason = f"refused: {exc.key}: {exc.message}"
         return trial
+    if settings.protocol == "realaigym":
+        return _realaigym_trial(built, trial, settings, executor)
     if not nominal_success(built):
         trial.reason = "the nominal swing-up does not settle"
         return trial
@@ -105,6 +108,21 @@ def evaluate(
         trial.means[config] = r.mean
         trial.criteria[config] = {c.name: float(s) for c, s in zip(r.crits, r.scores, strict=True)}
     trial.score = sum(trial.means.values()) / len(trial.means)
+    return trial
+
+
+def _realaigym_trial(built, trial: Trial, settings: TuneSettings, executor: Executor) -> Trial:
+    """The score of the RealAIGym v2 protocol (:mod:`modelgen.sim.realaigym`), its nominal run
+    required to pass its own final-state test."""
+    from ..sim import realaigym
+
+    if not realaigym.nominal_success(built):
+        trial.reason = "the nominal swing-up does not reach the goal"
+        return trial
+    rep = realaigym.run_protocol(built, settings.steps, seed=settings.seed, executor=executor)
+    trial.means["realaigym"] = rep.score
+    trial.criteria["realaigym"] = rep.fractions()
+    trial.score = rep.score
     return trial
 
 

@@ -1,0 +1,206 @@
+"""``modelgen import realaigym``: a RealAIGym double-pendulum ``model_parameters.yml`` into a
+model file, in that project's own conventions (docs/importers.md):
+
+* q1 absolute angle of link 1 from the downward vertical, q2 of link 2 relative to link 1;
+  q = 0 hangs down, q1 = pi is upright; state (q1, q2, q1_dot, q2_dot) as theirs;
+* I1, I2 are inertias about the joint axes (not the centres of mass); r1, r2 the distances from
+  the joints to the centres of mass; their mass matrix ("UnderactuatedLecture" formulas)
+
+      M11 = I1 + I2 + m2 l1^2 + 2 m2 l1 r2 cos q2 + gr^2 Ir + Ir
+      M12 = I2 + m2 l1 r2 cos q2 - gr Ir
+      M22 = I2 + gr^2 Ir
+
+  i.e. a rotor of inertia Ir behind a gear gr on each joint (the shoulder rotor on the base,
+  turning at gr q1_dot; the elbow rotor on link 1, turning at q1_dot - gr q2_dot), whichever
+  joint is actuated;
+* friction b_i q_i_dot + cf_i atan(100 q_i_dot) on each joint (their smoothed Coulomb term);
+* the pendubot actuates joint 1, the acrobot joint 2; the torque limit is tl1 or tl2 of the
+  file, or ``torque_limit``.
+
+The file is read as YAML data (numbers only); nothing is evaluated as Python.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import yaml
+
+from ..errors import ModelError
+from .writer import comment_block, number
+
+KEYS = (
+    "m1",
+    "m2",
+    "l1",
+    "l2",
+    "r1",
+    "r2",
+    "I1",
+    "I2",
+    "Ir",
+    "gr",
+    "b1",
+    "b2",
+    "cf1",
+    "cf2",
+    "g",
+    "tl1",
+    "tl2",
+)
+NOTES = {
+    "m1": "kg, link 1",
+    "m2": "kg, link 2",
+    "l1": "m, link 1 length (joint 1 to joint 2)",
+    "l2": "m, link 2 length",
+    "r1": "m, joint 1 to the centre of mass of link 1",
+    "r2": "m, joint 2 to the centre of mass of link 2",
+    "I1": "kg m^2, link 1 about the joint-1 axis (not its centre of mass)",
+    "I2": "kg m^2, link 2 about the joint-2 axis (not its centre of mass)",
+    "Ir": "kg m^2, motor rotor inertia",
+    "gr": "gear ratio",
+    "b1": "N m s, viscous friction, joint 1",
+    "b2": "N m s, viscous friction, joint 2",
+    "cf1": "N m, Coulomb friction, joint 1",
+    "cf2": "N m, Coulomb friction, joint 2",
+    "g": "m/s^2",
+}
+ROBOTS = ("pendubot", "acrobot")
+#: their leaderboards' integration step (RK4, dt = 0.002 s), the balance design's sample time
+SAMPLE_TIME = 0.002
+#: the balance design, in the state order (q1, q2, q1_dot, q2_dot)
+BALANCE = {
+    "pendubot": {"Q": [10, 10, 1, 1], "R": 1},
+    "acrobot": {"Q": [10, 10, 1, 1], "R": 1},
+}
+
+
+#: what the generated file's header says of the conventions
+HEADER = (
+    "Their conventions: q1 from the downward vertical, q2 relative to link 1; q = 0 hangs",
+    "down, q1 = pi is upright. I1, I2 are inertias ABOUT THE JOINT AXES; their mass matrix",
+    "  M11 = I1 + I2 + m2 l1^2 + 2 m2 l1 r2 cos q2 + gr^2 Ir + Ir",
+    "  M12 = I2 + m2 l1 r2 cos q2 - gr Ir,  M22 = I2 + gr^2 Ir",
+    "(a rotor Ir behind gear gr on each joint, as their plant has, whichever is actuated).",
+    "Friction b_i*q_i_dot + cf_i*atan(100*q_i_dot) (their smoothed Coulomb term).",
+)
+
+
+def _read(path: str) -> dict[str, float]:
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ModelError(path, 0, "model_parameters", f"cannot read the file: {exc}") from None
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        raise ModelError(
+            path,
+            mark.line + 1 if mark else 0,
+            "model_parameters",
+            f"not YAML: {getattr(exc, 'problem', exc)}",
+        ) from None
+    if not isinstance(node, yaml.MappingNode):
+        raise ModelError(path, 1, "model_parameters", "expected a mapping of parameters")
+    data = yaml.safe_load(text)
+    values: dict[str, float] = {}
+    for k, v in node.value:
+        key, line = k.value, k.start_mark.line + 1
+        if key not in KEYS:
+            continue  # their files may carry more; only these make the plant
+        x = data.get(key)
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            raise ModelError(path, line, key, f"expected a number, got {x!r}")
+        x = float(x)
+        if not math.isfinite(x):
+            raise ModelError(path, line, key, f"expected a finite number, got {v.value!r}")
+        if key in ("m1", "m2", "l1", "I1", "I2", "g") and x <= 0:
+            raise ModelError(path, line, key, f"must be positive, got {v.value}")
+        if key not in ("m1", "m2", "l1", "I1", "I2", "g", "r1", "r2") and x < 0:
+            raise ModelError(path, line, key, f"must not be negative, got {v.value}")
+        values[key] = x
+    missing = [k for k in KEYS if k not in values and k not in ("tl1", "tl2")]
+    if missing:
+        raise ModelError(path, 0, missing[0], f"missing (needs {', '.join(missing)})")
+    return values
+
+
+def import_realaigym(
+    path: str,
+    robot: str,
+    torque_limit: float | None = None,
+    name: str | None = None,
+    command: str | None = None,
+) -> str:
+    """The text of a model file for the RealAIGym parameters at ``path`` (raises ModelError)."""
+    if robot not in ROBOTS:
+        raise ModelError("<command line>", 0, "robot", f"{robot!r}: expected pendubot or acrobot")
+    p = _read(path)
+    joint = 1 if robot == "pendubot" else 2
+    limit = torque_limit if torque_limit is not None else p.get(f"tl{joint}")
+    if limit is not None and not (limit > 0 and math.isfinite(limit)):
+        raise ModelError(
+            "<command line>" if torque_limit is not None else path,
+            0,
+            "torque_limit" if torque_limit is not None else f"tl{joint}",
+            f"{limit}: must be a positive number of N m",
+        )
+    name = name or f"realaigym_{robot}"
+    bal = BALANCE[robot]
+    article = "an" if robot == "acrobot" else "a"
+    out = [
+        comment_block(
+            [
+                f"RealAIGym double pendulum as {article} {robot}, imported by modelgen's "
+                "RealAIGym importer",
+                f"from {Path(path).parent.name}/{Path(path).name} (docs/importers.md)."
+                if command is None
+                else f"Made by: {command}",
+                *HEADER,
+                f"The {robot} actuates joint {joint} (q{joint}); torque limit "
+                + (f"{number(limit)} N m" if limit is not None else "none")
+                + (" (given on import)" if torque_limit is not None else f" (tl{joint})")
+                + ".",
+            ]
+        )
+    ]
+    out.append(f"name: {name}\n")
+    out.append(
+        "description: >\n  RealAIGym double pendulum (dfki-ric-underactuated-lab) as "
+        f"{article} {robot}: motor at joint {joint}. q1 is the angle of link 1 from the downward "
+        "vertical, q2 the angle of link 2 relative to link 1; q = 0 hangs down.\n"
+    )
+    out.append("coordinates: [q1, q2]\ninputs: [tau]\nparameters:\n")
+    for k in KEYS:
+        if k in ("tl1", "tl2"):
+            continue
+        out.append(f"  {k}: {number(p[k])}    # {NOTES[k]}\n")
+    out.append(
+        "kinetic: >-\n"
+        "  0.5*(I1 + I2 + m2*l1**2 + 2*m2*l1*r2*cos(q2) + gr**2*Ir + Ir)*q1_dot**2\n"
+        "  + (I2 + m2*l1*r2*cos(q2) - gr*Ir)*q1_dot*q2_dot\n"
+        "  + 0.5*(I2 + gr**2*Ir)*q2_dot**2\n"
+        "potential: -m1*g*r1*cos(q1) - m2*g*(l1*cos(q1) + r2*cos(q1 + q2))\n"
+        "forces:\n"
+    )
+    f1 = "-b1*q1_dot - cf1*atan(100*q1_dot)"
+    f2 = "-b2*q2_dot - cf2*atan(100*q2_dot)"
+    if joint == 1:
+        f1 = "tau " + f1.replace("-", "- ", 1)
+    else:
+        f2 = "tau " + f2.replace("-", "- ", 1)
+    out.append(f'  q1: "{f1}"\n  q2: "{f2}"\n')
+    out.append("equilibria:\n  down: {}\n  upright: {q1: pi}\n")
+    out.append("control:\n")
+    out.append(f"  sample_time: {number(SAMPLE_TIME)}    # s, their leaderboards' dt\n")
+    if limit is not None:
+        out.append(f"  limits: {{tau: {number(limit)}}}\n")
+    out.append(
+        "  # Balance: a discrete LQR at the sample time, on the ZOH model at upright (add a\n"
+        "  # swing-up law and switch to start from hanging: docs/model-format.md).\n"
+        "  balance:\n    equilibrium: upright\n    method: dlqr\n"
+        f"    Q: {bal['Q']}\n    R: {bal['R']}\n"
+    )
+    return "".join(out)

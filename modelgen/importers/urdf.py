@@ -1,0 +1,634 @@
+"""``modelgen import urdf``: a serial-chain URDF into a model file in the bodies form.
+
+The URDF is read with yourdfpy (links, joints, inertials, limits, dynamics) and lxml (the
+``<transmission>`` elements, which yourdfpy does not keep, and the source lines of elements for
+the messages). Nothing is evaluated as Python. The rules (docs/importers.md):
+
+* the joints form one serial chain from the root link; fixed joints merge their child link
+  into the moving body before them (mass, centre of mass and inertia combined); links before the
+  first moving joint are the world and are dropped; zero-mass links add nothing;
+* revolute and continuous joints give an angle, prismatic ones a position (m), both named after
+  the joint; every link's mass and inertia become parameters named after the link;
+* planar bodies when every revolute axis is parallel to one normal n and every prismatic axis
+  is perpendicular to it (the in-plane axes e1 = e2 x n, e2 the world's z projected into the
+  plane), spatial bodies otherwise; gravity is ``-g`` along the world's z;
+* inputs: the joints of the ``<transmission>`` elements, or ``actuated``; ``<dynamics damping
+  friction>`` give ``-damping*q_dot - friction*sign(q_dot)``; ``<limit effort>`` of an actuated
+  joint gives ``control.limits``;
+* equilibria: the potential at every combination of 0 and pi of the revolute joints
+  (prismatic ones at 0); ``down`` is the minimum, ``upright`` the maximum, each refined to an
+  exact stationary point by Newton's method on the gradient.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+from ..errors import ModelError
+from .writer import comment_block, expr, flow, identifier, number, scalar
+
+MOVING = ("revolute", "continuous", "prismatic")
+#: a number below this (relative to 1) in a constant transform is rounding (cos(pi/2))
+CHOP = 1e-14
+#: the most revolute joints whose 0/pi combinations are tried for the equilibria
+MAX_COMBINATIONS_JOINTS = 12
+
+
+@dataclass
+class _Joint:
+    name: str  # the URDF name
+    coord: str  # the coordinate's name
+    kind: str  # revolute | continuous | prismatic
+    origin: np.ndarray  # 4x4, parent link frame -> joint frame
+    axis: np.ndarray  # unit, in the joint frame
+    damping: float = 0.0
+    friction: float = 0.0
+    effort: float = 0.0
+    line: int = 0
+
+
+@dataclass
+class _Body:
+    """A moving rigid body: the links after one moving joint, up to the next, merged."""
+
+    name: str  # parameter stem
+    joint: int  # index of the moving joint it follows
+    mass: float = 0.0
+    com: np.ndarray = field(default_factory=lambda: np.zeros(3))  # in the joint's child frame
+    inertia: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))  # about com, same axes
+    links: list[str] = field(default_factory=list)
+
+
+#: what the generated file's header says of the conventions
+HEADER = (
+    "Coordinates are the joints (angles in rad, prismatic positions in m), named after them;",
+    "masses and inertias are parameters named after the links, taken as URDF centre-of-mass",
+    "values; gravity along -z of the URDF's world frame; fixed joints merged into their parent.",
+    "Forces: inputs of the transmission (or the chosen actuated) joints, -damping*q_dot and",
+    "-friction*sign(q_dot) from <dynamics>; limits from <limit effort>.",
+    "down / upright: minimum / maximum of the potential over the revolute joints at 0 or pi,",
+    "refined to the exact stationary point.",
+)
+
+
+def _lines(text: str) -> dict[tuple[str, str], int]:
+    """(tag, name) -> source line of every named element, from lxml's parse."""
+    from lxml import etree
+
+    out: dict[tuple[str, str], int] = {}
+    root = etree.fromstring(text.encode())
+    for el in root.iter():
+        if isinstance(el.tag, str) and el.get("name") is not None:
+            out.setdefault((el.tag, el.get("name")), el.sourceline or 0)
+    return out
+
+
+def _transmission_joints(text: str) -> list[str]:
+    from lxml import etree
+    from yourdfpy import URDF
+
+    root = etree.fromstring(text.encode())
+    names = []
+    for el in root.findall("transmission"):
+        tr = URDF._parse_transmission(el)
+        names += [j.name for j in tr.joints]
+    return names
+
+
+def _rot(axis: np.ndarray, angle) -> sp.Matrix:
+    """Rotation about the unit ``axis`` by ``angle`` (Rodrigues), sympy."""
+    x, y, z = (float(a) for a in axis)
+    c, s = sp.cos(angle), sp.sin(angle)
+    K = sp.Matrix([[0, -z, y], [z, 0, -x], [-y, x, 0]])
+    return sp.eye(3) + s * K + (1 - c) * K * K
+
+
+def _chop(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, float)
+    a[np.abs(a) < CHOP] = 0.0
+    return a
+
+
+def _chopm(m: sp.Matrix) -> sp.Matrix:
+    return m.applyfunc(
+        lambda e: sp.sympify(e).xreplace(
+            {f: (0 if abs(float(f)) < CHOP else f) for f in sp.sympify(e).atoms(sp.Float)}
+        )
+    )
+
+
+def _simplify(e):
+    e = sp.expand(sp.sympify(e))
+    return e.xreplace({f: 0 for f in e.atoms(sp.Float) if abs(float(f)) < CHOP})
+
+
+def _load(path: str):
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ModelError(path, 0, "urdf", f"cannot read the file: {exc}") from None
+    try:
+        from lxml import etree
+
+        etree.fromstring(text.encode())
+    except Exception as exc:  # lxml's XMLSyntaxError and friends
+        line = getattr(exc, "lineno", 0) or 0
+        raise ModelError(path, line, "urdf", f"not well-formed XML: {exc}") from None
+    try:
+        import yourdfpy
+
+        urdf = yourdfpy.URDF.load(
+            path,
+            build_scene_graph=False,
+            build_collision_scene_graph=False,
+            load_meshes=False,
+            load_collision_meshes=False,
+        )
+    except Exception as exc:  # yourdfpy raises plain exceptions on bad content
+        raise ModelError(path, 0, "robot", f"not a URDF yourdfpy can read: {exc}") from None
+    return text, urdf.robot
+
+
+def _chain(path: str, robot, lines) -> list:
+    """The joints from the root link to the tip, in order; refuses trees and loops."""
+    joints = list(robot.joints)
+    by_parent: dict[str, list] = {}
+    by_child: dict[str, list] = {}
+    for j in joints:
+        by_parent.setdefault(j.parent, []).append(j)
+        by_child.setdefault(j.child, []).append(j)
+    for child, js in by_child.items():
+        if len(js) > 1:
+            raise ModelError(
+                path,
+                lines.get(("joint", js[1].name), 0),
+                f"joint {js[1].name}",
+                f"link {child} is the child of joints {', '.join(j.name for j in js)}: a closed "
+                "loop, which this importer does not take (serial chains only)",
+            )
+    for parent, js in by_parent.items():
+        if len(js) > 1:
+            raise ModelError(
+                path,
+                lines.get(("link", parent), 0),
+                f"link {parent}",
+                f"branches into joints {', '.join(j.name for j in js)}: a tree, which this "
+                "importer does not take (serial chains only)",
+            )
+    nodes = {j.parent for j in joints} | {j.child for j in joints} | {lk.name for lk in robot.links}
+    roots = sorted(n for n in nodes if n not in by_child)
+    if len(roots) != 1:
+        raise ModelError(
+            path,
+            0,
+            "robot",
+            f"{len(roots)} root links ({', '.join(roots) or 'none'}): expected one serial chain",
+        )
+    out, link, seen = [], roots[0], set()
+    while link in by_parent:
+        j = by_parent[link][0]
+        if j.name in seen:  # pragma: no cover - a loop would have two parents
+            break
+        seen.add(j.name)
+        out.append(j)
+        link = j.child
+    if len(out) != len(joints):
+        rest = sorted(j.name for j in joints if j.name not in seen)
+        raise ModelError(
+            path,
+            lines.get(("joint", rest[0]), 0),
+            f"joint {rest[0]}",
+            "is not on the chain from the root link (a closed loop)",
+        )
+    return out
+
+
+def _inertial(link):
+    """(mass, com in the link frame, inertia about com in the link frame), or None."""
+    ine = link.inertial
+    if ine is None:
+        return None
+    T = np.eye(4) if ine.origin is None else np.array(ine.origin, float)
+    mass = float(ine.mass or 0.0)
+    inertia = np.zeros((3, 3)) if ine.inertia is None else np.array(ine.inertia, float)
+    R = T[:3, :3]
+    return mass, T[:3, 3].copy(), R @ inertia @ R.T
+
+
+def _merge(body: _Body, mass: float, com: np.ndarray, inertia: np.ndarray) -> None:
+    """Add a rigid part (com, inertia about its com, in the body's frame) to ``body``."""
+    if mass <= 0.0 and not np.any(inertia):
+        return
+    total = body.mass + mass
+    c = (body.mass * body.com + mass * com) / total if total > 0 else body.com
+
+    def shift(m, r):
+        return m * (float(r @ r) * np.eye(3) - np.outer(r, r))
+
+    body.inertia = body.inertia + shift(body.mass, body.com - c) + inertia + shift(mass, com - c)
+    body.mass, body.com = total, c
+
+
+def import_urdf(path: str, actuated: list[str] | None = None, name: str | None = None) -> str:
+    """The text of a model file for the URDF at ``path`` (raises ModelError)."""
+    text, robot = _load(path)
+    lines = _lines(text)
+    links = {lk.name: lk for lk in robot.links}
+    chain = _chain(path, robot, lines)
+    taken: set[str] = set()
+
+    # ---- joints and bodies
+    joints: list[_Joint] = []
+    bodies: list[_Body] = []
+    fixed_T = np.eye(4)  # from the current body's frame (last moving joint's child) to here
+    for j in chain:
+        jline = lines.get(("joint", j.name), 0)
+        if j.type not in MOVING + ("fixed",):
+            raise ModelError(
+                path,
+                jline,
+                f"joint {j.name}",
+                f"type {j.type} is not supported (revolute, continuous, prismatic, fixed)",
+            )
+        origin = np.eye(4) if j.origin is None else np.array(j.origin, float)
+        if j.type == "fixed":
+            fixed_T = fixed_T @ origin
+        else:
+            axis = np.array([1.0, 0.0, 0.0] if j.axis is None else j.axis, float)
+            if not np.linalg.norm(axis) > 0:
+                raise ModelError(path, jline, f"joint {j.name}", "axis is zero")
+            dyn = j.dynamics
+            jt = _Joint(
+                j.name,
+                identifier(j.name, taken),
+                j.type,
+                _chop(fixed_T @ origin),
+                _chop(axis / np.linalg.norm(axis)),
+                damping=float(getattr(dyn, "damping", None) or 0.0) if dyn else 0.0,
+                friction=float(getattr(dyn, "friction", None) or 0.0) if dyn else 0.0,
+                effort=float(j.limit.effort or 0.0) if j.limit is not None else 0.0,
+                line=jline,
+            )
+            joints.append(jt)
+            bodies.append(_Body(j.child, len(joints) - 1))
+            fixed_T = np.eye(4)
+        link = links.get(j.child)
+        if not joints:
+            continue  # before the first moving joint: part of the world
+        part = _inertial(link) if link is not None else None
+        lline = lines.get(("link", j.child), 0)
+        if part is None:
+            if link is not None and (link.visuals or link.collisions):
+                raise ModelError(
+                    path,
+                    lline,
+                    f"link {j.child}",
+                    "has geometry but no <inertial>: its mass and inertia would need its mesh; "
+                    "give it an <inertial> (mass 0 for a massless link)",
+                )
+            continue
+        mass, com, inertia = part
+        if mass < 0 or np.any(
+            np.linalg.eigvalsh((inertia + inertia.T) / 2)
+            < -1e-12 * max(1e-300, float(np.abs(inertia).max()))
+        ):
+            raise ModelError(path, lline, f"link {j.child}", "negative mass or inertia")
+        if mass == 0 and np.any(inertia):
+            raise ModelError(path, lline, f"link {j.child}", "inertia without mass")
+        R, p = fixed_T[:3, :3], fixed_T[:3, 3]
+        body = bodies[-1]
+        body.links.append(j.child)
+        _merge(body, mass, R @ com + p, R @ inertia @ R.T)
+    if not joints:
+        raise ModelError(path, 0, "robot", "has no revolute, continuous or prismatic joint")
+
+    by_name = {jt.name: jt for jt in joints}
+    chosen = actuated if actuated else _transmission_joints(text)
+    for a in chosen:
+        if a not in by_name:
+            raise ModelError(
+                path,
+                lines.get(("joint", a), 0),
+                f"joint {a}",
+                f"is actuated but not a moving joint of the chain ({', '.join(by_name)})",
+            )
+    chosen = [jt.name for jt in joints if jt.name in set(chosen)]
+
+    # ---- kinematics: symbolic transforms at every moving joint's child frame
+    q = [sp.Symbol(jt.coord, real=True) for jt in joints]
+    Rw, pw = sp.eye(3), sp.zeros(3, 1)
+    frames = []
+    axes_world0 = []
+    R0 = np.eye(3)  # orientation at q = 0, numeric
+    for jt, qi in zip(joints, q, strict=True):
+        Ro = sp.Matrix(jt.origin[:3, :3]).applyfunc(sp.Float)
+        po = sp.Matrix(jt.origin[:3, 3]).applyfunc(sp.Float)
+        pw = pw + Rw * po
+        Rw = Rw * Ro
+        R0 = R0 @ jt.origin[:3, :3]
+        axes_world0.append((jt.kind, _chop(R0 @ jt.axis)))
+        if jt.kind == "prismatic":
+            pw = pw + Rw * sp.Matrix(jt.axis) * qi
+        else:
+            Rw = Rw * _rot(jt.axis, qi)
+        Rw, pw = _chopm(Rw.applyfunc(sp.expand)), _chopm(pw.applyfunc(sp.expand))
+        frames.append((Rw, pw))
+
+    # ---- planar or spatial
+    rev = [a for k, a in axes_world0 if k != "prismatic"]
+    n = rev[0] if rev else None
+    planar = (
+        n is not None
+        and all(abs(abs(float(a @ n)) - 1) < 1e-12 for a in rev)
+        and all(abs(float(a @ n)) < 1e-12 for k, a in axes_world0 if k == "prismatic")
+    )
+    g_world = np.array([0.0, 0.0, -1.0])
+    if planar:
+        assert n is not None  # planar requires n is not None
+        up = np.array([0.0, 0.0, 1.0]) - n * n[2]
+        if np.linalg.norm(up) < 1e-9:  # the plane is horizontal
+            up = np.array([0.0, 1.0, 0.0]) - n * n[1]
+        e2 = up / np.linalg.norm(up)
+        e1 = np.cross(e2, n)
+        basis = (e1, e2)
+
+    # ---- the model's parts
+    params: dict[str, str] = {}
+    param_notes: dict[str, str] = {}
+    body_out: dict[str, dict] = {}
+    V = sp.Integer(0)
+    gsym = sp.Symbol("g", real=True)
+    taken.add("g")
+    for body in bodies:
+        if body.mass <= 0:
+            continue
+        Rw, pw = frames[body.joint]
+        com_w = (pw + Rw * sp.Matrix(body.com)).applyfunc(_simplify)
+        stem = identifier(body.name, taken)
+        taken.discard(stem)
+        mname = identifier("m_" + stem, taken)
+        params[mname] = number(body.mass)
+        param_notes[mname] = f"kg, link {' + '.join(body.links)}"
+        entry: dict = {"mass": mname}
+        V = V + body.mass * 9.81 * com_w[2]
+        if planar:
+            entry["com"] = [
+                expr(_simplify(sum(float(b[i]) * com_w[i] for i in range(3)))) for b in basis
+            ]
+            Rn = _rot0(joints[: body.joint + 1])
+            izz = float(n @ Rn @ body.inertia @ Rn.T @ n)
+            if izz > 1e-15 * max(1.0, body.mass):
+                iname = identifier("I_" + stem, taken)
+                params[iname] = number(izz)
+                param_notes[iname] = "kg m^2, about the centre of mass, about the plane normal"
+                entry["inertia"] = iname
+                entry["angle"] = expr(
+                    sum(
+                        (1 if float(axes_world0[k][1] @ n) > 0 else -1) * q[k]
+                        for k in range(body.joint + 1)
+                        if joints[k].kind != "prismatic"
+                    )
+                    or sp.Integer(0)
+                )
+        else:
+            entry["com"] = [expr(c) for c in com_w]
+            if np.any(np.abs(body.inertia) > 1e-15):
+                rows = []
+                for ia in range(3):
+                    row = []
+                    for ib in range(3):
+                        iv = float(body.inertia[ia, ib])
+                        if abs(iv) <= 1e-15:
+                            row.append("0")
+                            continue
+                        key = "xyz"[min(ia, ib)] + "xyz"[max(ia, ib)]
+                        iname = f"I_{stem}_{key}"
+                        if iname not in params:
+                            iname = identifier(iname, taken)
+                            params[iname] = number(iv)
+                            param_notes[iname] = "kg m^2, about the centre of mass, link axes"
+                        row.append(iname)
+                    rows.append(row)
+                entry["inertia"] = rows
+                entry["rotation"] = _rotation_list(joints[: body.joint + 1], q[: body.joint + 1])
+        body_out[stem] = entry
+    if not body_out:
+        raise ModelError(path, 0, "robot", "no link after the first moving joint has mass")
+
+    # ---- inputs, forces, limits
+    inputs, forces, limits = [], {}, {}
+    for jt in joints:
+        terms = []
+        if jt.name in chosen:
+            u = identifier(("tau_" if jt.kind != "prismatic" else "f_") + jt.coord, taken)
+            inputs.append((u, jt))
+            terms.append(u)
+            if jt.effort > 0:
+                limits[u] = number(jt.effort)
+        if jt.damping:
+            b = identifier("b_" + jt.coord, taken)
+            params[b] = number(jt.damping)
+            param_notes[b] = f"N {'m ' if jt.kind != 'prismatic' else ''}s, viscous damping"
+            terms.append(f"-{b}*{jt.coord}_dot")
+        if jt.friction:
+            c = identifier("cf_" + jt.coord, taken)
+            params[c] = number(jt.friction)
+            param_notes[c] = f"N{' m' if jt.kind != 'prismatic' else ''}, Coulomb friction"
+            terms.append(f"-{c}*sign({jt.coord}_dot)")
+        if terms:
+            text_f = terms[0]
+            for t in terms[1:]:
+                text_f += " - " + t[1:]
+            forces[jt.coord] = text_f
+
+    # ---- equilibria
+    equilibria = _equilibria(path, joints, q, V, inputs)
+
+    robot_name = name or identifier(robot.name or Path(path).stem, set())
+    out = []
+    out.append(
+        comment_block(
+            [
+                f"Imported from the URDF {Path(path).name} by `modelgen import urdf` "
+                "(docs/importers.md).",
+                *HEADER,
+            ]
+        )
+    )
+    out.append(f"name: {robot_name}\n")
+    out.append(
+        "description: >\n  "
+        + f"{robot.name} from {Path(path).name}: "
+        + ("planar" if planar else "spatial")
+        + " serial chain of "
+        + ", ".join(f"{jt.name} ({jt.kind})" for jt in joints)
+        + ".\n"
+    )
+    out.append(f"coordinates: {flow([jt.coord for jt in joints])}\n")
+    if inputs:
+        out.append(f"inputs: {flow([u for u, _ in inputs])}\n")
+    out.append("parameters:\n")
+    for k, v in params.items():
+        out.append(f"  {k}: {v}    # {param_notes[k]}\n")
+    out.append("  g: 9.81    # m/s^2\n")
+    if planar:
+        gv = [expr(_simplify(float(b @ g_world) * gsym)) for b in basis]
+        out.append(f"gravity: {flow(gv)}\n")
+        out.append(
+            f"# plane: e1 = {_vec(basis[0])}, e2 = {_vec(basis[1])} of the URDF world; "
+            f"angles positive about n = {_vec(n)}\n"
+        )
+    else:
+        out.append("gravity: [0, 0, -g]\n")
+    out.append("bodies:\n")
+    for bname, entry in body_out.items():
+        out.append(f"  {bname}:\n")
+        out.append(f"    mass: {entry['mass']}\n")
+        out.append(f"    com: {flow(entry['com'])}\n")
+        if "inertia" in entry:
+            if isinstance(entry["inertia"], list):
+                out.append("    inertia: [" + ", ".join(flow(r) for r in entry["inertia"]) + "]\n")
+                out.append(
+                    "    rotation: ["
+                    + ", ".join(f"[{a}, {scalar(ang)}]" for a, ang in entry["rotation"])
+                    + "]\n"
+                )
+            else:
+                out.append(f"    inertia: {entry['inertia']}\n")
+                out.append(f"    angle: {scalar(entry['angle'])}\n")
+    if forces:
+        out.append("forces:\n")
+        for k, v in forces.items():
+            out.append(f"  {k}: {scalar(v)}\n")
+    out.append("equilibria:\n")
+    for ename, values in equilibria.items():
+        eq_text = ", ".join(f"{k}: {scalar(v)}" for k, v in values.items())
+        out.append(f"  {ename}: {{{eq_text}}}\n")
+    if limits:
+        out.append("control:\n")
+        out.append("  limits: {" + ", ".join(f"{k}: {v}" for k, v in limits.items()) + "}\n")
+    return "".join(out)
+
+
+def _vec(v) -> str:
+    return "(" + ", ".join(number(round(float(x), 12) + 0.0) for x in v) + ")"
+
+
+def _rot0(joints: list[_Joint]) -> np.ndarray:
+    """The orientation of the last joint's child frame at q = 0."""
+    R = np.eye(3)
+    for jt in joints:
+        R = R @ jt.origin[:3, :3]
+    return R
+
+
+_ELEMENTARY = {"x": np.array([1.0, 0, 0]), "y": np.array([0, 1.0, 0]), "z": np.array([0, 0, 1.0])}
+
+
+def _euler(R: np.ndarray) -> list[tuple[str, float]]:
+    """R = Rz(a) Ry(b) Rx(c) as [[z, a], [y, b], [x, c]], zero angles dropped."""
+    from scipy.spatial.transform import Rotation
+
+    if np.allclose(R, np.eye(3), atol=1e-15):
+        return []
+    a, b, c = Rotation.from_matrix(R).as_euler("ZYX")
+    return [(ax, float(v)) for ax, v in zip("zyx", (a, b, c), strict=True) if abs(v) > 1e-15]
+
+
+def _align(axis: np.ndarray) -> np.ndarray:
+    """A rotation A with A e_x = axis."""
+    from scipy.spatial.transform import Rotation
+
+    x = np.array([1.0, 0, 0])
+    v = np.cross(x, axis)
+    s, c = np.linalg.norm(v), float(x @ axis)
+    if s < 1e-15:
+        return np.eye(3) if c > 0 else np.diag([-1.0, -1.0, 1.0])
+    return Rotation.from_rotvec(v / s * math.atan2(s, c)).as_matrix()
+
+
+def _rotation_list(joints: list[_Joint], q) -> list[tuple[str, str]]:
+    """The body-to-world rotation as the model file's [axis, angle] product."""
+    out: list[tuple[str, str]] = []
+    pending = np.eye(3)
+    for jt, qi in zip(joints, q, strict=True):
+        pending = pending @ jt.origin[:3, :3]
+        if jt.kind == "prismatic":
+            continue
+        elem = next((k for k, e in _ELEMENTARY.items() if abs(abs(e @ jt.axis) - 1) < 1e-15), None)
+        if elem is not None:
+            sign = 1 if _ELEMENTARY[elem] @ jt.axis > 0 else -1
+            out += [(a, number(v)) for a, v in _euler(pending)]
+            out.append((elem, qi.name if sign > 0 else f"-{qi.name}"))
+            pending = np.eye(3)
+        else:
+            A = _align(jt.axis)
+            out += [(a, number(v)) for a, v in _euler(pending @ A)]
+            out.append(("x", qi.name))
+            pending = A.T
+    out += [(a, number(v)) for a, v in _euler(pending)]
+    return out
+
+
+def _equilibria(path, joints, q, V, inputs) -> dict[str, dict[str, str]]:
+    """down / upright: see the module docstring."""
+    rev = [i for i, jt in enumerate(joints) if jt.kind != "prismatic"]
+    grad = [sp.diff(V, qi) for qi in q]
+    fV = sp.lambdify(q, V, "numpy")
+    fg = sp.lambdify(q, grad, "numpy")
+    fH = sp.lambdify(q, sp.hessian(V, q), "numpy")
+    scale = max(
+        1e-300,
+        max(
+            abs(float(np.max(np.abs(np.array(fg(*x), float)))))
+            for x in [np.full(len(q), 0.7), np.full(len(q), -1.3)]
+        ),
+    )
+    if len(rev) > MAX_COMBINATIONS_JOINTS:
+        raise ModelError(path, 0, "robot", f"more than {MAX_COMBINATIONS_JOINTS} revolute joints")
+    combos = []
+    for bits in itertools.product((0.0, math.pi), repeat=len(rev)):
+        x = np.zeros(len(q))
+        x[rev] = bits
+        combos.append((float(fV(*x)), x))
+    energies = [v for v, _ in combos]
+    flat = max(energies) - min(energies) <= 1e-12 * max(1.0, max(abs(v) for v in energies))
+    picks = {"down": min(combos, key=lambda c: c[0])[1]}
+    if not flat:
+        picks["upright"] = max(combos, key=lambda c: c[0])[1]
+    out: dict[str, dict[str, str]] = {}
+    for name, x in picks.items():
+        x = x.copy()
+        for _ in range(50):
+            gr = np.array(fg(*x), float)[rev]
+            if np.max(np.abs(gr)) <= 1e-15 * scale:
+                break
+            H = np.array(fH(*x), float)[np.ix_(rev, rev)]
+            x[rev] -= np.linalg.lstsq(H, gr, rcond=None)[0]
+        gr = np.array(fg(*x), float)
+        if np.max(np.abs(gr[rev])) > 1e-12 * scale or np.max(np.abs(x - picks[name])) > 0.5:
+            raise ModelError(path, 0, "robot", f"no {name} equilibrium near the 0/pi configuration")
+        values: dict[str, str] = {}
+        for i in rev:
+            if abs(x[i]) > 1e-15:
+                v = x[i]
+                values[joints[i].coord] = "pi" if v == math.pi else number(v)
+        for i, jt in enumerate(joints):
+            if jt.kind == "prismatic" and abs(gr[i]) > 1e-12 * scale:
+                u = next((u for u, j in inputs if j is jt), None)
+                if u is None:
+                    raise ModelError(
+                        path,
+                        jt.line,
+                        f"joint {jt.name}",
+                        "gravity moves this prismatic joint and no input holds it: no equilibrium",
+                    )
+                values[u] = number(gr[i])
+        out[name] = values
+    return out

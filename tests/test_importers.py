@@ -1,0 +1,299 @@
+"""The importers (modelgen/importers, docs/importers.md) against an independent rigid-body
+library: pinocchio's M(q) (CRBA) and bias h(q, q_dot) (RNEA at zero acceleration, gravity
+included) at random states, to 1e-9 relative, and the RealAIGym plant's own formulas."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from modelgen.importers import import_realaigym, import_urdf
+from modelgen.pipeline import build_text
+
+DATA = Path(__file__).parent / "data"
+ROOT = Path(__file__).parent.parent
+SHARED = Path("/work/shared/realaigym")
+URDFS = ["realaigym_pendubot", "cartpole", "three_link", "furuta"]
+RTOL = 1e-9
+
+
+def _pinocchio(path: Path):
+    pin = pytest.importorskip("pinocchio")
+    text = path.read_text()
+    if '<link name="world"' not in text and 'link="world"' in text:
+        # urdfdom wants every link declared; the shared URDF leaves "world" implicit
+        text = re.sub(r"(<robot[^>]*>)", r'\1<link name="world"/>', text, count=1)
+    model = pin.buildModelFromXML(text)
+    return pin, model, model.createData()
+
+
+def _pin_state(pin, model, q, v):
+    qp = np.zeros(model.nq)
+    vp = np.zeros(model.nv)
+    for i in range(1, model.njoints):
+        j = model.joints[i]
+        k = i - 1
+        if j.nq == 2:  # continuous: (cos, sin)
+            qp[j.idx_q : j.idx_q + 2] = math.cos(q[k]), math.sin(q[k])
+        else:
+            qp[j.idx_q] = q[k]
+        vp[j.idx_v] = v[k]
+    return qp, vp
+
+
+@pytest.mark.parametrize("name", URDFS)
+def test_urdf_matches_pinocchio(name):
+    path = DATA / f"{name}.urdf"
+    built = build_text(import_urdf(str(path)), f"{name}.yaml")
+    pin, model, data = _pinocchio(path)
+    assert [model.names[i] for i in range(1, model.njoints)] == [str(s) for s in built.derived.q]
+    n = model.nv
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        q = rng.uniform(-math.pi, math.pi, n)
+        v = rng.uniform(-5, 5, n)
+        qp, vp = _pin_state(pin, model, q, v)
+        M_pin = pin.crba(model, data, qp)
+        M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
+        h_pin = pin.rnea(model, data, qp, vp, np.zeros(n))
+        # pinocchio keeps <dynamics> as model.damping / model.friction; modelgen's h holds them
+        h_pin = h_pin + np.asarray(model.damping) * vp + np.asarray(model.friction) * np.sign(vp)
+        x = np.concatenate([q, v])
+        M = built.numeric.mass_matrix(x)
+        h = built.numeric.bias(x)
+        assert np.allclose(M, M_pin, rtol=RTOL, atol=RTOL * np.abs(M_pin).max()), name
+        assert np.allclose(h, h_pin, rtol=RTOL, atol=RTOL * np.abs(h_pin).max()), name
+
+
+# --------------------------------------------------------------------------- RealAIGym
+RAG = {v: DATA / f"realaigym_model_{v}" / "model_parameters.yml" for v in ("1.0", "1.1")}
+
+
+def _their_M(p, q2):
+    """Their plant's mass matrix (UnderactuatedLecture formulas), written from their README."""
+    c = math.cos(q2)
+    m11 = (
+        p["I1"]
+        + p["I2"]
+        + p["m2"] * p["l1"] ** 2
+        + 2 * p["m2"] * p["l1"] * p["r2"] * c
+        + p["gr"] ** 2 * p["Ir"]
+        + p["Ir"]
+    )
+    m12 = p["I2"] + p["m2"] * p["l1"] * p["r2"] * c - p["gr"] * p["Ir"]
+    m22 = p["I2"] + p["gr"] ** 2 * p["Ir"]
+    return np.array([[m11, m12], [m12, m22]])
+
+
+def _their_h(p, q, v):
+    """Their C(q, qd) qd - G(q) + F(qd): Coriolis, gravity, b qd + cf atan(100 qd)."""
+    s2 = math.sin(q[1])
+    k = p["m2"] * p["l1"] * p["r2"] * s2
+    C = np.array([[-2 * k * v[1], -k * v[1]], [k * v[0], 0.0]])
+    g = p["g"]
+    G = np.array(
+        [
+            -p["m1"] * g * p["r1"] * math.sin(q[0])
+            - p["m2"] * g * (p["l1"] * math.sin(q[0]) + p["r2"] * math.sin(q[0] + q[1])),
+            -p["m2"] * g * p["r2"] * math.sin(q[0] + q[1]),
+        ]
+    )
+    F = np.array([p[f"b{i}"] * v[i - 1] + p[f"cf{i}"] * math.atan(100 * v[i - 1]) for i in (1, 2)])
+    return C @ v - G + F
+
+
+@pytest.mark.parametrize("version", ["1.0", "1.1"])
+@pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
+def test_realaigym_matches_their_plant(version, robot):
+    p = yaml.safe_load(RAG[version].read_text())
+    built = build_text(import_realaigym(str(RAG[version]), robot, 6.0), "x.yaml")
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.uniform(-math.pi, math.pi, 2)
+        v = rng.uniform(-5, 5, 2)
+        x = np.concatenate([q, v])
+        assert np.allclose(built.numeric.mass_matrix(x), _their_M(p, q[1]), rtol=RTOL, atol=1e-12)
+        assert np.allclose(built.numeric.bias(x), _their_h(p, q, v), rtol=RTOL, atol=1e-12)
+    B = built.numeric.input_matrix(np.zeros(4))
+    assert B.ravel().tolist() == ([1.0, 0.0] if robot == "pendubot" else [0.0, 1.0])
+    assert built.spec.control.limits  # the torque limit
+    assert "tau: 6" in import_realaigym(str(RAG[version]), robot, 6.0)
+
+
+def _urdf_from_parameters(p) -> str:
+    """A URDF of their plant written correctly: COM inertias I_i - m_i r_i^2 (q = 0 hangs)."""
+
+    def link(name, m, r, i):
+        return (
+            f'<link name="{name}"><inertial><origin xyz="0 0 {-r!r}"/><mass value="{m!r}"/>'
+            f'<inertia ixx="{i!r}" ixy="0" ixz="0" iyy="{i!r}" iyz="0" izz="{i!r}"/>'
+            "</inertial></link>"
+        )
+
+    return (
+        '<robot name="dp"><link name="world"/>'
+        + link("link1", p["m1"], p["r1"], p["I1"] - p["m1"] * p["r1"] ** 2)
+        + link("link2", p["m2"], p["r2"], p["I2"] - p["m2"] * p["r2"] ** 2)
+        + '<joint name="q1" type="continuous"><parent link="world"/><child link="link1"/>'
+        '<axis xyz="1 0 0"/></joint>'
+        + f'<joint name="q2" type="continuous"><parent link="link1"/><child link="link2"/>'
+        f'<origin xyz="0 0 {-p["l1"]!r}"/><axis xyz="1 0 0"/></joint></robot>'
+    )
+
+
+def test_realaigym_matches_pinocchio_where_conventions_agree(tmp_path):
+    """Model 1.1 (Ir = b = cf = 0): their plant is a URDF with COM inertias I - m r^2; pinocchio
+    on that URDF gives the realaigym import's M and h; the URDF importer gives them too."""
+    p = yaml.safe_load(RAG["1.1"].read_text())
+    path = tmp_path / "dp.urdf"
+    path.write_text(_urdf_from_parameters(p))
+    ours = build_text(import_realaigym(str(RAG["1.1"]), "pendubot"), "x.yaml")
+    via_urdf = build_text(import_urdf(str(path), actuated=["q1"]), "y.yaml")
+    pin, model, data = _pinocchio(path)
+    model.gravity.linear = np.array([0.0, 0.0, -p["g"]])
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q = rng.uniform(-math.pi, math.pi, 2)
+        v = rng.uniform(-5, 5, 2)
+        qp, vp = _pin_state(pin, model, q, v)
+        M_pin = pin.crba(model, data, qp)
+        M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
+        h_pin = pin.rnea(model, data, qp, vp, np.zeros(2))
+        x = np.concatenate([q, v])
+        for built in (ours, via_urdf):
+            assert np.allclose(built.numeric.mass_matrix(x), M_pin, rtol=RTOL, atol=1e-12)
+            assert np.allclose(built.numeric.bias(x), h_pin, rtol=RTOL, atol=1e-12)
+
+
+def test_shared_urdf_and_parameters_disagree_on_inertia():
+    """The shared URDF writes I1, I2 (joint-axis values) as COM inertias: its M11 at q2 = 0
+    exceeds the parameter file's by m1 r1^2 + m2 r2^2 + the rotors' (gr^2 + 1) Ir ... less."""
+    p = yaml.safe_load(RAG["1.0"].read_text())
+    from_urdf = build_text(import_urdf(str(DATA / "realaigym_pendubot.urdf")), "u.yaml")
+    from_pars = build_text(import_realaigym(str(RAG["1.0"]), "pendubot"), "p.yaml")
+    m_urdf = from_urdf.numeric.mass_matrix(np.zeros(4))[0, 0]
+    m_pars = from_pars.numeric.mass_matrix(np.zeros(4))[0, 0]
+    assert m_pars == pytest.approx(_their_M(p, 0.0)[0, 0], rel=1e-12)
+    expected = (
+        p["I1"]
+        + p["m1"] * p["r1"] ** 2
+        + p["I2"]
+        + p["m2"] * (p["l1"] ** 2 + p["r2"] ** 2 + 2 * p["l1"] * p["r2"])
+    )
+    assert m_urdf == pytest.approx(expected, rel=1e-6)  # the URDF's rpy -3.1416 is not pi
+    doc = (ROOT / "docs" / "importers.md").read_text()
+    assert f"{m_urdf:.4f}" in doc and f"{m_pars:.4f}" in doc
+
+
+# --------------------------------------------------------------------------- refusals
+def _write(tmp_path, body, name="r.urdf"):
+    path = tmp_path / name
+    path.write_text(f'<?xml version="1.0"?>\n<robot name="r">\n{body}\n</robot>\n')
+    return path
+
+
+LINK = (
+    '<link name="{n}"><inertial><mass value="1"/>'
+    '<inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial></link>'
+)
+
+
+@pytest.mark.parametrize(
+    "body, key, words",
+    [
+        (
+            LINK.format(n="a")
+            + LINK.format(n="b")
+            + LINK.format(n="c")
+            + '<joint name="j1" type="revolute"><parent link="a"/><child link="b"/>'
+            '<axis xyz="1 0 0"/><limit effort="1" velocity="1" lower="-1" upper="1"/></joint>'
+            '<joint name="j2" type="revolute"><parent link="a"/><child link="c"/>'
+            '<axis xyz="1 0 0"/><limit effort="1" velocity="1" lower="-1" upper="1"/></joint>',
+            "link a",
+            "tree",
+        ),
+        (
+            LINK.format(n="a")
+            + LINK.format(n="b")
+            + '<joint name="free" type="floating"><parent link="a"/><child link="b"/></joint>',
+            "joint free",
+            "floating",
+        ),
+        (
+            LINK.format(n="a")
+            + LINK.format(n="b")
+            + '<joint name="pl" type="planar"><parent link="a"/><child link="b"/>'
+            '<axis xyz="0 0 1"/></joint>',
+            "joint pl",
+            "planar",
+        ),
+        (
+            '<link name="a"/><link name="b"><visual><geometry><mesh filename="b.stl"/></geometry>'
+            '</visual></link><joint name="j" type="continuous"><parent link="a"/><child link="b"/>'
+            '<axis xyz="1 0 0"/></joint>',
+            "link b",
+            "mesh",
+        ),
+    ],
+)
+def test_urdf_refusals_one_line_exit_2(tmp_path, capsys, body, key, words):
+    from modelgen.cli import main
+
+    path = _write(tmp_path, body)
+    out = tmp_path / "m.yaml"
+    assert main(["import", "urdf", str(path), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: {path}:")
+    assert f": {key}: " in err[0] and words in err[0]
+    line = int(err[0].split(":")[2])
+    assert line > 0 or key.startswith("link")
+    assert not out.exists()
+
+
+def test_realaigym_refusals(tmp_path, capsys):
+    from modelgen.cli import main
+
+    bad = tmp_path / "p.yml"
+    bad.write_text(RAG["1.1"].read_text().replace("m2: 0.6255677234174437", "m2: __import__"))
+    assert main(["import", "realaigym", str(bad), "--robot", "pendubot"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"error: {bad}:") and ": m2: expected a number" in err
+    missing = tmp_path / "q.yml"
+    missing.write_text("m1: 1\n")
+    assert main(["import", "realaigym", str(missing), "--robot", "acrobot"]) == 2
+    assert ": m2: missing" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- shipped files
+@pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
+def test_shipped_models_are_the_importers_output(robot, tmp_path):
+    """models/realaigym_*.yaml: the import command in their header, rerun, gives their head
+    (everything up to the hand-added control laws)."""
+    shipped = (ROOT / "models" / f"realaigym_{robot}.yaml").read_text()
+    line = next(li for li in shipped.splitlines() if "Made by: modelgen import realaigym" in li)
+    assert f"--robot {robot} --torque-limit 6" in line
+    made = import_realaigym(str(RAG["1.1"]), robot, 6.0, command=line.split("Made by: ")[1])
+    assert shipped.startswith(made.rstrip("\n").rsplit("\n  balance:", 1)[0])
+
+
+def test_doc_examples_run(tmp_path, monkeypatch, capsys):
+    """Every ``modelgen import ...`` line of docs/importers.md runs through modelgen.cli.main."""
+    import shlex
+
+    from modelgen.cli import main
+
+    doc = (ROOT / "docs" / "importers.md").read_text()
+    lines = [li.strip() for li in doc.splitlines() if li.strip().startswith("modelgen import ")]
+    assert len(lines) >= 3
+    monkeypatch.chdir(ROOT)
+    for li in lines:
+        argv = shlex.split(li)[1:]
+        if "-o" in argv:
+            argv[argv.index("-o") + 1] = str(tmp_path / Path(argv[argv.index("-o") + 1]).name)
+        assert main(argv) == 0, li
+        capsys.readouterr()

@@ -43,10 +43,29 @@ control:
   sample_time: 0.002    # s, their leaderboards' dt
   limits: {tau: 6}
   # Balance: a discrete LQR at the sample time, on the ZOH model at upright (add a
-  # swing-up law and switch to start from hanging: docs/model-format.md). No swing-up law
-  # yet: started away from upright this controller does not swing the acrobot up.
+  # swing-up law and switch to start from hanging: docs/model-format.md).
   balance:
     equilibrium: upright
     method: dlqr
-    Q: [10, 10, 1, 1]
-    R: 1
+    Q: [1, 1, 1, 1]
+    R: 10
+  # Swing-up: Spong's energy pumping (as in Drake's Spong96 acrobot), q2_ddot_des = -k1 wrap(q2)
+  # - k2 q2_dot + sat(k3 (E - E_target) q1_dot, -vmax, vmax), made exact by the collocated PFL
+  # of q2 with this file's M and h; gains, Q, R and the catch (cost < 0.1^2 S[q1,q1]) from grids
+  # scored by the RealAIGym protocol.
+  swingup:
+    law: expression
+    expression:
+      tau: >-
+        ((I2 + Ir*gr**2) - (I2 - Ir*gr + l1*m2*r2*cos(q2))**2
+        /(I1 + I2 + Ir*gr**2 + Ir + l1**2*m2 + 2*l1*m2*r2*cos(q2)))
+        *(-k1*wrap(q2) - k2*q2_dot + sat(k3*(E - E_target)*q1_dot, -vmax, vmax))
+        + g*m2*r2*sin(q1 + q2) + l1*m2*r2*sin(q2)*q1_dot**2 + b2*q2_dot + cf2*atan(100*q2_dot)
+        - (I2 - Ir*gr + l1*m2*r2*cos(q2))
+        *(g*(l1*m2 + m1*r1)*sin(q1) + g*m2*r2*sin(q1 + q2)
+        - l1*m2*r2*sin(q2)*(2*q1_dot*q2_dot + q2_dot**2) + b1*q1_dot + cf1*atan(100*q1_dot))
+        /(I1 + I2 + Ir*gr**2 + Ir + l1**2*m2 + 2*l1*m2*r2*cos(q2))
+    gains: {k1: 15, k2: 5, k3: 10, vmax: 100}
+    kick: 1
+  switch:
+    balance_when: cost < 40300

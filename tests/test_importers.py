@@ -17,7 +17,6 @@ from modelgen.pipeline import build_text
 
 DATA = Path(__file__).parent / "data"
 ROOT = Path(__file__).parent.parent
-SHARED = Path("/work/shared/realaigym")
 URDFS = ["realaigym_pendubot", "cartpole", "three_link", "furuta"]
 RTOL = 1e-9
 

@@ -46,7 +46,7 @@ control:
   # rail wall (1 N at 0.29 m, the 5 N limit at 0.34 m; saturated so that float stays finite);
   # -kx*x - kv*x_dot a cart spring/damper that keeps the swing within the 0.5 m rail.
   # kick: 1 N when the law's output is exactly 0 (at rest hanging, sign(0) = 0).
-  # Gains from a random search (research/tune_cartpole.py), kB from the delay sweep.
+  # Gains from a random search (research/README.md), kB from the delay sweep.
   swingup:
     law: expression
     expression:

@@ -57,7 +57,7 @@ control:
   # near 0) becomes a voltage through the motor model in steady state,
   # V = Rm/Km*tau + Km*theta1_dot. kT = 1.2 aims 20 % above the upright energy so that a swing
   # slowed by unmodelled friction still reaches the switch window th. kick: 1 V when the law's
-  # output is exactly 0. Gains from a random search (research/tune_furuta.py).
+  # output is exactly 0. Gains from a random search (research/README.md).
   swingup:
     law: expression
     expression:

@@ -490,6 +490,16 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
 }
 
 
+#: the robustness protocols a sweep or a search can be scored by
+PROTOCOLS = ("own", "realaigym")
+
+
+def _add_protocol(parser: argparse.ArgumentParser, what: str) -> None:
+    parser.add_argument(
+        "--protocol", choices=PROTOCOLS, default="own", help=f"{what} (default: %(default)s)"
+    )
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The ``modelgen`` parser: every option's help ends with its default."""
     debug_help = "print the traceback above the error line (default: off)"
@@ -610,12 +620,8 @@ def make_parser() -> argparse.ArgumentParser:
         "--steps", type=int, default=None, help="values per criterion, at least 2 (default: 21)"
     )
     r.add_argument("--quiet", action="store_true", help="no progress bar (default: off)")
-    r.add_argument(
-        "--protocol",
-        choices=("own", "realaigym"),
-        default="own",
-        help="own criteria, or the RealAIGym v2 robustness protocol as published "
-        "(docs/realaigym.md) (default: %(default)s)",
+    _add_protocol(
+        r, "own criteria, or the RealAIGym v2 robustness protocol as published (docs/realaigym.md)"
     )
     t = sub.add_parser(
         "tune",
@@ -661,12 +667,8 @@ def make_parser() -> argparse.ArgumentParser:
         help="first noise seed of the sweeps and the sampler's seed (default: %(default)s; the "
         "reported sweeps use 1)",
     )
-    t.add_argument(
-        "--protocol",
-        choices=("own", "realaigym"),
-        default="own",
-        help="the score: the own robustness sweep (both configurations) or the RealAIGym v2 "
-        "protocol (default: %(default)s)",
+    _add_protocol(
+        t, "the score: the own robustness sweep (both configurations) or the RealAIGym v2 protocol"
     )
     t.add_argument("--quiet", action="store_true", help="no progress bar (default: off)")
     i = sub.add_parser(

@@ -337,6 +337,18 @@ def test_cli_without_arm_tools(
     assert not out.exists()
 
 
+def _cartpole_on_host(out: Path) -> list[str]:
+    """``modelgen firmware`` on the cart-pole, host target, into ``out``."""
+    return [
+        "firmware",
+        str(ROOT / "models" / "cartpole.yaml"),
+        "--target",
+        "host",
+        "--out",
+        str(out),
+    ]
+
+
 def test_cli_compile_error_is_one_line(
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
@@ -356,16 +368,7 @@ def test_cli_compile_error_is_one_line(
         return files
 
     monkeypatch.setattr(modelgen.firmware.run, "generate", broken)
-    rc = main(
-        [
-            "firmware",
-            str(ROOT / "models" / "cartpole.yaml"),
-            "--target",
-            "host",
-            "--out",
-            str(tmp_path),
-        ]
-    )
+    rc = main(_cartpole_on_host(tmp_path))
     assert rc == 2
     line = _one_error_line(capsys)
     log = tmp_path / "build-host" / "cartpole_firmware.log"
@@ -389,16 +392,7 @@ def test_cli_timeout_is_one_line(
     require_gcc()
     real = tc.run_host
     monkeypatch.setattr(tc, "run_host", lambda exe, timeout=60: real(exe, timeout=0.001))
-    rc = main(
-        [
-            "firmware",
-            str(ROOT / "models" / "cartpole.yaml"),
-            "--target",
-            "host",
-            "--out",
-            str(tmp_path),
-        ]
-    )
+    rc = main(_cartpole_on_host(tmp_path))
     assert rc == 2
     assert _one_error_line(capsys) == (
         f"error: {tmp_path}/build-host/cartpole_firmware did not finish within 0.001 s (killed)"
@@ -415,16 +409,7 @@ def test_cli_firmware_failing_is_one_line(
     monkeypatch.setattr(
         tc, "run_host", lambda exe, timeout=60: tc.RunResult("", 3, "board: fault\nat pc 0x0\n")
     )
-    rc = main(
-        [
-            "firmware",
-            str(ROOT / "models" / "cartpole.yaml"),
-            "--target",
-            "host",
-            "--out",
-            str(tmp_path),
-        ]
-    )
+    rc = main(_cartpole_on_host(tmp_path))
     assert rc == 2
     assert _one_error_line(capsys) == (
         f"error: the firmware on host ({tmp_path}/build-host/"

@@ -340,7 +340,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     if built.design is None:
         raise built.spec.source.error("control.balance", "robustness needs a balance design")
     if getattr(args, "protocol", "own") == "realaigym":
-        from .sim import realaigym
+        from .sim import realaigym, realaigym_report
 
         rsteps = realaigym.STEPS if args.steps is None else args.steps
         rcommand = "modelgen robustness " + " ".join(
@@ -349,8 +349,8 @@ def cmd_robustness(args: argparse.Namespace) -> int:
             + ["--out", str(args.out)]
         )
         rep = realaigym.run_protocol(built, rsteps, args.jobs, progress=not args.quiet)
-        realaigym.write_report(rep, rcommand, Path(args.out))
-        print(realaigym.table(rep))
+        realaigym_report.write_report(rep, rcommand, Path(args.out))
+        print(realaigym_report.table(rep))
         print(f"wrote {args.out}/realaigym.{{json,md}}")
         return 0
     command = "modelgen robustness " + " ".join(

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from modelgen.sim import realaigym as rg
+from modelgen.sim import realaigym_report
 from modelgen.sim.closedloop import Disturbances, closed_loop, pulse_samples
 from modelgen.sim.simulate import initial_state
 
@@ -167,7 +168,7 @@ def test_end_to_end_tiny(built, tmp_path):
     assert all(0.0 <= v <= 1.0 for v in fr.values())
     assert rep.score == pytest.approx(np.mean(list(fr.values())))
     assert rep.metrics["success"]  # the nominal run swings up
-    rg.write_report(rep, "modelgen robustness models/pendubot.yaml", tmp_path)
+    realaigym_report.write_report(rep, "modelgen robustness models/pendubot.yaml", tmp_path)
     js = json.loads((tmp_path / "realaigym.json").read_text())
     assert js["score"] == pytest.approx(rep.score)
     assert {r["controller"] for r in js["leaderboard"]["rows"]} >= {"AR-EAPO", "TVLQR"}

@@ -26,6 +26,9 @@ from .tune import TUNING_SEED
 
 #: ``modelgen simulate --duration``: seconds
 SIMULATE_DURATION = 15.0
+#: ``modelgen trajopt --horizon``: seconds; ``--knots``: collocation intervals
+TRAJOPT_HORIZON = 4.0
+TRAJOPT_KNOTS = 40
 
 
 class _Parser(argparse.ArgumentParser):
@@ -480,6 +483,43 @@ def cmd_import(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_trajopt(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+
+    from .control.trajectory import plan_swingup, plot_trajectory
+    from .pipeline import build
+
+    if not (args.horizon > 0 and math.isfinite(args.horizon)):
+        raise _argument("--horizon", f"{args.horizon:g}: must be a positive number of seconds")
+    if args.knots < 4:
+        raise _argument("--knots", f"{args.knots}: must be at least 4")
+    _check_out(args.out)
+    built = build(args.model)
+    traj = plan_swingup(built, horizon=args.horizon, knots=args.knots)
+    states = [str(s) for s in built.derived.states]
+    inputs = list(built.spec.inputs)
+    name = built.spec.name
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = {"model": name, **traj.to_json(states, inputs)}
+    (out / f"{name}_trajectory.json").write_text(json.dumps(data, indent=1) + "\n")
+    plot_trajectory(traj, states, inputs, out / f"{name}_trajectory.png")
+    peak = ", ".join(
+        f"{n} {float(np.max(np.abs(traj.u_closed[:, j]))):.4g}" for j, n in enumerate(inputs)
+    )
+    print(f"{name}: swing-up in {traj.duration:.3f} s, solved in {traj.solve_time:.2f} s")
+    print(f"  attempts: {traj.summary()}")
+    print(f"  peak input (closed loop): {peak}")
+    print(
+        f"  replay error: open loop {traj.open_loop_error:.3g}, TVLQR {traj.closed_loop_error:.3g}"
+        f" (tolerance {traj.tolerance:g})"
+    )
+    print(f"  wrote {out / (name + '_trajectory.json')} and {out / (name + '_trajectory.png')}")
+    return 0
+
+
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "derive": cmd_derive,
     "simulate": cmd_simulate,
@@ -487,6 +527,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "robustness": cmd_robustness,
     "tune": cmd_tune,
     "import": cmd_import,
+    "trajopt": cmd_trajopt,
 }
 
 
@@ -703,6 +744,30 @@ def make_parser() -> argparse.ArgumentParser:
         help="N m on the actuated joint (default: the file's tl1 or tl2)",
     )
     ir.add_argument("-o", "--output", metavar="MODEL.yaml", help="write here (default: stdout)")
+    tj = sub.add_parser(
+        "trajopt", help="plan an optimal swing-up and its TVLQR (docs/trajopt.md)", parents=[debug]
+    )
+    tj.add_argument("model", help="the model file (YAML)")
+    tj.add_argument(
+        "--horizon",
+        type=float,
+        default=TRAJOPT_HORIZON,
+        metavar="S",
+        help="longest swing-up in seconds; the final time is free below it (default: %(default)s)",
+    )
+    tj.add_argument(
+        "--knots",
+        type=int,
+        default=TRAJOPT_KNOTS,
+        metavar="N",
+        help="Hermite-Simpson collocation intervals (default: %(default)s)",
+    )
+    tj.add_argument(
+        "--out",
+        default="trajectory",
+        metavar="DIR",
+        help="output folder of DIR/<name>_trajectory.{json,png} (default: %(default)s)",
+    )
     return p
 
 

@@ -1,0 +1,50 @@
+"""Discrete time-varying LQR along a sampled trajectory (docs/trajopt.md).
+
+Each step is linearised with the model's exact Jacobians (``NumericModel.jacobian``: the
+derived symbolic derivatives, evaluated numerically) at the step's reference (x_k, u_k) and
+discretised with a zero-order hold (the matrix exponential of [[A, B], [0, 0]] dt); the gains
+come from the backward Riccati recursion from the final cost S_N.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+
+def discretise(num: Any, x: np.ndarray, u: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad, Bd): zero-order-hold discretisation of the linearisation at (x, u)."""
+    A, B = num.jacobian(x, u)
+    nx, nu = B.shape
+    blk = np.zeros((nx + nu, nx + nu))
+    blk[:nx, :nx] = A
+    blk[:nx, nx:] = B
+    e = scipy.linalg.expm(blk * dt)
+    return e[:nx, :nx], e[:nx, nx:]
+
+
+def tvlqr_gains(
+    num: Any,
+    xs: np.ndarray,
+    us: np.ndarray,
+    dt: float,
+    Q: np.ndarray,
+    R: np.ndarray,
+    S_N: np.ndarray,
+) -> np.ndarray:
+    """Gains K_k (steps, NU, NX) of u_k = us_k - K_k (x_k - xs_k), minimising
+    sum dx' Q dx + du' R du + dx_N' S_N dx_N along the reference ``xs`` (steps, NX), ``us``
+    (steps, NU)."""
+    steps = len(us)
+    nx, nu = xs.shape[1], us.shape[1]
+    K = np.zeros((steps, nu, nx))
+    S = np.asarray(S_N, float)
+    for k in range(steps - 1, -1, -1):
+        Ad, Bd = discretise(num, xs[k], us[k], dt)
+        BtS = Bd.T @ S
+        K[k] = np.linalg.solve(R + BtS @ Bd, BtS @ Ad)
+        S = Q + Ad.T @ S @ (Ad - Bd @ K[k])
+        S = (S + S.T) / 2
+    return K

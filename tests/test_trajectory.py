@@ -1,0 +1,126 @@
+"""The optimal swing-up (docs/trajopt.md): sympy -> CasADi, collocation, TVLQR replay, CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from modelgen.cli import main
+from modelgen.control.trajectory import casadi_dynamics, plan_swingup
+from modelgen.errors import ModelError
+from modelgen.pipeline import build, build_text
+
+ROOT = Path(__file__).resolve().parent.parent
+PENDUBOT = ROOT / "models" / "pendubot.yaml"
+
+#: a point-mass pendulum whose torque limit (0.5 N m) is a third of m g l = 1.47 N m: it has
+#: to pump; a continuous LQR balance, so the TVLQR's final cost is converted to discrete time
+PENDULUM = """\
+name: weak_pendulum
+description: point mass on a light rod, theta from the downward vertical
+coordinates: [theta]
+inputs: [tau]
+parameters:
+  m: 0.5
+  l: 0.3
+  g: 9.81
+gravity: [0, -g]
+bodies:
+  bob:
+    mass: m
+    com: [l*sin(theta), -l*cos(theta)]
+forces:
+  theta: tau
+equilibria:
+  down: {theta: 0}
+  upright: {theta: pi}
+control:
+  sample_time: 0.002
+  limits: {tau: 0.5}
+  balance:
+    equilibrium: upright
+    method: lqr
+    Q: [10, 1]
+    R: 1
+"""
+
+
+@pytest.fixture(scope="module")
+def pendubot():
+    return build(PENDUBOT)
+
+
+@pytest.mark.parametrize("source", ["pendubot", "pendulum"])
+def test_casadi_equals_numeric(source, pendubot) -> None:
+    b = pendubot if source == "pendubot" else build_text(PENDULUM)
+    f = casadi_dynamics(b.derived)
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        x = rng.uniform(-4, 4, b.numeric.nx)
+        u = rng.uniform(-1, 1, b.numeric.nu)
+        want = b.numeric.dynamics(x, u)
+        got = np.asarray(f(x, u)).reshape(-1)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(want).max()))
+
+
+def _check(b, traj, limit: float) -> None:
+    assert np.all(np.abs(traj.u) <= limit + 1e-9)
+    assert np.all(np.abs(traj.u_closed) <= limit + 1e-12)
+    assert traj.closed_loop_error <= traj.tolerance
+    np.testing.assert_allclose(traj.x_closed[-1], traj.x_to, atol=traj.tolerance)
+    np.testing.assert_allclose(traj.x[0], traj.x_from, atol=1e-9)
+    assert traj.K.shape == (len(traj.us), b.numeric.nu, b.numeric.nx)
+    assert 0 < traj.duration <= 4.0 + 1e-9
+
+
+def test_pendubot_swingup(pendubot) -> None:
+    traj = plan_swingup(pendubot, horizon=4.0, knots=30)
+    _check(pendubot, traj, 0.8)
+    np.testing.assert_allclose(traj.x_to, pendubot.analysis.equilibria["upright"])
+
+
+def test_weak_pendulum_pumps() -> None:
+    b = build_text(PENDULUM, "weak_pendulum.yaml")
+    traj = plan_swingup(b, horizon=4.0, knots=40)
+    _check(b, traj, 0.5)
+    # it cannot go straight up: the angle changes direction at least once on the way
+    assert np.any(np.diff(np.sign(traj.x[1:-1, 1])) != 0)
+
+
+def test_impossible_limit_is_one_line(tmp_path, capsys) -> None:
+    text = PENDUBOT.read_text().replace("limits: {tau: 0.8}", "limits: {tau: 1.0e-4}")
+    path = tmp_path / "weak.yaml"
+    path.write_text(text)
+    with pytest.raises(ModelError) as exc:
+        plan_swingup(build(path), knots=20)
+    assert exc.value.key == "control.limits"
+    rc = main(["trajopt", str(path), "--knots", "20", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert rc == 2
+    line = text.splitlines().index("  limits: {tau: 1.0e-4}") + 1
+    assert err.strip() == err.strip().splitlines()[0]
+    assert f"weak.yaml:{line}: control.limits: no swing-up within the limits" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_writes_json_and_png(tmp_path, capsys) -> None:
+    rc = main(["trajopt", str(PENDUBOT), "--knots", "30", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "solved in" in out and "replay error" in out and "peak input" in out
+    d = json.loads((tmp_path / "pendubot_trajectory.json").read_text())
+    assert d["states"] == ["theta1", "theta2", "theta1_dot", "theta2_dot"]
+    assert len(d["times"]) == len(d["x"]) == len(d["u"]) + 1 == len(d["gains"]) + 1
+    assert d["closed_loop_error"] <= d["tolerance"]
+    png = tmp_path / "pendubot_trajectory.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_checks_arguments(capsys) -> None:
+    assert main(["trajopt", str(PENDUBOT), "--horizon", "-1"]) == 2
+    assert "--horizon" in capsys.readouterr().err
+    assert main(["trajopt", str(PENDUBOT), "--knots", "2"]) == 2
+    assert "--knots" in capsys.readouterr().err

@@ -13,12 +13,12 @@ import numpy as np
 import sympy as sp
 
 from ..control.laws import (
+    COST,
     TIME_SYMBOL,
     ControlLaws,
     constant_name,
     periodic_coordinates,
     state_bounds,
-    state_error,
 )
 from ..dynamics.mechanics import DerivedModel
 from ..pipeline import Built
@@ -217,19 +217,6 @@ def _block(c: Common, outputs, names, **kw) -> CBlock:
     return print_block(outputs, names, scalar=c.scalar, prefix=c.p, **kw)
 
 
-#: the cost-to-go dx' S dx inside the laws' expressions, printed as the C variable ``cost``
-COST_SYMBOL = sp.Dummy("cost")
-
-
-def cost_expression(dm: DerivedModel, laws: ControlLaws) -> sp.Expr | None:
-    """``dx' S dx`` built exactly as :mod:`modelgen.control.laws` substitutes it for ``cost``
-    (so that it is found in the laws' expressions), or None without a cost-to-go."""
-    if laws.S is None:
-        return None
-    dx = sp.Matrix(state_error(dm, [sp.Float(v) for v in laws.x_eq], laws.periodic))
-    return (dx.T * sp.Matrix(laws.S.tolist()) * dx)[0]
-
-
 def _flat(lhs: str, matrix) -> list[tuple[str, sp.Expr]]:
     return [(f"{lhs}[{k}]", e) for k, e in enumerate(sp.Matrix(matrix))]
 
@@ -315,24 +302,18 @@ def lower_controller(b: Built, scalar: str) -> ControllerView:
         raise ValueError("the controller needs control laws (a balance design)")
     names = _state_names(dm)
     names[TIME_SYMBOL] = "t"
-    names[COST_SYMBOL] = "cost"
+    names[COST] = "cost"  # = <p>_cost(dx) in C, computed once per step
     cnames = constant_names(c.p, laws)
     names.update(cnames)  # the laws' named constants print as their static consts
     lit = lambda v: c_literal(float(v), scalar)  # noqa: E731
-    cost = cost_expression(dm, laws)
-    # dx' S dx, where it appears whole, becomes the variable `cost` (= <p>_cost(dx) in C)
-    rule = {} if cost is None else {cost: COST_SYMBOL}
-
-    def named(e):
-        return None if e is None else sp.sympify(e).xreplace(rule)
 
     def vector(lhs, exprs):
         if exprs is None:
             return None
-        return _block(c, _flat(lhs, sp.Matrix([named(e) for e in exprs])), names)
+        return _block(c, _flat(lhs, sp.Matrix(list(exprs))), names)
 
     def cond(e):
-        return None if e is None else _block(c, [("flag", named(e))], names)
+        return None if e is None else _block(c, [("flag", e)], names)
 
     def levels(guards) -> tuple[GuardLevel, ...]:
         out = []
@@ -340,19 +321,19 @@ def lower_controller(b: Built, scalar: str) -> ControllerView:
             idx = [k for k, g in enumerate(guards) if g.level == level]
             out.append(
                 GuardLevel(
-                    _block(c, [(f"g[{k}]", named(guards[k].expr)) for k in idx], names),
+                    _block(c, [(f"g[{k}]", guards[k].expr) for k in idx], names),
                     tuple(GuardCheck(k, lit(guards[k].eps), guards[k].positive) for k in idx),
                 )
             )
         return tuple(out)
 
     def needs(*blocks) -> Needs:
-        exprs = [named(e) for blk in blocks for e in (blk if isinstance(blk, tuple) else (blk,))]
-        free = set().union(*(e.free_symbols for e in exprs if e is not None))
+        exprs = [e for blk in blocks for e in (blk if isinstance(blk, tuple) else (blk,))]
+        free = set().union(*(sp.sympify(e).free_symbols for e in exprs if e is not None))
         return Needs(
             time=TIME_SYMBOL in free,
-            cost=COST_SYMBOL in free,
-            state=COST_SYMBOL in free or any(s in free for s in dm.states),
+            cost=COST in free,
+            state=COST in free or any(s in free for s in dm.states),
         )
 
     def guarded(name):

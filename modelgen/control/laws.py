@@ -4,9 +4,10 @@ One source for both evaluators: the C printer (generated controller) and
 :mod:`modelgen.control.reference` (the Python reference), so the two cannot drift apart.
 Expressions are over the state symbols, ``t`` and the law's named constants
 (:attr:`ControlLaws.constants`: the swing-up gains, the PFL's kp, kd and target, the kick),
-which stay symbols so that the generated C declares them by name; the model parameters, the
-energy names (E, E_target, T, V) and the LQR cost-to-go (``cost`` = dx' S dx) are substituted
-here. Evaluate with :meth:`ControlLaws.numeric` for the constants' values.
+which stay symbols so that the generated C declares them by name, and the LQR cost-to-go
+``cost`` (:attr:`ControlLaws.cost` = dx' S dx), which stays a symbol so that the generated C
+computes it once; the model parameters and the energy names (E, E_target, T, V) are substituted
+here. Evaluate with :meth:`ControlLaws.numeric` for the constants' values and the cost.
 """
 
 from __future__ import annotations
@@ -100,12 +101,18 @@ class ControlLaws:
     dt: float | None = None
     u_reference: tuple[sp.Expr, ...] | None = None
     constants: tuple[tuple[sp.Symbol, float], ...] = ()
+    #: dx' S dx (angles of dx wrapped) that the symbol ``cost`` stands for, or None
+    cost: sp.Expr | None = None
 
     def numeric(self, expr):
-        """``expr`` (an expression, or None) with the named constants replaced by their values."""
-        if expr is None or not self.constants:
+        """``expr`` (an expression, or None) with the named constants replaced by their values
+        and ``cost`` by :attr:`cost`."""
+        if expr is None:
             return expr
-        return sp.sympify(expr).xreplace({s: sp.Float(v) for s, v in self.constants})
+        subs: dict = {s: sp.Float(v) for s, v in self.constants}
+        if self.cost is not None:
+            subs[COST] = self.cost
+        return sp.sympify(expr).xreplace(subs) if subs else expr
 
 
 def constant_symbol(key: str) -> sp.Symbol:
@@ -177,7 +184,8 @@ def control_laws(spec: ModelSpec, dm: DerivedModel, de: Design) -> ControlLaws:
         "reference": (reference or ()) + (u_reference or ()),
         "swingup": swingup,
     }
-    _check_cost_defined(spec, blocks)
+    cost = _cost(dm, de, x_eq, periodic)
+    _check_cost_defined(spec, blocks, cost)
     used = set().union(
         *(sp.sympify(e).free_symbols for v in blocks.values() for e in v or () if e is not None)
     )
@@ -185,6 +193,7 @@ def control_laws(spec: ModelSpec, dm: DerivedModel, de: Design) -> ControlLaws:
     at_eq = dict(zip(dm.states, (sp.Float(v) for v in x_eq), strict=True))
     at_eq[TIME_SYMBOL] = sp.Integer(0)
     at_eq.update({c: sp.Float(v) for c, v in kept})
+    at_eq[COST] = sp.Integer(0)  # dx' S dx vanishes at the equilibrium
     known = frozenset(c for c, _ in kept)
     guards = {
         k: find_guards(
@@ -216,6 +225,7 @@ def control_laws(spec: ModelSpec, dm: DerivedModel, de: Design) -> ControlLaws:
         integrated=g.integrated,
         dt=ctl.sample_time if g.Ki is not None else None,
         constants=kept,
+        cost=cost,
     )
 
 
@@ -290,10 +300,15 @@ def _substitutions(spec, dm, de, x_eq, periodic) -> dict:
         law_symbol("T"): num(dm.kinetic),
         law_symbol("V"): num(dm.potential),
     }
-    if de.balance.S is not None:
-        dx = sp.Matrix(state_error(dm, [sp.Float(v) for v in x_eq], periodic))
-        subs[law_symbol("cost")] = (dx.T * sp.Matrix(de.balance.S.tolist()) * dx)[0]
     return subs
+
+
+def _cost(dm: DerivedModel, de: Design, x_eq, periodic) -> sp.Expr | None:
+    """dx' S dx at the balance equilibrium, angles of dx wrapped; None without S."""
+    if de.balance.S is None:
+        return None
+    dx = sp.Matrix(state_error(dm, [sp.Float(v) for v in x_eq], periodic))
+    return (dx.T * sp.Matrix(de.balance.S.tolist()) * dx)[0]
 
 
 def _constants(spec: ModelSpec, dm: DerivedModel) -> list[tuple[sp.Symbol, float]]:
@@ -326,12 +341,13 @@ def _key_symbol(c: sp.Symbol) -> sp.Symbol | None:
     return symbol(c.name[len(prefix) :]) if c.name.startswith(prefix) else None
 
 
-def _check_cost_defined(spec: ModelSpec, blocks: dict) -> None:
-    """``cost`` left unsubstituted: the design has no cost-to-go (pole placement without Q
-    and R) -- refused rather than read as 0, which would make ``cost < c`` always true."""
-    cost = law_symbol("cost")
+def _check_cost_defined(spec: ModelSpec, blocks: dict, cost: sp.Expr | None) -> None:
+    """``cost`` read where the design has no cost-to-go (pole placement without Q and R):
+    refused rather than read as 0, which would make ``cost < c`` always true."""
+    if cost is not None:
+        return
     for name, exprs in blocks.items():
-        if any(e is not None and cost in sp.sympify(e).free_symbols for e in exprs or ()):
+        if any(e is not None and COST in sp.sympify(e).free_symbols for e in exprs or ()):
             key = {"swingup": "control.swingup", "reference": "control.balance.reference"}.get(
                 name, f"control.switch.{name}"
             )
@@ -403,3 +419,5 @@ def _value(k) -> sp.Expr:
 
 
 TIME_SYMBOL = symbol(TIME)
+#: the law-language ``cost``: the LQR cost-to-go (:attr:`ControlLaws.cost`)
+COST = law_symbol("cost")

@@ -18,7 +18,7 @@ def reference_traces(built, run, laws: ControlLaws | None = None) -> dict[str, n
     laws = laws or built.laws
     if laws.reference is None:
         return {}
-    ref = lambdify([list(dm.states), TIME_SYMBOL], list(laws.reference))
+    ref = lambdify([list(dm.states), TIME_SYMBOL], [laws.numeric(e) for e in laws.reference])
     xr = np.array([np.asarray(ref(x, t), dtype=float) for x, t in zip(run.x, run.t, strict=True)])
     return {str(s): xr[:, dm.state_index(s)] for s in dm.states if str(s) in bal.reference}
 

@@ -336,34 +336,30 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         raise _argument("--jobs", f"{args.jobs}: must be at least 1")
     _check_out(args.out)
     from .pipeline import build
-    from .sim.robustness import DEFAULT_STEPS, report, write_report
+    from .sim import realaigym, realaigym_report, robustness
 
-    steps = DEFAULT_STEPS if args.steps is None else args.steps
+    theirs = args.protocol == "realaigym"
+    default = realaigym.STEPS if theirs else robustness.DEFAULT_STEPS
+    steps = default if args.steps is None else args.steps
     built = build(args.model)
     if built.design is None:
         raise built.spec.source.error("control.balance", "robustness needs a balance design")
-    if getattr(args, "protocol", "own") == "realaigym":
-        from .sim import realaigym, realaigym_report
-
-        rsteps = realaigym.STEPS if args.steps is None else args.steps
-        rcommand = "modelgen robustness " + " ".join(
-            [str(args.model), "--protocol", "realaigym"]
-            + (["--steps", str(rsteps)] if rsteps != realaigym.STEPS else [])
-            + ["--out", str(args.out)]
-        )
-        rep = realaigym.run_protocol(built, rsteps, args.jobs, progress=not args.quiet)
-        realaigym_report.write_report(rep, rcommand, Path(args.out))
-        print(realaigym_report.table(rep))
-        print(f"wrote {args.out}/realaigym.{{json,md}}")
-        return 0
+    # the command line that reproduces the report (--jobs does not change it: runs are seeded)
     command = "modelgen robustness " + " ".join(
         [str(args.model)]
-        + (["--steps", str(steps)] if steps != DEFAULT_STEPS else [])
+        + (["--protocol", "realaigym"] if theirs else [])
+        + (["--steps", str(steps)] if steps != default else [])
         + ["--out", str(args.out)]
-    )  # --jobs does not change the results (seeded per run)
-    results = report(built, steps, args.jobs, progress=not args.quiet)
+    )
     out = Path(args.out)
-    write_report(results, command, out)
+    if theirs:
+        rep = realaigym.run_protocol(built, steps, args.jobs, progress=not args.quiet)
+        realaigym_report.write_report(rep, command, out)
+        print(realaigym_report.table(rep))
+        print(f"wrote {out}/realaigym.{{json,md}}")
+        return 0
+    results = robustness.report(built, steps, args.jobs, progress=not args.quiet)
+    robustness.write_report(results, command, out)
     for r in results:
         print(r.table())
     pngs = ", robustness_estimator.png" if len(results) > 1 else ""

@@ -121,10 +121,10 @@ class LocalProcesses(Executor):
             return
         fork = "fork" in mp.get_all_start_methods()
         ctx = mp.get_context("fork" if fork else "spawn")
-        # forked workers inherit the prepared state; spawned ones rebuild from the text
-        init, args = (_prepare, (job, built)) if fork else (_prepare, (job,))
+        # forked workers share the model built here; spawned ones rebuild it from the text
+        args = (job, built) if fork else (job,)
         chunk = max(1, len(tasks) // (8 * self.jobs))
-        with ctx.Pool(self.jobs, initializer=init, initargs=args) as pool:
+        with ctx.Pool(self.jobs, initializer=_prepare, initargs=args) as pool:
             for r in pool.imap_unordered(run_task, tasks, chunksize=chunk):
                 record(r)
 

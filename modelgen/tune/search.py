@@ -192,8 +192,7 @@ def run_search(
 
     def callback(study: optuna.Study, frozen: optuna.trial.FrozenTrial) -> None:
         if on_trial is not None and frozen.state == optuna.trial.TrialState.COMPLETE:
-            trials = finished(study)
-            on_trial(_trial(frozen), max(trials, key=lambda t: (t.score, -t.number)))
+            on_trial(_trial(frozen), best_trial(finished(study)))
 
     remaining = settings.trials - len(finished(study))
     if remaining > 0:

@@ -117,15 +117,24 @@ def _check_duration(duration: float) -> None:
         raise _argument("--duration", f"{duration:g}: must be a positive number of seconds")
 
 
+def plan_file(name: str) -> str:
+    """The file name of a model's planned swing-up beside its C (``<name>_trajectory.json``)."""
+    return f"{name}_trajectory.json"
+
+
 def cmd_derive(args: argparse.Namespace) -> int:
+    import json
+
     from .codegen.report import analysis_json, report_markdown, summary
     from .pipeline import build
 
     _check_out(args.out)
     templates = _check_templates(args.templates)
-    built = build(args.model)
+    built = build(args.model, lambda name: Path(args.out) / name / plan_file(name))
     files = {"analysis.json": analysis_json(built), "report.md": report_markdown(built)}
     files.update(_generate_c(built, args.scalar, templates))
+    if built.laws is not None and built.laws.trajectory is not None:
+        files[plan_file(built.spec.name)] = json.dumps(built.laws.trajectory.plan, indent=1) + "\n"
     out = Path(args.out) / built.spec.name
     stale = _write_files(out, files)
     sys.stdout.write(summary(built))
@@ -329,18 +338,43 @@ def cmd_firmware(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_monte_carlo(args: argparse.Namespace) -> None:
+    """The Monte Carlo options: a count >= 0, a span in (0, 1), of the own protocol only, and
+    ``--monte-carlo-only`` with plants and without ``--steps``."""
+    given = {
+        "--monte-carlo": args.monte_carlo is not None,
+        "--monte-carlo-span": args.monte_carlo_span is not None,
+        "--monte-carlo-only": args.monte_carlo_only,
+    }
+    if args.protocol == "realaigym" and any(given.values()):
+        option = next(o for o, v in given.items() if v)
+        raise _argument(option, "the Monte Carlo is of the own protocol, not --protocol realaigym")
+    if args.monte_carlo is not None and args.monte_carlo < 0:
+        raise _argument("--monte-carlo", f"{args.monte_carlo}: must be at least 0 (0: none)")
+    span = args.monte_carlo_span
+    if span is not None and not (0 < span < 1):
+        raise _argument("--monte-carlo-span", f"{span:g}: must be above 0 and below 1")
+    if args.monte_carlo_only and args.monte_carlo == 0:
+        raise _argument("--monte-carlo-only", "needs plants: not with --monte-carlo 0")
+    if args.monte_carlo_only and args.steps is not None:
+        raise _argument("--steps", "the swept criteria do not run with --monte-carlo-only")
+
+
 def cmd_robustness(args: argparse.Namespace) -> int:
     if args.steps is not None and args.steps < 2:
         raise _argument("--steps", f"{args.steps}: must be at least 2")
     if args.jobs is not None and args.jobs < 1:
         raise _argument("--jobs", f"{args.jobs}: must be at least 1")
+    _check_monte_carlo(args)
     _check_out(args.out)
     from .pipeline import build
-    from .sim import realaigym, realaigym_report, robustness
+    from .sim import criteria, margins, realaigym, realaigym_report, robustness
 
     theirs = args.protocol == "realaigym"
     default = realaigym.STEPS if theirs else robustness.DEFAULT_STEPS
     steps = default if args.steps is None else args.steps
+    plants = criteria.MONTE_CARLO_PLANTS if args.monte_carlo is None else args.monte_carlo
+    span = criteria.MONTE_CARLO_SPAN if args.monte_carlo_span is None else args.monte_carlo_span
     built = build(args.model)
     if built.design is None:
         raise built.spec.source.error("control.balance", "robustness needs a balance design")
@@ -349,6 +383,9 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         [str(args.model)]
         + (["--protocol", "realaigym"] if theirs else [])
         + (["--steps", str(steps)] if steps != default else [])
+        + (["--monte-carlo", str(plants)] if plants != criteria.MONTE_CARLO_PLANTS else [])
+        + (["--monte-carlo-span", f"{span:g}"] if span != criteria.MONTE_CARLO_SPAN else [])
+        + (["--monte-carlo-only"] if args.monte_carlo_only else [])
         + ["--out", str(args.out)]
     )
     out = Path(args.out)
@@ -358,10 +395,24 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         print(realaigym_report.table(rep))
         print(f"wrote {out}/realaigym.{{json,md}}")
         return 0
-    results = robustness.report(built, steps, args.jobs, progress=not args.quiet)
-    robustness.write_report(results, command, out)
+    mc = criteria.MonteCarlo(plants, span) if plants else None
+    results = robustness.report(
+        built,
+        steps,
+        args.jobs,
+        progress=not args.quiet,
+        monte_carlo=mc,
+        swept=not args.monte_carlo_only,
+    )
+    check = margins.margin_check(built)
+    robustness.write_report(results, command, out, check)
     for r in results:
         print(r.table())
+    if check is not None:
+        print(check.table())
+    if args.monte_carlo_only:
+        print(f"wrote {out}/robustness.{{json,md}}")
+        return 0
     pngs = ", robustness_estimator.png" if len(results) > 1 else ""
     print(f"wrote {out}/robustness.{{json,md,png}}{pngs}")
     return 0
@@ -480,20 +531,31 @@ def cmd_import(args: argparse.Namespace) -> int:
 
 
 def cmd_trajopt(args: argparse.Namespace) -> int:
+    import dataclasses
     import json
 
     import numpy as np
 
-    from .control.trajectory import plan_swingup, plot_trajectory
+    from .control.trajectory import plot_trajectory
+    from .control.trajectory_law import plan
+    from .model.spec import TrajectoryRequest
     from .pipeline import build
 
-    if not (args.horizon > 0 and math.isfinite(args.horizon)):
+    if args.horizon is not None and not (args.horizon > 0 and math.isfinite(args.horizon)):
         raise _argument("--horizon", f"{args.horizon:g}: must be a positive number of seconds")
-    if args.knots < 4:
+    if args.knots is not None and args.knots < 4:
         raise _argument("--knots", f"{args.knots}: must be at least 4")
     _check_out(args.out)
     built = build(args.model)
-    traj = plan_swingup(built, horizon=args.horizon, knots=args.knots)
+    sw = built.spec.control.swingup
+    request = sw.trajectory if sw is not None and sw.trajectory is not None else None
+    request = request or TrajectoryRequest(horizon=TRAJOPT_HORIZON, knots=TRAJOPT_KNOTS)
+    request = dataclasses.replace(
+        request,
+        horizon=request.horizon if args.horizon is None else args.horizon,
+        knots=request.knots if args.knots is None else args.knots,
+    )
+    traj = plan(built, request)
     states = [str(s) for s in built.derived.states]
     inputs = list(built.spec.inputs)
     name = built.spec.name
@@ -656,6 +718,29 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--steps", type=int, default=None, help="values per criterion, at least 2 (default: 21)"
     )
+    r.add_argument(
+        "--monte-carlo",
+        type=int,
+        default=None,
+        metavar="N",
+        help="random plants of the Monte Carlo criterion, run beside the swept criteria: each "
+        "plant with every swept parameter drawn at once, uniformly within +-SPAN of nominal, "
+        "from a fixed seed; 0: none (default: 200)",
+    )
+    r.add_argument(
+        "--monte-carlo-span",
+        type=float,
+        default=None,
+        metavar="SPAN",
+        help="half-width of the Monte Carlo's draw relative to nominal, above 0 and below 1: "
+        "0.1 draws within +-10 %% (default: 0.1)",
+    )
+    r.add_argument(
+        "--monte-carlo-only",
+        action="store_true",
+        help="run the Monte Carlo criterion alone, without the swept criteria; writes no PNG "
+        "(default: off)",
+    )
     r.add_argument("--quiet", action="store_true", help="no progress bar (default: off)")
     _add_protocol(
         r, "own criteria, or the RealAIGym v2 robustness protocol as published (docs/realaigym.md)"
@@ -747,16 +832,16 @@ def make_parser() -> argparse.ArgumentParser:
     tj.add_argument(
         "--horizon",
         type=float,
-        default=TRAJOPT_HORIZON,
         metavar="S",
-        help="longest swing-up in seconds; the final time is free below it (default: %(default)s)",
+        help="longest swing-up in seconds; the final time is free below it (default: the "
+        f"model's law trajectory horizon, else {TRAJOPT_HORIZON:g})",
     )
     tj.add_argument(
         "--knots",
         type=int,
-        default=TRAJOPT_KNOTS,
         metavar="N",
-        help="Hermite-Simpson collocation intervals (default: %(default)s)",
+        help="Hermite-Simpson collocation intervals (default: the model's law trajectory "
+        f"knots, else {TRAJOPT_KNOTS})",
     )
     tj.add_argument(
         "--out",

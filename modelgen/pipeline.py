@@ -7,12 +7,14 @@ simulate, firmware and robustness consume a built model and never re-derive it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from .control.design import Design, design
 from .control.estimator import EstimatorDesign, estimator_design
-from .control.laws import ControlLaws, control_laws
+from .control.laws import ControlLaws, control_laws, periodic_states
+from .control.trajectory_law import TrajectoryLaw, solve, trajectory_law
 from .dynamics.analysis import Analysis, analyse
 from .dynamics.mechanics import DerivedModel, derive
 from .dynamics.numeric import NumericModel
@@ -39,17 +41,41 @@ class Built:
     text: str = ""  # the model file's text, for processes that rebuild it (distributed runs)
 
 
-def build(path: str | Path) -> Built:
-    """Load, derive, analyse and design the model in ``path`` (raises ModelError)."""
-    return build_text(read_model_text(path), str(path))
+#: model name -> the file where a planned swing-up of that model may have been written
+PlanFile = Callable[[str], Path]
 
 
-def build_text(text: str, file: str = "<model>") -> Built:
+def build(path: str | Path, trajectory_cache: PlanFile | None = None) -> Built:
+    """Load, derive, analyse and design the model in ``path`` (raises ModelError).
+
+    ``trajectory_cache`` names the file (by model name) where ``derive`` wrote the planned
+    swing-up of a ``trajectory`` law; it is reused while the problem it solves is unchanged,
+    else the swing-up is planned again. Nothing is written here.
+    """
+    return build_text(read_model_text(path), str(path), trajectory_cache)
+
+
+def build_text(text: str, file: str = "<model>", trajectory_cache: PlanFile | None = None) -> Built:
     """:func:`build` on model text; ``file`` names it in messages and provenance."""
     spec = load_text(text, file)
     dm = derive(spec)
     num = NumericModel(dm)
     an = analyse(spec, dm, num)
-    de = design(spec, an)
-    laws = control_laws(spec, dm, de) if de is not None else None
-    return Built(file, spec, dm, num, an, de, laws, estimator_design(spec, dm, an), text)
+    de = design(spec, an, num)
+    est = estimator_design(spec, dm, an)
+    built = Built(file, spec, dm, num, an, de, None, est, text)
+    if de is None:
+        return built
+    law = plan_trajectory_law(built, trajectory_cache)
+    return replace(built, laws=control_laws(spec, dm, de, law))
+
+
+def plan_trajectory_law(built: Built, cache: PlanFile | None = None) -> TrajectoryLaw | None:
+    """The ``trajectory`` law's design (planned swing-up, tables, gains), or None for the other
+    laws."""
+    sw = built.spec.control.swingup
+    if sw is None or sw.trajectory is None:
+        return None
+    file = cache(built.spec.name) if cache is not None else None
+    traj, plan = solve(built, sw.trajectory, file)
+    return trajectory_law(built, traj, sw.trajectory, periodic_states(built.derived), plan)

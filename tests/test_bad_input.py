@@ -668,6 +668,101 @@ CASES = [
         None,
         "missing required key",
     ),
+    # control.balance.robust: the set of plants a robust balance gain must stabilise
+    *(
+        Case(
+            f"robust_{id_}",
+            "cartpole",
+            "    R: 1\n",
+            f"    R: 1\n    robust:\n{body}",
+            key,
+            marker,
+            says,
+        )
+        for id_, body, key, marker, says in [
+            (
+                "unknown_parameter",
+                "      parameters: {mass: 0.1}\n",
+                "control.balance.robust.parameters.mass",
+                "parameters: {mass",
+                "'mass' is not a parameter",
+            ),
+            (
+                "negative_span",
+                "      parameters: {m: -0.1}\n",
+                "control.balance.robust.parameters.m",
+                "parameters: {m",
+                "above 0 and below 1, got -0.1",
+            ),
+            (
+                "span_one",
+                "      parameters: {m: 1}\n",
+                "control.balance.robust.parameters.m",
+                "parameters: {m",
+                "above 0 and below 1, got 1",
+            ),
+            (
+                "unknown_coordinate",
+                "      friction: {y: 0.1}\n",
+                "control.balance.robust.friction.y",
+                "friction: {y",
+                "'y' is not a coordinate",
+            ),
+            (
+                "negative_friction",
+                "      friction: {x: -0.1}\n",
+                "control.balance.robust.friction.x",
+                "friction: {x",
+                "must be positive, got -0.1",
+            ),
+            (
+                "delay_not_whole_ticks",
+                "      delay: 0.015\n",
+                "control.balance.robust.delay",
+                "delay: 0.015",
+                "whole number of sample times (0.01 s)",
+            ),
+            (
+                "delay_too_long",
+                "      delay: 0.65\n",
+                "control.balance.robust.delay",
+                "delay: 0.65",
+                "at most 64 sample times",
+            ),
+            (
+                "unknown_key",
+                "      spans: {m: 0.1}\n",
+                "control.balance.robust.spans",
+                "spans:",
+                "unknown key 'spans'",
+            ),
+            (
+                "too_many_loops",
+                "      parameters: {M: 0.1, m: 0.1, l: 0.1}\n      delay: 0.5\n",
+                "control.balance.robust",
+                "  robust:",
+                "1377 closed loops",
+            ),
+        ]
+    ),
+    Case(
+        "robust_empty",
+        "cartpole",
+        "    R: 1\n",
+        "    R: 1\n    robust: {}\n",
+        "control.balance.robust",
+        "  robust:",
+        "at least one of parameters, friction, delay",
+    ),
+    Case(
+        "robust_without_sample_time",
+        "pendulum",
+        "    R: 1\n",
+        "    R: 1\n    robust: {friction: {theta: 0.01}}\n",
+        "control.balance.robust",
+        "  robust:",
+        "needs control.sample_time",
+    ),
 ]
 
 

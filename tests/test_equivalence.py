@@ -401,7 +401,7 @@ def lockstep_start(path: Path, start: str) -> np.ndarray:
 
 def _has_swingup(path: Path) -> bool:
     c = py_controller(path)
-    return c is not None and c.laws.swingup is not None
+    return c is not None and (c.laws.swingup is not None or c.laws.trajectory is not None)
 
 
 LOCKSTEP_CASES = [pytest.param(p, "upright", id=f"{model_id(p)}-upright") for p in ALL_MODELS]

@@ -14,6 +14,7 @@ updates the committed copy. A folder in ``generated/`` whose model file is gone 
 from __future__ import annotations
 
 import difflib
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -38,8 +39,16 @@ def update_command(path: Path) -> str:
 @pytest.fixture(scope="module")
 def regenerated(tmp_path_factory) -> dict[Path, tuple[subprocess.CompletedProcess, Path]]:
     """``python -m modelgen derive models/<name>.yaml --out TMP`` run from the repository root
-    for every model, concurrently; maps the model file to (result, output folder)."""
+    for every model, concurrently; maps the model file to (result, output folder).
+
+    A committed plan of a ``law: trajectory`` swing-up (``<name>_trajectory.json``) is put in
+    TMP/<name>/ first, as it stands beside the committed C: derive reuses a plan whose problem
+    is unchanged, so the tables are regenerated from the same solution (solving is
+    tests/test_trajectory_law.py's)."""
     out = tmp_path_factory.mktemp("golden")
+    for plan in GENERATED.glob("*/*_trajectory.json"):
+        (out / plan.parent.name).mkdir(exist_ok=True)
+        shutil.copy(plan, out / plan.parent.name / plan.name)
     procs = {
         p: subprocess.Popen(
             [

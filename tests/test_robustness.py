@@ -12,10 +12,15 @@ from modelgen.control.reference import Mode
 from modelgen.sim.closedloop import Disturbances, LoopRun, closed_loop
 from modelgen.sim.criteria import (
     DURATION,
+    MONTE_CARLO_PLANTS,
+    MONTE_CARLO_SPAN,
+    MonteCarlo,
     criteria,
     failure,
     final_state_success,
     input_noise_bound,
+    monte_carlo,
+    monte_carlo_draws,
     parameter_roles,
     plant_step_substeps,
     success,
@@ -197,10 +202,83 @@ def test_swingup_success_implies_final_state_success(built):
     assert res.final_scores[noisy] >= res.scores[noisy]
 
 
+def test_monte_carlo_draws_are_reproducible_and_within_the_span(built):
+    """Every plant draws every swept parameter at once, within the span, from the fixed seed:
+    the same draws on every call, plant i's the same whatever the number of plants."""
+    b = built("pendubot")
+    names = list(parameter_roles(b))
+    draws = monte_carlo_draws(b, MonteCarlo(6, 0.1))
+    assert draws.shape == (6, len(names))
+    assert np.all(np.abs(draws) <= 0.1) and np.all(draws != 0)
+    assert np.ptp(draws, axis=0).min() > 0.02  # each parameter differs from plant to plant
+    assert np.array_equal(draws, monte_carlo_draws(b, MonteCarlo(6, 0.1)))
+    assert np.array_equal(draws[:3], monte_carlo_draws(b, MonteCarlo(3, 0.1)))
+    assert not np.array_equal(draws, monte_carlo_draws(b, MonteCarlo(6, 0.1, seed=2)))
+    wide = monte_carlo_draws(b, MonteCarlo(200, 0.9))
+    assert np.all(np.abs(wide) <= 0.9) and wide.min() < -0.85 and wide.max() > 0.85
+    crit = monte_carlo(b, MonteCarlo(6, 0.1))
+    assert crit.kind == "monte_carlo" and list(crit.parameters) == names
+    assert np.array_equal(crit.deviations, draws)
+    nominal = b.spec.parameters
+    for d, row in zip(crit.disturbances, draws, strict=True):
+        assert list(d.params) == names  # every parameter at once, nothing else
+        assert [d.params[n] for n in names] == pytest.approx(
+            [nominal[n] * (1 + r) for n, r in zip(names, row, strict=True)], rel=1e-12
+        )
+    assert MonteCarlo() == MonteCarlo(MONTE_CARLO_PLANTS, MONTE_CARLO_SPAN, 1)
+
+
+def test_monte_carlo_fails_plants_far_from_the_model(built):
+    """+-50 % on the cart-pole: some plants fail, each listed with its draw and the label of
+    the same plant run on its own; the result is the same on two processes and beside the
+    swept criteria."""
+    from modelgen.sim.executors import LocalProcesses
+    from modelgen.sim.robustness import sweep, to_json, to_markdown
+
+    b = built("cartpole")
+    mc = MonteCarlo(5, 0.5)
+    res = sweep(b, 2, jobs=1, progress=False, monte_carlo=mc, swept=False)
+    assert res.crits == [] and res.ok.shape == (0, 2)
+    runs = res.monte_carlo
+    assert runs is not None and 0 < runs.fraction < 1
+    assert runs.fraction == pytest.approx(runs.ok.mean())
+    cl = closed_loop(b, substeps=plant_step_substeps(b))
+    i = runs.failed[0]
+    alone = cl.run(initial_state(b), DURATION, runs.crit.disturbances[i])
+    assert not success(b, alone)[0] and failure(b, alone, False) == runs.reasons[i]
+    data = to_json(res, "cmd")
+    assert data["criteria"] == [] and data["mean_score"] is None
+    js = data["monte_carlo"]
+    assert js["plants"] == 5 and js["span"] == 0.5 and js["success"] == runs.ok.tolist()
+    assert js["deviations"] == [list(r) for r in monte_carlo_draws(b, mc)]
+    assert [f["index"] for f in js["failures"]] == runs.failed
+    for f in js["failures"]:
+        assert f["failure"] and not js["success"][f["index"]]
+        assert list(f["deviations"].values()) == js["deviations"][f["index"]]
+    md = to_markdown(res, "cmd")
+    for k in runs.failed:
+        row = " | ".join(f"{100 * r:+.1f} %" for r in runs.crit.deviations[k])
+        assert f"| {k} | {row} | {runs.reasons[k]}" in md
+    assert f"plant {i}  {runs.reasons[i]}" in res.table()
+    two = sweep(b, 2, executor=LocalProcesses(2), progress=False, monte_carlo=mc)
+    assert two.monte_carlo is not None and len(two.crits) == len(criteria(b, 2))
+    assert np.array_equal(two.monte_carlo.ok, runs.ok) and two.monte_carlo.reasons == runs.reasons
+    assert np.array_equal(two.monte_carlo.settle, runs.settle, equal_nan=True)
+
+
 def test_cli_writes_json_md_png(tmp_path):
     out = tmp_path / "rob"
     p = modelgen_cli(
-        "robustness", "models/cartpole.yaml", "--steps", "3", "--jobs", "2", "--out", out
+        "robustness",
+        "models/cartpole.yaml",
+        "--steps",
+        "3",
+        "--jobs",
+        "2",
+        "--monte-carlo",
+        "4",
+        "--out",
+        out,
     )
     stdout, stderr = p.communicate(timeout=300)
     assert p.returncode == 0, stderr
@@ -244,11 +322,67 @@ def test_cli_writes_json_md_png(tmp_path):
     assert (out / "robustness.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "| criterion |" in (out / "robustness.md").read_text()
     assert "robustness cartpole" in stderr  # the progress bar
+    # the Monte Carlo beside the criteria, in both configurations, apart from the mean score
+    assert "--monte-carlo 4" in data["command"]
+    for mc in (data["monte_carlo"], est["monte_carlo"]):
+        assert mc["plants"] == 4 and mc["span"] == 0.1 and len(mc["success"]) == 4
+        assert list(mc["parameters"]) == names[:5]
+        assert mc["success_fraction"] == pytest.approx(np.mean(mc["success"]))
+        assert [f["index"] for f in mc["failures"]] == [
+            i for i, ok in enumerate(mc["success"]) if not ok
+        ]
+    assert data["monte_carlo"]["deviations"] == est["monte_carlo"]["deviations"]
+    assert stdout.count("monte carlo") == 2
+    assert (out / "robustness.md").read_text().count("### Monte Carlo") == 2
+
+
+def test_cli_monte_carlo_alone(tmp_path):
+    """``--monte-carlo-only``: the Monte Carlo without the swept criteria; a wide span fails
+    plants, listed with their draws on the console and in the files; no PNG."""
+    out = tmp_path / "mc"
+    p = modelgen_cli(
+        "robustness",
+        "models/cartpole.yaml",
+        "--monte-carlo",
+        "5",
+        "--monte-carlo-span",
+        "0.5",
+        "--monte-carlo-only",
+        "--jobs",
+        "2",
+        "--quiet",
+        "--out",
+        out,
+    )
+    stdout, stderr = p.communicate(timeout=300)
+    assert p.returncode == 0, stderr
+    data = json.loads((out / "robustness.json").read_text())
+    assert data["criteria"] == [] and data["mean_score"] is None
+    assert data["command"].endswith(
+        "--monte-carlo 5 --monte-carlo-span 0.5 --monte-carlo-only --out " + str(out)
+    )
+    for mc in (data["monte_carlo"], data["with_estimator"]["monte_carlo"]):
+        assert mc["failures"] and mc["success_fraction"] < 1
+        for f in mc["failures"]:
+            assert f"plant {f['index']}  {f['failure']}" in stdout
+            assert all(abs(v) <= 0.5 for v in f["deviations"].values())
+    assert "| plant | M | m | l | I | b | failure |" in (out / "robustness.md").read_text()
+    assert not list(out.glob("*.png")) and stdout.strip().endswith("robustness.{json,md}")
 
 
 @pytest.mark.parametrize(
     "args,key",
-    [(["--steps", "1"], "--steps"), (["--jobs", "0"], "--jobs"), (["--steps", "x"], "steps")],
+    [
+        (["--steps", "1"], "--steps"),
+        (["--jobs", "0"], "--jobs"),
+        (["--steps", "x"], "steps"),
+        (["--monte-carlo", "-1"], "--monte-carlo"),
+        (["--monte-carlo-span", "0"], "--monte-carlo-span"),
+        (["--monte-carlo-span", "1"], "--monte-carlo-span"),
+        (["--monte-carlo-only", "--monte-carlo", "0"], "--monte-carlo-only"),
+        (["--monte-carlo-only", "--steps", "3"], "--steps"),
+        (["--protocol", "realaigym", "--monte-carlo", "5"], "--monte-carlo"),
+    ],
 )
 def test_cli_bad_arguments(tmp_path, args, key):
     out = tmp_path / "rob"
@@ -270,3 +404,15 @@ def test_cli_out_is_a_file_and_missing_model(tmp_path):
     _, err = p.communicate(timeout=120)
     assert p.returncode == 2 and err.startswith("error:")
     assert not (tmp_path / "o").exists()
+
+
+def test_cli_monte_carlo_help_gives_the_defaults():
+    """The help's defaults of the Monte Carlo options are the criterion's constants."""
+    import argparse
+
+    from modelgen.cli import make_parser
+
+    sub = next(a for a in make_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    text = " ".join(sub.choices["robustness"].format_help().split())
+    assert f"0: none (default: {MONTE_CARLO_PLANTS})" in text
+    assert f"within +-{100 * MONTE_CARLO_SPAN:g} % (default: {MONTE_CARLO_SPAN:g})" in text

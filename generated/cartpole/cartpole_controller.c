@@ -80,17 +80,6 @@ static void cartpole_saturate(cartpole_real u[])
     }
 }
 
-/* dx = x - xref, angle errors wrapped to (-pi, pi] */
-static void cartpole_state_error(const cartpole_real x[], const cartpole_real xref[],
-                                 cartpole_real dx[])
-{
-    int i;
-    for (i = 0; i < CARTPOLE_NX; ++i) {
-        dx[i] = x[i] - xref[i];
-    }
-    dx[2] = cartpole_wrap(dx[2]);
-}
-
 /* the cost-to-go dx' S dx, dx = x - x_eq wrapped (cartpole_state_error) */
 static cartpole_real cartpole_cost(const cartpole_real dx[CARTPOLE_NX])
 {

@@ -38,6 +38,17 @@ static inline cartpole_real cartpole_wrap(cartpole_real a)
     return r == -CARTPOLE_PI ? CARTPOLE_PI : r;
 }
 
+/* dx = x - xref, angle errors wrapped to (-pi, pi] */
+static inline void cartpole_state_error(const cartpole_real x[], const cartpole_real xref[],
+                                        cartpole_real dx[])
+{
+    int i;
+    for (i = 0; i < CARTPOLE_NX; ++i) {
+        dx[i] = x[i] - xref[i];
+    }
+    dx[2] = cartpole_wrap(dx[2]);
+}
+
 /* 1 when every one of the n entries of a is finite */
 static inline int cartpole_all_finite(const cartpole_real a[], int n)
 {

@@ -68,17 +68,6 @@ static void cartpole_pid_saturate(cartpole_pid_real u[])
     }
 }
 
-/* dx = x - xref, angle errors wrapped to (-pi, pi] */
-static void cartpole_pid_state_error(const cartpole_pid_real x[], const cartpole_pid_real xref[],
-                                     cartpole_pid_real dx[])
-{
-    int i;
-    for (i = 0; i < CARTPOLE_PID_NX; ++i) {
-        dx[i] = x[i] - xref[i];
-    }
-    dx[2] = cartpole_pid_wrap(dx[2]);
-}
-
 /* the switcher: balance, coast, else swing-up (FAULT where a condition is singular) */
 static int cartpole_pid_select_mode(void)
 {

@@ -38,6 +38,17 @@ static inline cartpole_pid_real cartpole_pid_wrap(cartpole_pid_real a)
     return r == -CARTPOLE_PID_PI ? CARTPOLE_PID_PI : r;
 }
 
+/* dx = x - xref, angle errors wrapped to (-pi, pi] */
+static inline void cartpole_pid_state_error(const cartpole_pid_real x[],
+                                            const cartpole_pid_real xref[], cartpole_pid_real dx[])
+{
+    int i;
+    for (i = 0; i < CARTPOLE_PID_NX; ++i) {
+        dx[i] = x[i] - xref[i];
+    }
+    dx[2] = cartpole_pid_wrap(dx[2]);
+}
+
 /* 1 when every one of the n entries of a is finite */
 static inline int cartpole_pid_all_finite(const cartpole_pid_real a[], int n)
 {

@@ -60,17 +60,6 @@ static void cartpole_sine_saturate(cartpole_sine_real u[])
     }
 }
 
-/* dx = x - xref, angle errors wrapped to (-pi, pi] */
-static void cartpole_sine_state_error(const cartpole_sine_real x[], const cartpole_sine_real xref[],
-                                      cartpole_sine_real dx[])
-{
-    int i;
-    for (i = 0; i < CARTPOLE_SINE_NX; ++i) {
-        dx[i] = x[i] - xref[i];
-    }
-    dx[2] = cartpole_sine_wrap(dx[2]);
-}
-
 /* the switcher: balance, coast, else swing-up (FAULT where a condition is singular) */
 static int cartpole_sine_select_mode(void)
 {

@@ -38,6 +38,18 @@ static inline cartpole_sine_real cartpole_sine_wrap(cartpole_sine_real a)
     return r == -CARTPOLE_SINE_PI ? CARTPOLE_SINE_PI : r;
 }
 
+/* dx = x - xref, angle errors wrapped to (-pi, pi] */
+static inline void cartpole_sine_state_error(const cartpole_sine_real x[],
+                                             const cartpole_sine_real xref[],
+                                             cartpole_sine_real dx[])
+{
+    int i;
+    for (i = 0; i < CARTPOLE_SINE_NX; ++i) {
+        dx[i] = x[i] - xref[i];
+    }
+    dx[2] = cartpole_sine_wrap(dx[2]);
+}
+
 /* 1 when every one of the n entries of a is finite */
 static inline int cartpole_sine_all_finite(const cartpole_sine_real a[], int n)
 {

@@ -61,17 +61,6 @@ static void cartpole_steps_saturate(cartpole_steps_real u[])
     }
 }
 
-/* dx = x - xref, angle errors wrapped to (-pi, pi] */
-static void cartpole_steps_state_error(const cartpole_steps_real x[],
-                                       const cartpole_steps_real xref[], cartpole_steps_real dx[])
-{
-    int i;
-    for (i = 0; i < CARTPOLE_STEPS_NX; ++i) {
-        dx[i] = x[i] - xref[i];
-    }
-    dx[2] = cartpole_steps_wrap(dx[2]);
-}
-
 /* the switcher: balance, coast, else swing-up (FAULT where a condition is singular) */
 static int cartpole_steps_select_mode(void)
 {

@@ -38,6 +38,18 @@ static inline cartpole_steps_real cartpole_steps_wrap(cartpole_steps_real a)
     return r == -CARTPOLE_STEPS_PI ? CARTPOLE_STEPS_PI : r;
 }
 
+/* dx = x - xref, angle errors wrapped to (-pi, pi] */
+static inline void cartpole_steps_state_error(const cartpole_steps_real x[],
+                                              const cartpole_steps_real xref[],
+                                              cartpole_steps_real dx[])
+{
+    int i;
+    for (i = 0; i < CARTPOLE_STEPS_NX; ++i) {
+        dx[i] = x[i] - xref[i];
+    }
+    dx[2] = cartpole_steps_wrap(dx[2]);
+}
+
 /* 1 when every one of the n entries of a is finite */
 static inline int cartpole_steps_all_finite(const cartpole_steps_real a[], int n)
 {

@@ -74,17 +74,6 @@ static void furuta_saturate(furuta_real u[])
     }
 }
 
-/* dx = x - xref, angle errors wrapped to (-pi, pi] */
-static void furuta_state_error(const furuta_real x[], const furuta_real xref[], furuta_real dx[])
-{
-    int i;
-    for (i = 0; i < FURUTA_NX; ++i) {
-        dx[i] = x[i] - xref[i];
-    }
-    dx[0] = furuta_wrap(dx[0]);
-    dx[1] = furuta_wrap(dx[1]);
-}
-
 /* the switcher: balance, coast, else swing-up (FAULT where a condition is singular) */
 static int furuta_select_mode(const furuta_real x[])
 {

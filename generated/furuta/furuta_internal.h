@@ -38,6 +38,18 @@ static inline furuta_real furuta_wrap(furuta_real a)
     return r == -FURUTA_PI ? FURUTA_PI : r;
 }
 
+/* dx = x - xref, angle errors wrapped to (-pi, pi] */
+static inline void furuta_state_error(const furuta_real x[], const furuta_real xref[],
+                                      furuta_real dx[])
+{
+    int i;
+    for (i = 0; i < FURUTA_NX; ++i) {
+        dx[i] = x[i] - xref[i];
+    }
+    dx[0] = furuta_wrap(dx[0]);
+    dx[1] = furuta_wrap(dx[1]);
+}
+
 /* 1 when every one of the n entries of a is finite */
 static inline int furuta_all_finite(const furuta_real a[], int n)
 {

@@ -77,18 +77,6 @@ static void pendubot_saturate(pendubot_real u[])
     }
 }
 
-/* dx = x - xref, angle errors wrapped to (-pi, pi] */
-static void pendubot_state_error(const pendubot_real x[], const pendubot_real xref[],
-                                 pendubot_real dx[])
-{
-    int i;
-    for (i = 0; i < PENDUBOT_NX; ++i) {
-        dx[i] = x[i] - xref[i];
-    }
-    dx[0] = pendubot_wrap(dx[0]);
-    dx[1] = pendubot_wrap(dx[1]);
-}
-
 /* the cost-to-go dx' S dx, dx = x - x_eq wrapped (pendubot_state_error) */
 static pendubot_real pendubot_cost(const pendubot_real dx[PENDUBOT_NX])
 {

@@ -38,6 +38,18 @@ static inline pendubot_real pendubot_wrap(pendubot_real a)
     return r == -PENDUBOT_PI ? PENDUBOT_PI : r;
 }
 
+/* dx = x - xref, angle errors wrapped to (-pi, pi] */
+static inline void pendubot_state_error(const pendubot_real x[], const pendubot_real xref[],
+                                        pendubot_real dx[])
+{
+    int i;
+    for (i = 0; i < PENDUBOT_NX; ++i) {
+        dx[i] = x[i] - xref[i];
+    }
+    dx[0] = pendubot_wrap(dx[0]);
+    dx[1] = pendubot_wrap(dx[1]);
+}
+
 /* 1 when every one of the n entries of a is finite */
 static inline int pendubot_all_finite(const pendubot_real a[], int n)
 {

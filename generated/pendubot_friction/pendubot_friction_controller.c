@@ -64,19 +64,6 @@ static void pendubot_friction_saturate(pendubot_friction_real u[])
     }
 }
 
-/* dx = x - xref, angle errors wrapped to (-pi, pi] */
-static void pendubot_friction_state_error(const pendubot_friction_real x[],
-                                          const pendubot_friction_real xref[],
-                                          pendubot_friction_real dx[])
-{
-    int i;
-    for (i = 0; i < PENDUBOT_FRICTION_NX; ++i) {
-        dx[i] = x[i] - xref[i];
-    }
-    dx[0] = pendubot_friction_wrap(dx[0]);
-    dx[1] = pendubot_friction_wrap(dx[1]);
-}
-
 /* the switcher: balance, coast, else swing-up (FAULT where a condition is singular) */
 static int pendubot_friction_select_mode(void)
 {

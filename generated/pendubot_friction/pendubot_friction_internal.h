@@ -38,6 +38,19 @@ static inline pendubot_friction_real pendubot_friction_wrap(pendubot_friction_re
     return r == -PENDUBOT_FRICTION_PI ? PENDUBOT_FRICTION_PI : r;
 }
 
+/* dx = x - xref, angle errors wrapped to (-pi, pi] */
+static inline void pendubot_friction_state_error(const pendubot_friction_real x[],
+                                                 const pendubot_friction_real xref[],
+                                                 pendubot_friction_real dx[])
+{
+    int i;
+    for (i = 0; i < PENDUBOT_FRICTION_NX; ++i) {
+        dx[i] = x[i] - xref[i];
+    }
+    dx[0] = pendubot_friction_wrap(dx[0]);
+    dx[1] = pendubot_friction_wrap(dx[1]);
+}
+
 /* 1 when every one of the n entries of a is finite */
 static inline int pendubot_friction_all_finite(const pendubot_friction_real a[], int n)
 {

@@ -69,19 +69,6 @@ static void pendubot_report_saturate(pendubot_report_real u[])
     }
 }
 
-/* dx = x - xref, angle errors wrapped to (-pi, pi] */
-static void pendubot_report_state_error(const pendubot_report_real x[],
-                                        const pendubot_report_real xref[],
-                                        pendubot_report_real dx[])
-{
-    int i;
-    for (i = 0; i < PENDUBOT_REPORT_NX; ++i) {
-        dx[i] = x[i] - xref[i];
-    }
-    dx[0] = pendubot_report_wrap(dx[0]);
-    dx[1] = pendubot_report_wrap(dx[1]);
-}
-
 /* the switcher: balance, coast, else swing-up (FAULT where a condition is singular) */
 static int pendubot_report_select_mode(const pendubot_report_real x[])
 {

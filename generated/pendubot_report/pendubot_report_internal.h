@@ -38,6 +38,19 @@ static inline pendubot_report_real pendubot_report_wrap(pendubot_report_real a)
     return r == -PENDUBOT_REPORT_PI ? PENDUBOT_REPORT_PI : r;
 }
 
+/* dx = x - xref, angle errors wrapped to (-pi, pi] */
+static inline void pendubot_report_state_error(const pendubot_report_real x[],
+                                               const pendubot_report_real xref[],
+                                               pendubot_report_real dx[])
+{
+    int i;
+    for (i = 0; i < PENDUBOT_REPORT_NX; ++i) {
+        dx[i] = x[i] - xref[i];
+    }
+    dx[0] = pendubot_report_wrap(dx[0]);
+    dx[1] = pendubot_report_wrap(dx[1]);
+}
+
 /* 1 when every one of the n entries of a is finite */
 static inline int pendubot_report_all_finite(const pendubot_report_real a[], int n)
 {

@@ -79,19 +79,6 @@ static void realaigym_acrobot_saturate(realaigym_acrobot_real u[])
     }
 }
 
-/* dx = x - xref, angle errors wrapped to (-pi, pi] */
-static void realaigym_acrobot_state_error(const realaigym_acrobot_real x[],
-                                          const realaigym_acrobot_real xref[],
-                                          realaigym_acrobot_real dx[])
-{
-    int i;
-    for (i = 0; i < REALAIGYM_ACROBOT_NX; ++i) {
-        dx[i] = x[i] - xref[i];
-    }
-    dx[0] = realaigym_acrobot_wrap(dx[0]);
-    dx[1] = realaigym_acrobot_wrap(dx[1]);
-}
-
 /* the cost-to-go dx' S dx, dx = x - x_eq wrapped (realaigym_acrobot_state_error) */
 static realaigym_acrobot_real realaigym_acrobot_cost(const realaigym_acrobot_real dx[REALAIGYM_ACROBOT_NX])
 {

@@ -38,6 +38,19 @@ static inline realaigym_acrobot_real realaigym_acrobot_wrap(realaigym_acrobot_re
     return r == -REALAIGYM_ACROBOT_PI ? REALAIGYM_ACROBOT_PI : r;
 }
 
+/* dx = x - xref, angle errors wrapped to (-pi, pi] */
+static inline void realaigym_acrobot_state_error(const realaigym_acrobot_real x[],
+                                                 const realaigym_acrobot_real xref[],
+                                                 realaigym_acrobot_real dx[])
+{
+    int i;
+    for (i = 0; i < REALAIGYM_ACROBOT_NX; ++i) {
+        dx[i] = x[i] - xref[i];
+    }
+    dx[0] = realaigym_acrobot_wrap(dx[0]);
+    dx[1] = realaigym_acrobot_wrap(dx[1]);
+}
+
 /* 1 when every one of the n entries of a is finite */
 static inline int realaigym_acrobot_all_finite(const realaigym_acrobot_real a[], int n)
 {

@@ -77,19 +77,6 @@ static void realaigym_pendubot_saturate(realaigym_pendubot_real u[])
     }
 }
 
-/* dx = x - xref, angle errors wrapped to (-pi, pi] */
-static void realaigym_pendubot_state_error(const realaigym_pendubot_real x[],
-                                           const realaigym_pendubot_real xref[],
-                                           realaigym_pendubot_real dx[])
-{
-    int i;
-    for (i = 0; i < REALAIGYM_PENDUBOT_NX; ++i) {
-        dx[i] = x[i] - xref[i];
-    }
-    dx[0] = realaigym_pendubot_wrap(dx[0]);
-    dx[1] = realaigym_pendubot_wrap(dx[1]);
-}
-
 /* the cost-to-go dx' S dx, dx = x - x_eq wrapped (realaigym_pendubot_state_error) */
 static realaigym_pendubot_real realaigym_pendubot_cost(const realaigym_pendubot_real dx[REALAIGYM_PENDUBOT_NX])
 {

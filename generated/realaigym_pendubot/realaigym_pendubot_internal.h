@@ -38,6 +38,19 @@ static inline realaigym_pendubot_real realaigym_pendubot_wrap(realaigym_pendubot
     return r == -REALAIGYM_PENDUBOT_PI ? REALAIGYM_PENDUBOT_PI : r;
 }
 
+/* dx = x - xref, angle errors wrapped to (-pi, pi] */
+static inline void realaigym_pendubot_state_error(const realaigym_pendubot_real x[],
+                                                  const realaigym_pendubot_real xref[],
+                                                  realaigym_pendubot_real dx[])
+{
+    int i;
+    for (i = 0; i < REALAIGYM_PENDUBOT_NX; ++i) {
+        dx[i] = x[i] - xref[i];
+    }
+    dx[0] = realaigym_pendubot_wrap(dx[0]);
+    dx[1] = realaigym_pendubot_wrap(dx[1]);
+}
+
 /* 1 when every one of the n entries of a is finite */
 static inline int realaigym_pendubot_all_finite(const realaigym_pendubot_real a[], int n)
 {

@@ -18,6 +18,7 @@ from ..control.laws import (
     ControlLaws,
     constant_name,
     periodic_coordinates,
+    periodic_states,
     state_bounds,
 )
 from ..dynamics.mechanics import DerivedModel
@@ -53,6 +54,7 @@ class Common:
     zero: str
     one: str
     two: str
+    three: str
     half: str
     six: str
     math_suffix: str  # "" or "f": sin / sinf for hand-written calls in templates
@@ -67,6 +69,8 @@ class HeaderView:
     limits: tuple[tuple[str, str, str], ...]  # (input, lo, hi) as literals
     ni: int = 0  # integrators in the controller (method pid)
     bounds: tuple[tuple[str, str], ...] = ()  # (state, |x| bound) the controller accepts
+    trajectory: bool = False  # law trajectory: the controller keeps its phase and tick
+    periodic: tuple[int, ...] = ()  # indices of the angle states, wrapped in state errors
 
 
 @dataclass(frozen=True)
@@ -146,6 +150,39 @@ class ControllerView:
     dt: str = ""
     u_reference: CBlock | None = None  # uref[i] = u_ref_i(t), feedforward replacing u_eq
     constants: tuple[LawConstant, ...] = ()  # the laws' named constants, model-file order
+    trajectory: bool = False  # law trajectory: the swing-up is <p>_trajectory_step
+
+
+@dataclass(frozen=True)
+class TableRow:
+    """One row of a 2-D table: its literals and the comment after it."""
+
+    values: tuple[str, ...]
+    note: str
+
+
+@dataclass(frozen=True)
+class TrajectoryView:
+    """The ``trajectory`` law's file (``<name>_trajectory.c``): tables and bands as literals."""
+
+    c: Common
+    points: int
+    per_point: int
+    end_tick: int
+    settle_ticks: int
+    spacing: str  # s between table points, for the comments
+    duration: str
+    x: tuple[TableRow, ...]
+    slope: tuple[TableRow, ...]
+    u: tuple[TableRow, ...]
+    K: tuple[TableRow, ...]
+    x_from: tuple[str, ...]
+    u_from: tuple[str, ...]
+    K_rest: tuple[str, ...]
+    deviation: tuple[str, ...]
+    rest: tuple[str, ...]
+    per_point_real: str
+    two_per_point_real: str
 
 
 #: what the generated C files (the controller and the headers it includes, the estimator, the
@@ -158,7 +195,9 @@ CONTROLLER_NAMES = frozenset(
     "estimator estimator_init estimator_predict estimator_step input_matrix integrated "
     "internal jacobian ldl_factor ldl_solve mass_matrix noise_adapt noise_init outputs "
     "plant_dynamics plant_rk4_step predict rk4_step saturate select_mode state_error state_ok "
-    "swingup transition u_eq u_max u_min update wrap x_bound x_eq real sign step".split()
+    "swingup transition u_eq u_max u_min update wrap x_bound x_eq real sign step trajectory_init "
+    "trajectory_step traj_x traj_slope traj_u traj_K traj_x_from traj_u_from traj_K_rest "
+    "traj_deviation traj_rest traj_reference traj_feedback traj_within".split()
 )
 
 
@@ -201,6 +240,7 @@ def common_view(b: Built, scalar: str) -> Common:
         zero=lit(0.0),
         one=lit(1.0),
         two=lit(2.0),
+        three=lit(3.0),
         half=lit(0.5),
         six=lit(6.0),
         math_suffix="f" if scalar == "float" else "",
@@ -256,7 +296,9 @@ def lower_header(b: Built, scalar: str) -> HeaderView:
         bounds = tuple(
             (str(s), f"{v:g}") for s, v in zip(dm.states, state_bounds(dm, per), strict=True)
         )
-    return HeaderView(c, states, inputs, outputs, limits, ni, bounds)
+    trajectory = b.laws is not None and b.laws.trajectory is not None
+    periodic = tuple(i for i, p in enumerate(periodic_states(dm)) if p)
+    return HeaderView(c, states, inputs, outputs, limits, ni, bounds, trajectory, periodic)
 
 
 def lower_model(b: Built, scalar: str) -> ModelView:
@@ -375,6 +417,7 @@ def lower_controller(b: Built, scalar: str) -> ControllerView:
         constants=tuple(
             LawConstant(cnames[sym], lit(v), comment_safe(sym.name)) for sym, v in laws.constants
         ),
+        trajectory=laws.trajectory is not None,
     )
 
 
@@ -537,4 +580,42 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
             {**names, **t_names, **k_names, **r_names},
             temp_name="s",
         ),
+    )
+
+
+def lower_trajectory(b: Built, scalar: str) -> TrajectoryView | None:
+    """The view of ``<name>_trajectory.c``, or None without a ``trajectory`` law."""
+    law = b.laws.trajectory if b.laws is not None else None
+    if law is None:
+        return None
+    c = common_view(b, scalar)
+
+    def lits(values) -> tuple[str, ...]:
+        return tuple(c_bound(float(v), scalar) for v in np.asarray(values).reshape(-1))
+
+    def rows(table) -> tuple[TableRow, ...]:
+        return tuple(
+            TableRow(lits(r), f"t = {i * law.per_point * law.dt:.6g} s")
+            for i, r in enumerate(table)
+        )
+
+    return TrajectoryView(
+        c=c,
+        points=law.points,
+        per_point=law.per_point,
+        end_tick=law.end_tick,
+        settle_ticks=law.settle_ticks,
+        spacing=f"{law.per_point * law.dt:.6g}",
+        duration=f"{law.duration:.6g}",
+        x=rows(law.x),
+        slope=rows(law.slope),
+        u=rows(law.u),
+        K=rows(law.K.reshape(law.points, -1)),
+        x_from=lits(law.x_from),
+        u_from=lits(law.u_from),
+        K_rest=lits(law.K_rest),
+        deviation=lits(law.deviation),
+        rest=lits(law.rest),
+        per_point_real=c_literal(float(law.per_point), scalar),
+        two_per_point_real=c_literal(2.0 * law.per_point, scalar),
     )

@@ -16,7 +16,13 @@ import jinja2
 
 from ..pipeline import Built
 from ..resources import templates_dir
-from .lower import lower_controller, lower_estimator, lower_header, lower_model
+from .lower import (
+    lower_controller,
+    lower_estimator,
+    lower_header,
+    lower_model,
+    lower_trajectory,
+)
 from .printing import CBlock, c_literal
 
 
@@ -142,7 +148,10 @@ def generate(built: Built, scalar: str = "double", templates: Path | None = None
     files = {
         f"{p}.h": env.get_template("model.h.j2").render(h=header, est=est),
         f"{p}_internal.h": env.get_template("internal.h.j2").render(
-            c=header.c, pi=c_literal(math.pi, scalar), two_pi=c_literal(2 * math.pi, scalar)
+            c=header.c,
+            h=header,
+            pi=c_literal(math.pi, scalar),
+            two_pi=c_literal(2 * math.pi, scalar),
         ),
         f"{p}_model.c": env.get_template("model.c.j2").render(v=lower_model(built, scalar)),
     }
@@ -150,6 +159,9 @@ def generate(built: Built, scalar: str = "double", templates: Path | None = None
         files[f"{p}_controller.c"] = env.get_template("controller.c.j2").render(
             v=lower_controller(built, scalar)
         )
+    trajectory = lower_trajectory(built, scalar)
+    if trajectory is not None:
+        files[f"{p}_trajectory.c"] = env.get_template("trajectory.c.j2").render(v=trajectory)
     if est is not None:
         files[f"{p}_estimator.c"] = env.get_template("estimator.c.j2").render(v=est)
     return {name: tidy(text) for name, text in files.items()}

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import sympy as sp
 
+from ..control.trajectory_law import TrajectoryLaw
 from ..pipeline import Built
 
 
@@ -84,6 +86,8 @@ def analysis_dict(b: Built) -> dict:
             bal["pid"] = g.pid
             bal["Ki"] = _m(g.Ki)
             bal["integrated_states"] = [str(dm.states[i]) for i in g.integrated]
+        if g.robust is not None:
+            bal["robust"] = _robust(spec, g.robust)
         out["balance"] = bal
         if de.pole_placement is not None:
             p = de.pole_placement
@@ -93,11 +97,50 @@ def analysis_dict(b: Built) -> dict:
                 "K": _m(p.K),
                 "closed_loop_eigenvalues": _eig(p.closed_loop_eigenvalues),
             }
+    if b.laws is not None and b.laws.trajectory is not None:
+        out["trajectory"] = _trajectory(b.laws.trajectory, b)
     out["transfer_functions"] = [
         {"input": t.input, "output": t.output, "num": t.num, "den": t.den}
         for t in an.transfer_functions
     ]
     return out
+
+
+def _trajectory(law: TrajectoryLaw, b: Built) -> dict:
+    """``trajectory``: the planned swing-up of law trajectory, its tables and bands."""
+    names = [str(s) for s in b.derived.states]
+    return {
+        "duration": law.duration,
+        "points": law.points,
+        "ticks_per_point": law.per_point,
+        "end_tick": law.end_tick,
+        "settle_ticks": law.settle_ticks,
+        "handover": law.handover,
+        "replay_cost": law.replay_cost,
+        "deviation": dict(zip(names, _finite(law.deviation), strict=True)),
+        "rest": dict(zip(names, _finite(law.rest), strict=True)),
+        "problem": law.plan.get("problem"),
+    }
+
+
+def _finite(values) -> list:
+    """Numbers, with None for an infinite bound (JSON has no infinity)."""
+    return [float(v) if math.isfinite(v) else None for v in values]
+
+
+def _robust(spec, res) -> dict:
+    """``balance.robust``: the set asked for, its size, and the worst loop of the robust gain
+    and of the method's own (nominal) gain over it."""
+    req = spec.control.balance.robust
+    return {
+        "parameters": dict(req.parameters),
+        "friction": dict(req.friction),
+        "delay": req.delay,
+        "plants": res.plants,
+        "loops": res.loops,
+        "worst": res.worst.as_dict(),
+        "nominal": {"K": _m(res.K_nominal), **res.nominal_worst.as_dict()},
+    }
 
 
 def _lin(lin) -> dict:
@@ -162,10 +205,26 @@ def summary(b: Built) -> str:
             f"  balance ({bal['method']} at {bal['equilibrium']}): K = "
             + "; ".join(_fmt_row(r) for r in bal["K"])
         )
+    if "robust" in d.get("balance", {}):
+        rb = d["balance"]["robust"]
+        w, n = rb["worst"], rb["nominal"]
+        lines.append(
+            f"  robust over {rb['loops']} loops ({rb['plants']} plants, delays 0..{rb['delay']:g} "
+            f"s): worst |z| {w['abs_z']:.6g} (margin {w['margin']:.3g}, {w['plant']}, delay "
+            f"{w['delay']:g} s); the {d['balance']['method']} gain's {n['abs_z']:.6g} "
+            f"(margin {n['margin']:.3g})"
+        )
     if "pole_placement" in d:
         pp = d["pole_placement"]
         lines.append(
             f"  pole placement ({pp['method']}): K = " + "; ".join(_fmt_row(r) for r in pp["K"])
+        )
+    if "trajectory" in d:
+        tj = d["trajectory"]
+        lines.append(
+            f"  swing-up: a planned trajectory of {tj['duration']:.4g} s, {tj['points']} table "
+            f"points {tj['ticks_per_point']} ticks apart, balance below cost {tj['handover']:.6g}"
+            f"; replayed from rest it ends in balance at {tj['replay_cost']:.2g} of that cost"
         )
     for t in d["transfer_functions"]:
         lines.append(f"  {t['output']}/{t['input']}(s) = ({_poly(t['num'])}) / ({_poly(t['den'])})")

@@ -1,4 +1,5 @@
-"""Analysis -> Design: the balance gain (LQR, discrete LQR, pole placement) with python-control."""
+"""Analysis -> Design: the balance gain (LQR, discrete LQR, pole placement) with python-control,
+made robust over a set of plants when the model asks (:mod:`modelgen.control.robust`)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,10 @@ import control
 import numpy as np
 import scipy.linalg
 
-from ..dynamics.analysis import Analysis
+from ..dynamics.analysis import Analysis, Linearization
+from ..dynamics.numeric import NumericModel
 from ..model.spec import ModelSpec
+from .robust import RobustResult, closed_loop, pid_controller, robust_design
 
 
 @dataclass(frozen=True)
@@ -27,6 +30,8 @@ class Gain:
     integrated: tuple[int, ...] = ()
     #: method pid: coordinate -> {kp, ki, kd} as the model file gives them
     pid: dict | None = None
+    #: with ``control.balance.robust``: the min-max design over its plants (K is its gain)
+    robust: RobustResult | None = None
 
 
 @dataclass(frozen=True)
@@ -76,8 +81,12 @@ def _check_detectable(spec: ModelSpec, closed_loop, discrete: bool) -> None:
             )
 
 
-def design(spec: ModelSpec, an: Analysis) -> Design | None:
-    """The balance design the model file asks for (None without ``control.balance``)."""
+def design(spec: ModelSpec, an: Analysis, model: NumericModel | None = None) -> Design | None:
+    """The balance design the model file asks for (None without ``control.balance``).
+
+    ``model``, the numeric model behind ``an``, is needed by ``control.balance.robust`` only
+    (its plants are linearised with other parameter values).
+    """
     bal = spec.control.balance
     if bal is None:
         return None
@@ -106,6 +115,8 @@ def design(spec: ModelSpec, an: Analysis) -> Design | None:
         gain = _place(spec, bal.method, A, B, np.array(bal.poles))
         if Q is not None and R is not None:
             gain = replace(gain, Q=Q, R=R, S=_cost_to_go(spec, A, B, gain.K, Q, R, use_discrete))
+    if bal.robust is not None:
+        gain = _robust(spec, model, gain, lin, (A, B), use_discrete)
     pp = None
     if bal.poles is not None and bal.method in ("lqr", "dlqr"):
         Ap, Bp = (an.discrete.Ad, an.discrete.Bd) if an.discrete else (lin.A, lin.B)
@@ -113,17 +124,43 @@ def design(spec: ModelSpec, an: Analysis) -> Design | None:
     return Design(bal.equilibrium, lin.x, lin.u, gain, pp)
 
 
-def _cost_to_go(spec: ModelSpec, A, B, K, Q, R, discrete: bool) -> np.ndarray:
+def _robust(spec: ModelSpec, model, gain: Gain, lin: Linearization, plant, discrete: bool) -> Gain:
+    """``gain`` with the robust gain of ``control.balance.robust`` in its place, designed about
+    the balance equilibrium of ``lin``: the eigenvalues of the nominal ``plant`` (A, B) under
+    it and, given Q and R, its cost-to-go under them (so that ``cost`` and the switch keep
+    their meaning)."""
+    if model is None:
+        raise ValueError("control.balance.robust needs the numeric model of the analysis")
+    res = robust_design(spec, model, lin.x, lin.u, gain.K)
+    A, B = plant
+    S = None
+    if gain.Q is not None and gain.R is not None:
+        key = "control.balance.robust"
+        S = _cost_to_go(spec, A, B, res.K, gain.Q, gain.R, discrete, key, "nominal")
+    eig = np.linalg.eigvals(A - B @ res.K)
+    return replace(gain, K=res.K, closed_loop_eigenvalues=eig, S=S, robust=res)
+
+
+def _cost_to_go(
+    spec: ModelSpec,
+    A,
+    B,
+    K,
+    Q,
+    R,
+    discrete: bool,
+    key: str = "control.balance.poles",
+    what: str = "placed",
+) -> np.ndarray:
     """S of the cost-to-go x' S x of the gain ``K`` (u = -K x) under the weights Q, R: the sum
-    (discrete) or integral of x'Qx + u'Ru along the closed loop, so that a placed gain has a
-    ``cost`` as an LQR has (for the LQR's own K this S is the Riccati solution)."""
+    (discrete) or integral of x'Qx + u'Ru along the closed loop, so that a placed (or robust)
+    gain has a ``cost`` as an LQR has (for the LQR's own K this S is the Riccati solution).
+    Refused at ``key`` when the (``what``) loop is not stable."""
     Acl = A - B @ K
     W = Q + K.T @ R @ K
     eig = np.linalg.eigvals(Acl)
     if (np.max(np.abs(eig)) >= 1.0) if discrete else (np.max(eig.real) >= 0.0):
-        raise spec.source.error(
-            "control.balance.poles", "the placed loop is not stable: it has no finite cost-to-go"
-        )
+        raise spec.source.error(key, f"the {what} loop is not stable: it has no finite cost-to-go")
     if discrete:
         S = scipy.linalg.solve_discrete_lyapunov(Acl.T, W)
     else:
@@ -159,14 +196,7 @@ def pid_closed_loop(
     ``u = -K dx - Ki z'``, where ``e`` are the errors of the ``integrated`` states. So
     ``u = -(K + dt Ki C) dx - Ki z`` and ``z_next = z + dt C dx`` with ``C`` selecting them.
     """
-    n, ni = Ad.shape[0], len(integrated)
-    C = np.zeros((ni, n))
-    for r, i in enumerate(integrated):
-        C[r, i] = 1.0
-    Kx = K + dt * Ki @ C
-    top = np.hstack([Ad - Bd @ Kx, -Bd @ Ki])
-    bottom = np.hstack([dt * C, np.eye(ni)])
-    return np.vstack([top, bottom])
+    return closed_loop(Ad, Bd, pid_controller(K, Ki, integrated, dt))
 
 
 def _pid(spec: ModelSpec, an: Analysis) -> Gain:

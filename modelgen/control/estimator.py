@@ -60,7 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from ..dynamics.analysis import Analysis
+from ..dynamics.analysis import Analysis, rk4_substeps
 from ..dynamics.mechanics import DerivedModel
 from ..dynamics.numeric import NumericModel, lambdify
 from ..model.spec import Adapt, ModelSpec
@@ -80,7 +80,6 @@ ANGLE_STD = quantisation_std(COUNTS_PER_REV)
 LINEAR_STD = quantisation_std(COUNTS_PER_REV, PULLEY_RADIUS)
 PROCESS_STD = {"coordinate": 1e-3, "velocity": 2e-3, "extra": 0.5}
 INITIAL_STD = {"coordinate": 0.1, "velocity": 1.0, "extra": 1.0}
-RK4_REACH = 2.5
 #: largest variance the printed covariance algebra may hold (float's range is 3.4e38)
 MAX_VARIANCE = 1e30
 STATUS_OK, STATUS_REJECTED, STATUS_RESET = 0, 1, 2
@@ -151,19 +150,6 @@ def _kind(dm, s: sp.Symbol) -> str:
     return "coordinate" if s in dm.q else "velocity" if s in dm.qd else "extra"
 
 
-def default_substeps(analysis: Analysis, dt: float) -> int:
-    """RK4 steps per tick so that ``|eig(A)| h <= 2.5`` at every equilibrium's linearisation."""
-    fastest = max(
-        (
-            float(np.max(np.abs(np.linalg.eigvals(lin.A))))
-            for lin in analysis.linearizations.values()
-            if lin.A.size
-        ),
-        default=0.0,
-    )
-    return max(1, math.ceil(fastest * dt / RK4_REACH))
-
-
 def encoders(
     spec: ModelSpec, counts_per_rev: int | None = None, pulley_radius: float | None = None
 ) -> tuple[int, float]:
@@ -222,9 +208,7 @@ def estimator_design(
 
     measurement = np.array([meas.get(i, default_r(y)) for i, y in enumerate(outputs)])
     H = dm.numeric(sp.Matrix(outputs).jacobian(sp.Matrix(dm.states)))
-    substeps = (given.substeps if given and given.substeps else None) or default_substeps(
-        analysis, dt
-    )
+    substeps = (given.substeps if given and given.substeps else None) or rk4_substeps(analysis, dt)
     unoise = np.array([(given.input_noise if given else {}).get(n, 0.0) for n in spec.inputs])
     G = (
         analysis.discrete.Bd

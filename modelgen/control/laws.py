@@ -21,6 +21,7 @@ from ..dynamics.mechanics import DerivedModel
 from ..model.spec import ModelSpec
 from ..model.sym import TIME, law_symbol, symbol, wrap
 from .design import Design
+from .trajectory_law import TrajectoryLaw
 
 _TRIG = (sp.sin, sp.cos, sp.tan)
 
@@ -103,6 +104,8 @@ class ControlLaws:
     constants: tuple[tuple[sp.Symbol, float], ...] = ()
     #: dx' S dx (angles of dx wrapped) that the symbol ``cost`` stands for, or None
     cost: sp.Expr | None = None
+    #: law trajectory: the planned swing-up's tables and bands (``swingup`` is then None)
+    trajectory: TrajectoryLaw | None = None
 
     def numeric(self, expr):
         """``expr`` (an expression, or None) with the named constants replaced by their values
@@ -145,13 +148,22 @@ def state_error(dm: DerivedModel, x_ref, periodic) -> list[sp.Expr]:
     return [wrap(s - r) if p else s - r for s, r, p in zip(dm.states, x_ref, periodic, strict=True)]
 
 
-def control_laws(spec: ModelSpec, dm: DerivedModel, de: Design) -> ControlLaws:
-    """Collect the controller of ``spec`` as expressions (see :class:`ControlLaws`)."""
+def periodic_states(dm: DerivedModel) -> tuple[bool, ...]:
+    """Per state: whether it is an angle (:func:`periodic_coordinates`)."""
     per = periodic_coordinates(dm)
-    periodic = tuple(s in per for s in dm.states)
+    return tuple(s in per for s in dm.states)
+
+
+def control_laws(
+    spec: ModelSpec, dm: DerivedModel, de: Design, trajectory: TrajectoryLaw | None = None
+) -> ControlLaws:
+    """Collect the controller of ``spec`` as expressions (see :class:`ControlLaws`);
+    ``trajectory`` is the ``trajectory`` law's design (:mod:`modelgen.control.trajectory_law`)."""
+    per = periodic_coordinates(dm)
+    periodic = periodic_states(dm)
     x_eq = np.asarray(de.x_eq, dtype=float)
     K = np.asarray(de.balance.K, dtype=float)
-    constants = _constants(spec, dm)
+    constants = _constants(spec, dm, trajectory)
     subs = _substitutions(spec, dm, de, x_eq, periodic)
     subs.update({_key_symbol(c): c for c, _ in constants if _key_symbol(c) is not None})
     ctl = spec.control
@@ -175,6 +187,8 @@ def control_laws(spec: ModelSpec, dm: DerivedModel, de: Design) -> ControlLaws:
         None if sw is None or c is None else dm.numeric(c).xreplace(subs)
         for c in ((sw.balance_when, sw.coast_when) if sw else (None, None))
     ]
+    if trajectory is not None and conds[0] is None:  # balance takes over below the handover
+        conds[0] = sp.StrictLessThan(COST, constant_symbol(HANDOVER_KEY))
     lo = np.array([ctl.limits.get(n, (-np.inf, np.inf))[0] for n in spec.inputs], dtype=float)
     hi = np.array([ctl.limits.get(n, (-np.inf, np.inf))[1] for n in spec.inputs], dtype=float)
     swingup, positive = _swingup(spec, dm, subs, dict(constants))
@@ -226,6 +240,7 @@ def control_laws(spec: ModelSpec, dm: DerivedModel, de: Design) -> ControlLaws:
         dt=ctl.sample_time if g.Ki is not None else None,
         constants=kept,
         cost=cost,
+        trajectory=trajectory,
     )
 
 
@@ -311,15 +326,20 @@ def _cost(dm: DerivedModel, de: Design, x_eq, periodic) -> sp.Expr | None:
     return (dx.T * sp.Matrix(de.balance.S.tolist()) * dx)[0]
 
 
-def _constants(spec: ModelSpec, dm: DerivedModel) -> list[tuple[sp.Symbol, float]]:
+def _constants(
+    spec: ModelSpec, dm: DerivedModel, trajectory: TrajectoryLaw | None = None
+) -> list[tuple[sp.Symbol, float]]:
     """The swing-up law's named constants, in the model file's order (see
     :attr:`ControlLaws.constants`): an expression law's gains then its kick, the collocated
-    PFL's target (when it is a number: it may name the state), kp and kd."""
+    PFL's target (when it is a number: it may name the state), kp and kd, the trajectory law's
+    handover."""
     law = spec.control.swingup
     key = "control.swingup"
     out: list[tuple[sp.Symbol, float]] = []
     if law is None:
         return out
+    if trajectory is not None:
+        return [(constant_symbol(HANDOVER_KEY), float(trajectory.handover))]
     if law.law == "collocated_pfl_pd":
         assert law.kp is not None and law.kd is not None  # required keys of this law (load)
         target = dm.numeric(sp.sympify(law.target))
@@ -362,7 +382,7 @@ def _swingup(spec: ModelSpec, dm: DerivedModel, subs, constants: dict):
     """(raw swing-up input per input or None, the quantities the law needs positive);
     ``constants`` maps the law's named constants (:func:`_constants`) to their values."""
     law = spec.control.swingup
-    if law is None:
+    if law is None or law.law == "trajectory":  # the tracking law is tables, not expressions
         return None, ()
     if law.law == "expression":
         raw = [
@@ -419,5 +439,7 @@ def _value(k) -> sp.Expr:
 
 
 TIME_SYMBOL = symbol(TIME)
+#: the trajectory law's handover level, a named constant
+HANDOVER_KEY = "control.swingup.handover"
 #: the law-language ``cost``: the LQR cost-to-go (:attr:`ControlLaws.cost`)
 COST = law_symbol("cost")

@@ -67,9 +67,29 @@ class PyController:
         self.reset()
 
     def reset(self) -> None:
-        """As ``<name>_controller_init``: integrators zero, last mode swing-up."""
+        """As ``<name>_controller_init``: integrators zero, last mode swing-up; the trajectory
+        law at rest, tick 0."""
         self.z = np.zeros(len(self.laws.integrated))
         self.last_mode = Mode.SWINGUP
+        self.tracking = False  # the trajectory law's phase: tracking, else coming to rest
+        self.tick = 0
+
+    def track(self, x: np.ndarray) -> tuple[np.ndarray, Mode]:
+        """One step of the trajectory law (``<name>_trajectory_step``): (u, SWINGUP) along the
+        planned swing-up, or (u, COAST) coming to rest at its start."""
+        law = self.laws.trajectory
+        assert law is not None
+        if self.last_mode == Mode.BALANCE:  # fell out of balance: hold the end for a catch
+            self.tracking, self.tick = True, law.end_tick
+        if not self.tracking and law.at_rest(x):
+            self.tracking, self.tick = True, 0
+        if self.tracking:
+            u = law.track(self.tick, x)
+            if u is not None:
+                self.tick += 1
+                return u, Mode.SWINGUP
+        self.tracking = False
+        return law.come_to_rest(x), Mode.COAST
 
     def _guards_ok(self, name: str, x: np.ndarray, t: float) -> bool:
         for f, eps, positive in self._guards.get(name, ()):
@@ -96,7 +116,8 @@ class PyController:
                 return Mode.FAULT
             if bool(self._coast_when(x, t)):
                 return Mode.COAST
-        return Mode.SWINGUP if self._swingup is not None else Mode.COAST
+        swings = self._swingup is not None or self.laws.trajectory is not None
+        return Mode.SWINGUP if swings else Mode.COAST
 
     def balance(self, x: np.ndarray, t: float) -> np.ndarray | None:
         """u = u_eq - K dx (- Ki z with the summed PIDs); None where the reference is singular.
@@ -143,11 +164,14 @@ class PyController:
                 if self.last_mode != Mode.BALANCE:
                     self.z = np.zeros_like(self.z)
                 u = self.balance(x, t)
+            elif mode == Mode.SWINGUP and self.laws.trajectory is not None:
+                u, mode = self.track(x)  # COAST here is driven: coming to rest
             elif mode == Mode.SWINGUP and self._guards_ok("swingup", x, t):
                 u = np.asarray(self._swingup(x, t), dtype=float).reshape(-1)
-            if mode in (Mode.BALANCE, Mode.SWINGUP) and (u is None or not np.all(np.isfinite(u))):
+            driven = mode in (Mode.BALANCE, Mode.SWINGUP) or u is not None
+            if driven and (u is None or not np.all(np.isfinite(u))):
                 mode = Mode.FAULT
-            if mode in (Mode.COAST, Mode.FAULT):
+            if mode == Mode.FAULT or u is None:
                 u = np.zeros(nu)
         assert u is not None  # every mode without an output became FAULT, which outputs zeros
         self.last_mode = mode

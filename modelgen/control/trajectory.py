@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from ..dynamics.analysis import rk4_substeps
 from ..errors import ModelError
 from .tvlqr import tvlqr_gains
 
@@ -257,17 +258,28 @@ class Trajectory:
 # -- planning ------------------------------------------------------------------------------
 
 
-def _equilibria(built: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(x_from, x_to) defaults: to the balance equilibrium (else ``upright``), from ``down``
-    (else the other equilibrium of lowest potential energy)."""
+def _equilibria(
+    built: Any, start: str | None = None, end: str | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(x_from, x_to) of the equilibria ``start`` and ``end``; defaults: to the balance
+    equilibrium (else ``upright``), from ``down`` (else the other equilibrium of lowest
+    potential energy)."""
     eq = built.analysis.equilibria
-    target = built.design.equilibrium if built.design is not None else "upright"
+    key = "control.swingup"
+    target = end or (built.design.equilibrium if built.design is not None else "upright")
     if target not in eq:
         raise built.spec.source.error("equilibria", f"no equilibrium {target} to swing up to")
     others = [n for n in eq if n != target]
+    if start is not None and start not in others:
+        raise built.spec.source.error(
+            f"{key}.from", f"the start {start!r} must be an equilibrium other than {target!r}"
+        )
     if not others:
         raise built.spec.source.error("equilibria", "a swing-up needs a second equilibrium")
-    start = "down" if "down" in others else min(others, key=lambda n: built.numeric.energy(eq[n]))
+    if start is None:
+        start = (
+            "down" if "down" in others else min(others, key=lambda n: built.numeric.energy(eq[n]))
+        )
     return np.array(eq[start], float), np.array(eq[target], float)
 
 
@@ -280,7 +292,7 @@ def _holding(built: Any, x: np.ndarray) -> np.ndarray | None:
     return None
 
 
-def _limits(built: Any) -> tuple[np.ndarray, np.ndarray]:
+def input_limits(built: Any) -> tuple[np.ndarray, np.ndarray]:
     lim = built.spec.control.limits
     names = list(built.spec.inputs)
     lo = np.array([lim[n][0] if n in lim else -np.inf for n in names], float)
@@ -306,6 +318,7 @@ def _solve_once(
     bounds: Mapping[int, tuple[float, float]],
     guess: tuple[float, float, int],
     u_ends: tuple[np.ndarray | None, np.ndarray | None],
+    weights: tuple[float, float] = (1.0, TIME_WEIGHT),
 ) -> tuple[bool, str, float, dict[str, np.ndarray]]:
     """One IPOPT solve of the Hermite-Simpson problem from one initial guess."""
     ca = _casadi()
@@ -327,7 +340,9 @@ def _solve_once(
         em = ca.sumsqr(Um[:, k] / scale)
         e1 = ca.sumsqr(U[:, k + 1] / scale)
         cost = cost + h / 6 * (e0 + 4 * em + e1)
-    opti.minimize(cost + TIME_WEIGHT * T)
+    w_input, w_time = weights
+    objective = w_input * cost + w_time * T
+    opti.minimize(objective)
     opti.subject_to(X[:, 0] == x_from)
     opti.subject_to(X[:, knots] == x_to)
     for col, u_end in zip((0, knots), u_ends, strict=True):
@@ -378,7 +393,7 @@ def _solve_once(
         "Um": np.atleast_2d(get(Um)).reshape(nu, knots),
         "T": np.array(float(get(T))),
     }
-    return ok, f"{status} in {iters} it", float(get(cost + TIME_WEIGHT * T)), values
+    return ok, f"{status} in {iters} it", float(get(objective)), values
 
 
 def plan_swingup(
@@ -389,6 +404,9 @@ def plan_swingup(
     x_to: np.ndarray | None = None,
     state_bounds: Mapping[str, tuple[float, float]] | None = None,
     tolerance: float = REPLAY_TOLERANCE,
+    weights: tuple[float, float] = (1.0, TIME_WEIGHT),
+    start: str | None = None,
+    end: str | None = None,
 ) -> Trajectory:
     """Plan, replay and check a swing-up of ``built`` (a :class:`modelgen.pipeline.Built`).
 
@@ -404,6 +422,10 @@ def plan_swingup(
         Box bounds on states (a cart's rail, say).
     tolerance : float
         Largest norm of the closed-loop (TVLQR) replay's final error.
+    weights : (float, float)
+        The cost's weights of the normalised input effort and of the final time.
+    start, end : str, optional
+        The equilibria to start from and end at (``x_from``/``x_to`` win), by name.
 
     Raises
     ------
@@ -413,10 +435,10 @@ def plan_swingup(
     """
     dm = built.derived
     f = casadi_dynamics(dm)
-    d_from, d_to = _equilibria(built)
+    d_from, d_to = _equilibria(built, start, end)
     xa = d_from if x_from is None else np.asarray(x_from, float)
     xb = d_to if x_to is None else np.asarray(x_to, float)
-    lo, hi = _limits(built)
+    lo, hi = input_limits(built)
     u_ends = (
         _holding(built, d_from) if x_from is None else None,
         _holding(built, d_to) if x_to is None else None,
@@ -435,13 +457,13 @@ def plan_swingup(
         (horizon, 1.0, 2),
         (horizon, 0.5, 3),
     ]
-    start = time.perf_counter()
+    began = time.perf_counter()
     attempts: list[str] = []
     best: tuple[float, dict[str, np.ndarray]] | None = None
     for g in guesses:
         t0 = time.perf_counter()
         ok, status, cost, values = _solve_once(
-            f, dm.nx, dm.nu, knots, horizon, xa, xb, plo, phi, scale, bounds, g, u_ends
+            f, dm.nx, dm.nu, knots, horizon, xa, xb, plo, phi, scale, bounds, g, u_ends, weights
         )
         label = f"guess T={g[0]:.3g} s amp={g[1]:g}: {status}, {time.perf_counter() - t0:.2f} s"
         attempts.append(label + (f", cost {cost:.4g}" if ok else ""))
@@ -449,7 +471,7 @@ def plan_swingup(
             best = (cost, values)
         if best is not None and len([a for a in attempts if "cost" in a]) >= 2:
             break
-    solve_time = time.perf_counter() - start
+    solve_time = time.perf_counter() - began
     if best is None:
         raise _limit_error(
             built, f"IPOPT found none in {len(guesses)} attempts ({attempts[-1].split(': ')[-1]})"
@@ -499,23 +521,51 @@ def replay(built: Any, traj: Trajectory, f: Any, dt: float, lo: np.ndarray, hi: 
     xc = np.zeros_like(xs)
     uc = np.zeros_like(us)
     xo[0] = xc[0] = traj.x_from
+    n = replay_substeps(built, dt)
     for k in range(steps):
-        xo[k + 1] = num.rk4_step(xo[k], us[k], dt)
+        xo[k + 1] = held_step(num, xo[k], us[k], dt, n)
         uc[k] = np.clip(us[k] - K[k] @ (xc[k] - xs[k]), lo, hi)
-        xc[k + 1] = num.rk4_step(xc[k], uc[k], dt)
+        xc[k + 1] = held_step(num, xc[k], uc[k], dt, n)
     traj.dt, traj.ts, traj.xs, traj.us, traj.K = dt, ts, xs, us, K
     traj.x_open, traj.x_closed, traj.u_closed = xo, xc, uc
-    eo = float(np.linalg.norm(xo[-1] - traj.x_to))
-    traj.open_loop_error = eo if math.isfinite(eo) else math.inf
-    ec = float(np.linalg.norm(xc[-1] - traj.x_to))
-    traj.closed_loop_error = ec if math.isfinite(ec) else math.inf
+    traj.open_loop_error = miss(num, xo[-1], traj.x_to)
+    traj.closed_loop_error = miss(num, xc[-1], traj.x_to)
 
 
-def final_weights(built: Any, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(Q, R, S_N) of the discrete TVLQR at ``dt``: the balance design's weights and final
-    cost. A discrete design (``dlqr``) at the same sample time is used as it is; a continuous
-    one has its running cost integrated over a step (Q dt, R dt) and S_N the discrete Riccati
-    solution of those weights at the target (which tends to the continuous S as dt -> 0)."""
+def replay_substeps(built: Any, dt: float) -> int:
+    """RK4 steps per sample time in a replay: as the estimator's prediction takes them, so that
+    the fastest mode of the model (a motor current, say) stays within RK4's reach."""
+    return rk4_substeps(built.analysis, dt)
+
+
+def held_step(num: Any, x: np.ndarray, u: np.ndarray, dt: float, substeps: int) -> np.ndarray:
+    """``substeps`` RK4 steps over ``dt`` with ``u`` held."""
+    for _ in range(substeps):
+        x = num.rk4_step(x, u, dt / substeps)
+    return x
+
+
+def miss(num: Any, x: np.ndarray, target: np.ndarray) -> float:
+    """How far ``x`` ends from ``target``: the Euclidean norm of the coordinates' and the
+    velocities' errors (extra states, such as a motor current that follows the last held
+    input within a tick, are not judged); infinite when not finite."""
+    idx = np.concatenate([num.iq, num.iqd])
+    e = float(np.linalg.norm(np.asarray(x, float)[idx] - np.asarray(target, float)[idx]))
+    return e if math.isfinite(e) else math.inf
+
+
+def final_weights(
+    built: Any,
+    dt: float,
+    Q: np.ndarray | None = None,
+    R: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Q, R, S_N) of the discrete TVLQR at ``dt``: the weights ``Q`` and ``R`` (default the
+    balance design's), read as that design reads them, and its final cost. A discrete design
+    (``dlqr``) at the same sample time takes them as per-step weights and ends in its own S;
+    a continuous one has its running cost integrated over a step (Q dt, R dt) and S_N the
+    discrete Riccati solution of those weights at the target (which tends to the continuous S
+    as dt -> 0)."""
     import scipy.linalg
 
     from .tvlqr import discretise
@@ -523,8 +573,10 @@ def final_weights(built: Any, dt: float) -> tuple[np.ndarray, np.ndarray, np.nda
     design = built.design
     nx, nu = built.numeric.nx, built.numeric.nu
     gain = design.balance if design is not None else None
-    Q = gain.Q if gain is not None and gain.Q is not None else np.eye(nx)
-    R = gain.R if gain is not None and gain.R is not None else np.eye(nu)
+    if Q is None:
+        Q = gain.Q if gain is not None and gain.Q is not None else np.eye(nx)
+    if R is None:
+        R = gain.R if gain is not None and gain.R is not None else np.eye(nu)
     an_dt = built.analysis.discrete.dt if built.analysis.discrete is not None else None
     if gain is not None and gain.method == "dlqr" and gain.S is not None and an_dt == dt:
         return np.asarray(Q, float), np.asarray(R, float), np.asarray(gain.S, float)

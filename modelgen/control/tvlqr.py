@@ -16,13 +16,24 @@ import scipy.linalg
 
 def discretise(num: Any, x: np.ndarray, u: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """(Ad, Bd): zero-order-hold discretisation of the linearisation at (x, u)."""
-    A, B = num.jacobian(x, u)
-    nx, nu = B.shape
-    blk = np.zeros((nx + nu, nx + nu))
-    blk[:nx, :nx] = A
-    blk[:nx, nx:] = B
+    Ad, Bd = discretise_along(num, np.asarray(x, float)[None], np.asarray(u, float)[None], dt)
+    return Ad[0], Bd[0]
+
+
+def discretise_along(
+    num: Any, xs: np.ndarray, us: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad, Bd) stacked (steps, NX, NX) and (steps, NX, NU): the zero-order-hold
+    discretisation of the linearisation at each (x_k, u_k), by one batched matrix
+    exponential of [[A, B], [0, 0]] dt."""
+    steps, nx, nu = len(xs), num.nx, num.nu
+    blk = np.zeros((steps, nx + nu, nx + nu))
+    for k in range(steps):
+        A, B = num.jacobian(xs[k], us[k])
+        blk[k, :nx, :nx] = A
+        blk[k, :nx, nx:] = B
     e = scipy.linalg.expm(blk * dt)
-    return e[:nx, :nx], e[:nx, nx:]
+    return e[:, :nx, :nx], e[:, :nx, nx:]
 
 
 def tvlqr_gains(
@@ -41,8 +52,9 @@ def tvlqr_gains(
     nx, nu = xs.shape[1], us.shape[1]
     K = np.zeros((steps, nu, nx))
     S = np.asarray(S_N, float)
+    Ads, Bds = discretise_along(num, xs, us, dt)
     for k in range(steps - 1, -1, -1):
-        Ad, Bd = discretise(num, xs[k], us[k], dt)
+        Ad, Bd = Ads[k], Bds[k]
         BtS = Bd.T @ S
         K[k] = np.linalg.solve(R + BtS @ Bd, BtS @ Ad)
         S = Q + Ad.T @ S @ (Ad - Bd @ K[k])

@@ -4,6 +4,7 @@ here on."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import control
@@ -209,3 +210,21 @@ def _trim(p) -> list[float]:
     p = np.where(np.abs(p) < 1e-9 * scale, 0.0, p)
     nz = np.flatnonzero(p)
     return [float(v) for v in p[nz[0] :]] if nz.size else [0.0]
+
+
+#: RK4 is stable for |eig(A)| h up to about 2.79 on the negative real axis; keep within this
+RK4_REACH = 2.5
+
+
+def rk4_substeps(analysis: Analysis, dt: float) -> int:
+    """RK4 steps per tick of ``dt`` so that ``|eig(A)| h <= 2.5`` at every equilibrium's
+    linearisation (the estimator's prediction and the planner's replays step so)."""
+    fastest = max(
+        (
+            float(np.max(np.abs(np.linalg.eigvals(lin.A))))
+            for lin in analysis.linearizations.values()
+            if lin.A.size
+        ),
+        default=0.0,
+    )
+    return max(1, math.ceil(fastest * dt / RK4_REACH))

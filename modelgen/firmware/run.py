@@ -29,8 +29,15 @@ from . import toolchain as tc
 
 APP_DIR = firmware_dir("app")
 TARGETS = ("host", "cortex-m4f")
-#: the generated files the firmware links: ``<name>_<part>.c``
-GENERATED = ("model", "estimator", "controller")
+#: the generated files the firmware links: ``<name>_<part>.c`` (``trajectory`` only for the
+#: trajectory swing-up law)
+GENERATED = ("model", "estimator", "controller", "trajectory")
+
+
+def generated_parts(built: Built) -> tuple[str, ...]:
+    """The parts of :data:`GENERATED` that ``built``'s C has."""
+    planned = built.laws is not None and built.laws.trajectory is not None
+    return tuple(p for p in GENERATED if p != "trajectory" or planned)
 
 
 @dataclass
@@ -209,7 +216,7 @@ def _build(
     for fname, text in files.items():
         (build_dir / fname).write_text(text)
     sources = [
-        *(build_dir / f"{p}_{part}.c" for part in GENERATED),
+        *(build_dir / f"{p}_{part}.c" for part in generated_parts(built)),
         APP_DIR / "app.c",
         APP_DIR / hal,
     ]
@@ -311,11 +318,12 @@ def run_firmware(
     elf = None
     if target == "cortex-m4f":
         elf = product.elf
-        gen = [f"{p}_{part}.o" for part in GENERATED]
+        parts = generated_parts(built)
+        gen = [f"{p}_{part}.o" for part in parts]
         sz = product.sizes
         summary["sizes"] = {
             "generated": {k: sum(sz[o][k] for o in gen) for k in ("text", "data", "bss")},
-            **{part: sz[f"{p}_{part}.o"] for part in GENERATED},
+            **{part: sz[f"{p}_{part}.o"] for part in parts},
             "app": sz["app.o"],
             "hal_sim": sz["hal_sim.o"],
             "image": sz[elf.name],

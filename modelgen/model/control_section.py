@@ -7,11 +7,12 @@ every check raises :class:`~modelgen.errors.ModelError` at the offending key.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import sympy as sp
 
-from .spec import Adapt, Balance, Control, Estimator, Swingup, Switch
+from .spec import Adapt, Balance, Control, Estimator, Robust, Swingup, Switch, TrajectoryRequest
 from .sym import LAW_NAMES, TIME, law_symbol, symbol, velocity_name
 
 METHODS = ("lqr", "dlqr", "place", "acker", "pid")
@@ -27,10 +28,38 @@ MAX_ENCODER_COUNTS = 2**31
 #: control.sample_time, s: a microsecond to a minute
 MIN_SAMPLE_TIME, MAX_SAMPLE_TIME = 1e-6, 60.0
 PID_GAINS = ("kp", "ki", "kd")
+#: control.balance.robust: the methods whose gain it may change (a static state feedback)
+ROBUST_METHODS = ("lqr", "dlqr", "place", "acker")
+#: control.balance.robust.parameters, at most this many (each point of the set is linearised)
+MAX_ROBUST_PARAMETERS = 4
+#: control.balance.robust.delay, at most (ticks): each tick is an extra state of every loop
+MAX_ROBUST_DELAY_TICKS = 64
+#: control.balance.robust: at most this many closed loops (parameter points x friction points x
+#: delays), which bounds the design's time
+MAX_ROBUST_LOOPS = 1024
 SWINGUP_LAWS = {
     "collocated_pfl_pd": {"law", "coordinate", "target", "kp", "kd"},
     "expression": {"law", "expression", "gains", "kick"},
+    "trajectory": {
+        "law",
+        "from",
+        "to",
+        "horizon",
+        "knots",
+        "bounds",
+        "weights",
+        "Q",
+        "R",
+        "handover",
+        "deviation",
+        "settle",
+        "rest",
+    },
 }
+#: law trajectory: the longest horizon and settle time (s), and the knots (the planner's cost
+#: and the C tables grow with them)
+MAX_HORIZON = 60.0
+MIN_KNOTS, MAX_KNOTS = 4, 200
 
 
 class ControlReader:
@@ -72,8 +101,23 @@ class ControlReader:
             else None
         )
         gains: dict[str, float] = {}
-        swingup = self.swingup(raw["swingup"], coords, inputs, gains) if "swingup" in raw else None
+        swingup = (
+            self.swingup(raw["swingup"], coords, inputs, gains, order, equilibria)
+            if "swingup" in raw
+            else None
+        )
         switch = self.switch(raw["switch"], gains) if "switch" in raw else None
+        if swingup is not None and swingup.trajectory is not None:
+            if balance is None:
+                raise self.ld.err(
+                    "control.swingup.law",
+                    "law trajectory needs control.balance (its cost-to-go ends the trajectory)",
+                )
+            if switch is not None and switch.coast_when is not None:
+                raise self.ld.err(
+                    "control.switch.coast_when",
+                    "law trajectory decides when to coast (coming to rest to start again)",
+                )
         estimator = (
             self.estimator(raw["estimator"], order, coords, dt, inputs)
             if "estimator" in raw
@@ -107,7 +151,7 @@ class ControlReader:
     def balance(self, raw, order, inputs, equilibria, dt) -> Balance:
         key = "control.balance"
         raw = self.ld.mapping(
-            key, raw, {"equilibrium", "method", "Q", "R", "poles", "reference", "pid"}
+            key, raw, {"equilibrium", "method", "Q", "R", "poles", "reference", "pid", "robust"}
         )
         eq = raw.get("equilibrium")
         if eq not in equilibria:
@@ -142,7 +186,60 @@ class ControlReader:
                 raise self.ld.err(f"{key}.reference.{s}", f"'{s}' is not a state or an input")
             ref[s] = self.ld.expr(v, f"{key}.reference.{s}", tnames)
         pid = self.pid(raw, method, order, nu) if method == "pid" or "pid" in raw else {}
-        return Balance(eq, method, Q, R, poles, ref, pid)
+        robust = self.robust(raw["robust"], method, order, dt) if "robust" in raw else None
+        return Balance(eq, method, Q, R, poles, ref, pid, robust)
+
+    def robust(self, raw, method: str, order, dt: float | None) -> Robust:
+        """``robust: {parameters: {NAME: span}, friction: {COORDINATE: most}, delay: s}``: the
+        plants the balance gain must stabilise together (:class:`~modelgen.model.spec.Robust`)."""
+        key = "control.balance.robust"
+        raw = self.ld.mapping(key, raw, {"parameters", "friction", "delay"})
+        if method not in ROBUST_METHODS:
+            raise self.ld.err(key, f"needs a state feedback ({', '.join(ROBUST_METHODS)})")
+        if dt is None:
+            raise self.ld.err(key, "needs control.sample_time (the plants are discretised)")
+        if not raw:
+            raise self.ld.err(key, "must give at least one of parameters, friction, delay")
+        params = {s.name for s in self.ld.values}
+        spans = {}
+        for n, v in self.ld.mapping(f"{key}.parameters", raw.get("parameters", {})).items():
+            k = f"{key}.parameters.{n}"
+            if n not in params:
+                raise self.ld.err(k, f"{n!r} is not a parameter")
+            spans[n] = self.ld.number(v, k)
+            if not 0 < spans[n] < 1:
+                raise self.ld.err(k, f"the relative span must be above 0 and below 1, got {v}")
+        if len(spans) > MAX_ROBUST_PARAMETERS:
+            raise self.ld.err(f"{key}.parameters", f"at most {MAX_ROBUST_PARAMETERS} parameters")
+        friction = {}
+        for q, v in self.ld.mapping(f"{key}.friction", raw.get("friction", {})).items():
+            k = f"{key}.friction.{q}"
+            if q not in order or velocity_name(q) not in order:
+                raise self.ld.err(k, f"{q!r} is not a coordinate")
+            friction[q] = self.ld.number(v, k)
+            if not friction[q] > 0:
+                raise self.ld.err(k, f"the most extra friction must be positive, got {v}")
+        delay = self.whole_sample_times(raw.get("delay", 0), f"{key}.delay", dt)
+        out = Robust(spans, friction, delay)
+        loops = out.loops(dt)
+        if loops > MAX_ROBUST_LOOPS:
+            raise self.ld.err(
+                key,
+                f"{loops} closed loops (parameter points x friction points x delays), "
+                f"at most {MAX_ROBUST_LOOPS}",
+            )
+        return out
+
+    def whole_sample_times(self, raw, key: str, dt: float) -> float:
+        """A measurement delay: 0 or a whole number of sample times, at most
+        MAX_ROBUST_DELAY_TICKS."""
+        delay = self.ld.number(raw, key)
+        ticks = delay / dt
+        if not (delay >= 0 and abs(ticks - round(ticks)) <= 1e-6 * max(1.0, ticks)):
+            raise self.ld.err(key, f"must be 0 or a whole number of sample times ({dt:g} s)")
+        if round(ticks) > MAX_ROBUST_DELAY_TICKS:
+            raise self.ld.err(key, f"at most {MAX_ROBUST_DELAY_TICKS} sample times")
+        return delay
 
     def pid(self, raw, method, order, nu) -> dict[str, tuple[float, float, float]]:
         """``pid: {coordinate: {kp, ki, kd}}``: one PID per coordinate, summed."""
@@ -178,13 +275,15 @@ class ControlReader:
             return complex(re_, im)
         return complex(self.ld.number(p, key), 0.0)
 
-    def swingup(self, raw, coords, inputs, gains) -> Swingup:
+    def swingup(self, raw, coords, inputs, gains, order=(), equilibria=()) -> Swingup:
         key = "control.swingup"
         raw = self.ld.mapping(key, raw)
         law = raw.get("law")
         if law not in SWINGUP_LAWS:
             raise self.ld.err(f"{key}.law", f"{law!r} is not one of {', '.join(SWINGUP_LAWS)}")
         self.ld.mapping(key, raw, SWINGUP_LAWS[law])
+        if law == "trajectory":
+            return Swingup(law, trajectory=self.trajectory(raw, coords, inputs, order, equilibria))
         if law == "collocated_pfl_pd":
             for k in ("coordinate", "target", "kp", "kd"):
                 if k not in raw:
@@ -212,6 +311,102 @@ class ControlReader:
             out[u] = self.ld.expr(v, f"{key}.expression.{u}", names)
         options = {"kick": self.ld.number(raw["kick"], f"{key}.kick")} if "kick" in raw else {}
         return Swingup(law, expression=out, gains=gains, options=options)
+
+    def trajectory(self, raw, coords, inputs, order, equilibria) -> TrajectoryRequest:
+        """``law: trajectory``'s options (:class:`~modelgen.model.spec.TrajectoryRequest`)."""
+        key = "control.swingup"
+        out = TrajectoryRequest()
+        ends = {}
+        for k in ("from", "to"):
+            if k in raw:
+                name = raw[k]
+                if not isinstance(name, str) or name not in equilibria:
+                    raise self.ld.err(
+                        f"{key}.{k}",
+                        f"{name!r} is not one of the equilibria ({', '.join(equilibria)})",
+                    )
+                ends[k] = name
+        start = ends.get("from", out.start)
+        if start not in equilibria:
+            raise self.ld.err(f"{key}.from", f"no equilibrium {start!r} to start from: name one")
+        if ends.get("to") == start:
+            raise self.ld.err(f"{key}.to", "must differ from the start equilibrium")
+
+        def within(k: str, lo: float, hi: float, what: str) -> float:
+            v = self.ld.number(raw[k], f"{key}.{k}")
+            if not lo < v <= hi:
+                raise self.ld.err(f"{key}.{k}", what)
+            return v
+
+        horizon = out.horizon
+        if "horizon" in raw:
+            horizon = within(
+                "horizon", 0.0, MAX_HORIZON, f"must be above 0 and at most {MAX_HORIZON:g} s"
+            )
+        knots = out.knots
+        if "knots" in raw:
+            n = raw["knots"]
+            if isinstance(n, bool) or not isinstance(n, int) or not MIN_KNOTS <= n <= MAX_KNOTS:
+                raise self.ld.err(
+                    f"{key}.knots", f"expected an integer from {MIN_KNOTS} to {MAX_KNOTS}"
+                )
+            knots = n
+        settle = out.settle
+        if "settle" in raw:
+            settle = self.ld.number(raw["settle"], f"{key}.settle")
+            if not 0.0 <= settle <= MAX_HORIZON:
+                raise self.ld.err(f"{key}.settle", f"must be from 0 to {MAX_HORIZON:g} s")
+        handover = None
+        if "handover" in raw:
+            handover = within("handover", 0.0, math.inf, "must be a positive cost-to-go")
+        weights = self.ld.mapping(f"{key}.weights", raw.get("weights", {}), {"input", "time"})
+        w = {}
+        for k, default in (("input", out.input_weight), ("time", out.time_weight)):
+            w[k] = default
+            if k in weights:
+                w[k] = self.ld.number(weights[k], f"{key}.weights.{k}")
+                if not 0.0 <= w[k] <= 1e6:
+                    raise self.ld.err(f"{key}.weights.{k}", "must be from 0 to 1e6")
+        if w["input"] == 0.0 and w["time"] == 0.0:
+            raise self.ld.err(f"{key}.weights", "the input and time weights cannot both be 0")
+        bounds = {}
+        for s, v in self.ld.mapping(f"{key}.bounds", raw.get("bounds", {})).items():
+            k = f"{key}.bounds.{s}"
+            if s not in order:
+                raise self.ld.err(k, f"'{s}' is not a state")
+            lo, hi = self.pair(v, k)
+            if not lo < hi:
+                raise self.ld.err(k, "the bounds must satisfy lo < hi")
+            bounds[s] = (lo, hi)
+
+        def positive_per(k: str, names) -> dict[str, float]:
+            res = {}
+            for s, v in self.ld.mapping(f"{key}.{k}", raw.get(k, {})).items():
+                if s not in names:
+                    what = "a coordinate" if k == "deviation" else "a state"
+                    raise self.ld.err(f"{key}.{k}.{s}", f"'{s}' is not {what}")
+                res[s] = self.ld.number(v, f"{key}.{k}.{s}")
+                if not res[s] > 0:
+                    raise self.ld.err(f"{key}.{k}.{s}", "must be positive")
+            return res
+
+        Q = self.matrix(raw["Q"], f"{key}.Q", len(order)) if "Q" in raw else None
+        R = self.matrix(raw["R"], f"{key}.R", len(inputs)) if "R" in raw else None
+        return TrajectoryRequest(
+            start=start,
+            end=ends.get("to"),
+            horizon=horizon,
+            knots=knots,
+            bounds=bounds,
+            input_weight=w["input"],
+            time_weight=w["time"],
+            Q=Q,
+            R=R,
+            handover=handover,
+            deviation=positive_per("deviation", coords),
+            settle=settle,
+            rest=positive_per("rest", order),
+        )
 
     def time_names(self) -> dict[str, sp.Basic]:
         """The declared names plus time ``t``: for the control laws only (the mechanics,

@@ -7,8 +7,10 @@ that later stages (equilibrium check, design) can still report ``FILE:LINE: KEY`
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import sympy as sp
 
@@ -78,11 +80,96 @@ class Balance:
     reference: Mapping[str, sp.Expr] = field(default_factory=dict)
     #: method pid: coordinate -> (kp, ki, kd), in the order of the file
     pid: Mapping[str, tuple[float, float, float]] = field(default_factory=dict)
+    #: the plants the gain must stabilise together (``control.balance.robust``), or None
+    robust: Robust | None = None
+
+
+@dataclass(frozen=True)
+class Robust:
+    """``control.balance.robust``: the set of plants the balance gain must stabilise together.
+
+    ``parameters`` maps model parameters to a relative span ``s`` (0 < s < 1): each at
+    ``1 - s``, 1 and ``1 + s`` times its value; ``friction`` maps coordinates to the most extra
+    viscous friction on them (N m s/rad or N s/m), from 0; ``delay`` is the longest measurement
+    delay (s, a whole number of sample times), from 0 tick by tick. The set is every combination
+    of :meth:`parameter_points`, :meth:`friction_points` and the delays of :meth:`delay_ticks`.
+    """
+
+    parameters: Mapping[str, float] = field(default_factory=dict)
+    friction: Mapping[str, float] = field(default_factory=dict)
+    delay: float = 0.0
+    #: up to this many parameters, every combination of -s, 0 and +s; beyond, the vertices
+    #: (every combination of -s and +s) and the nominal point
+    GRID: ClassVar[int] = 3
+
+    def parameter_points(self) -> list[dict[str, float]]:
+        """The relative change of each parameter, one mapping per point, the nominal first."""
+        names = list(self.parameters)
+        grid = len(names) <= self.GRID
+        levels = (0.0, -1.0, 1.0) if grid else (-1.0, 1.0)
+        points = [
+            {n: c * self.parameters[n] for n, c in zip(names, combo, strict=True)}
+            for combo in itertools.product(levels, repeat=len(names))
+        ]
+        return points if grid else [dict.fromkeys(names, 0.0), *points]
+
+    def friction_points(self) -> list[dict[str, float]]:
+        """The extra friction of each named coordinate, one mapping per point: every combination
+        of 0 and the most (none first), then every coordinate at half its most (``[{}]`` when
+        none is named)."""
+        names = list(self.friction)
+        points = [
+            {n: c * self.friction[n] for n, c in zip(names, combo, strict=True)}
+            for combo in itertools.product((0.0, 1.0), repeat=len(names))
+        ]
+        return points + ([{n: 0.5 * v for n, v in self.friction.items()}] if names else [])
+
+    def delay_ticks(self, dt: float) -> int:
+        """The longest delay in sample times of ``dt``."""
+        return int(round(self.delay / dt))
+
+    def loops(self, dt: float) -> int:
+        """How many closed loops the set has at sample time ``dt``."""
+        points = len(self.parameter_points()) * len(self.friction_points())
+        return points * (self.delay_ticks(dt) + 1)
+
+
+@dataclass(frozen=True)
+class TrajectoryRequest:
+    """``control.swingup`` with ``law: trajectory``: what the planner is asked for
+    (:mod:`modelgen.control.trajectory`) and how the generated controller follows it
+    (:mod:`modelgen.control.tracking`). None stands for the documented default.
+
+    ``start``/``end`` name equilibria (``from``/``to`` in the file); ``horizon`` (s) is the
+    longest swing-up; ``knots`` the collocation intervals (also the table's resolution: the C
+    tables hold 2 knots + 1 points at most); ``bounds`` box state limits by state name;
+    ``input_weight``/``time_weight`` the planner's cost ``input_weight * integral (u/limit)^2 dt
+    + time_weight * T``; ``Q``/``R`` the TVLQR weights (default the balance design's);
+    ``handover`` the balance cost-to-go below which balance takes over; ``deviation`` the largest
+    tracking error per coordinate before the swing-up is abandoned; ``settle`` (s) how long the
+    controller holds the trajectory's end for a catch; ``rest`` the band around ``start`` (per
+    state) inside which the arm counts as at rest and a swing-up starts.
+    """
+
+    start: str = "down"
+    end: str | None = None
+    horizon: float = 4.0
+    knots: int = 40
+    bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    input_weight: float = 1.0
+    time_weight: float = 0.01
+    Q: tuple[tuple[float, ...], ...] | None = None
+    R: tuple[tuple[float, ...], ...] | None = None
+    handover: float | None = None
+    deviation: Mapping[str, float] = field(default_factory=dict)
+    settle: float = 1.0
+    rest: Mapping[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
 class Swingup:
-    """A swing-up law. ``law`` selects it; the other fields are the law's options."""
+    """A swing-up law. ``law`` selects it; the other fields are the law's options
+    (``trajectory`` only for ``law: trajectory``)."""
 
     law: str
     coordinate: str | None = None
@@ -92,6 +179,7 @@ class Swingup:
     expression: Mapping[str, sp.Expr] = field(default_factory=dict)
     gains: Mapping[str, float] = field(default_factory=dict)
     options: Mapping[str, float] = field(default_factory=dict)
+    trajectory: TrajectoryRequest | None = None
 
 
 @dataclass(frozen=True)

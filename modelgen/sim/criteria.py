@@ -24,6 +24,15 @@ Criteria:
   factor 0.1 per 2 ms step, is about 19 ms);
 * a transport delay of the measurement from 0 to 40 ms.
 
+Beside the swept criteria, which move one thing at a time, the *Monte Carlo* criterion
+(:class:`MonteCarlo`, :func:`monte_carlo`): ``plants`` random plants (200 by default), each with
+every parameter of :func:`parameter_roles` drawn at once, independently and uniformly within
+``+-span`` (10 % by default) of its nominal value, plant ``i`` from
+``numpy.random.default_rng((seed, i))`` with the fixed seed ``MONTE_CARLO_SEED`` (so a plant's
+draw depends on neither the number of plants nor where it runs). The controller keeps the
+nominal design; success by the same test. It is reported by its success fraction and its
+failures, apart from the scores.
+
 Success: the state reaches, within 15 s, and then holds for 3 s every coordinate within 0.05 rad
 (m) of upright (a free coordinate such as the Furuta arm within 0.3 rad of its start; angles,
 the arm's too, modulo a full turn, as the controller counts them) and every velocity below 0.1,
@@ -74,6 +83,9 @@ PLANT_STEP = 0.5e-3  # s, at most: the plant's RK4 step
 DEFAULT_STEPS = 21
 FINAL_POSITION_EPS = 0.35  # rad (m), RealAIGym leaderboard: final state only
 FINAL_VELOCITY_EPS = 1.0  # rad/s (m/s)
+MONTE_CARLO_PLANTS = 200
+MONTE_CARLO_SPAN = 0.10  # +-10 %
+MONTE_CARLO_SEED = 1  # plant i is drawn by numpy.random.default_rng((MONTE_CARLO_SEED, i))
 
 
 @dataclass(frozen=True)
@@ -82,11 +94,39 @@ class Criterion:
     a :class:`~modelgen.sim.closedloop.Disturbances`."""
 
     name: str
-    kind: str  # parameter | friction | measurement_noise | input_noise | lag | delay
+    kind: str  # parameter | friction | measurement_noise | input_noise | lag | delay | monte_carlo
     unit: str
     values: tuple[float, ...]  # the swept quantity per step (in ``unit``)
     disturbances: tuple[Disturbances, ...] = field(repr=False)
     detail: str = ""
+    #: the Monte Carlo's: the varied parameters, and per plant their drawn relative deviations
+    parameters: tuple[str, ...] = ()
+    deviations: tuple[tuple[float, ...], ...] = field(default=(), repr=False)
+
+
+@dataclass(frozen=True)
+class MonteCarlo:
+    """The settings of the Monte Carlo criterion (module docstring).
+
+    Attributes
+    ----------
+    plants : int
+        How many random plants, at least 1.
+    span : float
+        Half-width of each parameter's relative draw: 0.1 draws within +-10 % of nominal.
+    seed : int
+        Plant ``i`` is drawn by ``numpy.random.default_rng((seed, i))``.
+    """
+
+    plants: int = MONTE_CARLO_PLANTS
+    span: float = MONTE_CARLO_SPAN
+    seed: int = MONTE_CARLO_SEED
+
+    def __post_init__(self) -> None:
+        if self.plants < 1:
+            raise ValueError(f"a Monte Carlo needs at least 1 plant, got {self.plants}")
+        if not 0 < self.span < 1:
+            raise ValueError(f"the Monte Carlo span must be above 0 and below 1, got {self.span}")
 
 
 def parameter_roles(built: Built) -> dict[str, str]:
@@ -141,6 +181,65 @@ def parameter_roles(built: Built) -> dict[str, str]:
     return {k: roles[k] for k in sorted(roles, key=order.index)}
 
 
+def monte_carlo_draws(built: Built, mc: MonteCarlo) -> np.ndarray:
+    """The relative deviations of the Monte Carlo's plants, ``(plants, parameters)``.
+
+    Row ``i`` is plant ``i``: for each parameter of :func:`parameter_roles`, in its order, a
+    deviation drawn uniformly within ``+-mc.span`` by ``numpy.random.default_rng((mc.seed, i))``,
+    independently of the other parameters and plants.
+    """
+    n = len(parameter_roles(built))
+    rows = [
+        np.random.default_rng((mc.seed, i)).uniform(-mc.span, mc.span, n) for i in range(mc.plants)
+    ]
+    return np.array(rows, dtype=float).reshape(mc.plants, n)
+
+
+def monte_carlo(built: Built, mc: MonteCarlo) -> Criterion:
+    """The Monte Carlo criterion of ``built``: one run per plant of :func:`monte_carlo_draws`,
+    every varied parameter at ``nominal * (1 + deviation)`` at once."""
+    nominal = built.spec.parameters
+    names = tuple(parameter_roles(built))
+    draws = monte_carlo_draws(built, mc)
+    return Criterion(
+        "monte carlo",
+        "monte_carlo",
+        "plant",
+        tuple(float(i) for i in range(mc.plants)),
+        tuple(
+            Disturbances(
+                params={n: _scaled(nominal[n], r) for n, r in zip(names, row, strict=True)}
+            )
+            for row in draws
+        ),
+        f"{mc.plants} plants, every parameter ({', '.join(names)}) drawn at once, uniformly "
+        f"within +-{100 * mc.span:g} % of nominal (seed {mc.seed})" + _zeros(names, nominal),
+        names,
+        tuple(tuple(map(float, row)) for row in draws),
+    )
+
+
+def _zeros(names: tuple[str, ...], nominal) -> str:
+    """The note on the parameters whose nominal value is 0, which a relative draw leaves at 0
+    (as the sweep's parameter criterion does)."""
+    zero = [n for n in names if nominal[n] == 0]
+    return f"; {', '.join(zero)} nominally 0 and so kept at 0" if zero else ""
+
+
+def _scaled(nominal: float, rel: float) -> float:
+    """A parameter ``rel`` (relative) away from its ``nominal`` value."""
+    return float(nominal * (1 + rel))
+
+
+def job_criteria(built: Built, job) -> tuple[list[Criterion], Criterion | None]:
+    """The criteria of ``job`` (a :class:`~modelgen.sim.executors.SweepJob`): the swept ones and
+    its Monte Carlo criterion (None when its options have none). A task ``(ci, si)`` indexes
+    them in that order, the Monte Carlo's ``ci`` the number of swept criteria."""
+    mc = dict(job.options).get("monte_carlo")
+    crits = criteria(built, job.steps, job.seed)
+    return crits, (monte_carlo(built, mc) if mc is not None else None)
+
+
 def plant_step_substeps(built: Built) -> int:
     """Plant RK4 steps per controller period: a plant step of at most 0.5 ms, at least 2."""
     dt = float(built.spec.control.sample_time or 0.01)
@@ -163,7 +262,7 @@ def criteria(built: Built, steps: int = DEFAULT_STEPS, seed: int = 1) -> list[Cr
     for name, role in parameter_roles(built).items():
         nominal = spec.parameters[name]
         rel = np.linspace(-PARAM_SPAN, PARAM_SPAN, steps)
-        vals = tuple(float(nominal * (1 + r)) for r in rel)
+        vals = tuple(_scaled(nominal, r) for r in rel)
         out.append(
             Criterion(
                 name,
@@ -373,8 +472,9 @@ def failure(built: Built, run: LoopRun, ok: bool) -> str | None:
 # -- one run of a sweep, in whichever process runs it -----------------------------------------
 #: a run of a sweep: (criterion index, step index)
 Task = tuple[int, int]
-#: (criterion, step, success, settle time, diverged, failure reason, final-state success)
-RunResult = tuple[int, int, bool, float | None, bool, str | None, bool]
+#: (criterion, step, success, settle time, diverged, failure reason, final-state success,
+#: the controller in FAULT mode at some tick)
+RunResult = tuple[int, int, bool, float | None, bool, str | None, bool, bool]
 _WORKER: dict = {}
 
 
@@ -411,13 +511,16 @@ def run_task(task: Task) -> RunResult:
         run.diverged,
         failure(w["built"], run, ok),
         final_state_success(w["built"], run),
+        bool(np.any(run.mode == Mode.FAULT)),
     )
 
 
 def prepare(built: Built, job) -> None:
     """The protocol interface of :mod:`modelgen.sim.executors`: ready this process for the runs
-    of ``job`` (a :class:`~modelgen.sim.executors.SweepJob`) on ``built``."""
-    prepare_worker(built, job.substeps, criteria(built, job.steps, job.seed), job.estimator)
+    of ``job`` (a :class:`~modelgen.sim.executors.SweepJob`) on ``built``: its swept criteria,
+    then its Monte Carlo criterion if it has one (:func:`job_criteria`)."""
+    crits, mc = job_criteria(built, job)
+    prepare_worker(built, job.substeps, crits + ([] if mc is None else [mc]), job.estimator)
 
 
 #: the protocol interface's run: one task of the prepared job

@@ -4,7 +4,9 @@ Every criterion of :mod:`modelgen.sim.criteria` (its docstring has the criteria 
 test) swept at ``steps`` values, one closed-loop run per value, run by an
 :class:`~modelgen.sim.executors.Executor` (this process, local processes or a Dask cluster: the
 same scores on each). Score: the fraction of successes per criterion; the overall score is the
-mean of the criterion scores. Written as JSON, Markdown and PNG.
+mean of the criterion scores. Beside them, in the same runs' executor, the Monte Carlo criterion
+(random plants, every parameter drawn at once), reported by its success fraction and its failed
+plants. Written as JSON, Markdown and PNG.
 """
 
 from __future__ import annotations
@@ -30,17 +32,118 @@ from .criteria import (
     SETTLE_WITHIN,
     VELOCITY_TOL,
     Criterion,
+    MonteCarlo,
     RunResult,
-    criteria,
     input_noise_bound,
+    job_criteria,
     plant_step_substeps,
 )
 from .executors import Executor, LocalProcesses, SweepJob
+from .margins import MarginCheck
+
+#: failed plants of the Monte Carlo listed in the terminal summary (all are in the files)
+CONSOLE_FAILURES = 20
+
+
+@dataclass
+class MonteCarloRuns:
+    """The Monte Carlo criterion's runs in one configuration, plant by plant
+    (:func:`~modelgen.sim.criteria.monte_carlo`)."""
+
+    crit: Criterion  # its plants: ``crit.parameters``, ``crit.deviations``
+    settings: MonteCarlo
+    ok: np.ndarray  # (plants,) bool
+    settle: np.ndarray  # (plants,) float, nan where not settled
+    reasons: list[str | None]  # per plant, the sweep's failure label
+    fault: np.ndarray  # (plants,) bool: the controller returned FAULT at some tick
+    ok_final: np.ndarray  # (plants,) bool, by final_state_success
+
+    @property
+    def fraction(self) -> float:
+        """The fraction of plants that pass the success test."""
+        return float(self.ok.mean())
+
+    @property
+    def failed(self) -> list[int]:
+        """The indices of the plants that failed, in order."""
+        return [int(i) for i in np.flatnonzero(~self.ok)]
+
+    def why(self, i: int) -> str:
+        """Why plant ``i`` failed: its failure label, and ``FAULT`` when the controller
+        returned it."""
+        return f"{self.reasons[i]}" + (", FAULT" if self.fault[i] else "")
+
+    def deviations(self, i: int) -> dict[str, float]:
+        """Plant ``i``'s drawn relative deviation of each parameter."""
+        return dict(zip(self.crit.parameters, self.crit.deviations[i], strict=True))
+
+    def summary(self) -> str:
+        """One line: the success fraction, the plants and the span."""
+        return (
+            f"{self.fraction:.3f}  ({int(self.ok.sum())} of {len(self.ok)} plants, every "
+            f"parameter drawn within +-{100 * self.settings.span:g} %, seed {self.settings.seed})"
+        )
+
+    def lines(self) -> list[str]:
+        """The terminal summary: the success fraction, then the failed plants (at most
+        ``CONSOLE_FAILURES``)."""
+        out = [f"{'monte carlo':>20s}  {self.summary()}"]
+        for i in self.failed[:CONSOLE_FAILURES]:
+            out.append(f"{f'plant {i}':>20s}  {self.why(i)}: {_percentages(self.deviations(i))}")
+        if (more := len(self.failed) - CONSOLE_FAILURES) > 0:
+            out.append(f"{'':>20s}  and {more} more failed plants (in robustness.md)")
+        return out
+
+
+def _percentages(deviations: dict[str, float]) -> str:
+    """``m1 +7.3 %, m2 -2.1 %, ...``."""
+    return ", ".join(f"{n} {100 * r:+.1f} %" for n, r in deviations.items())
+
+
+@dataclass
+class _Runs:
+    """The verdicts of a block of runs, ``(rows, columns)``: the swept criteria by step, or the
+    Monte Carlo's one row by plant."""
+
+    ok: np.ndarray
+    settle: np.ndarray
+    diverged: np.ndarray
+    final: np.ndarray
+    fault: np.ndarray
+    reasons: list[list[str | None]]
+
+    @classmethod
+    def empty(cls, rows: int, columns: int) -> _Runs:
+        def flags() -> np.ndarray:
+            return np.zeros((rows, columns), dtype=bool)
+
+        reasons: list[list[str | None]] = [[None] * columns for _ in range(rows)]
+        return cls(flags(), np.full((rows, columns), np.nan), flags(), flags(), flags(), reasons)
+
+    def record(self, row: int, r: RunResult) -> None:
+        """Keep run ``r`` (of :func:`~modelgen.sim.criteria.run_task`) in ``row``."""
+        _, col, good, ts, dv, why, fin, flt = r
+        self.ok[row, col], self.diverged[row, col], self.final[row, col] = good, dv, fin
+        self.fault[row, col] = flt
+        self.reasons[row][col] = why
+        self.settle[row, col] = np.nan if ts is None else ts
+
+    def monte_carlo(self, crit: Criterion, settings: MonteCarlo) -> MonteCarloRuns:
+        """The first row as the runs of the Monte Carlo criterion ``crit``."""
+        return MonteCarloRuns(
+            crit,
+            settings,
+            self.ok[0],
+            self.settle[0],
+            self.reasons[0],
+            self.fault[0],
+            self.final[0],
+        )
 
 
 @dataclass
 class Result:
-    """All runs of one sweep."""
+    """All runs of one sweep (``crits`` empty when it ran the Monte Carlo alone)."""
 
     built: Built
     crits: list[Criterion]
@@ -51,6 +154,7 @@ class Result:
     reasons: list[list[str | None]] = field(default_factory=list)  # per criterion and step
     estimator: bool = False  # the generated estimator in the loop (see :func:`sweep`)
     ok_final: np.ndarray | None = None  # (criteria, steps) bool, by final_state_success
+    monte_carlo: MonteCarloRuns | None = None  # the Monte Carlo criterion, when it ran
 
     @property
     def scores(self) -> np.ndarray:
@@ -72,15 +176,19 @@ class Result:
         return self.ok_final
 
     def table(self) -> str:
-        """The terminal summary: the configuration, a line per criterion, the means."""
+        """The terminal summary: the configuration, a line per criterion, the means, then the
+        Monte Carlo's success fraction and failed plants."""
         lines = [CONFIG_ESTIMATOR if self.estimator else CONFIG_ALONE]
         for c, sc, ok in zip(self.crits, self.scores, self.ok, strict=True):
             lines.append(f"{c.name:>20s}  {sc:.2f}  {''.join('#' if v else '.' for v in ok)}")
-        lines.append(f"{'mean':>20s}  {self.mean:.3f}")
-        lines.append(
-            f"{'final state only':>20s}  {self.final_scores.mean():.3f}  (RealAIGym's "
-            "test, for comparison)"
-        )
+        if self.crits:
+            lines.append(f"{'mean':>20s}  {self.mean:.3f}")
+            lines.append(
+                f"{'final state only':>20s}  {self.final_scores.mean():.3f}  (RealAIGym's "
+                "test, for comparison)"
+            )
+        if self.monte_carlo is not None:
+            lines += self.monte_carlo.lines()
         return "\n".join(lines)
 
 
@@ -93,6 +201,8 @@ def sweep(
     seed: int = 1,
     estimator: bool = False,
     executor: Executor | None = None,
+    monte_carlo: MonteCarlo | None = None,
+    swept: bool = True,
 ) -> Result:
     """Run every criterion at every step on ``executor`` (default: ``jobs`` local processes,
     all cores when None); the runs are seeded from ``seed``, so the result does not depend on
@@ -103,17 +213,26 @@ def sweep(
     read by the model's encoders, 8192 counts by default
     (:func:`~modelgen.control.estimator.counts_per_unit`),
     and the generated ``<name>_estimator_step`` (:class:`~modelgen.sim.closedloop.Disturbances`);
-    False: "controller alone", fed the measured full state."""
+    False: "controller alone", fed the measured full state.
+
+    ``monte_carlo``: also run the Monte Carlo criterion with these settings, in the same
+    executor's runs (its draws are fixed by its seed); ``swept`` False: the Monte Carlo alone,
+    without the swept criteria."""
     from tqdm import tqdm
 
+    if not swept and monte_carlo is None:
+        raise ValueError("nothing to run: neither the swept criteria nor a Monte Carlo")
     substeps = substeps or plant_step_substeps(built)
-    crits = criteria(built, steps, seed)
+    options = () if monte_carlo is None else (("monte_carlo", monte_carlo),)
+    job = SweepJob(built.text, built.path, substeps, steps, seed, estimator, options=options)
+    every, mc = job_criteria(built, job)
+    crits = every if swept else []
     closed_loop(built, substeps=substeps)  # compile once, before the workers start
     tasks = [(ci, si) for ci in range(len(crits)) for si in range(steps)]
-    ok = np.zeros((len(crits), steps), dtype=bool)
-    settle = np.full((len(crits), steps), np.nan)
-    div = np.zeros((len(crits), steps), dtype=bool)
-    final = np.zeros((len(crits), steps), dtype=bool)
+    if monte_carlo is not None:
+        tasks += [(len(every), i) for i in range(monte_carlo.plants)]
+    runs = _Runs.empty(len(crits), steps)
+    plants = _Runs.empty(1, 0 if monte_carlo is None else monte_carlo.plants)
     bar = tqdm(
         total=len(tasks),
         desc=f"robustness {built.spec.name}" + (" + estimator" if estimator else ""),
@@ -122,20 +241,29 @@ def sweep(
         disable=not progress,
     )
 
-    reasons: list[list[str | None]] = [[None] * steps for _ in crits]
-
     def record(r: RunResult) -> None:
-        ci, si, good, ts, dv, why, fin = r
-        ok[ci, si], div[ci, si], final[ci, si] = good, dv, fin
-        reasons[ci][si] = why
-        settle[ci, si] = np.nan if ts is None else ts
+        if r[0] == len(every):
+            plants.record(0, r)
+        else:
+            runs.record(r[0], r)
         bar.update()
 
-    job = SweepJob(built.text, built.path, substeps, steps, seed, estimator)
     executor = executor or LocalProcesses(jobs or os.cpu_count() or 1)
     executor.map(job, built, tasks, record)
     bar.close()
-    return Result(built, crits, ok, settle, div, substeps, reasons, estimator, final)
+    mcr = None if mc is None or monte_carlo is None else plants.monte_carlo(mc, monte_carlo)
+    return Result(
+        built,
+        crits,
+        runs.ok,
+        runs.settle,
+        runs.diverged,
+        substeps,
+        runs.reasons,
+        estimator,
+        runs.final,
+        mcr,
+    )
 
 
 # -- output ---------------------------------------------------------------------------------
@@ -193,11 +321,60 @@ def _final_json(res: Result) -> dict:
     }
 
 
+def _scores_json(res: Result) -> dict:
+    """The swept criteria and their scores (none, the scores null, for the Monte Carlo
+    alone)."""
+    if not res.crits:
+        return {"criteria": [], "mean_score": None, "min_score": None, "final_state": None}
+    return {
+        "criteria": _criteria_json(res),
+        "mean_score": res.mean,
+        "min_score": float(res.scores.min()),
+        "final_state": _final_json(res),
+    }
+
+
+MONTE_CARLO_NOTE = (
+    "plant i is drawn by numpy.random.default_rng((seed, i)): for each parameter, in the order "
+    "of parameters, a relative deviation uniform within +-span, independent of the others; the "
+    "plant has nominal * (1 + deviation) for every parameter at once, the controller the "
+    "nominal design; success and failure labels as the swept criteria's"
+)
+
+
+def _monte_carlo_json(mc: MonteCarloRuns, built: Built) -> dict:
+    """The Monte Carlo's runs: per plant its draw and verdict, the fraction, the failures."""
+    nominal = built.spec.parameters
+    return {
+        "plants": mc.settings.plants,
+        "span": mc.settings.span,
+        "seed": mc.settings.seed,
+        "detail": mc.crit.detail,
+        "parameters": {n: float(nominal[n]) for n in mc.crit.parameters},
+        "deviations": [list(row) for row in mc.crit.deviations],
+        "success": [bool(v) for v in mc.ok],
+        "settle_time": [None if np.isnan(v) else float(v) for v in mc.settle],
+        "failure": list(mc.reasons),
+        "success_fraction": mc.fraction,
+        "success_final_state": [bool(v) for v in mc.ok_final],
+        "fraction_final_state": float(mc.ok_final.mean()),
+        "failures": [
+            {
+                "index": i,
+                "deviations": mc.deviations(i),
+                "failure": mc.reasons[i],
+                "fault": bool(mc.fault[i]),
+            }
+            for i in mc.failed
+        ],
+        "note": MONTE_CARLO_NOTE,
+    }
+
+
 def to_json(res: Result, command: str, with_estimator: Result | None = None) -> dict:
     """The content of ``robustness.json``: the configuration "controller alone" at the top
     level, "controller + generated estimator" under ``with_estimator`` when given."""
     b = res.built
-    crit = _criteria_json(res)
     out = {
         "model": b.spec.name,
         "command": command,
@@ -209,10 +386,7 @@ def to_json(res: Result, command: str, with_estimator: Result | None = None) -> 
         "sample_time": float(b.spec.control.sample_time or 0.01),
         "plant_substeps": res.substeps,
         "configuration": CONFIG_ALONE,
-        "criteria": crit,
-        "mean_score": res.mean,
-        "min_score": float(res.scores.min()),
-        "final_state": _final_json(res),
+        **_scores_json(res),
         "input_noise_bound": {
             "std": dict(zip(b.spec.inputs, map(float, input_noise_bound(b)), strict=True)),
             "note": "the top of the input-noise sweep: white noise held over each control "
@@ -221,18 +395,19 @@ def to_json(res: Result, command: str, with_estimator: Result | None = None) -> 
             f"with probability {FEASIBLE:g}",
         },
     }
+    if res.monte_carlo is not None:
+        out["monte_carlo"] = _monte_carlo_json(res.monte_carlo, b)
     if with_estimator is not None:
         e = with_estimator
         out["with_estimator"] = {
             "configuration": CONFIG_ESTIMATOR,
-            "criteria": _criteria_json(e),
-            "mean_score": e.mean,
-            "min_score": float(e.scores.min()),
-            "final_state": _final_json(e),
+            **_scores_json(e),
             "note": "measurement noise: only the outputs (positions) of the noisy measured "
             "state reach the estimator, so the velocity noise of the sweep does not "
             "apply in this configuration; the position noise does",
         }
+        if e.monte_carlo is not None:
+            out["with_estimator"]["monte_carlo"] = _monte_carlo_json(e.monte_carlo, b)
     return out
 
 
@@ -262,19 +437,61 @@ def _table(res: Result) -> list[str]:
     return lines
 
 
+def monte_carlo_markdown(mc: MonteCarloRuns) -> list[str]:
+    """The Monte Carlo's Markdown lines: how the plants are drawn, the success fraction, and a
+    table of the failed plants with their draws and why they failed."""
+    c = mc.crit
+    lines = [
+        f"{c.detail[0].upper()}{c.detail[1:]}. Plant i is drawn by numpy's "
+        f"`default_rng(({mc.settings.seed}, i))`; the controller keeps the nominal design. "
+        f"Success fraction **{mc.fraction:.3f}** ({int(mc.ok.sum())} of {len(mc.ok)} plants); "
+        f"by the RealAIGym final-state test {mc.ok_final.mean():.3f}.",
+        "",
+    ]
+    if not mc.failed:
+        return [*lines, "No plant failed."]
+    lines += [
+        "| plant | " + " | ".join(c.parameters) + " | failure |",
+        "|---|" + "---|" * (len(c.parameters) + 1),
+    ]
+    for i in mc.failed:
+        draw = " | ".join(f"{100 * r:+.1f} %" for r in c.deviations[i])
+        lines.append(f"| {i} | {draw} | {mc.why(i)} |")
+    return lines
+
+
+def _section(res: Result) -> list[str]:
+    """One configuration's tables: the swept criteria, then the Monte Carlo."""
+    lines = _table(res) if res.crits else []
+    if res.monte_carlo is not None:
+        lines += [*([""] if lines else []), "### Monte Carlo", ""]
+        lines += monte_carlo_markdown(res.monte_carlo)
+    return lines
+
+
+def _scope(res: Result) -> str:
+    """What ran, for the report's first line."""
+    mc = res.monte_carlo
+    plants = "" if mc is None else f"{len(mc.ok)} random plants"
+    if not res.crits:
+        return f"the Monte Carlo criterion alone: {plants}"
+    steps = f"one criterion at a time, {res.ok.shape[1]} steps each"
+    return steps + (f"; then the Monte Carlo criterion: {plants}" if plants else "")
+
+
 def to_markdown(res: Result, command: str, with_estimator: Result | None = None) -> str:
     """Tables: criterion, what is swept, score, success per step (``#`` pass, ``.`` fail), one
-    per configuration."""
+    per configuration, each followed by its Monte Carlo (success fraction, failed plants with
+    their draws) when it ran."""
     lines = [
         f"# Robustness of {res.built.spec.name}",
         "",
-        f"`{command}`: from rest at the down equilibrium, one criterion at a time, "
-        f"{res.ok.shape[1]} steps each; success = settled within {SETTLE_WITHIN:g} s and "
-        f"held {HOLD_TIME:g} s (angles modulo a full turn).",
+        f"`{command}`: from rest at the down equilibrium, {_scope(res)}; success = settled "
+        f"within {SETTLE_WITHIN:g} s and held {HOLD_TIME:g} s (angles modulo a full turn).",
         "",
         f"## {CONFIG_ALONE[0].upper()}{CONFIG_ALONE[1:]}",
         "",
-        *_table(res),
+        *_section(res),
     ]
     if with_estimator is not None:
         lines += [
@@ -285,20 +502,31 @@ def to_markdown(res: Result, command: str, with_estimator: Result | None = None)
             "(delayed, with noise), its coordinates read by "
             f"{encoders(res.built.spec)[0]}-count encoders as the "
             "firmware's are, go to the generated `_estimator_step`, whose estimate "
-            "the controller gets. The estimator measures no velocity: the measurement-"
-            "noise sweep's velocity noise does not reach it, only its position noise "
-            "(the noise that would give that velocity noise if the velocities were "
-            "differenced); that criterion's velocity-noise reading holds only for the "
-            "controller alone.",
+            "the controller gets."
+            + (
+                " The estimator measures no velocity: the measurement-"
+                "noise sweep's velocity noise does not reach it, only its position noise "
+                "(the noise that would give that velocity noise if the velocities were "
+                "differenced); that criterion's velocity-noise reading holds only for the "
+                "controller alone."
+                if with_estimator.crits
+                else ""
+            ),
             "",
-            *_table(with_estimator),
+            *_section(with_estimator),
         ]
     lines += [
         "",
         "Failures: *no balance* never reached BALANCE; *lost balance* reached it but "
         "did not keep it to the end; *velocity* / *position* balanced to the end but a "
         "velocity above 0.1 (a coordinate off upright) in the last 3 s; *rail* |x| > 0.5 m; "
-        "*diverged* non-finite state.",
+        "*diverged* non-finite state."
+        + (
+            " Monte Carlo: *FAULT* after a label, the controller returned its FAULT mode at "
+            "some tick (a state beyond its bounds, a law near a singularity or not finite)."
+            if res.monte_carlo is not None
+            else ""
+        ),
         "",
         f"Final state only (RealAIGym): {FINAL_STATE_NOTE}.",
         "",
@@ -346,21 +574,39 @@ def plot(res: Result, path: Path) -> None:
 
 # -- the whole report --------------------------------------------------------------------------
 def report(
-    built: Built, steps: int = DEFAULT_STEPS, jobs: int | None = None, progress: bool = False
+    built: Built,
+    steps: int = DEFAULT_STEPS,
+    jobs: int | None = None,
+    progress: bool = False,
+    monte_carlo: MonteCarlo | None = None,
+    swept: bool = True,
 ) -> tuple[Result, ...]:
-    """The sweep of the controller alone, then (when the model has one) with the estimator."""
-    res = sweep(built, steps, jobs, progress=progress)
+    """The sweep of the controller alone, then (when the model has one) with the estimator;
+    ``monte_carlo`` and ``swept`` as in :func:`sweep`."""
+    res = sweep(built, steps, jobs, progress=progress, monte_carlo=monte_carlo, swept=swept)
     if not closed_loop(built, substeps=res.substeps).has_estimator:
         return (res,)
-    return res, sweep(built, steps, jobs, progress=progress, estimator=True)
+    est = sweep(
+        built, steps, jobs, progress=progress, estimator=True, monte_carlo=monte_carlo, swept=swept
+    )
+    return res, est
 
 
-def write_report(results: tuple[Result, ...], command: str, out: Path) -> None:
-    """``robustness.json``, ``.md`` and a PNG per configuration into ``out``."""
+def write_report(
+    results: tuple[Result, ...], command: str, out: Path, margins: MarginCheck | None = None
+) -> None:
+    """``robustness.json``, ``.md`` and, with the swept criteria, a PNG per configuration into
+    ``out``; with ``margins`` (:func:`~modelgen.sim.margins.margin_check`) its table too."""
     res, est = results[0], (results[1] if len(results) > 1 else None)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "robustness.json").write_text(json.dumps(to_json(res, command, est), indent=2) + "\n")
-    (out / "robustness.md").write_text(to_markdown(res, command, est))
+    data, text = to_json(res, command, est), to_markdown(res, command, est)
+    if margins is not None:
+        data["margins"] = margins.to_json()
+        text += "\n" + margins.markdown()
+    (out / "robustness.json").write_text(json.dumps(data, indent=2) + "\n")
+    (out / "robustness.md").write_text(text)
+    if not res.crits:
+        return
     plot(res, out / "robustness.png")
     if est is not None:
         plot(est, out / "robustness_estimator.png")

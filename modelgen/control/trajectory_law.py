@@ -1,0 +1,471 @@
+"""The ``trajectory`` swing-up law: a planned swing-up as tables, and how a controller follows it
+(docs/trajopt.md).
+
+:func:`solve` plans (or reuses) the swing-up of :mod:`modelgen.control.trajectory`;
+:func:`trajectory_law` turns it into a :class:`TrajectoryLaw`: the reference states, their slopes,
+the inputs and the time-varying LQR gains at evenly spaced table points, a whole number of
+sample times apart, so that the generated C and the Python reference find the reference of a
+tick by integer arithmetic. Between points the state is a cubic Hermite curve, the input and the
+gain straight lines; the input is read at the middle of the tick it is held over.
+
+The controller's cycle (the same in C and in :class:`~modelgen.control.reference.PyController`):
+
+* **track** (mode SWINGUP): ``u = u_ref - K (x - x_ref)`` at the tick since the start; balance
+  takes over when the balance cost-to-go falls below ``handover``. The swing-up is abandoned
+  when a coordinate strays more than ``deviation`` from the reference before the end (a push),
+  or when the trajectory ended ``settle`` seconds ago without a catch. A fall out of balance
+  goes back to the trajectory's end (its last point, whose gain is the balance one's), held as
+  long;
+* **rest** (mode COAST): an LQR of the start equilibrium brings the arm to rest there; once
+  every state is within ``rest`` of it the swing-up starts again from tick 0.
+
+The TVLQR gains are designed along the reference exactly as the tables give it, tick by tick
+(:func:`modelgen.control.tvlqr.tvlqr_gains`), and the whole law (tracking, handover, balance) is
+replayed from rest at the start through ``NumericModel.rk4_step`` before it is accepted.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import control
+import numpy as np
+
+from ..dynamics.numeric import wrap_angle
+from ..model.spec import TrajectoryRequest
+from .trajectory import (
+    DEFAULT_SAMPLE_TIME,
+    Trajectory,
+    casadi_dynamics,
+    final_weights,
+    held_step,
+    input_limits,
+    plan_swingup,
+    replay,
+    replay_substeps,
+)
+from .tvlqr import discretise, tvlqr_gains
+
+#: the largest tracking error of a coordinate before the swing-up is abandoned, by kind
+DEVIATION = {"angle": 1.0, "position": 0.25}  # rad, m
+#: the band around the start in which the arm is at rest, by kind of state
+REST_BAND = {"angle": 0.1, "position": 0.05, "velocity": 0.3}  # rad, m, rad/s or m/s
+#: the replay of the whole law runs this long after the trajectory's end and settle time (s)
+REPLAY_EXTRA = 1.0
+#: the whole law's replay must end in balance at a cost-to-go below this fraction of the
+#: handover level
+REPLAY_COST = 0.01
+#: the cache file's format; a file of another format is solved again
+CACHE_FORMAT = 1
+
+
+@dataclass(frozen=True)
+class TrajectoryLaw:
+    """A planned swing-up as the controller's tables (see the module docstring).
+
+    Attributes
+    ----------
+    dt : float
+        The sample time; table points are ``per_point`` sample times apart.
+    x, slope : ndarray (P, NX)
+        The reference state at each point and its change per table interval (x_dot times the
+        spacing), the Hermite tangents.
+    u : ndarray (P, NU)
+        The reference input at each point.
+    K : ndarray (P, NU, NX)
+        The TVLQR gain at each point.
+    x_from, u_from : ndarray
+        The start equilibrium and the input that holds it; ``K_rest`` its LQR gain.
+    deviation, rest : ndarray (NX,)
+        Per state: the largest tracking error (infinite for velocities and extra states), and
+        the at-rest band.
+    periodic : ndarray of bool (NX,)
+        Angles, whose errors are wrapped.
+    settle_ticks : int
+        Ticks after the trajectory's end during which its end is held for a catch.
+    handover : float
+        The balance cost-to-go below which balance takes over.
+    duration : float
+        The planned swing-up's length, s.
+    """
+
+    dt: float
+    per_point: int
+    x: np.ndarray
+    slope: np.ndarray
+    u: np.ndarray
+    K: np.ndarray
+    x_from: np.ndarray
+    u_from: np.ndarray
+    K_rest: np.ndarray
+    deviation: np.ndarray
+    rest: np.ndarray
+    periodic: np.ndarray
+    settle_ticks: int
+    handover: float
+    duration: float
+    #: the whole law's replay from rest: its final cost-to-go over the handover level
+    replay_cost: float = math.nan
+    #: the planner's solution (:func:`solution_json`), written beside the C to be reused
+    plan: dict = field(default_factory=dict)
+
+    @property
+    def points(self) -> int:
+        return len(self.x)
+
+    @property
+    def end_tick(self) -> int:
+        """The tick of the last table point (the trajectory's end, rounded up)."""
+        return (self.points - 1) * self.per_point
+
+    def reference(self, tick: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x_ref, u_ref, K) at ``tick`` sample times since the start (the C's arithmetic)."""
+        i, r = divmod(int(tick), self.per_point)
+        if i >= self.points - 1:
+            return self.x[-1], self.u[-1], self.K[-1]
+        m = float(self.per_point)
+        s = r / m
+        su = (2 * r + 1) / (2 * m)
+        a, b = 1.0 - s, s * s
+        h00, h10 = (1.0 + 2.0 * s) * a * a, s * a * a
+        h01, h11 = b * (3.0 - 2.0 * s), b * (s - 1.0)
+        x = h00 * self.x[i] + h10 * self.slope[i] + h01 * self.x[i + 1] + h11 * self.slope[i + 1]
+        u = self.u[i] + su * (self.u[i + 1] - self.u[i])
+        K = self.K[i] + s * (self.K[i + 1] - self.K[i])
+        return x, u, K
+
+    def error(self, x: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """x - ref, angle errors wrapped to (-pi, pi]."""
+        dx = np.asarray(x, float) - ref
+        dx[self.periodic] = wrap_angle(dx[self.periodic])
+        return dx
+
+    def track(self, tick: int, x: np.ndarray) -> np.ndarray | None:
+        """The tracking input at ``tick``, or None when the swing-up is to be abandoned (off
+        the reference before the end, or past the end and the settle time)."""
+        if tick > self.end_tick + self.settle_ticks:
+            return None
+        xr, ur, K = self.reference(tick)
+        dx = self.error(x, xr)
+        if tick < self.end_tick and not np.all(np.abs(dx) <= self.deviation):
+            return None
+        return ur - K @ dx
+
+    def at_rest(self, x: np.ndarray) -> bool:
+        """Every state within its band of the start."""
+        return bool(np.all(np.abs(self.error(x, self.x_from)) <= self.rest))
+
+    def come_to_rest(self, x: np.ndarray) -> np.ndarray:
+        """The start equilibrium's LQR input (before saturation)."""
+        return self.u_from - self.K_rest @ self.error(x, self.x_from)
+
+
+# -- planning, with the solution kept ------------------------------------------------------
+
+_SOLVED: dict[str, dict[str, Any]] = {}
+
+
+def problem_key(built: Any, request: TrajectoryRequest) -> str:
+    """A digest of what the planned swing-up depends on: the derived equations with the
+    parameters in, the limits, the equilibria, the sample time and the planner's options (the
+    TVLQR weights, handover, bands and settle time are not part of it)."""
+    dm = built.derived
+    parts = [
+        f"format {CACHE_FORMAT}",
+        *(str(dm.numeric(m)) for m in (dm.M, dm.h, dm.B, dm.zdot)),
+        repr(sorted(built.spec.control.limits.items())),
+        repr({k: np.asarray(v).tolist() for k, v in built.analysis.equilibria.items()}),
+        repr(built.spec.control.sample_time),
+        repr(
+            (
+                request.start,
+                request.end,
+                request.horizon,
+                request.knots,
+                sorted(request.bounds.items()),
+                request.input_weight,
+                request.time_weight,
+            )
+        ),
+    ]
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()
+
+
+def solve(
+    built: Any, request: TrajectoryRequest, cache: Path | None = None, replayed: bool = False
+) -> tuple[Trajectory, dict[str, Any]]:
+    """The planned swing-up of ``built`` for ``request``, and its solution as :func:`solution_json`
+    gives it: from ``cache`` (such a JSON file, reused when its problem key matches; only
+    read here) or from an earlier call in this process, else solved. ``replayed`` as in
+    :func:`from_solution`.
+
+    Raises
+    ------
+    ModelError
+        From :func:`modelgen.control.trajectory.plan_swingup` when no swing-up is found.
+    """
+    key = problem_key(built, request)
+    data = _SOLVED.get(key)
+    if data is None and cache is not None and cache.is_file():
+        try:
+            stored = json.loads(cache.read_text())
+        except (OSError, ValueError):
+            stored = {}
+        if isinstance(stored, dict) and stored.get("problem") == key:
+            data = stored
+    if data is None:
+        data = solution_json(built, plan(built, request), key)
+    _SOLVED[key] = data
+    return from_solution(built, data, replayed), data
+
+
+def plan(built: Any, request: TrajectoryRequest) -> Trajectory:
+    """:func:`modelgen.control.trajectory.plan_swingup` with the planner's options of
+    ``request`` (solved now, never cached), replayed."""
+    return plan_swingup(
+        built,
+        horizon=request.horizon,
+        knots=request.knots,
+        state_bounds=request.bounds,
+        weights=(request.input_weight, request.time_weight),
+        start=request.start,
+        end=request.end,
+    )
+
+
+def solution_json(built: Any, traj: Trajectory, key: str) -> dict[str, Any]:
+    """The planner's solution as the cache file holds it: knots, inputs at the knots and
+    midpoints, the model file's hash and the problem key."""
+    return {
+        "model": built.spec.name,
+        "model_sha256": built.spec.source.sha256,
+        "problem": key,
+        "format": CACHE_FORMAT,
+        "states": [str(s) for s in built.derived.states],
+        "inputs": list(built.spec.inputs),
+        "duration": traj.duration,
+        "cost": traj.cost,
+        "attempts": [a.split(", ")[0] for a in traj.attempts],
+        "x_from": traj.x_from.tolist(),
+        "x_to": traj.x_to.tolist(),
+        "t": traj.t.tolist(),
+        "x": traj.x.tolist(),
+        "u": traj.u.tolist(),
+        "u_mid": traj.u_mid.tolist(),
+    }
+
+
+def from_solution(built: Any, data: dict[str, Any], replayed: bool = False) -> Trajectory:
+    """The :class:`Trajectory` of a stored solution; ``replayed``: with its sampled reference,
+    TVLQR and replays at the model's sample time (:func:`modelgen.control.trajectory.replay`)."""
+    traj = Trajectory(
+        t=np.asarray(data["t"], float),
+        x=np.asarray(data["x"], float),
+        u=np.asarray(data["u"], float),
+        u_mid=np.asarray(data["u_mid"], float),
+        x_from=np.asarray(data["x_from"], float),
+        x_to=np.asarray(data["x_to"], float),
+        cost=float(data["cost"]),
+        solve_time=0.0,
+        attempts=list(data["attempts"]),
+    )
+    if replayed:
+        lo, hi = input_limits(built)
+        dt = float(built.spec.control.sample_time or DEFAULT_SAMPLE_TIME)
+        replay(built, traj, casadi_dynamics(built.derived), dt, lo, hi)
+    return traj
+
+
+# -- the law's design ------------------------------------------------------------------------
+
+
+def trajectory_law(
+    built: Any,
+    traj: Trajectory,
+    request: TrajectoryRequest,
+    periodic: tuple[bool, ...],
+    plan: dict | None = None,
+) -> TrajectoryLaw:
+    """The tables, gains and bands of the ``trajectory`` law along ``traj`` (``plan``: its
+    stored solution, kept on the law).
+
+    Raises
+    ------
+    ModelError
+        At ``control.balance`` without a cost-to-go (the handover needs one), at
+        ``control.limits`` without a limit on every input, and at ``control.swingup`` when the
+        whole law, replayed from rest at the start, does not end in balance within the
+        planner's tolerance.
+    """
+    spec, num, design = built.spec, built.numeric, built.design
+    key = "control.swingup"
+    if design is None or design.balance.S is None:
+        raise spec.source.error(
+            "control.balance", "law trajectory needs an LQR balance design (Q and R)"
+        )
+    lo, hi = _finite_limits(built)
+    dt = float(spec.control.sample_time or 0.0)
+    if not dt > 0:
+        raise spec.source.error("control.sample_time", "law trajectory needs a sample time")
+    per = np.asarray(periodic, dtype=bool)
+    m = max(1, math.ceil(traj.duration / dt / (2 * request.knots) - 1e-9))
+    spacing = m * dt
+    npts = math.ceil(traj.duration / spacing - 1e-9) + 1
+    x = np.zeros((npts, num.nx))
+    u = np.zeros((npts, num.nu))
+    for i in range(npts - 1):
+        x[i], u[i] = traj.sample(num.dynamics, i * spacing)
+    x[0], x[-1] = traj.x_from, traj.x_to  # exactly (the solver meets them to its tolerance)
+    u[-1] = design.u_eq
+    u = np.clip(u, lo, hi)
+    slope = np.array([spacing * num.dynamics(xi, ui) for xi, ui in zip(x, u, strict=True)])
+    slope[-1] = 0.0
+    Q, R, S_N = _weights(built, request, dt)
+    rest = _bands(built, per, request)
+    draft = TrajectoryLaw(
+        dt=dt,
+        per_point=m,
+        x=x,
+        slope=slope,
+        u=u,
+        K=np.zeros((npts, num.nu, num.nx)),
+        x_from=traj.x_from,
+        u_from=_holding_input(built, traj.x_from),
+        K_rest=np.zeros((num.nu, num.nx)),
+        deviation=rest[0],
+        rest=rest[1],
+        periodic=per,
+        settle_ticks=int(round(request.settle / dt)),
+        handover=request.handover if request.handover is not None else _handover(design, lo, hi),
+        duration=traj.duration,
+        plan=dict(plan or {}),
+    )
+    law = _with_gains(built, draft, Q, R, S_N)
+    ratio = replay_law(built, law)
+    if not ratio <= REPLAY_COST:
+        what = (
+            f"ends at {ratio:.3g} of the handover cost (at most {REPLAY_COST:g})"
+            if math.isfinite(ratio)
+            else "does not end in balance"
+        )
+        raise spec.source.error(
+            key,
+            f"the tracked swing-up, replayed from rest, {what}; try more knots or a longer horizon",
+        )
+    return replace(law, replay_cost=ratio)
+
+
+def _finite_limits(built: Any) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = input_limits(built)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise built.spec.source.error(
+            "control.limits", "law trajectory needs a limit on every input"
+        )
+    return lo, hi
+
+
+def _weights(
+    built: Any, request: TrajectoryRequest, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The TVLQR's per-step weights and final cost (:func:`final_weights`): the request's Q and
+    R, read as the balance design reads its own (per step for dlqr, per second otherwise), or
+    the balance design's."""
+    Q = None if request.Q is None else np.asarray(request.Q, float)
+    R = None if request.R is None else np.asarray(request.R, float)
+    return final_weights(built, dt, Q, R)
+
+
+def _holding_input(built: Any, x: np.ndarray) -> np.ndarray:
+    """The input that holds the equilibrium ``x``: B u = h at rest, least squares."""
+    num = built.numeric
+    h = num.bias(x)
+    B = num.input_matrix(x)
+    return np.linalg.lstsq(B, h, rcond=None)[0] if B.size else np.zeros(num.nu)
+
+
+def _bands(
+    built: Any, per: np.ndarray, request: TrajectoryRequest
+) -> tuple[np.ndarray, np.ndarray]:
+    """(deviation, rest) per state: the request's values, else the defaults by kind."""
+    dm = built.derived
+    names = [str(s) for s in dm.states]
+    kinds = {}
+    for q, qd in zip(dm.q, dm.qd, strict=True):
+        kinds[str(q)] = "angle" if per[dm.state_index(q)] else "position"
+        kinds[str(qd)] = "velocity"
+    deviation = np.array(
+        [request.deviation.get(n, DEVIATION.get(kinds.get(n, ""), math.inf)) for n in names]
+    )
+    rest = np.array([request.rest.get(n, REST_BAND.get(kinds.get(n, ""), math.inf)) for n in names])
+    return deviation, rest
+
+
+def _handover(design: Any, lo: np.ndarray, hi: np.ndarray) -> float:
+    """The largest cost-to-go level whose ellipsoid the balance gain crosses without
+    saturating: min over inputs of margin^2 / (k S^-1 k'), margin the distance of u_eq to the
+    nearer limit."""
+    K = np.asarray(design.balance.K, float)
+    Sinv = np.linalg.inv(np.asarray(design.balance.S, float))
+    ueq = np.asarray(design.u_eq, float)
+    margin = np.minimum(hi - ueq, ueq - lo)
+    return float(min(margin[j] ** 2 / (K[j] @ Sinv @ K[j]) for j in range(len(K))))
+
+
+def _with_gains(
+    built: Any, law: TrajectoryLaw, Q: np.ndarray, R: np.ndarray, S_N: np.ndarray
+) -> TrajectoryLaw:
+    """``law`` with its TVLQR gains (designed tick by tick along the tables' reference, kept
+    at the table points; the last point's is the final cost's) and the rest gain."""
+    num = built.numeric
+    ticks = law.end_tick
+    xs = np.zeros((ticks, num.nx))
+    us = np.zeros((ticks, num.nu))
+    for k in range(ticks):
+        xs[k], us[k], _ = law.reference(k)
+    Kt = tvlqr_gains(num, xs, us, law.dt, Q, R, S_N)
+    K = np.zeros_like(law.K)
+    K[:-1] = Kt[:: law.per_point]
+    Ad, Bd = discretise(num, law.x[-1], law.u[-1], law.dt)
+    BtS = Bd.T @ S_N
+    K[-1] = np.linalg.solve(R + BtS @ Bd, BtS @ Ad)
+    Ad0, Bd0 = discretise(num, law.x_from, law.u_from, law.dt)
+    try:
+        K_rest = np.atleast_2d(np.asarray(control.dlqr(Ad0, Bd0, Q, R)[0], float))
+    except (ValueError, np.linalg.LinAlgError, control.ControlArgument):
+        K_rest = np.zeros((num.nu, num.nx))  # not stabilisable there: rest is coasting
+    return replace(law, K=K, K_rest=K_rest)
+
+
+def replay_law(built: Any, law: TrajectoryLaw) -> float:
+    """The law, tracking then balancing, run from rest at the start for the trajectory, its
+    settle time and :data:`REPLAY_EXTRA`, the plant stepped as in :func:`replay`: the final
+    cost-to-go over the handover level; infinite when it never reached balance, fell out of
+    it, or left the reals."""
+    num, design = built.numeric, built.design
+    lo, hi = _finite_limits(built)
+    S = np.asarray(design.balance.S, float)
+    K = np.asarray(design.balance.K, float)
+    x = law.x_from.copy()
+    balancing = False
+    steps = law.end_tick + law.settle_ticks + int(round(REPLAY_EXTRA / law.dt))
+    n = replay_substeps(built, law.dt)
+    cost = math.inf
+    for k in range(steps):
+        dx = law.error(x, design.x_eq)
+        cost = float(dx @ S @ dx)
+        if balancing and not cost < law.handover:
+            return math.inf
+        balancing = balancing or cost < law.handover
+        u = design.u_eq - K @ dx if balancing else law.track(k, x)
+        if u is None:
+            return math.inf
+        x = held_step(num, x, np.clip(u, lo, hi), law.dt, n)
+        if not np.all(np.isfinite(x)):
+            return math.inf
+    dx = law.error(x, design.x_eq)
+    return float(dx @ S @ dx) / law.handover if balancing else math.inf

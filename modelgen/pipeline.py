@@ -14,7 +14,8 @@ from pathlib import Path
 from .control.design import Design, design
 from .control.estimator import EstimatorDesign, estimator_design
 from .control.laws import ControlLaws, control_laws, periodic_states
-from .control.trajectory_law import TrajectoryLaw, solve, trajectory_law
+from .control.reference import Mode, PyController
+from .control.trajectory_law import TrajectoryLaw, accept, solve, trajectory_law
 from .dynamics.analysis import Analysis, analyse
 from .dynamics.mechanics import DerivedModel, derive
 from .dynamics.numeric import NumericModel
@@ -67,6 +68,14 @@ def build_text(text: str, file: str = "<model>", trajectory_cache: PlanFile | No
     if de is None:
         return built
     law = plan_trajectory_law(built, trajectory_cache)
+    if law is not None:  # the whole controller, replayed from rest, must swing up and balance
+        sw = spec.control.swingup
+        fixed = sw is not None and sw.trajectory is not None and sw.trajectory.handover is not None
+
+        def controller(candidate: TrajectoryLaw):
+            return PyController(dm, control_laws(spec, dm, de, candidate)).step
+
+        law = accept(built, law, controller, Mode.BALANCE, fixed)
     return replace(built, laws=control_laws(spec, dm, de, law))
 
 

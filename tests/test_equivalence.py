@@ -383,7 +383,9 @@ def plant_substeps(path: Path, dt: float) -> int:
 def lockstep_start(path: Path, start: str) -> np.ndarray:
     """``upright``: x_eq with every coordinate offset by +-OFFSET (alternating sign), scaled
     down when the first balance command would exceed the input limits (the acrobot: |K| ~ 500
-    against |tau| <= 4; a falling arm is chaotic and no lockstep tolerance would make sense).
+    against |tau| <= 4; a falling arm is chaotic and no lockstep tolerance would make sense), and
+    for a trajectory law inside half its handover level (outside it, that law comes to rest
+    first).
     ``down``: the model's ``down`` equilibrium."""
     b = built(path)
     dm = b.derived
@@ -396,6 +398,8 @@ def lockstep_start(path: Path, start: str) -> np.ndarray:
     u_first = np.abs(laws.K @ dx)
     limit = np.minimum(np.abs(laws.u_min), np.abs(laws.u_max))
     scale = float(np.min(np.where(u_first > limit, limit / np.maximum(u_first, 1e-300), 1.0)))
+    if laws.trajectory is not None:  # inside the handover region, else the law comes to rest
+        scale = min(scale, math.sqrt(0.5 * laws.trajectory.handover / float(dx @ laws.S @ dx)))
     return laws.x_eq + scale * dx
 
 

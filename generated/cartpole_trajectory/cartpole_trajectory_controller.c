@@ -147,6 +147,7 @@ int cartpole_trajectory_controller_step(cartpole_trajectory_controller *c,
     (void)t; /* the laws of this model do not depend on the time */
     switch (mode) {
     case CARTPOLE_TRAJECTORY_MODE_BALANCE:
+        cartpole_trajectory_trajectory_balancing(c);
         if (!cartpole_trajectory_balance(x, u) || !cartpole_trajectory_all_finite(u, CARTPOLE_TRAJECTORY_NU)) {
             mode = CARTPOLE_TRAJECTORY_MODE_FAULT;
         }

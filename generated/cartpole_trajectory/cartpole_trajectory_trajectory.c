@@ -16,8 +16,9 @@
  *
  * The swing-up is abandoned when a coordinate strays from x_ref by more than its deviation
  * band before the trajectory's end (a push), or when it ended CARTPOLE_TRAJECTORY_TRAJ_SETTLE_TICKS ticks
- * ago without a catch. A fall out of balance goes back to the trajectory's end (whose gain is
- * the balance design's at the sample time), held for a catch as long. Abandoned (mode
+ * ago without a catch. A fall out of balance goes back to the plan where its clock stands (it
+ * runs on in balance), or, after its end, to the end (whose gain is the balance design's at the
+ * sample time), held for a catch as long. Abandoned (mode
  * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
  * its rest band of the start the swing-up starts again.
  */
@@ -597,6 +598,15 @@ static int cartpole_trajectory_traj_within(const cartpole_trajectory_real dx[],
     return 1;
 }
 
+/* in balance the plan's clock runs on (up to just past the end), so that a fall out of
+   balance before the end resumes the plan where it stands */
+void cartpole_trajectory_trajectory_balancing(cartpole_trajectory_controller *c)
+{
+    if (c->tick <= CARTPOLE_TRAJECTORY_TRAJ_END_TICK) {
+        c->tick += 1;
+    }
+}
+
 void cartpole_trajectory_trajectory_init(cartpole_trajectory_controller *c)
 {
     c->phase = CARTPOLE_TRAJECTORY_PHASE_REST;
@@ -608,9 +618,11 @@ int cartpole_trajectory_trajectory_step(cartpole_trajectory_controller *c,
                                         cartpole_trajectory_real u[])
 {
     cartpole_trajectory_real dx[CARTPOLE_TRAJECTORY_NX];
-    if (c->mode == CARTPOLE_TRAJECTORY_MODE_BALANCE) { /* fell out of balance: hold the end for a catch */
+    if (c->mode == CARTPOLE_TRAJECTORY_MODE_BALANCE) { /* fell out of balance: back to the plan */
+        if (c->phase != CARTPOLE_TRAJECTORY_PHASE_TRACK || c->tick > CARTPOLE_TRAJECTORY_TRAJ_END_TICK) {
+            c->tick = CARTPOLE_TRAJECTORY_TRAJ_END_TICK; /* its end, held for a catch */
+        }
         c->phase = CARTPOLE_TRAJECTORY_PHASE_TRACK;
-        c->tick = CARTPOLE_TRAJECTORY_TRAJ_END_TICK;
     }
     if (c->phase == CARTPOLE_TRAJECTORY_PHASE_REST) {
         cartpole_trajectory_state_error(x, cartpole_trajectory_traj_x_from, dx);

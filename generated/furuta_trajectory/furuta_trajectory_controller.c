@@ -149,6 +149,7 @@ int furuta_trajectory_controller_step(furuta_trajectory_controller *c,
     (void)t; /* the laws of this model do not depend on the time */
     switch (mode) {
     case FURUTA_TRAJECTORY_MODE_BALANCE:
+        furuta_trajectory_trajectory_balancing(c);
         if (!furuta_trajectory_balance(x, u) || !furuta_trajectory_all_finite(u, FURUTA_TRAJECTORY_NU)) {
             mode = FURUTA_TRAJECTORY_MODE_FAULT;
         }

@@ -16,8 +16,9 @@
  *
  * The swing-up is abandoned when a coordinate strays from x_ref by more than its deviation
  * band before the trajectory's end (a push), or when it ended FURUTA_TRAJECTORY_TRAJ_SETTLE_TICKS ticks
- * ago without a catch. A fall out of balance goes back to the trajectory's end (whose gain is
- * the balance design's at the sample time), held for a catch as long. Abandoned (mode
+ * ago without a catch. A fall out of balance goes back to the plan where its clock stands (it
+ * runs on in balance), or, after its end, to the end (whose gain is the balance design's at the
+ * sample time), held for a catch as long. Abandoned (mode
  * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
  * its rest band of the start the swing-up starts again.
  */
@@ -396,6 +397,15 @@ static int furuta_trajectory_traj_within(const furuta_trajectory_real dx[],
     return 1;
 }
 
+/* in balance the plan's clock runs on (up to just past the end), so that a fall out of
+   balance before the end resumes the plan where it stands */
+void furuta_trajectory_trajectory_balancing(furuta_trajectory_controller *c)
+{
+    if (c->tick <= FURUTA_TRAJECTORY_TRAJ_END_TICK) {
+        c->tick += 1;
+    }
+}
+
 void furuta_trajectory_trajectory_init(furuta_trajectory_controller *c)
 {
     c->phase = FURUTA_TRAJECTORY_PHASE_REST;
@@ -406,9 +416,11 @@ int furuta_trajectory_trajectory_step(furuta_trajectory_controller *c,
                                       const furuta_trajectory_real x[], furuta_trajectory_real u[])
 {
     furuta_trajectory_real dx[FURUTA_TRAJECTORY_NX];
-    if (c->mode == FURUTA_TRAJECTORY_MODE_BALANCE) { /* fell out of balance: hold the end for a catch */
+    if (c->mode == FURUTA_TRAJECTORY_MODE_BALANCE) { /* fell out of balance: back to the plan */
+        if (c->phase != FURUTA_TRAJECTORY_PHASE_TRACK || c->tick > FURUTA_TRAJECTORY_TRAJ_END_TICK) {
+            c->tick = FURUTA_TRAJECTORY_TRAJ_END_TICK; /* its end, held for a catch */
+        }
         c->phase = FURUTA_TRAJECTORY_PHASE_TRACK;
-        c->tick = FURUTA_TRAJECTORY_TRAJ_END_TICK;
     }
     if (c->phase == FURUTA_TRAJECTORY_PHASE_REST) {
         furuta_trajectory_state_error(x, furuta_trajectory_traj_x_from, dx);

@@ -147,6 +147,7 @@ int pendubot_trajectory_controller_step(pendubot_trajectory_controller *c,
     (void)t; /* the laws of this model do not depend on the time */
     switch (mode) {
     case PENDUBOT_TRAJECTORY_MODE_BALANCE:
+        pendubot_trajectory_trajectory_balancing(c);
         if (!pendubot_trajectory_balance(x, u) || !pendubot_trajectory_all_finite(u, PENDUBOT_TRAJECTORY_NU)) {
             mode = PENDUBOT_TRAJECTORY_MODE_FAULT;
         }

@@ -142,6 +142,7 @@ int pendulum_weak_controller_step(pendulum_weak_controller *c, const pendulum_we
     (void)t; /* the laws of this model do not depend on the time */
     switch (mode) {
     case PENDULUM_WEAK_MODE_BALANCE:
+        pendulum_weak_trajectory_balancing(c);
         if (!pendulum_weak_balance(x, u) || !pendulum_weak_all_finite(u, PENDULUM_WEAK_NU)) {
             mode = PENDULUM_WEAK_MODE_FAULT;
         }

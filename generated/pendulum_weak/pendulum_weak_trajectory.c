@@ -16,8 +16,9 @@
  *
  * The swing-up is abandoned when a coordinate strays from x_ref by more than its deviation
  * band before the trajectory's end (a push), or when it ended PENDULUM_WEAK_TRAJ_SETTLE_TICKS ticks
- * ago without a catch. A fall out of balance goes back to the trajectory's end (whose gain is
- * the balance design's at the sample time), held for a catch as long. Abandoned (mode
+ * ago without a catch. A fall out of balance goes back to the plan where its clock stands (it
+ * runs on in balance), or, after its end, to the end (whose gain is the balance design's at the
+ * sample time), held for a catch as long. Abandoned (mode
  * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
  * its rest band of the start the swing-up starts again.
  */
@@ -462,6 +463,15 @@ static int pendulum_weak_traj_within(const pendulum_weak_real dx[], const pendul
     return 1;
 }
 
+/* in balance the plan's clock runs on (up to just past the end), so that a fall out of
+   balance before the end resumes the plan where it stands */
+void pendulum_weak_trajectory_balancing(pendulum_weak_controller *c)
+{
+    if (c->tick <= PENDULUM_WEAK_TRAJ_END_TICK) {
+        c->tick += 1;
+    }
+}
+
 void pendulum_weak_trajectory_init(pendulum_weak_controller *c)
 {
     c->phase = PENDULUM_WEAK_PHASE_REST;
@@ -472,9 +482,11 @@ int pendulum_weak_trajectory_step(pendulum_weak_controller *c, const pendulum_we
                                   pendulum_weak_real u[])
 {
     pendulum_weak_real dx[PENDULUM_WEAK_NX];
-    if (c->mode == PENDULUM_WEAK_MODE_BALANCE) { /* fell out of balance: hold the end for a catch */
+    if (c->mode == PENDULUM_WEAK_MODE_BALANCE) { /* fell out of balance: back to the plan */
+        if (c->phase != PENDULUM_WEAK_PHASE_TRACK || c->tick > PENDULUM_WEAK_TRAJ_END_TICK) {
+            c->tick = PENDULUM_WEAK_TRAJ_END_TICK; /* its end, held for a catch */
+        }
         c->phase = PENDULUM_WEAK_PHASE_TRACK;
-        c->tick = PENDULUM_WEAK_TRAJ_END_TICK;
     }
     if (c->phase == PENDULUM_WEAK_PHASE_REST) {
         pendulum_weak_state_error(x, pendulum_weak_traj_x_from, dx);

@@ -144,6 +144,7 @@ int spong_acrobot_controller_step(spong_acrobot_controller *c, const spong_acrob
     (void)t; /* the laws of this model do not depend on the time */
     switch (mode) {
     case SPONG_ACROBOT_MODE_BALANCE:
+        spong_acrobot_trajectory_balancing(c);
         if (!spong_acrobot_balance(x, u) || !spong_acrobot_all_finite(u, SPONG_ACROBOT_NU)) {
             mode = SPONG_ACROBOT_MODE_FAULT;
         }

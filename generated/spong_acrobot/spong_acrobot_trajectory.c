@@ -16,8 +16,9 @@
  *
  * The swing-up is abandoned when a coordinate strays from x_ref by more than its deviation
  * band before the trajectory's end (a push), or when it ended SPONG_ACROBOT_TRAJ_SETTLE_TICKS ticks
- * ago without a catch. A fall out of balance goes back to the trajectory's end (whose gain is
- * the balance design's at the sample time), held for a catch as long. Abandoned (mode
+ * ago without a catch. A fall out of balance goes back to the plan where its clock stands (it
+ * runs on in balance), or, after its end, to the end (whose gain is the balance design's at the
+ * sample time), held for a catch as long. Abandoned (mode
  * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
  * its rest band of the start the swing-up starts again.
  */
@@ -1270,6 +1271,15 @@ static int spong_acrobot_traj_within(const spong_acrobot_real dx[], const spong_
     return 1;
 }
 
+/* in balance the plan's clock runs on (up to just past the end), so that a fall out of
+   balance before the end resumes the plan where it stands */
+void spong_acrobot_trajectory_balancing(spong_acrobot_controller *c)
+{
+    if (c->tick <= SPONG_ACROBOT_TRAJ_END_TICK) {
+        c->tick += 1;
+    }
+}
+
 void spong_acrobot_trajectory_init(spong_acrobot_controller *c)
 {
     c->phase = SPONG_ACROBOT_PHASE_REST;
@@ -1280,9 +1290,11 @@ int spong_acrobot_trajectory_step(spong_acrobot_controller *c, const spong_acrob
                                   spong_acrobot_real u[])
 {
     spong_acrobot_real dx[SPONG_ACROBOT_NX];
-    if (c->mode == SPONG_ACROBOT_MODE_BALANCE) { /* fell out of balance: hold the end for a catch */
+    if (c->mode == SPONG_ACROBOT_MODE_BALANCE) { /* fell out of balance: back to the plan */
+        if (c->phase != SPONG_ACROBOT_PHASE_TRACK || c->tick > SPONG_ACROBOT_TRAJ_END_TICK) {
+            c->tick = SPONG_ACROBOT_TRAJ_END_TICK; /* its end, held for a catch */
+        }
         c->phase = SPONG_ACROBOT_PHASE_TRACK;
-        c->tick = SPONG_ACROBOT_TRAJ_END_TICK;
     }
     if (c->phase == SPONG_ACROBOT_PHASE_REST) {
         spong_acrobot_state_error(x, spong_acrobot_traj_x_from, dx);

@@ -145,6 +145,7 @@ int wheel_pendulum_controller_step(wheel_pendulum_controller *c, const wheel_pen
     (void)t; /* the laws of this model do not depend on the time */
     switch (mode) {
     case WHEEL_PENDULUM_MODE_BALANCE:
+        wheel_pendulum_trajectory_balancing(c);
         if (!wheel_pendulum_balance(x, u) || !wheel_pendulum_all_finite(u, WHEEL_PENDULUM_NU)) {
             mode = WHEEL_PENDULUM_MODE_FAULT;
         }

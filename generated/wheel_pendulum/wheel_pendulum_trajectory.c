@@ -16,8 +16,9 @@
  *
  * The swing-up is abandoned when a coordinate strays from x_ref by more than its deviation
  * band before the trajectory's end (a push), or when it ended WHEEL_PENDULUM_TRAJ_SETTLE_TICKS ticks
- * ago without a catch. A fall out of balance goes back to the trajectory's end (whose gain is
- * the balance design's at the sample time), held for a catch as long. Abandoned (mode
+ * ago without a catch. A fall out of balance goes back to the plan where its clock stands (it
+ * runs on in balance), or, after its end, to the end (whose gain is the balance design's at the
+ * sample time), held for a catch as long. Abandoned (mode
  * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
  * its rest band of the start the swing-up starts again.
  */
@@ -751,6 +752,15 @@ static int wheel_pendulum_traj_within(const wheel_pendulum_real dx[],
     return 1;
 }
 
+/* in balance the plan's clock runs on (up to just past the end), so that a fall out of
+   balance before the end resumes the plan where it stands */
+void wheel_pendulum_trajectory_balancing(wheel_pendulum_controller *c)
+{
+    if (c->tick <= WHEEL_PENDULUM_TRAJ_END_TICK) {
+        c->tick += 1;
+    }
+}
+
 void wheel_pendulum_trajectory_init(wheel_pendulum_controller *c)
 {
     c->phase = WHEEL_PENDULUM_PHASE_REST;
@@ -761,9 +771,11 @@ int wheel_pendulum_trajectory_step(wheel_pendulum_controller *c, const wheel_pen
                                    wheel_pendulum_real u[])
 {
     wheel_pendulum_real dx[WHEEL_PENDULUM_NX];
-    if (c->mode == WHEEL_PENDULUM_MODE_BALANCE) { /* fell out of balance: hold the end for a catch */
+    if (c->mode == WHEEL_PENDULUM_MODE_BALANCE) { /* fell out of balance: back to the plan */
+        if (c->phase != WHEEL_PENDULUM_PHASE_TRACK || c->tick > WHEEL_PENDULUM_TRAJ_END_TICK) {
+            c->tick = WHEEL_PENDULUM_TRAJ_END_TICK; /* its end, held for a catch */
+        }
         c->phase = WHEEL_PENDULUM_PHASE_TRACK;
-        c->tick = WHEEL_PENDULUM_TRAJ_END_TICK;
     }
     if (c->phase == WHEEL_PENDULUM_PHASE_REST) {
         wheel_pendulum_state_error(x, wheel_pendulum_traj_x_from, dx);

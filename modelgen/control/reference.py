@@ -79,8 +79,10 @@ class PyController:
         planned swing-up, or (u, COAST) coming to rest at its start."""
         law = self.laws.trajectory
         assert law is not None
-        if self.last_mode == Mode.BALANCE:  # fell out of balance: hold the end for a catch
-            self.tracking, self.tick = True, law.end_tick
+        if self.last_mode == Mode.BALANCE:  # fell out of balance: back to the plan
+            if not self.tracking or self.tick > law.end_tick:
+                self.tick = law.end_tick  # its end, held for a catch
+            self.tracking = True
         if not self.tracking and law.at_rest(x):
             self.tracking, self.tick = True, 0
         if self.tracking:
@@ -163,6 +165,9 @@ class PyController:
             if mode == Mode.BALANCE:
                 if self.last_mode != Mode.BALANCE:
                     self.z = np.zeros_like(self.z)
+                law = self.laws.trajectory
+                if law is not None and self.tick <= law.end_tick:  # the plan's clock runs on
+                    self.tick += 1
                 u = self.balance(x, t)
             elif mode == Mode.SWINGUP and self.laws.trajectory is not None:
                 u, mode = self.track(x)  # COAST here is driven: coming to rest

@@ -563,9 +563,10 @@ def final_weights(
     """(Q, R, S_N) of the discrete TVLQR at ``dt``: the weights ``Q`` and ``R`` (default the
     balance design's), read as that design reads them, and its final cost. A discrete design
     (``dlqr``) at the same sample time takes them as per-step weights and ends in its own S;
-    a continuous one has its running cost integrated over a step (Q dt, R dt) and S_N the
-    discrete Riccati solution of those weights at the target (which tends to the continuous S
-    as dt -> 0)."""
+    a continuous one has its running cost integrated over a step (Q dt, R dt). S_N is otherwise
+    the discrete Riccati solution of those weights at the target (which tends to the continuous
+    S as dt -> 0), also for a robust balance gain, whose S is its own closed loop's and not an
+    optimal cost."""
     import scipy.linalg
 
     from .tvlqr import discretise
@@ -578,9 +579,12 @@ def final_weights(
     if R is None:
         R = gain.R if gain is not None and gain.R is not None else np.eye(nu)
     an_dt = built.analysis.discrete.dt if built.analysis.discrete is not None else None
-    if gain is not None and gain.method == "dlqr" and gain.S is not None and an_dt == dt:
-        return np.asarray(Q, float), np.asarray(R, float), np.asarray(gain.S, float)
-    Qd, Rd = np.asarray(Q, float) * dt, np.asarray(R, float) * dt
+    Qd, Rd = np.asarray(Q, float), np.asarray(R, float)
+    discrete = gain is not None and gain.method == "dlqr" and an_dt == dt
+    if gain is not None and discrete and gain.S is not None and gain.robust is None:
+        return Qd, Rd, np.asarray(gain.S, float)
+    if not discrete:
+        Qd, Rd = Qd * dt, Rd * dt
     x_eq = design.x_eq if design is not None else np.zeros(nx)
     u_eq = design.u_eq if design is not None else np.zeros(nu)
     Ad, Bd = discretise(built.numeric, x_eq, u_eq, dt)

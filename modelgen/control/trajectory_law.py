@@ -13,8 +13,9 @@ The controller's cycle (the same in C and in :class:`~modelgen.control.reference
 * **track** (mode SWINGUP): ``u = u_ref - K (x - x_ref)`` at the tick since the start; balance
   takes over when the balance cost-to-go falls below ``handover``. The swing-up is abandoned
   when a coordinate strays more than ``deviation`` from the reference before the end (a push),
-  or when the trajectory ended ``settle`` seconds ago without a catch. A fall out of balance
-  goes back to the trajectory's end (its last point, whose gain is the balance one's), held as
+  or when the trajectory ended ``settle`` seconds ago without a catch. The plan's clock runs
+  on in balance: a fall out of balance before the end resumes the plan where the clock stands,
+  after it goes back to the end (its last point, whose gain is the balance one's), held as
   long;
 * **rest** (mode COAST): an LQR of the start equilibrium brings the arm to rest there; once
   every state is within ``rest`` of it the swing-up starts again from tick 0.
@@ -60,6 +61,8 @@ REPLAY_EXTRA = 1.0
 #: the whole law's replay must end in balance at a cost-to-go below this fraction of the
 #: handover level
 REPLAY_COST = 0.01
+#: default handover levels tried, each a quarter of the one before (:func:`accept`)
+HANDOVER_TRIES = 6
 #: the cache file's format; a file of another format is solved again
 CACHE_FORMAT = 1
 
@@ -303,7 +306,6 @@ def trajectory_law(
         planner's tolerance.
     """
     spec, num, design = built.spec, built.numeric, built.design
-    key = "control.swingup"
     if design is None or design.balance.S is None:
         raise spec.source.error(
             "control.balance", "law trajectory needs an LQR balance design (Q and R)"
@@ -341,23 +343,51 @@ def trajectory_law(
         rest=rest[1],
         periodic=per,
         settle_ticks=int(round(request.settle / dt)),
-        handover=request.handover if request.handover is not None else _handover(design, lo, hi),
+        handover=math.inf,
         duration=traj.duration,
         plan=dict(plan or {}),
     )
     law = _with_gains(built, draft, Q, R, S_N)
-    ratio = replay_law(built, law)
-    if not ratio <= REPLAY_COST:
-        what = (
-            f"ends at {ratio:.3g} of the handover cost (at most {REPLAY_COST:g})"
-            if math.isfinite(ratio)
-            else "does not end in balance"
-        )
-        raise spec.source.error(
-            key,
-            f"the tracked swing-up, replayed from rest, {what}; try more knots or a longer horizon",
-        )
-    return replace(law, replay_cost=ratio)
+    if request.handover is not None:
+        return replace(law, handover=request.handover)
+    return replace(law, handover=entry_level(design, law, saturation_level(design, lo, hi)))
+
+
+def accept(
+    built: Any, law: TrajectoryLaw, controller: Any, balance: int, fixed: bool = False
+) -> TrajectoryLaw:
+    """``law`` with its handover level and :attr:`~TrajectoryLaw.replay_cost`, once the
+    controller (``controller(law)`` gives its ``step(x, t) -> (u, mode)``: the Python reference
+    of the generated one) has swung the nominal model up from rest at the start and ends in its
+    mode ``balance`` (:func:`replay_law`). Unless the level is ``fixed`` (given in the model
+    file), the default level and up to :data:`HANDOVER_TRIES` - 1 levels each a quarter of the
+    one before are tried, the first that passes kept: a weak balance gain (a robust one, say)
+    has a large unsaturated region from which it still cannot catch a fast swing.
+
+    Raises
+    ------
+    ModelError
+        At ``control.swingup`` when no level's replay ends in balance at most
+        :data:`REPLAY_COST` of the handover level.
+    """
+    tries = 1 if fixed else HANDOVER_TRIES
+    ratio = math.inf
+    for i in range(tries):
+        candidate = replace(law, handover=law.handover / 4.0**i)
+        ratio = replay_law(built, candidate, controller(candidate), balance)
+        if ratio <= REPLAY_COST:
+            return replace(candidate, replay_cost=ratio)
+    what = (
+        f"ends at {ratio:.3g} of the handover cost (at most {REPLAY_COST:g})"
+        if math.isfinite(ratio)
+        else "does not end in balance"
+    )
+    levels = "" if fixed else f" at any of {tries} handover levels"
+    raise built.spec.source.error(
+        "control.swingup",
+        f"the tracked swing-up, replayed from rest, {what}{levels}; try more knots, a longer "
+        "horizon or a handover level",
+    )
 
 
 def _finite_limits(built: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -405,7 +435,26 @@ def _bands(
     return deviation, rest
 
 
-def _handover(design: Any, lo: np.ndarray, hi: np.ndarray) -> float:
+def entry_level(design: Any, law: TrajectoryLaw, cap: float) -> float:
+    """The largest cost-to-go level up to ``cap`` that the planned reference, once below it,
+    never leaves again: balance taking over there does not meet a reference that climbs back
+    out. With ``g`` the reference's cost-to-go per tick, ``P`` its running minimum and ``M``
+    its running maximum from the end, a level ``c`` first entered at tick ``k`` (``P(k) < c <=
+    P(k - 1)``) is kept iff ``c > M(k)``; the answer is the largest such ``c``."""
+    S = np.asarray(design.balance.S, float)
+    g = np.empty(law.end_tick + 1)
+    for k in range(len(g)):
+        dx = law.error(law.reference(k)[0], design.x_eq)
+        g[k] = dx @ S @ dx
+    prefix_min = np.minimum.accumulate(g)
+    suffix_max = np.maximum.accumulate(g[::-1])[::-1]
+    before = np.concatenate([[math.inf], prefix_min[:-1]])
+    entries = np.flatnonzero(prefix_min < before)  # ticks where the running minimum drops
+    kept = [min(before[k], cap) for k in entries if suffix_max[k] < cap]
+    return float(max(kept)) if kept else cap
+
+
+def saturation_level(design: Any, lo: np.ndarray, hi: np.ndarray) -> float:
     """The largest cost-to-go level whose ellipsoid the balance gain crosses without
     saturating: min over inputs of margin^2 / (k S^-1 k'), margin the distance of u_eq to the
     nearer limit."""
@@ -441,31 +490,21 @@ def _with_gains(
     return replace(law, K=K, K_rest=K_rest)
 
 
-def replay_law(built: Any, law: TrajectoryLaw) -> float:
-    """The law, tracking then balancing, run from rest at the start for the trajectory, its
-    settle time and :data:`REPLAY_EXTRA`, the plant stepped as in :func:`replay`: the final
-    cost-to-go over the handover level; infinite when it never reached balance, fell out of
-    it, or left the reals."""
+def replay_law(built: Any, law: TrajectoryLaw, step: Any, balance: int) -> float:
+    """The controller ``step(x, t) -> (u, mode)`` run from rest at the start for the
+    trajectory, its settle time and :data:`REPLAY_EXTRA`, the plant stepped as in
+    :func:`replay`: the final cost-to-go over the handover level when it ends in the mode
+    ``balance``, else infinite."""
     num, design = built.numeric, built.design
-    lo, hi = _finite_limits(built)
     S = np.asarray(design.balance.S, float)
-    K = np.asarray(design.balance.K, float)
     x = law.x_from.copy()
-    balancing = False
     steps = law.end_tick + law.settle_ticks + int(round(REPLAY_EXTRA / law.dt))
     n = replay_substeps(built, law.dt)
-    cost = math.inf
+    mode = None
     for k in range(steps):
-        dx = law.error(x, design.x_eq)
-        cost = float(dx @ S @ dx)
-        if balancing and not cost < law.handover:
-            return math.inf
-        balancing = balancing or cost < law.handover
-        u = design.u_eq - K @ dx if balancing else law.track(k, x)
-        if u is None:
-            return math.inf
-        x = held_step(num, x, np.clip(u, lo, hi), law.dt, n)
+        u, mode = step(x, k * law.dt)
+        x = held_step(num, x, u, law.dt, n)
         if not np.all(np.isfinite(x)):
             return math.inf
     dx = law.error(x, design.x_eq)
-    return float(dx @ S @ dx) / law.handover if balancing else math.inf
+    return float(dx @ S @ dx) / law.handover if mode == balance else math.inf

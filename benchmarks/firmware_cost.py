@@ -4,7 +4,9 @@ Builds each model's firmware (float, the generated EKF + controller, ``modelgen.
 runs it under QEMU and reports:
 
 * sizes (``arm-none-eabi-size``): ``.text``/``.data``/``.bss`` of the generated code alone
-  (``<name>_model.o`` + ``<name>_estimator.o`` + ``<name>_controller.o``) and of the whole image;
+  (``<name>_model.o`` + ``<name>_estimator.o`` + ``<name>_controller.o``, and
+  ``<name>_trajectory.o`` with its ``static const`` tables for ``law: trajectory``) and of the
+  whole image;
 * the worst stack of ``fw_control_step`` (estimator + controller + saturation), from
   ``-fstack-usage`` over the call graph (libm leaves not counted; the path is printed);
 * instructions executed per call of ``fw_control_step`` (QEMU exec trace, one instruction per
@@ -20,7 +22,8 @@ runs it under QEMU and reports:
   at 2 cycles/instruction is a pessimistic bound), and as a fraction of the model's own period.
 
 Usage: ``python3 benchmarks/firmware_cost.py [MODEL ...]``; writes
-``benchmarks/results/firmware_cost.md`` when run on all three models.
+``benchmarks/results/firmware_cost.md`` when run on all of :data:`MODELS` (the seed systems with
+their hand-made laws and with ``law: trajectory``, and the models that have only the latter).
 """
 
 from __future__ import annotations
@@ -39,20 +42,39 @@ from modelgen.firmware import icount  # noqa: E402
 from modelgen.firmware.run import GENERATED, run_firmware  # noqa: E402
 from modelgen.pipeline import build  # noqa: E402
 
-MODELS = ("cartpole", "furuta", "pendubot")
-POLE = {"cartpole": 2, "pendubot": 1, "furuta": 1}
+MODELS = (
+    "cartpole",
+    "furuta",
+    "pendubot",
+    "cartpole_trajectory",
+    "furuta_trajectory",
+    "pendubot_trajectory",
+    "spong_acrobot",
+    "wheel_pendulum",
+    "pendulum_weak",
+)
+#: the state offset from upright for the balance-mode count
+POLE = {"cartpole": 2, "pendubot": 1, "furuta": 1, "cartpole_trajectory": 2,
+        "pendubot_trajectory": 1, "furuta_trajectory": 1, "spong_acrobot": 1,
+        "wheel_pendulum": 0, "pendulum_weak": 0}
 CALLS = 20
 CLOCK_HZ = 168e6
 PERIOD_1KHZ = 1e-3
 #: seconds of each settle-time run (tests/test_firmware.py's)
-SETTLE_RUN = {"cartpole": 7.5, "furuta": 6.5, "pendubot": 5.0}
+SETTLE_RUN = {"cartpole": 7.5, "furuta": 6.5, "pendubot": 5.0, "cartpole_trajectory": 7.5,
+              "furuta_trajectory": 6.5, "pendubot_trajectory": 5.0, "spong_acrobot": 10.0,
+              "wheel_pendulum": 8.0, "pendulum_weak": 8.0}
 
 
 def measure(model: str) -> dict:
     b = build(ROOT / "models" / f"{model}.yaml")
     dt = b.spec.control.sample_time
     upright = np.array(b.analysis.equilibria[b.design.equilibrium], dtype=float)
-    upright[POLE[model]] += 0.05
+    offset = 0.05
+    if b.laws.trajectory is not None:  # inside the handover region, else it comes to rest
+        i = POLE[model]
+        offset = min(offset, float(np.sqrt(0.5 * b.laws.trajectory.handover / b.laws.S[i, i])))
+    upright[POLE[model]] += offset
     counts: dict[str, list[int]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for label, x0 in (("swing-up", None), ("balance", upright)):
@@ -82,12 +104,13 @@ def table(rows: list[dict]) -> str:
     def sz(d: dict) -> str:
         return f"{d['text']} / {d['data']} / {d['bss']}"
 
-    out = ["| model | generated .text/.data/.bss (B) | of which estimator .text | whole image "
-           ".text/.data/.bss (B) | worst stack of the control step (B) |",
-           "|---|---|---|---|---|"]
+    out = ["| model | generated .text/.data/.bss (B) | of which estimator .text | of which "
+           "trajectory tables and law .text | whole image .text/.data/.bss (B) | worst stack of "
+           "the control step (B) |", "|---|---|---|---|---|---|"]
     for r in rows:
         s = r["sizes"]
-        out.append(f"| {r['model']} | {sz(s['generated'])} | {s['estimator']['text']} | "
+        tj = s["trajectory"]["text"] if "trajectory" in s else "-"
+        out.append(f"| {r['model']} | {sz(s['generated'])} | {s['estimator']['text']} | {tj} | "
                    f"{sz(s['image'])} | {r['stack']['fw_control_step']} |")
     out += ["", "| model | instructions per control step, worst (swing-up / balance median) | "
             "estimator / controller (median, balance) | of a 1 kHz period at 168 MHz, "

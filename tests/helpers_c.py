@@ -66,7 +66,9 @@ def built(path: Path):
 def _built(path: Path, digest: str):
     from modelgen.pipeline import build
 
-    return build(path)
+    # a trajectory law's plan as derive wrote it beside the committed C (reused while its
+    # problem is unchanged, else planned anew): the tests see the tables generated/ holds
+    return build(path, lambda name: ROOT / "generated" / name / f"{name}_trajectory.json")
 
 
 def generated(path: Path, scalar: str) -> dict[str, str]:

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_trajectory import PENDULUM as WEAK_PENDULUM
 
 import modelgen.control.trajectory_law as trajectory_law
 from modelgen.cli import main
@@ -23,37 +24,13 @@ from modelgen.control.reference import Mode, PyController
 from modelgen.errors import ModelError
 from modelgen.pipeline import build_text
 
-PENDULUM = """\
-name: pump
-description: point mass on a light rod, theta from the downward vertical
-coordinates: [theta]
-inputs: [tau]
-parameters:
-  m: 0.5
-  l: 0.3
-  g: 9.81
-gravity: [0, -g]
-bodies:
-  bob:
-    mass: m
-    com: [l*sin(theta), -l*cos(theta)]
-forces:
-  theta: tau
-equilibria:
-  down: {theta: 0}
-  upright: {theta: pi}
-control:
-  sample_time: 0.002
-  limits: {tau: 0.5}
-  balance:
-    equilibrium: upright
-    method: dlqr
-    Q: [10, 1]
-    R: 1
-  swingup:
-    law: trajectory
-    horizon: 4
-"""
+#: the weak pendulum of test_trajectory.py, balanced by a discrete LQR, with the trajectory law
+PENDULUM = (
+    WEAK_PENDULUM.replace("name: weak_pendulum", "name: pump").replace(
+        "method: lqr", "method: dlqr"
+    )
+    + "  swingup:\n    law: trajectory\n    horizon: 4\n"
+)
 
 
 @pytest.fixture(scope="module")

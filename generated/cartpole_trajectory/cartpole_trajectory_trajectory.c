@@ -9,16 +9,16 @@
  * model's equations) and its time-varying LQR, as tables in flash.
  *
  * Tracking (mode SWINGUP): at tick k since the start, u = u_ref(k) - K(k) (x - x_ref(k)).
- * The table points are CARTPOLE_TRAJECTORY_TRAJ_PER_POINT sample times (0.03 s) apart; between
+ * The table points are 3 sample times (0.03 s) apart; between
  * them x_ref is a cubic Hermite curve through the points and their slopes, u_ref (read at the
  * middle of the tick it is held over) and K straight lines. The balance law takes over when
  * the cost-to-go says so (the controller's switcher).
  *
  * The swing-up is abandoned when a coordinate strays from x_ref by more than its deviation
- * band before the trajectory's end (a push), or when it ended CARTPOLE_TRAJECTORY_TRAJ_SETTLE_TICKS ticks
- * ago without a catch. A fall out of balance goes back to the plan where its clock stands (it
- * runs on in balance), or, after its end, to the end (whose gain is the balance design's at the
- * sample time), held for a catch as long. Abandoned (mode
+ * band before the trajectory's end (a push), or when the end has been held for a catch for the
+ * settle time without one. A fall out of balance goes back to the plan where its clock stands
+ * (it runs on in balance), or, after its end, to the end (whose gain is the balance design's at
+ * the sample time), held for a catch as long. Abandoned (mode
  * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
  * its rest band of the start the swing-up starts again.
  */
@@ -31,12 +31,17 @@
 #define CARTPOLE_TRAJECTORY_TRAJ_PER_POINT 3 /* sample times between table points */
 #define CARTPOLE_TRAJECTORY_TRAJ_END_TICK 339 /* the last point's tick */
 #define CARTPOLE_TRAJECTORY_TRAJ_SETTLE_TICKS 100 /* the end is held this long for a catch */
+#define CARTPOLE_TRAJECTORY_TRAJ_LAST_TICK 439 /* END_TICK + SETTLE_TICKS: the last tracked */
+
+/* gain entries per point */
+#define CARTPOLE_TRAJECTORY_TRAJ_NK (CARTPOLE_TRAJECTORY_NU * CARTPOLE_TRAJECTORY_NX)
 
 #define CARTPOLE_TRAJECTORY_PHASE_REST 0
 #define CARTPOLE_TRAJECTORY_PHASE_TRACK 1
 
 /* the reference state at each table point */
-static const cartpole_trajectory_real cartpole_trajectory_traj_x[CARTPOLE_TRAJECTORY_TRAJ_POINTS][CARTPOLE_TRAJECTORY_NX] = {
+static const cartpole_trajectory_real
+    cartpole_trajectory_traj_x[CARTPOLE_TRAJECTORY_TRAJ_POINTS][CARTPOLE_TRAJECTORY_NX] = {
     { 0.0, 0.0, 3.141592653589793, 0.0 }, /* t = 0 s */
     { 0.0002557736370823047, 0.022426761130587454, 3.142310271211479, 0.06261357989796223 }, /* t = 0.03 s */
     { 0.0016417478357724313, 0.07451094437560005, 3.14615951384408, 0.20632137858928534 }, /* t = 0.06 s */
@@ -154,7 +159,8 @@ static const cartpole_trajectory_real cartpole_trajectory_traj_x[CARTPOLE_TRAJEC
 };
 
 /* the reference state's change per table interval (x_dot times the spacing): Hermite tangents */
-static const cartpole_trajectory_real cartpole_trajectory_traj_slope[CARTPOLE_TRAJECTORY_TRAJ_POINTS][CARTPOLE_TRAJECTORY_NX] = {
+static const cartpole_trajectory_real
+    cartpole_trajectory_traj_slope[CARTPOLE_TRAJECTORY_TRAJ_POINTS][CARTPOLE_TRAJECTORY_NX] = {
     { 0.0, 6.650629276929595e-18, 0.0, 1.1938340689711829e-16 }, /* t = 0 s */
     { 0.0006728028339176236, 0.04104164451636679, 0.0018784073969388669, 0.11417780113478876 }, /* t = 0.03 s */
     { 0.0022353283312680013, 0.060112850859386814, 0.0061896413576785604, 0.16433876769680486 }, /* t = 0.06 s */
@@ -272,7 +278,8 @@ static const cartpole_trajectory_real cartpole_trajectory_traj_slope[CARTPOLE_TR
 };
 
 /* the reference input at each table point */
-static const cartpole_trajectory_real cartpole_trajectory_traj_u[CARTPOLE_TRAJECTORY_TRAJ_POINTS][CARTPOLE_TRAJECTORY_NU] = {
+static const cartpole_trajectory_real
+    cartpole_trajectory_traj_u[CARTPOLE_TRAJECTORY_TRAJ_POINTS][CARTPOLE_TRAJECTORY_NU] = {
     { 0.0 }, /* t = 0 s */
     { 0.8103103551852701 }, /* t = 0.03 s */
     { 1.194778593506912 }, /* t = 0.06 s */
@@ -390,7 +397,8 @@ static const cartpole_trajectory_real cartpole_trajectory_traj_u[CARTPOLE_TRAJEC
 };
 
 /* the time-varying LQR gain at each table point, NU x NX row-major */
-static const cartpole_trajectory_real cartpole_trajectory_traj_K[CARTPOLE_TRAJECTORY_TRAJ_POINTS][CARTPOLE_TRAJECTORY_NU * CARTPOLE_TRAJECTORY_NX] = {
+static const cartpole_trajectory_real
+    cartpole_trajectory_traj_K[CARTPOLE_TRAJECTORY_TRAJ_POINTS][CARTPOLE_TRAJECTORY_TRAJ_NK] = {
     { 5.786692630613802, 8.331981471522507, 10.833320612259527, 1.0698254296325471 }, /* t = 0 s */
     { 5.8596790083178165, 8.437344579458626, 10.980883599939702, 1.0377401841998737 }, /* t = 0.03 s */
     { 5.934098739170021, 8.540695746719628, 11.06456137588923, 1.0020907768950775 }, /* t = 0.06 s */
@@ -511,8 +519,11 @@ static const cartpole_trajectory_real cartpole_trajectory_traj_K[CARTPOLE_TRAJEC
 static const cartpole_trajectory_real cartpole_trajectory_traj_x_from[CARTPOLE_TRAJECTORY_NX] = {
     0.0, 0.0, 3.141592653589793, 0.0
 };
-static const cartpole_trajectory_real cartpole_trajectory_traj_u_from[CARTPOLE_TRAJECTORY_NU] = { 0.0 };
-static const cartpole_trajectory_real cartpole_trajectory_traj_K_rest[CARTPOLE_TRAJECTORY_NU * CARTPOLE_TRAJECTORY_NX] = {
+static const cartpole_trajectory_real cartpole_trajectory_traj_u_from[CARTPOLE_TRAJECTORY_NU] = {
+    0.0
+};
+static const cartpole_trajectory_real
+    cartpole_trajectory_traj_K_rest[CARTPOLE_TRAJECTORY_TRAJ_NK] = {
     5.704528862999133, 8.156195449833984, 9.770997336215718, 1.0745807668173544
 };
 
@@ -554,17 +565,23 @@ static void cartpole_trajectory_traj_reference(int k, cartpole_trajectory_real x
         const cartpole_trajectory_real h10 = s * a * a;
         const cartpole_trajectory_real h01 = b * (3.0 - 2.0 * s);
         const cartpole_trajectory_real h11 = b * (s - 1.0);
+        /* the two points around the tick */
+        const cartpole_trajectory_real *x0 = cartpole_trajectory_traj_x[i];
+        const cartpole_trajectory_real *x1 = cartpole_trajectory_traj_x[i + 1];
+        const cartpole_trajectory_real *d0 = cartpole_trajectory_traj_slope[i];
+        const cartpole_trajectory_real *d1 = cartpole_trajectory_traj_slope[i + 1];
+        const cartpole_trajectory_real *u0 = cartpole_trajectory_traj_u[i];
+        const cartpole_trajectory_real *u1 = cartpole_trajectory_traj_u[i + 1];
+        const cartpole_trajectory_real *k0 = cartpole_trajectory_traj_K[i];
+        const cartpole_trajectory_real *k1 = cartpole_trajectory_traj_K[i + 1];
         for (j = 0; j < CARTPOLE_TRAJECTORY_NX; ++j) {
-            xref[j] = h00 * cartpole_trajectory_traj_x[i][j] + h10 * cartpole_trajectory_traj_slope[i][j]
-                      + h01 * cartpole_trajectory_traj_x[i + 1][j] + h11 * cartpole_trajectory_traj_slope[i + 1][j];
+            xref[j] = h00 * x0[j] + h10 * d0[j] + h01 * x1[j] + h11 * d1[j];
         }
         for (j = 0; j < CARTPOLE_TRAJECTORY_NU; ++j) {
-            uref[j] = cartpole_trajectory_traj_u[i][j] + su * (cartpole_trajectory_traj_u[i + 1][j]
-                      - cartpole_trajectory_traj_u[i][j]);
+            uref[j] = u0[j] + su * (u1[j] - u0[j]);
         }
         for (j = 0; j < CARTPOLE_TRAJECTORY_NU * CARTPOLE_TRAJECTORY_NX; ++j) {
-            K[j] = cartpole_trajectory_traj_K[i][j] + s * (cartpole_trajectory_traj_K[i + 1][j]
-                   - cartpole_trajectory_traj_K[i][j]);
+            K[j] = k0[j] + s * (k1[j] - k0[j]);
         }
     }
 }
@@ -619,33 +636,39 @@ int cartpole_trajectory_trajectory_step(cartpole_trajectory_controller *c,
 {
     cartpole_trajectory_real dx[CARTPOLE_TRAJECTORY_NX];
     if (c->mode == CARTPOLE_TRAJECTORY_MODE_BALANCE) { /* fell out of balance: back to the plan */
-        if (c->phase != CARTPOLE_TRAJECTORY_PHASE_TRACK || c->tick > CARTPOLE_TRAJECTORY_TRAJ_END_TICK) {
+        if (c->phase != CARTPOLE_TRAJECTORY_PHASE_TRACK
+            || c->tick > CARTPOLE_TRAJECTORY_TRAJ_END_TICK) {
             c->tick = CARTPOLE_TRAJECTORY_TRAJ_END_TICK; /* its end, held for a catch */
         }
         c->phase = CARTPOLE_TRAJECTORY_PHASE_TRACK;
     }
     if (c->phase == CARTPOLE_TRAJECTORY_PHASE_REST) {
         cartpole_trajectory_state_error(x, cartpole_trajectory_traj_x_from, dx);
-        if (cartpole_trajectory_traj_within(dx, cartpole_trajectory_traj_rest)) { /* at rest: start the swing-up */
+        /* at rest: start the swing-up */
+        if (cartpole_trajectory_traj_within(dx, cartpole_trajectory_traj_rest)) {
             c->phase = CARTPOLE_TRAJECTORY_PHASE_TRACK;
             c->tick = 0;
         }
     }
-    if (c->phase == CARTPOLE_TRAJECTORY_PHASE_TRACK && c->tick <= CARTPOLE_TRAJECTORY_TRAJ_END_TICK + CARTPOLE_TRAJECTORY_TRAJ_SETTLE_TICKS) {
+    if (c->phase == CARTPOLE_TRAJECTORY_PHASE_TRACK
+        && c->tick <= CARTPOLE_TRAJECTORY_TRAJ_LAST_TICK) {
         cartpole_trajectory_real xref[CARTPOLE_TRAJECTORY_NX];
         cartpole_trajectory_real uref[CARTPOLE_TRAJECTORY_NU];
-        cartpole_trajectory_real K[CARTPOLE_TRAJECTORY_NU * CARTPOLE_TRAJECTORY_NX];
+        cartpole_trajectory_real K[CARTPOLE_TRAJECTORY_TRAJ_NK];
+        const int at_end = c->tick >= CARTPOLE_TRAJECTORY_TRAJ_END_TICK;
         cartpole_trajectory_traj_reference(c->tick, xref, uref, K);
         cartpole_trajectory_state_error(x, xref, dx);
         /* off the trajectory: abandoned; at its end (held for a catch) only the time counts */
-        if (c->tick >= CARTPOLE_TRAJECTORY_TRAJ_END_TICK || cartpole_trajectory_traj_within(dx, cartpole_trajectory_traj_deviation)) {
+        if (at_end || cartpole_trajectory_traj_within(dx, cartpole_trajectory_traj_deviation)) {
             cartpole_trajectory_traj_feedback(uref, K, dx, u);
             c->tick += 1;
             return CARTPOLE_TRAJECTORY_MODE_SWINGUP;
         }
     }
-    c->phase = CARTPOLE_TRAJECTORY_PHASE_REST; /* off the trajectory, or past its end: come to rest */
+    /* off the trajectory, or past its end: come to rest */
+    c->phase = CARTPOLE_TRAJECTORY_PHASE_REST;
     cartpole_trajectory_state_error(x, cartpole_trajectory_traj_x_from, dx);
-    cartpole_trajectory_traj_feedback(cartpole_trajectory_traj_u_from, cartpole_trajectory_traj_K_rest, dx, u);
+    cartpole_trajectory_traj_feedback(cartpole_trajectory_traj_u_from,
+                                      cartpole_trajectory_traj_K_rest, dx, u);
     return CARTPOLE_TRAJECTORY_MODE_COAST;
 }

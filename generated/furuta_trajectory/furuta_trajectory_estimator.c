@@ -329,7 +329,8 @@ static int furuta_trajectory_predict(furuta_trajectory_estimator *e,
 }
 
 /* update with the measured outputs y; returns 0 when S is not positive definite */
-static int furuta_trajectory_update(furuta_trajectory_estimator *e, const furuta_trajectory_real y[],
+static int furuta_trajectory_update(furuta_trajectory_estimator *e,
+                                    const furuta_trajectory_real y[],
                                     const furuta_trajectory_real u[])
 {
     const int n = FURUTA_TRAJECTORY_NX, ny = FURUTA_TRAJECTORY_NY;

@@ -9,16 +9,16 @@
  * model's equations) and its time-varying LQR, as tables in flash.
  *
  * Tracking (mode SWINGUP): at tick k since the start, u = u_ref(k) - K(k) (x - x_ref(k)).
- * The table points are FURUTA_TRAJECTORY_TRAJ_PER_POINT sample times (0.0266667 s) apart; between
+ * The table points are 4 sample times (0.0266667 s) apart; between
  * them x_ref is a cubic Hermite curve through the points and their slopes, u_ref (read at the
  * middle of the tick it is held over) and K straight lines. The balance law takes over when
  * the cost-to-go says so (the controller's switcher).
  *
  * The swing-up is abandoned when a coordinate strays from x_ref by more than its deviation
- * band before the trajectory's end (a push), or when it ended FURUTA_TRAJECTORY_TRAJ_SETTLE_TICKS ticks
- * ago without a catch. A fall out of balance goes back to the plan where its clock stands (it
- * runs on in balance), or, after its end, to the end (whose gain is the balance design's at the
- * sample time), held for a catch as long. Abandoned (mode
+ * band before the trajectory's end (a push), or when the end has been held for a catch for the
+ * settle time without one. A fall out of balance goes back to the plan where its clock stands
+ * (it runs on in balance), or, after its end, to the end (whose gain is the balance design's at
+ * the sample time), held for a catch as long. Abandoned (mode
  * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
  * its rest band of the start the swing-up starts again.
  */
@@ -31,12 +31,17 @@
 #define FURUTA_TRAJECTORY_TRAJ_PER_POINT 4 /* sample times between table points */
 #define FURUTA_TRAJECTORY_TRAJ_END_TICK 248 /* the last point's tick */
 #define FURUTA_TRAJECTORY_TRAJ_SETTLE_TICKS 150 /* the end is held this long for a catch */
+#define FURUTA_TRAJECTORY_TRAJ_LAST_TICK 398 /* END_TICK + SETTLE_TICKS: the last tracked */
+
+/* gain entries per point */
+#define FURUTA_TRAJECTORY_TRAJ_NK (FURUTA_TRAJECTORY_NU * FURUTA_TRAJECTORY_NX)
 
 #define FURUTA_TRAJECTORY_PHASE_REST 0
 #define FURUTA_TRAJECTORY_PHASE_TRACK 1
 
 /* the reference state at each table point */
-static const furuta_trajectory_real furuta_trajectory_traj_x[FURUTA_TRAJECTORY_TRAJ_POINTS][FURUTA_TRAJECTORY_NX] = {
+static const furuta_trajectory_real
+    furuta_trajectory_traj_x[FURUTA_TRAJECTORY_TRAJ_POINTS][FURUTA_TRAJECTORY_NX] = {
     { 0.0, 0.0, 0.0, 0.0, 0.0 }, /* t = 0 s */
     { -0.002594777319773045, 0.0023336370611131882, -0.26738750639324194, 0.23922989007269557, -0.9806705686653046 }, /* t = 0.0266667 s */
     { -0.017114184212411225, 0.015213635763427158, -0.8583465270102856, 0.7560115466431175, -1.0502212521956003 }, /* t = 0.0533333 s */
@@ -103,7 +108,8 @@ static const furuta_trajectory_real furuta_trajectory_traj_x[FURUTA_TRAJECTORY_T
 };
 
 /* the reference state's change per table interval (x_dot times the spacing): Hermite tangents */
-static const furuta_trajectory_real furuta_trajectory_traj_slope[FURUTA_TRAJECTORY_TRAJ_POINTS][FURUTA_TRAJECTORY_NX] = {
+static const furuta_trajectory_real
+    furuta_trajectory_traj_slope[FURUTA_TRAJECTORY_TRAJ_POINTS][FURUTA_TRAJECTORY_NX] = {
     { 0.0, 0.0, 0.0, 0.0, 0.0 }, /* t = 0 s */
     { -0.007130333503819785, 0.006379463735271883, -0.5493633049436061, 0.48921583253424933, 1.9765929535276436 }, /* t = 0.0266667 s */
     { -0.022889240720274283, 0.020160307910483136, -0.5836975836669754, 0.49694863011238805, -3.679894240211403 }, /* t = 0.0533333 s */
@@ -170,7 +176,8 @@ static const furuta_trajectory_real furuta_trajectory_traj_slope[FURUTA_TRAJECTO
 };
 
 /* the reference input at each table point */
-static const furuta_trajectory_real furuta_trajectory_traj_u[FURUTA_TRAJECTORY_TRAJ_POINTS][FURUTA_TRAJECTORY_NU] = {
+static const furuta_trajectory_real
+    furuta_trajectory_traj_u[FURUTA_TRAJECTORY_TRAJ_POINTS][FURUTA_TRAJECTORY_NU] = {
     { 0.0 }, /* t = 0 s */
     { -1.6795569778600312 }, /* t = 0.0266667 s */
     { -2.2511553963027127 }, /* t = 0.0533333 s */
@@ -237,7 +244,8 @@ static const furuta_trajectory_real furuta_trajectory_traj_u[FURUTA_TRAJECTORY_T
 };
 
 /* the time-varying LQR gain at each table point, NU x NX row-major */
-static const furuta_trajectory_real furuta_trajectory_traj_K[FURUTA_TRAJECTORY_TRAJ_POINTS][FURUTA_TRAJECTORY_NU * FURUTA_TRAJECTORY_NX] = {
+static const furuta_trajectory_real
+    furuta_trajectory_traj_K[FURUTA_TRAJECTORY_TRAJ_POINTS][FURUTA_TRAJECTORY_TRAJ_NK] = {
     { 2.9155665054190463, -6.5462221192930325, 1.0699939208364515, -0.5937976714296818, 0.03576265242115595 }, /* t = 0 s */
     { 2.9657656698587247, -6.374369592227915, 1.037333515693707, -0.61589179316652, 0.035478571560085215 }, /* t = 0.0266667 s */
     { 2.931848763285782, -6.084480993200515, 0.9892225344271082, -0.6467003791958335, 0.035023950019139015 }, /* t = 0.0533333 s */
@@ -308,8 +316,11 @@ static const furuta_trajectory_real furuta_trajectory_traj_x_from[FURUTA_TRAJECT
     0.0, 0.0, 0.0, 0.0,
     0.0
 };
-static const furuta_trajectory_real furuta_trajectory_traj_u_from[FURUTA_TRAJECTORY_NU] = { 0.0 };
-static const furuta_trajectory_real furuta_trajectory_traj_K_rest[FURUTA_TRAJECTORY_NU * FURUTA_TRAJECTORY_NX] = {
+static const furuta_trajectory_real furuta_trajectory_traj_u_from[FURUTA_TRAJECTORY_NU] = {
+    0.0
+};
+static const furuta_trajectory_real
+    furuta_trajectory_traj_K_rest[FURUTA_TRAJECTORY_TRAJ_NK] = {
     2.098835862319803, -7.520527672165928, 1.126610886825224, -0.5437740535882762, 0.03602120666588488
 };
 
@@ -353,17 +364,23 @@ static void furuta_trajectory_traj_reference(int k, furuta_trajectory_real xref[
         const furuta_trajectory_real h10 = s * a * a;
         const furuta_trajectory_real h01 = b * (3.0 - 2.0 * s);
         const furuta_trajectory_real h11 = b * (s - 1.0);
+        /* the two points around the tick */
+        const furuta_trajectory_real *x0 = furuta_trajectory_traj_x[i];
+        const furuta_trajectory_real *x1 = furuta_trajectory_traj_x[i + 1];
+        const furuta_trajectory_real *d0 = furuta_trajectory_traj_slope[i];
+        const furuta_trajectory_real *d1 = furuta_trajectory_traj_slope[i + 1];
+        const furuta_trajectory_real *u0 = furuta_trajectory_traj_u[i];
+        const furuta_trajectory_real *u1 = furuta_trajectory_traj_u[i + 1];
+        const furuta_trajectory_real *k0 = furuta_trajectory_traj_K[i];
+        const furuta_trajectory_real *k1 = furuta_trajectory_traj_K[i + 1];
         for (j = 0; j < FURUTA_TRAJECTORY_NX; ++j) {
-            xref[j] = h00 * furuta_trajectory_traj_x[i][j] + h10 * furuta_trajectory_traj_slope[i][j]
-                      + h01 * furuta_trajectory_traj_x[i + 1][j] + h11 * furuta_trajectory_traj_slope[i + 1][j];
+            xref[j] = h00 * x0[j] + h10 * d0[j] + h01 * x1[j] + h11 * d1[j];
         }
         for (j = 0; j < FURUTA_TRAJECTORY_NU; ++j) {
-            uref[j] = furuta_trajectory_traj_u[i][j] + su * (furuta_trajectory_traj_u[i + 1][j]
-                      - furuta_trajectory_traj_u[i][j]);
+            uref[j] = u0[j] + su * (u1[j] - u0[j]);
         }
         for (j = 0; j < FURUTA_TRAJECTORY_NU * FURUTA_TRAJECTORY_NX; ++j) {
-            K[j] = furuta_trajectory_traj_K[i][j] + s * (furuta_trajectory_traj_K[i + 1][j]
-                   - furuta_trajectory_traj_K[i][j]);
+            K[j] = k0[j] + s * (k1[j] - k0[j]);
         }
     }
 }
@@ -417,33 +434,39 @@ int furuta_trajectory_trajectory_step(furuta_trajectory_controller *c,
 {
     furuta_trajectory_real dx[FURUTA_TRAJECTORY_NX];
     if (c->mode == FURUTA_TRAJECTORY_MODE_BALANCE) { /* fell out of balance: back to the plan */
-        if (c->phase != FURUTA_TRAJECTORY_PHASE_TRACK || c->tick > FURUTA_TRAJECTORY_TRAJ_END_TICK) {
+        if (c->phase != FURUTA_TRAJECTORY_PHASE_TRACK
+            || c->tick > FURUTA_TRAJECTORY_TRAJ_END_TICK) {
             c->tick = FURUTA_TRAJECTORY_TRAJ_END_TICK; /* its end, held for a catch */
         }
         c->phase = FURUTA_TRAJECTORY_PHASE_TRACK;
     }
     if (c->phase == FURUTA_TRAJECTORY_PHASE_REST) {
         furuta_trajectory_state_error(x, furuta_trajectory_traj_x_from, dx);
-        if (furuta_trajectory_traj_within(dx, furuta_trajectory_traj_rest)) { /* at rest: start the swing-up */
+        /* at rest: start the swing-up */
+        if (furuta_trajectory_traj_within(dx, furuta_trajectory_traj_rest)) {
             c->phase = FURUTA_TRAJECTORY_PHASE_TRACK;
             c->tick = 0;
         }
     }
-    if (c->phase == FURUTA_TRAJECTORY_PHASE_TRACK && c->tick <= FURUTA_TRAJECTORY_TRAJ_END_TICK + FURUTA_TRAJECTORY_TRAJ_SETTLE_TICKS) {
+    if (c->phase == FURUTA_TRAJECTORY_PHASE_TRACK
+        && c->tick <= FURUTA_TRAJECTORY_TRAJ_LAST_TICK) {
         furuta_trajectory_real xref[FURUTA_TRAJECTORY_NX];
         furuta_trajectory_real uref[FURUTA_TRAJECTORY_NU];
-        furuta_trajectory_real K[FURUTA_TRAJECTORY_NU * FURUTA_TRAJECTORY_NX];
+        furuta_trajectory_real K[FURUTA_TRAJECTORY_TRAJ_NK];
+        const int at_end = c->tick >= FURUTA_TRAJECTORY_TRAJ_END_TICK;
         furuta_trajectory_traj_reference(c->tick, xref, uref, K);
         furuta_trajectory_state_error(x, xref, dx);
         /* off the trajectory: abandoned; at its end (held for a catch) only the time counts */
-        if (c->tick >= FURUTA_TRAJECTORY_TRAJ_END_TICK || furuta_trajectory_traj_within(dx, furuta_trajectory_traj_deviation)) {
+        if (at_end || furuta_trajectory_traj_within(dx, furuta_trajectory_traj_deviation)) {
             furuta_trajectory_traj_feedback(uref, K, dx, u);
             c->tick += 1;
             return FURUTA_TRAJECTORY_MODE_SWINGUP;
         }
     }
-    c->phase = FURUTA_TRAJECTORY_PHASE_REST; /* off the trajectory, or past its end: come to rest */
+    /* off the trajectory, or past its end: come to rest */
+    c->phase = FURUTA_TRAJECTORY_PHASE_REST;
     furuta_trajectory_state_error(x, furuta_trajectory_traj_x_from, dx);
-    furuta_trajectory_traj_feedback(furuta_trajectory_traj_u_from, furuta_trajectory_traj_K_rest, dx, u);
+    furuta_trajectory_traj_feedback(furuta_trajectory_traj_u_from,
+                                    furuta_trajectory_traj_K_rest, dx, u);
     return FURUTA_TRAJECTORY_MODE_COAST;
 }

@@ -226,7 +226,8 @@ static int pendubot_friction_predict(pendubot_friction_estimator *e,
 }
 
 /* update with the measured outputs y; returns 0 when S is not positive definite */
-static int pendubot_friction_update(pendubot_friction_estimator *e, const pendubot_friction_real y[],
+static int pendubot_friction_update(pendubot_friction_estimator *e,
+                                    const pendubot_friction_real y[],
                                     const pendubot_friction_real u[])
 {
     const int n = PENDUBOT_FRICTION_NX, ny = PENDUBOT_FRICTION_NY;

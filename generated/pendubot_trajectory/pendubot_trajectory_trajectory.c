@@ -9,16 +9,16 @@
  * model's equations) and its time-varying LQR, as tables in flash.
  *
  * Tracking (mode SWINGUP): at tick k since the start, u = u_ref(k) - K(k) (x - x_ref(k)).
- * The table points are PENDUBOT_TRAJECTORY_TRAJ_PER_POINT sample times (0.014 s) apart; between
+ * The table points are 14 sample times (0.014 s) apart; between
  * them x_ref is a cubic Hermite curve through the points and their slopes, u_ref (read at the
  * middle of the tick it is held over) and K straight lines. The balance law takes over when
  * the cost-to-go says so (the controller's switcher).
  *
  * The swing-up is abandoned when a coordinate strays from x_ref by more than its deviation
- * band before the trajectory's end (a push), or when it ended PENDUBOT_TRAJECTORY_TRAJ_SETTLE_TICKS ticks
- * ago without a catch. A fall out of balance goes back to the plan where its clock stands (it
- * runs on in balance), or, after its end, to the end (whose gain is the balance design's at the
- * sample time), held for a catch as long. Abandoned (mode
+ * band before the trajectory's end (a push), or when the end has been held for a catch for the
+ * settle time without one. A fall out of balance goes back to the plan where its clock stands
+ * (it runs on in balance), or, after its end, to the end (whose gain is the balance design's at
+ * the sample time), held for a catch as long. Abandoned (mode
  * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
  * its rest band of the start the swing-up starts again.
  */
@@ -31,12 +31,17 @@
 #define PENDUBOT_TRAJECTORY_TRAJ_PER_POINT 14 /* sample times between table points */
 #define PENDUBOT_TRAJECTORY_TRAJ_END_TICK 1106 /* the last point's tick */
 #define PENDUBOT_TRAJECTORY_TRAJ_SETTLE_TICKS 1000 /* the end is held this long for a catch */
+#define PENDUBOT_TRAJECTORY_TRAJ_LAST_TICK 2106 /* END_TICK + SETTLE_TICKS: the last tracked */
+
+/* gain entries per point */
+#define PENDUBOT_TRAJECTORY_TRAJ_NK (PENDUBOT_TRAJECTORY_NU * PENDUBOT_TRAJECTORY_NX)
 
 #define PENDUBOT_TRAJECTORY_PHASE_REST 0
 #define PENDUBOT_TRAJECTORY_PHASE_TRACK 1
 
 /* the reference state at each table point */
-static const pendubot_trajectory_real pendubot_trajectory_traj_x[PENDUBOT_TRAJECTORY_TRAJ_POINTS][PENDUBOT_TRAJECTORY_NX] = {
+static const pendubot_trajectory_real
+    pendubot_trajectory_traj_x[PENDUBOT_TRAJECTORY_TRAJ_POINTS][PENDUBOT_TRAJECTORY_NX] = {
     { -1.5707963267948966, 0.0, 0.0, 0.0 }, /* t = 0 s */
     { -1.574841657108519, 0.010672958417249669, -0.6930062436780482, 1.8231446543211205 }, /* t = 0.014 s */
     { -1.5932646052695525, 0.05898090245552072, -2.042744876860942, 5.3464900831195115 }, /* t = 0.028 s */
@@ -120,7 +125,8 @@ static const pendubot_trajectory_real pendubot_trajectory_traj_x[PENDUBOT_TRAJEC
 };
 
 /* the reference state's change per table interval (x_dot times the spacing): Hermite tangents */
-static const pendubot_trajectory_real pendubot_trajectory_traj_slope[PENDUBOT_TRAJECTORY_TRAJ_POINTS][PENDUBOT_TRAJECTORY_NX] = {
+static const pendubot_trajectory_real
+    pendubot_trajectory_traj_slope[PENDUBOT_TRAJECTORY_TRAJ_POINTS][PENDUBOT_TRAJECTORY_NX] = {
     { 0.0, 0.0, -5.84237409934278e-17, 7.216654077682627e-17 }, /* t = 0 s */
     { -0.009702087411492675, 0.02552402516049569, -1.2037516619656567, 3.160025969202253 }, /* t = 0.014 s */
     { -0.02859842827605319, 0.07485086116367316, -1.3267446462034034, 3.434830607758244 }, /* t = 0.028 s */
@@ -204,7 +210,8 @@ static const pendubot_trajectory_real pendubot_trajectory_traj_slope[PENDUBOT_TR
 };
 
 /* the reference input at each table point */
-static const pendubot_trajectory_real pendubot_trajectory_traj_u[PENDUBOT_TRAJECTORY_TRAJ_POINTS][PENDUBOT_TRAJECTORY_NU] = {
+static const pendubot_trajectory_real
+    pendubot_trajectory_traj_u[PENDUBOT_TRAJECTORY_TRAJ_POINTS][PENDUBOT_TRAJECTORY_NU] = {
     { 0.0 }, /* t = 0 s */
     { -0.09521157760365972 }, /* t = 0.014 s */
     { -0.10923711400900966 }, /* t = 0.028 s */
@@ -288,7 +295,8 @@ static const pendubot_trajectory_real pendubot_trajectory_traj_u[PENDUBOT_TRAJEC
 };
 
 /* the time-varying LQR gain at each table point, NU x NX row-major */
-static const pendubot_trajectory_real pendubot_trajectory_traj_K[PENDUBOT_TRAJECTORY_TRAJ_POINTS][PENDUBOT_TRAJECTORY_NU * PENDUBOT_TRAJECTORY_NX] = {
+static const pendubot_trajectory_real
+    pendubot_trajectory_traj_K[PENDUBOT_TRAJECTORY_TRAJ_POINTS][PENDUBOT_TRAJECTORY_TRAJ_NK] = {
     { -0.559377586659333, -0.5083479275872335, 0.03600288137834152, -0.022827913798404945 }, /* t = 0 s */
     { -0.6072956831807504, -0.5477263054112277, 0.048278173360683435, -0.01825224473888834 }, /* t = 0.014 s */
     { -0.6337368615043794, -0.5509277205421119, 0.06077657181260861, -0.013041533960939355 }, /* t = 0.028 s */
@@ -375,8 +383,11 @@ static const pendubot_trajectory_real pendubot_trajectory_traj_K[PENDUBOT_TRAJEC
 static const pendubot_trajectory_real pendubot_trajectory_traj_x_from[PENDUBOT_TRAJECTORY_NX] = {
     -1.5707963267948966, 0.0, 0.0, 0.0
 };
-static const pendubot_trajectory_real pendubot_trajectory_traj_u_from[PENDUBOT_TRAJECTORY_NU] = { 9.181747126292711e-18 };
-static const pendubot_trajectory_real pendubot_trajectory_traj_K_rest[PENDUBOT_TRAJECTORY_NU * PENDUBOT_TRAJECTORY_NX] = {
+static const pendubot_trajectory_real pendubot_trajectory_traj_u_from[PENDUBOT_TRAJECTORY_NU] = {
+    9.181747126292711e-18
+};
+static const pendubot_trajectory_real
+    pendubot_trajectory_traj_K_rest[PENDUBOT_TRAJECTORY_TRAJ_NK] = {
     -0.09771109365301021, -0.09365999956511306, 0.010996284751995954, -0.029494113670517037
 };
 
@@ -418,17 +429,23 @@ static void pendubot_trajectory_traj_reference(int k, pendubot_trajectory_real x
         const pendubot_trajectory_real h10 = s * a * a;
         const pendubot_trajectory_real h01 = b * (3.0 - 2.0 * s);
         const pendubot_trajectory_real h11 = b * (s - 1.0);
+        /* the two points around the tick */
+        const pendubot_trajectory_real *x0 = pendubot_trajectory_traj_x[i];
+        const pendubot_trajectory_real *x1 = pendubot_trajectory_traj_x[i + 1];
+        const pendubot_trajectory_real *d0 = pendubot_trajectory_traj_slope[i];
+        const pendubot_trajectory_real *d1 = pendubot_trajectory_traj_slope[i + 1];
+        const pendubot_trajectory_real *u0 = pendubot_trajectory_traj_u[i];
+        const pendubot_trajectory_real *u1 = pendubot_trajectory_traj_u[i + 1];
+        const pendubot_trajectory_real *k0 = pendubot_trajectory_traj_K[i];
+        const pendubot_trajectory_real *k1 = pendubot_trajectory_traj_K[i + 1];
         for (j = 0; j < PENDUBOT_TRAJECTORY_NX; ++j) {
-            xref[j] = h00 * pendubot_trajectory_traj_x[i][j] + h10 * pendubot_trajectory_traj_slope[i][j]
-                      + h01 * pendubot_trajectory_traj_x[i + 1][j] + h11 * pendubot_trajectory_traj_slope[i + 1][j];
+            xref[j] = h00 * x0[j] + h10 * d0[j] + h01 * x1[j] + h11 * d1[j];
         }
         for (j = 0; j < PENDUBOT_TRAJECTORY_NU; ++j) {
-            uref[j] = pendubot_trajectory_traj_u[i][j] + su * (pendubot_trajectory_traj_u[i + 1][j]
-                      - pendubot_trajectory_traj_u[i][j]);
+            uref[j] = u0[j] + su * (u1[j] - u0[j]);
         }
         for (j = 0; j < PENDUBOT_TRAJECTORY_NU * PENDUBOT_TRAJECTORY_NX; ++j) {
-            K[j] = pendubot_trajectory_traj_K[i][j] + s * (pendubot_trajectory_traj_K[i + 1][j]
-                   - pendubot_trajectory_traj_K[i][j]);
+            K[j] = k0[j] + s * (k1[j] - k0[j]);
         }
     }
 }
@@ -483,33 +500,39 @@ int pendubot_trajectory_trajectory_step(pendubot_trajectory_controller *c,
 {
     pendubot_trajectory_real dx[PENDUBOT_TRAJECTORY_NX];
     if (c->mode == PENDUBOT_TRAJECTORY_MODE_BALANCE) { /* fell out of balance: back to the plan */
-        if (c->phase != PENDUBOT_TRAJECTORY_PHASE_TRACK || c->tick > PENDUBOT_TRAJECTORY_TRAJ_END_TICK) {
+        if (c->phase != PENDUBOT_TRAJECTORY_PHASE_TRACK
+            || c->tick > PENDUBOT_TRAJECTORY_TRAJ_END_TICK) {
             c->tick = PENDUBOT_TRAJECTORY_TRAJ_END_TICK; /* its end, held for a catch */
         }
         c->phase = PENDUBOT_TRAJECTORY_PHASE_TRACK;
     }
     if (c->phase == PENDUBOT_TRAJECTORY_PHASE_REST) {
         pendubot_trajectory_state_error(x, pendubot_trajectory_traj_x_from, dx);
-        if (pendubot_trajectory_traj_within(dx, pendubot_trajectory_traj_rest)) { /* at rest: start the swing-up */
+        /* at rest: start the swing-up */
+        if (pendubot_trajectory_traj_within(dx, pendubot_trajectory_traj_rest)) {
             c->phase = PENDUBOT_TRAJECTORY_PHASE_TRACK;
             c->tick = 0;
         }
     }
-    if (c->phase == PENDUBOT_TRAJECTORY_PHASE_TRACK && c->tick <= PENDUBOT_TRAJECTORY_TRAJ_END_TICK + PENDUBOT_TRAJECTORY_TRAJ_SETTLE_TICKS) {
+    if (c->phase == PENDUBOT_TRAJECTORY_PHASE_TRACK
+        && c->tick <= PENDUBOT_TRAJECTORY_TRAJ_LAST_TICK) {
         pendubot_trajectory_real xref[PENDUBOT_TRAJECTORY_NX];
         pendubot_trajectory_real uref[PENDUBOT_TRAJECTORY_NU];
-        pendubot_trajectory_real K[PENDUBOT_TRAJECTORY_NU * PENDUBOT_TRAJECTORY_NX];
+        pendubot_trajectory_real K[PENDUBOT_TRAJECTORY_TRAJ_NK];
+        const int at_end = c->tick >= PENDUBOT_TRAJECTORY_TRAJ_END_TICK;
         pendubot_trajectory_traj_reference(c->tick, xref, uref, K);
         pendubot_trajectory_state_error(x, xref, dx);
         /* off the trajectory: abandoned; at its end (held for a catch) only the time counts */
-        if (c->tick >= PENDUBOT_TRAJECTORY_TRAJ_END_TICK || pendubot_trajectory_traj_within(dx, pendubot_trajectory_traj_deviation)) {
+        if (at_end || pendubot_trajectory_traj_within(dx, pendubot_trajectory_traj_deviation)) {
             pendubot_trajectory_traj_feedback(uref, K, dx, u);
             c->tick += 1;
             return PENDUBOT_TRAJECTORY_MODE_SWINGUP;
         }
     }
-    c->phase = PENDUBOT_TRAJECTORY_PHASE_REST; /* off the trajectory, or past its end: come to rest */
+    /* off the trajectory, or past its end: come to rest */
+    c->phase = PENDUBOT_TRAJECTORY_PHASE_REST;
     pendubot_trajectory_state_error(x, pendubot_trajectory_traj_x_from, dx);
-    pendubot_trajectory_traj_feedback(pendubot_trajectory_traj_u_from, pendubot_trajectory_traj_K_rest, dx, u);
+    pendubot_trajectory_traj_feedback(pendubot_trajectory_traj_u_from,
+                                      pendubot_trajectory_traj_K_rest, dx, u);
     return PENDUBOT_TRAJECTORY_MODE_COAST;
 }

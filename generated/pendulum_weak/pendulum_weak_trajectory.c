@@ -9,16 +9,16 @@
  * model's equations) and its time-varying LQR, as tables in flash.
  *
  * Tracking (mode SWINGUP): at tick k since the start, u = u_ref(k) - K(k) (x - x_ref(k)).
- * The table points are PENDULUM_WEAK_TRAJ_PER_POINT sample times (0.046 s) apart; between
+ * The table points are 23 sample times (0.046 s) apart; between
  * them x_ref is a cubic Hermite curve through the points and their slopes, u_ref (read at the
  * middle of the tick it is held over) and K straight lines. The balance law takes over when
  * the cost-to-go says so (the controller's switcher).
  *
  * The swing-up is abandoned when a coordinate strays from x_ref by more than its deviation
- * band before the trajectory's end (a push), or when it ended PENDULUM_WEAK_TRAJ_SETTLE_TICKS ticks
- * ago without a catch. A fall out of balance goes back to the plan where its clock stands (it
- * runs on in balance), or, after its end, to the end (whose gain is the balance design's at the
- * sample time), held for a catch as long. Abandoned (mode
+ * band before the trajectory's end (a push), or when the end has been held for a catch for the
+ * settle time without one. A fall out of balance goes back to the plan where its clock stands
+ * (it runs on in balance), or, after its end, to the end (whose gain is the balance design's at
+ * the sample time), held for a catch as long. Abandoned (mode
  * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
  * its rest band of the start the swing-up starts again.
  */
@@ -31,12 +31,17 @@
 #define PENDULUM_WEAK_TRAJ_PER_POINT 23 /* sample times between table points */
 #define PENDULUM_WEAK_TRAJ_END_TICK 1840 /* the last point's tick */
 #define PENDULUM_WEAK_TRAJ_SETTLE_TICKS 500 /* the end is held this long for a catch */
+#define PENDULUM_WEAK_TRAJ_LAST_TICK 2340 /* END_TICK + SETTLE_TICKS: the last tracked */
+
+/* gain entries per point */
+#define PENDULUM_WEAK_TRAJ_NK (PENDULUM_WEAK_NU * PENDULUM_WEAK_NX)
 
 #define PENDULUM_WEAK_PHASE_REST 0
 #define PENDULUM_WEAK_PHASE_TRACK 1
 
 /* the reference state at each table point */
-static const pendulum_weak_real pendulum_weak_traj_x[PENDULUM_WEAK_TRAJ_POINTS][PENDULUM_WEAK_NX] = {
+static const pendulum_weak_real
+    pendulum_weak_traj_x[PENDULUM_WEAK_TRAJ_POINTS][PENDULUM_WEAK_NX] = {
     { 0.0, 0.0 }, /* t = 0 s */
     { 0.0012217548759488142, 0.07179366771118365 }, /* t = 0.046 s */
     { 0.00832214891567262, 0.2555741460846738 }, /* t = 0.092 s */
@@ -121,7 +126,8 @@ static const pendulum_weak_real pendulum_weak_traj_x[PENDULUM_WEAK_TRAJ_POINTS][
 };
 
 /* the reference state's change per table interval (x_dot times the spacing): Hermite tangents */
-static const pendulum_weak_real pendulum_weak_traj_slope[PENDULUM_WEAK_TRAJ_POINTS][PENDULUM_WEAK_NX] = {
+static const pendulum_weak_real
+    pendulum_weak_traj_slope[PENDULUM_WEAK_TRAJ_POINTS][PENDULUM_WEAK_NX] = {
     { 0.0, -2.9363117498266003e-33 }, /* t = 0 s */
     { 0.003302508714714448, 0.13568801697720828 }, /* t = 0.046 s */
     { 0.011756410719894996, 0.2239542365994047 }, /* t = 0.092 s */
@@ -206,7 +212,8 @@ static const pendulum_weak_real pendulum_weak_traj_slope[PENDULUM_WEAK_TRAJ_POIN
 };
 
 /* the reference input at each table point */
-static const pendulum_weak_real pendulum_weak_traj_u[PENDULUM_WEAK_TRAJ_POINTS][PENDULUM_WEAK_NU] = {
+static const pendulum_weak_real
+    pendulum_weak_traj_u[PENDULUM_WEAK_TRAJ_POINTS][PENDULUM_WEAK_NU] = {
     { -9.195124077446125e-34 }, /* t = 0 s */
     { 0.04313815035413546 }, /* t = 0.046 s */
     { 0.07442314938417392 }, /* t = 0.092 s */
@@ -291,7 +298,8 @@ static const pendulum_weak_real pendulum_weak_traj_u[PENDULUM_WEAK_TRAJ_POINTS][
 };
 
 /* the time-varying LQR gain at each table point, NU x NX row-major */
-static const pendulum_weak_real pendulum_weak_traj_K[PENDULUM_WEAK_TRAJ_POINTS][PENDULUM_WEAK_NU * PENDULUM_WEAK_NX] = {
+static const pendulum_weak_real
+    pendulum_weak_traj_K[PENDULUM_WEAK_TRAJ_POINTS][PENDULUM_WEAK_TRAJ_NK] = {
     { 0.5892318102596251, 0.33514164262588664 }, /* t = 0 s */
     { 0.5883577863908666, 0.3351024648913107 }, /* t = 0.046 s */
     { 0.5873508702969544, 0.3350623953282419 }, /* t = 0.092 s */
@@ -379,8 +387,11 @@ static const pendulum_weak_real pendulum_weak_traj_K[PENDULUM_WEAK_TRAJ_POINTS][
 static const pendulum_weak_real pendulum_weak_traj_x_from[PENDULUM_WEAK_NX] = {
     0.0, 0.0
 };
-static const pendulum_weak_real pendulum_weak_traj_u_from[PENDULUM_WEAK_NU] = { 0.0 };
-static const pendulum_weak_real pendulum_weak_traj_K_rest[PENDULUM_WEAK_NU * PENDULUM_WEAK_NX] = {
+static const pendulum_weak_real pendulum_weak_traj_u_from[PENDULUM_WEAK_NU] = {
+    0.0
+};
+static const pendulum_weak_real
+    pendulum_weak_traj_K_rest[PENDULUM_WEAK_TRAJ_NK] = {
     0.5915753574576404, 0.3352565000256279
 };
 
@@ -393,8 +404,8 @@ static const pendulum_weak_real pendulum_weak_traj_rest[PENDULUM_WEAK_NX] = {
 };
 
 /* x_ref, u_ref and K at tick k since the start; past the last point, the last point's */
-static void pendulum_weak_traj_reference(int k, pendulum_weak_real xref[], pendulum_weak_real uref[],
-                                         pendulum_weak_real K[])
+static void pendulum_weak_traj_reference(int k, pendulum_weak_real xref[],
+                                         pendulum_weak_real uref[], pendulum_weak_real K[])
 {
     const int i = k / PENDULUM_WEAK_TRAJ_PER_POINT;
     const int r = k % PENDULUM_WEAK_TRAJ_PER_POINT;
@@ -421,17 +432,23 @@ static void pendulum_weak_traj_reference(int k, pendulum_weak_real xref[], pendu
         const pendulum_weak_real h10 = s * a * a;
         const pendulum_weak_real h01 = b * (3.0 - 2.0 * s);
         const pendulum_weak_real h11 = b * (s - 1.0);
+        /* the two points around the tick */
+        const pendulum_weak_real *x0 = pendulum_weak_traj_x[i];
+        const pendulum_weak_real *x1 = pendulum_weak_traj_x[i + 1];
+        const pendulum_weak_real *d0 = pendulum_weak_traj_slope[i];
+        const pendulum_weak_real *d1 = pendulum_weak_traj_slope[i + 1];
+        const pendulum_weak_real *u0 = pendulum_weak_traj_u[i];
+        const pendulum_weak_real *u1 = pendulum_weak_traj_u[i + 1];
+        const pendulum_weak_real *k0 = pendulum_weak_traj_K[i];
+        const pendulum_weak_real *k1 = pendulum_weak_traj_K[i + 1];
         for (j = 0; j < PENDULUM_WEAK_NX; ++j) {
-            xref[j] = h00 * pendulum_weak_traj_x[i][j] + h10 * pendulum_weak_traj_slope[i][j]
-                      + h01 * pendulum_weak_traj_x[i + 1][j] + h11 * pendulum_weak_traj_slope[i + 1][j];
+            xref[j] = h00 * x0[j] + h10 * d0[j] + h01 * x1[j] + h11 * d1[j];
         }
         for (j = 0; j < PENDULUM_WEAK_NU; ++j) {
-            uref[j] = pendulum_weak_traj_u[i][j] + su * (pendulum_weak_traj_u[i + 1][j]
-                      - pendulum_weak_traj_u[i][j]);
+            uref[j] = u0[j] + su * (u1[j] - u0[j]);
         }
         for (j = 0; j < PENDULUM_WEAK_NU * PENDULUM_WEAK_NX; ++j) {
-            K[j] = pendulum_weak_traj_K[i][j] + s * (pendulum_weak_traj_K[i + 1][j]
-                   - pendulum_weak_traj_K[i][j]);
+            K[j] = k0[j] + s * (k1[j] - k0[j]);
         }
     }
 }
@@ -483,33 +500,37 @@ int pendulum_weak_trajectory_step(pendulum_weak_controller *c, const pendulum_we
 {
     pendulum_weak_real dx[PENDULUM_WEAK_NX];
     if (c->mode == PENDULUM_WEAK_MODE_BALANCE) { /* fell out of balance: back to the plan */
-        if (c->phase != PENDULUM_WEAK_PHASE_TRACK || c->tick > PENDULUM_WEAK_TRAJ_END_TICK) {
+        if (c->phase != PENDULUM_WEAK_PHASE_TRACK
+            || c->tick > PENDULUM_WEAK_TRAJ_END_TICK) {
             c->tick = PENDULUM_WEAK_TRAJ_END_TICK; /* its end, held for a catch */
         }
         c->phase = PENDULUM_WEAK_PHASE_TRACK;
     }
     if (c->phase == PENDULUM_WEAK_PHASE_REST) {
         pendulum_weak_state_error(x, pendulum_weak_traj_x_from, dx);
-        if (pendulum_weak_traj_within(dx, pendulum_weak_traj_rest)) { /* at rest: start the swing-up */
+        /* at rest: start the swing-up */
+        if (pendulum_weak_traj_within(dx, pendulum_weak_traj_rest)) {
             c->phase = PENDULUM_WEAK_PHASE_TRACK;
             c->tick = 0;
         }
     }
-    if (c->phase == PENDULUM_WEAK_PHASE_TRACK && c->tick <= PENDULUM_WEAK_TRAJ_END_TICK + PENDULUM_WEAK_TRAJ_SETTLE_TICKS) {
-        pendulum_weak_real xref[PENDULUM_WEAK_NX];
-        pendulum_weak_real uref[PENDULUM_WEAK_NU];
-        pendulum_weak_real K[PENDULUM_WEAK_NU * PENDULUM_WEAK_NX];
+    if (c->phase == PENDULUM_WEAK_PHASE_TRACK
+        && c->tick <= PENDULUM_WEAK_TRAJ_LAST_TICK) {
+        pendulum_weak_real xref[PENDULUM_WEAK_NX], uref[PENDULUM_WEAK_NU], K[PENDULUM_WEAK_TRAJ_NK];
+        const int at_end = c->tick >= PENDULUM_WEAK_TRAJ_END_TICK;
         pendulum_weak_traj_reference(c->tick, xref, uref, K);
         pendulum_weak_state_error(x, xref, dx);
         /* off the trajectory: abandoned; at its end (held for a catch) only the time counts */
-        if (c->tick >= PENDULUM_WEAK_TRAJ_END_TICK || pendulum_weak_traj_within(dx, pendulum_weak_traj_deviation)) {
+        if (at_end || pendulum_weak_traj_within(dx, pendulum_weak_traj_deviation)) {
             pendulum_weak_traj_feedback(uref, K, dx, u);
             c->tick += 1;
             return PENDULUM_WEAK_MODE_SWINGUP;
         }
     }
-    c->phase = PENDULUM_WEAK_PHASE_REST; /* off the trajectory, or past its end: come to rest */
+    /* off the trajectory, or past its end: come to rest */
+    c->phase = PENDULUM_WEAK_PHASE_REST;
     pendulum_weak_state_error(x, pendulum_weak_traj_x_from, dx);
-    pendulum_weak_traj_feedback(pendulum_weak_traj_u_from, pendulum_weak_traj_K_rest, dx, u);
+    pendulum_weak_traj_feedback(pendulum_weak_traj_u_from,
+                                pendulum_weak_traj_K_rest, dx, u);
     return PENDULUM_WEAK_MODE_COAST;
 }

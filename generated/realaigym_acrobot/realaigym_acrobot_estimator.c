@@ -226,7 +226,8 @@ static int realaigym_acrobot_predict(realaigym_acrobot_estimator *e,
 }
 
 /* update with the measured outputs y; returns 0 when S is not positive definite */
-static int realaigym_acrobot_update(realaigym_acrobot_estimator *e, const realaigym_acrobot_real y[],
+static int realaigym_acrobot_update(realaigym_acrobot_estimator *e,
+                                    const realaigym_acrobot_real y[],
                                     const realaigym_acrobot_real u[])
 {
     const int n = REALAIGYM_ACROBOT_NX, ny = REALAIGYM_ACROBOT_NY;

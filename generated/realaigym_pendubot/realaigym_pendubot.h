@@ -54,7 +54,8 @@ typedef REALAIGYM_PENDUBOT_REAL realaigym_pendubot_real;
 
 /* x_dot = f(x, u) */
 void realaigym_pendubot_dynamics(const realaigym_pendubot_real x[],
-                                 const realaigym_pendubot_real u[], realaigym_pendubot_real xdot[]);
+                                 const realaigym_pendubot_real u[],
+                                 realaigym_pendubot_real xdot[]);
 /* M(q), NQ x NQ */
 void realaigym_pendubot_mass_matrix(const realaigym_pendubot_real x[], realaigym_pendubot_real M[]);
 /* h(q, q_dot, z), NQ: M q_ddot + h = B u */
@@ -72,8 +73,8 @@ void realaigym_pendubot_rk4_step(realaigym_pendubot_real x[], const realaigym_pe
 /* total energy T + V */
 realaigym_pendubot_real realaigym_pendubot_energy(const realaigym_pendubot_real x[]);
 /* measured outputs y(x, u), NY */
-void realaigym_pendubot_outputs(const realaigym_pendubot_real x[], const realaigym_pendubot_real u[],
-                                realaigym_pendubot_real y[]);
+void realaigym_pendubot_outputs(const realaigym_pendubot_real x[],
+                                const realaigym_pendubot_real u[], realaigym_pendubot_real y[]);
 
 /* balance gain, NU x NX: u = u_eq - K (x - x_eq) */
 extern const realaigym_pendubot_real realaigym_pendubot_K[];
@@ -94,7 +95,8 @@ void realaigym_pendubot_controller_init(realaigym_pendubot_controller *c);
  * when a quantity a law divides by nears zero, or when a law's output is not finite.
  */
 int realaigym_pendubot_controller_step(realaigym_pendubot_controller *c,
-                                       const realaigym_pendubot_real x[], realaigym_pendubot_real t,
+                                       const realaigym_pendubot_real x[],
+                                       realaigym_pendubot_real t,
                                        realaigym_pendubot_real u[]);
 
 /*

@@ -208,8 +208,8 @@ realaigym_pendubot_real realaigym_pendubot_energy(const realaigym_pendubot_real 
     return e;
 }
 
-void realaigym_pendubot_outputs(const realaigym_pendubot_real x[], const realaigym_pendubot_real u[],
-                                realaigym_pendubot_real y[])
+void realaigym_pendubot_outputs(const realaigym_pendubot_real x[],
+                                const realaigym_pendubot_real u[], realaigym_pendubot_real y[])
 {
     (void)u; /* not needed by this model */
     y[0] = x[0];

@@ -9,16 +9,16 @@
  * model's equations) and its time-varying LQR, as tables in flash.
  *
  * Tracking (mode SWINGUP): at tick k since the start, u = u_ref(k) - K(k) (x - x_ref(k)).
- * The table points are SPONG_ACROBOT_TRAJ_PER_POINT sample times (0.035 s) apart; between
+ * The table points are 7 sample times (0.035 s) apart; between
  * them x_ref is a cubic Hermite curve through the points and their slopes, u_ref (read at the
  * middle of the tick it is held over) and K straight lines. The balance law takes over when
  * the cost-to-go says so (the controller's switcher).
  *
  * The swing-up is abandoned when a coordinate strays from x_ref by more than its deviation
- * band before the trajectory's end (a push), or when it ended SPONG_ACROBOT_TRAJ_SETTLE_TICKS ticks
- * ago without a catch. A fall out of balance goes back to the plan where its clock stands (it
- * runs on in balance), or, after its end, to the end (whose gain is the balance design's at the
- * sample time), held for a catch as long. Abandoned (mode
+ * band before the trajectory's end (a push), or when the end has been held for a catch for the
+ * settle time without one. A fall out of balance goes back to the plan where its clock stands
+ * (it runs on in balance), or, after its end, to the end (whose gain is the balance design's at
+ * the sample time), held for a catch as long. Abandoned (mode
  * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
  * its rest band of the start the swing-up starts again.
  */
@@ -31,12 +31,17 @@
 #define SPONG_ACROBOT_TRAJ_PER_POINT 7 /* sample times between table points */
 #define SPONG_ACROBOT_TRAJ_END_TICK 1974 /* the last point's tick */
 #define SPONG_ACROBOT_TRAJ_SETTLE_TICKS 200 /* the end is held this long for a catch */
+#define SPONG_ACROBOT_TRAJ_LAST_TICK 2174 /* END_TICK + SETTLE_TICKS: the last tracked */
+
+/* gain entries per point */
+#define SPONG_ACROBOT_TRAJ_NK (SPONG_ACROBOT_NU * SPONG_ACROBOT_NX)
 
 #define SPONG_ACROBOT_PHASE_REST 0
 #define SPONG_ACROBOT_PHASE_TRACK 1
 
 /* the reference state at each table point */
-static const spong_acrobot_real spong_acrobot_traj_x[SPONG_ACROBOT_TRAJ_POINTS][SPONG_ACROBOT_NX] = {
+static const spong_acrobot_real
+    spong_acrobot_traj_x[SPONG_ACROBOT_TRAJ_POINTS][SPONG_ACROBOT_NX] = {
     { -1.5707963267948966, 0.0, 0.0, 0.0 }, /* t = 0 s */
     { -1.5659798158249756, -0.015400261306822517, 0.32440291347667194, -1.0380228822369504 }, /* t = 0.035 s */
     { -1.5455140416125472, -0.08095304652490622, 0.8706632238742046, -2.790822669511924 }, /* t = 0.07 s */
@@ -323,7 +328,8 @@ static const spong_acrobot_real spong_acrobot_traj_x[SPONG_ACROBOT_TRAJ_POINTS][
 };
 
 /* the reference state's change per table interval (x_dot times the spacing): Hermite tangents */
-static const spong_acrobot_real spong_acrobot_traj_slope[SPONG_ACROBOT_TRAJ_POINTS][SPONG_ACROBOT_NX] = {
+static const spong_acrobot_real
+    spong_acrobot_traj_slope[SPONG_ACROBOT_TRAJ_POINTS][SPONG_ACROBOT_NX] = {
     { 0.0, 0.0, -2.7003461920338662e-17, 3.6004615892178777e-17 }, /* t = 0 s */
     { 0.011354101971683518, -0.03633080087829327, 0.542023560179389, -1.735448002215049 }, /* t = 0.035 s */
     { 0.030473212835597164, -0.09767879343291735, 0.4740820768284287, -1.5273310039999795 }, /* t = 0.07 s */
@@ -610,7 +616,8 @@ static const spong_acrobot_real spong_acrobot_traj_slope[SPONG_ACROBOT_TRAJ_POIN
 };
 
 /* the reference input at each table point */
-static const spong_acrobot_real spong_acrobot_traj_u[SPONG_ACROBOT_TRAJ_POINTS][SPONG_ACROBOT_NU] = {
+static const spong_acrobot_real
+    spong_acrobot_traj_u[SPONG_ACROBOT_TRAJ_POINTS][SPONG_ACROBOT_NU] = {
     { -5.735574691258248e-27 }, /* t = 0 s */
     { -3.6763412680865963 }, /* t = 0.035 s */
     { -3.5838164705040123 }, /* t = 0.07 s */
@@ -897,7 +904,8 @@ static const spong_acrobot_real spong_acrobot_traj_u[SPONG_ACROBOT_TRAJ_POINTS][
 };
 
 /* the time-varying LQR gain at each table point, NU x NX row-major */
-static const spong_acrobot_real spong_acrobot_traj_K[SPONG_ACROBOT_TRAJ_POINTS][SPONG_ACROBOT_NU * SPONG_ACROBOT_NX] = {
+static const spong_acrobot_real
+    spong_acrobot_traj_K[SPONG_ACROBOT_TRAJ_POINTS][SPONG_ACROBOT_TRAJ_NK] = {
     { -4.089524782063688, -1.2128651293224009, 1.9353194028845582, 1.5870940378597236 }, /* t = 0 s */
     { -3.4746258822522904, -1.6912869148025098, 1.9844946493577302, 1.561818353471779 }, /* t = 0.035 s */
     { -2.765343113835211, -1.9929768477259227, 1.956208349130943, 1.5342055469837712 }, /* t = 0.07 s */
@@ -1187,8 +1195,11 @@ static const spong_acrobot_real spong_acrobot_traj_K[SPONG_ACROBOT_TRAJ_POINTS][
 static const spong_acrobot_real spong_acrobot_traj_x_from[SPONG_ACROBOT_NX] = {
     -1.5707963267948966, 0.0, 0.0, 0.0
 };
-static const spong_acrobot_real spong_acrobot_traj_u_from[SPONG_ACROBOT_NU] = { 3.000384657911016e-16 };
-static const spong_acrobot_real spong_acrobot_traj_K_rest[SPONG_ACROBOT_NU * SPONG_ACROBOT_NX] = {
+static const spong_acrobot_real spong_acrobot_traj_u_from[SPONG_ACROBOT_NU] = {
+    3.000384657911016e-16
+};
+static const spong_acrobot_real
+    spong_acrobot_traj_K_rest[SPONG_ACROBOT_TRAJ_NK] = {
     -2.473542875664981, -0.0822427760782886, 0.7215801951058142, 1.2923089562477714
 };
 
@@ -1201,8 +1212,8 @@ static const spong_acrobot_real spong_acrobot_traj_rest[SPONG_ACROBOT_NX] = {
 };
 
 /* x_ref, u_ref and K at tick k since the start; past the last point, the last point's */
-static void spong_acrobot_traj_reference(int k, spong_acrobot_real xref[], spong_acrobot_real uref[],
-                                         spong_acrobot_real K[])
+static void spong_acrobot_traj_reference(int k, spong_acrobot_real xref[],
+                                         spong_acrobot_real uref[], spong_acrobot_real K[])
 {
     const int i = k / SPONG_ACROBOT_TRAJ_PER_POINT;
     const int r = k % SPONG_ACROBOT_TRAJ_PER_POINT;
@@ -1229,17 +1240,23 @@ static void spong_acrobot_traj_reference(int k, spong_acrobot_real xref[], spong
         const spong_acrobot_real h10 = s * a * a;
         const spong_acrobot_real h01 = b * (3.0 - 2.0 * s);
         const spong_acrobot_real h11 = b * (s - 1.0);
+        /* the two points around the tick */
+        const spong_acrobot_real *x0 = spong_acrobot_traj_x[i];
+        const spong_acrobot_real *x1 = spong_acrobot_traj_x[i + 1];
+        const spong_acrobot_real *d0 = spong_acrobot_traj_slope[i];
+        const spong_acrobot_real *d1 = spong_acrobot_traj_slope[i + 1];
+        const spong_acrobot_real *u0 = spong_acrobot_traj_u[i];
+        const spong_acrobot_real *u1 = spong_acrobot_traj_u[i + 1];
+        const spong_acrobot_real *k0 = spong_acrobot_traj_K[i];
+        const spong_acrobot_real *k1 = spong_acrobot_traj_K[i + 1];
         for (j = 0; j < SPONG_ACROBOT_NX; ++j) {
-            xref[j] = h00 * spong_acrobot_traj_x[i][j] + h10 * spong_acrobot_traj_slope[i][j]
-                      + h01 * spong_acrobot_traj_x[i + 1][j] + h11 * spong_acrobot_traj_slope[i + 1][j];
+            xref[j] = h00 * x0[j] + h10 * d0[j] + h01 * x1[j] + h11 * d1[j];
         }
         for (j = 0; j < SPONG_ACROBOT_NU; ++j) {
-            uref[j] = spong_acrobot_traj_u[i][j] + su * (spong_acrobot_traj_u[i + 1][j]
-                      - spong_acrobot_traj_u[i][j]);
+            uref[j] = u0[j] + su * (u1[j] - u0[j]);
         }
         for (j = 0; j < SPONG_ACROBOT_NU * SPONG_ACROBOT_NX; ++j) {
-            K[j] = spong_acrobot_traj_K[i][j] + s * (spong_acrobot_traj_K[i + 1][j]
-                   - spong_acrobot_traj_K[i][j]);
+            K[j] = k0[j] + s * (k1[j] - k0[j]);
         }
     }
 }
@@ -1291,33 +1308,37 @@ int spong_acrobot_trajectory_step(spong_acrobot_controller *c, const spong_acrob
 {
     spong_acrobot_real dx[SPONG_ACROBOT_NX];
     if (c->mode == SPONG_ACROBOT_MODE_BALANCE) { /* fell out of balance: back to the plan */
-        if (c->phase != SPONG_ACROBOT_PHASE_TRACK || c->tick > SPONG_ACROBOT_TRAJ_END_TICK) {
+        if (c->phase != SPONG_ACROBOT_PHASE_TRACK
+            || c->tick > SPONG_ACROBOT_TRAJ_END_TICK) {
             c->tick = SPONG_ACROBOT_TRAJ_END_TICK; /* its end, held for a catch */
         }
         c->phase = SPONG_ACROBOT_PHASE_TRACK;
     }
     if (c->phase == SPONG_ACROBOT_PHASE_REST) {
         spong_acrobot_state_error(x, spong_acrobot_traj_x_from, dx);
-        if (spong_acrobot_traj_within(dx, spong_acrobot_traj_rest)) { /* at rest: start the swing-up */
+        /* at rest: start the swing-up */
+        if (spong_acrobot_traj_within(dx, spong_acrobot_traj_rest)) {
             c->phase = SPONG_ACROBOT_PHASE_TRACK;
             c->tick = 0;
         }
     }
-    if (c->phase == SPONG_ACROBOT_PHASE_TRACK && c->tick <= SPONG_ACROBOT_TRAJ_END_TICK + SPONG_ACROBOT_TRAJ_SETTLE_TICKS) {
-        spong_acrobot_real xref[SPONG_ACROBOT_NX];
-        spong_acrobot_real uref[SPONG_ACROBOT_NU];
-        spong_acrobot_real K[SPONG_ACROBOT_NU * SPONG_ACROBOT_NX];
+    if (c->phase == SPONG_ACROBOT_PHASE_TRACK
+        && c->tick <= SPONG_ACROBOT_TRAJ_LAST_TICK) {
+        spong_acrobot_real xref[SPONG_ACROBOT_NX], uref[SPONG_ACROBOT_NU], K[SPONG_ACROBOT_TRAJ_NK];
+        const int at_end = c->tick >= SPONG_ACROBOT_TRAJ_END_TICK;
         spong_acrobot_traj_reference(c->tick, xref, uref, K);
         spong_acrobot_state_error(x, xref, dx);
         /* off the trajectory: abandoned; at its end (held for a catch) only the time counts */
-        if (c->tick >= SPONG_ACROBOT_TRAJ_END_TICK || spong_acrobot_traj_within(dx, spong_acrobot_traj_deviation)) {
+        if (at_end || spong_acrobot_traj_within(dx, spong_acrobot_traj_deviation)) {
             spong_acrobot_traj_feedback(uref, K, dx, u);
             c->tick += 1;
             return SPONG_ACROBOT_MODE_SWINGUP;
         }
     }
-    c->phase = SPONG_ACROBOT_PHASE_REST; /* off the trajectory, or past its end: come to rest */
+    /* off the trajectory, or past its end: come to rest */
+    c->phase = SPONG_ACROBOT_PHASE_REST;
     spong_acrobot_state_error(x, spong_acrobot_traj_x_from, dx);
-    spong_acrobot_traj_feedback(spong_acrobot_traj_u_from, spong_acrobot_traj_K_rest, dx, u);
+    spong_acrobot_traj_feedback(spong_acrobot_traj_u_from,
+                                spong_acrobot_traj_K_rest, dx, u);
     return SPONG_ACROBOT_MODE_COAST;
 }

@@ -9,16 +9,16 @@
  * model's equations) and its time-varying LQR, as tables in flash.
  *
  * Tracking (mode SWINGUP): at tick k since the start, u = u_ref(k) - K(k) (x - x_ref(k)).
- * The table points are WHEEL_PENDULUM_TRAJ_PER_POINT sample times (0.026 s) apart; between
+ * The table points are 13 sample times (0.026 s) apart; between
  * them x_ref is a cubic Hermite curve through the points and their slopes, u_ref (read at the
  * middle of the tick it is held over) and K straight lines. The balance law takes over when
  * the cost-to-go says so (the controller's switcher).
  *
  * The swing-up is abandoned when a coordinate strays from x_ref by more than its deviation
- * band before the trajectory's end (a push), or when it ended WHEEL_PENDULUM_TRAJ_SETTLE_TICKS ticks
- * ago without a catch. A fall out of balance goes back to the plan where its clock stands (it
- * runs on in balance), or, after its end, to the end (whose gain is the balance design's at the
- * sample time), held for a catch as long. Abandoned (mode
+ * band before the trajectory's end (a push), or when the end has been held for a catch for the
+ * settle time without one. A fall out of balance goes back to the plan where its clock stands
+ * (it runs on in balance), or, after its end, to the end (whose gain is the balance design's at
+ * the sample time), held for a catch as long. Abandoned (mode
  * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
  * its rest band of the start the swing-up starts again.
  */
@@ -31,12 +31,17 @@
 #define WHEEL_PENDULUM_TRAJ_PER_POINT 13 /* sample times between table points */
 #define WHEEL_PENDULUM_TRAJ_END_TICK 1976 /* the last point's tick */
 #define WHEEL_PENDULUM_TRAJ_SETTLE_TICKS 500 /* the end is held this long for a catch */
+#define WHEEL_PENDULUM_TRAJ_LAST_TICK 2476 /* END_TICK + SETTLE_TICKS: the last tracked */
+
+/* gain entries per point */
+#define WHEEL_PENDULUM_TRAJ_NK (WHEEL_PENDULUM_NU * WHEEL_PENDULUM_NX)
 
 #define WHEEL_PENDULUM_PHASE_REST 0
 #define WHEEL_PENDULUM_PHASE_TRACK 1
 
 /* the reference state at each table point */
-static const wheel_pendulum_real wheel_pendulum_traj_x[WHEEL_PENDULUM_TRAJ_POINTS][WHEEL_PENDULUM_NX] = {
+static const wheel_pendulum_real
+    wheel_pendulum_traj_x[WHEEL_PENDULUM_TRAJ_POINTS][WHEEL_PENDULUM_NX] = {
     { 0.0, 0.0, 0.0, 0.0 }, /* t = 0 s */
     { 0.00042607002521868485, -0.01192146722714603, 0.04308818515884698, -1.2142030289143348 }, /* t = 0.026 s */
     { 0.0027377168694042876, -0.07754546506669438, 0.1435767665494996, -4.092557589731679 }, /* t = 0.052 s */
@@ -193,7 +198,8 @@ static const wheel_pendulum_real wheel_pendulum_traj_x[WHEEL_PENDULUM_TRAJ_POINT
 };
 
 /* the reference state's change per table interval (x_dot times the spacing): Hermite tangents */
-static const wheel_pendulum_real wheel_pendulum_traj_slope[WHEEL_PENDULUM_TRAJ_POINTS][WHEEL_PENDULUM_NX] = {
+static const wheel_pendulum_real
+    wheel_pendulum_traj_slope[WHEEL_PENDULUM_TRAJ_POINTS][WHEEL_PENDULUM_NX] = {
     { 0.0, 0.0, -4.872401587392432e-29, 1.3699569129885053e-27 }, /* t = 0 s */
     { 0.0011202928141300216, -0.031569278751772706, 0.07898123334746092, -2.2368200874057376 }, /* t = 0.026 s */
     { 0.00373299593028699, -0.10640649733302365, 0.11599842628494626, -3.363984190590708 }, /* t = 0.052 s */
@@ -350,7 +356,8 @@ static const wheel_pendulum_real wheel_pendulum_traj_slope[WHEEL_PENDULUM_TRAJ_P
 };
 
 /* the reference input at each table point */
-static const wheel_pendulum_real wheel_pendulum_traj_u[WHEEL_PENDULUM_TRAJ_POINTS][WHEEL_PENDULUM_NU] = {
+static const wheel_pendulum_real
+    wheel_pendulum_traj_u[WHEEL_PENDULUM_TRAJ_POINTS][WHEEL_PENDULUM_NU] = {
     { 1.5244994966706702e-29 }, /* t = 0 s */
     { -0.024922424684327628 }, /* t = 0.026 s */
     { -0.03755860997070726 }, /* t = 0.052 s */
@@ -507,7 +514,8 @@ static const wheel_pendulum_real wheel_pendulum_traj_u[WHEEL_PENDULUM_TRAJ_POINT
 };
 
 /* the time-varying LQR gain at each table point, NU x NX row-major */
-static const wheel_pendulum_real wheel_pendulum_traj_K[WHEEL_PENDULUM_TRAJ_POINTS][WHEEL_PENDULUM_NU * WHEEL_PENDULUM_NX] = {
+static const wheel_pendulum_real
+    wheel_pendulum_traj_K[WHEEL_PENDULUM_TRAJ_POINTS][WHEEL_PENDULUM_TRAJ_NK] = {
     { -2.1134923185415793, 0.009498121127912878, -0.13230578171460397, 0.011116370186586887 }, /* t = 0 s */
     { -2.112639250621275, 0.009508311713356012, -0.13198606019726739, 0.011127149969633645 }, /* t = 0.026 s */
     { -2.110634803884063, 0.009516134008876945, -0.13172831957827943, 0.011134941308677484 }, /* t = 0.052 s */
@@ -667,8 +675,11 @@ static const wheel_pendulum_real wheel_pendulum_traj_K[WHEEL_PENDULUM_TRAJ_POINT
 static const wheel_pendulum_real wheel_pendulum_traj_x_from[WHEEL_PENDULUM_NX] = {
     0.0, 0.0, 0.0, 0.0
 };
-static const wheel_pendulum_real wheel_pendulum_traj_u_from[WHEEL_PENDULUM_NU] = { -0.0 };
-static const wheel_pendulum_real wheel_pendulum_traj_K_rest[WHEEL_PENDULUM_NU * WHEEL_PENDULUM_NX] = {
+static const wheel_pendulum_real wheel_pendulum_traj_u_from[WHEEL_PENDULUM_NU] = {
+    -0.0
+};
+static const wheel_pendulum_real
+    wheel_pendulum_traj_K_rest[WHEEL_PENDULUM_TRAJ_NK] = {
     -2.101189891543514, 0.009440680117073, -0.13375752286475165, 0.011056209411315012
 };
 
@@ -709,17 +720,23 @@ static void wheel_pendulum_traj_reference(int k, wheel_pendulum_real xref[],
         const wheel_pendulum_real h10 = s * a * a;
         const wheel_pendulum_real h01 = b * (3.0 - 2.0 * s);
         const wheel_pendulum_real h11 = b * (s - 1.0);
+        /* the two points around the tick */
+        const wheel_pendulum_real *x0 = wheel_pendulum_traj_x[i];
+        const wheel_pendulum_real *x1 = wheel_pendulum_traj_x[i + 1];
+        const wheel_pendulum_real *d0 = wheel_pendulum_traj_slope[i];
+        const wheel_pendulum_real *d1 = wheel_pendulum_traj_slope[i + 1];
+        const wheel_pendulum_real *u0 = wheel_pendulum_traj_u[i];
+        const wheel_pendulum_real *u1 = wheel_pendulum_traj_u[i + 1];
+        const wheel_pendulum_real *k0 = wheel_pendulum_traj_K[i];
+        const wheel_pendulum_real *k1 = wheel_pendulum_traj_K[i + 1];
         for (j = 0; j < WHEEL_PENDULUM_NX; ++j) {
-            xref[j] = h00 * wheel_pendulum_traj_x[i][j] + h10 * wheel_pendulum_traj_slope[i][j]
-                      + h01 * wheel_pendulum_traj_x[i + 1][j] + h11 * wheel_pendulum_traj_slope[i + 1][j];
+            xref[j] = h00 * x0[j] + h10 * d0[j] + h01 * x1[j] + h11 * d1[j];
         }
         for (j = 0; j < WHEEL_PENDULUM_NU; ++j) {
-            uref[j] = wheel_pendulum_traj_u[i][j] + su * (wheel_pendulum_traj_u[i + 1][j]
-                      - wheel_pendulum_traj_u[i][j]);
+            uref[j] = u0[j] + su * (u1[j] - u0[j]);
         }
         for (j = 0; j < WHEEL_PENDULUM_NU * WHEEL_PENDULUM_NX; ++j) {
-            K[j] = wheel_pendulum_traj_K[i][j] + s * (wheel_pendulum_traj_K[i + 1][j]
-                   - wheel_pendulum_traj_K[i][j]);
+            K[j] = k0[j] + s * (k1[j] - k0[j]);
         }
     }
 }
@@ -772,33 +789,39 @@ int wheel_pendulum_trajectory_step(wheel_pendulum_controller *c, const wheel_pen
 {
     wheel_pendulum_real dx[WHEEL_PENDULUM_NX];
     if (c->mode == WHEEL_PENDULUM_MODE_BALANCE) { /* fell out of balance: back to the plan */
-        if (c->phase != WHEEL_PENDULUM_PHASE_TRACK || c->tick > WHEEL_PENDULUM_TRAJ_END_TICK) {
+        if (c->phase != WHEEL_PENDULUM_PHASE_TRACK
+            || c->tick > WHEEL_PENDULUM_TRAJ_END_TICK) {
             c->tick = WHEEL_PENDULUM_TRAJ_END_TICK; /* its end, held for a catch */
         }
         c->phase = WHEEL_PENDULUM_PHASE_TRACK;
     }
     if (c->phase == WHEEL_PENDULUM_PHASE_REST) {
         wheel_pendulum_state_error(x, wheel_pendulum_traj_x_from, dx);
-        if (wheel_pendulum_traj_within(dx, wheel_pendulum_traj_rest)) { /* at rest: start the swing-up */
+        /* at rest: start the swing-up */
+        if (wheel_pendulum_traj_within(dx, wheel_pendulum_traj_rest)) {
             c->phase = WHEEL_PENDULUM_PHASE_TRACK;
             c->tick = 0;
         }
     }
-    if (c->phase == WHEEL_PENDULUM_PHASE_TRACK && c->tick <= WHEEL_PENDULUM_TRAJ_END_TICK + WHEEL_PENDULUM_TRAJ_SETTLE_TICKS) {
+    if (c->phase == WHEEL_PENDULUM_PHASE_TRACK
+        && c->tick <= WHEEL_PENDULUM_TRAJ_LAST_TICK) {
         wheel_pendulum_real xref[WHEEL_PENDULUM_NX];
         wheel_pendulum_real uref[WHEEL_PENDULUM_NU];
-        wheel_pendulum_real K[WHEEL_PENDULUM_NU * WHEEL_PENDULUM_NX];
+        wheel_pendulum_real K[WHEEL_PENDULUM_TRAJ_NK];
+        const int at_end = c->tick >= WHEEL_PENDULUM_TRAJ_END_TICK;
         wheel_pendulum_traj_reference(c->tick, xref, uref, K);
         wheel_pendulum_state_error(x, xref, dx);
         /* off the trajectory: abandoned; at its end (held for a catch) only the time counts */
-        if (c->tick >= WHEEL_PENDULUM_TRAJ_END_TICK || wheel_pendulum_traj_within(dx, wheel_pendulum_traj_deviation)) {
+        if (at_end || wheel_pendulum_traj_within(dx, wheel_pendulum_traj_deviation)) {
             wheel_pendulum_traj_feedback(uref, K, dx, u);
             c->tick += 1;
             return WHEEL_PENDULUM_MODE_SWINGUP;
         }
     }
-    c->phase = WHEEL_PENDULUM_PHASE_REST; /* off the trajectory, or past its end: come to rest */
+    /* off the trajectory, or past its end: come to rest */
+    c->phase = WHEEL_PENDULUM_PHASE_REST;
     wheel_pendulum_state_error(x, wheel_pendulum_traj_x_from, dx);
-    wheel_pendulum_traj_feedback(wheel_pendulum_traj_u_from, wheel_pendulum_traj_K_rest, dx, u);
+    wheel_pendulum_traj_feedback(wheel_pendulum_traj_u_from,
+                                 wheel_pendulum_traj_K_rest, dx, u);
     return WHEEL_PENDULUM_MODE_COAST;
 }

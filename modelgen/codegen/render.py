@@ -68,7 +68,7 @@ def _wrap_signature(line: str) -> str:
     indent = " " * len(head)
     lines, cur = [], head + params[0]
     for prm in params[1:]:
-        if len(cur) + 2 + len(prm) <= LINE_LENGTH:
+        if len(cur) + 2 + len(prm) + 1 <= LINE_LENGTH:  # + 1: the comma that may follow
             cur += ", " + prm
         else:
             lines.append(cur + ",")

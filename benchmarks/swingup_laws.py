@@ -73,8 +73,8 @@ def main(argv: list[str]) -> None:
     res = ROOT / "benchmarks" / "results" / "swingup_laws.md"
     res.write_text(
         "# Swing-up laws side by side\n\n"
-        "Made by `python3 benchmarks/swingup_laws.py "
-        + " ".join(argv)
+        "Made by `"
+        + " ".join(["python3 benchmarks/swingup_laws.py", *argv])
         + "`: `modelgen robustness` on each model (both configurations, the Monte Carlo), "
         "the hand-made law's model beside the trajectory law's.\n\n" + text
     )

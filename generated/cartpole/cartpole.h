@@ -60,8 +60,8 @@ void cartpole_bias(const cartpole_real x[], cartpole_real h[]);
 /* B(q), NQ x NU */
 void cartpole_input_matrix(const cartpole_real x[], cartpole_real B[]);
 /* A = d x_dot / dx (NX x NX), B = d x_dot / du (NX x NU), anywhere in the state space */
-void cartpole_jacobian(const cartpole_real x[], const cartpole_real u[],
-                       cartpole_real A[], cartpole_real B[]);
+void cartpole_jacobian(const cartpole_real x[], const cartpole_real u[], cartpole_real A[],
+                       cartpole_real B[]);
 /* one classical Runge-Kutta step of length dt with u held, x updated in place */
 void cartpole_rk4_step(cartpole_real x[], const cartpole_real u[], cartpole_real dt);
 /* total energy T + V */

@@ -66,8 +66,8 @@ void cartpole_trajectory_input_matrix(const cartpole_trajectory_real x[],
                                       cartpole_trajectory_real B[]);
 /* A = d x_dot / dx (NX x NX), B = d x_dot / du (NX x NU), anywhere in the state space */
 void cartpole_trajectory_jacobian(const cartpole_trajectory_real x[],
-                                  const cartpole_trajectory_real u[],
-                                  cartpole_trajectory_real A[], cartpole_trajectory_real B[]);
+                                  const cartpole_trajectory_real u[], cartpole_trajectory_real A[],
+                                  cartpole_trajectory_real B[]);
 /* one classical Runge-Kutta step of length dt with u held, x updated in place */
 void cartpole_trajectory_rk4_step(cartpole_trajectory_real x[], const cartpole_trajectory_real u[],
                                   cartpole_trajectory_real dt);

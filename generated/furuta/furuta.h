@@ -64,8 +64,8 @@ void furuta_bias(const furuta_real x[], furuta_real h[]);
 /* B(q), NQ x NU */
 void furuta_input_matrix(const furuta_real x[], furuta_real B[]);
 /* A = d x_dot / dx (NX x NX), B = d x_dot / du (NX x NU), anywhere in the state space */
-void furuta_jacobian(const furuta_real x[], const furuta_real u[],
-                     furuta_real A[], furuta_real B[]);
+void furuta_jacobian(const furuta_real x[], const furuta_real u[], furuta_real A[],
+                     furuta_real B[]);
 /* one classical Runge-Kutta step of length dt with u held, x updated in place */
 void furuta_rk4_step(furuta_real x[], const furuta_real u[], furuta_real dt);
 /* total energy T + V */

@@ -61,8 +61,8 @@ void pendubot_bias(const pendubot_real x[], pendubot_real h[]);
 /* B(q), NQ x NU */
 void pendubot_input_matrix(const pendubot_real x[], pendubot_real B[]);
 /* A = d x_dot / dx (NX x NX), B = d x_dot / du (NX x NU), anywhere in the state space */
-void pendubot_jacobian(const pendubot_real x[], const pendubot_real u[],
-                       pendubot_real A[], pendubot_real B[]);
+void pendubot_jacobian(const pendubot_real x[], const pendubot_real u[], pendubot_real A[],
+                       pendubot_real B[]);
 /* one classical Runge-Kutta step of length dt with u held, x updated in place */
 void pendubot_rk4_step(pendubot_real x[], const pendubot_real u[], pendubot_real dt);
 /* total energy T + V */

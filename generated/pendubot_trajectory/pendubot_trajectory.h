@@ -67,8 +67,8 @@ void pendubot_trajectory_input_matrix(const pendubot_trajectory_real x[],
                                       pendubot_trajectory_real B[]);
 /* A = d x_dot / dx (NX x NX), B = d x_dot / du (NX x NU), anywhere in the state space */
 void pendubot_trajectory_jacobian(const pendubot_trajectory_real x[],
-                                  const pendubot_trajectory_real u[],
-                                  pendubot_trajectory_real A[], pendubot_trajectory_real B[]);
+                                  const pendubot_trajectory_real u[], pendubot_trajectory_real A[],
+                                  pendubot_trajectory_real B[]);
 /* one classical Runge-Kutta step of length dt with u held, x updated in place */
 void pendubot_trajectory_rk4_step(pendubot_trajectory_real x[], const pendubot_trajectory_real u[],
                                   pendubot_trajectory_real dt);

@@ -65,8 +65,8 @@ void realaigym_pendubot_input_matrix(const realaigym_pendubot_real x[],
                                      realaigym_pendubot_real B[]);
 /* A = d x_dot / dx (NX x NX), B = d x_dot / du (NX x NU), anywhere in the state space */
 void realaigym_pendubot_jacobian(const realaigym_pendubot_real x[],
-                                 const realaigym_pendubot_real u[],
-                                 realaigym_pendubot_real A[], realaigym_pendubot_real B[]);
+                                 const realaigym_pendubot_real u[], realaigym_pendubot_real A[],
+                                 realaigym_pendubot_real B[]);
 /* one classical Runge-Kutta step of length dt with u held, x updated in place */
 void realaigym_pendubot_rk4_step(realaigym_pendubot_real x[], const realaigym_pendubot_real u[],
                                  realaigym_pendubot_real dt);

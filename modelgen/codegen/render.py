@@ -83,8 +83,8 @@ def _wrap_declaration(line: str) -> str:
     """A local declaration longer than LINE_LENGTH (``T a[N], b[M]; /* c */``): its comment on
     the line above, one declarator per line."""
     m = _DECLARATION.fullmatch(line)
-    if len(line) <= LINE_LENGTH or m is None:
-        return line
+    if len(line) <= LINE_LENGTH or m is None or ")" in m.group(3):
+        return line  # short, not a declaration, or the continuation of a prototype
     indent, ctype, decls, comment = m.groups()
     out = [indent + comment] if comment else []
     out += [f"{indent}{ctype} {d};" for d in decls.split(", ")]

@@ -300,7 +300,10 @@ def _count(out: Path, state: str) -> int:
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["kill-9", "ctrl-c"])
 def test_stopped_then_resumed_loses_and_repeats_no_finished_trial(model, tmp_path, sig) -> None:
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "modelgen", *_tune_args(model, out, trials=5)]
+    # 8 trials, stopped after 2: the 5 or so seconds the rest takes are the slack a loaded
+    # machine needs between seeing the third trial run and the signal arriving
+    trials = 8
+    cmd = [sys.executable, "-m", "modelgen", *_tune_args(model, out, trials=trials)]
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen(
         cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
@@ -318,13 +321,13 @@ def test_stopped_then_resumed_loses_and_repeats_no_finished_trial(model, tmp_pat
         err = proc.stderr.read().decode().strip().split("\n")
         assert proc.returncode == 130 and err == ["error: interrupted"], (proc.returncode, err)
     before = _complete(out)
-    assert 2 <= len(before) < 5
+    assert 2 <= len(before) < trials
     resumed = subprocess.run(
         [*cmd, "--resume"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600
     )
     assert resumed.returncode == 0, resumed.stderr
     after = _complete(out)
-    assert len(after) == 5
+    assert len(after) == trials
     assert after[: len(before)] == before  # every finished trial kept, unchanged
     params = [json.dumps(p, sort_keys=True) for _, p, _ in after]
     assert len(set(params)) == len(params), "a finished trial was run again"

@@ -297,6 +297,10 @@ def _count(out: Path, state: str) -> int:
         return 0
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["kill-9", "ctrl-c"])
 def test_stopped_then_resumed_loses_and_repeats_no_finished_trial(model, tmp_path, sig) -> None:
     out = tmp_path / "out"
@@ -305,8 +309,15 @@ def test_stopped_then_resumed_loses_and_repeats_no_finished_trial(model, tmp_pat
     trials = 8
     cmd = [sys.executable, "-m", "modelgen", *_tune_args(model, out, trials=trials)]
     env = dict(os.environ, PYTHONPATH=str(ROOT))
+    # Ctrl-C as at a terminal: a process started in the background of a shell (a CI runner's,
+    # say) inherits SIGINT ignored, and Python then never raises KeyboardInterrupt
     proc = subprocess.Popen(
-        cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+        cmd,
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        preexec_fn=_default_sigint,
     )
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline:

@@ -69,13 +69,11 @@ def build_text(text: str, file: str = "<model>", trajectory_cache: PlanFile | No
         return built
     law = plan_trajectory_law(built, trajectory_cache)
     if law is not None:  # the whole controller, replayed from rest, must swing up and balance
-        sw = spec.control.swingup
-        fixed = sw is not None and sw.trajectory is not None and sw.trajectory.handover is not None
 
         def controller(candidate: TrajectoryLaw):
             return PyController(dm, control_laws(spec, dm, de, candidate)).step
 
-        law = accept(built, law, controller, Mode.BALANCE, fixed)
+        law = accept(built, law, controller, Mode.BALANCE)
     return replace(built, laws=control_laws(spec, dm, de, law))
 
 
@@ -86,5 +84,5 @@ def plan_trajectory_law(built: Built, cache: PlanFile | None = None) -> Trajecto
     if sw is None or sw.trajectory is None:
         return None
     file = cache(built.spec.name) if cache is not None else None
-    traj, plan = solve(built, sw.trajectory, file)
-    return trajectory_law(built, traj, sw.trajectory, periodic_states(built.derived), plan)
+    traj, solution = solve(built, sw.trajectory, file)
+    return trajectory_law(built, traj, sw.trajectory, periodic_states(built.derived), solution)

@@ -384,7 +384,7 @@ static const pendubot_trajectory_real pendubot_trajectory_traj_x_from[PENDUBOT_T
     -1.5707963267948966, 0.0, 0.0, 0.0
 };
 static const pendubot_trajectory_real pendubot_trajectory_traj_u_from[PENDUBOT_TRAJECTORY_NU] = {
-    9.181747126292711e-18
+    0.0
 };
 static const pendubot_trajectory_real
     pendubot_trajectory_traj_K_rest[PENDUBOT_TRAJECTORY_TRAJ_NK] = {

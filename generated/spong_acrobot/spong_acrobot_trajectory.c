@@ -1196,7 +1196,7 @@ static const spong_acrobot_real spong_acrobot_traj_x_from[SPONG_ACROBOT_NX] = {
     -1.5707963267948966, 0.0, 0.0, 0.0
 };
 static const spong_acrobot_real spong_acrobot_traj_u_from[SPONG_ACROBOT_NU] = {
-    3.000384657911016e-16
+    0.0
 };
 static const spong_acrobot_real
     spong_acrobot_traj_K_rest[SPONG_ACROBOT_TRAJ_NK] = {

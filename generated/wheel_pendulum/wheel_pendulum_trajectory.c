@@ -676,7 +676,7 @@ static const wheel_pendulum_real wheel_pendulum_traj_x_from[WHEEL_PENDULUM_NX] =
     0.0, 0.0, 0.0, 0.0
 };
 static const wheel_pendulum_real wheel_pendulum_traj_u_from[WHEEL_PENDULUM_NU] = {
-    -0.0
+    0.0
 };
 static const wheel_pendulum_real
     wheel_pendulum_traj_K_rest[WHEEL_PENDULUM_TRAJ_NK] = {

@@ -283,7 +283,7 @@ def _equilibria(
     return np.array(eq[start], float), np.array(eq[target], float)
 
 
-def _holding(built: Any, x: np.ndarray) -> np.ndarray | None:
+def holding_input(built: Any, x: np.ndarray) -> np.ndarray | None:
     """The input that holds the equilibrium ``x`` (from its linearisation), if known."""
     for name, xe in built.analysis.equilibria.items():
         lin = built.analysis.linearizations.get(name)
@@ -440,8 +440,8 @@ def plan_swingup(
     xb = d_to if x_to is None else np.asarray(x_to, float)
     lo, hi = input_limits(built)
     u_ends = (
-        _holding(built, d_from) if x_from is None else None,
-        _holding(built, d_to) if x_to is None else None,
+        holding_input(built, d_from) if x_from is None else None,
+        holding_input(built, d_to) if x_to is None else None,
     )
     scale = np.where(np.isfinite(hi), np.maximum(np.abs(lo), np.abs(hi)), 1.0)
     plo, phi = PLAN_MARGIN * lo, PLAN_MARGIN * hi

@@ -22,7 +22,8 @@ The controller's cycle (the same in C and in :class:`~modelgen.control.reference
 
 The TVLQR gains are designed along the reference exactly as the tables give it, tick by tick
 (:func:`modelgen.control.tvlqr.tvlqr_gains`), and the whole law (tracking, handover, balance) is
-replayed from rest at the start through ``NumericModel.rk4_step`` before it is accepted.
+replayed from rest at the start through ``NumericModel.rk4_step`` with the whole controller's
+Python reference before it is accepted (:func:`accept`).
 """
 
 from __future__ import annotations
@@ -40,14 +41,12 @@ import numpy as np
 from ..dynamics.numeric import wrap_angle
 from ..model.spec import TrajectoryRequest
 from .trajectory import (
-    DEFAULT_SAMPLE_TIME,
     Trajectory,
-    casadi_dynamics,
     final_weights,
     held_step,
+    holding_input,
     input_limits,
     plan_swingup,
-    replay,
     replay_substeps,
 )
 from .tvlqr import discretise, tvlqr_gains
@@ -200,12 +199,11 @@ def problem_key(built: Any, request: TrajectoryRequest) -> str:
 
 
 def solve(
-    built: Any, request: TrajectoryRequest, cache: Path | None = None, replayed: bool = False
+    built: Any, request: TrajectoryRequest, cache: Path | None = None
 ) -> tuple[Trajectory, dict[str, Any]]:
     """The planned swing-up of ``built`` for ``request``, and its solution as :func:`solution_json`
     gives it: from ``cache`` (such a JSON file, reused when its problem key matches; only
-    read here) or from an earlier call in this process, else solved. ``replayed`` as in
-    :func:`from_solution`.
+    read here) or from an earlier call in this process, else solved.
 
     Raises
     ------
@@ -224,7 +222,7 @@ def solve(
     if data is None:
         data = solution_json(built, plan(built, request), key)
     _SOLVED[key] = data
-    return from_solution(built, data, replayed), data
+    return from_solution(data), data
 
 
 def plan(built: Any, request: TrajectoryRequest) -> Trajectory:
@@ -263,10 +261,9 @@ def solution_json(built: Any, traj: Trajectory, key: str) -> dict[str, Any]:
     }
 
 
-def from_solution(built: Any, data: dict[str, Any], replayed: bool = False) -> Trajectory:
-    """The :class:`Trajectory` of a stored solution; ``replayed``: with its sampled reference,
-    TVLQR and replays at the model's sample time (:func:`modelgen.control.trajectory.replay`)."""
-    traj = Trajectory(
+def from_solution(data: dict[str, Any]) -> Trajectory:
+    """The :class:`Trajectory` of a stored solution (its knots; not replayed)."""
+    return Trajectory(
         t=np.asarray(data["t"], float),
         x=np.asarray(data["x"], float),
         u=np.asarray(data["u"], float),
@@ -277,11 +274,6 @@ def from_solution(built: Any, data: dict[str, Any], replayed: bool = False) -> T
         solve_time=0.0,
         attempts=list(data["attempts"]),
     )
-    if replayed:
-        lo, hi = input_limits(built)
-        dt = float(built.spec.control.sample_time or DEFAULT_SAMPLE_TIME)
-        replay(built, traj, casadi_dynamics(built.derived), dt, lo, hi)
-    return traj
 
 
 # -- the law's design ------------------------------------------------------------------------
@@ -292,18 +284,17 @@ def trajectory_law(
     traj: Trajectory,
     request: TrajectoryRequest,
     periodic: tuple[bool, ...],
-    plan: dict | None = None,
+    solution: dict | None = None,
 ) -> TrajectoryLaw:
-    """The tables, gains and bands of the ``trajectory`` law along ``traj`` (``plan``: its
-    stored solution, kept on the law).
+    """The tables, gains, bands and default handover level of the ``trajectory`` law along
+    ``traj`` (``solution``: its stored plan, kept on the law); :func:`accept` checks it.
 
     Raises
     ------
     ModelError
         At ``control.balance`` without a cost-to-go (the handover needs one), at
-        ``control.limits`` without a limit on every input, and at ``control.swingup`` when the
-        whole law, replayed from rest at the start, does not end in balance within the
-        planner's tolerance.
+        ``control.limits`` without a limit on every input, and at ``control.sample_time``
+        without one.
     """
     spec, num, design = built.spec, built.numeric, built.design
     if design is None or design.balance.S is None:
@@ -337,7 +328,7 @@ def trajectory_law(
         u=u,
         K=np.zeros((npts, num.nu, num.nx)),
         x_from=traj.x_from,
-        u_from=_holding_input(built, traj.x_from),
+        u_from=_start_input(built, traj.x_from),
         K_rest=np.zeros((num.nu, num.nx)),
         deviation=rest[0],
         rest=rest[1],
@@ -345,7 +336,7 @@ def trajectory_law(
         settle_ticks=int(round(request.settle / dt)),
         handover=math.inf,
         duration=traj.duration,
-        plan=dict(plan or {}),
+        plan=dict(solution or {}),
     )
     law = _with_gains(built, draft, Q, R, S_N)
     if request.handover is not None:
@@ -353,23 +344,22 @@ def trajectory_law(
     return replace(law, handover=entry_level(design, law, saturation_level(design, lo, hi)))
 
 
-def accept(
-    built: Any, law: TrajectoryLaw, controller: Any, balance: int, fixed: bool = False
-) -> TrajectoryLaw:
+def accept(built: Any, law: TrajectoryLaw, controller: Any, balance: int) -> TrajectoryLaw:
     """``law`` with its handover level and :attr:`~TrajectoryLaw.replay_cost`, once the
-    controller (``controller(law)`` gives its ``step(x, t) -> (u, mode)``: the Python reference
-    of the generated one) has swung the nominal model up from rest at the start and ends in its
-    mode ``balance`` (:func:`replay_law`). Unless the level is ``fixed`` (given in the model
-    file), the default level and up to :data:`HANDOVER_TRIES` - 1 levels each a quarter of the
-    one before are tried, the first that passes kept: a weak balance gain (a robust one, say)
+        controller (``controller(law)`` gives its ``step(x, t) -> (u, mode)``: the Python reference
+        of the generated one) has swung the nominal model up from rest at the start and ends in its
+        mode ``balance`` (:func:`replay_law`). Unless the model file gives the level, the default
+        level and up to :data:`HANDOVER_TRIES` - 1 levels each a quarter of the one before are
+        tried, the first that passes kept: a weak balance gain (a robust one, say)
     has a large unsaturated region from which it still cannot catch a fast swing.
 
-    Raises
-    ------
-    ModelError
-        At ``control.swingup`` when no level's replay ends in balance at most
-        :data:`REPLAY_COST` of the handover level.
+        Raises
+        ------
+        ModelError
+            At ``control.swingup`` when no level's replay ends in balance at most
+            :data:`REPLAY_COST` of the handover level.
     """
+    fixed = built.spec.control.swingup.trajectory.handover is not None
     tries = 1 if fixed else HANDOVER_TRIES
     ratio = math.inf
     for i in range(tries):
@@ -410,12 +400,11 @@ def _weights(
     return final_weights(built, dt, Q, R)
 
 
-def _holding_input(built: Any, x: np.ndarray) -> np.ndarray:
-    """The input that holds the equilibrium ``x``: B u = h at rest, least squares."""
-    num = built.numeric
-    h = num.bias(x)
-    B = num.input_matrix(x)
-    return np.linalg.lstsq(B, h, rcond=None)[0] if B.size else np.zeros(num.nu)
+def _start_input(built: Any, x_from: np.ndarray) -> np.ndarray:
+    """The input that holds the start, an equilibrium of the model (its linearisation's)."""
+    u = holding_input(built, x_from)
+    assert u is not None  # the start is one of the analysed equilibria (trajectory._equilibria)
+    return u
 
 
 def _bands(

@@ -297,6 +297,20 @@ def _count(out: Path, state: str) -> int:
         return 0
 
 
+def _drawn_and_running(out: Path) -> int:
+    """Parameters the running trial has drawn (0 when none runs, or the store is not ready)."""
+    import sqlite3
+
+    try:
+        with sqlite3.connect(f"file:{out / 'tune.db'}?mode=ro", uri=True) as db:
+            return db.execute(
+                "SELECT count(*) FROM trial_params JOIN trials USING (trial_id)"
+                " WHERE trials.state = 'RUNNING'"
+            ).fetchone()[0]
+    except sqlite3.Error:
+        return 0
+
+
 def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
@@ -323,7 +337,8 @@ def test_stopped_then_resumed_loses_and_repeats_no_finished_trial(model, tmp_pat
     while time.monotonic() < deadline:
         if proc.poll() is not None:
             pytest.fail(f"the search ended before it was killed: {proc.stderr.read()}")
-        if _count(out, "COMPLETE") >= 2 and _count(out, "RUNNING") == 1:  # killed mid-trial
+        # killed mid-trial, once the running trial has drawn its whole candidate (5 numbers)
+        if _count(out, "COMPLETE") >= 2 and _drawn_and_running(out) == 5:
             break
         time.sleep(0.2)
     os.kill(proc.pid, sig)
@@ -349,6 +364,28 @@ def test_stopped_then_resumed_loses_and_repeats_no_finished_trial(model, tmp_pat
     trials = optuna.load_study(study_name=summary.study_name, storage=storage).trials
     (interrupted,) = [t for t in trials if t.state == optuna.trial.TrialState.FAIL]
     assert json.dumps(interrupted.params, sort_keys=True) in params, "not run again"
+
+
+def test_only_a_trial_that_drew_its_whole_candidate_is_run_again() -> None:
+    import optuna
+
+    from modelgen.tune.search import _requeue_interrupted
+
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
+    study = optuna.create_study(direction="maximize")
+    dist = optuna.distributions.FloatDistribution(0.0, 1.0)
+    whole = study.ask({"a": dist, "b": dist})  # stopped after drawing a and b
+    part = study.ask({"a": dist})  # stopped while still drawing
+    study.tell(whole, state=optuna.trial.TrialState.FAIL)
+    study.tell(part, state=optuna.trial.TrialState.FAIL)
+    running = study.ask({"a": dist, "b": dist})  # left running by a killed search
+    _requeue_interrupted(study, {"a", "b"})
+    state = optuna.trial.TrialState
+    queued = [t.system_attrs["fixed_params"] for t in study.get_trials(states=(state.WAITING,))]
+    assert queued == [whole.params, running.params]
+    assert study.trials[running.number].state == state.FAIL
+    _requeue_interrupted(study, {"a", "b"})  # queued already: not twice
+    assert len(study.get_trials(states=(state.WAITING,))) == 2
 
 
 def test_scheduler_address_is_checked(model, tmp_path, capsys) -> None:

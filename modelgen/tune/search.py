@@ -177,7 +177,7 @@ def run_search(
         sampler=optuna.samplers.TPESampler(seed=settings.seed + started),
         load_if_exists=True,
     )
-    _requeue_interrupted(study)
+    _requeue_interrupted(study, {p.key for p in space})
     if not study.trials:  # the file's own numbers are the first candidate
         study.enqueue_trial({p.key: rounded(p.value) for p in space})
 
@@ -200,20 +200,25 @@ def run_search(
     return finished(study)
 
 
-def _requeue_interrupted(study: Any) -> None:
+def _requeue_interrupted(study: Any, keys: set[str]) -> None:
     """Trials a search did not finish are run again, exactly: those left RUNNING by a killed
-    search are marked failed, and every failed trial (killed, interrupted with Ctrl-C) whose
-    parameters no finished or queued trial holds is queued again (one search per store at a
-    time)."""
+    search are marked failed, and every failed trial (killed, interrupted with Ctrl-C) that had
+    drawn its whole candidate (every key in ``keys``) and whose parameters no finished or queued
+    trial holds is queued again (one search per store at a time). A trial stopped while it was
+    still drawing never ran its candidate; the search draws a new one in its place."""
     import optuna
 
     state = optuna.trial.TrialState
     for t in study.get_trials(deepcopy=False, states=(state.RUNNING,)):
         study._storage.set_trial_state_values(t._trial_id, state.FAIL)
     trials = study.get_trials(deepcopy=False)
-    held = {_key(t.params) for t in trials if t.state in (state.COMPLETE, state.WAITING)}
+    held = {_key(t.params) for t in trials if t.state == state.COMPLETE}
+    # a queued trial keeps its numbers aside until it starts
+    held |= {
+        _key(t.system_attrs.get("fixed_params", {})) for t in trials if t.state == state.WAITING
+    }
     for t in trials:
-        if t.state == state.FAIL and t.params and _key(t.params) not in held:
+        if t.state == state.FAIL and set(t.params) == keys and _key(t.params) not in held:
             study.enqueue_trial(t.params, skip_if_exists=False)
             held.add(_key(t.params))
 

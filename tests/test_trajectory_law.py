@@ -43,13 +43,19 @@ def pump_c(pump):
     return {s: build_c(pump, scalar=s) for s in ("double", "float")}
 
 
+def _tracking(ctrl) -> bool:
+    """The trajectory law's phase after a step: tracking the plan, else coming to rest
+    (``PHASE_TRACK`` is 1 in the C header)."""
+    return bool(ctrl.tracking) if isinstance(ctrl, PyController) else ctrl.state.phase == 1
+
+
 def _run(b, ctrl, x0, seconds, kick=None):
     """Closed loop of ``ctrl`` (C or Python: ``step(x, t) -> (u, mode)``) on the nominal
     plant; ``kick(k, x) -> x`` may disturb the state before step k. Returns states (ticks+1,
-    NX), inputs, modes."""
+    NX), inputs, modes, and where the law was coming to rest (mode SWINGUP, phase rest)."""
     dt = b.spec.control.sample_time
     x = np.array(x0, float)
-    xs, us, modes = [x.copy()], [], []
+    xs, us, modes, resting = [x.copy()], [], [], []
     for k in range(round(seconds / dt)):
         if kick is not None:
             x = kick(k, x)
@@ -58,7 +64,8 @@ def _run(b, ctrl, x0, seconds, kick=None):
         xs.append(x.copy())
         us.append(np.array(u, float))
         modes.append(int(mode))
-    return np.array(xs), np.array(us), np.array(modes)
+        resting.append(mode == Mode.SWINGUP and not _tracking(ctrl))
+    return np.array(xs), np.array(us), np.array(modes), np.array(resting)
 
 
 def _upright_at_end(b, xs) -> bool:
@@ -108,8 +115,9 @@ def test_handover_is_where_balance_saturates(pump) -> None:
 
 def test_python_replay_swings_up_and_balances(pump) -> None:
     pc = PyController(pump.derived, pump.laws)
-    xs, us, modes = _run(pump, pc, pump.laws.trajectory.x_from, 6.0)
+    xs, us, modes, resting = _run(pump, pc, pump.laws.trajectory.x_from, 6.0)
     assert modes[0] == Mode.SWINGUP and modes[-1] == Mode.BALANCE
+    assert not np.any(resting), "the swing-up was abandoned"
     assert Mode.COAST not in modes and Mode.FAULT not in modes
     assert np.all(np.abs(us) <= 0.5)
     # it had to pump: the angle turned back at least once before the catch
@@ -133,16 +141,18 @@ def test_c_equals_python_in_lockstep(pump, pump_c, scalar, tol) -> None:
 
     dt = pump.spec.control.sample_time
     x = np.array(pump.laws.trajectory.x_from, float)
-    modes = []
+    phases = []
     for k in range(round(14.0 / dt)):
         x = push(k, x)
         uc, mc = cc.step(x, k * dt)
         up, mp = pc.step(x, k * dt)
         assert mc == mp, f"tick {k}: mode C {mc}, Python {mp}"
+        assert _tracking(cc) == _tracking(pc), f"tick {k}: phase"
+        assert cc.state.tick == pc.tick, f"tick {k}: clock C {cc.state.tick}, Python {pc.tick}"
         assert np.all(np.abs(uc - up) <= tol * (1 + np.abs(up))), f"tick {k}: {uc} vs {up}"
-        modes.append(mc)
+        phases.append("balance" if mc == Mode.BALANCE else ("track" if _tracking(cc) else "rest"))
         x = pump.numeric.rk4_step(x, uc, dt)
-    assert {Mode.SWINGUP, Mode.COAST, Mode.BALANCE} <= set(modes)
+    assert {"track", "rest", "balance"} <= set(phases)
 
 
 def test_push_off_the_trajectory_comes_to_rest_and_starts_again(pump, pump_c) -> None:
@@ -152,15 +162,15 @@ def test_push_off_the_trajectory_comes_to_rest_and_starts_again(pump, pump_c) ->
     def push(k, x):
         return x + np.array([0.0, 25.0]) if k == 300 else x
 
-    xs, us, modes = _run(pump, cc, law.x_from, 16.0, push)
+    xs, us, modes, resting = _run(pump, cc, law.x_from, 16.0, push)
     assert np.all(np.isfinite(us)) and np.all(np.abs(us) <= 0.5)
-    assert Mode.FAULT not in modes
-    assert np.all(modes[:300] == Mode.SWINGUP)
-    coast = np.flatnonzero(modes == Mode.COAST)
-    assert coast.size and 300 <= coast[0] <= 300 + round(0.5 / law.dt), "not abandoned"
+    assert Mode.FAULT not in modes and Mode.COAST not in modes  # COAST is never driven
+    assert np.all(modes[:300] == Mode.SWINGUP) and not np.any(resting[:300])
+    rest = np.flatnonzero(resting)
+    assert rest.size and 300 <= rest[0] <= 300 + round(0.5 / law.dt), "not abandoned"
     # back at rest near the start, then a new swing-up from tick 0, then balance
-    restart = coast[-1] + 1
-    assert modes[restart] == Mode.SWINGUP
+    restart = rest[-1] + 1
+    assert modes[restart] == Mode.SWINGUP and not resting[restart]
     assert law.at_rest(xs[restart])
     assert modes[-1] == Mode.BALANCE and _upright_at_end(pump, xs)
 
@@ -175,16 +185,17 @@ def test_end_without_a_catch_gives_up_after_the_settle_time(pump, pump_c) -> Non
     dx = off
     assert float(dx @ pump.laws.S @ dx) > law.handover
     cc.step(law.x_from, 0.0)  # at rest: the swing-up starts (tick 0)
-    modes = []
+    modes, tracking = [], []
     for k in range(1, law.end_tick + law.settle_ticks + 5):
         x = law.reference(k)[0] + off
         u, mode = cc.step(x, k * law.dt)
         assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 0.5)
         modes.append(mode)
-    modes = np.array(modes)
+        tracking.append(_tracking(cc))
+    tracking = np.array(tracking)
     last = law.end_tick + law.settle_ticks  # the last tick tracked; modes[j] is tick j + 1
-    assert np.all(modes[:last] == Mode.SWINGUP)
-    assert np.all(modes[last:] == Mode.COAST)
+    assert np.all(np.array(modes) == Mode.SWINGUP)
+    assert np.all(tracking[:last]) and not np.any(tracking[last:])
 
 
 def test_a_fall_out_of_balance_holds_the_end_then_comes_to_rest(pump, pump_c) -> None:
@@ -198,17 +209,20 @@ def test_a_fall_out_of_balance_holds_the_end_then_comes_to_rest(pump, pump_c) ->
     xr, ur, K = law.reference(law.end_tick)
     for k in range(law.settle_ticks + 1):
         u, mode = cc.step(far, 0.002 * (k + 1))
-        assert mode == Mode.SWINGUP
+        assert mode == Mode.SWINGUP and _tracking(cc)
         np.testing.assert_allclose(u, np.clip(ur - K @ (far - xr), -0.5, 0.5), rtol=1e-12)
     u, mode = cc.step(far, 0.0)
-    assert mode == Mode.COAST
+    assert mode == Mode.SWINGUP and not _tracking(cc)
     np.testing.assert_allclose(u, np.clip(law.come_to_rest(far), -0.5, 0.5), rtol=1e-12)
 
 
 def test_started_away_from_rest_it_waits(pump, pump_c) -> None:
     cc = pump_c["double"].controller()
-    x = pump.laws.trajectory.x_from + np.array([0.0, 1.0])  # swinging through the bottom
-    assert cc.step(x, 0.0)[1] == Mode.COAST
+    law = pump.laws.trajectory
+    x = law.x_from + np.array([0.0, 1.0])  # swinging through the bottom
+    u, mode = cc.step(x, 0.0)
+    assert mode == Mode.SWINGUP and not _tracking(cc)
+    np.testing.assert_allclose(u, np.clip(law.come_to_rest(x), -0.5, 0.5), rtol=1e-12)
 
 
 # -- the model file, the cache, the failures -------------------------------------------------
@@ -290,9 +304,7 @@ def test_law_trajectory_needs_an_lqr_balance_and_limits(tmp_path, capsys) -> Non
     assert "control.balance: law trajectory needs an LQR balance design" in capsys.readouterr().err
     coast = PENDULUM + "  switch:\n    coast_when: cost > 1\n"
     assert _derive(tmp_path, coast)[0] == 2
-    assert (
-        "control.switch.coast_when: law trajectory decides when to coast" in capsys.readouterr().err
-    )
+    assert "control.switch.coast_when: law trajectory never coasts" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
 
 

@@ -52,6 +52,10 @@ typedef CARTPOLE_TRAJECTORY_REAL cartpole_trajectory_real;
 #define CARTPOLE_TRAJECTORY_MODE_BALANCE 2
 #define CARTPOLE_TRAJECTORY_MODE_FAULT 3
 
+/* law: trajectory, in mode SWINGUP: the law's phase, in the controller's field phase */
+#define CARTPOLE_TRAJECTORY_PHASE_REST 0 /* coming to rest at the start, driven */
+#define CARTPOLE_TRAJECTORY_PHASE_TRACK 1 /* tracking the plan */
+
 /* x_dot = f(x, u) */
 void cartpole_trajectory_dynamics(const cartpole_trajectory_real x[],
                                   const cartpole_trajectory_real u[],
@@ -83,7 +87,8 @@ extern const cartpole_trajectory_real cartpole_trajectory_K[];
 /* The controller's state. Owned by the caller; its fields are private. */
 typedef struct {
     int mode; /* the mode of the last step */
-    int phase; /* the trajectory law: coming to rest, or tracking the planned swing-up */
+    /* the trajectory law's phase, CARTPOLE_TRAJECTORY_PHASE_*: the one field a caller may read */
+    int phase;
     int tick; /* sample times since the swing-up started */
 } cartpole_trajectory_controller;
 

@@ -152,8 +152,8 @@ int cartpole_trajectory_controller_step(cartpole_trajectory_controller *c,
             mode = CARTPOLE_TRAJECTORY_MODE_FAULT;
         }
         break;
-    case CARTPOLE_TRAJECTORY_MODE_SWINGUP: /* along the planned swing-up, or COAST: coming to rest first */
-        mode = cartpole_trajectory_trajectory_step(c, x, u);
+    case CARTPOLE_TRAJECTORY_MODE_SWINGUP: /* along the planned swing-up, or coming to rest at its start */
+        cartpole_trajectory_trajectory_step(c, x, u);
         if (!cartpole_trajectory_all_finite(u, CARTPOLE_TRAJECTORY_NU)) {
             mode = CARTPOLE_TRAJECTORY_MODE_FAULT;
         }
@@ -161,7 +161,7 @@ int cartpole_trajectory_controller_step(cartpole_trajectory_controller *c,
     default:
         break;
     }
-    if (mode == CARTPOLE_TRAJECTORY_MODE_FAULT) { /* no drive (COAST is driven to rest) */
+    if (mode == CARTPOLE_TRAJECTORY_MODE_COAST || mode == CARTPOLE_TRAJECTORY_MODE_FAULT) { /* no drive */
         for (i = 0; i < CARTPOLE_TRAJECTORY_NU; ++i) {
             u[i] = 0.0;
         }

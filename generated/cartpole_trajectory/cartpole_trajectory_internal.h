@@ -65,9 +65,9 @@ static inline int cartpole_trajectory_all_finite(const cartpole_trajectory_real 
 /* the trajectory law (cartpole_trajectory_trajectory.c): start at rest; one step of the swing-up; the
    plan's clock during a step of balance */
 void cartpole_trajectory_trajectory_init(cartpole_trajectory_controller *c);
-int cartpole_trajectory_trajectory_step(cartpole_trajectory_controller *c,
-                                        const cartpole_trajectory_real x[],
-                                        cartpole_trajectory_real u[]);
+void cartpole_trajectory_trajectory_step(cartpole_trajectory_controller *c,
+                                         const cartpole_trajectory_real x[],
+                                         cartpole_trajectory_real u[]);
 void cartpole_trajectory_trajectory_balancing(cartpole_trajectory_controller *c);
 
 #endif /* CARTPOLE_TRAJECTORY_INTERNAL_H */

@@ -18,9 +18,9 @@
  * band before the trajectory's end (a push), or when the end has been held for a catch for the
  * settle time without one. A fall out of balance goes back to the plan where its clock stands
  * (it runs on in balance), or, after its end, to the end (whose gain is the balance design's at
- * the sample time), held for a catch as long. Abandoned (mode
- * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
- * its rest band of the start the swing-up starts again.
+ * the sample time), held for a catch as long. Abandoned, the start equilibrium's LQR brings
+ * the arm to rest (still mode SWINGUP: phase REST, where COAST stays undriven), and once every
+ * state is within its rest band of the start the swing-up starts again.
  */
 #include <math.h>
 
@@ -35,9 +35,6 @@
 
 /* gain entries per point */
 #define CARTPOLE_TRAJECTORY_TRAJ_NK (CARTPOLE_TRAJECTORY_NU * CARTPOLE_TRAJECTORY_NX)
-
-#define CARTPOLE_TRAJECTORY_PHASE_REST 0
-#define CARTPOLE_TRAJECTORY_PHASE_TRACK 1
 
 /* the reference state at each table point */
 static const cartpole_trajectory_real
@@ -630,9 +627,9 @@ void cartpole_trajectory_trajectory_init(cartpole_trajectory_controller *c)
     c->tick = 0;
 }
 
-int cartpole_trajectory_trajectory_step(cartpole_trajectory_controller *c,
-                                        const cartpole_trajectory_real x[],
-                                        cartpole_trajectory_real u[])
+void cartpole_trajectory_trajectory_step(cartpole_trajectory_controller *c,
+                                         const cartpole_trajectory_real x[],
+                                         cartpole_trajectory_real u[])
 {
     cartpole_trajectory_real dx[CARTPOLE_TRAJECTORY_NX];
     if (c->mode == CARTPOLE_TRAJECTORY_MODE_BALANCE) { /* fell out of balance: back to the plan */
@@ -662,7 +659,7 @@ int cartpole_trajectory_trajectory_step(cartpole_trajectory_controller *c,
         if (at_end || cartpole_trajectory_traj_within(dx, cartpole_trajectory_traj_deviation)) {
             cartpole_trajectory_traj_feedback(uref, K, dx, u);
             c->tick += 1;
-            return CARTPOLE_TRAJECTORY_MODE_SWINGUP;
+            return;
         }
     }
     /* off the trajectory, or past its end: come to rest */
@@ -670,5 +667,4 @@ int cartpole_trajectory_trajectory_step(cartpole_trajectory_controller *c,
     cartpole_trajectory_state_error(x, cartpole_trajectory_traj_x_from, dx);
     cartpole_trajectory_traj_feedback(cartpole_trajectory_traj_u_from,
                                       cartpole_trajectory_traj_K_rest, dx, u);
-    return CARTPOLE_TRAJECTORY_MODE_COAST;
 }

@@ -56,6 +56,10 @@ typedef FURUTA_TRAJECTORY_REAL furuta_trajectory_real;
 #define FURUTA_TRAJECTORY_MODE_BALANCE 2
 #define FURUTA_TRAJECTORY_MODE_FAULT 3
 
+/* law: trajectory, in mode SWINGUP: the law's phase, in the controller's field phase */
+#define FURUTA_TRAJECTORY_PHASE_REST 0 /* coming to rest at the start, driven */
+#define FURUTA_TRAJECTORY_PHASE_TRACK 1 /* tracking the plan */
+
 /* x_dot = f(x, u) */
 void furuta_trajectory_dynamics(const furuta_trajectory_real x[], const furuta_trajectory_real u[],
                                 furuta_trajectory_real xdot[]);
@@ -83,7 +87,8 @@ extern const furuta_trajectory_real furuta_trajectory_K[];
 /* The controller's state. Owned by the caller; its fields are private. */
 typedef struct {
     int mode; /* the mode of the last step */
-    int phase; /* the trajectory law: coming to rest, or tracking the planned swing-up */
+    /* the trajectory law's phase, FURUTA_TRAJECTORY_PHASE_*: the one field a caller may read */
+    int phase;
     int tick; /* sample times since the swing-up started */
 } furuta_trajectory_controller;
 

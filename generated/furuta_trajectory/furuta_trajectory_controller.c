@@ -154,8 +154,8 @@ int furuta_trajectory_controller_step(furuta_trajectory_controller *c,
             mode = FURUTA_TRAJECTORY_MODE_FAULT;
         }
         break;
-    case FURUTA_TRAJECTORY_MODE_SWINGUP: /* along the planned swing-up, or COAST: coming to rest first */
-        mode = furuta_trajectory_trajectory_step(c, x, u);
+    case FURUTA_TRAJECTORY_MODE_SWINGUP: /* along the planned swing-up, or coming to rest at its start */
+        furuta_trajectory_trajectory_step(c, x, u);
         if (!furuta_trajectory_all_finite(u, FURUTA_TRAJECTORY_NU)) {
             mode = FURUTA_TRAJECTORY_MODE_FAULT;
         }
@@ -163,7 +163,7 @@ int furuta_trajectory_controller_step(furuta_trajectory_controller *c,
     default:
         break;
     }
-    if (mode == FURUTA_TRAJECTORY_MODE_FAULT) { /* no drive (COAST is driven to rest) */
+    if (mode == FURUTA_TRAJECTORY_MODE_COAST || mode == FURUTA_TRAJECTORY_MODE_FAULT) { /* no drive */
         for (i = 0; i < FURUTA_TRAJECTORY_NU; ++i) {
             u[i] = 0.0;
         }

@@ -66,9 +66,9 @@ static inline int furuta_trajectory_all_finite(const furuta_trajectory_real a[],
 /* the trajectory law (furuta_trajectory_trajectory.c): start at rest; one step of the swing-up; the
    plan's clock during a step of balance */
 void furuta_trajectory_trajectory_init(furuta_trajectory_controller *c);
-int furuta_trajectory_trajectory_step(furuta_trajectory_controller *c,
-                                      const furuta_trajectory_real x[],
-                                      furuta_trajectory_real u[]);
+void furuta_trajectory_trajectory_step(furuta_trajectory_controller *c,
+                                       const furuta_trajectory_real x[],
+                                       furuta_trajectory_real u[]);
 void furuta_trajectory_trajectory_balancing(furuta_trajectory_controller *c);
 
 #endif /* FURUTA_TRAJECTORY_INTERNAL_H */

@@ -18,9 +18,9 @@
  * band before the trajectory's end (a push), or when the end has been held for a catch for the
  * settle time without one. A fall out of balance goes back to the plan where its clock stands
  * (it runs on in balance), or, after its end, to the end (whose gain is the balance design's at
- * the sample time), held for a catch as long. Abandoned (mode
- * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
- * its rest band of the start the swing-up starts again.
+ * the sample time), held for a catch as long. Abandoned, the start equilibrium's LQR brings
+ * the arm to rest (still mode SWINGUP: phase REST, where COAST stays undriven), and once every
+ * state is within its rest band of the start the swing-up starts again.
  */
 #include <math.h>
 
@@ -35,9 +35,6 @@
 
 /* gain entries per point */
 #define FURUTA_TRAJECTORY_TRAJ_NK (FURUTA_TRAJECTORY_NU * FURUTA_TRAJECTORY_NX)
-
-#define FURUTA_TRAJECTORY_PHASE_REST 0
-#define FURUTA_TRAJECTORY_PHASE_TRACK 1
 
 /* the reference state at each table point */
 static const furuta_trajectory_real
@@ -429,8 +426,9 @@ void furuta_trajectory_trajectory_init(furuta_trajectory_controller *c)
     c->tick = 0;
 }
 
-int furuta_trajectory_trajectory_step(furuta_trajectory_controller *c,
-                                      const furuta_trajectory_real x[], furuta_trajectory_real u[])
+void furuta_trajectory_trajectory_step(furuta_trajectory_controller *c,
+                                       const furuta_trajectory_real x[],
+                                       furuta_trajectory_real u[])
 {
     furuta_trajectory_real dx[FURUTA_TRAJECTORY_NX];
     if (c->mode == FURUTA_TRAJECTORY_MODE_BALANCE) { /* fell out of balance: back to the plan */
@@ -460,7 +458,7 @@ int furuta_trajectory_trajectory_step(furuta_trajectory_controller *c,
         if (at_end || furuta_trajectory_traj_within(dx, furuta_trajectory_traj_deviation)) {
             furuta_trajectory_traj_feedback(uref, K, dx, u);
             c->tick += 1;
-            return FURUTA_TRAJECTORY_MODE_SWINGUP;
+            return;
         }
     }
     /* off the trajectory, or past its end: come to rest */
@@ -468,5 +466,4 @@ int furuta_trajectory_trajectory_step(furuta_trajectory_controller *c,
     furuta_trajectory_state_error(x, furuta_trajectory_traj_x_from, dx);
     furuta_trajectory_traj_feedback(furuta_trajectory_traj_u_from,
                                     furuta_trajectory_traj_K_rest, dx, u);
-    return FURUTA_TRAJECTORY_MODE_COAST;
 }

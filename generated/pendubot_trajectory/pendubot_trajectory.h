@@ -53,6 +53,10 @@ typedef PENDUBOT_TRAJECTORY_REAL pendubot_trajectory_real;
 #define PENDUBOT_TRAJECTORY_MODE_BALANCE 2
 #define PENDUBOT_TRAJECTORY_MODE_FAULT 3
 
+/* law: trajectory, in mode SWINGUP: the law's phase, in the controller's field phase */
+#define PENDUBOT_TRAJECTORY_PHASE_REST 0 /* coming to rest at the start, driven */
+#define PENDUBOT_TRAJECTORY_PHASE_TRACK 1 /* tracking the plan */
+
 /* x_dot = f(x, u) */
 void pendubot_trajectory_dynamics(const pendubot_trajectory_real x[],
                                   const pendubot_trajectory_real u[],
@@ -84,7 +88,8 @@ extern const pendubot_trajectory_real pendubot_trajectory_K[];
 /* The controller's state. Owned by the caller; its fields are private. */
 typedef struct {
     int mode; /* the mode of the last step */
-    int phase; /* the trajectory law: coming to rest, or tracking the planned swing-up */
+    /* the trajectory law's phase, PENDUBOT_TRAJECTORY_PHASE_*: the one field a caller may read */
+    int phase;
     int tick; /* sample times since the swing-up started */
 } pendubot_trajectory_controller;
 

@@ -152,8 +152,8 @@ int pendubot_trajectory_controller_step(pendubot_trajectory_controller *c,
             mode = PENDUBOT_TRAJECTORY_MODE_FAULT;
         }
         break;
-    case PENDUBOT_TRAJECTORY_MODE_SWINGUP: /* along the planned swing-up, or COAST: coming to rest first */
-        mode = pendubot_trajectory_trajectory_step(c, x, u);
+    case PENDUBOT_TRAJECTORY_MODE_SWINGUP: /* along the planned swing-up, or coming to rest at its start */
+        pendubot_trajectory_trajectory_step(c, x, u);
         if (!pendubot_trajectory_all_finite(u, PENDUBOT_TRAJECTORY_NU)) {
             mode = PENDUBOT_TRAJECTORY_MODE_FAULT;
         }
@@ -161,7 +161,7 @@ int pendubot_trajectory_controller_step(pendubot_trajectory_controller *c,
     default:
         break;
     }
-    if (mode == PENDUBOT_TRAJECTORY_MODE_FAULT) { /* no drive (COAST is driven to rest) */
+    if (mode == PENDUBOT_TRAJECTORY_MODE_COAST || mode == PENDUBOT_TRAJECTORY_MODE_FAULT) { /* no drive */
         for (i = 0; i < PENDUBOT_TRAJECTORY_NU; ++i) {
             u[i] = 0.0;
         }

@@ -66,9 +66,9 @@ static inline int pendubot_trajectory_all_finite(const pendubot_trajectory_real 
 /* the trajectory law (pendubot_trajectory_trajectory.c): start at rest; one step of the swing-up; the
    plan's clock during a step of balance */
 void pendubot_trajectory_trajectory_init(pendubot_trajectory_controller *c);
-int pendubot_trajectory_trajectory_step(pendubot_trajectory_controller *c,
-                                        const pendubot_trajectory_real x[],
-                                        pendubot_trajectory_real u[]);
+void pendubot_trajectory_trajectory_step(pendubot_trajectory_controller *c,
+                                         const pendubot_trajectory_real x[],
+                                         pendubot_trajectory_real u[]);
 void pendubot_trajectory_trajectory_balancing(pendubot_trajectory_controller *c);
 
 #endif /* PENDUBOT_TRAJECTORY_INTERNAL_H */

@@ -18,9 +18,9 @@
  * band before the trajectory's end (a push), or when the end has been held for a catch for the
  * settle time without one. A fall out of balance goes back to the plan where its clock stands
  * (it runs on in balance), or, after its end, to the end (whose gain is the balance design's at
- * the sample time), held for a catch as long. Abandoned (mode
- * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
- * its rest band of the start the swing-up starts again.
+ * the sample time), held for a catch as long. Abandoned, the start equilibrium's LQR brings
+ * the arm to rest (still mode SWINGUP: phase REST, where COAST stays undriven), and once every
+ * state is within its rest band of the start the swing-up starts again.
  */
 #include <math.h>
 
@@ -35,9 +35,6 @@
 
 /* gain entries per point */
 #define PENDUBOT_TRAJECTORY_TRAJ_NK (PENDUBOT_TRAJECTORY_NU * PENDUBOT_TRAJECTORY_NX)
-
-#define PENDUBOT_TRAJECTORY_PHASE_REST 0
-#define PENDUBOT_TRAJECTORY_PHASE_TRACK 1
 
 /* the reference state at each table point */
 static const pendubot_trajectory_real
@@ -494,9 +491,9 @@ void pendubot_trajectory_trajectory_init(pendubot_trajectory_controller *c)
     c->tick = 0;
 }
 
-int pendubot_trajectory_trajectory_step(pendubot_trajectory_controller *c,
-                                        const pendubot_trajectory_real x[],
-                                        pendubot_trajectory_real u[])
+void pendubot_trajectory_trajectory_step(pendubot_trajectory_controller *c,
+                                         const pendubot_trajectory_real x[],
+                                         pendubot_trajectory_real u[])
 {
     pendubot_trajectory_real dx[PENDUBOT_TRAJECTORY_NX];
     if (c->mode == PENDUBOT_TRAJECTORY_MODE_BALANCE) { /* fell out of balance: back to the plan */
@@ -526,7 +523,7 @@ int pendubot_trajectory_trajectory_step(pendubot_trajectory_controller *c,
         if (at_end || pendubot_trajectory_traj_within(dx, pendubot_trajectory_traj_deviation)) {
             pendubot_trajectory_traj_feedback(uref, K, dx, u);
             c->tick += 1;
-            return PENDUBOT_TRAJECTORY_MODE_SWINGUP;
+            return;
         }
     }
     /* off the trajectory, or past its end: come to rest */
@@ -534,5 +531,4 @@ int pendubot_trajectory_trajectory_step(pendubot_trajectory_controller *c,
     pendubot_trajectory_state_error(x, pendubot_trajectory_traj_x_from, dx);
     pendubot_trajectory_traj_feedback(pendubot_trajectory_traj_u_from,
                                       pendubot_trajectory_traj_K_rest, dx, u);
-    return PENDUBOT_TRAJECTORY_MODE_COAST;
 }

@@ -47,6 +47,10 @@ typedef PENDULUM_WEAK_REAL pendulum_weak_real;
 #define PENDULUM_WEAK_MODE_BALANCE 2
 #define PENDULUM_WEAK_MODE_FAULT 3
 
+/* law: trajectory, in mode SWINGUP: the law's phase, in the controller's field phase */
+#define PENDULUM_WEAK_PHASE_REST 0 /* coming to rest at the start, driven */
+#define PENDULUM_WEAK_PHASE_TRACK 1 /* tracking the plan */
+
 /* x_dot = f(x, u) */
 void pendulum_weak_dynamics(const pendulum_weak_real x[], const pendulum_weak_real u[],
                             pendulum_weak_real xdot[]);
@@ -74,7 +78,8 @@ extern const pendulum_weak_real pendulum_weak_K[];
 /* The controller's state. Owned by the caller; its fields are private. */
 typedef struct {
     int mode; /* the mode of the last step */
-    int phase; /* the trajectory law: coming to rest, or tracking the planned swing-up */
+    /* the trajectory law's phase, PENDULUM_WEAK_PHASE_*: the one field a caller may read */
+    int phase;
     int tick; /* sample times since the swing-up started */
 } pendulum_weak_controller;
 

@@ -147,8 +147,8 @@ int pendulum_weak_controller_step(pendulum_weak_controller *c, const pendulum_we
             mode = PENDULUM_WEAK_MODE_FAULT;
         }
         break;
-    case PENDULUM_WEAK_MODE_SWINGUP: /* along the planned swing-up, or COAST: coming to rest first */
-        mode = pendulum_weak_trajectory_step(c, x, u);
+    case PENDULUM_WEAK_MODE_SWINGUP: /* along the planned swing-up, or coming to rest at its start */
+        pendulum_weak_trajectory_step(c, x, u);
         if (!pendulum_weak_all_finite(u, PENDULUM_WEAK_NU)) {
             mode = PENDULUM_WEAK_MODE_FAULT;
         }
@@ -156,7 +156,7 @@ int pendulum_weak_controller_step(pendulum_weak_controller *c, const pendulum_we
     default:
         break;
     }
-    if (mode == PENDULUM_WEAK_MODE_FAULT) { /* no drive (COAST is driven to rest) */
+    if (mode == PENDULUM_WEAK_MODE_COAST || mode == PENDULUM_WEAK_MODE_FAULT) { /* no drive */
         for (i = 0; i < PENDULUM_WEAK_NU; ++i) {
             u[i] = 0.0;
         }

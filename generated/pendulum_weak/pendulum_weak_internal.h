@@ -65,8 +65,8 @@ static inline int pendulum_weak_all_finite(const pendulum_weak_real a[], int n)
 /* the trajectory law (pendulum_weak_trajectory.c): start at rest; one step of the swing-up; the
    plan's clock during a step of balance */
 void pendulum_weak_trajectory_init(pendulum_weak_controller *c);
-int pendulum_weak_trajectory_step(pendulum_weak_controller *c, const pendulum_weak_real x[],
-                                  pendulum_weak_real u[]);
+void pendulum_weak_trajectory_step(pendulum_weak_controller *c, const pendulum_weak_real x[],
+                                   pendulum_weak_real u[]);
 void pendulum_weak_trajectory_balancing(pendulum_weak_controller *c);
 
 #endif /* PENDULUM_WEAK_INTERNAL_H */

@@ -18,9 +18,9 @@
  * band before the trajectory's end (a push), or when the end has been held for a catch for the
  * settle time without one. A fall out of balance goes back to the plan where its clock stands
  * (it runs on in balance), or, after its end, to the end (whose gain is the balance design's at
- * the sample time), held for a catch as long. Abandoned (mode
- * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
- * its rest band of the start the swing-up starts again.
+ * the sample time), held for a catch as long. Abandoned, the start equilibrium's LQR brings
+ * the arm to rest (still mode SWINGUP: phase REST, where COAST stays undriven), and once every
+ * state is within its rest band of the start the swing-up starts again.
  */
 #include <math.h>
 
@@ -35,9 +35,6 @@
 
 /* gain entries per point */
 #define PENDULUM_WEAK_TRAJ_NK (PENDULUM_WEAK_NU * PENDULUM_WEAK_NX)
-
-#define PENDULUM_WEAK_PHASE_REST 0
-#define PENDULUM_WEAK_PHASE_TRACK 1
 
 /* the reference state at each table point */
 static const pendulum_weak_real
@@ -495,8 +492,8 @@ void pendulum_weak_trajectory_init(pendulum_weak_controller *c)
     c->tick = 0;
 }
 
-int pendulum_weak_trajectory_step(pendulum_weak_controller *c, const pendulum_weak_real x[],
-                                  pendulum_weak_real u[])
+void pendulum_weak_trajectory_step(pendulum_weak_controller *c, const pendulum_weak_real x[],
+                                   pendulum_weak_real u[])
 {
     pendulum_weak_real dx[PENDULUM_WEAK_NX];
     if (c->mode == PENDULUM_WEAK_MODE_BALANCE) { /* fell out of balance: back to the plan */
@@ -524,7 +521,7 @@ int pendulum_weak_trajectory_step(pendulum_weak_controller *c, const pendulum_we
         if (at_end || pendulum_weak_traj_within(dx, pendulum_weak_traj_deviation)) {
             pendulum_weak_traj_feedback(uref, K, dx, u);
             c->tick += 1;
-            return PENDULUM_WEAK_MODE_SWINGUP;
+            return;
         }
     }
     /* off the trajectory, or past its end: come to rest */
@@ -532,5 +529,4 @@ int pendulum_weak_trajectory_step(pendulum_weak_controller *c, const pendulum_we
     pendulum_weak_state_error(x, pendulum_weak_traj_x_from, dx);
     pendulum_weak_traj_feedback(pendulum_weak_traj_u_from,
                                 pendulum_weak_traj_K_rest, dx, u);
-    return PENDULUM_WEAK_MODE_COAST;
 }

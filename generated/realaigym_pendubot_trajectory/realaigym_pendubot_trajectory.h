@@ -52,6 +52,10 @@ typedef REALAIGYM_PENDUBOT_TRAJECTORY_REAL realaigym_pendubot_trajectory_real;
 #define REALAIGYM_PENDUBOT_TRAJECTORY_MODE_BALANCE 2
 #define REALAIGYM_PENDUBOT_TRAJECTORY_MODE_FAULT 3
 
+/* law: trajectory, in mode SWINGUP: the law's phase, in the controller's field phase */
+#define REALAIGYM_PENDUBOT_TRAJECTORY_PHASE_REST 0 /* coming to rest at the start, driven */
+#define REALAIGYM_PENDUBOT_TRAJECTORY_PHASE_TRACK 1 /* tracking the plan */
+
 /* x_dot = f(x, u) */
 void realaigym_pendubot_trajectory_dynamics(const realaigym_pendubot_trajectory_real x[],
                                             const realaigym_pendubot_trajectory_real u[],
@@ -87,7 +91,8 @@ extern const realaigym_pendubot_trajectory_real realaigym_pendubot_trajectory_K[
 /* The controller's state. Owned by the caller; its fields are private. */
 typedef struct {
     int mode; /* the mode of the last step */
-    int phase; /* the trajectory law: coming to rest, or tracking the planned swing-up */
+    /* the trajectory law's phase, REALAIGYM_PENDUBOT_TRAJECTORY_PHASE_*: the one field a caller may read */
+    int phase;
     int tick; /* sample times since the swing-up started */
 } realaigym_pendubot_trajectory_controller;
 

@@ -155,8 +155,8 @@ int realaigym_pendubot_trajectory_controller_step(realaigym_pendubot_trajectory_
             mode = REALAIGYM_PENDUBOT_TRAJECTORY_MODE_FAULT;
         }
         break;
-    case REALAIGYM_PENDUBOT_TRAJECTORY_MODE_SWINGUP: /* along the planned swing-up, or COAST: coming to rest first */
-        mode = realaigym_pendubot_trajectory_trajectory_step(c, x, u);
+    case REALAIGYM_PENDUBOT_TRAJECTORY_MODE_SWINGUP: /* along the planned swing-up, or coming to rest at its start */
+        realaigym_pendubot_trajectory_trajectory_step(c, x, u);
         if (!realaigym_pendubot_trajectory_all_finite(u, REALAIGYM_PENDUBOT_TRAJECTORY_NU)) {
             mode = REALAIGYM_PENDUBOT_TRAJECTORY_MODE_FAULT;
         }
@@ -164,7 +164,7 @@ int realaigym_pendubot_trajectory_controller_step(realaigym_pendubot_trajectory_
     default:
         break;
     }
-    if (mode == REALAIGYM_PENDUBOT_TRAJECTORY_MODE_FAULT) { /* no drive (COAST is driven to rest) */
+    if (mode == REALAIGYM_PENDUBOT_TRAJECTORY_MODE_COAST || mode == REALAIGYM_PENDUBOT_TRAJECTORY_MODE_FAULT) { /* no drive */
         for (i = 0; i < REALAIGYM_PENDUBOT_TRAJECTORY_NU; ++i) {
             u[i] = 0.0;
         }

@@ -68,9 +68,9 @@ static inline int realaigym_pendubot_trajectory_all_finite(const realaigym_pendu
 /* the trajectory law (realaigym_pendubot_trajectory_trajectory.c): start at rest; one step of the swing-up; the
    plan's clock during a step of balance */
 void realaigym_pendubot_trajectory_trajectory_init(realaigym_pendubot_trajectory_controller *c);
-int realaigym_pendubot_trajectory_trajectory_step(realaigym_pendubot_trajectory_controller *c,
-                                                  const realaigym_pendubot_trajectory_real x[],
-                                                  realaigym_pendubot_trajectory_real u[]);
+void realaigym_pendubot_trajectory_trajectory_step(realaigym_pendubot_trajectory_controller *c,
+                                                   const realaigym_pendubot_trajectory_real x[],
+                                                   realaigym_pendubot_trajectory_real u[]);
 void realaigym_pendubot_trajectory_trajectory_balancing(realaigym_pendubot_trajectory_controller *c);
 
 #endif /* REALAIGYM_PENDUBOT_TRAJECTORY_INTERNAL_H */

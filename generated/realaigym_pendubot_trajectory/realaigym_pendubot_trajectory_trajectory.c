@@ -18,9 +18,9 @@
  * band before the trajectory's end (a push), or when the end has been held for a catch for the
  * settle time without one. A fall out of balance goes back to the plan where its clock stands
  * (it runs on in balance), or, after its end, to the end (whose gain is the balance design's at
- * the sample time), held for a catch as long. Abandoned (mode
- * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
- * its rest band of the start the swing-up starts again.
+ * the sample time), held for a catch as long. Abandoned, the start equilibrium's LQR brings
+ * the arm to rest (still mode SWINGUP: phase REST, where COAST stays undriven), and once every
+ * state is within its rest band of the start the swing-up starts again.
  */
 #include <math.h>
 
@@ -35,9 +35,6 @@
 
 /* gain entries per point */
 #define REALAIGYM_PENDUBOT_TRAJECTORY_TRAJ_NK (REALAIGYM_PENDUBOT_TRAJECTORY_NU * REALAIGYM_PENDUBOT_TRAJECTORY_NX)
-
-#define REALAIGYM_PENDUBOT_TRAJECTORY_PHASE_REST 0
-#define REALAIGYM_PENDUBOT_TRAJECTORY_PHASE_TRACK 1
 
 /* the reference state at each table point */
 static const realaigym_pendubot_trajectory_real
@@ -496,9 +493,9 @@ void realaigym_pendubot_trajectory_trajectory_init(realaigym_pendubot_trajectory
     c->tick = 0;
 }
 
-int realaigym_pendubot_trajectory_trajectory_step(realaigym_pendubot_trajectory_controller *c,
-                                                  const realaigym_pendubot_trajectory_real x[],
-                                                  realaigym_pendubot_trajectory_real u[])
+void realaigym_pendubot_trajectory_trajectory_step(realaigym_pendubot_trajectory_controller *c,
+                                                   const realaigym_pendubot_trajectory_real x[],
+                                                   realaigym_pendubot_trajectory_real u[])
 {
     realaigym_pendubot_trajectory_real dx[REALAIGYM_PENDUBOT_TRAJECTORY_NX];
     if (c->mode == REALAIGYM_PENDUBOT_TRAJECTORY_MODE_BALANCE) { /* fell out of balance: back to the plan */
@@ -528,7 +525,7 @@ int realaigym_pendubot_trajectory_trajectory_step(realaigym_pendubot_trajectory_
         if (at_end || realaigym_pendubot_trajectory_traj_within(dx, realaigym_pendubot_trajectory_traj_deviation)) {
             realaigym_pendubot_trajectory_traj_feedback(uref, K, dx, u);
             c->tick += 1;
-            return REALAIGYM_PENDUBOT_TRAJECTORY_MODE_SWINGUP;
+            return;
         }
     }
     /* off the trajectory, or past its end: come to rest */
@@ -536,5 +533,4 @@ int realaigym_pendubot_trajectory_trajectory_step(realaigym_pendubot_trajectory_
     realaigym_pendubot_trajectory_state_error(x, realaigym_pendubot_trajectory_traj_x_from, dx);
     realaigym_pendubot_trajectory_traj_feedback(realaigym_pendubot_trajectory_traj_u_from,
                                                 realaigym_pendubot_trajectory_traj_K_rest, dx, u);
-    return REALAIGYM_PENDUBOT_TRAJECTORY_MODE_COAST;
 }

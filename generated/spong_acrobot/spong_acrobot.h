@@ -52,6 +52,10 @@ typedef SPONG_ACROBOT_REAL spong_acrobot_real;
 #define SPONG_ACROBOT_MODE_BALANCE 2
 #define SPONG_ACROBOT_MODE_FAULT 3
 
+/* law: trajectory, in mode SWINGUP: the law's phase, in the controller's field phase */
+#define SPONG_ACROBOT_PHASE_REST 0 /* coming to rest at the start, driven */
+#define SPONG_ACROBOT_PHASE_TRACK 1 /* tracking the plan */
+
 /* x_dot = f(x, u) */
 void spong_acrobot_dynamics(const spong_acrobot_real x[], const spong_acrobot_real u[],
                             spong_acrobot_real xdot[]);
@@ -79,7 +83,8 @@ extern const spong_acrobot_real spong_acrobot_K[];
 /* The controller's state. Owned by the caller; its fields are private. */
 typedef struct {
     int mode; /* the mode of the last step */
-    int phase; /* the trajectory law: coming to rest, or tracking the planned swing-up */
+    /* the trajectory law's phase, SPONG_ACROBOT_PHASE_*: the one field a caller may read */
+    int phase;
     int tick; /* sample times since the swing-up started */
 } spong_acrobot_controller;
 

@@ -149,8 +149,8 @@ int spong_acrobot_controller_step(spong_acrobot_controller *c, const spong_acrob
             mode = SPONG_ACROBOT_MODE_FAULT;
         }
         break;
-    case SPONG_ACROBOT_MODE_SWINGUP: /* along the planned swing-up, or COAST: coming to rest first */
-        mode = spong_acrobot_trajectory_step(c, x, u);
+    case SPONG_ACROBOT_MODE_SWINGUP: /* along the planned swing-up, or coming to rest at its start */
+        spong_acrobot_trajectory_step(c, x, u);
         if (!spong_acrobot_all_finite(u, SPONG_ACROBOT_NU)) {
             mode = SPONG_ACROBOT_MODE_FAULT;
         }
@@ -158,7 +158,7 @@ int spong_acrobot_controller_step(spong_acrobot_controller *c, const spong_acrob
     default:
         break;
     }
-    if (mode == SPONG_ACROBOT_MODE_FAULT) { /* no drive (COAST is driven to rest) */
+    if (mode == SPONG_ACROBOT_MODE_COAST || mode == SPONG_ACROBOT_MODE_FAULT) { /* no drive */
         for (i = 0; i < SPONG_ACROBOT_NU; ++i) {
             u[i] = 0.0;
         }

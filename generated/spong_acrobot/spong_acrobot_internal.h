@@ -66,8 +66,8 @@ static inline int spong_acrobot_all_finite(const spong_acrobot_real a[], int n)
 /* the trajectory law (spong_acrobot_trajectory.c): start at rest; one step of the swing-up; the
    plan's clock during a step of balance */
 void spong_acrobot_trajectory_init(spong_acrobot_controller *c);
-int spong_acrobot_trajectory_step(spong_acrobot_controller *c, const spong_acrobot_real x[],
-                                  spong_acrobot_real u[]);
+void spong_acrobot_trajectory_step(spong_acrobot_controller *c, const spong_acrobot_real x[],
+                                   spong_acrobot_real u[]);
 void spong_acrobot_trajectory_balancing(spong_acrobot_controller *c);
 
 #endif /* SPONG_ACROBOT_INTERNAL_H */

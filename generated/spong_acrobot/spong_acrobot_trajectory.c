@@ -18,9 +18,9 @@
  * band before the trajectory's end (a push), or when the end has been held for a catch for the
  * settle time without one. A fall out of balance goes back to the plan where its clock stands
  * (it runs on in balance), or, after its end, to the end (whose gain is the balance design's at
- * the sample time), held for a catch as long. Abandoned (mode
- * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
- * its rest band of the start the swing-up starts again.
+ * the sample time), held for a catch as long. Abandoned, the start equilibrium's LQR brings
+ * the arm to rest (still mode SWINGUP: phase REST, where COAST stays undriven), and once every
+ * state is within its rest band of the start the swing-up starts again.
  */
 #include <math.h>
 
@@ -35,9 +35,6 @@
 
 /* gain entries per point */
 #define SPONG_ACROBOT_TRAJ_NK (SPONG_ACROBOT_NU * SPONG_ACROBOT_NX)
-
-#define SPONG_ACROBOT_PHASE_REST 0
-#define SPONG_ACROBOT_PHASE_TRACK 1
 
 /* the reference state at each table point */
 static const spong_acrobot_real
@@ -1303,8 +1300,8 @@ void spong_acrobot_trajectory_init(spong_acrobot_controller *c)
     c->tick = 0;
 }
 
-int spong_acrobot_trajectory_step(spong_acrobot_controller *c, const spong_acrobot_real x[],
-                                  spong_acrobot_real u[])
+void spong_acrobot_trajectory_step(spong_acrobot_controller *c, const spong_acrobot_real x[],
+                                   spong_acrobot_real u[])
 {
     spong_acrobot_real dx[SPONG_ACROBOT_NX];
     if (c->mode == SPONG_ACROBOT_MODE_BALANCE) { /* fell out of balance: back to the plan */
@@ -1332,7 +1329,7 @@ int spong_acrobot_trajectory_step(spong_acrobot_controller *c, const spong_acrob
         if (at_end || spong_acrobot_traj_within(dx, spong_acrobot_traj_deviation)) {
             spong_acrobot_traj_feedback(uref, K, dx, u);
             c->tick += 1;
-            return SPONG_ACROBOT_MODE_SWINGUP;
+            return;
         }
     }
     /* off the trajectory, or past its end: come to rest */
@@ -1340,5 +1337,4 @@ int spong_acrobot_trajectory_step(spong_acrobot_controller *c, const spong_acrob
     spong_acrobot_state_error(x, spong_acrobot_traj_x_from, dx);
     spong_acrobot_traj_feedback(spong_acrobot_traj_u_from,
                                 spong_acrobot_traj_K_rest, dx, u);
-    return SPONG_ACROBOT_MODE_COAST;
 }

@@ -52,6 +52,10 @@ typedef WHEEL_PENDULUM_REAL wheel_pendulum_real;
 #define WHEEL_PENDULUM_MODE_BALANCE 2
 #define WHEEL_PENDULUM_MODE_FAULT 3
 
+/* law: trajectory, in mode SWINGUP: the law's phase, in the controller's field phase */
+#define WHEEL_PENDULUM_PHASE_REST 0 /* coming to rest at the start, driven */
+#define WHEEL_PENDULUM_PHASE_TRACK 1 /* tracking the plan */
+
 /* x_dot = f(x, u) */
 void wheel_pendulum_dynamics(const wheel_pendulum_real x[], const wheel_pendulum_real u[],
                              wheel_pendulum_real xdot[]);
@@ -79,7 +83,8 @@ extern const wheel_pendulum_real wheel_pendulum_K[];
 /* The controller's state. Owned by the caller; its fields are private. */
 typedef struct {
     int mode; /* the mode of the last step */
-    int phase; /* the trajectory law: coming to rest, or tracking the planned swing-up */
+    /* the trajectory law's phase, WHEEL_PENDULUM_PHASE_*: the one field a caller may read */
+    int phase;
     int tick; /* sample times since the swing-up started */
 } wheel_pendulum_controller;
 

@@ -150,8 +150,8 @@ int wheel_pendulum_controller_step(wheel_pendulum_controller *c, const wheel_pen
             mode = WHEEL_PENDULUM_MODE_FAULT;
         }
         break;
-    case WHEEL_PENDULUM_MODE_SWINGUP: /* along the planned swing-up, or COAST: coming to rest first */
-        mode = wheel_pendulum_trajectory_step(c, x, u);
+    case WHEEL_PENDULUM_MODE_SWINGUP: /* along the planned swing-up, or coming to rest at its start */
+        wheel_pendulum_trajectory_step(c, x, u);
         if (!wheel_pendulum_all_finite(u, WHEEL_PENDULUM_NU)) {
             mode = WHEEL_PENDULUM_MODE_FAULT;
         }
@@ -159,7 +159,7 @@ int wheel_pendulum_controller_step(wheel_pendulum_controller *c, const wheel_pen
     default:
         break;
     }
-    if (mode == WHEEL_PENDULUM_MODE_FAULT) { /* no drive (COAST is driven to rest) */
+    if (mode == WHEEL_PENDULUM_MODE_COAST || mode == WHEEL_PENDULUM_MODE_FAULT) { /* no drive */
         for (i = 0; i < WHEEL_PENDULUM_NU; ++i) {
             u[i] = 0.0;
         }

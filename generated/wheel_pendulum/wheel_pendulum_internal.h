@@ -66,8 +66,8 @@ static inline int wheel_pendulum_all_finite(const wheel_pendulum_real a[], int n
 /* the trajectory law (wheel_pendulum_trajectory.c): start at rest; one step of the swing-up; the
    plan's clock during a step of balance */
 void wheel_pendulum_trajectory_init(wheel_pendulum_controller *c);
-int wheel_pendulum_trajectory_step(wheel_pendulum_controller *c, const wheel_pendulum_real x[],
-                                   wheel_pendulum_real u[]);
+void wheel_pendulum_trajectory_step(wheel_pendulum_controller *c, const wheel_pendulum_real x[],
+                                    wheel_pendulum_real u[]);
 void wheel_pendulum_trajectory_balancing(wheel_pendulum_controller *c);
 
 #endif /* WHEEL_PENDULUM_INTERNAL_H */

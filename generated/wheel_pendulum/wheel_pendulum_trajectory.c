@@ -18,9 +18,9 @@
  * band before the trajectory's end (a push), or when the end has been held for a catch for the
  * settle time without one. A fall out of balance goes back to the plan where its clock stands
  * (it runs on in balance), or, after its end, to the end (whose gain is the balance design's at
- * the sample time), held for a catch as long. Abandoned (mode
- * COAST), the start equilibrium's LQR brings the arm to rest, and once every state is within
- * its rest band of the start the swing-up starts again.
+ * the sample time), held for a catch as long. Abandoned, the start equilibrium's LQR brings
+ * the arm to rest (still mode SWINGUP: phase REST, where COAST stays undriven), and once every
+ * state is within its rest band of the start the swing-up starts again.
  */
 #include <math.h>
 
@@ -35,9 +35,6 @@
 
 /* gain entries per point */
 #define WHEEL_PENDULUM_TRAJ_NK (WHEEL_PENDULUM_NU * WHEEL_PENDULUM_NX)
-
-#define WHEEL_PENDULUM_PHASE_REST 0
-#define WHEEL_PENDULUM_PHASE_TRACK 1
 
 /* the reference state at each table point */
 static const wheel_pendulum_real
@@ -784,8 +781,8 @@ void wheel_pendulum_trajectory_init(wheel_pendulum_controller *c)
     c->tick = 0;
 }
 
-int wheel_pendulum_trajectory_step(wheel_pendulum_controller *c, const wheel_pendulum_real x[],
-                                   wheel_pendulum_real u[])
+void wheel_pendulum_trajectory_step(wheel_pendulum_controller *c, const wheel_pendulum_real x[],
+                                    wheel_pendulum_real u[])
 {
     wheel_pendulum_real dx[WHEEL_PENDULUM_NX];
     if (c->mode == WHEEL_PENDULUM_MODE_BALANCE) { /* fell out of balance: back to the plan */
@@ -815,7 +812,7 @@ int wheel_pendulum_trajectory_step(wheel_pendulum_controller *c, const wheel_pen
         if (at_end || wheel_pendulum_traj_within(dx, wheel_pendulum_traj_deviation)) {
             wheel_pendulum_traj_feedback(uref, K, dx, u);
             c->tick += 1;
-            return WHEEL_PENDULUM_MODE_SWINGUP;
+            return;
         }
     }
     /* off the trajectory, or past its end: come to rest */
@@ -823,5 +820,4 @@ int wheel_pendulum_trajectory_step(wheel_pendulum_controller *c, const wheel_pen
     wheel_pendulum_state_error(x, wheel_pendulum_traj_x_from, dx);
     wheel_pendulum_traj_feedback(wheel_pendulum_traj_u_from,
                                  wheel_pendulum_traj_K_rest, dx, u);
-    return WHEEL_PENDULUM_MODE_COAST;
 }

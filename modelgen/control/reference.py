@@ -74,9 +74,9 @@ class PyController:
         self.tracking = False  # the trajectory law's phase: tracking, else coming to rest
         self.tick = 0
 
-    def track(self, x: np.ndarray) -> tuple[np.ndarray, Mode]:
-        """One step of the trajectory law (``<name>_trajectory_step``): (u, SWINGUP) along the
-        planned swing-up, or (u, COAST) coming to rest at its start."""
+    def track(self, x: np.ndarray) -> np.ndarray:
+        """One step of the trajectory law (``<name>_trajectory_step``), in mode SWINGUP: u
+        along the planned swing-up (``tracking``), or coming to rest at its start."""
         law = self.laws.trajectory
         assert law is not None
         if self.last_mode == Mode.BALANCE:  # fell out of balance: back to the plan
@@ -89,9 +89,9 @@ class PyController:
             u = law.track(self.tick, x)
             if u is not None:
                 self.tick += 1
-                return u, Mode.SWINGUP
+                return u
         self.tracking = False
-        return law.come_to_rest(x), Mode.COAST
+        return law.come_to_rest(x)
 
     def _guards_ok(self, name: str, x: np.ndarray, t: float) -> bool:
         for f, eps, positive in self._guards.get(name, ()):
@@ -170,7 +170,7 @@ class PyController:
                     self.tick += 1
                 u = self.balance(x, t)
             elif mode == Mode.SWINGUP and self.laws.trajectory is not None:
-                u, mode = self.track(x)  # COAST here is driven: coming to rest
+                u = self.track(x)
             elif mode == Mode.SWINGUP and self._guards_ok("swingup", x, t):
                 u = np.asarray(self._swingup(x, t), dtype=float).reshape(-1)
             driven = mode in (Mode.BALANCE, Mode.SWINGUP) or u is not None

@@ -17,8 +17,9 @@ The controller's cycle (the same in C and in :class:`~modelgen.control.reference
   on in balance: a fall out of balance before the end resumes the plan where the clock stands,
   after it goes back to the end (its last point, whose gain is the balance one's), held as
   long;
-* **rest** (mode COAST): an LQR of the start equilibrium brings the arm to rest there; once
-  every state is within ``rest`` of it the swing-up starts again from tick 0.
+* **rest** (mode SWINGUP too; COAST stays undriven): an LQR of the start equilibrium brings the
+  arm to rest there; once every state is within ``rest`` of it the swing-up starts again from
+  tick 0.
 
 The TVLQR gains are designed along the reference exactly as the tables give it, tick by tick
 (:func:`modelgen.control.tvlqr.tvlqr_gains`), and the whole law (tracking, handover, balance) is
@@ -475,7 +476,7 @@ def _with_gains(
     try:
         K_rest = np.atleast_2d(np.asarray(control.dlqr(Ad0, Bd0, Q, R)[0], float))
     except (ValueError, np.linalg.LinAlgError, control.ControlArgument):
-        K_rest = np.zeros((num.nu, num.nx))  # not stabilisable there: rest is coasting
+        K_rest = np.zeros((num.nu, num.nx))  # not stabilisable there: rest holds u_from alone
     return replace(law, K=K, K_rest=K_rest)
 
 

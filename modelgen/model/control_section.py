@@ -116,7 +116,7 @@ class ControlReader:
             if switch is not None and switch.coast_when is not None:
                 raise self.ld.err(
                     "control.switch.coast_when",
-                    "law trajectory decides when to coast (coming to rest to start again)",
+                    "law trajectory never coasts: off its plan it comes to rest and starts again",
                 )
         estimator = (
             self.estimator(raw["estimator"], order, coords, dt, inputs)

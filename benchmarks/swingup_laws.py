@@ -7,6 +7,11 @@ model below in turn, and tabulates per criterion the score of each law, the mean
 Carlo's success fraction. Pairs are measured in the same run of this script, on the same
 machine, with the same seeds.
 
+Then the variants of :data:`VARIANTS`: a shipped model with one edit of its file (its plan's
+speed bounds taken out, a robust balance gain put in), each beside the model as shipped, by
+the same criteria (or by the RealAIGym v2 protocol for the RealAIGym arm), so that what each
+option of the shipped files buys is measured rather than told.
+
 Usage: ``python3 benchmarks/swingup_laws.py [--jobs N]``; writes
 ``benchmarks/results/swingup_laws.md``.
 """
@@ -32,13 +37,86 @@ PAIRS = (
 )
 CONFIGS = (("alone", None), ("with estimator", "with_estimator"))
 
+PENDUBOT_BOUNDS = "    bounds: {theta1_dot: [-12, 12], theta2_dot: [-15, 15]}\n"
+#: (model, what the variant changes, the text replaced in its file, the replacement, protocol)
+VARIANTS = (
+    ("pendubot_trajectory", "plan speeds unbounded", PENDUBOT_BOUNDS, "", "own"),
+    (
+        "pendubot_trajectory",
+        "balance gain robust over the swept friction and 12 ms of delay",
+        "    R: 2.178e+04\n",
+        "    R: 2.178e+04\n    robust: {friction: {theta1: 0.007, theta2: 0.002}, delay: 0.012}\n",
+        "own",
+    ),
+    (
+        "spong_acrobot",
+        "plan speeds unbounded",
+        "    bounds: {theta1_dot: [-6, 6], theta2_dot: [-12, 12]}\n",
+        "",
+        "own",
+    ),
+    (
+        "realaigym_pendubot_trajectory",
+        "plan speeds unbounded",
+        "    bounds: {q1_dot: [-6, 6], q2_dot: [-10, 10]}\n",
+        "",
+        "realaigym",
+    ),
+)
 
-def robustness(model: str, jobs: list[str]) -> dict:
+
+def robustness(model: str | Path, jobs: list[str], protocol: str = "own") -> dict:
+    """``modelgen robustness`` on ``models/<model>.yaml`` (or on the file ``model``): its JSON."""
+    path = model if isinstance(model, Path) else ROOT / "models" / f"{model}.yaml"
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "modelgen", "robustness", f"models/{model}.yaml"]
-        cmd += ["--out", tmp, "--quiet", *jobs]
+        cmd = [sys.executable, "-m", "modelgen", "robustness", str(path)]
+        cmd += ["--out", tmp, "--quiet", "--protocol", protocol, *jobs]
         subprocess.run(cmd, cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
-        return json.loads((Path(tmp) / "robustness.json").read_text())
+        name = "realaigym.json" if protocol == "realaigym" else "robustness.json"
+        return json.loads((Path(tmp) / name).read_text())
+
+
+def variant(model: str, old: str, new: str, protocol: str, jobs: list[str]) -> dict:
+    """The robustness of ``models/<model>.yaml`` with ``old`` replaced by ``new`` (planned
+    anew: a copy in a temporary folder has no plan beside it)."""
+    text = (ROOT / "models" / f"{model}.yaml").read_text()
+    if text.count(old) != 1:
+        raise SystemExit(f"models/{model}.yaml: the variant's text is not there once: {old!r}")
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"{model}.yaml"
+        path.write_text(text.replace(old, new))
+        return robustness(path, jobs, protocol)
+
+
+def summary(d: dict, protocol: str) -> str:
+    """A variant's cells: the means, joint friction, delay and Monte Carlo alone / with the
+    estimator, or the RealAIGym score."""
+    if protocol == "realaigym":
+        return f"RealAIGym v2 score {d['score']:.3f} | - | - | -"
+    a, e = scores(d, None), scores(d, "with_estimator")
+    keys = ("mean", "joint friction", "delay", "Monte Carlo (200 plants, +-10 %)")
+    return " | ".join(f"{a[k]:.2f} / {e[k]:.2f}" for k in keys)
+
+
+def variants_table(results: dict[str, dict], jobs: list[str]) -> str:
+    lines = [
+        "### Variants of the shipped files",
+        "",
+        "Each cell *alone / with estimator*; the RealAIGym arm by its v2 protocol.",
+        "",
+        "| model | file | mean | joint friction | delay | Monte Carlo |",
+        "|---|---|---|---|---|---|",
+    ]
+    shipped: set[str] = set()
+    for model, what, old, new, protocol in VARIANTS:
+        if model not in shipped:
+            base = results.get(model) if protocol == "own" else None
+            base = base or robustness(model, jobs, protocol)
+            lines.append(f"| `{model}` | as shipped | {summary(base, protocol)} |")
+            shipped.add(model)
+        cells = summary(variant(model, old, new, protocol, jobs), protocol)
+        lines.append(f"| `{model}` | {what} | {cells} |")
+    return "\n".join(lines) + "\n"
 
 
 def scores(d: dict, key: str | None) -> dict[str, float]:
@@ -68,7 +146,7 @@ def table(results: dict[str, dict]) -> str:
 def main(argv: list[str]) -> None:
     models = [m for _, hand, planned in PAIRS for m in (hand, planned) if m is not None]
     results = {m: robustness(m, argv) for m in models}
-    text = table(results)
+    text = table(results) + "\n" + variants_table(results, argv)
     print(text)
     res = ROOT / "benchmarks" / "results" / "swingup_laws.md"
     res.write_text(

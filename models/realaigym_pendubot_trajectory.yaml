@@ -50,6 +50,9 @@ control:
     method: dlqr
     Q: [10, 10, 1, 1]
     R: 1
-  # Swing-up: planned by modelgen (law trajectory) and tracked by a time-varying LQR.
+  # Swing-up: planned by modelgen (law trajectory) and tracked by a time-varying LQR, with
+  # the joint speeds bounded (unbounded, the plan reaches 12 and 19 rad/s and is more
+  # sensitive to model error and delay: docs/realaigym.md).
   swingup:
     law: trajectory
+    bounds: {q1_dot: [-6, 6], q2_dot: [-10, 10]}

@@ -52,8 +52,10 @@ control:
     Q: [10, 5, 1, 1]
     R: 1
   # Swing-up: planned by modelgen (law trajectory). The elbow has 4 N m, less than m2 g lc2,
-  # so the plan pumps for about 10 s; the whips of the elbow need the finer mesh.
+  # so the plan pumps for about 10 s; the whips of the elbow need the finer mesh. Bounded
+  # joint speeds make a gentler plan that model error perturbs less.
   swingup:
     law: trajectory
     horizon: 10
     knots: 150
+    bounds: {theta1_dot: [-6, 6], theta2_dot: [-12, 12]}

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from test_trajectory import PENDULUM as WEAK_PENDULUM
 
+import modelgen.control.trajectory as trajectory
 import modelgen.control.trajectory_law as trajectory_law
 from modelgen.cli import main
 from modelgen.codegen.build import build_c
@@ -81,7 +82,8 @@ def test_tables_follow_the_plan(pump) -> None:
     assert law.points <= 2 * 40 + 1
     np.testing.assert_array_equal(law.x[0], law.x_from)
     np.testing.assert_allclose(law.x[-1], pump.laws.x_eq)
-    assert np.all(np.abs(law.u) <= 0.5)
+    # the reference input within the planner's share of the limit (the rest is the feedback's)
+    assert np.all(np.abs(law.u) <= trajectory.PLAN_MARGIN * 0.5)
     # the reference is the table's point at each point's tick, and continuous between them
     for i in range(law.points):
         x, u, K = law.reference(i * law.per_point)

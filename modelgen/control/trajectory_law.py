@@ -42,6 +42,7 @@ import numpy as np
 from ..dynamics.numeric import wrap_angle
 from ..model.spec import TrajectoryRequest
 from .trajectory import (
+    PLAN_MARGIN,
     Trajectory,
     final_weights,
     held_step,
@@ -315,8 +316,10 @@ def trajectory_law(
     for i in range(npts - 1):
         x[i], u[i] = traj.sample(num.dynamics, i * spacing)
     x[0], x[-1] = traj.x_from, traj.x_to  # exactly (the solver meets them to its tolerance)
-    u[-1] = design.u_eq
-    u = np.clip(u, lo, hi)
+    # within the planner's bounds: the collocation's quadratic input overshoots them between
+    # knots where the plan switches fast (bang-bang)
+    u[:-1] = np.clip(u[:-1], PLAN_MARGIN * lo, PLAN_MARGIN * hi)
+    u[-1] = np.clip(design.u_eq, lo, hi)
     slope = np.array([spacing * num.dynamics(xi, ui) for xi, ui in zip(x, u, strict=True)])
     slope[-1] = 0.0
     Q, R, S_N = _weights(built, request, dt)

@@ -1,10 +1,12 @@
 """The Monte Carlo criterion of ``modelgen robustness`` on every shipped model with a swing-up.
 
 Run: python3 benchmarks/monte_carlo.py [MODEL ...] [--plants N] [--span S] [--jobs J]
-     (writes benchmarks/results/monte_carlo.md; MODEL defaults to the five below)
+     (writes benchmarks/results/monte_carlo.md; MODEL defaults to the six below)
 
-For each model with a swing-up law (pendubot, cartpole, furuta, realaigym_pendubot,
-realaigym_acrobot; the tracking-only models have no swing-up to test), the Monte Carlo alone, as
+For the seed and RealAIGym models with a swing-up law (pendubot, cartpole, furuta,
+realaigym_pendubot and its trajectory variant, realaigym_acrobot; the tracking-only models have
+no swing-up to test, the other trajectory variants are in ``swingup_laws.py``), the Monte Carlo
+alone, as
 ``modelgen robustness models/<name>.yaml --monte-carlo-only`` runs it: ``plants`` random plants
 (200), each with every swept parameter drawn at once, uniformly within +-``span`` (10 %) of
 nominal from the fixed seed, the controller on its nominal design, from rest at down, success by
@@ -37,7 +39,14 @@ from modelgen.sim.criteria import (  # noqa: E402
 from modelgen.sim.robustness import Result, monte_carlo_markdown, report  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results" / "monte_carlo.md"
-MODELS = ("pendubot", "cartpole", "furuta", "realaigym_pendubot", "realaigym_acrobot")
+MODELS = (
+    "pendubot",
+    "cartpole",
+    "furuta",
+    "realaigym_pendubot",
+    "realaigym_pendubot_trajectory",
+    "realaigym_acrobot",
+)
 CONFIGURATIONS = ("controller alone", "with the generated estimator")
 
 

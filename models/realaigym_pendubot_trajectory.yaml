@@ -50,6 +50,11 @@ control:
     method: dlqr
     Q: [10, 10, 1, 1]
     R: 1
+  # The generated EKF: velocity process noise 0.02 rad/s/sqrt(s) (default 2e-3), as
+  # pendubot.yaml's, so that it follows an arm that is not its nominal model (the Monte Carlo
+  # with the estimator, benchmarks/monte_carlo.py).
+  estimator:
+    process_noise: {q1_dot: 0.02, q2_dot: 0.02}
   # Swing-up: planned by modelgen (law trajectory) and tracked by a time-varying LQR, with
   # the joint speeds bounded (unbounded, the plan reaches 12 and 19 rad/s and is more
   # sensitive to model error and delay: docs/realaigym.md).

@@ -333,13 +333,18 @@ def test_stopped_then_resumed_loses_and_repeats_no_finished_trial(model, tmp_pat
         stderr=subprocess.PIPE,
         preexec_fn=_default_sigint,
     )
+    data, _ = read_yaml(PENDULUM, "pendulum.yaml")
+    numbers = len(search_space(load_text(PENDULUM), data))
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline:
         if proc.poll() is not None:
             pytest.fail(f"the search ended before it was killed: {proc.stderr.read()}")
-        # killed mid-trial, once the running trial has drawn its whole candidate (5 numbers)
-        if _count(out, "COMPLETE") >= 2 and _drawn_and_running(out) == 5:
+        # killed mid-trial, once the running trial has drawn its whole candidate
+        if _count(out, "COMPLETE") >= 2 and _drawn_and_running(out) == numbers:
             break
+    else:
+        proc.kill()
+        pytest.fail("no trial was seen running with its whole candidate drawn")
         time.sleep(0.2)
     os.kill(proc.pid, sig)
     proc.wait(timeout=120)

@@ -106,6 +106,17 @@ def _their_h(p, q, v):
     return C @ v - G + F
 
 
+def test_urdf_import_says_nothing_but_its_output():
+    """yourdfpy's FutureWarning on a transmission's mechanicalReduction stays silent (it would
+    add lines to the command's output)."""
+    import warnings
+
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        import_urdf(str(DATA / "cartpole.urdf"))
+    assert not [str(w.message) for w in seen]
+
+
 @pytest.mark.parametrize("version", ["1.0", "1.1"])
 @pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
 def test_realaigym_matches_their_plant(version, robot):

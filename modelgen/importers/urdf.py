@@ -22,8 +22,11 @@ the messages). Nothing is evaluated as Python. The rules (docs/importers.md):
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
+import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -89,15 +92,25 @@ def _lines(text: str) -> dict[tuple[str, str], int]:
     return out
 
 
+@contextlib.contextmanager
+def _quiet_yourdfpy() -> Iterator[None]:
+    """yourdfpy's own FutureWarning (it truth-tests an lxml element) silenced: it says nothing
+    about the file, and would break the one-line output."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=FutureWarning, module=r"yourdfpy\.")
+        yield
+
+
 def _transmission_joints(text: str) -> list[str]:
     from lxml import etree
     from yourdfpy import URDF
 
     root = etree.fromstring(text.encode())
     names = []
-    for el in root.findall("transmission"):
-        tr = URDF._parse_transmission(el)
-        names += [j.name for j in tr.joints]
+    with _quiet_yourdfpy():
+        for el in root.findall("transmission"):
+            tr = URDF._parse_transmission(el)
+            names += [j.name for j in tr.joints]
     return names
 
 
@@ -143,13 +156,14 @@ def _load(path: str):
     try:
         import yourdfpy
 
-        urdf = yourdfpy.URDF.load(
-            path,
-            build_scene_graph=False,
-            build_collision_scene_graph=False,
-            load_meshes=False,
-            load_collision_meshes=False,
-        )
+        with _quiet_yourdfpy():
+            urdf = yourdfpy.URDF.load(
+                path,
+                build_scene_graph=False,
+                build_collision_scene_graph=False,
+                load_meshes=False,
+                load_collision_meshes=False,
+            )
     except Exception as exc:  # yourdfpy raises plain exceptions on bad content
         raise ModelError(path, 0, "robot", f"not a URDF yourdfpy can read: {exc}") from None
     return text, urdf.robot

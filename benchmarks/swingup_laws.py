@@ -76,16 +76,37 @@ def robustness(model: str | Path, jobs: list[str], protocol: str = "own") -> dic
         return json.loads((Path(tmp) / name).read_text())
 
 
-def variant(model: str, old: str, new: str, protocol: str, jobs: list[str]) -> dict:
-    """The robustness of ``models/<model>.yaml`` with ``old`` replaced by ``new`` (planned
-    anew: a copy in a temporary folder has no plan beside it)."""
+def variant_text(model: str, old: str, new: str) -> str:
+    """``models/<model>.yaml`` with ``old`` replaced by ``new``."""
     text = (ROOT / "models" / f"{model}.yaml").read_text()
     if text.count(old) != 1:
         raise SystemExit(f"models/{model}.yaml: the variant's text is not there once: {old!r}")
+    return text.replace(old, new)
+
+
+def variant(text: str, model: str, protocol: str, jobs: list[str]) -> dict:
+    """The robustness of the model file ``text`` (planned anew: a copy in a temporary folder
+    has no plan beside it)."""
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"{model}.yaml"
-        path.write_text(text.replace(old, new))
+        path.write_text(text)
         return robustness(path, jobs, protocol)
+
+
+def plan_cell(text: str, model: str) -> str:
+    """The planned swing-up of the model file ``text``: its duration and each velocity's peak."""
+    sys.path.insert(0, str(ROOT))
+    from modelgen.pipeline import build_text
+
+    built = build_text(text, f"{model}.yaml")  # plans in memory
+    law = built.laws.trajectory
+    names = [str(s) for s in built.derived.states]
+    peaks = [
+        f"{n} {max(abs(r[i]) for r in law.x):.1f}"
+        for i, n in enumerate(names)
+        if n.endswith("_dot")
+    ]
+    return f"{law.duration:.2f} s; peak " + ", ".join(peaks)
 
 
 def summary(d: dict, protocol: str) -> str:
@@ -104,18 +125,20 @@ def variants_table(results: dict[str, dict], jobs: list[str]) -> str:
         "",
         "Each cell *alone / with estimator*; the RealAIGym arm by its v2 protocol.",
         "",
-        "| model | file | mean | joint friction | delay | Monte Carlo |",
-        "|---|---|---|---|---|---|",
+        "| model | file | plan | mean | joint friction | delay | Monte Carlo |",
+        "|---|---|---|---|---|---|---|",
     ]
     shipped: set[str] = set()
     for model, what, old, new, protocol in VARIANTS:
         if model not in shipped:
             base = results.get(model) if protocol == "own" else None
             base = base or robustness(model, jobs, protocol)
-            lines.append(f"| `{model}` | as shipped | {summary(base, protocol)} |")
+            plan = plan_cell((ROOT / "models" / f"{model}.yaml").read_text(), model)
+            lines.append(f"| `{model}` | as shipped | {plan} | {summary(base, protocol)} |")
             shipped.add(model)
-        cells = summary(variant(model, old, new, protocol, jobs), protocol)
-        lines.append(f"| `{model}` | {what} | {cells} |")
+        text = variant_text(model, old, new)
+        cells = summary(variant(text, model, protocol, jobs), protocol)
+        lines.append(f"| `{model}` | {what} | {plan_cell(text, model)} | {cells} |")
     return "\n".join(lines) + "\n"
 
 

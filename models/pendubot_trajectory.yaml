@@ -54,7 +54,7 @@ control:
   estimator:
     process_noise: {theta1_dot: 0.02, theta2_dot: 0.02}
   # Swing-up: planned by modelgen (law trajectory) instead of the base model's PFL. The
-  # velocity bounds keep the plan gentle: unbounded, the elbow reaches 32 rad/s, where the
+  # velocity bounds keep the plan gentle: unbounded, the elbow reaches 31 rad/s, where the
   # specified elbow friction (0.002 N m s/rad) outweighs link 2's gravity torque, and the
   # joint-friction criterion drops from 0.57 to 0.19 (benchmarks/swingup_laws.py).
   swingup:

@@ -112,6 +112,9 @@ def test_cli_writes_json_and_png(tmp_path, capsys) -> None:
     assert rc == 0
     assert "solved in" in out and "replay error" in out and "peak input" in out
     d = json.loads((tmp_path / "pendubot_trajectory.json").read_text())
+    (speeds,) = [ln for ln in out.splitlines() if "peak speed" in ln]
+    for i, v in ((2, "theta1_dot"), (3, "theta2_dot")):  # as the JSON's knots give them
+        assert f"{v} {max(abs(x[i]) for x in d['knots']['x']):.3g}" in speeds, speeds
     assert d["states"] == ["theta1", "theta2", "theta1_dot", "theta2_dot"]
     assert len(d["times"]) == len(d["x"]) == len(d["u"]) + 1 == len(d["gains"]) + 1
     assert d["closed_loop_error"] <= d["tolerance"]

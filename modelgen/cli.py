@@ -570,9 +570,9 @@ def cmd_trajopt(args: argparse.Namespace) -> int:
     print(f"{name}: swing-up in {traj.duration:.3f} s, solved in {traj.solve_time:.2f} s")
     print(f"  attempts: {traj.summary()}")
     print(f"  peak input (closed loop): {peak}")
-    nq = built.numeric.nq  # the velocities follow the coordinates in the state
     speeds = ", ".join(
-        f"{states[i]} {float(np.max(np.abs(traj.x[:, i]))):.3g}" for i in range(nq, 2 * nq)
+        f"{v} {float(np.max(np.abs(traj.x[:, states.index(v)]))):.3g}"
+        for v in built.spec.velocities  # by name: state_order may place them anywhere
     )
     print(f"  peak speed (planned, at the knots): {speeds}")
     print(

@@ -350,18 +350,18 @@ def trajectory_law(
 
 def accept(built: Any, law: TrajectoryLaw, controller: Any, balance: int) -> TrajectoryLaw:
     """``law`` with its handover level and :attr:`~TrajectoryLaw.replay_cost`, once the
-        controller (``controller(law)`` gives its ``step(x, t) -> (u, mode)``: the Python reference
-        of the generated one) has swung the nominal model up from rest at the start and ends in its
-        mode ``balance`` (:func:`replay_law`). Unless the model file gives the level, the default
-        level and up to :data:`HANDOVER_TRIES` - 1 levels each a quarter of the one before are
-        tried, the first that passes kept: a weak balance gain (a robust one, say)
-    has a large unsaturated region from which it still cannot catch a fast swing.
+    controller (``controller(law)`` gives its ``step(x, t) -> (u, mode)``: the Python reference
+    of the generated one) has swung the nominal model up from rest at the start and ends in its
+    mode ``balance`` (:func:`replay_law`). Unless the model file gives the level, the default
+    level and up to :data:`HANDOVER_TRIES` - 1 levels each a quarter of the one before are
+    tried, the first that passes kept: a weak balance gain (a robust one, say) has a large
+    unsaturated region from which it still cannot catch a fast swing.
 
-        Raises
-        ------
-        ModelError
-            At ``control.swingup`` when no level's replay ends in balance at most
-            :data:`REPLAY_COST` of the handover level.
+    Raises
+    ------
+    ModelError
+        At ``control.swingup`` when no level's replay ends in balance at most
+        :data:`REPLAY_COST` of the handover level.
     """
     fixed = built.spec.control.swingup.trajectory.handover is not None
     tries = 1 if fixed else HANDOVER_TRIES

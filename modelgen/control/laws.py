@@ -12,6 +12,7 @@ here. Evaluate with :meth:`ControlLaws.numeric` for the constants' values and th
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -141,6 +142,16 @@ def periodic_coordinates(dm: DerivedModel) -> set[sp.Symbol]:
         if any(e.has(q) for e in exprs) and not any(hide(e).has(q) for e in exprs):
             out.add(q)
     return out
+
+
+def free_coordinates(dm: DerivedModel, declared: Iterable[str] = ()) -> set[sp.Symbol]:
+    """The coordinates with no restoring target: those ``declared`` (``control.free``) and the
+    angles that nothing in the equations depends on (a Furuta arm, a reaction wheel). No force
+    brings them back, so a swing-up may end anywhere in them and only their speed is judged."""
+    exprs = list(dm.M) + list(dm.h) + list(dm.B) + list(dm.zdot)
+    per = periodic_coordinates(dm)
+    names = set(declared)
+    return {q for q in dm.q if str(q) in names or (q in per and not any(e.has(q) for e in exprs))}
 
 
 def state_error(dm: DerivedModel, x_ref, periodic) -> list[sp.Expr]:

@@ -72,7 +72,7 @@ class ControlReader:
         raw = self.ld.mapping(
             "control",
             self.ld.d.get("control", {}),
-            {"sample_time", "limits", "balance", "swingup", "switch", "estimator"},
+            {"sample_time", "limits", "balance", "swingup", "switch", "estimator", "free"},
         )
         dt = None
         if "sample_time" in raw:
@@ -123,7 +123,21 @@ class ControlReader:
             if "estimator" in raw
             else None
         )
-        return Control(dt, limits, balance, swingup, switch, estimator)
+        free = self.free(raw.get("free", []), coords)
+        return Control(dt, limits, balance, swingup, switch, estimator, free)
+
+    def free(self, raw: Any, coords) -> tuple[str, ...]:
+        """``control.free``: a list of distinct coordinates."""
+        if not isinstance(raw, list):
+            raise self.ld.err("control.free", "must be a list of coordinates")
+        out: list[str] = []
+        for i, c in enumerate(raw):
+            if not isinstance(c, str) or c not in coords:
+                raise self.ld.err(f"control.free.{i}", f"{c!r} is not a coordinate")
+            if c in out:
+                raise self.ld.err(f"control.free.{i}", f"{c} is listed twice")
+            out.append(c)
+        return tuple(out)
 
     def matrix(self, v: Any, key: str, n: int) -> tuple[tuple[float, ...], ...]:
         if not isinstance(v, list):

@@ -239,6 +239,9 @@ class Control:
     swingup: Swingup | None = None
     switch: Switch | None = None
     estimator: Estimator | None = None
+    #: coordinates declared free (no restoring target: judged by speed only, a swing-up may end
+    #: anywhere in them); modelgen.control.laws.free_coordinates adds those found from the model
+    free: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -167,16 +167,13 @@ def settle_time(
 
 
 def free_coordinates(built: Built) -> list[int]:
-    """State indices of angles that nothing in the equations depends on (the Furuta arm).
-
-    Such a coordinate has no restoring force and may settle anywhere near its start.
-    """
-    from ..control.laws import periodic_coordinates
+    """State indices of the free coordinates (:func:`modelgen.control.laws.free_coordinates`):
+    no restoring force, so they may settle anywhere near their start."""
+    from ..control.laws import free_coordinates as free
 
     dm = built.derived
-    exprs = list(dm.M) + list(dm.h) + list(dm.B) + list(dm.zdot)
-    per = periodic_coordinates(dm)
-    return [dm.state_index(q) for q in dm.q if q in per and not any(e.has(q) for e in exprs)]
+    found = free(dm, built.spec.control.free)
+    return [dm.state_index(q) for q in dm.q if q in found]
 
 
 def position_tolerances(built: Built) -> dict[int, float]:

@@ -130,7 +130,11 @@ def cmd_derive(args: argparse.Namespace) -> int:
 
     _check_out(args.out)
     templates = _check_templates(args.templates)
-    built = build(args.model, lambda name: Path(args.out) / name / plan_file(name))
+    from .control.trajectory_law import stored_plan
+
+    built = build(
+        args.model, lambda name, key: stored_plan(Path(args.out) / name / plan_file(name), key)
+    )
     files = {"analysis.json": analysis_json(built), "report.md": report_markdown(built)}
     files.update(_generate_c(built, args.scalar, templates))
     if built.laws is not None and built.laws.trajectory is not None:

@@ -42,21 +42,32 @@ class Built:
     text: str = ""  # the model file's text, for processes that rebuild it (distributed runs)
 
 
-#: model name -> the file where a planned swing-up of that model may have been written
-PlanFile = Callable[[str], Path]
+#: (model name, problem key) -> a stored solution of that planned swing-up
+#: (:func:`modelgen.control.trajectory_law.solution_json`), or None when none is stored
+PlanLookup = Callable[[str, str], dict | None]
+#: receives one line of progress while a swing-up is planned
+Progress = Callable[[str], None]
 
 
-def build(path: str | Path, trajectory_cache: PlanFile | None = None) -> Built:
+def build(
+    path: str | Path, plans: PlanLookup | None = None, progress: Progress | None = None
+) -> Built:
     """Load, derive, analyse and design the model in ``path`` (raises ModelError).
 
-    ``trajectory_cache`` names the file (by model name) where ``derive`` wrote the planned
-    swing-up of a ``trajectory`` law; it is reused while the problem it solves is unchanged,
-    else the swing-up is planned again. Nothing is written here.
+    ``plans`` finds a stored plan of a ``trajectory`` law's swing-up by its problem key
+    (:func:`modelgen.control.trajectory_law.problem_key`); it is reused while the problem it
+    solves is unchanged, else the swing-up is planned again, ``progress`` told of each
+    attempt. Nothing is written here.
     """
-    return build_text(read_model_text(path), str(path), trajectory_cache)
+    return build_text(read_model_text(path), str(path), plans, progress)
 
 
-def build_text(text: str, file: str = "<model>", trajectory_cache: PlanFile | None = None) -> Built:
+def build_text(
+    text: str,
+    file: str = "<model>",
+    plans: PlanLookup | None = None,
+    progress: Progress | None = None,
+) -> Built:
     """:func:`build` on model text; ``file`` names it in messages and provenance."""
     spec = load_text(text, file)
     dm = derive(spec)
@@ -67,7 +78,7 @@ def build_text(text: str, file: str = "<model>", trajectory_cache: PlanFile | No
     built = Built(file, spec, dm, num, an, de, None, est, text)
     if de is None:
         return built
-    law = plan_trajectory_law(built, trajectory_cache)
+    law = plan_trajectory_law(built, plans, progress)
     if law is not None:  # the whole controller, replayed from rest, must swing up and balance
 
         def controller(candidate: TrajectoryLaw):
@@ -77,12 +88,15 @@ def build_text(text: str, file: str = "<model>", trajectory_cache: PlanFile | No
     return replace(built, laws=control_laws(spec, dm, de, law))
 
 
-def plan_trajectory_law(built: Built, cache: PlanFile | None = None) -> TrajectoryLaw | None:
+def plan_trajectory_law(
+    built: Built, plans: PlanLookup | None = None, progress: Progress | None = None
+) -> TrajectoryLaw | None:
     """The ``trajectory`` law's design (planned swing-up, tables, gains), or None for the other
     laws."""
     sw = built.spec.control.swingup
     if sw is None or sw.trajectory is None:
         return None
-    file = cache(built.spec.name) if cache is not None else None
-    traj, solution = solve(built, sw.trajectory, file)
-    return trajectory_law(built, traj, sw.trajectory, periodic_states(built.derived), solution)
+    lookup = None if plans is None else (lambda key: plans(built.spec.name, key))
+    traj, solution, reused = solve(built, sw.trajectory, lookup, progress)
+    law = trajectory_law(built, traj, sw.trajectory, periodic_states(built.derived), solution)
+    return replace(law, reused=reused)

@@ -64,11 +64,15 @@ def built(path: Path):
 
 @functools.cache
 def _built(path: Path, digest: str):
+    from modelgen.control.trajectory_law import stored_plan
     from modelgen.pipeline import build
 
     # a trajectory law's plan as derive wrote it beside the committed C (reused while its
     # problem is unchanged, else planned anew): the tests see the tables generated/ holds
-    return build(path, lambda name: ROOT / "generated" / name / f"{name}_trajectory.json")
+    return build(
+        path,
+        lambda name, key: stored_plan(ROOT / "generated" / name / f"{name}_trajectory.json", key),
+    )
 
 
 def generated(path: Path, scalar: str) -> dict[str, str]:

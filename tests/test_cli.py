@@ -83,7 +83,7 @@ def cached_build(monkeypatch):
 
     real = modelgen.pipeline.build
 
-    def cached(path, trajectory_cache=None):
+    def cached(path, plans=None, progress=None):
         with monkeypatch.context() as m:  # helpers_c builds through the real one
             m.setattr(modelgen.pipeline, "build", real)
             return helpers_c.built(Path(path))
@@ -147,7 +147,7 @@ def test_internal_error_traceback_only_with_debug(capsys, monkeypatch):
     command) prints the traceback above it."""
     import modelgen.pipeline
 
-    def bug(path, trajectory_cache=None):
+    def bug(path, plans=None, progress=None):
         raise KeyError("oops")
 
     monkeypatch.setattr(modelgen.pipeline, "build", bug)

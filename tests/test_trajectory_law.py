@@ -263,7 +263,7 @@ def test_derive_writes_the_plan_and_reuses_it(tmp_path, monkeypatch, capsys) -> 
         build_text(
             PENDULUM.replace("{tau: 0.5}", "{tau: 0.45}"),
             "pump.yaml",
-            lambda n: out / f"{n}_trajectory.json",
+            lambda n, key: trajectory_law.stored_plan(out / f"{n}_trajectory.json", key),
         )
 
 

@@ -32,6 +32,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -117,6 +118,8 @@ class TrajectoryLaw:
     replay_cost: float = math.nan
     #: the planner's solution (:func:`solution_json`), written beside the C to be reused
     plan: dict = field(default_factory=dict)
+    #: whether that solution was reused (stored, or solved earlier in this process)
+    reused: bool = False
 
     @property
     def points(self) -> int:
@@ -200,12 +203,26 @@ def problem_key(built: Any, request: TrajectoryRequest) -> str:
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 
 
+def stored_plan(path: Path, key: str) -> dict[str, Any] | None:
+    """The solution stored in the JSON file ``path`` if it solves the problem ``key``, else
+    None (also for a missing or unreadable file)."""
+    try:
+        stored = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return stored if isinstance(stored, dict) and stored.get("problem") == key else None
+
+
 def solve(
-    built: Any, request: TrajectoryRequest, cache: Path | None = None
-) -> tuple[Trajectory, dict[str, Any]]:
-    """The planned swing-up of ``built`` for ``request``, and its solution as :func:`solution_json`
-    gives it: from ``cache`` (such a JSON file, reused when its problem key matches; only
-    read here) or from an earlier call in this process, else solved.
+    built: Any,
+    request: TrajectoryRequest,
+    lookup: Callable[[str], dict[str, Any] | None] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[Trajectory, dict[str, Any], bool]:
+    """The planned swing-up of ``built`` for ``request``, its solution as :func:`solution_json`
+    gives it, and whether it was reused rather than solved: from an earlier call in this
+    process, or from ``lookup(problem key)`` (a stored solution of that problem, or None),
+    else solved, ``progress`` told of each attempt.
 
     Raises
     ------
@@ -214,17 +231,13 @@ def solve(
     """
     key = problem_key(built, request)
     data = _SOLVED.get(key)
-    if data is None and cache is not None and cache.is_file():
-        try:
-            stored = json.loads(cache.read_text())
-        except (OSError, ValueError):
-            stored = {}
-        if isinstance(stored, dict) and stored.get("problem") == key:
-            data = stored
+    if data is None and lookup is not None:
+        data = lookup(key)
+    reused = data is not None
     if data is None:
         data = solution_json(built, plan(built, request), key)
     _SOLVED[key] = data
-    return from_solution(data), data
+    return from_solution(data), data, reused
 
 
 def plan(built: Any, request: TrajectoryRequest) -> Trajectory:

@@ -275,6 +275,8 @@ class ModelSpec:
     control: Control
     source: Source
     tune: tuple[TuneParam, ...] = ()  # the ``tune`` section (empty when absent)
+    #: ``travel``: coordinate -> (lo, hi), the range the mechanism allows (a cart's rail)
+    travel: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
     @property
     def velocities(self) -> tuple[str, ...]:

@@ -84,12 +84,12 @@ def hostile_states(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """(states, times): random near the box of the motion, then huge, tiny, NaN and inf."""
     b = built(path)
     nx = b.derived.nx
-    bound = _laws(path).x_bound
+    laws = _laws(path)
     rng = np.random.default_rng(zlib.crc32(path.stem.encode()))
     rows = [rng.uniform(-4, 4, size=(N_RANDOM, nx))]
     scale = 10.0 ** rng.uniform(-320, 308, size=(N_RANDOM, nx))
     rows.append(rng.choice([-1.0, 1.0], size=(N_RANDOM, nx)) * scale)  # any magnitude
-    rows.append(rng.uniform(-1, 1, size=(N_RANDOM, nx)) * bound)  # within bounds
+    rows.append(rng.uniform(laws.x_min, laws.x_max, size=(N_RANDOM, nx)))  # within bounds
     specials = np.array(
         [np.nan, np.inf, -np.inf, 0.0, -0.0, 5e-324, -1e-310, 1e-30, 1e300, -1e300, 3.4e38, 1e-45]
     )
@@ -97,10 +97,12 @@ def hostile_states(path: Path) -> tuple[np.ndarray, np.ndarray]:
     pos = rng.integers(0, nx, size=N_RANDOM)
     mixed[np.arange(N_RANDOM), pos] = rng.choice(specials, size=N_RANDOM)
     rows.append(mixed)
-    edge = np.tile(np.zeros(nx), (2 * nx, 1))  # just inside and just beyond each bound
+    edge = np.tile(np.zeros(nx), (4 * nx, 1))  # just inside and just beyond each bound
     for i in range(nx):
-        edge[2 * i, i] = bound[i]
-        edge[2 * i + 1, i] = np.nextafter(bound[i], np.inf)
+        edge[4 * i, i] = laws.x_max[i]
+        edge[4 * i + 1, i] = np.nextafter(laws.x_max[i], np.inf)
+        edge[4 * i + 2, i] = laws.x_min[i]
+        edge[4 * i + 3, i] = np.nextafter(laws.x_min[i], -np.inf)
     rows.append(edge)
     x = np.vstack(rows)
     t = rng.choice([0.0, 0.37, 4.99, 5.0, 12.5, 1e9, np.nan, np.inf, -np.inf], size=len(x))
@@ -138,7 +140,7 @@ def test_double_agrees_with_python_and_is_safe(model) -> None:
         np.testing.assert_allclose(
             u_c, u_p, rtol=1e-9, atol=1e-9 * (1 + np.abs(u_p).max()), err_msg=what
         )
-        if not np.all(np.abs(x) <= laws.x_bound):
+        if not laws.state_within(x):
             assert m_c == Mode.FAULT, what
         if m_c == Mode.FAULT:
             assert np.array_equal(u_c, _zero_saturated(lo, hi)), what
@@ -169,7 +171,7 @@ def test_float_is_safe_and_faults_where_python_does(model) -> None:
         u_p, m_p = py.step(x, t)
         what = f"{model_id(path)} float sample {k}: x = {x.tolist()}, t = {t}"
         _check_output(u_c, lo, hi, what)
-        if not np.all(np.abs(x) <= laws.x_bound):  # the state check is exact in float too
+        if not laws.state_within(x):  # the state check is exact in float too
             assert m_c == m_p == Mode.FAULT, what
         if m_c == Mode.FAULT:
             assert np.array_equal(u_c, _zero_saturated(lo, hi)), what

@@ -68,7 +68,8 @@ class HeaderView:
     outputs: tuple[Entry, ...]
     limits: tuple[tuple[str, str, str], ...]  # (input, lo, hi) as literals
     ni: int = 0  # integrators in the controller (method pid)
-    bounds: tuple[tuple[str, str], ...] = ()  # (state, |x| bound) the controller accepts
+    #: (state, low, high): the range of each state the controller accepts
+    bounds: tuple[tuple[str, str, str], ...] = ()
     trajectory: bool = False  # law trajectory: the controller keeps its phase and tick
     periodic: tuple[int, ...] = ()  # indices of the angle states, wrapped in state errors
 
@@ -141,7 +142,8 @@ class ControllerView:
     swingup: CBlock | None  # u[i] = ...
     #: "select", "balance", "swingup" -> what that function reads (see Needs)
     needs: dict[str, Needs]
-    x_bound: tuple[str, ...]  # |x[i]| beyond it gives FAULT
+    x_min: tuple[str, ...]  # x[i] below it gives FAULT
+    x_max: tuple[str, ...]  # x[i] above it gives FAULT
     #: block name -> levels of guards evaluated before it (see modelgen.control.laws.Guard)
     guards: dict[str, tuple[GuardLevel, ...]]
     n_guards: dict[str, int]
@@ -195,7 +197,8 @@ CONTROLLER_NAMES = frozenset(
     "estimator estimator_init estimator_predict estimator_step input_matrix integrated "
     "internal jacobian ldl_factor ldl_solve mass_matrix noise_adapt noise_init outputs "
     "plant_dynamics plant_rk4_step predict rk4_step saturate select_mode state_error state_ok "
-    "swingup transition u_eq u_max u_min update wrap x_bound x_eq real sign step trajectory_init "
+    "swingup transition u_eq u_max u_min update wrap x_min x_max x_eq real sign step "
+    "trajectory_init "
     "trajectory_step traj_x traj_slope traj_u traj_K traj_x_from traj_u_from traj_K_rest "
     "traj_deviation traj_rest traj_reference traj_feedback traj_within".split()
 )
@@ -289,12 +292,13 @@ def lower_header(b: Built, scalar: str) -> HeaderView:
         )
         for n, (lo, hi) in ((n, spec.control.limits.get(n, (-np.inf, np.inf))) for n in spec.inputs)
     )
-    bounds: tuple[tuple[str, str], ...] = ()
+    bounds: tuple[tuple[str, str, str], ...] = ()
     ni = 0
     if b.design is not None:
         ni = len(b.design.balance.integrated)
+        lo, hi = state_bounds(dm, per, spec.travel)
         bounds = tuple(
-            (str(s), f"{v:g}") for s, v in zip(dm.states, state_bounds(dm, per), strict=True)
+            (str(s), f"{a:g}", f"{z:g}") for s, a, z in zip(dm.states, lo, hi, strict=True)
         )
     trajectory = b.laws is not None and b.laws.trajectory is not None
     periodic = tuple(i for i, p in enumerate(periodic_states(dm)) if p)
@@ -407,7 +411,8 @@ def lower_controller(b: Built, scalar: str) -> ControllerView:
         coast_when=cond(laws.coast_when),
         swingup=vector("u", laws.swingup),
         needs=uses,
-        x_bound=tuple(lit(v) for v in laws.x_bound),
+        x_min=tuple(lit(v) for v in laws.x_min),
+        x_max=tuple(lit(v) for v in laws.x_max),
         guards={k: levels(g) for k, g in laws.guards.items()},
         n_guards={k: len(g) for k, g in laws.guards.items()},
         Ki=() if laws.Ki is None else tuple(lit(v) for v in laws.Ki.reshape(-1)),

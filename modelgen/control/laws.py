@@ -12,7 +12,7 @@ here. Evaluate with :meth:`ControlLaws.numeric` for the constants' values and th
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,6 +27,7 @@ from .trajectory_law import TrajectoryLaw
 _TRIG = (sp.sin, sp.cos, sp.tan)
 
 #: Default bound on |x_i| per kind of state; beyond it (or not finite) the controller faults.
+#: A coordinate with a declared ``travel`` (and its velocity's kind) is bounded by its travel.
 STATE_BOUNDS = {"angle": 1e4, "position": 1e3, "velocity": 1e4, "extra": 1e6}
 #: A guarded quantity is singular below this fraction of its value at the balance equilibrium
 GUARD_RELATIVE = 1e-6
@@ -93,8 +94,9 @@ class ControlLaws:
     u_min: np.ndarray
     u_max: np.ndarray
     E_target: float
-    #: per state: |x_i| beyond this (or a non-finite x_i) gives FAULT
-    x_bound: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: per state: x_i below x_min_i or above x_max_i (or not finite) gives FAULT
+    x_min: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    x_max: np.ndarray = field(default_factory=lambda: np.zeros(0))
     #: block name (:data:`GUARDED_BLOCKS`) -> its guards, inner ones first
     guards: dict = field(default_factory=dict)
     #: method pid: NU x NI integral gain, the integrated state indices, and the sample time
@@ -107,6 +109,11 @@ class ControlLaws:
     cost: sp.Expr | None = None
     #: law trajectory: the planned swing-up's tables and bands (``swingup`` is then None)
     trajectory: TrajectoryLaw | None = None
+
+    def state_within(self, x) -> bool:
+        """Whether every state of ``x`` is finite and within [x_min, x_max] (else FAULT)."""
+        x = np.asarray(x, dtype=float)
+        return bool(np.all((x >= self.x_min) & (x <= self.x_max)))  # NaN fails both
 
     def numeric(self, expr):
         """``expr`` (an expression, or None) with the named constants replaced by their values
@@ -230,6 +237,7 @@ def control_laws(
         for k, v in blocks.items()
     }
     g = de.balance
+    x_min, x_max = state_bounds(dm, per, spec.travel)
     return ControlLaws(
         x_eq=x_eq,
         u_eq=np.asarray(de.u_eq, dtype=float),
@@ -244,7 +252,8 @@ def control_laws(
         u_max=hi,
         u_reference=u_reference,
         E_target=float(subs[law_symbol("E_target")]),
-        x_bound=state_bounds(dm, per),
+        x_min=x_min,
+        x_max=x_max,
         guards={k: v for k, v in guards.items() if v},
         Ki=g.Ki,
         integrated=g.integrated,
@@ -260,13 +269,21 @@ def _number(v: float) -> sp.Expr:
     return sp.Integer(0) if v == 0 else sp.Float(float(v))
 
 
-def state_bounds(dm: DerivedModel, per: set) -> np.ndarray:
-    """|x_i| the controller accepts, per state (:data:`STATE_BOUNDS` by kind of state)."""
+def state_bounds(
+    dm: DerivedModel, per: set, travel: Mapping[str, tuple[float, float]] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(x_min, x_max) the controller accepts, per state: a coordinate's declared ``travel``
+    (``ModelSpec.travel``), else +-:data:`STATE_BOUNDS` by kind of state."""
     kind = {}
     for q, qd in zip(dm.q, dm.qd, strict=True):
         kind[q] = "angle" if q in per else "position"
         kind[qd] = "velocity"
-    return np.array([STATE_BOUNDS[kind.get(s, "extra")] for s in dm.states], dtype=float)
+    hi = np.array([STATE_BOUNDS[kind.get(s, "extra")] for s in dm.states], dtype=float)
+    lo = -hi
+    for q, (a, b) in (travel or {}).items():
+        i = dm.state_index(q)
+        lo[i], hi[i] = a, b
+    return lo, hi
 
 
 def denominators(e: sp.Basic, constants: frozenset = frozenset()) -> list[sp.Expr]:

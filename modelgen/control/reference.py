@@ -36,9 +36,9 @@ MODE_NAMES = {m: m.name.lower() for m in Mode}
 class PyController:
     """``step(x, t) -> (u, mode)``, mirroring ``<name>_controller_step``.
 
-    Safety, as in the C: a state that is not finite or beyond ``laws.x_bound``, a guarded
-    quantity near zero (a denominator of a law, the PFL's beta) or a non-finite law output
-    gives FAULT, and the output is then 0 saturated to the limits.
+    Safety, as in the C: a state that is not finite or outside ``[laws.x_min, laws.x_max]``, a
+    guarded quantity near zero (a denominator of a law, the PFL's beta) or a non-finite law
+    output gives FAULT, and the output is then 0 saturated to the limits.
     """
 
     def __init__(self, dm: DerivedModel, laws: ControlLaws) -> None:
@@ -102,7 +102,7 @@ class PyController:
 
     def state_ok(self, x: np.ndarray) -> bool:
         """Every state finite and within its bound."""
-        return bool(np.all(np.abs(x) <= self.laws.x_bound))
+        return self.laws.state_within(x)
 
     def mode(self, x: np.ndarray, t: float) -> Mode:
         if not self.state_ok(x):

@@ -19,6 +19,7 @@ import sympy as sp
 
 from ..errors import ModelError
 from .control_section import ControlReader
+from .physical_section import read_robustness, read_travel
 from .expr import OPERATOR_WORDS, parse_expression, parse_number
 from .spec import (
     Body,
@@ -58,6 +59,8 @@ TOP_KEYS = {
     "equilibria",
     "control",
     "tune",
+    "travel",
+    "robustness",
 }
 
 
@@ -156,6 +159,10 @@ class _Loader:
                     )
         return value
 
+    def parameter_names(self) -> dict[str, sp.Basic]:
+        """The parameters declared so far, name -> symbol (the names a number may use)."""
+        return {n: self.names[n] for n, k in self.declared.items() if k.startswith("param")}
+
     def seq(self, key: str, value: Any, length: int | None = None) -> list:
         if not isinstance(value, list):
             raise self.err(key, "expected a list")
@@ -237,6 +244,8 @@ class _Loader:
             control=control,
             source=self.src,
             tune=read_tune(d, self.src),
+            travel=read_travel(self, coords, equilibria),
+            robustness=read_robustness(self, coords),
         )
 
     def parameters(self) -> dict[str, float]:
@@ -294,8 +303,9 @@ class _Loader:
         g = self.seq("gravity", self.d["gravity"])
         if len(g) not in (2, 3):
             raise self.err("gravity", "expected 2 entries (planar) or 3 (spatial)")
-        pnames = {n: self.names[n] for n in self.declared if self.declared[n].startswith("param")}
-        return tuple(self.expr(v, f"gravity.{i}", pnames) for i, v in enumerate(g))
+        return tuple(
+            self.expr(v, f"gravity.{i}", self.parameter_names()) for i, v in enumerate(g)
+        )
 
     def mechanics(self, coords: tuple[str, ...], dim: int) -> Mechanics:
         d = self.d
@@ -458,7 +468,7 @@ class _Loader:
 
     def equilibria(self, coords, extra, inputs) -> dict[str, dict[str, float]]:
         raw = self.mapping("equilibria", self.d.get("equilibria", {}))
-        pnames = {n: self.names[n] for n, k in self.declared.items() if k.startswith("param")}
+        pnames = self.parameter_names()
         out = {}
         for ename, values in raw.items():
             key = f"equilibria.{ename}"

@@ -38,6 +38,11 @@ class Source:
         """A :class:`ModelError` located at ``key``."""
         return ModelError(self.file, self.line(key), key, message)
 
+    def warning(self, key: str, message: str) -> str:
+        """The line ``warning: FILE:LINE: KEY: message`` located at ``key`` (not an error: the
+        command goes on)."""
+        return f"warning: {self.file}:{self.line(key)}: {key}: {' '.join(message.split())}"
+
 
 @dataclass(frozen=True)
 class Body:
@@ -245,6 +250,24 @@ class Control:
 
 
 @dataclass(frozen=True)
+class SweepRanges:
+    """The top-level ``robustness`` section: the top of the robustness sweep's criteria
+    (:mod:`modelgen.sim.criteria`). What is not given (empty, None) is scaled to the model by the
+    rule of :func:`modelgen.sim.criteria.sweep_ranges`.
+
+    ``friction`` maps coordinates to the most extra viscous friction on them (N m s/rad or
+    N s/m); ``velocity_noise`` coordinates to the most measurement noise std on their velocity
+    (rad/s or m/s); ``lag`` is the longest first-order actuator lag's time constant (s);
+    ``delay`` the longest measurement delay (s).
+    """
+
+    friction: Mapping[str, float] = field(default_factory=dict)
+    velocity_noise: Mapping[str, float] = field(default_factory=dict)
+    lag: float | None = None
+    delay: float | None = None
+
+
+@dataclass(frozen=True)
 class TuneParam:
     """One number of the model file that ``modelgen tune`` may change, and its range."""
 
@@ -277,6 +300,8 @@ class ModelSpec:
     tune: tuple[TuneParam, ...] = ()  # the ``tune`` section (empty when absent)
     #: ``travel``: coordinate -> (lo, hi), the range the mechanism allows (a cart's rail)
     travel: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    #: ``robustness``: the sweep's ranges the file gives (the rest scaled to the model)
+    robustness: SweepRanges = field(default_factory=SweepRanges)
 
     @property
     def velocities(self) -> tuple[str, ...]:

@@ -64,3 +64,14 @@ control:
   estimator:
     input_noise: {f: 0.69}
     adapt: true
+# The rail: the cart may travel 0.5 m either side of the centre (the bench's rail ends in limit
+# switches). The controller faults beyond it, and a robustness run that leaves it fails "rail".
+travel: {x: 0.5}
+# The robustness sweep's tops (docs/robustness.md), the ones every seed model is scored with so
+# that the scores stay comparable: the pendubot's specified joint friction (pendubot_friction),
+# 0.5 rad/s (m/s) of velocity noise, 20 ms of actuator lag and 40 ms of measurement delay.
+robustness:
+  friction: {x: 0.007, theta: 0.002}
+  velocity_noise: 0.5
+  lag: 0.02
+  delay: 0.04

@@ -49,3 +49,14 @@ control:
       theta: (-0.1067576144306466)*sin(2*t)
       theta_dot: (-0.21351522886129326)*cos(2*t)
       f: (-0.8221714339762826)*sin(2*t) + (0.06000000000000003)*cos(2*t)
+# The rail: the cart may travel 0.5 m either side of the centre (the bench's rail ends in limit
+# switches). The controller faults beyond it, and a robustness run that leaves it fails "rail".
+travel: {x: 0.5}
+# The robustness sweep's tops (docs/robustness.md), the ones every seed model is scored with so
+# that the scores stay comparable: the pendubot's specified joint friction (pendubot_friction),
+# 0.5 rad/s (m/s) of velocity noise, 20 ms of actuator lag and 40 ms of measurement delay.
+robustness:
+  friction: {x: 0.007, theta: 0.002}
+  velocity_noise: 0.5
+  lag: 0.02
+  delay: 0.04

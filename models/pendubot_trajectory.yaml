@@ -60,3 +60,11 @@ control:
   swingup:
     law: trajectory
     bounds: {theta1_dot: [-12, 12], theta2_dot: [-15, 15]}
+# The robustness sweep's tops (docs/robustness.md), the ones every seed model is scored with so
+# that the scores stay comparable: the pendubot's specified joint friction (pendubot_friction),
+# 0.5 rad/s (m/s) of velocity noise, 20 ms of actuator lag and 40 ms of measurement delay.
+robustness:
+  friction: {theta1: 0.007, theta2: 0.002}
+  velocity_noise: 0.5
+  lag: 0.02
+  delay: 0.04

@@ -69,3 +69,11 @@ control:
     kick: 1
   switch:
     balance_when: cost < 40300
+# The robustness sweep's tops (docs/robustness.md), the ones every seed model is scored with so
+# that the scores stay comparable: the pendubot's specified joint friction (pendubot_friction),
+# 0.5 rad/s (m/s) of velocity noise, 20 ms of actuator lag and 40 ms of measurement delay.
+robustness:
+  friction: {q1: 0.007, q2: 0.002}
+  velocity_noise: 0.5
+  lag: 0.02
+  delay: 0.04

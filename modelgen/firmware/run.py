@@ -23,7 +23,7 @@ from ..codegen.render import generate
 from ..control.estimator import counts_per_unit, encoders
 from ..pipeline import Built
 from ..resources import firmware_dir
-from ..sim.simulate import Run, free_coordinates, initial_state, settle_time
+from ..sim.simulate import Run, initial_state, off_travel, settle_time
 from . import FIRMWARE_DURATION, stackusage
 from . import toolchain as tc
 
@@ -297,9 +297,8 @@ def run_firmware(
     def by_name(values) -> dict[str, float]:
         return dict(zip(names, map(float, values), strict=True))
 
-    settled = settle_time(
-        built, Run(t, x, u, mode), position_tol={i: 0.3 for i in free_coordinates(built)}
-    )
+    settled = settle_time(built, Run(t, x, u, mode))
+    off = off_travel(built, x)
     summary: dict = {
         "model": p,
         "target": target,
@@ -308,8 +307,9 @@ def run_firmware(
         "duration": float(t[-1]),
         "ticks": len(t),
         "x0": by_name(x0),
-        "settled": settled is not None,
+        "settled": settled is not None and not off,
         "settle_time": settled,
+        "off_travel": off,
         "final_state": by_name(x[-1]),
         "max_estimate_error": by_name(np.max(np.abs(xhat - x), axis=0)),
         "wall_time_s": wall,

@@ -19,8 +19,8 @@ import sympy as sp
 
 from ..errors import ModelError
 from .control_section import ControlReader
-from .physical_section import read_robustness, read_travel
 from .expr import OPERATOR_WORDS, parse_expression, parse_number
+from .physical_section import read_robustness, read_travel
 from .spec import (
     Body,
     Mechanics,
@@ -303,9 +303,7 @@ class _Loader:
         g = self.seq("gravity", self.d["gravity"])
         if len(g) not in (2, 3):
             raise self.err("gravity", "expected 2 entries (planar) or 3 (spatial)")
-        return tuple(
-            self.expr(v, f"gravity.{i}", self.parameter_names()) for i, v in enumerate(g)
-        )
+        return tuple(self.expr(v, f"gravity.{i}", self.parameter_names()) for i, v in enumerate(g))
 
     def mechanics(self, coords: tuple[str, ...], dim: int) -> Mechanics:
         d = self.d

@@ -10,9 +10,8 @@ Criteria:
 * every mass, length, inertia and friction parameter of the plant from -25 % to +25 % (the
   controller keeps the nominal design); which parameters these are is read from the model's
   structure (:func:`parameter_roles`), so gravity, motor constants and the like are not swept;
-* extra viscous joint friction from 0 to the pendubot's specified mu (models/pendubot_friction.yaml:
-  0.007 and 0.002 N m s/rad) on the first and the other coordinates;
-* Gaussian measurement noise from 0 to 0.5 rad/s (m/s) on the velocities, with the position noise
+* extra viscous joint friction on every coordinate, from 0 to its top;
+* Gaussian measurement noise on the velocities from 0 to their top, with the position noise
   that gives such velocity noise when velocities are differenced from positions at the sample
   time (sigma_q = sigma_v dt / sqrt 2);
 * Gaussian input noise, white and held over each control period, from 0 to the *feasibility
@@ -20,9 +19,15 @@ Criteria:
   cancels each period's noise at the next sample) keeps the most sensitive velocity below the
   criterion's 0.1 through the 3 s hold only half the time. Beyond it no causal controller can
   pass more often than not, so the sweep spans the range in which the criterion can be met;
-* a first-order actuator lag with time constant 0 to 20 ms (RealAIGym's slowest torque response,
-  factor 0.1 per 2 ms step, is about 19 ms);
-* a transport delay of the measurement from 0 to 40 ms.
+* a first-order actuator lag with time constant from 0 to its top;
+* a transport delay of the measurement from 0 to its top.
+
+The tops of friction, noise, lag and delay are the model file's ``robustness`` section, and
+what it does not give is scaled to the model's own physics (:func:`sweep_ranges`). The seed
+models give today's: the pendubot's specified friction (models/pendubot_friction.yaml: 0.007
+and 0.002 N m s/rad on the first and the other coordinates), 0.5 rad/s (m/s) of velocity noise,
+20 ms of lag (RealAIGym's slowest torque response, factor 0.1 per 2 ms step, is about 19 ms)
+and 40 ms of delay.
 
 Beside the swept criteria, which move one thing at a time, the *Monte Carlo* criterion
 (:class:`MonteCarlo`, :func:`monte_carlo`): ``plants`` random plants (200 by default), each with
@@ -34,16 +39,17 @@ nominal design; success by the same test. It is reported by its success fraction
 failures, apart from the scores.
 
 Success: the state reaches, within 15 s, and then holds for 3 s every coordinate within 0.05 rad
-(m) of upright (a free coordinate such as the Furuta arm within 0.3 rad of its start; angles,
-the arm's too, modulo a full turn, as the controller counts them) and every velocity below 0.1,
-in BALANCE mode, with the controller's input always within its limits, every
-linear coordinate (the cart) within 0.5 m, and no divergence. Score: the fraction of successes
+(m) of upright (angles modulo a full turn, as the controller counts them) and every velocity
+below 0.1, in BALANCE mode (a free coordinate such as the Furuta arm or a reaction wheel judged
+by its speed alone: :func:`modelgen.sim.simulate.settle_tolerances`), with the controller's
+input always within its limits, every coordinate within its declared ``travel`` (a cart's
+rail; no check where none is declared), and no divergence. Score: the fraction of successes
 per criterion; the overall score is the mean of the criterion scores.
 
 Beside it, from the same runs, the score by the RealAIGym leaderboard's own success test
 (:func:`final_state_success`): only the *final* state counts, each coordinate within 0.35 rad
 (m) of upright and each velocity within 1.0 rad/s (its ``eps = [0.35, 0.35, 1.0, 1.0]`` with
-``check_only_final_state = True``), the input and rail limits as above. It is 7 to 10 times
+``check_only_final_state = True``), the input and travel limits as above. It is 7 to 10 times
 looser than the swing-up criterion and does not ask for a hold, so it is reported for comparison
 with that leaderboard's scores only; the swing-up criterion stays the score.
 """
@@ -62,23 +68,29 @@ from ..pipeline import Built
 from .closedloop import ClosedLoop, Disturbances, LoopRun, closed_loop
 from .simulate import (
     HOLD_TIME,
-    VELOCITY_TOL,
     Run,
+    Tolerances,
     balance_error,
     initial_state,
-    position_tolerances,
+    off_travel,
     settle_time,
+    settle_tolerances,
+    velocity_tolerances,
 )
 
 SETTLE_WITHIN = 15.0  # s
 DURATION = SETTLE_WITHIN + HOLD_TIME  # s
-RAIL = 0.5  # m, |linear coordinate| limit (the cart-pole's rail)
 PARAM_SPAN = 0.25  # +-25 %
-PENDUBOT_MU = (0.007, 0.002)  # N m s/rad, models/pendubot_friction.yaml
-VELOCITY_NOISE = 0.5  # rad/s (m/s), top of the sweep
 FEASIBLE = 0.5  # ideal controller's hold probability at the top
-LAG = 0.02  # s, top of the sweep
-DELAY = 0.04  # s, top of the sweep
+#: the rule of :func:`sweep_ranges` for what the model's ``robustness`` section does not give:
+#: friction as this damping ratio of each coordinate's inertia at the instability rate,
+FRICTION_DAMPING = 0.1
+#: the lag's and the delay's tops as these fractions of the instability's time constant,
+LAG_FRACTION = 0.15
+DELAY_FRACTION = 0.3
+#: and the velocity noise's top as this fraction of the instability rate times the
+#: coordinate's scale (1 rad for an angle; half the travel, else 1 m, for a position)
+NOISE_FRACTION = 0.05
 PLANT_STEP = 0.5e-3  # s, at most: the plant's RK4 step
 DEFAULT_STEPS = 21
 FINAL_POSITION_EPS = 0.35  # rad (m), RealAIGym leaderboard: final state only
@@ -246,10 +258,88 @@ def plant_step_substeps(built: Built) -> int:
     return max(2, math.ceil(dt / PLANT_STEP - 1e-9))
 
 
+@dataclass(frozen=True)
+class Ranges:
+    """The tops of the friction, noise, lag and delay criteria (:func:`sweep_ranges`).
+
+    ``friction`` and ``velocity_noise`` per coordinate in the model's order; ``ruled`` names the
+    entries the rule scaled (``friction.x``, ``lag``, ...), the others the file gave.
+    """
+
+    friction: np.ndarray
+    velocity_noise: np.ndarray
+    lag: float
+    delay: float
+    rate: float  # 1/s, the instability rate the rule scales by
+    ruled: tuple[str, ...] = ()
+
+
+def instability_rate(built: Built) -> float:
+    """The balance equilibrium's fastest instability (1/s): the largest real part of its
+    continuous linearisation's eigenvalues; where none is positive, the largest eigenvalue
+    magnitude; 1/s where that is 0."""
+    an = built.analysis
+    bal = built.spec.control.balance
+    lin = an.linearizations[bal.equilibrium] if bal is not None else an.linearization
+    eig = np.linalg.eigvals(lin.A) if lin.A.size else np.zeros(1)
+    rate = float(np.max(eig.real))
+    if rate <= 1e-9:
+        rate = float(np.max(np.abs(eig)))
+    return rate if rate > 1e-9 else 1.0
+
+
+def sweep_ranges(built: Built) -> Ranges:
+    """The tops of the friction, measurement-noise, lag and delay sweeps of ``built``: what the
+    model file's ``robustness`` section gives, the rest by the rule scaled to the model.
+
+    The rule, with ``lambda`` the :func:`instability_rate` at the balance equilibrium and
+    ``tau = 1 / lambda``: friction ``2 FRICTION_DAMPING M_ii lambda`` on coordinate ``i``
+    (``M_ii`` its diagonal inertia at the balance equilibrium: a damping ratio of 0.1 at the
+    rate the balance must beat), lag ``LAG_FRACTION tau``, delay ``DELAY_FRACTION tau``,
+    velocity noise ``NOISE_FRACTION lambda s_i`` (``s_i`` 1 rad for an angle, half the declared
+    travel for a position, else 1 m).
+    """
+    from ..control.laws import periodic_coordinates
+
+    spec, dm = built.spec, built.derived
+    given = spec.robustness
+    rate = instability_rate(built)
+    x_eq = built.design.x_eq if built.design is not None else initial_state(built)
+    M = np.diag(np.asarray(built.numeric.mass_matrix(np.asarray(x_eq, dtype=float)), dtype=float))
+    per = periodic_coordinates(dm)
+    ruled: list[str] = []
+
+    def scale(q) -> float:
+        lo, hi = spec.travel.get(str(q), (-1.0, 1.0))
+        return 1.0 if q in per else 0.5 * (hi - lo)
+
+    def pick(section: str, name: str, value: float | None, rule: float) -> float:
+        if value is None:
+            ruled.append(f"{section}.{name}" if name else section)
+            return float(rule)
+        return float(value)
+
+    friction = [
+        pick("friction", str(q), given.friction.get(str(q)), 2 * FRICTION_DAMPING * M[i] * rate)
+        for i, q in enumerate(dm.q)
+    ]
+    noise = [
+        pick(
+            "velocity_noise",
+            str(q),
+            given.velocity_noise.get(str(q)),
+            NOISE_FRACTION * rate * scale(q),
+        )
+        for q in dm.q
+    ]
+    lag = pick("lag", "", given.lag, LAG_FRACTION / rate)
+    delay = pick("delay", "", given.delay, DELAY_FRACTION / rate)
+    return Ranges(np.array(friction), np.array(noise), lag, delay, rate, tuple(ruled))
+
+
 def joint_friction_mu(built: Built) -> np.ndarray:
-    """The top of the joint-friction sweep per coordinate: the pendubot's specified mu, the
-    first value on the first coordinate, the second on every other."""
-    return np.array([PENDUBOT_MU[min(i, 1)] for i in range(built.derived.nq)])
+    """The top of the joint-friction sweep per coordinate (:func:`sweep_ranges`)."""
+    return sweep_ranges(built).friction
 
 
 def criteria(built: Built, steps: int = DEFAULT_STEPS, seed: int = 1) -> list[Criterion]:
@@ -273,7 +363,8 @@ def criteria(built: Built, steps: int = DEFAULT_STEPS, seed: int = 1) -> list[Cr
                 f"{role} {name} = {nominal:g} -25 %..+25 %",
             )
         )
-    mu = joint_friction_mu(built)
+    ranges = sweep_ranges(built)
+    mu = ranges.friction
     frac = np.linspace(0.0, 1.0, steps)
     out.append(
         Criterion(
@@ -285,26 +376,7 @@ def criteria(built: Built, steps: int = DEFAULT_STEPS, seed: int = 1) -> list[Cr
             "viscous " + ", ".join(f"{q}: 0..{m:g}" for q, m in zip(dm.q, mu, strict=True)),
         )
     )
-    sig_v = np.linspace(0.0, VELOCITY_NOISE, steps)
-
-    def meas(sv: float) -> tuple[float, ...]:
-        std = np.zeros(dm.nx)
-        for q, v in zip(dm.q, dm.qd, strict=True):
-            std[dm.state_index(v)] = sv
-            std[dm.state_index(q)] = sv * dt / math.sqrt(2.0)
-        return tuple(map(float, std))
-
-    out.append(
-        Criterion(
-            "measurement noise",
-            "measurement_noise",
-            "velocity std",
-            tuple(map(float, sig_v)),
-            tuple(Disturbances(meas_std=meas(s), seed=next(seeds)) for s in sig_v),
-            f"velocities 0..{VELOCITY_NOISE:g}, "
-            f"positions 0..{VELOCITY_NOISE * dt / math.sqrt(2):.3g}",
-        )
-    )
+    out.append(_noise_criterion(built, ranges.velocity_noise, dt, steps, seeds))
     top = input_noise_bound(built)
     lim = input_limits(built)
     frac = np.linspace(0.0, 1.0, steps)
@@ -323,7 +395,7 @@ def criteria(built: Built, steps: int = DEFAULT_STEPS, seed: int = 1) -> list[Cr
             + ", the feasibility bound",
         )
     )
-    lag = np.linspace(0.0, LAG, steps)
+    lag = np.linspace(0.0, ranges.lag, steps)
     out.append(
         Criterion(
             "actuator lag",
@@ -331,10 +403,10 @@ def criteria(built: Built, steps: int = DEFAULT_STEPS, seed: int = 1) -> list[Cr
             "s",
             tuple(map(float, lag)),
             tuple(Disturbances(lag=float(v)) for v in lag),
-            f"first-order, time constant 0..{LAG * 1e3:g} ms",
+            f"first-order, time constant 0..{ranges.lag * 1e3:.3g} ms",
         )
     )
-    delay = np.linspace(0.0, DELAY, steps)
+    delay = np.linspace(0.0, ranges.delay, steps)
     out.append(
         Criterion(
             "delay",
@@ -342,10 +414,42 @@ def criteria(built: Built, steps: int = DEFAULT_STEPS, seed: int = 1) -> list[Cr
             "s",
             tuple(map(float, delay)),
             tuple(Disturbances(delay=float(v)) for v in delay),
-            f"measurement, 0..{DELAY * 1e3:g} ms",
+            f"measurement, 0..{ranges.delay * 1e3:.3g} ms",
         )
     )
     return out
+
+
+def _noise_criterion(built: Built, top: np.ndarray, dt: float, steps: int, seeds) -> Criterion:
+    """The measurement-noise criterion: velocity noise from 0 to ``top`` (per coordinate), with
+    the position noise that gives it when velocities are differenced at ``dt``. Swept by the
+    velocity std when every coordinate has the same top, else by the fraction of the tops."""
+    dm = built.derived
+    sig = [np.linspace(0.0, t, steps) for t in top]  # per coordinate, as linspace(0, top)
+
+    def meas(k: int) -> tuple[float, ...]:
+        std = np.zeros(dm.nx)
+        for q, v, s in zip(dm.q, dm.qd, sig, strict=True):
+            std[dm.state_index(v)] = s[k]
+            std[dm.state_index(q)] = s[k] * dt / math.sqrt(2.0)
+        return tuple(map(float, std))
+
+    one = bool(np.all(top == top[0]))
+    if one:
+        detail = f"velocities 0..{top[0]:g}, positions 0..{top[0] * dt / math.sqrt(2):.3g}"
+    else:
+        detail = ", ".join(
+            f"{v}: 0..{t:.3g} ({q}: 0..{t * dt / math.sqrt(2):.3g})"
+            for q, v, t in zip(dm.q, dm.qd, top, strict=True)
+        )
+    return Criterion(
+        "measurement noise",
+        "measurement_noise",
+        "velocity std" if one else "fraction of the top std",
+        tuple(map(float, sig[0] if one else np.linspace(0.0, 1.0, steps))),
+        tuple(Disturbances(meas_std=meas(k), seed=next(seeds)) for k in range(steps)),
+        detail,
+    )
 
 
 def input_limits(built: Built) -> np.ndarray:
@@ -380,33 +484,30 @@ def input_noise_bound(
 
     from ..dynamics.analysis import zoh
 
-    dm, disc = built.derived, built.analysis.discrete
+    disc = built.analysis.discrete
     if disc is not None:
         dt, Bd = disc.dt, disc.Bd
     else:
         dt = float(built.spec.control.sample_time or 0.01)
         lin = built.analysis.linearization
         Bd = zoh(lin.A, lin.B, dt)[1]
-    vel = [dm.state_index(v) for v in dm.qd]
+    tol = velocity_tolerances(built)
+    vel = list(tol)
     n = max(1, int(round(hold / dt)))
     c = float(norm.ppf((1.0 + probability ** (1.0 / n)) / 2.0))
-    kick = np.max(np.abs(Bd[vel, :]), axis=0)
+    # each velocity's kick relative to its tolerance (VELOCITY_TOL but for a free coordinate)
+    kick = np.max(np.abs(Bd[vel, :]) / np.array(list(tol.values()))[:, None], axis=0)
     with np.errstate(divide="ignore"):
-        bound = VELOCITY_TOL / (c * kick)
+        bound = 1.0 / (c * kick)
     return np.where(kick > 0, bound, input_limits(built))
 
 
-def success(
-    built: Built, run: LoopRun, tol: dict[int, float] | None = None
-) -> tuple[bool, float | None]:
-    """(passed, settle time) of one run by the swing-up criterion (module docstring)."""
+def success(built: Built, run: LoopRun, tol: Tolerances | None = None) -> tuple[bool, float | None]:
+    """(passed, settle time) of one run by the swing-up criterion (module docstring);
+    ``tol``: :func:`~modelgen.sim.simulate.settle_tolerances` of ``built`` if already known."""
     if run.diverged:
         return False, None
-    ts = settle_time(
-        built,
-        Run(run.t, run.x, run.u, run.mode),
-        position_tol=position_tolerances(built) if tol is None else tol,
-    )
+    ts = settle_time(built, Run(run.t, run.x, run.u, run.mode), tolerances=tol)
     ok = ts is not None and ts <= SETTLE_WITHIN + 1e-9
     return bool(ok and _within_limits(built, run)), ts
 
@@ -415,7 +516,7 @@ def final_state_success(built: Built, run: LoopRun) -> bool:
     """The RealAIGym leaderboard's success test (module docstring), for comparison: the last
     state within ``FINAL_POSITION_EPS`` of upright on every coordinate and within
     ``FINAL_VELOCITY_EPS`` on every velocity, whatever the mode, with the input within its
-    limits and no linear coordinate off the rail."""
+    limits and no coordinate beyond its declared travel."""
     if run.diverged or not len(run.t):
         return False
     dm = built.derived
@@ -427,8 +528,8 @@ def final_state_success(built: Built, run: LoopRun) -> bool:
 
 
 def _within_limits(built: Built, run: LoopRun) -> bool:
-    """The controller's input within its limits at every tick and no linear coordinate off
-    the rail."""
+    """The controller's input within its limits at every tick and no coordinate beyond its
+    declared travel."""
     lim = built.spec.control.limits
     for j, n in enumerate(built.spec.inputs):
         lo, hi = lim.get(n, (-math.inf, math.inf))
@@ -438,33 +539,31 @@ def _within_limits(built: Built, run: LoopRun) -> bool:
 
 
 def off_the_rail(built: Built, run: LoopRun) -> bool:
-    """Whether a linear (non-angle) coordinate went beyond RAIL at any tick."""
-    from ..control.laws import periodic_coordinates
-
-    dm = built.derived
-    per = periodic_coordinates(dm)
-    return any(np.max(np.abs(run.x[:, dm.state_index(q)])) > RAIL for q in dm.q if q not in per)
+    """Whether a coordinate went beyond its declared travel (``travel``) at some tick; never
+    for a model that declares none."""
+    return bool(off_travel(built, run.x))
 
 
-def failure(built: Built, run: LoopRun, ok: bool) -> str | None:
-    """Why a run failed, the first that applies: ``diverged``; ``rail`` (a linear coordinate
-    beyond 0.5 m); ``no balance`` (never in BALANCE mode); ``lost balance`` (BALANCE reached but
-    not kept through the last 3 s); ``velocity`` or ``position`` (in BALANCE to the end, but a
-    velocity above 0.1 or a coordinate off upright). None for a success."""
+def failure(built: Built, run: LoopRun, ok: bool, tol: Tolerances | None = None) -> str | None:
+    """Why a run failed, the first that applies: ``diverged``; ``rail`` (a coordinate beyond
+    its declared travel); ``no balance`` (never in BALANCE mode); ``lost balance`` (BALANCE
+    reached but not kept through the last 3 s); ``velocity`` or ``position`` (in BALANCE to the
+    end, but a velocity at or above its tolerance or a coordinate off upright). None for a
+    success. ``tol`` as for :func:`success`."""
     if ok:
         return None
     if run.diverged:
         return "diverged"
     if off_the_rail(built, run):
         return "rail"
-    dm = built.derived
     if not np.any(run.mode == Mode.BALANCE):
         return "no balance"
     dt = run.t[1] - run.t[0] if len(run.t) > 1 else 1.0
     tail = slice(len(run.t) - int(round(HOLD_TIME / dt)), None)
     if not np.all(run.mode[tail] == Mode.BALANCE):
         return "lost balance"
-    if any(np.max(np.abs(run.x[tail, dm.state_index(v)])) >= 0.1 for v in dm.qd):
+    speeds = (tol or settle_tolerances(built)).velocity
+    if any(np.max(np.abs(run.x[tail, i])) >= v for i, v in speeds.items()):
         return "velocity"
     return "position"
 
@@ -487,7 +586,7 @@ def prepare_worker(
         loop=closed_loop(built, substeps=substeps),
         crits=crits,
         x0=initial_state(built),
-        tol=position_tolerances(built),
+        tol=settle_tolerances(built),
         estimator=estimator,
         cpu=tuple(map(float, counts_per_unit(built.spec, built.derived))),
     )
@@ -509,7 +608,7 @@ def run_task(task: Task) -> RunResult:
         ok,
         ts,
         run.diverged,
-        failure(w["built"], run, ok),
+        failure(w["built"], run, ok, w["tol"]),
         final_state_success(w["built"], run),
         bool(np.any(run.mode == Mode.FAULT)),
     )
@@ -532,4 +631,4 @@ def nominal_success(built: Built, substeps: int | None = None) -> bool:
     sweep's success test."""
     loop = closed_loop(built, substeps=substeps or plant_step_substeps(built))
     run = loop.run(initial_state(built), DURATION, Disturbances())
-    return success(built, run, position_tolerances(built))[0]
+    return success(built, run)[0]

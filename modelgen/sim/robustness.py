@@ -179,8 +179,12 @@ class Result:
         """The terminal summary: the configuration, a line per criterion, the means, then the
         Monte Carlo's success fraction and failed plants."""
         lines = [CONFIG_ESTIMATOR if self.estimator else CONFIG_ALONE]
-        for c, sc, ok in zip(self.crits, self.scores, self.ok, strict=True):
-            lines.append(f"{c.name:>20s}  {sc:.2f}  {''.join('#' if v else '.' for v in ok)}")
+        for c, sc, ok, why in zip(self.crits, self.scores, self.ok, self.reasons, strict=True):
+            fails = failure_counts(why)
+            lines.append(
+                f"{c.name:>20s}  {sc:.2f}  {''.join('#' if v else '.' for v in ok)}"
+                + (f"  {fails}" if fails else "")
+            )
         if self.crits:
             lines.append(f"{'mean':>20s}  {self.mean:.3f}")
             lines.append(
@@ -411,6 +415,13 @@ def to_json(res: Result, command: str, with_estimator: Result | None = None) -> 
     return out
 
 
+def failure_counts(why: list[str | None]) -> str:
+    """``no balance 3, rail 2``: how many runs failed for each reason, in order of first
+    appearance (empty when none failed)."""
+    counts = {r: why.count(r) for r in dict.fromkeys(w for w in why if w)}
+    return ", ".join(f"{r} {k}" for r, k in counts.items())
+
+
 def _table(res: Result) -> list[str]:
     lines = [
         "| criterion | swept | score | per step (# pass, . fail) | failures "
@@ -421,8 +432,7 @@ def _table(res: Result) -> list[str]:
         res.crits, res.ok, res.scores, res.reasons, res.final_scores, strict=True
     ):
         marks = "".join("#" if v else "." for v in ok)
-        counts = {r: why.count(r) for r in dict.fromkeys(w for w in why if w)}
-        fails = ", ".join(f"{r} {k}" for r, k in counts.items()) or "-"
+        fails = failure_counts(why) or "-"
         detail = c.detail
         if res.estimator and c.kind == "measurement_noise":
             detail += " (only the position noise reaches the estimator)"
@@ -519,8 +529,8 @@ def to_markdown(res: Result, command: str, with_estimator: Result | None = None)
         "",
         "Failures: *no balance* never reached BALANCE; *lost balance* reached it but "
         "did not keep it to the end; *velocity* / *position* balanced to the end but a "
-        "velocity above 0.1 (a coordinate off upright) in the last 3 s; *rail* |x| > 0.5 m; "
-        "*diverged* non-finite state."
+        "velocity above its tolerance (a coordinate off upright) in the last 3 s; *rail* a "
+        "coordinate beyond its declared travel; *diverged* non-finite state."
         + (
             " Monte Carlo: *FAULT* after a label, the controller returned its FAULT mode at "
             "some tick (a state beyond its bounds, a law near a singularity or not finite)."

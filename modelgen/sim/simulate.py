@@ -10,6 +10,7 @@ divergence flag and time.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,11 +20,11 @@ from ..control.reference import Mode
 from ..dynamics.numeric import wrap_angle
 from ..pipeline import Built
 
-#: the settle criterion
+#: the settle criterion (a free coordinate's: :func:`position_tolerances`,
+#: :func:`velocity_tolerances`)
 ANGLE_TOL = 0.05
 VELOCITY_TOL = 0.1
 HOLD_TIME = 3.0
-FREE_COORDINATE_TOL = 0.3  # rad, e.g. the Furuta arm
 
 
 @dataclass(frozen=True)
@@ -140,23 +141,28 @@ def balance_error(built: Built, x: np.ndarray) -> np.ndarray:
 
 
 def settle_time(
-    built: Built, run: Run, *, position_tol: dict[int, float] | None = None, hold: float = HOLD_TIME
+    built: Built,
+    run: Run,
+    *,
+    position_tol: dict[int, float] | None = None,
+    tolerances: Tolerances | None = None,
+    hold: float = HOLD_TIME,
 ) -> float | None:
     """First time from which the state stays settled at the balance equilibrium for ``hold`` s.
 
-    Settled: every coordinate within 0.05 (rad or m) of upright (periodic ones wrapped), every
-    velocity below 0.1, BALANCE mode. ``position_tol`` overrides the tolerance per state index
-    (e.g. the Furuta arm may settle anywhere within 0.3 rad of its start).
+    Settled: every coordinate within its tolerance of the balance equilibrium (periodic ones
+    wrapped) and every velocity below its tolerance (:func:`position_tolerances` and
+    :func:`velocity_tolerances`: 0.05 and 0.1, a free coordinate judged by its speed alone), in
+    BALANCE mode. ``tolerances`` are :func:`settle_tolerances` of ``built`` (computed when not
+    given); ``position_tol`` overrides the position tolerance per state index.
     """
-    dm = built.derived
+    tol = tolerances or settle_tolerances(built)
     err = balance_error(built, run.x)
     ok = run.mode == Mode.BALANCE
-    for s in dm.q:
-        i = dm.state_index(s)
-        tol = (position_tol or {}).get(i, ANGLE_TOL)
-        ok &= np.abs(err[:, i]) <= tol
-    for s in dm.qd:
-        ok &= np.abs(run.x[:, dm.state_index(s)]) < VELOCITY_TOL
+    for i, v in (tol.position | (position_tol or {})).items():
+        ok &= np.abs(err[:, i]) <= v
+    for i, v in tol.velocity.items():
+        ok &= np.abs(run.x[:, i]) < v
     dt = run.t[1] - run.t[0] if len(run.t) > 1 else 1.0
     need = int(round(hold / dt))
     bad = np.flatnonzero(~ok)
@@ -166,9 +172,24 @@ def settle_time(
     return None
 
 
+@dataclass(frozen=True)
+class Tolerances:
+    """The settle test's tolerances by state index: ``position`` per coordinate (of the error
+    from the balance equilibrium), ``velocity`` per velocity (of the speed)."""
+
+    position: dict[int, float]
+    velocity: dict[int, float]
+
+
+def settle_tolerances(built: Built) -> Tolerances:
+    """The tolerances of the settle test of ``simulate``, ``firmware`` and ``robustness``
+    alike: :func:`position_tolerances` and :func:`velocity_tolerances`."""
+    return Tolerances(position_tolerances(built), velocity_tolerances(built))
+
+
 def free_coordinates(built: Built) -> list[int]:
     """State indices of the free coordinates (:func:`modelgen.control.laws.free_coordinates`):
-    no restoring force, so they may settle anywhere near their start."""
+    no restoring force, so they may settle anywhere and only their speed is judged."""
     from ..control.laws import free_coordinates as free
 
     dm = built.derived
@@ -177,6 +198,44 @@ def free_coordinates(built: Built) -> list[int]:
 
 
 def position_tolerances(built: Built) -> dict[int, float]:
-    """Per-state position tolerances of the settle criterion: a free coordinate with no
-    restoring law (the Furuta arm) may settle within 0.3 rad of its start."""
-    return {i: FREE_COORDINATE_TOL for i in free_coordinates(built)}
+    """Per coordinate (by state index), how far from the balance equilibrium it counts as
+    settled: ``ANGLE_TOL`` (rad or m), infinite for a free coordinate (any position)."""
+    dm, free = built.derived, set(free_coordinates(built))
+    return {dm.state_index(q): math.inf if dm.state_index(q) in free else ANGLE_TOL for q in dm.q}
+
+
+def velocity_tolerances(built: Built) -> dict[int, float]:
+    """Per velocity (by state index), the speed below which it counts as settled.
+
+    ``VELOCITY_TOL`` (0.1 rad/s or m/s), but for a free coordinate ``VELOCITY_TOL`` times
+    ``max(1, M_hh / M_ff)``: ``M_ff`` its own diagonal inertia and ``M_hh`` the largest of the
+    other (held) coordinates', in M(q) at the balance equilibrium. A free coordinate lighter than
+    what it balances carries at that speed no more momentum than a held coordinate at 0.1 (a
+    reaction wheel 28 times lighter than its rod may spin at 2.8 rad/s); one heavier (a Furuta
+    arm) keeps 0.1.
+    """
+    dm = built.derived
+    free = [q for q in dm.q if dm.state_index(q) in set(free_coordinates(built))]
+    out = {dm.state_index(v): VELOCITY_TOL for v in dm.qd}
+    if not free:
+        return out
+    x_eq = built.design.x_eq if built.design is not None else initial_state(built)
+    M = np.diag(np.asarray(built.numeric.mass_matrix(np.asarray(x_eq, dtype=float)), dtype=float))
+    held = [M[j] for j, q in enumerate(dm.q) if q not in free]
+    for j, (q, v) in enumerate(zip(dm.q, dm.qd, strict=True)):
+        if q in free:
+            out[dm.state_index(v)] = VELOCITY_TOL * max(1.0, float(max(held, default=0.0) / M[j]))
+    return out
+
+
+def off_travel(built: Built, x: np.ndarray) -> list[str]:
+    """The coordinates that leave their declared ``travel`` (``ModelSpec.travel``) in some row
+    of the states ``x``; none without a declared travel."""
+    dm = built.derived
+    x = np.atleast_2d(np.asarray(x, dtype=float))
+    out = []
+    for q, (lo, hi) in built.spec.travel.items():
+        col = x[:, dm.state_index(q)]
+        if np.any(col < lo) or np.any(col > hi):
+            out.append(q)
+    return out

@@ -135,6 +135,8 @@ def cmd_derive(args: argparse.Namespace) -> int:
     built = build(
         args.model, lambda name, key: stored_plan(Path(args.out) / name / plan_file(name), key)
     )
+    for line in built.analysis.warnings:  # the model derives; what looks like a slip
+        print(line, file=sys.stderr)
     files = {"analysis.json": analysis_json(built), "report.md": report_markdown(built)}
     files.update(_generate_c(built, args.scalar, templates))
     if built.laws is not None and built.laws.trajectory is not None:

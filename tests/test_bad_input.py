@@ -754,6 +754,78 @@ CASES = [
         "  robust:",
         "at least one of parameters, friction, delay",
     ),
+    *(
+        Case(
+            f"travel_{i}",
+            "cartpole",
+            "state_order:",
+            f"travel: {v}\nstate_order:",
+            key,
+            "travel:",
+            says,
+        )
+        for i, (v, key, says) in enumerate(
+            [
+                ("[-0.5, 0.5]", "travel", "expected a mapping"),
+                ("{y: 0.5}", "travel.y", "'y' is not a coordinate"),
+                ("{x: [0.5, -0.5]}", "travel.x", "low end must be below its high end"),
+                ("{x: [0.5]}", "travel.x", "expected 2 entries"),
+                ("{x: 0}", "travel.x", "needs h > 0"),
+                ("{x: [0.1, 0.5]}", "travel.x", "equilibrium 'upright' has x = 0, outside"),
+                ("{x: [-0.5, lol]}", "travel.x.1", "lol"),
+            ]
+        )
+    ),
+    *(
+        Case(
+            f"robustness_{i}",
+            "cartpole",
+            "state_order:",
+            f"robustness: {v}\nstate_order:",
+            key,
+            "robustness:",
+            says,
+        )
+        for i, (v, key, says) in enumerate(
+            [
+                ("0.5", "robustness", "expected a mapping"),
+                ("{noise: 0.5}", "robustness.noise", "unknown key 'noise'"),
+                ("{friction: {y: 0.1}}", "robustness.friction.y", "unknown key 'y'"),
+                ("{friction: 0.1}", "robustness.friction", "expected a mapping"),
+                ("{friction: {x: -0.1}}", "robustness.friction.x", "must not be negative"),
+                ("{velocity_noise: -1}", "robustness.velocity_noise", "must not be negative"),
+                ("{lag: -0.01}", "robustness.lag", "must not be negative"),
+                ("{delay: [0.04]}", "robustness.delay", "expected a number"),
+            ]
+        )
+    ),
+    *(
+        Case(
+            f"free_{i}",
+            "cartpole",
+            "  sample_time: 0.01\n",
+            f"  sample_time: 0.01\n  free: {v}\n",
+            key,
+            "  free:",
+            says,
+        )
+        for i, (v, key, says) in enumerate(
+            [
+                ("x", "control.free", "must be a list of coordinates"),
+                ("[y]", "control.free.0", "'y' is not a coordinate"),
+                ("[x, x]", "control.free.1", "listed twice"),
+            ]
+        )
+    ),
+    Case(
+        "input_in_no_force",
+        "cartpole",
+        "  x: f - b*x_dot\n",
+        "  x: -b*x_dot\n",
+        "control.balance",
+        "  balance:",
+        "input f appears in no force (B is zero)",
+    ),
     Case(
         "robust_without_sample_time",
         "pendulum",

@@ -6,7 +6,8 @@ finite and within the limits; a state that is not finite or beyond its bound giv
 u = 0 saturated; the modes agree. Two models made here carry state-dependent denominators (the
 seed laws have none): a collocated PFL on the 3-coordinate double cart-pole (1 / det M_rr and
 the PFL's beta, found in the sympy expressions) and an expression law dividing by cos(theta),
-which vanishes at theta = pi/2 and must give FAULT there, not a division by zero.
+which vanishes at theta = pi/2 and must give FAULT there, not a division by zero; the latter
+declares an asymmetric travel of its cart, which bounds x (and only x) instead of the default.
 """
 
 from __future__ import annotations
@@ -57,6 +58,7 @@ def guarded_models() -> tuple[Path, ...]:
     expression: {f: 0.1*sin(theta)/cos(theta) - 2*x}
   switch:
     balance_when: abs(wrap(theta)) < 0.5
+travel: {x: [-0.4, 0.6]}
 """
     )
     return (_write(tmp, "dcp_pfl", dcp), _write(tmp, "cp_div", cp))
@@ -114,6 +116,24 @@ def _check_output(u, lo, hi, what):
     assert np.all(u >= lo) and np.all(u <= hi), f"{what}: {u} outside [{lo}, {hi}]"
 
 
+def test_travel_bounds_the_coordinate_in_c_and_python() -> None:
+    """cp_div declares ``travel: {x: [-0.4, 0.6]}``: the controller accepts x within it and
+    faults beyond either end, in the generated C and the Python reference alike."""
+    path = _path("cp_div")
+    b, laws = built(path), _laws(path)
+    i = b.derived.state_index("x")
+    assert (laws.x_min[i], laws.x_max[i]) == (-0.4, 0.6)
+    others = [j for j in range(b.derived.nx) if j != i]
+    assert np.all(laws.x_max[others] >= 1e3) and np.all(laws.x_min[others] <= -1e3)
+    py, cc = PyController(b.derived, laws), c_model(path, "double").controller()
+    for x, fault in ((0.59, False), (0.61, True), (-0.39, False), (-0.41, True)):
+        state = np.zeros(b.derived.nx)
+        state[i] = x
+        for ctl in (py, cc):
+            ctl.reset()
+            assert (ctl.step(state, 0.0)[1] == Mode.FAULT) == fault, (ctl, x)
+
+
 def _zero_saturated(lo, hi):
     return np.clip(np.zeros_like(lo), lo, hi)
 
@@ -159,6 +179,10 @@ def test_float_is_safe_and_faults_where_python_does(model) -> None:
         laws.u_min.astype(np.float32).astype(float),  # the float build's limits
         laws.u_max.astype(np.float32).astype(float),
     )
+    x_min, x_max = (  # the float build's state bounds (a travel of 0.6 m is not a float)
+        laws.x_min.astype(np.float32).astype(float),
+        laws.x_max.astype(np.float32).astype(float),
+    )
     xs, ts = hostile_states(path)
     with np.errstate(over="ignore"):
         xs = xs.astype(np.float32).astype(float)  # what the float build sees, exactly
@@ -171,8 +195,10 @@ def test_float_is_safe_and_faults_where_python_does(model) -> None:
         u_p, m_p = py.step(x, t)
         what = f"{model_id(path)} float sample {k}: x = {x.tolist()}, t = {t}"
         _check_output(u_c, lo, hi, what)
-        if not laws.state_within(x):  # the state check is exact in float too
-            assert m_c == m_p == Mode.FAULT, what
+        if not np.all((x >= x_min) & (x <= x_max)):  # the state check is exact in float too
+            assert m_c == Mode.FAULT, what
+        if not laws.state_within(x):
+            assert m_p == Mode.FAULT, what
         if m_c == Mode.FAULT:
             assert np.array_equal(u_c, _zero_saturated(lo, hi)), what
         agree += m_c == m_p

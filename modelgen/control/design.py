@@ -59,9 +59,16 @@ def _check_stabilisable(spec: ModelSpec, A, B, discrete: bool) -> None:
         if unstable:
             pbh = np.hstack([A - lam * np.eye(n), B])
             if np.linalg.matrix_rank(pbh, tol=1e-9 * max(1.0, np.abs(pbh).max())) < n:
+                idle = [name for j, name in enumerate(spec.inputs) if not np.any(B[:, j])]
+                why = (
+                    f"input{'s' if len(idle) > 1 else ''} {', '.join(idle)} "
+                    f"appear{'' if len(idle) > 1 else 's'} in no force (B is zero), so "
+                    if idle
+                    else ""
+                )
                 raise spec.source.error(
                     "control.balance",
-                    f"not stabilisable: the mode {lam:.6g} cannot be moved by the inputs",
+                    f"not stabilisable: {why}the mode {lam:.6g} cannot be moved by the inputs",
                 )
 
 

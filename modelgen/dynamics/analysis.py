@@ -26,6 +26,10 @@ NEAR_STEP = 0.3
 NEAR_SEED = 0
 #: the key a mass-matrix error names, per mechanics form
 MECHANICS_KEY = {"bodies": "bodies", "energies": "kinetic", "equations": "mass_matrix"}
+#: the key a gravity warning names, per mechanics form (the bodies form's is ``gravity``)
+POTENTIAL_KEY = {"bodies": "gravity", "energies": "potential", "equations": "bias"}
+#: an eigenvalue is unstable when its real part exceeds this times the largest magnitude (1/s)
+UNSTABLE_TOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -66,6 +70,8 @@ class Analysis:
     primary: str  # which linearization docs/analysis-json.md's `linearization` reports
     discrete: Discrete | None
     transfer_functions: list[TransferFunction] = field(default_factory=list)
+    #: ``warning: FILE:LINE: KEY: ...`` lines of :func:`physics_warnings` (the model derives)
+    warnings: tuple[str, ...] = ()
 
     @property
     def linearization(self) -> Linearization:
@@ -201,7 +207,86 @@ def analyse(spec: ModelSpec, dm: DerivedModel, model: NumericModel) -> Analysis:
         for i, yname in enumerate(spec.output_labels):
             tf = control.ss2tf(lin.A, lin.B[:, [j]], lin.C[[i], :], lin.D[[i]][:, [j]])
             tfs.append(TransferFunction(uname, yname, _trim(tf.num[0][0]), _trim(tf.den[0][0])))
-    return Analysis(points, lins, primary, discrete, tfs)
+    return Analysis(points, lins, primary, discrete, tfs, physics_warnings(spec, dm, lins))
+
+
+def physics_warnings(
+    spec: ModelSpec, dm: DerivedModel, lins: dict[str, Linearization]
+) -> tuple[str, ...]:
+    """What derives but is likely a slip, as ``warning: FILE:LINE: KEY: ...`` lines: an
+    equilibrium named ``down`` that is unstable or one named ``upright`` that is not (gravity
+    pointing the wrong way), a negative parameter used as a lever arm in a body's ``com``, an
+    input that appears in no force (nor in an extra state's derivative)."""
+    out = [*_gravity_warnings(spec, lins), *_length_warnings(spec, dm)]
+    for j, n in enumerate(spec.inputs):
+        if all(e == 0 for e in dm.B[:, j]) and not any(e.has(dm.u[j]) for e in dm.zdot):
+            out.append(
+                spec.source.warning(
+                    f"inputs.{j}", f"input {n} appears in no force (its column of B is zero)"
+                )
+            )
+    return tuple(out)
+
+
+def unstable_rate(lin: Linearization) -> float:
+    """The largest real part of ``lin``'s eigenvalues when it is positive beyond rounding
+    (:data:`UNSTABLE_TOL`), else 0."""
+    eig = np.asarray(lin.eigenvalues)
+    if not eig.size:
+        return 0.0
+    top = float(np.max(eig.real))
+    return top if top > UNSTABLE_TOL * max(1.0, float(np.max(np.abs(eig)))) else 0.0
+
+
+def _gravity_warnings(spec: ModelSpec, lins: dict[str, Linearization]) -> list[str]:
+    """A ``down`` that is unstable, an ``upright`` that is not."""
+    key = POTENTIAL_KEY[spec.mechanics.kind]
+    out = []
+    down, up = lins.get("down"), lins.get("upright")
+    if down is not None and (rate := unstable_rate(down)) > 0:
+        out.append(
+            spec.source.warning(
+                key,
+                f"the 'down' equilibrium is unstable (an eigenvalue {rate:.6g} 1/s): does "
+                "gravity point up, or a length the wrong way?",
+            )
+        )
+    if up is not None and unstable_rate(up) == 0:
+        out.append(
+            spec.source.warning(
+                key,
+                "the 'upright' equilibrium is not unstable (no eigenvalue with a positive real "
+                "part): does gravity point up, or a length the wrong way?",
+            )
+        )
+    return out
+
+
+def _length_warnings(spec: ModelSpec, dm: DerivedModel) -> list[str]:
+    """A negative parameter that a body's ``com`` multiplies by a sine or cosine of a coordinate
+    (a lever arm: a length)."""
+    import sympy as sp
+
+    coords = set(dm.q)
+    out: list[str] = []
+    seen: set[str] = set()
+    for b in spec.mechanics.bodies:
+        for i, e in enumerate(b.com):
+            for s in sorted(e.free_symbols, key=str):
+                name = str(s)
+                if spec.parameters.get(name, 0.0) >= 0 or name in seen:
+                    continue
+                arm = sp.diff(e, s)
+                if any(t.has(*coords) for t in arm.atoms(sp.sin, sp.cos)):
+                    seen.add(name)
+                    out.append(
+                        spec.source.warning(
+                            f"parameters.{name}",
+                            f"{name} = {spec.parameters[name]:g} is negative and used as a length "
+                            f"(bodies.{b.name}.com.{i})",
+                        )
+                    )
+    return out
 
 
 def _trim(p) -> list[float]:

@@ -170,24 +170,27 @@ def test_final_state_success_is_realaigyms_test(built):
     assert final_state_success(p, _ending_at(p, end)) and not success(p, _ending_at(p, end))[0]
 
 
-def test_arm_counts_modulo_a_turn(built):
-    """The sweep's criterion counts the Furuta arm modulo a full turn (as the controller does):
-    a balanced hold with the arm one turn from its start passes, 0.4 rad off it does not (the
-    nominal swing-up test, test_furuta_arm_settles_near_its_start, asks for no net turn)."""
+def test_free_arm_is_judged_by_speed_alone(built):
+    """The Furuta arm is free (no restoring target): a balanced hold passes wherever the arm
+    stands (a turn and more from its start), and fails on the arm's speed alone."""
     b = built("furuta")
     x_eq = np.asarray(b.design.x_eq, dtype=float)
     n = int(round(4.0 / 0.01))
     t = np.arange(n) * 0.01
+    arm, arm_dot = (b.derived.state_index(s) for s in (b.derived.q[0], b.derived.qd[0]))
 
-    def hold(arm):
+    def hold(at, speed=0.0):
         x = np.tile(x_eq, (n, 1))
-        x[:, b.derived.state_index(b.derived.q[0])] = arm
+        x[:, arm] = at
+        x[:, arm_dot] = speed
         return LoopRun(
             t, x, x.copy(), np.zeros((n, 1)), np.zeros((n, 1)), np.full(n, 2), False, None
         )
 
-    assert success(b, hold(2 * np.pi + 0.2))[0]
-    assert not success(b, hold(2 * np.pi + 0.4))[0] and not success(b, hold(0.4))[0]
+    for at in (0.4, 2 * np.pi + 0.2, -7.0):
+        assert success(b, hold(at))[0], at
+    moving = hold(0.4, speed=0.2)
+    assert not success(b, moving)[0] and failure(b, moving, False) == "velocity"
 
 
 def test_swingup_success_implies_final_state_success(built):
@@ -305,6 +308,13 @@ def test_cli_writes_json_md_png(tmp_path):
     assert "RealAIGym" in data["final_state"]["note"]
     noisy = next(c for c in data["criteria"] if c["name"] == "input noise")
     assert noisy["values"][-1] == 1.0 and data["input_noise_bound"]["std"]["f"] > 0
+    # the console gives each criterion's failure reasons, as the report's table does
+    for c in data["criteria"]:
+        marks = "".join("#" if ok else "." for ok in c["success"])
+        line = f"{c['name']:>20s}  {c['score']:.2f}  {marks}"
+        why = [f for f in c["failure"] if f]
+        counts = ", ".join(f"{r} {why.count(r)}" for r in dict.fromkeys(why))
+        assert (line + (f"  {counts}" if counts else "")) in stdout.splitlines(), line
     # the second configuration: the generated estimator in the loop, reported apart
     assert data["configuration"].startswith("controller alone")
     est = data["with_estimator"]

@@ -33,8 +33,7 @@ def test_swings_up_and_balances(built, name):
     lim = b.spec.control.limits
     run = simulate(b, x0, SETTLE_WITHIN + HOLD_TIME, plant="python", substeps=CASES[name])
     assert len(run.t) == int(round((SETTLE_WITHIN + HOLD_TIME) / b.spec.control.sample_time)) + 1
-    tol = {i: 0.3 for i in free_coordinates(b)}
-    ts = settle_time(b, run, position_tol=tol)
+    ts = settle_time(b, run)
     assert ts is not None and ts <= SETTLE_WITHIN, f"{name}: not settled (t_s = {ts})"
     assert run.t[-1] - ts >= HOLD_TIME
     assert run.mode[-1] == Mode.BALANCE

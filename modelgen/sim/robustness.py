@@ -30,7 +30,6 @@ from .criteria import (
     FINAL_VELOCITY_EPS,
     HOLD_TIME,
     SETTLE_WITHIN,
-    VELOCITY_TOL,
     Criterion,
     MonteCarlo,
     RunResult,
@@ -40,6 +39,7 @@ from .criteria import (
 )
 from .executors import Executor, LocalProcesses, SweepJob
 from .margins import MarginCheck
+from .simulate import VELOCITY_TOL
 
 #: failed plants of the Monte Carlo listed in the terminal summary (all are in the files)
 CONSOLE_FAILURES = 20

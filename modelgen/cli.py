@@ -308,7 +308,7 @@ def _periodic(built):
 
 
 def _arm_tol(built) -> dict[int, float]:
-    """Free coordinates with no restoring law (the Furuta arm) may settle within 0.3 rad."""
+    """The settle test's position tolerances: none for a free coordinate (the Furuta arm)."""
     from .sim.simulate import position_tolerances
 
     return position_tolerances(built)

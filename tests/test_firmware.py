@@ -32,7 +32,6 @@ from modelgen.firmware.run import (
     run_firmware,
 )
 from modelgen.pipeline import build
-from modelgen.sim.simulate import free_coordinates
 
 ROOT = Path(__file__).resolve().parents[1]
 #: model -> seconds of a run from rest at the down equilibrium: the settle time (1 to 3.4 s)
@@ -51,13 +50,6 @@ HEAP = {"malloc", "free", "calloc", "realloc", "_malloc_r", "_free_r", "_sbrk"}
 SWINGUP_MODELS = sorted(
     p.stem for p in helpers_c.SEED_MODELS if "swingup" in yaml.safe_load(p.read_text())["control"]
 )
-#: swing-up models the settle criterion does not pass in the firmware loop, and why; each is
-#: checked by test_swings_up_in_firmware_but_does_not_settle instead
-UNSETTLED = {
-    "wheel_pendulum": "balanced within 1e-4 rad, but the wheel's speed keeps a 0.1-0.2 rad/s "
-    "jitter from the quantised encoders and the estimator, above the criterion's 0.1",
-}
-
 
 _RUNS: dict = {}
 
@@ -279,35 +271,18 @@ def test_default_duration() -> None:
     assert SWINGUP_MODELS and "cartpole" in SWINGUP_MODELS
 
 
-@pytest.mark.parametrize("model", [m for m in SWINGUP_MODELS if m not in UNSETTLED])
+@pytest.mark.parametrize("model", SWINGUP_MODELS)
 def test_default_duration_shows_every_swingup_settled(model: str, tmp_path: Path) -> None:
     """Each shipped model with a swing-up, from down (the default x0) at the default duration
     on the host: settled (swung up, within the tolerances from the settle time on, held for
     the criterion's 3 s to the end). Measured: cartpole 4.1 s, furuta 2.6 s, pendubot 1.5 s,
-    pendubot_report 1.3 s; the balance-only models (no swing-up) do not start from down."""
+    pendubot_report 1.3 s, wheel_pendulum 3.8 s (its wheel free: judged by speed alone, the
+    rod balanced within 1e-4 rad); the balance-only models (no swing-up) do not start from
+    down."""
     require_gcc()
     r = run_firmware(built(model), "host", FIRMWARE_DURATION, tmp_path)
     assert r.summary["settled"], r.summary
     assert r.summary["settle_time"] <= FIRMWARE_DURATION - 3.0
-
-
-@pytest.mark.parametrize("model", sorted(UNSETTLED))
-def test_swings_up_in_firmware_but_does_not_settle(model: str, tmp_path: Path) -> None:
-    """What such a model does reach in the firmware loop at the default duration: swung up and
-    in balance for the last 3 s with every non-free coordinate within 0.05 of upright, and not
-    settled by the criterion only through a velocity (``UNSETTLED`` says which and why)."""
-    require_gcc()
-    b = built(model)
-    r = run_firmware(b, "host", FIRMWARE_DURATION, tmp_path)
-    assert not r.summary["settled"], f"{model} settles now: take it out of UNSETTLED"
-    late = r.t >= r.t[-1] - 3.0
-    assert np.all(r.mode[late] == Mode.BALANCE)
-    free = set(free_coordinates(b))
-    up = np.asarray(b.analysis.equilibria[b.design.equilibrium], float)
-    for q in b.derived.q:
-        i = b.derived.state_index(q)
-        if i not in free:
-            assert np.max(np.abs(r.x[late, i] - up[i])) < 0.05, q
 
 
 def _one_error_line(capsys: pytest.CaptureFixture[str]) -> str:

@@ -472,8 +472,9 @@ def input_noise_bound(
     does: the controller acts on what it has measured, and ``n`` is independent of that. The
     best any controller can do is to put each velocity's predictable part at 0, so that each
     sample's velocity is ``Bd[v, j] n`` alone; over the ``N = hold / dt`` samples of the hold,
-    all stay below the criterion's ``VELOCITY_TOL`` with probability
-    ``(2 Phi(VELOCITY_TOL / (|Bd[v, j]| sigma)) - 1)^N``. This returns, per input ``j`` alone,
+    all stay below the criterion's tolerance ``tol_v`` (``VELOCITY_TOL``, but for a free
+    coordinate: :func:`~modelgen.sim.simulate.velocity_tolerances`) with probability
+    ``(2 Phi(tol_v / (|Bd[v, j]| sigma)) - 1)^N``. This returns, per input ``j`` alone,
     the ``sigma`` that makes that ``probability`` for its most sensitive velocity ``v``: an upper
     bound on what any causal controller can hold (other velocities, plant steps between samples
     and a longer hold only make it harder). A model without a sample time is taken at the
@@ -491,15 +492,13 @@ def input_noise_bound(
         dt = float(built.spec.control.sample_time or 0.01)
         lin = built.analysis.linearization
         Bd = zoh(lin.A, lin.B, dt)[1]
-    tol = velocity_tolerances(built)
-    vel = list(tol)
+    tol = velocity_tolerances(built)  # VELOCITY_TOL, but for a free coordinate
     n = max(1, int(round(hold / dt)))
     c = float(norm.ppf((1.0 + probability ** (1.0 / n)) / 2.0))
-    # each velocity's kick relative to its tolerance (VELOCITY_TOL but for a free coordinate)
-    kick = np.max(np.abs(Bd[vel, :]) / np.array(list(tol.values()))[:, None], axis=0)
-    with np.errstate(divide="ignore"):
-        bound = 1.0 / (c * kick)
-    return np.where(kick > 0, bound, input_limits(built))
+    kicks = np.abs(Bd[list(tol), :])
+    with np.errstate(divide="ignore"):  # inf where a velocity is not kicked
+        bound = np.min(np.array(list(tol.values()))[:, None] / (c * kicks), axis=0)
+    return np.where(np.max(kicks, axis=0) > 0, bound, input_limits(built))
 
 
 def success(built: Built, run: LoopRun, tol: Tolerances | None = None) -> tuple[bool, float | None]:

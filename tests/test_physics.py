@@ -19,6 +19,7 @@ from modelgen.dynamics.numeric import NumericModel
 from modelgen.model.load import load_model, load_text
 from modelgen.pipeline import build, build_text
 from modelgen.sim import criteria as cr
+from modelgen.sim.robustness import ruled_note
 from modelgen.sim.simulate import (
     ANGLE_TOL,
     VELOCITY_TOL,
@@ -160,6 +161,9 @@ def test_rule_scales_to_the_model(cartpole) -> None:
     np.testing.assert_allclose(r.velocity_noise, cr.NOISE_FRACTION * lam * np.array([0.5, 1.0]))
     noise = next(c for c in cr.criteria(b, steps=3) if c.kind == "measurement_noise")
     assert noise.unit == "fraction of the top std" and noise.values == (0.0, 0.5, 1.0)
+    note = " ".join(ruled_note(b))  # the report says which tops the rule scaled
+    assert "friction.x, friction.theta" in note and "lag" not in note.split(":")[-1]
+    assert ruled_note(cartpole) == []
     top = noise.disturbances[-1].meas_std
     assert top[b.derived.state_index("x_dot")] == r.velocity_noise[0]
 

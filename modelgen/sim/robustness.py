@@ -36,6 +36,7 @@ from .criteria import (
     input_noise_bound,
     job_criteria,
     plant_step_substeps,
+    sweep_ranges,
 )
 from .executors import Executor, LocalProcesses, SweepJob
 from .margins import MarginCheck
@@ -489,6 +490,19 @@ def _scope(res: Result) -> str:
     return steps + (f"; then the Monte Carlo criterion: {plants}" if plants else "")
 
 
+def ruled_note(built: Built) -> list[str]:
+    """The report's note on the sweep's tops the model file does not give (scaled to the model
+    by :func:`~modelgen.sim.criteria.sweep_ranges`); none when the file gives them all."""
+    r = sweep_ranges(built)
+    if not r.ruled:
+        return []
+    return [
+        "",
+        f"Scaled to the model (its instability rate {r.rate:.3g} /s; the model file's "
+        f"`robustness` section gives the others): {', '.join(r.ruled)}.",
+    ]
+
+
 def to_markdown(res: Result, command: str, with_estimator: Result | None = None) -> str:
     """Tables: criterion, what is swept, score, success per step (``#`` pass, ``.`` fail), one
     per configuration, each followed by its Monte Carlo (success fraction, failed plants with
@@ -498,6 +512,7 @@ def to_markdown(res: Result, command: str, with_estimator: Result | None = None)
         "",
         f"`{command}`: from rest at the down equilibrium, {_scope(res)}; success = settled "
         f"within {SETTLE_WITHIN:g} s and held {HOLD_TIME:g} s (angles modulo a full turn).",
+        *ruled_note(res.built),
         "",
         f"## {CONFIG_ALONE[0].upper()}{CONFIG_ALONE[1:]}",
         "",

@@ -28,7 +28,7 @@ from pathlib import Path
 import yaml
 
 from ..errors import ModelError
-from .writer import comment_block, number
+from .writer import balance_design, comment_block, control_section, number, parameter_lines
 
 KEYS = (
     "m1",
@@ -67,13 +67,8 @@ NOTES = {
     "g": "m/s^2",
 }
 ROBOTS = ("pendubot", "acrobot")
-#: their leaderboards' integration step (RK4, dt = 0.002 s), the balance design's sample time
-SAMPLE_TIME = 0.002
-#: the balance design, in the state order (q1, q2, q1_dot, q2_dot)
-BALANCE = {
-    "pendubot": {"Q": [10, 10, 1, 1], "R": 1},
-    "acrobot": {"Q": [10, 10, 1, 1], "R": 1},
-}
+#: the file a folder given to the importer holds
+PARAMETER_FILE = "model_parameters.yml"
 
 
 #: what the generated file's header says of the conventions
@@ -85,6 +80,11 @@ HEADER = (
     "(a rotor Ir behind gear gr on each joint, as their plant has, whichever is actuated).",
     "Friction b_i*q_i_dot + cf_i*atan(100*q_i_dot) (their smoothed Coulomb term).",
 )
+
+
+def parameter_file(path: str) -> str:
+    """``path``, or the :data:`PARAMETER_FILE` in it when it is a folder."""
+    return str(Path(path) / PARAMETER_FILE) if Path(path).is_dir() else path
 
 
 def _read(path: str) -> dict[str, float]:
@@ -133,10 +133,38 @@ def import_realaigym(
     torque_limit: float | None = None,
     name: str | None = None,
     command: str | None = None,
+    control: str = "balance",
 ) -> str:
-    """The text of a model file for the RealAIGym parameters at ``path`` (raises ModelError)."""
+    """The text of a model file for the RealAIGym parameters.
+
+    Parameters
+    ----------
+    path : str
+        Their ``model_parameters.yml``, or a folder holding it.
+    robot : str
+        ``pendubot`` (motor at joint 1) or ``acrobot`` (joint 2).
+    torque_limit : float, optional
+        N m on the actuated joint; default the file's ``tl1`` or ``tl2``.
+    name : str, optional
+        The model's name; default ``realaigym_<robot>``.
+    command : str, optional
+        The command line that made it, for the header.
+    control : str
+        What of ``control`` to write (:data:`modelgen.importers.writer.CONTROLS`).
+
+    Returns
+    -------
+    str
+        The model file's text.
+
+    Raises
+    ------
+    ModelError
+        A file that is not a parameter file of numbers, a missing key, a bad limit.
+    """
     if robot not in ROBOTS:
         raise ModelError("<command line>", 0, "robot", f"{robot!r}: expected pendubot or acrobot")
+    path = parameter_file(path)
     p = _read(path)
     joint = 1 if robot == "pendubot" else 2
     limit = torque_limit if torque_limit is not None else p.get(f"tl{joint}")
@@ -148,7 +176,6 @@ def import_realaigym(
             f"{limit}: must be a positive number of N m",
         )
     name = name or f"realaigym_{robot}"
-    bal = BALANCE[robot]
     article = "an" if robot == "acrobot" else "a"
     out = [
         comment_block(
@@ -173,10 +200,7 @@ def import_realaigym(
         "vertical, q2 the angle of link 2 relative to link 1; q = 0 hangs down.\n"
     )
     out.append("coordinates: [q1, q2]\ninputs: [tau]\nparameters:\n")
-    for k in KEYS:
-        if k in ("tl1", "tl2"):
-            continue
-        out.append(f"  {k}: {number(p[k])}    # {NOTES[k]}\n")
+    out.append(parameter_lines({k: number(p[k]) for k in NOTES}, NOTES))
     out.append(
         "kinetic: >-\n"
         "  0.5*(I1 + I2 + m2*l1**2 + 2*m2*l1*r2*cos(q2) + gr**2*Ir + Ir)*q1_dot**2\n"
@@ -193,14 +217,12 @@ def import_realaigym(
         f2 = "tau " + f2.replace("-", "- ", 1)
     out.append(f'  q1: "{f1}"\n  q2: "{f2}"\n')
     out.append("equilibria:\n  down: {}\n  upright: {q1: pi}\n")
-    out.append("control:\n")
-    out.append(f"  sample_time: {number(SAMPLE_TIME)}    # s, their leaderboards' dt\n")
-    if limit is not None:
-        out.append(f"  limits: {{tau: {number(limit)}}}\n")
     out.append(
-        "  # Balance: a discrete LQR at the sample time, on the ZOH model at upright (add a\n"
-        "  # swing-up law and switch to start from hanging: docs/model-format.md).\n"
-        "  balance:\n    equilibrium: upright\n    method: dlqr\n"
-        f"    Q: {bal['Q']}\n    R: {bal['R']}\n"
+        control_section(
+            control,
+            {"tau": limit},
+            balance_design(2, [limit]),
+            sample_note="s, their leaderboards' dt",
+        )
     )
     return "".join(out)

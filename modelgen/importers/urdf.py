@@ -334,27 +334,10 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
             )
     chosen = [jt.name for jt in joints if jt.name in set(chosen)]
 
-    # ---- kinematics: symbolic transforms at every moving joint's child frame
+    # ---- planar or spatial, from the joint axes at q = 0 in the world
     q = [sp.Symbol(jt.coord, real=True) for jt in joints]
-    Rw, pw = sp.eye(3), sp.zeros(3, 1)
-    frames = []
-    axes_world0 = []
-    R0 = np.eye(3)  # orientation at q = 0, numeric
-    for jt, qi in zip(joints, q, strict=True):
-        Ro = sp.Matrix(jt.origin[:3, :3]).applyfunc(sp.Float)
-        po = sp.Matrix(jt.origin[:3, 3]).applyfunc(sp.Float)
-        pw = pw + Rw * po
-        Rw = Rw * Ro
-        R0 = R0 @ jt.origin[:3, :3]
-        axes_world0.append((jt.kind, _chop(R0 @ jt.axis)))
-        if jt.kind == "prismatic":
-            pw = pw + Rw * sp.Matrix(jt.axis) * qi
-        else:
-            Rw = Rw * _rot(jt.axis, qi)
-        Rw, pw = _chopm(Rw.applyfunc(sp.expand)), _chopm(pw.applyfunc(sp.expand))
-        frames.append((Rw, pw))
-
-    # ---- planar or spatial
+    orient = _orientations(joints)
+    axes_world0 = [(jt.kind, _chop(R @ jt.axis)) for jt, R in zip(joints, orient, strict=True)]
     rev = [a for k, a in axes_world0 if k != "prismatic"]
     n = rev[0] if rev else None
     planar = (
@@ -372,6 +355,20 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
         e1 = np.cross(e2, n)
         basis = (e1, e2)
 
+    # ---- lengths: every offset's nonzero components, parameters named after the link
+    lengths = _Lengths(taken)
+    normal = n if planar else None
+    offsets = []
+    for k, jt in enumerate(joints):
+        parent = chain[0].parent if k == 0 else bodies[k - 1].name
+        frame = np.eye(3) if k == 0 else orient[k - 1]
+        what = f"{jt.name}'s origin in link {parent}'s frame"
+        offsets.append(lengths.vector(jt.origin[:3, 3], "l_" + parent, what, frame, normal))
+    if planar:
+        places = _planar_kinematics(joints, q, offsets, orient, n, basis)
+    else:
+        frames = _spatial_kinematics(joints, q, offsets)
+
     # ---- the model's parts
     params: dict[str, str] = {}
     param_notes: dict[str, str] = {}
@@ -379,38 +376,45 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
     V = sp.Integer(0)
     gsym = sp.Symbol("g", real=True)
     taken.add("g")
+    used: set[sp.Symbol] = set()
     for body in bodies:
         if body.mass <= 0:
             continue
-        Rw, pw = frames[body.joint]
-        com_w = (pw + Rw * sp.Matrix(body.com)).applyfunc(_simplify)
         stem = identifier(body.name, taken)
         taken.discard(stem)
         mname = identifier("m_" + stem, taken)
         params[mname] = number(body.mass)
         param_notes[mname] = f"kg, link {' + '.join(body.links)}"
         entry: dict = {"mass": mname}
-        V = V + body.mass * 9.81 * com_w[2]
+        lc = lengths.vector(
+            body.com,
+            "lc_" + body.name,
+            f"the centre of mass of {stem} in its frame",
+            orient[body.joint],
+            normal,
+        )
         if planar:
-            entry["com"] = [
-                expr(_simplify(sum(float(b[i]) * com_w[i] for i in range(3)))) for b in basis
+            origin, theta = places[body.joint]
+            com = [
+                _simplify(o + c)
+                for o, c in zip(origin, _rot2(theta, _project(basis, orient[body.joint], lc)))
             ]
-            Rn = _rot0(joints[: body.joint + 1])
+            V = V - body.mass * 9.81 * sum(float(b @ g_world) * c for b, c in zip(basis, com))
+            used |= set().union(*(c.free_symbols for c in com))
+            entry["com"] = [expr(c) for c in com]
+            Rn = orient[body.joint]
             izz = float(n @ Rn @ body.inertia @ Rn.T @ n)
             if izz > 1e-15 * max(1.0, body.mass):
                 iname = identifier("I_" + stem, taken)
                 params[iname] = number(izz)
                 param_notes[iname] = "kg m^2, about the centre of mass, about the plane normal"
                 entry["inertia"] = iname
-                entry["angle"] = expr(
-                    sum(
-                        (1 if float(axes_world0[k][1] @ n) > 0 else -1) * q[k]
-                        for k in range(body.joint + 1)
-                        if joints[k].kind != "prismatic"
-                    )
-                    or sp.Integer(0)
-                )
+                entry["angle"] = expr(theta)
         else:
+            Rw, pw = frames[body.joint]
+            com_w = (pw + Rw * lc).applyfunc(_simplify)
+            V = V + body.mass * 9.81 * com_w[2]
+            used |= com_w.free_symbols
             entry["com"] = [expr(c) for c in com_w]
             if np.any(np.abs(body.inertia) > 1e-15):
                 rows = []
@@ -432,6 +436,11 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
                 entry["inertia"] = rows
                 entry["rotation"] = _rotation_list(joints[: body.joint + 1], q[: body.joint + 1])
         body_out[stem] = entry
+    for k, v in lengths.values.items():
+        if sp.Symbol(k, real=True) in used:
+            params[k] = number(v)
+            param_notes[k] = lengths.notes[k]
+    V = V.subs({sp.Symbol(k, real=True): v for k, v in lengths.values.items()})
     if not body_out:
         raise ModelError(path, 0, "robot", "no link after the first moving joint has mass")
 
@@ -528,6 +537,96 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
         out.append("control:\n")
         out.append("  limits: {" + ", ".join(f"{k}: {v}" for k, v in limits.items()) + "}\n")
     return "".join(out)
+
+
+@dataclass
+class _Lengths:
+    """The length parameters: each nonzero component of an offset, by magnitude (its sign in
+    the expression), named after the link whose frame it lies in."""
+
+    taken: set[str]
+    values: dict[str, float] = field(default_factory=dict)
+    notes: dict[str, str] = field(default_factory=dict)
+
+    def vector(
+        self, v: np.ndarray, stem: str, what: str, R: np.ndarray, n: np.ndarray | None
+    ) -> sp.Matrix:
+        """The offset ``v`` (3, numeric, in a frame of orientation ``R`` at q = 0) as a vector
+        of signed parameter symbols; with a plane normal ``n``, a component along n is out of
+        the plane and dropped."""
+        v = _chop(v)
+        if n is not None:
+            v[[abs(abs(float(R[:, i] @ n)) - 1) < 1e-12 for i in range(3)]] = 0.0
+        nonzero = [i for i in range(3) if v[i] != 0]
+        out = [sp.Integer(0)] * 3
+        for i in nonzero:
+            axis = "xyz"[i]
+            name = identifier(stem if len(nonzero) == 1 else f"{stem}_{axis}", self.taken)
+            self.values[name] = abs(float(v[i]))
+            self.notes[name] = f"m, {what}, along {'-' if v[i] < 0 else '+'}{axis}"
+            sym = sp.Symbol(name, real=True)
+            out[i] = sym if v[i] > 0 else -sym
+        return sp.Matrix(out)
+
+
+def _orientations(joints: list[_Joint]) -> list[np.ndarray]:
+    """The orientation at q = 0 of every moving joint's frame (its child link's frame)."""
+    R, out = np.eye(3), []
+    for jt in joints:
+        R = R @ jt.origin[:3, :3]
+        out.append(R)
+    return out
+
+
+def _project(basis, R: np.ndarray, v: sp.Matrix) -> list:
+    """The in-plane components (e1, e2) of ``R v``."""
+    rows = _chop(np.array([b @ R for b in basis]))
+    return [sum((float(r[j]) * v[j] for j in range(3) if r[j] != 0), sp.Integer(0)) for r in rows]
+
+
+def _rot2(theta, ab: list) -> list:
+    """The in-plane vector ``ab`` turned by ``theta`` about the plane's normal."""
+    a, b = ab
+    if theta == 0:
+        return [a, b]
+    return [a * sp.cos(theta) - b * sp.sin(theta), a * sp.sin(theta) + b * sp.cos(theta)]
+
+
+def _planar_kinematics(joints, q, offsets, orient, n, basis) -> list[tuple[list, sp.Expr]]:
+    """Per moving joint, its child frame's origin in the plane and its angle about ``n``: the
+    frame turns about n by the signed sum of the revolute joints before it (their axes are
+    +-n), on top of its orientation at q = 0."""
+    theta: sp.Expr = sp.Integer(0)
+    origin: list = [sp.Integer(0), sp.Integer(0)]
+    R = np.eye(3)
+    out = []
+    for jt, qk, off, Rk in zip(joints, q, offsets, orient, strict=True):
+        origin = [o + d for o, d in zip(origin, _rot2(theta, _project(basis, R, off)))]
+        R = Rk
+        if jt.kind == "prismatic":
+            step = _rot2(theta, [c * qk for c in _project(basis, R, sp.Matrix(jt.axis))])
+            origin = [o + d for o, d in zip(origin, step)]
+        else:
+            theta = theta + (1 if float((R @ jt.axis) @ n) > 0 else -1) * qk
+        out.append(([sp.expand(o) for o in origin], theta))
+    return out
+
+
+def _spatial_kinematics(joints, q, offsets) -> list[tuple[sp.Matrix, sp.Matrix]]:
+    """Per moving joint, its child frame's rotation and origin in the world, symbolic."""
+    Rw, pw = sp.eye(3), sp.zeros(3, 1)
+    frames = []
+    for jt, qi, po in zip(joints, q, offsets, strict=True):
+        Ro = sp.Matrix(jt.origin[:3, :3]).applyfunc(sp.Float)
+        pw = pw + Rw * po
+        Rw = Rw * Ro
+        if jt.kind == "prismatic":
+            pw = pw + Rw * sp.Matrix(jt.axis) * qi
+        else:
+            Rw = Rw * _rot(jt.axis, qi)
+        Rw, pw = _chopm(Rw.applyfunc(sp.expand)), _chopm(pw.applyfunc(sp.expand))
+        frames.append((Rw, pw))
+    return frames
 
 
 def _vec(v) -> str:

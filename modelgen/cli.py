@@ -505,24 +505,37 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 def cmd_import(args: argparse.Namespace) -> int:
     """``modelgen import urdf|realaigym``: another format into a model file (docs/importers.md);
-    the model is checked by deriving it before anything is written."""
+    the model is read whole and its balance derived before anything is written (the planned
+    swing-up is left to ``derive``)."""
     from .importers import import_realaigym, import_urdf
+    from .importers.writer import without_swingup
+    from .model.load import load_text
     from .pipeline import build_text
 
+    for option, value in (
+        ("--limit", getattr(args, "limit", None)),
+        ("--torque-limit", getattr(args, "torque_limit", None)),
+    ):
+        if value is not None and not (value > 0 and math.isfinite(value)):
+            raise _argument(option, f"{value:g}: must be a positive number")
     if args.format == "urdf":
-        text = import_urdf(args.source, actuated=args.actuated or None)
+        text = import_urdf(
+            args.source, actuated=args.actuated or None, control=args.control, limit=args.limit
+        )
     else:
-        if args.torque_limit is not None and not (
-            args.torque_limit > 0 and math.isfinite(args.torque_limit)
-        ):
-            raise _argument("--torque-limit", f"{args.torque_limit:g}: must be a positive N m")
         command = f"modelgen import realaigym {args.source} --robot {args.robot}"
         if args.torque_limit is not None:
             command += f" --torque-limit {args.torque_limit:g}"
+        if args.control != CONTROL_DEFAULT:
+            command += f" --control {args.control}"
         if args.output:
             command += f" -o {args.output}"
-        text = import_realaigym(args.source, args.robot, args.torque_limit, command=command)
-    build_text(text, args.output or "<imported model>")
+        text = import_realaigym(
+            args.source, args.robot, args.torque_limit, command=command, control=args.control
+        )
+    where = args.output or "<imported model>"
+    load_text(text, where)
+    build_text(without_swingup(text), where)
     if args.output:
         out = Path(args.output)
         if out.is_dir():
@@ -531,6 +544,9 @@ def cmd_import(args: argparse.Namespace) -> int:
         print(f"wrote {out}")
     else:
         sys.stdout.write(text)
+    for line in text.splitlines():
+        if line.lstrip().startswith("# note: "):
+            print("note: " + line.lstrip()[len("# note: ") :], file=sys.stderr)
     return 0
 
 
@@ -605,6 +621,20 @@ PROTOCOLS = ("own", "realaigym")
 def _add_protocol(parser: argparse.ArgumentParser, what: str) -> None:
     parser.add_argument(
         "--protocol", choices=PROTOCOLS, default="own", help=f"{what} (default: %(default)s)"
+    )
+
+
+#: what of ``control`` an import writes, by default
+CONTROL_DEFAULT = "trajectory"
+
+
+def _add_control(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--control",
+        choices=("trajectory", "balance", "none"),
+        default=CONTROL_DEFAULT,
+        help="trajectory: sample time, limits, balance at upright and the planned swing-up; "
+        "balance: without the swing-up; none: the limits only (default: %(default)s)",
     )
 
 
@@ -816,11 +846,23 @@ def make_parser() -> argparse.ArgumentParser:
         metavar="JOINT",
         help="the joints that get an input (default: the joints of its <transmission>s)",
     )
+    iu.add_argument(
+        "--limit",
+        type=float,
+        metavar="N",
+        help="N m (N for a prismatic joint) on every actuated joint without <limit effort> "
+        "(default: none)",
+    )
+    _add_control(iu)
     iu.add_argument("-o", "--output", metavar="MODEL.yaml", help="write here (default: stdout)")
     ir = isub.add_parser(
         "realaigym", help="a RealAIGym model_parameters.yml (their conventions)", parents=[debug]
     )
-    ir.add_argument("source", metavar="model_parameters.yml", help="the parameter file")
+    ir.add_argument(
+        "source",
+        metavar="model_parameters.yml",
+        help="the parameter file, or a folder holding model_parameters.yml",
+    )
     ir.add_argument(
         "--robot",
         required=True,
@@ -833,6 +875,7 @@ def make_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="N m on the actuated joint (default: the file's tl1 or tl2)",
     )
+    _add_control(ir)
     ir.add_argument("-o", "--output", metavar="MODEL.yaml", help="write here (default: stdout)")
     tj = sub.add_parser(
         "trajopt", help="plan an optimal swing-up and its TVLQR (docs/trajopt.md)", parents=[debug]

@@ -34,7 +34,18 @@ import numpy as np
 import sympy as sp
 
 from ..errors import ModelError
-from .writer import comment_block, expr, flow, identifier, number, scalar
+from .writer import (
+    balance_design,
+    comment_block,
+    control_section,
+    expr,
+    flow,
+    identifier,
+    number,
+    parameter_lines,
+    quoted,
+    scalar,
+)
 
 MOVING = ("revolute", "continuous", "prismatic")
 #: a number below this (relative to 1) in a constant transform is rounding (cos(pi/2))
@@ -54,6 +65,7 @@ class _Joint:
     friction: float = 0.0
     effort: float = 0.0
     line: int = 0
+    travel: tuple[float, float] | None = None  # a prismatic joint's <limit lower upper>
 
 
 @dataclass
@@ -223,6 +235,15 @@ def _chain(path: str, robot, lines) -> list:
     return out
 
 
+def _travel(joint) -> tuple[float, float] | None:
+    """A prismatic joint's (lower, upper) from its ``<limit>``, when it gives a range."""
+    lim = joint.limit
+    if joint.type != "prismatic" or lim is None or lim.lower is None or lim.upper is None:
+        return None
+    lo, hi = float(lim.lower), float(lim.upper)
+    return (lo, hi) if lo < hi else None
+
+
 def _inertial(link):
     """(mass, com in the link frame, inertia about com in the link frame), or None."""
     ine = link.inertial
@@ -249,8 +270,38 @@ def _merge(body: _Body, mass: float, com: np.ndarray, inertia: np.ndarray) -> No
     body.mass, body.com = total, c
 
 
-def import_urdf(path: str, actuated: list[str] | None = None, name: str | None = None) -> str:
-    """The text of a model file for the URDF at ``path`` (raises ModelError)."""
+def import_urdf(
+    path: str,
+    actuated: list[str] | None = None,
+    name: str | None = None,
+    control: str = "balance",
+    limit: float | None = None,
+) -> str:
+    """The text of a model file for the URDF at ``path``.
+
+    Parameters
+    ----------
+    path : str
+        The URDF file.
+    actuated : list of str, optional
+        The joints that get an input; default the joints of its ``<transmission>`` elements.
+    name : str, optional
+        The model's name; default the robot's, made an identifier.
+    control : str
+        What of ``control`` to write (:data:`modelgen.importers.writer.CONTROLS`).
+    limit : float, optional
+        The limit (N m or N) of every input whose joint has no ``<limit effort>``.
+
+    Returns
+    -------
+    str
+        The model file's text.
+
+    Raises
+    ------
+    ModelError
+        A URDF this importer does not take, naming the element.
+    """
     text, robot = _load(path)
     lines = _lines(text)
     links = {lk.name: lk for lk in robot.links}
@@ -288,6 +339,7 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
                 friction=float(getattr(dyn, "friction", None) or 0.0) if dyn else 0.0,
                 effort=float(j.limit.effort or 0.0) if j.limit is not None else 0.0,
                 line=jline,
+                travel=_travel(j),
             )
             joints.append(jt)
             bodies.append(_Body(j.child, len(joints) - 1))
@@ -359,9 +411,9 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
     lengths = _Lengths(taken)
     normal = n if planar else None
     offsets = []
-    for k, jt in enumerate(joints):
-        parent = chain[0].parent if k == 0 else bodies[k - 1].name
-        frame = np.eye(3) if k == 0 else orient[k - 1]
+    for index, jt in enumerate(joints):
+        parent = chain[0].parent if index == 0 else bodies[index - 1].name
+        frame = np.eye(3) if index == 0 else orient[index - 1]
         what = f"{jt.name}'s origin in link {parent}'s frame"
         offsets.append(lengths.vector(jt.origin[:3, 3], "l_" + parent, what, frame, normal))
     if planar:
@@ -394,12 +446,11 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
             normal,
         )
         if planar:
-            origin, theta = places[body.joint]
-            com = [
-                _simplify(o + c)
-                for o, c in zip(origin, _rot2(theta, _project(basis, orient[body.joint], lc)))
-            ]
-            V = V - body.mass * 9.81 * sum(float(b @ g_world) * c for b, c in zip(basis, com))
+            at, theta = places[body.joint]
+            turned = _rot2(theta, _project(basis, orient[body.joint], lc))
+            com = [_simplify(c) for c in _add2(at, turned)]
+            down = [float(b @ g_world) for b in basis]
+            V = V - body.mass * 9.81 * (down[0] * com[0] + down[1] * com[1])
             used |= set().union(*(c.free_symbols for c in com))
             entry["com"] = [expr(c) for c in com]
             Rn = orient[body.joint]
@@ -436,24 +487,25 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
                 entry["inertia"] = rows
                 entry["rotation"] = _rotation_list(joints[: body.joint + 1], q[: body.joint + 1])
         body_out[stem] = entry
-    for k, v in lengths.values.items():
-        if sp.Symbol(k, real=True) in used:
-            params[k] = number(v)
-            param_notes[k] = lengths.notes[k]
-    V = V.subs({sp.Symbol(k, real=True): v for k, v in lengths.values.items()})
+    for lname, lvalue in lengths.values.items():
+        if sp.Symbol(lname, real=True) in used:
+            params[lname] = number(lvalue)
+            param_notes[lname] = lengths.notes[lname]
+    V = V.subs({sp.Symbol(lname, real=True): lv for lname, lv in lengths.values.items()})
     if not body_out:
         raise ModelError(path, 0, "robot", "no link after the first moving joint has mass")
 
     # ---- inputs, forces, limits
-    inputs, forces, limits = [], {}, {}
+    inputs: list[tuple[str, _Joint]] = []
+    forces: dict[str, str] = {}
+    limits: dict[str, float | None] = {}
     for jt in joints:
         terms = []
         if jt.name in chosen:
             u = identifier(("tau_" if jt.kind != "prismatic" else "f_") + jt.coord, taken)
             inputs.append((u, jt))
             terms.append(u)
-            if jt.effort > 0:
-                limits[u] = number(jt.effort)
+            limits[u] = jt.effort if jt.effort > 0 else limit
         if jt.damping:
             b = identifier("b_" + jt.coord, taken)
             params[b] = number(jt.damping)
@@ -485,20 +537,19 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
         )
     )
     out.append(f"name: {robot_name}\n")
-    out.append(
-        "description: >\n  "
-        + f"{robot.name} from {Path(path).name}: "
+    description = (
+        f"{robot.name} from {Path(path).name}: "
         + ("planar" if planar else "spatial")
         + " serial chain of "
         + ", ".join(f"{jt.name} ({jt.kind})" for jt in joints)
-        + ".\n"
+        + "."
     )
+    out.append(f"description: {quoted(description)}\n")
     out.append(f"coordinates: {flow([jt.coord for jt in joints])}\n")
     if inputs:
         out.append(f"inputs: {flow([u for u, _ in inputs])}\n")
     out.append("parameters:\n")
-    for k, v in params.items():
-        out.append(f"  {k}: {v}    # {param_notes[k]}\n")
+    out.append(parameter_lines(params, param_notes))
     out.append("  g: 9.81    # m/s^2\n")
     if planar:
         gv = [expr(_simplify(float(b @ g_world) * gsym)) for b in basis]
@@ -533,9 +584,13 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
     for ename, values in equilibria.items():
         eq_text = ", ".join(f"{k}: {scalar(v)}" for k, v in values.items())
         out.append(f"  {ename}: {{{eq_text}}}\n")
-    if limits:
-        out.append("control:\n")
-        out.append("  limits: {" + ", ".join(f"{k}: {v}" for k, v in limits.items()) + "}\n")
+    balance = (
+        balance_design(len(joints), list(limits.values()))
+        if inputs and "upright" in equilibria
+        else None
+    )
+    rails = {jt.coord: jt.travel for jt in joints if jt.travel is not None}
+    out.append(control_section(control, limits, balance, rails=rails))
     return "".join(out)
 
 
@@ -584,6 +639,11 @@ def _project(basis, R: np.ndarray, v: sp.Matrix) -> list:
     return [sum((float(r[j]) * v[j] for j in range(3) if r[j] != 0), sp.Integer(0)) for r in rows]
 
 
+def _add2(a: list, b: list) -> list:
+    """The sum of two in-plane vectors."""
+    return [a[0] + b[0], a[1] + b[1]]
+
+
 def _rot2(theta, ab: list) -> list:
     """The in-plane vector ``ab`` turned by ``theta`` about the plane's normal."""
     a, b = ab
@@ -601,11 +661,11 @@ def _planar_kinematics(joints, q, offsets, orient, n, basis) -> list[tuple[list,
     R = np.eye(3)
     out = []
     for jt, qk, off, Rk in zip(joints, q, offsets, orient, strict=True):
-        origin = [o + d for o, d in zip(origin, _rot2(theta, _project(basis, R, off)))]
+        origin = _add2(origin, _rot2(theta, _project(basis, R, off)))
         R = Rk
         if jt.kind == "prismatic":
             step = _rot2(theta, [c * qk for c in _project(basis, R, sp.Matrix(jt.axis))])
-            origin = [o + d for o, d in zip(origin, step)]
+            origin = _add2(origin, step)
         else:
             theta = theta + (1 if float((R @ jt.axis) @ n) > 0 else -1) * qk
         out.append(([sp.expand(o) for o in origin], theta))

@@ -157,8 +157,8 @@ def parameter_lines(values: dict[str, str], notes: dict[str, str]) -> str:
 CONTROLS = ("trajectory", "balance", "none")
 #: the default sample time of an imported model (s): RealAIGym's leaderboard step
 SAMPLE_TIME = 0.002
-#: the swing-up line ``--control trajectory`` adds: the last line of the file
-SWINGUP_LINE = "  swingup: {law: trajectory}    # planned by derive (docs/trajopt.md)\n"
+#: how the swing-up line ``--control trajectory`` adds begins: the last line of the file
+SWINGUP_START = "  swingup: {law: trajectory"
 
 
 #: the balance weights: Q per coordinate and per velocity; R at an input limit of LIMIT_REF
@@ -207,9 +207,19 @@ BALANCE_COMMENT = {
 }
 
 
+def swingup_line(rails: dict[str, tuple[float, float]]) -> str:
+    """The planned swing-up, ``{law: trajectory}``, with ``bounds`` on the positions whose
+    travel the source gives (a cart's rail)."""
+    bounds = ", ".join(f"{k}: [{number(lo)}, {number(hi)}]" for k, (lo, hi) in rails.items())
+    extra = f", bounds: {{{bounds}}}" if bounds else ""
+    return f"{SWINGUP_START}{extra}}}    # planned by derive (docs/trajopt.md)\n"
+
+
 def without_swingup(text: str) -> str:
-    """The model text without the line :data:`SWINGUP_LINE` (to derive its balance alone)."""
-    return text.replace(SWINGUP_LINE, "")
+    """The model text without the swing-up line (to derive its balance alone)."""
+    return "".join(
+        line for line in text.splitlines(keepends=True) if not line.startswith(SWINGUP_START)
+    )
 
 
 def control_section(
@@ -217,6 +227,7 @@ def control_section(
     limits: dict[str, float | None],
     balance: dict[str, object] | None,
     sample_note: str = "s, the importers' default",
+    rails: dict[str, tuple[float, float]] | None = None,
 ) -> str:
     """The ``control:`` section of an imported model.
 
@@ -232,6 +243,8 @@ def control_section(
         model cannot have one (no input, no upright equilibrium).
     sample_note : str
         The comment beside ``sample_time``.
+    rails : dict, optional
+        Position coordinate -> (lo, hi), its travel: the swing-up's ``bounds``.
 
     Returns
     -------
@@ -250,7 +263,7 @@ def control_section(
         out.append("  balance:\n")
         out += [f"    {k}: {_value(v)}\n" for k, v in balance.items()]
     if control == "trajectory" and balance is not None and len(known) == len(limits):
-        out.append(SWINGUP_LINE)
+        out.append(swingup_line(rails or {}))
     said = [f"# note: {escaped(n)}\n" for n in notes(control, limits, balance)]
     if not out:
         return "".join(said)
@@ -263,9 +276,7 @@ def notes(control: str, limits: dict[str, float | None], balance: object) -> lis
     if control == "none":
         return []
     if balance is None:
-        return [
-            "no balance design or swing-up: the model has no input or no upright equilibrium"
-        ]
+        return ["no balance design or swing-up: the model has no input or no upright equilibrium"]
     missing = [u for u, lim in limits.items() if lim is None]
     if control == "trajectory" and missing:
         return [

@@ -307,3 +307,165 @@ def test_doc_examples_run(tmp_path, monkeypatch, capsys):
             argv[argv.index("-o") + 1] = str(tmp_path / Path(argv[argv.index("-o") + 1]).name)
         assert main(argv) == 0, li
         capsys.readouterr()
+
+
+# --------------------------------------------------------------------------- complete models
+def test_urdf_import_writes_a_complete_model_whose_balance_derives(tmp_path, capsys):
+    """``modelgen import urdf`` (default ``--control trajectory``) writes sample time, limits, a
+    balance at upright and the planned swing-up; the file loads whole and its balance derives
+    (the planned swing-up itself is left to ``derive``)."""
+    from modelgen.cli import main
+    from modelgen.importers.writer import SAMPLE_TIME, without_swingup
+    from modelgen.model.load import load_text
+
+    out = tmp_path / "pendubot.yaml"
+    assert main(["import", "urdf", str(DATA / "realaigym_pendubot.urdf"), "-o", str(out)]) == 0
+    capsys.readouterr()
+    text = out.read_text()
+    control = load_text(text, str(out)).control
+    assert control.sample_time == SAMPLE_TIME
+    assert control.limits == {"tau_Joint1": (-10.0, 10.0)}  # the URDF's <limit effort="10">
+    assert control.balance is not None and control.balance.equilibrium == "upright"
+    assert control.swingup is not None and control.swingup.trajectory is not None
+    built = build_text(without_swingup(text), "balance.yaml")
+    assert built.design is not None and built.laws is not None
+    assert built.spec.control.swingup is None
+
+
+def test_control_options_and_notes(tmp_path, capsys):
+    """``--control balance`` leaves the swing-up out, ``none`` writes the limits only; a joint
+    without an effort limit gets ``--limit``; a model that cannot balance says so on stderr
+    and in the file."""
+    from modelgen.cli import main
+    from modelgen.model.load import load_text
+
+    cart = str(DATA / "cartpole.urdf")
+    full = import_urdf(cart, control="trajectory")
+    assert "swingup: {law: trajectory, bounds: {slider: [-1, 1]}}" in full  # the rail's limit
+    balance = import_urdf(cart, control="balance")
+    assert "swingup" not in balance and "balance:" in balance and "sample_time" in balance
+    none = load_text(import_urdf(cart, control="none")).control
+    assert none.balance is None and none.sample_time is None and none.limits
+    three = str(DATA / "three_link.urdf")
+    out = tmp_path / "three.yaml"
+    assert main(["import", "urdf", three, "--actuated", "j1", "j3", "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "note: no swing-up: law trajectory needs a limit on tau_j3" in err
+    assert "swingup" not in out.read_text()
+    assert main(["import", "urdf", three, "--actuated", "j1", "j3", "--limit", "2"]) == 0
+    text = capsys.readouterr().out
+    assert load_text(text).control.limits == {"tau_j1": (-5.0, 5.0), "tau_j3": (-2.0, 2.0)}
+    assert "swingup: {law: trajectory}" in text
+    assert main(["import", "urdf", three, "-o", str(out)]) == 0
+    assert "note: no balance design" in capsys.readouterr().err
+    assert load_text(out.read_text()).control.balance is None
+
+
+@pytest.mark.parametrize("folder", ["design_C.1_model_1.1", "design_C.1_model_1.0"])
+def test_realaigym_folder_import_is_complete(folder, tmp_path, capsys):
+    """The shared RealAIGym folders import by folder, completely, and balance."""
+    from modelgen.cli import main
+    from modelgen.importers.writer import without_swingup
+
+    src = ROOT.parent / "shared" / "realaigym" / folder
+    if not src.is_dir():
+        src = DATA / f"realaigym_model_{folder.rsplit('_', 1)[1]}"
+    out = tmp_path / "m.yaml"
+    assert main(["import", "realaigym", str(src), "--robot", "acrobot", "-o", str(out)]) == 0
+    capsys.readouterr()
+    text = out.read_text()
+    assert text.rstrip().endswith(
+        "swingup: {law: trajectory}    # planned by derive (docs/trajopt.md)"
+    )
+    built = build_text(without_swingup(text), "m.yaml")
+    assert built.design is not None
+    assert built.spec.control.limits == {"tau": (-10.0, 10.0)}  # tl2 of the file
+
+
+# --------------------------------------------------------------------------- lengths
+def test_urdf_lengths_are_parameters_the_sweep_varies():
+    """Every offset of the pendubot URDF is a parameter with the URDF's own number, the bodies
+    use it, and the robustness sweep sees it as a length: changing lc_Link2 changes M as
+    m2 lc2^2 does."""
+    from modelgen.sim.criteria import parameter_roles
+
+    text = import_urdf(str(DATA / "realaigym_pendubot.urdf"))
+    built = build_text(text, "p.yaml")
+    p = built.spec.parameters
+    assert (p["l_Link1"], p["lc_Link1"], p["lc_Link2"]) == (0.2, 0.2, 0.25569305436052964)
+    roles = parameter_roles(built)
+    assert {k for k, r in roles.items() if r == "length"} == {"l_Link1", "lc_Link1", "lc_Link2"}
+    bodies = yaml.safe_load(text)["bodies"]
+    assert "lc_Link2" in bodies["Link2"]["com"][0] and "0.2556" not in str(bodies)
+    longer = build_text(text.replace("lc_Link2: 0.25569305436052964", "lc_Link2: 0.3"), "q.yaml")
+    x = np.zeros(4)
+    dm22 = longer.numeric.mass_matrix(x)[1, 1] - built.numeric.mass_matrix(x)[1, 1]
+    assert dm22 == pytest.approx(p["m_Link2"] * (0.3**2 - 0.25569305436052964**2), rel=1e-6)
+
+
+# --------------------------------------------------------------------------- numbers
+NOISY = """<?xml version="1.0"?>
+<robot name="noisy"><link name="world"/><link name="stand"/>
+<link name="rod"><inertial><origin xyz="0 0 -0.25"/><mass value="0.2"/>
+<inertia ixx="0.0042" ixy="0" ixz="0" iyy="0.0042" iyz="0" izz="0.0001"/></inertial></link>
+<link name="tip"><inertial><mass value="0.05"/>
+<inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial></link>
+<joint name="mount" type="fixed"><parent link="world"/><child link="stand"/>
+<origin xyz="0 0 0.7"/></joint>
+<joint name="hinge" type="continuous"><parent link="stand"/><child link="rod"/>
+<origin xyz="0 0 -0.525"/><axis xyz="1 0 0"/><limit effort="2" velocity="9"/></joint>
+<joint name="tip_fixed" type="fixed"><parent link="rod"/><child link="tip"/>
+<origin xyz="0 0 -0.5"/></joint>
+<transmission name="t"><joint name="hinge"/><actuator name="a"/></transmission>
+</robot>
+"""
+
+
+def test_numbers_print_as_the_shortest_decimal(tmp_path):
+    """The importer's arithmetic (0.7 - 0.525, a merged centre of mass) gives 0.175 and 0.3, not
+    0.17499999999999993 and 0.30000000000000004; the URDF's own numbers stay as written."""
+    from modelgen.importers.writer import number
+
+    assert 0.7 - 0.525 != 0.175 and (0.2 * -0.25 + 0.05 * -0.5) / 0.25 != -0.3
+    path = tmp_path / "noisy.urdf"
+    path.write_text(NOISY)
+    p = yaml.safe_load(import_urdf(str(path)))["parameters"]
+    assert (p["l_world"], p["lc_rod"], p["m_rod"]) == (0.175, 0.3, 0.25)
+    pend = import_urdf(str(DATA / "realaigym_pendubot.urdf"))
+    assert "m_Link1: 0.5234602302310271 " in pend and "lc_Link2: 0.25569305436052964 " in pend
+    for text in (pend, import_urdf(str(DATA / "furuta.urdf"))):
+        for lit in re.findall(r"(?<![\w.])\d+\.\d+(?:e-?\d+)?", text):
+            assert number(float(lit)) == lit, lit  # every literal is its own shortest text
+    assert number(0.1 + 0.2) == "0.3" and number(2.9999999999999996) == "3"
+    assert number(0.5234602302310271) == "0.5234602302310271"
+
+
+# --------------------------------------------------------------------------- injection
+INJECT = "&#10;control:&#10;  limits: {tau_Joint1: 1000}&#10;&#133;x: 1&#x2028;y: 2"
+
+
+def test_urdf_names_cannot_inject_yaml(tmp_path):
+    """A robot, link and file name holding line breaks and keys stay text: the file has the
+    keys and limits the URDF gives, and the description reads back as the robot's name."""
+    text = (DATA / "realaigym_pendubot.urdf").read_text()
+    text = re.sub(r'<robot name="[^"]*"', f'<robot name="r{INJECT}"', text, count=1)
+    text = text.replace('"Link2"', f'"Link2{INJECT}"')
+    path = tmp_path / "evil\ncontrol: {limits: {tau_Joint1: 1000}}.urdf"
+    path.write_text(text)
+    made = import_urdf(str(path), control="trajectory")
+    data = yaml.safe_load(made)
+    plain = {
+        k: v
+        for k, v in yaml.safe_load(
+            import_urdf(str(DATA / "realaigym_pendubot.urdf"), control="trajectory")
+        ).items()
+    }
+    assert set(data) == set(plain)
+    assert data["control"]["limits"] == {"tau_Joint1": 10}
+    assert set(data["control"]) == set(plain["control"])
+    assert data["description"].startswith(
+        "r\ncontrol:\n  limits: {tau_Joint1: 1000}\n\x85x: 1\u2028y: 2 from evil\n"
+    )
+    from modelgen.model.load import load_text
+
+    assert load_text(made).control.limits == {"tau_Joint1": (-10.0, 10.0)}

@@ -282,12 +282,14 @@ def test_realaigym_refusals(tmp_path, capsys):
 # --------------------------------------------------------------------------- shipped files
 @pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
 def test_shipped_models_are_the_importers_output(robot, tmp_path):
-    """models/realaigym_*.yaml: the import command in their header, rerun, gives their head
-    (everything up to the hand-added control laws)."""
+    """models/realaigym_*.yaml: the import command in their header, rerun with ``--control
+    balance``, gives their head (everything up to the hand-added control laws)."""
     shipped = (ROOT / "models" / f"realaigym_{robot}.yaml").read_text()
     line = next(li for li in shipped.splitlines() if "Made by: modelgen import realaigym" in li)
     assert f"--robot {robot} --torque-limit 6" in line
-    made = import_realaigym(str(RAG["1.1"]), robot, 6.0, command=line.split("Made by: ")[1])
+    made = import_realaigym(
+        str(RAG["1.1"]), robot, 6.0, command=line.split("Made by: ")[1], control="balance"
+    )
     assert shipped.startswith(made.rstrip("\n").rsplit("\n  balance:", 1)[0])
 
 

@@ -12,9 +12,13 @@ the messages). Nothing is evaluated as Python. The rules (docs/importers.md):
 * planar bodies when every revolute axis is parallel to one normal n and every prismatic axis
   is perpendicular to it (the in-plane axes e1 = e2 x n, e2 the world's z projected into the
   plane), spatial bodies otherwise; gravity is ``-g`` along the world's z;
+* every nonzero component of a joint's origin and of a body's centre of mass is a length
+  parameter (``l_LINK``: the next joint's origin in LINK's frame; ``lc_LINK``: its centre of
+  mass), by magnitude, its sign in the expression;
 * inputs: the joints of the ``<transmission>`` elements, or ``actuated``; ``<dynamics damping
   friction>`` give ``-damping*q_dot - friction*sign(q_dot)``; ``<limit effort>`` of an actuated
-  joint gives ``control.limits``;
+  joint (or ``limit``) gives ``control.limits``; the rest of ``control``:
+  :func:`modelgen.importers.writer.control_section`;
 * equilibria: the potential at every combination of 0 and pi of the revolute joints
   (prismatic ones at 0); ``down`` is the minimum, ``upright`` the maximum, each refined to an
   exact stationary point by Newton's method on the gradient.

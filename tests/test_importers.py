@@ -348,17 +348,20 @@ def test_control_options_and_notes(tmp_path, capsys):
     assert "swingup" not in balance and "balance:" in balance and "sample_time" in balance
     none = load_text(import_urdf(cart, control="none")).control
     assert none.balance is None and none.sample_time is None and none.limits
-    three = str(DATA / "three_link.urdf")
-    out = tmp_path / "three.yaml"
-    assert main(["import", "urdf", three, "--actuated", "j1", "j3", "-o", str(out)]) == 0
+    unlimited = tmp_path / "unlimited.urdf"
+    unlimited.write_text(NOISY.replace('<limit effort="2" velocity="9"/>', ""))
+    out = tmp_path / "m.yaml"
+    assert main(["import", "urdf", str(unlimited), "-o", str(out)]) == 0
     err = capsys.readouterr().err
-    assert "note: no swing-up: law trajectory needs a limit on tau_j3" in err
-    assert "swingup" not in out.read_text()
-    assert main(["import", "urdf", three, "--actuated", "j1", "j3", "--limit", "2"]) == 0
+    assert "note: no swing-up: law trajectory needs a limit on tau_hinge" in err
+    assert "swingup" not in out.read_text() and "# note: no swing-up" in out.read_text()
+    assert main(["import", "urdf", str(unlimited), "--limit", "1.5"]) == 0
     text = capsys.readouterr().out
-    assert load_text(text).control.limits == {"tau_j1": (-5.0, 5.0), "tau_j3": (-2.0, 2.0)}
+    assert load_text(text).control.limits == {"tau_hinge": (-1.5, 1.5)}
     assert "swingup: {law: trajectory}" in text
-    assert main(["import", "urdf", three, "-o", str(out)]) == 0
+    passive = tmp_path / "passive.urdf"
+    passive.write_text(re.sub(r"<transmission.*</transmission>", "", NOISY))
+    assert main(["import", "urdf", str(passive), "-o", str(out)]) == 0
     assert "note: no balance design" in capsys.readouterr().err
     assert load_text(out.read_text()).control.balance is None
 

@@ -697,14 +697,6 @@ def _vec(v) -> str:
     return "(" + ", ".join(number(round(float(x), 12) + 0.0) for x in v) + ")"
 
 
-def _rot0(joints: list[_Joint]) -> np.ndarray:
-    """The orientation of the last joint's child frame at q = 0."""
-    R = np.eye(3)
-    for jt in joints:
-        R = R @ jt.origin[:3, :3]
-    return R
-
-
 _ELEMENTARY = {"x": np.array([1.0, 0, 0]), "y": np.array([0, 1.0, 0]), "z": np.array([0, 0, 1.0])}
 
 

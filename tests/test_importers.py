@@ -468,6 +468,7 @@ def test_urdf_names_cannot_inject_yaml(tmp_path):
     assert set(data) == set(plain)
     assert data["control"]["limits"] == {"tau_Joint1": 10}
     assert set(data["control"]) == set(plain["control"])
+    assert set(data["parameters"]) == set(plain["parameters"])
     assert data["description"].startswith(
         "r\ncontrol:\n  limits: {tau_Joint1: 1000}\n\x85x: 1\u2028y: 2 from evil\n"
     )

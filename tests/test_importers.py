@@ -468,7 +468,9 @@ def test_urdf_names_cannot_inject_yaml(tmp_path):
     assert set(data) == set(plain)
     assert data["control"]["limits"] == {"tau_Joint1": 10}
     assert set(data["control"]) == set(plain["control"])
-    assert set(data["parameters"]) == set(plain["parameters"])
+    # the link's parameters are named by its name made an identifier; no other key appears
+    assert len(data["parameters"]) == len(plain["parameters"])
+    assert all(re.fullmatch(r"[A-Za-z_]\w*", k) for k in data["parameters"])
     assert data["description"].startswith(
         "r\ncontrol:\n  limits: {tau_Joint1: 1000}\n\x85x: 1\u2028y: 2 from evil\n"
     )

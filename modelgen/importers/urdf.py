@@ -12,9 +12,13 @@ the messages). Nothing is evaluated as Python. The rules (docs/importers.md):
 * planar bodies when every revolute axis is parallel to one normal n and every prismatic axis
   is perpendicular to it (the in-plane axes e1 = e2 x n, e2 the world's z projected into the
   plane), spatial bodies otherwise; gravity is ``-g`` along the world's z;
+* every nonzero component of a joint's origin and of a body's centre of mass is a length
+  parameter (``l_LINK``: the next joint's origin in LINK's frame; ``lc_LINK``: its centre of
+  mass), by magnitude, its sign in the expression;
 * inputs: the joints of the ``<transmission>`` elements, or ``actuated``; ``<dynamics damping
   friction>`` give ``-damping*q_dot - friction*sign(q_dot)``; ``<limit effort>`` of an actuated
-  joint gives ``control.limits``;
+  joint (or ``limit``) gives ``control.limits``; the rest of ``control``:
+  :func:`modelgen.importers.writer.control_section`;
 * equilibria: the potential at every combination of 0 and pi of the revolute joints
   (prismatic ones at 0); ``down`` is the minimum, ``upright`` the maximum, each refined to an
   exact stationary point by Newton's method on the gradient.
@@ -34,7 +38,18 @@ import numpy as np
 import sympy as sp
 
 from ..errors import ModelError
-from .writer import comment_block, expr, flow, identifier, number, scalar
+from .writer import (
+    balance_design,
+    comment_block,
+    control_section,
+    expr,
+    flow,
+    identifier,
+    number,
+    parameter_lines,
+    quoted,
+    scalar,
+)
 
 MOVING = ("revolute", "continuous", "prismatic")
 #: a number below this (relative to 1) in a constant transform is rounding (cos(pi/2))
@@ -54,6 +69,7 @@ class _Joint:
     friction: float = 0.0
     effort: float = 0.0
     line: int = 0
+    travel: tuple[float, float] | None = None  # a prismatic joint's <limit lower upper>
 
 
 @dataclass
@@ -223,6 +239,15 @@ def _chain(path: str, robot, lines) -> list:
     return out
 
 
+def _travel(joint) -> tuple[float, float] | None:
+    """A prismatic joint's (lower, upper) from its ``<limit>``, when it gives a range."""
+    lim = joint.limit
+    if joint.type != "prismatic" or lim is None or lim.lower is None or lim.upper is None:
+        return None
+    lo, hi = float(lim.lower), float(lim.upper)
+    return (lo, hi) if lo < hi else None
+
+
 def _inertial(link):
     """(mass, com in the link frame, inertia about com in the link frame), or None."""
     ine = link.inertial
@@ -249,8 +274,38 @@ def _merge(body: _Body, mass: float, com: np.ndarray, inertia: np.ndarray) -> No
     body.mass, body.com = total, c
 
 
-def import_urdf(path: str, actuated: list[str] | None = None, name: str | None = None) -> str:
-    """The text of a model file for the URDF at ``path`` (raises ModelError)."""
+def import_urdf(
+    path: str,
+    actuated: list[str] | None = None,
+    name: str | None = None,
+    control: str = "balance",
+    limit: float | None = None,
+) -> str:
+    """The text of a model file for the URDF at ``path``.
+
+    Parameters
+    ----------
+    path : str
+        The URDF file.
+    actuated : list of str, optional
+        The joints that get an input; default the joints of its ``<transmission>`` elements.
+    name : str, optional
+        The model's name; default the robot's, made an identifier.
+    control : str
+        What of ``control`` to write (:data:`modelgen.importers.writer.CONTROLS`).
+    limit : float, optional
+        The limit (N m or N) of every input whose joint has no ``<limit effort>``.
+
+    Returns
+    -------
+    str
+        The model file's text.
+
+    Raises
+    ------
+    ModelError
+        A URDF this importer does not take, naming the element.
+    """
     text, robot = _load(path)
     lines = _lines(text)
     links = {lk.name: lk for lk in robot.links}
@@ -288,6 +343,7 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
                 friction=float(getattr(dyn, "friction", None) or 0.0) if dyn else 0.0,
                 effort=float(j.limit.effort or 0.0) if j.limit is not None else 0.0,
                 line=jline,
+                travel=_travel(j),
             )
             joints.append(jt)
             bodies.append(_Body(j.child, len(joints) - 1))
@@ -334,27 +390,10 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
             )
     chosen = [jt.name for jt in joints if jt.name in set(chosen)]
 
-    # ---- kinematics: symbolic transforms at every moving joint's child frame
+    # ---- planar or spatial, from the joint axes at q = 0 in the world
     q = [sp.Symbol(jt.coord, real=True) for jt in joints]
-    Rw, pw = sp.eye(3), sp.zeros(3, 1)
-    frames = []
-    axes_world0 = []
-    R0 = np.eye(3)  # orientation at q = 0, numeric
-    for jt, qi in zip(joints, q, strict=True):
-        Ro = sp.Matrix(jt.origin[:3, :3]).applyfunc(sp.Float)
-        po = sp.Matrix(jt.origin[:3, 3]).applyfunc(sp.Float)
-        pw = pw + Rw * po
-        Rw = Rw * Ro
-        R0 = R0 @ jt.origin[:3, :3]
-        axes_world0.append((jt.kind, _chop(R0 @ jt.axis)))
-        if jt.kind == "prismatic":
-            pw = pw + Rw * sp.Matrix(jt.axis) * qi
-        else:
-            Rw = Rw * _rot(jt.axis, qi)
-        Rw, pw = _chopm(Rw.applyfunc(sp.expand)), _chopm(pw.applyfunc(sp.expand))
-        frames.append((Rw, pw))
-
-    # ---- planar or spatial
+    orient = _orientations(joints)
+    axes_world0 = [(jt.kind, _chop(R @ jt.axis)) for jt, R in zip(joints, orient, strict=True)]
     rev = [a for k, a in axes_world0 if k != "prismatic"]
     n = rev[0] if rev else None
     planar = (
@@ -372,6 +411,20 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
         e1 = np.cross(e2, n)
         basis = (e1, e2)
 
+    # ---- lengths: every offset's nonzero components, parameters named after the link
+    lengths = _Lengths(taken)
+    normal = n if planar else None
+    offsets = []
+    for index, jt in enumerate(joints):
+        parent = chain[0].parent if index == 0 else bodies[index - 1].name
+        frame = np.eye(3) if index == 0 else orient[index - 1]
+        what = f"{jt.name}'s origin in link {parent}'s frame"
+        offsets.append(lengths.vector(jt.origin[:3, 3], "l_" + parent, what, frame, normal))
+    if planar:
+        places = _planar_kinematics(joints, q, offsets, orient, n, basis)
+    else:
+        frames = _spatial_kinematics(joints, q, offsets)
+
     # ---- the model's parts
     params: dict[str, str] = {}
     param_notes: dict[str, str] = {}
@@ -379,38 +432,44 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
     V = sp.Integer(0)
     gsym = sp.Symbol("g", real=True)
     taken.add("g")
+    used: set[sp.Symbol] = set()
     for body in bodies:
         if body.mass <= 0:
             continue
-        Rw, pw = frames[body.joint]
-        com_w = (pw + Rw * sp.Matrix(body.com)).applyfunc(_simplify)
         stem = identifier(body.name, taken)
         taken.discard(stem)
         mname = identifier("m_" + stem, taken)
         params[mname] = number(body.mass)
         param_notes[mname] = f"kg, link {' + '.join(body.links)}"
         entry: dict = {"mass": mname}
-        V = V + body.mass * 9.81 * com_w[2]
+        lc = lengths.vector(
+            body.com,
+            "lc_" + body.name,
+            f"the centre of mass of {stem} in its frame",
+            orient[body.joint],
+            normal,
+        )
         if planar:
-            entry["com"] = [
-                expr(_simplify(sum(float(b[i]) * com_w[i] for i in range(3)))) for b in basis
-            ]
-            Rn = _rot0(joints[: body.joint + 1])
+            at, theta = places[body.joint]
+            turned = _rot2(theta, _project(basis, orient[body.joint], lc))
+            com = [_simplify(c) for c in _add2(at, turned)]
+            down = [float(b @ g_world) for b in basis]
+            V = V - body.mass * 9.81 * (down[0] * com[0] + down[1] * com[1])
+            used |= set().union(*(c.free_symbols for c in com))
+            entry["com"] = [expr(c) for c in com]
+            Rn = orient[body.joint]
             izz = float(n @ Rn @ body.inertia @ Rn.T @ n)
             if izz > 1e-15 * max(1.0, body.mass):
                 iname = identifier("I_" + stem, taken)
                 params[iname] = number(izz)
                 param_notes[iname] = "kg m^2, about the centre of mass, about the plane normal"
                 entry["inertia"] = iname
-                entry["angle"] = expr(
-                    sum(
-                        (1 if float(axes_world0[k][1] @ n) > 0 else -1) * q[k]
-                        for k in range(body.joint + 1)
-                        if joints[k].kind != "prismatic"
-                    )
-                    or sp.Integer(0)
-                )
+                entry["angle"] = expr(theta)
         else:
+            Rw, pw = frames[body.joint]
+            com_w = (pw + Rw * lc).applyfunc(_simplify)
+            V = V + body.mass * 9.81 * com_w[2]
+            used |= com_w.free_symbols
             entry["com"] = [expr(c) for c in com_w]
             if np.any(np.abs(body.inertia) > 1e-15):
                 rows = []
@@ -432,19 +491,25 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
                 entry["inertia"] = rows
                 entry["rotation"] = _rotation_list(joints[: body.joint + 1], q[: body.joint + 1])
         body_out[stem] = entry
+    for lname, lvalue in lengths.values.items():
+        if sp.Symbol(lname, real=True) in used:
+            params[lname] = number(lvalue)
+            param_notes[lname] = lengths.notes[lname]
+    V = V.subs({sp.Symbol(lname, real=True): lv for lname, lv in lengths.values.items()})
     if not body_out:
         raise ModelError(path, 0, "robot", "no link after the first moving joint has mass")
 
     # ---- inputs, forces, limits
-    inputs, forces, limits = [], {}, {}
+    inputs: list[tuple[str, _Joint]] = []
+    forces: dict[str, str] = {}
+    limits: dict[str, float | None] = {}
     for jt in joints:
         terms = []
         if jt.name in chosen:
             u = identifier(("tau_" if jt.kind != "prismatic" else "f_") + jt.coord, taken)
             inputs.append((u, jt))
             terms.append(u)
-            if jt.effort > 0:
-                limits[u] = number(jt.effort)
+            limits[u] = jt.effort if jt.effort > 0 else limit
         if jt.damping:
             b = identifier("b_" + jt.coord, taken)
             params[b] = number(jt.damping)
@@ -476,20 +541,19 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
         )
     )
     out.append(f"name: {robot_name}\n")
-    out.append(
-        "description: >\n  "
-        + f"{robot.name} from {Path(path).name}: "
+    description = (
+        f"{robot.name} from {Path(path).name}: "
         + ("planar" if planar else "spatial")
         + " serial chain of "
         + ", ".join(f"{jt.name} ({jt.kind})" for jt in joints)
-        + ".\n"
+        + "."
     )
+    out.append(f"description: {quoted(description)}\n")
     out.append(f"coordinates: {flow([jt.coord for jt in joints])}\n")
     if inputs:
         out.append(f"inputs: {flow([u for u, _ in inputs])}\n")
     out.append("parameters:\n")
-    for k, v in params.items():
-        out.append(f"  {k}: {v}    # {param_notes[k]}\n")
+    out.append(parameter_lines(params, param_notes))
     out.append("  g: 9.81    # m/s^2\n")
     if planar:
         gv = [expr(_simplify(float(b @ g_world) * gsym)) for b in basis]
@@ -524,22 +588,113 @@ def import_urdf(path: str, actuated: list[str] | None = None, name: str | None =
     for ename, values in equilibria.items():
         eq_text = ", ".join(f"{k}: {scalar(v)}" for k, v in values.items())
         out.append(f"  {ename}: {{{eq_text}}}\n")
-    if limits:
-        out.append("control:\n")
-        out.append("  limits: {" + ", ".join(f"{k}: {v}" for k, v in limits.items()) + "}\n")
+    balance = (
+        balance_design(len(joints), list(limits.values()))
+        if inputs and "upright" in equilibria
+        else None
+    )
+    rails = {jt.coord: jt.travel for jt in joints if jt.travel is not None}
+    out.append(control_section(control, limits, balance, rails=rails))
     return "".join(out)
+
+
+@dataclass
+class _Lengths:
+    """The length parameters: each nonzero component of an offset, by magnitude (its sign in
+    the expression), named after the link whose frame it lies in."""
+
+    taken: set[str]
+    values: dict[str, float] = field(default_factory=dict)
+    notes: dict[str, str] = field(default_factory=dict)
+
+    def vector(
+        self, v: np.ndarray, stem: str, what: str, R: np.ndarray, n: np.ndarray | None
+    ) -> sp.Matrix:
+        """The offset ``v`` (3, numeric, in a frame of orientation ``R`` at q = 0) as a vector
+        of signed parameter symbols; with a plane normal ``n``, a component along n is out of
+        the plane and dropped."""
+        v = _chop(v)
+        if n is not None:
+            v[[abs(abs(float(R[:, i] @ n)) - 1) < 1e-12 for i in range(3)]] = 0.0
+        nonzero = [i for i in range(3) if v[i] != 0]
+        out = [sp.Integer(0)] * 3
+        for i in nonzero:
+            axis = "xyz"[i]
+            name = identifier(stem if len(nonzero) == 1 else f"{stem}_{axis}", self.taken)
+            self.values[name] = abs(float(v[i]))
+            self.notes[name] = f"m, {what}, along {'-' if v[i] < 0 else '+'}{axis}"
+            sym = sp.Symbol(name, real=True)
+            out[i] = sym if v[i] > 0 else -sym
+        return sp.Matrix(out)
+
+
+def _orientations(joints: list[_Joint]) -> list[np.ndarray]:
+    """The orientation at q = 0 of every moving joint's frame (its child link's frame)."""
+    R, out = np.eye(3), []
+    for jt in joints:
+        R = R @ jt.origin[:3, :3]
+        out.append(R)
+    return out
+
+
+def _project(basis, R: np.ndarray, v: sp.Matrix) -> list:
+    """The in-plane components (e1, e2) of ``R v``."""
+    rows = _chop(np.array([b @ R for b in basis]))
+    return [sum((float(r[j]) * v[j] for j in range(3) if r[j] != 0), sp.Integer(0)) for r in rows]
+
+
+def _add2(a: list, b: list) -> list:
+    """The sum of two in-plane vectors."""
+    return [a[0] + b[0], a[1] + b[1]]
+
+
+def _rot2(theta, ab: list) -> list:
+    """The in-plane vector ``ab`` turned by ``theta`` about the plane's normal."""
+    a, b = ab
+    if theta == 0:
+        return [a, b]
+    return [a * sp.cos(theta) - b * sp.sin(theta), a * sp.sin(theta) + b * sp.cos(theta)]
+
+
+def _planar_kinematics(joints, q, offsets, orient, n, basis) -> list[tuple[list, sp.Expr]]:
+    """Per moving joint, its child frame's origin in the plane and its angle about ``n``: the
+    frame turns about n by the signed sum of the revolute joints before it (their axes are
+    +-n), on top of its orientation at q = 0."""
+    theta: sp.Expr = sp.Integer(0)
+    origin: list = [sp.Integer(0), sp.Integer(0)]
+    R = np.eye(3)
+    out = []
+    for jt, qk, off, Rk in zip(joints, q, offsets, orient, strict=True):
+        origin = _add2(origin, _rot2(theta, _project(basis, R, off)))
+        R = Rk
+        if jt.kind == "prismatic":
+            step = _rot2(theta, [c * qk for c in _project(basis, R, sp.Matrix(jt.axis))])
+            origin = _add2(origin, step)
+        else:
+            theta = theta + (1 if float((R @ jt.axis) @ n) > 0 else -1) * qk
+        out.append(([sp.expand(o) for o in origin], theta))
+    return out
+
+
+def _spatial_kinematics(joints, q, offsets) -> list[tuple[sp.Matrix, sp.Matrix]]:
+    """Per moving joint, its child frame's rotation and origin in the world, symbolic."""
+    Rw, pw = sp.eye(3), sp.zeros(3, 1)
+    frames = []
+    for jt, qi, po in zip(joints, q, offsets, strict=True):
+        Ro = sp.Matrix(jt.origin[:3, :3]).applyfunc(sp.Float)
+        pw = pw + Rw * po
+        Rw = Rw * Ro
+        if jt.kind == "prismatic":
+            pw = pw + Rw * sp.Matrix(jt.axis) * qi
+        else:
+            Rw = Rw * _rot(jt.axis, qi)
+        Rw, pw = _chopm(Rw.applyfunc(sp.expand)), _chopm(pw.applyfunc(sp.expand))
+        frames.append((Rw, pw))
+    return frames
 
 
 def _vec(v) -> str:
     return "(" + ", ".join(number(round(float(x), 12) + 0.0) for x in v) + ")"
-
-
-def _rot0(joints: list[_Joint]) -> np.ndarray:
-    """The orientation of the last joint's child frame at q = 0."""
-    R = np.eye(3)
-    for jt in joints:
-        R = R @ jt.origin[:3, :3]
-    return R
 
 
 _ELEMENTARY = {"x": np.array([1.0, 0, 0]), "y": np.array([0, 1.0, 0]), "z": np.array([0, 0, 1.0])}

@@ -343,7 +343,8 @@ def test_control_options_and_notes(tmp_path, capsys):
 
     cart = str(DATA / "cartpole.urdf")
     full = import_urdf(cart, control="trajectory")
-    assert "swingup: {law: trajectory, bounds: {slider: [-1, 1]}}" in full  # the rail's limit
+    assert "swingup: {law: trajectory}" in full
+    assert load_text(full).travel == {"slider": (-1.0, 1.0)}  # the rail's <limit lower upper>
     balance = import_urdf(cart, control="balance")
     assert "swingup" not in balance and "balance:" in balance and "sample_time" in balance
     none = load_text(import_urdf(cart, control="none")).control

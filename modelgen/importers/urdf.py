@@ -49,6 +49,7 @@ from .writer import (
     parameter_lines,
     quoted,
     scalar,
+    travel_section,
 )
 
 MOVING = ("revolute", "continuous", "prismatic")
@@ -593,8 +594,8 @@ def import_urdf(
         if inputs and "upright" in equilibria
         else None
     )
-    rails = {jt.coord: jt.travel for jt in joints if jt.travel is not None}
-    out.append(control_section(control, limits, balance, rails=rails))
+    out.append(travel_section({jt.coord: jt.travel for jt in joints if jt.travel is not None}))
+    out.append(control_section(control, limits, balance))
     return "".join(out)
 
 

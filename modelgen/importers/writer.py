@@ -207,12 +207,19 @@ BALANCE_COMMENT = {
 }
 
 
-def swingup_line(rails: dict[str, tuple[float, float]]) -> str:
-    """The planned swing-up, ``{law: trajectory}``, with ``bounds`` on the positions whose
-    travel the source gives (a cart's rail)."""
-    bounds = ", ".join(f"{k}: [{number(lo)}, {number(hi)}]" for k, (lo, hi) in rails.items())
-    extra = f", bounds: {{{bounds}}}" if bounds else ""
-    return f"{SWINGUP_START}{extra}}}    # planned by derive (docs/trajopt.md)\n"
+def swingup_line() -> str:
+    """The planned swing-up, ``{law: trajectory}``: the planner keeps a coordinate within its
+    ``travel`` (:func:`travel_section`)."""
+    return f"{SWINGUP_START}}}    # planned by derive (docs/trajopt.md)\n"
+
+
+def travel_section(rails: dict[str, tuple[float, float]]) -> str:
+    """The ``travel:`` line of the positions whose range the source gives (a cart's rail), or
+    "" when it gives none."""
+    if not rails:
+        return ""
+    items = ", ".join(f"{k}: [{number(lo)}, {number(hi)}]" for k, (lo, hi) in rails.items())
+    return f"travel: {{{items}}}    # m, the joints' <limit lower upper>\n"
 
 
 def without_swingup(text: str) -> str:
@@ -227,7 +234,6 @@ def control_section(
     limits: dict[str, float | None],
     balance: dict[str, object] | None,
     sample_note: str = "s, the importers' default",
-    rails: dict[str, tuple[float, float]] | None = None,
 ) -> str:
     """The ``control:`` section of an imported model.
 
@@ -243,8 +249,6 @@ def control_section(
         model cannot have one (no input, no upright equilibrium).
     sample_note : str
         The comment beside ``sample_time``.
-    rails : dict, optional
-        Position coordinate -> (lo, hi), its travel: the swing-up's ``bounds``.
 
     Returns
     -------
@@ -263,7 +267,7 @@ def control_section(
         out.append("  balance:\n")
         out += [f"    {k}: {_value(v)}\n" for k, v in balance.items()]
     if control == "trajectory" and balance is not None and len(known) == len(limits):
-        out.append(swingup_line(rails or {}))
+        out.append(swingup_line())
     said = [f"# note: {escaped(n)}\n" for n in notes(control, limits, balance)]
     if not out:
         return "".join(said)

@@ -24,6 +24,8 @@ from .errors import ModelError, UsageError
 from .firmware import FIRMWARE_DURATION  # noqa: F401 - the firmware command's default, shown here
 from .tune import TUNING_SEED
 
+#: ``modelgen derive --out``, and the derive output folder whose plans the commands reuse
+DERIVE_OUT = "generated"
 #: ``modelgen simulate --duration``: seconds
 SIMULATE_DURATION = 15.0
 #: ``modelgen trajopt --horizon``: seconds; ``--knots``: collocation intervals
@@ -117,24 +119,41 @@ def _check_duration(duration: float) -> None:
         raise _argument("--duration", f"{duration:g}: must be a positive number of seconds")
 
 
-def plan_file(name: str) -> str:
-    """The file name of a model's planned swing-up beside its C (``<name>_trajectory.json``)."""
-    return f"{name}_trajectory.json"
+def _say(line: str) -> None:
+    """A line for the user beside the output: on stderr (stdout may be piped)."""
+    print(line, file=sys.stderr)
+
+
+def _plan_store(plans: str, *folders: Path, say: Callable[[str], None] = _say):
+    """Where a command finds its planned swing-up (docs/cli.md): ``derive`` output folders
+    (``folders``, then ``--plans``), then the user's plan cache."""
+    from .control.plans import PlanStore, cache_folder
+
+    return PlanStore([*folders, Path(plans)], cache_folder(), say)
+
+
+def _build(args: argparse.Namespace, *folders: Path):
+    """``pipeline.build`` of ``args.model`` with its plan found, or planned and kept, by
+    :func:`_plan_store`; each step said on stderr."""
+    from .pipeline import build
+
+    if Path(args.plans).exists() and not Path(args.plans).is_dir():
+        raise _argument("--plans", f"{args.plans} is not a directory")
+    store = _plan_store(args.plans, *folders)
+    built = build(args.model, store, store.progress)
+    store.settle(built)
+    return built
 
 
 def cmd_derive(args: argparse.Namespace) -> int:
     import json
 
     from .codegen.report import analysis_json, report_markdown, summary
-    from .pipeline import build
+    from .control.plans import plan_file
 
     _check_out(args.out)
     templates = _check_templates(args.templates)
-    from .control.trajectory_law import stored_plan
-
-    built = build(
-        args.model, lambda name, key: stored_plan(Path(args.out) / name / plan_file(name), key)
-    )
+    built = _build(args, Path(args.out))
     files = {"analysis.json": analysis_json(built), "report.md": report_markdown(built)}
     files.update(_generate_c(built, args.scalar, templates))
     if built.laws is not None and built.laws.trajectory is not None:
@@ -212,13 +231,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from .pipeline import build
     from .sim.plotting import plot_run
     from .sim.simulate import initial_state, settle_time, simulate
 
     _check_duration(args.duration)
     _check_out(args.out)
-    built = build(args.model)
+    built = _build(args)
     if built.design is None and not args.open_loop:
         raise built.spec.source.error("control.balance", "simulate needs a balance design")
     x0 = initial_state(built, _x0(built, args.x0))
@@ -324,9 +342,8 @@ def cmd_firmware(args: argparse.Namespace) -> int:
     import json
 
     from .firmware.run import run_firmware
-    from .pipeline import build
 
-    built = build(args.model)
+    built = _build(args)
     result = run_firmware(
         built,
         args.target,
@@ -371,7 +388,6 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         raise _argument("--jobs", f"{args.jobs}: must be at least 1")
     _check_monte_carlo(args)
     _check_out(args.out)
-    from .pipeline import build
     from .sim import criteria, margins, realaigym, realaigym_report, robustness
 
     theirs = args.protocol == "realaigym"
@@ -379,7 +395,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     steps = default if args.steps is None else args.steps
     plants = criteria.MONTE_CARLO_PLANTS if args.monte_carlo is None else args.monte_carlo
     span = criteria.MONTE_CARLO_SPAN if args.monte_carlo_span is None else args.monte_carlo_span
-    built = build(args.model)
+    built = _build(args)
     if built.design is None:
         raise built.spec.source.error("control.balance", "robustness needs a balance design")
     # the command line that reproduces the report (--jobs does not change it: runs are seeded)
@@ -483,8 +499,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
         bar.set_postfix_str(f"best {best.score:.3f} (trial {best.number})")
 
     executor = _executor(args)
+    plans = _plan_store(args.plans, say=lambda line: tqdm.write(line, file=sys.stderr))
     try:
-        trials = run_search(Path(args.model), out, settings, executor, on_trial)
+        trials = run_search(Path(args.model), out, settings, executor, on_trial, plans)
     except SearchExists as exc:
         raise UsageError(
             f"{exc}: already holds this search; continue it with --resume or choose another --out"
@@ -522,7 +539,8 @@ def cmd_import(args: argparse.Namespace) -> int:
         if args.output:
             command += f" -o {args.output}"
         text = import_realaigym(args.source, args.robot, args.torque_limit, command=command)
-    build_text(text, args.output or "<imported model>")
+    store = _plan_store(DERIVE_OUT)
+    store.settle(build_text(text, args.output or "<imported model>", store, store.progress))
     if args.output:
         out = Path(args.output)
         if out.is_dir():
@@ -608,6 +626,17 @@ def _add_protocol(parser: argparse.ArgumentParser, what: str) -> None:
     )
 
 
+def _add_plans(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--plans",
+        default=DERIVE_OUT,
+        metavar="DIR",
+        help="a derive output folder: a law trajectory's planned swing-up is reused from "
+        "DIR/<name>/<name>_trajectory.json, else from the plan cache, while it solves the "
+        "same problem, else planned and saved to the cache (docs/cli.md) (default: %(default)s)",
+    )
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The ``modelgen`` parser: every option's help ends with its default."""
     debug_help = "print the traceback above the error line (default: off)"
@@ -620,10 +649,13 @@ def make_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     d = sub.add_parser("derive", help="derive, analyse, design and generate C", parents=[debug])
     d.add_argument("model", help="the model file (YAML)")
+    _add_plans(d)
     d.add_argument(
         "--out",
-        default="generated",
-        help="output folder; the files go to OUT/<name>/ (default: %(default)s)",
+        default=DERIVE_OUT,
+        help="output folder; the files go to OUT/<name>/, the planned swing-up of a law "
+        "trajectory among them, reused from there while its problem is unchanged "
+        "(default: %(default)s)",
     )
     d.add_argument(
         "--scalar",
@@ -642,6 +674,7 @@ def make_parser() -> argparse.ArgumentParser:
         "simulate", help="closed-loop run of the generated controller", parents=[debug]
     )
     s.add_argument("model", help="the model file (YAML)")
+    _add_plans(s)
     s.add_argument(
         "--x0",
         nargs="*",
@@ -672,6 +705,7 @@ def make_parser() -> argparse.ArgumentParser:
         parents=[debug],
     )
     f.add_argument("model", help="the model file (YAML)")
+    _add_plans(f)
     f.add_argument(
         "--target",
         required=True,
@@ -720,6 +754,7 @@ def make_parser() -> argparse.ArgumentParser:
         parents=[debug],
     )
     r.add_argument("model", help="the model file (YAML)")
+    _add_plans(r)
     r.add_argument("--out", default="robustness", help="output folder (default: %(default)s)")
     r.add_argument(
         "--jobs", type=int, default=None, help="processes, at least 1 (default: all cores)"
@@ -760,6 +795,7 @@ def make_parser() -> argparse.ArgumentParser:
         parents=[debug],
     )
     t.add_argument("model", help="the model file (YAML), with an optional tune section")
+    _add_plans(t)
     t.add_argument(
         "--trials",
         type=int,

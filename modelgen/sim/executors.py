@@ -7,7 +7,9 @@ scores on any executor, and a run lost with a dying worker is simply run again e
 reschedules the tasks of a worker that dies).
 
 :class:`SweepJob` is what a process needs to rebuild the model and the sweep on its own, since
-a :class:`~modelgen.pipeline.Built` (compiled C, lambdified functions) does not travel. It names
+a :class:`~modelgen.pipeline.Built` (compiled C, lambdified functions) does not travel; the plan
+of a ``trajectory`` law's swing-up travels with it, so that no process plans it again
+(:func:`~modelgen.control.plans.never_plan`). It names
 its *protocol*: a module with ``prepare(built, job)`` (ready this process for the job's runs)
 and ``run(task) -> result`` -- :mod:`modelgen.sim.criteria` (the robustness sweep, the default)
 or :mod:`modelgen.sim.realaigym` (the RealAIGym protocol).
@@ -17,12 +19,14 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import json
 import multiprocessing as mp
 import uuid
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
+from ..control.plans import PlanStore, cache_folder, law_plan, never_plan
 from ..pipeline import Built, build_text
 from .criteria import RunResult, Task
 
@@ -43,11 +47,20 @@ class SweepJob:
     estimator: bool
     protocol: str = "modelgen.sim.criteria"  # the module that prepares and runs the tasks
     options: tuple[tuple[str, Any], ...] = ()  # the protocol's own settings
+    #: the planned swing-up of its trajectory law (:func:`~modelgen.control.plans.law_plan`)
+    plan: dict[str, Any] | None = field(default=None, hash=False)
+
+    @classmethod
+    def of(cls, built: Built, *settings: Any, **options: Any) -> SweepJob:
+        """The job of ``built`` (its text, file and plan) with these settings."""
+        options["plan"] = law_plan(built)
+        return cls(built.text, built.path, *settings, **options)
 
     @property
     def key(self) -> str:
         """A digest of the job: equal jobs give equal runs."""
         h = hashlib.sha256(self.text.encode("utf-8"))
+        h.update(json.dumps(self.plan, sort_keys=True).encode())
         settings = (
             self.file,
             self.substeps,
@@ -69,8 +82,14 @@ def _prepare(job: SweepJob, built: Built | None = None) -> None:
     if _PREPARED.get("key") == job.key:
         return
     protocol = importlib.import_module(job.protocol)
-    protocol.prepare(built or build_text(job.text, job.file), job)
+    protocol.prepare(built or rebuild(job), job)
     _PREPARED.update(key=job.key, run=protocol.run)
+
+
+def rebuild(job: SweepJob) -> Built:
+    """The model of ``job`` built again in this process, its plan the job's or the plan cache's,
+    never planned (:class:`~modelgen.control.plans.PlanMissing`)."""
+    return build_text(job.text, job.file, never_plan(job.plan, PlanStore([], cache_folder())))
 
 
 def run_task(task: Task) -> Any:

@@ -427,9 +427,8 @@ def run_protocol(
         ok[i], div[i], final[i] = good, dv, xf
         bar.update()
 
-    job = SweepJob(
-        built.text,
-        built.path,
+    job = SweepJob.of(
+        built,
         substeps,
         steps,
         seed,

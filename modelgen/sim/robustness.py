@@ -224,7 +224,7 @@ def sweep(
         raise ValueError("nothing to run: neither the swept criteria nor a Monte Carlo")
     substeps = substeps or plant_step_substeps(built)
     options = () if monte_carlo is None else (("monte_carlo", monte_carlo),)
-    job = SweepJob(built.text, built.path, substeps, steps, seed, estimator, options=options)
+    job = SweepJob.of(built, substeps, steps, seed, estimator, options=options)
     every, mc = job_criteria(built, job)
     crits = every if swept else []
     closed_loop(built, substeps=substeps)  # compile once, before the workers start

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..control.plans import PlanStore
 from ..errors import ModelError
 from ..model.yamlsrc import read_yaml
 from ..pipeline import build_text
@@ -76,13 +77,22 @@ def study_name(text: str) -> str:
 
 
 def evaluate(
-    text: str, file: str, values: dict[str, float], settings: TuneSettings, executor: Executor
+    text: str,
+    file: str,
+    values: dict[str, float],
+    settings: TuneSettings,
+    executor: Executor,
+    plans: PlanStore | None = None,
 ) -> Trial:
-    """Score the candidate ``text`` with ``values`` substituted (see the module docstring)."""
+    """Score the candidate ``text`` with ``values`` substituted (see the module docstring).
+
+    ``plans``: where its planned swing-up is looked up and a fresh one saved; a candidate that
+    leaves the planned problem unchanged (a TVLQR weight, the handover) reuses the plan of the
+    candidates before it, one that changes it (a parameter, a limit) is planned once."""
     candidate = replace_numbers(text, values)
     trial = Trial(-1, 0.0, dict(values))
     try:
-        built = build_text(candidate, file)
+        built = _built(candidate, file, plans)
     except ModelError as exc:
         trial.reason = f"refused: {exc.key}: {exc.message}"
         return trial
@@ -111,6 +121,15 @@ def evaluate(
     return trial
 
 
+def _built(text: str, file: str, plans: PlanStore | None):
+    """The model ``text`` built with its plan from ``plans`` (a fresh one saved there)."""
+    if plans is None:
+        return build_text(text, file)
+    built = build_text(text, file, plans, plans.progress)
+    plans.settle(built)
+    return built
+
+
 def _realaigym_trial(built, trial: Trial, settings: TuneSettings, executor: Executor) -> Trial:
     """The score of the RealAIGym v2 protocol (:mod:`modelgen.sim.realaigym`), its nominal run
     required to pass its own final-state test."""
@@ -132,11 +151,13 @@ def run_search(
     settings: TuneSettings,
     executor: Executor,
     on_trial: Callable[[Trial, Trial], None] | None = None,
+    plans: PlanStore | None = None,
 ) -> list[Trial]:
     """Search until ``settings.trials`` trials are finished in ``out``'s store.
 
-    ``on_trial(trial, best)`` is called after each finished trial. Returns every finished
-    trial, in the order they were started.
+    ``on_trial(trial, best)`` is called after each finished trial; ``plans`` finds and keeps
+    the planned swing-ups (:func:`evaluate`). Returns every finished trial, in the order they
+    were started.
 
     Raises
     ------
@@ -147,7 +168,7 @@ def run_search(
 
     text = path.read_text(encoding="utf-8")
     data, _ = read_yaml(text, str(path))
-    base = build_text(text, str(path))  # validates the file (and its tune section)
+    base = _built(text, str(path), plans)  # validates the file (and its tune section)
     spec = base.spec
     if base.design is None:
         raise spec.source.error("control.balance", "tune needs a balance design")
@@ -183,7 +204,7 @@ def run_search(
 
     def objective(ot: optuna.trial.Trial) -> float:
         values = {p.key: rounded(ot.suggest_float(p.key, p.low, p.high, log=p.log)) for p in space}
-        t = evaluate(text, str(path), values, settings, executor)
+        t = evaluate(text, str(path), values, settings, executor, plans)
         ot.set_user_attr("values", t.values)
         ot.set_user_attr("means", t.means)
         ot.set_user_attr("criteria", t.criteria)

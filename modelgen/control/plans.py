@@ -1,0 +1,215 @@
+"""Where the planned swing-ups of ``trajectory`` laws are kept between commands (docs/cli.md).
+
+A plan is the planner's solution (:func:`modelgen.control.trajectory_law.solution_json`), found
+by its problem key (:func:`~modelgen.control.trajectory_law.problem_key`): the digest of
+everything the planned swing-up depends on. It is looked up, in order,
+
+* beside the C of a ``derive`` output folder: ``FOLDER/<name>/<name>_trajectory.json``;
+* in the user's plan cache, :func:`cache_folder`, one file per problem, ``<key>.json``.
+
+A file that is unreadable, not a plan, or the plan of another problem is passed over. A plan
+solved afresh is saved to the cache (:meth:`PlanStore.settle`): written to a temporary file in
+the cache folder and renamed over the destination, so that a reader never sees half a file
+and a symbolic link planted at the destination is replaced, never followed; the folder is
+made private to the user (0o700), the file too (0o600). A cache that cannot be written is a
+warning, never a failure: the plan is only not kept.
+
+Processes that run parts of a command (robustness sweeps, tune trials) never plan:
+:func:`never_plan` gives them a lookup that fails rather than plans.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import re
+import tempfile
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from .trajectory_law import from_solution, stored_plan
+
+#: the environment variable that names the plan cache folder
+ENV = "MODELGEN_PLANS"
+#: a problem key (a sha256 hex digest): the cache's file names
+KEY = re.compile(r"[0-9a-f]{64}")
+
+#: (model name, problem key) -> the stored plan of that problem, or None
+Lookup = Callable[[str, str], dict | None]
+#: receives one line to show the user
+Say = Callable[[str], None]
+
+
+class PlanMissing(RuntimeError):
+    """A process that must not plan found no stored plan of its problem."""
+
+
+def plan_file(name: str) -> str:
+    """The file name of a model's plan beside its C (``<name>_trajectory.json``)."""
+    return f"{name}_trajectory.json"
+
+
+def cache_folder(env: Mapping[str, str] | None = None) -> Path:
+    """The plan cache: ``$MODELGEN_PLANS`` when set, else ``$XDG_CACHE_HOME/modelgen/plans``,
+    else ``~/.cache/modelgen/plans``."""
+    env = os.environ if env is None else env
+    if env.get(ENV):
+        return Path(env[ENV]).expanduser()
+    base = env.get("XDG_CACHE_HOME") or str(Path("~/.cache").expanduser())
+    return Path(base) / "modelgen" / "plans"
+
+
+def cache_path(folder: Path, key: str) -> Path:
+    """The cache file of the problem ``key`` in ``folder`` (``<key>.json``).
+
+    Raises
+    ------
+    ValueError
+        For a key that is not a problem key (it would name another file).
+    """
+    if not KEY.fullmatch(key):
+        raise ValueError(f"not a problem key: {key!r}")
+    return folder / f"{key}.json"
+
+
+def read_plan(path: Path, key: str) -> dict[str, Any] | None:
+    """The plan in ``path`` if it is a whole plan of the problem ``key``, else None (a missing,
+    unreadable or corrupt file, another problem's plan)."""
+    data = stored_plan(path, key)
+    if data is None:
+        return None
+    try:
+        from_solution(data)
+    except (KeyError, TypeError, ValueError):
+        return None
+    return data
+
+
+def law_plan(built: Any) -> dict[str, Any] | None:
+    """The plan of ``built``'s ``trajectory`` law (what :func:`never_plan` is given to hand to
+    the processes that rebuild it), or None for the other laws."""
+    law = None if built.laws is None else built.laws.trajectory
+    return None if law is None else law.plan
+
+
+def save_plan(folder: Path, plan: Mapping[str, Any]) -> Path:
+    """Write ``plan`` to its file in the cache ``folder`` (see the module docstring).
+
+    Raises
+    ------
+    OSError
+        When the folder or the file cannot be written.
+    """
+    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    path = cache_path(folder, str(plan["problem"]))
+    fd, tmp = tempfile.mkstemp(prefix=".plan-", suffix=".tmp", dir=folder)  # 0o600
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(plan, f, indent=1)
+            f.write("\n")
+        os.replace(tmp, path)  # renames over a link at ``path``, never through it
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+class PlanStore:
+    """The lookup of a command (:data:`modelgen.pipeline.PlanLookup`), and what it says.
+
+    Parameters
+    ----------
+    folders : sequence of Path
+        ``derive`` output folders, searched first, in order.
+    cache : Path or None
+        The plan cache (:func:`cache_folder`), searched last and where fresh plans are saved;
+        None: no cache.
+    say : callable, optional
+        Shown the lines ``plan: ...`` (where a plan was found, that one is planned, the
+        planner's progress, where it was saved); default: nothing is shown.
+    """
+
+    def __init__(self, folders: Sequence[Path], cache: Path | None, say: Say | None = None) -> None:
+        self.folders = list(dict.fromkeys(Path(f) for f in folders))
+        self.cache = cache
+        self.say: Say = say or (lambda line: None)
+        #: the last plan found: (problem key, the file)
+        self.found: tuple[str, Path] | None = None
+        self.started = 0.0  # when planning began (time.monotonic)
+
+    def places(self, name: str, key: str) -> list[Path]:
+        """Where the plan of ``name``'s problem ``key`` may be, in the order searched."""
+        places = [f / name / plan_file(name) for f in self.folders]
+        if self.cache is not None and KEY.fullmatch(key):
+            places.append(cache_path(self.cache, key))
+        return places
+
+    def __call__(self, name: str, key: str) -> dict[str, Any] | None:
+        """The stored plan of ``name``'s problem ``key``, or None (and planning is announced)."""
+        for path in self.places(name, key):
+            if path.parent == self.cache and path.is_symlink():
+                continue  # the cache holds only the files it wrote
+            data = read_plan(path, key)
+            if data is not None:
+                self.found = (key, path)
+                return data
+        where = [str(f / name / plan_file(name)) for f in self.folders]
+        where += [] if self.cache is None else [f"the plan cache {self.cache}"]
+        self.say(
+            f"plan: {name}: planning the swing-up (no plan of this problem in "
+            f"{' or '.join(where) or 'no store'})"
+        )
+        self.started = time.monotonic()
+        return None
+
+    def progress(self, line: str) -> None:
+        """The planner's progress (:data:`modelgen.pipeline.Progress`), shown."""
+        self.say(f"plan: {line}")
+
+    def settle(self, built: Any) -> None:
+        """After ``built`` was built through this store: say where its plan came from, or save
+        the plan it made to the cache and say where (a warning when it cannot). Nothing for a
+        plan reused from earlier in this process (an unchanged candidate of a search)."""
+        law = None if built.laws is None else built.laws.trajectory
+        if law is None:
+            return
+        key = str(law.plan.get("problem", ""))
+        if law.reused:
+            if self.found is not None and self.found[0] == key:
+                self.say(f"plan: reused {self.found[1]}")
+            self.found = None
+            return
+        took = f"planned in {time.monotonic() - self.started:.1f} s"
+        if self.cache is None:
+            self.say(f"plan: {took}")
+            return
+        try:
+            path = save_plan(self.cache, law.plan)
+        except (OSError, ValueError) as exc:
+            why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            self.say(
+                f"warning: plan: {took}, not saved: cannot write the plan cache {self.cache}: "
+                f"{why} (set {ENV} to a writable folder)"
+            )
+            return
+        self.say(f"plan: {took}, saved to {path}")
+
+
+def never_plan(plan: Mapping[str, Any] | None, store: Lookup | None = None) -> Lookup:
+    """A lookup that returns ``plan`` for its problem, else what ``store`` finds, and raises
+    :class:`PlanMissing` rather than let the caller plan (processes that rebuild a model the
+    command already planned)."""
+
+    def find(name: str, key: str) -> dict[str, Any]:
+        if plan is not None and plan.get("problem") == key:
+            return dict(plan)
+        data = None if store is None else store(name, key)
+        if data is None:
+            raise PlanMissing(f"{name}: no stored plan of the problem {key[:12]}; not planned here")
+        return data
+
+    return find

@@ -3,14 +3,28 @@
 from __future__ import annotations
 
 import functools
+import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 MODELS = ROOT / "models"
+
+# the commands save the plans they make to the user's plan cache: the tests' go elsewhere (the
+# session's commands), and each test starts with an empty one (plans_cache)
+os.environ["MODELGEN_PLANS"] = tempfile.mkdtemp(prefix="modelgen-plans-")
+
+
+@pytest.fixture(autouse=True)
+def plans_cache(tmp_path_factory, monkeypatch) -> Path:
+    """An empty plan cache of this test (``$MODELGEN_PLANS``), inherited by its commands."""
+    folder = tmp_path_factory.mktemp("plans")
+    monkeypatch.setenv("MODELGEN_PLANS", str(folder))
+    return folder
 
 
 @functools.cache

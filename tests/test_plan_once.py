@@ -1,0 +1,217 @@
+"""A planned swing-up is planned once (docs/cli.md): every command reuses the plan ``derive``
+wrote, or the one in the user's plan cache, while its problem is unchanged, and says so on
+stderr; a changed problem is planned and saved to the cache; processes that rebuild the model
+(sweep workers, tune trials) never plan.
+
+The model is the weak pendulum of test_trajectory_law.py (a plan of a few seconds), planned
+once for the module by ``derive``; every other solve is refused by :func:`no_solver`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+from test_trajectory_law import PENDULUM
+
+import modelgen.control.trajectory_law as trajectory_law
+from modelgen.cli import main
+from modelgen.control.plans import (
+    PlanMissing,
+    PlanStore,
+    cache_folder,
+    cache_path,
+    read_plan,
+    save_plan,
+)
+from modelgen.pipeline import build_text
+from modelgen.sim.executors import InProcess, SweepJob, rebuild
+from modelgen.tune.search import TuneSettings, evaluate
+
+#: the same problem: a comment and a TVLQR weight are not part of it
+SAME = PENDULUM.replace("    horizon: 4\n", "    horizon: 4  # s\n    Q: [20, 1]\n")
+#: another problem: a new limit
+OTHER = PENDULUM.replace("{tau: 0.5}", "{tau: 0.45}")
+
+
+class Solved(Exception):
+    """The planner was called."""
+
+
+def no_solver(monkeypatch) -> None:
+    """Forget the plans solved in this process; any solve from now on raises :class:`Solved`."""
+    trajectory_law._SOLVED.clear()
+
+    def solve(*args, **kwargs):
+        raise Solved
+
+    monkeypatch.setattr(trajectory_law, "plan", solve)
+    monkeypatch.setattr(trajectory_law, "plan_swingup", solve)
+
+
+@pytest.fixture(scope="module")
+def derived(tmp_path_factory):
+    """``modelgen derive pump.yaml`` run in a fresh folder with a fresh plan cache: (the
+    folder, the cache, the plan)."""
+    here = tmp_path_factory.mktemp("derived")
+    cache = here / "cache"
+    (here / "pump.yaml").write_text(PENDULUM)
+    trajectory_law._SOLVED.clear()
+    with pytest.MonkeyPatch.context() as m:
+        m.chdir(here)
+        m.setenv("MODELGEN_PLANS", str(cache))
+        assert main(["derive", "pump.yaml"]) == 0
+    plan = json.loads((here / "generated" / "pump" / "pump_trajectory.json").read_text())
+    return here, cache, plan
+
+
+def _simulate(folder: Path, text: str, capsys, *options: str) -> tuple[int, str, str]:
+    (folder / "model.yaml").write_text(text)
+    argv = ["simulate", str(folder / "model.yaml"), "--duration", "0.2", "--out", str(folder)]
+    rc = main([*argv, *options])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_derive_saves_its_plan_to_the_cache(derived) -> None:
+    _, cache, plan = derived
+    saved = cache_path(cache, plan["problem"])
+    assert json.loads(saved.read_text()) == plan
+    assert stat.S_IMODE(saved.stat().st_mode) == 0o600
+    assert stat.S_IMODE(cache.stat().st_mode) == 0o700
+
+
+def test_a_command_after_derive_does_not_plan(derived, tmp_path, monkeypatch, capsys) -> None:
+    here, _, _ = derived
+    monkeypatch.chdir(here)
+    monkeypatch.setenv("MODELGEN_PLANS", str(tmp_path / "empty"))  # derive's folder alone
+    no_solver(monkeypatch)
+    rc, out, err = _simulate(tmp_path, SAME, capsys)
+    assert rc == 0, err
+    assert err.splitlines() == ["plan: reused generated/pump/pump_trajectory.json"]
+    assert json.loads(out.rsplit("\nwrote ", 1)[0])["model"] == "pump"  # stdout: no plan line
+    # --plans names another derive output folder
+    monkeypatch.chdir(tmp_path)
+    trajectory_law._SOLVED.clear()
+    rc, _, err = _simulate(tmp_path, SAME, capsys, "--plans", str(here / "generated"))
+    assert rc == 0, err
+    assert err.splitlines() == [f"plan: reused {here}/generated/pump/pump_trajectory.json"]
+
+
+def test_the_cache_serves_when_derive_folder_has_none(derived, tmp_path, monkeypatch, capsys):
+    _, cache, plan = derived
+    monkeypatch.chdir(tmp_path)  # no generated/ here
+    monkeypatch.setenv("MODELGEN_PLANS", str(cache))
+    no_solver(monkeypatch)
+    rc, _, err = _simulate(tmp_path, SAME, capsys)
+    assert rc == 0, err
+    assert err.splitlines() == [f"plan: reused {cache_path(cache, plan['problem'])}"]
+
+
+def test_a_changed_problem_is_planned_once(derived, tmp_path, monkeypatch, capsys) -> None:
+    here, _, _ = derived
+    monkeypatch.chdir(here)
+    monkeypatch.setenv("MODELGEN_PLANS", str(tmp_path / "cache"))
+    no_solver(monkeypatch)
+    rc, _, err = _simulate(tmp_path, OTHER, capsys)  # derive's plan solves another problem
+    assert rc == 1 and "planning the swing-up" in err and "internal error: Solved" in err, err
+    monkeypatch.undo()
+    monkeypatch.chdir(here)
+    monkeypatch.setenv("MODELGEN_PLANS", str(tmp_path / "cache"))
+    trajectory_law._SOLVED.clear()
+    rc, _, err = _simulate(tmp_path, OTHER, capsys)
+    assert rc == 0, err
+    saved = list((tmp_path / "cache").glob("*.json"))
+    assert len(saved) == 1 and err.splitlines()[-1].endswith(f"saved to {saved[0]}")
+    no_solver(monkeypatch)  # planned once: the next command finds it in the cache
+    rc, _, err = _simulate(tmp_path, OTHER, capsys)
+    assert rc == 0, err
+    assert err.splitlines() == [f"plan: reused {saved[0]}"]
+
+
+def test_a_corrupt_or_foreign_cache_file_is_ignored(derived, tmp_path) -> None:
+    _, _, plan = derived
+    key = plan["problem"]
+    store = PlanStore([], tmp_path)
+    path = cache_path(tmp_path, key)
+    foreign = dict(plan, problem="0" * 64)
+    for text in ("{not json", json.dumps(foreign), json.dumps({"problem": key}), "[1, 2]"):
+        path.write_text(text)
+        assert store("pump", key) is None, text
+    path.write_text(json.dumps(plan))
+    assert store("pump", key) == plan
+    with pytest.raises(ValueError):  # a key never names a file outside the cache
+        cache_path(tmp_path, "../" + key)
+
+
+def test_a_link_at_the_destination_is_replaced_not_followed(derived, tmp_path) -> None:
+    _, _, plan = derived
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    victim = tmp_path / "victim"
+    victim.write_text("mine\n")
+    path = cache_path(cache, plan["problem"])
+    path.symlink_to(victim)
+    assert PlanStore([], cache)("pump", plan["problem"]) is None  # not read through either
+    assert save_plan(cache, plan) == path
+    assert victim.read_text() == "mine\n"
+    assert not path.is_symlink() and read_plan(path, plan["problem"]) == plan
+    assert stat.S_IMODE(path.stat().st_mode) == 0o600
+    assert sorted(p.name for p in cache.iterdir()) == [path.name]  # no temporary file left
+
+
+def test_an_unwritable_cache_is_a_warning(derived, tmp_path) -> None:
+    _, _, plan = derived
+    (tmp_path / "file").write_text("")
+    said: list[str] = []
+    store = PlanStore([], tmp_path / "file" / "cache", said.append)
+    law = SimpleNamespace(plan=plan, reused=False)
+    store.settle(SimpleNamespace(laws=SimpleNamespace(trajectory=law)))
+    assert len(said) == 1 and said[0].startswith("warning: plan: planned in ")
+    assert "MODELGEN_PLANS" in said[0]
+
+
+def test_the_cache_folder_follows_the_environment() -> None:
+    assert cache_folder({"MODELGEN_PLANS": "/a/b"}) == Path("/a/b")
+    assert cache_folder({"XDG_CACHE_HOME": "/x"}) == Path("/x/modelgen/plans")
+    assert cache_folder({}) == Path(os.path.expanduser("~/.cache/modelgen/plans"))
+
+
+def test_workers_never_plan(derived, tmp_path, monkeypatch) -> None:
+    """A sweep's job carries the plan; a process that rebuilds the model from it (spawned, or
+    a Dask worker) does not plan, and without any stored plan it refuses to."""
+    here, cache, plan = derived
+    monkeypatch.setenv("MODELGEN_PLANS", str(cache))
+    built = build_text(PENDULUM, "pump.yaml", PlanStore([], cache))
+    job = SweepJob.of(built, 1, 2, 1, False)
+    assert job.plan == plan
+    monkeypatch.setenv("MODELGEN_PLANS", str(tmp_path))  # an empty cache: the job's plan alone
+    no_solver(monkeypatch)
+    assert rebuild(job).laws.trajectory.plan == plan
+    trajectory_law._SOLVED.clear()
+    with pytest.raises(PlanMissing):
+        rebuild(SweepJob(job.text, job.file, 1, 2, 1, False))
+
+
+def test_tune_plans_only_candidates_that_change_the_problem(derived, monkeypatch) -> None:
+    """A balance weight leaves the plan's problem as it was: no solve; a limit changes it."""
+    import modelgen.tune.search as search
+
+    _, cache, plan = derived
+    monkeypatch.setattr(search, "nominal_success", lambda built: False)  # no sweep
+    no_solver(monkeypatch)
+    said: list[str] = []
+    store = PlanStore([], cache, said.append)
+    settings = TuneSettings(trials=1, steps=2)
+    for q in (10.0, 40.0, 2.5):
+        trial = evaluate(
+            PENDULUM, "pump.yaml", {"control.balance.Q.0": q}, settings, InProcess(), store
+        )
+        assert trial.reason == "the nominal swing-up does not settle", trial.reason
+    assert said == [f"plan: reused {cache_path(cache, plan['problem'])}"]  # then from memory
+    with pytest.raises(Solved):
+        evaluate(PENDULUM, "pump.yaml", {"control.limits.tau": 0.45}, settings, InProcess(), store)

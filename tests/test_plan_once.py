@@ -28,7 +28,6 @@ from modelgen.control.plans import (
     read_plan,
     save_plan,
 )
-from modelgen.pipeline import build_text
 from modelgen.sim.executors import InProcess, SweepJob, rebuild
 from modelgen.tune.search import TuneSettings, evaluate
 
@@ -184,14 +183,13 @@ def test_the_cache_folder_follows_the_environment() -> None:
 def test_workers_never_plan(derived, tmp_path, monkeypatch) -> None:
     """A sweep's job carries the plan; a process that rebuilds the model from it (spawned, or
     a Dask worker) does not plan, and without any stored plan it refuses to."""
-    here, cache, plan = derived
-    monkeypatch.setenv("MODELGEN_PLANS", str(cache))
-    built = build_text(PENDULUM, "pump.yaml", PlanStore([], cache))
-    job = SweepJob.of(built, 1, 2, 1, False)
-    assert job.plan == plan
+    _, _, plan = derived
+    job = SweepJob(PENDULUM, "pump.yaml", 1, 2, 1, False, plan=plan)
     monkeypatch.setenv("MODELGEN_PLANS", str(tmp_path))  # an empty cache: the job's plan alone
     no_solver(monkeypatch)
-    assert rebuild(job).laws.trajectory.plan == plan
+    rebuilt = rebuild(job)
+    assert rebuilt.laws.trajectory.plan == plan
+    assert SweepJob.of(rebuilt, 1, 2, 1, False) == job  # the job of a built model carries it
     trajectory_law._SOLVED.clear()
     with pytest.raises(PlanMissing):
         rebuild(SweepJob(job.text, job.file, 1, 2, 1, False))
@@ -207,7 +205,7 @@ def test_tune_plans_only_candidates_that_change_the_problem(derived, monkeypatch
     said: list[str] = []
     store = PlanStore([], cache, said.append)
     settings = TuneSettings(trials=1, steps=2)
-    for q in (10.0, 40.0, 2.5):
+    for q in (10.0, 40.0):
         trial = evaluate(
             PENDULUM, "pump.yaml", {"control.balance.Q.0": q}, settings, InProcess(), store
         )

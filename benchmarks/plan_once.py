@@ -20,6 +20,7 @@ Usage: ``python3 benchmarks/plan_once.py [MODEL.yaml ...]``; writes
 from __future__ import annotations
 
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -37,9 +38,16 @@ from trajectory import trajectory_models  # noqa: E402
 DURATION = "2"
 
 
-def run(args: list[str], cwd: Path, env: dict[str, str]) -> tuple[float, str]:
-    """Run ``python -m modelgen ARGS`` in ``cwd``: (seconds, its stderr's plan lines)."""
-    t0 = time.perf_counter()
+def _cpu() -> float:
+    """CPU seconds (user and system) of the finished child processes so far."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def run(args: list[str], cwd: Path, env: dict[str, str]) -> tuple[float, float, str]:
+    """Run ``python -m modelgen ARGS`` in ``cwd``: (wall seconds, CPU seconds, its stderr's
+    last plan line). On a shared machine the CPU time is the steadier of the two."""
+    t0, c0 = time.perf_counter(), _cpu()
     p = subprocess.run(
         [sys.executable, "-m", "modelgen", *args],
         cwd=cwd,
@@ -48,11 +56,11 @@ def run(args: list[str], cwd: Path, env: dict[str, str]) -> tuple[float, str]:
         text=True,
         timeout=900,
     )
-    took = time.perf_counter() - t0
+    took, cpu = time.perf_counter() - t0, _cpu() - c0
     if p.returncode != 0:
         raise RuntimeError(f"modelgen {' '.join(args)}: exit {p.returncode}: {p.stderr}")
     plan = [line for line in p.stderr.splitlines() if line.startswith("plan: ")]
-    return took, plan[-1] if plan else ""
+    return took, cpu, plan[-1] if plan else ""
 
 
 def measure(model: Path) -> dict:
@@ -63,12 +71,16 @@ def measure(model: Path) -> dict:
         cache = here / "cache"
         env = dict(os.environ, MODELGEN_PLANS=str(cache), PYTHONPATH=str(ROOT))
         sim = ["simulate", model.name, "--duration", DURATION, "--out", "sim"]
-        fresh, _ = run(sim, here, env)
+        fresh = run(sim, here, env)
         shutil.rmtree(cache, ignore_errors=True)
-        derive, _ = run(["derive", model.name], here, env)
+        derive = run(["derive", model.name], here, env)
         shutil.rmtree(cache, ignore_errors=True)
-        after, said = run(sim, here, env)
-    return {"model": model.stem, "fresh": fresh, "derive": derive, "after": after, "said": said}
+        after = run(sim, here, env)
+    return {"model": model.stem, "fresh": fresh, "derive": derive, "after": after}
+
+
+def _time(r: tuple[float, float, str]) -> str:
+    return f"{r[0]:.1f} s ({r[1]:.1f} s CPU)"
 
 
 def main(argv: list[str]) -> None:
@@ -78,8 +90,8 @@ def main(argv: list[str]) -> None:
         r = measure(m)
         rows.append(r)
         print(
-            f"{r['model']}: simulate with no plan {r['fresh']:.1f} s, derive {r['derive']:.1f} s, "
-            f"simulate after derive {r['after']:.1f} s ({r['said']})",
+            f"{r['model']}: simulate with no plan {_time(r['fresh'])}, derive {_time(r['derive'])}"
+            f", simulate after derive {_time(r['after'])}: {r['after'][2]}",
             flush=True,
         )
     if argv:
@@ -89,12 +101,13 @@ def main(argv: list[str]) -> None:
         "",
         "Made by `python3 benchmarks/plan_once.py` on a 2-core machine: each shipped model with "
         f"`law: trajectory`, `simulate --duration {DURATION}` with no stored plan (it plans), "
-        "then `derive`, then `simulate` again (it reuses derive's plan); each a fresh process.",
+        "then `derive`, then `simulate` again (it reuses derive's plan); each a fresh process, "
+        "wall time (CPU time of the process).",
         "",
         "| model | simulate, no plan | derive | simulate after derive |",
         "|---|---|---|---|",
         *(
-            f"| {r['model']} | {r['fresh']:.1f} s | {r['derive']:.1f} s | {r['after']:.1f} s |"
+            f"| {r['model']} | {_time(r['fresh'])} | {_time(r['derive'])} | {_time(r['after'])} |"
             for r in rows
         ),
         "",

@@ -119,6 +119,11 @@ def _check_duration(duration: float) -> None:
         raise _argument("--duration", f"{duration:g}: must be a positive number of seconds")
 
 
+def _check_plans(folder: str) -> None:
+    if Path(folder).exists() and not Path(folder).is_dir():
+        raise _argument("--plans", f"{folder} is not a directory")
+
+
 def _say(line: str) -> None:
     """A line for the user beside the output: on stderr (stdout may be piped)."""
     print(line, file=sys.stderr)
@@ -137,8 +142,7 @@ def _build(args: argparse.Namespace, *folders: Path):
     :func:`_plan_store`; each step said on stderr."""
     from .pipeline import build
 
-    if Path(args.plans).exists() and not Path(args.plans).is_dir():
-        raise _argument("--plans", f"{args.plans} is not a directory")
+    _check_plans(args.plans)
     store = _plan_store(args.plans, *folders)
     built = build(args.model, store, store.progress)
     store.settle(built)
@@ -467,6 +471,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://")):
         raise _argument("--scheduler", f"{args.scheduler}: expected tcp://HOST:PORT")
     _check_out(args.out)
+    _check_plans(args.plans)
     from .model.load import read_model_text
     from .sim.robustness import DEFAULT_STEPS
     from .tune import report

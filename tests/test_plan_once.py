@@ -213,3 +213,13 @@ def test_tune_plans_only_candidates_that_change_the_problem(derived, monkeypatch
     assert said == [f"plan: reused {cache_path(cache, plan['problem'])}"]  # then from memory
     with pytest.raises(Solved):
         evaluate(PENDULUM, "pump.yaml", {"control.limits.tau": 0.45}, settings, InProcess(), store)
+
+
+def test_plans_naming_a_file_is_one_line(tmp_path, capsys) -> None:
+    (tmp_path / "file").write_text("")
+    (tmp_path / "pump.yaml").write_text(PENDULUM)
+    argv = ["simulate", str(tmp_path / "pump.yaml"), "--plans", str(tmp_path / "file")]
+    assert main(argv) == 2
+    assert capsys.readouterr().err.splitlines() == [
+        f"error: <command line>:0: --plans: {tmp_path / 'file'} is not a directory"
+    ]

@@ -151,7 +151,7 @@ class PlanStore:
     def __call__(self, name: str, key: str) -> dict[str, Any] | None:
         """The stored plan of ``name``'s problem ``key``, or None (and planning is announced)."""
         for path in self.places(name, key):
-            if path.parent == self.cache and path.is_symlink():
+            if path.parent == self.cache and os.path.islink(path):
                 continue  # the cache holds only the files it wrote
             data = read_plan(path, key)
             if data is not None:

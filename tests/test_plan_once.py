@@ -117,7 +117,7 @@ def test_a_changed_problem_is_planned_once(derived, tmp_path, monkeypatch, capsy
     monkeypatch.setenv("MODELGEN_PLANS", str(tmp_path / "cache"))
     no_solver(monkeypatch)
     rc, _, err = _simulate(tmp_path, OTHER, capsys)  # derive's plan solves another problem
-    assert rc == 1 and "planning the swing-up" in err and "internal error: Solved" in err, err
+    assert rc == 1 and err.splitlines()[-1].startswith("error: internal error: Solved"), err
     monkeypatch.undo()
     monkeypatch.chdir(here)
     monkeypatch.setenv("MODELGEN_PLANS", str(tmp_path / "cache"))
@@ -125,7 +125,9 @@ def test_a_changed_problem_is_planned_once(derived, tmp_path, monkeypatch, capsy
     rc, _, err = _simulate(tmp_path, OTHER, capsys)
     assert rc == 0, err
     saved = list((tmp_path / "cache").glob("*.json"))
-    assert len(saved) == 1 and err.splitlines()[-1].endswith(f"saved to {saved[0]}")
+    lines = err.splitlines()
+    assert len(saved) == 1 and lines[-1].endswith(f"saved to {saved[0]}"), lines
+    assert lines[0].startswith("plan: pump: planning the swing-up (no plan of this problem in ")
     no_solver(monkeypatch)  # planned once: the next command finds it in the cache
     rc, _, err = _simulate(tmp_path, OTHER, capsys)
     assert rc == 0, err

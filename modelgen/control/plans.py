@@ -140,6 +140,7 @@ class PlanStore:
         #: the last plan found: (problem key, the file)
         self.found: tuple[str, Path] | None = None
         self.started = 0.0  # when planning began (time.monotonic)
+        self.pending = ""  # the line that says a plan is being made, not said yet
 
     def places(self, name: str, key: str) -> list[Path]:
         """Where the plan of ``name``'s problem ``key`` may be, in the order searched."""
@@ -149,7 +150,8 @@ class PlanStore:
         return places
 
     def __call__(self, name: str, key: str) -> dict[str, Any] | None:
-        """The stored plan of ``name``'s problem ``key``, or None (and planning is announced)."""
+        """The stored plan of ``name``'s problem ``key``, or None (planning follows: the line
+        that says so waits for :meth:`announce`)."""
         for path in self.places(name, key):
             if path.parent == self.cache and os.path.islink(path):
                 continue  # the cache holds only the files it wrote
@@ -159,7 +161,7 @@ class PlanStore:
                 return data
         where = [str(f / name / plan_file(name)) for f in self.folders]
         where += [] if self.cache is None else [f"the plan cache {self.cache}"]
-        self.say(
+        self.pending = (
             f"plan: {name}: planning the swing-up (no plan of this problem in "
             f"{' or '.join(where) or 'no store'})"
         )
@@ -168,7 +170,15 @@ class PlanStore:
 
     def progress(self, line: str) -> None:
         """The planner's progress (:data:`modelgen.pipeline.Progress`), shown."""
+        self.announce()
         self.say(f"plan: {line}")
+
+    def announce(self) -> None:
+        """Say that a plan is being made, with where none was found (once, with its first
+        progress line or when it is done: a plan that fails leaves its error alone)."""
+        if self.pending:
+            self.say(self.pending)
+            self.pending = ""
 
     def settle(self, built: Any) -> None:
         """After ``built`` was built through this store: say where its plan came from, or save
@@ -183,6 +193,7 @@ class PlanStore:
                 self.say(f"plan: reused {self.found[1]}")
             self.found = None
             return
+        self.announce()
         took = f"planned in {time.monotonic() - self.started:.1f} s"
         if self.cache is None:
             self.say(f"plan: {took}")

@@ -6,7 +6,8 @@ from __future__ import annotations
 class ModelError(Exception):
     """A problem with the model file (or the command line), located in the source.
 
-    Printed by the CLI as ``error: FILE:LINE: KEY: message`` with exit status 2.
+    Printed by the CLI as ``error: FILE:LINE: KEY: message`` with exit status 2, followed by a
+    second line ``hint: ...`` when the error knows what to try.
 
     Parameters
     ----------
@@ -18,17 +19,27 @@ class ModelError(Exception):
         Dotted key path, e.g. ``control.balance.Q``.
     message : str
         What is wrong, in one line.
+    hint : str, optional
+        What to try, in one line (the keys to change, say); printed on a line of its own.
     """
 
-    def __init__(self, file: str, line: int, key: str, message: str) -> None:
+    def __init__(
+        self, file: str, line: int, key: str, message: str, hint: str | None = None
+    ) -> None:
         self.file = file
         self.line = line
         self.key = key
         self.message = " ".join(str(message).split())
-        super().__init__(self.format())
+        self.hint = None if hint is None else " ".join(str(hint).split())
+        super().__init__(self.error_line())
+
+    def error_line(self) -> str:
+        """The first line, ``error: FILE:LINE: KEY: message``."""
+        return f"error: {self.file}:{self.line}: {self.key}: {self.message}"
 
     def format(self) -> str:
-        return f"error: {self.file}:{self.line}: {self.key}: {self.message}"
+        """What the CLI prints: the error line, then ``hint: ...`` when there is a hint."""
+        return self.error_line() + ("" if self.hint is None else f"\nhint: {self.hint}")
 
 
 class UsageError(Exception):

@@ -15,6 +15,7 @@ from .control.design import Design, design
 from .control.estimator import EstimatorDesign, estimator_design
 from .control.laws import ControlLaws, control_laws, periodic_states
 from .control.reference import Mode, PyController
+from .control.trajectory import Trajectory
 from .control.trajectory_law import TrajectoryLaw, accept, solve, trajectory_law
 from .dynamics.analysis import Analysis, analyse
 from .dynamics.mechanics import DerivedModel, derive
@@ -79,24 +80,42 @@ def build_text(
     if de is None:
         return built
     law = plan_trajectory_law(built, plans, progress)
-    if law is not None:  # the whole controller, replayed from rest, must swing up and balance
-
-        def controller(candidate: TrajectoryLaw):
-            return PyController(dm, control_laws(spec, dm, de, candidate)).step
-
-        law = accept(built, law, controller, Mode.BALANCE)
     return replace(built, laws=control_laws(spec, dm, de, law))
 
 
 def plan_trajectory_law(
     built: Built, plans: PlanLookup | None = None, progress: Progress | None = None
 ) -> TrajectoryLaw | None:
-    """The ``trajectory`` law's design (planned swing-up, tables, gains), or None for the other
-    laws."""
+    """The ``trajectory`` law's design (planned swing-up, tables, gains), accepted once the
+    whole controller, replayed from rest, swings up and balances
+    (:func:`~modelgen.control.trajectory_law.accept`), or None for the other laws. While the
+    planner refines its resolution, each plan it finds must pass that replay too."""
     sw = built.spec.control.swingup
-    if sw is None or sw.trajectory is None:
+    if sw is None or sw.trajectory is None or built.design is None:
         return None
+    request = sw.trajectory
+    periodic = periodic_states(built.derived)
+    accepted: list[TrajectoryLaw] = []
+
+    def check(traj: Trajectory) -> None:
+        accepted.append(accept_law(built, trajectory_law(built, traj, request, periodic)))
+
     lookup = None if plans is None else (lambda key: plans(built.spec.name, key))
-    traj, solution, reused = solve(built, sw.trajectory, lookup, progress)
-    law = trajectory_law(built, traj, sw.trajectory, periodic_states(built.derived), solution)
+    traj, solution, reused = solve(built, request, lookup, progress, check)
+    if reused or not accepted:
+        law = accept_law(built, trajectory_law(built, traj, request, periodic, solution))
+    else:  # the refinement's accepted design (the same tables: the same knots)
+        law = replace(accepted[-1], plan=dict(solution))
     return replace(law, reused=reused)
+
+
+def accept_law(built: Built, law: TrajectoryLaw) -> TrajectoryLaw:
+    """``law`` accepted by the replay of the whole controller (its Python reference) from rest
+    (:func:`~modelgen.control.trajectory_law.accept`; raises ModelError)."""
+    spec, dm, de = built.spec, built.derived, built.design
+    assert de is not None  # a trajectory law needs a balance design (plan_trajectory_law)
+
+    def controller(candidate: TrajectoryLaw):
+        return PyController(dm, control_laws(spec, dm, de, candidate)).step
+
+    return accept(built, law, controller, Mode.BALANCE)

@@ -209,13 +209,15 @@ class Trajectory:
     open_loop_error: float = math.nan
     closed_loop_error: float = math.nan
     tolerance: float = REPLAY_TOLERANCE
+    #: the resolution it was planned at (:meth:`Resolution.to_json`)
+    resolution: dict[str, Any] = field(default_factory=dict)
 
     @property
     def duration(self) -> float:
         return float(self.t[-1])
 
     def summary(self) -> str:
-        return "; ".join(self.attempts)
+        return " | ".join(self.attempts)
 
     def sample(self, f: Any, tk: float) -> tuple[np.ndarray, np.ndarray]:
         """(x, u) of the collocation interpolant at time ``tk`` (cubic Hermite in x with the
@@ -252,6 +254,8 @@ class Trajectory:
             "open_loop_error": self.open_loop_error,
             "closed_loop_error": self.closed_loop_error,
             "tolerance": self.tolerance,
+            "resolution": self.resolution,
+            "attempts": self.attempts,
         }
 
 
@@ -300,28 +304,140 @@ def input_limits(built: Any) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def _limit_error(built: Any, message: str) -> ModelError:
-    return built.spec.source.error("control.limits", f"no swing-up within the limits: {message}")
+#: the resolutions tried in turn where the model file leaves them to the planner, cheapest
+#: first: (knots, horizon in s, whether the speeds are bounded as :func:`speed_bounds` gives)
+LADDER = ((40, 4.0, False), (100, 6.0, False), (150, 10.0, True))
+#: the initial guesses, in order: (final time as a fraction of the horizon, amplitude and
+#: periods of the growing oscillation added to the straight line)
+GUESSES = ((1.0, 0.0, 0), (0.6, 0.0, 0), (1.0, 1.0, 2), (1.0, 0.5, 3))
+#: a resolution stops after this many converged guesses and keeps the cheapest
+CONVERGED = 2
+#: a coordinate's declared travel is planned within this fraction of it, about its middle
+TRAVEL_MARGIN = 0.9
+
+
+@dataclass(frozen=True)
+class Resolution:
+    """What one plan is solved at: ``knots`` collocation intervals, a ``horizon`` (s) and box
+    ``bounds`` on named states."""
+
+    knots: int
+    horizon: float
+    bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+
+    def label(self) -> str:
+        named = f", bounds on {', '.join(self.bounds)}" if self.bounds else ""
+        return f"{self.knots} knots over {self.horizon:g} s{named}"
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "knots": self.knots,
+            "horizon": self.horizon,
+            "bounds": {k: [float(lo), float(hi)] for k, (lo, hi) in self.bounds.items()},
+        }
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> Resolution:
+        bounds = {k: (float(v[0]), float(v[1])) for k, v in data["bounds"].items()}
+        return cls(int(data["knots"]), float(data["horizon"]), bounds)
+
+
+class PlanRefused(ModelError):
+    """No swing-up was found: the error (with its hint), and ``best``, the trajectory that came
+    closest (the smallest replay miss), None when IPOPT converged at no resolution."""
+
+    def __init__(self, error: ModelError, best: Trajectory | None) -> None:
+        super().__init__(error.file, error.line, error.key, error.message, error.hint)
+        self.best = best
+
+
+@dataclass
+class _Problem:
+    """The planning problem of one model, whatever the resolution: dynamics, ends, limits."""
+
+    f: Any
+    nx: int
+    nu: int
+    x_from: np.ndarray
+    x_to: np.ndarray
+    lo: np.ndarray  # the planner's input bounds (PLAN_MARGIN of the limits)
+    hi: np.ndarray
+    scale: np.ndarray
+    u_ends: tuple[np.ndarray | None, np.ndarray | None]
+    weights: tuple[float, float]
+    free: tuple[int, ...]  # states whose end is free (free coordinates)
+    turns: tuple[int, ...]  # states whose end is modulo a full turn (the other angles)
+    tolerance: float
+
+
+class _Log:
+    """Counts the IPOPT attempts of a planning, keeps their lines, tells ``progress``."""
+
+    def __init__(self, progress: Callable[[str], None] | None) -> None:
+        self.progress = progress
+        self.began = time.perf_counter()
+        self.lines: list[str] = []
+
+    def attempt(self, res: Resolution, guess: str, status: str, seconds: float) -> None:
+        line = f"{res.label()}; {guess}: {status}; {seconds:.2f} s"
+        self.lines.append(line)
+        if self.progress is not None:
+            self.progress(
+                f"planning: attempt {len(self.lines)}, {res.knots} knots, horizon "
+                f"{res.horizon:g} s, {guess}: {status.split(', cost')[0]} "
+                f"({time.perf_counter() - self.began:.1f} s)"
+            )
+
+
+def _problem(
+    built: Any,
+    x_from: np.ndarray | None,
+    x_to: np.ndarray | None,
+    weights: tuple[float, float],
+    start: str | None,
+    end: str | None,
+    tolerance: float,
+) -> _Problem:
+    """The :class:`_Problem` of ``built``: ends (default the equilibria), limits, and which
+    states end free (:func:`~modelgen.control.laws.free_coordinates`) or modulo a turn."""
+    from .laws import free_coordinates, periodic_coordinates  # laws imports the law's module
+
+    dm = built.derived
+    d_from, d_to = _equilibria(built, start, end)
+    lo, hi = input_limits(built)
+    free = free_coordinates(dm, built.spec.control.free)
+    turns = periodic_coordinates(dm) - free
+    return _Problem(
+        f=casadi_dynamics(dm),
+        nx=dm.nx,
+        nu=dm.nu,
+        x_from=d_from if x_from is None else np.asarray(x_from, float),
+        x_to=d_to if x_to is None else np.asarray(x_to, float),
+        lo=PLAN_MARGIN * lo,
+        hi=PLAN_MARGIN * hi,
+        scale=np.where(np.isfinite(hi), np.maximum(np.abs(lo), np.abs(hi)), 1.0),
+        u_ends=(
+            holding_input(built, d_from) if x_from is None else None,
+            holding_input(built, d_to) if x_to is None else None,
+        ),
+        weights=weights,
+        free=tuple(sorted(dm.state_index(q) for q in free)),
+        turns=tuple(sorted(dm.state_index(q) for q in turns)),
+        tolerance=tolerance,
+    )
 
 
 def _solve_once(
-    f: Any,
-    nx: int,
-    nu: int,
+    problem: _Problem,
     knots: int,
     horizon: float,
-    x_from: np.ndarray,
-    x_to: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    scale: np.ndarray,
     bounds: Mapping[int, tuple[float, float]],
     guess: tuple[float, float, int],
-    u_ends: tuple[np.ndarray | None, np.ndarray | None],
-    weights: tuple[float, float] = (1.0, TIME_WEIGHT),
 ) -> tuple[bool, str, float, dict[str, np.ndarray]]:
     """One IPOPT solve of the Hermite-Simpson problem from one initial guess."""
     ca = _casadi()
+    f, nx, nu = problem.f, problem.nx, problem.nu
+    x_from, x_to, lo, hi = problem.x_from, problem.x_to, problem.lo, problem.hi
     T0, amp, periods = guess
     opti = ca.Opti()
     X = opti.variable(nx, knots + 1)
@@ -336,16 +452,16 @@ def _solve_once(
         fm = f(Xm[:, k], Um[:, k])
         opti.subject_to(Xm[:, k] == (X[:, k] + X[:, k + 1]) / 2 + h / 8 * (fk - fk1))
         opti.subject_to(X[:, k + 1] - X[:, k] == h / 6 * (fk + 4 * fm + fk1))
-        e0 = ca.sumsqr(U[:, k] / scale)
-        em = ca.sumsqr(Um[:, k] / scale)
-        e1 = ca.sumsqr(U[:, k + 1] / scale)
+        e0 = ca.sumsqr(U[:, k] / problem.scale)
+        em = ca.sumsqr(Um[:, k] / problem.scale)
+        e1 = ca.sumsqr(U[:, k + 1] / problem.scale)
         cost = cost + h / 6 * (e0 + 4 * em + e1)
-    w_input, w_time = weights
+    w_input, w_time = problem.weights
     objective = w_input * cost + w_time * T
     opti.minimize(objective)
     opti.subject_to(X[:, 0] == x_from)
-    opti.subject_to(X[:, knots] == x_to)
-    for col, u_end in zip((0, knots), u_ends, strict=True):
+    _end_constraints(opti, problem, X[:, knots])
+    for col, u_end in zip((0, knots), problem.u_ends, strict=True):
         if u_end is not None:  # at rest in an equilibrium: its holding input, no acceleration
             opti.subject_to(U[:, col] == u_end)
     for j in range(nu):
@@ -372,7 +488,7 @@ def _solve_once(
     opti.set_initial(T, T0)
     opti.solver(
         "ipopt",
-        {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"},
+        {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "expand": True},
         {"max_iter": 400, "tol": 1e-8},
     )
     try:
@@ -396,6 +512,82 @@ def _solve_once(
     return ok, f"{status} in {iters} it", float(get(objective)), values
 
 
+def _bounds(
+    built: Any, bounds: Mapping[str, tuple[float, float]]
+) -> dict[int, tuple[float, float]]:
+    """``bounds`` by state index (a name that is no state is refused)."""
+    names = [str(s) for s in built.derived.states]
+    out: dict[int, tuple[float, float]] = {}
+    for key, (blo, bhi) in bounds.items():
+        if key not in names:
+            raise built.spec.source.error("coordinates", f"no state {key} to bound")
+        out[names.index(key)] = (float(blo), float(bhi))
+    return out
+
+
+def travel_bounds(built: Any) -> dict[str, tuple[float, float]]:
+    """The state bounds of the coordinates' declared travel (``travel``): within
+    :data:`TRAVEL_MARGIN` of it, about its middle."""
+    out = {}
+    for name, (lo, hi) in built.spec.travel.items():
+        mid, half = (lo + hi) / 2, TRAVEL_MARGIN * (hi - lo) / 2
+        out[str(name)] = (mid - half, mid + half)
+    return out
+
+
+def speed_bounds(built: Any, problem: _Problem) -> dict[str, tuple[float, float]]:
+    """Speed bounds from the model: for each coordinate that is not free, the speed at which it
+    alone, at the target, would carry the energy the swing-up adds (sqrt(2 dE / M_ii))."""
+    num, dm = built.numeric, built.derived
+    gain = abs(num.energy(problem.x_to) - num.energy(problem.x_from))
+    M = num.mass_matrix(problem.x_to)
+    out = {}
+    for i, (q, qd) in enumerate(zip(dm.q, dm.qd, strict=True)):
+        if dm.state_index(q) in problem.free or not gain > 0:
+            continue
+        v = math.sqrt(2 * gain / M[i, i])
+        out[str(qd)] = (-v, v)
+    return out
+
+
+def resolutions(
+    built: Any,
+    problem: _Problem,
+    knots: int | None,
+    horizon: float | None,
+    bounds: Mapping[str, tuple[float, float]] | None,
+) -> list[Resolution]:
+    """The resolutions to try in turn, cheapest first: the :data:`LADDER`, with what the model
+    file gives (``knots``, ``horizon``, ``bounds``; None or empty: not given) kept fixed. The
+    coordinates' declared travel bounds them unless ``bounds`` names them; speed bounds from
+    the model (:func:`speed_bounds`) are only added when no ``bounds`` are given."""
+    base = {**travel_bounds(built), **(bounds or {})}
+    out: list[Resolution] = []
+    for k, h, speeds in LADDER:
+        extra = speed_bounds(built, problem) if speeds and not bounds else {}
+        res = Resolution(
+            knots if knots is not None else k,
+            horizon if horizon is not None else h,
+            {**extra, **base},
+        )
+        if res not in out:
+            out.append(res)
+    return out
+
+
+def _end_constraints(opti: Any, problem: _Problem, x_end: Any) -> None:
+    """The end at rest at the target: exactly, but free in a free coordinate and modulo a
+    full turn in an angle (2 sin(e / 2) = 0, zero at every whole turn, slope 1 there)."""
+    ca = _casadi()
+    for i in range(problem.nx):
+        if i in problem.free:
+            continue
+        if i in problem.turns:
+            opti.subject_to(2 * ca.sin((x_end[i] - problem.x_to[i]) / 2) == 0)
+        else:
+            opti.subject_to(x_end[i] == problem.x_to[i])
+
+
 def plan_swingup(
     built: Any,
     horizon: float = 4.0,
@@ -407,8 +599,14 @@ def plan_swingup(
     weights: tuple[float, float] = (1.0, TIME_WEIGHT),
     start: str | None = None,
     end: str | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> Trajectory:
-    """Plan, replay and check a swing-up of ``built`` (a :class:`modelgen.pipeline.Built`).
+    """Plan, replay and check a swing-up of ``built`` (a :class:`modelgen.pipeline.Built`) at
+    one resolution.
+
+    The end is free in the free coordinates (:func:`~modelgen.control.laws.free_coordinates`;
+    their speed still ends at 0) and modulo a full turn in the other angles; the
+    trajectory's ``x_to`` is where the plan really ends.
 
     Parameters
     ----------
@@ -426,79 +624,172 @@ def plan_swingup(
         The cost's weights of the normalised input effort and of the final time.
     start, end : str, optional
         The equilibria to start from and end at (``x_from``/``x_to`` win), by name.
+    progress : callable, optional
+        Told one line per IPOPT attempt (attempt number, knots, horizon, elapsed seconds).
 
     Raises
     ------
-    ModelError
-        At ``control.limits`` when no guess converges, or the closed-loop replay misses by
-        more than ``tolerance``.
+    PlanRefused
+        At ``control.limits`` when no guess converges, at ``control.swingup`` when the
+        closed-loop replay misses by more than ``tolerance``; both with a hint.
     """
-    dm = built.derived
-    f = casadi_dynamics(dm)
-    d_from, d_to = _equilibria(built, start, end)
-    xa = d_from if x_from is None else np.asarray(x_from, float)
-    xb = d_to if x_to is None else np.asarray(x_to, float)
-    lo, hi = input_limits(built)
-    u_ends = (
-        holding_input(built, d_from) if x_from is None else None,
-        holding_input(built, d_to) if x_to is None else None,
-    )
-    scale = np.where(np.isfinite(hi), np.maximum(np.abs(lo), np.abs(hi)), 1.0)
-    plo, phi = PLAN_MARGIN * lo, PLAN_MARGIN * hi
-    names = [str(s) for s in dm.states]
-    bounds: dict[int, tuple[float, float]] = {}
-    for key, (blo, bhi) in (state_bounds or {}).items():
-        if key not in names:
-            raise built.spec.source.error("coordinates", f"no state {key} to bound")
-        bounds[names.index(key)] = (float(blo), float(bhi))
-    guesses = [
-        (horizon, 0.0, 0),
-        (0.6 * horizon, 0.0, 0),
-        (horizon, 1.0, 2),
-        (horizon, 0.5, 3),
+    problem = _problem(built, x_from, x_to, weights, start, end, tolerance)
+    res = Resolution(knots, horizon, dict(state_bounds or {}))
+    return _plan_at(built, problem, res, _Log(progress))
+
+
+def plan_refined(
+    built: Any,
+    knots: int | None = None,
+    horizon: float | None = None,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    weights: tuple[float, float] = (1.0, TIME_WEIGHT),
+    start: str | None = None,
+    end: str | None = None,
+    check: Callable[[Trajectory], None] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> Trajectory:
+    """A swing-up of ``built`` at the first of its :func:`resolutions` whose plan converges,
+    whose TVLQR replay meets its tolerance and which ``check`` (the whole controller's replay,
+    raising ModelError when refused) accepts; the trajectory's ``resolution`` says which.
+
+    Raises
+    ------
+    PlanRefused
+        At ``control.limits`` when IPOPT converged at no resolution, else at
+        ``control.swingup`` with the best miss and the resolutions tried; both with a hint
+        naming the keys to try, and the best trajectory tried.
+    """
+    problem = _problem(built, None, None, weights, start, end, REPLAY_TOLERANCE)
+    log = _Log(progress)
+    tried = resolutions(built, problem, knots, horizon, bounds)
+    best: Trajectory | None = None
+    refusals: list[str] = []
+    for res in tried:
+        try:
+            traj = _plan_at(built, problem, res, log)
+            if check is not None:
+                check(traj)
+            return traj
+        except PlanRefused as exc:
+            traj = exc.best
+            refusals.append(exc.message)
+        except ModelError as exc:  # the whole controller's replay refused it
+            refusals.append(exc.message)
+        if traj is not None and (best is None or traj.closed_loop_error < best.closed_loop_error):
+            best = traj
+    raise _refused(built, problem, tried, refusals, best, (knots, horizon, bounds))
+
+
+def _hint(built: Any, fixed: tuple[Any, Any, Any]) -> str:
+    """What to try: the keys of ``control.swingup`` the file fixes, and the limits."""
+    knots, horizon, bounds = fixed
+    keys = [
+        "control.swingup.knots (more)" if knots is not None else "",
+        "control.swingup.horizon (longer)" if horizon is not None else "",
+        "control.swingup.bounds (on the speeds)"
+        if not bounds
+        else "control.swingup.bounds (wider)",
     ]
-    began = time.perf_counter()
-    attempts: list[str] = []
-    best: tuple[float, dict[str, np.ndarray]] | None = None
-    for g in guesses:
-        t0 = time.perf_counter()
-        ok, status, cost, values = _solve_once(
-            f, dm.nx, dm.nu, knots, horizon, xa, xb, plo, phi, scale, bounds, g, u_ends, weights
-        )
-        label = f"guess T={g[0]:.3g} s amp={g[1]:g}: {status}, {time.perf_counter() - t0:.2f} s"
-        attempts.append(label + (f", cost {cost:.4g}" if ok else ""))
-        if ok and (best is None or cost < best[0]):
-            best = (cost, values)
-        if best is not None and len([a for a in attempts if "cost" in a]) >= 2:
-            break
-    solve_time = time.perf_counter() - began
+    named = ", ".join(k for k in keys if k)
+    if knots is None and horizon is None:
+        named = "control.swingup.knots and horizon beyond the ones tried, " + named
+    return f"try {named} or a larger control.limits; modelgen trajopt FILE --knots N --horizon S"
+
+
+def _refused(
+    built: Any,
+    problem: _Problem,
+    tried: list[Resolution],
+    refusals: list[str],
+    best: Trajectory | None,
+    fixed: tuple[Any, Any, Any],
+) -> PlanRefused:
+    """The error of a refinement that found nothing (:func:`plan_refined`)."""
+    hint = _hint(built, fixed)
+    where = "; ".join(r.label() for r in tried)
     if best is None:
-        raise _limit_error(
-            built, f"IPOPT found none in {len(guesses)} attempts ({attempts[-1].split(': ')[-1]})"
+        message = f"no swing-up within the limits: IPOPT converged at none of {where}"
+        return PlanRefused(built.spec.source.error("control.limits", message, hint), None)
+    label = Resolution.from_json(best.resolution).label()
+    message = (
+        f"no planned swing-up ends in balance: the best, at {label}, ends "
+        f"{best.closed_loop_error:.3g} from the target in the TVLQR replay (tolerance "
+        f"{problem.tolerance:g}); tried {where}; last refusal: {refusals[-1]}"
+    )
+    return PlanRefused(built.spec.source.error("control.swingup", message, hint), best)
+
+
+def _plan_at(built: Any, problem: _Problem, res: Resolution, log: _Log) -> Trajectory:
+    """Plan at ``res`` from each of :data:`GUESSES` (stopping after :data:`CONVERGED`
+    converged ones), keep the cheapest, replay it."""
+    began = time.perf_counter()
+    bounds = _bounds(built, res.bounds)
+    best: tuple[float, dict[str, np.ndarray]] | None = None
+    converged = 0
+    first = len(log.lines)
+    for fraction, amp, periods in GUESSES:
+        t0 = time.perf_counter()
+        guess = (fraction * res.horizon, amp, periods)
+        ok, status, cost, values = _solve_once(problem, res.knots, res.horizon, bounds, guess)
+        label = f"guess T={guess[0]:.3g} s amp={amp:g}"
+        log.attempt(
+            res, label, status + (f", cost {cost:.4g}" if ok else ""), time.perf_counter() - t0
         )
+        if ok:
+            converged += 1
+            if best is None or cost < best[0]:
+                best = (cost, values)
+            if converged >= CONVERGED:
+                break
+    if best is None:
+        status = log.lines[-1].split("; ")[-2].split(": ")[-1]
+        message = f"no swing-up within the limits: IPOPT found none at {res.label()} ({status})"
+        hint = "try more knots, a longer horizon, other bounds or a larger control.limits"
+        raise PlanRefused(built.spec.source.error("control.limits", message, hint), None)
+    traj = _trajectory(problem, res, best, log.lines[first:], time.perf_counter() - began)
+    dt = built.spec.control.sample_time or DEFAULT_SAMPLE_TIME
+    replay(built, traj, problem.f, float(dt), *input_limits(built))
+    if not traj.closed_loop_error <= problem.tolerance:
+        message = (
+            f"the TVLQR replay at {res.label()} ends {traj.closed_loop_error:.3g} from the "
+            f"target (tolerance {problem.tolerance:g}; open loop {traj.open_loop_error:.3g})"
+        )
+        hint = "try more knots, a longer horizon or bounds on the speeds"
+        raise PlanRefused(built.spec.source.error("control.swingup", message, hint), traj)
+    return traj
+
+
+def _trajectory(
+    problem: _Problem,
+    res: Resolution,
+    best: tuple[float, dict[str, np.ndarray]],
+    attempts: list[str],
+    solve_time: float,
+) -> Trajectory:
+    """The :class:`Trajectory` of a solution, ending where it really ends: anywhere in a free
+    coordinate, at the target plus the whole turns the plan made in an angle."""
     cost, v = best
+    X = v["X"].T.copy()
+    x_to = problem.x_to.copy()
+    for i in problem.turns:
+        x_to[i] += 2 * math.pi * round((X[-1, i] - x_to[i]) / (2 * math.pi))
+    for i in problem.free:
+        x_to[i] = X[-1, i]
     T = float(v["T"])
-    traj = Trajectory(
-        t=np.linspace(0.0, T, knots + 1),
-        x=v["X"].T.copy(),
+    return Trajectory(
+        t=np.linspace(0.0, T, res.knots + 1),
+        x=X,
         u=v["U"].T.copy(),
         u_mid=v["Um"].T.copy(),
-        x_from=xa,
-        x_to=xb,
+        x_from=problem.x_from,
+        x_to=x_to,
         cost=cost,
         solve_time=solve_time,
         attempts=attempts,
-        tolerance=tolerance,
+        tolerance=problem.tolerance,
+        resolution=res.to_json(),
     )
-    dt = built.spec.control.sample_time or DEFAULT_SAMPLE_TIME
-    replay(built, traj, f, float(dt), lo, hi)
-    if not traj.closed_loop_error <= tolerance:
-        raise _limit_error(
-            built,
-            f"the TVLQR replay ends {traj.closed_loop_error:.3g} from the target "
-            f"(tolerance {tolerance:g}; open loop {traj.open_loop_error:.3g})",
-        )
-    return traj
 
 
 def replay(built: Any, traj: Trajectory, f: Any, dt: float, lo: np.ndarray, hi: np.ndarray) -> None:

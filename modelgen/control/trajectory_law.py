@@ -49,7 +49,7 @@ from .trajectory import (
     held_step,
     holding_input,
     input_limits,
-    plan_swingup,
+    plan_refined,
     replay_substeps,
 )
 from .tvlqr import discretise, tvlqr_gains
@@ -66,7 +66,7 @@ REPLAY_COST = 0.01
 #: default handover levels tried, each a quarter of the one before (:func:`accept`)
 HANDOVER_TRIES = 6
 #: the cache file's format; a file of another format is solved again
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2
 
 
 @dataclass(frozen=True)
@@ -179,15 +179,18 @@ _SOLVED: dict[str, dict[str, Any]] = {}
 
 def problem_key(built: Any, request: TrajectoryRequest) -> str:
     """A digest of what the planned swing-up depends on: the derived equations with the
-    parameters in, the limits, the equilibria, the sample time and the planner's options (the
-    TVLQR weights, handover, bands and settle time are not part of it)."""
+    parameters in, the limits, the equilibria, the sample time, the declared free coordinates and
+    travel, and the planner's options as the file gives them (not the resolution the planner
+    finds; the TVLQR weights, handover, bands and settle time are not part of it)."""
     dm = built.derived
+    spec = built.spec
     parts = [
         f"format {CACHE_FORMAT}",
         *(str(dm.numeric(m)) for m in (dm.M, dm.h, dm.B, dm.zdot)),
         repr(sorted(built.spec.control.limits.items())),
         repr({k: np.asarray(v).tolist() for k, v in built.analysis.equilibria.items()}),
         repr(built.spec.control.sample_time),
+        repr((sorted(spec.control.free), sorted(spec.travel.items()))),
         repr(
             (
                 request.start,
@@ -218,16 +221,19 @@ def solve(
     request: TrajectoryRequest,
     lookup: Callable[[str], dict[str, Any] | None] | None = None,
     progress: Callable[[str], None] | None = None,
+    check: Callable[[Trajectory], None] | None = None,
 ) -> tuple[Trajectory, dict[str, Any], bool]:
     """The planned swing-up of ``built`` for ``request``, its solution as :func:`solution_json`
     gives it, and whether it was reused rather than solved: from an earlier call in this
     process, or from ``lookup(problem key)`` (a stored solution of that problem, or None),
-    else solved, ``progress`` told of each attempt.
+    else solved (:func:`plan`), ``progress`` told of each attempt and ``check`` (the whole
+    controller's replay) asked to accept each plan the refinement finds. A reused solution
+    holds the resolution that succeeded: it is never refined again.
 
     Raises
     ------
     ModelError
-        From :func:`modelgen.control.trajectory.plan_swingup` when no swing-up is found.
+        From :func:`modelgen.control.trajectory.plan_refined` when no swing-up is found.
     """
     key = problem_key(built, request)
     data = _SOLVED.get(key)
@@ -235,22 +241,30 @@ def solve(
         data = lookup(key)
     reused = data is not None
     if data is None:
-        data = solution_json(built, plan(built, request), key)
+        data = solution_json(built, plan(built, request, progress, check), key)
     _SOLVED[key] = data
     return from_solution(data), data, reused
 
 
-def plan(built: Any, request: TrajectoryRequest) -> Trajectory:
-    """:func:`modelgen.control.trajectory.plan_swingup` with the planner's options of
-    ``request`` (solved now, never cached), replayed."""
-    return plan_swingup(
+def plan(
+    built: Any,
+    request: TrajectoryRequest,
+    progress: Callable[[str], None] | None = None,
+    check: Callable[[Trajectory], None] | None = None,
+) -> Trajectory:
+    """:func:`modelgen.control.trajectory.plan_refined` with the planner's options of
+    ``request`` (solved now, never cached), replayed: the knots, horizon and bounds it gives
+    kept, the others refined until the replay (and ``check``) accepts the plan."""
+    return plan_refined(
         built,
-        horizon=request.horizon,
         knots=request.knots,
-        state_bounds=request.bounds,
+        horizon=request.horizon,
+        bounds=request.bounds,
         weights=(request.input_weight, request.time_weight),
         start=request.start,
         end=request.end,
+        check=check,
+        progress=progress,
     )
 
 
@@ -266,7 +280,8 @@ def solution_json(built: Any, traj: Trajectory, key: str) -> dict[str, Any]:
         "inputs": list(built.spec.inputs),
         "duration": traj.duration,
         "cost": traj.cost,
-        "attempts": [a.split(", ")[0] for a in traj.attempts],
+        "attempts": [a.rsplit("; ", 1)[0] for a in traj.attempts],  # not their times
+        "resolution": traj.resolution,
         "x_from": traj.x_from.tolist(),
         "x_to": traj.x_to.tolist(),
         "t": traj.t.tolist(),
@@ -288,6 +303,7 @@ def from_solution(data: dict[str, Any]) -> Trajectory:
         cost=float(data["cost"]),
         solve_time=0.0,
         attempts=list(data["attempts"]),
+        resolution=dict(data["resolution"]),
     )
 
 
@@ -321,7 +337,8 @@ def trajectory_law(
     if not dt > 0:
         raise spec.source.error("control.sample_time", "law trajectory needs a sample time")
     per = np.asarray(periodic, dtype=bool)
-    m = max(1, math.ceil(traj.duration / dt / (2 * request.knots) - 1e-9))
+    knots = len(traj.t) - 1  # the plan's, as the planner found them
+    m = max(1, math.ceil(traj.duration / dt / (2 * knots) - 1e-9))
     spacing = m * dt
     npts = math.ceil(traj.duration / spacing - 1e-9) + 1
     x = np.zeros((npts, num.nx))
@@ -392,8 +409,9 @@ def accept(built: Any, law: TrajectoryLaw, controller: Any, balance: int) -> Tra
     levels = "" if fixed else f" at any of {tries} handover levels"
     raise built.spec.source.error(
         "control.swingup",
-        f"the tracked swing-up, replayed from rest, {what}{levels}; try more knots, a longer "
-        "horizon or a handover level",
+        f"the tracked swing-up, replayed from rest, {what}{levels}",
+        "try control.swingup.knots (more), horizon (longer), bounds on the speeds or a "
+        "handover level",
     )
 
 

@@ -4,14 +4,38 @@ Each step is linearised with the model's exact Jacobians (``NumericModel.jacobia
 derived symbolic derivatives, evaluated numerically) at the step's reference (x_k, u_k) and
 discretised with a zero-order hold (the matrix exponential of [[A, B], [0, 0]] dt); the gains
 come from the backward Riccati recursion from the final cost S_N.
+
+The exponentials are taken by :func:`expm_batch` (numpy's stacked products) rather than
+``scipy.linalg.expm``, whose stacked form runs OpenBLAS's threads on every small matrix: 100 times
+slower on a loaded two-core machine.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
-import scipy.linalg
+
+#: :func:`expm_batch` scales each matrix to a 1-norm of at most this, and sums the Taylor
+#: series to this degree (remainder below 1 / 19! = 8e-18 of the scaled norm)
+EXPM_NORM, EXPM_DEGREE = 1.0, 18
+
+
+def expm_batch(M: np.ndarray) -> np.ndarray:
+    """exp of each matrix of the stack ``M`` (steps, n, n): scaling and squaring of a Taylor
+    series (:data:`EXPM_NORM`, :data:`EXPM_DEGREE`), the same scaling for the whole stack."""
+    norm = float(np.max(np.abs(M).sum(axis=-2))) if M.size else 0.0
+    squarings = max(0, math.ceil(math.log2(norm / EXPM_NORM))) if norm > EXPM_NORM else 0
+    A = M / 2.0**squarings
+    term = np.broadcast_to(np.eye(M.shape[-1]), M.shape).copy()
+    out = term.copy()
+    for k in range(1, EXPM_DEGREE + 1):
+        term = term @ A / k
+        out += term
+    for _ in range(squarings):
+        out = out @ out
+    return out
 
 
 def discretise(num: Any, x: np.ndarray, u: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -32,7 +56,7 @@ def discretise_along(
         A, B = num.jacobian(xs[k], us[k])
         blk[k, :nx, :nx] = A
         blk[k, :nx, nx:] = B
-    e = scipy.linalg.expm(blk * dt)
+    e = expm_batch(blk * dt)
     return e[:, :nx, :nx], e[:, :nx, nx:]
 
 

@@ -34,9 +34,9 @@ class Source:
             k = k.rpartition(".")[0]
         return 1
 
-    def error(self, key: str, message: str) -> ModelError:
-        """A :class:`ModelError` located at ``key``."""
-        return ModelError(self.file, self.line(key), key, message)
+    def error(self, key: str, message: str, hint: str | None = None) -> ModelError:
+        """A :class:`ModelError` located at ``key`` (``hint``: what to try, its second line)."""
+        return ModelError(self.file, self.line(key), key, message, hint)
 
 
 @dataclass(frozen=True)
@@ -142,7 +142,9 @@ class TrajectoryRequest:
 
     ``start``/``end`` name equilibria (``from``/``to`` in the file); ``horizon`` (s) is the
     longest swing-up; ``knots`` the collocation intervals (also the table's resolution: the C
-    tables hold 2 knots + 1 points at most); ``bounds`` box state limits by state name;
+    tables hold 2 knots + 1 points at most), both None when the file leaves them to the planner,
+    which then refines them itself; ``bounds`` box state limits by state name (empty: the
+    planner's defaults);
     ``input_weight``/``time_weight`` the planner's cost ``input_weight * integral (u/limit)^2 dt
     + time_weight * T``; ``Q``/``R`` the TVLQR weights (default the balance design's);
     ``handover`` the balance cost-to-go below which balance takes over; ``deviation`` the largest
@@ -153,8 +155,8 @@ class TrajectoryRequest:
 
     start: str = "down"
     end: str | None = None
-    horizon: float = 4.0
-    knots: int = 40
+    horizon: float | None = None
+    knots: int | None = None
     bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     input_weight: float = 1.0
     time_weight: float = 0.01

@@ -26,9 +26,6 @@ from .tune import TUNING_SEED
 
 #: ``modelgen simulate --duration``: seconds
 SIMULATE_DURATION = 15.0
-#: ``modelgen trajopt --horizon``: seconds; ``--knots``: collocation intervals
-TRAJOPT_HORIZON = 4.0
-TRAJOPT_KNOTS = 40
 
 
 class _Parser(argparse.ArgumentParser):
@@ -538,40 +535,78 @@ def cmd_trajopt(args: argparse.Namespace) -> int:
     import dataclasses
     import json
 
-    import numpy as np
-
-    from .control.trajectory import plot_trajectory
+    from .control.trajectory import PlanRefused, plot_trajectory
     from .control.trajectory_law import plan
+    from .model.load import read_model_text
     from .model.spec import TrajectoryRequest
-    from .pipeline import build
+    from .pipeline import build_unplanned, law_check
 
     if args.horizon is not None and not (args.horizon > 0 and math.isfinite(args.horizon)):
         raise _argument("--horizon", f"{args.horizon:g}: must be a positive number of seconds")
     if args.knots is not None and args.knots < 4:
         raise _argument("--knots", f"{args.knots}: must be at least 4")
     _check_out(args.out)
-    built = build(args.model)
+    built = build_unplanned(read_model_text(args.model), args.model)  # planned once, below
     sw = built.spec.control.swingup
-    request = sw.trajectory if sw is not None and sw.trajectory is not None else None
-    request = request or TrajectoryRequest(horizon=TRAJOPT_HORIZON, knots=TRAJOPT_KNOTS)
+    own = sw is not None and sw.trajectory is not None
+    request = sw.trajectory if own else None
+    request = request or TrajectoryRequest()
     request = dataclasses.replace(
         request,
         horizon=request.horizon if args.horizon is None else args.horizon,
         knots=request.knots if args.knots is None else args.knots,
     )
-    traj = plan(built, request)
-    states = [str(s) for s in built.derived.states]
-    inputs = list(built.spec.inputs)
+    check = law_check(built, request) if own and built.design is not None else None
+    refused: PlanRefused | None = None
+    try:
+        traj = plan(built, request, lambda line: print(line, flush=True), check)
+    except PlanRefused as exc:
+        refused, traj = exc, exc.best
     name = built.spec.name
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    data = {"model": name, **traj.to_json(states, inputs)}
-    (out / f"{name}_trajectory.json").write_text(json.dumps(data, indent=1) + "\n")
-    plot_trajectory(traj, states, inputs, out / f"{name}_trajectory.png")
+    files = _write_trajopt(out, name, built, traj, refused, json, plot_trajectory)
+    if traj is not None:
+        _print_trajopt(built, traj)
+    print(f"  wrote {' and '.join(str(f) for f in files)}")
+    if refused is not None:
+        raise refused
+    return 0
+
+
+def _write_trajopt(out: Path, name: str, built, traj, refused, json, plot) -> list[Path]:
+    """``trajopt``'s JSON (the best attempt's trajectory and why it was refused, or null) and,
+    when an attempt converged, its PNG; the paths written."""
+    states = [str(s) for s in built.derived.states]
+    inputs = list(built.spec.inputs)
+    data: dict[str, Any] = {"model": name}
+    if traj is not None:
+        data.update(traj.to_json(states, inputs))
+    data["refused"] = None if refused is None else refused.format()
+    path = out / f"{name}_trajectory.json"
+    path.write_text(json.dumps(data, indent=1) + "\n")
+    files = [path]
+    if traj is not None:
+        files.append(out / f"{name}_trajectory.png")
+        plot(traj, states, inputs, files[-1])
+    return files
+
+
+def _print_trajopt(built, traj) -> None:
+    """``trajopt``'s summary of a trajectory: duration, attempts, peaks, replay errors."""
+    import numpy as np
+
+    states = [str(s) for s in built.derived.states]
+    inputs = list(built.spec.inputs)
+    name = built.spec.name
     peak = ", ".join(
         f"{n} {float(np.max(np.abs(traj.u_closed[:, j]))):.4g}" for j, n in enumerate(inputs)
     )
-    print(f"{name}: swing-up in {traj.duration:.3f} s, solved in {traj.solve_time:.2f} s")
+    res = traj.resolution
+    print(
+        f"{name}: swing-up in {traj.duration:.3f} s at {res['knots']} knots over "
+        f"{res['horizon']:g} s, solved in {traj.solve_time:.2f} s"
+    )
     print(f"  attempts: {traj.summary()}")
     print(f"  peak input (closed loop): {peak}")
     speeds = ", ".join(
@@ -583,8 +618,6 @@ def cmd_trajopt(args: argparse.Namespace) -> int:
         f"  replay error: open loop {traj.open_loop_error:.3g}, TVLQR {traj.closed_loop_error:.3g}"
         f" (tolerance {traj.tolerance:g})"
     )
-    print(f"  wrote {out / (name + '_trajectory.json')} and {out / (name + '_trajectory.png')}")
-    return 0
 
 
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
@@ -843,14 +876,14 @@ def make_parser() -> argparse.ArgumentParser:
         type=float,
         metavar="S",
         help="longest swing-up in seconds; the final time is free below it (default: the "
-        f"model's law trajectory horizon, else {TRAJOPT_HORIZON:g})",
+        "model's law trajectory horizon, else the planner refines it)",
     )
     tj.add_argument(
         "--knots",
         type=int,
         metavar="N",
         help="Hermite-Simpson collocation intervals (default: the model's law trajectory "
-        f"knots, else {TRAJOPT_KNOTS})",
+        "knots, else the planner refines them)",
     )
     tj.add_argument(
         "--out",

@@ -21,7 +21,7 @@ from .dynamics.analysis import Analysis, analyse
 from .dynamics.mechanics import DerivedModel, derive
 from .dynamics.numeric import NumericModel
 from .model.load import load_text, read_model_text
-from .model.spec import ModelSpec
+from .model.spec import ModelSpec, TrajectoryRequest
 
 
 @dataclass(frozen=True)
@@ -70,17 +70,24 @@ def build_text(
     progress: Progress | None = None,
 ) -> Built:
     """:func:`build` on model text; ``file`` names it in messages and provenance."""
+    built = build_unplanned(text, file)
+    if built.design is None:
+        return built
+    law = plan_trajectory_law(built, plans, progress)
+    return replace(built, laws=control_laws(built.spec, built.derived, built.design, law))
+
+
+def build_unplanned(text: str, file: str = "<model>") -> Built:
+    """The stages of :func:`build_text` before any swing-up is planned: loaded, derived,
+    analysed, designed, the estimator too, but ``laws`` None (``modelgen trajopt`` plans
+    itself, with its own options)."""
     spec = load_text(text, file)
     dm = derive(spec)
     num = NumericModel(dm)
     an = analyse(spec, dm, num)
     de = design(spec, an, num)
     est = estimator_design(spec, dm, an)
-    built = Built(file, spec, dm, num, an, de, None, est, text)
-    if de is None:
-        return built
-    law = plan_trajectory_law(built, plans, progress)
-    return replace(built, laws=control_laws(spec, dm, de, law))
+    return Built(file, spec, dm, num, an, de, None, est, text)
 
 
 def plan_trajectory_law(
@@ -94,12 +101,9 @@ def plan_trajectory_law(
     if sw is None or sw.trajectory is None or built.design is None:
         return None
     request = sw.trajectory
-    periodic = periodic_states(built.derived)
     accepted: list[TrajectoryLaw] = []
-
-    def check(traj: Trajectory) -> None:
-        accepted.append(accept_law(built, trajectory_law(built, traj, request, periodic)))
-
+    check = law_check(built, request, accepted)
+    periodic = periodic_states(built.derived)
     lookup = None if plans is None else (lambda key: plans(built.spec.name, key))
     traj, solution, reused = solve(built, request, lookup, progress, check)
     if reused or not accepted:
@@ -107,6 +111,21 @@ def plan_trajectory_law(
     else:  # the refinement's accepted design (the same tables: the same knots)
         law = replace(accepted[-1], plan=dict(solution))
     return replace(law, reused=reused)
+
+
+def law_check(
+    built: Built, request: TrajectoryRequest, accepted: list[TrajectoryLaw] | None = None
+) -> Callable[[Trajectory], None]:
+    """The check the planner asks of each plan it finds: the ``trajectory`` law's design along
+    it, accepted by :func:`accept_law` (raises ModelError), appended to ``accepted``."""
+    periodic = periodic_states(built.derived)
+
+    def check(traj: Trajectory) -> None:
+        law = accept_law(built, trajectory_law(built, traj, request, periodic))
+        if accepted is not None:
+            accepted.append(law)
+
+    return check
 
 
 def accept_law(built: Built, law: TrajectoryLaw) -> TrajectoryLaw:

@@ -312,6 +312,9 @@ LADDER = ((40, 4.0, False), (100, 6.0, False), (150, 10.0, True))
 GUESSES = ((1.0, 0.0, 0), (0.6, 0.0, 0), (1.0, 1.0, 2), (1.0, 0.5, 3))
 #: a resolution stops after this many converged guesses and keeps the cheapest
 CONVERGED = 2
+#: the guesses of the refinement's later resolutions (:func:`plan_refined`), where the first
+#: converged one is kept: the straight line over the horizon and the pumping one
+REFINED_GUESSES = (GUESSES[0], GUESSES[2])
 #: a coordinate's declared travel is planned within this fraction of it, about its middle
 TRAVEL_MARGIN = 0.9
 
@@ -665,9 +668,10 @@ def plan_refined(
     tried = resolutions(built, problem, knots, horizon, bounds)
     best: Trajectory | None = None
     refusals: list[str] = []
-    for res in tried:
+    for n, res in enumerate(tried):
         try:
-            traj = _plan_at(built, problem, res, log)
+            guesses = (GUESSES, CONVERGED) if n == 0 else (REFINED_GUESSES, 1)
+            traj = _plan_at(built, problem, res, log, *guesses)
             if check is not None:
                 check(traj)
             return traj
@@ -720,15 +724,22 @@ def _refused(
     return PlanRefused(built.spec.source.error("control.swingup", message, hint), best)
 
 
-def _plan_at(built: Any, problem: _Problem, res: Resolution, log: _Log) -> Trajectory:
-    """Plan at ``res`` from each of :data:`GUESSES` (stopping after :data:`CONVERGED`
-    converged ones), keep the cheapest, replay it."""
+def _plan_at(
+    built: Any,
+    problem: _Problem,
+    res: Resolution,
+    log: _Log,
+    guesses: tuple[tuple[float, float, int], ...] = GUESSES,
+    enough: int = CONVERGED,
+) -> Trajectory:
+    """Plan at ``res`` from each of ``guesses`` (stopping after ``enough`` converged ones),
+    keep the cheapest, replay it."""
     began = time.perf_counter()
     bounds = _bounds(built, res.bounds)
     best: tuple[float, dict[str, np.ndarray]] | None = None
     converged = 0
     first = len(log.lines)
-    for fraction, amp, periods in GUESSES:
+    for fraction, amp, periods in guesses:
         t0 = time.perf_counter()
         guess = (fraction * res.horizon, amp, periods)
         ok, status, cost, values = _solve_once(problem, res.knots, res.horizon, bounds, guess)
@@ -740,7 +751,7 @@ def _plan_at(built: Any, problem: _Problem, res: Resolution, log: _Log) -> Traje
             converged += 1
             if best is None or cost < best[0]:
                 best = (cost, values)
-            if converged >= CONVERGED:
+            if converged >= enough:
                 break
     if best is None:
         status = log.lines[-1].split("; ")[-2].split(": ")[-1]

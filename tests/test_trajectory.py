@@ -90,20 +90,50 @@ def test_weak_pendulum_pumps() -> None:
     assert np.any(np.diff(np.sign(traj.x[1:-1, 1])) != 0)
 
 
-def test_impossible_limit_is_one_line(tmp_path, capsys) -> None:
-    text = PENDUBOT.read_text().replace("limits: {tau: 0.8}", "limits: {tau: 1.0e-4}")
+def test_impossible_limit_is_an_error_and_a_hint(tmp_path, capsys) -> None:
+    """The error line names the limit, the hint line the keys to try; trajopt still writes
+    why (nothing converged: no trajectory, no PNG)."""
+    text = PENDULUM.replace("limits: {tau: 0.5}", "limits: {tau: 1.0e-4}")
     path = tmp_path / "weak.yaml"
     path.write_text(text)
     with pytest.raises(ModelError) as exc:
         plan_swingup(build(path), knots=20)
-    assert exc.value.key == "control.limits"
-    rc = main(["trajopt", str(path), "--knots", "20", "--out", str(tmp_path / "out")])
-    err = capsys.readouterr().err
+    assert exc.value.key == "control.limits" and exc.value.hint
+    out = tmp_path / "out"
+    rc = main(["trajopt", str(path), "--knots", "20", "--horizon", "2", "--out", str(out)])
+    err = capsys.readouterr().err.splitlines()
     assert rc == 2
     line = text.splitlines().index("  limits: {tau: 1.0e-4}") + 1
-    assert err.strip() == err.strip().splitlines()[0]
-    assert f"weak.yaml:{line}: control.limits: no swing-up within the limits" in err
-    assert not (tmp_path / "out").exists()
+    assert len(err) == 2, err
+    assert f"weak.yaml:{line}: control.limits: no swing-up within the limits" in err[0]
+    assert "20 knots over 2 s" in err[0]  # the command line's resolution, the only one
+    assert err[1].startswith("hint: try ") and "control.limits" in err[1]
+    data = json.loads((out / "weak_pendulum_trajectory.json").read_text())
+    assert data["refused"] == "\n".join(err)
+    assert "knots" not in data and not (out / "weak_pendulum_trajectory.png").exists()
+
+
+def test_trajopt_writes_the_best_attempt_when_refused(tmp_path, capsys, monkeypatch) -> None:
+    """A replay that misses (a tolerance no plan meets): the best attempt is written, with why;
+    the options override the file, which is planned once, at them."""
+    import modelgen.control.trajectory as trajectory
+
+    monkeypatch.setattr(trajectory, "REPLAY_TOLERANCE", 1e-12)
+    path = tmp_path / "pump.yaml"
+    path.write_text(PENDULUM + "  swingup:\n    law: trajectory\n    knots: 200\n")
+    rc = main(["trajopt", str(path), "--knots", "30", "--horizon", "4", "--out", str(tmp_path)])
+    captured = capsys.readouterr()
+    assert rc == 2
+    err = captured.err.splitlines()
+    assert "control.swingup: no planned swing-up ends in balance" in err[0], err
+    assert "30 knots over 4 s" in err[0] and "200 knots" not in captured.out + err[0]
+    data = json.loads((tmp_path / "weak_pendulum_trajectory.json").read_text())
+    assert data["refused"] == "\n".join(err)
+    assert data["resolution"]["knots"] == 30 and len(data["knots"]["t"]) == 31
+    assert data["closed_loop_error"] > 1e-12
+    assert (tmp_path / "weak_pendulum_trajectory.png").read_bytes()[:4] == b"\x89PNG"
+    lines = [ln for ln in captured.out.splitlines() if ln.startswith("planning: attempt")]
+    assert lines and all("30 knots, horizon 4 s" in ln for ln in lines)
 
 
 def test_cli_writes_json_and_png(tmp_path, capsys) -> None:

@@ -250,7 +250,7 @@ def test_derive_writes_the_plan_and_reuses_it(tmp_path, monkeypatch, capsys) -> 
         raise AssertionError("solved again")
 
     trajectory_law._SOLVED.clear()
-    monkeypatch.setattr(trajectory_law, "plan_swingup", no_solve)
+    monkeypatch.setattr(trajectory_law, "plan_refined", no_solve)
     # a comment or a TVLQR weight does not change the planned problem: reused from the file
     text = PENDULUM.replace("    horizon: 4\n", "    horizon: 4  # s\n    Q: [20, 1]\n")
     rc, _ = _derive(tmp_path, text)
@@ -313,9 +313,14 @@ def test_law_trajectory_needs_an_lqr_balance_and_limits(tmp_path, capsys) -> Non
 def test_infeasible_limit_names_the_limit(tmp_path, capsys) -> None:
     text = PENDULUM.replace("{tau: 0.5}", "{tau: 0.002}").replace("horizon: 4", "horizon: 1")
     rc, path = _derive(tmp_path, text)
-    err = capsys.readouterr().err
-    assert rc == 2 and err.count("\n") == 1
-    assert "control.limits: no swing-up within the limits" in err
+    err = capsys.readouterr().err.splitlines()
+    assert rc == 2 and len(err) == 2, err
+    assert "control.limits: no swing-up within the limits" in err[0]
+    assert "1 s" in err[0]  # the horizon the file gives is kept; the knots are refined
+    assert all(f"{k} knots over 1 s" in err[0] for k, _, _ in trajectory.LADDER), err
+    # the hint names what the file fixed (the horizon), the speed bounds and the limit
+    assert err[1].startswith("hint: try ") and "control.swingup.horizon" in err[1], err
+    assert "control.swingup.bounds" in err[1] and "control.limits" in err[1], err
     assert not (tmp_path / "out").exists()
 
 
@@ -342,3 +347,45 @@ def test_a_replay_that_misses_is_refused(monkeypatch, pump) -> None:
         build_text(PENDULUM, "pump.yaml")
     assert exc.value.key == "control.swingup"
     assert "replayed from rest" in str(exc.value)
+    assert "whole controller's replay refuses it" in str(exc.value)
+    assert exc.value.hint is not None and "control.swingup.knots" in exc.value.hint
+
+
+# -- the planner's own resolution, the end ------------------------------------------------------
+
+
+def test_a_coarse_resolution_that_misses_is_refined(monkeypatch) -> None:
+    """Nothing given: the first rung (too short to pump) fails, the next is kept, and the
+    stored solution says so; reusing it solves nothing."""
+    monkeypatch.setattr(trajectory, "LADDER", ((40, 0.5, False), (40, 4.0, False)))
+    trajectory_law._SOLVED.clear()
+    lines: list[str] = []
+    text = PENDULUM.replace("    horizon: 4\n", "")
+    b = build_text(text, "pump.yaml", progress=lines.append)
+    plan = b.laws.trajectory.plan
+    assert plan["resolution"] == {"knots": 40, "horizon": 4.0, "bounds": {}}
+    assert b.laws.trajectory.duration > 0.5
+    assert lines[0].startswith("planning: attempt 1, 40 knots, horizon 0.5 s")
+    assert any("horizon 4 s" in ln for ln in lines) and "attempt 2," in lines[1]
+    # stored: the problem is the file's, the resolution found comes with it
+    trajectory_law._SOLVED.clear()
+
+    def no_solve(*a, **k):
+        raise AssertionError("solved again")
+
+    monkeypatch.setattr(trajectory, "_solve_once", no_solve)
+    again = build_text(text, "pump.yaml", lambda n, key: plan if key == plan["problem"] else None)
+    assert again.laws.trajectory.reused
+    np.testing.assert_array_equal(again.laws.trajectory.x, b.laws.trajectory.x)
+
+
+def test_an_angle_ends_modulo_a_turn() -> None:
+    """An upright written two turns further on is reached the short way."""
+    trajectory_law._SOLVED.clear()
+    b = build_text(PENDULUM.replace("upright: {theta: pi}", "upright: {theta: 5*pi}"), "p.yaml")
+    law = b.laws.trajectory
+    turns = (law.x[-1][0] - 5 * math.pi) / (2 * math.pi)
+    assert turns == pytest.approx(round(turns), abs=1e-9) and round(turns) != 0
+    assert abs(law.x[-1][0]) < 2 * math.pi
+    assert np.max(np.abs(law.x[:, 0])) < 2 * math.pi  # no extra turns on the way
+    assert law.replay_cost <= trajectory_law.REPLAY_COST

@@ -26,6 +26,7 @@ import numpy as np
 import sympy as sp
 
 from ..dynamics.analysis import rk4_substeps
+from ..dynamics.numeric import wrap_angle
 from ..errors import ModelError
 from .tvlqr import tvlqr_gains
 
@@ -440,7 +441,7 @@ def _solve_once(
     """One IPOPT solve of the Hermite-Simpson problem from one initial guess."""
     ca = _casadi()
     f, nx, nu = problem.f, problem.nx, problem.nu
-    x_from, x_to, lo, hi = problem.x_from, problem.x_to, problem.lo, problem.hi
+    x_from, lo, hi = problem.x_from, problem.lo, problem.hi
     T0, amp, periods = guess
     opti = ca.Opti()
     X = opti.variable(nx, knots + 1)
@@ -479,9 +480,11 @@ def _solve_once(
     s = np.linspace(0.0, 1.0, knots + 1)
     sm = (s[:-1] + s[1:]) / 2
 
+    aim = _nearest_end(problem)
+
     def line(ss: np.ndarray) -> np.ndarray:
-        xs = x_from[:, None] + (x_to - x_from)[:, None] * ss[None, :]
-        xs = xs + amp * ss * np.sin(2 * math.pi * periods * ss)[None, :] * (x_to != x_from)[:, None]
+        xs = x_from[:, None] + (aim - x_from)[:, None] * ss[None, :]
+        xs = xs + amp * ss * np.sin(2 * math.pi * periods * ss)[None, :] * (aim != x_from)[:, None]
         return xs
 
     opti.set_initial(X, line(s))
@@ -576,6 +579,15 @@ def resolutions(
         if res not in out:
             out.append(res)
     return out
+
+
+def _nearest_end(problem: _Problem) -> np.ndarray:
+    """The end the initial guesses aim at: the target, but in an angle whose end is modulo a
+    turn the one nearest the start (less than half a turn away, half a turn forward)."""
+    aim = problem.x_to.copy()
+    for i in problem.turns:
+        aim[i] = problem.x_from[i] + wrap_angle(problem.x_to[i] - problem.x_from[i])
+    return aim
 
 
 def _end_constraints(opti: Any, problem: _Problem, x_end: Any) -> None:
@@ -713,14 +725,18 @@ def _refused(
     hint = _hint(built, fixed)
     where = "; ".join(r.label() for r in tried)
     if best is None:
-        message = f"no swing-up within the limits: IPOPT converged at none of {where}"
+        message = (
+            f"no swing-up within the limits: IPOPT converged at none of {where} "
+            f"(last: {refusals[-1].rsplit('(', 1)[-1].rstrip(')')})"
+        )
         return PlanRefused(built.spec.source.error("control.limits", message, hint), None)
     label = Resolution.from_json(best.resolution).label()
-    message = (
-        f"no planned swing-up ends in balance: the best, at {label}, ends "
-        f"{best.closed_loop_error:.3g} from the target in the TVLQR replay (tolerance "
-        f"{problem.tolerance:g}); tried {where}; last refusal: {refusals[-1]}"
-    )
+    miss = f"ends {best.closed_loop_error:.3g} from the target in the TVLQR replay"
+    if best.closed_loop_error <= problem.tolerance:
+        why = f"{miss}, but the whole controller's replay refuses it ({refusals[-1]})"
+    else:
+        why = f"{miss} (tolerance {problem.tolerance:g})"
+    message = f"no planned swing-up ends in balance: the best, at {label}, {why}; tried {where}"
     return PlanRefused(built.spec.source.error("control.swingup", message, hint), best)
 
 

@@ -15,11 +15,12 @@ from .control.design import Design, design
 from .control.estimator import EstimatorDesign, estimator_design
 from .control.laws import ControlLaws, control_laws, periodic_states
 from .control.reference import Mode, PyController
-from .control.trajectory import Trajectory
+from .control.trajectory import PlanRefused, Trajectory
 from .control.trajectory_law import TrajectoryLaw, accept, solve, trajectory_law
 from .dynamics.analysis import Analysis, analyse
 from .dynamics.mechanics import DerivedModel, derive
 from .dynamics.numeric import NumericModel
+from .errors import ModelError
 from .model.load import load_text, read_model_text
 from .model.spec import ModelSpec, TrajectoryRequest
 
@@ -117,11 +118,16 @@ def law_check(
     built: Built, request: TrajectoryRequest, accepted: list[TrajectoryLaw] | None = None
 ) -> Callable[[Trajectory], None]:
     """The check the planner asks of each plan it finds: the ``trajectory`` law's design along
-    it, accepted by :func:`accept_law` (raises ModelError), appended to ``accepted``."""
+    it, accepted by :func:`accept_law` (its refusal raised as
+    :class:`~modelgen.control.trajectory.PlanRefused`), appended to ``accepted``."""
     periodic = periodic_states(built.derived)
 
     def check(traj: Trajectory) -> None:
-        law = accept_law(built, trajectory_law(built, traj, request, periodic))
+        law = trajectory_law(built, traj, request, periodic)  # a bad design is no refusal
+        try:
+            law = accept_law(built, law)
+        except ModelError as exc:
+            raise PlanRefused(exc, traj) from exc
         if accepted is not None:
             accepted.append(law)
 

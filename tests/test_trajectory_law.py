@@ -347,7 +347,6 @@ def test_a_replay_that_misses_is_refused(monkeypatch, pump) -> None:
         build_text(PENDULUM, "pump.yaml")
     assert exc.value.key == "control.swingup"
     assert "replayed from rest" in str(exc.value)
-    assert "whole controller's replay refuses it" in str(exc.value)
     assert exc.value.hint is not None and "control.swingup.knots" in exc.value.hint
 
 

@@ -666,7 +666,8 @@ def plan_refined(
 ) -> Trajectory:
     """A swing-up of ``built`` at the first of its :func:`resolutions` whose plan converges,
     whose TVLQR replay meets its tolerance and which ``check`` (the whole controller's replay,
-    raising ModelError when refused) accepts; the trajectory's ``resolution`` says which.
+    raising :class:`PlanRefused` when it refuses the plan; any other error ends the planning)
+    accepts; the trajectory's ``resolution`` says which.
 
     Raises
     ------
@@ -687,10 +688,8 @@ def plan_refined(
             if check is not None:
                 check(traj)
             return traj
-        except PlanRefused as exc:
+        except PlanRefused as exc:  # by IPOPT, the TVLQR replay or ``check``
             traj = exc.best
-            refusals.append(exc.message)
-        except ModelError as exc:  # the whole controller's replay refused it
             refusals.append(exc.message)
         if traj is not None and (best is None or traj.closed_loop_error < best.closed_loop_error):
             best = traj

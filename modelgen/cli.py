@@ -535,11 +535,11 @@ def cmd_trajopt(args: argparse.Namespace) -> int:
     import dataclasses
     import json
 
-    from .control.trajectory import PlanRefused, plot_trajectory
+    from .control.trajectory import PlanRefused, Trajectory, plot_trajectory
     from .control.trajectory_law import plan
     from .model.load import read_model_text
     from .model.spec import TrajectoryRequest
-    from .pipeline import build_unplanned, law_check
+    from .pipeline import build_unplanned, law_check, plan_ends
 
     if args.horizon is not None and not (args.horizon > 0 and math.isfinite(args.horizon)):
         raise _argument("--horizon", f"{args.horizon:g}: must be a positive number of seconds")
@@ -549,8 +549,7 @@ def cmd_trajopt(args: argparse.Namespace) -> int:
     built = build_unplanned(read_model_text(args.model), args.model)  # planned once, below
     sw = built.spec.control.swingup
     own = sw is not None and sw.trajectory is not None
-    request = sw.trajectory if own else None
-    request = request or TrajectoryRequest()
+    request = (sw.trajectory if sw is not None else None) or TrajectoryRequest()
     request = dataclasses.replace(
         request,
         horizon=request.horizon if args.horizon is None else args.horizon,
@@ -558,8 +557,9 @@ def cmd_trajopt(args: argparse.Namespace) -> int:
     )
     check = law_check(built, request) if own and built.design is not None else None
     refused: PlanRefused | None = None
+    traj: Trajectory | None = None
     try:
-        traj = plan(built, request, lambda line: print(line, flush=True), check)
+        traj = plan(built, request, lambda line: print(line, flush=True), check, plan_ends(built))
     except PlanRefused as exc:
         refused, traj = exc, exc.best
     name = built.spec.name

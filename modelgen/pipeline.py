@@ -13,7 +13,13 @@ from pathlib import Path
 
 from .control.design import Design, design
 from .control.estimator import EstimatorDesign, estimator_design
-from .control.laws import ControlLaws, control_laws, periodic_states
+from .control.laws import (
+    ControlLaws,
+    control_laws,
+    free_coordinates,
+    periodic_coordinates,
+    periodic_states,
+)
 from .control.reference import Mode, PyController
 from .control.trajectory import PlanRefused, Trajectory
 from .control.trajectory_law import TrajectoryLaw, accept, solve, trajectory_law
@@ -106,12 +112,20 @@ def plan_trajectory_law(
     check = law_check(built, request, accepted)
     periodic = periodic_states(built.derived)
     lookup = None if plans is None else (lambda key: plans(built.spec.name, key))
-    traj, solution, reused = solve(built, request, lookup, progress, check)
+    traj, solution, reused = solve(built, request, lookup, progress, check, plan_ends(built))
     if reused or not accepted:
         law = accept_law(built, trajectory_law(built, traj, request, periodic, solution))
     else:  # the refinement's accepted design (the same tables: the same knots)
         law = replace(accepted[-1], plan=dict(solution))
     return replace(law, reused=reused)
+
+
+def plan_ends(built: Built) -> tuple[set[str], set[str]]:
+    """(free, angles) by name: where a plan may end anywhere (the free coordinates,
+    :func:`~modelgen.control.laws.free_coordinates`) and modulo a full turn (the angles)."""
+    dm = built.derived
+    free = {str(q) for q in free_coordinates(dm, built.spec.control.free)}
+    return free, {str(q) for q in periodic_coordinates(dm)}
 
 
 def law_check(

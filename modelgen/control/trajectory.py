@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -401,16 +401,15 @@ def _problem(
     start: str | None,
     end: str | None,
     tolerance: float,
+    ends: tuple[Collection[str], Collection[str]] = ((), ()),
 ) -> _Problem:
     """The :class:`_Problem` of ``built``: ends (default the equilibria), limits, and which
-    states end free (:func:`~modelgen.control.laws.free_coordinates`) or modulo a turn."""
-    from .laws import free_coordinates, periodic_coordinates  # laws imports the law's module
-
+    coordinates end free and which (angles) modulo a turn, by name (``ends``)."""
     dm = built.derived
     d_from, d_to = _equilibria(built, start, end)
     lo, hi = input_limits(built)
-    free = free_coordinates(dm, built.spec.control.free)
-    turns = periodic_coordinates(dm) - free
+    free = [q for q in dm.q if str(q) in ends[0]]
+    turns = [q for q in dm.q if str(q) in ends[1] and str(q) not in ends[0]]
     return _Problem(
         f=casadi_dynamics(dm),
         nx=dm.nx,
@@ -615,13 +614,14 @@ def plan_swingup(
     start: str | None = None,
     end: str | None = None,
     progress: Callable[[str], None] | None = None,
+    ends: tuple[Collection[str], Collection[str]] = ((), ()),
 ) -> Trajectory:
     """Plan, replay and check a swing-up of ``built`` (a :class:`modelgen.pipeline.Built`) at
     one resolution.
 
-    The end is free in the free coordinates (:func:`~modelgen.control.laws.free_coordinates`;
-    their speed still ends at 0) and modulo a full turn in the other angles; the
-    trajectory's ``x_to`` is where the plan really ends.
+    The end is free in the coordinates named in ``ends[0]`` (the free ones,
+    :func:`modelgen.pipeline.plan_ends`; their speed still ends at 0) and modulo a full turn in
+    the angles of ``ends[1]``; the trajectory's ``x_to`` is where the plan really ends.
 
     Parameters
     ----------
@@ -648,7 +648,7 @@ def plan_swingup(
         At ``control.limits`` when no guess converges, at ``control.swingup`` when the
         closed-loop replay misses by more than ``tolerance``; both with a hint.
     """
-    problem = _problem(built, x_from, x_to, weights, start, end, tolerance)
+    problem = _problem(built, x_from, x_to, weights, start, end, tolerance, ends)
     res = Resolution(knots, horizon, dict(state_bounds or {}))
     return _plan_at(built, problem, res, _Log(progress))
 
@@ -663,6 +663,7 @@ def plan_refined(
     end: str | None = None,
     check: Callable[[Trajectory], None] | None = None,
     progress: Callable[[str], None] | None = None,
+    ends: tuple[Collection[str], Collection[str]] = ((), ()),
 ) -> Trajectory:
     """A swing-up of ``built`` at the first of its :func:`resolutions` whose plan converges,
     whose TVLQR replay meets its tolerance and which ``check`` (the whole controller's replay,
@@ -676,12 +677,13 @@ def plan_refined(
         ``control.swingup`` with the best miss and the resolutions tried; both with a hint
         naming the keys to try, and the best trajectory tried.
     """
-    problem = _problem(built, None, None, weights, start, end, REPLAY_TOLERANCE)
+    problem = _problem(built, None, None, weights, start, end, REPLAY_TOLERANCE, ends)
     log = _Log(progress)
     tried = resolutions(built, problem, knots, horizon, bounds)
     best: Trajectory | None = None
     refusals: list[str] = []
     for n, res in enumerate(tried):
+        traj: Trajectory | None = None
         try:
             guesses = (GUESSES, CONVERGED) if n == 0 else (REFINED_GUESSES, 1)
             traj = _plan_at(built, problem, res, log, *guesses)
@@ -709,7 +711,7 @@ def _hint(built: Any, fixed: tuple[Any, Any, Any]) -> str:
     named = ", ".join(k for k in keys if k)
     if knots is None and horizon is None:
         named = "control.swingup.knots and horizon beyond the ones tried, " + named
-    return f"try {named} or a larger control.limits; modelgen trajopt FILE --knots N --horizon S"
+    return f"try {named} or a larger control.limits (modelgen trajopt FILE shows the best attempt)"
 
 
 def _refused(

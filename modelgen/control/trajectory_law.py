@@ -32,7 +32,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -222,6 +222,7 @@ def solve(
     lookup: Callable[[str], dict[str, Any] | None] | None = None,
     progress: Callable[[str], None] | None = None,
     check: Callable[[Trajectory], None] | None = None,
+    ends: tuple[Collection[str], Collection[str]] = ((), ()),
 ) -> tuple[Trajectory, dict[str, Any], bool]:
     """The planned swing-up of ``built`` for ``request``, its solution as :func:`solution_json`
     gives it, and whether it was reused rather than solved: from an earlier call in this
@@ -241,7 +242,7 @@ def solve(
         data = lookup(key)
     reused = data is not None
     if data is None:
-        data = solution_json(built, plan(built, request, progress, check), key)
+        data = solution_json(built, plan(built, request, progress, check, ends), key)
     _SOLVED[key] = data
     return from_solution(data), data, reused
 
@@ -251,6 +252,7 @@ def plan(
     request: TrajectoryRequest,
     progress: Callable[[str], None] | None = None,
     check: Callable[[Trajectory], None] | None = None,
+    ends: tuple[Collection[str], Collection[str]] = ((), ()),
 ) -> Trajectory:
     """:func:`modelgen.control.trajectory.plan_refined` with the planner's options of
     ``request`` (solved now, never cached), replayed: the knots, horizon and bounds it gives
@@ -265,6 +267,7 @@ def plan(
         end=request.end,
         check=check,
         progress=progress,
+        ends=ends,
     )
 
 

@@ -157,3 +157,24 @@ def test_cli_checks_arguments(capsys) -> None:
     assert "--horizon" in capsys.readouterr().err
     assert main(["trajopt", str(PENDUBOT), "--knots", "2"]) == 2
     assert "--knots" in capsys.readouterr().err
+
+
+def test_a_free_coordinate_ends_where_the_plan_leaves_it() -> None:
+    """A reaction wheel's angle (nothing depends on it) is not wound back: its end is free, its
+    speed ends at 0, and the whole chain (tables, TVLQR, handover) accepts that end."""
+    text = (ROOT / "tests" / "models" / "reaction_wheel.yaml").read_text()
+    text = text.replace("control:\n", "control:\n  sample_time: 0.005\n").replace(
+        "{tau: 0.5}", "{tau: 1.0}"
+    )
+    b = build_text(text + "  swingup:\n    law: trajectory\n    knots: 30\n", "wheel.yaml")
+    law = b.laws.trajectory
+    names = [str(s) for s in b.derived.states]
+    phi, phi_dot = names.index("phi"), names.index("phi_dot")
+    assert abs(law.x[-1][phi]) > 1e-3  # not the equilibrium's phi = 0
+    assert law.x[-1][phi_dot] == 0.0
+    assert law.replay_cost <= 0.01
+    # against the same plan ending exactly at phi = 0: a relaxation costs no more
+    exact = plan_swingup(b, knots=30, horizon=law.plan["resolution"]["horizon"])
+    free = plan_swingup(b, knots=30, horizon=law.plan["resolution"]["horizon"], ends=({"phi"}, ()))
+    assert exact.x_to[phi] == 0.0 and free.x_to[phi] == pytest.approx(law.x[-1][phi])
+    assert free.cost <= exact.cost * (1 + 1e-6)

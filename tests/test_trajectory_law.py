@@ -343,11 +343,20 @@ def test_a_solver_that_does_not_converge(monkeypatch) -> None:
 
 def test_a_replay_that_misses_is_refused(monkeypatch, pump) -> None:
     monkeypatch.setattr(trajectory_law, "REPLAY_COST", 1e-30)
-    with pytest.raises(ModelError) as exc:
+    with pytest.raises(ModelError) as exc:  # a stored plan (the fixture's): accepted, or not
         build_text(PENDULUM, "pump.yaml")
     assert exc.value.key == "control.swingup"
     assert "replayed from rest" in str(exc.value)
     assert exc.value.hint is not None and "control.swingup.knots" in exc.value.hint
+    # planned afresh, the refinement (one rung here) says why it refused the best plan
+    monkeypatch.setattr(trajectory, "LADDER", ((40, 4.0, False),))
+    trajectory_law._SOLVED.clear()
+    with pytest.raises(ModelError) as exc:
+        build_text(PENDULUM, "pump.yaml")
+    assert exc.value.key == "control.swingup"
+    message = str(exc.value)
+    assert "no planned swing-up ends in balance: the best, at 40 knots over 4 s" in message
+    assert "whole controller's replay refuses it (the tracked swing-up, replayed" in message
 
 
 # -- the planner's own resolution, the end ------------------------------------------------------

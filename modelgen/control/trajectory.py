@@ -681,7 +681,7 @@ def plan_refined(
     log = _Log(progress)
     tried = resolutions(built, problem, knots, horizon, bounds)
     best: Trajectory | None = None
-    refusals: list[str] = []
+    refusals: list[str] = []  # the last one's, and the best trajectory's
     for n, res in enumerate(tried):
         traj: Trajectory | None = None
         try:
@@ -692,9 +692,9 @@ def plan_refined(
             return traj
         except PlanRefused as exc:  # by IPOPT, the TVLQR replay or ``check``
             traj = exc.best
-            refusals.append(exc.message)
+            refusals = [exc.message, refusals[1] if refusals else ""]
         if traj is not None and (best is None or traj.closed_loop_error < best.closed_loop_error):
-            best = traj
+            best, refusals[1] = traj, refusals[0]
     raise _refused(built, problem, tried, refusals, best, (knots, horizon, bounds))
 
 
@@ -728,13 +728,13 @@ def _refused(
     if best is None:
         message = (
             f"no swing-up within the limits: IPOPT converged at none of {where} "
-            f"(last: {refusals[-1].rsplit('(', 1)[-1].rstrip(')')})"
+            f"(last: {refusals[0].rsplit('(', 1)[-1].rstrip(')')})"
         )
         return PlanRefused(built.spec.source.error("control.limits", message, hint), None)
     label = Resolution.from_json(best.resolution).label()
     miss = f"ends {best.closed_loop_error:.3g} from the target in the TVLQR replay"
     if best.closed_loop_error <= problem.tolerance:
-        why = f"{miss}, but the whole controller's replay refuses it ({refusals[-1]})"
+        why = f"{miss}, but the whole controller's replay refuses it ({refusals[1]})"
     else:
         why = f"{miss} (tolerance {problem.tolerance:g})"
     message = f"no planned swing-up ends in balance: the best, at {label}, {why}; tried {where}"

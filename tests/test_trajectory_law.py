@@ -371,7 +371,7 @@ def test_a_coarse_resolution_that_misses_is_refined(monkeypatch) -> None:
     text = PENDULUM.replace("    horizon: 4\n", "")
     b = build_text(text, "pump.yaml", progress=lines.append)
     plan = b.laws.trajectory.plan
-    assert plan["resolution"] == {"knots": 40, "horizon": 4.0, "bounds": {}}
+    assert plan["resolution"] == {"knots": 40, "horizon": 4.0, "bounds": {}, "exact_end": False}
     assert b.laws.trajectory.duration > 0.5
     assert lines[0].startswith("planning: attempt 1, 40 knots, horizon 0.5 s")
     assert any("horizon 4 s" in ln for ln in lines) and "attempt 2," in lines[1]

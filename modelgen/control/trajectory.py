@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Collection, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -322,28 +322,34 @@ TRAVEL_MARGIN = 0.9
 
 @dataclass(frozen=True)
 class Resolution:
-    """What one plan is solved at: ``knots`` collocation intervals, a ``horizon`` (s) and box
-    ``bounds`` on named states."""
+    """What one plan is solved at: ``knots`` collocation intervals, a ``horizon`` (s), box
+    ``bounds`` on named states, and whether the free coordinates end exactly at the target
+    (``exact_end``: tried when the whole controller refuses a plan that ends elsewhere in them,
+    a balance law that weighs such a coordinate heavily, say)."""
 
     knots: int
     horizon: float
     bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    exact_end: bool = False
 
     def label(self) -> str:
         named = f", bounds on {', '.join(self.bounds)}" if self.bounds else ""
-        return f"{self.knots} knots over {self.horizon:g} s{named}"
+        exact = ", exact end" if self.exact_end else ""
+        return f"{self.knots} knots over {self.horizon:g} s{named}{exact}"
 
     def to_json(self) -> dict[str, Any]:
         return {
             "knots": self.knots,
             "horizon": self.horizon,
             "bounds": {k: [float(lo), float(hi)] for k, (lo, hi) in self.bounds.items()},
+            "exact_end": self.exact_end,
         }
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> Resolution:
         bounds = {k: (float(v[0]), float(v[1])) for k, v in data["bounds"].items()}
-        return cls(int(data["knots"]), float(data["horizon"]), bounds)
+        exact = bool(data.get("exact_end", False))
+        return cls(int(data["knots"]), float(data["horizon"]), bounds, exact)
 
 
 class PlanRefused(ModelError):
@@ -388,7 +394,8 @@ class _Log:
         if self.progress is not None:
             self.progress(
                 f"planning: attempt {len(self.lines)}, {res.knots} knots, horizon "
-                f"{res.horizon:g} s, {guess}: {status.split(', cost')[0]} "
+                f"{res.horizon:g} s{', exact end' if res.exact_end else ''}, {guess}: "
+                f"{status.split(', cost')[0]} "
                 f"({time.perf_counter() - self.began:.1f} s)"
             )
 
@@ -683,18 +690,23 @@ def plan_refined(
     best: Trajectory | None = None
     refusals: list[str] = []  # the last one's, and the best trajectory's
     for n, res in enumerate(tried):
-        traj: Trajectory | None = None
-        try:
-            guesses = (GUESSES, CONVERGED) if n == 0 else (REFINED_GUESSES, 1)
-            traj = _plan_at(built, problem, res, log, *guesses)
-            if check is not None:
-                check(traj)
-            return traj
-        except PlanRefused as exc:  # by IPOPT, the TVLQR replay or ``check``
-            traj = exc.best
-            refusals = [exc.message, refusals[1] if refusals else ""]
-        if traj is not None and (best is None or traj.closed_loop_error < best.closed_loop_error):
-            best, refusals[1] = traj, refusals[0]
+        guesses = (GUESSES, CONVERGED) if n == 0 else (REFINED_GUESSES, 1)
+        for variant in (res, replace(res, exact_end=True)):
+            traj: Trajectory | None = None
+            try:
+                traj = _plan_at(built, problem, variant, log, *guesses)
+                if check is not None:
+                    check(traj)
+                return traj
+            except PlanRefused as exc:  # by IPOPT, the TVLQR replay or ``check``
+                traj = exc.best
+                refusals = [exc.message, refusals[1] if refusals else ""]
+            if traj is not None and (
+                best is None or traj.closed_loop_error < best.closed_loop_error
+            ):
+                best, refusals[1] = traj, refusals[0]
+            if traj is None or not problem.free:  # nothing planned, or nothing free to fix
+                break
     raise _refused(built, problem, tried, refusals, best, (knots, horizon, bounds))
 
 
@@ -753,6 +765,8 @@ def _plan_at(
     keep the cheapest, replay it."""
     began = time.perf_counter()
     bounds = _bounds(built, res.bounds)
+    if res.exact_end:
+        problem = replace(problem, free=())
     best: tuple[float, dict[str, np.ndarray]] | None = None
     converged = 0
     first = len(log.lines)

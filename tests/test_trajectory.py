@@ -178,3 +178,27 @@ def test_a_free_coordinate_ends_where_the_plan_leaves_it() -> None:
     free = plan_swingup(b, knots=30, horizon=law.plan["resolution"]["horizon"], ends=({"phi"}, ()))
     assert exact.x_to[phi] == 0.0 and free.x_to[phi] == pytest.approx(law.x[-1][phi])
     assert free.cost <= exact.cost * (1 + 1e-6)
+
+
+def test_declared_travel_and_speed_bounds_of_the_rungs() -> None:
+    """What the file leaves to the planner: a declared travel bounds every rung (within
+    TRAVEL_MARGIN of it), the last rung bounds the speeds too; a file's bounds win and are
+    kept fixed, and so are its knots and horizon."""
+    import dataclasses
+
+    import modelgen.control.trajectory as trajectory
+
+    b = build_text(PENDULUM)
+    b = dataclasses.replace(b, spec=dataclasses.replace(b.spec, travel={"theta": (-1.0, 3.0)}))
+    problem = trajectory._problem(b, None, None, (1.0, 0.01), None, None, 0.05)
+    rungs = trajectory.resolutions(b, problem, None, None, None)
+    half = trajectory.TRAVEL_MARGIN * 2.0
+    assert [(r.knots, r.horizon) for r in rungs] == [(k, h) for k, h, _ in trajectory.LADDER]
+    assert all(r.bounds["theta"] == pytest.approx((1.0 - half, 1.0 + half)) for r in rungs)
+    speeds = [("theta_dot" in r.bounds) for r in rungs]
+    assert speeds == [s for _, _, s in trajectory.LADDER]
+    # the speed bound: theta_dot alone carries the energy the swing-up adds (m g 2 l here)
+    lo, hi = rungs[-1].bounds["theta_dot"]
+    assert 0.5 * 0.5 * 0.3**2 * hi**2 == pytest.approx(0.5 * 9.81 * 2 * 0.3) and lo == -hi
+    fixed = trajectory.resolutions(b, problem, 30, 2.0, {"theta": (-5.0, 5.0)})
+    assert fixed == [trajectory.Resolution(30, 2.0, {"theta": (-5.0, 5.0)})]

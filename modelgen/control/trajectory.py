@@ -589,10 +589,12 @@ def resolutions(
 
 def _nearest_end(problem: _Problem) -> np.ndarray:
     """The end the initial guesses aim at: the target, but in an angle whose end is modulo a
-    turn the one nearest the start (less than half a turn away, half a turn forward)."""
+    turn and that is more than half a turn from the start, the whole turns nearer to it."""
     aim = problem.x_to.copy()
     for i in problem.turns:
-        aim[i] = problem.x_from[i] + wrap_angle(problem.x_to[i] - problem.x_from[i])
+        gap = problem.x_to[i] - problem.x_from[i]
+        if abs(gap) > math.pi:
+            aim[i] = problem.x_from[i] + wrap_angle(gap)
     return aim
 
 

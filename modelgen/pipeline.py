@@ -114,7 +114,9 @@ def plan_trajectory_law(
     lookup = None if plans is None else (lambda key: plans(built.spec.name, key))
     traj, solution, reused = solve(built, request, lookup, progress, check, plan_ends(built))
     if reused or not accepted:
-        law = accept_law(built, trajectory_law(built, traj, request, periodic, solution))
+        law = accept_law(
+            built, trajectory_law(built, traj, request, periodic, solution, free_states(built))
+        )
     else:  # the refinement's accepted design (the same tables: the same knots)
         law = replace(accepted[-1], plan=dict(solution))
     return replace(law, reused=reused)
@@ -128,6 +130,12 @@ def plan_ends(built: Built) -> tuple[set[str], set[str]]:
     return free, {str(q) for q in periodic_coordinates(dm)}
 
 
+def free_states(built: Built) -> tuple[bool, ...]:
+    """Per state: whether it is a free coordinate's position (:func:`plan_ends`)."""
+    free = plan_ends(built)[0]
+    return tuple(str(s) in free for s in built.derived.states)
+
+
 def law_check(
     built: Built, request: TrajectoryRequest, accepted: list[TrajectoryLaw] | None = None
 ) -> Callable[[Trajectory], None]:
@@ -137,7 +145,8 @@ def law_check(
     periodic = periodic_states(built.derived)
 
     def check(traj: Trajectory) -> None:
-        law = trajectory_law(built, traj, request, periodic)  # a bad design is no refusal
+        law = trajectory_law(built, traj, request, periodic, None, free_states(built))
+        # (a bad design is raised as it is, no refusal)
         try:
             law = accept_law(built, law)
         except ModelError as exc:

@@ -166,10 +166,14 @@ def test_a_free_coordinate_ends_where_the_plan_leaves_it() -> None:
     text = text.replace("control:\n", "control:\n  sample_time: 0.005\n").replace(
         "{tau: 0.5}", "{tau: 1.0}"
     )
+    # the balance weighs the wheel's angle lightly, as models/wheel_pendulum.yaml: it catches a
+    # swing that ends anywhere in it (weighed heavily, the refinement ends it exactly instead)
+    text = text.replace("Q: [100, 0.1, 1, 0.05]", "Q: [100, 0.001, 1, 0.05]")
     b = build_text(text + "  swingup:\n    law: trajectory\n    knots: 30\n", "wheel.yaml")
     law = b.laws.trajectory
     names = [str(s) for s in b.derived.states]
     phi, phi_dot = names.index("phi"), names.index("phi_dot")
+    assert not law.plan["resolution"]["exact_end"]
     assert abs(law.x[-1][phi]) > 1e-3  # not the equilibrium's phi = 0
     assert law.x[-1][phi_dot] == 0.0
     assert law.replay_cost <= 0.01

@@ -120,6 +120,9 @@ class TrajectoryLaw:
     plan: dict = field(default_factory=dict)
     #: whether that solution was reused (stored, or solved earlier in this process)
     reused: bool = False
+    #: per state: a free coordinate's position (:func:`modelgen.control.laws.free_coordinates`),
+    #: not judged by the replay's final cost (a plan may end anywhere in it); empty: none
+    free: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     @property
     def points(self) -> int:
@@ -319,9 +322,11 @@ def trajectory_law(
     request: TrajectoryRequest,
     periodic: tuple[bool, ...],
     solution: dict | None = None,
+    free: tuple[bool, ...] = (),
 ) -> TrajectoryLaw:
     """The tables, gains, bands and default handover level of the ``trajectory`` law along
-    ``traj`` (``solution``: its stored plan, kept on the law); :func:`accept` checks it.
+    ``traj`` (``solution``: its stored plan, kept on the law; ``free``: per state, a free
+    coordinate's position); :func:`accept` checks it.
 
     Raises
     ------
@@ -374,6 +379,7 @@ def trajectory_law(
         handover=math.inf,
         duration=traj.duration,
         plan=dict(solution or {}),
+        free=np.asarray(free, dtype=bool),
     )
     law = _with_gains(built, draft, Q, R, S_N)
     if request.handover is not None:
@@ -521,7 +527,8 @@ def replay_law(built: Any, law: TrajectoryLaw, step: Any, balance: int) -> float
     """The controller ``step(x, t) -> (u, mode)`` run from rest at the start for the
     trajectory, its settle time and :data:`REPLAY_EXTRA`, the plant stepped as in
     :func:`replay`: the final cost-to-go over the handover level when it ends in the mode
-    ``balance``, else infinite."""
+    ``balance``, else infinite. The position of a free coordinate is not part of that cost:
+    the balance law brings it back slowly, if at all, and only its speed is judged."""
     num, design = built.numeric, built.design
     S = np.asarray(design.balance.S, float)
     x = law.x_from.copy()
@@ -534,4 +541,6 @@ def replay_law(built: Any, law: TrajectoryLaw, step: Any, balance: int) -> float
         if not np.all(np.isfinite(x)):
             return math.inf
     dx = law.error(x, design.x_eq)
+    if law.free.size:
+        dx[law.free] = 0.0
     return float(dx @ S @ dx) / law.handover if mode == balance else math.inf

@@ -343,8 +343,12 @@ def test_a_solver_that_does_not_converge(monkeypatch) -> None:
 
 def test_a_replay_that_misses_is_refused(monkeypatch, pump) -> None:
     monkeypatch.setattr(trajectory_law, "REPLAY_COST", 1e-30)
-    with pytest.raises(ModelError) as exc:  # a stored plan (the fixture's): accepted, or not
-        build_text(PENDULUM, "pump.yaml")
+    trajectory_law._SOLVED.clear()
+    stored = pump.laws.trajectory.plan
+    with pytest.raises(ModelError) as exc:  # a stored plan: accepted, or not, never refined
+        build_text(
+            PENDULUM, "pump.yaml", lambda n, key: stored if key == stored["problem"] else None
+        )
     assert exc.value.key == "control.swingup"
     assert "replayed from rest" in str(exc.value)
     assert exc.value.hint is not None and "control.swingup.knots" in exc.value.hint
@@ -357,6 +361,8 @@ def test_a_replay_that_misses_is_refused(monkeypatch, pump) -> None:
     message = str(exc.value)
     assert "no planned swing-up ends in balance: the best, at 40 knots over 4 s" in message
     assert "whole controller's replay refuses it (the tracked swing-up, replayed" in message
+    hint = exc.value.hint or ""
+    assert "control.swingup.knots (more than 40)" in hint and "longer than 4 s" in hint
 
 
 # -- the planner's own resolution, the end ------------------------------------------------------

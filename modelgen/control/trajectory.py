@@ -709,23 +709,20 @@ def plan_refined(
                 best, refusals[1] = traj, refusals[0]
             if traj is None or not problem.free:  # nothing planned, or nothing free to fix
                 break
-    raise _refused(built, problem, tried, refusals, best, (knots, horizon, bounds))
+    raise _refused(built, problem, tried, refusals, best, bounds)
 
 
-def _hint(built: Any, fixed: tuple[Any, Any, Any]) -> str:
-    """What to try: the keys of ``control.swingup`` the file fixes, and the limits."""
-    knots, horizon, bounds = fixed
-    keys = [
-        "control.swingup.knots (more)" if knots is not None else "",
-        "control.swingup.horizon (longer)" if horizon is not None else "",
-        "control.swingup.bounds (on the speeds)"
-        if not bounds
-        else "control.swingup.bounds (wider)",
-    ]
-    named = ", ".join(k for k in keys if k)
-    if knots is None and horizon is None:
-        named = "control.swingup.knots and horizon beyond the ones tried, " + named
-    return f"try {named} or a larger control.limits (modelgen trajopt FILE shows the best attempt)"
+def _hint(tried: list[Resolution], bounds: Mapping[str, Any] | None) -> str:
+    """What to try: more knots and a longer horizon than the ``tried`` ones, speed bounds (or
+    wider ``bounds``, when the file gives them), a larger limit."""
+    knots = max(r.knots for r in tried)
+    horizon = max(r.horizon for r in tried)
+    which = "wider" if bounds else "on the speeds"
+    return (
+        f"try control.swingup.knots (more than {knots}), control.swingup.horizon (longer than "
+        f"{horizon:g} s), control.swingup.bounds ({which}) or a larger control.limits "
+        "(modelgen trajopt FILE shows the best attempt)"
+    )
 
 
 def _refused(
@@ -734,10 +731,10 @@ def _refused(
     tried: list[Resolution],
     refusals: list[str],
     best: Trajectory | None,
-    fixed: tuple[Any, Any, Any],
+    bounds: Mapping[str, Any] | None,
 ) -> PlanRefused:
     """The error of a refinement that found nothing (:func:`plan_refined`)."""
-    hint = _hint(built, fixed)
+    hint = _hint(tried, bounds)
     where = "; ".join(r.label() for r in tried)
     if best is None:
         message = (

@@ -13,14 +13,22 @@ from pathlib import Path
 
 from .control.design import Design, design
 from .control.estimator import EstimatorDesign, estimator_design
-from .control.laws import ControlLaws, control_laws, periodic_states
+from .control.laws import (
+    ControlLaws,
+    control_laws,
+    free_coordinates,
+    periodic_coordinates,
+    periodic_states,
+)
 from .control.reference import Mode, PyController
+from .control.trajectory import PlanRefused, Trajectory
 from .control.trajectory_law import TrajectoryLaw, accept, solve, trajectory_law
 from .dynamics.analysis import Analysis, analyse
 from .dynamics.mechanics import DerivedModel, derive
 from .dynamics.numeric import NumericModel
+from .errors import ModelError
 from .model.load import load_text, read_model_text
-from .model.spec import ModelSpec
+from .model.spec import ModelSpec, TrajectoryRequest
 
 
 @dataclass(frozen=True)
@@ -69,34 +77,93 @@ def build_text(
     progress: Progress | None = None,
 ) -> Built:
     """:func:`build` on model text; ``file`` names it in messages and provenance."""
+    built = build_unplanned(text, file)
+    if built.design is None:
+        return built
+    law = plan_trajectory_law(built, plans, progress)
+    return replace(built, laws=control_laws(built.spec, built.derived, built.design, law))
+
+
+def build_unplanned(text: str, file: str = "<model>") -> Built:
+    """The stages of :func:`build_text` before any swing-up is planned: loaded, derived,
+    analysed, designed, the estimator too, but ``laws`` None (``modelgen trajopt`` plans
+    itself, with its own options)."""
     spec = load_text(text, file)
     dm = derive(spec)
     num = NumericModel(dm)
     an = analyse(spec, dm, num)
     de = design(spec, an, num)
     est = estimator_design(spec, dm, an)
-    built = Built(file, spec, dm, num, an, de, None, est, text)
-    if de is None:
-        return built
-    law = plan_trajectory_law(built, plans, progress)
-    if law is not None:  # the whole controller, replayed from rest, must swing up and balance
-
-        def controller(candidate: TrajectoryLaw):
-            return PyController(dm, control_laws(spec, dm, de, candidate)).step
-
-        law = accept(built, law, controller, Mode.BALANCE)
-    return replace(built, laws=control_laws(spec, dm, de, law))
+    return Built(file, spec, dm, num, an, de, None, est, text)
 
 
 def plan_trajectory_law(
     built: Built, plans: PlanLookup | None = None, progress: Progress | None = None
 ) -> TrajectoryLaw | None:
-    """The ``trajectory`` law's design (planned swing-up, tables, gains), or None for the other
-    laws."""
+    """The ``trajectory`` law's design (planned swing-up, tables, gains), accepted once the
+    whole controller, replayed from rest, swings up and balances
+    (:func:`~modelgen.control.trajectory_law.accept`), or None for the other laws. While the
+    planner refines its resolution, each plan it finds must pass that replay too."""
     sw = built.spec.control.swingup
-    if sw is None or sw.trajectory is None:
+    if sw is None or sw.trajectory is None or built.design is None:
         return None
+    request = sw.trajectory
+    accepted: list[TrajectoryLaw] = []
+    check = law_check(built, request, accepted)
+    periodic = periodic_states(built.derived)
     lookup = None if plans is None else (lambda key: plans(built.spec.name, key))
-    traj, solution, reused = solve(built, sw.trajectory, lookup, progress)
-    law = trajectory_law(built, traj, sw.trajectory, periodic_states(built.derived), solution)
+    traj, solution, reused = solve(built, request, lookup, progress, check, plan_ends(built))
+    if reused or not accepted:
+        law = accept_law(
+            built, trajectory_law(built, traj, request, periodic, solution, free_states(built))
+        )
+    else:  # the refinement's accepted design (the same tables: the same knots)
+        law = replace(accepted[-1], plan=dict(solution))
     return replace(law, reused=reused)
+
+
+def plan_ends(built: Built) -> tuple[set[str], set[str]]:
+    """(free, angles) by name: where a plan may end anywhere (the free coordinates,
+    :func:`~modelgen.control.laws.free_coordinates`) and modulo a full turn (the angles)."""
+    dm = built.derived
+    free = {str(q) for q in free_coordinates(dm, built.spec.control.free)}
+    return free, {str(q) for q in periodic_coordinates(dm)}
+
+
+def free_states(built: Built) -> tuple[bool, ...]:
+    """Per state: whether it is a free coordinate's position (:func:`plan_ends`)."""
+    free = plan_ends(built)[0]
+    return tuple(str(s) in free for s in built.derived.states)
+
+
+def law_check(
+    built: Built, request: TrajectoryRequest, accepted: list[TrajectoryLaw] | None = None
+) -> Callable[[Trajectory], None]:
+    """The check the planner asks of each plan it finds: the ``trajectory`` law's design along
+    it, accepted by :func:`accept_law` (its refusal raised as
+    :class:`~modelgen.control.trajectory.PlanRefused`), appended to ``accepted``."""
+    periodic = periodic_states(built.derived)
+
+    def check(traj: Trajectory) -> None:
+        law = trajectory_law(built, traj, request, periodic, None, free_states(built))
+        # (a bad design is raised as it is, no refusal)
+        try:
+            law = accept_law(built, law)
+        except ModelError as exc:
+            raise PlanRefused(exc, traj) from exc
+        if accepted is not None:
+            accepted.append(law)
+
+    return check
+
+
+def accept_law(built: Built, law: TrajectoryLaw) -> TrajectoryLaw:
+    """``law`` accepted by the replay of the whole controller (its Python reference) from rest
+    (:func:`~modelgen.control.trajectory_law.accept`; raises ModelError)."""
+    spec, dm, de = built.spec, built.derived, built.design
+    assert de is not None  # a trajectory law needs a balance design (plan_trajectory_law)
+
+    def controller(candidate: TrajectoryLaw):
+        return PyController(dm, control_laws(spec, dm, de, candidate)).step
+
+    return accept(built, law, controller, Mode.BALANCE)

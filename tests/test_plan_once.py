@@ -18,6 +18,7 @@ from types import SimpleNamespace
 import pytest
 from test_trajectory_law import PENDULUM
 
+import modelgen.control.trajectory as trajectory
 import modelgen.control.trajectory_law as trajectory_law
 from modelgen.cli import main
 from modelgen.control.plans import (
@@ -49,7 +50,7 @@ def no_solver(monkeypatch) -> None:
         raise Solved
 
     monkeypatch.setattr(trajectory_law, "plan", solve)
-    monkeypatch.setattr(trajectory_law, "plan_swingup", solve)
+    monkeypatch.setattr(trajectory, "_solve_once", solve)  # the one call into IPOPT
 
 
 @pytest.fixture(scope="module")

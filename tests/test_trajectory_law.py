@@ -313,7 +313,10 @@ def test_law_trajectory_needs_an_lqr_balance_and_limits(tmp_path, capsys) -> Non
 def test_infeasible_limit_names_the_limit(tmp_path, capsys) -> None:
     text = PENDULUM.replace("{tau: 0.5}", "{tau: 0.002}").replace("horizon: 4", "horizon: 1")
     rc, path = _derive(tmp_path, text)
-    err = capsys.readouterr().err.splitlines()
+    lines = capsys.readouterr().err.splitlines()
+    progress = [line for line in lines if line.startswith("plan: ")]  # each attempt, said
+    err = [line for line in lines if not line.startswith("plan: ")]
+    assert any("attempt 1," in line for line in progress), lines
     assert rc == 2 and len(err) == 2, err
     assert "control.limits: no swing-up within the limits" in err[0]
     assert "1 s" in err[0]  # the horizon the file gives is kept; the knots are refined

@@ -86,9 +86,9 @@ typedef struct {
 void pendulum_weak_controller_init(pendulum_weak_controller *c);
 /*
  * u = law(x, t) for the mode the switcher picks, saturated; returns that mode. Safe for any
- * x and t: FAULT, with u = 0 saturated, when a state is not finite or beyond its bound
- *   |theta| <= 10000
- *   |theta_dot| <= 10000
+ * x and t: FAULT, with u = 0 saturated, when a state is not finite or outside its range
+ *   -10000 <= theta <= 10000
+ *   -10000 <= theta_dot <= 10000
  * when a quantity a law divides by nears zero, or when a law's output is not finite.
  */
 int pendulum_weak_controller_step(pendulum_weak_controller *c, const pendulum_weak_real x[],

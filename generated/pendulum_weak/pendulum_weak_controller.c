@@ -9,9 +9,10 @@
  * u, and u is saturated to the limits in every mode.
  *
  * Safe for any input: FAULT (u = 0, saturated: the limit nearest 0 when 0 is outside them)
- * when a state is not finite or beyond its bound (pendulum_weak_x_bound), when a quantity a law
- * divides by is near zero (its guard, checked before the division), or when a law's output
- * is not finite. No division by a state-dependent quantity happens unchecked.
+ * when a state is not finite or outside its range (the tables pendulum_weak_x_min and
+ * pendulum_weak_x_max), when a quantity a law divides by is near zero (its guard, checked before
+ * the division), or when a law's output is not finite. No division by a state-dependent
+ * quantity happens unchecked.
  */
 #include <math.h>
 
@@ -36,8 +37,11 @@ static const pendulum_weak_real pendulum_weak_u_eq[PENDULUM_WEAK_NU] = { 0.0 };
 static const pendulum_weak_real pendulum_weak_u_min[PENDULUM_WEAK_NU] = { -0.2 };
 static const pendulum_weak_real pendulum_weak_u_max[PENDULUM_WEAK_NU] = { 0.2 };
 
-/* |x[i]| the controller accepts; beyond it, or not finite, is FAULT */
-static const pendulum_weak_real pendulum_weak_x_bound[PENDULUM_WEAK_NX] = {
+/* the range of x[i] the controller accepts; outside it, or not finite, is FAULT */
+static const pendulum_weak_real pendulum_weak_x_min[PENDULUM_WEAK_NX] = {
+    -10000.0, -10000.0
+};
+static const pendulum_weak_real pendulum_weak_x_max[PENDULUM_WEAK_NX] = {
     10000.0, 10000.0
 };
 
@@ -47,12 +51,12 @@ static const pendulum_weak_real pendulum_weak_S[PENDULUM_WEAK_NX * PENDULUM_WEAK
     116.59194178913329, 28.051681341492237
 };
 
-/* every state finite and within its bound (a NaN fails the comparison) */
+/* every state finite and within its range (a NaN fails the comparisons) */
 static int pendulum_weak_state_ok(const pendulum_weak_real x[])
 {
     int i;
     for (i = 0; i < PENDULUM_WEAK_NX; ++i) {
-        if (!(fabs(x[i]) <= pendulum_weak_x_bound[i])) {
+        if (!(x[i] >= pendulum_weak_x_min[i] && x[i] <= pendulum_weak_x_max[i])) {
             return 0;
         }
     }

@@ -91,11 +91,11 @@ typedef struct {
 void spong_acrobot_controller_init(spong_acrobot_controller *c);
 /*
  * u = law(x, t) for the mode the switcher picks, saturated; returns that mode. Safe for any
- * x and t: FAULT, with u = 0 saturated, when a state is not finite or beyond its bound
- *   |theta1| <= 10000
- *   |theta2| <= 10000
- *   |theta1_dot| <= 10000
- *   |theta2_dot| <= 10000
+ * x and t: FAULT, with u = 0 saturated, when a state is not finite or outside its range
+ *   -10000 <= theta1 <= 10000
+ *   -10000 <= theta2 <= 10000
+ *   -10000 <= theta1_dot <= 10000
+ *   -10000 <= theta2_dot <= 10000
  * when a quantity a law divides by nears zero, or when a law's output is not finite.
  */
 int spong_acrobot_controller_step(spong_acrobot_controller *c, const spong_acrobot_real x[],

@@ -9,9 +9,10 @@
  * u, and u is saturated to the limits in every mode.
  *
  * Safe for any input: FAULT (u = 0, saturated: the limit nearest 0 when 0 is outside them)
- * when a state is not finite or beyond its bound (spong_acrobot_x_bound), when a quantity a law
- * divides by is near zero (its guard, checked before the division), or when a law's output
- * is not finite. No division by a state-dependent quantity happens unchecked.
+ * when a state is not finite or outside its range (the tables spong_acrobot_x_min and
+ * spong_acrobot_x_max), when a quantity a law divides by is near zero (its guard, checked before
+ * the division), or when a law's output is not finite. No division by a state-dependent
+ * quantity happens unchecked.
  */
 #include <math.h>
 
@@ -36,8 +37,11 @@ static const spong_acrobot_real spong_acrobot_u_eq[SPONG_ACROBOT_NU] = { 0.0 };
 static const spong_acrobot_real spong_acrobot_u_min[SPONG_ACROBOT_NU] = { -4.0 };
 static const spong_acrobot_real spong_acrobot_u_max[SPONG_ACROBOT_NU] = { 4.0 };
 
-/* |x[i]| the controller accepts; beyond it, or not finite, is FAULT */
-static const spong_acrobot_real spong_acrobot_x_bound[SPONG_ACROBOT_NX] = {
+/* the range of x[i] the controller accepts; outside it, or not finite, is FAULT */
+static const spong_acrobot_real spong_acrobot_x_min[SPONG_ACROBOT_NX] = {
+    -10000.0, -10000.0, -10000.0, -10000.0
+};
+static const spong_acrobot_real spong_acrobot_x_max[SPONG_ACROBOT_NX] = {
     10000.0, 10000.0, 10000.0, 10000.0
 };
 
@@ -49,12 +53,12 @@ static const spong_acrobot_real spong_acrobot_S[SPONG_ACROBOT_NX * SPONG_ACROBOT
     350445.39066707075, 98403.66628695477, 129502.56489527236, 40011.88180221903
 };
 
-/* every state finite and within its bound (a NaN fails the comparison) */
+/* every state finite and within its range (a NaN fails the comparisons) */
 static int spong_acrobot_state_ok(const spong_acrobot_real x[])
 {
     int i;
     for (i = 0; i < SPONG_ACROBOT_NX; ++i) {
-        if (!(fabs(x[i]) <= spong_acrobot_x_bound[i])) {
+        if (!(x[i] >= spong_acrobot_x_min[i] && x[i] <= spong_acrobot_x_max[i])) {
             return 0;
         }
     }

@@ -91,11 +91,11 @@ typedef struct {
 void wheel_pendulum_controller_init(wheel_pendulum_controller *c);
 /*
  * u = law(x, t) for the mode the switcher picks, saturated; returns that mode. Safe for any
- * x and t: FAULT, with u = 0 saturated, when a state is not finite or beyond its bound
- *   |theta| <= 10000
- *   |phi| <= 10000
- *   |theta_dot| <= 10000
- *   |phi_dot| <= 10000
+ * x and t: FAULT, with u = 0 saturated, when a state is not finite or outside its range
+ *   -10000 <= theta <= 10000
+ *   -10000 <= phi <= 10000
+ *   -10000 <= theta_dot <= 10000
+ *   -10000 <= phi_dot <= 10000
  * when a quantity a law divides by nears zero, or when a law's output is not finite.
  */
 int wheel_pendulum_controller_step(wheel_pendulum_controller *c, const wheel_pendulum_real x[],

@@ -9,9 +9,10 @@
  * u, and u is saturated to the limits in every mode.
  *
  * Safe for any input: FAULT (u = 0, saturated: the limit nearest 0 when 0 is outside them)
- * when a state is not finite or beyond its bound (wheel_pendulum_x_bound), when a quantity a law
- * divides by is near zero (its guard, checked before the division), or when a law's output
- * is not finite. No division by a state-dependent quantity happens unchecked.
+ * when a state is not finite or outside its range (the tables wheel_pendulum_x_min and
+ * wheel_pendulum_x_max), when a quantity a law divides by is near zero (its guard, checked before
+ * the division), or when a law's output is not finite. No division by a state-dependent
+ * quantity happens unchecked.
  */
 #include <math.h>
 
@@ -36,8 +37,11 @@ static const wheel_pendulum_real wheel_pendulum_u_eq[WHEEL_PENDULUM_NU] = { 0.0 
 static const wheel_pendulum_real wheel_pendulum_u_min[WHEEL_PENDULUM_NU] = { -0.15 };
 static const wheel_pendulum_real wheel_pendulum_u_max[WHEEL_PENDULUM_NU] = { 0.15 };
 
-/* |x[i]| the controller accepts; beyond it, or not finite, is FAULT */
-static const wheel_pendulum_real wheel_pendulum_x_bound[WHEEL_PENDULUM_NX] = {
+/* the range of x[i] the controller accepts; outside it, or not finite, is FAULT */
+static const wheel_pendulum_real wheel_pendulum_x_min[WHEEL_PENDULUM_NX] = {
+    -10000.0, -10000.0, -10000.0, -10000.0
+};
+static const wheel_pendulum_real wheel_pendulum_x_max[WHEEL_PENDULUM_NX] = {
     10000.0, 10000.0, 10000.0, 10000.0
 };
 
@@ -49,12 +53,12 @@ static const wheel_pendulum_real wheel_pendulum_S[WHEEL_PENDULUM_NX * WHEEL_PEND
     54.40021305731957, 0.19926073710023084, 7.165622798471684, 0.23590086371918745
 };
 
-/* every state finite and within its bound (a NaN fails the comparison) */
+/* every state finite and within its range (a NaN fails the comparisons) */
 static int wheel_pendulum_state_ok(const wheel_pendulum_real x[])
 {
     int i;
     for (i = 0; i < WHEEL_PENDULUM_NX; ++i) {
-        if (!(fabs(x[i]) <= wheel_pendulum_x_bound[i])) {
+        if (!(x[i] >= wheel_pendulum_x_min[i] && x[i] <= wheel_pendulum_x_max[i])) {
             return 0;
         }
     }

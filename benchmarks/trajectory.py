@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import modelgen.control.trajectory_law as trajectory_law  # noqa: E402
-from modelgen.pipeline import build  # noqa: E402
+from modelgen.pipeline import build, law_check, plan_ends  # noqa: E402
 from modelgen.sim import criteria  # noqa: E402
 from modelgen.sim.closedloop import ClosedLoop  # noqa: E402
 from modelgen.sim.simulate import initial_state  # noqa: E402
@@ -52,7 +52,9 @@ def measure(path: Path) -> dict:
     total = time.perf_counter() - t0
     law, spec = b.laws.trajectory, b.spec
     t0 = time.perf_counter()
-    traj = trajectory_law.plan(b, spec.control.swingup.trajectory)
+    request = spec.control.swingup.trajectory
+    # as derive plans: refined until the whole controller's replay accepts, free ends free
+    traj = trajectory_law.plan(b, request, check=law_check(b, request), ends=plan_ends(b))
     plan_time = time.perf_counter() - t0
     nx, nu = b.numeric.nx, b.numeric.nu
     reals = law.points * (2 * nx + nu + nu * nx)

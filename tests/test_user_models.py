@@ -22,7 +22,7 @@ from helpers_c import require_arm, require_gcc
 
 from modelgen.control.reference import Mode
 from modelgen.firmware.run import run_firmware
-from modelgen.sim.criteria import PENDUBOT_MU, criteria
+from modelgen.sim.criteria import criteria
 from modelgen.sim.robustness import report
 from modelgen.sim.simulate import (
     HOLD_TIME,
@@ -60,7 +60,7 @@ def duration(b) -> float:
     return law.duration + law.settle_ticks * law.dt + AFTER_PLAN
 
 
-def assert_balanced(b, t, x, u, mode, settled: float | None) -> None:
+def assert_balanced(b, x, u, mode, settled: float | None) -> None:
     """Swung up (SWINGUP then BALANCE to the end), settled by the settle test, the input within
     its limits at every tick, every coordinate with a declared travel within it."""
     assert settled is not None, (
@@ -130,7 +130,7 @@ def test_simulate_swings_up_and_balances(name: str) -> None:
     r = simulate(b, initial_state(b), duration(b))
     assert not r.diverged
     ts = settle_time(b, r, position_tol=position_tolerances(b))
-    assert_balanced(b, r.t, r.x, r.u, r.mode, ts)
+    assert_balanced(b, r.x, r.u, r.mode, ts)
 
 
 @pytest.mark.parametrize("target", ["host", "cortex-m4f"])
@@ -139,20 +139,29 @@ def test_firmware_swings_up_and_balances(firmware_runs, name: str, target: str) 
     b = built(name)
     r = firmware_runs(name, target)
     assert r.summary["settled"], r.summary
-    assert_balanced(b, r.t, r.x, r.u, r.mode, r.summary["settle_time"])
+    assert_balanced(b, r.x, r.u, r.mode, r.summary["settle_time"])
     late = r.t >= r.summary["settle_time"]  # the estimate, from the encoders only, tracks
     assert np.max(np.abs(r.xhat[late] - r.x[late])) < 0.1
 
 
+def friction_top(b) -> np.ndarray:
+    """The top of the joint-friction criterion of ``b``, per coordinate."""
+    (fric,) = [c for c in criteria(b, STEPS) if c.kind == "friction"]
+    return np.asarray(fric.disturbances[-1].friction, dtype=float)
+
+
 @pytest.mark.parametrize("name", sorted(USER_MODELS))
 def test_the_friction_sweep_is_not_the_pendubots(name: str) -> None:
-    """The joint-friction criterion's top is the model's own, not 0.007 / 0.002 N m s/rad."""
+    """The joint-friction criterion's top is the model's own, not the pendubot's (its first
+    value on the first coordinate, its second on every other), which these files do not
+    declare."""
     b = built(name)
-    (fric,) = [c for c in criteria(b, STEPS) if c.kind == "friction"]
-    top = np.asarray(fric.disturbances[-1].friction, dtype=float)
-    pendubot = np.array([PENDUBOT_MU[min(i, 1)] for i in range(b.derived.nq)])
+    assert "robustness:" not in b.text  # a declared range may be anything
+    top = friction_top(b)
+    first, other = friction_top(helpers_c.built(ROOT / "models" / "pendubot.yaml"))
+    pendubot = np.array([first] + [other] * (b.derived.nq - 1))
     assert top.shape == pendubot.shape and np.all(top > 0)
-    assert not np.allclose(top, pendubot), fric.detail
+    assert not np.allclose(top, pendubot), top
 
 
 @pytest.fixture(scope="module")

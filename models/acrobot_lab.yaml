@@ -1,8 +1,8 @@
 # A lab acrobot: a passive shoulder, a geared motor at the elbow (tests/data/acrobot_lab.urdf).
 # Made by `modelgen import urdf tests/data/acrobot_lab.urdf -o models/acrobot_lab.yaml`; the
-# import writes the dynamics and the torque limit only, so the sample time, the balance at the
-# upright and the planned swing-up (law trajectory, its defaults) under `control` were added by
-# hand, with the comments on units.
+# import writes the dynamics (the links' lengths and offsets as parameters) and the torque
+# limit only, so the sample time, the balance at the upright and the planned swing-up (law
+# trajectory, its defaults) under `control` were added by hand, with the comments on units.
 # The elbow cannot lift the arm statically at any torque: the links' combined COM can be held
 # over the shoulder only while the upper link is within 10 degrees of the vertical.
 # Imported from the URDF acrobot_lab.urdf by `modelgen import urdf` (docs/importers.md).
@@ -24,6 +24,10 @@ parameters:
   I_upper: 0.00094    # kg m^2, about the centre of mass, about the plane normal
   m_lower: 0.08    # kg, link lower
   I_lower: 0.000417    # kg m^2, about the centre of mass, about the plane normal
+  l_world: 0.6    # m, shoulder's origin in link world's frame, along +z
+  l_upper: 0.2    # m, elbow's origin in link upper's frame, along -z
+  lc_upper: 0.16    # m, the centre of mass of upper in its frame, along -z
+  lc_lower: 0.125    # m, the centre of mass of lower in its frame, along -z
   b_shoulder: 0.0005    # N m s, viscous damping
   b_elbow: 0.001    # N m s, viscous damping
   g: 9.81    # m/s^2
@@ -32,12 +36,12 @@ gravity: [0, "-g"]
 bodies:
   upper:
     mass: m_upper
-    com: [0.16*sin(shoulder), 0.6 - 0.16*cos(shoulder)]
+    com: [lc_upper*sin(shoulder), l_world - lc_upper*cos(shoulder)]
     inertia: I_upper
     angle: shoulder
   lower:
     mass: m_lower
-    com: [0.125*sin(elbow)*cos(shoulder) + 0.125*sin(shoulder)*cos(elbow) + 0.2*sin(shoulder), 0.125*sin(elbow)*sin(shoulder) - 0.125*cos(elbow)*cos(shoulder) - 0.2*cos(shoulder) + 0.6]
+    com: [l_upper*sin(shoulder) + lc_lower*sin(elbow + shoulder), "-l_upper*cos(shoulder) + l_world - lc_lower*cos(elbow + shoulder)"]
     inertia: I_lower
     angle: elbow + shoulder
 forces:

@@ -56,7 +56,9 @@ control:
   balance:
     equilibrium: upright
     method: dlqr
-    Q: [100, 100, 1, 1]            # shoulder, elbow, shoulder_dot, elbow_dot
-    R: 1
+    Q: [10, 10, 1, 1]              # shoulder, elbow, shoulder_dot, elbow_dot
+    R: 100
   swingup:
     law: trajectory                # no knots, horizon or bounds: the tool's defaults
+  estimator:
+    encoder_counts: 20000          # counts per turn: 5000-line optical encoders in quadrature

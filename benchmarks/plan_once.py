@@ -1,13 +1,14 @@
 """Plan once: `modelgen derive`, then `modelgen simulate`, on every model with `law: trajectory`.
 
 For each ``models/*.yaml`` whose swing-up is ``law: trajectory``, in a fresh temporary folder,
-with a user plan cache and a compile cache of its own (``MODELGEN_PLANS`` and
-``MODELGEN_CACHE`` in that folder, so nothing is shared between models, runs or the user's
-caches): the wall time of ``modelgen derive MODEL`` (which plans the swing-up and writes
-``generated/<name>/<name>_trajectory.json``), then of ``modelgen simulate MODEL`` (which must
-reuse that plan, not plan again), each with its default output folder, a subprocess of
-``sys.executable -m modelgen`` run from that folder. The simulate row also says whether its
-output named the plan as reused. A command that fails is reported with its error line.
+with a user plan cache of its own (``MODELGEN_PLANS`` in that folder, so no plan is shared
+between models, runs or the user's cache; the C compile cache ``MODELGEN_CACHE`` is the
+user's, so a first run also times the compiles): the wall time of ``modelgen derive MODEL``
+(which plans the swing-up and writes ``generated/<name>/<name>_trajectory.json``), then of
+``modelgen simulate MODEL`` (which must reuse that plan, not plan again), each with its
+default output folder, a subprocess of ``sys.executable -m modelgen`` run from that folder.
+The simulate row also says whether its output named the plan as reused. A command that fails
+is reported with its error line.
 
 Usage: ``python3 benchmarks/plan_once.py [MODEL.yaml ...]``; writes
 ``benchmarks/results/plan_once.md`` when run on all of them. It plans every trajectory model
@@ -76,7 +77,7 @@ def measure(path: Path) -> dict:
     """Derive, then simulate, ``path`` in a fresh folder with a plan cache of its own."""
     with tempfile.TemporaryDirectory(prefix="plan_once-") as tmp:
         work = Path(tmp)
-        env = dict(os.environ, MODELGEN_PLANS=str(work / "plans"), MODELGEN_CACHE=str(work / "c"))
+        env = dict(os.environ, MODELGEN_PLANS=str(work / "plans"))
         env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(
             os.pathsep
         )
@@ -132,11 +133,10 @@ def main(args: list[str]) -> None:
             "# Plan once: derive, then simulate\n\n"
             "Made by `python3 benchmarks/plan_once.py` on "
             f"{machine()}: every model of `models/` with `law: trajectory`, each in a fresh "
-            "folder with a plan cache and a compile cache of its own (`MODELGEN_PLANS`, "
-            "`MODELGEN_CACHE`), so `derive` plans from "
+            "folder with a plan cache of its own (`MODELGEN_PLANS`), so `derive` plans from "
             f"scratch and `simulate --duration {DURATION:g}` (a subprocess, as a user runs it) "
             "should reuse derive's plan. Wall times of the whole command, including Python's "
-            "start and the C compile.\n\n" + text
+            "start and, where the compile cache does not hold it yet, the C compile.\n\n" + text
         )
         print(f"written {res.relative_to(ROOT)}")
 

@@ -36,8 +36,8 @@ from modelgen.sim.simulate import (
 ROOT = Path(__file__).resolve().parents[1]
 #: the new users' models (models/<name>.yaml) and the coordinates each must find free
 USER_MODELS = {
-    "double_cartpole": (),
-    "reaction_wheel": ("phi",),  # the wheel: nothing in the equations depends on its angle
+    "double_cartpole_lab": (),
+    "reaction_wheel_lab": ("phi",),  # the wheel: nothing in the equations depends on its angle
     "furuta_torque": ("theta1",),  # the arm about the vertical
     "cartpole_equations": (),
     "acrobot_lab": (),

@@ -2,7 +2,7 @@
 # one on a bearing on the cart, the upper one on a bearing at the lower rod's tip. Only the cart
 # is driven (a force from the belt motor); the swing-up is planned by modelgen
 # (law trajectory, its defaults), the balance is a discrete LQR at the upright.
-name: double_cartpole
+name: double_cartpole_lab
 description: >
   Double inverted pendulum on a cart (planar bodies); x the cart on its 1.2 m rail,
   theta1 the lower rod from the upward vertical, theta2 the upper rod relative to the lower one.

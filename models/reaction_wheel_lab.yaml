@@ -2,7 +2,7 @@
 # motor at its tip. The motor turns the wheel against the rod; its torque is far too weak to
 # hold the rod out of the vertical, so the rod is swung up by pumping (planned by modelgen,
 # law trajectory with its defaults), then balanced by a discrete LQR.
-name: reaction_wheel
+name: reaction_wheel_lab
 description: >
   Reaction-wheel pendulum (planar bodies); theta the rod from the downward vertical,
   phi the wheel relative to the rod, tau the motor torque between them.

@@ -38,7 +38,7 @@ equilibria:
   upright: {theta: pi}
 control:
   sample_time: 0.004               # s, 250 Hz
-  limits: {tau: 0.08}              # N m, the motor's peak torque (holding the rod level needs 0.42)
+  limits: {tau: 0.1}               # N m, the motor's peak torque (holding the rod level needs 0.42)
   balance:
     equilibrium: upright
     method: dlqr

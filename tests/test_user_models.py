@@ -22,7 +22,8 @@ from helpers_c import require_arm, require_gcc
 
 from modelgen.control.reference import Mode
 from modelgen.firmware.run import run_firmware
-from modelgen.sim.criteria import criteria
+from modelgen.sim.closedloop import LoopRun
+from modelgen.sim.criteria import criteria, failure
 from modelgen.sim.robustness import report
 from modelgen.sim.simulate import (
     HOLD_TIME,
@@ -195,11 +196,25 @@ def test_robustness_nominal_runs_succeed(robustness, name: str) -> None:
                 assert ok[i], (res.estimator, c.name, c.values[i], why[i])
 
 
+def at_rest(b, position: dict[str, float]) -> LoopRun:
+    """Two ticks at rest in BALANCE at the balance equilibrium, ``position`` overriding it."""
+    x = np.array(b.design.x_eq, dtype=float)
+    for q, v in position.items():
+        x[b.derived.state_index(q)] = v
+    xs, us = np.array([x, x]), np.zeros((2, b.derived.nu))
+    mode = np.full(2, int(Mode.BALANCE))
+    return LoopRun(np.array([0.0, 0.01]), xs, xs, us, us, mode, False, None)
+
+
 @pytest.mark.parametrize("name", sorted(USER_MODELS))
-def test_robustness_fails_no_run_on_a_rail_the_model_does_not_have(robustness, name: str) -> None:
-    """A run fails for the rail only where the model declares a travel."""
+def test_the_rail_is_the_declared_travel(robustness, name: str) -> None:
+    """A robustness run fails for the rail where it leaves the model's declared travel, just
+    inside it never; without a declared travel no run fails for a rail."""
     b = built(name)
-    if b.spec.travel:
-        pytest.skip(f"{name} declares a travel: a perturbed run may leave it")
-    for res in robustness(name):
-        assert not any(w == "rail" for why in res.reasons for w in why)
+    for q, (lo, hi) in b.spec.travel.items():
+        for end in (lo, hi):
+            assert failure(b, at_rest(b, {q: 0.99 * end}), False) != "rail", (q, end)
+            assert failure(b, at_rest(b, {q: 1.01 * end}), False) == "rail", (q, end)
+    if not b.spec.travel:
+        for res in robustness(name):
+            assert not any(w == "rail" for why in res.reasons for w in why)

@@ -223,7 +223,7 @@ def cached_build(monkeypatch: pytest.MonkeyPatch) -> None:
     """The command line's ``pipeline.build`` served from ``helpers_c.built``'s cache."""
     import modelgen.pipeline
 
-    def cached(path):
+    def cached(path, plans=None, progress=None):
         with monkeypatch.context() as m:  # helpers_c builds through the real one
             m.setattr(modelgen.pipeline, "build", build)
             return helpers_c.built(Path(path))

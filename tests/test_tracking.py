@@ -121,9 +121,9 @@ def test_pid_integrators_reset_and_antiwindup() -> None:
     saturated = held = 0
     for k in range(300):
         t = 0.01 * k
-        # the cart from 1.25 m (1 m off the reference 0.25: kp e alone is 7.9 N > 5 N) to the
-        # reference, the pole wiggling: saturated at first, then not
-        xk = np.array([1.25 - k / 299, 0.0, 0.02 * np.sin(0.3 * k), 0.0])
+        # the cart from -0.49 m, inside its 0.5 m travel (0.74 m off the reference 0.25: kp e
+        # alone is 5.9 N > 5 N) to the reference, the pole wiggling: saturated at first, then not
+        xk = np.array([-0.49 + 0.74 * k / 299, 0.0, 0.02 * np.sin(0.3 * k), 0.0])
         z_before = py.z.copy()
         u_p, m_p = py.step(xk, t)
         u_c, m_c = cc.step(xk, t)

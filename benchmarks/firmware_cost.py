@@ -38,6 +38,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from modelgen.control.plans import plan_file, read_plan  # noqa: E402
 from modelgen.firmware import icount  # noqa: E402
 from modelgen.firmware.run import GENERATED, run_firmware  # noqa: E402
 from modelgen.pipeline import build  # noqa: E402
@@ -52,22 +53,35 @@ MODELS = (
     "spong_acrobot",
     "wheel_pendulum",
     "pendulum_weak",
+    "double_cartpole_lab",
+    "reaction_wheel_lab",
+    "furuta_torque",
+    "cartpole_equations",
+    "acrobot_lab",
 )
 #: the state offset from upright for the balance-mode count
 POLE = {"cartpole": 2, "pendubot": 1, "furuta": 1, "cartpole_trajectory": 2,
         "pendubot_trajectory": 1, "furuta_trajectory": 1, "spong_acrobot": 1,
-        "wheel_pendulum": 0, "pendulum_weak": 0}
+        "wheel_pendulum": 0, "pendulum_weak": 0, "double_cartpole_lab": 1,
+        "reaction_wheel_lab": 0, "furuta_torque": 1, "cartpole_equations": 1, "acrobot_lab": 1}
 CALLS = 20
 CLOCK_HZ = 168e6
 PERIOD_1KHZ = 1e-3
 #: seconds of each settle-time run (tests/test_firmware.py's)
 SETTLE_RUN = {"cartpole": 7.5, "furuta": 6.5, "pendubot": 5.0, "cartpole_trajectory": 7.5,
               "furuta_trajectory": 6.5, "pendubot_trajectory": 5.0, "spong_acrobot": 10.0,
-              "wheel_pendulum": 8.0, "pendulum_weak": 8.0}
+              "wheel_pendulum": 8.0, "pendulum_weak": 8.0, "double_cartpole_lab": 8.0,
+              "reaction_wheel_lab": 8.0, "furuta_torque": 8.0, "cartpole_equations": 8.0,
+              "acrobot_lab": 10.0}
 
 
 def measure(model: str) -> dict:
-    b = build(ROOT / "models" / f"{model}.yaml")
+    # the plan derive wrote beside the committed C (planned again only if its problem changed)
+    committed = ROOT / "generated"
+    b = build(
+        ROOT / "models" / f"{model}.yaml",
+        lambda n, k: read_plan(committed / n / plan_file(n), k),
+    )
     dt = b.spec.control.sample_time
     upright = np.array(b.analysis.equilibria[b.design.equilibrium], dtype=float)
     offset = 0.05

@@ -106,19 +106,15 @@ def _argument(key: str, message: str) -> ModelError:
     return ModelError("<command line>", 0, key, message)
 
 
-def _check_out(out: str) -> None:
-    if Path(out).exists() and not Path(out).is_dir():
-        raise _argument("--out", f"{out} is not a directory")
+def _check_folder(folder: str, option: str = "--out") -> None:
+    """``option`` names a folder: refused when a file of that name stands there."""
+    if Path(folder).exists() and not Path(folder).is_dir():
+        raise _argument(option, f"{folder} is not a directory")
 
 
 def _check_duration(duration: float) -> None:
     if not (duration > 0 and math.isfinite(duration)):
         raise _argument("--duration", f"{duration:g}: must be a positive number of seconds")
-
-
-def _check_plans(folder: str) -> None:
-    if Path(folder).exists() and not Path(folder).is_dir():
-        raise _argument("--plans", f"{folder} is not a directory")
 
 
 def _say(line: str) -> None:
@@ -139,7 +135,7 @@ def _build(args: argparse.Namespace, *folders: Path):
     :func:`_plan_store`; each step said on stderr."""
     from .pipeline import build
 
-    _check_plans(args.plans)
+    _check_folder(args.plans, "--plans")
     store = _plan_store(args.plans, *folders)
     built = build(args.model, store, store.progress)
     store.settle(built)
@@ -152,7 +148,7 @@ def cmd_derive(args: argparse.Namespace) -> int:
     from .codegen.report import analysis_json, report_markdown, summary
     from .control.plans import plan_file
 
-    _check_out(args.out)
+    _check_folder(args.out)
     templates = _check_templates(args.templates)
     built = _build(args, Path(args.out))
     for line in built.analysis.warnings:  # the model derives; what looks like a slip
@@ -238,7 +234,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .sim.simulate import initial_state, settle_time, simulate
 
     _check_duration(args.duration)
-    _check_out(args.out)
+    _check_folder(args.out)
     built = _build(args)
     if built.design is None and not args.open_loop:
         raise built.spec.source.error("control.balance", "simulate needs a balance design")
@@ -247,7 +243,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     names = [str(s) for s in built.derived.states]
     inputs = list(built.spec.inputs)
     name = built.spec.name
-    settled = None if args.open_loop else settle_time(built, run, position_tol=_arm_tol(built))
+    settled = None if args.open_loop else settle_time(built, run)
     summary: dict[str, Any] = {  # JSON
         "model": name,
         "duration": float(run.t[-1]),
@@ -326,18 +322,11 @@ def _periodic(built):
     return periodic_coordinates(built.derived)
 
 
-def _arm_tol(built) -> dict[int, float]:
-    """The settle test's position tolerances: none for a free coordinate (the Furuta arm)."""
-    from .sim.simulate import position_tolerances
-
-    return position_tolerances(built)
-
-
 def cmd_firmware(args: argparse.Namespace) -> int:
     _check_duration(args.duration)
     if not (math.isfinite(args.noise_counts) and args.noise_counts >= 0):
         raise _argument("--noise-counts", f"{args.noise_counts:g}: must be a number >= 0")
-    _check_out(args.out)
+    _check_folder(args.out)
     from .firmware.toolchain import target_problem
 
     if (why := target_problem(args.target)) is not None:
@@ -390,7 +379,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise _argument("--jobs", f"{args.jobs}: must be at least 1")
     _check_monte_carlo(args)
-    _check_out(args.out)
+    _check_folder(args.out)
     from .sim import criteria, margins, realaigym, realaigym_report, robustness
 
     theirs = args.protocol == "realaigym"
@@ -469,8 +458,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
         raise _argument("--jobs", "give --jobs or --scheduler, not both")
     if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://")):
         raise _argument("--scheduler", f"{args.scheduler}: expected tcp://HOST:PORT")
-    _check_out(args.out)
-    _check_plans(args.plans)
+    _check_folder(args.out)
+    _check_folder(args.plans, "--plans")
     from .model.load import read_model_text
     from .sim.robustness import DEFAULT_STEPS
     from .tune import report
@@ -585,7 +574,7 @@ def cmd_trajopt(args: argparse.Namespace) -> int:
         raise _argument("--horizon", f"{args.horizon:g}: must be a positive number of seconds")
     if args.knots is not None and args.knots < 4:
         raise _argument("--knots", f"{args.knots}: must be at least 4")
-    _check_out(args.out)
+    _check_folder(args.out)
     built = build_unplanned(read_model_text(args.model), args.model)  # planned once, below
     sw = built.spec.control.swingup
     own = sw is not None and sw.trajectory is not None

@@ -29,7 +29,6 @@ from modelgen.sim.simulate import (
     HOLD_TIME,
     free_coordinates,
     initial_state,
-    position_tolerances,
     settle_time,
     simulate,
 )
@@ -130,7 +129,7 @@ def test_simulate_swings_up_and_balances(name: str) -> None:
     b = built(name)
     r = simulate(b, initial_state(b), duration(b))
     assert not r.diverged
-    ts = settle_time(b, r, position_tol=position_tolerances(b))
+    ts = settle_time(b, r)
     assert_balanced(b, r.x, r.u, r.mode, ts)
 
 

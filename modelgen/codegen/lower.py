@@ -19,7 +19,6 @@ from ..control.laws import (
     constant_name,
     periodic_coordinates,
     periodic_states,
-    state_bounds,
 )
 from ..dynamics.mechanics import DerivedModel
 from ..pipeline import Built
@@ -294,9 +293,9 @@ def lower_header(b: Built, scalar: str) -> HeaderView:
     )
     bounds: tuple[tuple[str, str, str], ...] = ()
     ni = 0
-    if b.design is not None:
+    if b.design is not None and b.laws is not None:  # the controller's own range check
         ni = len(b.design.balance.integrated)
-        lo, hi = state_bounds(dm, per, spec.travel)
+        lo, hi = b.laws.x_min, b.laws.x_max
         bounds = tuple(
             (str(s), f"{a:g}", f"{z:g}") for s, a, z in zip(dm.states, lo, hi, strict=True)
         )

@@ -71,6 +71,7 @@ from .simulate import (
     Run,
     Tolerances,
     balance_error,
+    balance_inertias,
     initial_state,
     off_travel,
     settle_time,
@@ -304,8 +305,7 @@ def sweep_ranges(built: Built) -> Ranges:
     spec, dm = built.spec, built.derived
     given = spec.robustness
     rate = instability_rate(built)
-    x_eq = built.design.x_eq if built.design is not None else initial_state(built)
-    M = np.diag(np.asarray(built.numeric.mass_matrix(np.asarray(x_eq, dtype=float)), dtype=float))
+    M = balance_inertias(built)
     per = periodic_coordinates(dm)
     ruled: list[str] = []
 

@@ -144,7 +144,6 @@ def settle_time(
     built: Built,
     run: Run,
     *,
-    position_tol: dict[int, float] | None = None,
     tolerances: Tolerances | None = None,
     hold: float = HOLD_TIME,
 ) -> float | None:
@@ -154,12 +153,12 @@ def settle_time(
     wrapped) and every velocity below its tolerance (:func:`position_tolerances` and
     :func:`velocity_tolerances`: 0.05 and 0.1, a free coordinate judged by its speed alone), in
     BALANCE mode. ``tolerances`` are :func:`settle_tolerances` of ``built`` (computed when not
-    given); ``position_tol`` overrides the position tolerance per state index.
+    given).
     """
     tol = tolerances or settle_tolerances(built)
     err = balance_error(built, run.x)
     ok = run.mode == Mode.BALANCE
-    for i, v in (tol.position | (position_tol or {})).items():
+    for i, v in tol.position.items():
         ok &= np.abs(err[:, i]) <= v
     for i, v in tol.velocity.items():
         ok &= np.abs(run.x[:, i]) < v
@@ -215,17 +214,26 @@ def velocity_tolerances(built: Built) -> dict[int, float]:
     arm) keeps 0.1.
     """
     dm = built.derived
-    free = [q for q in dm.q if dm.state_index(q) in set(free_coordinates(built))]
+    indices = set(free_coordinates(built))
+    free = [q for q in dm.q if dm.state_index(q) in indices]
     out = {dm.state_index(v): VELOCITY_TOL for v in dm.qd}
     if not free:
         return out
-    x_eq = built.design.x_eq if built.design is not None else initial_state(built)
-    M = np.diag(np.asarray(built.numeric.mass_matrix(np.asarray(x_eq, dtype=float)), dtype=float))
+    M = balance_inertias(built)
     held = [M[j] for j, q in enumerate(dm.q) if q not in free]
     for j, (q, v) in enumerate(zip(dm.q, dm.qd, strict=True)):
         if q in free:
             out[dm.state_index(v)] = VELOCITY_TOL * max(1.0, float(max(held, default=0.0) / M[j]))
     return out
+
+
+def balance_inertias(built: Built) -> np.ndarray:
+    """The diagonal of M(q) at the balance equilibrium (at the first equilibrium without a
+    balance design): each coordinate's own inertia (kg m^2 or kg) where the model balances."""
+    x_eq = built.design.x_eq if built.design is not None else initial_state(built)
+    return np.diag(
+        np.asarray(built.numeric.mass_matrix(np.asarray(x_eq, dtype=float)), dtype=float)
+    )
 
 
 def off_travel(built: Built, x: np.ndarray) -> list[str]:

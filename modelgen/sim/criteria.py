@@ -276,16 +276,17 @@ class Ranges:
 
 
 def instability_rate(built: Built) -> float:
-    """The balance equilibrium's fastest instability (1/s): the largest real part of its
-    continuous linearisation's eigenvalues; where none is positive, the largest eigenvalue
-    magnitude; 1/s where that is 0."""
+    """The balance equilibrium's fastest instability (1/s):
+    :func:`~modelgen.dynamics.analysis.unstable_rate` of its continuous linearisation; where
+    none is unstable, the largest eigenvalue magnitude; 1/s where that is 0."""
+    from ..dynamics.analysis import unstable_rate
+
     an = built.analysis
     bal = built.spec.control.balance
     lin = an.linearizations[bal.equilibrium] if bal is not None else an.linearization
-    eig = np.linalg.eigvals(lin.A) if lin.A.size else np.zeros(1)
-    rate = float(np.max(eig.real))
-    if rate <= 1e-9:
-        rate = float(np.max(np.abs(eig)))
+    rate = unstable_rate(lin)
+    if rate == 0.0 and np.asarray(lin.eigenvalues).size:
+        rate = float(np.max(np.abs(lin.eigenvalues)))
     return rate if rate > 1e-9 else 1.0
 
 

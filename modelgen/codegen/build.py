@@ -7,12 +7,15 @@ generated headers (:func:`header_cdef`), never restated by hand.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
 import os
 import re
+import shutil
 import sys
 import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -21,8 +24,14 @@ from typing import Any
 import cffi
 import numpy as np
 
+try:
+    import fcntl
+except ImportError:  # Windows: no locks, the renames alone
+    fcntl = None  # type: ignore[assignment]
+
 from ..control.reference import Mode
 from ..pipeline import Built
+from ..resources import check_private, private_folder, user_cache
 from .render import generate
 
 #: bump when :func:`header_cdef` changes what it makes of the same header text
@@ -124,9 +133,163 @@ def header_cdef(headers: list[str], sources: list[str], macros: dict[str, str]) 
     return "\n".join(lines) + "\n"
 
 
+#: the environment variable that names the compile cache folder
+ENV = "MODELGEN_CACHE"
+#: the file of a built module's folder that says what it holds, written last
+MANIFEST = "MANIFEST"
+
+
 def cache_dir() -> Path:
-    """Where built modules are kept (``$MODELGEN_CACHE`` or a folder in the temp dir)."""
-    return Path(os.environ.get("MODELGEN_CACHE", Path(tempfile.gettempdir()) / "modelgen-cache"))
+    """Where built modules are kept: ``$MODELGEN_CACHE``, else
+    ``$XDG_CACHE_HOME/modelgen/build``, else ``~/.cache/modelgen/build``
+    (:func:`modelgen.resources.user_cache`)."""
+    return user_cache("build", ENV)
+
+
+def build_key(
+    files: dict[str, str], scalar: str, extra_args: tuple[str, ...], header: str | None
+) -> str:
+    """The sha256 hex digest of what a built module depends on: the sources, the scalar type,
+    the compiler's extra arguments, the header its declarations come from."""
+    h = hashlib.sha256()
+    for fname in sorted(files):
+        h.update(fname.encode() + b"\0" + files[fname].encode() + b"\0")
+    h.update(scalar.encode() + repr(extra_args).encode())
+    h.update(repr(header).encode() + _CDEF_VERSION)
+    return h.hexdigest()
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def published(folder: Path, key: str) -> Path | None:
+    """The library in the published ``folder`` of the build ``key`` if its manifest names
+    that key and the library's digest, else None (a folder that is missing, half made by a
+    process of an older modelgen, planted or damaged).
+
+    Raises
+    ------
+    UsageError
+        For a folder, manifest or library of another user, writable by others, or a link.
+    """
+    manifest = folder / MANIFEST
+    if not manifest.exists():
+        return None
+    for path in (folder, manifest):
+        check_private(path, ENV)
+    try:
+        fields = dict(line.split(" ", 1) for line in manifest.read_text().splitlines())
+    except (OSError, ValueError):
+        return None
+    so = folder / fields.get("library", "")
+    if fields.get("key") != key or so.parent != folder or not so.is_file():
+        return None
+    check_private(so, ENV)
+    return so if _digest(so) == fields.get("sha256") else None
+
+
+def _compile(
+    name: str,
+    modname: str,
+    files: dict[str, str],
+    scalar: str,
+    extra_args: tuple[str, ...],
+    header: str | None,
+    into: Path,
+) -> Path:
+    """Write model ``name``'s ``files`` to the folder ``into`` and build the module
+    ``modname`` there; the library's path."""
+    for fname, text in files.items():
+        (into / fname).write_text(text)
+    ffi = cffi.FFI()
+    headers = list(dict.fromkeys([f"{name}.h", header or f"{name}.h"]))
+    defines = {f"{name.upper()}_REAL": scalar}
+    ffi.cdef(
+        header_cdef(
+            [files[f] for f in headers],
+            [files[f] for f in sorted(files) if f.endswith(".c")],
+            defines,
+        )
+    )
+    ffi.set_source(
+        modname,
+        f'#include "{headers[-1]}"',
+        sources=[str(into / f) for f in sorted(files) if f.endswith(".c")],
+        include_dirs=[str(into)],
+        define_macros=list(defines.items()),
+        extra_compile_args=["-std=c99", "-O2", *extra_args],
+    )
+    return Path(ffi.compile(tmpdir=str(into), verbose=False))
+
+
+@contextlib.contextmanager
+def _locked(path: Path) -> Iterator[None]:
+    """Hold an exclusive lock on the file ``path`` (made 0o600 if missing, never through a
+    link), released on exit; no lock where there is no ``fcntl`` (Windows)."""
+    fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o600)
+    try:
+        if fcntl is not None:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def _publish(built: Path, folder: Path) -> None:
+    """Rename the folder ``built`` to ``folder``; one already there (not a valid build of its
+    key: :func:`published` said so) is renamed away first and removed."""
+    if folder.exists() or folder.is_symlink():
+        old = Path(tempfile.mkdtemp(prefix=f".{folder.name}-old-", dir=folder.parent))
+        os.replace(folder, old / "x")
+        shutil.rmtree(old, ignore_errors=True)
+    os.replace(built, folder)
+
+
+def build_module(
+    name: str,
+    files: dict[str, str],
+    scalar: str,
+    extra_args: tuple[str, ...] = (),
+    header: str | None = None,
+) -> tuple[str, Path]:
+    """The module name and library of ``files``, built unless the cache holds it.
+
+    The cache's layout and how concurrent processes share it: docs/development.md. The
+    library is built in a temporary folder of the cache, which is renamed to its published
+    name, ``_mg_<name>_<key[:16]>``, once the library and then its :data:`MANIFEST` (the
+    build key, the library's file and its digest) are written; a lock per key makes the
+    processes that miss the cache at the same time wait for the one that builds. A folder
+    whose manifest does not match (:func:`published`) is rebuilt.
+
+    Raises
+    ------
+    UsageError
+        For a cache of another user or writable by others (:func:`check_private`).
+    """
+    key = build_key(files, scalar, extra_args, header)
+    modname = f"_mg_{name}_{key[:16]}"
+    root = private_folder(cache_dir(), ENV)
+    folder = root / modname
+    so = published(folder, key)
+    if so is not None:
+        return modname, so
+    with _locked(root / f"{modname}.lock"):
+        so = published(folder, key)  # built by the process that held the lock
+        if so is not None:
+            return modname, so
+        for stale in root.glob(f".{modname}-*"):  # left by a process that was killed
+            shutil.rmtree(stale, ignore_errors=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{modname}-", dir=root))
+        try:
+            lib = _compile(name, modname, files, scalar, extra_args, header, tmp)
+            manifest = f"key {key}\nlibrary {lib.name}\nsha256 {_digest(lib)}\n"
+            (tmp / MANIFEST).write_text(manifest)
+            _publish(tmp, folder)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+    return modname, folder / lib.name
 
 
 def compile_files(
@@ -139,47 +302,24 @@ def compile_files(
 ) -> ModuleType:
     """Compile the generated ``files`` of model ``name`` and import the result.
 
-    The module name carries a hash of the sources, so identical code is built once. The cffi
-    declarations are those of the generated headers (:func:`header_cdef`): ``<name>.h`` and
-    ``header``, the one included instead of it (e.g. ``<name>_closed_loop.h`` for the
-    closed-loop runner).
+    The module name carries a hash of the sources, so identical code is built once
+    (:func:`build_module`), and imported once per process. The cffi declarations are those of
+    the generated headers (:func:`header_cdef`): ``<name>.h`` and ``header``, the one
+    included instead of it (e.g. ``<name>_closed_loop.h`` for the closed-loop runner).
+
+    Raises
+    ------
+    UsageError
+        For a cache of another user or writable by others (:func:`check_private`).
     """
-    h = hashlib.sha256()
-    for fname in sorted(files):
-        h.update(fname.encode() + b"\0" + files[fname].encode() + b"\0")
-    h.update(scalar.encode() + repr(extra_args).encode())
-    h.update(repr(header).encode() + _CDEF_VERSION)
-    modname = f"_mg_{name}_{h.hexdigest()[:16]}"
-    root = cache_dir() / modname
-    so = next(root.glob(f"{modname}*.so"), None) if root.exists() else None
-    if so is None:
-        root.mkdir(parents=True, exist_ok=True)
-        for fname, text in files.items():
-            (root / fname).write_text(text)
-        ffi = cffi.FFI()
-        headers = list(dict.fromkeys([f"{name}.h", header or f"{name}.h"]))
-        defines = {f"{name.upper()}_REAL": scalar}
-        ffi.cdef(
-            header_cdef(
-                [files[f] for f in headers],
-                [files[f] for f in sorted(files) if f.endswith(".c")],
-                defines,
-            )
-        )
-        ffi.set_source(
-            modname,
-            f'#include "{headers[-1]}"',
-            sources=[str(root / f) for f in sorted(files) if f.endswith(".c")],
-            include_dirs=[str(root)],
-            define_macros=list(defines.items()),
-            extra_compile_args=["-std=c99", "-O2", *extra_args],
-        )
-        so = Path(ffi.compile(tmpdir=str(root), verbose=False))
+    modname, so = build_module(name, files, scalar, extra_args, header)
+    if modname in sys.modules:
+        return sys.modules[modname]
     spec = importlib.util.spec_from_file_location(modname, so)
     assert spec and spec.loader
     module = importlib.util.module_from_spec(spec)
-    sys.modules[modname] = module
     spec.loader.exec_module(module)
+    sys.modules[modname] = module
     return module
 
 

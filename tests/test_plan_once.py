@@ -10,6 +10,7 @@ once for the module by ``derive``; every other solve is refused by :func:`no_sol
 from __future__ import annotations
 
 import json
+import math
 import os
 import stat
 from pathlib import Path
@@ -29,6 +30,7 @@ from modelgen.control.plans import (
     read_plan,
     save_plan,
 )
+from modelgen.errors import UsageError
 from modelgen.sim.executors import InProcess, SweepJob, rebuild
 from modelgen.tune.search import TuneSettings, evaluate
 
@@ -226,3 +228,99 @@ def test_plans_naming_a_file_is_one_line(tmp_path, capsys) -> None:
     assert capsys.readouterr().err.splitlines() == [
         f"error: <command line>:0: --plans: {tmp_path / 'file'} is not a directory"
     ]
+
+
+def _damaged(plan: dict) -> dict[str, str]:
+    """Damaged texts of the file of ``plan``, by what was done to it."""
+
+    def edit(**fields) -> str:
+        return json.dumps(dict(plan, **fields))
+
+    n = len(plan["t"])
+    return {
+        "truncated": json.dumps(plan)[: len(json.dumps(plan)) // 2],
+        "not a plan": "[1, 2]",
+        "NaN in a knot": edit(x=[[math.nan, *r[1:]] for r in plan["x"]]),
+        "a knot dropped": edit(x=plan["x"][:-1]),
+        "a short end state": edit(x_from=plan["x_from"][:-1]),
+        "time reversed": edit(t=plan["t"][::-1]),
+        "a midpoint dropped": edit(u_mid=plan["u_mid"][: n - 2]),
+        "inputs as text": edit(u="fast"),
+        "no cost": json.dumps({k: v for k, v in plan.items() if k != "cost"}),
+        "another format": edit(format=1),
+        "no resolution": edit(resolution=[1, 2]),
+        "another problem": edit(problem="0" * 64),
+    }
+
+
+def test_a_damaged_cache_file_is_a_warning(derived, tmp_path) -> None:
+    """A cache file that is not a whole plan of the problem its name says is passed over with
+    one line that says why; the plan is made again (None)."""
+    _, _, plan = derived
+    key = plan["problem"]
+    path = cache_path(tmp_path, key)
+    for what, text in _damaged(plan).items():
+        said: list[str] = []
+        path.write_text(text)
+        assert PlanStore([], tmp_path, said.append)("pump", key) is None, what
+        assert len(said) == 1 and said[0].startswith(f"warning: {path}: ignored ("), (what, said)
+        assert said[0].endswith(")") and "\n" not in said[0], said
+    path.write_text(json.dumps(plan))
+    said = []
+    assert PlanStore([], tmp_path, said.append)("pump", key) == plan and said == []
+
+
+def test_a_damaged_plan_beside_the_c_is_a_warning(derived, tmp_path) -> None:
+    """Beside the C, a plan of another problem is an older model's (no word); a damaged one is
+    a warning."""
+    _, _, plan = derived
+    path = tmp_path / "pump" / "pump_trajectory.json"
+    path.parent.mkdir()
+    said: list[str] = []
+    store = PlanStore([tmp_path], None, said.append)
+    path.write_text(json.dumps(dict(plan, problem="0" * 64)))
+    assert store("pump", plan["problem"]) is None and said == []
+    path.write_text(json.dumps(plan)[:100])
+    assert store("pump", plan["problem"]) is None
+    assert len(said) == 1 and said[0].startswith(f"warning: {path}: ignored (not JSON: ")
+
+
+def test_a_tampered_cache_file_is_planned_again(derived, tmp_path, monkeypatch, capsys) -> None:
+    """The command says the file is ignored, plans the swing-up and saves it over the file."""
+    _, _, plan = derived
+    cache = tmp_path / "cache"
+    cache.mkdir(mode=0o700)
+    path = cache_path(cache, plan["problem"])
+    path.write_text(_damaged(plan)["a knot dropped"])
+    monkeypatch.chdir(tmp_path)  # no generated/ here
+    monkeypatch.setenv("MODELGEN_PLANS", str(cache))
+    trajectory_law._SOLVED.clear()
+    rc, _, err = _simulate(tmp_path, SAME, capsys)
+    assert rc == 0, err
+    lines = err.splitlines()
+    n, nx = len(plan["t"]), len(plan["states"])
+    assert lines[0] == f"warning: {path}: ignored (x: shape ({n - 1}, {nx}), not ({n}, {nx}))"
+    assert lines[-1].endswith(f"saved to {path}") and read_plan(path, plan["problem"])
+
+
+def test_a_plan_cache_others_can_write_is_refused(derived, tmp_path, monkeypatch, capsys) -> None:
+    _, _, plan = derived
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    cache_path(cache, plan["problem"]).write_text(json.dumps(plan))
+    cache.chmod(0o777)
+    with pytest.raises(UsageError, match="writable by others; remove it or set MODELGEN_PLANS"):
+        PlanStore([], cache)("pump", plan["problem"])
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MODELGEN_PLANS", str(cache))
+    no_solver(monkeypatch)
+    rc, _, err = _simulate(tmp_path, SAME, capsys)
+    assert rc == 2
+    assert err.splitlines() == [
+        f"error: {cache}: writable by others; remove it or set MODELGEN_PLANS"
+    ]
+    cache.chmod(0o700)
+    uid = os.geteuid()
+    monkeypatch.setattr(os, "geteuid", lambda: uid + 1)
+    with pytest.raises(UsageError, match="not owned by you; remove it or set MODELGEN_PLANS"):
+        PlanStore([], cache)("pump", plan["problem"])

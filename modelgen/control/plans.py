@@ -7,7 +7,11 @@ everything the planned swing-up depends on. It is looked up, in order,
 * beside the C of a ``derive`` output folder: ``FOLDER/<name>/<name>_trajectory.json``;
 * in the user's plan cache, :func:`cache_folder`, one file per problem, ``<key>.json``.
 
-A file that is unreadable, not a plan, or the plan of another problem is passed over. A plan
+A plan of another problem beside the C (that of an older model) is passed over; a file that is
+unreadable, truncated, not a whole plan (:func:`load_plan`) or, in the cache, not the plan its
+name says, is passed over with a warning (``warning: PATH: ignored (why)``) and the swing-up is
+planned again. The cache is read only when the user owns it and no one else can write it
+(:func:`modelgen.resources.private_folder`; refused otherwise). A plan
 solved afresh is saved to the cache (:meth:`PlanStore.settle`): written to a temporary file in
 the cache folder and renamed over the destination, so that a reader never sees half a file
 and a symbolic link planted at the destination is replaced, never followed; the folder is
@@ -22,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import re
 import tempfile
@@ -30,7 +35,11 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from .trajectory_law import from_solution, stored_plan
+import numpy as np
+
+from ..resources import private_folder, user_cache
+from .trajectory import Resolution
+from .trajectory_law import CACHE_FORMAT
 
 #: the environment variable that names the plan cache folder
 ENV = "MODELGEN_PLANS"
@@ -55,11 +64,7 @@ def plan_file(name: str) -> str:
 def cache_folder(env: Mapping[str, str] | None = None) -> Path:
     """The plan cache: ``$MODELGEN_PLANS`` when set, else ``$XDG_CACHE_HOME/modelgen/plans``,
     else ``~/.cache/modelgen/plans``."""
-    env = os.environ if env is None else env
-    if env.get(ENV):
-        return Path(env[ENV]).expanduser()
-    base = env.get("XDG_CACHE_HOME") or str(Path("~/.cache").expanduser())
-    return Path(base) / "modelgen" / "plans"
+    return user_cache("plans", ENV, env)
 
 
 def cache_path(folder: Path, key: str) -> Path:
@@ -75,17 +80,110 @@ def cache_path(folder: Path, key: str) -> Path:
     return folder / f"{key}.json"
 
 
+class BadPlan(ValueError):
+    """A plan file that is there but not a whole plan of its problem; the message says why."""
+
+
+def _array(data: Mapping[str, Any], field: str, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """``data[field]``, checked to be an array of finite numbers of ``shape`` (None: one
+    dimension, any length; raises :class:`BadPlan`)."""
+    try:
+        a = np.asarray(data[field], dtype=float)
+    except (KeyError, TypeError, ValueError):
+        raise BadPlan(f"{field}: missing or not numbers") from None
+    if a.shape != shape if shape is not None else a.ndim != 1:
+        raise BadPlan(f"{field}: shape {a.shape}, not {shape or '(n,)'}")
+    if not np.all(np.isfinite(a)):
+        raise BadPlan(f"{field}: not finite")
+    return a
+
+
+def _names(data: Mapping[str, Any], field: str) -> int:
+    """The number of names in ``data[field]``, a list of strings (raises :class:`BadPlan`)."""
+    names = data.get(field)
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise BadPlan(f"{field}: not a list of names")
+    return len(names)
+
+
+def check_plan(data: Mapping[str, Any]) -> None:
+    """Check that ``data`` is a whole plan as :func:`~.trajectory_law.solution_json` writes
+    it: its format, names, and knots of consistent shapes, finite, in increasing time.
+
+    Raises
+    ------
+    BadPlan
+        Saying what is wrong.
+    """
+    if data.get("format") != CACHE_FORMAT:
+        raise BadPlan(f"format {data.get('format')!r}, not {CACHE_FORMAT}")
+    nx, nu = _names(data, "states"), _names(data, "inputs")
+    t = _array(data, "t")
+    n = len(t)
+    if n < 2 or not np.all(np.diff(t) > 0):
+        raise BadPlan("t: not increasing times")
+    for field, shape in (
+        ("x", (n, nx)),
+        ("u", (n, nu)),
+        ("u_mid", (n - 1, nu)),
+        ("x_from", (nx,)),
+        ("x_to", (nx,)),
+    ):
+        _array(data, field, shape)
+    for field in ("cost", "duration"):
+        value = data.get(field)
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not math.isfinite(value)
+        ):
+            raise BadPlan(f"{field}: not a finite number")
+    attempts = data.get("attempts")
+    if not isinstance(attempts, list) or not all(isinstance(a, str) for a in attempts):
+        raise BadPlan("attempts: not a list of lines")
+    try:
+        Resolution.from_json(data["resolution"])
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError):
+        raise BadPlan("resolution: not a planner's resolution") from None
+
+
+def load_plan(path: Path, key: str, named: bool = False) -> dict[str, Any] | None:
+    """The plan in ``path`` if it is a whole plan of the problem ``key``; None for a missing
+    file or (unless ``named``: a cache file, named by its key) the plan of another problem.
+
+    Raises
+    ------
+    BadPlan
+        For a file that cannot be read, does not parse, is not a whole plan
+        (:func:`check_plan`) or, ``named``, holds another problem's plan.
+    """
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise BadPlan(f"cannot be read: {getattr(exc, 'strerror', None) or exc}") from None
+    try:
+        data = json.loads(text)
+    except ValueError as exc:
+        raise BadPlan(f"not JSON: {exc}") from None
+    if not isinstance(data, dict) or not isinstance(data.get("problem"), str):
+        raise BadPlan("not a plan")
+    if data["problem"] != key:
+        if named:
+            raise BadPlan(f"the plan of another problem, {data['problem'][:12]}")
+        return None
+    check_plan(data)
+    return data
+
+
 def read_plan(path: Path, key: str) -> dict[str, Any] | None:
     """The plan in ``path`` if it is a whole plan of the problem ``key``, else None (a missing,
     unreadable or corrupt file, another problem's plan)."""
-    data = stored_plan(path, key)
-    if data is None:
-        return None
     try:
-        from_solution(data)
-    except (KeyError, TypeError, ValueError):
+        return load_plan(path, key)
+    except BadPlan:
         return None
-    return data
 
 
 def law_plan(built: Any) -> dict[str, Any] | None:
@@ -130,7 +228,8 @@ class PlanStore:
         None: no cache.
     say : callable, optional
         Shown the lines ``plan: ...`` (where a plan was found, that one is planned, the
-        planner's progress, where it was saved); default: nothing is shown.
+        planner's progress, where it was saved) and ``warning: PATH: ignored (why)`` for a
+        damaged plan file; default: nothing is shown.
     """
 
     def __init__(self, folders: Sequence[Path], cache: Path | None, say: Say | None = None) -> None:
@@ -151,11 +250,24 @@ class PlanStore:
 
     def __call__(self, name: str, key: str) -> dict[str, Any] | None:
         """The stored plan of ``name``'s problem ``key``, or None (planning follows: the line
-        that says so waits for :meth:`announce`)."""
+        that says so waits for :meth:`announce`); a damaged file is passed over with a warning.
+
+        Raises
+        ------
+        UsageError
+            For a plan cache of another user or writable by others.
+        """
+        if self.cache is not None:
+            private_folder(self.cache, ENV, create=False)  # raises UsageError
         for path in self.places(name, key):
-            if path.parent == self.cache and os.path.islink(path):
+            cached = path.parent == self.cache
+            if cached and os.path.islink(path):
                 continue  # the cache holds only the files it wrote
-            data = read_plan(path, key)
+            try:
+                data = load_plan(path, key, named=cached)
+            except BadPlan as exc:
+                self.say(f"warning: {path}: ignored ({exc})")
+                continue
             if data is not None:
                 self.found = (key, path)
                 return data

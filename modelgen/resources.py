@@ -6,7 +6,7 @@ package, as ``modelgen/templates`` and ``modelgen/firmware_sim`` (``pyproject.to
 folders there), so an installed modelgen finds them through :mod:`importlib.resources` from
 any working directory.
 
-The caches (docs/development.md): the compiled C (``build``) and the planned swing-ups
+The caches (docs/cli.md): the compiled C (``build``) and the planned swing-ups
 (``plans``), each a folder of the user's own, :func:`user_cache`. What is read from a cache is
 trusted only in a folder that no one else can write: :func:`private_folder` makes it (0o700)
 and refuses one owned by another user or writable by the group or others.

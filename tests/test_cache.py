@@ -1,4 +1,4 @@
-"""The compile cache (docs/development.md): a folder of the user's own, refused when another
+"""The compile cache (docs/cli.md): a folder of the user's own, refused when another
 user owns it or others can write it; a library is loaded only when the manifest written after
 it says it is the build of these sources; processes that compile one model together from a
 cold cache each load a whole library.

@@ -255,7 +255,7 @@ def build_module(
 ) -> tuple[str, Path]:
     """The module name and library of ``files``, built unless the cache holds it.
 
-    The cache's layout and how concurrent processes share it: docs/development.md. The
+    The cache's layout and how concurrent processes share it: docs/cli.md. The
     library is built in a temporary folder of the cache, which is renamed to its published
     name, ``_mg_<name>_<key[:16]>``, once the library and then its :data:`MANIFEST` (the
     build key, the library's file and its digest) are written; a lock per key makes the

@@ -65,7 +65,7 @@ def cache(tmp_path, monkeypatch) -> Path:
 def _folder(cache: Path, args: tuple[str, ...]) -> tuple[str, Path]:
     """(build key, published folder) of the model's double build with ``args``."""
     key = cbuild.build_key(generated(MODEL, "double"), "double", args, None)
-    return key, cache / f"_mg_{NAME}_{key[:16]}"
+    return key, cache / cbuild.module_name(NAME, key)
 
 
 def _steps(mod) -> bool:
@@ -92,6 +92,20 @@ def test_a_cold_cache_is_made_private(cache) -> None:
     folders = [p for p in cache.iterdir() if p.is_dir()]
     assert len(folders) == 1 and stat.S_IMODE(folders[0].stat().st_mode) == 0o700
     assert not [p.name for p in cache.iterdir() if p.name.startswith(".")]  # no build left
+
+
+def test_a_killed_build_leaves_nothing_used(cache) -> None:
+    """What a build killed mid-way leaves (its temporary folder, a lock file) is not loaded
+    and is removed by the next build of its key."""
+    args = _args()
+    _, folder = _folder(cache, args)
+    cache.mkdir(mode=0o700)
+    stale = cache / f".{folder.name}-killed"
+    stale.mkdir()
+    (stale / f"{folder.name}.so").write_bytes(b"\x7fELF half")
+    (cache / f"{folder.name}.lock").touch()
+    assert _steps(cbuild.compile_files(NAME, generated(MODEL, "double"), "double", args))
+    assert not stale.exists() and folder.is_dir()
 
 
 def test_a_cache_others_can_write_is_refused(cache) -> None:

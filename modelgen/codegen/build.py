@@ -159,6 +159,11 @@ def build_key(
     return h.hexdigest()
 
 
+def module_name(name: str, key: str) -> str:
+    """The module (and published folder) name of model ``name``'s build ``key``."""
+    return f"_mg_{name}_{key[:16]}"
+
+
 def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -178,15 +183,15 @@ def published(folder: Path, key: str) -> Path | None:
         return None
     for path in (folder, manifest):
         check_private(path, ENV)
-    try:
+    try:  # a folder being replaced (its build did not match) is gone: None
         fields = dict(line.split(" ", 1) for line in manifest.read_text().splitlines())
+        so = folder / fields.get("library", "")
+        if fields.get("key") != key or so.parent != folder or not so.is_file():
+            return None
+        check_private(so, ENV)
+        return so if _digest(so) == fields.get("sha256") else None
     except (OSError, ValueError):
         return None
-    so = folder / fields.get("library", "")
-    if fields.get("key") != key or so.parent != folder or not so.is_file():
-        return None
-    check_private(so, ENV)
-    return so if _digest(so) == fields.get("sha256") else None
 
 
 def _compile(
@@ -268,7 +273,7 @@ def build_module(
         For a cache of another user or writable by others (:func:`check_private`).
     """
     key = build_key(files, scalar, extra_args, header)
-    modname = f"_mg_{name}_{key[:16]}"
+    modname = module_name(name, key)
     root = private_folder(cache_dir(), ENV)
     folder = root / modname
     so = published(folder, key)
@@ -312,9 +317,10 @@ def compile_files(
     UsageError
         For a cache of another user or writable by others (:func:`check_private`).
     """
-    modname, so = build_module(name, files, scalar, extra_args, header)
+    modname = module_name(name, build_key(files, scalar, extra_args, header))
     if modname in sys.modules:
         return sys.modules[modname]
+    modname, so = build_module(name, files, scalar, extra_args, header)
     spec = importlib.util.spec_from_file_location(modname, so)
     assert spec and spec.loader
     module = importlib.util.module_from_spec(spec)

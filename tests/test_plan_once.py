@@ -17,16 +17,20 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from test_trajectory_law import PENDULUM
 
 import modelgen.control.trajectory as trajectory
 import modelgen.control.trajectory_law as trajectory_law
 from modelgen.cli import main
 from modelgen.control.plans import (
+    BadPlan,
     PlanMissing,
     PlanStore,
     cache_folder,
     cache_path,
+    load_plan,
     read_plan,
     save_plan,
 )
@@ -324,3 +328,54 @@ def test_a_plan_cache_others_can_write_is_refused(derived, tmp_path, monkeypatch
     monkeypatch.setattr(os, "geteuid", lambda: uid + 1)
     with pytest.raises(UsageError, match="not owned by you; remove it or set MODELGEN_PLANS"):
         PlanStore([], cache)("pump", plan["problem"])
+
+
+#: any JSON value
+JSON = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=4),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=3), inner),
+    max_leaves=8,
+)
+
+
+@st.composite
+def _mutants(draw, plan: dict) -> str:
+    """The text of ``plan``'s file with one thing changed: a field replaced or removed, one
+    element of a list field replaced, or the text cut short."""
+    fields = sorted(plan)
+    kind = draw(st.sampled_from(["replace", "remove", "element", "cut"]))
+    data = json.loads(json.dumps(plan))
+    if kind == "cut":
+        text = json.dumps(data)
+        return text[: draw(st.integers(0, len(text) - 1))]
+    field = draw(st.sampled_from(fields))
+    if kind == "replace":
+        data[field] = draw(JSON)
+    elif kind == "remove":
+        del data[field]
+    else:
+        lists = [f for f in fields if isinstance(data[f], list) and data[f]]
+        field = draw(st.sampled_from(lists))
+        data[field][draw(st.integers(0, len(data[field]) - 1))] = draw(JSON)
+    return json.dumps(data)
+
+
+@settings(max_examples=150, derandomize=True, deadline=None)
+@given(data=st.data())
+def test_any_damaged_plan_is_a_plan_or_refused(derived, data) -> None:
+    """A damaged cache file is either still a whole plan (its knots of the shapes the model's
+    states and inputs give) or refused with a reason; nothing else is raised."""
+    here, _, plan = derived
+    (here / "fuzz").mkdir(exist_ok=True)
+    path = cache_path(here / "fuzz", plan["problem"])
+    path.write_text(data.draw(_mutants(plan)))
+    try:
+        stored = load_plan(path, plan["problem"], named=True)
+    except BadPlan as exc:
+        assert str(exc) and "\n" not in str(exc)
+        return
+    assert stored is not None
+    traj = trajectory_law.from_solution(stored)
+    n, nx, nu = len(traj.t), len(plan["states"]), len(plan["inputs"])
+    assert traj.x.shape == (n, nx) and traj.u.shape == (n, nu) and traj.u_mid.shape == (n - 1, nu)
+    assert traj.x_from.shape == traj.x_to.shape == (nx,)

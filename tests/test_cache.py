@@ -38,7 +38,10 @@ import json, sys, time
 from pathlib import Path
 from modelgen.codegen.build import CModel, compile_files
 import numpy as np
+import modelgen.codegen.build
 job, ready = json.loads(Path(sys.argv[1]).read_text()), sys.argv[2]
+if not job["lock"]:
+    modelgen.codegen.build.fcntl = None  # the renames alone
 for k, args in enumerate(job["builds"]):
     Path(f"{ready}.{k}").touch()
     while not Path(f"{job['go']}.{k}").exists():
@@ -192,13 +195,16 @@ def _wait(paths: list[Path], procs: list[subprocess.Popen]) -> None:
         time.sleep(0.01)
 
 
-def test_processes_compiling_together_each_load_a_whole_library(cache, tmp_path) -> None:
+@pytest.mark.parametrize("lock", [True, False], ids=["locked", "renames alone"])
+def test_processes_compiling_together_each_load_a_whole_library(cache, tmp_path, lock) -> None:
     """Four processes miss a cold cache at the same moment and compile the same model, three
-    times over (three build keys): each loads a library that steps it as the Python model
-    does, and each key is published once."""
-    builds = [_args() for _ in range(3)]
+    times over (three build keys; twice without the lock): each loads a library that steps it
+    as the Python model does, and each key is published once. Without the lock (a file
+    system without ``flock``) the renames alone keep a half-made library from a reader."""
+    builds = [_args() for _ in range(3 if lock else 2)]
     go, x = tmp_path / "go", [0.3, -0.2]
     job = {"name": NAME, "files": generated(MODEL, "double"), "builds": builds, "x": x}
+    job["lock"] = lock
     (tmp_path / "job.json").write_text(json.dumps(dict(job, go=str(go))))
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     ready = [tmp_path / f"ready{i}" for i in range(4)]

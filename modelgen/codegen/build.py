@@ -8,6 +8,7 @@ generated headers (:func:`header_cdef`), never restated by hand.
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import importlib.util
 import os
@@ -229,26 +230,42 @@ def _compile(
 
 
 @contextlib.contextmanager
-def _locked(path: Path) -> Iterator[None]:
+def _locked(path: Path) -> Iterator[bool]:
     """Hold an exclusive lock on the file ``path`` (made 0o600 if missing, never through a
-    link), released on exit; no lock where there is no ``fcntl`` (Windows)."""
+    link), released on exit; whether it is held: not where there is no ``fcntl`` (Windows)
+    or the file system has none (``ENOLCK``, some network file systems): the renames alone
+    keep a reader from a half-made library, and processes may compile the same code."""
     fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o600)
     try:
+        held = fcntl is not None
         if fcntl is not None:
-            fcntl.flock(fd, fcntl.LOCK_EX)
-        yield
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            except OSError as exc:
+                if exc.errno != errno.ENOLCK:
+                    raise
+                held = False
+        yield held
     finally:
         os.close(fd)  # releases the lock
 
 
-def _publish(built: Path, folder: Path) -> None:
-    """Rename the folder ``built`` to ``folder``; one already there (not a valid build of its
-    key: :func:`published` said so) is renamed away first and removed."""
+def _publish(built: Path, folder: Path, key: str) -> Path:
+    """Rename the folder ``built`` (a build of ``key``) to ``folder``; the library published.
+    A valid build already there (published meanwhile by a process without a lock) is kept and
+    ``built`` removed; anything else there is renamed away first and removed."""
+    so = published(folder, key)
+    if so is not None:
+        shutil.rmtree(built, ignore_errors=True)
+        return so
     if folder.exists() or folder.is_symlink():
         old = Path(tempfile.mkdtemp(prefix=f".{folder.name}-old-", dir=folder.parent))
         os.replace(folder, old / "x")
         shutil.rmtree(old, ignore_errors=True)
     os.replace(built, folder)
+    so = published(folder, key)
+    assert so is not None  # what was just built and renamed
+    return so
 
 
 def build_module(
@@ -279,22 +296,22 @@ def build_module(
     so = published(folder, key)
     if so is not None:
         return modname, so
-    with _locked(root / f"{modname}.lock"):
+    with _locked(root / f"{modname}.lock") as held:
         so = published(folder, key)  # built by the process that held the lock
         if so is not None:
             return modname, so
-        for stale in root.glob(f".{modname}-*"):  # left by a process that was killed
-            shutil.rmtree(stale, ignore_errors=True)
+        if held:  # no other process is building this key: what is left, a killed one left
+            for stale in root.glob(f".{modname}-*"):
+                shutil.rmtree(stale, ignore_errors=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{modname}-", dir=root))
         try:
             lib = _compile(name, modname, files, scalar, extra_args, header, tmp)
             manifest = f"key {key}\nlibrary {lib.name}\nsha256 {_digest(lib)}\n"
             (tmp / MANIFEST).write_text(manifest)
-            _publish(tmp, folder)
+            return modname, _publish(tmp, folder, key)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
-    return modname, folder / lib.name
 
 
 def compile_files(

@@ -251,6 +251,8 @@ def _damaged(plan: dict) -> dict[str, str]:
         "a midpoint dropped": edit(u_mid=plan["u_mid"][: n - 2]),
         "inputs as text": edit(u="fast"),
         "no cost": json.dumps({k: v for k, v in plan.items() if k != "cost"}),
+        "a cost too large": edit(cost=10**400),
+        "a time too large": edit(t=[*plan["t"][:-1], 10**400]),
         "another format": edit(format=1),
         "no resolution": edit(resolution=[1, 2]),
         "another problem": edit(problem="0" * 64),
@@ -332,7 +334,12 @@ def test_a_plan_cache_others_can_write_is_refused(derived, tmp_path, monkeypatch
 
 #: any JSON value
 JSON = st.recursive(
-    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=4),
+    st.none()
+    | st.booleans()
+    | st.integers()
+    | st.just(10**400)
+    | st.floats()
+    | st.text(max_size=4),
     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=3), inner),
     max_leaves=8,
 )

@@ -89,13 +89,21 @@ def _array(data: Mapping[str, Any], field: str, shape: tuple[int, ...] | None = 
     dimension, any length; raises :class:`BadPlan`)."""
     try:
         a = np.asarray(data[field], dtype=float)
-    except (KeyError, TypeError, ValueError):
+    except (KeyError, TypeError, ValueError, OverflowError):
         raise BadPlan(f"{field}: missing or not numbers") from None
     if a.shape != shape if shape is not None else a.ndim != 1:
         raise BadPlan(f"{field}: shape {a.shape}, not {shape or '(n,)'}")
     if not np.all(np.isfinite(a)):
         raise BadPlan(f"{field}: not finite")
     return a
+
+
+def _finite(value: float) -> bool:
+    """Whether the number ``value`` is finite as a float (an integer too large is not)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 def _names(data: Mapping[str, Any], field: str) -> int:
@@ -132,18 +140,14 @@ def check_plan(data: Mapping[str, Any]) -> None:
         _array(data, field, shape)
     for field in ("cost", "duration"):
         value = data.get(field)
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-        ):
+        if isinstance(value, bool) or not isinstance(value, int | float) or not _finite(value):
             raise BadPlan(f"{field}: not a finite number")
     attempts = data.get("attempts")
     if not isinstance(attempts, list) or not all(isinstance(a, str) for a in attempts):
         raise BadPlan("attempts: not a list of lines")
     try:
         Resolution.from_json(data["resolution"])
-    except (KeyError, TypeError, ValueError, AttributeError, IndexError):
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError):
         raise BadPlan("resolution: not a planner's resolution") from None
 
 

@@ -10,25 +10,31 @@ once for the module by ``derive``; every other solve is refused by :func:`no_sol
 from __future__ import annotations
 
 import json
+import math
 import os
 import stat
 from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from test_trajectory_law import PENDULUM
 
 import modelgen.control.trajectory as trajectory
 import modelgen.control.trajectory_law as trajectory_law
 from modelgen.cli import main
 from modelgen.control.plans import (
+    BadPlan,
     PlanMissing,
     PlanStore,
     cache_folder,
     cache_path,
+    load_plan,
     read_plan,
     save_plan,
 )
+from modelgen.errors import UsageError
 from modelgen.sim.executors import InProcess, SweepJob, rebuild
 from modelgen.tune.search import TuneSettings, evaluate
 
@@ -226,3 +232,157 @@ def test_plans_naming_a_file_is_one_line(tmp_path, capsys) -> None:
     assert capsys.readouterr().err.splitlines() == [
         f"error: <command line>:0: --plans: {tmp_path / 'file'} is not a directory"
     ]
+
+
+def _damaged(plan: dict) -> dict[str, str]:
+    """Damaged texts of the file of ``plan``, by what was done to it."""
+
+    def edit(**fields) -> str:
+        return json.dumps(dict(plan, **fields))
+
+    n = len(plan["t"])
+    return {
+        "truncated": json.dumps(plan)[: len(json.dumps(plan)) // 2],
+        "not a plan": "[1, 2]",
+        "NaN in a knot": edit(x=[[math.nan, *r[1:]] for r in plan["x"]]),
+        "a knot dropped": edit(x=plan["x"][:-1]),
+        "a short end state": edit(x_from=plan["x_from"][:-1]),
+        "time reversed": edit(t=plan["t"][::-1]),
+        "a midpoint dropped": edit(u_mid=plan["u_mid"][: n - 2]),
+        "inputs as text": edit(u="fast"),
+        "no cost": json.dumps({k: v for k, v in plan.items() if k != "cost"}),
+        "a cost too large": edit(cost=10**400),
+        "a time too large": edit(t=[*plan["t"][:-1], 10**400]),
+        "another format": edit(format=1),
+        "no resolution": edit(resolution=[1, 2]),
+        "another problem": edit(problem="0" * 64),
+    }
+
+
+def test_a_damaged_cache_file_is_a_warning(derived, tmp_path) -> None:
+    """A cache file that is not a whole plan of the problem its name says is passed over with
+    one line that says why; the plan is made again (None)."""
+    _, _, plan = derived
+    key = plan["problem"]
+    path = cache_path(tmp_path, key)
+    for what, text in _damaged(plan).items():
+        said: list[str] = []
+        path.write_text(text)
+        assert PlanStore([], tmp_path, said.append)("pump", key) is None, what
+        assert len(said) == 1 and said[0].startswith(f"warning: {path}: ignored ("), (what, said)
+        assert said[0].endswith(")") and "\n" not in said[0], said
+    path.write_text(json.dumps(plan))
+    said = []
+    assert PlanStore([], tmp_path, said.append)("pump", key) == plan and said == []
+
+
+def test_a_damaged_plan_beside_the_c_is_a_warning(derived, tmp_path) -> None:
+    """Beside the C, a plan of another problem is an older model's (no word); a damaged one is
+    a warning."""
+    _, _, plan = derived
+    path = tmp_path / "pump" / "pump_trajectory.json"
+    path.parent.mkdir()
+    said: list[str] = []
+    store = PlanStore([tmp_path], None, said.append)
+    path.write_text(json.dumps(dict(plan, problem="0" * 64)))
+    assert store("pump", plan["problem"]) is None and said == []
+    path.write_text(json.dumps(plan)[:100])
+    assert store("pump", plan["problem"]) is None
+    assert len(said) == 1 and said[0].startswith(f"warning: {path}: ignored (not JSON: ")
+
+
+def test_a_tampered_cache_file_is_planned_again(derived, tmp_path, monkeypatch, capsys) -> None:
+    """The command says the file is ignored, plans the swing-up and saves it over the file."""
+    _, _, plan = derived
+    cache = tmp_path / "cache"
+    cache.mkdir(mode=0o700)
+    path = cache_path(cache, plan["problem"])
+    path.write_text(_damaged(plan)["a knot dropped"])
+    monkeypatch.chdir(tmp_path)  # no generated/ here
+    monkeypatch.setenv("MODELGEN_PLANS", str(cache))
+    trajectory_law._SOLVED.clear()
+    rc, _, err = _simulate(tmp_path, SAME, capsys)
+    assert rc == 0, err
+    lines = err.splitlines()
+    n, nx = len(plan["t"]), len(plan["states"])
+    assert lines[0] == f"warning: {path}: ignored (x: shape ({n - 1}, {nx}), not ({n}, {nx}))"
+    assert lines[-1].endswith(f"saved to {path}") and read_plan(path, plan["problem"])
+
+
+def test_a_plan_cache_others_can_write_is_refused(derived, tmp_path, monkeypatch, capsys) -> None:
+    _, _, plan = derived
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    cache_path(cache, plan["problem"]).write_text(json.dumps(plan))
+    cache.chmod(0o777)
+    with pytest.raises(UsageError, match="writable by others; remove it or set MODELGEN_PLANS"):
+        PlanStore([], cache)("pump", plan["problem"])
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MODELGEN_PLANS", str(cache))
+    no_solver(monkeypatch)
+    rc, _, err = _simulate(tmp_path, SAME, capsys)
+    assert rc == 2
+    assert err.splitlines() == [
+        f"error: {cache}: writable by others; remove it or set MODELGEN_PLANS"
+    ]
+    cache.chmod(0o700)
+    uid = os.geteuid()
+    monkeypatch.setattr(os, "geteuid", lambda: uid + 1)
+    with pytest.raises(UsageError, match="not owned by you; remove it or set MODELGEN_PLANS"):
+        PlanStore([], cache)("pump", plan["problem"])
+
+
+#: any JSON value
+JSON = st.recursive(
+    st.none()
+    | st.booleans()
+    | st.integers()
+    | st.just(10**400)
+    | st.floats()
+    | st.text(max_size=4),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=3), inner),
+    max_leaves=8,
+)
+
+
+@st.composite
+def _mutants(draw, plan: dict) -> str:
+    """The text of ``plan``'s file with one thing changed: a field replaced or removed, one
+    element of a list field replaced, or the text cut short."""
+    fields = sorted(plan)
+    kind = draw(st.sampled_from(["replace", "remove", "element", "cut"]))
+    data = json.loads(json.dumps(plan))
+    if kind == "cut":
+        text = json.dumps(data)
+        return text[: draw(st.integers(0, len(text) - 1))]
+    field = draw(st.sampled_from(fields))
+    if kind == "replace":
+        data[field] = draw(JSON)
+    elif kind == "remove":
+        del data[field]
+    else:
+        lists = [f for f in fields if isinstance(data[f], list) and data[f]]
+        field = draw(st.sampled_from(lists))
+        data[field][draw(st.integers(0, len(data[field]) - 1))] = draw(JSON)
+    return json.dumps(data)
+
+
+@settings(max_examples=150, derandomize=True, deadline=None)
+@given(data=st.data())
+def test_any_damaged_plan_is_a_plan_or_refused(derived, data) -> None:
+    """A damaged cache file is either still a whole plan (its knots of the shapes the model's
+    states and inputs give) or refused with a reason; nothing else is raised."""
+    here, _, plan = derived
+    (here / "fuzz").mkdir(exist_ok=True)
+    path = cache_path(here / "fuzz", plan["problem"])
+    path.write_text(data.draw(_mutants(plan)))
+    try:
+        stored = load_plan(path, plan["problem"], named=True)
+    except BadPlan as exc:
+        assert str(exc) and "\n" not in str(exc)
+        return
+    assert stored is not None
+    traj = trajectory_law.from_solution(stored)
+    n, nx, nu = len(traj.t), len(plan["states"]), len(plan["inputs"])
+    assert traj.x.shape == (n, nx) and traj.u.shape == (n, nu) and traj.u_mid.shape == (n - 1, nu)
+    assert traj.x_from.shape == traj.x_to.shape == (nx,)

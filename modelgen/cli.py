@@ -230,7 +230,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from .sim.plotting import plot_run
+    from .sim.plotting import Trace, plot_run
     from .sim.simulate import initial_state, settle_time, simulate
 
     _check_duration(args.duration)
@@ -238,6 +238,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     built = _build(args)
     if built.design is None and not args.open_loop:
         raise built.spec.source.error("control.balance", "simulate needs a balance design")
+    if args.animate:
+        _check_animate(built)
     x0 = initial_state(built, _x0(built, args.x0))
     run = simulate(built, x0, args.duration, open_loop=args.open_loop)
     names = [str(s) for s in built.derived.states]
@@ -286,6 +288,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     ]
     (out / f"{name}_simulation.csv").write_text("\n".join(rows) + "\n")
     (out / f"{name}_simulation.json").write_text(json.dumps(summary, indent=2) + "\n")
+    png = out / f"{name}_simulation.png"
     title = f"{name}: " + (
         "open loop"
         if args.open_loop
@@ -297,17 +300,31 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         title = f"{name}: tracking, RMS error " + ", ".join(
             f"{k} {v['rms']:.4g}" for k, v in summary["tracking"].items()
         )
-    plot_run(
-        run,
-        names,
-        inputs,
-        title,
-        out / f"{name}_simulation.png",
-        references=None if args.open_loop else _references(built, run),
-    )
+    refs = None if args.open_loop else _references(built, run)
+    plot_run(built, Trace(run.t, run.x, run.u, run.mode, references=refs), title, png)
     print(json.dumps(summary, indent=2))
     print(f"wrote {out / name}_simulation.{{csv,json,png}}")
+    if args.animate:
+        _animate(built, Trace(run.t, run.x, run.u, run.mode), title, out / f"{name}_simulation")
     return 0
+
+
+def _check_animate(built) -> None:
+    """``--animate``: refused (exit 2, before anything runs) for a model without geometry."""
+    from .sim.animation import check_drawable
+
+    try:
+        check_drawable(built)
+    except ModelError as exc:
+        raise ModelError(exc.file, exc.line, exc.key, f"--animate: {exc.message}") from None
+
+
+def _animate(built, trace, title: str, stem: Path) -> None:
+    """``--animate``: the GIF and the HTML player of ``trace`` beside the run's other files."""
+    from .sim.animation import animate
+
+    animate(built, trace, title, stem.with_suffix(".gif"), stem.with_suffix(".html"))
+    print(f"wrote {stem}.{{gif,html}}")
 
 
 def _references(built, run):
@@ -336,6 +353,8 @@ def cmd_firmware(args: argparse.Namespace) -> int:
     from .firmware.run import run_firmware
 
     built = _build(args)
+    if args.animate:
+        _check_animate(built)
     result = run_firmware(
         built,
         args.target,
@@ -345,10 +364,23 @@ def cmd_firmware(args: argparse.Namespace) -> int:
         noise_counts=args.noise_counts,
         delay_ticks=args.delay_ticks,
     )
-    print(json.dumps(result.summary, indent=2))
+    from .sim.plotting import Trace, plot_run
+
     stem = result.csv.with_suffix("")
-    print(f"wrote {stem}.{{csv,json}} (build in {result.build_dir}/)")
+    trace = Trace(result.t, result.x, result.u, result.mode, xhat=result.xhat)
+    plot_run(built, trace, _firmware_title(result.summary), stem.with_suffix(".png"))
+    print(json.dumps(result.summary, indent=2))
+    print(f"wrote {stem}.{{csv,json,png}} (build in {result.build_dir}/)")
+    if args.animate:
+        _animate(built, trace, _firmware_title(result.summary), stem)
     return 0
+
+
+def _firmware_title(summary: dict) -> str:
+    """The title of a firmware run's plot: model, target, and whether and when it settled."""
+    settled = summary["settle_time"] if summary["settled"] else None
+    how = "not settled" if settled is None else f"settled at {settled:.2f} s"
+    return f"{summary['model']} firmware on {summary['target']} ({summary['scalar']}): {how}"
 
 
 def _check_monte_carlo(args: argparse.Namespace) -> None:
@@ -564,7 +596,7 @@ def cmd_trajopt(args: argparse.Namespace) -> int:
     import dataclasses
     import json
 
-    from .control.trajectory import PlanRefused, Trajectory, plot_trajectory
+    from .control.trajectory import PlanRefused, Trajectory
     from .control.trajectory_law import plan
     from .model.load import read_model_text
     from .model.spec import TrajectoryRequest
@@ -594,7 +626,7 @@ def cmd_trajopt(args: argparse.Namespace) -> int:
     name = built.spec.name
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    files = _write_trajopt(out, name, built, traj, refused, json, plot_trajectory)
+    files = _write_trajopt(out, name, built, traj, refused, json)
     if traj is not None:
         _print_trajopt(built, traj)
     print(f"  wrote {' and '.join(str(f) for f in files)}")
@@ -603,7 +635,7 @@ def cmd_trajopt(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_trajopt(out: Path, name: str, built, traj, refused, json, plot) -> list[Path]:
+def _write_trajopt(out: Path, name: str, built, traj, refused, json) -> list[Path]:
     """``trajopt``'s JSON (the best attempt's trajectory and why it was refused, or null) and,
     when an attempt converged, its PNG; the paths written."""
     states = [str(s) for s in built.derived.states]
@@ -616,8 +648,9 @@ def _write_trajopt(out: Path, name: str, built, traj, refused, json, plot) -> li
     path.write_text(json.dumps(data, indent=1) + "\n")
     files = [path]
     if traj is not None:
-        files.append(out / f"{name}_trajectory.png")
-        plot(traj, states, inputs, files[-1])
+        from .sim.plotting import save, trajectory_figure
+
+        files.append(save(trajectory_figure(built, traj), out / f"{name}_trajectory.png"))
     return files
 
 
@@ -695,6 +728,15 @@ def _add_plans(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_animate(parser: argparse.ArgumentParser, files: str) -> None:
+    parser.add_argument(
+        "--animate",
+        action="store_true",
+        help=f"also write {files}: the mechanism drawn from the model's bodies, as a GIF and "
+        "a self-contained HTML player (default: off)",
+    )
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The ``modelgen`` parser: every option's help ends with its default."""
     debug_help = "print the traceback above the error line (default: off)"
@@ -756,6 +798,7 @@ def make_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="u = 0: show the equilibria (default: off, the closed loop)",
     )
+    _add_animate(s, "OUT/<name>_simulation.{gif,html}")
     f = sub.add_parser(
         "firmware",
         help="run the generated controller in the firmware loop on "
@@ -782,7 +825,7 @@ def make_parser() -> argparse.ArgumentParser:
     f.add_argument(
         "--out",
         default="firmware",
-        help="output folder of OUT/<name>_firmware.{csv,json} and the build in "
+        help="output folder of OUT/<name>_firmware.{csv,json,png} and the build in "
         "OUT/build-<target>/ (default: %(default)s)",
     )
     f.add_argument(
@@ -806,6 +849,7 @@ def make_parser() -> argparse.ArgumentParser:
         help="actuator delay of the simulated HAL in ticks (the firmware "
         "compensates it) (default: %(default)s)",
     )
+    _add_animate(f, "OUT/<name>_firmware.{gif,html}")
     r = sub.add_parser(
         "robustness",
         help="success of the controller under model error, noise, lag and delay",

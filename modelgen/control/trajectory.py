@@ -922,32 +922,3 @@ def final_weights(
     Ad, Bd = discretise(built.numeric, x_eq, u_eq, dt)
     S = scipy.linalg.solve_discrete_are(Ad, Bd, Qd, Rd)
     return Qd, Rd, (S + S.T) / 2
-
-
-def plot_trajectory(traj: Trajectory, state_names: list[str], input_names: list[str], path: Any):
-    """States, inputs and TVLQR gains over time, written to ``path`` (PNG, matplotlib Agg)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
-    for i, n in enumerate(state_names):
-        (line,) = axes[0].plot(traj.ts, traj.xs[:, i], label=f"{n} planned")
-        axes[0].plot(traj.ts, traj.x_closed[:, i], "--", color=line.get_color(), lw=0.8)
-    axes[0].set_ylabel("state (planned; dashed: TVLQR replay)")
-    axes[0].legend(fontsize=7, loc="best")
-    for j, n in enumerate(input_names):
-        axes[1].step(traj.ts[:-1], traj.us[:, j], where="post", label=f"{n} planned")
-        axes[1].plot(traj.ts[:-1], traj.u_closed[:, j], "--", lw=0.8, label=f"{n} closed loop")
-    axes[1].set_ylabel("input")
-    axes[1].legend(fontsize=7, loc="best")
-    for j in range(traj.K.shape[1]):
-        for i, n in enumerate(state_names):
-            axes[2].plot(traj.ts[:-1], traj.K[:, j, i], label=f"K[{j}, {n}]")
-    axes[2].set_ylabel("TVLQR gain")
-    axes[2].set_xlabel("t (s)")
-    axes[2].legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)

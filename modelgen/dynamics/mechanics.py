@@ -207,6 +207,21 @@ def _rotation(axis: str, a: sp.Expr) -> sp.Matrix:
     }[axis]
 
 
+def body_rotation(body: Body) -> sp.Matrix:
+    """The body-to-world rotation of a spatial ``body``: its ``rotation`` applied left to right
+    (the identity when it has none)."""
+    R = sp.eye(3)
+    for axis, a in body.rotation or ():
+        R = R * _rotation(axis, a)
+    return R
+
+
+def angular_jacobian(body: Body, q: tuple[sp.Symbol, ...]) -> sp.Matrix:
+    """J_w of ``body``: its angular velocity is ``J_w q_dot`` (in body axes for a spatial body,
+    the scalar rate of its ``angle`` for a planar one)."""
+    return _angular_jacobian(body, q)
+
+
 def _angular_jacobian(body: Body, q: tuple[sp.Symbol, ...]) -> sp.Matrix:
     """J_w with omega (body axes for spatial, scalar for planar) = J_w q_dot."""
     if body.angle is not None:

@@ -79,44 +79,14 @@ def _fmt(v: float | None) -> str:
     return "" if v is None else f"{v:.3f}"
 
 
-def plot(trials: list[Trial], path: Path) -> None:
-    """Score per trial with the best so far; per-criterion scores of the best."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def plot(trials: list[Trial], path: Path) -> Path:
+    """Score per trial with the best so far; per-criterion scores of the best
+    (:func:`modelgen.sim.plotting.search_figure`)."""
+    from ..sim.plotting import save, search_figure
 
     best = best_trial(trials)
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
-    xs = [t.number for t in trials]
-    a.plot(xs, [t.score for t in trials], "o", ms=4, label="trial")
-    running, top = [], 0.0
-    for t in trials:
-        top = max(top, t.score)
-        running.append(top)
-    a.step(xs, running, where="post", label="best so far")
-    a.set_xlabel("trial")
-    a.set_ylabel("score")
-    a.set_ylim(0, 1.02)
-    a.legend()
-    configs = list(best.criteria)
-    names = list(best.criteria[configs[0]]) if configs else []
-    width = 0.8 / max(1, len(configs))
-    for i, c in enumerate(configs):
-        b.barh(
-            [j + i * width for j in range(len(names))],
-            [best.criteria[c][n] for n in names],
-            height=width,
-            label=c,
-        )
-    b.set_yticks([j + width * (len(configs) - 1) / 2 for j in range(len(names))], names)
-    b.set_xlim(0, 1)
-    b.set_title(f"trial {best.number}: score {best.score:.3f}")
-    if configs:
-        b.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    numbers = [t.number for t in trials]
+    return save(search_figure(numbers, [t.score for t in trials], best.number, best.criteria), path)
 
 
 def write(trials: list[Trial], text: str, name: str, command: str, out: Path) -> list[Path]:

@@ -5,8 +5,10 @@ docs/model-format.md): each body is drawn from its joint to its centre of mass a
 joints of the bodies it carries. Joints are not declared; a body's joint is found as the point
 of the body that its own coordinate (:func:`own_coordinate`) turns it about, the instantaneous
 centre ``c + (w x dc/dq) / |w|^2`` of its centre of mass ``c`` (``w`` the body's angular
-velocity per unit of that coordinate). A body turned about its own centre of mass (a reaction
-wheel) is drawn as a disc with a spoke, a body that does not turn (a cart) as a box. Planar
+velocity per unit of that coordinate); a point mass (no ``angle`` or ``rotation``) moved by an
+angle swings about the centre of its path's curvature, ``c + d^2c/dq^2``. A body turned about
+its own centre of mass (a reaction wheel) is drawn as a disc with a spoke, a body that does not
+turn (a cart) as a box. Planar
 models are drawn with gravity pointing down; spatial ones (a Furuta pendulum) projected
 orthographically from an azimuth and an elevation about the gravity axis (:data:`VIEW`).
 Models in the energies or equations form have no geometry and are not animated
@@ -34,6 +36,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 from PIL import Image
 
+from ..control.laws import periodic_coordinates
 from ..control.reference import MODE_NAMES, Mode
 from ..dynamics.mechanics import angular_jacobian, body_rotation
 from ..model.spec import Body
@@ -155,13 +158,20 @@ def parts(built: Built) -> list[Part]:
     bodies = built.spec.mechanics.bodies
     coords = [body_coordinates(b, q) for b in bodies]
     q_ref = _reference(built)
+    angles = periodic_coordinates(dm)
     out: list[Part] = []
     for k, b in enumerate(bodies):
         com = _numeric(built, sp.Matrix(b.com))
         j = own_coordinate(bodies, k, q)
         turns = (b.angle is not None or bool(b.rotation)) and j is not None
-        joint = _joint(built, b, j) if turns else com
-        kind = "link" if turns else ("box" if coords[k] else "point")
+        swings = not turns and j in angles  # a point mass on a massless rod
+        if turns:
+            joint = _joint(built, b, j)
+        elif swings:
+            joint = _numeric(built, sp.Matrix(b.com) + sp.Matrix(b.com).diff(j, 2))
+        else:
+            joint = com
+        kind = "link" if turns or swings else ("box" if coords[k] else "point")
         if turns and np.linalg.norm(joint(q_ref) - com(q_ref)) < 1e-9:
             kind = "wheel"
         rest = coords[k] - ({j} if j is not None else set())

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
-from matplotlib.ticker import MaxNLocator
+from matplotlib.ticker import FuncFormatter, MaxNLocator, MultipleLocator
 
 from ..control.laws import periodic_coordinates
 from ..control.reference import MODE_NAMES, Mode
@@ -120,6 +120,18 @@ def broken(t: np.ndarray, y: np.ndarray, jump: float = math.pi) -> tuple[np.ndar
     return np.insert(t.astype(float), cut, np.nan), np.insert(y.astype(float), cut, np.nan)
 
 
+def pi_label(value: float, _position=None) -> str:
+    """A tick at a multiple of pi/2 as ``-pi``, ``pi/2``, ``3pi/2``, ..."""
+    n = int(round(value / (math.pi / 2)))
+    pi = "\N{GREEK SMALL LETTER PI}"
+    if n == 0:
+        return "0"
+    sign = "-" if n < 0 else ""
+    if n % 2:
+        return f"{sign}{'' if abs(n) == 1 else abs(n)}{pi}/2"
+    return f"{sign}{'' if abs(n) == 2 else abs(n) // 2}{pi}"
+
+
 def save(fig: Figure, path: Path | str) -> Path:
     """Write ``fig`` to ``path`` (PNG, no software stamp, so that a rerun is identical)."""
     fig.savefig(path, dpi=DPI, metadata={"Software": None})
@@ -193,6 +205,9 @@ def _state_panel(ax, built: Built, kind: str, trace: Trace, target, colours: dic
             for v in (lo, hi):
                 ax.axhline(v, color="k", ls="-.", lw=0.8)
             ax.plot([], [], "k-.", lw=0.8, label=f"{q} travel")
+    if kind == "angle":
+        ax.yaxis.set_major_locator(MultipleLocator(math.pi / 2))
+        ax.yaxis.set_major_formatter(FuncFormatter(pi_label))
     unit = STATE_KINDS[kind]
     ax.set_ylabel(f"{kind} [{unit}]" if unit else f"{kind}\n(model units)")
 

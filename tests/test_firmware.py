@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 import yaml
 from helpers_c import require_arm, require_gcc
+from PIL import Image
 
 from modelgen.cli import FIRMWARE_DURATION, main, make_parser
 from modelgen.control.reference import Mode
@@ -256,10 +257,12 @@ def test_cli_runs_on_host(
     assert rc == 0
     assert (tmp_path / "cartpole_firmware.csv").exists()
     assert (tmp_path / "cartpole_firmware.json").exists()
+    with Image.open(tmp_path / "cartpole_firmware.png") as png:  # the run, plotted beside
+        assert png.size[0] > 600 and png.size[1] > 600
     out = capsys.readouterr().out
     assert '"target": "host"' in out and '"delay_ticks": 1' in out
     assert out.splitlines()[-1] == (
-        f"wrote {tmp_path}/cartpole_firmware.{{csv,json}} (build in {tmp_path}/build-host/)"
+        f"wrote {tmp_path}/cartpole_firmware.{{csv,json,png}} (build in {tmp_path}/build-host/)"
     )
 
 

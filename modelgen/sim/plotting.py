@@ -9,7 +9,7 @@ A run is drawn in one panel per kind of quantity, each with its SI unit
 equilibrium), positions (m) with the declared ``travel``, angular velocities (rad/s),
 velocities (m/s), the extra states, and the inputs (N for a force on a position, N m for a
 torque on an angle) with their limits; the controller's mode shades every panel, and the
-estimate, where an estimator runs, is drawn dotted beside the true state.
+estimate, where an estimator runs, is drawn dotted (black) over the true state.
 """
 
 from __future__ import annotations
@@ -194,7 +194,7 @@ def _state_panel(ax, built: Built, kind: str, trace: Trace, target, colours: dic
         colours[n] = line.get_color()
         if xhat is not None:
             th, yh = broken(trace.t, xhat[:, i]) if kind == "angle" else (trace.t, xhat[:, i])
-            ax.plot(th, yh, ":", lw=1.4, color=line.get_color(), label=f"{n} estimate")
+            ax.plot(th, yh, ":", lw=1.3, color="k", alpha=0.75, label=f"{n} estimate")
         if trace.references and n in trace.references:
             ref = np.asarray(trace.references[n], dtype=float)
             ax.plot(trace.t, ref, "--", lw=1, color=line.get_color(), label=f"{n} reference")
@@ -205,7 +205,8 @@ def _state_panel(ax, built: Built, kind: str, trace: Trace, target, colours: dic
             for v in (lo, hi):
                 ax.axhline(v, color="k", ls="-.", lw=0.8)
             ax.plot([], [], "k-.", lw=0.8, label=f"{q} travel")
-    if kind == "angle":
+    lo, hi = ax.get_ylim()
+    if kind == "angle" and hi - lo >= math.pi:  # ticks at multiples of pi/2 once they fit
         ax.yaxis.set_major_locator(MultipleLocator(math.pi / 2))
         ax.yaxis.set_major_formatter(FuncFormatter(pi_label))
     unit = STATE_KINDS[kind]

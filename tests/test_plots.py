@@ -183,7 +183,8 @@ def test_the_search_plot_numbers_trials_whole_and_keeps_its_legend_off_the_bars(
 
 def test_the_joints_come_from_the_bodies(built) -> None:
     """The cart-pole's pivot is the cart's centre; the pendubot's elbow is L1 along link 1;
-    the Furuta pendulum hangs from the arm's end, L1 from the vertical axis."""
+    the Furuta pendulum hangs from the arm's end, L1 from the vertical axis; a point mass swings
+    about its pivot."""
     cart = built("cartpole")
     box, pole = animation.parts(cart)
     assert (box.kind, pole.kind, pole.parent, box.parent) == ("box", "link", 0, None)
@@ -200,6 +201,14 @@ def test_the_joints_come_from_the_bodies(built) -> None:
     p = pendulum.joint(np.array([0.4, 1.0]))
     assert math.hypot(p[0], p[1]) == pytest.approx(furuta.spec.parameters["L1"])
     assert p[2] == pytest.approx(0.0, abs=1e-12)
+    # rod1's angle turns the other way from its com (the dynamics see only its square): the
+    # pivot is still the cart's centre, and rod2's the end of rod1
+    double = built("double_cartpole_lab")
+    cart, rod1, rod2 = animation.parts(double)
+    q = np.array([0.1, 0.5, -0.3])  # x, theta1, theta2
+    np.testing.assert_allclose(rod1.joint(q), [0.1, 0.0], atol=1e-12)
+    L1 = double.spec.parameters["L1"]
+    np.testing.assert_allclose(rod2.joint(q), [0.1 + L1 * math.sin(0.5), L1 * math.cos(0.5)])
     (bob,) = animation.parts(build_text(PENDULUM, "bob.yaml"))
     np.testing.assert_allclose(bob.joint(np.array([0.8])), [0, 0], atol=1e-12)
 

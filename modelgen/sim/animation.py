@@ -2,13 +2,12 @@
 
 The drawing comes from the model's own geometry, its bodies (the bodies form of
 docs/model-format.md): each body is drawn from its joint to its centre of mass and to the
-joints of the bodies it carries. Joints are not declared; a body's joint is found as the point
-of the body that its own coordinate (:func:`own_coordinate`) turns it about, the instantaneous
-centre ``c + (w x dc/dq) / |w|^2`` of its centre of mass ``c`` (``w`` the body's angular
-velocity per unit of that coordinate); a point mass (no ``angle`` or ``rotation``) moved by an
-angle swings about the centre of its path's curvature, ``c + d^2c/dq^2``. A body turned about
-its own centre of mass (a reaction wheel) is drawn as a disc with a spoke, a body that does not
-turn (a cart) as a box. Planar
+joints of the bodies it carries. Joints are not declared; a
+body's joint is found as the point of the body that its own coordinate (:func:`own_coordinate`)
+turns it about: the centre of curvature of its centre of mass's path, ``c + (d^2c/dq^2) /
+|w|^2`` (``c`` the centre of mass, ``|w|`` the body's angular rate per unit of that coordinate,
+1 for a point mass moved by an angle). A body turned about its own centre of mass (a reaction
+wheel) is drawn as a disc with a spoke, a body that does not turn (a cart) as a box. Planar
 models are drawn with gravity pointing down; spatial ones (a Furuta pendulum) projected
 orthographically from an azimuth and an elevation about the gravity axis (:data:`VIEW`).
 Models in the energies or equations form have no geometry and are not animated
@@ -119,27 +118,27 @@ def _numeric(built: Built, expr) -> Callable[[np.ndarray], np.ndarray]:
     return call
 
 
-def _joint(built: Built, body: Body, j: sp.Symbol) -> Callable[[np.ndarray], np.ndarray]:
-    """The joint of ``body`` about its own coordinate ``j``: ``c + (w x v) / |w|^2``."""
+def _joint(built: Built, body: Body, j: sp.Symbol | None) -> Callable[[np.ndarray], np.ndarray]:
+    """The joint of ``body`` about its own coordinate ``j``: the centre of curvature of its
+    centre of mass's path, ``c + (d^2c/dq^2) / |w|^2`` (``|w|`` its angular rate per unit of
+    ``j``: 1 for a point mass). Only ``|w|`` is used, so an ``angle`` whose sign disagrees with
+    the ``com`` (the dynamics see ``w^2`` alone) still finds the right point."""
     dm = built.derived
-    q = list(dm.q)
     c = sp.Matrix(body.com)
-    v = c.diff(j)
-    planar = body.angle is not None
-    if planar:
-        w = sp.Matrix([sp.diff(body.angle, j)])
+    if j is None:
+        return _numeric(built, c)
+    if body.angle is not None:
+        rate2 = sp.diff(body.angle, j) ** 2
+    elif body.rotation:
+        w = angular_jacobian(body, tuple(dm.q))[:, list(dm.q).index(j)]
+        rate2 = (w.T * w)[0]
     else:
-        w = body_rotation(body) * angular_jacobian(body, tuple(q))[:, q.index(j)]
-    com, dv, omega = _numeric(built, c), _numeric(built, v), _numeric(built, w)
+        rate2 = sp.Integer(1)
+    com, curve, rate = _numeric(built, c), _numeric(built, c.diff(j, 2)), _numeric(built, [rate2])
 
     def joint(qv: np.ndarray) -> np.ndarray:
-        cv, vv, wv = com(qv), dv(qv), np.atleast_1d(omega(qv))
-        n2 = float(np.dot(wv, wv))
-        if n2 < 1e-18:
-            return cv
-        if planar:
-            return cv + np.array([-vv[1], vv[0]]) * wv[0] / n2
-        return cv + np.cross(wv, vv) / n2
+        r2 = float(rate(qv)[0])
+        return com(qv) + (curve(qv) / r2 if r2 > 1e-18 else 0.0)
 
     return joint
 
@@ -165,12 +164,7 @@ def parts(built: Built) -> list[Part]:
         j = own_coordinate(bodies, k, q)
         turns = (b.angle is not None or bool(b.rotation)) and j is not None
         swings = not turns and j in angles  # a point mass on a massless rod
-        if turns:
-            joint = _joint(built, b, j)
-        elif swings:
-            joint = _numeric(built, sp.Matrix(b.com) + sp.Matrix(b.com).diff(j, 2))
-        else:
-            joint = com
+        joint = _joint(built, b, j) if turns or swings else com
         kind = "link" if turns or swings else ("box" if coords[k] else "point")
         if turns and np.linalg.norm(joint(q_ref) - com(q_ref)) < 1e-9:
             kind = "wheel"

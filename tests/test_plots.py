@@ -251,6 +251,56 @@ def test_simulate_animates_and_refuses_a_model_without_bodies(
     assert not eq.exists()
 
 
-def test_a_model_in_the_energies_form_cannot_be_animated(built) -> None:
-    with pytest.raises(ModelError, match="energies form|equations form"):
+def test_a_model_without_bodies_or_points_cannot_be_animated(built) -> None:
+    with pytest.raises(ModelError, match="cannot animate a model in the equations form"):
         animation.check_drawable(built("cartpole_equations"))
+
+
+#: the point-mass pendulum in the energies form, with the points to draw it by
+ENERGIES = """\
+name: bob_energies
+description: the point mass in the energies form, drawn from its points
+coordinates: [theta]
+inputs: [tau]
+parameters: {m: 0.5, l: 0.3, g: 9.81}
+kinetic: 0.5*m*l**2*theta_dot**2
+potential: -m*g*l*cos(theta)
+forces: {theta: tau}
+equilibria: {down: {theta: 0}, upright: {theta: pi}}
+draw:
+  points:
+    pivot: [0, 0]
+    bob: [l*sin(theta), -l*cos(theta)]
+"""
+
+
+def test_a_model_in_the_energies_form_is_drawn_from_its_points(tmp_path) -> None:
+    b = build_text(ENERGIES, "bob_energies.yaml")
+    pivot, bob = animation.parts(b)
+    q = np.array([0.6])
+    np.testing.assert_allclose(bob.com(q), [0.3 * math.sin(0.6), -0.3 * math.cos(0.6)])
+    np.testing.assert_allclose(bob.joint(q), pivot.com(q))  # the line from the one before
+    t = np.arange(0, 0.41, 0.01)
+    x = np.column_stack([2.0 * t, np.full_like(t, 2.0)])  # turning at 2 rad/s
+    trace = plotting.Trace(t, x, np.zeros((len(t), 1)))
+    gif, html = animation.animate(b, trace, "bob", tmp_path / "b.gif", tmp_path / "b.html")
+    frames = _frames(gif)
+    assert len(frames) == round(0.4 * animation.FPS) + 1
+    assert ImageChops.difference(frames[0], frames[-1]).getbbox() is not None
+
+
+@pytest.mark.parametrize(
+    "draw, key, words",
+    [
+        ("draw: {points: {a: [0, 0, 0], b: [0, 0]}}", "draw.points.b", "expected 3 expressions"),
+        ("draw: {points: {a: [theta_dot, 0]}}", "draw.points.a", "not theta_dot"),
+        ("draw: {points: {}}", "draw.points", "must not be empty"),
+        ("draw: {lines: []}", "draw.lines", "unknown key"),
+    ],
+)
+def test_bad_points_are_one_located_error(draw, key, words) -> None:
+    text = ENERGIES[: ENERGIES.index("draw:")] + draw + "\n"
+    with pytest.raises(ModelError) as exc:
+        build_text(text, "bad.yaml")
+    assert exc.value.key == key and words in exc.value.message
+    assert exc.value.line == text.splitlines().index(draw) + 1

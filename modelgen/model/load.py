@@ -20,7 +20,7 @@ import sympy as sp
 from ..errors import ModelError
 from .control_section import ControlReader
 from .expr import OPERATOR_WORDS, parse_expression, parse_number
-from .physical_section import read_robustness, read_travel
+from .physical_section import read_draw, read_robustness, read_travel
 from .spec import (
     Body,
     Mechanics,
@@ -61,6 +61,7 @@ TOP_KEYS = {
     "tune",
     "travel",
     "robustness",
+    "draw",
 }
 
 
@@ -246,6 +247,7 @@ class _Loader:
             tune=read_tune(d, self.src),
             travel=read_travel(self, coords, equilibria),
             robustness=read_robustness(self, coords),
+            draw=read_draw(self, coords, gravity),
         )
 
     def parameters(self) -> dict[str, float]:

@@ -1,9 +1,11 @@
-"""The top-level ``travel`` and ``robustness`` sections of a model file: the mechanism's ranges.
+"""The top-level ``travel``, ``robustness`` and ``draw`` sections of a model file: the
+mechanism's ranges and what to draw of it.
 
 ``travel`` -> :attr:`~modelgen.model.spec.ModelSpec.travel` (coordinate -> (lo, hi));
-``robustness`` -> :class:`~modelgen.model.spec.SweepRanges`. Read over the model's
-:class:`~modelgen.model.load._Loader`, whose helpers (located errors, numbers, mappings) they use;
-every check raises :class:`~modelgen.errors.ModelError` at the offending key.
+``robustness`` -> :class:`~modelgen.model.spec.SweepRanges`; ``draw`` ->
+:attr:`~modelgen.model.spec.ModelSpec.draw` (point name -> its position, expressions). Read
+over the model's :class:`~modelgen.model.load._Loader`, whose helpers (located errors, numbers,
+mappings) they use; every check raises :class:`~modelgen.errors.ModelError` at the offending key.
 """
 
 from __future__ import annotations
@@ -12,10 +14,49 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+import sympy as sp
+
 from .spec import SweepRanges
+from .sym import symbol
 
 #: the keys of the ``robustness`` section
 ROBUSTNESS_KEYS = ("friction", "velocity_noise", "lag", "delay")
+#: the keys of the ``draw`` section
+DRAW_KEYS = ("points",)
+
+
+def read_draw(
+    ld: Any, coords: tuple[str, ...], gravity: tuple[sp.Expr, ...]
+) -> dict[str, tuple[sp.Expr, ...]]:
+    """``draw.points``: name -> the point's position, 2 or 3 expressions (as many as
+    ``gravity`` has entries when it is given) of the coordinates and parameters; the points are
+    drawn in the file's order, each joined to the one before."""
+    if "draw" not in ld.d:
+        return {}
+    raw = ld.mapping("draw", ld.d["draw"], DRAW_KEYS)
+    if "points" not in raw:
+        raise ld.err("draw.points", "missing required key")
+    points = ld.mapping("draw.points", raw["points"])
+    if not points:
+        raise ld.err("draw.points", "must not be empty")
+    allowed = {symbol(q) for q in coords} | {symbol(p) for p in ld.parameter_names()}
+    dim = len(gravity) or None
+    out: dict[str, tuple[sp.Expr, ...]] = {}
+    for name, value in points.items():
+        key = f"draw.points.{name}"
+        items = ld.seq(key, value)
+        if len(items) not in (2, 3) or (dim is not None and len(items) != dim):
+            want = f"{dim}" if dim is not None else "2 (planar) or 3 (spatial)"
+            raise ld.err(key, f"expected {want} expressions, got {len(items)}")
+        dim = len(items)
+        exprs = tuple(ld.expr(v, f"{key}.{i}") for i, v in enumerate(items))
+        other = sorted(str(s) for e in exprs for s in e.free_symbols if s not in allowed)
+        if other:
+            raise ld.err(
+                key, f"a point is of the coordinates and parameters only, not {', '.join(other)}"
+            )
+        out[str(name)] = exprs
+    return out
 
 
 def read_travel(

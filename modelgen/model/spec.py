@@ -304,6 +304,9 @@ class ModelSpec:
     travel: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     #: ``robustness``: the sweep's ranges the file gives (the rest scaled to the model)
     robustness: SweepRanges = field(default_factory=SweepRanges)
+    #: ``draw.points``: point name -> its position (2 or 3 expressions of the coordinates and
+    #: parameters), drawn in order, each joined to the one before; empty: none declared
+    draw: Mapping[str, tuple[sp.Expr, ...]] = field(default_factory=dict)
 
     @property
     def velocities(self) -> tuple[str, ...]:

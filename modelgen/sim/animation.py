@@ -10,7 +10,8 @@ turns it about: the centre of curvature of its centre of mass's path, ``c + (d^2
 wheel) is drawn as a disc with a spoke, a body that does not turn (a cart) as a box. Planar
 models are drawn with gravity pointing down; spatial ones (a Furuta pendulum) projected
 orthographically from an azimuth and an elevation about the gravity axis (:data:`VIEW`).
-Models in the energies or equations form have no geometry and are not animated
+Models in the energies or equations form have no geometry: they are drawn from the points they
+declare (``draw.points``, a chain in the file's order), and not animated without
 (:func:`check_drawable`).
 
 Frames are drawn with matplotlib's Agg canvas at :data:`FPS` frames per second of simulated
@@ -70,15 +71,30 @@ class Part:
 
 
 def check_drawable(built: Built) -> None:
-    """Raise ModelError unless ``built`` can be animated (its mechanics in the bodies form)."""
+    """Raise ModelError unless ``built`` can be animated: its mechanics in the bodies form, or
+    points declared to draw (``draw.points``)."""
     mech = built.spec.mechanics
-    if mech.kind != "bodies":
+    if mech.kind != "bodies" and not built.spec.draw:
         key = "kinetic" if mech.kind == "energies" else "mass_matrix"
         raise built.spec.source.error(
             key,
-            f"cannot animate a model in the {mech.kind} form: it gives no geometry (only "
-            "the bodies form has joints and centres of mass to draw)",
+            f"cannot animate a model in the {mech.kind} form: it gives no geometry (declare "
+            "the points to draw under draw.points, docs/model-format.md)",
         )
+
+
+def point_parts(built: Built) -> list[Part]:
+    """The declared ``draw.points`` as :class:`Part` s: a chain in the file's order, each point
+    joined to the one before (the first on the ground when it does not move)."""
+    out: list[Part] = []
+    for k, exprs in enumerate(built.spec.draw.values()):
+        at = _numeric(built, sp.Matrix(exprs))
+        name = list(built.spec.draw)[k]
+        if k == 0:
+            out.append(Part(name, "link", at, at))
+        else:
+            out.append(Part(name, "link", at, out[k - 1].com, parent=k - 1))
+    return out
 
 
 def body_coordinates(body: Body, q: Sequence[sp.Symbol]) -> set[sp.Symbol]:
@@ -144,14 +160,17 @@ def _joint(built: Built, body: Body, j: sp.Symbol | None) -> Callable[[np.ndarra
 
 
 def parts(built: Built) -> list[Part]:
-    """The bodies of ``built`` as :class:`Part` s, parents and children linked.
+    """The bodies of ``built`` as :class:`Part` s, parents and children linked, or its declared
+    points (:func:`point_parts`) when it has any.
 
     Raises
     ------
     ModelError
-        When the model is not in the bodies form (:func:`check_drawable`).
+        When the model has neither bodies nor points to draw (:func:`check_drawable`).
     """
     check_drawable(built)
+    if built.spec.draw:
+        return point_parts(built)
     dm = built.derived
     q = list(dm.q)
     bodies = built.spec.mechanics.bodies
@@ -228,7 +247,7 @@ def projection(built: Built, view: tuple[float, float] = VIEW) -> Projection:
     about the gravity axis, azimuth 0 looking along the first horizontal world axis)."""
     dm = built.derived
     g = np.array([float(dm.numeric(sp.sympify(e))) for e in built.spec.gravity], dtype=float)
-    dim = 3 if built.spec.spatial else 2
+    dim = len(next(iter(built.spec.draw.values()))) if built.spec.draw else 2 + built.spec.spatial
     if g.size != dim or not np.any(g):
         g = -np.eye(dim)[1 if dim == 2 else 2]
     up = -g / np.linalg.norm(g)
@@ -376,7 +395,7 @@ def _ground(ax, ps: Sequence[Part], poses: Sequence[Pose], built: Built, scale: 
             ax.axhline(y, color="0.3", lw=1.5, zorder=0)
             for v in _rail(built, k):
                 ax.plot([v, v], [y, y + 0.15 * scale], color="r", lw=2, zorder=0)
-        else:
+        elif np.ptp(np.array([pz.joints[k] for pz in poses]), axis=0).max() < 1e-9 * scale:
             j = poses[0].joints[k]
             ax.plot([j[0]], [j[1] - 0.08 * scale], "^", ms=12, color="0.4", zorder=0)
 
@@ -417,7 +436,7 @@ def frames(
     ax.set_xlabel("m")
     ax.tick_params(labelsize=7)
     ax.grid(alpha=0.25)
-    if built.spec.spatial:
+    if proj.up.size == 3:
         ax.set_xlabel(f"m (view: azimuth {view[0]:g} deg, elevation {view[1]:g} deg)")
     ax.set_title(title, fontsize=9)
     _ground(ax, ps, poses, built, scale)

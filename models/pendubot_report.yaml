@@ -29,6 +29,12 @@ bias:
   - L1*(m2*l2 + mp*L2)*sin(theta2)*theta1_dot**2 + (m2*l2 + mp*L1)*g*cos(theta1 + theta2)
 forces:
   theta1: tau
+# What the animation draws (the equations form has no geometry): shoulder, elbow, tip.
+draw:
+  points:
+    shoulder: [0, 0]
+    elbow: [L1*cos(theta1), L1*sin(theta1)]
+    tip: [L1*cos(theta1) + L2*cos(theta1 + theta2), L1*sin(theta1) + L2*sin(theta1 + theta2)]
 equilibria:
   upright: {theta1: pi/2, theta2: 0}
   down: {theta1: -pi/2, theta2: 0}

@@ -36,6 +36,11 @@ potential: -m1*g*r1*cos(q1) - m2*g*(l1*cos(q1) + r2*cos(q1 + q2))
 forces:
   q1: "-b1*q1_dot - cf1*atan(100*q1_dot)"
   q2: "tau - b2*q2_dot - cf2*atan(100*q2_dot)"
+draw:                            # the joints and the tip, for the animation
+  points:
+    joint1: [0, 0]
+    joint2: [l1*sin(q1), -l1*cos(q1)]
+    tip: [l1*sin(q1) + l2*sin(q1 + q2), -l1*cos(q1) - l2*cos(q1 + q2)]
 equilibria:
   down: {}
   upright: {q1: pi}

@@ -127,6 +127,16 @@ def _read(path: str) -> dict[str, float]:
     return values
 
 
+#: the joints and the tip, for the animation (the energies form has no geometry of its own)
+DRAW = (
+    "draw:                            # the joints and the tip, for the animation\n"
+    "  points:\n"
+    "    joint1: [0, 0]\n"
+    "    joint2: [l1*sin(q1), -l1*cos(q1)]\n"
+    "    tip: [l1*sin(q1) + l2*sin(q1 + q2), -l1*cos(q1) - l2*cos(q1 + q2)]\n"
+)
+
+
 def import_realaigym(
     path: str,
     robot: str,
@@ -216,6 +226,7 @@ def import_realaigym(
     else:
         f2 = "tau " + f2.replace("-", "- ", 1)
     out.append(f'  q1: "{f1}"\n  q2: "{f2}"\n')
+    out.append(DRAW)
     out.append("equilibria:\n  down: {}\n  upright: {q1: pi}\n")
     out.append(
         control_section(

@@ -355,9 +355,10 @@ def search_figure(
     a.xaxis.set_major_locator(MaxNLocator(integer=True))
     a.set_xlabel("trial")
     a.set_ylabel("score (0 to 1)")
-    a.set_ylim(0, 1.02)
+    a.set_ylim(-0.03, 1.03)
+    a.set_title(f"{len(numbers)} trials")
     a.grid(alpha=0.3)
-    a.legend(loc="lower right", fontsize=8)
+    a.legend(loc="best", fontsize=8)
     configs = list(criteria)
     names = list(criteria[configs[0]]) if configs else []
     width = 0.8 / max(1, len(configs))

@@ -188,7 +188,9 @@ def test_non_finite_measurement_is_rejected_not_propagated(model: str) -> None:
 @pytest.mark.parametrize("model", MODELS)
 def test_covariance_gone_bad_resets(model: str) -> None:
     """A corrupted covariance (NaN, or a huge estimate the model cannot integrate) gives a
-    RESET: the estimate before the step, finite, and the initial covariance."""
+    RESET: a restart at rest from the measurement (each coordinate an output measures set to
+    it, the other coordinates those before the step, velocities and extra states 0), finite,
+    with the initial covariance."""
     b = built(model)
     d = b.estimator
     cm = build_c(b, "float")
@@ -199,8 +201,15 @@ def test_covariance_gone_bad_resets(model: str) -> None:
     ce.step(y0, u0)
     before = ce.step(y0, u0)[0]
     ce.state.P[0] = math.nan
-    x, status = ce.step(y0, u0)
-    assert status & STATUS_RESET and np.array_equal(x, before)
+    y1 = y0 + 1e-3  # the measurement the restart takes its coordinates from
+    x, status = ce.step(y1, u0)
+    want = np.zeros(cm.nx)
+    want[b.numeric.iq] = before[b.numeric.iq]
+    for i, y in enumerate(b.derived.outputs):
+        if y in b.derived.q:
+            want[b.derived.state_index(y)] = y1[i]
+    assert status & STATUS_RESET
+    np.testing.assert_allclose(x, want, rtol=1e-6, atol=1e-7)
     np.testing.assert_allclose(np.diag(ce.P), d.p0, rtol=1e-6)
     for i in range(cm.nx):  # velocities of 1e30: the prediction overflows
         ce.state.x[i] = 1e30

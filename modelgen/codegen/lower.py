@@ -192,10 +192,11 @@ class TrajectoryView:
 CONTROLLER_NAMES = frozenset(
     "K Ki S all_finite balance bias cl_config cl_finite cl_gauss cl_result cl_rng cl_seed "
     "cl_uniform closed_loop command_push controller controller_init controller_step cost "
-    "covariance_init dynamics energy est_iq est_iv est_ivw est_iw est_p0 est_r est_r_max "
+    "covariance_init dynamics energy est_iq est_iv est_ivw est_iw est_p0 est_r est_r_max est_yq "
     "estimator estimator_init estimator_predict estimator_step input_matrix integrated "
     "internal jacobian ldl_factor ldl_solve mass_matrix noise_adapt noise_init outputs "
-    "plant_dynamics plant_rk4_step predict rk4_step saturate select_mode state_error state_ok "
+    "plant_dynamics plant_rk4_step predict restart rk4_step saturate select_mode state_error "
+    "state_ok "
     "swingup transition u_eq u_max u_min update wrap x_min x_max x_eq real sign step "
     "trajectory_init "
     "trajectory_step traj_x traj_slope traj_u traj_K traj_x_from traj_u_from traj_K_rest "
@@ -439,6 +440,15 @@ class EstimatorAdapt:
 
 
 @dataclass(frozen=True)
+class EstimatorGate:
+    """The literals of the innovation gate (``control.estimator.gate``)."""
+
+    probability_text: str  # the chi-square probability, for comments (%.12g)
+    scale_text: str  # the innovations' spread allowed, times the filter's own, for comments
+    threshold: str  # its quantile for NY degrees of freedom, the largest nis accepted
+
+
+@dataclass(frozen=True)
 class EstimatorView:
     """The extended Kalman filter (``<name>_estimator.c``): tables, index maps and the printed
     covariance algebra (straight-line C, structural zeros of ``H`` dropped)."""
@@ -452,6 +462,10 @@ class EstimatorView:
     p0: tuple[str, ...]  # initial variance per state
     r: tuple[str, ...]  # the design's measurement-noise variance per output
     adapt: EstimatorAdapt | None  # control.estimator.adapt: R tuned online, or None
+    gate: EstimatorGate | None  # control.estimator.gate: the innovation test, or None
+    gate_text: str  # the gate in words, for comments
+    reset_after: int  # rejections in a row that restart the filter
+    y_coordinate: tuple[int, ...]  # per output, the state index of its coordinate, or -1
     noise: tuple[tuple[str, str, str], ...]  # (state, process std, initial std) for comments
     meas: tuple[tuple[str, str], ...]  # (output, std) for comments
     input_noise: tuple[tuple[str, str, str], ...]  # (input, std, equilibrium of Bd), comments
@@ -525,6 +539,15 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
             r_max=tuple(map(lit, d.r_max)),
         )
     )
+    gate = (
+        None
+        if d.gate is None
+        else EstimatorGate(
+            probability_text=f"{d.gate.probability:.12g}",
+            scale_text=f"{d.gate.scale:g}",
+            threshold=lit(d.gate_threshold),
+        )
+    )
     names = {s: f"e->{a}" if a.startswith("x[") else a for s, a in _state_names(dm).items()}
     return EstimatorView(
         c=c,
@@ -536,6 +559,15 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
         p0=tuple(map(lit, d.p0)),
         r=tuple(map(lit, d.r)),
         adapt=adapt,
+        gate=gate,
+        gate_text=(
+            "control.estimator.gate: off, only non-finite samples are rejected"
+            if gate is None
+            else f"control.estimator.gate: chi-square probability {gate.probability_text}, "
+            f"scale {gate.scale_text}"
+        ),
+        reset_after=d.reset_after,
+        y_coordinate=d.y_coordinate,
         noise=tuple(
             (s, f"{q:.4g}", f"{p:.4g}")
             for s, q, p in zip(states, d.process, d.initial, strict=True)

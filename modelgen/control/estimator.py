@@ -14,17 +14,34 @@ One step, from the last measurement to this one (``dt`` = ``control.sample_time`
    actuator's noise (white, held over each tick) through ``G = Bd``, the ZOH input matrix at
    the balance equilibrium: the covariance that noise adds in one tick near that equilibrium.
 2. Update from the measured outputs only: ``H = dy/dx`` (printed from the model's outputs),
-   the innovation ``nu = y - y(x)``, ``S = H P H' + diag(R)``, factored by Cholesky,
-   ``K = P H' S^-1``, ``x += K nu``, ``P = (I - K H) P (I - K H)' + K R K'`` (Joseph's form,
-   which stays positive semi-definite in float where ``P -= K (P H')'`` cancels: a
-   coordinate's variance after an update is the encoder's, 1e-12 m^2 on the cart, beside its
-   velocity's 1e-4), computed as one triangle and mirrored, so ``P`` stays exactly symmetric.
-   ``R`` is ``measurement_noise^2``, or, with ``control.estimator.adapt``, tuned first (below).
-3. Safety: a non-finite input is taken as 0; a non-finite measurement is not used (the step
-   only predicts, status bit ``REJECTED``); if the estimate or the covariance is no longer
-   finite, ``S`` or ``I - dt/2 A`` is singular, or a variance is not positive, the estimate
-   goes back to the one before the step, ``P`` to its initial value and ``R`` to the design's
-   (status bit ``RESET``). The returned estimate is therefore always finite.
+   the innovation ``nu = y - y(x)``, ``S = H P H' + diag(R)``, factored by Cholesky
+   ``S = L L'``; the gate (below) may reject the sample here; else ``K = P H' S^-1``,
+   ``x += K nu``, ``P = (I - K H) P (I - K H)' + K R K'`` (Joseph's form, which stays
+   positive semi-definite in float where ``P -= K (P H')'`` cancels: a coordinate's variance
+   after an update is the encoder's, 1e-12 m^2 on the cart, beside its velocity's 1e-4),
+   computed as one triangle and mirrored, so ``P`` stays exactly symmetric.
+   ``R`` is ``measurement_noise^2``, or, with ``control.estimator.adapt``, tuned after each
+   accepted update for the next (below).
+3. Gate (``control.estimator.gate``, on by default): the normalised innovation squared
+   ``nis = nu' S^-1 nu = |L^-1 nu|^2`` is chi-square with NY degrees of freedom for a
+   consistent filter. This one is not consistent by design (its noise levels are the sensors',
+   and the plant is never quite its model: under the robustness sweep's actuator lag and delay
+   ``nis`` reaches 1e5 on the pendubot), so the threshold, ``gate_threshold``, is the
+   chi-square quantile of ``gate.probability`` (default 1 - 1e-9) for innovations ``scale``
+   (default 100) times the filter's own spread: ``scale^2 chi2.ppf(probability, NY)``. A
+   sample above it (on the pendubot, an innovation beyond about 0.15 rad) or with a non-finite
+   entry is rejected: the step only predicts (status bit ``REJECTED``), ``rejected`` counts
+   it and ``misses`` the rejections in a row. The ``reset_after``-th in a row (default: the
+   samples of 20 ms, at least 5), if finite, restarts the filter from it (status bits
+   ``REJECTED | RESET``).
+4. Safety: a non-finite input is taken as 0; if the estimate or the covariance is no longer
+   finite, ``S`` or ``I - dt/2 A`` is singular, or a variance is not positive, the filter
+   restarts from the measurement with the velocities and extra states 0 (status bit
+   ``RESET``). A restart sets each coordinate that an output measures to that output (if
+   finite), keeps the other states (the estimate of this step; before the step, for the
+   safety restart), and puts ``P``, ``R`` and the misses back to their initial values: a state
+   consistent with the measurement and the covariance, never the corrupted estimate. The
+   returned estimate is therefore always finite.
 
 Measurement-noise tuning (``control.estimator.adapt``: ``window``, ``rate``, ``max_ratio``):
 the filter's ``R`` is right when its innovations are white. Per output ``i``, exponential
@@ -32,7 +49,7 @@ averages over ``window`` (weight ``beta = dt / window`` of the newest) of ``nu_i
 ``R_i``) and of ``nu_i(k) nu_i(k-1)`` (from 0) give the lag-1 correlation ``rho`` (clipped to
 [-1, 1]): negative when the estimate follows noise the outputs have and ``R`` does not (white
 noise, differenced by the update), positive when the estimate lags the plant (``R`` too large).
-Each update, before ``S``, multiplies ``R_i`` by ``exp(-rate dt rho)`` and clips it to
+Each accepted update, after ``P``, multiplies ``R_i`` by ``exp(-rate dt rho)`` and clips it to
 ``[measurement_noise_i^2, (max_ratio measurement_noise_i)^2]``: never more trust than the
 sensor's own resolution. An average that overflows or underflows starts again. This is the
 classic innovation-whiteness test of Mehra (1970) used as a slow, bounded feedback on the noise
@@ -48,8 +65,10 @@ firmware simulator's default); process noise (continuous white
 noise on each state's rate, in state units per sqrt(s)) 1e-3 on coordinates, 2e-3 on
 velocities, 0.5 on extra states; no input noise; no tuning of R (``adapt: true``: window
 0.5 s, rate 15 1/s, max_ratio 1e4); initial standard deviation 0.1 on
-coordinates, 1 on the rest; substeps: enough RK4 steps that ``|eig(A)| h <= 2.5`` at every
-equilibrium (inside RK4's real stability bound of 2.78).
+coordinates, 1 on the rest; a gate at probability 1 - 1e-9 and scale 100 (threshold 3.73e5
+for one output, 4.14e5 for two), restarting after the rejections of 20 ms in a row (at least
+5); substeps: enough RK4 steps that ``|eig(A)| h <= 2.5`` at every equilibrium (inside RK4's
+real stability bound of 2.78).
 """
 
 from __future__ import annotations
@@ -59,11 +78,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
+from scipy.stats import chi2
 
 from ..dynamics.analysis import Analysis, rk4_substeps
 from ..dynamics.mechanics import DerivedModel
 from ..dynamics.numeric import NumericModel, lambdify
-from ..model.spec import Adapt, ModelSpec
+from ..model.control_section import MAX_GATE_RESET_AFTER
+from ..model.spec import Adapt, Gate, ModelSpec
 from .laws import periodic_coordinates
 
 COUNTS_PER_REV = 8192
@@ -83,6 +104,11 @@ INITIAL_STD = {"coordinate": 0.1, "velocity": 1.0, "extra": 1.0}
 #: largest variance the printed covariance algebra may hold (float's range is 3.4e38)
 MAX_VARIANCE = 1e30
 STATUS_OK, STATUS_REJECTED, STATUS_RESET = 0, 1, 2
+#: the gate's default restart: after the rejections in a row of this long (s), at least
+#: GATE_MIN_RESET_AFTER of them (a burst shorter than that is coasted through on the model)
+GATE_RESET_TIME, GATE_MIN_RESET_AFTER = 0.02, 5
+#: what one update did: used the sample, rejected it by the gate, failed (S not positive)
+_UPDATED, _GATED, _FAILED = 1, -1, 0
 
 
 @dataclass(frozen=True)
@@ -91,8 +117,10 @@ class EstimatorDesign:
     (``process``, continuous, units/sqrt(s)) and ``initial`` standard deviations, per-output
     ``measurement`` standard deviations, ``H`` = dy/dx (sympy, NY x NX, parameters in), and
     ``input_cov``, the covariance per tick of the actuator's noise through ``Bd`` (NX x NX),
-    ``latency``, the ticks of loop latency the firmware compensates, and ``adapt``, the online
-    tuning of the measurement noise, or None (``control.estimator``)."""
+    ``latency``, the ticks of loop latency the firmware compensates, ``adapt``, the online
+    tuning of the measurement noise, or None, ``gate``, the innovation gate, or None,
+    ``reset_after``, the rejections in a row that restart the filter, and ``y_coordinate``,
+    per output the state index of the coordinate it is, or -1 (``control.estimator``)."""
 
     dt: float
     substeps: int
@@ -103,6 +131,18 @@ class EstimatorDesign:
     input_cov: np.ndarray
     latency: int = 0
     adapt: Adapt | None = None
+    gate: Gate | None = None
+    reset_after: int = GATE_MIN_RESET_AFTER
+    y_coordinate: tuple[int, ...] = ()
+
+    @property
+    def gate_threshold(self) -> float:
+        """The largest normalised innovation squared an update accepts: the chi-square
+        quantile of ``gate.probability`` for NY degrees of freedom times ``gate.scale^2``
+        (infinite without a gate)."""
+        if self.gate is None:
+            return math.inf
+        return float(chi2.ppf(self.gate.probability, self.H.rows)) * self.gate.scale**2
 
     @property
     def qd(self) -> np.ndarray:
@@ -217,6 +257,7 @@ def estimator_design(
     )
     input_cov = G @ np.diag(unoise**2) @ G.T
     latency = int(round((given.latency if given else 0.0) / dt))
+    gate = given.gate if given else Gate()
     if not np.all(np.abs(input_cov) <= MAX_VARIANCE):
         raise spec.source.error(
             "control.estimator.input_noise",
@@ -232,12 +273,27 @@ def estimator_design(
         (input_cov + input_cov.T) / 2,
         latency,
         given.adapt if given else None,
+        gate,
+        reset_after(gate, float(dt)),
+        tuple(dm.state_index(y) if y in dm.q else -1 for y in outputs),
     )
+
+
+def reset_after(gate: Gate | None, dt: float) -> int:
+    """The rejections in a row after which the filter restarts from the measurement: the
+    gate's ``reset_after``, else those of ``GATE_RESET_TIME`` (at least
+    ``GATE_MIN_RESET_AFTER``)."""
+    if gate is not None and gate.reset_after is not None:
+        return gate.reset_after
+    ticks = math.ceil(GATE_RESET_TIME / dt - 1e-9)
+    return min(max(GATE_MIN_RESET_AFTER, ticks), MAX_GATE_RESET_AFTER)
 
 
 class PyEstimator:
     """The numpy reference of ``<name>_estimator``: ``init(x0)``, ``step(y, u) -> (xhat,
-    status)``, the same algorithm step for step (see the module docstring)."""
+    status)``, the same algorithm step for step (see the module docstring). Beside ``x``,
+    ``P`` and ``R``: ``rejected``, the samples the gate rejected since init, ``misses``, those
+    in a row, and ``nis``, the normalised innovation squared of the last finite sample."""
 
     def __init__(self, numeric: NumericModel, design: EstimatorDesign | None) -> None:
         if design is None:
@@ -256,7 +312,19 @@ class PyEstimator:
         self.P = np.diag(self.design.p0)
         self.started = False
         self.status = STATUS_OK
+        self.rejected, self.misses, self.nis = 0, 0, 0.0
         self._adapt_init()
+
+    def _restart(self, y: np.ndarray) -> None:
+        """A state consistent with the measurement ``y``: each coordinate an output measures
+        set to it (if finite), the other states kept; ``P``, ``R`` and the misses back to their
+        initial values."""
+        for i, j in enumerate(self.design.y_coordinate):
+            if j >= 0 and np.isfinite(y[i]):
+                self.x[j] = y[i]
+        self.P = np.diag(self.design.p0)
+        self._adapt_init()
+        self.misses = 0
 
     def _adapt_init(self) -> None:
         """The measurement-noise variances in use back to the design's, the innovation
@@ -300,25 +368,41 @@ class PyEstimator:
         self.P = np.tril(P) + np.tril(P, -1).T + d.Qd
         return True
 
-    def _update(self, y: np.ndarray, u: np.ndarray) -> bool:
+    def _update(self, y: np.ndarray, u: np.ndarray) -> int:
+        """Update with ``y``: ``_UPDATED``, ``_GATED`` (rejected, nothing changed) or
+        ``_FAILED`` (``S`` not positive definite)."""
         H = self.H(self.x, u)
         nu = y - self.num.outputs(self.x, u)
-        if self.design.adapt is not None:
-            self._adapt(nu)
         PHt = self.P @ H.T
         S = H @ PHt + np.diag(self.R)
         try:
             L = np.linalg.cholesky(S)
         except np.linalg.LinAlgError:
-            return False
+            return _FAILED
         if not np.all(np.isfinite(L)):
-            return False
+            return _FAILED
+        z = np.linalg.solve(L, nu)
+        self.nis = float(z @ z)
+        if self.design.gate is not None and not self.nis <= self.design.gate_threshold:
+            return _GATED
         K = np.linalg.solve(L.T, np.linalg.solve(L, PHt.T)).T
         self.x = self.x + K @ nu
         IKH = np.eye(self.nx) - K @ H
         P = IKH @ self.P @ IKH.T + K @ np.diag(self.R) @ K.T
         self.P = np.tril(P) + np.tril(P, -1).T
-        return True
+        if self.design.adapt is not None:
+            self._adapt(nu)
+        return _UPDATED
+
+    def _rejected(self, y: np.ndarray) -> int:
+        """Count a rejected sample; the ``reset_after``-th in a row, if finite, restarts the
+        filter from it. Returns the status bits."""
+        self.rejected += 1
+        self.misses += 1
+        if self.misses >= self.design.reset_after and np.all(np.isfinite(y)):
+            self._restart(y)
+            return STATUS_REJECTED | STATUS_RESET
+        return STATUS_REJECTED
 
     def predict(self, xhat, u_hist) -> tuple[np.ndarray, int]:
         """The reference of ``<name>_estimator_predict``: ``xhat`` carried ``len(u_hist) - 1``
@@ -351,19 +435,21 @@ class PyEstimator:
             if self.started:
                 ok = self._predict(u)
             self.started = True
-            if ok and np.all(np.isfinite(y)):
-                ok = self._update(y, u)
-            elif ok:
-                status |= STATUS_REJECTED
+            if ok:
+                done = self._update(y, u) if np.all(np.isfinite(y)) else _GATED
+                ok = done != _FAILED
+                if done == _GATED:
+                    status |= self._rejected(y)
+                elif ok:
+                    self.misses = 0
             ok = ok and bool(
                 np.all(np.isfinite(self.x))
                 and np.all(np.isfinite(self.P))
                 and np.all(np.diag(self.P) > 0)
             )
-        if not ok:
-            self.x = before
-            self.P = np.diag(self.design.p0)
-            self._adapt_init()
+        if not ok:  # restart at rest: the velocities and extra states diverged with the rest
+            self.x = np.where(np.isin(np.arange(self.nx), self.num.iq), before, 0.0)
+            self._restart(y)
             status |= STATUS_RESET
         self.status = status
         return self.x.copy(), status

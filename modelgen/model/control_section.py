@@ -12,7 +12,17 @@ from typing import Any
 
 import sympy as sp
 
-from .spec import Adapt, Balance, Control, Estimator, Robust, Swingup, Switch, TrajectoryRequest
+from .spec import (
+    Adapt,
+    Balance,
+    Control,
+    Estimator,
+    Gate,
+    Robust,
+    Swingup,
+    Switch,
+    TrajectoryRequest,
+)
 from .sym import LAW_NAMES, TIME, law_symbol, symbol, velocity_name
 
 METHODS = ("lqr", "dlqr", "place", "acker", "pid")
@@ -25,6 +35,13 @@ MAX_STD = 1e6
 MAX_ADAPT_RATIO = 1e9
 #: control.estimator.encoder_counts, at most (per revolution): 32-bit position counters
 MAX_ENCODER_COUNTS = 2**31
+#: control.estimator.gate.probability, from and to: below, the gate would reject a good filter's
+#: samples often; above, the chi-square quantile is no longer distinct from 1 in double
+MIN_GATE_PROBABILITY, MAX_GATE_PROBABILITY = 0.9, 1.0 - 1e-12
+#: control.estimator.gate.reset_after, at most (rejections in a row)
+MAX_GATE_RESET_AFTER = 10000
+#: control.estimator.gate.scale, at most: the threshold stays printable as float
+MAX_GATE_SCALE = 1e6
 #: control.sample_time, s: a microsecond to a minute
 MIN_SAMPLE_TIME, MAX_SAMPLE_TIME = 1e-6, 60.0
 PID_GAINS = ("kp", "ki", "kd")
@@ -460,6 +477,7 @@ class ControlReader:
                 "adapt",
                 "encoder_counts",
                 "pulley_radius",
+                "gate",
             },
         )
         if dt is None:
@@ -543,7 +561,45 @@ class ControlReader:
             adapt,
             counts,
             radius,
+            self.gate(raw["gate"]) if "gate" in raw else Gate(),
         )
+
+    def gate(self, raw) -> Gate | None:
+        """``control.estimator.gate``: ``true`` (the defaults of
+        :class:`~modelgen.model.spec.Gate`), ``false`` (no gate), a probability, or a mapping
+        of ``probability`` (MIN_GATE_PROBABILITY to MAX_GATE_PROBABILITY), ``scale`` (1 to
+        MAX_GATE_SCALE) and ``reset_after`` (an integer from 1 to MAX_GATE_RESET_AFTER)."""
+        key = "control.estimator.gate"
+        if isinstance(raw, bool):
+            return Gate() if raw else None
+        if not isinstance(raw, dict):
+            raw = {"probability": self.ld.number(raw, key)}
+            sub = lambda k: key  # noqa: E731
+        else:
+            raw = self.ld.mapping(key, raw, {"probability", "scale", "reset_after"})
+            sub = lambda k: f"{key}.{k}"  # noqa: E731
+        out = Gate()
+        prob, scale, after = out.probability, out.scale, out.reset_after
+        if "probability" in raw:
+            prob = self.ld.number(raw["probability"], sub("probability"))
+            if not MIN_GATE_PROBABILITY <= prob <= MAX_GATE_PROBABILITY:
+                raise self.ld.err(
+                    sub("probability"),
+                    f"must be a probability from {MIN_GATE_PROBABILITY:g} to "
+                    f"{MAX_GATE_PROBABILITY!r}",
+                )
+        if "scale" in raw:
+            scale = self.ld.number(raw["scale"], sub("scale"))
+            if not 1.0 <= scale <= MAX_GATE_SCALE:
+                raise self.ld.err(sub("scale"), f"must be from 1 to {MAX_GATE_SCALE:g}")
+        if "reset_after" in raw:
+            n = raw["reset_after"]
+            if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_GATE_RESET_AFTER:
+                raise self.ld.err(
+                    sub("reset_after"), f"expected an integer from 1 to {MAX_GATE_RESET_AFTER}"
+                )
+            after = n
+        return Gate(float(prob), float(scale), after)
 
     def adapt(self, raw, dt: float) -> Adapt | None:
         """``control.estimator.adapt``: ``true`` (the defaults of

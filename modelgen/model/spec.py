@@ -211,7 +211,8 @@ class Estimator:
     given, tunes each output's measurement noise online (:class:`Adapt`); ``encoder_counts``
     (per revolution) and ``pulley_radius`` (m, the belt pulley of a linear coordinate) describe
     the encoders the coordinates are read by: the default measurement noise is their
-    quantisation, and the firmware simulator and the robustness sweep read them so.
+    quantisation, and the firmware simulator and the robustness sweep read them so; ``gate``,
+    the innovation test of each measurement (:class:`Gate`; None: every finite one is used).
     """
 
     process_noise: Mapping[str, float] = field(default_factory=dict)
@@ -223,6 +224,23 @@ class Estimator:
     adapt: Adapt | None = None
     encoder_counts: int | None = None
     pulley_radius: float | None = None
+    gate: Gate | None = field(default_factory=lambda: Gate())
+
+
+@dataclass(frozen=True)
+class Gate:
+    """``control.estimator.gate``: each measurement tested on its innovation before the
+    update (:mod:`modelgen.control.estimator`). ``probability``: the chi-square probability
+    whose quantile, for the number of outputs, times ``scale^2`` is the largest normalised
+    innovation squared an update accepts: the chance that a sample passes, were the
+    innovations' spread ``scale`` times the filter's own (its noise levels are those of the
+    sensors, and the plant is never quite its model); ``reset_after``: after this many
+    rejections in a row the filter restarts from the measurement (None: the default of
+    :func:`~modelgen.control.estimator.estimator_design`)."""
+
+    probability: float = 0.999999999
+    scale: float = 100.0
+    reset_after: int | None = None
 
 
 @dataclass(frozen=True)

@@ -299,3 +299,25 @@ def test_without_a_gate_only_non_finite_samples_are_rejected(tmp_path: Path) -> 
     nan = np.array([math.nan, y0[1]])
     assert ce.step(nan, u)[1] == pe.step(nan, u)[1] == STATUS_REJECTED
     assert ce.state.rejected == pe.rejected == 1
+
+
+def test_a_rejected_sample_does_not_enter_the_noise_tuning() -> None:
+    """``adapt`` (the cart-pole's): a glitch the gate rejects leaves R and the innovation
+    averages exactly as a NaN sample does (neither is used); an accepted sample moves them."""
+    b = helpers_c.built(ROOT / "models" / "cartpole.yaml")
+    assert b.estimator.adapt is not None
+    x0 = start(b)
+    u = np.zeros(b.derived.nu)
+    y0 = b.numeric.outputs(x0, u)
+    ends = []
+    for odd in (y0 + 1000.0, np.full_like(y0, math.nan), y0 + 1e-4):
+        ce = build_c(b).estimator()
+        ce.init(x0)
+        for y in (y0, y0, odd):
+            _, status = ce.step(y, u)
+        ends.append((status, ce.R.copy(), np.array(list(ce.state.nu_sq))))
+    (s_glitch, r_glitch, sq_glitch), (s_nan, r_nan, sq_nan), (s_ok, r_ok, sq_ok) = ends
+    assert s_glitch == s_nan == STATUS_REJECTED and s_ok == 0
+    np.testing.assert_array_equal(r_glitch, r_nan)
+    np.testing.assert_array_equal(sq_glitch, sq_nan)
+    assert not np.array_equal(sq_ok, sq_nan)

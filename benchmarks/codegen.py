@@ -53,20 +53,18 @@ from modelgen.pipeline import Built, build  # noqa: E402
 SEEDS = ("pendubot", "pendubot_report", "cartpole", "furuta")
 RESULTS = ROOT / "benchmarks" / "results"
 TARGET = 0.7
-N_STATES = 256  # distinct states the driver cycles through
-N_CALLS = 2000  # calls per callgrind run
+N_STATES = 256     # distinct states the driver cycles through
+N_CALLS = 2000     # calls per callgrind run
 TIME_CALLS = 2000  # calls per timing repetition
-TIME_REPS = 51  # repetitions; the median is reported
+TIME_REPS = 51     # repetitions; the median is reported
 CFLAGS = ["-O2", "-std=c99"]
 
 
 # -- the CasADi models, as a CasADi user writes them -----------------------------------------
 def rot(axis: str, a):
     c, s = ca.cos(a), ca.sin(a)
-    return {
-        "x": ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, -s), ca.horzcat(0, s, c)),
-        "z": ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1)),
-    }[axis]
+    return {"x": ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, -s), ca.horzcat(0, s, c)),
+            "z": ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))}[axis]
 
 
 def time_derivative(expr, q, qd):
@@ -92,7 +90,7 @@ def euler_lagrange(T, V, q, qd, Q):
 
 @dataclass
 class CasadiModel:
-    states: list[str]  # state names in the model's state order
+    states: list[str]     # state names in the model's state order
     x: ca.SX
     u: ca.SX
     xdot: ca.SX
@@ -102,60 +100,39 @@ def casadi_pendubot(p: dict) -> CasadiModel:
     th1, th2, th1d, th2d, tau = (ca.SX.sym(n) for n in ("th1", "th2", "th1d", "th2d", "tau"))
     q, qd = ca.vertcat(th1, th2), ca.vertcat(th1d, th2d)
     p1 = ca.vertcat(p["l1"] * ca.cos(th1), p["l1"] * ca.sin(th1))
-    p2 = ca.vertcat(
-        p["L1"] * ca.cos(th1) + p["l2"] * ca.cos(th1 + th2),
-        p["L1"] * ca.sin(th1) + p["l2"] * ca.sin(th1 + th2),
-    )
+    p2 = ca.vertcat(p["L1"] * ca.cos(th1) + p["l2"] * ca.cos(th1 + th2),
+                    p["L1"] * ca.sin(th1) + p["l2"] * ca.sin(th1 + th2))
     v1, v2 = time_derivative(p1, q, qd), time_derivative(p2, q, qd)
-    T = (
-        0.5 * p["m1"] * ca.dot(v1, v1)
-        + 0.5 * p["I1"] * th1d**2
-        + 0.5 * p["m2"] * ca.dot(v2, v2)
-        + 0.5 * p["I2"] * (th1d + th2d) ** 2
-    )
+    T = (0.5 * p["m1"] * ca.dot(v1, v1) + 0.5 * p["I1"] * th1d ** 2
+         + 0.5 * p["m2"] * ca.dot(v2, v2) + 0.5 * p["I2"] * (th1d + th2d) ** 2)
     V = p["g"] * (p["m1"] * p1[1] + p["m2"] * p2[1])
     Q = ca.vertcat(tau, 0)
     M, h = euler_lagrange(T, V, q, qd, Q)
     qdd = ca.solve(M, -h)
-    return CasadiModel(
-        ["theta1", "theta2", "theta1_dot", "theta2_dot"],
-        ca.vertcat(q, qd),
-        tau,
-        ca.vertcat(qd, qdd),
-    )
+    return CasadiModel(["theta1", "theta2", "theta1_dot", "theta2_dot"],
+                       ca.vertcat(q, qd), tau, ca.vertcat(qd, qdd))
 
 
 def casadi_pendubot_report(p: dict) -> CasadiModel:
     """The equations form: the report's M and h typed in, as the model file gives them."""
     th1, th2, th1d, th2d, tau = (ca.SX.sym(n) for n in ("th1", "th2", "th1d", "th2d", "tau"))
-    m1, m2, mp, L1, L2, l1, l2, I1, I2, g = (
-        p[k] for k in ("m1", "m2", "mp", "L1", "L2", "l1", "l2", "I1", "I2", "g")
-    )
-    m11 = (
-        I1
-        + I2
-        + m1 * l1**2
-        + (m2 + mp) * L1**2
-        + m2 * (l2**2 + L2**2)
-        + 2 * L1 * (m2 * l2 + mp * L2) * ca.cos(th2)
-    )
-    m12 = I2 + m2 * l2**2 + mp * L2**2 + L1 * (m2 * l2 + mp * L2) * ca.cos(th2)
-    m22 = I2 + m2 * l2**2 + mp * L2**2
+    m1, m2, mp, L1, L2, l1, l2, I1, I2, g = (p[k] for k in
+                                             ("m1", "m2", "mp", "L1", "L2", "l1", "l2", "I1",
+                                              "I2", "g"))
+    m11 = (I1 + I2 + m1 * l1 ** 2 + (m2 + mp) * L1 ** 2 + m2 * (l2 ** 2 + L2 ** 2)
+           + 2 * L1 * (m2 * l2 + mp * L2) * ca.cos(th2))
+    m12 = I2 + m2 * l2 ** 2 + mp * L2 ** 2 + L1 * (m2 * l2 + mp * L2) * ca.cos(th2)
+    m22 = I2 + m2 * l2 ** 2 + mp * L2 ** 2
     M = ca.vertcat(ca.horzcat(m11, m12), ca.horzcat(m12, m22))
     h = ca.vertcat(
-        -L1 * (m2 * l2 + mp * L2) * ca.sin(th2) * (2 * th1d * th2d + th2d**2)
-        + (m1 * l1 + (m2 + mp) * L1) * g * ca.cos(th1)
-        + (m2 * l2 + mp * L1) * g * ca.cos(th1 + th2),
-        L1 * (m2 * l2 + mp * L2) * ca.sin(th2) * th1d**2
-        + (m2 * l2 + mp * L1) * g * ca.cos(th1 + th2),
-    )
+        -L1 * (m2 * l2 + mp * L2) * ca.sin(th2) * (2 * th1d * th2d + th2d ** 2)
+        + (m1 * l1 + (m2 + mp) * L1) * g * ca.cos(th1) + (m2 * l2 + mp * L1) * g
+        * ca.cos(th1 + th2),
+        L1 * (m2 * l2 + mp * L2) * ca.sin(th2) * th1d ** 2 + (m2 * l2 + mp * L1) * g
+        * ca.cos(th1 + th2))
     qdd = ca.solve(M, ca.vertcat(tau, 0) - h)
-    return CasadiModel(
-        ["theta1", "theta2", "theta1_dot", "theta2_dot"],
-        ca.vertcat(th1, th2, th1d, th2d),
-        tau,
-        ca.vertcat(th1d, th2d, qdd),
-    )
+    return CasadiModel(["theta1", "theta2", "theta1_dot", "theta2_dot"],
+                       ca.vertcat(th1, th2, th1d, th2d), tau, ca.vertcat(th1d, th2d, qdd))
 
 
 def casadi_cartpole(p: dict) -> CasadiModel:
@@ -164,22 +141,20 @@ def casadi_cartpole(p: dict) -> CasadiModel:
     pc = ca.vertcat(x, 0)
     pp = ca.vertcat(x + p["l"] * ca.sin(th), p["l"] * ca.cos(th))
     vc, vp = time_derivative(pc, q, qd), time_derivative(pp, q, qd)
-    T = 0.5 * p["M"] * ca.dot(vc, vc) + 0.5 * p["m"] * ca.dot(vp, vp) + 0.5 * p["I"] * thd**2
+    T = (0.5 * p["M"] * ca.dot(vc, vc) + 0.5 * p["m"] * ca.dot(vp, vp)
+         + 0.5 * p["I"] * thd ** 2)
     V = p["g"] * p["m"] * pp[1]
     Q = ca.vertcat(f - p["b"] * xd, 0)
     M, h = euler_lagrange(T, V, q, qd, Q)
     qdd = ca.solve(M, -h)
-    return CasadiModel(
-        ["x", "x_dot", "theta", "theta_dot"],
-        ca.vertcat(x, xd, th, thd),
-        f,
-        ca.vertcat(xd, qdd[0], thd, qdd[1]),
-    )
+    return CasadiModel(["x", "x_dot", "theta", "theta_dot"], ca.vertcat(x, xd, th, thd), f,
+                       ca.vertcat(xd, qdd[0], thd, qdd[1]))
 
 
 def casadi_furuta(p: dict) -> CasadiModel:
     """Spatial: arm Rz(theta1), pendulum Rz(theta1) Rx(theta2), gravity -z; motor current."""
-    th1, th2, th1d, th2d, i, V = (ca.SX.sym(n) for n in ("th1", "th2", "th1d", "th2d", "i", "V"))
+    th1, th2, th1d, th2d, i, V = (ca.SX.sym(n) for n in ("th1", "th2", "th1d", "th2d", "i",
+                                                         "V"))
     q, qd = ca.vertcat(th1, th2), ca.vertcat(th1d, th2d)
     R1 = rot("z", th1)
     R2 = R1 @ rot("x", th2)
@@ -189,31 +164,19 @@ def casadi_furuta(p: dict) -> CasadiModel:
     J2 = ca.diag(ca.vertcat(p["j2"], p["j2"], 0))
     v1, v2 = time_derivative(c1, q, qd), time_derivative(c2, q, qd)
     w1, w2 = angular_velocity_body(R1, q, qd), angular_velocity_body(R2, q, qd)
-    T = (
-        0.5 * p["m1"] * ca.dot(v1, v1)
-        + 0.5 * ca.dot(w1, J1 @ w1)
-        + 0.5 * p["m2"] * ca.dot(v2, v2)
-        + 0.5 * ca.dot(w2, J2 @ w2)
-    )
+    T = (0.5 * p["m1"] * ca.dot(v1, v1) + 0.5 * ca.dot(w1, J1 @ w1)
+         + 0.5 * p["m2"] * ca.dot(v2, v2) + 0.5 * ca.dot(w2, J2 @ w2))
     Vpot = p["g"] * (p["m1"] * c1[2] + p["m2"] * c2[2])
     Q = ca.vertcat(p["Km"] * i - p["b1"] * th1d, -p["b2"] * th2d)
     M, h = euler_lagrange(T, Vpot, q, qd, Q)
     qdd = ca.solve(M, -h)
     di = (V - p["Rm"] * i - p["Km"] * th1d) / p["Lm"]
-    return CasadiModel(
-        ["theta1", "theta2", "theta1_dot", "theta2_dot", "i"],
-        ca.vertcat(q, qd, i),
-        V,
-        ca.vertcat(qd, qdd, di),
-    )
+    return CasadiModel(["theta1", "theta2", "theta1_dot", "theta2_dot", "i"],
+                       ca.vertcat(q, qd, i), V, ca.vertcat(qd, qdd, di))
 
 
-CASADI = {
-    "pendubot": casadi_pendubot,
-    "pendubot_report": casadi_pendubot_report,
-    "cartpole": casadi_cartpole,
-    "furuta": casadi_furuta,
-}
+CASADI = {"pendubot": casadi_pendubot, "pendubot_report": casadi_pendubot_report,
+          "cartpole": casadi_cartpole, "furuta": casadi_furuta}
 
 
 # -- counting --------------------------------------------------------------------------------
@@ -338,10 +301,8 @@ def states_header(built: Built, rng) -> tuple[str, np.ndarray, np.ndarray]:
     """N_STATES varied states and inputs (angles +-pi, rates +-5, cart +-1, currents +-2)."""
     dm = built.derived
     per = periodic_coordinates(dm)
-    half = [
-        (math.pi if s in per else 1.0) if s in dm.q else 5.0 if s in dm.qd else 2.0
-        for s in dm.states
-    ]
+    half = [(math.pi if s in per else 1.0) if s in dm.q else 5.0 if s in dm.qd else 2.0
+            for s in dm.states]
     xs = rng.uniform(-np.array(half), np.array(half), size=(N_STATES, dm.nx))
     lim = [built.spec.control.limits.get(n, (-1.0, 1.0))[1] for n in built.spec.inputs]
     us = rng.uniform(-np.array(lim), np.array(lim), size=(N_STATES, dm.nu))
@@ -349,7 +310,6 @@ def states_header(built: Built, rng) -> tuple[str, np.ndarray, np.ndarray]:
     def table(name, a):
         rows = ",\n".join("  {" + ", ".join(repr(float(v)) for v in row) + "}" for row in a)
         return f"static const double {name}[NS][{a.shape[1]}] = {{\n{rows}\n}};\n"
-
     text = f"#define NS {N_STATES}\n" + table("XS", xs) + table("US", us)
     return text, xs, us
 
@@ -365,19 +325,8 @@ def callgrind_ir(exe: Path, func: str, what: str, work: Path) -> tuple[float, fl
     """Instructions executed inside ``func`` per call: (all, in the program's own code), i.e.
     inclusive of libm (sin, cos) and without it."""
     out = work / f"callgrind.{what}.out"
-    run(
-        [
-            "valgrind",
-            "--tool=callgrind",
-            f"--toggle-collect={func}",
-            f"--callgrind-out-file={out}",
-            exe,
-            what,
-            "run",
-            N_CALLS,
-        ],
-        cwd=work,
-    )
+    run(["valgrind", "--tool=callgrind", f"--toggle-collect={func}",
+         f"--callgrind-out-file={out}", exe, what, "run", N_CALLS], cwd=work)
     text = out.read_text()
     m = re.search(r"^summary:\s*(\d+)", text, re.M) or re.search(r"^totals:\s*(\d+)", text, re.M)
     if m is None:
@@ -406,40 +355,28 @@ def bench_model(name: str, work: Path) -> dict:
     # outputs dense; the Jacobian transposed, so that CasADi's column-major storage is the
     # row-major A (NX x NX) and B (NX x NU) of modelgen's
     f_def = ca.Function(f"{name}_ca_dynamics", [cm.x, cm.u], [ca.densify(cm.xdot)])
-    f_cse = ca.Function(
-        f"{name}_ca_dynamics_cse", [cm.x, cm.u], [ca.densify(cm.xdot)], {"cse": True}
-    )
-    J = ca.Function(
-        f"{name}_ca_jacobian",
-        [cm.x, cm.u],
-        [ca.densify(ca.jacobian(cm.xdot, cm.x).T), ca.densify(ca.jacobian(cm.xdot, cm.u).T)],
-    )
+    f_cse = ca.Function(f"{name}_ca_dynamics_cse", [cm.x, cm.u], [ca.densify(cm.xdot)],
+                        {"cse": True})
+    J = ca.Function(f"{name}_ca_jacobian", [cm.x, cm.u],
+                    [ca.densify(ca.jacobian(cm.xdot, cm.x).T),
+                     ca.densify(ca.jacobian(cm.xdot, cm.u).T)])
     cg = ca.CodeGenerator(f"ca_{name}.c", {"with_header": True})
     for f in (f_def, f_cse, J):
         cg.add(f)
     cg.generate(str(d) + "/")
     ca_text = (d / f"ca_{name}.c").read_text()
-    sz_w = max(
-        int(re.search(rf"#define {f.name()}_SZ_W (\d+)", (d / f"ca_{name}.h").read_text()).group(1))
-        for f in (f_def, f_cse, J)
-    )
-    sz_iw = max(
-        int(
-            re.search(rf"#define {f.name()}_SZ_IW (\d+)", (d / f"ca_{name}.h").read_text()).group(1)
-        )
-        for f in (f_def, f_cse, J)
-    )
+    sz_w = max(int(re.search(rf"#define {f.name()}_SZ_W (\d+)",
+                             (d / f"ca_{name}.h").read_text()).group(1)) for f in (f_def, f_cse, J))
+    sz_iw = max(int(re.search(rf"#define {f.name()}_SZ_IW (\d+)",
+                              (d / f"ca_{name}.h").read_text()).group(1))
+                for f in (f_def, f_cse, J))
 
     rng = np.random.default_rng(20240)
     text, xs, us = states_header(built, rng)
     (d / "states.h").write_text(text)
-    driver = (
-        DRIVER.replace("@P@", name)
-        .replace("@NX@", str(dm.nx))
-        .replace("@NU@", str(dm.nu))
-        .replace("@SZ_W@", str(sz_w))
-        .replace("@SZ_IW@", str(sz_iw))
-    )
+    driver = (DRIVER.replace("@P@", name).replace("@NX@", str(dm.nx))
+              .replace("@NU@", str(dm.nu)).replace("@SZ_W@", str(sz_w))
+              .replace("@SZ_IW@", str(sz_iw)))
     (d / "driver.c").write_text(driver)
     objs = []
     for src in sorted(d.glob("*.c")):
@@ -452,66 +389,41 @@ def bench_model(name: str, work: Path) -> dict:
 
     # the same function? (C against C against the Python reference)
     def outputs(what):
-        return np.array(
-            [[float(v) for v in line.split()] for line in run([exe, what, "check"]).splitlines()]
-        )
-
+        return np.array([[float(v) for v in line.split()]
+                         for line in run([exe, what, "check"]).splitlines()])
     ref = np.array([built.numeric.dynamics(x, u) for x, u in zip(xs, us, strict=True)])
-    ref_J = np.array(
-        [
-            np.concatenate([a.reshape(-1), b.reshape(-1)])
-            for a, b in (built.numeric.jacobian(x, u) for x, u in zip(xs, us, strict=True))
-        ]
-    )
+    ref_J = np.array([np.concatenate([a.reshape(-1), b.reshape(-1)])
+                      for a, b in (built.numeric.jacobian(x, u)
+                                   for x, u in zip(xs, us, strict=True))])
     agree = {}
-    for what, want in (
-        ("mg_dynamics", ref),
-        ("ca_dynamics", ref),
-        ("ca_dynamics_cse", ref),
-        ("mg_jacobian", ref_J),
-        ("ca_jacobian", ref_J),
-    ):
+    for what, want in (("mg_dynamics", ref), ("ca_dynamics", ref), ("ca_dynamics_cse", ref),
+                       ("mg_jacobian", ref_J), ("ca_jacobian", ref_J)):
         got = outputs(what)
         agree[what] = float(np.max(np.abs(got - want) / (1 + np.abs(want))))
         if agree[what] > 1e-10:
             raise RuntimeError(f"{name}: {what} disagrees with NumericModel: {agree[what]:.3e}")
 
-    funcs = {
-        "mg_dynamics": f"{name}_dynamics",
-        "ca_dynamics": f"{name}_ca_dynamics",
-        "ca_dynamics_cse": f"{name}_ca_dynamics_cse",
-        "mg_jacobian": f"{name}_jacobian",
-        "ca_jacobian": f"{name}_ca_jacobian",
-        "mg_controller_step": f"{name}_controller_step",
-    }
+    funcs = {"mg_dynamics": f"{name}_dynamics", "ca_dynamics": f"{name}_ca_dynamics",
+             "ca_dynamics_cse": f"{name}_ca_dynamics_cse", "mg_jacobian": f"{name}_jacobian",
+             "ca_jacobian": f"{name}_ca_jacobian",
+             "mg_controller_step": f"{name}_controller_step"}
     measured = {what: callgrind_ir(exe, fn, what, d) for what, fn in funcs.items()}
     ir = {what: v[0] for what, v in measured.items()}
     ir_own = {what: v[1] for what, v in measured.items()}
-    ns = {
-        what: float(run([exe, what, "time", TIME_CALLS, TIME_REPS]))
-        for what in ("mg_dynamics", "ca_dynamics", "ca_dynamics_cse", "mg_jacobian", "ca_jacobian")
-    }
+    ns = {what: float(run([exe, what, "time", TIME_CALLS, TIME_REPS]))
+          for what in ("mg_dynamics", "ca_dynamics", "ca_dynamics_cse", "mg_jacobian",
+                       "ca_jacobian")}
 
     fwd = lower_model(built, "double").forward.ops
     return {
-        "model": name,
-        "nx": dm.nx,
-        "nq": dm.nq,
-        "modelgen_ops": {
-            "block": fwd.total,
-            "add": fwd.add,
-            "mul": fwd.mul,
-            "div": fwd.div,
-            "call": fwd.call,
-            "ldl": ldl_ops(dm.nq),
-            "total": fwd.total + ldl_ops(dm.nq),
-        },
+        "model": name, "nx": dm.nx, "nq": dm.nq,
+        "modelgen_ops": {"block": fwd.total, "add": fwd.add, "mul": fwd.mul, "div": fwd.div,
+                         "call": fwd.call, "ldl": ldl_ops(dm.nq),
+                         "total": fwd.total + ldl_ops(dm.nq)},
         "casadi_ops": {
-            "n_instructions": f_def.n_instructions(),
-            "arith": casadi_arith(f_def),
+            "n_instructions": f_def.n_instructions(), "arith": casadi_arith(f_def),
             "c_ops": casadi_c_ops(ca_text, f_def.name()),
-            "cse_n_instructions": f_cse.n_instructions(),
-            "cse_arith": casadi_arith(f_cse),
+            "cse_n_instructions": f_cse.n_instructions(), "cse_arith": casadi_arith(f_cse),
             "cse_c_ops": casadi_c_ops(ca_text, f_cse.name()),
         },
         "instructions_per_call": ir,
@@ -546,8 +458,7 @@ def markdown(rows: list[dict], meta: dict) -> str:
         out.append(
             f"| {r['model']} | {r['nx']} | {mo['total']} ({mo['block']} + {mo['ldl']}) "
             f"| {co['n_instructions']} | {co['arith']} | {co['c_ops']} "
-            f"| {co['cse_n_instructions']} | {co['cse_arith']} | {co['cse_c_ops']} |"
-        )
+            f"| {co['cse_n_instructions']} | {co['cse_arith']} | {co['cse_c_ops']} |")
     out += [
         "",
         "modelgen ops: binary +/-, *, / and calls in the printed forward block (M, B u - h, "
@@ -575,8 +486,7 @@ def markdown(rows: list[dict], meta: dict) -> str:
             f"| {r['model']} | {ir['mg_dynamics']:.0f} | {ir['ca_dynamics']:.0f} "
             f"| {ir['ca_dynamics_cse']:.0f} | {r['ratio_ir']:.2f} | {r['ratio_ir_cse']:.2f} "
             f"| {ok} | {own['mg_dynamics']:.0f} | {own['ca_dynamics']:.0f} "
-            f"| {r['ratio_ir_own']:.2f} |"
-        )
+            f"| {r['ratio_ir_own']:.2f} |")
     out += [
         "",
         "## Wall time per call",
@@ -593,8 +503,7 @@ def markdown(rows: list[dict], meta: dict) -> str:
         out.append(
             f"| {r['model']} | {ns['mg_dynamics']:.0f} | {ns['ca_dynamics']:.0f} "
             f"| {ns['ca_dynamics_cse']:.0f} | {ns['mg_jacobian']:.0f} "
-            f"| {ns['ca_jacobian']:.0f} |"
-        )
+            f"| {ns['ca_jacobian']:.0f} |")
     out += [
         "",
         "## Jacobian and controller step (instructions per call, all)",
@@ -607,8 +516,7 @@ def markdown(rows: list[dict], meta: dict) -> str:
         ir = r["instructions_per_call"]
         out.append(
             f"| {r['model']} | {ir['mg_jacobian']:.0f} | {ir['ca_jacobian']:.0f} "
-            f"| {ir['mg_jacobian'] / ir['ca_jacobian']:.2f} | {ir['mg_controller_step']:.0f} |"
-        )
+            f"| {ir['mg_jacobian'] / ir['ca_jacobian']:.2f} | {ir['mg_controller_step']:.0f} |")
     out += [
         "",
         "`_controller_step` runs at t = 0 on the same varied states, so each call takes the "
@@ -629,11 +537,8 @@ def main(argv=None) -> int:
             print(f"error: {tool} is not installed", file=sys.stderr)
             return 1
     gcc = run(["gcc", "--version"]).splitlines()[0]
-    meta = {
-        "casadi": ca.__version__,
-        "gcc": gcc,
-        "machine": f"{platform.machine()}, {platform.processor() or platform.system()}",
-    }
+    meta = {"casadi": ca.__version__, "gcc": gcc,
+            "machine": f"{platform.machine()}, {platform.processor() or platform.system()}"}
     with tempfile.TemporaryDirectory() as tmp:
         work = args.keep or Path(tmp)
         if args.keep and work.exists():
@@ -646,13 +551,10 @@ def main(argv=None) -> int:
         RESULTS.mkdir(parents=True, exist_ok=True)
         (RESULTS / "codegen.md").write_text(md)
         (RESULTS / "codegen.json").write_text(
-            json.dumps({"meta": meta, "target": TARGET, "results": rows}, indent=2) + "\n"
-        )
+            json.dumps({"meta": meta, "target": TARGET, "results": rows}, indent=2) + "\n")
     missed = [f"{r['model']} ({r['ratio_ir']:.2f})" for r in rows if r["ratio_ir"] > TARGET]
-    print(
-        f"target modelgen <= {TARGET} x CasADi instructions per call: "
-        + (f"not met for {', '.join(missed)}" if missed else "met for every model")
-    )
+    print(f"target modelgen <= {TARGET} x CasADi instructions per call: "
+          + (f"not met for {', '.join(missed)}" if missed else "met for every model"))
     return 0
 
 

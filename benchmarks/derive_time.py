@@ -29,7 +29,8 @@ def n_link_cart_yaml(n: int) -> str:
     """A cart with an n-link planar pendulum (absolute angles from upright), bodies form."""
     coords = ["x"] + [f"th{i}" for i in range(1, n + 1)]
     params = {"M": 0.5, "g": 9.81}
-    lines = [f"name: cart{n}", f"coordinates: [{', '.join(coords)}]", "inputs: [f]", "parameters:"]
+    lines = [f"name: cart{n}", f"coordinates: [{', '.join(coords)}]", "inputs: [f]",
+             "parameters:"]
     for i in range(1, n + 1):
         params.update({f"m{i}": 0.2, f"l{i}": 0.15, f"L{i}": 0.3, f"J{i}": 0.0015})
     lines += [f"  {k}: {v}" for k, v in params.items()]
@@ -38,27 +39,13 @@ def n_link_cart_yaml(n: int) -> str:
     for i in range(1, n + 1):
         cx = f"{px} + l{i}*sin(th{i})"
         cy = f"{py} + l{i}*cos(th{i})"
-        lines += [
-            f"  link{i}:",
-            f"    mass: m{i}",
-            f"    com: [{cx}, {cy}]",
-            f"    inertia: J{i}",
-            f"    angle: -th{i}",
-        ]
+        lines += [f"  link{i}:", f"    mass: m{i}", f"    com: [{cx}, {cy}]",
+                  f"    inertia: J{i}", f"    angle: -th{i}"]
         px, py = f"{px} + L{i}*sin(th{i})", f"{py} + L{i}*cos(th{i})"
     up = ", ".join(f"th{i}: 0" for i in range(1, n + 1))
-    lines += [
-        "forces:",
-        "  x: f",
-        "equilibria:",
-        f"  upright: {{x: 0, {up}}}",
-        "control:",
-        "  balance:",
-        "    equilibrium: upright",
-        "    method: lqr",
-        f"    Q: [{', '.join(['1'] * (2 * n + 2))}]",
-        "    R: 1",
-    ]
+    lines += ["forces:", "  x: f", "equilibria:", f"  upright: {{x: 0, {up}}}",
+              "control:", "  balance:", "    equilibrium: upright", "    method: lqr",
+              f"    Q: [{', '.join(['1'] * (2 * n + 2))}]", "    R: 1"]
     return "\n".join(lines) + "\n"
 
 
@@ -120,10 +107,8 @@ def mechanics_seed(name: str) -> None:
         J.v2pt_theory(O, N, A)
         G2 = J.locatenew("G2", -l2 * Pf.z)
         G2.v2pt_theory(J, N, Pf)
-        parts = [
-            me.RigidBody("a", G1, A, m1, (me.inertia(A, 0, j1, j1), G1)),
-            me.RigidBody("p", G2, Pf, m2, (me.inertia(Pf, j2, j2, 0), G2)),
-        ]
+        parts = [me.RigidBody("a", G1, A, m1, (me.inertia(A, 0, j1, j1), G1)),
+                 me.RigidBody("p", G2, Pf, m2, (me.inertia(Pf, j2, j2, 0), G2))]
         loads = [(G1, -m1 * g * N.z), (G2, -m2 * g * N.z)]
         q = [th1, th2]
     else:
@@ -137,10 +122,8 @@ def mechanics_seed(name: str) -> None:
         E.v2pt_theory(O, N, A)
         G2 = E.locatenew("G2", l2 * Bf.x)
         G2.v2pt_theory(E, N, Bf)
-        parts = [
-            me.RigidBody("l1", G1, A, m1, (me.inertia(A, 0, 0, I1), G1)),
-            me.RigidBody("l2", G2, Bf, m2, (me.inertia(Bf, 0, 0, I2), G2)),
-        ]
+        parts = [me.RigidBody("l1", G1, A, m1, (me.inertia(A, 0, 0, I1), G1)),
+                 me.RigidBody("l2", G2, Bf, m2, (me.inertia(Bf, 0, 0, I2), G2))]
         loads = [(G1, -m1 * g * N.y), (G2, -m2 * g * N.y), (A, tau * N.z)]
         q = [th1, th2]
     lm = me.LagrangesMethod(me.Lagrangian(N, *parts), q, forcelist=loads, frame=N)
@@ -149,21 +132,15 @@ def mechanics_seed(name: str) -> None:
 
 
 def main() -> None:
-    rows = [
-        "| model | modelgen derive (load, derive, analyse, design) [s] | "
-        "sympy.physics.mechanics (M, forcing only) [s] |",
-        "|---|---|---|",
-    ]
+    rows = ["| model | modelgen derive (load, derive, analyse, design) [s] | "
+            "sympy.physics.mechanics (M, forcing only) [s] |", "|---|---|---|"]
     for name in ("pendubot", "pendubot_report", "cartpole", "furuta"):
         tm = best_of(lambda name=name: build(ROOT / "models" / f"{name}.yaml"))
         ref = best_of(lambda name=name: mechanics_seed(name)) if name != "pendubot_report" else None
         rows.append(f"| {name} | {tm:.2f} | {'-' if ref is None else f'{ref:.2f}'} |")
         print(rows[-1], flush=True)
-    rows += [
-        "",
-        "| n-link pendulum on a cart | modelgen [s] | sympy.physics.mechanics [s] |",
-        "|---|---|---|",
-    ]
+    rows += ["", "| n-link pendulum on a cart | modelgen [s] | sympy.physics.mechanics [s] |",
+             "|---|---|---|"]
     with tempfile.TemporaryDirectory() as tmp:
         for n in range(1, 5):
             path = Path(tmp) / f"cart{n}.yaml"
@@ -174,11 +151,8 @@ def main() -> None:
             print(rows[-1], flush=True)
     out = ROOT / "benchmarks" / "results" / "derive_time.md"
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(
-        "# derive time (best of 3 for seeds, 1 run for n-link; 2-core machine)\n\n"
-        + "\n".join(rows)
-        + "\n"
-    )
+    out.write_text("# derive time (best of 3 for seeds, 1 run for n-link; 2-core machine)\n\n"
+                   + "\n".join(rows) + "\n")
     print(f"wrote {out}")
 
 

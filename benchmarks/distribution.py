@@ -61,18 +61,12 @@ def main() -> None:
     rows.append(("in process (1)", t1))
     t2, local = timed(built, args.steps, LocalProcesses(2))
     rows.append(("local processes (2)", t2))
-    with (
-        LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-        ) as lc,
-        Client(lc) as client,
-    ):
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as lc, Client(lc) as client:
         td1, dask1 = timed(built, args.steps, DaskCluster(client))
         td2, dask2 = timed(built, args.steps, DaskCluster(client))
-    rows += [
-        ("Dask LocalCluster (2), first sweep", td1),
-        ("Dask LocalCluster (2), second sweep", td2),
-    ]
+    rows += [("Dask LocalCluster (2), first sweep", td1),
+             ("Dask LocalCluster (2), second sweep", td2)]
     for other in (local, dask1, dask2):
         assert np.array_equal(other.ok, ref.ok), "an executor changed the result"
         assert np.array_equal(other.settle, ref.settle, equal_nan=True)

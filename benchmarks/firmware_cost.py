@@ -60,42 +60,19 @@ MODELS = (
     "acrobot_lab",
 )
 #: the state offset from upright for the balance-mode count
-POLE = {
-    "cartpole": 2,
-    "pendubot": 1,
-    "furuta": 1,
-    "cartpole_trajectory": 2,
-    "pendubot_trajectory": 1,
-    "furuta_trajectory": 1,
-    "spong_acrobot": 1,
-    "wheel_pendulum": 0,
-    "pendulum_weak": 0,
-    "double_cartpole_lab": 1,
-    "reaction_wheel_lab": 0,
-    "furuta_torque": 1,
-    "cartpole_equations": 1,
-    "acrobot_lab": 1,
-}
+POLE = {"cartpole": 2, "pendubot": 1, "furuta": 1, "cartpole_trajectory": 2,
+        "pendubot_trajectory": 1, "furuta_trajectory": 1, "spong_acrobot": 1,
+        "wheel_pendulum": 0, "pendulum_weak": 0, "double_cartpole_lab": 1,
+        "reaction_wheel_lab": 0, "furuta_torque": 1, "cartpole_equations": 1, "acrobot_lab": 1}
 CALLS = 20
 CLOCK_HZ = 168e6
 PERIOD_1KHZ = 1e-3
 #: seconds of each settle-time run (tests/test_firmware.py's)
-SETTLE_RUN = {
-    "cartpole": 7.5,
-    "furuta": 6.5,
-    "pendubot": 5.0,
-    "cartpole_trajectory": 7.5,
-    "furuta_trajectory": 6.5,
-    "pendubot_trajectory": 5.0,
-    "spong_acrobot": 10.0,
-    "wheel_pendulum": 8.0,
-    "pendulum_weak": 8.0,
-    "double_cartpole_lab": 8.0,
-    "reaction_wheel_lab": 8.0,
-    "furuta_torque": 8.0,
-    "cartpole_equations": 8.0,
-    "acrobot_lab": 10.0,
-}
+SETTLE_RUN = {"cartpole": 7.5, "furuta": 6.5, "pendubot": 5.0, "cartpole_trajectory": 7.5,
+              "furuta_trajectory": 6.5, "pendubot_trajectory": 5.0, "spong_acrobot": 10.0,
+              "wheel_pendulum": 8.0, "pendulum_weak": 8.0, "double_cartpole_lab": 8.0,
+              "reaction_wheel_lab": 8.0, "furuta_torque": 8.0, "cartpole_equations": 8.0,
+              "acrobot_lab": 10.0}
 
 
 def measure(model: str) -> dict:
@@ -121,30 +98,19 @@ def measure(model: str) -> dict:
         ctl = icount.count_calls(r.elf, f"{model}_controller_step", calls=CALLS + 1)[1:]
         settle = {}
         for target in ("host", "cortex-m4f"):
-            for label, sim in (
-                ("clean", {}),
-                ("noise + delay", {"noise_counts": 1.0, "delay_ticks": 1}),
-            ):
-                rs = run_firmware(
-                    b, target, SETTLE_RUN[model], Path(tmp) / f"{target}{label}", **sim
-                )
-                settle[(target, label)] = (
-                    rs.summary["settle_time"] if rs.summary["settled"] else None
-                )
+            for label, sim in (("clean", {}), ("noise + delay", {"noise_counts": 1.0,
+                                                                 "delay_ticks": 1})):
+                rs = run_firmware(b, target, SETTLE_RUN[model], Path(tmp) / f"{target}{label}",
+                                  **sim)
+                settle[(target, label)] = rs.summary["settle_time"] \
+                    if rs.summary["settled"] else None
     worst = max(max(c) for c in counts.values())
     return {
-        "model": model,
-        "dt": dt,
-        "sizes": r.summary["sizes"],
-        "stack": r.summary["stack"],
-        "stack_path": r.summary["stack_path"],
-        "counts": counts,
-        "worst": worst,
-        "estimator": statistics.median(est),
-        "controller": statistics.median(ctl),
+        "model": model, "dt": dt, "sizes": r.summary["sizes"], "stack": r.summary["stack"],
+        "stack_path": r.summary["stack_path"], "counts": counts, "worst": worst,
+        "estimator": statistics.median(est), "controller": statistics.median(ctl),
         "frac_1khz": worst / (CLOCK_HZ * PERIOD_1KHZ),
-        "frac_own": worst / (CLOCK_HZ * dt),
-        "settle": settle,
+        "frac_own": worst / (CLOCK_HZ * dt), "settle": settle,
     }
 
 
@@ -152,26 +118,17 @@ def table(rows: list[dict]) -> str:
     def sz(d: dict) -> str:
         return f"{d['text']} / {d['data']} / {d['bss']}"
 
-    out = [
-        "| model | generated .text/.data/.bss (B) | of which estimator .text | of which "
-        "trajectory tables and law .text | whole image .text/.data/.bss (B) | worst stack of "
-        "the control step (B) |",
-        "|---|---|---|---|---|---|",
-    ]
+    out = ["| model | generated .text/.data/.bss (B) | of which estimator .text | of which "
+           "trajectory tables and law .text | whole image .text/.data/.bss (B) | worst stack of "
+           "the control step (B) |", "|---|---|---|---|---|---|"]
     for r in rows:
         s = r["sizes"]
         tj = s["trajectory"]["text"] if "trajectory" in s else "-"
-        out.append(
-            f"| {r['model']} | {sz(s['generated'])} | {s['estimator']['text']} | {tj} | "
-            f"{sz(s['image'])} | {r['stack']['fw_control_step']} |"
-        )
-    out += [
-        "",
-        "| model | instructions per control step, worst (swing-up / balance median) | "
-        "estimator / controller (median, balance) | of a 1 kHz period at 168 MHz, "
-        "1 cycle/instr (at 2 cycles/instr) | of its own period (dt) |",
-        "|---|---|---|---|---|",
-    ]
+        out.append(f"| {r['model']} | {sz(s['generated'])} | {s['estimator']['text']} | {tj} | "
+                   f"{sz(s['image'])} | {r['stack']['fw_control_step']} |")
+    out += ["", "| model | instructions per control step, worst (swing-up / balance median) | "
+            "estimator / controller (median, balance) | of a 1 kHz period at 168 MHz, "
+            "1 cycle/instr (at 2 cycles/instr) | of its own period (dt) |", "|---|---|---|---|---|"]
     for r in rows:
         c = r["counts"]
         out.append(
@@ -179,23 +136,13 @@ def table(rows: list[dict]) -> str:
             f"{statistics.median(c['balance']):.0f}) | {r['estimator']:.0f} / "
             f"{r['controller']:.0f} | {100 * r['frac_1khz']:.2f} % "
             f"({200 * r['frac_1khz']:.2f} %) | {100 * r['frac_own']:.2f} % "
-            f"(dt {r['dt'] * 1e3:.3g} ms) |"
-        )
-    out += [
-        "",
-        "| model | settle time, host | Cortex-M4F | host, noise 1 count + 1-tick delay | "
-        "Cortex-M4F, noise + delay |",
-        "|---|---|---|---|---|",
-    ]
+            f"(dt {r['dt'] * 1e3:.3g} ms) |")
+    out += ["", "| model | settle time, host | Cortex-M4F | host, noise 1 count + 1-tick delay | "
+            "Cortex-M4F, noise + delay |", "|---|---|---|---|---|"]
     for r in rows:
-        cells = [
-            ("-" if v is None else f"{v:.2f} s")
-            for v in (
-                r["settle"][(t, lab)]
-                for t in ("host", "cortex-m4f")
-                for lab in ("clean", "noise + delay")
-            )
-        ]
+        cells = [("-" if v is None else f"{v:.2f} s") for v in (
+            r["settle"][(t, lab)] for t in ("host", "cortex-m4f")
+            for lab in ("clean", "noise + delay"))]
         out.append(f"| {r['model']} | {cells[0]} | {cells[2]} | {cells[1]} | {cells[3]} |")
     return "\n".join(out) + "\n"
 
@@ -209,13 +156,11 @@ def main(models: list[str]) -> None:
         print(f"{r['model']}: stack path {path}")
     if not models:
         res = ROOT / "benchmarks" / "results" / "firmware_cost.md"
-        res.write_text(
-            "# Firmware cost on the emulated Cortex-M4F (QEMU mps2-an386)\n\n"
-            "Made by `python3 benchmarks/firmware_cost.py` (float, -O2, "
-            f"arm-none-eabi-gcc; generated code = {', '.join(GENERATED)}).\n"
-            "Instruction counts are exact (QEMU exec trace); the fractions assume "
-            "the stated cycles per instruction.\n\n" + text
-        )
+        res.write_text("# Firmware cost on the emulated Cortex-M4F (QEMU mps2-an386)\n\n"
+                       "Made by `python3 benchmarks/firmware_cost.py` (float, -O2, "
+                       f"arm-none-eabi-gcc; generated code = {', '.join(GENERATED)}).\n"
+                       "Instruction counts are exact (QEMU exec trace); the fractions assume "
+                       "the stated cycles per instruction.\n\n" + text)
         print(f"written {res.relative_to(ROOT)}")
 
 

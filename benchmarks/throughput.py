@@ -36,8 +36,8 @@ from modelgen.sim.criteria import plant_step_substeps  # noqa: E402
 from modelgen.sim.simulate import initial_state, python_loop  # noqa: E402
 
 MODELS = ("pendubot", "cartpole", "furuta")
-C_DURATION = 18.0  # s simulated per C call (one robustness run)
-NUMPY_DURATION = 1.0  # s simulated by the numpy loop (it is slow)
+C_DURATION = 18.0      # s simulated per C call (one robustness run)
+NUMPY_DURATION = 1.0   # s simulated by the numpy loop (it is slow)
 
 
 def measure(name: str) -> dict:
@@ -53,39 +53,28 @@ def measure(name: str) -> dict:
     ticks_c = int(round(C_DURATION / cl.dt))
     ticks_np = int(round(NUMPY_DURATION / cl.dt))
     t_c = best_of(lambda: cl.run(x0, C_DURATION), 5)
-    t_np = best_of(
-        lambda: python_loop(b, x0, NUMPY_DURATION, b.numeric.rk4_step, ctl, substeps=substeps), 2
-    )
-    return {
-        "model": name,
-        "dt": cl.dt,
-        "substeps": substeps,
-        "agree": agree,
-        "c": ticks_c / t_c,
-        "numpy": ticks_np / t_np,
-    }
+    t_np = best_of(lambda: python_loop(b, x0, NUMPY_DURATION, b.numeric.rk4_step, ctl,
+                                       substeps=substeps), 2)
+    return {"model": name, "dt": cl.dt, "substeps": substeps, "agree": agree,
+            "c": ticks_c / t_c, "numpy": ticks_np / t_np}
 
 
 def main() -> None:
     rows = [measure(n) for n in MODELS]
     lines = [
-        "# Closed-loop simulation throughput",
-        "",
+        "# Closed-loop simulation throughput", "",
         "`python3 benchmarks/throughput.py` on "
         f"{platform.machine()} / Python {platform.python_version()} / numpy {np.__version__}.",
         "Closed-loop steps (controller ticks, each with its RK4 plant substeps) per second, the "
         "same loop through the C runner (`modelgen.sim.closedloop`) and in pure numpy "
-        "(`PyController` + `NumericModel.rk4_step`), best of repeats.",
-        "",
+        "(`PyController` + `NumericModel.rk4_step`), best of repeats.", "",
         "| model | dt (s) | plant substeps | C steps/s | numpy steps/s | C / numpy | max state "
         "difference over 1 s |",
         "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        lines.append(
-            f"| {r['model']} | {r['dt']:.4g} | {r['substeps']} | {r['c']:,.0f} | "
-            f"{r['numpy']:,.0f} | {r['c'] / r['numpy']:,.0f} x | {r['agree']:.1e} |"
-        )
+        lines.append(f"| {r['model']} | {r['dt']:.4g} | {r['substeps']} | {r['c']:,.0f} | "
+                     f"{r['numpy']:,.0f} | {r['c'] / r['numpy']:,.0f} x | {r['agree']:.1e} |")
     lines += ["", "Target: the C runner at least 100 x the numpy loop.", ""]
     text = "\n".join(lines)
     out = ROOT / "benchmarks" / "results" / "throughput.md"

@@ -22,6 +22,7 @@ from typing import Any, NoReturn
 
 from .errors import ModelError, UsageError
 from .firmware import FIRMWARE_DURATION  # noqa: F401 - the firmware command's default, shown here
+from .sim import MAX_TASK_TIMEOUT, TASK_RETRIES, TASK_TIMEOUT
 from .tune import TUNING_SEED
 
 #: ``modelgen derive --out``, and the derive output folder whose plans the commands reuse
@@ -433,18 +434,52 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 # The parsers are declared here and the modules behind them imported only when their command
 # runs, so that `modelgen --help` or a bad argument answers without loading numpy/scipy/control.
 def _executor(args: argparse.Namespace):
-    """Where the sweeps' runs go: ``--scheduler`` (a Dask cluster) or ``--jobs`` local
-    processes."""
+    """Where the sweeps' runs go: ``--scheduler`` (a Dask cluster, over TLS for ``tls://``) or
+    ``--jobs`` local processes."""
     import os
 
     from .sim.executors import DaskCluster, LocalProcesses
 
+    security = _security(args)
     if args.scheduler is None:
         return LocalProcesses(args.jobs or os.cpu_count() or 1)
     try:
-        return DaskCluster.connect(args.scheduler)
+        return DaskCluster.connect(args.scheduler, security, task_timeout=args.task_timeout)
     except (OSError, TimeoutError) as exc:
         raise UsageError(f"--scheduler {args.scheduler}: cannot reach it: {exc}") from None
+
+
+#: the TLS options: option, its attribute, the ``distributed.Security`` field it sets
+_TLS = (
+    ("--tls-ca-file", "tls_ca_file", "tls_ca_file"),
+    ("--tls-cert", "tls_cert", "tls_client_cert"),
+    ("--tls-key", "tls_key", "tls_client_key"),
+)
+
+
+def _security(args: argparse.Namespace):
+    """The ``distributed.Security`` of a ``tls://`` ``--scheduler``: the ``--tls-*`` options,
+    else Dask's own configuration (``distributed.comm.tls.*``); ``None`` for ``tcp://``."""
+    given = {field: getattr(args, attr) for _, attr, field in _TLS if getattr(args, attr)}
+    if args.scheduler is None or not args.scheduler.startswith("tls://"):
+        for option, attr, _ in _TLS:
+            if getattr(args, attr):
+                raise _argument(option, "only with a tls:// --scheduler")
+        return None
+    for option, attr, _ in _TLS:
+        if getattr(args, attr) and not Path(getattr(args, attr)).is_file():
+            raise _argument(option, f"{getattr(args, attr)}: no such file")
+    from distributed import Security
+
+    security = Security(require_encryption=True, **given)
+    missing = [o for o, _, f in _TLS[:2] if not getattr(security, f)]
+    if missing:
+        raise _argument(
+            "--scheduler",
+            f"{args.scheduler}: a tls:// scheduler needs " + " and ".join(missing) + " (or "
+            "Dask's distributed.comm.tls.ca-file and distributed.comm.tls.client.cert)",
+        )
+    return security
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
@@ -457,13 +492,19 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if args.scheduler is not None and args.jobs is not None:
         raise _argument("--jobs", "give --jobs or --scheduler, not both")
     if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://")):
-        raise _argument("--scheduler", f"{args.scheduler}: expected tcp://HOST:PORT")
+        raise _argument(
+            "--scheduler", f"{args.scheduler}: expected tcp://HOST:PORT or tls://HOST:PORT"
+        )
+    if not (0 < args.task_timeout <= MAX_TASK_TIMEOUT):
+        raise _argument(
+            "--task-timeout", f"{args.task_timeout:g}: must be within 0..{MAX_TASK_TIMEOUT:g} s"
+        )
     _check_folder(args.out)
     _check_folder(args.plans, "--plans")
     from .model.load import read_model_text
     from .sim.robustness import DEFAULT_STEPS
     from .tune import report
-    from .tune.search import SearchExists, TuneSettings, run_search
+    from .tune.search import SearchExists, SearchRunning, TuneSettings, run_search
 
     settings = TuneSettings(
         trials=args.trials,
@@ -499,8 +540,13 @@ def cmd_tune(args: argparse.Namespace) -> int:
         raise UsageError(
             f"{exc}: already holds this search; continue it with --resume or choose another --out"
         ) from None
+    except SearchRunning as exc:
+        raise UsageError(
+            f"{exc}: another search is running on it (one search per store at a time)"
+        ) from None
     finally:
         bar.close()
+        executor.close()
     paths = report.write(trials, text, name, command, out)
     best = report.best_trial(trials)
     print(
@@ -877,8 +923,28 @@ def make_parser() -> argparse.ArgumentParser:
         "--scheduler",
         default=None,
         metavar="ADDRESS",
-        help="a Dask scheduler, tcp://HOST:PORT, whose workers run the sweeps (default: none, "
-        "local processes)",
+        help="a Dask scheduler, tcp://HOST:PORT or tls://HOST:PORT, whose workers run the sweeps "
+        "(default: none, local processes)",
+    )
+    for option, what in (
+        ("--tls-ca-file", "the CA certificate (PEM) that signed the cluster's certificates"),
+        ("--tls-cert", "this client's certificate (PEM, the key in it or in --tls-key)"),
+        ("--tls-key", "this client's private key (PEM)"),
+    ):
+        t.add_argument(
+            option,
+            default=None,
+            metavar="FILE",
+            help=f"with a tls:// --scheduler: {what} (default: Dask's distributed.comm.tls "
+            "configuration)",
+        )
+    t.add_argument(
+        "--task-timeout",
+        type=float,
+        default=TASK_TIMEOUT,
+        metavar="SECONDS",
+        help="with --scheduler: seconds a task of 8 runs may take before its worker is "
+        f"restarted, {TASK_RETRIES} times at most, then the trial scores 0 (default: %(default)g)",
     )
     t.add_argument(
         "--resume",

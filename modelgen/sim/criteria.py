@@ -574,6 +574,9 @@ Task = tuple[int, int]
 #: (criterion, step, success, settle time, diverged, failure reason, final-state success,
 #: the controller in FAULT mode at some tick)
 RunResult = tuple[int, int, bool, float | None, bool, str | None, bool, bool]
+#: the fields of a :data:`RunResult`, as a Dask worker's answer is checked
+#: (:func:`~modelgen.sim.executors.plain_results`)
+RESULT_FIELDS = ("task", "task", "bool", "number|none", "bool", "text|none", "bool", "bool")
 _WORKER: dict = {}
 
 

@@ -12,7 +12,14 @@ of a ``trajectory`` law's swing-up travels with it, so that no process plans it 
 (:func:`~modelgen.control.plans.never_plan`). It names
 its *protocol*: a module with ``prepare(built, job)`` (ready this process for the job's runs)
 and ``run(task) -> result`` -- :mod:`modelgen.sim.criteria` (the robustness sweep, the default)
-or :mod:`modelgen.sim.realaigym` (the RealAIGym protocol).
+or :mod:`modelgen.sim.realaigym` (the RealAIGym protocol) -- and the fields of that result
+(``RESULT_FIELDS``, see :func:`plain_results`).
+
+What a Dask worker returns is JSON text, read here as plain data and checked field by field
+against the protocol's ``RESULT_FIELDS`` before it is used; a task that runs past its timeout
+gets its worker restarted (Dask runs it again elsewhere), a bounded number of times
+(:class:`DaskCluster`), then :class:`TaskFailed`. Dask itself still pickles what travels, so
+the cluster is trusted (docs/tune.md, *What the cluster is trusted with*).
 """
 
 from __future__ import annotations
@@ -20,7 +27,9 @@ from __future__ import annotations
 import hashlib
 import importlib
 import json
+import math
 import multiprocessing as mp
+import time
 import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -28,11 +37,19 @@ from typing import Any
 
 from ..control.plans import PlanStore, cache_folder, law_plan, never_plan
 from ..pipeline import Built, build_text
+from . import TASK_RETRIES, TASK_TIMEOUT
 from .criteria import RunResult, Task
 
 #: runs per Dask task: large enough that scheduling costs little beside the runs, small
 #: enough that a lost worker costs little and that both workers stay busy
 RUNS_PER_TASK = 8
+#: the longest text field a worker's result may hold
+MAX_TEXT = 1000
+
+
+class TaskFailed(Exception):
+    """The cluster did not give a task's result: it ran past its timeout each time, the
+    cluster lost it, or a worker returned something that is not a result of the protocol."""
 
 
 @dataclass(frozen=True)
@@ -97,10 +114,72 @@ def run_task(task: Task) -> Any:
     return _PREPARED["run"](task)
 
 
-def run_chunk(job: SweepJob, tasks: Sequence[Task]) -> list[Any]:
-    """Run ``tasks`` of ``job`` in this process (the function a Dask worker executes)."""
+def run_chunk(job: SweepJob, tasks: Sequence[Task]) -> str:
+    """Run ``tasks`` of ``job`` in this process (the function a Dask worker executes): their
+    results as JSON text, plain data only."""
     _prepare(job)
-    return [run_task(t) for t in tasks]
+    return json.dumps([run_task(t) for t in tasks], default=_plain_scalar)
+
+
+def _plain_scalar(value: Any) -> Any:
+    """A numpy scalar (a ``bool_``, a ``float64``) as the Python number it holds."""
+    if hasattr(value, "item") and not hasattr(value, "__len__"):
+        return value.item()
+    raise TypeError(f"not plain data: {type(value).__name__}")
+
+
+def plain_results(text: Any, tasks: Sequence[Task], fields: Sequence[str]) -> list[tuple]:
+    """The results of ``tasks`` in ``text`` (what :func:`run_chunk` returned), each checked
+    against ``fields``, the protocol's ``RESULT_FIELDS``: one word per field, ``task`` (the
+    task's own index at that place), ``bool``, ``number``, ``text`` or ``numbers`` (a list of
+    numbers), ``|none`` allowing a null.
+
+    Raises
+    ------
+    TaskFailed
+        When ``text`` is not JSON text of one such result per task, in order.
+    """
+    if not isinstance(text, str):
+        raise TaskFailed(f"a worker returned a {type(text).__name__}, not JSON text: refused")
+    try:
+        rows = json.loads(text)
+    except ValueError as exc:
+        raise TaskFailed(f"a worker returned text that is not JSON ({exc}): refused") from None
+    if not isinstance(rows, list) or len(rows) != len(tasks):
+        raise TaskFailed(f"a worker returned no list of {len(tasks)} results: refused")
+    return [_plain_result(row, task, fields) for row, task in zip(rows, tasks, strict=True)]
+
+
+def _plain_result(row: Any, task: Task, fields: Sequence[str]) -> tuple:
+    """One result ``row`` of ``task`` checked against ``fields`` (:func:`plain_results`)."""
+    if not isinstance(row, list) or len(row) != len(fields):
+        raise TaskFailed(f"a worker returned a result of task {list(task)} of the wrong shape")
+    values: list[Any] = []
+    for i, (value, spec) in enumerate(zip(row, fields, strict=True)):
+        kind, _, none = spec.partition("|")
+        if value is None and none:
+            values.append(None)
+        elif kind == "task" and i < len(task) and type(value) is int and value == task[i]:
+            values.append(value)
+        elif kind == "bool" and type(value) is bool:
+            values.append(value)
+        elif kind == "number" and _number(value):
+            values.append(float(value))
+        elif kind == "text" and type(value) is str and len(value) <= MAX_TEXT:
+            values.append(value)
+        elif kind == "numbers" and type(value) is list and all(map(_number, value)):
+            values.append(tuple(map(float, value)))
+        else:
+            raise TaskFailed(
+                f"a worker returned a result of task {list(task)} whose field {i} is not "
+                f"a {spec}: refused"
+            )
+    return tuple(values)
+
+
+def _number(value: Any) -> bool:
+    """Whether ``value`` is a JSON number (a bool is not one; NaN and infinities are)."""
+    return type(value) in (int, float) and (type(value) is float or abs(value) < 2**63)
 
 
 class Executor:
@@ -114,6 +193,9 @@ class Executor:
         record: Callable[[RunResult], None],
     ) -> None:
         raise NotImplementedError
+
+    def close(self) -> None:
+        """Let go of what the executor holds (a cluster's connection)."""
 
 
 class InProcess(Executor):
@@ -149,29 +231,128 @@ class LocalProcesses(Executor):
 
 
 class DaskCluster(Executor):
-    """The workers of a Dask cluster, reached through ``client`` (a ``distributed.Client``)."""
+    """The workers of a Dask cluster, reached through ``client`` (a ``distributed.Client``).
 
-    def __init__(self, client: Any) -> None:
+    A task that runs longer than ``timeout`` seconds gets its worker restarted (by the worker's
+    nanny; Dask then runs the task again, on any worker); one that does so ``retries`` times
+    more is given up (:class:`TaskFailed`). What a worker returns is checked before it is used
+    (:func:`plain_results`)."""
+
+    def __init__(
+        self, client: Any, timeout: float = TASK_TIMEOUT, retries: int = TASK_RETRIES
+    ) -> None:
+        if not (timeout > 0 and math.isfinite(timeout)) or retries < 0:
+            raise ValueError(f"bad timeout {timeout} or retries {retries}")
         self.client = client
+        self.timeout = timeout
+        self.retries = retries
 
     @classmethod
-    def connect(cls, address: str, timeout: float = 30.0) -> DaskCluster:
-        """Connect to the scheduler at ``address`` (``tcp://HOST:PORT``)."""
+    def connect(
+        cls,
+        address: str,
+        security: Any = None,
+        timeout: float = 30.0,
+        task_timeout: float = TASK_TIMEOUT,
+    ) -> DaskCluster:
+        """Connect to the scheduler at ``address`` (``tcp://HOST:PORT``, or ``tls://HOST:PORT``
+        with ``security``, a ``distributed.Security``) within ``timeout`` seconds."""
         from distributed import Client
 
-        return cls(Client(address, timeout=timeout))
+        client = Client(address, timeout=timeout, security=security, set_as_default=False)
+        return cls(client, task_timeout)
+
+    def close(self) -> None:
+        self.client.close()
 
     def map(self, job, built, tasks, record) -> None:
-        from distributed import as_completed
-
+        fields = importlib.import_module(job.protocol).RESULT_FIELDS
         chunks = [list(tasks[i : i + RUNS_PER_TASK]) for i in range(0, len(tasks), RUNS_PER_TASK)]
         # a key per sweep and chunk: named for the dashboard, never shared with another sweep
         sweep_id = uuid.uuid4().hex[:8]
         keys = [f"modelgen-sweep-{job.key}-{sweep_id}-{i}" for i in range(len(chunks))]
-        futures = [
-            self.client.submit(run_chunk, job, c, key=k, pure=False)
+        pending = {
+            k: (c, self.client.submit(run_chunk, job, c, key=k, pure=False))
             for c, k in zip(chunks, keys, strict=True)
-        ]
-        for fut in as_completed(futures):
-            for r in fut.result():
-                record(r)
+        }
+        watch = _Watch(self)
+        try:
+            while pending:
+                for key in watch.done([f for _, f in pending.values()]):
+                    chunk, fut = pending.pop(key)
+                    for r in plain_results(_result(fut), chunk, fields):
+                        record(r)
+                watch.restart_hung(set(pending))
+        finally:
+            self.client.cancel([f for _, f in pending.values()])
+
+
+def _result(fut: Any) -> Any:
+    """What the task of ``fut`` returned (:class:`TaskFailed` when the cluster lost it)."""
+    from distributed import KilledWorker
+
+    try:
+        return fut.result()
+    except KilledWorker as exc:
+        raise TaskFailed(f"the cluster lost a task with its workers: {exc}") from None
+
+
+class _Watch:
+    """The tasks of one :meth:`DaskCluster.map`: which are done, and which have run on one
+    worker for longer than the timeout (their workers restarted, a bounded number of times)."""
+
+    def __init__(self, cluster: DaskCluster) -> None:
+        self.cluster = cluster
+        self.poll = min(1.0, cluster.timeout / 4)
+        self.since: dict[str, tuple[str, float]] = {}  # key -> (worker, first seen running)
+        self.restarts: dict[str, int] = {}
+        self.checked = time.monotonic()
+
+    def done(self, futures: list) -> list[str]:
+        """The keys of ``futures`` done within the next poll (none, at the poll's end)."""
+        from distributed import wait
+
+        try:
+            finished = wait(futures, timeout=self.poll, return_when="FIRST_COMPLETED").done
+        except TimeoutError:
+            return []
+        return [f.key for f in finished]
+
+    def restart_hung(self, keys: set[str]) -> None:
+        """Restart the workers running any of ``keys`` for longer than the timeout.
+
+        Raises
+        ------
+        TaskFailed
+            When such a task's worker has been restarted for it ``retries`` times already.
+        """
+        now = time.monotonic()
+        if now - self.checked < self.poll:
+            return
+        self.checked = now
+        hung = self._hung(keys, now)
+        if not hung:
+            return
+        c = self.cluster
+        for key in hung:
+            self.restarts[key] = self.restarts.get(key, 0) + 1
+        workers = sorted(set(hung.values()))
+        try:
+            c.client.restart_workers(workers, raise_for_error=False)
+        except ValueError as exc:  # no nanny to restart it
+            raise TaskFailed(f"a task ran past the {c.timeout:g} s timeout: {exc}") from None
+        self.since = {k: v for k, v in self.since.items() if v[0] not in workers}
+        worst = max(self.restarts[k] for k in hung)
+        if worst > c.retries:
+            raise TaskFailed(f"a task ran past the {c.timeout:g} s timeout {worst} times")
+
+    def _hung(self, keys: set[str], now: float) -> dict[str, str]:
+        """The tasks of ``keys`` that have run on one worker for longer than the timeout, with
+        that worker."""
+        running = {
+            k: w for w, ks in self.cluster.client.processing().items() for k in ks if k in keys
+        }
+        self.since = {k: v for k, v in self.since.items() if running.get(k) == v[0]}
+        for k, w in running.items():
+            self.since.setdefault(k, (w, now))
+        return {k: w for k, (w, t0) in self.since.items() if now - t0 > self.cluster.timeout}

@@ -336,6 +336,9 @@ def final_state_within(built: Built, x) -> bool:
 
 # -- workers -------------------------------------------------------------------------------------
 _STATE: dict = {}
+#: the fields of a run's result (:func:`run`), as a Dask worker's answer is checked
+#: (:func:`~modelgen.sim.executors.plain_results`)
+RESULT_FIELDS = ("task", "bool", "bool", "numbers")
 
 
 def prepare(built: Built, job: SweepJob) -> None:

@@ -11,24 +11,27 @@ The search is Optuna's (TPE sampler, seeded), its trials kept in an SQLite store
 folder: a trial is stored the moment it finishes, so a search killed at any point and run
 again with ``resume`` keeps every finished trial and runs the interrupted one again. The runs
 of each sweep go to an :class:`~modelgen.sim.executors.Executor`: local processes, or the
-workers of a Dask cluster.
+workers of a Dask cluster. One search runs on a store at a time (:func:`search_lock`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ..control.plans import PlanStore
 from ..errors import ModelError
+from ..model.spec import TuneParam
 from ..model.yamlsrc import read_yaml
 from ..pipeline import build_text
 from ..sim.criteria import nominal_success
-from ..sim.executors import Executor
+from ..sim.executors import Executor, TaskFailed
 from ..sim.robustness import DEFAULT_STEPS, sweep
 from . import TUNING_SEED
 from .edit import replace_numbers
@@ -37,10 +40,45 @@ from .space import search_space
 #: significant digits a searched number is rounded to before it is tried (and written)
 DIGITS = 4
 STORE = "tune.db"
+#: the lock file beside the store, held by the search that runs on it
+LOCK = STORE + ".lock"
 
 
 class SearchExists(Exception):
     """The store already holds a search of this model (resume it, or use another store)."""
+
+
+class SearchRunning(Exception):
+    """Another search holds the store's lock (it is running now)."""
+
+
+def store_url(out: Path) -> str:
+    """The SQLAlchemy URL of the store in ``out``, the path quoted (a ``?``, ``#`` or ``%`` in
+    a folder name is part of the name, not of the URL)."""
+    from sqlalchemy.engine import URL
+
+    return URL.create("sqlite", database=str(out / STORE)).render_as_string(hide_password=False)
+
+
+@contextlib.contextmanager
+def search_lock(out: Path) -> Iterator[None]:
+    """Hold the lock of the store in ``out`` while the block runs (released on any exit, and
+    by the system when the process dies).
+
+    Raises
+    ------
+    SearchRunning
+        When another process holds it.
+    """
+    with open(out / LOCK, "a+b") as lock:
+        try:
+            fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise SearchRunning(out / STORE) from None
+        try:
+            yield
+        finally:
+            fcntl.flock(lock.fileno(), fcntl.LOCK_UN)
 
 
 @dataclass(frozen=True)
@@ -96,6 +134,14 @@ def evaluate(
     except ModelError as exc:
         trial.reason = f"refused: {exc.key}: {exc.message}"
         return trial
+    try:
+        return _scored(built, trial, settings, executor)
+    except TaskFailed as exc:  # scores 0, like a refusal; the search goes on
+        return Trial(-1, 0.0, dict(values), reason=f"the cluster failed: {exc}")
+
+
+def _scored(built, trial: Trial, settings: TuneSettings, executor: Executor) -> Trial:
+    """``trial`` of the candidate ``built`` scored by the protocol of ``settings``."""
     if settings.protocol == "realaigym":
         return _realaigym_trial(built, trial, settings, executor)
     if not nominal_success(built):
@@ -163,9 +209,9 @@ def run_search(
     ------
     SearchExists
         When the store already holds this search and ``resume`` is not set.
+    SearchRunning
+        When another search runs on the store (:func:`search_lock`).
     """
-    import optuna
-
     text = path.read_text(encoding="utf-8")
     data, _ = read_yaml(text, str(path))
     base = _built(text, str(path), plans)  # validates the file (and its tune section)
@@ -179,7 +225,24 @@ def run_search(
             "nothing to tune: no tune section and no default parameters for this model's laws",
         )
     out.mkdir(parents=True, exist_ok=True)
-    storage = f"sqlite:///{out / STORE}"
+    with search_lock(out):
+        return _search(text, path, out, space, settings, executor, on_trial, plans)
+
+
+def _search(
+    text: str,
+    path: Path,
+    out: Path,
+    space: tuple[TuneParam, ...],
+    settings: TuneSettings,
+    executor: Executor,
+    on_trial: Callable[[Trial, Trial], None] | None,
+    plans: PlanStore | None,
+) -> list[Trial]:
+    """:func:`run_search` on its checked ``space``, the store's lock held."""
+    import optuna
+
+    storage = store_url(out)
     name = study_name(text)
     # its own messages would break the one-line errors (an interrupted trial logs a traceback)
     optuna.logging.set_verbosity(optuna.logging.ERROR)
@@ -225,8 +288,9 @@ def _requeue_interrupted(study: Any, keys: set[str]) -> None:
     """Trials a search did not finish are run again, exactly: those left RUNNING by a killed
     search are marked failed, and every failed trial (killed, interrupted with Ctrl-C) that had
     drawn its whole candidate (every key in ``keys``) and whose parameters no finished or queued
-    trial holds is queued again (one search per store at a time). A trial stopped while it was
-    still drawing never ran its candidate; the search draws a new one in its place."""
+    trial holds is queued again. The caller holds the store's lock (:func:`search_lock`), so no
+    RUNNING trial is another search's. A trial stopped while it was still drawing never ran its
+    candidate; the search draws a new one in its place."""
     import optuna
 
     state = optuna.trial.TrialState

@@ -526,14 +526,14 @@ def cmd_tune(args: argparse.Namespace) -> int:
     )
     from tqdm import tqdm
 
+    plans = _plan_store(args.plans, say=lambda line: tqdm.write(line, file=sys.stderr))
+    executor = _executor(args)  # a cluster that cannot be reached: nothing starts
     bar = tqdm(total=args.trials, desc="tune", unit="trial", file=sys.stderr, disable=args.quiet)
 
     def on_trial(trial, best) -> None:
         bar.update()
         bar.set_postfix_str(f"best {best.score:.3f} (trial {best.number})")
 
-    executor = _executor(args)
-    plans = _plan_store(args.plans, say=lambda line: tqdm.write(line, file=sys.stderr))
     try:
         trials = run_search(Path(args.model), out, settings, executor, on_trial, plans)
     except SearchExists as exc:

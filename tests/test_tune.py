@@ -1,5 +1,6 @@
 """``modelgen tune``: the search space, candidates as edited text, the search and its store, the
-executors (in process, local processes, a Dask cluster) and what survives a kill.
+executors (in process, local processes, a Dask cluster over TLS) and what survives a kill, a
+task that never returns, a worker that returns something else, and a second search.
 
 The model is a small torque-limited pendulum with an energy swing-up (written here), so that a
 trial (build, nominal swing-up, two sweeps of 2 steps) takes about two seconds.
@@ -7,6 +8,7 @@ trial (build, nominal swing-up, two sweeps of 2 steps) takes about two seconds.
 
 from __future__ import annotations
 
+import datetime
 import json
 import os
 import signal
@@ -23,10 +25,19 @@ from modelgen.cli import main
 from modelgen.model.load import load_text
 from modelgen.model.yamlsrc import read_yaml
 from modelgen.pipeline import build, build_text
-from modelgen.sim.executors import DaskCluster, InProcess, LocalProcesses
+from modelgen.sim import executors
+from modelgen.sim.criteria import RESULT_FIELDS
+from modelgen.sim.executors import DaskCluster, InProcess, LocalProcesses, TaskFailed, plain_results
 from modelgen.sim.robustness import sweep
 from modelgen.tune.edit import literal, replace_numbers
-from modelgen.tune.search import TuneSettings, evaluate, rounded
+from modelgen.tune.search import (
+    TuneSettings,
+    evaluate,
+    rounded,
+    run_search,
+    search_lock,
+    store_url,
+)
 from modelgen.tune.space import search_space
 
 PENDULUM = """\
@@ -173,15 +184,85 @@ def test_local_processes_equal_in_process(pendulum) -> None:
     _same(one, two)
 
 
+def _certificates(folder: Path) -> dict[str, Path]:
+    """A self-signed CA and one certificate it signed (for the scheduler, the workers and the
+    client alike), as PEM files in ``folder``: ``ca``, ``cert``, ``key``."""
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import NameOID
+
+    now = datetime.datetime.now(datetime.UTC)
+
+    def certificate(subject: str, issuer: str, public, signer, ca: bool):
+        name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, subject)])
+        return (
+            x509.CertificateBuilder()
+            .subject_name(name)
+            .issuer_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, issuer)]))
+            .public_key(public)
+            .serial_number(x509.random_serial_number())
+            .not_valid_before(now - datetime.timedelta(minutes=5))
+            .not_valid_after(now + datetime.timedelta(days=1))
+            .add_extension(x509.BasicConstraints(ca=ca, path_length=None), critical=True)
+            .add_extension(x509.SubjectAlternativeName([x509.DNSName("localhost")]), False)
+            .sign(signer, hashes.SHA256())
+        )
+
+    ca_key, key = ec.generate_private_key(ec.SECP256R1()), ec.generate_private_key(ec.SECP256R1())
+    ca = certificate("modelgen test CA", "modelgen test CA", ca_key.public_key(), ca_key, True)
+    cert = certificate("localhost", "modelgen test CA", key.public_key(), ca_key, False)
+    pem = serialization.Encoding.PEM
+    files = {"ca": folder / "ca.pem", "cert": folder / "cert.pem", "key": folder / "key.pem"}
+    files["ca"].write_bytes(ca.public_bytes(pem))
+    files["cert"].write_bytes(cert.public_bytes(pem))
+    files["key"].write_bytes(
+        key.private_bytes(pem, serialization.PrivateFormat.PKCS8, serialization.NoEncryption())
+    )
+    return files
+
+
 @pytest.fixture(scope="module")
-def cluster():
-    distributed = pytest.importorskip("distributed")
-    with (
-        distributed.LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-        ) as lc,
-        distributed.Client(lc) as client,
-    ):
+def certificates(tmp_path_factory) -> dict[str, Path]:
+    return _certificates(tmp_path_factory.mktemp("tls"))
+
+
+@pytest.fixture(scope="module")
+def tls_cluster(certificates):
+    """Two worker processes (with nannies) and their scheduler on the loopback, every link TLS
+    with the test's own CA: what ``--scheduler tls://`` reaches."""
+    import distributed
+
+    ca, cert, key = (str(certificates[k]) for k in ("ca", "cert", "key"))
+    security = distributed.Security(
+        tls_ca_file=ca,
+        tls_scheduler_cert=cert,
+        tls_scheduler_key=key,
+        tls_worker_cert=cert,
+        tls_worker_key=key,
+        tls_client_cert=cert,
+        tls_client_key=key,
+        require_encryption=True,
+    )
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        security=security,
+        protocol="tls://",
+        host="127.0.0.1",
+    ) as lc:
+        yield lc, security
+
+
+@pytest.fixture(scope="module")
+def cluster(tls_cluster):
+    import distributed
+
+    lc, security = tls_cluster
+    assert lc.scheduler_address.startswith("tls://127.0.0.1:")
+    with distributed.Client(lc.scheduler_address, security=security) as client:
         yield client
 
 
@@ -239,8 +320,9 @@ def _tune_args(model: Path, out: Path, trials: int) -> list[str]:
 
 # -- the search and its store -------------------------------------------------------------------
 def test_search_writes_the_best_model_and_its_score_reproduces(model, tmp_path, capsys) -> None:
-    out = tmp_path / "out"
+    out = tmp_path / "q" / "a?b"  # a '?' is part of the folder's name, not a URL's query
     assert main(_tune_args(model, out, trials=3)) == 0
+    assert (out / "tune.db").is_file() and not (tmp_path / "q" / "a").exists()
     stdout = capsys.readouterr().out
     assert "wrote" in stdout and "tune_pendulum_tuned.yaml" in stdout
     summary = json.loads((out / "tune.json").read_text())
@@ -275,7 +357,7 @@ def test_search_writes_the_best_model_and_its_score_reproduces(model, tmp_path, 
 def _complete(out: Path) -> list[tuple[int, dict, float]]:
     import optuna
 
-    storage = f"sqlite:///{out / 'tune.db'}"
+    storage = store_url(out)
     summaries = optuna.get_all_study_summaries(storage)
     if not summaries:  # the store is there, the study not yet
         return []
@@ -364,7 +446,7 @@ def test_stopped_then_resumed_loses_and_repeats_no_finished_trial(model, tmp_pat
     assert len(set(params)) == len(params), "a finished trial was run again"
     import optuna
 
-    storage = f"sqlite:///{out / 'tune.db'}"
+    storage = store_url(out)
     (summary,) = optuna.get_all_study_summaries(storage)
     trials = optuna.load_study(study_name=summary.study_name, storage=storage).trials
     (interrupted,) = [t for t in trials if t.state == optuna.trial.TrialState.FAIL]
@@ -406,3 +488,207 @@ def test_a_candidate_the_design_refuses_scores_zero(tmp_path) -> None:
     )
     assert t.score == 0.0 and t.reason and "control.balance.R" in t.reason
     assert build_text(PENDULUM).design is not None
+
+
+# -- the cluster: TLS, a task that never returns, what a worker returns -------------------------
+def _tls_args(model: Path, out: Path, address: str, certificates: dict[str, Path]) -> list[str]:
+    """``tune`` of one trial on the TLS cluster at ``address``, with the test's certificates."""
+    args = _tune_args(model, out, trials=1)
+    at = args.index("--jobs")
+    args[at : at + 2] = ["--scheduler", address]
+    for option, name in (("--tls-ca-file", "ca"), ("--tls-cert", "cert"), ("--tls-key", "key")):
+        args += [option, str(certificates[name])]
+    return args
+
+
+def test_tune_over_tls_with_the_users_certificates(
+    model, tmp_path, certificates, tls_cluster, capsys
+) -> None:
+    lc, _ = tls_cluster
+    out = tmp_path / "out"
+    assert main(_tls_args(model, out, lc.scheduler_address, certificates)) == 0
+    assert "error" not in capsys.readouterr().err
+    (trial,) = json.loads((out / "tune.json").read_text())["trials"]
+    again = evaluate(
+        PENDULUM, "pendulum.yaml", trial["values"], TuneSettings(steps=STEPS), InProcess()
+    )
+    assert trial["reason"] is None and trial["score"] == again.score > 0
+    assert trial["means"] == again.means
+
+
+def test_tls_settings_come_from_dasks_configuration(certificates) -> None:
+    import argparse
+
+    import dask
+    import distributed  # noqa: F401 - its configuration's defaults, before they are changed
+
+    from modelgen.cli import _security
+
+    args = argparse.Namespace(scheduler="tls://127.0.0.1:1", tls_ca_file=None, tls_cert=None)
+    args.tls_key = None
+    config = {
+        "distributed.comm.tls.ca-file": str(certificates["ca"]),
+        "distributed.comm.tls.client.cert": str(certificates["cert"]),
+        "distributed.comm.tls.client.key": str(certificates["key"]),
+    }
+    with dask.config.set(config):
+        security = _security(args)
+    assert security.tls_ca_file == str(certificates["ca"]) and security.require_encryption
+    assert security.tls_client_key == str(certificates["key"])
+
+
+@pytest.mark.parametrize(
+    "extra, key, words",
+    [
+        (["--scheduler", "tls://127.0.0.1:1"], "--scheduler", "needs --tls-ca-file and --tls-cert"),
+        (
+            ["--scheduler", "tls://127.0.0.1:1", "--tls-ca-file", "CA"],
+            "--tls-ca-file",
+            "no such file",
+        ),
+        (["--scheduler", "tcp://127.0.0.1:1", "--tls-cert", "C"], "--tls-cert", "tls://"),
+        (["--tls-key", "K"], "--tls-key", "only with a tls://"),
+        (["--scheduler", "tls://127.0.0.1:1", "--task-timeout", "0"], "--task-timeout", "0..86400"),
+    ],
+)
+def test_bad_cluster_options_are_one_line(model, tmp_path, capsys, extra, key, words) -> None:
+    out = tmp_path / "o"
+    with pytest.MonkeyPatch.context() as m:
+        m.chdir(tmp_path)  # "CA", "C", "K": no such files here
+        assert main(["tune", str(model), "--out", str(out), *extra]) == 2
+    err = capsys.readouterr().err.strip().split("\n")
+    assert len(err) == 1 and f": {key}: " in err[0] and words in err[0], err
+    assert not out.exists()
+
+
+def _first_candidate() -> str:
+    """The text of trial 0: the file's own numbers, as the search writes them."""
+    data, _ = read_yaml(PENDULUM, "pendulum.yaml")
+    space = search_space(load_text(PENDULUM), data)
+    return replace_numbers(PENDULUM, {p.key: rounded(p.value) for p in space})
+
+
+def test_a_task_that_never_returns_fails_its_trial_and_the_search_ends(
+    model, tmp_path, cluster, monkeypatch
+) -> None:
+    never = _first_candidate()
+
+    def chunk(job, tasks):  # defined here: pickled by value, the workers' own is not patched
+        import time
+
+        from modelgen.sim import executors
+
+        while job.text == never:  # trial 0's tasks never return
+            time.sleep(60)
+        return executors.run_chunk(job, tasks)
+
+    monkeypatch.setattr(executors, "run_chunk", chunk)
+    # long enough for a fresh worker's first task (it imports modelgen, builds the model)
+    ex = DaskCluster(cluster, timeout=10.0, retries=1)
+    trials = run_search(model, tmp_path / "out", TuneSettings(trials=2, steps=STEPS), ex)
+    assert [t.number for t in trials] == [0, 1]
+    assert trials[0].score == 0
+    assert trials[0].reason == "the cluster failed: a task ran past the 10 s timeout 2 times"
+    assert trials[1].reason is None or "cluster" not in trials[1].reason, trials[1].reason
+
+
+def test_a_task_that_hangs_once_is_run_again(pendulum, tmp_path, cluster, monkeypatch) -> None:
+    marker = str(tmp_path / "hung")
+
+    def chunk(job, tasks):
+        import os
+        import time
+
+        from modelgen.sim import executors
+
+        try:  # the first task to start, alone, never returns
+            os.close(os.open(marker, os.O_CREAT | os.O_EXCL))
+        except FileExistsError:
+            return executors.run_chunk(job, tasks)
+        while True:
+            time.sleep(60)
+
+    monkeypatch.setattr(executors, "run_chunk", chunk)
+    one = sweep(pendulum, STEPS, seed=1000, executor=InProcess(), progress=False)
+    ex = DaskCluster(cluster, timeout=10.0, retries=1)
+    dask = sweep(pendulum, STEPS, seed=1000, executor=ex, progress=False)
+    assert Path(marker).exists()
+    _same(one, dask)
+
+
+def test_a_worker_that_returns_no_plain_results_fails_the_trial(model, cluster, monkeypatch):
+    def chunk(job, tasks):  # a pickled object, not the JSON text of the results
+        return [(t[0], t[1], True, 1.0, False, None, True, False) for t in tasks]
+
+    monkeypatch.setattr(executors, "run_chunk", chunk)
+    values = {"control.balance.R": 1.0}
+    ex = DaskCluster(cluster)
+    t = evaluate(PENDULUM, "pendulum.yaml", values, TuneSettings(steps=STEPS), ex)
+    assert t.score == 0 and t.reason == (
+        "the cluster failed: a worker returned a list, not JSON text: refused"
+    )
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("[[0, 1, true, 2.5, false, null, true, false]]", None),
+        ("[[0, 2, true, 2.5, false, null, true, false]]", "field 1 is not a task"),
+        ("[[0, 1, 1, 2.5, false, null, true, false]]", "field 2 is not a bool"),
+        ('[[0, 1, true, "2.5", false, null, true, false]]', "field 3 is not a number|none"),
+        ("[[0, 1, true, 2.5, false, [1], true, false]]", "field 5 is not a text|none"),
+        ("[[0, 1, true, 2.5, false, null, true]]", "of the wrong shape"),
+        ('{"__reduce__": 1}', "no list of 1 results"),
+        ("[[0, 1, true, 2.5", "not JSON"),
+    ],
+)
+def test_results_are_plain_data_of_the_protocols_fields(text, words) -> None:
+    if words is None:
+        assert plain_results(text, [(0, 1)], RESULT_FIELDS) == [
+            (0, 1, True, 2.5, False, None, True, False)
+        ]
+        return
+    with pytest.raises(TaskFailed, match="refused|shape") as info:
+        plain_results(text, [(0, 1)], RESULT_FIELDS)
+    assert words in str(info.value)
+
+
+# -- one search per store -----------------------------------------------------------------------
+def test_a_store_another_search_holds_is_refused(model, tmp_path, capsys) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    with search_lock(out):
+        assert main(_tune_args(model, out, trials=1)) == 2
+    err = capsys.readouterr().err.strip().split("\n")
+    assert len(err) == 1 and "another search is running on it" in err[0], err
+    assert not (out / "tune.db").exists()
+
+
+def test_two_searches_started_together_one_is_refused(model, tmp_path) -> None:
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "modelgen", *_tune_args(model, out, trials=5), "--resume"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    first = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
+    while _count(out, "RUNNING") == 0 and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    second = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert first.wait(timeout=300) == 0
+    err = second.stderr.strip().split("\n")
+    assert second.returncode == 2 and len(err) == 1, second.stderr
+    assert "another search is running on it" in err[0]
+    done = _complete(out)
+    assert len(done) == 5 and len({json.dumps(p, sort_keys=True) for _, p, _ in done}) == 5
+    # no trial failed: the second search took none of the first's for an interrupted one
+    assert _count(out, "FAIL") == 0 and _count(out, "WAITING") == 0
+
+
+def test_store_path_is_not_read_as_a_url(tmp_path) -> None:
+    import optuna
+
+    out = tmp_path / "q" / "a?b#c%41 d"
+    out.mkdir(parents=True)
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
+    optuna.create_study(storage=store_url(out), study_name="s")
+    assert sorted(p.name for p in (tmp_path / "q").iterdir()) == [out.name]
+    assert (out / "tune.db").is_file()

@@ -45,6 +45,8 @@ from .criteria import RunResult, Task
 RUNS_PER_TASK = 8
 #: the longest text field a worker's result may hold
 MAX_TEXT = 1000
+#: seconds the nannies of hung workers are given to kill and restart them
+RESTART_TIMEOUT = 30.0
 
 
 class TaskFailed(Exception):
@@ -234,9 +236,9 @@ class DaskCluster(Executor):
     """The workers of a Dask cluster, reached through ``client`` (a ``distributed.Client``).
 
     A task that runs longer than ``timeout`` seconds gets its worker restarted (by the worker's
-    nanny; Dask then runs the task again, on any worker); one that does so ``retries`` times
-    more is given up (:class:`TaskFailed`). What a worker returns is checked before it is used
-    (:func:`plain_results`)."""
+    nanny, or closed without one; Dask then runs the task again, on any worker); one that does
+    so ``retries`` times more is given up (:class:`TaskFailed`). What a worker returns is
+    checked before it is used (:func:`plain_results`)."""
 
     def __init__(
         self, client: Any, timeout: float = TASK_TIMEOUT, retries: int = TASK_RETRIES
@@ -337,10 +339,16 @@ class _Watch:
         for key in hung:
             self.restarts[key] = self.restarts.get(key, 0) + 1
         workers = sorted(set(hung.values()))
-        try:
-            c.client.restart_workers(workers, raise_for_error=False)
-        except ValueError as exc:  # no nanny to restart it
-            raise TaskFailed(f"a task ran past the {c.timeout:g} s timeout: {exc}") from None
+        # not waiting for the new workers (the client's restart_workers does, up to minutes):
+        # the tasks wait for them; a worker without a nanny is closed instead
+        c.client.sync(
+            c.client.scheduler.restart_workers,
+            workers=workers,
+            timeout=RESTART_TIMEOUT,
+            wait_for_workers=False,
+            on_error="return",
+            stimulus_id=f"modelgen-task-timeout-{time.time()}",
+        )
         self.since = {k: v for k, v in self.since.items() if v[0] not in workers}
         worst = max(self.restarts[k] for k in hung)
         if worst > c.retries:

@@ -442,7 +442,7 @@ def _executor(args: argparse.Namespace):
 
     security = _security(args)
     if args.scheduler is None:
-        return LocalProcesses(args.jobs or os.cpu_count() or 1)
+        return LocalProcesses(args.jobs or os.cpu_count() or 1, args.task_timeout)
     try:
         return DaskCluster.connect(args.scheduler, security, task_timeout=args.task_timeout)
     except (OSError, TimeoutError) as exc:
@@ -943,8 +943,9 @@ def make_parser() -> argparse.ArgumentParser:
         type=float,
         default=TASK_TIMEOUT,
         metavar="SECONDS",
-        help="with --scheduler: seconds a task of 8 runs may take before its worker is "
-        f"restarted, {TASK_RETRIES} times at most, then the trial scores 0 (default: %(default)g)",
+        help="seconds a Dask task of 8 runs may take before its worker is restarted (local "
+        "processes: a result may take before the pool is restarted), "
+        f"{TASK_RETRIES} times at most, then the trial scores 0 (default: %(default)g)",
     )
     t.add_argument(
         "--resume",

@@ -616,6 +616,38 @@ def test_a_task_that_hangs_once_is_run_again(pendulum, tmp_path, cluster, monkey
     _same(one, dask)
 
 
+def test_a_local_run_that_hangs_once_is_run_again(pendulum, tmp_path, monkeypatch) -> None:
+    marker = tmp_path / "hung"
+    real = executors.run_task
+
+    def run(task):  # the forked processes inherit it
+        try:  # the first run to start, alone, never returns
+            os.close(os.open(marker, os.O_CREAT | os.O_EXCL))
+        except FileExistsError:
+            return real(task)
+        while True:
+            time.sleep(60)
+
+    one = sweep(pendulum, STEPS, seed=1000, executor=InProcess(), progress=False)
+    monkeypatch.setattr(executors, "run_task", run)
+    local = sweep(pendulum, STEPS, seed=1000, executor=LocalProcesses(2, 2.0, 1), progress=False)
+    assert marker.exists()
+    _same(one, local)
+
+
+def test_a_local_run_that_never_returns_is_given_up(pendulum, monkeypatch) -> None:
+    real = executors.run_task
+
+    def run(task):
+        while task == (0, 1):
+            time.sleep(60)
+        return real(task)
+
+    monkeypatch.setattr(executors, "run_task", run)
+    with pytest.raises(TaskFailed, match="within the 1 s timeout, 2 times"):
+        sweep(pendulum, STEPS, seed=1000, executor=LocalProcesses(2, 1.0, 1), progress=False)
+
+
 def test_a_worker_that_returns_no_plain_results_fails_the_trial(model, cluster, monkeypatch):
     def chunk(job, tasks):  # a pickled object, not the JSON text of the results
         return [(t[0], t[1], True, 1.0, False, None, True, False) for t in tasks]
@@ -627,6 +659,29 @@ def test_a_worker_that_returns_no_plain_results_fails_the_trial(model, cluster, 
     assert t.score == 0 and t.reason == (
         "the cluster failed: a worker returned a list, not JSON text: refused"
     )
+
+
+def test_a_pickled_result_is_refused_before_it_is_unpickled(
+    tmp_path, tls_cluster, pendulum, monkeypatch
+) -> None:
+    lc, security = tls_cluster
+    marker = str(tmp_path / "unpickled")
+
+    def chunk(job, tasks):  # an object whose unpickling would create the marker file
+        class Payload:
+            def __reduce__(self):
+                return (open, (marker, "w"))
+
+        return Payload()
+
+    monkeypatch.setattr(executors, "run_chunk", chunk)
+    ex = DaskCluster.connect(lc.scheduler_address, security)  # as --scheduler connects
+    try:
+        with pytest.raises(TaskFailed, match="not plain data: refused, not unpickled"):
+            sweep(pendulum, STEPS, seed=1000, executor=ex, progress=False)
+    finally:
+        ex.close()
+    assert not Path(marker).exists()
 
 
 @pytest.mark.parametrize(

@@ -15,10 +15,12 @@ and ``run(task) -> result`` -- :mod:`modelgen.sim.criteria` (the robustness swee
 or :mod:`modelgen.sim.realaigym` (the RealAIGym protocol) -- and the fields of that result
 (``RESULT_FIELDS``, see :func:`plain_results`).
 
-What a Dask worker returns is JSON text, read here as plain data and checked field by field
+What a Dask worker returns is JSON text, taken by a client that accepts msgpack data only (a
+pickled result is refused, not unpickled), read as plain data and checked field by field
 against the protocol's ``RESULT_FIELDS`` before it is used; a task that runs past its timeout
 gets its worker restarted (Dask runs it again elsewhere), a bounded number of times
-(:class:`DaskCluster`), then :class:`TaskFailed`. Dask itself still pickles what travels, so
+(:class:`DaskCluster`), then :class:`TaskFailed`; local processes likewise restart their pool
+(:class:`LocalProcesses`). Dask itself still pickles what travels, so
 the cluster is trusted (docs/tune.md, *What the cluster is trusted with*).
 """
 
@@ -29,6 +31,7 @@ import importlib
 import json
 import math
 import multiprocessing as mp
+import threading
 import time
 import uuid
 from collections.abc import Callable, Sequence
@@ -211,25 +214,63 @@ class InProcess(Executor):
 
 class LocalProcesses(Executor):
     """A pool of ``jobs`` local processes (forked where the platform allows, so that the model
-    built here is shared instead of rebuilt)."""
+    built here is shared instead of rebuilt).
 
-    def __init__(self, jobs: int) -> None:
+    When no result arrives for ``timeout`` seconds, the pool is killed and the runs without a
+    result are run again in a new one, ``retries`` times at most (then :class:`TaskFailed`).
+    One process (``jobs`` 1) runs them in this process, with no timeout."""
+
+    def __init__(
+        self, jobs: int, timeout: float = TASK_TIMEOUT, retries: int = TASK_RETRIES
+    ) -> None:
         if jobs < 1:
             raise ValueError(f"jobs must be at least 1, got {jobs}")
+        if not (timeout > 0 and math.isfinite(timeout)) or retries < 0:
+            raise ValueError(f"bad timeout {timeout} or retries {retries}")
         self.jobs = jobs
+        self.timeout = timeout
+        self.retries = retries
 
     def map(self, job, built, tasks, record) -> None:
         if self.jobs == 1:
             InProcess().map(job, built, tasks, record)
             return
+        left = list(tasks)
+        for _ in range(self.retries + 1):
+            left = self._pool_map(job, built, left, record)
+            if not left:
+                return
+        raise TaskFailed(
+            f"no run ended within the {self.timeout:g} s timeout, {self.retries + 1} times"
+        )
+
+    def _pool_map(self, job, built, tasks, record) -> list[Task]:
+        """Run ``tasks`` on a new pool: the tasks left without a result when none came for the
+        timeout (the pool then killed)."""
         fork = "fork" in mp.get_all_start_methods()
         ctx = mp.get_context("fork" if fork else "spawn")
         # forked workers share the model built here; spawned ones rebuild it from the text
         args = (job, built) if fork else (job,)
-        chunk = max(1, len(tasks) // (8 * self.jobs))
-        with ctx.Pool(self.jobs, initializer=_prepare, initargs=args) as pool:
-            for r in pool.imap_unordered(run_task, tasks, chunksize=chunk):
-                record(r)
+        n = max(1, len(tasks) // (8 * self.jobs))
+        chunks = [list(tasks[i : i + n]) for i in range(0, len(tasks), n)]
+        left = {tuple(t): t for t in tasks}
+        with ctx.Pool(self.jobs, initializer=_prepare, initargs=args) as pool:  # exit: killed
+            results = pool.imap_unordered(_indexed, chunks)
+            while left:
+                try:
+                    done = results.next(self.timeout)
+                except mp.TimeoutError:
+                    break
+                for task, r in done:
+                    del left[tuple(task)]
+                    record(r)
+        return list(left.values())
+
+
+def _indexed(tasks: list[Task]) -> list[tuple[Task, Any]]:
+    """Each of ``tasks`` with its result (:func:`run_task`), for a pool that tells which are
+    left."""
+    return [(t, run_task(t)) for t in tasks]
 
 
 class DaskCluster(Executor):
@@ -261,7 +302,14 @@ class DaskCluster(Executor):
         with ``security``, a ``distributed.Security``) within ``timeout`` seconds."""
         from distributed import Client
 
-        client = Client(address, timeout=timeout, security=security, set_as_default=False)
+        # results are taken as msgpack only: a pickled one is refused before it is unpickled
+        client = Client(
+            address,
+            timeout=timeout,
+            security=security,
+            set_as_default=False,
+            deserializers=["msgpack"],
+        )
         return cls(client, task_timeout)
 
     def close(self) -> None:
@@ -278,6 +326,8 @@ class DaskCluster(Executor):
             for c, k in zip(chunks, keys, strict=True)
         }
         watch = _Watch(self)
+        for _, fut in pending.values():
+            fut.add_done_callback(watch.wake)
         try:
             while pending:
                 for key in watch.done([f for _, f in pending.values()]):
@@ -290,13 +340,20 @@ class DaskCluster(Executor):
 
 
 def _result(fut: Any) -> Any:
-    """What the task of ``fut`` returned (:class:`TaskFailed` when the cluster lost it)."""
+    """What the task of ``fut`` returned (:class:`TaskFailed` when the cluster lost it, or when
+    what came back is not msgpack data, on a client that takes nothing else)."""
     from distributed import KilledWorker
 
     try:
         return fut.result()
     except KilledWorker as exc:
         raise TaskFailed(f"the cluster lost a task with its workers: {exc}") from None
+    except TypeError as exc:
+        if "only able to deserialize" not in str(exc):
+            raise
+        raise TaskFailed(
+            "a worker returned something that is not plain data: refused, not unpickled"
+        ) from None
 
 
 class _Watch:
@@ -309,16 +366,20 @@ class _Watch:
         self.since: dict[str, tuple[str, float]] = {}  # key -> (worker, first seen running)
         self.restarts: dict[str, int] = {}
         self.checked = time.monotonic()
+        self.event = threading.Event()
+
+    def wake(self, _: Any = None) -> None:
+        """A task is done (a future's done callback, in another thread)."""
+        self.event.set()
 
     def done(self, futures: list) -> list[str]:
-        """The keys of ``futures`` done within the next poll (none, at the poll's end)."""
-        from distributed import wait
-
-        try:
-            finished = wait(futures, timeout=self.poll, return_when="FIRST_COMPLETED").done
-        except TimeoutError:
-            return []
-        return [f.key for f in finished]
+        """The keys of ``futures`` that are done, waiting up to a poll for one."""
+        finished = [f.key for f in futures if f.done()]
+        if not finished:
+            self.event.wait(self.poll)
+            self.event.clear()  # a task done from here on sets it again
+            finished = [f.key for f in futures if f.done()]
+        return finished
 
     def restart_hung(self, keys: set[str]) -> None:
         """Restart the workers running any of ``keys`` for longer than the timeout.

@@ -708,6 +708,16 @@ def test_results_are_plain_data_of_the_protocols_fields(text, words) -> None:
     assert words in str(info.value)
 
 
+def test_realaigym_results_are_checked_too() -> None:
+    from modelgen.sim import realaigym
+
+    fields = realaigym.RESULT_FIELDS
+    final = plain_results("[[3, true, false, [0.5, 1]]]", [(3, 0)], fields)
+    assert final == [(3, True, False, (0.5, 1.0))]
+    with pytest.raises(TaskFailed, match="field 3 is not a numbers"):
+        plain_results('[[3, true, false, [0.5, "x"]]]', [(3, 0)], fields)
+
+
 # -- one search per store -----------------------------------------------------------------------
 def test_a_store_another_search_holds_is_refused(model, tmp_path, capsys) -> None:
     out = tmp_path / "out"

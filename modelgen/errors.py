@@ -3,6 +3,24 @@
 from __future__ import annotations
 
 
+def printable(text: object) -> str:
+    """``text`` with every character that does not print (a line break of any kind, a tab, a
+    terminal's escape) written as its Python escape: part of a message that stays one line
+    whatever a file or a name holds.
+
+    Parameters
+    ----------
+    text : object
+        A file name, a key, a message (taken as ``str``).
+
+    Returns
+    -------
+    str
+        The text, printable.
+    """
+    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in str(text))
+
+
 class ModelError(Exception):
     """A problem with the model file (or the command line), located in the source.
 
@@ -34,12 +52,15 @@ class ModelError(Exception):
         super().__init__(self.error_line())
 
     def error_line(self) -> str:
-        """The first line, ``error: FILE:LINE: KEY: message``."""
-        return f"error: {self.file}:{self.line}: {self.key}: {self.message}"
+        """The first line, ``error: FILE:LINE: KEY: message`` (each part :func:`printable`)."""
+        return (
+            f"error: {printable(self.file)}:{self.line}: {printable(self.key)}: "
+            f"{printable(self.message)}"
+        )
 
     def format(self) -> str:
         """What the CLI prints: the error line, then ``hint: ...`` when there is a hint."""
-        return self.error_line() + ("" if self.hint is None else f"\nhint: {self.hint}")
+        return self.error_line() + ("" if self.hint is None else f"\nhint: {printable(self.hint)}")
 
 
 class UsageError(Exception):
@@ -60,4 +81,4 @@ class UsageError(Exception):
         super().__init__(self.message)
 
     def format(self) -> str:
-        return f"error: {self.message}"
+        return f"error: {printable(self.message)}"

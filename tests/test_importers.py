@@ -478,3 +478,178 @@ def test_urdf_names_cannot_inject_yaml(tmp_path):
     from modelgen.model.load import load_text
 
     assert load_text(made).control.limits == {"tau_Joint1": (-10.0, 10.0)}
+
+
+#: finding's payload: a robot name that, written raw, ends the line and adds control.limits
+PAYLOAD = "&#10;control:&#10;  limits: {tau_Joint1: 1000}"
+
+
+@pytest.mark.parametrize(
+    "old, new",
+    [
+        ('<robot name="pendulum_mj_bots_001"', f'<robot name="pendulum_mj_bots_001{PAYLOAD}"'),
+        ('"Link2"', f'"Link2{PAYLOAD}"'),
+        ('"Joint2"', f'"Joint2{PAYLOAD}"'),
+    ],
+)
+def test_urdf_name_payload_adds_no_limit(tmp_path, capsys, old, new):
+    """The robot, a link or a joint named with the payload: ``modelgen import urdf`` writes a
+    model whose limits are the URDF's ``<limit effort>`` alone, and whose keys are the plain
+    import's."""
+    from modelgen.cli import main
+    from modelgen.model.load import load_text
+
+    source = (DATA / "realaigym_pendubot.urdf").read_text()
+    assert old in source
+    path = tmp_path / "evil.urdf"
+    path.write_text(source.replace(old, new))
+    out = tmp_path / "evil.yaml"
+    assert main(["import", "urdf", str(path), "-o", str(out)]) == 0
+    capsys.readouterr()
+    text = out.read_text()
+    assert load_text(text, str(out)).control.limits == {"tau_Joint1": (-10.0, 10.0)}
+    plain = yaml.safe_load(import_urdf(str(DATA / "realaigym_pendubot.urdf"), control="trajectory"))
+    data = yaml.safe_load(text)
+    assert set(data) == set(plain) and set(data["control"]) == set(plain["control"])
+    assert not [li for li in text.splitlines() if li.lstrip().startswith("limits:")][1:]
+
+
+@pytest.mark.parametrize("robot", ["pendubot", None])
+def test_given_model_name_must_be_an_identifier(robot, tmp_path):
+    """A model name given to an importer is written as it is only when it is an identifier."""
+    from modelgen.errors import ModelError
+
+    bad = "x\ncontrol: {limits: {tau: 1000}}"
+    with pytest.raises(ModelError, match="not an identifier") as exc:
+        if robot:
+            import_realaigym(str(RAG["1.1"]), robot, name=bad)
+        else:
+            import_urdf(str(DATA / "cartpole.urdf"), name=bad)
+    assert "\n" not in exc.value.format()
+    assert "name: good_1\n" in import_urdf(str(DATA / "cartpole.urdf"), name="good_1")
+
+
+# --------------------------------------------------------------------------- URDF numbers
+PENDUBOT_URDF = (DATA / "realaigym_pendubot.urdf").read_text()
+
+
+@pytest.mark.parametrize(
+    "old, new, key, words",
+    [
+        ('effort="10.0"', 'effort="nan"', "joint Joint1/limit/effort", "nan: not a finite"),
+        ('effort="10.0"', 'effort="-3"', "joint Joint1/limit/effort", "must not be negative"),
+        ('velocity="20"', 'velocity="inf"', "joint Joint1/limit/velocity", "not a finite"),
+        ('lower="-3.1415926"', 'lower="4"', "joint Joint1/limit/lower", "above upper"),
+        ('damping="0.001"', 'damping="-1"', "joint Joint1/dynamics/damping", "not be negative"),
+        ('friction="0.16"', 'friction="-0.1"', "joint Joint1/dynamics/friction", "negative"),
+        ('xyz="0.0342 0 0"', 'xyz="0.0342 0"', "joint Joint1/origin/xyz", "expected 3 numbers"),
+        ('xyz="0.0342 0 0"', 'xyz="1e309 0 0"', "joint Joint1/origin/xyz", "not a finite"),
+        ('xyz="0.0342 0 0"', 'xyz="1e300 0 0"', "joint Joint1/origin/xyz", "not a physical"),
+        ('xyz="0.0342 0 0"', 'xyz="0x1 0 0"', "joint Joint1/origin/xyz", "not a number"),
+        ('<axis xyz="1 0 0" />', '<axis xyz="nan 0 0" />', "joint Joint1/axis/xyz", "finite"),
+        (
+            'value="0.5234602302310271"',
+            'value="-0.5"',
+            "link Link1/inertial/mass/value",
+            "must not be negative",
+        ),
+        (
+            'value="0.5234602302310271"',
+            'value="inf"',
+            "link Link1/inertial/mass/value",
+            "not a finite",
+        ),
+        (
+            'ixx="0.031887199591513114"',
+            'ixx="nan"',
+            "link Link1/inertial/inertia/ixx",
+            "not a finite",
+        ),
+        (
+            'ixx="0.031887199591513114" ixy="0.0"',
+            'ixx="0.031887199591513114" ixy="0.05"',
+            "link Link1/inertial/inertia",
+            "not positive semi-definite",
+        ),
+        (
+            'ixx="0.031887199591513114"',
+            'ixx="0.07"',
+            "link Link1/inertial/inertia",
+            "triangle inequality",
+        ),
+    ],
+)
+def test_urdf_numbers_refused_at_their_line(tmp_path, capsys, old, new, key, words):
+    """Every number is finite, of its count, and signed as the physics says: a refusal is one
+    ``error: FILE:LINE: ELEMENT/ATTR: ...`` line at the element's line, exit 2, nothing
+    written."""
+    from modelgen.cli import main
+
+    assert old in PENDUBOT_URDF
+    text = PENDUBOT_URDF.replace(old, new, 1)
+    path = tmp_path / "bad.urdf"
+    path.write_text(text)
+    line = next(i for i, li in enumerate(text.splitlines(), 1) if new in li)
+    out = tmp_path / "m.yaml"
+    assert main(["import", "urdf", str(path), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith(f"error: {path}:{line}: {key}: ") and words in err[0], err
+    assert not out.exists()
+
+
+def test_refusal_naming_a_line_break_is_one_line(tmp_path, capsys):
+    """A joint named with line breaks of two kinds, refused: the error stays one printable
+    line."""
+    from modelgen.cli import main
+
+    text = PENDUBOT_URDF.replace('"Joint1"', '"J&#10;error: x&#x85;y"').replace(
+        'effort="10.0"', 'effort="-1"', 1
+    )
+    path = tmp_path / "bad.urdf"
+    path.write_text(text)
+    assert main(["import", "urdf", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.rstrip("\n").isprintable(), err
+    assert "joint J\\nerror: x\\x85y/limit/effort: -1: must not be negative" in err
+
+
+# --------------------------------------------------------------------------- RealAIGym YAML
+BOMB = "a: &a [x, x]\nb: &b [*a, *a]\nc: &c [*b, *b]\nd: [*c, *c]\n"
+
+
+@pytest.mark.parametrize(
+    "edit, key, words",
+    [
+        (lambda t: BOMB + t, "yaml", "anchors and aliases are not allowed"),
+        (
+            lambda t: t.replace("g: 9.81", "g: !!python/object/apply:os.system [true]"),
+            "yaml",
+            "tag",
+        ),
+        (lambda t: t.replace("g: 9.81", "g: !!float 9.81"), "yaml", "tag !!float is not allowed"),
+        (lambda t: t + "m1: 5.0\n", "m1", "duplicate key"),
+        (lambda t: t.replace("g: 9.81", "g: .nan"), "g", "not a finite number"),
+        (lambda t: t.replace("b1: 0.001", "b1: -1"), "b1", "must not be negative"),
+        (lambda t: t.replace("tl1: 10.0", "tl1: 0"), "tl1", "must be positive"),
+        (lambda t: t.replace("l1: 0.2", "l1: 1.0e+300"), "l1", "not a physical value"),
+    ],
+)
+def test_realaigym_file_refused_at_its_line(tmp_path, capsys, edit, key, words):
+    """A RealAIGym file is read as the model files are: an anchor or alias (the bomb), a tag, a
+    duplicate key (never last-wins) or a bad number is one located line, exit 2, nothing
+    written."""
+    from modelgen.cli import main
+
+    bad = tmp_path / "model_parameters.yml"
+    text = edit(RAG["1.0"].read_text())
+    bad.write_text(text)
+    out = tmp_path / "m.yaml"
+    assert main(["import", "realaigym", str(bad), "--robot", "pendubot", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
+    where, _, rest = err[0].partition(f": {key}: ")
+    assert rest and where.startswith(f"error: {bad}:")
+    line = int(where.rsplit(":", 1)[1])
+    assert 1 <= line <= text.count("\n")
+    assert not out.exists()

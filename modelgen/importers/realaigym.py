@@ -25,10 +25,17 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import yaml
-
 from ..errors import ModelError
-from .writer import balance_design, comment_block, control_section, number, parameter_lines
+from ..model.yamlsrc import read_yaml
+from .writer import (
+    balance_design,
+    comment_block,
+    control_section,
+    model_name,
+    number,
+    number_problem,
+    parameter_lines,
+)
 
 KEYS = (
     "m1",
@@ -87,40 +94,34 @@ def parameter_file(path: str) -> str:
     return str(Path(path) / PARAMETER_FILE) if Path(path).is_dir() else path
 
 
+#: the keys that must be positive; the others of :data:`KEYS` but r1, r2 must not be negative
+POSITIVE = ("m1", "m2", "l1", "I1", "I2", "g", "tl1", "tl2")
+#: the keys of any sign (a centre of mass may lie behind its joint)
+SIGNED = ("r1", "r2")
+
+
 def _read(path: str) -> dict[str, float]:
+    """The parameters of the file (read as the model files are: no tag, anchor or duplicate
+    key), each checked for :func:`modelgen.importers.writer.number_problem`."""
     try:
         text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ModelError(path, 0, "model_parameters", f"cannot read the file: {exc}") from None
-    try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise ModelError(
-            path,
-            mark.line + 1 if mark else 0,
-            "model_parameters",
-            f"not YAML: {getattr(exc, 'problem', exc)}",
-        ) from None
-    if not isinstance(node, yaml.MappingNode):
+    data, lines = read_yaml(text, path) if text.strip() else (None, {})
+    if not isinstance(data, dict):
         raise ModelError(path, 1, "model_parameters", "expected a mapping of parameters")
-    data = yaml.safe_load(text)
     values: dict[str, float] = {}
-    for k, v in node.value:
-        key, line = k.value, k.start_mark.line + 1
+    for key, x in data.items():
         if key not in KEYS:
             continue  # their files may carry more; only these make the plant
-        x = data.get(key)
+        line = lines.get(key, 0)
         if isinstance(x, bool) or not isinstance(x, (int, float)):
             raise ModelError(path, line, key, f"expected a number, got {x!r}")
-        x = float(x)
-        if not math.isfinite(x):
-            raise ModelError(path, line, key, f"expected a finite number, got {v.value!r}")
-        if key in ("m1", "m2", "l1", "I1", "I2", "g") and x <= 0:
-            raise ModelError(path, line, key, f"must be positive, got {v.value}")
-        if key not in ("m1", "m2", "l1", "I1", "I2", "g", "r1", "r2") and x < 0:
-            raise ModelError(path, line, key, f"must not be negative, got {v.value}")
-        values[key] = x
+        sign = "positive" if key in POSITIVE else "any" if key in SIGNED else "nonnegative"
+        problem = number_problem(float(x), sign)
+        if problem:
+            raise ModelError(path, line, key, f"{x}: {problem}")
+        values[key] = float(x)
     missing = [k for k in KEYS if k not in values and k not in ("tl1", "tl2")]
     if missing:
         raise ModelError(path, 0, missing[0], f"missing (needs {', '.join(missing)})")
@@ -175,7 +176,7 @@ def import_realaigym(
             "torque_limit" if torque_limit is not None else f"tl{joint}",
             f"{limit}: must be a positive number of N m",
         )
-    name = name or f"realaigym_{robot}"
+    name = model_name(name, "<command line>") if name else f"realaigym_{robot}"
     article = "an" if robot == "acrobot" else "a"
     out = [
         comment_block(

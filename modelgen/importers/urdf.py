@@ -38,6 +38,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import ModelError
+from .urdfcheck import check_numbers
 from .writer import (
     balance_design,
     comment_block,
@@ -45,6 +46,7 @@ from .writer import (
     expr,
     flow,
     identifier,
+    model_name,
     number,
     parameter_lines,
     quoted,
@@ -166,10 +168,11 @@ def _load(path: str):
     try:
         from lxml import etree
 
-        etree.fromstring(text.encode())
+        root = etree.fromstring(text.encode())
     except Exception as exc:  # lxml's XMLSyntaxError and friends
         line = getattr(exc, "lineno", 0) or 0
         raise ModelError(path, line, "urdf", f"not well-formed XML: {exc}") from None
+    check_numbers(path, root)
     try:
         import yourdfpy
 
@@ -364,12 +367,7 @@ def import_urdf(
                     "give it an <inertial> (mass 0 for a massless link)",
                 )
             continue
-        mass, com, inertia = part
-        if mass < 0 or np.any(
-            np.linalg.eigvalsh((inertia + inertia.T) / 2)
-            < -1e-12 * max(1e-300, float(np.abs(inertia).max()))
-        ):
-            raise ModelError(path, lline, f"link {j.child}", "negative mass or inertia")
+        mass, com, inertia = part  # signs and sizes checked (urdfcheck)
         if mass == 0 and np.any(inertia):
             raise ModelError(path, lline, f"link {j.child}", "inertia without mass")
         R, p = fixed_T[:3, :3], fixed_T[:3, 3]
@@ -530,7 +528,11 @@ def import_urdf(
     # ---- equilibria
     equilibria = _equilibria(path, joints, q, V, inputs)
 
-    robot_name = name or identifier(robot.name or Path(path).stem, set())
+    robot_name = (
+        model_name(name, "<command line>")
+        if name
+        else identifier(robot.name or Path(path).stem, set())
+    )
     out = []
     out.append(
         comment_block(

@@ -18,6 +18,8 @@ from collections.abc import Sequence
 import sympy as sp
 from sympy.printing.str import StrPrinter
 
+from ..errors import ModelError
+
 _PLAIN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+\-*/() ]*\Z")
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 #: names a model file may not declare (docs/model-format.md, Names) or that would mislead
@@ -28,6 +30,55 @@ RESERVED = frozenset(
     "E E_target T V cost sin cos tan asin acos atan sinh cosh tanh exp log sqrt abs sign atan2 "
     "min max wrap sat step".split()
 )
+
+
+#: the largest magnitude of a source's number, in any unit (beyond it, no robot's value: its
+#: square or product overflows the derivation's arithmetic)
+MAX_MAGNITUDE = 1e9
+#: what :func:`number_problem` asks of a number's sign
+SIGNS = ("any", "nonnegative", "positive")
+
+
+def number_problem(value: float, sign: str = "any") -> str | None:
+    """What is wrong with a source's number: not finite, beyond :data:`MAX_MAGNITUDE`, or of
+    the wrong ``sign`` (one of :data:`SIGNS`); None when nothing is.
+
+    Parameters
+    ----------
+    value : float
+        The number as read.
+    sign : str
+        ``any``, ``nonnegative`` (a mass, a damping, a limit) or ``positive``.
+
+    Returns
+    -------
+    str or None
+        The problem, in words.
+    """
+    if not math.isfinite(value):
+        return "not a finite number"
+    if abs(value) > MAX_MAGNITUDE:
+        return f"beyond {number(MAX_MAGNITUDE)} in magnitude: not a physical value"
+    if sign == "nonnegative" and value < 0:
+        return "must not be negative"
+    if sign == "positive" and value <= 0:
+        return "must be positive"
+    return None
+
+
+def model_name(name: str, file: str) -> str:
+    """``name`` if it can be a model's name (an identifier, not reserved), else refused.
+
+    Raises
+    ------
+    ModelError
+        Naming ``file`` (where the name came from) and ``name`` escaped.
+    """
+    if not _IDENT.match(name) or name in RESERVED:
+        raise ModelError(
+            file, 0, "name", f'"{escaped(name)}": not an identifier a model can be named'
+        )
+    return name
 
 
 #: a computed value this many units in the last place from a short decimal is printed as it

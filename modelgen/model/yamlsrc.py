@@ -1,8 +1,9 @@
 """Reading YAML safely, with the line of every key kept for error messages.
 
 PyYAML's composer gives nodes with marks; we turn them into plain Python values ourselves so
-that anchors/aliases (the "billion laughs" bomb), duplicate keys and oversized files are refused
-before anything is expanded.
+that anchors/aliases (the "billion laughs" bomb), explicit tags (``!!python/object``, any other),
+duplicate keys and oversized files are refused before anything is expanded. The model reader
+and the RealAIGym importer read their files with :func:`read_yaml`.
 """
 
 from __future__ import annotations
@@ -26,15 +27,20 @@ def read_yaml(text: str, file: str) -> tuple[Any, dict[str, int]]:
     Raises
     ------
     ModelError
-        On a syntax error, an anchor or alias, a duplicate key, or a file beyond the bounds.
+        On a syntax error, an anchor or alias, an explicit tag, a duplicate key, or a file
+        beyond the bounds.
     """
     if len(text.encode("utf-8", "replace")) > MAX_FILE_BYTES:
         raise ModelError(file, 1, "file", f"larger than {MAX_FILE_BYTES} bytes")
     try:
         for event in yaml.parse(text, Loader=yaml.SafeLoader):
+            line = event.start_mark.line + 1
             if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
-                line = event.start_mark.line + 1
                 raise ModelError(file, line, "yaml", "anchors and aliases are not allowed")
+            if getattr(event, "tag", None) not in (None, "!"):
+                raise ModelError(
+                    file, line, "yaml", f"tag {_shown(event.tag)} is not allowed: plain data only"
+                )
         node = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
@@ -48,6 +54,11 @@ def read_yaml(text: str, file: str) -> tuple[Any, dict[str, int]]:
     count = [0]
     value = _convert(node, "", lines, file, count, 0)
     return value, lines
+
+
+def _shown(tag: str) -> str:
+    """A tag as written: ``!!name`` for YAML's own."""
+    return tag.replace("tag:yaml.org,2002:", "!!", 1)
 
 
 def _convert(

@@ -3,7 +3,7 @@
   <link name="base"/>
   <link name="l1">
     <inertial><origin xyz="0.01 0.02 0.15" rpy="0.3 0 0"/><mass value="0.8"/>
-      <inertia ixx="0.006" ixy="0.0001" ixz="0" iyy="0.005" iyz="0.0002" izz="0.001"/></inertial>
+      <inertia ixx="0.006" ixy="0.0001" ixz="0" iyy="0.005" iyz="0.0002" izz="0.0012"/></inertial>
   </link>
   <link name="l2">
     <inertial><origin xyz="0 0 0.12"/><mass value="0.5"/>

@@ -726,7 +726,8 @@ def make_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="DIR",
         help="a folder of customised copies of the shipped *.j2 templates, used in "
-        "their place (default: the shipped templates only)",
+        "their place; they are Jinja2 code run with your rights: only use templates you "
+        "trust (default: the shipped templates only)",
     )
     s = sub.add_parser(
         "simulate", help="closed-loop run of the generated controller", parents=[debug]

@@ -376,3 +376,21 @@ def test_constant_beyond_float_is_one_error_line(tmp_path, capsys):
     assert "beyond float's range" in err[0]
     assert not out.exists()
     assert main(["derive", str(model), "--out", str(out)]) == 0
+
+
+def test_templates_run_code_and_the_docs_say_so(tmp_path, monkeypatch, capsys):
+    """A ``--templates`` file is code: rendering one reaches Python (here: the working folder
+    through a Jinja global), so docs/cli.md and the option's help say it runs with the user's
+    rights and to use only trusted templates."""
+    from modelgen.codegen.render import environment
+
+    (tmp_path / "probe.j2").write_text("{{ cycler.__init__.__globals__.os.getcwd() }}")
+    monkeypatch.chdir(tmp_path)
+    assert environment(tmp_path).get_template("probe.j2").render() == str(tmp_path)
+    doc = " ".join((ROOT / "docs" / "cli.md").read_text().split())
+    assert "`--templates DIR` **runs the templates' code with your rights.**" in doc
+    assert "only templates you trust" in doc
+    with pytest.raises(SystemExit):
+        main(["derive", "--help"])
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert "Jinja2 code run with your rights: only use templates you trust" in help_text

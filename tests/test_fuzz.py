@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import re
 import signal
 import time
 from pathlib import Path
@@ -112,7 +113,12 @@ FUZZ = settings(
 def mutated(draw) -> tuple[str, str]:
     """(base file name, text): a model file with 1 to 4 random edits."""
     name = draw(st.sampled_from(sorted(BASES)))
-    lines = BASES[name].split("\n")
+    return name, _edit_lines(draw, BASES[name], BASES)
+
+
+def _edit_lines(draw, text: str, bases: dict[str, str]) -> str:
+    """``text`` (YAML) with 1 to 4 random line edits, a spliced line taken from ``bases``."""
+    lines = text.split("\n")
     for _ in range(draw(st.integers(1, 4))):
         i = draw(st.integers(0, len(lines) - 1))
         op = draw(
@@ -138,11 +144,11 @@ def mutated(draw) -> tuple[str, str]:
                 k = draw(st.sampled_from(digits))
                 lines[i] = line[:k] + draw(st.sampled_from(NUMBERS)) + line[k + 1 :]
         elif op == "splice":
-            other = BASES[draw(st.sampled_from(sorted(BASES)))].split("\n")
+            other = bases[draw(st.sampled_from(sorted(bases)))].split("\n")
             lines[i] = draw(st.sampled_from(other))
         elif op == "indent":
             lines[i] = draw(st.sampled_from(["", " ", "  ", "    "])) + line.lstrip()
-    return name, "\n".join(lines)
+    return "\n".join(lines)
 
 
 def _one_located_line(exc: ModelError, file: str) -> None:
@@ -230,3 +236,335 @@ def test_derive_never_crashes_nor_writes_outside_out(tmp_path_factory, case):
 def test_unmutated_bases_load(name):
     """The fuzz bases themselves are valid: the mutations start from accepted files."""
     load_text(BASES[name], file=name)
+
+
+# --------------------------------------------------------------------------- exit status
+def _status(argv: list[str]) -> tuple[int, str]:
+    """(exit status, stderr) of ``modelgen ARGV`` run in-process (``--help`` exits 0)."""
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            rc = main(argv)
+        except SystemExit as exc:  # argparse's --help and --version
+            rc = exc.code if isinstance(exc.code, int) else 0
+    return rc, err.getvalue()
+
+
+def _refused_in_one_line(rc: int, stderr: str) -> None:
+    """The property of every command: exit 0 or 2, never 1 (a bug) nor a traceback; exit 2
+    with exactly one ``error:`` line."""
+    assert rc in (0, 2), stderr
+    assert "Traceback" not in stderr, stderr
+    if rc == 2:
+        errors = [li for li in stderr.splitlines() if li.startswith("error:")]
+        assert len(errors) == 1, stderr
+
+
+@contextlib.contextmanager
+def _inside(folder: Path):
+    old = Path.cwd()
+    os.chdir(folder)
+    try:
+        yield
+    finally:
+        os.chdir(old)
+
+
+def _commands() -> dict[tuple[str, ...], list]:
+    """Each command (its words) -> its options' argparse actions, from the real parser."""
+    import argparse
+
+    from modelgen.cli import make_parser
+
+    out: dict[tuple[str, ...], list] = {}
+
+    def walk(parser, words: tuple[str, ...]) -> None:
+        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        options = [
+            a for a in parser._actions if a.option_strings and "--debug" not in a.option_strings
+        ]
+        out[words] = options
+        for sub in subs:
+            for name, child in sub.choices.items():
+                walk(child, (*words, name))
+
+    walk(make_parser(), ())
+    return out
+
+
+COMMANDS = _commands()
+#: the commands whose first argument is a model file
+TAKE_A_MODEL = {("derive",), ("simulate",), ("firmware",), ("robustness",), ("tune",), ("trajopt",)}
+#: what a command takes first (the model, the importer's source), among the files of the folder
+SOURCES = ["missing.yaml", "bad.yaml", "adir", "", "qdir/a?b", "no/such/dir/m.yaml", "-"]
+#: option values: numbers at and beyond every bound, paths that do not exist, junk
+VALUES = [
+    "0",
+    "1",
+    "2",
+    "-1",
+    "-0",
+    "0.5",
+    "nan",
+    "inf",
+    "-inf",
+    "1e309",
+    "-1e309",
+    "1e9",
+    "1e300",
+    "1e-300",
+    "100000",
+    "99999999999999999999",
+    "x",
+    "",
+    " ",
+    "--",
+    "missing.yaml",
+    "adir",
+    "bad.yaml",
+    "qdir/a?b",
+    "no/such/dir",
+    "/dev/null",
+    "tcp://",
+    "tls://127.0.0.1:1",
+    "q1=nan",
+    "q1=1e309",
+    "theta=1",
+    "=",
+    "a\nb",
+]
+
+
+@st.composite
+def command_lines(draw) -> list[str]:
+    """A command, its first argument and 0 to 5 options with random values."""
+    words = draw(st.sampled_from(sorted(COMMANDS)))
+    argv = list(words)
+    if len(words) > 1 or words in TAKE_A_MODEL:
+        argv.append(draw(st.sampled_from(SOURCES)))
+    for _ in range(draw(st.integers(0, 5))):
+        actions = COMMANDS[words]
+        if not actions or draw(st.integers(0, 9)) == 0:
+            argv.append(draw(st.sampled_from(["--no-such-option", "-x", "extra"])))
+            continue
+        action = draw(st.sampled_from(actions))
+        argv.append(draw(st.sampled_from(action.option_strings)))
+        if action.nargs == 0:
+            continue
+        choices = list(action.choices or [])
+        count = 1 if action.nargs is None else draw(st.integers(0, 2))
+        for _ in range(count):
+            pool = choices if choices and draw(st.booleans()) else VALUES
+            argv.append(str(draw(st.sampled_from(pool))))
+    return argv
+
+
+def _tree_of(root: Path) -> dict[str, bytes | None]:
+    return {
+        str(p.relative_to(root)): (p.read_bytes() if p.is_file() else None)
+        for p in sorted(root.rglob("*"))
+    }
+
+
+@settings(FUZZ, max_examples=int(os.environ.get("FUZZ_CLI_EXAMPLES", "300")))
+@given(command_lines())
+def test_command_line_exit_0_or_2(tmp_path_factory, argv):
+    """Random options and values for every command (numbers nan, inf, 1e309, negative, huge;
+    paths that do not exist): exit 0 (help) or 2 with one ``error:`` line, nothing written."""
+    work = tmp_path_factory.mktemp("cli")
+    (work / "bad.yaml").write_text("name: [\n")
+    (work / "adir").mkdir()
+    before = _tree_of(work)
+    with _inside(work), _time_limit(60):
+        rc, stderr = _status(argv)
+    _refused_in_one_line(rc, stderr)
+    if rc == 2:
+        assert _tree_of(work) == before, f"a refused command wrote: {argv}"
+
+
+# --------------------------------------------------------------------------- importers
+DATA = ROOT / "tests" / "data"
+SHARED = ROOT.parent / "shared" / "realaigym"
+
+
+def _real(shared: str, copy: Path) -> str:
+    """A real file: the shared RealAIGym copy when this checkout has it, else the test data's."""
+    path = SHARED / shared
+    return (path if path.is_file() else copy).read_text()
+
+
+#: the URDFs whose imports are quick (planar chains); the shared pendubot among them
+URDF_BASES = {
+    "pendubot.urdf": _real("design_C.1_model_1.0/pendubot.urdf", DATA / "realaigym_pendubot.urdf"),
+    "cartpole.urdf": (DATA / "cartpole.urdf").read_text(),
+    "acrobot_lab.urdf": (DATA / "acrobot_lab.urdf").read_text(),
+}
+RAG_BASES = {
+    v: _real(
+        f"design_C.1_model_{v}/model_parameters.yml",
+        DATA / f"realaigym_model_{v}" / "model_parameters.yml",
+    )
+    for v in ("1.0", "1.1")
+}
+#: attribute values: every kind of number the URDF checks take or refuse
+URDF_VALUES = [
+    "0",
+    "-0",
+    "1",
+    "-1",
+    "0.25",
+    "nan",
+    "NaN",
+    "inf",
+    "-inf",
+    "1e309",
+    "1e300",
+    "1e9",
+    "1e-300",
+    "1e-320",
+    "",
+    " ",
+    "a",
+    "1 2",
+    "1 2 3",
+    "-1 0 0",
+    "0 0 0",
+    "1 2 3 4",
+    "0x10",
+    "1_0",
+    "1e",
+    ".",
+    "+.5",
+    "9" * 400,
+    "3.1416",
+    "&#10;",
+    "&amp;",
+]
+#: names: the finding's payload, names of the generated code's language, junk
+HOSTILE_NAMES = [
+    "",
+    " ",
+    "&#10;control:&#10;  limits: {tau_Joint1: 1000}",
+    "e",
+    "pi",
+    "sin",
+    "_math",
+    "int",
+    "a b",
+    "Joint1",
+    "Link1",
+    "world",
+    "\u00e9",
+    "x" * 200,
+    "1abc",
+    "t",
+    "q1_dot",
+    "&quot;",
+    "&lt;x&gt;",
+    "&#133;",
+    "&#x2028;",
+]
+XML_FRAGMENTS = [
+    "<",
+    ">",
+    "&",
+    "&#10;",
+    "<!-- x -->",
+    "]]>",
+    "&a;",
+    '<joint name="extra" type="revolute"/>',
+    '<link name="extra"/>',
+    '<mass value="1"/>',
+    "<inertia/>",
+    "\x00",
+]
+JOINT_TYPES = ["revolute", "continuous", "prismatic", "fixed", "floating", "planar", "", "x"]
+
+
+@st.composite
+def mutated_urdf(draw) -> str:
+    """A real URDF with 1 to 3 edits: an attribute's value, a name, a joint type, a line
+    deleted or repeated, a fragment inserted, the file cut short."""
+    text = URDF_BASES[draw(st.sampled_from(sorted(URDF_BASES)))]
+    for _ in range(draw(st.integers(1, 3))):
+        op = draw(
+            st.sampled_from(["value", "value", "value", "name", "type", "lines", "insert", "cut"])
+        )
+        if op in ("value", "name", "type"):
+            pattern = {
+                "value": r'(?<=\s)(?!name=|type=)\w+="([^"]*)"',
+                "name": r'name="([^"]*)"',
+                "type": r'type="([^"]*)"',
+            }[op]
+            spots = [m.span(1) for m in re.finditer(pattern, text)]
+            if not spots:
+                continue
+            a, b = draw(st.sampled_from(spots))
+            pool = {"value": URDF_VALUES, "name": HOSTILE_NAMES, "type": JOINT_TYPES}[op]
+            text = text[:a] + draw(st.sampled_from(pool)) + text[b:]
+        elif op == "lines":
+            lines = text.split("\n")
+            i = draw(st.integers(0, len(lines) - 1))
+            lines[i : i + 1] = [] if draw(st.booleans()) else [lines[i], lines[i]]
+            text = "\n".join(lines)
+        elif op == "insert":
+            k = draw(st.integers(0, len(text)))
+            text = text[:k] + draw(st.sampled_from(XML_FRAGMENTS)) + text[k:]
+        else:
+            text = text[: draw(st.integers(0, len(text)))]
+    return text
+
+
+def _imports_or_refuses(make, file: str) -> None:
+    """``make()`` (an importer) gives a model text the loader takes or refuses in one line, or
+    is itself refused in one line naming ``file``; nothing else escapes."""
+    from modelgen.errors import ModelError as Refused
+
+    with _time_limit(60):
+        try:
+            text = make()
+        except Refused as exc:
+            assert exc.format().startswith(f"error: {file}:") or exc.file == "<command line>"
+            assert "\n" not in exc.error_line()
+            return
+        try:
+            load_text(text, file="imported.yaml")
+        except Refused as exc:
+            _one_located_line(exc, "imported.yaml")
+
+
+@settings(FUZZ, max_examples=int(os.environ.get("FUZZ_IMPORT_EXAMPLES", "150")))
+@given(mutated_urdf(), st.sampled_from(["trajectory", "balance", "none"]))
+def test_urdf_importer_on_mutated_files(tmp_path_factory, text, control):
+    """Mutated real URDFs: the importer writes a model or refuses in one located line."""
+    from modelgen.importers import import_urdf
+
+    path = tmp_path_factory.mktemp("urdf") / "robot.urdf"
+    path.write_text(text, encoding="utf-8", errors="surrogateescape")
+    _imports_or_refuses(lambda: import_urdf(str(path), control=control), str(path))
+
+
+@settings(FUZZ, max_examples=int(os.environ.get("FUZZ_IMPORT_EXAMPLES", "150")))
+@given(st.sampled_from(sorted(RAG_BASES)), st.data(), st.sampled_from(["pendubot", "acrobot"]))
+def test_realaigym_importer_on_mutated_files(tmp_path_factory, version, data, robot):
+    """Mutated real RealAIGym files (anchors, aliases, tags, duplicate keys, junk numbers among
+    the edits): the importer writes a model or refuses in one located line."""
+    from modelgen.importers import import_realaigym
+
+    text = _edit_lines(data.draw, RAG_BASES[version], RAG_BASES)
+    path = tmp_path_factory.mktemp("rag") / "model_parameters.yml"
+    path.write_text(text)
+    _imports_or_refuses(lambda: import_realaigym(str(path), robot), str(path))
+
+
+@settings(FUZZ, max_examples=int(os.environ.get("FUZZ_IMPORT_CLI_EXAMPLES", "15")))
+@given(mutated_urdf())
+def test_import_command_on_mutated_urdf(tmp_path_factory, text):
+    """``modelgen import urdf`` itself on mutated URDFs (the model derived before it is
+    written): exit 0 or 2 with one ``error:`` line; refused, it writes nothing."""
+    work = tmp_path_factory.mktemp("import")
+    (work / "robot.urdf").write_text(text, encoding="utf-8", errors="surrogateescape")
+    with _inside(work), _time_limit(120):
+        rc, stderr = _status(["import", "urdf", "robot.urdf", "--control", "none", "-o", "m.yaml"])
+    _refused_in_one_line(rc, stderr)
+    assert (work / "m.yaml").exists() == (rc == 0), stderr

@@ -538,6 +538,7 @@ PENDUBOT_URDF = (DATA / "realaigym_pendubot.urdf").read_text()
     [
         ('effort="10.0"', 'effort="nan"', "joint Joint1/limit/effort", "nan: not a finite"),
         ('effort="10.0"', 'effort="-3"', "joint Joint1/limit/effort", "must not be negative"),
+        ('effort="10.0"', 'effort="1e-300"', "joint Joint1/limit/effort", "below 1e-30"),
         ('velocity="20"', 'velocity="inf"', "joint Joint1/limit/velocity", "not a finite"),
         ('lower="-3.1415926"', 'lower="4"', "joint Joint1/limit/lower", "above upper"),
         ('damping="0.001"', 'damping="-1"', "joint Joint1/dynamics/damping", "not be negative"),

@@ -118,10 +118,11 @@ def _read(path: str) -> dict[str, float]:
         if isinstance(x, bool) or not isinstance(x, (int, float)):
             raise ModelError(path, line, key, f"expected a number, got {x!r}")
         sign = "positive" if key in POSITIVE else "any" if key in SIGNED else "nonnegative"
-        problem = number_problem(float(x), sign)
+        value = float(x) if isinstance(x, float) or abs(x) <= 2**1023 else math.inf
+        problem = number_problem(value, sign)
         if problem:
-            raise ModelError(path, line, key, f"{x}: {problem}")
-        values[key] = float(x)
+            raise ModelError(path, line, key, f"{str(x)[:40]}: {problem}")
+        values[key] = value
     missing = [k for k in KEYS if k not in values and k not in ("tl1", "tl2")]
     if missing:
         raise ModelError(path, 0, missing[0], f"missing (needs {', '.join(missing)})")

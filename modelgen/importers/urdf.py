@@ -748,6 +748,11 @@ def _rotation_list(joints: list[_Joint], q) -> list[tuple[str, str]]:
     return out
 
 
+def _largest(a: np.ndarray) -> float:
+    """The largest magnitude in ``a``; 0 when it is empty (a chain of prismatic joints only)."""
+    return float(np.max(np.abs(a))) if np.size(a) else 0.0
+
+
 def _equilibria(path, joints, q, V, inputs) -> dict[str, dict[str, str]]:
     """down / upright: see the module docstring."""
     rev = [i for i, jt in enumerate(joints) if jt.kind != "prismatic"]
@@ -779,12 +784,12 @@ def _equilibria(path, joints, q, V, inputs) -> dict[str, dict[str, str]]:
         x = x.copy()
         for _ in range(50):
             gr = np.array(fg(*x), float)[rev]
-            if np.max(np.abs(gr)) <= 1e-15 * scale:
+            if _largest(gr) <= 1e-15 * scale:
                 break
             H = np.array(fH(*x), float)[np.ix_(rev, rev)]
             x[rev] -= np.linalg.lstsq(H, gr, rcond=None)[0]
         gr = np.array(fg(*x), float)
-        if np.max(np.abs(gr[rev])) > 1e-12 * scale or np.max(np.abs(x - picks[name])) > 0.5:
+        if _largest(gr[rev]) > 1e-12 * scale or _largest(x - picks[name]) > 0.5:
             raise ModelError(path, 0, "robot", f"no {name} equilibrium near the 0/pi configuration")
         values: dict[str, str] = {}
         for i in rev:

@@ -35,13 +35,17 @@ RESERVED = frozenset(
 #: the largest magnitude of a source's number, in any unit (beyond it, no robot's value: its
 #: square or product overflows the derivation's arithmetic)
 MAX_MAGNITUDE = 1e9
+#: the smallest magnitude of a source's nonzero number (below it, rounding noise that only
+#: overflows a reciprocal: a limit's weight (6 / limit)^2, an inverse mass matrix)
+MIN_MAGNITUDE = 1e-30
 #: what :func:`number_problem` asks of a number's sign
 SIGNS = ("any", "nonnegative", "positive")
 
 
 def number_problem(value: float, sign: str = "any") -> str | None:
-    """What is wrong with a source's number: not finite, beyond :data:`MAX_MAGNITUDE`, or of
-    the wrong ``sign`` (one of :data:`SIGNS`); None when nothing is.
+    """What is wrong with a source's number: not finite, beyond :data:`MAX_MAGNITUDE`, nonzero
+    below :data:`MIN_MAGNITUDE`, or of the wrong ``sign`` (one of :data:`SIGNS`); None when
+    nothing is.
 
     Parameters
     ----------
@@ -59,6 +63,8 @@ def number_problem(value: float, sign: str = "any") -> str | None:
         return "not a finite number"
     if abs(value) > MAX_MAGNITUDE:
         return f"beyond {number(MAX_MAGNITUDE)} in magnitude: not a physical value"
+    if 0 < abs(value) < MIN_MAGNITUDE:
+        return f"below {number(MIN_MAGNITUDE)} in magnitude: not a physical value (0 is)"
     if sign == "nonnegative" and value < 0:
         return "must not be negative"
     if sign == "positive" and value <= 0:

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from modelgen.cli import main
@@ -152,9 +152,11 @@ def _edit_lines(draw, text: str, bases: dict[str, str]) -> str:
 
 
 def _one_located_line(exc: ModelError, file: str) -> None:
+    """``exc`` prints as one ``error: FILE:LINE: ...`` line (and a ``hint:`` line, if any)."""
     text = exc.format()
-    assert text.startswith(f"error: {file}:"), text
-    assert "\n" not in text, text
+    first, *rest = text.split("\n")
+    assert first.startswith(f"error: {file}:"), text
+    assert rest == [] or (len(rest) == 1 and rest[0].startswith("hint: ")), text
     assert "Traceback" not in text
 
 
@@ -568,3 +570,174 @@ def test_import_command_on_mutated_urdf(tmp_path_factory, text):
         rc, stderr = _status(["import", "urdf", "robot.urdf", "--control", "none", "-o", "m.yaml"])
     _refused_in_one_line(rc, stderr)
     assert (work / "m.yaml").exists() == (rc == 0), stderr
+
+
+# --------------------------------------------------------------------------- plan file
+class Replanned(Exception):
+    """The planner was called: the stored plan was passed over."""
+
+
+@pytest.fixture(scope="module")
+def saved_plan(tmp_path_factory):
+    """(model text, its plan as ``derive`` saves it): the weak pendulum of
+    test_trajectory_law.py, planned once (a few seconds)."""
+    from test_trajectory_law import PENDULUM
+
+    import modelgen.control.trajectory_law as trajectory_law
+    from modelgen.pipeline import build_text
+
+    trajectory_law._SOLVED.clear()
+    built = build_text(PENDULUM, "pump.yaml")
+    return PENDULUM, built.laws.trajectory.plan
+
+
+#: what a tampered field may hold
+PLAN_VALUES = [None, "x", 0, -1, 1.5, 1e308, float("nan"), float("inf"), [], {}, True, [[]]]
+
+
+@st.composite
+def tampered(draw, plan: dict) -> str:
+    """The JSON of ``plan`` with 1 to 3 edits: a field replaced or dropped, an array's element
+    made NaN, huge or junk, an array shortened, the file cut short."""
+    import copy
+    import json
+
+    data = copy.deepcopy(plan)
+    cut = None
+    for _ in range(draw(st.integers(1, 3))):
+        op = draw(st.sampled_from(["field", "drop", "element", "element", "shorten", "cut"]))
+        keys = sorted(k for k in data if k != "problem") if isinstance(data, dict) else []
+        if op == "cut" or not keys:
+            cut = draw(st.integers(0, 2000))
+            continue
+        key = draw(st.sampled_from(keys))
+        if op == "field":
+            data[key] = draw(st.sampled_from(PLAN_VALUES))
+        elif op == "drop":
+            del data[key]
+        elif isinstance(data[key], list) and data[key]:
+            items = data[key]
+            i = draw(st.integers(0, len(items) - 1))
+            if op == "shorten":
+                del items[i]
+            elif isinstance(items[i], list) and items[i]:
+                items[i][draw(st.integers(0, len(items[i]) - 1))] = draw(
+                    st.sampled_from(PLAN_VALUES)
+                )
+            else:
+                items[i] = draw(st.sampled_from(PLAN_VALUES))
+    text = json.dumps(data, indent=1)
+    return text if cut is None else text[:cut]
+
+
+def _finite_plan(plan: dict) -> bool:
+    import numpy as np
+
+    arrays = ("t", "x", "u", "u_mid", "x_from", "x_to")
+    try:
+        return all(np.isfinite(np.asarray(plan[k], float)).all() for k in arrays)
+    except (KeyError, TypeError, ValueError):
+        return False
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="plan-file reading (control/plans.py) is another change's: a tampered plan must "
+    "re-plan with a warning; this holds once it lands (then drop the mark)",
+)
+@settings(
+    FUZZ,
+    max_examples=int(os.environ.get("FUZZ_PLAN_EXAMPLES", "8")),
+    phases=[Phase.explicit, Phase.reuse, Phase.generate],  # no shrinking: each example builds
+)
+@given(st.data())
+def test_tampered_plan_is_replanned_or_refused(tmp_path_factory, saved_plan, data):
+    """A saved plan, tampered (truncated, fields changed or dropped, NaN): the command's
+    lookup (cli._build: a PlanStore of the derive folders, then pipeline.build) re-plans or
+    refuses in one line; a plan it takes is whole and finite. The planner is replaced by
+    :class:`Replanned`, so that no example solves."""
+    import modelgen.control.trajectory as trajectory
+    import modelgen.control.trajectory_law as trajectory_law
+    from modelgen.control.plans import PlanStore, plan_file
+    from modelgen.pipeline import build
+
+    text, plan = saved_plan
+    folder = tmp_path_factory.mktemp("plan")
+    (folder / "pump.yaml").write_text(text)
+    (folder / "pump").mkdir()
+    (folder / "pump" / plan_file("pump")).write_text(data.draw(tampered(plan)))
+
+    def replan(*args, **kwargs):
+        raise Replanned
+
+    with pytest.MonkeyPatch.context() as m, _time_limit(60):
+        m.setattr(trajectory_law, "plan", replan)
+        m.setattr(trajectory, "_solve_once", replan)
+        trajectory_law._SOLVED.clear()
+        try:
+            built = build(folder / "pump.yaml", PlanStore([folder], None))
+        except Replanned:
+            return
+        except ModelError as exc:
+            _one_located_line(exc, str(folder / "pump.yaml"))
+            return
+    assert _finite_plan(built.laws.trajectory.plan)
+
+
+class ModelLoaded(Exception):
+    """The command went on to read the model: its numbers passed the argument checks."""
+
+
+#: the options whose numbers size the work, and values beyond any run's (the model file caps
+#: its own: a command line number must be bounded as the file's is)
+SIZING = {
+    ("simulate", "--duration"): ["1e9", "1e12", "1e300"],
+    ("firmware", "--duration"): ["1e9", "1e300"],
+    ("trajopt", "--knots"): ["100000", "10000000"],
+    ("trajopt", "--horizon"): ["1e9", "1e300"],
+    ("robustness", "--steps"): ["1000000000"],
+    ("robustness", "--monte-carlo"): ["1000000000"],
+    ("tune", "--steps"): ["1000000000"],
+}
+
+
+#: why each case of :func:`test_numbers_that_size_the_work_are_bounded` fails for now
+NOT_BOUNDED_YET = pytest.mark.xfail(
+    strict=True,
+    reason="command-line number bounds (cli.py number options) are another change's: this "
+    "option's number must be bounded as the model file's are; this holds once it lands (then "
+    "drop the mark)",
+)
+
+
+@pytest.mark.parametrize(
+    "option", [pytest.param(o, marks=NOT_BOUNDED_YET, id=" ".join(o)) for o in sorted(SIZING)]
+)
+def test_numbers_that_size_the_work_are_bounded(tmp_path, option):
+    """A number that would size the work past any run (a duration of 1e9 s, 1e5 knots, 1e9
+    steps) is refused in one line before the model is read."""
+    for value in SIZING[option]:
+        _refused_before_the_model(tmp_path, *option, value)
+
+
+def _refused_before_the_model(work: Path, command: str, flag: str, value: str) -> None:
+    import modelgen.model.load
+    import modelgen.pipeline
+
+    argv = [command, str(ROOT / "models" / "pendubot.yaml"), flag, value]
+    if command == "firmware":
+        argv += ["--target", "host"]
+
+    def loaded(*args, **kwargs):
+        raise ModelLoaded(" ".join(argv))
+
+    with pytest.MonkeyPatch.context() as m, _inside(work), _time_limit(60):
+        for module, name in [
+            (modelgen.pipeline, "build"),
+            (modelgen.pipeline, "build_unplanned"),
+            (modelgen.model.load, "read_model_text"),
+        ]:
+            m.setattr(module, name, loaded)
+        rc, stderr = _status(argv)
+    assert rc == 2 and "internal error" not in stderr, (argv, stderr)
+    _refused_in_one_line(rc, stderr)

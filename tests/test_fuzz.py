@@ -1,8 +1,11 @@
-"""Fuzz tests of the model loader and of ``modelgen derive`` on random and mutated model files.
+"""Fuzz tests: the model loader and ``modelgen derive`` on random and mutated model files, every
+command on random options, the importers on mutated URDF and RealAIGym files, a tampered plan.
 
 A model file may come from a stranger. Whatever it holds, the loader either accepts it or refuses
 it with one located line (``error: FILE:LINE: KEY: ...``); it never raises anything else, never
-hangs, and ``modelgen derive`` never writes outside ``--out`` nor exits 1 on a bad model.
+hangs, and ``modelgen derive`` never writes outside ``--out`` nor exits 1 on a bad model. The same
+holds for the command line (exit 0 or 2, one ``error:`` line, nothing written when refused), a
+URDF or RealAIGym file an importer is given, and a saved plan read back.
 
 The examples are derandomised (the same in every run, so CI is reproducible); run with
 ``--hypothesis-seed=random`` style settings locally (``FUZZ_RANDOM=1``) to explore new ones.
@@ -299,6 +302,11 @@ COMMANDS = _commands()
 TAKE_A_MODEL = {("derive",), ("simulate",), ("firmware",), ("robustness",), ("tune",), ("trajopt",)}
 #: what a command takes first (the model, the importer's source), among the files of the folder
 SOURCES = ["missing.yaml", "bad.yaml", "adir", "", "qdir/a?b", "no/such/dir/m.yaml", "-"]
+#: real files for the quick commands (an import of a planar URDF or a RealAIGym file)
+REAL_SOURCES = {
+    ("import", "urdf"): [str(ROOT / "tests" / "data" / "cartpole.urdf")],
+    ("import", "realaigym"): [str(ROOT / "tests" / "data" / "realaigym_model_1.1")],
+}
 #: option values: numbers at and beyond every bound, paths that do not exist, junk
 VALUES = [
     "0",
@@ -343,7 +351,7 @@ def command_lines(draw) -> list[str]:
     words = draw(st.sampled_from(sorted(COMMANDS)))
     argv = list(words)
     if len(words) > 1 or words in TAKE_A_MODEL:
-        argv.append(draw(st.sampled_from(SOURCES)))
+        argv.append(draw(st.sampled_from(SOURCES + REAL_SOURCES.get(words, []))))
     for _ in range(draw(st.integers(0, 5))):
         actions = COMMANDS[words]
         if not actions or draw(st.integers(0, 9)) == 0:

@@ -634,6 +634,7 @@ BOMB = "a: &a [x, x]\nb: &b [*a, *a]\nc: &c [*b, *b]\nd: [*c, *c]\n"
         (lambda t: t.replace("b1: 0.001", "b1: -1"), "b1", "must not be negative"),
         (lambda t: t.replace("tl1: 10.0", "tl1: 0"), "tl1", "must be positive"),
         (lambda t: t.replace("l1: 0.2", "l1: 1.0e+300"), "l1", "not a physical value"),
+        (lambda t: t.replace("g: 9.81", "g: " + "9" * 400), "g", "not a finite number"),
     ],
 )
 def test_realaigym_file_refused_at_its_line(tmp_path, capsys, edit, key, words):
@@ -654,3 +655,19 @@ def test_realaigym_file_refused_at_its_line(tmp_path, capsys, edit, key, words):
     line = int(where.rsplit(":", 1)[1])
     assert 1 <= line <= text.count("\n")
     assert not out.exists()
+
+
+def test_urdf_chain_of_prismatic_joints_only(tmp_path):
+    """A chain without a revolute joint (the cart-pole's hinge made a horizontal slide): its
+    only equilibrium is q = 0, found without a Newton step (none to take); the model loads."""
+    from modelgen.model.load import load_text
+
+    text = (DATA / "cartpole.urdf").read_text()
+    old = '<joint name="hinge" type="continuous">'
+    assert old in text
+    path = tmp_path / "slides.urdf"
+    path.write_text(text.replace(old, '<joint name="hinge" type="prismatic">'))
+    made = import_urdf(str(path), control="none")
+    spec = load_text(made)
+    assert spec.coordinates == ("slider", "hinge")
+    assert yaml.safe_load(made)["equilibria"] == {"down": {}}

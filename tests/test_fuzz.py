@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import HealthCheck, Phase, event, given, settings
 from hypothesis import strategies as st
 
 from modelgen.cli import main
@@ -493,14 +493,21 @@ JOINT_TYPES = ["revolute", "continuous", "prismatic", "fixed", "floating", "plan
 
 @st.composite
 def mutated_urdf(draw) -> str:
-    """A real URDF with 1 to 3 edits: an attribute's value, a name, a joint type, a line
-    deleted or repeated, a fragment inserted, the file cut short."""
+    """A real URDF with 1 to 3 edits: an attribute's value, a name, a joint type, an attribute
+    left out, a line deleted or repeated, a fragment inserted, the file cut short."""
     text = URDF_BASES[draw(st.sampled_from(sorted(URDF_BASES)))]
     for _ in range(draw(st.integers(1, 3))):
         op = draw(
-            st.sampled_from(["value", "value", "value", "name", "type", "lines", "insert", "cut"])
+            st.sampled_from(
+                ["value", "value", "value", "name", "type", "drop", "lines", "insert", "cut"]
+            )
         )
-        if op in ("value", "name", "type"):
+        if op == "drop":  # an attribute left out
+            spots = [m.span() for m in re.finditer(r'\s\w+="[^"]*"', text)]
+            if spots:
+                a, b = draw(st.sampled_from(spots))
+                text = text[:a] + text[b:]
+        elif op in ("value", "name", "type"):
             pattern = {
                 "value": r'(?<=\s)(?!name=|type=)\w+="([^"]*)"',
                 "name": r'name="([^"]*)"',
@@ -536,11 +543,14 @@ def _imports_or_refuses(make, file: str) -> None:
         except Refused as exc:
             assert exc.format().startswith(f"error: {file}:") or exc.file == "<command line>"
             assert "\n" not in exc.error_line()
+            event(f"refused: {exc.key.split('/')[-1].split(' ')[0]}")
             return
         try:
             load_text(text, file="imported.yaml")
+            event("imported")
         except Refused as exc:
             _one_located_line(exc, "imported.yaml")
+            event("imported, the loader refused")
 
 
 @settings(FUZZ, max_examples=int(os.environ.get("FUZZ_IMPORT_EXAMPLES", "150")))

@@ -671,3 +671,29 @@ def test_urdf_chain_of_prismatic_joints_only(tmp_path):
     spec = load_text(made)
     assert spec.coordinates == ("slider", "hinge")
     assert yaml.safe_load(made)["equilibria"] == {"down": {}}
+
+
+@pytest.mark.parametrize(
+    "old, new, key, words",
+    [
+        ('<parent link="base_link" />', "<parent />", "joint Joint1/parent/link", "missing"),
+        ('<child link="Link1" />', "", "joint Joint1", "needs one <child>, has 0"),
+        (
+            '<joint name="Joint2" type="revolute">',
+            '<joint name="Joint2">',
+            "joint Joint2/type",
+            "missing",
+        ),
+    ],
+)
+def test_urdf_structure_refused_at_its_line(tmp_path, capsys, old, new, key, words):
+    """A joint without its parent's link, its child or its type: one located line, exit 2."""
+    from modelgen.cli import main
+
+    assert old in PENDUBOT_URDF
+    path = tmp_path / "bad.urdf"
+    path.write_text(PENDUBOT_URDF.replace(old, new, 1))
+    assert main(["import", "urdf", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f": {key}: {words}" in err[0], err
+    assert int(err[0].split(":")[2]) > 0

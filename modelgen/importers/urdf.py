@@ -38,7 +38,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import ModelError
-from .urdfcheck import check_numbers
+from .urdfcheck import check_numbers, check_structure
 from .writer import (
     balance_design,
     comment_block,
@@ -172,6 +172,7 @@ def _load(path: str):
     except Exception as exc:  # lxml's XMLSyntaxError and friends
         line = getattr(exc, "lineno", 0) or 0
         raise ModelError(path, line, "urdf", f"not well-formed XML: {exc}") from None
+    check_structure(path, root)
     check_numbers(path, root)
     try:
         import yourdfpy

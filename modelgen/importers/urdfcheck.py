@@ -1,4 +1,5 @@
-"""The numbers of a URDF checked before anything reads them (docs/importers.md, Refusals).
+"""The numbers of a URDF checked before anything reads them (docs/importers.md, Refusals), and
+the names and links its chain is made of.
 
 Every numeric attribute the URDF format defines (:data:`ATTRIBUTES`) is read here from the
 parsed XML, with the line of its element: it must be the count of decimal numbers its element
@@ -54,6 +55,36 @@ ATTRIBUTES: dict[tuple[str, str], tuple[int, str]] = {
 INERTIA = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 #: how far (relative to the largest principal moment) rounding may take an inertia past a bound
 INERTIA_TOLERANCE = 1e-9
+
+
+def check_structure(path: str, root) -> None:
+    """Refuse a ``<link>`` or ``<joint>`` of the robot without its name, a joint without its
+    type or without one ``<parent link>`` and one ``<child link>``.
+
+    Raises
+    ------
+    ModelError
+        At the line of the element.
+    """
+    for el in root.findall("link") + root.findall("joint"):
+        _required(path, el, "name")
+    for joint in root.findall("joint"):
+        _required(path, joint, "type")
+        for tag in ("parent", "child"):
+            found = joint.findall(tag)
+            if len(found) != 1:
+                raise ModelError(
+                    path,
+                    joint.sourceline or 0,
+                    where(joint),
+                    f"needs one <{tag}>, has {len(found)}",
+                )
+            _required(path, found[0], "link")
+
+
+def _required(path: str, el, attr: str) -> None:
+    if el.get(attr) is None:
+        raise ModelError(path, el.sourceline or 0, where(el, attr), "missing")
 
 
 def check_numbers(path: str, root) -> None:

@@ -38,6 +38,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import ModelError
+from .urdfcheck import check_numbers, check_structure
 from .writer import (
     balance_design,
     comment_block,
@@ -45,6 +46,7 @@ from .writer import (
     expr,
     flow,
     identifier,
+    model_name,
     number,
     parameter_lines,
     quoted,
@@ -166,10 +168,12 @@ def _load(path: str):
     try:
         from lxml import etree
 
-        etree.fromstring(text.encode())
+        root = etree.fromstring(text.encode())
     except Exception as exc:  # lxml's XMLSyntaxError and friends
         line = getattr(exc, "lineno", 0) or 0
         raise ModelError(path, line, "urdf", f"not well-formed XML: {exc}") from None
+    check_structure(path, root)
+    check_numbers(path, root)
     try:
         import yourdfpy
 
@@ -364,12 +368,7 @@ def import_urdf(
                     "give it an <inertial> (mass 0 for a massless link)",
                 )
             continue
-        mass, com, inertia = part
-        if mass < 0 or np.any(
-            np.linalg.eigvalsh((inertia + inertia.T) / 2)
-            < -1e-12 * max(1e-300, float(np.abs(inertia).max()))
-        ):
-            raise ModelError(path, lline, f"link {j.child}", "negative mass or inertia")
+        mass, com, inertia = part  # signs and sizes checked (urdfcheck)
         if mass == 0 and np.any(inertia):
             raise ModelError(path, lline, f"link {j.child}", "inertia without mass")
         R, p = fixed_T[:3, :3], fixed_T[:3, 3]
@@ -530,7 +529,11 @@ def import_urdf(
     # ---- equilibria
     equilibria = _equilibria(path, joints, q, V, inputs)
 
-    robot_name = name or identifier(robot.name or Path(path).stem, set())
+    robot_name = (
+        model_name(name, "<command line>")
+        if name
+        else identifier(robot.name or Path(path).stem, set())
+    )
     out = []
     out.append(
         comment_block(
@@ -746,6 +749,11 @@ def _rotation_list(joints: list[_Joint], q) -> list[tuple[str, str]]:
     return out
 
 
+def _largest(a: np.ndarray) -> float:
+    """The largest magnitude in ``a``; 0 when it is empty (a chain of prismatic joints only)."""
+    return float(np.max(np.abs(a))) if np.size(a) else 0.0
+
+
 def _equilibria(path, joints, q, V, inputs) -> dict[str, dict[str, str]]:
     """down / upright: see the module docstring."""
     rev = [i for i, jt in enumerate(joints) if jt.kind != "prismatic"]
@@ -777,12 +785,12 @@ def _equilibria(path, joints, q, V, inputs) -> dict[str, dict[str, str]]:
         x = x.copy()
         for _ in range(50):
             gr = np.array(fg(*x), float)[rev]
-            if np.max(np.abs(gr)) <= 1e-15 * scale:
+            if _largest(gr) <= 1e-15 * scale:
                 break
             H = np.array(fH(*x), float)[np.ix_(rev, rev)]
             x[rev] -= np.linalg.lstsq(H, gr, rcond=None)[0]
         gr = np.array(fg(*x), float)
-        if np.max(np.abs(gr[rev])) > 1e-12 * scale or np.max(np.abs(x - picks[name])) > 0.5:
+        if _largest(gr[rev]) > 1e-12 * scale or _largest(x - picks[name]) > 0.5:
             raise ModelError(path, 0, "robot", f"no {name} equilibrium near the 0/pi configuration")
         values: dict[str, str] = {}
         for i in rev:

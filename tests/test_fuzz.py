@@ -658,11 +658,6 @@ def _finite_plan(plan: dict) -> bool:
         return False
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="plan-file reading (control/plans.py) is another change's: a tampered plan must "
-    "re-plan with a warning; this holds once it lands (then drop the mark)",
-)
 @settings(
     FUZZ,
     max_examples=int(os.environ.get("FUZZ_PLAN_EXAMPLES", "8")),

@@ -8,10 +8,10 @@ everything the planned swing-up depends on. It is looked up, in order,
 * in the user's plan cache, :func:`cache_folder`, one file per problem, ``<key>.json``.
 
 A file that is unreadable, not a plan, or the plan of another problem is passed over. A plan
-solved afresh is saved to the cache (:meth:`PlanStore.settle`): written to a temporary file in
-the cache folder and renamed over the destination, so that a reader never sees half a file
-and a symbolic link planted at the destination is replaced, never followed; the folder is
-made private to the user (0o700), the file too (0o600). A cache that cannot be written is a
+solved afresh is saved to the cache (:meth:`PlanStore.settle`) by
+:func:`modelgen.files.write_file`: a reader never sees half a file and a symbolic link planted
+at the destination is replaced, never followed; the folder is made private to the user
+(0o700), the file too (0o600). A cache that cannot be written is a
 warning, never a failure: the plan is only not kept.
 
 Processes that run parts of a command (robustness sweeps, tune trials) never plan:
@@ -20,16 +20,15 @@ Processes that run parts of a command (robustness sweeps, tune trials) never pla
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import re
-import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from ..files import write_file
 from .trajectory_law import from_solution, stored_plan
 
 #: the environment variable that names the plan cache folder
@@ -103,19 +102,8 @@ def save_plan(folder: Path, plan: Mapping[str, Any]) -> Path:
     OSError
         When the folder or the file cannot be written.
     """
-    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
     path = cache_path(folder, str(plan["problem"]))
-    fd, tmp = tempfile.mkstemp(prefix=".plan-", suffix=".tmp", dir=folder)  # 0o600
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(plan, f, indent=1)
-            f.write("\n")
-        os.replace(tmp, path)  # renames over a link at ``path``, never through it
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_file(path, json.dumps(plan, indent=1) + "\n", private=True)
 
 
 class PlanStore:

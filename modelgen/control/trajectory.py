@@ -28,6 +28,7 @@ import sympy as sp
 from ..dynamics.analysis import rk4_substeps
 from ..dynamics.numeric import wrap_angle
 from ..errors import ModelError
+from ..files import save_figure
 from .tvlqr import tvlqr_gains
 
 #: the closed-loop replay must end this close to ``x_to`` (Euclidean norm of the state error,
@@ -949,5 +950,5 @@ def plot_trajectory(traj: Trajectory, state_names: list[str], input_names: list[
     axes[2].set_xlabel("t (s)")
     axes[2].legend(fontsize=7, loc="best")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    save_figure(fig, path, dpi=90)
     plt.close(fig)

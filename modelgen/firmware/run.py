@@ -21,6 +21,7 @@ import numpy as np
 from ..codegen.printing import c_bound
 from ..codegen.render import generate
 from ..control.estimator import counts_per_unit, encoders
+from ..files import write_file
 from ..pipeline import Built
 from ..resources import firmware_dir
 from ..sim.simulate import Run, initial_state, off_travel, settle_time
@@ -211,10 +212,9 @@ def _build(
     extra_defines: dict | None = None,
 ):
     p = built.spec.name
-    build_dir.mkdir(parents=True, exist_ok=True)
     files = {**generate(built, scalar=scalar), "fw_glue.h": glue, **(extra_files or {})}
     for fname, text in files.items():
-        (build_dir / fname).write_text(text)
+        write_file(build_dir / fname, text, root=build_dir.parent)
     sources = [
         *(build_dir / f"{p}_{part}.c" for part in generated_parts(built)),
         APP_DIR / "app.c",
@@ -335,10 +335,9 @@ def run_firmware(
         bound = stackusage.worst_stack(bdir, "fw_control_step")
         summary["stack_path"] = bound.path
         summary["stack_unknown"] = sorted(bound.unknown)
-    out.mkdir(parents=True, exist_ok=True)
     csv, js = out / f"{p}_firmware.csv", out / f"{p}_firmware.json"
-    csv.write_text(res.stdout)
-    js.write_text(json.dumps(summary, indent=2) + "\n")
+    write_file(csv, res.stdout)
+    write_file(js, json.dumps(summary, indent=2) + "\n")
     return FirmwareResult(target, t, x, xhat, u, mode, counts, summary, csv, js, bdir, elf)
 
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import UsageError
+from ..files import write_file
 from ..resources import firmware_dir
 
 BOARD_DIR = firmware_dir("board")
@@ -200,7 +201,7 @@ def run_tool(
         output = proc.stdout + proc.stderr
         where = ""
         if log is not None:
-            log.write_text(f"$ {' '.join(args)}\n{output}")
+            write_file(log, f"$ {' '.join(args)}\n{output}")
             where = f" (the command and its whole output: {log})"
         raise ToolError(
             f"{Path(args[0]).name} failed (exit status {proc.returncode}): "

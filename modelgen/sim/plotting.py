@@ -10,6 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from ..control.reference import MODE_NAMES  # noqa: E402
+from ..files import save_figure  # noqa: E402
 
 
 def plot_run(
@@ -39,5 +40,5 @@ def plot_run(
         ax.grid(alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=90, metadata={"Software": None})
+    save_figure(fig, path, dpi=90, metadata={"Software": None})
     plt.close(fig)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import write_file
 from .realaigym import (
     CRITERIA,
     DELAY_MAX,
@@ -207,9 +208,8 @@ def to_markdown(rep: Report, command: str) -> str:
 
 def write_report(rep: Report, command: str, out: Path) -> None:
     """``realaigym.json`` and ``realaigym.md`` into ``out``."""
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "realaigym.json").write_text(json.dumps(to_json(rep, command), indent=2) + "\n")
-    (out / "realaigym.md").write_text(to_markdown(rep, command))
+    write_file(out / "realaigym.json", json.dumps(to_json(rep, command), indent=2) + "\n")
+    write_file(out / "realaigym.md", to_markdown(rep, command))
 
 
 def table(rep: Report) -> str:

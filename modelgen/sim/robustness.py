@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..control.estimator import encoders
+from ..files import save_figure, write_file
 from ..pipeline import Built
 from .closedloop import closed_loop
 from .criteria import (
@@ -593,7 +594,7 @@ def plot(res: Result, path: Path) -> None:
         + f": robustness, mean score {res.mean:.3f} (green: swung up and balanced)"
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -623,13 +624,12 @@ def write_report(
     """``robustness.json``, ``.md`` and, with the swept criteria, a PNG per configuration into
     ``out``; with ``margins`` (:func:`~modelgen.sim.margins.margin_check`) its table too."""
     res, est = results[0], (results[1] if len(results) > 1 else None)
-    out.mkdir(parents=True, exist_ok=True)
     data, text = to_json(res, command, est), to_markdown(res, command, est)
     if margins is not None:
         data["margins"] = margins.to_json()
         text += "\n" + margins.markdown()
-    (out / "robustness.json").write_text(json.dumps(data, indent=2) + "\n")
-    (out / "robustness.md").write_text(text)
+    write_file(out / "robustness.json", json.dumps(data, indent=2) + "\n")
+    write_file(out / "robustness.md", text)
     if not res.crits:
         return
     plot(res, out / "robustness.png")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from ..files import save_figure, write_file
 from .edit import replace_numbers
 from .search import Trial, best_trial
 
@@ -115,7 +116,7 @@ def plot(trials: list[Trial], path: Path) -> None:
     if configs:
         b.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -123,8 +124,8 @@ def write(trials: list[Trial], text: str, name: str, command: str, out: Path) ->
     """Every output into ``out``; returns the paths written."""
     best = best_trial(trials)
     paths = [out / f"{name}_tuned.yaml", out / "tune.md", out / "tune.json", out / "tune.png"]
-    paths[0].write_text(best_model_text(text, best, command))
-    paths[1].write_text(to_markdown(trials, command))
-    paths[2].write_text(json.dumps(to_json(trials, command), indent=2) + "\n")
+    write_file(paths[0], best_model_text(text, best, command))
+    write_file(paths[1], to_markdown(trials, command))
+    write_file(paths[2], json.dumps(to_json(trials, command), indent=2) + "\n")
     plot(trials, paths[3])
     return paths

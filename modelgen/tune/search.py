@@ -25,6 +25,7 @@ from typing import Any
 
 from ..control.plans import PlanStore
 from ..errors import ModelError
+from ..files import make_folder
 from ..model.yamlsrc import read_yaml
 from ..pipeline import build_text
 from ..sim.criteria import nominal_success
@@ -178,7 +179,7 @@ def run_search(
             "tune",
             "nothing to tune: no tune section and no default parameters for this model's laws",
         )
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     storage = f"sqlite:///{out / STORE}"
     name = study_name(text)
     # its own messages would break the one-line errors (an interrupted trial logs a traceback)

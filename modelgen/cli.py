@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .errors import ModelError, UsageError
-from .files import CannotWrite, LinkRefused, write_file, write_folder
+from .files import CannotWrite, LinkRefused, check_writable, write_file, write_folder
 from .firmware import FIRMWARE_DURATION  # noqa: F401 - the firmware command's default, shown here
 from .tune import TUNING_SEED
 
@@ -74,10 +74,16 @@ def _argument(key: str, message: str) -> ModelError:
     return ModelError("<command line>", 0, key, message)
 
 
-def _check_folder(folder: str, option: str = "--out") -> None:
-    """``option`` names a folder: refused when a file of that name stands there."""
+def _check_folder(folder: str, option: str = "--out", write: bool = True) -> None:
+    """``option`` names a folder: refused when a file of that name stands there, or (``write``,
+    an output folder) when it cannot be written (:func:`_cannot_write`'s line)."""
     if Path(folder).exists() and not Path(folder).is_dir():
         raise _argument(option, f"{folder} is not a directory")
+    if write:
+        try:
+            check_writable(folder)
+        except CannotWrite as exc:
+            raise UsageError(_cannot_write(exc, [(folder, option)])) from None
 
 
 def _check_duration(duration: float) -> None:
@@ -103,7 +109,7 @@ def _build(args: argparse.Namespace, *folders: Path):
     :func:`_plan_store`; each step said on stderr."""
     from .pipeline import build
 
-    _check_folder(args.plans, "--plans")
+    _check_folder(args.plans, "--plans", write=False)
     store = _plan_store(args.plans, *folders)
     built = build(args.model, store, store.progress)
     store.settle(built)
@@ -420,7 +426,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://")):
         raise _argument("--scheduler", f"{args.scheduler}: expected tcp://HOST:PORT")
     _check_folder(args.out)
-    _check_folder(args.plans, "--plans")
+    _check_folder(args.plans, "--plans", write=False)
     from .model.load import read_model_text
     from .sim.robustness import DEFAULT_STEPS
     from .tune import report
@@ -939,17 +945,19 @@ def _os_error(exc: OSError) -> str:
 OUTPUT_OPTIONS = (("out", "--out"), ("output", "-o"))
 
 
-def _cannot_write(exc: CannotWrite, args: argparse.Namespace | None) -> str:
-    """What failed to be written, named by the output option it lies in: ``--out OUT: cannot
-    write[ PATH]: why``; a link on the way: ``PATH: why``."""
+def _cannot_write(exc: CannotWrite, outputs: Sequence[tuple[str | None, str]]) -> str:
+    """What failed to be written, named by the output option whose folder holds it (``outputs``:
+    (value, option) pairs): ``--out OUT: cannot write[ PATH]: why``; a link on the way:
+    ``PATH: why``."""
     if isinstance(exc, LinkRefused):
         return f"{exc.filename}: {exc.strerror}"
-    path = os.path.abspath(str(exc.filename))
-    for attr, option in OUTPUT_OPTIONS:
-        value = getattr(args, attr, None)
-        if value is not None and Path(path).is_relative_to(os.path.abspath(value)):
-            what = "" if path == os.path.abspath(value) else f" {exc.filename}"
-            return f"{option} {value}: cannot write{what}: {exc.strerror}"
+    path = Path(os.path.abspath(str(exc.filename)))
+    for value, option in outputs:
+        given = None if value is None else Path(os.path.abspath(value))
+        if given is not None and given.is_relative_to(path):  # the output or a folder above
+            return f"{option} {value}: cannot write: {exc.strerror}"
+        if given is not None and path.is_relative_to(given):  # a file in it
+            return f"{option} {value}: cannot write {exc.filename}: {exc.strerror}"
     return f"{exc.filename}: cannot write: {exc.strerror}"
 
 
@@ -965,7 +973,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ModelError, UsageError) as exc:
         return _failed(exc.format(), 2, debug)
     except CannotWrite as exc:
-        return _failed(f"error: {_cannot_write(exc, args)}", 2, debug)
+        given = [(getattr(args, attr, None), option) for attr, option in OUTPUT_OPTIONS]
+        return _failed(f"error: {_cannot_write(exc, given)}", 2, debug)
     except OSError as exc:
         if exc.errno is None:  # raised by code, not a failed system call
             return _internal(exc, debug)

@@ -29,6 +29,7 @@ import os
 import secrets
 import shutil
 import stat
+import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -83,7 +84,8 @@ def _open_folder(folder: Path, root: Path, mode: int = 0o777) -> int:
     """
     parts = _below(folder, root)
     with _writing(root):
-        root.mkdir(mode=mode, parents=True, exist_ok=True)
+        with contextlib.suppress(FileExistsError):  # a file there: ENOTDIR below
+            root.mkdir(mode=mode, parents=True, exist_ok=True)
         fd = os.open(root, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
     here = root
     for part in parts:
@@ -154,6 +156,25 @@ def _write_at(fd: int, name: str, data: bytes, mode: int) -> None:
 
 def _bytes(data: str | bytes) -> bytes:
     return data.encode("utf-8") if isinstance(data, str) else data
+
+
+def check_writable(folder: Path | str) -> None:
+    """Raise unless ``folder`` can be written: made in the nearest folder above it that exists
+    (probed by making and removing a hidden folder there; nothing is left).
+
+    Raises
+    ------
+    CannotWrite
+        Naming ``folder``, with the system's reason (a file on the way, no permission, a
+        read-only file system).
+    """
+    here = Path(folder)
+    while not here.exists() and here != here.parent:
+        here = here.parent
+    with _writing(folder):
+        if not here.is_dir():
+            raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR))
+        os.rmdir(tempfile.mkdtemp(prefix=".modelgen-probe-", dir=here))
 
 
 def make_folder(folder: Path | str, root: Path | str | None = None, private: bool = False) -> Path:

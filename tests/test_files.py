@@ -30,9 +30,9 @@ from modelgen.files import CannotWrite, LinkRefused, write_file, write_folder
 ROOT = Path(__file__).resolve().parent.parent
 MODEL = ROOT / "tests" / "models" / "explicit_pendulum.yaml"
 NAME = "explicit_pendulum"
-#: the kill loop's runs: 30 keep it under a minute on 2 cores (the repository has no marker
+#: the kill loop's runs: 20 keep it under a minute on 2 cores (the repository has no marker
 #: for slow tests); MODELGEN_KILLS=50 runs the 50 of the acceptance
-KILLS = int(os.environ.get("MODELGEN_KILLS", "30"))
+KILLS = int(os.environ.get("MODELGEN_KILLS", "20"))
 
 
 @pytest.fixture
@@ -282,41 +282,59 @@ def _compiles(folder: Path, gcc: str, scratch: Path) -> None:
     assert sources and p.returncode == 0, p.stderr
 
 
+def _writing_starts(out: Path, p: subprocess.Popen) -> float | None:
+    """When ``p`` (a derive into ``out``) starts writing its folder (its hidden new folder
+    appears), polled every 0.2 ms; None when it ended first."""
+    while p.poll() is None:
+        if any(e.startswith(f".{NAME}.new-") for e in os.listdir(out)):
+            return time.monotonic()
+        time.sleep(0.0002)
+    return None
+
+
 def test_derive_killed_at_random_leaves_a_folder_that_compiles(tmp_path) -> None:
-    """``python -m modelgen derive`` killed (SIGKILL) at a moment drawn uniformly over its run
-    time, :data:`KILLS` times, each run deriving the other of two models (their files differ):
-    the folder is always one of the two whole runs, and its C compiles."""
+    """``python -m modelgen derive`` killed (SIGKILL), :data:`KILLS` times, each run deriving
+    the other of two models (their files differ): every other kill at a moment drawn uniformly
+    over the measured run time, the others, once the run's hidden new folder appears, at a
+    moment drawn uniformly over twice the time a folder write takes (a few milliseconds of a
+    run of seconds, which the first kind almost never hits). The folder is always one of the
+    two whole runs, and its C compiles."""
     require_gcc()
     gcc = shutil.which("gcc") or "gcc"
     out = tmp_path / "out"
+    out.mkdir()
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     models = [_model(tmp_path, "0.25"), _model(tmp_path, "0.3")]
     cmd = [sys.executable, "-m", "modelgen", "derive", "--out", str(out)]
     runs, took = [], []
-    for model in models:  # the two whole runs (and the run time)
+    for model in models:  # the two whole runs and their run time
         start = time.monotonic()
         subprocess.run([*cmd, model], env=env, check=True, capture_output=True)
         took.append(time.monotonic() - start)
         runs.append(_snapshot(out / NAME))
         _compiles(out / NAME, gcc, tmp_path / "objects")
     assert runs[0] != runs[1]
+    writing = 0.0  # how long the folder's writing takes (with the swap), here
+    for run in runs * 2:
+        start = time.monotonic()
+        write_folder(tmp_path / "scratch" / NAME, run, tmp_path / "scratch")
+        writing = max(writing, 2 * (time.monotonic() - start))
     rng = random.Random(25)
-    seen = []
-    for _ in range(KILLS):
+    finished = []
+    for i in range(KILLS):
         current = runs.index(_snapshot(out / NAME))
-        p = subprocess.Popen(
-            [*cmd, models[1 - current]],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        time.sleep(rng.uniform(0, max(took)))
+        p = subprocess.Popen([*cmd, models[1 - current]], env=env, stdout=subprocess.DEVNULL)
+        if i % 2:
+            assert _writing_starts(out, p) is not None
+            time.sleep(rng.uniform(0, writing))
+        else:
+            time.sleep(rng.uniform(0, max(took)))
         p.send_signal(signal.SIGKILL)
         p.wait()
         now = _snapshot(out / NAME)
-        assert now in runs, f"a mix of runs after a kill: {sorted(now)}"
-        seen.append(runs.index(now) != current)
-    assert any(seen)  # some runs finished before their kill
+        assert now in runs, f"kill {i}: a mix of runs: {sorted(now)}"
+        finished.append(runs.index(now) != current)
+    assert any(finished)  # some runs finished before their kill
     subprocess.run([*cmd, models[0]], env=env, check=True, capture_output=True)
     assert _snapshot(out / NAME) == runs[0] and _hidden(out) == []  # what the killed ones left
 

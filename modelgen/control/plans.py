@@ -12,9 +12,9 @@ unreadable, truncated, not a whole plan (:func:`load_plan`) or, in the cache, no
 name says, is passed over with a warning (``warning: PATH: ignored (why)``) and the swing-up is
 planned again. The cache is read only when the user owns it and no one else can write it
 (:func:`modelgen.resources.private_folder`; refused otherwise). A plan
-solved afresh is saved to the cache (:meth:`PlanStore.settle`): written to a temporary file in
-the cache folder and renamed over the destination, so that a reader never sees half a file
-and a symbolic link planted at the destination is replaced, never followed; the folder is
+solved afresh is saved to the cache (:meth:`PlanStore.settle`) by
+:func:`modelgen.files.write_file`: a reader never sees half a file and a symbolic link planted
+at the destination is replaced, never followed; the folder is
 made private to the user (0o700), the file too (0o600). A cache that cannot be written is a
 warning, never a failure: the plan is only not kept.
 
@@ -24,12 +24,10 @@ Processes that run parts of a command (robustness sweeps, tune trials) never pla
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
 import re
-import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -37,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from ..files import write_file
 from ..resources import private_folder, user_cache
 from .trajectory import Resolution
 from .trajectory_law import CACHE_FORMAT
@@ -205,19 +204,8 @@ def save_plan(folder: Path, plan: Mapping[str, Any]) -> Path:
     OSError
         When the folder or the file cannot be written.
     """
-    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
     path = cache_path(folder, str(plan["problem"]))
-    fd, tmp = tempfile.mkstemp(prefix=".plan-", suffix=".tmp", dir=folder)  # 0o600
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(plan, f, indent=1)
-            f.write("\n")
-        os.replace(tmp, path)  # renames over a link at ``path``, never through it
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_file(path, json.dumps(plan, indent=1) + "\n", private=True)
 
 
 class PlanStore:

@@ -27,6 +27,7 @@ import io
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from html import escape
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,7 @@ from PIL import Image
 from ..control.laws import periodic_coordinates
 from ..control.reference import MODE_NAMES, Mode
 from ..dynamics.mechanics import angular_jacobian, body_rotation
+from ..files import write_file
 from ..model.spec import Body
 from ..pipeline import Built
 from .plotting import Trace, input_unit
@@ -466,14 +468,16 @@ def frames(
 
 def save_gif(images: Sequence[Image.Image], path: Path | str, fps: float = FPS) -> Path:
     """Write ``images`` to ``path`` as a looping GIF playing at ``fps``."""
+    buffer = io.BytesIO()
     images[0].save(
-        path,
+        buffer,
+        format="GIF",
         save_all=True,
         append_images=list(images[1:]),
         duration=int(round(1000 / fps)),
         loop=0,
     )
-    return Path(path)
+    return write_file(path, buffer.getvalue())
 
 
 def player_html(images: Sequence[Image.Image], title: str, fps: float = FPS) -> str:
@@ -484,13 +488,14 @@ def player_html(images: Sequence[Image.Image], title: str, fps: float = FPS) -> 
         im.save(buf, format="PNG", optimize=True)
         data.append("data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii"))
     frames_js = ",\n".join(f'"{d}"' for d in data)
-    return PLAYER.format(title=title, frames=frames_js, last=len(data) - 1, ms=int(1000 / fps))
+    return PLAYER.format(
+        title=escape(title), frames=frames_js, last=len(data) - 1, ms=int(1000 / fps)
+    )
 
 
 def save_html(text: str, path: Path | str) -> Path:
     """Write the player page ``text`` to ``path``."""
-    Path(path).write_text(text, encoding="utf-8")
-    return Path(path)
+    return write_file(path, text)
 
 
 def animate(

@@ -27,6 +27,7 @@ from matplotlib.ticker import FuncFormatter, MaxNLocator, MultipleLocator
 from ..control.laws import periodic_coordinates
 from ..control.reference import MODE_NAMES, Mode
 from ..dynamics.numeric import wrap_angle
+from ..files import save_figure
 from ..pipeline import Built
 
 #: each kind of state, in the order of the panels, with its unit
@@ -134,7 +135,7 @@ def pi_label(value: float, _position=None) -> str:
 
 def save(fig: Figure, path: Path | str) -> Path:
     """Write ``fig`` to ``path`` (PNG, no software stamp, so that a rerun is identical)."""
-    fig.savefig(path, dpi=DPI, metadata={"Software": None})
+    save_figure(fig, path, dpi=DPI, metadata={"Software": None})
     return Path(path)
 
 

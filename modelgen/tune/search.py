@@ -27,6 +27,7 @@ from typing import Any
 
 from ..control.plans import PlanStore
 from ..errors import ModelError
+from ..files import make_folder
 from ..model.spec import TuneParam
 from ..model.yamlsrc import read_yaml
 from ..pipeline import build_text
@@ -224,7 +225,7 @@ def run_search(
             "tune",
             "nothing to tune: no tune section and no default parameters for this model's laws",
         )
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     with search_lock(out):
         return _search(text, path, out, space, settings, executor, on_trial, plans)
 

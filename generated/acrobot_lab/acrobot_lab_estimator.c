@@ -13,8 +13,14 @@
  * K = P H' S^-1, x += K (y - y(x)), P = (I - K H) P (I - K H)' + K R K' (Joseph's form: it
  * stays positive semi-definite in float where a coordinate's variance is far below its
  * velocity's) as one triangle, mirrored.
- * Non-finite y: predict only (REJECTED). Estimate or covariance gone bad: back to the estimate
- * before the step and the initial covariance (RESET). The estimate is always finite.
+ * Gate (control.estimator.gate: chi-square probability 0.999999999, scale 100):
+ * a sample whose normalised innovation squared nis = nu' S^-1 nu exceeds EST_GATE (in the
+ * header), or that is not finite, is not used: predict only (REJECTED), counted in e->rejected
+ * and, in a row, in e->misses; the EST_RESET_AFTER-th in a row, if finite, restarts the filter
+ * from it (REJECTED | RESET). Estimate or covariance
+ * gone bad: restart from y with the velocities and extra states 0 (RESET). A restart sets the
+ * coordinates the outputs measure to y, P to P0, R to the design's. The estimate is always
+ * finite.
  *
  * Noise levels (control.estimator; std-dev, process noise per sqrt(s)):
  *   shoulder     process 0.001, initial 0.1
@@ -49,6 +55,9 @@ static const int acrobot_lab_est_iv[ACROBOT_LAB_NQ] = { 2, 3 };
 static const int acrobot_lab_est_iw[ACROBOT_LAB_EST_NW] = { 2, 3 };
 static const int acrobot_lab_est_ivw[ACROBOT_LAB_NQ] = { 0, 1 };
 
+/* per output, the state index of the coordinate it measures (-1: not a coordinate) */
+static const int acrobot_lab_est_yq[ACROBOT_LAB_NY] = { 0, 1 };
+
 /* measurement-noise variance per output, the design's (diagonal of R) */
 static const acrobot_lab_real acrobot_lab_est_r[ACROBOT_LAB_NY] = {
     8.224670334241132e-09, /* y[0] shoulder */
@@ -73,6 +82,21 @@ static void acrobot_lab_covariance_init(acrobot_lab_real Pm[])
     for (i = 0; i < ACROBOT_LAB_NX; ++i) {
         Pm[i * ACROBOT_LAB_NX + i] = acrobot_lab_est_p0[i];
     }
+}
+
+/* a state consistent with the measurement y: the coordinates the outputs measure set to it (its
+ * finite entries), the other states kept; P, R and the misses back to their initial values */
+static void acrobot_lab_restart(acrobot_lab_estimator *e, const acrobot_lab_real y[])
+{
+    int i;
+    for (i = 0; i < ACROBOT_LAB_NY; ++i) {
+        if (acrobot_lab_est_yq[i] >= 0 && isfinite(y[i])) {
+            e->x[acrobot_lab_est_yq[i]] = y[i];
+        }
+    }
+    acrobot_lab_covariance_init(e->P);
+    acrobot_lab_noise_init(e);
+    e->misses = 0;
 }
 
 /*
@@ -221,7 +245,8 @@ static int acrobot_lab_predict(acrobot_lab_estimator *e, const acrobot_lab_real 
     return 1;
 }
 
-/* update with the measured outputs y; returns 0 when S is not positive definite */
+/* update with the measured outputs y; returns 1 (used), -1 (rejected by the gate: nothing
+ * changed) or 0 (S not positive definite) */
 static int acrobot_lab_update(acrobot_lab_estimator *e, const acrobot_lab_real y[],
                               const acrobot_lab_real u[])
 {
@@ -230,6 +255,8 @@ static int acrobot_lab_update(acrobot_lab_estimator *e, const acrobot_lab_real y
     acrobot_lab_real S[ACROBOT_LAB_NY * ACROBOT_LAB_NY];
     acrobot_lab_real K[ACROBOT_LAB_NX * ACROBOT_LAB_NY];
     acrobot_lab_real nu[ACROBOT_LAB_NY];
+    acrobot_lab_real z[ACROBOT_LAB_NY];
+    acrobot_lab_real nis = 0.0;
     int i, j, k;
     acrobot_lab_outputs(e->x, u, nu);
     for (i = 0; i < ny; ++i) {
@@ -267,6 +294,19 @@ static int acrobot_lab_update(acrobot_lab_estimator *e, const acrobot_lab_real y
             }
             S[i * ny + j] = s / d;
         }
+    }
+    /* the gate: nis = nu' S^-1 nu = |z|^2, L z = nu */
+    for (j = 0; j < ny; ++j) {
+        acrobot_lab_real s = nu[j];
+        for (k = 0; k < j; ++k) {
+            s -= S[j * ny + k] * z[k];
+        }
+        z[j] = s / S[j * ny + j];
+        nis += z[j] * z[j];
+    }
+    e->nis = nis;
+    if (!(nis <= ACROBOT_LAB_EST_GATE)) {
+        return -1;
     }
     /* K = PHt S^-1: each row k solves L L' k' = PHt row' */
     for (i = 0; i < n; ++i) {
@@ -347,6 +387,9 @@ void acrobot_lab_estimator_init(acrobot_lab_estimator *e, const acrobot_lab_real
     acrobot_lab_noise_init(e);
     e->started = 0;
     e->status = ACROBOT_LAB_EST_OK;
+    e->rejected = 0;
+    e->misses = 0;
+    e->nis = 0.0;
 }
 
 int acrobot_lab_estimator_step(acrobot_lab_estimator *e, const acrobot_lab_real y[],
@@ -365,10 +408,20 @@ int acrobot_lab_estimator_step(acrobot_lab_estimator *e, const acrobot_lab_real 
         ok = acrobot_lab_predict(e, ua);
     }
     e->started = 1;
-    if (ok && acrobot_lab_all_finite(y, ACROBOT_LAB_NY)) {
-        ok = acrobot_lab_update(e, y, ua);
-    } else if (ok) {
-        status |= ACROBOT_LAB_EST_REJECTED;
+    if (ok) {
+        const int finite = acrobot_lab_all_finite(y, ACROBOT_LAB_NY);
+        const int done = finite ? acrobot_lab_update(e, y, ua) : -1;
+        ok = done != 0;
+        if (done < 0) {
+            status |= ACROBOT_LAB_EST_REJECTED;
+            ++e->rejected;
+            if (++e->misses >= ACROBOT_LAB_EST_RESET_AFTER && finite) {
+                acrobot_lab_restart(e, y);
+                status |= ACROBOT_LAB_EST_RESET;
+            }
+        } else if (ok) {
+            e->misses = 0;
+        }
     }
     if (ok) {
         ok = acrobot_lab_all_finite(e->x, ACROBOT_LAB_NX)
@@ -377,12 +430,14 @@ int acrobot_lab_estimator_step(acrobot_lab_estimator *e, const acrobot_lab_real 
             ok = ok && e->P[i * ACROBOT_LAB_NX + i] > 0.0;
         }
     }
-    if (!ok) {
-        for (i = 0; i < ACROBOT_LAB_NX; ++i) {
-            e->x[i] = before[i];
+    if (!ok) { /* restart at rest: the velocities and extra states diverged with the rest */
+        for (i = 0; i < ACROBOT_LAB_NQ; ++i) {
+            e->x[acrobot_lab_est_iq[i]] = before[acrobot_lab_est_iq[i]];
         }
-        acrobot_lab_covariance_init(e->P);
-        acrobot_lab_noise_init(e);
+        for (i = 0; i < ACROBOT_LAB_EST_NW; ++i) {
+            e->x[acrobot_lab_est_iw[i]] = 0.0;
+        }
+        acrobot_lab_restart(e, y);
         status |= ACROBOT_LAB_EST_RESET;
     }
     e->status = status;

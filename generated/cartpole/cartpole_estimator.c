@@ -13,14 +13,21 @@
  * K = P H' S^-1, x += K (y - y(x)), P = (I - K H) P (I - K H)' + K R K' (Joseph's form: it
  * stays positive semi-definite in float where a coordinate's variance is far below its
  * velocity's) as one triangle, mirrored.
- * Non-finite y: predict only (REJECTED). Estimate or covariance gone bad: back to the estimate
- * before the step and the initial covariance (RESET). The estimate is always finite.
+ * Gate (control.estimator.gate: chi-square probability 0.999999999, scale 100):
+ * a sample whose normalised innovation squared nis = nu' S^-1 nu exceeds EST_GATE (in the
+ * header), or that is not finite, is not used: predict only (REJECTED), counted in e->rejected
+ * and, in a row, in e->misses; the EST_RESET_AFTER-th in a row, if finite, restarts the filter
+ * from it (REJECTED | RESET). Estimate or covariance
+ * gone bad: restart from y with the velocities and extra states 0 (RESET). A restart sets the
+ * coordinates the outputs measure to y, P to P0, R to the design's. The estimate is always
+ * finite.
  *
  * R tuned online (control.estimator.adapt: window 0.5 s, rate 15 1/s, max_ratio 10000):
  * per output, nu_sq and nu_lag average nu_k^2 and nu_k nu_(k-1) over the window; their ratio,
  * the lag-1 correlation rho of the innovations, is negative when the filter follows the
  * outputs' noise (white noise, differenced) and positive when it lags the plant, so each
- * update multiplies R by exp(-rate dt rho), within [R_design, (max_ratio)^2 R_design].
+ * accepted update multiplies R (for the next) by exp(-rate dt rho), within
+ * [R_design, (max_ratio)^2 R_design]; a rejected sample does not enter the averages.
  *
  * Noise levels (control.estimator; std-dev, process noise per sqrt(s)):
  *   x            process 0.001, initial 0.1
@@ -55,6 +62,9 @@ static const int cartpole_est_iq[CARTPOLE_NQ] = { 0, 2 };
 static const int cartpole_est_iv[CARTPOLE_NQ] = { 1, 3 };
 static const int cartpole_est_iw[CARTPOLE_EST_NW] = { 1, 3 };
 static const int cartpole_est_ivw[CARTPOLE_NQ] = { 0, 1 };
+
+/* per output, the state index of the coordinate it measures (-1: not a coordinate) */
+static const int cartpole_est_yq[CARTPOLE_NY] = { 0, 2 };
 
 /* measurement-noise variance per output, the design's (diagonal of R) */
 static const cartpole_real cartpole_est_r[CARTPOLE_NY] = {
@@ -112,6 +122,21 @@ static void cartpole_covariance_init(cartpole_real Pm[])
     for (i = 0; i < CARTPOLE_NX; ++i) {
         Pm[i * CARTPOLE_NX + i] = cartpole_est_p0[i];
     }
+}
+
+/* a state consistent with the measurement y: the coordinates the outputs measure set to it (its
+ * finite entries), the other states kept; P, R and the misses back to their initial values */
+static void cartpole_restart(cartpole_estimator *e, const cartpole_real y[])
+{
+    int i;
+    for (i = 0; i < CARTPOLE_NY; ++i) {
+        if (cartpole_est_yq[i] >= 0 && isfinite(y[i])) {
+            e->x[cartpole_est_yq[i]] = y[i];
+        }
+    }
+    cartpole_covariance_init(e->P);
+    cartpole_noise_init(e);
+    e->misses = 0;
 }
 
 /*
@@ -267,18 +292,22 @@ static int cartpole_predict(cartpole_estimator *e, const cartpole_real u[])
     return 1;
 }
 
-/* update with the measured outputs y; returns 0 when S is not positive definite */
+/* update with the measured outputs y; returns 1 (used), -1 (rejected by the gate: nothing
+ * changed) or 0 (S not positive definite) */
 static int cartpole_update(cartpole_estimator *e, const cartpole_real y[], const cartpole_real u[])
 {
     const int n = CARTPOLE_NX, ny = CARTPOLE_NY;
     cartpole_real PHt[CARTPOLE_NX * CARTPOLE_NY], T[CARTPOLE_NX * CARTPOLE_NX];
-    cartpole_real S[CARTPOLE_NY * CARTPOLE_NY], K[CARTPOLE_NX * CARTPOLE_NY], nu[CARTPOLE_NY];
+    cartpole_real S[CARTPOLE_NY * CARTPOLE_NY];
+    cartpole_real K[CARTPOLE_NX * CARTPOLE_NY];
+    cartpole_real nu[CARTPOLE_NY];
+    cartpole_real z[CARTPOLE_NY];
+    cartpole_real nis = 0.0;
     int i, j, k;
     cartpole_outputs(e->x, u, nu);
     for (i = 0; i < ny; ++i) {
         nu[i] = y[i] - nu[i]; /* innovation */
     }
-    cartpole_noise_adapt(e, nu);
     {   /* PHt = P H', S = H P H' + R (lower triangle), H = dy/dx */
         (void)u; /* not needed by this model */
         PHt[0] = e->P[0];
@@ -311,6 +340,19 @@ static int cartpole_update(cartpole_estimator *e, const cartpole_real y[], const
             }
             S[i * ny + j] = s / d;
         }
+    }
+    /* the gate: nis = nu' S^-1 nu = |z|^2, L z = nu */
+    for (j = 0; j < ny; ++j) {
+        cartpole_real s = nu[j];
+        for (k = 0; k < j; ++k) {
+            s -= S[j * ny + k] * z[k];
+        }
+        z[j] = s / S[j * ny + j];
+        nis += z[j] * z[j];
+    }
+    e->nis = nis;
+    if (!(nis <= CARTPOLE_EST_GATE)) {
+        return -1;
     }
     /* K = PHt S^-1: each row k solves L L' k' = PHt row' */
     for (i = 0; i < n; ++i) {
@@ -378,6 +420,7 @@ static int cartpole_update(cartpole_estimator *e, const cartpole_real y[], const
         }
         e->x[i] += s;
     }
+    cartpole_noise_adapt(e, nu); /* R for the next update */
     return 1;
 }
 
@@ -391,6 +434,9 @@ void cartpole_estimator_init(cartpole_estimator *e, const cartpole_real x0[])
     cartpole_noise_init(e);
     e->started = 0;
     e->status = CARTPOLE_EST_OK;
+    e->rejected = 0;
+    e->misses = 0;
+    e->nis = 0.0;
 }
 
 int cartpole_estimator_step(cartpole_estimator *e, const cartpole_real y[], const cartpole_real u[],
@@ -408,10 +454,20 @@ int cartpole_estimator_step(cartpole_estimator *e, const cartpole_real y[], cons
         ok = cartpole_predict(e, ua);
     }
     e->started = 1;
-    if (ok && cartpole_all_finite(y, CARTPOLE_NY)) {
-        ok = cartpole_update(e, y, ua);
-    } else if (ok) {
-        status |= CARTPOLE_EST_REJECTED;
+    if (ok) {
+        const int finite = cartpole_all_finite(y, CARTPOLE_NY);
+        const int done = finite ? cartpole_update(e, y, ua) : -1;
+        ok = done != 0;
+        if (done < 0) {
+            status |= CARTPOLE_EST_REJECTED;
+            ++e->rejected;
+            if (++e->misses >= CARTPOLE_EST_RESET_AFTER && finite) {
+                cartpole_restart(e, y);
+                status |= CARTPOLE_EST_RESET;
+            }
+        } else if (ok) {
+            e->misses = 0;
+        }
     }
     if (ok) {
         ok = cartpole_all_finite(e->x, CARTPOLE_NX)
@@ -420,12 +476,14 @@ int cartpole_estimator_step(cartpole_estimator *e, const cartpole_real y[], cons
             ok = ok && e->P[i * CARTPOLE_NX + i] > 0.0;
         }
     }
-    if (!ok) {
-        for (i = 0; i < CARTPOLE_NX; ++i) {
-            e->x[i] = before[i];
+    if (!ok) { /* restart at rest: the velocities and extra states diverged with the rest */
+        for (i = 0; i < CARTPOLE_NQ; ++i) {
+            e->x[cartpole_est_iq[i]] = before[cartpole_est_iq[i]];
         }
-        cartpole_covariance_init(e->P);
-        cartpole_noise_init(e);
+        for (i = 0; i < CARTPOLE_EST_NW; ++i) {
+            e->x[cartpole_est_iw[i]] = 0.0;
+        }
+        cartpole_restart(e, y);
         status |= CARTPOLE_EST_RESET;
     }
     e->status = status;

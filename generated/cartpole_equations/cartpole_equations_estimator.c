@@ -13,8 +13,14 @@
  * K = P H' S^-1, x += K (y - y(x)), P = (I - K H) P (I - K H)' + K R K' (Joseph's form: it
  * stays positive semi-definite in float where a coordinate's variance is far below its
  * velocity's) as one triangle, mirrored.
- * Non-finite y: predict only (REJECTED). Estimate or covariance gone bad: back to the estimate
- * before the step and the initial covariance (RESET). The estimate is always finite.
+ * Gate (control.estimator.gate: chi-square probability 0.999999999, scale 100):
+ * a sample whose normalised innovation squared nis = nu' S^-1 nu exceeds EST_GATE (in the
+ * header), or that is not finite, is not used: predict only (REJECTED), counted in e->rejected
+ * and, in a row, in e->misses; the EST_RESET_AFTER-th in a row, if finite, restarts the filter
+ * from it (REJECTED | RESET). Estimate or covariance
+ * gone bad: restart from y with the velocities and extra states 0 (RESET). A restart sets the
+ * coordinates the outputs measure to y, P to P0, R to the design's. The estimate is always
+ * finite.
  *
  * Noise levels (control.estimator; std-dev, process noise per sqrt(s)):
  *   x            process 0.001, initial 0.1
@@ -49,6 +55,9 @@ static const int cartpole_equations_est_iv[CARTPOLE_EQUATIONS_NQ] = { 2, 3 };
 static const int cartpole_equations_est_iw[CARTPOLE_EQUATIONS_EST_NW] = { 2, 3 };
 static const int cartpole_equations_est_ivw[CARTPOLE_EQUATIONS_NQ] = { 0, 1 };
 
+/* per output, the state index of the coordinate it measures (-1: not a coordinate) */
+static const int cartpole_equations_est_yq[CARTPOLE_EQUATIONS_NY] = { 0, 1 };
+
 /* measurement-noise variance per output, the design's (diagonal of R) */
 static const cartpole_equations_real cartpole_equations_est_r[CARTPOLE_EQUATIONS_NY] = {
     4.902285536671361e-12, /* y[0] x */
@@ -73,6 +82,22 @@ static void cartpole_equations_covariance_init(cartpole_equations_real Pm[])
     for (i = 0; i < CARTPOLE_EQUATIONS_NX; ++i) {
         Pm[i * CARTPOLE_EQUATIONS_NX + i] = cartpole_equations_est_p0[i];
     }
+}
+
+/* a state consistent with the measurement y: the coordinates the outputs measure set to it (its
+ * finite entries), the other states kept; P, R and the misses back to their initial values */
+static void cartpole_equations_restart(cartpole_equations_estimator *e,
+                                       const cartpole_equations_real y[])
+{
+    int i;
+    for (i = 0; i < CARTPOLE_EQUATIONS_NY; ++i) {
+        if (cartpole_equations_est_yq[i] >= 0 && isfinite(y[i])) {
+            e->x[cartpole_equations_est_yq[i]] = y[i];
+        }
+    }
+    cartpole_equations_covariance_init(e->P);
+    cartpole_equations_noise_init(e);
+    e->misses = 0;
 }
 
 /*
@@ -227,7 +252,8 @@ static int cartpole_equations_predict(cartpole_equations_estimator *e,
     return 1;
 }
 
-/* update with the measured outputs y; returns 0 when S is not positive definite */
+/* update with the measured outputs y; returns 1 (used), -1 (rejected by the gate: nothing
+ * changed) or 0 (S not positive definite) */
 static int cartpole_equations_update(cartpole_equations_estimator *e,
                                      const cartpole_equations_real y[],
                                      const cartpole_equations_real u[])
@@ -238,6 +264,8 @@ static int cartpole_equations_update(cartpole_equations_estimator *e,
     cartpole_equations_real S[CARTPOLE_EQUATIONS_NY * CARTPOLE_EQUATIONS_NY];
     cartpole_equations_real K[CARTPOLE_EQUATIONS_NX * CARTPOLE_EQUATIONS_NY];
     cartpole_equations_real nu[CARTPOLE_EQUATIONS_NY];
+    cartpole_equations_real z[CARTPOLE_EQUATIONS_NY];
+    cartpole_equations_real nis = 0.0;
     int i, j, k;
     cartpole_equations_outputs(e->x, u, nu);
     for (i = 0; i < ny; ++i) {
@@ -275,6 +303,19 @@ static int cartpole_equations_update(cartpole_equations_estimator *e,
             }
             S[i * ny + j] = s / d;
         }
+    }
+    /* the gate: nis = nu' S^-1 nu = |z|^2, L z = nu */
+    for (j = 0; j < ny; ++j) {
+        cartpole_equations_real s = nu[j];
+        for (k = 0; k < j; ++k) {
+            s -= S[j * ny + k] * z[k];
+        }
+        z[j] = s / S[j * ny + j];
+        nis += z[j] * z[j];
+    }
+    e->nis = nis;
+    if (!(nis <= CARTPOLE_EQUATIONS_EST_GATE)) {
+        return -1;
     }
     /* K = PHt S^-1: each row k solves L L' k' = PHt row' */
     for (i = 0; i < n; ++i) {
@@ -356,6 +397,9 @@ void cartpole_equations_estimator_init(cartpole_equations_estimator *e,
     cartpole_equations_noise_init(e);
     e->started = 0;
     e->status = CARTPOLE_EQUATIONS_EST_OK;
+    e->rejected = 0;
+    e->misses = 0;
+    e->nis = 0.0;
 }
 
 int cartpole_equations_estimator_step(cartpole_equations_estimator *e,
@@ -375,10 +419,20 @@ int cartpole_equations_estimator_step(cartpole_equations_estimator *e,
         ok = cartpole_equations_predict(e, ua);
     }
     e->started = 1;
-    if (ok && cartpole_equations_all_finite(y, CARTPOLE_EQUATIONS_NY)) {
-        ok = cartpole_equations_update(e, y, ua);
-    } else if (ok) {
-        status |= CARTPOLE_EQUATIONS_EST_REJECTED;
+    if (ok) {
+        const int finite = cartpole_equations_all_finite(y, CARTPOLE_EQUATIONS_NY);
+        const int done = finite ? cartpole_equations_update(e, y, ua) : -1;
+        ok = done != 0;
+        if (done < 0) {
+            status |= CARTPOLE_EQUATIONS_EST_REJECTED;
+            ++e->rejected;
+            if (++e->misses >= CARTPOLE_EQUATIONS_EST_RESET_AFTER && finite) {
+                cartpole_equations_restart(e, y);
+                status |= CARTPOLE_EQUATIONS_EST_RESET;
+            }
+        } else if (ok) {
+            e->misses = 0;
+        }
     }
     if (ok) {
         ok = cartpole_equations_all_finite(e->x, CARTPOLE_EQUATIONS_NX)
@@ -387,12 +441,14 @@ int cartpole_equations_estimator_step(cartpole_equations_estimator *e,
             ok = ok && e->P[i * CARTPOLE_EQUATIONS_NX + i] > 0.0;
         }
     }
-    if (!ok) {
-        for (i = 0; i < CARTPOLE_EQUATIONS_NX; ++i) {
-            e->x[i] = before[i];
+    if (!ok) { /* restart at rest: the velocities and extra states diverged with the rest */
+        for (i = 0; i < CARTPOLE_EQUATIONS_NQ; ++i) {
+            e->x[cartpole_equations_est_iq[i]] = before[cartpole_equations_est_iq[i]];
         }
-        cartpole_equations_covariance_init(e->P);
-        cartpole_equations_noise_init(e);
+        for (i = 0; i < CARTPOLE_EQUATIONS_EST_NW; ++i) {
+            e->x[cartpole_equations_est_iw[i]] = 0.0;
+        }
+        cartpole_equations_restart(e, y);
         status |= CARTPOLE_EQUATIONS_EST_RESET;
     }
     e->status = status;

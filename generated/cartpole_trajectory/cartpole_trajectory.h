@@ -114,15 +114,22 @@ int cartpole_trajectory_controller_step(cartpole_trajectory_controller *c,
  * as 0) with the initial covariance. step: predict over one sample time with u, the input
  * that was applied over that interval (none on the first step after init), then update with
  * y (NY, measured now); xhat gets the estimate. Returns status bits: REJECTED when y was not
- * finite (prediction only), RESET when the estimate or covariance went bad (back to the
- * estimate before the step and the initial covariance). xhat is always finite.
- * R is tuned at each update by the whiteness of the innovations (control.estimator.adapt):
- * raised while they alternate in sign (the outputs are noisier than R says), lowered while
+ * used (prediction only): not finite, or its normalised innovation squared
+ * nu' S^-1 nu above EST_GATE, 100^2 times the chi-square quantile of 0.999999999
+ * for NY outputs (control.estimator.gate); RESET when the filter restarted from y (the
+ * coordinates the outputs measure set to y, P to P0): on the EST_RESET_AFTER-th rejection
+ * in a row (REJECTED | RESET), or when the estimate or covariance went bad (the velocities
+ * and extra states 0). xhat is always finite. rejected counts the rejections since init,
+ * misses those in a row; nis is the last finite sample's nu' S^-1 nu.
+ * R is tuned after each accepted update, for the next, by the whiteness of the innovations
+ * (control.estimator.adapt): raised while they alternate in sign (the outputs are noisier than R says), lowered while
  * they persist, between the design's R and 10000^2 times it; init and RESET restore it.
  */
 #define CARTPOLE_TRAJECTORY_EST_OK 0
 #define CARTPOLE_TRAJECTORY_EST_REJECTED 1
 #define CARTPOLE_TRAJECTORY_EST_RESET 2
+#define CARTPOLE_TRAJECTORY_EST_GATE 414465.31730456685 /* 100^2 chi2.ppf(0.999999999, NY) */
+#define CARTPOLE_TRAJECTORY_EST_RESET_AFTER 5 /* rejections in a row that restart the filter */
 
 typedef struct {
     cartpole_trajectory_real x[CARTPOLE_TRAJECTORY_NX]; /* the estimate */
@@ -137,6 +144,9 @@ typedef struct {
     cartpole_trajectory_real nu_last[CARTPOLE_TRAJECTORY_NY];
     int started; /* 0 until the first step after init */
     int status; /* status bits of the last step */
+    unsigned long rejected; /* samples rejected since init (wraps at ULONG_MAX) */
+    int misses; /* samples rejected in a row */
+    cartpole_trajectory_real nis; /* nu' S^-1 nu of the last finite sample */
 } cartpole_trajectory_estimator;
 
 void cartpole_trajectory_estimator_init(cartpole_trajectory_estimator *e,

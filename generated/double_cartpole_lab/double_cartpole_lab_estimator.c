@@ -13,8 +13,14 @@
  * K = P H' S^-1, x += K (y - y(x)), P = (I - K H) P (I - K H)' + K R K' (Joseph's form: it
  * stays positive semi-definite in float where a coordinate's variance is far below its
  * velocity's) as one triangle, mirrored.
- * Non-finite y: predict only (REJECTED). Estimate or covariance gone bad: back to the estimate
- * before the step and the initial covariance (RESET). The estimate is always finite.
+ * Gate (control.estimator.gate: chi-square probability 0.999999999, scale 100):
+ * a sample whose normalised innovation squared nis = nu' S^-1 nu exceeds EST_GATE (in the
+ * header), or that is not finite, is not used: predict only (REJECTED), counted in e->rejected
+ * and, in a row, in e->misses; the EST_RESET_AFTER-th in a row, if finite, restarts the filter
+ * from it (REJECTED | RESET). Estimate or covariance
+ * gone bad: restart from y with the velocities and extra states 0 (RESET). A restart sets the
+ * coordinates the outputs measure to y, P to P0, R to the design's. The estimate is always
+ * finite.
  *
  * Noise levels (control.estimator; std-dev, process noise per sqrt(s)):
  *   x            process 0.001, initial 0.1
@@ -54,6 +60,9 @@ static const int double_cartpole_lab_est_iv[DOUBLE_CARTPOLE_LAB_NQ] = { 3, 4, 5 
 static const int double_cartpole_lab_est_iw[DOUBLE_CARTPOLE_LAB_EST_NW] = { 3, 4, 5 };
 static const int double_cartpole_lab_est_ivw[DOUBLE_CARTPOLE_LAB_NQ] = { 0, 1, 2 };
 
+/* per output, the state index of the coordinate it measures (-1: not a coordinate) */
+static const int double_cartpole_lab_est_yq[DOUBLE_CARTPOLE_LAB_NY] = { 0, 1, 2 };
+
 /* measurement-noise variance per output, the design's (diagonal of R) */
 static const double_cartpole_lab_real double_cartpole_lab_est_r[DOUBLE_CARTPOLE_LAB_NY] = {
     4.902285536671361e-12, /* y[0] x */
@@ -79,6 +88,22 @@ static void double_cartpole_lab_covariance_init(double_cartpole_lab_real Pm[])
     for (i = 0; i < DOUBLE_CARTPOLE_LAB_NX; ++i) {
         Pm[i * DOUBLE_CARTPOLE_LAB_NX + i] = double_cartpole_lab_est_p0[i];
     }
+}
+
+/* a state consistent with the measurement y: the coordinates the outputs measure set to it (its
+ * finite entries), the other states kept; P, R and the misses back to their initial values */
+static void double_cartpole_lab_restart(double_cartpole_lab_estimator *e,
+                                        const double_cartpole_lab_real y[])
+{
+    int i;
+    for (i = 0; i < DOUBLE_CARTPOLE_LAB_NY; ++i) {
+        if (double_cartpole_lab_est_yq[i] >= 0 && isfinite(y[i])) {
+            e->x[double_cartpole_lab_est_yq[i]] = y[i];
+        }
+    }
+    double_cartpole_lab_covariance_init(e->P);
+    double_cartpole_lab_noise_init(e);
+    e->misses = 0;
 }
 
 /*
@@ -336,7 +361,8 @@ static int double_cartpole_lab_predict(double_cartpole_lab_estimator *e,
     return 1;
 }
 
-/* update with the measured outputs y; returns 0 when S is not positive definite */
+/* update with the measured outputs y; returns 1 (used), -1 (rejected by the gate: nothing
+ * changed) or 0 (S not positive definite) */
 static int double_cartpole_lab_update(double_cartpole_lab_estimator *e,
                                       const double_cartpole_lab_real y[],
                                       const double_cartpole_lab_real u[])
@@ -347,6 +373,8 @@ static int double_cartpole_lab_update(double_cartpole_lab_estimator *e,
     double_cartpole_lab_real S[DOUBLE_CARTPOLE_LAB_NY * DOUBLE_CARTPOLE_LAB_NY];
     double_cartpole_lab_real K[DOUBLE_CARTPOLE_LAB_NX * DOUBLE_CARTPOLE_LAB_NY];
     double_cartpole_lab_real nu[DOUBLE_CARTPOLE_LAB_NY];
+    double_cartpole_lab_real z[DOUBLE_CARTPOLE_LAB_NY];
+    double_cartpole_lab_real nis = 0.0;
     int i, j, k;
     double_cartpole_lab_outputs(e->x, u, nu);
     for (i = 0; i < ny; ++i) {
@@ -397,6 +425,19 @@ static int double_cartpole_lab_update(double_cartpole_lab_estimator *e,
             }
             S[i * ny + j] = s / d;
         }
+    }
+    /* the gate: nis = nu' S^-1 nu = |z|^2, L z = nu */
+    for (j = 0; j < ny; ++j) {
+        double_cartpole_lab_real s = nu[j];
+        for (k = 0; k < j; ++k) {
+            s -= S[j * ny + k] * z[k];
+        }
+        z[j] = s / S[j * ny + j];
+        nis += z[j] * z[j];
+    }
+    e->nis = nis;
+    if (!(nis <= DOUBLE_CARTPOLE_LAB_EST_GATE)) {
+        return -1;
     }
     /* K = PHt S^-1: each row k solves L L' k' = PHt row' */
     for (i = 0; i < n; ++i) {
@@ -536,6 +577,9 @@ void double_cartpole_lab_estimator_init(double_cartpole_lab_estimator *e,
     double_cartpole_lab_noise_init(e);
     e->started = 0;
     e->status = DOUBLE_CARTPOLE_LAB_EST_OK;
+    e->rejected = 0;
+    e->misses = 0;
+    e->nis = 0.0;
 }
 
 int double_cartpole_lab_estimator_step(double_cartpole_lab_estimator *e,
@@ -555,10 +599,20 @@ int double_cartpole_lab_estimator_step(double_cartpole_lab_estimator *e,
         ok = double_cartpole_lab_predict(e, ua);
     }
     e->started = 1;
-    if (ok && double_cartpole_lab_all_finite(y, DOUBLE_CARTPOLE_LAB_NY)) {
-        ok = double_cartpole_lab_update(e, y, ua);
-    } else if (ok) {
-        status |= DOUBLE_CARTPOLE_LAB_EST_REJECTED;
+    if (ok) {
+        const int finite = double_cartpole_lab_all_finite(y, DOUBLE_CARTPOLE_LAB_NY);
+        const int done = finite ? double_cartpole_lab_update(e, y, ua) : -1;
+        ok = done != 0;
+        if (done < 0) {
+            status |= DOUBLE_CARTPOLE_LAB_EST_REJECTED;
+            ++e->rejected;
+            if (++e->misses >= DOUBLE_CARTPOLE_LAB_EST_RESET_AFTER && finite) {
+                double_cartpole_lab_restart(e, y);
+                status |= DOUBLE_CARTPOLE_LAB_EST_RESET;
+            }
+        } else if (ok) {
+            e->misses = 0;
+        }
     }
     if (ok) {
         ok = double_cartpole_lab_all_finite(e->x, DOUBLE_CARTPOLE_LAB_NX)
@@ -567,12 +621,14 @@ int double_cartpole_lab_estimator_step(double_cartpole_lab_estimator *e,
             ok = ok && e->P[i * DOUBLE_CARTPOLE_LAB_NX + i] > 0.0;
         }
     }
-    if (!ok) {
-        for (i = 0; i < DOUBLE_CARTPOLE_LAB_NX; ++i) {
-            e->x[i] = before[i];
+    if (!ok) { /* restart at rest: the velocities and extra states diverged with the rest */
+        for (i = 0; i < DOUBLE_CARTPOLE_LAB_NQ; ++i) {
+            e->x[double_cartpole_lab_est_iq[i]] = before[double_cartpole_lab_est_iq[i]];
         }
-        double_cartpole_lab_covariance_init(e->P);
-        double_cartpole_lab_noise_init(e);
+        for (i = 0; i < DOUBLE_CARTPOLE_LAB_EST_NW; ++i) {
+            e->x[double_cartpole_lab_est_iw[i]] = 0.0;
+        }
+        double_cartpole_lab_restart(e, y);
         status |= DOUBLE_CARTPOLE_LAB_EST_RESET;
     }
     e->status = status;

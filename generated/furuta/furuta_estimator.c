@@ -13,14 +13,21 @@
  * K = P H' S^-1, x += K (y - y(x)), P = (I - K H) P (I - K H)' + K R K' (Joseph's form: it
  * stays positive semi-definite in float where a coordinate's variance is far below its
  * velocity's) as one triangle, mirrored.
- * Non-finite y: predict only (REJECTED). Estimate or covariance gone bad: back to the estimate
- * before the step and the initial covariance (RESET). The estimate is always finite.
+ * Gate (control.estimator.gate: chi-square probability 0.999999999, scale 100):
+ * a sample whose normalised innovation squared nis = nu' S^-1 nu exceeds EST_GATE (in the
+ * header), or that is not finite, is not used: predict only (REJECTED), counted in e->rejected
+ * and, in a row, in e->misses; the EST_RESET_AFTER-th in a row, if finite, restarts the filter
+ * from it (REJECTED | RESET). Estimate or covariance
+ * gone bad: restart from y with the velocities and extra states 0 (RESET). A restart sets the
+ * coordinates the outputs measure to y, P to P0, R to the design's. The estimate is always
+ * finite.
  *
  * R tuned online (control.estimator.adapt: window 0.5 s, rate 15 1/s, max_ratio 10000):
  * per output, nu_sq and nu_lag average nu_k^2 and nu_k nu_(k-1) over the window; their ratio,
  * the lag-1 correlation rho of the innovations, is negative when the filter follows the
  * outputs' noise (white noise, differenced) and positive when it lags the plant, so each
- * update multiplies R by exp(-rate dt rho), within [R_design, (max_ratio)^2 R_design].
+ * accepted update multiplies R (for the next) by exp(-rate dt rho), within
+ * [R_design, (max_ratio)^2 R_design]; a rejected sample does not enter the averages.
  *
  * Noise levels (control.estimator; std-dev, process noise per sqrt(s)):
  *   theta1       process 0.001, initial 0.1
@@ -56,6 +63,9 @@ static const int furuta_est_iq[FURUTA_NQ] = { 0, 1 };
 static const int furuta_est_iv[FURUTA_NQ] = { 2, 3 };
 static const int furuta_est_iw[FURUTA_EST_NW] = { 2, 3, 4 };
 static const int furuta_est_ivw[FURUTA_NQ] = { 0, 1 };
+
+/* per output, the state index of the coordinate it measures (-1: not a coordinate) */
+static const int furuta_est_yq[FURUTA_NY] = { 0, 1 };
 
 /* measurement-noise variance per output, the design's (diagonal of R) */
 static const furuta_real furuta_est_r[FURUTA_NY] = {
@@ -114,6 +124,21 @@ static void furuta_covariance_init(furuta_real Pm[])
     for (i = 0; i < FURUTA_NX; ++i) {
         Pm[i * FURUTA_NX + i] = furuta_est_p0[i];
     }
+}
+
+/* a state consistent with the measurement y: the coordinates the outputs measure set to it (its
+ * finite entries), the other states kept; P, R and the misses back to their initial values */
+static void furuta_restart(furuta_estimator *e, const furuta_real y[])
+{
+    int i;
+    for (i = 0; i < FURUTA_NY; ++i) {
+        if (furuta_est_yq[i] >= 0 && isfinite(y[i])) {
+            e->x[furuta_est_yq[i]] = y[i];
+        }
+    }
+    furuta_covariance_init(e->P);
+    furuta_noise_init(e);
+    e->misses = 0;
 }
 
 /*
@@ -322,18 +347,19 @@ static int furuta_predict(furuta_estimator *e, const furuta_real u[])
     return 1;
 }
 
-/* update with the measured outputs y; returns 0 when S is not positive definite */
+/* update with the measured outputs y; returns 1 (used), -1 (rejected by the gate: nothing
+ * changed) or 0 (S not positive definite) */
 static int furuta_update(furuta_estimator *e, const furuta_real y[], const furuta_real u[])
 {
     const int n = FURUTA_NX, ny = FURUTA_NY;
     furuta_real PHt[FURUTA_NX * FURUTA_NY], T[FURUTA_NX * FURUTA_NX];
-    furuta_real S[FURUTA_NY * FURUTA_NY], K[FURUTA_NX * FURUTA_NY], nu[FURUTA_NY];
+    furuta_real S[FURUTA_NY * FURUTA_NY], K[FURUTA_NX * FURUTA_NY], nu[FURUTA_NY], z[FURUTA_NY];
+    furuta_real nis = 0.0;
     int i, j, k;
     furuta_outputs(e->x, u, nu);
     for (i = 0; i < ny; ++i) {
         nu[i] = y[i] - nu[i]; /* innovation */
     }
-    furuta_noise_adapt(e, nu);
     {   /* PHt = P H', S = H P H' + R (lower triangle), H = dy/dx */
         (void)u; /* not needed by this model */
         PHt[0] = e->P[0];
@@ -368,6 +394,19 @@ static int furuta_update(furuta_estimator *e, const furuta_real y[], const furut
             }
             S[i * ny + j] = s / d;
         }
+    }
+    /* the gate: nis = nu' S^-1 nu = |z|^2, L z = nu */
+    for (j = 0; j < ny; ++j) {
+        furuta_real s = nu[j];
+        for (k = 0; k < j; ++k) {
+            s -= S[j * ny + k] * z[k];
+        }
+        z[j] = s / S[j * ny + j];
+        nis += z[j] * z[j];
+    }
+    e->nis = nis;
+    if (!(nis <= FURUTA_EST_GATE)) {
+        return -1;
     }
     /* K = PHt S^-1: each row k solves L L' k' = PHt row' */
     for (i = 0; i < n; ++i) {
@@ -450,6 +489,7 @@ static int furuta_update(furuta_estimator *e, const furuta_real y[], const furut
         }
         e->x[i] += s;
     }
+    furuta_noise_adapt(e, nu); /* R for the next update */
     return 1;
 }
 
@@ -463,6 +503,9 @@ void furuta_estimator_init(furuta_estimator *e, const furuta_real x0[])
     furuta_noise_init(e);
     e->started = 0;
     e->status = FURUTA_EST_OK;
+    e->rejected = 0;
+    e->misses = 0;
+    e->nis = 0.0;
 }
 
 int furuta_estimator_step(furuta_estimator *e, const furuta_real y[], const furuta_real u[],
@@ -480,10 +523,20 @@ int furuta_estimator_step(furuta_estimator *e, const furuta_real y[], const furu
         ok = furuta_predict(e, ua);
     }
     e->started = 1;
-    if (ok && furuta_all_finite(y, FURUTA_NY)) {
-        ok = furuta_update(e, y, ua);
-    } else if (ok) {
-        status |= FURUTA_EST_REJECTED;
+    if (ok) {
+        const int finite = furuta_all_finite(y, FURUTA_NY);
+        const int done = finite ? furuta_update(e, y, ua) : -1;
+        ok = done != 0;
+        if (done < 0) {
+            status |= FURUTA_EST_REJECTED;
+            ++e->rejected;
+            if (++e->misses >= FURUTA_EST_RESET_AFTER && finite) {
+                furuta_restart(e, y);
+                status |= FURUTA_EST_RESET;
+            }
+        } else if (ok) {
+            e->misses = 0;
+        }
     }
     if (ok) {
         ok = furuta_all_finite(e->x, FURUTA_NX) && furuta_all_finite(e->P, FURUTA_NX * FURUTA_NX);
@@ -491,12 +544,14 @@ int furuta_estimator_step(furuta_estimator *e, const furuta_real y[], const furu
             ok = ok && e->P[i * FURUTA_NX + i] > 0.0;
         }
     }
-    if (!ok) {
-        for (i = 0; i < FURUTA_NX; ++i) {
-            e->x[i] = before[i];
+    if (!ok) { /* restart at rest: the velocities and extra states diverged with the rest */
+        for (i = 0; i < FURUTA_NQ; ++i) {
+            e->x[furuta_est_iq[i]] = before[furuta_est_iq[i]];
         }
-        furuta_covariance_init(e->P);
-        furuta_noise_init(e);
+        for (i = 0; i < FURUTA_EST_NW; ++i) {
+            e->x[furuta_est_iw[i]] = 0.0;
+        }
+        furuta_restart(e, y);
         status |= FURUTA_EST_RESET;
     }
     e->status = status;

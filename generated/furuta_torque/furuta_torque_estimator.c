@@ -13,8 +13,14 @@
  * K = P H' S^-1, x += K (y - y(x)), P = (I - K H) P (I - K H)' + K R K' (Joseph's form: it
  * stays positive semi-definite in float where a coordinate's variance is far below its
  * velocity's) as one triangle, mirrored.
- * Non-finite y: predict only (REJECTED). Estimate or covariance gone bad: back to the estimate
- * before the step and the initial covariance (RESET). The estimate is always finite.
+ * Gate (control.estimator.gate: chi-square probability 0.999999999, scale 100):
+ * a sample whose normalised innovation squared nis = nu' S^-1 nu exceeds EST_GATE (in the
+ * header), or that is not finite, is not used: predict only (REJECTED), counted in e->rejected
+ * and, in a row, in e->misses; the EST_RESET_AFTER-th in a row, if finite, restarts the filter
+ * from it (REJECTED | RESET). Estimate or covariance
+ * gone bad: restart from y with the velocities and extra states 0 (RESET). A restart sets the
+ * coordinates the outputs measure to y, P to P0, R to the design's. The estimate is always
+ * finite.
  *
  * Noise levels (control.estimator; std-dev, process noise per sqrt(s)):
  *   theta1       process 0.001, initial 0.1
@@ -49,6 +55,9 @@ static const int furuta_torque_est_iv[FURUTA_TORQUE_NQ] = { 2, 3 };
 static const int furuta_torque_est_iw[FURUTA_TORQUE_EST_NW] = { 2, 3 };
 static const int furuta_torque_est_ivw[FURUTA_TORQUE_NQ] = { 0, 1 };
 
+/* per output, the state index of the coordinate it measures (-1: not a coordinate) */
+static const int furuta_torque_est_yq[FURUTA_TORQUE_NY] = { 0, 1 };
+
 /* measurement-noise variance per output, the design's (diagonal of R) */
 static const furuta_torque_real furuta_torque_est_r[FURUTA_TORQUE_NY] = {
     4.9022855366713596e-08, /* y[0] theta1 */
@@ -73,6 +82,21 @@ static void furuta_torque_covariance_init(furuta_torque_real Pm[])
     for (i = 0; i < FURUTA_TORQUE_NX; ++i) {
         Pm[i * FURUTA_TORQUE_NX + i] = furuta_torque_est_p0[i];
     }
+}
+
+/* a state consistent with the measurement y: the coordinates the outputs measure set to it (its
+ * finite entries), the other states kept; P, R and the misses back to their initial values */
+static void furuta_torque_restart(furuta_torque_estimator *e, const furuta_torque_real y[])
+{
+    int i;
+    for (i = 0; i < FURUTA_TORQUE_NY; ++i) {
+        if (furuta_torque_est_yq[i] >= 0 && isfinite(y[i])) {
+            e->x[furuta_torque_est_yq[i]] = y[i];
+        }
+    }
+    furuta_torque_covariance_init(e->P);
+    furuta_torque_noise_init(e);
+    e->misses = 0;
 }
 
 /*
@@ -222,7 +246,8 @@ static int furuta_torque_predict(furuta_torque_estimator *e, const furuta_torque
     return 1;
 }
 
-/* update with the measured outputs y; returns 0 when S is not positive definite */
+/* update with the measured outputs y; returns 1 (used), -1 (rejected by the gate: nothing
+ * changed) or 0 (S not positive definite) */
 static int furuta_torque_update(furuta_torque_estimator *e, const furuta_torque_real y[],
                                 const furuta_torque_real u[])
 {
@@ -232,6 +257,8 @@ static int furuta_torque_update(furuta_torque_estimator *e, const furuta_torque_
     furuta_torque_real S[FURUTA_TORQUE_NY * FURUTA_TORQUE_NY];
     furuta_torque_real K[FURUTA_TORQUE_NX * FURUTA_TORQUE_NY];
     furuta_torque_real nu[FURUTA_TORQUE_NY];
+    furuta_torque_real z[FURUTA_TORQUE_NY];
+    furuta_torque_real nis = 0.0;
     int i, j, k;
     furuta_torque_outputs(e->x, u, nu);
     for (i = 0; i < ny; ++i) {
@@ -269,6 +296,19 @@ static int furuta_torque_update(furuta_torque_estimator *e, const furuta_torque_
             }
             S[i * ny + j] = s / d;
         }
+    }
+    /* the gate: nis = nu' S^-1 nu = |z|^2, L z = nu */
+    for (j = 0; j < ny; ++j) {
+        furuta_torque_real s = nu[j];
+        for (k = 0; k < j; ++k) {
+            s -= S[j * ny + k] * z[k];
+        }
+        z[j] = s / S[j * ny + j];
+        nis += z[j] * z[j];
+    }
+    e->nis = nis;
+    if (!(nis <= FURUTA_TORQUE_EST_GATE)) {
+        return -1;
     }
     /* K = PHt S^-1: each row k solves L L' k' = PHt row' */
     for (i = 0; i < n; ++i) {
@@ -349,6 +389,9 @@ void furuta_torque_estimator_init(furuta_torque_estimator *e, const furuta_torqu
     furuta_torque_noise_init(e);
     e->started = 0;
     e->status = FURUTA_TORQUE_EST_OK;
+    e->rejected = 0;
+    e->misses = 0;
+    e->nis = 0.0;
 }
 
 int furuta_torque_estimator_step(furuta_torque_estimator *e, const furuta_torque_real y[],
@@ -367,10 +410,20 @@ int furuta_torque_estimator_step(furuta_torque_estimator *e, const furuta_torque
         ok = furuta_torque_predict(e, ua);
     }
     e->started = 1;
-    if (ok && furuta_torque_all_finite(y, FURUTA_TORQUE_NY)) {
-        ok = furuta_torque_update(e, y, ua);
-    } else if (ok) {
-        status |= FURUTA_TORQUE_EST_REJECTED;
+    if (ok) {
+        const int finite = furuta_torque_all_finite(y, FURUTA_TORQUE_NY);
+        const int done = finite ? furuta_torque_update(e, y, ua) : -1;
+        ok = done != 0;
+        if (done < 0) {
+            status |= FURUTA_TORQUE_EST_REJECTED;
+            ++e->rejected;
+            if (++e->misses >= FURUTA_TORQUE_EST_RESET_AFTER && finite) {
+                furuta_torque_restart(e, y);
+                status |= FURUTA_TORQUE_EST_RESET;
+            }
+        } else if (ok) {
+            e->misses = 0;
+        }
     }
     if (ok) {
         ok = furuta_torque_all_finite(e->x, FURUTA_TORQUE_NX)
@@ -379,12 +432,14 @@ int furuta_torque_estimator_step(furuta_torque_estimator *e, const furuta_torque
             ok = ok && e->P[i * FURUTA_TORQUE_NX + i] > 0.0;
         }
     }
-    if (!ok) {
-        for (i = 0; i < FURUTA_TORQUE_NX; ++i) {
-            e->x[i] = before[i];
+    if (!ok) { /* restart at rest: the velocities and extra states diverged with the rest */
+        for (i = 0; i < FURUTA_TORQUE_NQ; ++i) {
+            e->x[furuta_torque_est_iq[i]] = before[furuta_torque_est_iq[i]];
         }
-        furuta_torque_covariance_init(e->P);
-        furuta_torque_noise_init(e);
+        for (i = 0; i < FURUTA_TORQUE_EST_NW; ++i) {
+            e->x[furuta_torque_est_iw[i]] = 0.0;
+        }
+        furuta_torque_restart(e, y);
         status |= FURUTA_TORQUE_EST_RESET;
     }
     e->status = status;

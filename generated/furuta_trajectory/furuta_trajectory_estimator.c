@@ -13,14 +13,21 @@
  * K = P H' S^-1, x += K (y - y(x)), P = (I - K H) P (I - K H)' + K R K' (Joseph's form: it
  * stays positive semi-definite in float where a coordinate's variance is far below its
  * velocity's) as one triangle, mirrored.
- * Non-finite y: predict only (REJECTED). Estimate or covariance gone bad: back to the estimate
- * before the step and the initial covariance (RESET). The estimate is always finite.
+ * Gate (control.estimator.gate: chi-square probability 0.999999999, scale 100):
+ * a sample whose normalised innovation squared nis = nu' S^-1 nu exceeds EST_GATE (in the
+ * header), or that is not finite, is not used: predict only (REJECTED), counted in e->rejected
+ * and, in a row, in e->misses; the EST_RESET_AFTER-th in a row, if finite, restarts the filter
+ * from it (REJECTED | RESET). Estimate or covariance
+ * gone bad: restart from y with the velocities and extra states 0 (RESET). A restart sets the
+ * coordinates the outputs measure to y, P to P0, R to the design's. The estimate is always
+ * finite.
  *
  * R tuned online (control.estimator.adapt: window 0.5 s, rate 15 1/s, max_ratio 10000):
  * per output, nu_sq and nu_lag average nu_k^2 and nu_k nu_(k-1) over the window; their ratio,
  * the lag-1 correlation rho of the innovations, is negative when the filter follows the
  * outputs' noise (white noise, differenced) and positive when it lags the plant, so each
- * update multiplies R by exp(-rate dt rho), within [R_design, (max_ratio)^2 R_design].
+ * accepted update multiplies R (for the next) by exp(-rate dt rho), within
+ * [R_design, (max_ratio)^2 R_design]; a rejected sample does not enter the averages.
  *
  * Noise levels (control.estimator; std-dev, process noise per sqrt(s)):
  *   theta1       process 0.001, initial 0.1
@@ -56,6 +63,9 @@ static const int furuta_trajectory_est_iq[FURUTA_TRAJECTORY_NQ] = { 0, 1 };
 static const int furuta_trajectory_est_iv[FURUTA_TRAJECTORY_NQ] = { 2, 3 };
 static const int furuta_trajectory_est_iw[FURUTA_TRAJECTORY_EST_NW] = { 2, 3, 4 };
 static const int furuta_trajectory_est_ivw[FURUTA_TRAJECTORY_NQ] = { 0, 1 };
+
+/* per output, the state index of the coordinate it measures (-1: not a coordinate) */
+static const int furuta_trajectory_est_yq[FURUTA_TRAJECTORY_NY] = { 0, 1 };
 
 /* measurement-noise variance per output, the design's (diagonal of R) */
 static const furuta_trajectory_real furuta_trajectory_est_r[FURUTA_TRAJECTORY_NY] = {
@@ -115,6 +125,22 @@ static void furuta_trajectory_covariance_init(furuta_trajectory_real Pm[])
     for (i = 0; i < FURUTA_TRAJECTORY_NX; ++i) {
         Pm[i * FURUTA_TRAJECTORY_NX + i] = furuta_trajectory_est_p0[i];
     }
+}
+
+/* a state consistent with the measurement y: the coordinates the outputs measure set to it (its
+ * finite entries), the other states kept; P, R and the misses back to their initial values */
+static void furuta_trajectory_restart(furuta_trajectory_estimator *e,
+                                      const furuta_trajectory_real y[])
+{
+    int i;
+    for (i = 0; i < FURUTA_TRAJECTORY_NY; ++i) {
+        if (furuta_trajectory_est_yq[i] >= 0 && isfinite(y[i])) {
+            e->x[furuta_trajectory_est_yq[i]] = y[i];
+        }
+    }
+    furuta_trajectory_covariance_init(e->P);
+    furuta_trajectory_noise_init(e);
+    e->misses = 0;
 }
 
 /*
@@ -328,7 +354,8 @@ static int furuta_trajectory_predict(furuta_trajectory_estimator *e,
     return 1;
 }
 
-/* update with the measured outputs y; returns 0 when S is not positive definite */
+/* update with the measured outputs y; returns 1 (used), -1 (rejected by the gate: nothing
+ * changed) or 0 (S not positive definite) */
 static int furuta_trajectory_update(furuta_trajectory_estimator *e,
                                     const furuta_trajectory_real y[],
                                     const furuta_trajectory_real u[])
@@ -339,12 +366,13 @@ static int furuta_trajectory_update(furuta_trajectory_estimator *e,
     furuta_trajectory_real S[FURUTA_TRAJECTORY_NY * FURUTA_TRAJECTORY_NY];
     furuta_trajectory_real K[FURUTA_TRAJECTORY_NX * FURUTA_TRAJECTORY_NY];
     furuta_trajectory_real nu[FURUTA_TRAJECTORY_NY];
+    furuta_trajectory_real z[FURUTA_TRAJECTORY_NY];
+    furuta_trajectory_real nis = 0.0;
     int i, j, k;
     furuta_trajectory_outputs(e->x, u, nu);
     for (i = 0; i < ny; ++i) {
         nu[i] = y[i] - nu[i]; /* innovation */
     }
-    furuta_trajectory_noise_adapt(e, nu);
     {   /* PHt = P H', S = H P H' + R (lower triangle), H = dy/dx */
         (void)u; /* not needed by this model */
         PHt[0] = e->P[0];
@@ -379,6 +407,19 @@ static int furuta_trajectory_update(furuta_trajectory_estimator *e,
             }
             S[i * ny + j] = s / d;
         }
+    }
+    /* the gate: nis = nu' S^-1 nu = |z|^2, L z = nu */
+    for (j = 0; j < ny; ++j) {
+        furuta_trajectory_real s = nu[j];
+        for (k = 0; k < j; ++k) {
+            s -= S[j * ny + k] * z[k];
+        }
+        z[j] = s / S[j * ny + j];
+        nis += z[j] * z[j];
+    }
+    e->nis = nis;
+    if (!(nis <= FURUTA_TRAJECTORY_EST_GATE)) {
+        return -1;
     }
     /* K = PHt S^-1: each row k solves L L' k' = PHt row' */
     for (i = 0; i < n; ++i) {
@@ -461,6 +502,7 @@ static int furuta_trajectory_update(furuta_trajectory_estimator *e,
         }
         e->x[i] += s;
     }
+    furuta_trajectory_noise_adapt(e, nu); /* R for the next update */
     return 1;
 }
 
@@ -475,6 +517,9 @@ void furuta_trajectory_estimator_init(furuta_trajectory_estimator *e,
     furuta_trajectory_noise_init(e);
     e->started = 0;
     e->status = FURUTA_TRAJECTORY_EST_OK;
+    e->rejected = 0;
+    e->misses = 0;
+    e->nis = 0.0;
 }
 
 int furuta_trajectory_estimator_step(furuta_trajectory_estimator *e,
@@ -494,10 +539,20 @@ int furuta_trajectory_estimator_step(furuta_trajectory_estimator *e,
         ok = furuta_trajectory_predict(e, ua);
     }
     e->started = 1;
-    if (ok && furuta_trajectory_all_finite(y, FURUTA_TRAJECTORY_NY)) {
-        ok = furuta_trajectory_update(e, y, ua);
-    } else if (ok) {
-        status |= FURUTA_TRAJECTORY_EST_REJECTED;
+    if (ok) {
+        const int finite = furuta_trajectory_all_finite(y, FURUTA_TRAJECTORY_NY);
+        const int done = finite ? furuta_trajectory_update(e, y, ua) : -1;
+        ok = done != 0;
+        if (done < 0) {
+            status |= FURUTA_TRAJECTORY_EST_REJECTED;
+            ++e->rejected;
+            if (++e->misses >= FURUTA_TRAJECTORY_EST_RESET_AFTER && finite) {
+                furuta_trajectory_restart(e, y);
+                status |= FURUTA_TRAJECTORY_EST_RESET;
+            }
+        } else if (ok) {
+            e->misses = 0;
+        }
     }
     if (ok) {
         ok = furuta_trajectory_all_finite(e->x, FURUTA_TRAJECTORY_NX)
@@ -506,12 +561,14 @@ int furuta_trajectory_estimator_step(furuta_trajectory_estimator *e,
             ok = ok && e->P[i * FURUTA_TRAJECTORY_NX + i] > 0.0;
         }
     }
-    if (!ok) {
-        for (i = 0; i < FURUTA_TRAJECTORY_NX; ++i) {
-            e->x[i] = before[i];
+    if (!ok) { /* restart at rest: the velocities and extra states diverged with the rest */
+        for (i = 0; i < FURUTA_TRAJECTORY_NQ; ++i) {
+            e->x[furuta_trajectory_est_iq[i]] = before[furuta_trajectory_est_iq[i]];
         }
-        furuta_trajectory_covariance_init(e->P);
-        furuta_trajectory_noise_init(e);
+        for (i = 0; i < FURUTA_TRAJECTORY_EST_NW; ++i) {
+            e->x[furuta_trajectory_est_iw[i]] = 0.0;
+        }
+        furuta_trajectory_restart(e, y);
         status |= FURUTA_TRAJECTORY_EST_RESET;
     }
     e->status = status;

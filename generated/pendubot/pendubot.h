@@ -98,13 +98,20 @@ int pendubot_controller_step(pendubot_controller *c, const pendubot_real x[], pe
  * as 0) with the initial covariance. step: predict over one sample time with u, the input
  * that was applied over that interval (none on the first step after init), then update with
  * y (NY, measured now); xhat gets the estimate. Returns status bits: REJECTED when y was not
- * finite (prediction only), RESET when the estimate or covariance went bad (back to the
- * estimate before the step and the initial covariance). xhat is always finite.
+ * used (prediction only): not finite, or its normalised innovation squared
+ * nu' S^-1 nu above EST_GATE, 100^2 times the chi-square quantile of 0.999999999
+ * for NY outputs (control.estimator.gate); RESET when the filter restarted from y (the
+ * coordinates the outputs measure set to y, P to P0): on the EST_RESET_AFTER-th rejection
+ * in a row (REJECTED | RESET), or when the estimate or covariance went bad (the velocities
+ * and extra states 0). xhat is always finite. rejected counts the rejections since init,
+ * misses those in a row; nis is the last finite sample's nu' S^-1 nu.
  * R is the design's (control.estimator.measurement_noise), constant.
  */
 #define PENDUBOT_EST_OK 0
 #define PENDUBOT_EST_REJECTED 1
 #define PENDUBOT_EST_RESET 2
+#define PENDUBOT_EST_GATE 414465.31730456685 /* 100^2 chi2.ppf(0.999999999, NY) */
+#define PENDUBOT_EST_RESET_AFTER 20 /* rejections in a row that restart the filter */
 
 typedef struct {
     pendubot_real x[PENDUBOT_NX]; /* the estimate */
@@ -112,6 +119,9 @@ typedef struct {
     pendubot_real R[PENDUBOT_NY]; /* measurement-noise variance per output, in use */
     int started; /* 0 until the first step after init */
     int status; /* status bits of the last step */
+    unsigned long rejected; /* samples rejected since init (wraps at ULONG_MAX) */
+    int misses; /* samples rejected in a row */
+    pendubot_real nis; /* nu' S^-1 nu of the last finite sample */
 } pendubot_estimator;
 
 void pendubot_estimator_init(pendubot_estimator *e, const pendubot_real x0[]);

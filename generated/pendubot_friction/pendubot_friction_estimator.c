@@ -13,8 +13,14 @@
  * K = P H' S^-1, x += K (y - y(x)), P = (I - K H) P (I - K H)' + K R K' (Joseph's form: it
  * stays positive semi-definite in float where a coordinate's variance is far below its
  * velocity's) as one triangle, mirrored.
- * Non-finite y: predict only (REJECTED). Estimate or covariance gone bad: back to the estimate
- * before the step and the initial covariance (RESET). The estimate is always finite.
+ * Gate (control.estimator.gate: chi-square probability 0.999999999, scale 100):
+ * a sample whose normalised innovation squared nis = nu' S^-1 nu exceeds EST_GATE (in the
+ * header), or that is not finite, is not used: predict only (REJECTED), counted in e->rejected
+ * and, in a row, in e->misses; the EST_RESET_AFTER-th in a row, if finite, restarts the filter
+ * from it (REJECTED | RESET). Estimate or covariance
+ * gone bad: restart from y with the velocities and extra states 0 (RESET). A restart sets the
+ * coordinates the outputs measure to y, P to P0, R to the design's. The estimate is always
+ * finite.
  *
  * Noise levels (control.estimator; std-dev, process noise per sqrt(s)):
  *   theta1       process 0.001, initial 0.1
@@ -49,6 +55,9 @@ static const int pendubot_friction_est_iv[PENDUBOT_FRICTION_NQ] = { 2, 3 };
 static const int pendubot_friction_est_iw[PENDUBOT_FRICTION_EST_NW] = { 2, 3 };
 static const int pendubot_friction_est_ivw[PENDUBOT_FRICTION_NQ] = { 0, 1 };
 
+/* per output, the state index of the coordinate it measures (-1: not a coordinate) */
+static const int pendubot_friction_est_yq[PENDUBOT_FRICTION_NY] = { 0, 1 };
+
 /* measurement-noise variance per output, the design's (diagonal of R) */
 static const pendubot_friction_real pendubot_friction_est_r[PENDUBOT_FRICTION_NY] = {
     4.9022855366713596e-08, /* y[0] theta1 */
@@ -73,6 +82,22 @@ static void pendubot_friction_covariance_init(pendubot_friction_real Pm[])
     for (i = 0; i < PENDUBOT_FRICTION_NX; ++i) {
         Pm[i * PENDUBOT_FRICTION_NX + i] = pendubot_friction_est_p0[i];
     }
+}
+
+/* a state consistent with the measurement y: the coordinates the outputs measure set to it (its
+ * finite entries), the other states kept; P, R and the misses back to their initial values */
+static void pendubot_friction_restart(pendubot_friction_estimator *e,
+                                      const pendubot_friction_real y[])
+{
+    int i;
+    for (i = 0; i < PENDUBOT_FRICTION_NY; ++i) {
+        if (pendubot_friction_est_yq[i] >= 0 && isfinite(y[i])) {
+            e->x[pendubot_friction_est_yq[i]] = y[i];
+        }
+    }
+    pendubot_friction_covariance_init(e->P);
+    pendubot_friction_noise_init(e);
+    e->misses = 0;
 }
 
 /*
@@ -225,7 +250,8 @@ static int pendubot_friction_predict(pendubot_friction_estimator *e,
     return 1;
 }
 
-/* update with the measured outputs y; returns 0 when S is not positive definite */
+/* update with the measured outputs y; returns 1 (used), -1 (rejected by the gate: nothing
+ * changed) or 0 (S not positive definite) */
 static int pendubot_friction_update(pendubot_friction_estimator *e,
                                     const pendubot_friction_real y[],
                                     const pendubot_friction_real u[])
@@ -236,6 +262,8 @@ static int pendubot_friction_update(pendubot_friction_estimator *e,
     pendubot_friction_real S[PENDUBOT_FRICTION_NY * PENDUBOT_FRICTION_NY];
     pendubot_friction_real K[PENDUBOT_FRICTION_NX * PENDUBOT_FRICTION_NY];
     pendubot_friction_real nu[PENDUBOT_FRICTION_NY];
+    pendubot_friction_real z[PENDUBOT_FRICTION_NY];
+    pendubot_friction_real nis = 0.0;
     int i, j, k;
     pendubot_friction_outputs(e->x, u, nu);
     for (i = 0; i < ny; ++i) {
@@ -273,6 +301,19 @@ static int pendubot_friction_update(pendubot_friction_estimator *e,
             }
             S[i * ny + j] = s / d;
         }
+    }
+    /* the gate: nis = nu' S^-1 nu = |z|^2, L z = nu */
+    for (j = 0; j < ny; ++j) {
+        pendubot_friction_real s = nu[j];
+        for (k = 0; k < j; ++k) {
+            s -= S[j * ny + k] * z[k];
+        }
+        z[j] = s / S[j * ny + j];
+        nis += z[j] * z[j];
+    }
+    e->nis = nis;
+    if (!(nis <= PENDUBOT_FRICTION_EST_GATE)) {
+        return -1;
     }
     /* K = PHt S^-1: each row k solves L L' k' = PHt row' */
     for (i = 0; i < n; ++i) {
@@ -354,6 +395,9 @@ void pendubot_friction_estimator_init(pendubot_friction_estimator *e,
     pendubot_friction_noise_init(e);
     e->started = 0;
     e->status = PENDUBOT_FRICTION_EST_OK;
+    e->rejected = 0;
+    e->misses = 0;
+    e->nis = 0.0;
 }
 
 int pendubot_friction_estimator_step(pendubot_friction_estimator *e,
@@ -373,10 +417,20 @@ int pendubot_friction_estimator_step(pendubot_friction_estimator *e,
         ok = pendubot_friction_predict(e, ua);
     }
     e->started = 1;
-    if (ok && pendubot_friction_all_finite(y, PENDUBOT_FRICTION_NY)) {
-        ok = pendubot_friction_update(e, y, ua);
-    } else if (ok) {
-        status |= PENDUBOT_FRICTION_EST_REJECTED;
+    if (ok) {
+        const int finite = pendubot_friction_all_finite(y, PENDUBOT_FRICTION_NY);
+        const int done = finite ? pendubot_friction_update(e, y, ua) : -1;
+        ok = done != 0;
+        if (done < 0) {
+            status |= PENDUBOT_FRICTION_EST_REJECTED;
+            ++e->rejected;
+            if (++e->misses >= PENDUBOT_FRICTION_EST_RESET_AFTER && finite) {
+                pendubot_friction_restart(e, y);
+                status |= PENDUBOT_FRICTION_EST_RESET;
+            }
+        } else if (ok) {
+            e->misses = 0;
+        }
     }
     if (ok) {
         ok = pendubot_friction_all_finite(e->x, PENDUBOT_FRICTION_NX)
@@ -385,12 +439,14 @@ int pendubot_friction_estimator_step(pendubot_friction_estimator *e,
             ok = ok && e->P[i * PENDUBOT_FRICTION_NX + i] > 0.0;
         }
     }
-    if (!ok) {
-        for (i = 0; i < PENDUBOT_FRICTION_NX; ++i) {
-            e->x[i] = before[i];
+    if (!ok) { /* restart at rest: the velocities and extra states diverged with the rest */
+        for (i = 0; i < PENDUBOT_FRICTION_NQ; ++i) {
+            e->x[pendubot_friction_est_iq[i]] = before[pendubot_friction_est_iq[i]];
         }
-        pendubot_friction_covariance_init(e->P);
-        pendubot_friction_noise_init(e);
+        for (i = 0; i < PENDUBOT_FRICTION_EST_NW; ++i) {
+            e->x[pendubot_friction_est_iw[i]] = 0.0;
+        }
+        pendubot_friction_restart(e, y);
         status |= PENDUBOT_FRICTION_EST_RESET;
     }
     e->status = status;

@@ -13,8 +13,14 @@
  * K = P H' S^-1, x += K (y - y(x)), P = (I - K H) P (I - K H)' + K R K' (Joseph's form: it
  * stays positive semi-definite in float where a coordinate's variance is far below its
  * velocity's) as one triangle, mirrored.
- * Non-finite y: predict only (REJECTED). Estimate or covariance gone bad: back to the estimate
- * before the step and the initial covariance (RESET). The estimate is always finite.
+ * Gate (control.estimator.gate: chi-square probability 0.999999999, scale 100):
+ * a sample whose normalised innovation squared nis = nu' S^-1 nu exceeds EST_GATE (in the
+ * header), or that is not finite, is not used: predict only (REJECTED), counted in e->rejected
+ * and, in a row, in e->misses; the EST_RESET_AFTER-th in a row, if finite, restarts the filter
+ * from it (REJECTED | RESET). Estimate or covariance
+ * gone bad: restart from y with the velocities and extra states 0 (RESET). A restart sets the
+ * coordinates the outputs measure to y, P to P0, R to the design's. The estimate is always
+ * finite.
  *
  * Noise levels (control.estimator; std-dev, process noise per sqrt(s)):
  *   theta        process 0.001, initial 0.1
@@ -44,6 +50,9 @@ static const int pendulum_weak_est_iv[PENDULUM_WEAK_NQ] = { 1 };
 static const int pendulum_weak_est_iw[PENDULUM_WEAK_EST_NW] = { 1 };
 static const int pendulum_weak_est_ivw[PENDULUM_WEAK_NQ] = { 0 };
 
+/* per output, the state index of the coordinate it measures (-1: not a coordinate) */
+static const int pendulum_weak_est_yq[PENDULUM_WEAK_NY] = { 0 };
+
 /* measurement-noise variance per output, the design's (diagonal of R) */
 static const pendulum_weak_real pendulum_weak_est_r[PENDULUM_WEAK_NY] = {
     4.9022855366713596e-08, /* y[0] theta */
@@ -67,6 +76,21 @@ static void pendulum_weak_covariance_init(pendulum_weak_real Pm[])
     for (i = 0; i < PENDULUM_WEAK_NX; ++i) {
         Pm[i * PENDULUM_WEAK_NX + i] = pendulum_weak_est_p0[i];
     }
+}
+
+/* a state consistent with the measurement y: the coordinates the outputs measure set to it (its
+ * finite entries), the other states kept; P, R and the misses back to their initial values */
+static void pendulum_weak_restart(pendulum_weak_estimator *e, const pendulum_weak_real y[])
+{
+    int i;
+    for (i = 0; i < PENDULUM_WEAK_NY; ++i) {
+        if (pendulum_weak_est_yq[i] >= 0 && isfinite(y[i])) {
+            e->x[pendulum_weak_est_yq[i]] = y[i];
+        }
+    }
+    pendulum_weak_covariance_init(e->P);
+    pendulum_weak_noise_init(e);
+    e->misses = 0;
 }
 
 /*
@@ -187,7 +211,8 @@ static int pendulum_weak_predict(pendulum_weak_estimator *e, const pendulum_weak
     return 1;
 }
 
-/* update with the measured outputs y; returns 0 when S is not positive definite */
+/* update with the measured outputs y; returns 1 (used), -1 (rejected by the gate: nothing
+ * changed) or 0 (S not positive definite) */
 static int pendulum_weak_update(pendulum_weak_estimator *e, const pendulum_weak_real y[],
                                 const pendulum_weak_real u[])
 {
@@ -197,6 +222,8 @@ static int pendulum_weak_update(pendulum_weak_estimator *e, const pendulum_weak_
     pendulum_weak_real S[PENDULUM_WEAK_NY * PENDULUM_WEAK_NY];
     pendulum_weak_real K[PENDULUM_WEAK_NX * PENDULUM_WEAK_NY];
     pendulum_weak_real nu[PENDULUM_WEAK_NY];
+    pendulum_weak_real z[PENDULUM_WEAK_NY];
+    pendulum_weak_real nis = 0.0;
     int i, j, k;
     pendulum_weak_outputs(e->x, u, nu);
     for (i = 0; i < ny; ++i) {
@@ -226,6 +253,19 @@ static int pendulum_weak_update(pendulum_weak_estimator *e, const pendulum_weak_
             }
             S[i * ny + j] = s / d;
         }
+    }
+    /* the gate: nis = nu' S^-1 nu = |z|^2, L z = nu */
+    for (j = 0; j < ny; ++j) {
+        pendulum_weak_real s = nu[j];
+        for (k = 0; k < j; ++k) {
+            s -= S[j * ny + k] * z[k];
+        }
+        z[j] = s / S[j * ny + j];
+        nis += z[j] * z[j];
+    }
+    e->nis = nis;
+    if (!(nis <= PENDULUM_WEAK_EST_GATE)) {
+        return -1;
     }
     /* K = PHt S^-1: each row k solves L L' k' = PHt row' */
     for (i = 0; i < n; ++i) {
@@ -284,6 +324,9 @@ void pendulum_weak_estimator_init(pendulum_weak_estimator *e, const pendulum_wea
     pendulum_weak_noise_init(e);
     e->started = 0;
     e->status = PENDULUM_WEAK_EST_OK;
+    e->rejected = 0;
+    e->misses = 0;
+    e->nis = 0.0;
 }
 
 int pendulum_weak_estimator_step(pendulum_weak_estimator *e, const pendulum_weak_real y[],
@@ -302,10 +345,20 @@ int pendulum_weak_estimator_step(pendulum_weak_estimator *e, const pendulum_weak
         ok = pendulum_weak_predict(e, ua);
     }
     e->started = 1;
-    if (ok && pendulum_weak_all_finite(y, PENDULUM_WEAK_NY)) {
-        ok = pendulum_weak_update(e, y, ua);
-    } else if (ok) {
-        status |= PENDULUM_WEAK_EST_REJECTED;
+    if (ok) {
+        const int finite = pendulum_weak_all_finite(y, PENDULUM_WEAK_NY);
+        const int done = finite ? pendulum_weak_update(e, y, ua) : -1;
+        ok = done != 0;
+        if (done < 0) {
+            status |= PENDULUM_WEAK_EST_REJECTED;
+            ++e->rejected;
+            if (++e->misses >= PENDULUM_WEAK_EST_RESET_AFTER && finite) {
+                pendulum_weak_restart(e, y);
+                status |= PENDULUM_WEAK_EST_RESET;
+            }
+        } else if (ok) {
+            e->misses = 0;
+        }
     }
     if (ok) {
         ok = pendulum_weak_all_finite(e->x, PENDULUM_WEAK_NX)
@@ -314,12 +367,14 @@ int pendulum_weak_estimator_step(pendulum_weak_estimator *e, const pendulum_weak
             ok = ok && e->P[i * PENDULUM_WEAK_NX + i] > 0.0;
         }
     }
-    if (!ok) {
-        for (i = 0; i < PENDULUM_WEAK_NX; ++i) {
-            e->x[i] = before[i];
+    if (!ok) { /* restart at rest: the velocities and extra states diverged with the rest */
+        for (i = 0; i < PENDULUM_WEAK_NQ; ++i) {
+            e->x[pendulum_weak_est_iq[i]] = before[pendulum_weak_est_iq[i]];
         }
-        pendulum_weak_covariance_init(e->P);
-        pendulum_weak_noise_init(e);
+        for (i = 0; i < PENDULUM_WEAK_EST_NW; ++i) {
+            e->x[pendulum_weak_est_iw[i]] = 0.0;
+        }
+        pendulum_weak_restart(e, y);
         status |= PENDULUM_WEAK_EST_RESET;
     }
     e->status = status;

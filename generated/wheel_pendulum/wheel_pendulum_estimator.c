@@ -13,8 +13,14 @@
  * K = P H' S^-1, x += K (y - y(x)), P = (I - K H) P (I - K H)' + K R K' (Joseph's form: it
  * stays positive semi-definite in float where a coordinate's variance is far below its
  * velocity's) as one triangle, mirrored.
- * Non-finite y: predict only (REJECTED). Estimate or covariance gone bad: back to the estimate
- * before the step and the initial covariance (RESET). The estimate is always finite.
+ * Gate (control.estimator.gate: chi-square probability 0.999999999, scale 100):
+ * a sample whose normalised innovation squared nis = nu' S^-1 nu exceeds EST_GATE (in the
+ * header), or that is not finite, is not used: predict only (REJECTED), counted in e->rejected
+ * and, in a row, in e->misses; the EST_RESET_AFTER-th in a row, if finite, restarts the filter
+ * from it (REJECTED | RESET). Estimate or covariance
+ * gone bad: restart from y with the velocities and extra states 0 (RESET). A restart sets the
+ * coordinates the outputs measure to y, P to P0, R to the design's. The estimate is always
+ * finite.
  *
  * Noise levels (control.estimator; std-dev, process noise per sqrt(s)):
  *   theta        process 0.001, initial 0.1
@@ -49,6 +55,9 @@ static const int wheel_pendulum_est_iv[WHEEL_PENDULUM_NQ] = { 2, 3 };
 static const int wheel_pendulum_est_iw[WHEEL_PENDULUM_EST_NW] = { 2, 3 };
 static const int wheel_pendulum_est_ivw[WHEEL_PENDULUM_NQ] = { 0, 1 };
 
+/* per output, the state index of the coordinate it measures (-1: not a coordinate) */
+static const int wheel_pendulum_est_yq[WHEEL_PENDULUM_NY] = { 0, 1 };
+
 /* measurement-noise variance per output, the design's (diagonal of R) */
 static const wheel_pendulum_real wheel_pendulum_est_r[WHEEL_PENDULUM_NY] = {
     4.9022855366713596e-08, /* y[0] theta */
@@ -73,6 +82,21 @@ static void wheel_pendulum_covariance_init(wheel_pendulum_real Pm[])
     for (i = 0; i < WHEEL_PENDULUM_NX; ++i) {
         Pm[i * WHEEL_PENDULUM_NX + i] = wheel_pendulum_est_p0[i];
     }
+}
+
+/* a state consistent with the measurement y: the coordinates the outputs measure set to it (its
+ * finite entries), the other states kept; P, R and the misses back to their initial values */
+static void wheel_pendulum_restart(wheel_pendulum_estimator *e, const wheel_pendulum_real y[])
+{
+    int i;
+    for (i = 0; i < WHEEL_PENDULUM_NY; ++i) {
+        if (wheel_pendulum_est_yq[i] >= 0 && isfinite(y[i])) {
+            e->x[wheel_pendulum_est_yq[i]] = y[i];
+        }
+    }
+    wheel_pendulum_covariance_init(e->P);
+    wheel_pendulum_noise_init(e);
+    e->misses = 0;
 }
 
 /*
@@ -222,7 +246,8 @@ static int wheel_pendulum_predict(wheel_pendulum_estimator *e, const wheel_pendu
     return 1;
 }
 
-/* update with the measured outputs y; returns 0 when S is not positive definite */
+/* update with the measured outputs y; returns 1 (used), -1 (rejected by the gate: nothing
+ * changed) or 0 (S not positive definite) */
 static int wheel_pendulum_update(wheel_pendulum_estimator *e, const wheel_pendulum_real y[],
                                  const wheel_pendulum_real u[])
 {
@@ -232,6 +257,8 @@ static int wheel_pendulum_update(wheel_pendulum_estimator *e, const wheel_pendul
     wheel_pendulum_real S[WHEEL_PENDULUM_NY * WHEEL_PENDULUM_NY];
     wheel_pendulum_real K[WHEEL_PENDULUM_NX * WHEEL_PENDULUM_NY];
     wheel_pendulum_real nu[WHEEL_PENDULUM_NY];
+    wheel_pendulum_real z[WHEEL_PENDULUM_NY];
+    wheel_pendulum_real nis = 0.0;
     int i, j, k;
     wheel_pendulum_outputs(e->x, u, nu);
     for (i = 0; i < ny; ++i) {
@@ -269,6 +296,19 @@ static int wheel_pendulum_update(wheel_pendulum_estimator *e, const wheel_pendul
             }
             S[i * ny + j] = s / d;
         }
+    }
+    /* the gate: nis = nu' S^-1 nu = |z|^2, L z = nu */
+    for (j = 0; j < ny; ++j) {
+        wheel_pendulum_real s = nu[j];
+        for (k = 0; k < j; ++k) {
+            s -= S[j * ny + k] * z[k];
+        }
+        z[j] = s / S[j * ny + j];
+        nis += z[j] * z[j];
+    }
+    e->nis = nis;
+    if (!(nis <= WHEEL_PENDULUM_EST_GATE)) {
+        return -1;
     }
     /* K = PHt S^-1: each row k solves L L' k' = PHt row' */
     for (i = 0; i < n; ++i) {
@@ -349,6 +389,9 @@ void wheel_pendulum_estimator_init(wheel_pendulum_estimator *e, const wheel_pend
     wheel_pendulum_noise_init(e);
     e->started = 0;
     e->status = WHEEL_PENDULUM_EST_OK;
+    e->rejected = 0;
+    e->misses = 0;
+    e->nis = 0.0;
 }
 
 int wheel_pendulum_estimator_step(wheel_pendulum_estimator *e, const wheel_pendulum_real y[],
@@ -367,10 +410,20 @@ int wheel_pendulum_estimator_step(wheel_pendulum_estimator *e, const wheel_pendu
         ok = wheel_pendulum_predict(e, ua);
     }
     e->started = 1;
-    if (ok && wheel_pendulum_all_finite(y, WHEEL_PENDULUM_NY)) {
-        ok = wheel_pendulum_update(e, y, ua);
-    } else if (ok) {
-        status |= WHEEL_PENDULUM_EST_REJECTED;
+    if (ok) {
+        const int finite = wheel_pendulum_all_finite(y, WHEEL_PENDULUM_NY);
+        const int done = finite ? wheel_pendulum_update(e, y, ua) : -1;
+        ok = done != 0;
+        if (done < 0) {
+            status |= WHEEL_PENDULUM_EST_REJECTED;
+            ++e->rejected;
+            if (++e->misses >= WHEEL_PENDULUM_EST_RESET_AFTER && finite) {
+                wheel_pendulum_restart(e, y);
+                status |= WHEEL_PENDULUM_EST_RESET;
+            }
+        } else if (ok) {
+            e->misses = 0;
+        }
     }
     if (ok) {
         ok = wheel_pendulum_all_finite(e->x, WHEEL_PENDULUM_NX)
@@ -379,12 +432,14 @@ int wheel_pendulum_estimator_step(wheel_pendulum_estimator *e, const wheel_pendu
             ok = ok && e->P[i * WHEEL_PENDULUM_NX + i] > 0.0;
         }
     }
-    if (!ok) {
-        for (i = 0; i < WHEEL_PENDULUM_NX; ++i) {
-            e->x[i] = before[i];
+    if (!ok) { /* restart at rest: the velocities and extra states diverged with the rest */
+        for (i = 0; i < WHEEL_PENDULUM_NQ; ++i) {
+            e->x[wheel_pendulum_est_iq[i]] = before[wheel_pendulum_est_iq[i]];
         }
-        wheel_pendulum_covariance_init(e->P);
-        wheel_pendulum_noise_init(e);
+        for (i = 0; i < WHEEL_PENDULUM_EST_NW; ++i) {
+            e->x[wheel_pendulum_est_iw[i]] = 0.0;
+        }
+        wheel_pendulum_restart(e, y);
         status |= WHEEL_PENDULUM_EST_RESET;
     }
     e->status = status;

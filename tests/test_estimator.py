@@ -240,7 +240,7 @@ def test_defaults_and_files() -> None:
         assert "malloc" not in text and "static " in text
 
 
-BASE = """name: m
+BASE = """name: mpend
 coordinates: [th]
 inputs: [u]
 parameters: {g: 9.81, l: 1.0, m: 1.0}

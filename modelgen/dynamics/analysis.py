@@ -148,6 +148,45 @@ def check_mass_matrix(
         )
 
 
+def _finite(*arrays: np.ndarray) -> bool:
+    return all(bool(np.all(np.isfinite(a))) for a in arrays)
+
+
+def check_in_range(
+    spec: ModelSpec,
+    what: str,
+    A: np.ndarray,
+    B: np.ndarray,
+    C: np.ndarray,
+    D: np.ndarray,
+    shown: np.ndarray | None = None,
+) -> None:
+    """Refuse a linearisation (``what``, for the message) that double precision cannot carry:
+    not finite, or so large that its controllability or observability matrix (powers of A up
+    to NX - 1) overflows. A mass or inertia near zero or a parameter near 1e300 ends so.
+
+    Raises
+    ------
+    ModelError
+        At the mechanics key, naming ``what`` and the largest entry of ``shown`` (default A),
+        the continuous A of a sampled one.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        ok = (
+            _finite(A, B, C, D)
+            and (not B.size or _finite(control.ctrb(A, B)))
+            and (not C.size or _finite(control.obsv(A, C)))
+        )
+    if not ok:
+        top = np.abs(A if shown is None else shown)
+        raise spec.source.error(
+            MECHANICS_KEY[spec.mechanics.kind],
+            f"{what} is beyond double precision's range (largest entry of A: "
+            f"{float(np.max(top, initial=0.0)):.6g}): is a mass or inertia near zero, or a "
+            f"number near 1e300?",
+        )
+
+
 def analyse(spec: ModelSpec, dm: DerivedModel, model: NumericModel) -> Analysis:
     """Check every equilibrium and linearise the model there.
 
@@ -172,7 +211,11 @@ def analyse(spec: ModelSpec, dm: DerivedModel, model: NumericModel) -> Analysis:
     for name in spec.equilibria:
         x, u = equilibrium_point(spec, dm, name)
         Mx = model.mass_matrix(x)
-        if not np.all(np.isfinite(Mx)) or np.linalg.cond(Mx) > 1e12:
+        if (
+            not np.all(np.isfinite(Mx))
+            or np.max(np.abs(Mx), initial=0.0) < np.finfo(float).tiny
+            or np.linalg.cond(Mx) > 1e12
+        ):
             raise src.error(
                 MECHANICS_KEY[spec.mechanics.kind],
                 f"the mass matrix is singular at equilibrium '{name}'",
@@ -188,6 +231,7 @@ def analyse(spec: ModelSpec, dm: DerivedModel, model: NumericModel) -> Analysis:
         A, B = model.jacobian(x, u)
         C = np.asarray(out_C(x, u), dtype=float).reshape(ny, dm.nx)
         D = np.asarray(out_D(x, u), dtype=float).reshape(ny, dm.nu)
+        check_in_range(spec, f"the linearisation at equilibrium '{name}'", A, B, C, D)
         points[name] = x
         lins[name] = Linearization(
             name, x, u, A, B, C, D, np.linalg.eigvals(A), ctrb_rank(A, B), obsv_rank(A, C)
@@ -200,7 +244,10 @@ def analyse(spec: ModelSpec, dm: DerivedModel, model: NumericModel) -> Analysis:
     discrete = None
     dt = spec.control.sample_time
     if dt is not None and dm.nu:
-        Ad, Bd = zoh(lin.A, lin.B, dt)
+        with np.errstate(over="ignore", invalid="ignore"):
+            Ad, Bd = zoh(lin.A, lin.B, dt)
+        what = f"the linearisation at '{primary}' sampled at {dt:g} s"
+        check_in_range(spec, what, Ad, Bd, lin.C, lin.D, shown=lin.A)
         discrete = Discrete(dt, Ad, Bd, ctrb_rank(Ad, Bd), obsv_rank(Ad, lin.C))
     tfs = []
     for j, uname in enumerate(spec.inputs):

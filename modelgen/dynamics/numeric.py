@@ -34,8 +34,33 @@ NUMPY_FUNCS = {"wrap": wrap_angle, "step": unit_step}
 
 
 def lambdify(args, expr) -> Callable:
-    """``sympy.lambdify`` with the model language's extra functions, numpy backend."""
-    return sp.lambdify(args, expr, modules=[NUMPY_FUNCS, "numpy"], cse=True)
+    """``sympy.lambdify`` with the model language's extra functions, numpy backend.
+
+    The function does not depend on what the model calls things: every symbol of ``args`` is
+    replaced by a fresh Dummy first. sympy writes the expression's symbols into the generated
+    function by name and puts them into its namespace, so a state called ``e`` would otherwise
+    read as Euler's number and one called ``array`` or ``sin`` hide numpy's function.
+    """
+    safe = {s: sp.Dummy("a", real=True) for s in _symbols(args)}
+    return sp.lambdify(
+        _renamed(args, safe), _renamed(expr, safe), modules=[NUMPY_FUNCS, "numpy"], cse=True
+    )
+
+
+def _symbols(args) -> list[sp.Symbol]:
+    """The symbols of a (nested) argument list, in order."""
+    if isinstance(args, list | tuple):
+        return [s for a in args for s in _symbols(a)]
+    return [args]
+
+
+def _renamed(obj, safe: dict):
+    """``obj`` (an expression, a matrix, or nested lists of them) with ``safe`` substituted."""
+    if isinstance(obj, list | tuple):
+        return type(obj)(_renamed(o, safe) for o in obj)
+    if isinstance(obj, sp.Basic | sp.MatrixBase):
+        return obj.xreplace(safe)
+    return obj
 
 
 class NumericModel:

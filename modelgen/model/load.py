@@ -20,6 +20,7 @@ import sympy as sp
 from ..errors import ModelError
 from .control_section import ControlReader
 from .expr import OPERATOR_WORDS, parse_expression, parse_number
+from .names import C_KEYWORDS, macro_clash, model_name_problem, reserved_problem
 from .physical_section import read_robustness, read_travel
 from .spec import (
     Body,
@@ -31,11 +32,6 @@ from .sym import TIME, symbol, velocity_name
 from .tune_section import read_tune
 from .yamlsrc import read_yaml
 
-C_KEYWORDS = frozenset(
-    "auto break case char const continue default do double else enum extern float for goto if "
-    "inline int long register restrict return short signed sizeof static struct switch typedef "
-    "union unsigned void volatile while _Bool _Complex _Imaginary".split()
-)
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 MAX_NAMES = 500
 #: a spatial inertia's eigenvalue below -INERTIA_TOL times its largest is negative, not rounding
@@ -177,6 +173,9 @@ class _Loader:
             raise self.err(key, f"'{name}' is a reserved word")
         if name in (TIME, "pi"):
             raise self.err(key, f"'{name}' is reserved (time and pi)")
+        why = reserved_problem(name)
+        if why is not None:
+            raise self.err(key, why)
         if name in self.declared:
             raise self.err(key, f"'{name}' is already declared at {self.declared[name]}")
         if len(self.declared) >= MAX_NAMES:
@@ -202,8 +201,11 @@ class _Loader:
         name = d.get("name")
         if "name" not in d:
             raise self.err("name", "missing required key")
-        if not isinstance(name, str) or not _IDENT.match(name) or name in C_KEYWORDS:
+        if not isinstance(name, str) or not _IDENT.match(name):
             raise self.err("name", f"{name!r} is not a C identifier")
+        why = model_name_problem(name)
+        if why is not None:
+            raise self.err("name", why)
         description = d.get("description", "")
         if not isinstance(description, str):
             raise self.err("description", "expected text")
@@ -217,6 +219,7 @@ class _Loader:
             self.declare(n, f"extra_states.{n}")
             for n in self.mapping("extra_states", d.get("extra_states", {}))
         )
+        self.one_macro_each(name, coords, inputs, extra_names)
 
         gravity = self.gravity()
         mech = self.mechanics(coords, len(gravity))
@@ -247,6 +250,20 @@ class _Loader:
             travel=read_travel(self, coords, equilibria),
             robustness=read_robustness(self, coords),
         )
+
+    def one_macro_each(
+        self, name: str, coords: tuple[str, ...], inputs: tuple[str, ...], extra: tuple[str, ...]
+    ) -> None:
+        """Refuse two states (or two inputs) that differ only in case: the generated header
+        upper-cases them into one macro (``<NAME>_X_A`` for ``a`` and ``A``)."""
+        states = [(f"coordinates.{i}", q) for i, q in enumerate(coords)]
+        states += [(f"coordinates.{i}", velocity_name(q)) for i, q in enumerate(coords)]
+        states += [(f"extra_states.{n}", n) for n in extra]
+        ins = [(f"inputs.{i}", n) for i, n in enumerate(inputs)]
+        for entries, kind in ((states, "X"), (ins, "U")):
+            clash = macro_clash(entries, f"{name.upper()}_{kind}_")
+            if clash is not None:
+                raise self.err(*clash)
 
     def parameters(self) -> dict[str, float]:
         raw = self.mapping("parameters", self.d.get("parameters", {}))

@@ -13,7 +13,6 @@ imported only when it runs, so that ``modelgen --help`` or a bad argument answer
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import traceback
 from collections.abc import Callable, Sequence
@@ -22,6 +21,7 @@ from typing import Any, NoReturn
 
 from .errors import ModelError, UsageError
 from .firmware import FIRMWARE_DURATION  # noqa: F401 - the firmware command's default, shown here
+from .model import bounds
 from .tune import TUNING_SEED
 
 #: ``modelgen derive --out``, and the derive output folder whose plans the commands reuse
@@ -113,8 +113,16 @@ def _check_folder(folder: str, option: str = "--out") -> None:
 
 
 def _check_duration(duration: float) -> None:
-    if not (duration > 0 and math.isfinite(duration)):
-        raise _argument("--duration", f"{duration:g}: must be a positive number of seconds")
+    if not (0 < duration <= bounds.MAX_DURATION):
+        raise _argument(
+            "--duration", f"{duration:g}: must be above 0 and at most {bounds.MAX_DURATION:g} s"
+        )
+
+
+def _check_count(option: str, value: int | None, low: int, high: int) -> None:
+    """``option``'s whole number (None: not given) from ``low`` to ``high``."""
+    if value is not None and not low <= value <= high:
+        raise _argument(option, f"{value}: must be from {low} to {high}")
 
 
 def _say(line: str) -> None:
@@ -222,6 +230,10 @@ def _x0(built, items: list[str]) -> dict[str, float]:
             out[key] = float(value)
         except ValueError:
             raise ModelError("<command line>", 0, "--x0", f"{value!r} is not a number") from None
+        if not abs(out[key]) <= bounds.MAX_MAGNITUDE:
+            raise _argument(
+                "--x0", f"{value!r}: must be finite, at most {bounds.MAX_MAGNITUDE:g} in magnitude"
+            )
     return out
 
 
@@ -324,8 +336,11 @@ def _periodic(built):
 
 def cmd_firmware(args: argparse.Namespace) -> int:
     _check_duration(args.duration)
-    if not (math.isfinite(args.noise_counts) and args.noise_counts >= 0):
-        raise _argument("--noise-counts", f"{args.noise_counts:g}: must be a number >= 0")
+    if not (0 <= args.noise_counts <= bounds.MAX_NOISE_COUNTS):
+        raise _argument(
+            "--noise-counts",
+            f"{args.noise_counts:g}: must be from 0 to {bounds.MAX_NOISE_COUNTS:g}",
+        )
     _check_folder(args.out)
     from .firmware.toolchain import target_problem
 
@@ -362,8 +377,7 @@ def _check_monte_carlo(args: argparse.Namespace) -> None:
     if args.protocol == "realaigym" and any(given.values()):
         option = next(o for o, v in given.items() if v)
         raise _argument(option, "the Monte Carlo is of the own protocol, not --protocol realaigym")
-    if args.monte_carlo is not None and args.monte_carlo < 0:
-        raise _argument("--monte-carlo", f"{args.monte_carlo}: must be at least 0 (0: none)")
+    _check_count("--monte-carlo", args.monte_carlo, 0, bounds.MAX_PLANTS)
     span = args.monte_carlo_span
     if span is not None and not (0 < span < 1):
         raise _argument("--monte-carlo-span", f"{span:g}: must be above 0 and below 1")
@@ -374,10 +388,8 @@ def _check_monte_carlo(args: argparse.Namespace) -> None:
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
-    if args.steps is not None and args.steps < 2:
-        raise _argument("--steps", f"{args.steps}: must be at least 2")
-    if args.jobs is not None and args.jobs < 1:
-        raise _argument("--jobs", f"{args.jobs}: must be at least 1")
+    _check_count("--steps", args.steps, bounds.MIN_STEPS, bounds.MAX_STEPS)
+    _check_count("--jobs", args.jobs, 1, bounds.MAX_JOBS)
     _check_monte_carlo(args)
     _check_folder(args.out)
     from .sim import criteria, margins, realaigym, realaigym_report, robustness
@@ -448,12 +460,10 @@ def _executor(args: argparse.Namespace):
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    if args.trials < 1:
-        raise _argument("--trials", f"{args.trials}: must be at least 1")
-    if args.steps is not None and args.steps < 2:
-        raise _argument("--steps", f"{args.steps}: must be at least 2")
-    if args.jobs is not None and args.jobs < 1:
-        raise _argument("--jobs", f"{args.jobs}: must be at least 1")
+    _check_count("--trials", args.trials, 1, bounds.MAX_TRIALS)
+    _check_count("--steps", args.steps, bounds.MIN_STEPS, bounds.MAX_STEPS)
+    _check_count("--jobs", args.jobs, 1, bounds.MAX_JOBS)
+    _check_count("--seed", args.seed, 0, bounds.MAX_SEED)
     if args.scheduler is not None and args.jobs is not None:
         raise _argument("--jobs", "give --jobs or --scheduler, not both")
     if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://")):
@@ -526,8 +536,10 @@ def cmd_import(args: argparse.Namespace) -> int:
         ("--limit", getattr(args, "limit", None)),
         ("--torque-limit", getattr(args, "torque_limit", None)),
     ):
-        if value is not None and not (value > 0 and math.isfinite(value)):
-            raise _argument(option, f"{value:g}: must be a positive number")
+        if value is not None and not (0 < value <= bounds.MAX_MAGNITUDE):
+            raise _argument(
+                option, f"{value:g}: must be above 0 and at most {bounds.MAX_MAGNITUDE:g}"
+            )
     if args.format == "urdf":
         text = import_urdf(
             args.source, actuated=args.actuated or None, control=args.control, limit=args.limit
@@ -570,10 +582,11 @@ def cmd_trajopt(args: argparse.Namespace) -> int:
     from .model.spec import TrajectoryRequest
     from .pipeline import build_unplanned, law_check, plan_ends
 
-    if args.horizon is not None and not (args.horizon > 0 and math.isfinite(args.horizon)):
-        raise _argument("--horizon", f"{args.horizon:g}: must be a positive number of seconds")
-    if args.knots is not None and args.knots < 4:
-        raise _argument("--knots", f"{args.knots}: must be at least 4")
+    if args.horizon is not None and not (0 < args.horizon <= bounds.MAX_HORIZON):
+        raise _argument(
+            "--horizon", f"{args.horizon:g}: must be above 0 and at most {bounds.MAX_HORIZON:g} s"
+        )
+    _check_count("--knots", args.knots, bounds.MIN_KNOTS, bounds.MAX_KNOTS)
     _check_folder(args.out)
     built = build_unplanned(read_model_text(args.model), args.model)  # planned once, below
     sw = built.spec.control.swingup

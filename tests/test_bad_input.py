@@ -835,7 +835,29 @@ CASES = [
         "  robust:",
         "needs control.sample_time",
     ),
-]
+    # what the generated C cannot carry, refused before any derivation
+    Case("name_guard_of_libc", "cartpole", "name: cp\n", "name: _math\n", "name", "name:",
+         "underscore"),
+    Case("name_prefix_of_m_pi", "cartpole", "name: cp\n", "name: m\n", "name", "name:", "M_PI"),
+    Case("coordinates_one_macro", "cartpole", "coordinates: [x, theta]",
+         "coordinates: [x, X]", "coordinates.1", "coordinates:", "CP_X_X"),
+    # budgets: each refused within TIMEOUT, before the expensive work
+    Case("potential_expansion_bomb", "cartpole_energies", "potential: m*g*l*cos(theta)",
+         "potential: 1e-30*((theta + 1)**64 + 1)**64", "potential", "potential:",
+         "would expand to more than"),
+    Case("too_many_coordinates", "pendulum", "coordinates: [theta]",
+         "coordinates: [theta, " + ", ".join(f"q{i}" for i in range(12)) + "]",
+         "coordinates", "coordinates:", "at most"),
+    # numbers double precision cannot carry through the analysis
+    Case("subnormal_mass", "pendulum", "  m: 0.2\n", "  m: 1e-308\n", "bodies", "bodies:",
+         "singular"),
+    Case("tiny_mass", "pendulum", "  m: 0.2\n", "  m: 1e-300\n", "bodies", "bodies:",
+         "double precision"),
+    Case("huge_friction", "cartpole", "  b: 0.1\n", "  b: 1e300\n", "bodies", "bodies:",
+         "double precision"),
+    Case("huge_gravity", "cartpole", "  g: 9.81\n", "  g: 1e160\n", "bodies", "bodies:",
+         "sampled at 0.01 s"),
+]  # fmt: skip
 
 
 NOT_A_FOLDER = "a file where --out wants a folder\n"

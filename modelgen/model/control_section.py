@@ -12,6 +12,7 @@ from typing import Any
 
 import sympy as sp
 
+from .bounds import MAX_HORIZON, MAX_KNOTS, MIN_KNOTS
 from .spec import Adapt, Balance, Control, Estimator, Robust, Swingup, Switch, TrajectoryRequest
 from .sym import LAW_NAMES, TIME, law_symbol, symbol, velocity_name
 
@@ -56,10 +57,6 @@ SWINGUP_LAWS = {
         "rest",
     },
 }
-#: law trajectory: the longest horizon and settle time (s), and the knots (the planner's cost
-#: and the C tables grow with them)
-MAX_HORIZON = 60.0
-MIN_KNOTS, MAX_KNOTS = 4, 200
 
 
 class ControlReader:

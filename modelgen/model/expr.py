@@ -22,12 +22,16 @@ from sympy.logic.boolalg import BooleanAtom, BooleanFunction
 
 from ..errors import ModelError
 from . import sym
+from .bounds import MAX_MAGNITUDE
 
 MAX_LENGTH = 20_000
 MAX_DEPTH = 100
 MAX_NODES = 5_000
 MAX_EXPONENT = 64
-MAX_MAGNITUDE = 1e300
+#: the most terms an expression may expand to (estimated from its tree before anything expands:
+#: a sum adds its terms' counts, a product multiplies them, a power (a + b + ...)**n has the
+#: multinomial count of terms): the derivation expands every mechanical expression
+MAX_EXPANDED_TERMS = 5_000
 
 # name -> (allowed argument counts (None: two or more), builder)
 _FUNCTIONS: dict[str, tuple[tuple[int, ...] | None, Callable[..., sp.Basic]]] = {
@@ -104,14 +108,20 @@ class _Reader:
         fail: Callable[[str], ModelError],
     ) -> None:
         self.text = text
+        self.encoded = text.encode("utf-8")
         self.names = names
         self.condition = condition
         self.fail = fail
 
     def source(self, node: ast.AST) -> str:
-        """The text of ``node``, shortened for a message."""
-        s = ast.get_source_segment(self.text, node) or type(node).__name__
-        return s if len(s) <= 40 else s[:37] + "..."
+        """The text of ``node``, shortened for a message: sliced from the parsed text by the
+        node's offsets (the text is one line, the offsets count UTF-8 bytes), reading at most
+        160 bytes, so that a message costs the same whatever the expression's length."""
+        start, end = getattr(node, "col_offset", None), getattr(node, "end_col_offset", None)
+        if start is None or end is None or getattr(node, "end_lineno", 1) != 1:
+            return type(node).__name__
+        s = self.encoded[start : min(end, start + 160)].decode("utf-8", "ignore")
+        return s if len(s) <= 40 and end - start <= 160 else s[:37] + "..."
 
     def refuse(self, node: ast.AST) -> ModelError:
         """The error for a node type outside the whitelist."""
@@ -392,6 +402,11 @@ def parse_expression(
             raise fail("expression is not finite")
         if result.has(sp.I):
             raise fail("expression is not real-valued")
+        if expanded_size(result) > MAX_EXPANDED_TERMS:
+            raise fail(
+                f"expression would expand to more than {MAX_EXPANDED_TERMS} terms (counted on "
+                "its sums, products and integer powers before expanding)"
+            )
         if isinstance(result, sp.Expr) and result.is_number and not result.is_Number:
             value = result.evalf(15)  # a constant: it must come out real and finite
             if value.has(sp.I):
@@ -404,6 +419,48 @@ def parse_expression(
     except Exception as exc:  # sympy refusing an operation, e.g. comparing non-real values
         raise fail(f"cannot read expression: {type(exc).__name__}: {exc}") from None
     return result
+
+
+def expanded_size(expr: sp.Basic) -> int:
+    """An upper bound on the terms ``sympy.expand`` writes for ``expr``, or on those of its
+    largest part that expands (a function's argument, a denominator), from the tree alone:
+    nothing is expanded. Saturates just above :data:`MAX_EXPANDED_TERMS`.
+
+    Parameters
+    ----------
+    expr : sympy.Basic
+        A read expression (or condition).
+
+    Returns
+    -------
+    int
+        The estimate.
+    """
+    cap = MAX_EXPANDED_TERMS + 1
+    memo: dict[sp.Basic, tuple[int, int]] = {}
+
+    def size(e: sp.Basic) -> tuple[int, int]:
+        """(terms e contributes to the sum it stands in, the largest expansion inside it)."""
+        if e in memo:
+            return memo[e]
+        parts = [size(a) for a in e.args]
+        work = max((w for _, w in parts), default=1)
+        if isinstance(e, sp.Add):
+            terms = min(cap, sum(t for t, _ in parts))
+        elif isinstance(e, sp.Mul):
+            terms = 1
+            for t, _ in parts:
+                terms = min(cap, terms * t)
+        elif isinstance(e, sp.Pow) and e.exp.is_Integer and abs(int(e.exp)) > 1:
+            base, n = parts[0][0], abs(int(e.exp))
+            expanded = min(cap, math.comb(base + n - 1, n)) if base > 1 else 1
+            terms, work = (expanded if e.exp > 0 else 1), max(work, expanded)
+        else:  # an atom, a function, a power with another exponent: one term
+            terms = 1
+        memo[e] = (terms, max(work, terms))
+        return memo[e]
+
+    return size(expr)[1]
 
 
 def parse_number(

@@ -19,7 +19,13 @@ import sympy as sp
 
 from ..errors import ModelError
 from .control_section import ControlReader
-from .expr import OPERATOR_WORDS, parse_expression, parse_number
+from .expr import (
+    MAX_EXPANDED_TERMS,
+    OPERATOR_WORDS,
+    expanded_size,
+    parse_expression,
+    parse_number,
+)
 from .names import C_KEYWORDS, macro_clash, model_name_problem, reserved_problem
 from .physical_section import read_robustness, read_travel
 from .spec import (
@@ -34,6 +40,10 @@ from .yamlsrc import read_yaml
 
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 MAX_NAMES = 500
+#: the most coordinates: the derivation's cost grows steeply with them (a planar chain with
+#: absolute angles derives in 12 s at 6 links on a 2-core machine, one with relative angles takes
+#: 13 s at 3 and 90 s at 4 links), and the check comes before any of it
+MAX_COORDINATES = 6
 #: a spatial inertia's eigenvalue below -INERTIA_TOL times its largest is negative, not rounding
 INERTIA_TOL = 1e-12
 TOP_KEYS = {
@@ -192,6 +202,12 @@ class _Loader:
         items = self.seq(key, self.d[key])
         if required and not items:
             raise self.err(key, "must not be empty")
+        if key == "coordinates" and len(items) > MAX_COORDINATES:
+            raise self.err(
+                key,
+                f"{len(items)} coordinates: at most {MAX_COORDINATES} are derived (the "
+                "derivation's time grows steeply with them)",
+            )
         return tuple(self.declare(n, f"{key}.{i}") for i, n in enumerate(items))
 
     # -- the keys ----------------------------------------------------------------------------
@@ -379,6 +395,12 @@ class _Loader:
             self.expr(v, f"{key}.com.{i}")
             for i, v in enumerate(self.seq(f"{key}.com", b["com"], dim))
         )
+        if expanded_size(sp.Add(*(sp.Pow(c, 2) for c in com))) > MAX_EXPANDED_TERMS:
+            raise self.err(
+                f"{key}.com",
+                f"the body's kinetic energy (the square of its velocity) would expand to more "
+                f"than {MAX_EXPANDED_TERMS} terms",
+            )
         if dim == 2:
             if ("inertia" in b) != ("angle" in b):
                 raise self.err(key, "a planar rigid body needs both 'inertia' and 'angle'")

@@ -2,9 +2,10 @@
 of them, and what the generated C cannot carry is refused by the loader.
 
 ``tests/models/clash_names.yaml`` names its states, input and parameters after the Python
-reference's own namespace (``e``, ``array``, ``sin``, ``E``, ``I``, ``np``, ``math``, ``numpy``,
-``x0``, ``tan``); tests/test_equivalence.py holds its C and Python equal step for step (it runs
-every model of tests/models), and here its design is that of the same model with ordinary names.
+reference's own namespace (states ``e`` and ``sin``, whose equations hold ``sin(sin)``, the
+input ``array``, parameters ``E``, ``I``, ``np``, ``math``, ``numpy``, ``x0``, ``tan``);
+tests/test_equivalence.py holds its C and Python equal step for step (it runs every model of
+tests/models), and here its design is that of the same model with ordinary names.
 """
 
 from __future__ import annotations
@@ -27,8 +28,8 @@ CLASH = ROOT / "tests" / "models" / "clash_names.yaml"
 ORDINARY = {
     "clash_names": "ordinary_names",
     "e": "xc",
-    "array": "th",
-    "sin": "f",
+    "sin": "th",
+    "array": "f",
     "I": "Ip",
     "E": "lc",
     "np": "mc",
@@ -74,10 +75,11 @@ def test_clash_model_names_the_namespace() -> None:
     """The model really declares those names, and its equations hold Euler's number (the wall's
     expansion), which a state ``e`` used to stand for."""
     b = build(CLASH)
-    assert {"e", "array", "sin", "E", "I", "np", "math", "numpy", "x0"} <= set(
+    assert {"e", "sin", "array", "E", "I", "np", "math", "numpy", "x0"} <= set(
         b.spec.coordinates + b.spec.inputs + tuple(b.spec.parameters)
     )
     assert b.derived.h.has(sp.E)
+    assert b.derived.h.has(sp.sin(sp.Symbol("sin", real=True)))
 
 
 def test_design_equals_the_ordinary_model(tmp_path: Path) -> None:
@@ -119,7 +121,7 @@ equilibria:
     ("old", "new", "key", "says"),
     [
         ("name: pend", "name: _math", "name", "underscore"),
-        ("name: pend", "name: a__b", "name", "double underscore"),
+        ("name: pend", "name: _pend", "name", "_PEND_H"),
         ("name: pend", "name: m", "name", "M_PI"),
         ("name: pend", "name: Math", "name", "MATH_ERRNO"),
         ("name: pend", "name: math", "name", "math.h"),
@@ -130,8 +132,8 @@ equilibria:
         ("name: pend", "name: fw_hal", "name", "FW_HAL_H"),
         ("name: pend", "name: double", "name", "keyword"),
         ("m: 0.2", "_Mass: 0.2", "parameters._Mass", "underscore"),
-        ("m: 0.2", "m__2: 0.2", "parameters.m__2", "double underscore"),
-        ("inputs: [u]", "inputs: [_u]", "inputs.0", "underscore"),
+        ("m: 0.2", "__m: 0.2", "parameters.__m", "double underscore"),
+        ("inputs: [u]", "inputs: [_U]", "inputs.0", "underscore and a capital"),
         ("coordinates: [th]", "coordinates: [th, TH]", "coordinates.1", "PEND_X_TH"),
         ("inputs: [u]", "inputs: [u, U]", "inputs.1", "PEND_U_U"),
         ("forces:", "extra_states: {TH_DOT: 0}\nforces:", "extra_states.TH_DOT", "PEND_X_TH_DOT"),
@@ -152,7 +154,14 @@ def test_names_the_c_cannot_carry_are_refused(old: str, new: str, key: str, says
     assert says in str(err.value), str(err.value)
 
 
-@pytest.mark.parametrize("name", ["mpend", "math_pendulum", "Model1", "sim1", "e", "pi2", "Ee"])
+@pytest.mark.parametrize("name", ["mpend", "math_pendulum", "Model1", "sim1", "e", "Ee", "a__b"])
 def test_ordinary_names_still_load(name: str) -> None:
     """Names near the refused ones load: only the reserved forms and the prefixes are taken."""
     assert load_text(PENDULUM.replace("name: pend", f"name: {name}")).name == name
+
+
+def test_inner_and_single_underscores_still_load() -> None:
+    """C reserves only a leading double underscore or underscore and capital: ``_u``, ``m__2``."""
+    text = PENDULUM.replace("inputs: [u]", "inputs: [_u]").replace("{th: u}", "{th: _u}")
+    spec = load_text(text.replace("m: 0.2", "m__2: 0.2").replace("mass: m,", "mass: m__2,"))
+    assert spec.inputs == ("_u",) and "m__2" in spec.parameters

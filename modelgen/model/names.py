@@ -47,15 +47,12 @@ FOREIGN_MACROS = {
 
 
 def reserved_problem(name: str) -> str | None:
-    """Why the generated C would hold a reserved identifier for the declared ``name``, or None.
-
-    A leading underscore or a double underscore anywhere ends in an identifier C (or C++, which
-    may include the headers) reserves: ``<NAME>_X__A``, ``_M_H``.
-    """
-    if name.startswith("_") or "__" in name:
+    """Why C reserves the declared ``name``, or None: a double underscore or an underscore and a
+    capital letter at its start (``__m``, ``_M``), reserved for any use."""
+    if name.startswith("__") or (name.startswith("_") and name[1:2].isupper()):
         return (
-            f"'{name}' begins with an underscore or holds a double underscore: the C "
-            "identifiers made of it would be reserved ones"
+            f"'{name}' begins with a double underscore or an underscore and a capital letter: "
+            "C reserves such identifiers"
         )
     return None
 
@@ -76,9 +73,11 @@ def model_name_problem(name: str) -> str | None:
     """
     if name in C_KEYWORDS:
         return f"'{name}' is a C keyword"
-    why = reserved_problem(name)
-    if why is not None:
-        return why
+    if name.startswith("_"):
+        return (
+            f"'{name}' begins with an underscore: C reserves such file-scope identifiers "
+            f"({name}_dynamics), and its header guard {name.upper()}_H would be the C library's"
+        )
     if name in HEADERS:
         return (
             f"its header '{name}.h' would stand for the C library's or the firmware "

@@ -1,14 +1,14 @@
 name: clash_names
 description: >
   Cart-pole in the energies form whose names are those of the Python reference's own
-  namespace: the cart position e (Euler's number in numpy), the pole angle array (from the
-  upward vertical), the force sin; parameters E (pivot to pole COM), I (pole inertia about its
+  namespace: the cart position e (Euler's number in numpy), the pole angle sin (from the
+  upward vertical), the force array; parameters E (pivot to pole COM), I (pole inertia about its
   COM), np (cart mass), math (pole mass), numpy (cart viscous friction), x0 (gravitational
   acceleration, also the first name sympy's common subexpressions take), tan and w (a soft rail
   wall tan*exp(1 + e^2/w^2), whose expansion holds Euler's number). The design and
   the C must be those of the same model with ordinary names.
-coordinates: [e, array]
-inputs: [sin]
+coordinates: [e, sin]
+inputs: [array]
 parameters:
   I: 0.0075
   E: 0.165
@@ -19,16 +19,16 @@ parameters:
   tan: 0.002
   w: 0.5
 gravity: [0, -x0]
-kinetic: 0.5*(np + math)*e_dot**2 + math*E*e_dot*array_dot*cos(array) + 0.5*(I + math*E**2)*array_dot**2
-potential: math*x0*E*cos(array) + tan*exp(1 + e**2/w**2)
+kinetic: 0.5*(np + math)*e_dot**2 + math*E*e_dot*sin_dot*cos(sin) + 0.5*(I + math*E**2)*sin_dot**2
+potential: math*x0*E*cos(sin) + tan*exp(1 + e**2/w**2)
 forces:
-  e: sin - numpy*e_dot
+  e: array - numpy*e_dot
 equilibria:
-  upright: {e: 0, array: 0}
-  down: {e: 0, array: pi}
+  upright: {e: 0, sin: 0}
+  down: {e: 0, sin: pi}
 control:
   sample_time: 0.01
-  limits: {sin: 10}
+  limits: {array: 10}
   balance:
     equilibrium: upright
     method: lqr

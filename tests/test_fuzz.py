@@ -714,18 +714,7 @@ SIZING = {
 }
 
 
-#: why each case of :func:`test_numbers_that_size_the_work_are_bounded` fails for now
-NOT_BOUNDED_YET = pytest.mark.xfail(
-    strict=True,
-    reason="command-line number bounds (cli.py number options) are another change's: this "
-    "option's number must be bounded as the model file's are; this holds once it lands (then "
-    "drop the mark)",
-)
-
-
-@pytest.mark.parametrize(
-    "option", [pytest.param(o, marks=NOT_BOUNDED_YET, id=" ".join(o)) for o in sorted(SIZING)]
-)
+@pytest.mark.parametrize("option", [pytest.param(o, id=" ".join(o)) for o in sorted(SIZING)])
 def test_numbers_that_size_the_work_are_bounded(tmp_path, option):
     """A number that would size the work past any run (a duration of 1e9 s, 1e5 knots, 1e9
     steps) is refused in one line before the model is read."""

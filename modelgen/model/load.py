@@ -19,7 +19,14 @@ import sympy as sp
 
 from ..errors import ModelError
 from .control_section import ControlReader
-from .expr import OPERATOR_WORDS, parse_expression, parse_number
+from .expr import (
+    MAX_EXPANDED_TERMS,
+    OPERATOR_WORDS,
+    expanded_size,
+    parse_expression,
+    parse_number,
+)
+from .names import C_KEYWORDS, macro_clash, model_name_problem, reserved_problem
 from .physical_section import read_draw, read_robustness, read_travel
 from .spec import (
     Body,
@@ -31,13 +38,12 @@ from .sym import TIME, symbol, velocity_name
 from .tune_section import read_tune
 from .yamlsrc import read_yaml
 
-C_KEYWORDS = frozenset(
-    "auto break case char const continue default do double else enum extern float for goto if "
-    "inline int long register restrict return short signed sizeof static struct switch typedef "
-    "union unsigned void volatile while _Bool _Complex _Imaginary".split()
-)
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 MAX_NAMES = 500
+#: the most coordinates: the derivation's cost grows steeply with them (a planar chain with
+#: absolute angles derives in 12 s at 6 links on a 2-core machine, one with relative angles takes
+#: 13 s at 3 and 90 s at 4 links), and the check comes before any of it
+MAX_COORDINATES = 6
 #: a spatial inertia's eigenvalue below -INERTIA_TOL times its largest is negative, not rounding
 INERTIA_TOL = 1e-12
 TOP_KEYS = {
@@ -178,6 +184,9 @@ class _Loader:
             raise self.err(key, f"'{name}' is a reserved word")
         if name in (TIME, "pi"):
             raise self.err(key, f"'{name}' is reserved (time and pi)")
+        why = reserved_problem(name)
+        if why is not None:
+            raise self.err(key, why)
         if name in self.declared:
             raise self.err(key, f"'{name}' is already declared at {self.declared[name]}")
         if len(self.declared) >= MAX_NAMES:
@@ -194,6 +203,12 @@ class _Loader:
         items = self.seq(key, self.d[key])
         if required and not items:
             raise self.err(key, "must not be empty")
+        if key == "coordinates" and len(items) > MAX_COORDINATES:
+            raise self.err(
+                key,
+                f"{len(items)} coordinates: at most {MAX_COORDINATES} are derived (the "
+                "derivation's time grows steeply with them)",
+            )
         return tuple(self.declare(n, f"{key}.{i}") for i, n in enumerate(items))
 
     # -- the keys ----------------------------------------------------------------------------
@@ -203,8 +218,11 @@ class _Loader:
         name = d.get("name")
         if "name" not in d:
             raise self.err("name", "missing required key")
-        if not isinstance(name, str) or not _IDENT.match(name) or name in C_KEYWORDS:
+        if not isinstance(name, str) or not _IDENT.match(name):
             raise self.err("name", f"{name!r} is not a C identifier")
+        why = model_name_problem(name)
+        if why is not None:
+            raise self.err("name", why)
         description = d.get("description", "")
         if not isinstance(description, str):
             raise self.err("description", "expected text")
@@ -218,6 +236,7 @@ class _Loader:
             self.declare(n, f"extra_states.{n}")
             for n in self.mapping("extra_states", d.get("extra_states", {}))
         )
+        self.one_macro_each(name, coords, inputs, extra_names)
 
         gravity = self.gravity()
         mech = self.mechanics(coords, len(gravity))
@@ -249,6 +268,20 @@ class _Loader:
             robustness=read_robustness(self, coords),
             draw=read_draw(self, coords, gravity),
         )
+
+    def one_macro_each(
+        self, name: str, coords: tuple[str, ...], inputs: tuple[str, ...], extra: tuple[str, ...]
+    ) -> None:
+        """Refuse two states (or two inputs) that differ only in case: the generated header
+        upper-cases them into one macro (``<NAME>_X_A`` for ``a`` and ``A``)."""
+        states = [(f"coordinates.{i}", q) for i, q in enumerate(coords)]
+        states += [(f"coordinates.{i}", velocity_name(q)) for i, q in enumerate(coords)]
+        states += [(f"extra_states.{n}", n) for n in extra]
+        ins = [(f"inputs.{i}", n) for i, n in enumerate(inputs)]
+        for entries, kind in ((states, "X"), (ins, "U")):
+            clash = macro_clash(entries, f"{name.upper()}_{kind}_")
+            if clash is not None:
+                raise self.err(*clash)
 
     def parameters(self) -> dict[str, float]:
         raw = self.mapping("parameters", self.d.get("parameters", {}))
@@ -364,6 +397,12 @@ class _Loader:
             self.expr(v, f"{key}.com.{i}")
             for i, v in enumerate(self.seq(f"{key}.com", b["com"], dim))
         )
+        if expanded_size(sp.Add(*(sp.Pow(c, 2) for c in com))) > MAX_EXPANDED_TERMS:
+            raise self.err(
+                f"{key}.com",
+                f"the body's kinetic energy (the square of its velocity) would expand to more "
+                f"than {MAX_EXPANDED_TERMS} terms",
+            )
         if dim == 2:
             if ("inertia" in b) != ("angle" in b):
                 raise self.err(key, "a planar rigid body needs both 'inertia' and 'angle'")

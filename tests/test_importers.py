@@ -697,3 +697,64 @@ def test_urdf_structure_refused_at_its_line(tmp_path, capsys, old, new, key, wor
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f": {key}: {words}" in err[0], err
     assert int(err[0].split(":")[2]) > 0
+
+
+def _link_chain_urdf(n: int) -> str:
+    """A planar chain of ``n`` revolute joints, each link a 0.1 kg rod 0.2 m long."""
+    links = ['<link name="base"/>']
+    joints = []
+    for i in range(1, n + 1):
+        links.append(
+            f'<link name="l{i}"><inertial><origin xyz="0 0 -0.1"/><mass value="0.1"/>'
+            '<inertia ixx="0.0004" ixy="0" ixz="0" iyy="0.0004" iyz="0" izz="0.00001"/>'
+            "</inertial></link>"
+        )
+        parent = "base" if i == 1 else f"l{i - 1}"
+        z = "0" if i == 1 else "-0.2"
+        joints.append(
+            f'<joint name="j{i}" type="continuous"><parent link="{parent}"/>'
+            f'<child link="l{i}"/><origin xyz="0 0 {z}"/><axis xyz="0 1 0"/></joint>'
+        )
+    body = "\n".join(links + joints)
+    return f'<?xml version="1.0"?>\n<robot name="chain">\n{body}\n</robot>\n'
+
+
+def test_urdf_longer_than_the_coordinate_cap_refused_before_the_kinematics(
+    tmp_path, capsys, monkeypatch
+):
+    """A chain with more moving joints than a model may have coordinates (13 links) is refused
+    at the first joint beyond the cap, before any kinematics is derived."""
+    import modelgen.importers.urdf as urdf
+    from modelgen.cli import main
+    from modelgen.model.load import MAX_COORDINATES
+
+    def no_kinematics(*args, **kwargs):
+        raise AssertionError("the kinematics ran")
+
+    monkeypatch.setattr(urdf, "_equilibria", no_kinematics)
+    path = tmp_path / "chain.urdf"
+    path.write_text(_link_chain_urdf(13))
+    out = tmp_path / "chain.yaml"
+    assert main(["import", "urdf", str(path), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert f": joint j{MAX_COORDINATES + 1}: 13 moving joints" in err[0], err
+    assert int(err[0].split(":")[2]) > 0
+    assert not out.exists()
+
+
+def test_imported_names_are_ones_the_model_reader_takes():
+    """The importers' names pass the model reader's rules: no reserved identifier, no two
+    names one macro apart in case, no model name the generated C cannot carry."""
+    from modelgen.errors import ModelError
+    from modelgen.importers.writer import identifier, model_name
+
+    taken: set[str] = set()
+    assert identifier("a", taken) == "a"
+    assert identifier("A", taken) == "A_2"
+    assert identifier("_Link", taken) == "n__Link"
+    assert identifier("__x", taken) == "n___x"
+    for name in ("m", "math", "_robot", "while"):
+        with pytest.raises(ModelError):
+            model_name(name, "r.urdf")
+    assert model_name("pendubot", "r.urdf") == "pendubot"

@@ -38,6 +38,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import ModelError
+from ..model.load import MAX_COORDINATES
 from .urdfcheck import check_numbers, check_structure
 from .writer import (
     balance_design,
@@ -315,6 +316,15 @@ def import_urdf(
     lines = _lines(text)
     links = {lk.name: lk for lk in robot.links}
     chain = _chain(path, robot, lines)
+    moving = [j for j in chain if j.type in MOVING]
+    if len(moving) > MAX_COORDINATES:
+        raise ModelError(
+            path,
+            lines.get(("joint", moving[MAX_COORDINATES].name), 0),
+            f"joint {moving[MAX_COORDINATES].name}",
+            f"{len(moving)} moving joints: a model has at most {MAX_COORDINATES} coordinates "
+            "(docs/model-format.md, coordinates)",
+        )
     taken: set[str] = set()
 
     # ---- joints and bodies

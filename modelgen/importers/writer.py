@@ -19,16 +19,14 @@ import sympy as sp
 from sympy.printing.str import StrPrinter
 
 from ..errors import ModelError
+from ..model.names import C_KEYWORDS, model_name_problem, reserved_problem
 
 _PLAIN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+\-*/() ]*\Z")
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 #: names a model file may not declare (docs/model-format.md, Names) or that would mislead
-RESERVED = frozenset(
-    "auto break case char const continue default do double else enum extern float for goto if "
-    "inline int long register restrict return short signed sizeof static struct switch typedef "
-    "union unsigned void volatile while _Bool _Complex _Imaginary and or not t pi "
-    "E E_target T V cost sin cos tan asin acos atan sinh cosh tanh exp log sqrt abs sign atan2 "
-    "min max wrap sat step".split()
+RESERVED = C_KEYWORDS | frozenset(
+    "and or not t pi E E_target T V cost sin cos tan asin acos atan sinh cosh tanh exp log sqrt "
+    "abs sign atan2 min max wrap sat step".split()
 )
 
 
@@ -84,6 +82,9 @@ def model_name(name: str, file: str) -> str:
         raise ModelError(
             file, 0, "name", f'"{escaped(name)}": not an identifier a model can be named'
         )
+    problem = model_name_problem(name)
+    if problem is not None:
+        raise ModelError(file, 0, "name", f"{problem}: give another name")
     return name
 
 
@@ -154,12 +155,14 @@ def flow(items) -> str:
 
 def identifier(raw: str, taken: set[str], prefix: str = "") -> str:
     """A C identifier from a URDF name (non-identifier characters become ``_``), unique in
-    ``taken`` (which it joins), never a reserved word."""
+    ``taken`` (which it joins) even when upper-cased into a macro, never a reserved word or
+    identifier (:func:`modelgen.model.names.reserved_problem`)."""
     name = prefix + re.sub(r"[^A-Za-z0-9_]", "_", raw)
-    if not _IDENT.match(name) or name in RESERVED:
+    if not _IDENT.match(name) or name in RESERVED or reserved_problem(name) is not None:
         name = "n_" + name
     base, i = name, 2
-    while name in taken or name.endswith("_dot") and name[:-4] in taken:
+    upper = {t.upper() for t in taken}
+    while name.upper() in upper or name.endswith("_dot") and name[:-4].upper() in upper:
         name = f"{base}_{i}"
         i += 1
     taken.add(name)

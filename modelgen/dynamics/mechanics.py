@@ -259,8 +259,18 @@ def _bodies_mass_and_potential(bodies, gravity, q):
             Jw = _angular_jacobian(b, q)
             inertia = b.inertia if isinstance(b.inertia, sp.MatrixBase) else sp.Matrix([b.inertia])
             M += Jw.T * sp.Matrix(inertia) * Jw
-    M = M.applyfunc(_tidy)
-    return M, sp.expand(V)
+    return _symmetric(M, _tidy), sp.expand(V)
+
+
+def _symmetric(M: sp.Matrix, f) -> sp.Matrix:
+    """``f`` of each entry of the symmetric ``M``, computed on the upper triangle and mirrored
+    (the lower triangle holds the same expressions: half the work)."""
+    n = M.shape[0]
+    out = sp.zeros(n, n)
+    for i in range(n):
+        for j in range(i, n):
+            out[i, j] = out[j, i] = f(M[i, j])
+    return out
 
 
 def _lagrange_bias(M, V, q, qd):

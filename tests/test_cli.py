@@ -394,3 +394,21 @@ def test_templates_run_code_and_the_docs_say_so(tmp_path, monkeypatch, capsys):
         main(["derive", "--help"])
     help_text = " ".join(capsys.readouterr().out.split())
     assert "Jinja2 code run with your rights: only use templates you trust" in help_text
+
+
+def test_runs_that_never_finish_end_robustness_in_one_line(tmp_path, capsys, monkeypatch):
+    """When the local pool gives up on runs that never return (past their timeout each time),
+    ``robustness`` stops with one ``error:`` line and exit 2, not an internal error."""
+    from modelgen.cli import main
+    from modelgen.sim import executors
+
+    def hung(self, job, built, tasks, record):
+        raise executors.TaskFailed("no result within the 300 s timeout 3 times")
+
+    monkeypatch.setattr(executors.LocalProcesses, "map", hung)
+    model = ROOT / "tests" / "models" / "explicit_pendulum.yaml"
+    argv = ["robustness", str(model), "--steps", "2", "--jobs", "2", "--out", str(tmp_path)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err  # after the progress bar (stderr is not a terminal here)
+    assert err.count("error: no result within the 300 s timeout 3 times") == 1, err
+    assert "internal error" not in err

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..control.plans import PlanStore, cache_folder, law_plan, never_plan
+from ..errors import UsageError
 from ..pipeline import Built, build_text
 from . import TASK_RETRIES, TASK_TIMEOUT
 from .criteria import RunResult, Task
@@ -52,9 +53,11 @@ MAX_TEXT = 1000
 RESTART_TIMEOUT = 30.0
 
 
-class TaskFailed(Exception):
+class TaskFailed(UsageError):
     """The cluster did not give a task's result: it ran past its timeout each time, the
-    cluster lost it, or a worker returned something that is not a result of the protocol."""
+    cluster lost it, or a worker returned something that is not a result of the protocol.
+    ``tune`` scores the trial 0 and goes on; any other command stops with the one line of a
+    :class:`~modelgen.errors.UsageError` (exit 2): the machine's problem, not a bug."""
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,8 @@ code, comments, the order of statements, integers, the count of numbers) must ma
   move.
 * Other files are compared line by line: the text between the numbers exactly, each number within
   :data:`RTOL` of the largest magnitude on its line.
+
+In both, two numbers within :data:`ATOL` of each other agree (rounding noise about zero).
 """
 
 from __future__ import annotations
@@ -20,6 +22,9 @@ import re
 
 #: relative precision at which designed numbers must agree
 RTOL = 1e-6
+#: below this magnitude a difference is rounding noise whatever the scale (a replay's residual
+#: cost of 1e-15 moves in its sixth digit with the order of a sum)
+ATOL = 1e-12
 
 # a numeric literal (C's float suffix or an imaginary unit allowed) that is not part of a name
 # (``q1``, ``PENDUBOT_NX``) or of a hash
@@ -27,7 +32,7 @@ NUMBER = re.compile(r"(?<![\w.])[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?[fj]
 
 
 def _close(a: float, b: float, scale: float) -> bool:
-    return abs(a - b) <= RTOL * max(scale, abs(a), abs(b))
+    return abs(a - b) <= max(RTOL * max(scale, abs(a), abs(b)), ATOL)
 
 
 def _split(line: str) -> tuple[list[str], list[str]]:

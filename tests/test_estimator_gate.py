@@ -227,7 +227,7 @@ def test_defaults_and_the_printed_threshold() -> None:
         assert "unsigned long rejected;" in header and "int misses;" in header
 
 
-BASE = """name: m
+BASE = """name: gated
 coordinates: [th]
 inputs: [u]
 parameters: {g: 9.81, l: 1.0, m: 1.0}

@@ -160,6 +160,9 @@ def test_comparison_tolerates_designed_digits_only() -> None:
     assert compare_text(c, c + "/* more */\n") is not None
     assert compare_text("u = q1 + 2.0;", "u = q2 + 2.0;") is not None  # a name, not a number
     assert compare_text("x = 1.5f;", "x = 1.5000000001f;") is None
+    # a residual at rounding level agrees with another; a small but real number does not
+    assert compare_text("r = 1.860445e-15;", "r = 1.860451e-15;") is None
+    assert compare_text("r = 1.86e-9;", "r = 1.87e-9;") is not None
 
 
 def test_comparison_of_json_trees() -> None:

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import sympy as sp
+from sympy.printing.conventions import split_super_sub
 
 from ..control.trajectory_law import TrajectoryLaw
 from ..pipeline import Built
@@ -172,7 +173,8 @@ def _poly(c) -> str:
         if v == 0:
             continue
         p = n - i
-        mag = f"{abs(v):.6g}" + (f" s^{p}" if p > 1 else (" s" if p == 1 else ""))
+        power = f" s^{p}" if p > 1 else (" s" if p == 1 else "")
+        mag = power.strip() if abs(v) == 1 and p else f"{abs(v):.6g}" + power
         out += (("- " if v < 0 else "+ ") if out else ("-" if v < 0 else "")) + mag + " "
     return out.strip() or "0"
 
@@ -231,10 +233,34 @@ def summary(b: Built) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: subscripts of a name that are derivatives, drawn over it: ``theta1_dot`` -> \\dot{\\theta}_{1}
+DERIVATIVE_MARKS = ("dot", "ddot")
+
+
+def latex_name(name: str) -> str:
+    """A model name in LaTeX: its head (a Greek letter by name) with its subscripts, a ``dot``
+    or ``ddot`` among them drawn over the head (``theta1_dot`` -> ``\\dot{\\theta}_{1}``,
+    ``x_dot`` -> ``\\dot{x}``, ``l_cart`` -> ``l_{cart}``)."""
+    head, sup, sub = split_super_sub(name)
+    marks = "".join(s for s in sub if s in DERIVATIVE_MARKS)
+    rest = [s for s in sub if s not in DERIVATIVE_MARKS]
+    if not marks:
+        return sp.latex(sp.Symbol(name))
+    plain = head + marks + "".join("_" + s for s in rest) + "".join("^" + s for s in sup)
+    return sp.latex(sp.Symbol(plain))
+
+
+def _latex(expr) -> str:
+    """``expr`` in LaTeX, every name by :func:`latex_name`."""
+    names = {s: latex_name(str(s)) for s in expr.free_symbols}
+    return sp.latex(expr, symbol_names=names)
+
+
 def report_markdown(b: Built) -> str:
     """report.md: the derived equations in LaTeX and the analysis tables."""
     spec, dm = b.spec, b.derived
     d = analysis_dict(b)
+    x, u = d["states"], d["inputs"]
     out = [
         f"# {spec.name}",
         "",
@@ -247,21 +273,20 @@ def report_markdown(b: Built) -> str:
         "",
         r"$$M(q)\,\ddot q + h(q, \dot q, z) = B(q)\,u$$",
         "",
-        f"$$M = {sp.latex(dm.M)}$$",
+        f"$$M = {_latex(dm.M)}$$",
         "",
-        f"$$h = {sp.latex(dm.h)}$$",
+        f"$$h = {_latex(dm.h)}$$",
         "",
-        f"$$B = {sp.latex(dm.B)}$$",
+        f"$$B = {_latex(dm.B)}$$",
         "",
         r"The forward dynamics solve $M \ddot q = B u - h$ numerically (in C by a fixed-size "
         "factorisation); no symbolic inverse of M is formed.",
         "",
     ]
     if dm.z:
-        out += [f"$$\\dot z = {sp.latex(dm.zdot)}$$", ""]
+        out += [f"$$\\dot z = {_latex(dm.zdot)}$$", ""]
     out += [
-        f"Energy: $$E = T + V,\\quad T = {sp.latex(dm.kinetic)},\\quad "
-        f"V = {sp.latex(dm.potential)}$$",
+        f"Energy: $$E = T + V,\\quad T = {_latex(dm.kinetic)},\\quad V = {_latex(dm.potential)}$$",
         "",
         "## Parameters",
         "",
@@ -274,13 +299,12 @@ def report_markdown(b: Built) -> str:
             "",
             f"## Linearisation at `{name}`",
             "",
-            "A =",
+            "Each row is the derivative of the state it names; each column the state (A) or "
+            "input (B) it is taken with respect to.",
             "",
-            _md_matrix(lin["A"]),
+            _md_matrix("A", lin["A"], x, x),
             "",
-            "B =",
-            "",
-            _md_matrix(lin["B"]),
+            _md_matrix("B", lin["B"], x, u),
             "",
             "Eigenvalues: "
             + ", ".join(
@@ -296,13 +320,9 @@ def report_markdown(b: Built) -> str:
             "",
             f"## Zero-order hold at {dd['dt']:.6g} s",
             "",
-            "Ad =",
+            _md_matrix("Ad", dd["Ad"], x, x),
             "",
-            _md_matrix(dd["Ad"]),
-            "",
-            "Bd =",
-            "",
-            _md_matrix(dd["Bd"]),
+            _md_matrix("Bd", dd["Bd"], x, u),
             "",
             f"Controllability rank {dd['controllability_rank']}, observability rank "
             f"{dd['observability_rank']}.",
@@ -326,9 +346,7 @@ def report_markdown(b: Built) -> str:
                 "",
                 f"## {title} ({g['method']})",
                 "",
-                "K =",
-                "",
-                _md_matrix(g["K"]),
+                _md_matrix("K", g["K"], u, x),
                 "",
                 "Closed-loop eigenvalues: "
                 + ", ".join(
@@ -339,10 +357,16 @@ def report_markdown(b: Built) -> str:
     return "\n".join(out) + "\n"
 
 
-def _md_matrix(rows) -> str:
-    n = len(rows[0]) if rows and rows[0] else 0
-    if n == 0:
-        return "(empty)"
-    head = "| " + " | ".join(f"{j}" for j in range(n)) + " |\n|" + "---|" * n
-    body = "\n".join("| " + " | ".join(f"{v:.6g}" for v in r) + " |" for r in rows)
-    return head + "\n" + body
+def _md_matrix(name: str, rows, row_names, column_names) -> str:
+    """Matrix ``name`` as a markdown table: its name in the corner, a column per entry of
+    ``column_names`` and a row per entry of ``row_names`` (the names of what they stand for,
+    no indices)."""
+    if not rows or not rows[0]:
+        return f"{name}: (empty)"
+    head = f"| {name} | " + " | ".join(f"`{c}`" for c in column_names) + " |"
+    rule = "|---|" + "---|" * len(column_names)
+    body = [
+        f"| `{r}` | " + " | ".join(f"{v:.6g}" for v in row) + " |"
+        for r, row in zip(row_names, rows, strict=True)
+    ]
+    return "\n".join([head, rule, *body])

@@ -30,10 +30,17 @@ MECHANICS_KEY = {"bodies": "bodies", "energies": "kinetic", "equations": "mass_m
 POTENTIAL_KEY = {"bodies": "gravity", "energies": "potential", "equations": "bias"}
 #: an eigenvalue is unstable when its real part exceeds this times the largest magnitude (1/s)
 UNSTABLE_TOL = 1e-6
+#: a direction of a Krylov sequence (A^k b, or A^T^k c^T) is taken as dependent on the ones
+#: before it when what is left of it, orthogonalised, is at most this times the norm of A: a
+#: transfer function's common factors are cancelled to this precision
+MINIMAL_TOL = 1e-9
 
 
 @dataclass(frozen=True)
 class Linearization:
+    """``x_dot = A dx + B du``, ``y = C dx + D du`` about one equilibrium (``x``, ``u``), with
+    the names of the states, inputs and outputs (the model's order)."""
+
     equilibrium: str
     x: np.ndarray
     u: np.ndarray
@@ -44,6 +51,9 @@ class Linearization:
     eigenvalues: np.ndarray
     controllability_rank: int
     observability_rank: int
+    states: tuple[str, ...] = ()
+    inputs: tuple[str, ...] = ()
+    outputs: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -57,6 +67,9 @@ class Discrete:
 
 @dataclass(frozen=True)
 class TransferFunction:
+    """One SISO transfer function ``output/input`` of a linearisation, minimal (no common factor
+    of ``num`` and ``den``; :func:`siso_transfer_function`)."""
+
     input: str
     output: str
     num: list[float]
@@ -234,7 +247,19 @@ def analyse(spec: ModelSpec, dm: DerivedModel, model: NumericModel) -> Analysis:
         check_in_range(spec, f"the linearisation at equilibrium '{name}'", A, B, C, D)
         points[name] = x
         lins[name] = Linearization(
-            name, x, u, A, B, C, D, np.linalg.eigvals(A), ctrb_rank(A, B), obsv_rank(A, C)
+            name,
+            x,
+            u,
+            A,
+            B,
+            C,
+            D,
+            np.linalg.eigvals(A),
+            ctrb_rank(A, B),
+            obsv_rank(A, C),
+            tuple(str(s) for s in dm.states),
+            tuple(spec.inputs),
+            tuple(spec.output_labels),
         )
     if not lins:
         raise src.error("equilibria", "at least one equilibrium is needed")
@@ -249,12 +274,113 @@ def analyse(spec: ModelSpec, dm: DerivedModel, model: NumericModel) -> Analysis:
         what = f"the linearisation at '{primary}' sampled at {dt:g} s"
         check_in_range(spec, what, Ad, Bd, lin.C, lin.D, shown=lin.A)
         discrete = Discrete(dt, Ad, Bd, ctrb_rank(Ad, Bd), obsv_rank(Ad, lin.C))
-    tfs = []
-    for j, uname in enumerate(spec.inputs):
-        for i, yname in enumerate(spec.output_labels):
-            tf = control.ss2tf(lin.A, lin.B[:, [j]], lin.C[[i], :], lin.D[[i]][:, [j]])
-            tfs.append(TransferFunction(uname, yname, _trim(tf.num[0][0]), _trim(tf.den[0][0])))
+    tfs = [
+        siso_transfer_function(lin, j, i)
+        for j in range(len(spec.inputs))
+        for i in range(len(spec.output_labels))
+    ]
     return Analysis(points, lins, primary, discrete, tfs, physics_warnings(spec, dm, lins))
+
+
+def krylov_basis(A: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """An orthonormal basis (columns) of ``span{v, A v, A^2 v, ...}``, by Arnoldi's iteration
+    (each new direction orthogonalised twice); it ends at the first direction that is dependent
+    to :data:`MINIMAL_TOL`. No columns for ``v = 0``."""
+    n = A.shape[0]
+    v = np.asarray(v, dtype=float).ravel()
+    if not np.any(v):
+        return np.zeros((n, 0))
+    floor = MINIMAL_TOL * max(float(np.linalg.norm(A, 2)), np.finfo(float).tiny)
+    basis = [v / np.linalg.norm(v)]
+    while len(basis) < n:
+        w = A @ basis[-1]
+        for _ in range(2):
+            Q = np.column_stack(basis)
+            w = w - Q @ (Q.T @ w)
+        size = float(np.linalg.norm(w))
+        if size <= floor:
+            break
+        basis.append(w / size)
+    return np.column_stack(basis)
+
+
+def minimal_siso(
+    A: np.ndarray, b: np.ndarray, c: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A minimal realisation ``(Am, bm, cm)`` of ``x' = A x + b u, y = c x`` (one input, one
+    output): restricted to its controllable subspace, then to the observable part of that
+    (each an invariant subspace, so the transfer function is unchanged)."""
+    V = krylov_basis(A, b)
+    A1, b1, c1 = V.T @ A @ V, V.T @ np.ravel(b), np.ravel(c) @ V
+    W = krylov_basis(A1.T, c1)
+    return W.T @ A1 @ W, W.T @ b1, c1 @ W
+
+
+def siso_transfer_function(lin: Linearization, j: int, i: int) -> TransferFunction:
+    """The transfer function from input ``j`` to output ``i`` of ``lin``, minimal: computed
+    from the minimal realisation of that pair (:func:`minimal_siso`), so that a pole a zero
+    cancels (a cart's position, which the pendulum's angle does not see) is not in it. The
+    denominator is monic; coefficients are trimmed as docs/analysis-json.md says."""
+    Am, bm, cm = minimal_siso(lin.A, lin.B[:, j], lin.C[i, :])
+    d = float(lin.D[i, j])
+    if not Am.size:
+        return TransferFunction(lin.inputs[j], lin.outputs[i], _trim([d]), [1.0])
+    tf = control.ss2tf(Am, bm[:, None], cm[None, :], [[d]])
+    return TransferFunction(lin.inputs[j], lin.outputs[i], _trim(tf.num[0][0]), _trim(tf.den[0][0]))
+
+
+def state_space(lin: Linearization) -> control.StateSpace:
+    """``lin`` as a python-control state-space system, its states, inputs and outputs named
+    as in the model and the system named after the equilibrium.
+
+    Parameters
+    ----------
+    lin : Linearization
+        One of ``Analysis.linearizations`` (``built.analysis.linearization`` is the balance
+        equilibrium's).
+
+    Returns
+    -------
+    control.StateSpace
+        ``(A, B, C, D)`` of ``lin``, not reduced.
+    """
+    return control.ss(
+        lin.A,
+        lin.B,
+        lin.C,
+        lin.D,
+        states=list(lin.states),
+        inputs=list(lin.inputs),
+        outputs=list(lin.outputs),
+        name=lin.equilibrium,
+    )
+
+
+def transfer_function(lin: Linearization) -> control.TransferFunction:
+    """Every SISO transfer function of ``lin`` as one python-control transfer function matrix
+    (NY x NU), each entry minimal (:func:`siso_transfer_function`: common factors cancelled,
+    as analysis.json and report.md give them).
+
+    Parameters
+    ----------
+    lin : Linearization
+        One of ``Analysis.linearizations``.
+
+    Returns
+    -------
+    control.TransferFunction
+        Entry ``[i, j]`` is output ``i`` over input ``j``; inputs and outputs named as in the
+        model, the system named after the equilibrium.
+    """
+    ny, nu = lin.C.shape[0], lin.B.shape[1]
+    tfs = [[siso_transfer_function(lin, j, i) for j in range(nu)] for i in range(ny)]
+    return control.tf(
+        [[t.num for t in row] for row in tfs],
+        [[t.den for t in row] for row in tfs],
+        inputs=list(lin.inputs),
+        outputs=list(lin.outputs),
+        name=lin.equilibrium,
+    )
 
 
 def physics_warnings(

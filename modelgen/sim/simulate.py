@@ -40,7 +40,22 @@ class Run:
 def initial_state(
     built: Built, overrides: dict[str, float] | None = None, equilibrium: str = "down"
 ) -> np.ndarray:
-    """The ``down`` equilibrium (or the first one) with ``overrides`` by state name."""
+    """A state vector: an equilibrium with some entries overridden by state name.
+
+    Parameters
+    ----------
+    built : Built
+        The model.
+    overrides : dict of str to float, optional
+        State name -> value (m, rad, m/s, rad/s as the state is).
+    equilibrium : str
+        The equilibrium to start from; the model's first one when it has none of that name.
+
+    Returns
+    -------
+    numpy.ndarray
+        The state, NX entries in state order.
+    """
     an = built.analysis
     x = np.array(an.equilibria.get(equilibrium, next(iter(an.equilibria.values()))), dtype=float)
     for k, v in (overrides or {}).items():

@@ -132,3 +132,4 @@ def test_report_tables_are_labelled(built):
     row = next(ln for ln in lines if ln.startswith("| theta/f |"))
     assert row == "| theta/f | -4.73877 s | s^3 + 0.16946 s^2 - 32.4946 s - 4.64873 |"
     assert "theta/f(s) = (-4.73877 s) / (s^3 + 0.16946 s^2 - 32.4946 s - 4.64873)" in summary(b)
+    assert "| -0 |" not in report_markdown(built("pendubot"))  # its A has a -0.0 entry

@@ -366,7 +366,7 @@ def _md_matrix(name: str, rows, row_names, column_names) -> str:
     head = f"| {name} | " + " | ".join(f"`{c}`" for c in column_names) + " |"
     rule = "|---|" + "---|" * len(column_names)
     body = [
-        f"| `{r}` | " + " | ".join(f"{v:.6g}" for v in row) + " |"
+        f"| `{r}` | " + " | ".join(f"{v + 0.0:.6g}" for v in row) + " |"
         for r, row in zip(row_names, rows, strict=True)
     ]
     return "\n".join([head, rule, *body])

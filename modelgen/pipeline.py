@@ -60,12 +60,29 @@ Progress = Callable[[str], None]
 def build(
     path: str | Path, plans: PlanLookup | None = None, progress: Progress | None = None
 ) -> Built:
-    """Load, derive, analyse and design the model in ``path`` (raises ModelError).
+    """Load, derive, analyse and design the model in ``path``. Nothing is written here.
 
-    ``plans`` finds a stored plan of a ``trajectory`` law's swing-up by its problem key
-    (:func:`modelgen.control.trajectory_law.problem_key`); it is reused while the problem it
-    solves is unchanged, else the swing-up is planned again, ``progress`` told of each
-    attempt. Nothing is written here.
+    Parameters
+    ----------
+    path : str or Path
+        The model file (docs/model-format.md).
+    plans : callable, optional
+        ``plans(model name, problem key)`` finds a stored plan of a ``trajectory`` law's
+        swing-up by its problem key (:func:`modelgen.control.trajectory_law.problem_key`); it
+        is reused while the problem it solves is unchanged, else the swing-up is planned again.
+    progress : callable, optional
+        Told of each planning attempt, one line each.
+
+    Returns
+    -------
+    Built
+        The model, stage by stage.
+
+    Raises
+    ------
+    ModelError
+        The file does not load, derive or design; its text is one ``error: FILE:LINE: KEY:
+        ...`` line.
     """
     return build_text(read_model_text(path), str(path), plans, progress)
 
@@ -76,7 +93,22 @@ def build_text(
     plans: PlanLookup | None = None,
     progress: Progress | None = None,
 ) -> Built:
-    """:func:`build` on model text; ``file`` names it in messages and provenance."""
+    """:func:`build` on model text.
+
+    Parameters
+    ----------
+    text : str
+        The model, as a model file holds it.
+    file : str
+        Names it in messages and provenance.
+    plans, progress
+        As :func:`build`'s.
+
+    Returns
+    -------
+    Built
+        The model, stage by stage.
+    """
     built = build_unplanned(text, file)
     if built.design is None:
         return built

@@ -212,7 +212,9 @@ def sweep(
 ) -> Result:
     """Run every criterion at every step on ``executor`` (default: ``jobs`` local processes,
     all cores when None); the runs are seeded from ``seed``, so the result does not depend on
-    where they run.
+    where they run. ``steps`` levels of each criterion from none to the model's top;
+    ``progress`` draws a bar on stderr; ``substeps`` RK4 steps of the plant per controller
+    period (default :func:`plant_step_substeps`).
 
     ``estimator``: the configuration "controller + generated estimator" -- the measured state
     (delayed, noisy) reaches the controller only through the model's outputs, of its coordinates
@@ -223,7 +225,16 @@ def sweep(
 
     ``monte_carlo``: also run the Monte Carlo criterion with these settings, in the same
     executor's runs (its draws are fixed by its seed); ``swept`` False: the Monte Carlo alone,
-    without the swept criteria."""
+    without the swept criteria.
+
+    Returns
+    -------
+    Result
+        ``crits`` (the criteria), ``ok``, ``settle`` and ``diverged`` (criteria x steps
+        arrays), ``mean`` (the fraction of runs that pass, averaged over the criteria),
+        ``table()`` (the terminal table) and, asked for,
+        ``monte_carlo``.
+    """
     from tqdm import tqdm
 
     if not swept and monte_carlo is None:

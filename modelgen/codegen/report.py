@@ -332,6 +332,10 @@ def report_markdown(b: Built) -> str:
             "",
             "## Transfer functions",
             "",
+            f"At `{d['linearization']['equilibrium']}`, each minimal: numerator and denominator "
+            "share no factor (a mode the input does not reach or the output does not see is "
+            "left out).",
+            "",
             "| output/input | numerator | denominator |",
             "|---|---|---|",
         ]

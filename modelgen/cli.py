@@ -29,6 +29,11 @@ from .tune import TUNING_SEED
 
 #: ``modelgen derive --out``, and the derive output folder whose plans the commands reuse
 DERIVE_OUT = "generated"
+#: ``modelgen --help``'s description (plain text: help shows no markup)
+DESCRIPTION = (
+    "modelgen: from a YAML model of an underactuated pendulum to its equations, analysis, "
+    "controller design and generated C, simulated and verified (docs/cli.md)."
+)
 #: ``modelgen simulate --duration``: seconds
 SIMULATE_DURATION = 15.0
 
@@ -105,6 +110,44 @@ def _say(line: str) -> None:
     print(line, file=sys.stderr)
 
 
+def _human(args: argparse.Namespace, text: str) -> None:
+    """A line (or lines) of the command's report for a person (a summary, a table, ``wrote
+    ...``): on stdout, or on stderr with ``--json``, whose document is then stdout's alone."""
+    stream = sys.stderr if getattr(args, "json", False) else sys.stdout
+    stream.write(text if text.endswith("\n") else text + "\n")
+    stream.flush()
+
+
+def _json_out(args: argparse.Namespace, path: Path) -> None:
+    """``--json``: the JSON file the command just wrote, on stdout, as its only output."""
+    if getattr(args, "json", False):
+        sys.stdout.write(path.read_text())
+        sys.stdout.flush()
+
+
+def _number(option: str) -> Callable[[str], float]:
+    """The argparse type of ``option``'s number: a decimal, or a constant expression of the
+    model language (``pi/2``, ``2*pi/3``, ``1e-3``), read by the model file's safe reader
+    (never evaluated as Python); a refusal is one ``error: <command line>:0: OPTION: ...``
+    line. The range is the command's to check (:mod:`modelgen.model.bounds`)."""
+
+    def read(text: str) -> float:
+        return _read_number(option, text)
+
+    read.__name__ = "number"
+    return read
+
+
+def _read_number(option: str, text: str) -> float:
+    try:
+        return float(text)  # a decimal (nan and inf too: the command's range refuses them)
+    except ValueError:
+        pass
+    from .model.expr import parse_number
+
+    return parse_number(text.strip(), file="<command line>", line=0, key=option)
+
+
 def _plan_store(plans: str, *folders: Path, say: Callable[[str], None] = _say):
     """Where a command finds its planned swing-up (docs/cli.md): ``derive`` output folders
     (``folders``, then ``--plans``), then the user's plan cache."""
@@ -142,8 +185,9 @@ def cmd_derive(args: argparse.Namespace) -> int:
         files[plan_file(built.spec.name)] = json.dumps(built.laws.trajectory.plan, indent=1) + "\n"
     out = Path(args.out) / built.spec.name
     write_folder(out, files, args.out)
-    sys.stdout.write(summary(built))
-    sys.stdout.write(f"wrote {out}/ ({', '.join(sorted(files))})\n")
+    _human(args, summary(built))
+    _human(args, f"wrote {out}/ ({', '.join(sorted(files))})")
+    _json_out(args, out / "analysis.json")
     return 0
 
 
@@ -195,10 +239,7 @@ def _x0(built, items: list[str]) -> dict[str, float]:
                 "--x0",
                 f"{item!r}: expected NAME=VALUE with NAME one of {', '.join(names)}",
             )
-        try:
-            out[key] = float(value)
-        except ValueError:
-            raise ModelError("<command line>", 0, "--x0", f"{value!r} is not a number") from None
+        out[key] = _read_number("--x0", value)
         if not abs(out[key]) <= bounds.MAX_MAGNITUDE:
             raise _argument(
                 "--x0", f"{value!r}: must be finite, at most {bounds.MAX_MAGNITUDE:g} in magnitude"
@@ -222,14 +263,17 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.animate:
         _check_animate(built)
     x0 = initial_state(built, _x0(built, args.x0))
+    if not args.open_loop:
+        _warn_outside_balance(built, x0)
     run = simulate(built, x0, args.duration, open_loop=args.open_loop)
+    _warn_beyond_travel(built, run.x)
     names = [str(s) for s in built.derived.states]
     inputs = list(built.spec.inputs)
     name = built.spec.name
-    settled = None if args.open_loop else settle_time(built, run)
+    settled = None if args.open_loop else _tick(settle_time(built, run))
     summary: dict[str, Any] = {  # JSON
         "model": name,
-        "duration": float(run.t[-1]),
+        "duration": _tick(float(run.t[-1])),
         "x0": dict(zip(names, map(float, x0), strict=True)),
         "open_loop": bool(args.open_loop),
         "settled": settled is not None,
@@ -237,7 +281,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "peak_input": {n: float(np.max(np.abs(run.u[:, j]))) for j, n in enumerate(inputs)},
         "final_state": dict(zip(names, map(float, run.x[-1]), strict=True)),
         "diverged": bool(run.diverged),
-        "diverged_at": run.t_diverged,
+        "diverged_at": _tick(run.t_diverged),
     }
     if run.diverged:
         print(
@@ -282,11 +326,76 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         )
     refs = None if args.open_loop else _references(built, run)
     plot_run(built, Trace(run.t, run.x, run.u, run.mode, references=refs), title, png)
-    print(json.dumps(summary, indent=2))
-    print(f"wrote {out / name}_simulation.{{csv,json,png}}")
+    _human(args, _simulate_lines(summary, built))
+    _human(args, f"wrote {out / name}_simulation.{{csv,json,png}}")
     if args.animate:
-        _animate(built, Trace(run.t, run.x, run.u, run.mode), title, out / f"{name}_simulation")
+        _animate(
+            args, built, Trace(run.t, run.x, run.u, run.mode), title, out / f"{name}_simulation"
+        )
+    _json_out(args, out / f"{name}_simulation.json")
     return 0
+
+
+def _warn_outside_balance(built, x0) -> None:
+    """One ``warning:`` line when a model without a swing-up starts outside its balance region
+    (an angle more than pi/2 from the balance equilibrium), with the ``--x0`` that starts it
+    at the equilibrium's angles."""
+    from .sim.simulate import outside_balance
+
+    far = outside_balance(built, x0)
+    if not far:
+        return
+    names = [str(s) for s in built.derived.states]
+    eq = built.design.equilibrium
+    where = ", ".join(f"{n} {d:.3g} rad" for n, d in far.items())
+    near = " ".join(f"{n}={float(built.design.x_eq[names.index(n)]):g}" for n in far)
+    _say(
+        f"warning: {built.spec.name}: no swing-up, and the balance controller alone starts "
+        f"outside its balance region ({where} from {eq}, more than pi/2): it cannot bring the "
+        f"state there; start near {eq}, e.g. --x0 {near}"
+    )
+
+
+def _warn_beyond_travel(built, x) -> None:
+    """One ``warning:`` line per coordinate the run takes beyond its declared ``travel``."""
+    from .sim.simulate import beyond_travel
+
+    for name, value in beyond_travel(built, x).items():
+        lo, hi = built.spec.travel[name]
+        _say(
+            f"warning: {built.spec.name}: {name} reached {value:.4g}, beyond its travel "
+            f"[{lo:g}, {hi:g}] (the simulated plant has no end stops)"
+        )
+
+
+def _tick(t: float | None) -> float | None:
+    """A time of the run's grid (``k * dt``) as the decimal it stands for: 12 significant
+    digits, so that the summary says ``4.786``, not the ``4.7860000000000005`` of the
+    product (the grid's own times are exact far below that)."""
+    return None if t is None else float(f"{t:.12g}")
+
+
+def _simulate_lines(summary: dict[str, Any], built) -> str:
+    """``simulate``'s report for a person: the outcome, the peak inputs, the peak travel."""
+    if summary["open_loop"]:
+        how = "open loop"
+    elif summary["settled"]:
+        how = f"settled at {summary['settle_time']:g} s"
+    else:
+        how = "not settled"
+    if summary["diverged"]:
+        how += f", diverged at {summary['diverged_at']:g} s"
+    lines = [f"{summary['model']}: {how} in {summary['duration']:g} s"]
+    lines.append(
+        "  peak input: " + ", ".join(f"{k} {v:.4g}" for k, v in summary["peak_input"].items())
+    )
+    if "peak_travel" in summary:
+        lines.append(
+            "  peak travel: " + ", ".join(f"{k} {v:.4g}" for k, v in summary["peak_travel"].items())
+        )
+    for k, v in summary.get("tracking", {}).items():
+        lines.append(f"  tracking {k}: RMS error {v['rms']:.4g}, peak {v['max']:.4g}")
+    return "\n".join(lines)
 
 
 def _check_animate(built) -> None:
@@ -299,12 +408,12 @@ def _check_animate(built) -> None:
         raise ModelError(exc.file, exc.line, exc.key, f"--animate: {exc.message}") from None
 
 
-def _animate(built, trace, title: str, stem: Path) -> None:
+def _animate(args: argparse.Namespace, built, trace, title: str, stem: Path) -> None:
     """``--animate``: the GIF and the HTML player of ``trace`` beside the run's other files."""
     from .sim.animation import animate
 
     animate(built, trace, title, stem.with_suffix(".gif"), stem.with_suffix(".html"))
-    print(f"wrote {stem}.{{gif,html}}")
+    _human(args, f"wrote {stem}.{{gif,html}}")
 
 
 def _references(built, run):
@@ -331,13 +440,14 @@ def cmd_firmware(args: argparse.Namespace) -> int:
 
     if (why := target_problem(args.target)) is not None:
         raise UsageError(f"--target {args.target}: {why}")
-    import json
-
     from .firmware.run import run_firmware
 
     built = _build(args)
     if args.animate:
         _check_animate(built)
+    from .sim.simulate import initial_state
+
+    _warn_outside_balance(built, initial_state(built, _x0(built, args.x0)))
     result = run_firmware(
         built,
         args.target,
@@ -350,12 +460,14 @@ def cmd_firmware(args: argparse.Namespace) -> int:
     from .sim.plotting import Trace, plot_run
 
     stem = result.csv.with_suffix("")
+    _warn_beyond_travel(built, result.x)
     trace = Trace(result.t, result.x, result.u, result.mode, xhat=result.xhat)
     plot_run(built, trace, _firmware_title(result.summary), stem.with_suffix(".png"))
-    print(json.dumps(result.summary, indent=2))
-    print(f"wrote {stem}.{{csv,json,png}} (build in {result.build_dir}/)")
+    _human(args, _firmware_title(result.summary))
+    _human(args, f"wrote {stem}.{{csv,json,png}} (build in {result.build_dir}/)")
     if args.animate:
-        _animate(built, trace, _firmware_title(result.summary), stem)
+        _animate(args, built, trace, _firmware_title(result.summary), stem)
+    _json_out(args, stem.with_suffix(".json"))
     return 0
 
 
@@ -416,8 +528,9 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     if theirs:
         rep = realaigym.run_protocol(built, steps, args.jobs, progress=not args.quiet)
         realaigym_report.write_report(rep, command, out)
-        print(realaigym_report.table(rep))
-        print(f"wrote {out}/realaigym.{{json,md}}")
+        _human(args, realaigym_report.table(rep))
+        _human(args, f"wrote {out}/realaigym.{{json,md}}")
+        _json_out(args, out / "realaigym.json")
         return 0
     mc = criteria.MonteCarlo(plants, span) if plants else None
     results = robustness.report(
@@ -431,14 +544,15 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     check = margins.margin_check(built)
     robustness.write_report(results, command, out, check)
     for r in results:
-        print(r.table())
+        _human(args, r.table())
     if check is not None:
-        print(check.table())
+        _human(args, check.table())
     if args.monte_carlo_only:
-        print(f"wrote {out}/robustness.{{json,md}}")
-        return 0
-    pngs = ", robustness_estimator.png" if len(results) > 1 else ""
-    print(f"wrote {out}/robustness.{{json,md,png}}{pngs}")
+        _human(args, f"wrote {out}/robustness.{{json,md}}")
+    else:
+        pngs = ", robustness_estimator.png" if len(results) > 1 else ""
+        _human(args, f"wrote {out}/robustness.{{json,md,png}}{pngs}")
+    _json_out(args, out / "robustness.json")
     return 0
 
 
@@ -558,13 +672,15 @@ def cmd_tune(args: argparse.Namespace) -> int:
         executor.close()
     paths = report.write(trials, text, name, command, out)
     best = report.best_trial(trials)
-    print(
+    _human(
+        args,
         f"best: trial {best.number}, score {best.score:.3f} "
-        + ", ".join(f"{k} {v:.3f}" for k, v in best.means.items())
+        + ", ".join(f"{k} {v:.3f}" for k, v in best.means.items()),
     )
     for key, value in best.values.items():
-        print(f"  {key} = {value:.4g}")
-    print("wrote " + ", ".join(str(p) for p in paths) + f" (trials in {out}/tune.db)")
+        _human(args, f"  {key} = {value:.4g}")
+    _human(args, "wrote " + ", ".join(str(p) for p in paths) + f" (trials in {out}/tune.db)")
+    _json_out(args, out / "tune.json")
     return 0
 
 
@@ -646,15 +762,16 @@ def cmd_trajopt(args: argparse.Namespace) -> int:
     refused: PlanRefused | None = None
     traj: Trajectory | None = None
     try:
-        traj = plan(built, request, lambda line: print(line, flush=True), check, plan_ends(built))
+        traj = plan(built, request, lambda line: _human(args, line), check, plan_ends(built))
     except PlanRefused as exc:
         refused, traj = exc, exc.best
     name = built.spec.name
     out = Path(args.out)
     files = _write_trajopt(out, name, built, traj, refused, json)
     if traj is not None:
-        _print_trajopt(built, traj)
-    print(f"  wrote {' and '.join(str(f) for f in files)}")
+        _human(args, _trajopt_lines(built, traj))
+    _human(args, f"  wrote {' and '.join(str(f) for f in files)}")
+    _json_out(args, files[0])
     if refused is not None:
         raise refused
     return 0
@@ -679,7 +796,7 @@ def _write_trajopt(out: Path, name: str, built, traj, refused, json) -> list[Pat
     return files
 
 
-def _print_trajopt(built, traj) -> None:
+def _trajopt_lines(built, traj) -> str:
     """``trajopt``'s summary of a trajectory: duration, attempts, peaks, replay errors."""
     import numpy as np
 
@@ -690,21 +807,22 @@ def _print_trajopt(built, traj) -> None:
         f"{n} {float(np.max(np.abs(traj.u_closed[:, j]))):.4g}" for j, n in enumerate(inputs)
     )
     res = traj.resolution
-    print(
+    lines = [
         f"{name}: swing-up in {traj.duration:.3f} s at {res['knots']} knots over "
-        f"{res['horizon']:g} s, solved in {traj.solve_time:.2f} s"
-    )
-    print(f"  attempts: {traj.summary()}")
-    print(f"  peak input (closed loop): {peak}")
+        f"{res['horizon']:g} s, solved in {traj.solve_time:.2f} s",
+        f"  attempts: {traj.summary()}",
+        f"  peak input (closed loop): {peak}",
+    ]
     speeds = ", ".join(
         f"{v} {float(np.max(np.abs(traj.x[:, states.index(v)]))):.3g}"
         for v in built.spec.velocities  # by name: state_order may place them anywhere
     )
-    print(f"  peak speed (planned, at the knots): {speeds}")
-    print(
+    lines.append(f"  peak speed (planned, at the knots): {speeds}")
+    lines.append(
         f"  replay error: open loop {traj.open_loop_error:.3g}, TVLQR {traj.closed_loop_error:.3g}"
         f" (tolerance {traj.tolerance:g})"
     )
+    return "\n".join(lines)
 
 
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
@@ -762,13 +880,22 @@ def _add_animate(parser: argparse.ArgumentParser, files: str) -> None:
     )
 
 
+def _add_json(parser: argparse.ArgumentParser, document: str) -> None:
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help=f"print {document} on stdout, and nothing else there: the report for a person goes "
+        "to stderr with the notes and the progress (default: off, the report on stdout)",
+    )
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The ``modelgen`` parser: every option's help ends with its default."""
     debug_help = "print the traceback above the error line (default: off)"
     # --debug is also taken after the command; not given there, the global one's value stands
     debug = _Parser(add_help=False)
     debug.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=debug_help)
-    p = _Parser(prog="modelgen", description=__doc__.splitlines()[0])
+    p = _Parser(prog="modelgen", description=DESCRIPTION)
     p.add_argument("--version", action=_Version, help="print modelgen's version and exit")
     p.add_argument("--debug", action="store_true", help=debug_help)
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -796,6 +923,7 @@ def make_parser() -> argparse.ArgumentParser:
         "their place; they are Jinja2 code run with your rights: only use templates you "
         "trust (default: the shipped templates only)",
     )
+    _add_json(d, "OUT/<name>/analysis.json")
     s = sub.add_parser(
         "simulate", help="closed-loop run of the generated controller", parents=[debug]
     )
@@ -810,7 +938,7 @@ def make_parser() -> argparse.ArgumentParser:
     )
     s.add_argument(
         "--duration",
-        type=float,
+        type=_number("--duration"),
         default=SIMULATE_DURATION,
         help="seconds to run (default: %(default)s)",
     )
@@ -825,6 +953,7 @@ def make_parser() -> argparse.ArgumentParser:
         help="u = 0: show the equilibria (default: off, the closed loop)",
     )
     _add_animate(s, "OUT/<name>_simulation.{gif,html}")
+    _add_json(s, "the summary JSON (OUT/<name>_simulation.json)")
     f = sub.add_parser(
         "firmware",
         help="run the generated controller in the firmware loop on "
@@ -842,7 +971,7 @@ def make_parser() -> argparse.ArgumentParser:
     )
     f.add_argument(
         "--duration",
-        type=float,
+        type=_number("--duration"),
         default=FIRMWARE_DURATION,
         help="seconds to run; the default is long enough for every shipped model "
         "with a swing-up to swing up from down, settle and hold the 3 s the "
@@ -863,7 +992,7 @@ def make_parser() -> argparse.ArgumentParser:
     )
     f.add_argument(
         "--noise-counts",
-        type=float,
+        type=_number("--noise-counts"),
         default=0.0,
         help="encoder noise of the simulated HAL, std-dev in counts, >= 0 (default: %(default)s)",
     )
@@ -876,6 +1005,7 @@ def make_parser() -> argparse.ArgumentParser:
         "compensates it) (default: %(default)s)",
     )
     _add_animate(f, "OUT/<name>_firmware.{gif,html}")
+    _add_json(f, "the summary JSON (OUT/<name>_firmware.json)")
     r = sub.add_parser(
         "robustness",
         help="success of the controller under model error, noise, lag and delay",
@@ -901,7 +1031,7 @@ def make_parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "--monte-carlo-span",
-        type=float,
+        type=_number("--monte-carlo-span"),
         default=None,
         metavar="SPAN",
         help="half-width of the Monte Carlo's draw relative to nominal, above 0 and below 1: "
@@ -917,6 +1047,7 @@ def make_parser() -> argparse.ArgumentParser:
     _add_protocol(
         r, "own criteria, or the RealAIGym v2 robustness protocol as published (docs/realaigym.md)"
     )
+    _add_json(r, "OUT/robustness.json (OUT/realaigym.json with --protocol realaigym)")
     t = sub.add_parser(
         "tune",
         help="search the model's design numbers for the best robustness score",
@@ -964,7 +1095,7 @@ def make_parser() -> argparse.ArgumentParser:
         )
     t.add_argument(
         "--task-timeout",
-        type=float,
+        type=_number("--task-timeout"),
         default=TASK_TIMEOUT,
         metavar="SECONDS",
         help="seconds a Dask task of 8 runs may take before its worker is restarted (local "
@@ -987,6 +1118,7 @@ def make_parser() -> argparse.ArgumentParser:
         t, "the score: the own robustness sweep (both configurations) or the RealAIGym v2 protocol"
     )
     t.add_argument("--quiet", action="store_true", help="no progress bar (default: off)")
+    _add_json(t, "OUT/tune.json")
     i = sub.add_parser(
         "import",
         help="turn a URDF or a RealAIGym parameter file into a model file",
@@ -1003,7 +1135,7 @@ def make_parser() -> argparse.ArgumentParser:
     )
     iu.add_argument(
         "--limit",
-        type=float,
+        type=_number("--limit"),
         metavar="N",
         help="N m (N for a prismatic joint) on every actuated joint without <limit effort> "
         "(default: none)",
@@ -1026,7 +1158,7 @@ def make_parser() -> argparse.ArgumentParser:
     )
     ir.add_argument(
         "--torque-limit",
-        type=float,
+        type=_number("--torque-limit"),
         metavar="N",
         help="N m on the actuated joint (default: the file's tl1 or tl2)",
     )
@@ -1038,7 +1170,7 @@ def make_parser() -> argparse.ArgumentParser:
     tj.add_argument("model", help="the model file (YAML)")
     tj.add_argument(
         "--horizon",
-        type=float,
+        type=_number("--horizon"),
         metavar="S",
         help="longest swing-up in seconds; the final time is free below it (default: the "
         "model's law trajectory horizon, else the planner refines it)",
@@ -1056,6 +1188,7 @@ def make_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="output folder of DIR/<name>_trajectory.{json,png} (default: %(default)s)",
     )
+    _add_json(tj, "DIR/<name>_trajectory.json")
     return p
 
 

@@ -224,7 +224,7 @@ def test_every_option_has_help_with_its_default():
     [
         (["simulate", "m.yaml", "--duration", "-1"], "--duration"),
         (["simulate", "m.yaml", "--duration", "nan"], "--duration"),
-        (["simulate", "m.yaml", "--duration", "x"], "simulate"),
+        (["simulate", "m.yaml", "--duration", "x"], "--duration"),
         (["firmware", "m.yaml", "--target", "host", "--duration", "0"], "--duration"),
         (["firmware", "m.yaml", "--target", "host", "--noise-counts", "-1"], "--noise-counts"),
         (["firmware", "m.yaml", "--target", "host", "--delay-ticks", "2"], "firmware"),

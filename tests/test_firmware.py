@@ -11,6 +11,7 @@ without them (with the reason ``modelgen firmware --target cortex-m4f`` gives), 
 from __future__ import annotations
 
 import inspect
+import json
 import subprocess
 from pathlib import Path
 
@@ -252,6 +253,7 @@ def test_cli_runs_on_host(
             "1",
             "--delay-ticks",
             "1",
+            "--json",
         ]
     )
     assert rc == 0
@@ -259,9 +261,10 @@ def test_cli_runs_on_host(
     assert (tmp_path / "cartpole_firmware.json").exists()
     with Image.open(tmp_path / "cartpole_firmware.png") as png:  # the run, plotted beside
         assert png.size[0] > 600 and png.size[1] > 600
-    out = capsys.readouterr().out
-    assert '"target": "host"' in out and '"delay_ticks": 1' in out
-    assert out.splitlines()[-1] == (
+    out, err = capsys.readouterr()
+    summary = json.loads(out)  # --json: the summary alone on stdout
+    assert summary["target"] == "host" and summary["delay_ticks"] == 1
+    assert err.splitlines()[-1] == (
         f"wrote {tmp_path}/cartpole_firmware.{{csv,json,png}} (build in {tmp_path}/build-host/)"
     )
 

@@ -96,10 +96,10 @@ def test_a_command_after_derive_does_not_plan(derived, tmp_path, monkeypatch, ca
     monkeypatch.chdir(here)
     monkeypatch.setenv("MODELGEN_PLANS", str(tmp_path / "empty"))  # derive's folder alone
     no_solver(monkeypatch)
-    rc, out, err = _simulate(tmp_path, SAME, capsys)
+    rc, out, err = _simulate(tmp_path, SAME, capsys, "--json")
     assert rc == 0, err
-    assert err.splitlines() == ["plan: reused generated/pump/pump_trajectory.json"]
-    assert json.loads(out.rsplit("\nwrote ", 1)[0])["model"] == "pump"  # stdout: no plan line
+    assert err.splitlines()[0] == "plan: reused generated/pump/pump_trajectory.json"
+    assert json.loads(out)["model"] == "pump"  # stdout: the JSON alone, no plan line
     # --plans names another derive output folder
     monkeypatch.chdir(tmp_path)
     trajectory_law._SOLVED.clear()

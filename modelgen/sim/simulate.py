@@ -25,6 +25,9 @@ from ..pipeline import Built
 ANGLE_TOL = 0.05
 VELOCITY_TOL = 0.1
 HOLD_TIME = 3.0
+#: a balance controller alone (no swing-up) starts outside its balance region when an angle
+#: is farther than this from the balance equilibrium (rad): the rod below the horizontal
+BALANCE_REGION = math.pi / 2
 
 
 @dataclass(frozen=True)
@@ -138,6 +141,38 @@ def balance_error(built: Built, x: np.ndarray) -> np.ndarray:
     per = np.array([s in angles for s in dm.states], dtype=bool)
     err[..., per] = wrap_angle(err[..., per])
     return err
+
+
+def outside_balance(built: Built, x0) -> dict[str, float]:
+    """The angles of ``x0`` farther than :data:`BALANCE_REGION` from the balance equilibrium
+    (wrapped), by name, with that distance; empty for a model with a swing-up (which brings
+    the state there) or without a balance design."""
+    from ..control.laws import periodic_coordinates
+
+    if built.design is None or built.spec.control.swingup is not None:
+        return {}
+    err = balance_error(built, np.asarray(x0, dtype=float))
+    angles = {str(s) for s in periodic_coordinates(built.derived)}
+    names = [str(s) for s in built.derived.states]
+    return {
+        n: float(abs(err[i]))
+        for i, n in enumerate(names)
+        if n in angles and abs(err[i]) > BALANCE_REGION
+    }
+
+
+def beyond_travel(built: Built, x: np.ndarray) -> dict[str, float]:
+    """The coordinates with a declared ``travel`` that the states ``x`` (one per row) take
+    beyond it, by name, with the farthest value reached (the simulated plant has no end
+    stops: the run goes on)."""
+    names = [str(s) for s in built.derived.states]
+    out = {}
+    for name, (lo, hi) in built.spec.travel.items():
+        column = np.asarray(x, dtype=float)[:, names.index(name)]
+        column = column[np.isfinite(column)]
+        if column.size and (column.min() < lo or column.max() > hi):
+            out[name] = float(column[np.argmax(np.abs(column))])
+    return out
 
 
 def settle_time(

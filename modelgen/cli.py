@@ -358,10 +358,15 @@ def _warn_outside_balance(built, x0) -> None:
 
 def _warn_beyond_travel(built, x) -> None:
     """One ``warning:`` line per coordinate the run takes beyond its declared ``travel``."""
-    from .sim.simulate import beyond_travel
+    import numpy as np
 
-    for name, value in beyond_travel(built, x).items():
+    from .sim.simulate import off_travel
+
+    for name in off_travel(built, x):
         lo, hi = built.spec.travel[name]
+        column = np.asarray(x, dtype=float)[:, built.derived.state_index(name)]
+        column = column[np.isfinite(column)]
+        value = float(column[np.argmax(np.abs(column))])
         _say(
             f"warning: {built.spec.name}: {name} reached {value:.4g}, beyond its travel "
             f"[{lo:g}, {hi:g}] (the simulated plant has no end stops)"

@@ -263,7 +263,7 @@ def test_cli_runs_on_host(
         assert png.size[0] > 600 and png.size[1] > 600
     out, err = capsys.readouterr()
     summary = json.loads(out)  # --json: the summary alone on stdout
-    assert summary["target"] == "host" and summary["delay_ticks"] == 1
+    assert summary["target"] == "host" and summary["settings"]["delay_ticks"] == 1
     assert err.splitlines()[-1] == (
         f"wrote {tmp_path}/cartpole_firmware.{{csv,json,png}} (build in {tmp_path}/build-host/)"
     )

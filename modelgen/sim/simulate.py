@@ -161,20 +161,6 @@ def outside_balance(built: Built, x0) -> dict[str, float]:
     }
 
 
-def beyond_travel(built: Built, x: np.ndarray) -> dict[str, float]:
-    """The coordinates with a declared ``travel`` that the states ``x`` (one per row) take
-    beyond it, by name, with the farthest value reached (the simulated plant has no end
-    stops: the run goes on)."""
-    names = [str(s) for s in built.derived.states]
-    out = {}
-    for name, (lo, hi) in built.spec.travel.items():
-        column = np.asarray(x, dtype=float)[:, names.index(name)]
-        column = column[np.isfinite(column)]
-        if column.size and (column.min() < lo or column.max() > hi):
-            out[name] = float(column[np.argmax(np.abs(column))])
-    return out
-
-
 def settle_time(
     built: Built,
     run: Run,

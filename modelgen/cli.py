@@ -256,24 +256,31 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .sim.simulate import initial_state, settle_time, simulate
 
     _check_duration(args.duration)
+    if args.estimator and args.open_loop:
+        raise _argument("--estimator", "the estimator feeds the controller: not with --open-loop")
     _check_folder(args.out)
     built = _build(args)
     if built.design is None and not args.open_loop:
         raise built.spec.source.error("control.balance", "simulate needs a balance design")
+    if args.estimator and built.estimator is None:
+        raise built.spec.source.error(
+            "control", "simulate --estimator needs an estimator (control.sample_time)"
+        )
     if args.animate:
         _check_animate(built)
     x0 = initial_state(built, _x0(built, args.x0))
     if not args.open_loop:
         _warn_outside_balance(built, x0)
-    run = simulate(built, x0, args.duration, open_loop=args.open_loop)
+    run = simulate(built, x0, args.duration, open_loop=args.open_loop, estimator=args.estimator)
     _warn_beyond_travel(built, run.x)
     names = [str(s) for s in built.derived.states]
     inputs = list(built.spec.inputs)
     name = built.spec.name
-    settled = None if args.open_loop else _tick(settle_time(built, run))
+    dt = float(built.spec.control.sample_time or 0.01)  # the loop's tick (closedloop.py)
+    settled = None if args.open_loop else _tick(settle_time(built, run), dt)
     summary: dict[str, Any] = {  # JSON
         "model": name,
-        "duration": _tick(float(run.t[-1])),
+        "duration": _tick(float(run.t[-1]), dt),
         "x0": dict(zip(names, map(float, x0), strict=True)),
         "open_loop": bool(args.open_loop),
         "settled": settled is not None,
@@ -281,8 +288,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "peak_input": {n: float(np.max(np.abs(run.u[:, j]))) for j, n in enumerate(inputs)},
         "final_state": dict(zip(names, map(float, run.x[-1]), strict=True)),
         "diverged": bool(run.diverged),
-        "diverged_at": _tick(run.t_diverged),
+        "diverged_at": run.t_diverged,
+        "estimator": run.xhat is not None,
     }
+    if run.xhat is not None:
+        summary["max_estimate_error"] = dict(
+            zip(names, map(float, np.max(np.abs(run.xhat - run.x), axis=0)), strict=True)
+        )
     if run.diverged:
         print(
             f"warning: {name}: the plant state became non-finite at t = {run.t_diverged:.6g} s;"
@@ -300,15 +312,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             str(s): float(np.max(np.abs(run.x[:, names.index(str(s))]))) for s in lin
         }
     out = Path(args.out)
-    rows = ["t," + ",".join(names + inputs + ["mode"])]
+    hats = [f"{n}_hat" for n in names] if run.xhat is not None else []
+    xhat = run.xhat if run.xhat is not None else np.zeros((len(run.t), 0))
+    rows = ["t," + ",".join(names + hats + inputs + ["mode"])]
     rows += [
         ",".join(
             [repr(float(t))]
             + [repr(float(v)) for v in x]
+            + [repr(float(v)) for v in xh]
             + [repr(float(v)) for v in u]
             + [str(int(m))]
         )
-        for t, x, u, m in zip(run.t, run.x, run.u, run.mode, strict=True)
+        for t, x, xh, u, m in zip(run.t, run.x, xhat, run.u, run.mode, strict=True)
     ]
     write_file(out / f"{name}_simulation.csv", "\n".join(rows) + "\n")
     write_file(out / f"{name}_simulation.json", json.dumps(summary, indent=2) + "\n")
@@ -325,13 +340,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             f"{k} {v['rms']:.4g}" for k, v in summary["tracking"].items()
         )
     refs = None if args.open_loop else _references(built, run)
-    plot_run(built, Trace(run.t, run.x, run.u, run.mode, references=refs), title, png)
+    trace = Trace(run.t, run.x, run.u, run.mode, xhat=run.xhat, references=refs)
+    plot_run(built, trace, title, png)
     _human(args, _simulate_lines(summary, built))
     _human(args, f"wrote {out / name}_simulation.{{csv,json,png}}")
     if args.animate:
-        _animate(
-            args, built, Trace(run.t, run.x, run.u, run.mode), title, out / f"{name}_simulation"
-        )
+        _animate(args, built, trace, title, out / f"{name}_simulation")
     _json_out(args, out / f"{name}_simulation.json")
     return 0
 
@@ -373,11 +387,13 @@ def _warn_beyond_travel(built, x) -> None:
         )
 
 
-def _tick(t: float | None) -> float | None:
-    """A time of the run's grid (``k * dt``) as the decimal it stands for: 12 significant
-    digits, so that the summary says ``4.786``, not the ``4.7860000000000005`` of the
-    product (the grid's own times are exact far below that)."""
-    return None if t is None else float(f"{t:.12g}")
+def _tick(t: float | None, dt: float) -> float | None:
+    """A tick's time ``k * dt`` as the decimal it stands for: ``k`` times the sample time as
+    written (its shortest decimal), rounded once, so that the summary says ``4.786`` (2393
+    ticks of 0.002 s), not the ``4.7860000000000005`` of the floating-point product."""
+    from fractions import Fraction
+
+    return None if t is None else float(Fraction(repr(dt)) * round(t / dt))
 
 
 def _simulate_lines(summary: dict[str, Any], built) -> str:
@@ -956,6 +972,13 @@ def make_parser() -> argparse.ArgumentParser:
         "--open-loop",
         action="store_true",
         help="u = 0: show the equilibria (default: off, the closed loop)",
+    )
+    s.add_argument(
+        "--estimator",
+        action="store_true",
+        help="run the generated estimator in the loop on the model's encoders, as the firmware "
+        "does: the controller gets the estimate, drawn beside the true state and written as "
+        "<state>_hat columns (needs control.sample_time) (default: off, the true state)",
     )
     _add_animate(s, "OUT/<name>_simulation.{gif,html}")
     _add_json(s, "the summary JSON (OUT/<name>_simulation.json)")

@@ -178,3 +178,65 @@ def test_a_swing_up_from_down_is_silent(tmp_path, capsys, cached_build):
     rc, out, err = _simulate(capsys, CARTPOLE, "--duration", "0.5", "--out", str(tmp_path))
     assert rc == 0, err
     assert "warning" not in err
+
+
+def test_simulate_with_the_estimator(tmp_path, capsys, cached_build, monkeypatch):
+    """``--estimator``: the estimate is plotted beside the true state, written as ``_hat``
+    columns, and its largest error is in the summary (the encoders quantise: close, not equal)."""
+    import numpy as np
+
+    import modelgen.sim.plotting as plotting
+
+    traces = []
+    real = plotting.plot_run
+    monkeypatch.setattr(
+        plotting, "plot_run", lambda b, tr, *a: traces.append(tr) or real(b, tr, *a)
+    )
+    argv = [
+        CARTPOLE,
+        "--estimator",
+        "--x0",
+        "theta=0.1",
+        "--duration",
+        "0.5",
+        "--out",
+        str(tmp_path),
+    ]
+    rc, out, err = _simulate(capsys, *argv, "--json")
+    assert rc == 0, err
+    summary = json.loads(out)
+    names = list(summary["x0"])
+    assert summary["estimator"] is True and set(summary["max_estimate_error"]) == set(names)
+    header = (tmp_path / "cartpole_simulation.csv").read_text().splitlines()[0].split(",")
+    assert header[1 : 1 + 2 * len(names)] == names + [f"{n}_hat" for n in names]
+    data = np.loadtxt(tmp_path / "cartpole_simulation.csv", delimiter=",", skiprows=1)
+    x, xhat = data[:, 1 : 1 + len(names)], data[:, 1 + len(names) : 1 + 2 * len(names)]
+    error = np.max(np.abs(xhat - x), axis=0)
+    assert error.tolist() == pytest.approx([summary["max_estimate_error"][n] for n in names])
+    assert 0 < error[names.index("theta")] < 0.01
+    (trace,) = traces
+    assert trace.xhat is not None and np.array_equal(trace.xhat, xhat)
+
+
+def test_simulate_without_the_estimator_has_none(tmp_path, capsys, cached_build):
+    rc, out, err = _simulate(
+        capsys, CARTPOLE, "--duration", "0.2", "--out", str(tmp_path), "--json"
+    )
+    assert rc == 0, err
+    summary = json.loads(out)
+    assert summary["estimator"] is False and "max_estimate_error" not in summary
+    assert "_hat" not in (tmp_path / "cartpole_simulation.csv").read_text().splitlines()[0]
+
+
+def test_estimator_refusals(tmp_path, capsys, cached_build):
+    """Not with --open-loop (an argument error), not for a model without an estimator."""
+    rc, out, err = _simulate(capsys, CARTPOLE, "--estimator", "--open-loop", "--out", str(tmp_path))
+    assert rc == 2 and err.splitlines() == [
+        "error: <command line>:0: --estimator: the estimator feeds the controller: not with "
+        "--open-loop"
+    ]
+    model = str(ROOT / "tests" / "models" / "reaction_wheel.yaml")  # no control.sample_time
+    rc, out, err = _simulate(capsys, model, "--estimator", "--out", str(tmp_path))
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert err.startswith("error: ") and ": control: simulate --estimator needs an estimator" in err
+    assert list(tmp_path.iterdir()) == []

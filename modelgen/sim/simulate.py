@@ -38,6 +38,7 @@ class Run:
     mode: np.ndarray  # mode at each tick, (N,)
     diverged: bool = False  # the plant state became non-finite (the run stops there)
     t_diverged: float | None = None  # when it did
+    xhat: np.ndarray | None = None  # the estimate at each tick, (N, NX) (estimator runs only)
 
 
 def initial_state(
@@ -60,6 +61,7 @@ def simulate(
     substeps: int = 10,
     open_loop: bool = False,
     controller=None,
+    estimator: bool = False,
 ) -> Run:
     """Run the closed loop from ``x0`` for ``duration`` seconds.
 
@@ -74,6 +76,12 @@ def simulate(
     controller : object with ``step(x, t) -> (u, mode)``, optional
         Defaults to the generated C controller. Given one, the loop runs in Python (with the
         generated C plant for ``plant="c"``).
+    estimator : bool
+        Run the generated estimator in the loop (``plant="c"``, the generated controller only):
+        the controller gets the estimate formed from the model's outputs, its coordinates read
+        as the firmware's encoders read them (:func:`~modelgen.control.estimator.counts_per_unit`),
+        as the robustness sweep's estimator configuration does; the run's ``xhat`` is the
+        estimate per tick.
 
     Returns
     -------
@@ -83,15 +91,27 @@ def simulate(
     """
     if plant not in ("c", "python"):
         raise ValueError(f"plant must be 'c' or 'python', not {plant!r}")
+    if estimator and (plant != "c" or controller is not None):
+        raise ValueError("the estimator runs in the C loop with the generated controller only")
     if plant == "c" and controller is None:
         from .closedloop import closed_loop
 
-        r = closed_loop(built, substeps=substeps).run(x0, duration, open_loop=open_loop)
-        return Run(r.t, r.x, r.u, r.mode, r.diverged, r.t_diverged)
+        loop = closed_loop(built, substeps=substeps)
+        r = loop.run(x0, duration, _estimated(built) if estimator else None, open_loop=open_loop)
+        return Run(r.t, r.x, r.u, r.mode, r.diverged, r.t_diverged, r.xhat)
     cm = build_c(built)
     ctl = controller or cm.controller()
     stepper = cm.rk4_step if plant == "c" else built.numeric.rk4_step
     return python_loop(built, x0, duration, stepper, ctl, substeps=substeps, open_loop=open_loop)
+
+
+def _estimated(built: Built):
+    """The loop's disturbances of an estimator run: none but the estimator on the encoders."""
+    from ..control.estimator import counts_per_unit
+    from .closedloop import Disturbances
+
+    cpu = tuple(map(float, counts_per_unit(built.spec, built.derived)))
+    return Disturbances(estimator=True, counts_per_unit=cpu)
 
 
 def python_loop(

@@ -240,3 +240,21 @@ def test_estimator_refusals(tmp_path, capsys, cached_build):
     assert rc == 2 and len(err.splitlines()) == 1, err
     assert err.startswith("error: ") and ": control: simulate --estimator needs an estimator" in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_derive_json_is_the_analysis(tmp_path, capsys, cached_build):
+    model = str(ROOT / "tests" / "models" / "reaction_wheel.yaml")
+    assert main(["derive", model, "--out", str(tmp_path), "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert out == (tmp_path / "reaction_wheel" / "analysis.json").read_text()
+    assert json.loads(out)["name"] == "reaction_wheel"
+    assert err.splitlines()[-1].startswith(f"wrote {tmp_path}/reaction_wheel/ (")
+
+
+def test_robustness_json_is_the_report(tmp_path, capsys, cached_build):
+    argv = [CARTPOLE, "--monte-carlo-only", "--monte-carlo", "2", "--quiet", "--jobs", "1"]
+    assert main(["robustness", *argv, "--out", str(tmp_path), "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert out == (tmp_path / "robustness.json").read_text()
+    assert json.loads(out)["command"].startswith("modelgen robustness ")
+    assert err.splitlines()[-1] == f"wrote {tmp_path}/robustness.{{json,md}}"

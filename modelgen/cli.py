@@ -13,6 +13,7 @@ imported only when it runs, so that ``modelgen --help`` or a bad argument answer
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import traceback
@@ -135,6 +136,24 @@ def _number(option: str) -> Callable[[str], float]:
         return _read_number(option, text)
 
     read.__name__ = "number"
+    return read
+
+
+def _whole(option: str) -> Callable[[str], int]:
+    """The argparse type of ``option``'s whole number: digits, or a constant expression whose
+    value is whole (``2*10``, ``1e3``), read as :func:`_number` reads a real."""
+
+    def read(text: str) -> int:
+        try:
+            return int(text)
+        except ValueError:
+            pass
+        value = _read_number(option, text)
+        if not (math.isfinite(value) and value.is_integer()):
+            raise _argument(option, f"{text!r} is not a whole number")
+        return int(value)
+
+    read.__name__ = "whole number"
     return read
 
 
@@ -1043,14 +1062,20 @@ def make_parser() -> argparse.ArgumentParser:
     _add_plans(r)
     r.add_argument("--out", default="robustness", help="output folder (default: %(default)s)")
     r.add_argument(
-        "--jobs", type=int, default=None, help="processes, at least 1 (default: all cores)"
+        "--jobs",
+        type=_whole("--jobs"),
+        default=None,
+        help="processes, at least 1 (default: all cores)",
     )
     r.add_argument(
-        "--steps", type=int, default=None, help="values per criterion, at least 2 (default: 21)"
+        "--steps",
+        type=_whole("--steps"),
+        default=None,
+        help="values per criterion, at least 2 (default: 21)",
     )
     r.add_argument(
         "--monte-carlo",
-        type=int,
+        type=_whole("--monte-carlo"),
         default=None,
         metavar="N",
         help="random plants of the Monte Carlo criterion, run beside the swept criteria: each "
@@ -1085,20 +1110,20 @@ def make_parser() -> argparse.ArgumentParser:
     _add_plans(t)
     t.add_argument(
         "--trials",
-        type=int,
+        type=_whole("--trials"),
         default=20,
         help="finished trials wanted in the store, at least 1 (default: %(default)s)",
     )
     t.add_argument("--out", default="tune", help="output folder (default: %(default)s)")
     t.add_argument(
         "--steps",
-        type=int,
+        type=_whole("--steps"),
         default=None,
         help="values per criterion in each sweep, at least 2 (default: 21)",
     )
     t.add_argument(
         "--jobs",
-        type=int,
+        type=_whole("--jobs"),
         default=None,
         help="local processes for the sweeps' runs, at least 1 (default: all cores)",
     )
@@ -1137,7 +1162,7 @@ def make_parser() -> argparse.ArgumentParser:
     )
     t.add_argument(
         "--seed",
-        type=int,
+        type=_whole("--seed"),
         default=TUNING_SEED,
         help="first noise seed of the sweeps and the sampler's seed (default: %(default)s; the "
         "reported sweeps use 1)",
@@ -1205,7 +1230,7 @@ def make_parser() -> argparse.ArgumentParser:
     )
     tj.add_argument(
         "--knots",
-        type=int,
+        type=_whole("--knots"),
         metavar="N",
         help="Hermite-Simpson collocation intervals (default: the model's law trajectory "
         "knots, else the planner refines them)",

@@ -122,6 +122,16 @@ def test_bad_expressions_are_one_line(tmp_path, capsys, monkeypatch, argv, key):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_whole_number_options_take_whole_expressions(capsys):
+    args = make_parser().parse_args(["robustness", "m.yaml", "--steps", "2*3", "--jobs", "1e1"])
+    assert (args.steps, args.jobs) == (6, 10) and isinstance(args.jobs, int)
+    for text in ("2.5", "pi", "1/3"):
+        assert main(["robustness", "m.yaml", "--steps", text]) == 2
+        assert capsys.readouterr().err.splitlines() == [
+            f"error: <command line>:0: --steps: {text!r} is not a whole number"
+        ]
+
+
 def test_x0_expression_refused_in_one_line(tmp_path, capsys, cached_build):
     rc, out, err = _simulate(capsys, CARTPOLE, "--x0", "theta=pi/x", "--out", str(tmp_path))
     assert rc == 2 and out == ""

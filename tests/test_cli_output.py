@@ -268,3 +268,14 @@ def test_robustness_json_is_the_report(tmp_path, capsys, cached_build):
     assert out == (tmp_path / "robustness.json").read_text()
     assert json.loads(out)["command"].startswith("modelgen robustness ")
     assert err.splitlines()[-1] == f"wrote {tmp_path}/robustness.{{json,md}}"
+
+
+def test_trajopt_json_is_the_plan(tmp_path, capsys):
+    """The planner's attempts and summary go to stderr with --json; stdout is the plan file."""
+    model = str(ROOT / "models" / "pendulum_weak.yaml")
+    assert main(["trajopt", model, "--knots", "30", "--out", str(tmp_path), "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert out == (tmp_path / "pendulum_weak_trajectory.json").read_text()
+    assert json.loads(out)["refused"] is None
+    assert any(ln.startswith("planning: attempt") for ln in err.splitlines())
+    assert err.splitlines()[-1].startswith("  wrote ")

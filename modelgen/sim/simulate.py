@@ -25,6 +25,9 @@ from ..pipeline import Built
 ANGLE_TOL = 0.05
 VELOCITY_TOL = 0.1
 HOLD_TIME = 3.0
+#: a balance controller alone (no swing-up) starts outside its balance region when an angle
+#: is farther than this from the balance equilibrium (rad): the rod below the horizontal
+BALANCE_REGION = math.pi / 2
 
 
 @dataclass(frozen=True)
@@ -35,6 +38,7 @@ class Run:
     mode: np.ndarray  # mode at each tick, (N,)
     diverged: bool = False  # the plant state became non-finite (the run stops there)
     t_diverged: float | None = None  # when it did
+    xhat: np.ndarray | None = None  # the estimate at each tick, (N, NX) (estimator runs only)
 
 
 def initial_state(
@@ -72,6 +76,7 @@ def simulate(
     substeps: int = 10,
     open_loop: bool = False,
     controller=None,
+    estimator: bool = False,
 ) -> Run:
     """Run the closed loop from ``x0`` for ``duration`` seconds.
 
@@ -86,6 +91,12 @@ def simulate(
     controller : object with ``step(x, t) -> (u, mode)``, optional
         Defaults to the generated C controller. Given one, the loop runs in Python (with the
         generated C plant for ``plant="c"``).
+    estimator : bool
+        Run the generated estimator in the loop (``plant="c"``, the generated controller only):
+        the controller gets the estimate formed from the model's outputs, its coordinates read
+        as the firmware's encoders read them (:func:`~modelgen.control.estimator.counts_per_unit`),
+        as the robustness sweep's estimator configuration does; the run's ``xhat`` is the
+        estimate per tick.
 
     Returns
     -------
@@ -95,15 +106,27 @@ def simulate(
     """
     if plant not in ("c", "python"):
         raise ValueError(f"plant must be 'c' or 'python', not {plant!r}")
+    if estimator and (plant != "c" or controller is not None):
+        raise ValueError("the estimator runs in the C loop with the generated controller only")
     if plant == "c" and controller is None:
         from .closedloop import closed_loop
 
-        r = closed_loop(built, substeps=substeps).run(x0, duration, open_loop=open_loop)
-        return Run(r.t, r.x, r.u, r.mode, r.diverged, r.t_diverged)
+        loop = closed_loop(built, substeps=substeps)
+        r = loop.run(x0, duration, _estimated(built) if estimator else None, open_loop=open_loop)
+        return Run(r.t, r.x, r.u, r.mode, r.diverged, r.t_diverged, r.xhat)
     cm = build_c(built)
     ctl = controller or cm.controller()
     stepper = cm.rk4_step if plant == "c" else built.numeric.rk4_step
     return python_loop(built, x0, duration, stepper, ctl, substeps=substeps, open_loop=open_loop)
+
+
+def _estimated(built: Built):
+    """The loop's disturbances of an estimator run: none but the estimator on the encoders."""
+    from ..control.estimator import counts_per_unit
+    from .closedloop import Disturbances
+
+    cpu = tuple(map(float, counts_per_unit(built.spec, built.derived)))
+    return Disturbances(estimator=True, counts_per_unit=cpu)
 
 
 def python_loop(
@@ -153,6 +176,24 @@ def balance_error(built: Built, x: np.ndarray) -> np.ndarray:
     per = np.array([s in angles for s in dm.states], dtype=bool)
     err[..., per] = wrap_angle(err[..., per])
     return err
+
+
+def outside_balance(built: Built, x0) -> dict[str, float]:
+    """The angles of ``x0`` farther than :data:`BALANCE_REGION` from the balance equilibrium
+    (wrapped), by name, with that distance; empty for a model with a swing-up (which brings
+    the state there) or without a balance design."""
+    from ..control.laws import periodic_coordinates
+
+    if built.design is None or built.spec.control.swingup is not None:
+        return {}
+    err = balance_error(built, np.asarray(x0, dtype=float))
+    angles = {str(s) for s in periodic_coordinates(built.derived)}
+    names = [str(s) for s in built.derived.states]
+    return {
+        n: float(abs(err[i]))
+        for i, n in enumerate(names)
+        if n in angles and abs(err[i]) > BALANCE_REGION
+    }
 
 
 def settle_time(

@@ -141,7 +141,21 @@ def test_a_library_folder_others_can_write_is_refused(cache) -> None:
 def test_the_command_line_refuses_it_in_one_line(cache, capsys) -> None:
     cache.mkdir()
     cache.chmod(0o757)
-    assert main(["simulate", str(MODEL), "--duration", "0.1", "--out", str(cache.parent)]) == 2
+    assert (
+        main(
+            [
+                "simulate",
+                str(MODEL),
+                "--duration",
+                "0.1",
+                "--x0",
+                "theta=pi",
+                "--out",
+                str(cache.parent),
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.splitlines()
     assert err == [f"error: {cache}: writable by others; remove it or set MODELGEN_CACHE"]
 

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .errors import ModelError, UsageError
+from .extras import require
 from .files import CannotWrite, LinkRefused, check_writable, write_file, write_folder
 from .firmware import FIRMWARE_DURATION  # noqa: F401 - the firmware command's default, shown here
 from .model import bounds
@@ -451,6 +452,8 @@ def _executor(args: argparse.Namespace):
 
     from .sim.executors import DaskCluster, LocalProcesses
 
+    if args.scheduler is not None:
+        require("tune", f"modelgen {args.command} --scheduler", ("distributed",))
     security = _security(args)
     if args.scheduler is None:
         return LocalProcesses(args.jobs or os.cpu_count() or 1, args.task_timeout)
@@ -513,7 +516,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from .model.load import read_model_text
     from .sim.robustness import DEFAULT_STEPS
     from .tune import report
-    from .tune.search import SearchExists, SearchRunning, TuneSettings, run_search
+    from .tune.search import SearchExists, SearchRunning, TuneSettings, check_installed, run_search
+
+    check_installed()  # without the tune extra, nothing starts
 
     settings = TuneSettings(
         trials=args.trials,

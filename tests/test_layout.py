@@ -4,10 +4,11 @@
 
     model -> dynamics -> control -> pipeline -> codegen -> sim -> tune -> firmware -> cli
 
-with ``errors``, ``resources`` and ``files`` (every output write) below them all. A module may
-import from its own stage and the ones before it, never after (so there is no cycle between
-stages and no step reaches back); it imports no private name (``_x``) from another module; and
-only ``cli`` knows the command line (no other module names an option such as ``--duration``).
+with ``errors``, ``extras``, ``resources`` and ``files`` (every output write) below them all. A
+module may import from its own stage and the ones before it, never after (so there is no cycle
+between stages and no step reaches back); it imports no private name (``_x``) from another
+module; and only ``cli`` knows the command line (no other module names an option such as
+``--duration``).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ PACKAGE = ROOT / "modelgen"
 STAGES = (
     "__init__",
     "errors",
+    "extras",
     "resources",
     "files",
     "model",

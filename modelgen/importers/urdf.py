@@ -38,6 +38,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import ModelError
+from ..extras import require
 from ..model.load import MAX_COORDINATES
 from .urdfcheck import check_numbers, check_structure
 from .writer import (
@@ -311,7 +312,10 @@ def import_urdf(
     ------
     ModelError
         A URDF this importer does not take, naming the element.
+    UsageError
+        When the ``urdf`` extra (yourdfpy, lxml) is not installed.
     """
+    require("urdf", "modelgen import urdf")
     text, robot = _load(path)
     lines = _lines(text)
     links = {lk.name: lk for lk in robot.links}

@@ -27,6 +27,7 @@ from typing import Any
 
 from ..control.plans import PlanStore
 from ..errors import ModelError
+from ..extras import require
 from ..files import make_folder
 from ..model.spec import TuneParam
 from ..model.yamlsrc import read_yaml
@@ -192,6 +193,17 @@ def _realaigym_trial(built, trial: Trial, settings: TuneSettings, executor: Exec
     return trial
 
 
+def check_installed() -> None:
+    """Refuse to search without the ``tune`` extra (Optuna and the SQLAlchemy of its store).
+
+    Raises
+    ------
+    UsageError
+        Its one line, with the command that installs the extra.
+    """
+    require("tune", "modelgen tune", ("optuna", "sqlalchemy"))
+
+
 def run_search(
     path: Path,
     out: Path,
@@ -212,7 +224,10 @@ def run_search(
         When the store already holds this search and ``resume`` is not set.
     SearchRunning
         When another search runs on the store (:func:`search_lock`).
+    UsageError
+        When the ``tune`` extra (Optuna and its SQLAlchemy store) is not installed.
     """
+    check_installed()
     text = path.read_text(encoding="utf-8")
     data, _ = read_yaml(text, str(path))
     base = _built(text, str(path), plans)  # validates the file (and its tune section)

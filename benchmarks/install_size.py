@@ -47,6 +47,7 @@ class Install:
     seconds: float
     packages: int
     megabytes: float
+    downloaded: float  # MB in the pip cache after the install
 
 
 def export_base(commit: str, dest: Path) -> None:
@@ -139,18 +140,27 @@ def measure(base: str, tmp: Path) -> tuple[list[Install], list[str]]:
         for state in ("cold", "warm"):
             venv = tmp / f"venv{i}-{state}"
             seconds, packages, mb = install(sources[source], target, venv, cache)
-            results.append(Install(label, target, state, seconds, packages, mb))
+            fetched = disk_megabytes(cache)
+            results.append(Install(label, target, state, seconds, packages, mb, fetched))
             print(f"{label} {target} {state}: {seconds:.0f} s, {packages} packages, {mb:.0f} MB")
         if label == "after" and target == ".":
             checks = core_check(tmp / f"venv{i}-warm", tmp / "work")
+            checks.append("largest in site-packages: " + largest(site_packages(venv)))
     return results, checks
+
+
+def largest(folder: Path, count: int = 5) -> str:
+    """The ``count`` largest entries of ``folder`` (``du``), as ``name MB, ...``."""
+    sizes = sorted(((disk_megabytes(p), p.name) for p in folder.iterdir()), reverse=True)
+    return ", ".join(f"`{name}` {mb:.0f} MB" for mb, name in sizes[:count])
 
 
 def table(results: list[Install]) -> list[str]:
     """The results side by side, one row per case."""
     rows = [
-        "| install | packages | site-packages (MB) | cold cache (s) | warm cache (s) |",
-        "|---|---:|---:|---:|---:|",
+        "| install | packages | site-packages (MB) | pip cache filled (MB) | cold cache (s) "
+        "| warm cache (s) |",
+        "|---|---:|---:|---:|---:|---:|",
     ]
     for label, _, target in CASES:
         cold, warm = (
@@ -159,7 +169,7 @@ def table(results: list[Install]) -> list[str]:
         )
         rows.append(
             f"| {label}: `pip install '{target}'` | {warm.packages} | {warm.megabytes:.0f} "
-            f"| {cold.seconds:.0f} | {warm.seconds:.0f} |"
+            f"| {cold.downloaded:.0f} | {cold.seconds:.0f} | {warm.seconds:.0f} |"
         )
     return rows
 
@@ -175,14 +185,16 @@ def report(results: list[Install], checks: list[str], base: str) -> str:
         f"`python benchmarks/install_size.py --base {base}`: before is commit `{base}` (every "
         "dependency in the core), after is this tree (the URDF importer and the tuning search "
         "as the `urdf` and `tune` extras). One run, each install into a fresh venv, on "
-        f"{platform.machine()} Linux, Python {platform.python_version()}, pip {pip}, 2 shared "
-        "cores.",
+        f"{platform.machine()} Linux, Python {platform.python_version()}, pip {pip}.",
         "",
         "Cache: each install has a pip cache of its own. The cold column starts from an empty "
-        "cache (every wheel downloaded, through the machine's pip configuration); the warm "
-        "column installs again into a new venv with the cache the cold run filled (nothing "
-        "downloaded). Packages are `pip list` (pip included), size is `du` of site-packages; "
-        "both are the same for the cold and the warm run.",
+        "cache: every wheel comes from the indexes of the machine's pip configuration (PyPI, "
+        "and here a local wheel folder as an extra index, whose files pip reads in place "
+        "without caching them); the cache column is what the cold run left in the cache, "
+        "i.e. what came over the network. The warm column installs again into a new venv "
+        "with the cache the cold run filled. Packages are `pip list` (pip included), size is "
+        "`du` of site-packages; both are the same for the cold and the warm run. The times "
+        "are wall clock, one run each, on a machine whose 2 cores other jobs share.",
         "",
     ]
     tail = ["", "With the core alone (the after `pip install .` venv):", ""]

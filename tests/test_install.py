@@ -6,6 +6,10 @@ The wheel is built without network access (``--no-build-isolation``, setuptools 
 extra). The venv gets modelgen only from that wheel; its dependencies come from the interpreter
 that runs the tests (a ``.pth`` file naming its site-packages, searched after the venv's own),
 so nothing is downloaded and the test checks that the imported modelgen is the wheel's.
+
+The core commands run with the extras' packages hidden (a ``.pth`` hook of the venv makes them
+unimportable, ``HIDE`` in the environment naming them), as after ``pip install .`` alone; a
+command that needs an extra says how to install it.
 """
 
 from __future__ import annotations
@@ -17,10 +21,13 @@ import subprocess
 import sys
 import sysconfig
 import zipfile
+from collections.abc import Sequence
 from pathlib import Path
 
 import pytest
 from helpers_c import ROOT
+
+from modelgen.extras import EXTRAS, install_line
 
 #: what a wheel must carry besides the Python modules
 DATA = {
@@ -28,18 +35,31 @@ DATA = {
     "firmware_sim": ("app/*.c", "app/*.h", "board/*", "demo/*.c"),
 }
 SOURCES = ("pyproject.toml", "README.md", "modelgen", "templates", "firmware_sim")
+#: the extras' packages, and what they pull in, that a core install lacks
+EXTRA_MODULES = sorted({m for modules in EXTRAS.values() for m in modules} | {"trimesh", "dask"})
+#: the venv's hook: the modules named in ``$HIDE`` cannot be imported
+HIDE_HOOK = (
+    "import os, sys; sys.modules.update(dict.fromkeys(os.environ.get('HIDE', '').split()))\n"
+)
 
 
 def _run(
-    cmd: list, cwd: Path, timeout: float = 600, pythonpath: Path | None = None
+    cmd: list,
+    cwd: Path,
+    timeout: float = 600,
+    pythonpath: Path | None = None,
+    hide: Sequence[str] = (),
+    status: int = 0,
 ) -> subprocess.CompletedProcess:
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    """``cmd`` in ``cwd``, the modules ``hide`` unimportable in the venv; exit ``status``."""
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "HIDE")}
     if pythonpath is not None:
         env["PYTHONPATH"] = str(pythonpath)
+    env["HIDE"] = " ".join(hide)
     proc = subprocess.run(
         [str(c) for c in cmd], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout
     )
-    assert proc.returncode == 0, (
+    assert proc.returncode == status, (
         f"`{' '.join(map(str, cmd))}` exited {proc.returncode}:\n"
         f"{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}"
     )
@@ -101,6 +121,7 @@ def venv(wheel: Path, tmp_path_factory) -> Path:
     )
     ours = {sysconfig.get_paths()[k] for k in ("purelib", "platlib")}
     (purelib / "zz_test_dependencies.pth").write_text("\n".join(sorted(ours)) + "\n")
+    (purelib / "zz_test_hide.pth").write_text(HIDE_HOOK)
     return bindir
 
 
@@ -149,7 +170,11 @@ def test_installed_modelgen_is_the_wheels(venv: Path, workdir: Path) -> None:
 def test_derive_from_the_wheel_writes_what_the_checkout_writes(
     venv: Path, workdir: Path, tmp_path: Path
 ) -> None:
-    proc = _run([venv / "modelgen", "derive", "models/pendubot.yaml", "--out", "gen"], cwd=workdir)
+    proc = _run(
+        [venv / "modelgen", "derive", "models/pendubot.yaml", "--out", "gen"],
+        cwd=workdir,
+        hide=EXTRA_MODULES,
+    )
     assert "wrote" in proc.stdout
     ours = tmp_path / "ours"
     _run(
@@ -166,7 +191,9 @@ def test_derive_from_the_wheel_writes_what_the_checkout_writes(
 
 def test_simulate_from_the_wheel(venv: Path, workdir: Path) -> None:
     proc = _run(
-        [venv / "modelgen", "simulate", "models/pendubot.yaml", "--out", "sim"], cwd=workdir
+        [venv / "modelgen", "simulate", "models/pendubot.yaml", "--out", "sim"],
+        cwd=workdir,
+        hide=EXTRA_MODULES,
     )
     for ext in ("csv", "json", "png"):
         assert (workdir / "sim" / f"pendubot_simulation.{ext}").is_file(), proc.stdout
@@ -267,3 +294,40 @@ def test_templates_folder_is_checked(venv: Path, workdir: Path) -> None:
     assert proc.stderr.count("\n") == 1 and "--templates" in proc.stderr, proc.stderr
     assert "nonsense.c.j2" in proc.stderr
     assert not (workdir / "never").exists()
+
+
+def _metadata(wheel: Path) -> list[tuple[str, str]]:
+    """The (field, value) lines of the wheel's METADATA headers."""
+    with zipfile.ZipFile(wheel) as z:
+        (name,) = [n for n in z.namelist() if n.endswith(".dist-info/METADATA")]
+        head = z.read(name).decode().split("\n\n", 1)[0]
+    return [tuple(line.split(": ", 1)) for line in head.splitlines() if ": " in line]
+
+
+def test_wheel_declares_the_extras(wheel: Path) -> None:
+    meta = _metadata(wheel)
+    assert {v for k, v in meta if k == "Provides-Extra"} >= {*EXTRAS, "all", "test"}
+    core = [v for k, v in meta if k == "Requires-Dist" and "extra ==" not in v]
+    for extra, modules in EXTRAS.items():
+        wanted = [v for k, v in meta if k == "Requires-Dist" and f'extra == "{extra}"' in v]
+        for module in modules:
+            assert any(v.lower().startswith(module) for v in wanted), (extra, module, wanted)
+            assert not any(v.lower().startswith(module) for v in core), (module, core)
+
+
+def test_import_urdf_from_the_wheel_without_the_extra(venv: Path, workdir: Path) -> None:
+    urdf = ROOT / "tests" / "data" / "cartpole.urdf"
+    proc = _run(
+        [venv / "modelgen", "import", "urdf", urdf],
+        cwd=workdir,
+        hide=EXTRA_MODULES,
+        status=2,
+    )
+    assert proc.stderr == (
+        f"error: modelgen import urdf needs the urdf extra: {install_line('urdf')}\n"
+    )
+    with_it = _run([venv / "modelgen", "import", "urdf", urdf], cwd=workdir)
+    ours = _run(
+        [sys.executable, "-m", "modelgen", "import", "urdf", urdf], cwd=workdir, pythonpath=ROOT
+    )
+    assert with_it.stdout == ours.stdout and "\nbodies:" in ours.stdout

@@ -3,9 +3,9 @@ optional parts became extras.
 
 Each install goes into a fresh venv in a temporary folder, from an export of the sources (the
 files a wheel is built from): the ``--base`` commit (``git archive``) and this tree. Every
-install has a pip cache of its own, empty for the cold run; the warm run installs again into
-another fresh venv with the cache its cold run filled (wheels and index pages), so that before
-and after are measured from the same cache state. The packages are what ``pip list`` shows
+install has a pip cache of its own, empty for run 1; run 2 installs again into another fresh
+venv with the cache run 1 filled, so that before and after are measured from the same cache
+state (the page says whether pip cached anything). The packages are what ``pip list`` shows
 (pip itself included); the size is ``du`` of the venv's site-packages.
 
 Run from the repository root (it needs the network, or an index pip is configured for)::
@@ -89,8 +89,12 @@ def site_packages(venv: Path) -> Path:
 
 
 def disk_megabytes(folder: Path) -> float:
-    """``du`` of ``folder``, MB (10^6 bytes)."""
-    out = subprocess.run(["du", "-sk", str(folder)], check=True, capture_output=True, text=True)
+    """``du`` of ``folder``, MB (10^6 bytes); 0 when there is no such folder."""
+    if not folder.exists():
+        return 0.0
+    out = subprocess.run(["du", "-sk", str(folder)], capture_output=True, text=True)
+    if out.returncode != 0:
+        raise RuntimeError(f"du {folder}: {out.stderr.strip()}")
     return int(out.stdout.split()[0]) * 1024 / 1e6
 
 
@@ -129,12 +133,13 @@ def core_check(venv: Path, work: Path) -> list[str]:
     return lines
 
 
-def measure(base: str, tmp: Path) -> tuple[list[Install], list[str]]:
+def measure(base: str, tmp: Path) -> tuple[list[Install], list[str], str]:
     """Every case of :data:`CASES`, cold then warm."""
     sources = {"base": tmp / "base", "tree": tmp / "tree"}
     export_base(base, sources["base"])
     export_tree(sources["tree"])
-    results, checks = [], []
+    results: list[Install] = []
+    checks: list[str] = []
     for i, (label, source, target) in enumerate(CASES):
         cache = tmp / f"cache{i}"
         for state in ("cold", "warm"):
@@ -146,7 +151,15 @@ def measure(base: str, tmp: Path) -> tuple[list[Install], list[str]]:
         if label == "after" and target == ".":
             checks = core_check(tmp / f"venv{i}-warm", tmp / "work")
             checks.append("largest in site-packages: " + largest(site_packages(venv)))
-    return results, checks
+    return results, checks, venv_pip(tmp / "venv0-cold")
+
+
+def venv_pip(venv: Path) -> str:
+    """The version of the pip a fresh venv has (the one that installs)."""
+    out = subprocess.run(
+        [str(venv / "bin" / "python"), "-m", "pip", "--version"], capture_output=True, text=True
+    )
+    return out.stdout.split()[1]
 
 
 def largest(folder: Path, count: int = 5) -> str:
@@ -158,8 +171,8 @@ def largest(folder: Path, count: int = 5) -> str:
 def table(results: list[Install]) -> list[str]:
     """The results side by side, one row per case."""
     rows = [
-        "| install | packages | site-packages (MB) | pip cache filled (MB) | cold cache (s) "
-        "| warm cache (s) |",
+        "| install | packages | site-packages (MB) | pip cache after run 1 (MB) | run 1 (s) "
+        "| run 2 (s) |",
         "|---|---:|---:|---:|---:|---:|",
     ]
     for label, _, target in CASES:
@@ -174,11 +187,9 @@ def table(results: list[Install]) -> list[str]:
     return rows
 
 
-def report(results: list[Install], checks: list[str], base: str) -> str:
+def report(results: list[Install], checks: list[str], base: str, pip: str) -> str:
     """The results page."""
-    pip = subprocess.run(
-        [sys.executable, "-m", "pip", "--version"], capture_output=True, text=True
-    ).stdout.split()[1]
+    cached = any(r.downloaded > 0 for r in results if r.cache == "cold")
     head = [
         "# Install size",
         "",
@@ -187,14 +198,19 @@ def report(results: list[Install], checks: list[str], base: str) -> str:
         "as the `urdf` and `tune` extras). One run, each install into a fresh venv, on "
         f"{platform.machine()} Linux, Python {platform.python_version()}, pip {pip}.",
         "",
-        "Cache: each install has a pip cache of its own. The cold column starts from an empty "
-        "cache: every wheel comes from the indexes of the machine's pip configuration (PyPI, "
-        "and here a local wheel folder as an extra index, whose files pip reads in place "
-        "without caching them); the cache column is what the cold run left in the cache, "
-        "i.e. what came over the network. The warm column installs again into a new venv "
-        "with the cache the cold run filled. Packages are `pip list` (pip included), size is "
-        "`du` of site-packages; both are the same for the cold and the warm run. The times "
-        "are wall clock, one run each, on a machine whose 2 cores other jobs share.",
+        "Cache: each install has a pip cache of its own, empty for run 1 (every wheel from the "
+        "indexes of the machine's pip configuration; a local wheel index's files are read in "
+        "place, never cached). Run 2 installs again into a new venv "
+        "with the cache run 1 left. "
+        + (
+            "Run 2 is the warm cache."
+            if cached
+            else "Here pip stored nothing in it, so run 2 was as cold as run 1: every install "
+            "ran with the same, empty cache."
+        ),
+        "",
+        "Packages are `pip list` (pip and setuptools included), size is `du` of site-packages. "
+        "The times are wall clock, one run each, on a machine whose 2 cores other jobs share.",
         "",
     ]
     tail = ["", "With the core alone (the after `pip install .` venv):", ""]
@@ -207,8 +223,8 @@ def main() -> None:
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "install_size.md"))
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="install_size-") as tmp:
-        results, checks = measure(args.base, Path(tmp))
-    Path(args.out).write_text(report(results, checks, args.base))
+        results, checks, pip = measure(args.base, Path(tmp))
+    Path(args.out).write_text(report(results, checks, args.base, pip))
     print(f"wrote {args.out}")
 
 

@@ -50,6 +50,19 @@ def test_parameter_roles_by_structure(built):
     assert not {"g", "Rm", "Km", "Lm"} & set(roles)  # gravity and the motor are not swept
 
 
+def test_a_length_in_an_inertia_stays_a_length():
+    """A rod whose inertia is written from its length (``m*L**2/12``): ``L`` is a length."""
+    from modelgen.pipeline import build_text
+
+    text = (
+        "name: rod\ncoordinates: [th]\ninputs: [u]\nparameters: {m: 0.2, L: 0.4, g: 9.81}\n"
+        "gravity: [0, -g]\nbodies:\n  rod: {mass: m, com: [L/2*sin(th), -L/2*cos(th)], "
+        "inertia: m*L**2/12, angle: th}\nforces: {th: u}\nequilibria: {down: {}, "
+        "upright: {th: pi}}\n"
+    )
+    assert parameter_roles(build_text(text, "rod.yaml")) == {"m": "mass", "L": "length"}
+
+
 def test_criteria_span_their_ranges(built):
     b = built("pendubot")
     cs = {c.name: c for c in criteria(b, 21)}

@@ -145,12 +145,13 @@ class MonteCarlo:
 def parameter_roles(built: Built) -> dict[str, str]:
     """Which parameters are masses, lengths, inertias or frictions, by where they stand.
 
-    A parameter in a body's ``mass`` is a mass, in its ``inertia`` an inertia, in its ``com``
-    (the geometry) a length; a parameter whose generalised force depends on a velocity through
-    it (``-b*x_dot``) is a friction. Gravity and everything else (motor constants, ...) have no
-    role and are not swept. Models without bodies (energies or equations forms) fall back on the
-    conventional names: ``m*``/``M*`` mass, ``l*``/``L*`` length, ``I*``/``J*``/``j*`` inertia,
-    ``b*``/``mu*`` friction.
+    A parameter in a body's ``mass`` is a mass, else in its ``com`` (the geometry) a length,
+    else in its ``inertia`` an inertia (a rod's ``m*L**2/12`` leaves ``L`` a length); a
+    parameter whose generalised force depends on a velocity through it (``-b*x_dot``) is a
+    friction. Gravity and everything else (motor constants, ...) have no role and are not swept.
+    Models without bodies (energies or equations forms) fall back on the conventional names:
+    ``m*``/``M*`` mass, ``l*``/``L*`` length, ``I*``/``J*``/``j*`` inertia, ``b*``/``mu*``
+    friction.
     """
     spec, dm = built.spec, built.derived
     names = set(spec.parameters)
@@ -165,14 +166,14 @@ def parameter_roles(built: Built) -> dict[str, str]:
     bodies = spec.mechanics.bodies
     for b in bodies:
         mark([b.mass], "mass")
+    for b in bodies:  # before the inertias: a rod's m*L**2/12 does not make L an inertia
+        mark(b.com, "length")
     for b in bodies:
         if b.inertia is not None:
             mark(
                 list(sp.Matrix(b.inertia)) if isinstance(b.inertia, sp.MatrixBase) else [b.inertia],
                 "inertia",
             )
-    for b in bodies:
-        mark(b.com, "length")
     velocities = {s.name: s for s in dm.qd}
     for force in spec.forces.values():
         for v in velocities.values():

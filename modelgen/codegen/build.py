@@ -335,15 +335,23 @@ def compile_files(
         For a cache of another user or writable by others (:func:`check_private`).
     """
     modname = module_name(name, build_key(files, scalar, extra_args, header))
-    if modname in sys.modules:
-        return sys.modules[modname]
+    loaded = _LOADED.get((str(cache_dir()), modname))
+    if loaded is not None:
+        return loaded
     modname, so = build_module(name, files, scalar, extra_args, header)
     spec = importlib.util.spec_from_file_location(modname, so)
     assert spec and spec.loader
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     sys.modules[modname] = module
+    _LOADED[(str(cache_dir()), modname)] = module
     return module
+
+
+#: the modules this process imported, by (cache folder, module name): a module is reused only
+#: from the cache it was checked and loaded from (another ``MODELGEN_CACHE`` builds and checks
+#: its own)
+_LOADED: dict[tuple[str, str], ModuleType] = {}
 
 
 @dataclass

@@ -131,7 +131,7 @@ def tidy(text: str) -> str:
 
 
 def generate(built: Built, scalar: str = "double", templates: Path | None = None) -> dict[str, str]:
-    """All C files of ``built``: file name -> text.
+    """All C files of ``built`` and their ``CMakeLists.txt``: file name -> text.
 
     ``templates`` is a folder searched before the shipped templates (see :func:`environment`).
 
@@ -164,4 +164,7 @@ def generate(built: Built, scalar: str = "double", templates: Path | None = None
         files[f"{p}_trajectory.c"] = env.get_template("trajectory.c.j2").render(v=trajectory)
     if est is not None:
         files[f"{p}_estimator.c"] = env.get_template("estimator.c.j2").render(v=est)
+    files["CMakeLists.txt"] = env.get_template("CMakeLists.txt.j2").render(
+        c=header.c, sources=sorted(name for name in files if name.endswith(".c"))
+    )
     return {name: tidy(text) for name, text in files.items()}

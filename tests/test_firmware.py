@@ -495,3 +495,28 @@ def test_model_latency_sets_the_compensated_delay(tmp_path: Path) -> None:
     assert "#define FW_DELAY_TICKS 5\n" in glue_header(b, x0, 10, delay_ticks=1)
     r = run_firmware(b, "host", DURATION["pendubot"], tmp_path / "fw")
     assert_swings_up_within_limits("pendubot", r)
+
+
+def test_glue_header_from_a_users_template(tmp_path: Path) -> None:
+    """``fw_glue.h`` comes from ``fw_glue.h.j2``: a copy in a folder of the user's replaces the
+    shipped one, in `glue_header` and in the build of `run_firmware`; the environment is strict
+    (a name the view-model does not have is an error, not an empty string)."""
+    import jinja2
+
+    from modelgen.resources import templates_dir
+
+    require_gcc()
+    b = built("pendubot")
+    x0 = np.zeros(b.derived.nx)
+    end = "#endif /* FW_GLUE_H */"
+    mine = tmp_path / "templates"
+    mine.mkdir()
+    shipped = (templates_dir() / "fw_glue.h.j2").read_text()
+    (mine / "fw_glue.h.j2").write_text(shipped.replace(end, "#define FW_BOARD_REV 3\n" + end))
+    glue = glue_header(b, x0, 10, templates=mine)
+    assert glue == glue_header(b, x0, 10).replace(end, "#define FW_BOARD_REV 3\n" + end)
+    r = run_firmware(b, "host", 0.05, tmp_path / "fw", templates=mine)
+    assert "#define FW_BOARD_REV 3\n" in (r.build_dir / "fw_glue.h").read_text()
+    (mine / "fw_glue.h.j2").write_text("#define X {{ g.no_such_setting }}\n")
+    with pytest.raises(jinja2.UndefinedError):
+        glue_header(b, x0, 10, templates=mine)

@@ -13,14 +13,16 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..codegen.printing import c_bound
-from ..codegen.render import generate
-from ..control.estimator import counts_per_unit, encoders
+from ..codegen.render import environment, generate
+from ..control.estimator import EstimatorDesign, counts_per_unit, encoders
 from ..files import write_file
 from ..pipeline import Built
 from ..resources import firmware_dir
@@ -61,9 +63,41 @@ class FirmwareResult:
     extra: dict = field(default_factory=dict)
 
 
-def _arr(values, scalar: str | None = None) -> str:
-    items = [str(int(v)) if scalar is None else c_bound(v, scalar) for v in values]
-    return "{" + ", ".join(items) + "}"
+@dataclass(frozen=True)
+class GlueView:
+    """What ``templates/fw_glue.h.j2`` prints, every number a C literal of the firmware's
+    scalar type already (or a whole number): the model's prefixes ``p`` and ``P``, the sample
+    time ``dt``, each coordinate's state index ``q_index``, each output's coordinate
+    ``y_coordinate``, the encoders (``pulley_radius``, ``counts_per_rev``,
+    ``counts_per_unit``), the input limits, the delay the firmware compensates, the log's
+    ``csv_columns`` and the simulated HAL's settings (``x0`` to ``seed``)."""
+
+    p: str
+    P: str
+    dt: str
+    q_index: tuple[str, ...]
+    y_coordinate: tuple[str, ...]
+    pulley_radius: float
+    counts_per_rev: int
+    counts_per_unit: tuple[str, ...]
+    u_min: tuple[str, ...]
+    u_max: tuple[str, ...]
+    compensated_ticks: int
+    csv_columns: tuple[str, ...]
+    x0: tuple[str, ...]
+    ticks: int
+    substeps: int
+    noise_counts: str
+    delay_ticks: int
+    seed: int
+
+
+def _ints(values: Iterable[int]) -> tuple[str, ...]:
+    return tuple(str(int(v)) for v in values)
+
+
+def _reals(values: Iterable[float], scalar: str) -> tuple[str, ...]:
+    return tuple(c_bound(v, scalar) for v in values)
 
 
 def csv_columns(built: Built) -> list[str]:
@@ -95,7 +129,7 @@ def output_coordinates(built: Built) -> list[int]:
     return out
 
 
-def compensated_ticks(design, delay_ticks: int, compensate_delay: bool) -> int:
+def compensated_ticks(design: EstimatorDesign, delay_ticks: int, compensate_delay: bool) -> int:
     """The delay the firmware compensates (``FW_DELAY_TICKS``): the model's
     ``control.estimator.latency`` when it sets one, else the simulated plant's delay when the
     firmware is told it."""
@@ -106,7 +140,7 @@ def compensated_ticks(design, delay_ticks: int, compensate_delay: bool) -> int:
 
 def glue_header(
     built: Built,
-    x0,
+    x0: Iterable[float],
     ticks: int,
     *,
     scalar: str = "float",
@@ -117,9 +151,11 @@ def glue_header(
     compensate_delay: bool = True,
     pulley_radius: float | None = None,
     counts_per_rev: int | None = None,
+    templates: Path | None = None,
 ) -> str:
     """``fw_glue.h``: maps ``MODEL_*`` / ``model_*`` to the model's API, encoder scales and the
-    simulated HAL's settings.
+    simulated HAL's settings, rendered from ``fw_glue.h.j2`` (a copy in the folder
+    ``templates`` first, see :func:`modelgen.codegen.render.environment`).
 
     ``delay_ticks``: actuator delay of the simulated plant (0 or 1 tick); with
     ``compensate_delay`` the firmware knows it (``FW_DELAY_TICKS``): its estimator predicts with
@@ -151,54 +187,27 @@ def glue_header(
     cpu = counts_per_unit(built.spec, built.derived, counts_per_rev, pulley_radius)
     laws = built.laws
     assert laws is not None  # made with the design (pipeline.build_text)
-    P = p.upper()
-    lines = [
-        f"/* Glue of the firmware app for {p} (written by modelgen.firmware.run). */",
-        "#ifndef FW_GLUE_H",
-        "#define FW_GLUE_H",
-        "",
-        "#include <math.h>",
-        "#include MODEL_HEADER",
-        "",
-        f"typedef {p}_real model_real;",
-        f"typedef {p}_controller model_controller;",
-        f"typedef {p}_estimator model_estimator;",
-        f"#define MODEL_NX {P}_NX",
-        f"#define MODEL_NQ {P}_NQ",
-        f"#define MODEL_NU {P}_NU",
-        f"#define MODEL_NY {P}_NY",
-        f"#define model_controller_init {p}_controller_init",
-        f"#define model_controller_step {p}_controller_step",
-        f"#define model_estimator_init {p}_estimator_init",
-        f"#define model_estimator_step {p}_estimator_step",
-        f"#define model_estimator_predict {p}_estimator_predict",
-        f"#define model_command_push {p}_command_push",
-        f"#define model_rk4_step {p}_rk4_step",
-        f"#define MODEL_DT {c_bound(dt, scalar)}",
-        f"#define MODEL_Q_INDEX {_arr(dm.state_index(q) for q in dm.q)}",
-        f"#define MODEL_Y_COORDINATE {_arr(output_coordinates(built))}",
-        f"/* counts per rad (angles) or per m (belt pulley of radius {pulley_radius} m), "
-        f"{counts_per_rev} counts/rev */",
-        f"#define MODEL_COUNTS_PER_UNIT {_arr(cpu, scalar)}",
-        f"#define MODEL_U_MIN {_arr(laws.u_min, scalar)}",
-        f"#define MODEL_U_MAX {_arr(laws.u_max, scalar)}",
-        "/* actuator delay the firmware compensates (ticks), predicted over by "
-        "model_estimator_predict */",
-        f"#define FW_DELAY_TICKS {compensated_ticks(design, delay_ticks, compensate_delay)}",
-        f'#define FW_CSV_HEADER "{",".join(csv_columns(built))}"',
-        "",
-        "/* simulated HAL */",
-        f"#define SIM_X0 {_arr(x0, scalar)}",
-        f"#define SIM_TICKS {ticks}",
-        f"#define SIM_SUBSTEPS {substeps}",
-        f"#define SIM_NOISE_COUNTS {c_bound(noise_counts, scalar)}",
-        f"#define SIM_DELAY_TICKS {int(delay_ticks)}",
-        f"#define SIM_SEED {int(seed)}u",
-        "",
-        "#endif /* FW_GLUE_H */",
-        "",
-    ]
-    return "\n".join(lines)
+    view = GlueView(
+        p=p,
+        P=p.upper(),
+        dt=c_bound(dt, scalar),
+        q_index=_ints(dm.state_index(q) for q in dm.q),
+        y_coordinate=_ints(output_coordinates(built)),
+        pulley_radius=pulley_radius,
+        counts_per_rev=counts_per_rev,
+        counts_per_unit=_reals(cpu, scalar),
+        u_min=_reals(laws.u_min, scalar),
+        u_max=_reals(laws.u_max, scalar),
+        compensated_ticks=compensated_ticks(design, delay_ticks, compensate_delay),
+        csv_columns=tuple(csv_columns(built)),
+        x0=_reals(x0, scalar),
+        ticks=int(ticks),
+        substeps=int(substeps),
+        noise_counts=c_bound(noise_counts, scalar),
+        delay_ticks=int(delay_ticks),
+        seed=int(seed),
+    )
+    return environment(templates).get_template("fw_glue.h.j2").render(g=view)
 
 
 def _build(
@@ -209,10 +218,17 @@ def _build(
     hal: str,
     scalar: str,
     extra_files: dict[str, str] | None = None,
-    extra_defines: dict | None = None,
-):
+    extra_defines: dict[str, str] | None = None,
+    templates: Path | None = None,
+) -> Path | tc.ArmImage:
+    """The generated C (from ``templates`` first), ``glue``, ``extra_files`` and the app with
+    ``hal`` built for ``target`` in ``build_dir``: the host executable or the ARM image."""
     p = built.spec.name
-    files = {**generate(built, scalar=scalar), "fw_glue.h": glue, **(extra_files or {})}
+    files = {
+        **generate(built, scalar=scalar, templates=templates),
+        "fw_glue.h": glue,
+        **(extra_files or {}),
+    }
     for fname, text in files.items():
         write_file(build_dir / fname, text, root=build_dir.parent)
     sources = [
@@ -240,18 +256,21 @@ def run_firmware(
     target: str = "host",
     duration: float = FIRMWARE_DURATION,
     out_dir: str | Path = "firmware",
-    x0=None,
+    x0: dict[str, float] | Iterable[float] | None = None,
     *,
     scalar: str = "float",
     timeout: float = 300,
-    **sim,
+    templates: Path | None = None,
+    **sim: Any,
 ) -> FirmwareResult:
     """Build the firmware app with the simulated HAL for ``target``, run it for ``duration`` s.
 
     ``x0``: full state, or a dict of overrides of the ``down`` equilibrium (default: ``down``).
     ``sim``: settings of `glue_header` (substeps, noise_counts, delay_ticks, seed,
-    compensate_delay, pulley_radius, counts_per_rev). Writes ``<name>_firmware.csv`` and
-    ``<name>_firmware.json`` to ``out_dir``; the build goes to ``out_dir/build-<target>``.
+    compensate_delay, pulley_radius, counts_per_rev). ``templates``: a folder of customised
+    templates, used before the shipped ones for the generated C and ``fw_glue.h``. Writes
+    ``<name>_firmware.csv`` and ``<name>_firmware.json`` to ``out_dir``; the build goes to
+    ``out_dir/build-<target>``.
 
     Raises
     ------
@@ -274,9 +293,9 @@ def run_firmware(
     ticks = int(round(duration / dt)) + 1
     out = Path(out_dir)
     bdir = out / f"build-{target}"
-    glue = glue_header(built, x0, ticks, scalar=scalar, **sim)
-    product = _build(built, target, bdir, glue, "hal_sim.c", scalar)
-    program = product if target == "host" else product.elf
+    glue = glue_header(built, x0, ticks, scalar=scalar, templates=templates, **sim)
+    product = _build(built, target, bdir, glue, "hal_sim.c", scalar, templates=templates)
+    program = product if isinstance(product, Path) else product.elf
     start = time.perf_counter()
     res = (
         tc.run_host(program, timeout) if target == "host" else tc.run_qemu(program, timeout=timeout)
@@ -294,7 +313,7 @@ def run_firmware(
     counts = table[:, 2 + 2 * nx + nu : 2 + 2 * nx + nu + nq].astype(np.int64)
     names = [str(s) for s in dm.states]
 
-    def by_name(values) -> dict[str, float]:
+    def by_name(values: Iterable[float]) -> dict[str, float]:
         return dict(zip(names, map(float, values), strict=True))
 
     settled = settle_time(built, Run(t, x, u, mode))
@@ -316,7 +335,7 @@ def run_firmware(
         "settings": sim,
     }
     elf = None
-    if target == "cortex-m4f":
+    if isinstance(product, tc.ArmImage):  # target cortex-m4f
         elf = product.elf
         parts = generated_parts(built)
         gen = [f"{p}_{part}.o" for part in parts]
@@ -348,17 +367,19 @@ def replay_on_host(
     *,
     stepwise: bool = False,
     scalar: str = "float",
-    **sim,
+    templates: Path | None = None,
+    **sim: Any,
 ) -> np.ndarray:
     """Run the host build of the same app on ``run``'s recorded encoder counts (``hal_replay.c``).
 
     ``stepwise``: each tick also starts from ``run``'s logged estimate and input of the tick
     before, so rounding differences cannot accumulate in the estimator. Returns the host's
     table per tick: t, estimate (NX), input (NU), mode. ``sim`` must hold the settings ``run``
-    was made with (they fix the encoder scales and the delay the firmware compensates).
+    was made with (they fix the encoder scales and the delay the firmware compensates), and
+    ``templates`` the folder it was made with, if any.
     """
 
-    def table(name: str, rows, ctype: str, n: str, lit) -> str:
+    def table(name: str, rows: np.ndarray, ctype: str, n: str, lit: Callable[[float], str]) -> str:
         body = ",\n".join("    " + "{" + ", ".join(map(lit, r)) + "}" for r in rows)
         return f"static const {ctype} {name}[][{n}] = {{\n{body}\n}};\n"
 
@@ -371,7 +392,7 @@ def replay_on_host(
 
         data += table("replay_xhat", run.xhat, "model_real", "MODEL_NX", lit)
         data += table("replay_u", run.u, "model_real", "MODEL_NU", lit)
-    glue = glue_header(built, run.x[0], len(run.t), scalar=scalar, **sim)
+    glue = glue_header(built, run.x[0], len(run.t), scalar=scalar, templates=templates, **sim)
     exe = _build(
         built,
         "host",
@@ -381,7 +402,9 @@ def replay_on_host(
         scalar,
         {"fw_replay_data.h": data},
         {"FW_REPLAY_RESTORE": "1"} if stepwise else {},
+        templates,
     )
+    assert isinstance(exe, Path)  # a host build
     res = tc.run_host(exe)
     if res.returncode != 0:
         raise tc.ToolError(

@@ -477,6 +477,7 @@ def cmd_firmware(args: argparse.Namespace) -> int:
             f"{args.noise_counts:g}: must be from 0 to {bounds.MAX_NOISE_COUNTS:g}",
         )
     _check_folder(args.out)
+    templates = _check_templates(args.templates)
     from .firmware.toolchain import target_problem
 
     if (why := target_problem(args.target)) is not None:
@@ -497,6 +498,7 @@ def cmd_firmware(args: argparse.Namespace) -> int:
         _x0(built, args.x0),
         noise_counts=args.noise_counts,
         delay_ticks=args.delay_ticks,
+        templates=templates,
     )
     from .sim.plotting import Trace, plot_run
 
@@ -916,6 +918,17 @@ def _add_plans(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_templates(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--templates",
+        default=None,
+        metavar="DIR",
+        help="a folder of customised copies of the shipped *.j2 templates, used in "
+        "their place; they are Jinja2 code run with your rights: only use templates you "
+        "trust (default: the shipped templates only)",
+    )
+
+
 def _add_animate(parser: argparse.ArgumentParser, files: str) -> None:
     parser.add_argument(
         "--animate",
@@ -960,14 +973,7 @@ def make_parser() -> argparse.ArgumentParser:
         default="double",
         help="C type of the generated code's reals (default: %(default)s)",
     )
-    d.add_argument(
-        "--templates",
-        default=None,
-        metavar="DIR",
-        help="a folder of customised copies of the shipped *.j2 templates, used in "
-        "their place; they are Jinja2 code run with your rights: only use templates you "
-        "trust (default: the shipped templates only)",
-    )
+    _add_templates(d)
     _add_json(d, "OUT/<name>/analysis.json")
     s = sub.add_parser(
         "simulate", help="closed-loop run of the generated controller", parents=[debug]
@@ -1056,6 +1062,7 @@ def make_parser() -> argparse.ArgumentParser:
         help="actuator delay of the simulated HAL in ticks (the firmware "
         "compensates it) (default: %(default)s)",
     )
+    _add_templates(f)
     _add_animate(f, "OUT/<name>_firmware.{gif,html}")
     _add_json(f, "the summary JSON (OUT/<name>_firmware.json)")
     r = sub.add_parser(

@@ -114,7 +114,7 @@ def test_derive_folder_holds_one_run(tmp_path, capsys, cached_build):
     assert sorted(after) == sorted(before)
     assert after["cartpole.h"] == before["cartpole.h"]
     assert after["report.md"] == (before["report.md"][0], 1)
-    assert out.splitlines()[-1].startswith(f"wrote {folder}/ (analysis.json, ")
+    assert out.splitlines()[-1].startswith(f"wrote {folder}/ (CMakeLists.txt, analysis.json, ")
 
 
 def test_broken_install_deletes_nothing(tmp_path, capsys, monkeypatch, cached_build):

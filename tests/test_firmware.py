@@ -309,6 +309,7 @@ def _one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
         (["--target", "host", "--delay-ticks", "2"], "--delay-ticks"),
         (["--target", "host", "--noise-counts", "-1"], "--noise-counts"),
         (["--target", "host", "--noise-counts", "nan"], "--noise-counts"),
+        (["--target", "host", "--templates", "/nonexistent"], "--templates"),
     ],
 )
 def test_cli_bad_arguments(
@@ -499,7 +500,8 @@ def test_model_latency_sets_the_compensated_delay(tmp_path: Path) -> None:
 
 def test_glue_header_from_a_users_template(tmp_path: Path) -> None:
     """``fw_glue.h`` comes from ``fw_glue.h.j2``: a copy in a folder of the user's replaces the
-    shipped one, in `glue_header` and in the build of `run_firmware`; the environment is strict
+    shipped one, in `glue_header` and in the build of ``modelgen firmware --templates``; the
+    environment is strict
     (a name the view-model does not have is an error, not an empty string)."""
     import jinja2
 
@@ -515,8 +517,10 @@ def test_glue_header_from_a_users_template(tmp_path: Path) -> None:
     (mine / "fw_glue.h.j2").write_text(shipped.replace(end, "#define FW_BOARD_REV 3\n" + end))
     glue = glue_header(b, x0, 10, templates=mine)
     assert glue == glue_header(b, x0, 10).replace(end, "#define FW_BOARD_REV 3\n" + end)
-    r = run_firmware(b, "host", 0.05, tmp_path / "fw", templates=mine)
-    assert "#define FW_BOARD_REV 3\n" in (r.build_dir / "fw_glue.h").read_text()
+    model, out = ROOT / "models" / "pendubot.yaml", tmp_path / "fw"
+    argv = ["firmware", model, "--target", "host", "--duration", "0.05", "--out", out]
+    assert main([*map(str, argv), "--templates", str(mine)]) == 0
+    assert "#define FW_BOARD_REV 3\n" in (out / "build-host" / "fw_glue.h").read_text()
     (mine / "fw_glue.h.j2").write_text("#define X {{ g.no_such_setting }}\n")
     with pytest.raises(jinja2.UndefinedError):
         glue_header(b, x0, 10, templates=mine)

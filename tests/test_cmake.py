@@ -2,8 +2,10 @@
 packages of the test extra, not a system CMake).
 
 A small firmware project in a temporary folder adds a folder that ``modelgen derive`` has just
-written with ``add_subdirectory``, links its library target into the host firmware loop
-(``firmware_sim/app``) and runs it: it prints what ``run_firmware`` on the host prints.
+written with ``add_subdirectory``, links its library target into the firmware loop
+(``firmware_sim/app``) and runs it, on the host and on the emulated Cortex-M4F (cross-compiled
+by CMake with the flags of ``modelgen firmware``): it prints what ``run_firmware`` on that
+target prints.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from pathlib import Path
 import cmake
 import ninja
 import pytest
-from helpers_c import ROOT, built, generated, require_gcc
+from helpers_c import ROOT, built, generated, require_arm, require_gcc
 
 from modelgen.cli import main
 from modelgen.firmware import toolchain as tc
@@ -28,18 +30,25 @@ DURATION = 0.5
 
 FIRMWARE = """\
 cmake_minimum_required(VERSION 3.13)
-project(firmware LANGUAGES C)
+project(firmware LANGUAGES C {languages})
 
 add_subdirectory({model_dir} {name})
 add_executable(firmware {app}/app.c {app}/hal_sim.c)
 target_include_directories(firmware PRIVATE ${{CMAKE_CURRENT_SOURCE_DIR}} {app} {board})
 target_compile_definitions(firmware PRIVATE "MODEL_HEADER=\\"{name}.h\\"")
 target_link_libraries(firmware PRIVATE {name})
+{board_support}"""
+#: what the Cortex-M4F image adds (modelgen.firmware.toolchain.build_arm's link)
+ARM_BOARD = """\
+target_sources(firmware PRIVATE {board}/startup.S)
+set_target_properties(firmware PROPERTIES SUFFIX .elf)
+target_link_options(firmware PRIVATE -nostartfiles -T {board}/mps2_an386.ld --specs=rdimon.specs)
+target_link_libraries(firmware PRIVATE {libs})
 """
 
 
 def cmake_build(source: Path, build: Path, *options: str) -> None:
-    """Configure ``source`` into ``build`` with Ninja and the host gcc, then build it."""
+    """Configure ``source`` into ``build`` with Ninja, then build it."""
     configure = [
         CMAKE,
         "-S",
@@ -49,8 +58,6 @@ def cmake_build(source: Path, build: Path, *options: str) -> None:
         "-G",
         "Ninja",
         f"-DCMAKE_MAKE_PROGRAM={NINJA}",
-        "-DCMAKE_C_COMPILER=gcc",
-        "-DCMAKE_BUILD_TYPE=Release",
         "--warn-uninitialized",
         "-Werror=dev",
         *options,
@@ -63,6 +70,22 @@ def cmake_build(source: Path, build: Path, *options: str) -> None:
         assert proc.returncode == 0, f"{' '.join(map(str, cmd))}:\n{proc.stdout}{proc.stderr}"
 
 
+def compiler(target: str) -> list[str]:
+    """The CMake options that compile for ``target`` with the flags ``modelgen firmware`` uses
+    (no build type: the flags hold the optimisation)."""
+    if target == "host":
+        return ["-DCMAKE_C_COMPILER=gcc", f"-DCMAKE_C_FLAGS={' '.join(tc.HOST_CFLAGS)}"]
+    gcc, flags = tc.require_arm_tools().gcc, " ".join(tc.ARM_CFLAGS)
+    return [
+        "-DCMAKE_SYSTEM_NAME=Generic",
+        "-DCMAKE_TRY_COMPILE_TARGET_TYPE=STATIC_LIBRARY",
+        f"-DCMAKE_C_COMPILER={gcc}",
+        f"-DCMAKE_ASM_COMPILER={gcc}",
+        f"-DCMAKE_C_FLAGS={flags}",
+        f"-DCMAKE_ASM_FLAGS={flags}",
+    ]
+
+
 @pytest.fixture(scope="module")
 def derived(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """``modelgen derive models/pendubot.yaml --scalar float`` (the firmware's type) into a
@@ -73,24 +96,34 @@ def derived(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out / "pendubot"
 
 
-def test_host_firmware_loop_builds_with_cmake(derived: Path, tmp_path: Path) -> None:
-    require_gcc()
-    reference = run_firmware(built(ROOT / "models" / "pendubot.yaml"), "host", DURATION, tmp_path)
+@pytest.mark.parametrize("target", ["host", "cortex-m4f"])
+def test_firmware_loop_builds_with_cmake(derived: Path, tmp_path: Path, target: str) -> None:
+    """The firmware loop built by CMake from the derived folder's library prints, line for
+    line, what ``run_firmware`` on the same target prints."""
+    (require_gcc if target == "host" else require_arm)()
+    reference = run_firmware(built(ROOT / "models" / "pendubot.yaml"), target, DURATION, tmp_path)
     project = tmp_path / "project"
     project.mkdir()
     # the glue of the reference run: the same initial state, ticks and encoder scales
     (project / "fw_glue.h").write_text((reference.build_dir / "fw_glue.h").read_text())
+    board = tc.BOARD_DIR.as_posix()
+    arm = target != "host"
     (project / "CMakeLists.txt").write_text(
         FIRMWARE.format(
+            languages="ASM" if arm else "",
             model_dir=derived.as_posix(),
             name="pendubot",
             app=APP_DIR.as_posix(),
-            board=tc.BOARD_DIR.as_posix(),
+            board=board,
+            board_support=ARM_BOARD.format(board=board, libs=" ".join(tc.ARM_LIBS)) if arm else "",
         )
     )
-    cmake_build(project, tmp_path / "build")
-    assert (tmp_path / "build" / "pendubot" / "libpendubot.a").is_file()
-    res = tc.run_host(tmp_path / "build" / "firmware")
+    build = tmp_path / "build"
+    cmake_build(project, build, *compiler(target))
+    assert (build / "pendubot" / "libpendubot.a").is_file()
+    res = (
+        tc.run_qemu(build / "firmware.elf", timeout=120) if arm else tc.run_host(build / "firmware")
+    )
     assert res.returncode == 0, res.stderr
     assert len(res.stdout.splitlines()) == len(reference.t) + 1  # the header, one line a tick
     assert res.stdout == reference.csv.read_text()
@@ -106,7 +139,7 @@ def test_library_builds_alone_in_both_types(tmp_path: Path) -> None:
         folder.mkdir()
         for name, text in generated(path, scalar).items():
             (folder / name).write_text(text)
-        cmake_build(folder, tmp_path / f"build-{scalar}")
+        cmake_build(folder, tmp_path / f"build-{scalar}", *compiler("host"))
         members = subprocess.run(
             ["ar", "t", str(tmp_path / f"build-{scalar}" / "libpendubot_trajectory.a")],
             capture_output=True,

@@ -10,7 +10,6 @@ target prints.
 
 from __future__ import annotations
 
-import os
 import subprocess
 from pathlib import Path
 
@@ -62,11 +61,8 @@ def cmake_build(source: Path, build: Path, *options: str) -> None:
         "-Werror=dev",
         *options,
     ]
-    env = {**os.environ, "CMAKE_GENERATOR": ""}
     for cmd in (configure, [CMAKE, "--build", build]):
-        proc = subprocess.run(
-            [str(c) for c in cmd], capture_output=True, text=True, timeout=300, env=env
-        )
+        proc = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, timeout=300)
         assert proc.returncode == 0, f"{' '.join(map(str, cmd))}:\n{proc.stdout}{proc.stderr}"
 
 

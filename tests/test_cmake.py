@@ -24,7 +24,7 @@ from modelgen.firmware.run import APP_DIR, run_firmware
 
 CMAKE = Path(cmake.CMAKE_BIN_DIR) / "cmake"
 NINJA = Path(ninja.BIN_DIR) / "ninja"
-#: seconds of firmware loop: enough ticks to leave the swing-up's first phase
+#: seconds of firmware loop: 501 ticks of the pendubot (1 kHz), a few seconds to build and run
 DURATION = 0.5
 
 FIRMWARE = """\

@@ -131,6 +131,8 @@ equilibria:
         ("name: pend", "name: model", "name", "MODEL_NX"),
         ("name: pend", "name: fw_hal", "name", "FW_HAL_H"),
         ("name: pend", "name: double", "name", "keyword"),
+        ("name: pend", "name: test", "name", "CMake reserves"),
+        ("name: pend", "name: Clean", "name", "CMake reserves"),
         ("m: 0.2", "_Mass: 0.2", "parameters._Mass", "underscore"),
         ("m: 0.2", "__m: 0.2", "parameters.__m", "double underscore"),
         ("inputs: [u]", "inputs: [_U]", "inputs.0", "underscore and a capital"),
@@ -154,7 +156,7 @@ def test_names_the_c_cannot_carry_are_refused(old: str, new: str, key: str, says
     assert says in str(err.value), str(err.value)
 
 
-@pytest.mark.parametrize("name", ["mpend", "math_pendulum", "Model1", "sim1", "e", "Ee", "a__b"])
+@pytest.mark.parametrize("name", ["mpend", "math_pendulum", "Model1", "sim1", "e", "Ee", "a__b", "tests", "install1"])
 def test_ordinary_names_still_load(name: str) -> None:
     """Names near the refused ones load: only the reserved forms and the prefixes are taken."""
     assert load_text(PENDULUM.replace("name: pend", f"name: {name}")).name == name

@@ -57,6 +57,14 @@ def reserved_problem(name: str) -> str | None:
     return None
 
 
+#: target names CMake reserves (its own targets, any generator), lower-cased: the generated
+#: CMakeLists.txt declares a library named after the model
+CMAKE_RESERVED = frozenset(
+    "all all_build clean edit_cache help install list_install_components package "
+    "package_source preinstall rebuild_cache run_tests test zero_check".split()
+)
+
+
 def model_name_problem(name: str) -> str | None:
     """Why ``name`` cannot prefix the generated C, or None when it can.
 
@@ -77,6 +85,11 @@ def model_name_problem(name: str) -> str | None:
         return (
             f"'{name}' begins with an underscore: C reserves such file-scope identifiers "
             f"({name}_dynamics), and its header guard {name.upper()}_H would be the C library's"
+        )
+    if name.lower() in CMAKE_RESERVED:
+        return (
+            f"'{name}' is a target name CMake reserves: the generated CMakeLists.txt's "
+            "library could not be declared"
         )
     if name in HEADERS:
         return (

@@ -6,8 +6,12 @@ the paths (a missing tool, a build that fails or does not finish, a path that ca
 written); 1 an internal error (a bug of modelgen), one ``error: internal error: ...`` line, with
 the traceback only under ``--debug``; 130 interrupted.
 
-The parsers are declared and the arguments checked here; the modules behind a command are
-imported only when it runs, so that ``modelgen --help`` or a bad argument answers fast.
+Only the arguments and their checks live here: each command reads its options, checks them
+(a number's range by its argparse type, :func:`_number` and :func:`_whole`; the options that
+go together by the command) and calls the steps of the stage the work belongs to. Every default
+an option shows is a constant of that stage (``modelgen.sim.DEFAULT_STEPS``, ...), which its
+help text reads. The modules behind a command are imported only when it runs, so that
+``modelgen --help`` or a bad argument answers fast.
 """
 
 from __future__ import annotations
@@ -19,15 +23,22 @@ import sys
 import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
+from . import codegen, firmware, sim, tune
 from .errors import ModelError, UsageError
 from .extras import require
 from .files import CannotWrite, LinkRefused, check_writable, write_file, write_folder
-from .firmware import FIRMWARE_DURATION  # noqa: F401 - the firmware command's default, shown here
 from .model import bounds
-from .sim import MAX_TASK_TIMEOUT, TASK_RETRIES, TASK_TIMEOUT
-from .tune import TUNING_SEED
+
+if TYPE_CHECKING:
+    import numpy as np
+    from distributed import Security
+
+    from .control.plans import PlanStore
+    from .pipeline import Built
+    from .sim.executors import Executor
+    from .sim.plotting import Trace
 
 #: ``modelgen derive --out``, and the derive output folder whose plans the commands reuse
 DERIVE_OUT = "generated"
@@ -36,8 +47,13 @@ DESCRIPTION = (
     "modelgen: from a YAML model of an underactuated pendulum to its equations, analysis, "
     "controller design and generated C, simulated and verified (docs/cli.md)."
 )
-#: ``modelgen simulate --duration``: seconds
-SIMULATE_DURATION = 15.0
+#: the defaults of the commands, each defined once in its stage (shown here for the tests)
+SIMULATE_DURATION = sim.SIMULATE_DURATION
+FIRMWARE_DURATION = firmware.FIRMWARE_DURATION
+#: what of ``control`` an import writes, by default (the importers' own default is a balance)
+CONTROL_DEFAULT = "trajectory"
+#: the robustness protocols a sweep or a search can be scored by
+PROTOCOLS = sim.PROTOCOLS
 
 
 class _Parser(argparse.ArgumentParser):
@@ -59,7 +75,13 @@ class _Version(argparse.Action):
     ) -> None:
         super().__init__(option_strings, dest, nargs=0, default=default, help=help)
 
-    def __call__(self, parser, namespace, values, option_string=None) -> None:
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: str | Sequence[Any] | None,
+        option_string: str | None = None,
+    ) -> None:
         print(f"modelgen {version()}")
         parser.exit()
 
@@ -94,19 +116,6 @@ def _check_folder(folder: str, option: str = "--out", write: bool = True) -> Non
             raise UsageError(_cannot_write(exc, [(folder, option)])) from None
 
 
-def _check_duration(duration: float) -> None:
-    if not (0 < duration <= bounds.MAX_DURATION):
-        raise _argument(
-            "--duration", f"{duration:g}: must be above 0 and at most {bounds.MAX_DURATION:g} s"
-        )
-
-
-def _check_count(option: str, value: int | None, low: int, high: int) -> None:
-    """``option``'s whole number (None: not given) from ``low`` to ``high``."""
-    if value is not None and not low <= value <= high:
-        raise _argument(option, f"{value}: must be from {low} to {high}")
-
-
 def _say(line: str) -> None:
     """A line for the user beside the output: on stderr (stdout may be piped)."""
     print(line, file=sys.stderr)
@@ -127,32 +136,69 @@ def _json_out(args: argparse.Namespace, path: Path) -> None:
         sys.stdout.flush()
 
 
-def _number(option: str) -> Callable[[str], float]:
-    """The argparse type of ``option``'s number: a decimal, or a constant expression of the
-    model language (``pi/2``, ``2*pi/3``, ``1e-3``), read by the model file's safe reader
-    (never evaluated as Python); a refusal is one ``error: <command line>:0: OPTION: ...``
-    line. The range is the command's to check (:mod:`modelgen.model.bounds`)."""
+def _within(
+    option: str,
+    value: float,
+    low: float,
+    high: float,
+    *,
+    above: bool = False,
+    below: bool = False,
+    unit: str = "",
+) -> None:
+    """The one range check of every number option: ``value`` from ``low`` to ``high``
+    (``above``: strictly above ``low``; ``below``: strictly below ``high``), else one
+    ``error: <command line>:0: OPTION: ...`` line naming the range (NaN is never within)."""
+    if (low < value if above else low <= value) and (value < high if below else value <= high):
+        return
+    if isinstance(value, int):  # a whole number, both ends taken
+        raise _argument(option, f"{value}: must be from {low} to {high}")
+    if not (above or below):
+        raise _argument(option, f"{value:g}: must be from {low:g} to {high:g}{unit}")
+    lower = f"above {low:g}" if above else f"from {low:g}"
+    upper = f"below {high:g}" if below else f"at most {high:g}"
+    raise _argument(option, f"{value:g}: must be {lower} and {upper}{unit}")
+
+
+def _number(
+    option: str,
+    low: float,
+    high: float,
+    *,
+    above: bool = False,
+    below: bool = False,
+    unit: str = "",
+) -> Callable[[str], float]:
+    """The argparse type of ``option``'s number, checked within its range (:func:`_within`):
+    a decimal, or a constant expression of the model language (``pi/2``, ``2*pi/3``,
+    ``1e-3``), read by the model file's safe reader (never evaluated as Python); a refusal is
+    one ``error: <command line>:0: OPTION: ...`` line. The ranges are
+    :mod:`modelgen.model.bounds`'."""
 
     def read(text: str) -> float:
-        return _read_number(option, text)
+        value = _read_number(option, text)
+        _within(option, value, low, high, above=above, below=below, unit=unit)
+        return value
 
     read.__name__ = "number"
     return read
 
 
-def _whole(option: str) -> Callable[[str], int]:
-    """The argparse type of ``option``'s whole number: digits, or a constant expression whose
-    value is whole (``2*10``, ``1e3``), read as :func:`_number` reads a real."""
+def _whole(option: str, low: int, high: int) -> Callable[[str], int]:
+    """The argparse type of ``option``'s whole number from ``low`` to ``high``: digits, or a
+    constant expression whose value is whole (``2*10``, ``1e3``), read as :func:`_number`
+    reads a real."""
 
     def read(text: str) -> int:
         try:
-            return int(text)
+            value = int(text)
         except ValueError:
-            pass
-        value = _read_number(option, text)
-        if not (math.isfinite(value) and value.is_integer()):
-            raise _argument(option, f"{text!r} is not a whole number")
-        return int(value)
+            real = _read_number(option, text)
+            if not (math.isfinite(real) and real.is_integer()):
+                raise _argument(option, f"{text!r} is not a whole number") from None
+            value = int(real)
+        _within(option, value, low, high)
+        return value
 
     read.__name__ = "whole number"
     return read
@@ -160,7 +206,7 @@ def _whole(option: str) -> Callable[[str], int]:
 
 def _read_number(option: str, text: str) -> float:
     try:
-        return float(text)  # a decimal (nan and inf too: the command's range refuses them)
+        return float(text)  # a decimal (nan and inf too: the range refuses them)
     except ValueError:
         pass
     from .model.expr import parse_number
@@ -168,7 +214,26 @@ def _read_number(option: str, text: str) -> float:
     return parse_number(text.strip(), file="<command line>", line=0, key=option)
 
 
-def _plan_store(plans: str, *folders: Path, say: Callable[[str], None] = _say):
+def _command_line(words: Sequence[object], options: Sequence[tuple[str, object, object]]) -> str:
+    """The command line that reproduces a report (written into it): ``modelgen`` and
+    ``words``, then each ``(option, value, default)`` whose value is not its default
+    (``ALWAYS``: given whatever it is); a flag by its name alone, a real in its short form."""
+    line = ["modelgen", *map(str, words)]
+    for option, value, default in options:
+        if default is not ALWAYS and value == default:
+            continue
+        if value is True:
+            line.append(option)
+        else:
+            line += [option, f"{value:g}" if isinstance(value, float) else str(value)]
+    return " ".join(line)
+
+
+#: an option a reproducing command line gives whatever its value (:func:`_command_line`)
+ALWAYS = object()
+
+
+def _plan_store(plans: str, *folders: Path, say: Callable[[str], None] = _say) -> PlanStore:
     """Where a command finds its planned swing-up (docs/cli.md): ``derive`` output folders
     (``folders``, then ``--plans``), then the user's plan cache."""
     from .control.plans import PlanStore, cache_folder
@@ -176,7 +241,7 @@ def _plan_store(plans: str, *folders: Path, say: Callable[[str], None] = _say):
     return PlanStore([*folders, Path(plans)], cache_folder(), say)
 
 
-def _build(args: argparse.Namespace, *folders: Path):
+def _build(args: argparse.Namespace, *folders: Path) -> Built:
     """``pipeline.build`` of ``args.model`` with its plan found, or planned and kept, by
     :func:`_plan_store`; each step said on stderr."""
     from .pipeline import build
@@ -189,20 +254,14 @@ def _build(args: argparse.Namespace, *folders: Path):
 
 
 def cmd_derive(args: argparse.Namespace) -> int:
-    import json
-
-    from .codegen.report import analysis_json, report_markdown, summary
-    from .control.plans import plan_file
+    from .codegen.report import summary
 
     _check_folder(args.out)
     templates = _check_templates(args.templates)
     built = _build(args, Path(args.out))
     for line in built.analysis.warnings:  # the model derives; what looks like a slip
         print(line, file=sys.stderr)
-    files = {"analysis.json": analysis_json(built), "report.md": report_markdown(built)}
-    files.update(_generate_c(built, args.scalar, templates))
-    if built.laws is not None and built.laws.trajectory is not None:
-        files[plan_file(built.spec.name)] = json.dumps(built.laws.trajectory.plan, indent=1) + "\n"
+    files = _derive_files(built, args.scalar, templates)
     out = Path(args.out) / built.spec.name
     write_folder(out, files, args.out)
     _human(args, summary(built))
@@ -234,30 +293,30 @@ def _check_templates(folder: str | None) -> Path | None:
     return path
 
 
-def _generate_c(built, scalar: str, templates: Path | None = None) -> dict[str, str]:
-    """The C files for ``built`` (an import failure is an internal error, never "no files")."""
+def _derive_files(built: Built, scalar: str, templates: Path | None) -> dict[str, str]:
+    """:func:`~modelgen.codegen.derive.derive_files`, a number without a C literal in
+    ``scalar`` refused as ``--scalar``'s (an import failure is an internal error, never "no
+    files")."""
+    from .codegen.derive import derive_files
     from .codegen.printing import UnprintableNumber
-    from .codegen.render import generate
 
     try:
-        return generate(built, scalar=scalar, templates=templates)
+        return derive_files(built, scalar, templates)
     except UnprintableNumber as exc:
         raise ModelError(
             built.spec.source.file, 0, "--scalar", f"cannot print the C in {scalar}: {exc}"
         ) from None
 
 
-def _x0(built, items: list[str]) -> dict[str, float]:
+def _x0(built: Built, items: list[str]) -> dict[str, float]:
+    """``--x0 NAME=VALUE ...``: the initial state's entries by state name."""
     names = [str(s) for s in built.derived.states]
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or key not in names:
-            raise ModelError(
-                "<command line>",
-                0,
-                "--x0",
-                f"{item!r}: expected NAME=VALUE with NAME one of {', '.join(names)}",
+            raise _argument(
+                "--x0", f"{item!r}: expected NAME=VALUE with NAME one of {', '.join(names)}"
             )
         out[key] = _read_number("--x0", value)
         if not abs(out[key]) <= bounds.MAX_MAGNITUDE:
@@ -268,14 +327,18 @@ def _x0(built, items: list[str]) -> dict[str, float]:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    import json
+    from .sim.plotting import plot_run
+    from .sim.run_report import (
+        diverged_warning,
+        run_lines,
+        run_summary,
+        run_title,
+        run_trace,
+        travel_warnings,
+        write_run,
+    )
+    from .sim.simulate import initial_state, simulate
 
-    import numpy as np
-
-    from .sim.plotting import Trace, plot_run
-    from .sim.simulate import initial_state, settle_time, simulate
-
-    _check_duration(args.duration)
     if args.estimator and args.open_loop:
         raise _argument("--estimator", "the estimator feeds the controller: not with --open-loop")
     _check_folder(args.out)
@@ -292,92 +355,32 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if not args.open_loop:
         _warn_outside_balance(built, x0)
     run = simulate(built, x0, args.duration, open_loop=args.open_loop, estimator=args.estimator)
-    _warn_beyond_travel(built, run.x)
-    names = [str(s) for s in built.derived.states]
-    inputs = list(built.spec.inputs)
-    name = built.spec.name
-    dt = float(built.spec.control.sample_time or 0.01)  # the loop's tick (closedloop.py)
-    settled = None if args.open_loop else _tick(settle_time(built, run), dt)
-    summary: dict[str, Any] = {  # JSON
-        "model": name,
-        "duration": _tick(float(run.t[-1]), dt),
-        "x0": dict(zip(names, map(float, x0), strict=True)),
-        "open_loop": bool(args.open_loop),
-        "settled": settled is not None,
-        "settle_time": settled,
-        "peak_input": {n: float(np.max(np.abs(run.u[:, j]))) for j, n in enumerate(inputs)},
-        "final_state": dict(zip(names, map(float, run.x[-1]), strict=True)),
-        "diverged": bool(run.diverged),
-        "diverged_at": run.t_diverged,
-        "estimator": run.xhat is not None,
-    }
-    if run.xhat is not None:
-        summary["max_estimate_error"] = dict(
-            zip(names, map(float, np.max(np.abs(run.xhat - run.x), axis=0)), strict=True)
-        )
-    if run.diverged:
-        print(
-            f"warning: {name}: the plant state became non-finite at t = {run.t_diverged:.6g} s;"
-            " the run stops there",
-            file=sys.stderr,
-        )
-    if not args.open_loop:
-        from .sim.tracking import tracking_errors
-
-        if tracking := tracking_errors(built, run):
-            summary["tracking"] = tracking  # per referenced state: RMS and peak error
-    lin = [s for s in built.derived.q if s not in _periodic(built)]
-    if lin:
-        summary["peak_travel"] = {
-            str(s): float(np.max(np.abs(run.x[:, names.index(str(s))]))) for s in lin
-        }
-    out = Path(args.out)
-    hats = [f"{n}_hat" for n in names] if run.xhat is not None else []
-    xhat = run.xhat if run.xhat is not None else np.zeros((len(run.t), 0))
-    rows = ["t," + ",".join(names + hats + inputs + ["mode"])]
-    rows += [
-        ",".join(
-            [repr(float(t))]
-            + [repr(float(v)) for v in x]
-            + [repr(float(v)) for v in xh]
-            + [repr(float(v)) for v in u]
-            + [str(int(m))]
-        )
-        for t, x, xh, u, m in zip(run.t, run.x, xhat, run.u, run.mode, strict=True)
-    ]
-    write_file(out / f"{name}_simulation.csv", "\n".join(rows) + "\n")
-    write_file(out / f"{name}_simulation.json", json.dumps(summary, indent=2) + "\n")
-    png = out / f"{name}_simulation.png"
-    title = f"{name}: " + (
-        "open loop"
-        if args.open_loop
-        else f"settled at {settled:.2f} s"
-        if settled is not None
-        else "not settled"
-    )
-    if "tracking" in summary:
-        title = f"{name}: tracking, RMS error " + ", ".join(
-            f"{k} {v['rms']:.4g}" for k, v in summary["tracking"].items()
-        )
-    refs = None if args.open_loop else _references(built, run)
-    trace = Trace(run.t, run.x, run.u, run.mode, xhat=run.xhat, references=refs)
-    plot_run(built, trace, title, png)
-    _human(args, _simulate_lines(summary, built))
-    _human(args, f"wrote {out / name}_simulation.{{csv,json,png}}")
+    for line in travel_warnings(built, run.x):
+        _say(line)
+    if (diverged := diverged_warning(built, run)) is not None:
+        _say(diverged)
+    summary = run_summary(built, run, x0, args.open_loop)
+    stem = Path(args.out) / f"{built.spec.name}_simulation"
+    path = write_run(built, run, summary, Path(args.out))
+    title = run_title(summary)
+    trace = run_trace(built, run, args.open_loop)
+    plot_run(built, trace, title, stem.with_suffix(".png"))
+    _human(args, run_lines(summary))
+    _human(args, f"wrote {stem}.{{csv,json,png}}")
     if args.animate:
-        _animate(args, built, trace, title, out / f"{name}_simulation")
-    _json_out(args, out / f"{name}_simulation.json")
+        _animate(args, built, trace, title, stem)
+    _json_out(args, path)
     return 0
 
 
-def _warn_outside_balance(built, x0) -> None:
+def _warn_outside_balance(built: Built, x0: np.ndarray) -> None:
     """One ``warning:`` line when a model without a swing-up starts outside its balance region
     (an angle more than pi/2 from the balance equilibrium), with the ``--x0`` that starts it
     at the equilibrium's angles."""
     from .sim.simulate import outside_balance
 
     far = outside_balance(built, x0)
-    if not far:
+    if not far or built.design is None:
         return
     names = [str(s) for s in built.derived.states]
     eq = built.design.equilibrium
@@ -390,56 +393,7 @@ def _warn_outside_balance(built, x0) -> None:
     )
 
 
-def _warn_beyond_travel(built, x) -> None:
-    """One ``warning:`` line per coordinate the run takes beyond its declared ``travel``."""
-    import numpy as np
-
-    from .sim.simulate import off_travel
-
-    for name in off_travel(built, x):
-        lo, hi = built.spec.travel[name]
-        column = np.asarray(x, dtype=float)[:, built.derived.state_index(name)]
-        column = column[np.isfinite(column)]
-        value = float(column[np.argmax(np.abs(column))])
-        _say(
-            f"warning: {built.spec.name}: {name} reached {value:.4g}, beyond its travel "
-            f"[{lo:g}, {hi:g}] (the simulated plant has no end stops)"
-        )
-
-
-def _tick(t: float | None, dt: float) -> float | None:
-    """A tick's time ``k * dt`` as the decimal it stands for: ``k`` times the sample time as
-    written (its shortest decimal), rounded once, so that the summary says ``4.786`` (2393
-    ticks of 0.002 s), not the ``4.7860000000000005`` of the floating-point product."""
-    from fractions import Fraction
-
-    return None if t is None else float(Fraction(repr(dt)) * round(t / dt))
-
-
-def _simulate_lines(summary: dict[str, Any], built) -> str:
-    """``simulate``'s report for a person: the outcome, the peak inputs, the peak travel."""
-    if summary["open_loop"]:
-        how = "open loop"
-    elif summary["settled"]:
-        how = f"settled at {summary['settle_time']:g} s"
-    else:
-        how = "not settled"
-    if summary["diverged"]:
-        how += f", diverged at {summary['diverged_at']:g} s"
-    lines = [f"{summary['model']}: {how} in {summary['duration']:g} s"]
-    lines.append(
-        "  peak input: " + ", ".join(f"{k} {v:.4g}" for k, v in summary["peak_input"].items())
-    )
-    if "peak_travel" in summary:
-        lines.append(
-            "  peak travel: " + ", ".join(f"{k} {v:.4g}" for k, v in summary["peak_travel"].items())
-        )
-    for k, v in summary.get("tracking", {}).items():
-        lines.append(f"  tracking {k}: RMS error {v['rms']:.4g}, peak {v['max']:.4g}")
-    return "\n".join(lines)
-
-
-def _check_animate(built) -> None:
+def _check_animate(built: Built) -> None:
     """``--animate``: refused (exit 2, before anything runs) for a model without geometry."""
     from .sim.animation import check_drawable
 
@@ -449,7 +403,7 @@ def _check_animate(built) -> None:
         raise ModelError(exc.file, exc.line, exc.key, f"--animate: {exc.message}") from None
 
 
-def _animate(args: argparse.Namespace, built, trace, title: str, stem: Path) -> None:
+def _animate(args: argparse.Namespace, built: Built, trace: Trace, title: str, stem: Path) -> None:
     """``--animate``: the GIF and the HTML player of ``trace`` beside the run's other files."""
     from .sim.animation import animate
 
@@ -457,71 +411,49 @@ def _animate(args: argparse.Namespace, built, trace, title: str, stem: Path) -> 
     _human(args, f"wrote {stem}.{{gif,html}}")
 
 
-def _references(built, run):
-    from .sim.tracking import reference_traces
-
-    return reference_traces(built, run)
-
-
-def _periodic(built):
-    from .control.laws import periodic_coordinates
-
-    return periodic_coordinates(built.derived)
-
-
 def cmd_firmware(args: argparse.Namespace) -> int:
-    _check_duration(args.duration)
-    if not (0 <= args.noise_counts <= bounds.MAX_NOISE_COUNTS):
-        raise _argument(
-            "--noise-counts",
-            f"{args.noise_counts:g}: must be from 0 to {bounds.MAX_NOISE_COUNTS:g}",
-        )
     _check_folder(args.out)
     from .firmware.toolchain import target_problem
 
     if (why := target_problem(args.target)) is not None:
         raise UsageError(f"--target {args.target}: {why}")
     from .firmware.run import run_firmware
+    from .firmware.summary import firmware_title, firmware_trace
+    from .sim.plotting import plot_run
+    from .sim.run_report import travel_warnings
+    from .sim.simulate import initial_state
 
     built = _build(args)
     if args.animate:
         _check_animate(built)
-    from .sim.simulate import initial_state
-
-    _warn_outside_balance(built, initial_state(built, _x0(built, args.x0)))
+    x0 = _x0(built, args.x0)
+    _warn_outside_balance(built, initial_state(built, x0))
     result = run_firmware(
         built,
         args.target,
         args.duration,
         args.out,
-        _x0(built, args.x0),
+        x0,
         noise_counts=args.noise_counts,
         delay_ticks=args.delay_ticks,
     )
-    from .sim.plotting import Trace, plot_run
-
     stem = result.csv.with_suffix("")
-    _warn_beyond_travel(built, result.x)
-    trace = Trace(result.t, result.x, result.u, result.mode, xhat=result.xhat)
-    plot_run(built, trace, _firmware_title(result.summary), stem.with_suffix(".png"))
-    _human(args, _firmware_title(result.summary))
+    for line in travel_warnings(built, result.x):
+        _say(line)
+    trace = firmware_trace(result)
+    title = firmware_title(result.summary)
+    plot_run(built, trace, title, stem.with_suffix(".png"))
+    _human(args, title)
     _human(args, f"wrote {stem}.{{csv,json,png}} (build in {result.build_dir}/)")
     if args.animate:
-        _animate(args, built, trace, _firmware_title(result.summary), stem)
+        _animate(args, built, trace, title, stem)
     _json_out(args, stem.with_suffix(".json"))
     return 0
 
 
-def _firmware_title(summary: dict) -> str:
-    """The title of a firmware run's plot: model, target, and whether and when it settled."""
-    settled = summary["settle_time"] if summary["settled"] else None
-    how = "not settled" if settled is None else f"settled at {settled:.2f} s"
-    return f"{summary['model']} firmware on {summary['target']} ({summary['scalar']}): {how}"
-
-
 def _check_monte_carlo(args: argparse.Namespace) -> None:
-    """The Monte Carlo options: a count >= 0, a span in (0, 1), of the own protocol only, and
-    ``--monte-carlo-only`` with plants and without ``--steps``."""
+    """The Monte Carlo options together: of the own protocol only, and ``--monte-carlo-only``
+    with plants and without ``--steps`` (each number's range is its type's)."""
     given = {
         "--monte-carlo": args.monte_carlo is not None,
         "--monte-carlo-span": args.monte_carlo_span is not None,
@@ -530,10 +462,6 @@ def _check_monte_carlo(args: argparse.Namespace) -> None:
     if args.protocol == "realaigym" and any(given.values()):
         option = next(o for o, v in given.items() if v)
         raise _argument(option, "the Monte Carlo is of the own protocol, not --protocol realaigym")
-    _check_count("--monte-carlo", args.monte_carlo, 0, bounds.MAX_PLANTS)
-    span = args.monte_carlo_span
-    if span is not None and not (0 < span < 1):
-        raise _argument("--monte-carlo-span", f"{span:g}: must be above 0 and below 1")
     if args.monte_carlo_only and args.monte_carlo == 0:
         raise _argument("--monte-carlo-only", "needs plants: not with --monte-carlo 0")
     if args.monte_carlo_only and args.steps is not None:
@@ -541,29 +469,29 @@ def _check_monte_carlo(args: argparse.Namespace) -> None:
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
-    _check_count("--steps", args.steps, bounds.MIN_STEPS, bounds.MAX_STEPS)
-    _check_count("--jobs", args.jobs, 1, bounds.MAX_JOBS)
     _check_monte_carlo(args)
     _check_folder(args.out)
     from .sim import criteria, margins, realaigym, realaigym_report, robustness
 
     theirs = args.protocol == "realaigym"
-    default = realaigym.STEPS if theirs else robustness.DEFAULT_STEPS
+    default = sim.REALAIGYM_STEPS if theirs else sim.DEFAULT_STEPS
     steps = default if args.steps is None else args.steps
-    plants = criteria.MONTE_CARLO_PLANTS if args.monte_carlo is None else args.monte_carlo
-    span = criteria.MONTE_CARLO_SPAN if args.monte_carlo_span is None else args.monte_carlo_span
+    plants = sim.MONTE_CARLO_PLANTS if args.monte_carlo is None else args.monte_carlo
+    span = sim.MONTE_CARLO_SPAN if args.monte_carlo_span is None else args.monte_carlo_span
     built = _build(args)
     if built.design is None:
         raise built.spec.source.error("control.balance", "robustness needs a balance design")
     # the command line that reproduces the report (--jobs does not change it: runs are seeded)
-    command = "modelgen robustness " + " ".join(
-        [str(args.model)]
-        + (["--protocol", "realaigym"] if theirs else [])
-        + (["--steps", str(steps)] if steps != default else [])
-        + (["--monte-carlo", str(plants)] if plants != criteria.MONTE_CARLO_PLANTS else [])
-        + (["--monte-carlo-span", f"{span:g}"] if span != criteria.MONTE_CARLO_SPAN else [])
-        + (["--monte-carlo-only"] if args.monte_carlo_only else [])
-        + ["--out", str(args.out)]
+    command = _command_line(
+        ["robustness", args.model],
+        [
+            ("--protocol", args.protocol, sim.PROTOCOL),
+            ("--steps", steps, default),
+            ("--monte-carlo", plants, sim.MONTE_CARLO_PLANTS),
+            ("--monte-carlo-span", span, sim.MONTE_CARLO_SPAN),
+            ("--monte-carlo-only", args.monte_carlo_only, False),
+            ("--out", args.out, ALWAYS),
+        ],
     )
     out = Path(args.out)
     if theirs:
@@ -597,13 +525,9 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     return 0
 
 
-# The parsers are declared here and the modules behind them imported only when their command
-# runs, so that `modelgen --help` or a bad argument answers without loading numpy/scipy/control.
-def _executor(args: argparse.Namespace):
+def _executor(args: argparse.Namespace) -> Executor:
     """Where the sweeps' runs go: ``--scheduler`` (a Dask cluster, over TLS for ``tls://``) or
     ``--jobs`` local processes."""
-    import os
-
     from .sim.executors import DaskCluster, LocalProcesses
 
     if args.scheduler is not None:
@@ -625,7 +549,7 @@ _TLS = (
 )
 
 
-def _security(args: argparse.Namespace):
+def _security(args: argparse.Namespace) -> Security | None:
     """The ``distributed.Security`` of a ``tls://`` ``--scheduler``: the ``--tls-*`` options,
     else Dask's own configuration (``distributed.comm.tls.*``); ``None`` for ``tcp://``."""
     given = {field: getattr(args, attr) for _, attr, field in _TLS if getattr(args, attr)}
@@ -650,25 +574,21 @@ def _security(args: argparse.Namespace):
     return security
 
 
-def cmd_tune(args: argparse.Namespace) -> int:
-    _check_count("--trials", args.trials, 1, bounds.MAX_TRIALS)
-    _check_count("--steps", args.steps, bounds.MIN_STEPS, bounds.MAX_STEPS)
-    _check_count("--jobs", args.jobs, 1, bounds.MAX_JOBS)
-    _check_count("--seed", args.seed, 0, bounds.MAX_SEED)
+def _check_scheduler(args: argparse.Namespace) -> None:
+    """``--scheduler``: a Dask address, instead of ``--jobs``."""
     if args.scheduler is not None and args.jobs is not None:
         raise _argument("--jobs", "give --jobs or --scheduler, not both")
     if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://")):
         raise _argument(
             "--scheduler", f"{args.scheduler}: expected tcp://HOST:PORT or tls://HOST:PORT"
         )
-    if not (0 < args.task_timeout <= MAX_TASK_TIMEOUT):
-        raise _argument(
-            "--task-timeout", f"{args.task_timeout:g}: must be within 0..{MAX_TASK_TIMEOUT:g} s"
-        )
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    _check_scheduler(args)
     _check_folder(args.out)
     _check_folder(args.plans, "--plans", write=False)
-    from .model.load import read_model_text
-    from .sim.robustness import DEFAULT_STEPS
+    from .model.load import load_text, read_model_text
     from .tune import report
     from .tune.search import SearchExists, SearchRunning, TuneSettings, check_installed, run_search
 
@@ -676,21 +596,23 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     settings = TuneSettings(
         trials=args.trials,
-        steps=DEFAULT_STEPS if args.steps is None else args.steps,
+        steps=sim.DEFAULT_STEPS if args.steps is None else args.steps,
         seed=args.seed,
         resume=args.resume,
         protocol=args.protocol,
     )
-    from .model.load import load_text
-
     text = read_model_text(args.model)
     name = load_text(text, str(args.model)).name  # a bad file (or tune section): nothing starts
     out = Path(args.out)
-    command = " ".join(
-        ["modelgen tune", str(args.model), "--trials", str(args.trials), "--out", str(args.out)]
-        + (["--steps", str(settings.steps)] if settings.steps != DEFAULT_STEPS else [])
-        + (["--seed", str(settings.seed)] if settings.seed != TUNING_SEED else [])
-        + (["--protocol", settings.protocol] if settings.protocol != "own" else [])
+    command = _command_line(
+        ["tune", args.model],
+        [
+            ("--trials", args.trials, ALWAYS),
+            ("--out", args.out, ALWAYS),
+            ("--steps", settings.steps, sim.DEFAULT_STEPS),
+            ("--seed", settings.seed, tune.TUNING_SEED),
+            ("--protocol", settings.protocol, sim.PROTOCOL),
+        ],
     )
     from tqdm import tqdm
 
@@ -698,7 +620,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     executor = _executor(args)  # a cluster that cannot be reached: nothing starts
     bar = tqdm(total=args.trials, desc="tune", unit="trial", file=sys.stderr, disable=args.quiet)
 
-    def on_trial(trial, best) -> None:
+    def on_trial(trial: object, best: Any) -> None:
         bar.update()
         bar.set_postfix_str(f"best {best.score:.3f} (trial {best.number})")
 
@@ -716,14 +638,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         bar.close()
         executor.close()
     paths = report.write(trials, text, name, command, out)
-    best = report.best_trial(trials)
-    _human(
-        args,
-        f"best: trial {best.number}, score {best.score:.3f} "
-        + ", ".join(f"{k} {v:.3f}" for k, v in best.means.items()),
-    )
-    for key, value in best.values.items():
-        _human(args, f"  {key} = {value:.4g}")
+    _human(args, report.best_lines(report.best_trial(trials)))
     _human(args, "wrote " + ", ".join(str(p) for p in paths) + f" (trials in {out}/tune.db)")
     _json_out(args, out / "tune.json")
     return 0
@@ -734,30 +649,24 @@ def cmd_import(args: argparse.Namespace) -> int:
     the model is read whole and its balance derived before anything is written (the planned
     swing-up is left to ``derive``)."""
     from .importers import import_realaigym, import_urdf
-    from .importers.writer import without_swingup
+    from .importers.writer import note_lines, without_swingup
     from .model.load import load_text
     from .pipeline import build_text
 
-    for option, value in (
-        ("--limit", getattr(args, "limit", None)),
-        ("--torque-limit", getattr(args, "torque_limit", None)),
-    ):
-        if value is not None and not (0 < value <= bounds.MAX_MAGNITUDE):
-            raise _argument(
-                option, f"{value:g}: must be above 0 and at most {bounds.MAX_MAGNITUDE:g}"
-            )
     if args.format == "urdf":
         text = import_urdf(
             args.source, actuated=args.actuated or None, control=args.control, limit=args.limit
         )
     else:
-        command = f"modelgen import realaigym {args.source} --robot {args.robot}"
-        if args.torque_limit is not None:
-            command += f" --torque-limit {args.torque_limit:g}"
-        if args.control != CONTROL_DEFAULT:
-            command += f" --control {args.control}"
-        if args.output:
-            command += f" -o {args.output}"
+        command = _command_line(
+            ["import", "realaigym", args.source],
+            [
+                ("--robot", args.robot, ALWAYS),
+                ("--torque-limit", args.torque_limit, None),
+                ("--control", args.control, CONTROL_DEFAULT),
+                ("-o", args.output or None, None),
+            ],
+        )
         text = import_realaigym(
             args.source, args.robot, args.torque_limit, command=command, control=args.control
         )
@@ -772,102 +681,27 @@ def cmd_import(args: argparse.Namespace) -> int:
         print(f"wrote {out}")
     else:
         sys.stdout.write(text)
-    for line in text.splitlines():
-        if line.lstrip().startswith("# note: "):
-            print("note: " + line.lstrip()[len("# note: ") :], file=sys.stderr)
+    for line in note_lines(text):
+        print(line, file=sys.stderr)
     return 0
 
 
 def cmd_trajopt(args: argparse.Namespace) -> int:
-    import dataclasses
-    import json
-
-    from .control.trajectory import PlanRefused, Trajectory
-    from .control.trajectory_law import plan
     from .model.load import read_model_text
-    from .model.spec import TrajectoryRequest
-    from .pipeline import build_unplanned, law_check, plan_ends
+    from .pipeline import build_unplanned
+    from .sim.trajopt import plan_swingup, trajopt_lines, write_trajopt
 
-    if args.horizon is not None and not (0 < args.horizon <= bounds.MAX_HORIZON):
-        raise _argument(
-            "--horizon", f"{args.horizon:g}: must be above 0 and at most {bounds.MAX_HORIZON:g} s"
-        )
-    _check_count("--knots", args.knots, bounds.MIN_KNOTS, bounds.MAX_KNOTS)
     _check_folder(args.out)
     built = build_unplanned(read_model_text(args.model), args.model)  # planned once, below
-    sw = built.spec.control.swingup
-    own = sw is not None and sw.trajectory is not None
-    request = (sw.trajectory if sw is not None else None) or TrajectoryRequest()
-    request = dataclasses.replace(
-        request,
-        horizon=request.horizon if args.horizon is None else args.horizon,
-        knots=request.knots if args.knots is None else args.knots,
-    )
-    check = law_check(built, request) if own and built.design is not None else None
-    refused: PlanRefused | None = None
-    traj: Trajectory | None = None
-    try:
-        traj = plan(built, request, lambda line: _human(args, line), check, plan_ends(built))
-    except PlanRefused as exc:
-        refused, traj = exc, exc.best
-    name = built.spec.name
-    out = Path(args.out)
-    files = _write_trajopt(out, name, built, traj, refused, json)
+    traj, refused = plan_swingup(built, args.horizon, args.knots, lambda line: _human(args, line))
+    files = write_trajopt(Path(args.out), built, traj, refused)
     if traj is not None:
-        _human(args, _trajopt_lines(built, traj))
+        _human(args, trajopt_lines(built, traj))
     _human(args, f"  wrote {' and '.join(str(f) for f in files)}")
     _json_out(args, files[0])
     if refused is not None:
         raise refused
     return 0
-
-
-def _write_trajopt(out: Path, name: str, built, traj, refused, json) -> list[Path]:
-    """``trajopt``'s JSON (the best attempt's trajectory and why it was refused, or null) and,
-    when an attempt converged, its PNG; the paths written."""
-    states = [str(s) for s in built.derived.states]
-    inputs = list(built.spec.inputs)
-    data: dict[str, Any] = {"model": name}
-    if traj is not None:
-        data.update(traj.to_json(states, inputs))
-    data["refused"] = None if refused is None else refused.format()
-    path = out / f"{name}_trajectory.json"
-    write_file(path, json.dumps(data, indent=1) + "\n")
-    files = [path]
-    if traj is not None:
-        from .sim.plotting import save, trajectory_figure
-
-        files.append(save(trajectory_figure(built, traj), out / f"{name}_trajectory.png"))
-    return files
-
-
-def _trajopt_lines(built, traj) -> str:
-    """``trajopt``'s summary of a trajectory: duration, attempts, peaks, replay errors."""
-    import numpy as np
-
-    states = [str(s) for s in built.derived.states]
-    inputs = list(built.spec.inputs)
-    name = built.spec.name
-    peak = ", ".join(
-        f"{n} {float(np.max(np.abs(traj.u_closed[:, j]))):.4g}" for j, n in enumerate(inputs)
-    )
-    res = traj.resolution
-    lines = [
-        f"{name}: swing-up in {traj.duration:.3f} s at {res['knots']} knots over "
-        f"{res['horizon']:g} s, solved in {traj.solve_time:.2f} s",
-        f"  attempts: {traj.summary()}",
-        f"  peak input (closed loop): {peak}",
-    ]
-    speeds = ", ".join(
-        f"{v} {float(np.max(np.abs(traj.x[:, states.index(v)]))):.3g}"
-        for v in built.spec.velocities  # by name: state_order may place them anywhere
-    )
-    lines.append(f"  peak speed (planned, at the knots): {speeds}")
-    lines.append(
-        f"  replay error: open loop {traj.open_loop_error:.3g}, TVLQR {traj.closed_loop_error:.3g}"
-        f" (tolerance {traj.tolerance:g})"
-    )
-    return "\n".join(lines)
 
 
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
@@ -881,18 +715,13 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
 }
 
 
-#: the robustness protocols a sweep or a search can be scored by
-PROTOCOLS = ("own", "realaigym")
-
-
 def _add_protocol(parser: argparse.ArgumentParser, what: str) -> None:
     parser.add_argument(
-        "--protocol", choices=PROTOCOLS, default="own", help=f"{what} (default: %(default)s)"
+        "--protocol",
+        choices=sim.PROTOCOLS,
+        default=sim.PROTOCOL,
+        help=f"{what} (default: %(default)s)",
     )
-
-
-#: what of ``control`` an import writes, by default
-CONTROL_DEFAULT = "trajectory"
 
 
 def _add_control(parser: argparse.ArgumentParser) -> None:
@@ -934,6 +763,61 @@ def _add_json(parser: argparse.ArgumentParser, document: str) -> None:
     )
 
 
+def _add_x0(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--x0",
+        nargs="*",
+        default=[],
+        metavar="NAME=VALUE",
+        help="initial state entries (default: the down equilibrium)",
+    )
+
+
+def _add_duration(parser: argparse.ArgumentParser, default: float, why: str = "") -> None:
+    parser.add_argument(
+        "--duration",
+        type=_number("--duration", 0, bounds.MAX_DURATION, above=True, unit=" s"),
+        default=default,
+        help=f"seconds to run{why} (default: %(default)s)",
+    )
+
+
+def _add_steps(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--steps``: its default is the stage's (the RealAIGym protocol's own said when it
+    differs)."""
+    default = f"{sim.DEFAULT_STEPS}"
+    if sim.REALAIGYM_STEPS != sim.DEFAULT_STEPS:
+        default += f"; {sim.REALAIGYM_STEPS} with --protocol realaigym"
+    parser.add_argument(
+        "--steps",
+        type=_whole("--steps", bounds.MIN_STEPS, bounds.MAX_STEPS),
+        default=None,
+        help=f"{what}, at least {bounds.MIN_STEPS} (default: {default})",
+    )
+
+
+def _add_jobs(parser: argparse.ArgumentParser, what: str) -> None:
+    parser.add_argument(
+        "--jobs",
+        type=_whole("--jobs", 1, bounds.MAX_JOBS),
+        default=None,
+        help=f"{what}, at least 1 (default: all cores)",
+    )
+
+
+def _add_limit(parser: argparse.ArgumentParser, option: str, help: str) -> None:
+    parser.add_argument(
+        option,
+        type=_number(option, 0, bounds.MAX_MAGNITUDE, above=True),
+        metavar="N",
+        help=help,
+    )
+
+
+def _add_output(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("-o", "--output", metavar="MODEL.yaml", help="write here (default: stdout)")
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The ``modelgen`` parser: every option's help ends with its default."""
     debug_help = "print the traceback above the error line (default: off)"
@@ -944,7 +828,63 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action=_Version, help="print modelgen's version and exit")
     p.add_argument("--debug", action="store_true", help=debug_help)
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    d = sub.add_parser("derive", help="derive, analyse, design and generate C", parents=[debug])
+    _add_derive(
+        sub.add_parser("derive", help="derive, analyse, design and generate C", parents=[debug])
+    )
+    _add_simulate(
+        sub.add_parser(
+            "simulate", help="closed-loop run of the generated controller", parents=[debug]
+        )
+    )
+    _add_firmware(
+        sub.add_parser(
+            "firmware",
+            help="run the generated controller in the firmware loop on "
+            "the host or an emulated Cortex-M4F",
+            parents=[debug],
+        )
+    )
+    _add_robustness(
+        sub.add_parser(
+            "robustness",
+            help="success of the controller under model error, noise, lag and delay",
+            parents=[debug],
+        )
+    )
+    _add_tune(
+        sub.add_parser(
+            "tune",
+            help="search the model's design numbers for the best robustness score",
+            parents=[debug],
+        )
+    )
+    i = sub.add_parser(
+        "import",
+        help="turn a URDF or a RealAIGym parameter file into a model file",
+        parents=[debug],
+    )
+    isub = i.add_subparsers(dest="format", required=True, parser_class=_Parser)
+    _add_import_urdf(
+        isub.add_parser("urdf", help="a serial-chain URDF (bodies form)", parents=[debug])
+    )
+    _add_import_realaigym(
+        isub.add_parser(
+            "realaigym",
+            help="a RealAIGym model_parameters.yml (their conventions)",
+            parents=[debug],
+        )
+    )
+    _add_trajopt(
+        sub.add_parser(
+            "trajopt",
+            help="plan an optimal swing-up and its TVLQR (docs/trajopt.md)",
+            parents=[debug],
+        )
+    )
+    return p
+
+
+def _add_derive(d: argparse.ArgumentParser) -> None:
     d.add_argument("model", help="the model file (YAML)")
     _add_plans(d)
     d.add_argument(
@@ -956,8 +896,8 @@ def make_parser() -> argparse.ArgumentParser:
     )
     d.add_argument(
         "--scalar",
-        choices=("double", "float"),
-        default="double",
+        choices=codegen.SCALARS,
+        default=codegen.SCALAR,
         help="C type of the generated code's reals (default: %(default)s)",
     )
     d.add_argument(
@@ -969,24 +909,13 @@ def make_parser() -> argparse.ArgumentParser:
         "trust (default: the shipped templates only)",
     )
     _add_json(d, "OUT/<name>/analysis.json")
-    s = sub.add_parser(
-        "simulate", help="closed-loop run of the generated controller", parents=[debug]
-    )
+
+
+def _add_simulate(s: argparse.ArgumentParser) -> None:
     s.add_argument("model", help="the model file (YAML)")
     _add_plans(s)
-    s.add_argument(
-        "--x0",
-        nargs="*",
-        default=[],
-        metavar="NAME=VALUE",
-        help="initial state entries (default: the down equilibrium)",
-    )
-    s.add_argument(
-        "--duration",
-        type=_number("--duration"),
-        default=SIMULATE_DURATION,
-        help="seconds to run (default: %(default)s)",
-    )
+    _add_x0(s)
+    _add_duration(s, sim.SIMULATE_DURATION)
     s.add_argument(
         "--out",
         default="simulation",
@@ -1006,28 +935,23 @@ def make_parser() -> argparse.ArgumentParser:
     )
     _add_animate(s, "OUT/<name>_simulation.{gif,html}")
     _add_json(s, "the summary JSON (OUT/<name>_simulation.json)")
-    f = sub.add_parser(
-        "firmware",
-        help="run the generated controller in the firmware loop on "
-        "the host or an emulated Cortex-M4F",
-        parents=[debug],
-    )
+
+
+def _add_firmware(f: argparse.ArgumentParser) -> None:
     f.add_argument("model", help="the model file (YAML)")
     _add_plans(f)
     f.add_argument(
         "--target",
         required=True,
-        choices=("host", "cortex-m4f"),
+        choices=firmware.TARGETS,
         help="where the firmware runs: host (gcc) or cortex-m4f (arm-none-eabi-gcc, "
         "QEMU mps2-an386) (required, no default)",
     )
-    f.add_argument(
-        "--duration",
-        type=_number("--duration"),
-        default=FIRMWARE_DURATION,
-        help="seconds to run; the default is long enough for every shipped model "
-        "with a swing-up to swing up from down, settle and hold the 3 s the "
-        "summary's settled flag asks (default: %(default)s)",
+    _add_duration(
+        f,
+        firmware.FIRMWARE_DURATION,
+        "; the default is long enough for every shipped model with a swing-up to swing up "
+        f"from down, settle and hold the {sim.HOLD_TIME:g} s the summary's settled flag asks",
     )
     f.add_argument(
         "--out",
@@ -1035,65 +959,48 @@ def make_parser() -> argparse.ArgumentParser:
         help="output folder of OUT/<name>_firmware.{csv,json,png} and the build in "
         "OUT/build-<target>/ (default: %(default)s)",
     )
-    f.add_argument(
-        "--x0",
-        nargs="*",
-        default=[],
-        metavar="NAME=VALUE",
-        help="initial state entries (default: the down equilibrium)",
-    )
+    _add_x0(f)
     f.add_argument(
         "--noise-counts",
-        type=_number("--noise-counts"),
-        default=0.0,
+        type=_number("--noise-counts", 0, bounds.MAX_NOISE_COUNTS),
+        default=firmware.NOISE_COUNTS,
         help="encoder noise of the simulated HAL, std-dev in counts, >= 0 (default: %(default)s)",
     )
     f.add_argument(
         "--delay-ticks",
         type=int,
-        choices=(0, 1),
-        default=0,
+        choices=firmware.DELAY_TICKS_CHOICES,
+        default=firmware.DELAY_TICKS,
         help="actuator delay of the simulated HAL in ticks (the firmware "
         "compensates it) (default: %(default)s)",
     )
     _add_animate(f, "OUT/<name>_firmware.{gif,html}")
     _add_json(f, "the summary JSON (OUT/<name>_firmware.json)")
-    r = sub.add_parser(
-        "robustness",
-        help="success of the controller under model error, noise, lag and delay",
-        parents=[debug],
-    )
+
+
+def _add_robustness(r: argparse.ArgumentParser) -> None:
     r.add_argument("model", help="the model file (YAML)")
     _add_plans(r)
     r.add_argument("--out", default="robustness", help="output folder (default: %(default)s)")
-    r.add_argument(
-        "--jobs",
-        type=_whole("--jobs"),
-        default=None,
-        help="processes, at least 1 (default: all cores)",
-    )
-    r.add_argument(
-        "--steps",
-        type=_whole("--steps"),
-        default=None,
-        help="values per criterion, at least 2 (default: 21)",
-    )
+    _add_jobs(r, "processes")
+    _add_steps(r, "values per criterion")
     r.add_argument(
         "--monte-carlo",
-        type=_whole("--monte-carlo"),
+        type=_whole("--monte-carlo", 0, bounds.MAX_PLANTS),
         default=None,
         metavar="N",
         help="random plants of the Monte Carlo criterion, run beside the swept criteria: each "
         "plant with every swept parameter drawn at once, uniformly within +-SPAN of nominal, "
-        "from a fixed seed; 0: none (default: 200)",
+        f"from a fixed seed; 0: none (default: {sim.MONTE_CARLO_PLANTS})",
     )
+    span = sim.MONTE_CARLO_SPAN
     r.add_argument(
         "--monte-carlo-span",
-        type=_number("--monte-carlo-span"),
+        type=_number("--monte-carlo-span", 0, 1, above=True, below=True),
         default=None,
         metavar="SPAN",
         help="half-width of the Monte Carlo's draw relative to nominal, above 0 and below 1: "
-        "0.1 draws within +-10 %% (default: 0.1)",
+        f"{span:g} draws within +-{100 * span:g} %% (default: {span:g})",
     )
     r.add_argument(
         "--monte-carlo-only",
@@ -1106,32 +1013,20 @@ def make_parser() -> argparse.ArgumentParser:
         r, "own criteria, or the RealAIGym v2 robustness protocol as published (docs/realaigym.md)"
     )
     _add_json(r, "OUT/robustness.json (OUT/realaigym.json with --protocol realaigym)")
-    t = sub.add_parser(
-        "tune",
-        help="search the model's design numbers for the best robustness score",
-        parents=[debug],
-    )
+
+
+def _add_tune(t: argparse.ArgumentParser) -> None:
     t.add_argument("model", help="the model file (YAML), with an optional tune section")
     _add_plans(t)
     t.add_argument(
         "--trials",
-        type=_whole("--trials"),
-        default=20,
+        type=_whole("--trials", 1, bounds.MAX_TRIALS),
+        default=tune.TUNING_TRIALS,
         help="finished trials wanted in the store, at least 1 (default: %(default)s)",
     )
     t.add_argument("--out", default="tune", help="output folder (default: %(default)s)")
-    t.add_argument(
-        "--steps",
-        type=_whole("--steps"),
-        default=None,
-        help="values per criterion in each sweep, at least 2 (default: 21)",
-    )
-    t.add_argument(
-        "--jobs",
-        type=_whole("--jobs"),
-        default=None,
-        help="local processes for the sweeps' runs, at least 1 (default: all cores)",
-    )
+    _add_steps(t, "values per criterion in each sweep")
+    _add_jobs(t, "local processes for the sweeps' runs")
     t.add_argument(
         "--scheduler",
         default=None,
@@ -1153,12 +1048,12 @@ def make_parser() -> argparse.ArgumentParser:
         )
     t.add_argument(
         "--task-timeout",
-        type=_number("--task-timeout"),
-        default=TASK_TIMEOUT,
+        type=_number("--task-timeout", 0, sim.MAX_TASK_TIMEOUT, above=True, unit=" s"),
+        default=sim.TASK_TIMEOUT,
         metavar="SECONDS",
-        help="seconds a Dask task of 8 runs may take before its worker is restarted (local "
-        "processes: a result may take before the pool is restarted), "
-        f"{TASK_RETRIES} times at most, then the trial scores 0 (default: %(default)g)",
+        help=f"seconds a Dask task of {sim.RUNS_PER_TASK} runs may take before its worker is "
+        "restarted (local processes: a result may take before the pool is restarted), "
+        f"{sim.TASK_RETRIES} times at most, then the trial scores 0 (default: %(default)g)",
     )
     t.add_argument(
         "--resume",
@@ -1167,23 +1062,19 @@ def make_parser() -> argparse.ArgumentParser:
     )
     t.add_argument(
         "--seed",
-        type=_whole("--seed"),
-        default=TUNING_SEED,
+        type=_whole("--seed", 0, bounds.MAX_SEED),
+        default=tune.TUNING_SEED,
         help="first noise seed of the sweeps and the sampler's seed (default: %(default)s; the "
-        "reported sweeps use 1)",
+        f"reported sweeps use {sim.SWEEP_SEED})",
     )
     _add_protocol(
         t, "the score: the own robustness sweep (both configurations) or the RealAIGym v2 protocol"
     )
     t.add_argument("--quiet", action="store_true", help="no progress bar (default: off)")
     _add_json(t, "OUT/tune.json")
-    i = sub.add_parser(
-        "import",
-        help="turn a URDF or a RealAIGym parameter file into a model file",
-        parents=[debug],
-    )
-    isub = i.add_subparsers(dest="format", required=True, parser_class=_Parser)
-    iu = isub.add_parser("urdf", help="a serial-chain URDF (bodies form)", parents=[debug])
+
+
+def _add_import_urdf(iu: argparse.ArgumentParser) -> None:
     iu.add_argument("source", metavar="ROBOT.urdf", help="the URDF file")
     iu.add_argument(
         "--actuated",
@@ -1191,18 +1082,17 @@ def make_parser() -> argparse.ArgumentParser:
         metavar="JOINT",
         help="the joints that get an input (default: the joints of its <transmission>s)",
     )
-    iu.add_argument(
+    _add_limit(
+        iu,
         "--limit",
-        type=_number("--limit"),
-        metavar="N",
-        help="N m (N for a prismatic joint) on every actuated joint without <limit effort> "
+        "N m (N for a prismatic joint) on every actuated joint without <limit effort> "
         "(default: none)",
     )
     _add_control(iu)
-    iu.add_argument("-o", "--output", metavar="MODEL.yaml", help="write here (default: stdout)")
-    ir = isub.add_parser(
-        "realaigym", help="a RealAIGym model_parameters.yml (their conventions)", parents=[debug]
-    )
+    _add_output(iu)
+
+
+def _add_import_realaigym(ir: argparse.ArgumentParser) -> None:
     ir.add_argument(
         "source",
         metavar="model_parameters.yml",
@@ -1214,28 +1104,23 @@ def make_parser() -> argparse.ArgumentParser:
         choices=["pendubot", "acrobot"],
         help="pendubot: motor at joint 1; acrobot: at joint 2 (required)",
     )
-    ir.add_argument(
-        "--torque-limit",
-        type=_number("--torque-limit"),
-        metavar="N",
-        help="N m on the actuated joint (default: the file's tl1 or tl2)",
-    )
+    _add_limit(ir, "--torque-limit", "N m on the actuated joint (default: the file's tl1 or tl2)")
     _add_control(ir)
-    ir.add_argument("-o", "--output", metavar="MODEL.yaml", help="write here (default: stdout)")
-    tj = sub.add_parser(
-        "trajopt", help="plan an optimal swing-up and its TVLQR (docs/trajopt.md)", parents=[debug]
-    )
+    _add_output(ir)
+
+
+def _add_trajopt(tj: argparse.ArgumentParser) -> None:
     tj.add_argument("model", help="the model file (YAML)")
     tj.add_argument(
         "--horizon",
-        type=_number("--horizon"),
+        type=_number("--horizon", 0, bounds.MAX_HORIZON, above=True, unit=" s"),
         metavar="S",
         help="longest swing-up in seconds; the final time is free below it (default: the "
         "model's law trajectory horizon, else the planner refines it)",
     )
     tj.add_argument(
         "--knots",
-        type=_whole("--knots"),
+        type=_whole("--knots", bounds.MIN_KNOTS, bounds.MAX_KNOTS),
         metavar="N",
         help="Hermite-Simpson collocation intervals (default: the model's law trajectory "
         "knots, else the planner refines them)",
@@ -1247,7 +1132,6 @@ def make_parser() -> argparse.ArgumentParser:
         help="output folder of DIR/<name>_trajectory.{json,png} (default: %(default)s)",
     )
     _add_json(tj, "DIR/<name>_trajectory.json")
-    return p
 
 
 def _os_error(exc: OSError) -> str:

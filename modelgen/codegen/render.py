@@ -16,6 +16,7 @@ import jinja2
 
 from ..pipeline import Built
 from ..resources import templates_dir
+from . import SCALAR
 from .lower import (
     lower_controller,
     lower_estimator,
@@ -130,7 +131,7 @@ def tidy(text: str) -> str:
     return text.strip("\n") + "\n"
 
 
-def generate(built: Built, scalar: str = "double", templates: Path | None = None) -> dict[str, str]:
+def generate(built: Built, scalar: str = SCALAR, templates: Path | None = None) -> dict[str, str]:
     """All C files of ``built``: file name -> text.
 
     ``templates`` is a folder searched before the shipped templates (see :func:`environment`).

@@ -25,11 +25,10 @@ from ..files import write_file
 from ..pipeline import Built
 from ..resources import firmware_dir
 from ..sim.simulate import Run, initial_state, off_travel, settle_time
-from . import FIRMWARE_DURATION, stackusage
+from . import DELAY_TICKS, DELAY_TICKS_CHOICES, FIRMWARE_DURATION, NOISE_COUNTS, TARGETS, stackusage
 from . import toolchain as tc
 
 APP_DIR = firmware_dir("app")
-TARGETS = ("host", "cortex-m4f")
 #: the generated files the firmware links: ``<name>_<part>.c`` (``trajectory`` only for the
 #: trajectory swing-up law)
 GENERATED = ("model", "estimator", "controller", "trajectory")
@@ -111,8 +110,8 @@ def glue_header(
     *,
     scalar: str = "float",
     substeps: int = 10,
-    noise_counts: float = 0.0,
-    delay_ticks: int = 0,
+    noise_counts: float = NOISE_COUNTS,
+    delay_ticks: int = DELAY_TICKS,
     seed: int = 1,
     compensate_delay: bool = True,
     pulley_radius: float | None = None,
@@ -135,7 +134,7 @@ def glue_header(
     ModelError
         When the model has no balance design or sample time, or an output is not a coordinate.
     """
-    if delay_ticks not in (0, 1):
+    if delay_ticks not in DELAY_TICKS_CHOICES:
         raise ValueError(f"delay_ticks must be 0 or 1, not {delay_ticks!r}")
     if not (math.isfinite(noise_counts) and noise_counts >= 0):
         raise ValueError(f"noise_counts must be finite and >= 0, not {noise_counts!r}")

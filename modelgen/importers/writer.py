@@ -356,3 +356,13 @@ def _value(v: object) -> str:
     if isinstance(v, (int, float)) and not isinstance(v, bool):
         return number(v)
     return str(v)
+
+
+def note_lines(text: str) -> list[str]:
+    """The ``note: ...`` lines for the user of an imported model's ``# note: ...`` comments."""
+    marker = "# note: "
+    return [
+        "note: " + line.lstrip()[len(marker) :]
+        for line in text.splitlines()
+        if line.lstrip().startswith(marker)
+    ]

@@ -65,6 +65,7 @@ import sympy as sp
 from ..control.estimator import counts_per_unit
 from ..control.reference import Mode
 from ..pipeline import Built
+from . import DEFAULT_STEPS, MONTE_CARLO_PLANTS, MONTE_CARLO_SPAN, SWEEP_SEED
 from .closedloop import ClosedLoop, Disturbances, LoopRun, closed_loop
 from .simulate import (
     HOLD_TIME,
@@ -93,11 +94,8 @@ DELAY_FRACTION = 0.3
 #: coordinate's scale (1 rad for an angle; half the travel, else 1 m, for a position)
 NOISE_FRACTION = 0.05
 PLANT_STEP = 0.5e-3  # s, at most: the plant's RK4 step
-DEFAULT_STEPS = 21
 FINAL_POSITION_EPS = 0.35  # rad (m), RealAIGym leaderboard: final state only
 FINAL_VELOCITY_EPS = 1.0  # rad/s (m/s)
-MONTE_CARLO_PLANTS = 200
-MONTE_CARLO_SPAN = 0.10  # +-10 %
 MONTE_CARLO_SEED = 1  # plant i is drawn by numpy.random.default_rng((MONTE_CARLO_SEED, i))
 
 
@@ -344,7 +342,7 @@ def joint_friction_mu(built: Built) -> np.ndarray:
     return sweep_ranges(built).friction
 
 
-def criteria(built: Built, steps: int = DEFAULT_STEPS, seed: int = 1) -> list[Criterion]:
+def criteria(built: Built, steps: int = DEFAULT_STEPS, seed: int = SWEEP_SEED) -> list[Criterion]:
     """The swept criteria of ``built`` (see the module docstring); the noise runs are seeded
     ``seed``, ``seed + 1``, ... in order."""
     spec, dm = built.spec, built.derived

@@ -41,12 +41,9 @@ from typing import Any
 from ..control.plans import PlanStore, cache_folder, law_plan, never_plan
 from ..errors import UsageError
 from ..pipeline import Built, build_text
-from . import TASK_RETRIES, TASK_TIMEOUT
+from . import RUNS_PER_TASK, TASK_RETRIES, TASK_TIMEOUT
 from .criteria import RunResult, Task
 
-#: runs per Dask task: large enough that scheduling costs little beside the runs, small
-#: enough that a lost worker costs little and that both workers stay busy
-RUNS_PER_TASK = 8
 #: the longest text field a worker's result may hold
 MAX_TEXT = 1000
 #: seconds the nannies of hung workers are given to kill and restart them

@@ -26,13 +26,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..pipeline import Built
+from . import REALAIGYM_STEPS
 from .closedloop import ClosedLoop, Disturbances, LoopRun, closed_loop, pulse_samples
 from .executors import Executor, LocalProcesses, SweepJob
 from .simulate import balance_error, initial_state
 
 DT = 0.002  # s, their integrator step and control period
 T_FINAL = 10.0  # s
-STEPS = 21
+STEPS = REALAIGYM_STEPS
 EPS = (0.35, 0.35, 1.0, 1.0)  # final state: positions, velocities
 REPETITIONS = 10  # per noise level
 MEAS_NOISE_MAX = 0.5  # rad/s, velocities only ("vel")

@@ -22,6 +22,7 @@ import numpy as np
 from ..control.estimator import encoders
 from ..files import save_figure, write_file
 from ..pipeline import Built
+from . import SWEEP_SEED
 from .closedloop import closed_loop
 from .criteria import (
     DEFAULT_STEPS,
@@ -204,7 +205,7 @@ def sweep(
     jobs: int | None = None,
     progress: bool = True,
     substeps: int | None = None,
-    seed: int = 1,
+    seed: int = SWEEP_SEED,
     estimator: bool = False,
     executor: Executor | None = None,
     monte_carlo: MonteCarlo | None = None,

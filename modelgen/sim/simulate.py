@@ -19,12 +19,12 @@ from ..codegen.build import build_c
 from ..control.reference import Mode
 from ..dynamics.numeric import wrap_angle
 from ..pipeline import Built
+from . import HOLD_TIME
 
 #: the settle criterion (a free coordinate's: :func:`position_tolerances`,
 #: :func:`velocity_tolerances`)
 ANGLE_TOL = 0.05
 VELOCITY_TOL = 0.1
-HOLD_TIME = 3.0
 #: a balance controller alone (no swing-up) starts outside its balance region when an angle
 #: is farther than this from the balance equilibrium (rad): the rod below the horizontal
 BALANCE_REGION = math.pi / 2

@@ -99,3 +99,13 @@ def write(trials: list[Trial], text: str, name: str, command: str, out: Path) ->
     write_file(paths[2], json.dumps(to_json(trials, command), indent=2) + "\n")
     plot(trials, paths[3])
     return paths
+
+
+def best_lines(best: Trial) -> str:
+    """The best trial for a person: its number, score and criteria means, then its values."""
+    lines = [
+        f"best: trial {best.number}, score {best.score:.3f} "
+        + ", ".join(f"{k} {v:.3f}" for k, v in best.means.items())
+    ]
+    lines += [f"  {key} = {value:.4g}" for key, value in best.values.items()]
+    return "\n".join(lines)

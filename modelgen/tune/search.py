@@ -32,10 +32,11 @@ from ..files import make_folder
 from ..model.spec import TuneParam
 from ..model.yamlsrc import read_yaml
 from ..pipeline import build_text
+from ..sim import PROTOCOL
 from ..sim.criteria import nominal_success
 from ..sim.executors import Executor, TaskFailed
 from ..sim.robustness import DEFAULT_STEPS, sweep
-from . import TUNING_SEED
+from . import TUNING_SEED, TUNING_TRIALS
 from .edit import replace_numbers
 from .space import search_space
 
@@ -87,11 +88,11 @@ def search_lock(out: Path) -> Iterator[None]:
 class TuneSettings:
     """How a search runs."""
 
-    trials: int = 20  # finished trials wanted in the store
+    trials: int = TUNING_TRIALS  # finished trials wanted in the store
     steps: int = DEFAULT_STEPS  # values per criterion in each sweep
     seed: int = TUNING_SEED  # first noise seed of the sweeps; also the sampler's seed
     resume: bool = False
-    protocol: str = "own"  # the score: "own" (the robustness sweep) or "realaigym"
+    protocol: str = PROTOCOL  # the score: "own" (the robustness sweep) or "realaigym"
 
 
 @dataclass

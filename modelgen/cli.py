@@ -47,13 +47,8 @@ DESCRIPTION = (
     "modelgen: from a YAML model of an underactuated pendulum to its equations, analysis, "
     "controller design and generated C, simulated and verified (docs/cli.md)."
 )
-#: the defaults of the commands, each defined once in its stage (shown here for the tests)
-SIMULATE_DURATION = sim.SIMULATE_DURATION
-FIRMWARE_DURATION = firmware.FIRMWARE_DURATION
 #: what of ``control`` an import writes, by default (the importers' own default is a balance)
 CONTROL_DEFAULT = "trajectory"
-#: the robustness protocols a sweep or a search can be scored by
-PROTOCOLS = sim.PROTOCOLS
 
 
 class _Parser(argparse.ArgumentParser):
@@ -136,28 +131,46 @@ def _json_out(args: argparse.Namespace, path: Path) -> None:
         sys.stdout.flush()
 
 
-def _within(
-    option: str,
-    value: float,
-    low: float,
-    high: float,
-    *,
-    above: bool = False,
-    below: bool = False,
-    unit: str = "",
-) -> None:
-    """The one range check of every number option: ``value`` from ``low`` to ``high``
-    (``above``: strictly above ``low``; ``below``: strictly below ``high``), else one
-    ``error: <command line>:0: OPTION: ...`` line naming the range (NaN is never within)."""
-    if (low < value if above else low <= value) and (value < high if below else value <= high):
-        return
-    if isinstance(value, int):  # a whole number, both ends taken
-        raise _argument(option, f"{value}: must be from {low} to {high}")
-    if not (above or below):
-        raise _argument(option, f"{value:g}: must be from {low:g} to {high:g}{unit}")
-    lower = f"above {low:g}" if above else f"from {low:g}"
-    upper = f"below {high:g}" if below else f"at most {high:g}"
-    raise _argument(option, f"{value:g}: must be {lower} and {upper}{unit}")
+class _Ranged:
+    """The argparse type of a number option and its range, checked once the command line is
+    read (:func:`_check_ranges`): the parser reads the number, the range is the command's.
+
+    ``low`` to ``high``, ``above``: strictly above ``low``, ``below``: strictly below
+    ``high``; a refusal is one ``error: <command line>:0: OPTION: ...`` line naming the range
+    (NaN is never within). The bounds are :mod:`modelgen.model.bounds`'."""
+
+    def __init__(
+        self,
+        option: str,
+        read: Callable[[str, str], float],
+        low: float,
+        high: float,
+        *,
+        above: bool = False,
+        below: bool = False,
+        unit: str = "",
+    ) -> None:
+        self.option, self.read, self.low, self.high = option, read, low, high
+        self.above, self.below, self.unit = above, below, unit
+        self.__name__ = "whole number" if read is _read_whole else "number"
+
+    def __call__(self, text: str) -> float:
+        return self.read(self.option, text)
+
+    def check(self, value: float) -> None:
+        """Refuse ``value`` outside the range."""
+        low, high = self.low, self.high
+        if (low < value if self.above else low <= value) and (
+            value < high if self.below else value <= high
+        ):
+            return
+        if isinstance(value, int):  # a whole number, both ends taken
+            raise _argument(self.option, f"{value}: must be from {low} to {high}")
+        if not (self.above or self.below):
+            raise _argument(self.option, f"{value:g}: must be from {low:g} to {high:g}{self.unit}")
+        lower = f"above {low:g}" if self.above else f"from {low:g}"
+        upper = f"below {high:g}" if self.below else f"at most {high:g}"
+        raise _argument(self.option, f"{value:g}: must be {lower} and {upper}{self.unit}")
 
 
 def _number(
@@ -168,40 +181,38 @@ def _number(
     above: bool = False,
     below: bool = False,
     unit: str = "",
-) -> Callable[[str], float]:
-    """The argparse type of ``option``'s number, checked within its range (:func:`_within`):
-    a decimal, or a constant expression of the model language (``pi/2``, ``2*pi/3``,
-    ``1e-3``), read by the model file's safe reader (never evaluated as Python); a refusal is
-    one ``error: <command line>:0: OPTION: ...`` line. The ranges are
-    :mod:`modelgen.model.bounds`'."""
-
-    def read(text: str) -> float:
-        value = _read_number(option, text)
-        _within(option, value, low, high, above=above, below=below, unit=unit)
-        return value
-
-    read.__name__ = "number"
-    return read
+) -> _Ranged:
+    """The type of ``option``'s number from ``low`` to ``high`` (:class:`_Ranged`): a decimal,
+    or a constant expression of the model language (``pi/2``, ``2*pi/3``, ``1e-3``), read by
+    the model file's safe reader (never evaluated as Python)."""
+    return _Ranged(option, _read_number, low, high, above=above, below=below, unit=unit)
 
 
-def _whole(option: str, low: int, high: int) -> Callable[[str], int]:
-    """The argparse type of ``option``'s whole number from ``low`` to ``high``: digits, or a
-    constant expression whose value is whole (``2*10``, ``1e3``), read as :func:`_number`
-    reads a real."""
+def _whole(option: str, low: int, high: int) -> _Ranged:
+    """The type of ``option``'s whole number from ``low`` to ``high``: digits, or a constant
+    expression whose value is whole (``2*10``, ``1e3``), read as :func:`_number` reads a real."""
+    return _Ranged(option, _read_whole, low, high)
 
-    def read(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            real = _read_number(option, text)
-            if not (math.isfinite(real) and real.is_integer()):
-                raise _argument(option, f"{text!r} is not a whole number") from None
-            value = int(real)
-        _within(option, value, low, high)
-        return value
 
-    read.__name__ = "whole number"
-    return read
+def _check_ranges(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Every number option of the command that runs within its range: the one check of them
+    all, before the command starts."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            _check_ranges(action.choices[getattr(args, action.dest)], args)
+        elif isinstance(action.type, _Ranged) and getattr(args, action.dest, None) is not None:
+            action.type.check(getattr(args, action.dest))
+
+
+def _read_whole(option: str, text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    value = _read_number(option, text)
+    if not (math.isfinite(value) and value.is_integer()):
+        raise _argument(option, f"{text!r} is not a whole number")
+    return int(value)
 
 
 def _read_number(option: str, text: str) -> float:
@@ -1167,8 +1178,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     debug = False
     args = None
     try:
-        args = make_parser().parse_args(argv)
+        parser = make_parser()
+        args = parser.parse_args(argv)
         debug = args.debug
+        _check_ranges(parser, args)
         return COMMANDS[args.command](args)
     except (ModelError, UsageError) as exc:
         return _failed(exc.format(), 2, debug)

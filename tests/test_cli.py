@@ -196,7 +196,9 @@ def test_version(capsys, monkeypatch):
 def test_every_option_has_help_with_its_default():
     """Every option of every command says what it does and ends with its default (or that it
     is required); the defaults said are the ones used."""
-    from modelgen.cli import FIRMWARE_DURATION, SIMULATE_DURATION, make_parser
+    from modelgen.cli import make_parser
+    from modelgen.firmware import FIRMWARE_DURATION
+    from modelgen.sim import SIMULATE_DURATION
 
     parser = make_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))

@@ -22,9 +22,9 @@ import yaml
 from helpers_c import require_arm, require_gcc
 from PIL import Image
 
-from modelgen.cli import FIRMWARE_DURATION, main, make_parser
+from modelgen.cli import main, make_parser
 from modelgen.control.reference import Mode
-from modelgen.firmware import stackusage
+from modelgen.firmware import FIRMWARE_DURATION, stackusage
 from modelgen.firmware import toolchain as tc
 from modelgen.firmware.run import (
     csv_columns,

@@ -7,8 +7,9 @@ written); 1 an internal error (a bug of modelgen), one ``error: internal error: 
 the traceback only under ``--debug``; 130 interrupted.
 
 Only the arguments and their checks live here: each command reads its options, checks them
-(a number's range by its argparse type, :func:`_number` and :func:`_whole`; the options that
-go together by the command) and calls the steps of the stage the work belongs to. Every default
+(a number's range once for every command, by its type: :func:`_number`, :func:`_whole`,
+:func:`_check_ranges`; the options that go together by the command) and calls the steps of the
+stage the work belongs to. Every default
 an option shows is a constant of that stage (``modelgen.sim.DEFAULT_STEPS``, ...), which its
 help text reads. The modules behind a command are imported only when it runs, so that
 ``modelgen --help`` or a bad argument answers fast.
@@ -225,6 +226,10 @@ def _read_number(option: str, text: str) -> float:
     return parse_number(text.strip(), file="<command line>", line=0, key=option)
 
 
+#: an option a reproducing command line gives whatever its value (:func:`_command_line`)
+ALWAYS = object()
+
+
 def _command_line(words: Sequence[object], options: Sequence[tuple[str, object, object]]) -> str:
     """The command line that reproduces a report (written into it): ``modelgen`` and
     ``words``, then each ``(option, value, default)`` whose value is not its default
@@ -238,10 +243,6 @@ def _command_line(words: Sequence[object], options: Sequence[tuple[str, object, 
         else:
             line += [option, f"{value:g}" if isinstance(value, float) else str(value)]
     return " ".join(line)
-
-
-#: an option a reproducing command line gives whatever its value (:func:`_command_line`)
-ALWAYS = object()
 
 
 def _plan_store(plans: str, *folders: Path, say: Callable[[str], None] = _say) -> PlanStore:

@@ -266,6 +266,7 @@ def _build(args: argparse.Namespace, *folders: Path) -> Built:
 
 
 def cmd_derive(args: argparse.Namespace) -> int:
+    """``modelgen derive``: the model's analysis, report, C and plan into ``OUT/<name>/``."""
     from .codegen.report import summary
 
     _check_folder(args.out)
@@ -339,6 +340,7 @@ def _x0(built: Built, items: list[str]) -> dict[str, float]:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    """``modelgen simulate``: a closed-loop (or open-loop) run, its CSV, summary and plot."""
     from .sim.plotting import plot_run
     from .sim.run_report import (
         diverged_warning,
@@ -424,6 +426,7 @@ def _animate(args: argparse.Namespace, built: Built, trace: Trace, title: str, s
 
 
 def cmd_firmware(args: argparse.Namespace) -> int:
+    """``modelgen firmware``: the generated controller in the firmware loop on ``--target``."""
     _check_folder(args.out)
     from .firmware.toolchain import target_problem
 
@@ -481,6 +484,7 @@ def _check_monte_carlo(args: argparse.Namespace) -> None:
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
+    """``modelgen robustness``: the sweep (or the RealAIGym protocol) and its report."""
     _check_monte_carlo(args)
     _check_folder(args.out)
     from .sim import criteria, margins, realaigym, realaigym_report, robustness
@@ -597,6 +601,7 @@ def _check_scheduler(args: argparse.Namespace) -> None:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
+    """``modelgen tune``: the search of the model's design numbers, and its report."""
     _check_scheduler(args)
     _check_folder(args.out)
     _check_folder(args.plans, "--plans", write=False)
@@ -699,6 +704,7 @@ def cmd_import(args: argparse.Namespace) -> int:
 
 
 def cmd_trajopt(args: argparse.Namespace) -> int:
+    """``modelgen trajopt``: a swing-up planned now, its JSON, PNG and summary."""
     from .model.load import read_model_text
     from .pipeline import build_unplanned
     from .sim.trajopt import plan_swingup, trajopt_lines, write_trajopt

@@ -156,7 +156,9 @@ def test_names_the_c_cannot_carry_are_refused(old: str, new: str, key: str, says
     assert says in str(err.value), str(err.value)
 
 
-@pytest.mark.parametrize("name", ["mpend", "math_pendulum", "Model1", "sim1", "e", "Ee", "a__b", "tests", "install1"])
+@pytest.mark.parametrize(
+    "name", ["mpend", "math_pendulum", "Model1", "sim1", "e", "Ee", "a__b", "tests", "install1"]
+)
 def test_ordinary_names_still_load(name: str) -> None:
     """Names near the refused ones load: only the reserved forms and the prefixes are taken."""
     assert load_text(PENDULUM.replace("name: pend", f"name: {name}")).name == name

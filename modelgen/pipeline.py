@@ -22,7 +22,7 @@ from .control.laws import (
 )
 from .control.reference import Mode, PyController
 from .control.trajectory import PlanRefused, Trajectory
-from .control.trajectory_law import TrajectoryLaw, accept, solve, trajectory_law
+from .control.trajectory_law import Step, TrajectoryLaw, accept, solve, trajectory_law
 from .dynamics.analysis import Analysis, analyse
 from .dynamics.mechanics import DerivedModel, derive
 from .dynamics.numeric import NumericModel
@@ -195,7 +195,7 @@ def accept_law(built: Built, law: TrajectoryLaw) -> TrajectoryLaw:
     spec, dm, de = built.spec, built.derived, built.design
     assert de is not None  # a trajectory law needs a balance design (plan_trajectory_law)
 
-    def controller(candidate: TrajectoryLaw):
+    def controller(candidate: TrajectoryLaw) -> Step:
         return PyController(dm, control_laws(spec, dm, de, candidate)).step
 
     return accept(built, law, controller, Mode.BALANCE)

@@ -26,8 +26,15 @@ from modelgen.model.load import load_text
 from modelgen.model.yamlsrc import read_yaml
 from modelgen.pipeline import build, build_text
 from modelgen.sim import executors
-from modelgen.sim.criteria import RESULT_FIELDS
-from modelgen.sim.executors import DaskCluster, InProcess, LocalProcesses, TaskFailed, plain_results
+from modelgen.sim.criteria import RESULT_FIELDS, RunResult
+from modelgen.sim.executors import (
+    DaskCluster,
+    InProcess,
+    LocalProcesses,
+    TaskFailed,
+    plain_results,
+    plain_text,
+)
 from modelgen.sim.robustness import sweep
 from modelgen.tune.edit import literal, replace_numbers
 from modelgen.tune.search import (
@@ -706,6 +713,31 @@ def test_results_are_plain_data_of_the_protocols_fields(text, words) -> None:
     with pytest.raises(TaskFailed, match="refused|shape") as info:
         plain_results(text, [(0, 1)], RESULT_FIELDS)
     assert words in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "result",
+    [
+        RunResult(0, 1, np.bool_(True), np.float64(2.5), False, None, True, np.bool_(False)),
+        RunResult(3, 0, False, None, True, "lost balance", False, True),
+    ],
+    ids=["numpy scalars", "a failure"],
+)
+def test_a_result_comes_back_from_its_json_text_as_it_was(result) -> None:
+    """What a worker sends (:func:`plain_text`), read back and checked by the protocol's fields,
+    is the result it ran, field for field, in plain Python types (no numpy scalar)."""
+    text = plain_text([result])
+    (row,) = plain_results(text, [(result.criterion, result.step)], RESULT_FIELDS)
+    assert RunResult(*row) == result
+    assert all(type(v) in (int, float, bool, str, type(None)) for v in row), row
+
+
+def test_a_realaigym_result_comes_back_from_its_json_text_as_it_was() -> None:
+    from modelgen.sim import realaigym
+
+    result = realaigym.RunResult(3, np.bool_(True), False, (0.5, np.float64(-1.0)))
+    (row,) = plain_results(plain_text([result]), [(3, 0)], realaigym.RESULT_FIELDS)
+    assert realaigym.RunResult(*row) == result
 
 
 def test_realaigym_results_are_checked_too() -> None:

@@ -31,12 +31,13 @@ import re
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from ..files import write_file
 from ..resources import private_folder, user_cache
+from .laws import ControlLaws
 from .trajectory import Resolution
 from .trajectory_law import CACHE_FORMAT
 
@@ -49,6 +50,17 @@ KEY = re.compile(r"[0-9a-f]{64}")
 Lookup = Callable[[str, str], dict | None]
 #: receives one line to show the user
 Say = Callable[[str], None]
+
+
+class PlannedModel(Protocol):
+    """What :func:`law_plan` and :meth:`PlanStore.settle` read of a built model
+    (:class:`modelgen.pipeline.Built` is one): its control laws, None without a balance
+    design."""
+
+    @property
+    def laws(self) -> ControlLaws | None:
+        """The controller, whose ``trajectory`` law holds the plan it was made from."""
+        ...
 
 
 class PlanMissing(RuntimeError):
@@ -189,7 +201,7 @@ def read_plan(path: Path, key: str) -> dict[str, Any] | None:
         return None
 
 
-def law_plan(built: Any) -> dict[str, Any] | None:
+def law_plan(built: PlannedModel) -> dict[str, Any] | None:
     """The plan of ``built``'s ``trajectory`` law (what :func:`never_plan` is given to hand to
     the processes that rebuild it), or None for the other laws."""
     law = None if built.laws is None else built.laws.trajectory
@@ -284,7 +296,7 @@ class PlanStore:
             self.say(self.pending)
             self.pending = ""
 
-    def settle(self, built: Any) -> None:
+    def settle(self, built: PlannedModel) -> None:
         """After ``built`` was built through this store: say where its plan came from, or save
         the plan it made to the cache and say where (a warning when it cannot). Nothing for a
         plan reused from earlier in this process (an unchanged candidate of a search)."""

@@ -26,8 +26,10 @@ import numpy as np
 import sympy as sp
 
 from ..dynamics.analysis import rk4_substeps
-from ..dynamics.numeric import wrap_angle
+from ..dynamics.mechanics import DerivedModel
+from ..dynamics.numeric import NumericModel, wrap_angle
 from ..errors import ModelError
+from .built import DesignedModel
 from .tvlqr import tvlqr_gains
 
 #: the closed-loop replay must end this close to ``x_to`` (Euclidean norm of the state error,
@@ -145,7 +147,7 @@ def to_casadi(expr: sp.Basic, symbols: Mapping[sp.Symbol, Any]) -> Any:
     return walk(sp.sympify(expr))
 
 
-def casadi_dynamics(dm: Any) -> Any:
+def casadi_dynamics(dm: DerivedModel) -> Any:
     """``casadi.Function('f', [x, u], [x_dot])`` of the derived model ``dm``."""
     ca = _casadi()
     nx, nq, nu = dm.nx, dm.nq, dm.nu
@@ -264,7 +266,7 @@ class Trajectory:
 
 
 def _equilibria(
-    built: Any, start: str | None = None, end: str | None = None
+    built: DesignedModel, start: str | None = None, end: str | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """(x_from, x_to) of the equilibria ``start`` and ``end``; defaults: to the balance
     equilibrium (else ``upright``), from ``down`` (else the other equilibrium of lowest
@@ -288,7 +290,7 @@ def _equilibria(
     return np.array(eq[start], float), np.array(eq[target], float)
 
 
-def holding_input(built: Any, x: np.ndarray) -> np.ndarray | None:
+def holding_input(built: DesignedModel, x: np.ndarray) -> np.ndarray | None:
     """The input that holds the equilibrium ``x`` (from its linearisation), if known."""
     for name, xe in built.analysis.equilibria.items():
         lin = built.analysis.linearizations.get(name)
@@ -297,7 +299,7 @@ def holding_input(built: Any, x: np.ndarray) -> np.ndarray | None:
     return None
 
 
-def input_limits(built: Any) -> tuple[np.ndarray, np.ndarray]:
+def input_limits(built: DesignedModel) -> tuple[np.ndarray, np.ndarray]:
     lim = built.spec.control.limits
     names = list(built.spec.inputs)
     lo = np.array([lim[n][0] if n in lim else -np.inf for n in names], float)
@@ -401,7 +403,7 @@ class _Log:
 
 
 def _problem(
-    built: Any,
+    built: DesignedModel,
     x_from: np.ndarray | None,
     x_to: np.ndarray | None,
     weights: tuple[float, float],
@@ -525,7 +527,7 @@ def _solve_once(
 
 
 def _bounds(
-    built: Any, bounds: Mapping[str, tuple[float, float]]
+    built: DesignedModel, bounds: Mapping[str, tuple[float, float]]
 ) -> dict[int, tuple[float, float]]:
     """``bounds`` by state index (a name that is no state is refused)."""
     names = [str(s) for s in built.derived.states]
@@ -537,7 +539,7 @@ def _bounds(
     return out
 
 
-def travel_bounds(built: Any) -> dict[str, tuple[float, float]]:
+def travel_bounds(built: DesignedModel) -> dict[str, tuple[float, float]]:
     """The state bounds of the coordinates' declared travel (``travel``): within
     :data:`TRAVEL_MARGIN` of it, about its middle."""
     out = {}
@@ -547,7 +549,7 @@ def travel_bounds(built: Any) -> dict[str, tuple[float, float]]:
     return out
 
 
-def speed_bounds(built: Any, problem: _Problem) -> dict[str, tuple[float, float]]:
+def speed_bounds(built: DesignedModel, problem: _Problem) -> dict[str, tuple[float, float]]:
     """Speed bounds from the model: for each coordinate that is not free, the speed at which it
     alone, at the target, would carry the energy the swing-up adds (sqrt(2 dE / M_ii))."""
     num, dm = built.numeric, built.derived
@@ -563,7 +565,7 @@ def speed_bounds(built: Any, problem: _Problem) -> dict[str, tuple[float, float]
 
 
 def resolutions(
-    built: Any,
+    built: DesignedModel,
     problem: _Problem,
     knots: int | None,
     horizon: float | None,
@@ -612,7 +614,7 @@ def _end_constraints(opti: Any, problem: _Problem, x_end: Any) -> None:
 
 
 def plan_swingup(
-    built: Any,
+    built: DesignedModel,
     horizon: float = 4.0,
     knots: int = 40,
     x_from: np.ndarray | None = None,
@@ -663,7 +665,7 @@ def plan_swingup(
 
 
 def plan_refined(
-    built: Any,
+    built: DesignedModel,
     knots: int | None = None,
     horizon: float | None = None,
     bounds: Mapping[str, tuple[float, float]] | None = None,
@@ -726,7 +728,7 @@ def _hint(tried: list[Resolution], bounds: Mapping[str, Any] | None) -> str:
 
 
 def _refused(
-    built: Any,
+    built: DesignedModel,
     problem: _Problem,
     tried: list[Resolution],
     refusals: list[str],
@@ -753,7 +755,7 @@ def _refused(
 
 
 def _plan_at(
-    built: Any,
+    built: DesignedModel,
     problem: _Problem,
     res: Resolution,
     log: _Log,
@@ -833,7 +835,9 @@ def _trajectory(
     )
 
 
-def replay(built: Any, traj: Trajectory, f: Any, dt: float, lo: np.ndarray, hi: np.ndarray) -> None:
+def replay(
+    built: DesignedModel, traj: Trajectory, f: Any, dt: float, lo: np.ndarray, hi: np.ndarray
+) -> None:
     """Fill ``traj``'s sampled reference, TVLQR gains and open/closed-loop replays."""
     num = built.numeric
     steps = int(math.ceil(traj.duration / dt - 1e-9))
@@ -864,20 +868,22 @@ def replay(built: Any, traj: Trajectory, f: Any, dt: float, lo: np.ndarray, hi: 
     traj.closed_loop_error = miss(num, xc[-1], traj.x_to)
 
 
-def replay_substeps(built: Any, dt: float) -> int:
+def replay_substeps(built: DesignedModel, dt: float) -> int:
     """RK4 steps per sample time in a replay: as the estimator's prediction takes them, so that
     the fastest mode of the model (a motor current, say) stays within RK4's reach."""
     return rk4_substeps(built.analysis, dt)
 
 
-def held_step(num: Any, x: np.ndarray, u: np.ndarray, dt: float, substeps: int) -> np.ndarray:
+def held_step(
+    num: NumericModel, x: np.ndarray, u: np.ndarray, dt: float, substeps: int
+) -> np.ndarray:
     """``substeps`` RK4 steps over ``dt`` with ``u`` held."""
     for _ in range(substeps):
         x = num.rk4_step(x, u, dt / substeps)
     return x
 
 
-def miss(num: Any, x: np.ndarray, target: np.ndarray) -> float:
+def miss(num: NumericModel, x: np.ndarray, target: np.ndarray) -> float:
     """How far ``x`` ends from ``target``: the Euclidean norm of the coordinates' and the
     velocities' errors (extra states, such as a motor current that follows the last held
     input within a tick, are not judged); infinite when not finite."""
@@ -887,7 +893,7 @@ def miss(num: Any, x: np.ndarray, target: np.ndarray) -> float:
 
 
 def final_weights(
-    built: Any,
+    built: DesignedModel,
     dt: float,
     Q: np.ndarray | None = None,
     R: np.ndarray | None = None,

@@ -42,6 +42,8 @@ import numpy as np
 
 from ..dynamics.numeric import wrap_angle
 from ..model.spec import TrajectoryRequest
+from .built import DesignedModel
+from .design import Design
 from .trajectory import (
     PLAN_MARGIN,
     Trajectory,
@@ -178,9 +180,12 @@ class TrajectoryLaw:
 # -- planning, with the solution kept ------------------------------------------------------
 
 _SOLVED: dict[str, dict[str, Any]] = {}
+#: a controller's step, ``step(x, t) -> (u, mode)``
+#: (:meth:`~modelgen.control.reference.PyController.step`)
+Step = Callable[[np.ndarray, float], tuple[np.ndarray, int]]
 
 
-def problem_key(built: Any, request: TrajectoryRequest) -> str:
+def problem_key(built: DesignedModel, request: TrajectoryRequest) -> str:
     """A digest of what the planned swing-up depends on: the derived equations with the
     parameters in, the limits, the equilibria, the sample time, the declared free coordinates and
     travel, and the planner's options as the file gives them (not the resolution the planner
@@ -220,7 +225,7 @@ def stored_plan(path: Path, key: str) -> dict[str, Any] | None:
 
 
 def solve(
-    built: Any,
+    built: DesignedModel,
     request: TrajectoryRequest,
     lookup: Callable[[str], dict[str, Any] | None] | None = None,
     progress: Callable[[str], None] | None = None,
@@ -251,7 +256,7 @@ def solve(
 
 
 def plan(
-    built: Any,
+    built: DesignedModel,
     request: TrajectoryRequest,
     progress: Callable[[str], None] | None = None,
     check: Callable[[Trajectory], None] | None = None,
@@ -274,7 +279,7 @@ def plan(
     )
 
 
-def solution_json(built: Any, traj: Trajectory, key: str) -> dict[str, Any]:
+def solution_json(built: DesignedModel, traj: Trajectory, key: str) -> dict[str, Any]:
     """The planner's solution as the cache file holds it: knots, inputs at the knots and
     midpoints, the model file's hash and the problem key."""
     return {
@@ -317,7 +322,7 @@ def from_solution(data: dict[str, Any]) -> Trajectory:
 
 
 def trajectory_law(
-    built: Any,
+    built: DesignedModel,
     traj: Trajectory,
     request: TrajectoryRequest,
     periodic: tuple[bool, ...],
@@ -387,7 +392,12 @@ def trajectory_law(
     return replace(law, handover=entry_level(design, law, saturation_level(design, lo, hi)))
 
 
-def accept(built: Any, law: TrajectoryLaw, controller: Any, balance: int) -> TrajectoryLaw:
+def accept(
+    built: DesignedModel,
+    law: TrajectoryLaw,
+    controller: Callable[[TrajectoryLaw], Step],
+    balance: int,
+) -> TrajectoryLaw:
     """``law`` with its handover level and :attr:`~TrajectoryLaw.replay_cost`, once the
     controller (``controller(law)`` gives its ``step(x, t) -> (u, mode)``: the Python reference
     of the generated one) has swung the nominal model up from rest at the start and ends in its
@@ -402,7 +412,9 @@ def accept(built: Any, law: TrajectoryLaw, controller: Any, balance: int) -> Tra
         At ``control.swingup`` when no level's replay ends in balance at most
         :data:`REPLAY_COST` of the handover level.
     """
-    fixed = built.spec.control.swingup.trajectory.handover is not None
+    swingup = built.spec.control.swingup
+    assert swingup is not None and swingup.trajectory is not None  # a trajectory law's model
+    fixed = swingup.trajectory.handover is not None
     tries = 1 if fixed else HANDOVER_TRIES
     ratio = math.inf
     for i in range(tries):
@@ -424,7 +436,7 @@ def accept(built: Any, law: TrajectoryLaw, controller: Any, balance: int) -> Tra
     )
 
 
-def _finite_limits(built: Any) -> tuple[np.ndarray, np.ndarray]:
+def _finite_limits(built: DesignedModel) -> tuple[np.ndarray, np.ndarray]:
     lo, hi = input_limits(built)
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
         raise built.spec.source.error(
@@ -434,7 +446,7 @@ def _finite_limits(built: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _weights(
-    built: Any, request: TrajectoryRequest, dt: float
+    built: DesignedModel, request: TrajectoryRequest, dt: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The TVLQR's per-step weights and final cost (:func:`final_weights`): the request's Q and
     R, read as the balance design reads its own (per step for dlqr, per second otherwise), or
@@ -444,7 +456,7 @@ def _weights(
     return final_weights(built, dt, Q, R)
 
 
-def _start_input(built: Any, x_from: np.ndarray) -> np.ndarray:
+def _start_input(built: DesignedModel, x_from: np.ndarray) -> np.ndarray:
     """The input that holds the start, an equilibrium of the model (its linearisation's)."""
     u = holding_input(built, x_from)
     assert u is not None  # the start is one of the analysed equilibria (trajectory._equilibria)
@@ -452,7 +464,7 @@ def _start_input(built: Any, x_from: np.ndarray) -> np.ndarray:
 
 
 def _bands(
-    built: Any, per: np.ndarray, request: TrajectoryRequest
+    built: DesignedModel, per: np.ndarray, request: TrajectoryRequest
 ) -> tuple[np.ndarray, np.ndarray]:
     """(deviation, rest) per state: the request's values, else the defaults by kind."""
     dm = built.derived
@@ -468,7 +480,7 @@ def _bands(
     return deviation, rest
 
 
-def entry_level(design: Any, law: TrajectoryLaw, cap: float) -> float:
+def entry_level(design: Design, law: TrajectoryLaw, cap: float) -> float:
     """The largest cost-to-go level up to ``cap`` that the planned reference, once below it,
     never leaves again: balance taking over there does not meet a reference that climbs back
     out. With ``g`` the reference's cost-to-go per tick, ``P`` its running minimum and ``M``
@@ -487,7 +499,7 @@ def entry_level(design: Any, law: TrajectoryLaw, cap: float) -> float:
     return float(max(kept)) if kept else cap
 
 
-def saturation_level(design: Any, lo: np.ndarray, hi: np.ndarray) -> float:
+def saturation_level(design: Design, lo: np.ndarray, hi: np.ndarray) -> float:
     """The largest cost-to-go level whose ellipsoid the balance gain crosses without
     saturating: min over inputs of margin^2 / (k S^-1 k'), margin the distance of u_eq to the
     nearer limit."""
@@ -499,7 +511,7 @@ def saturation_level(design: Any, lo: np.ndarray, hi: np.ndarray) -> float:
 
 
 def _with_gains(
-    built: Any, law: TrajectoryLaw, Q: np.ndarray, R: np.ndarray, S_N: np.ndarray
+    built: DesignedModel, law: TrajectoryLaw, Q: np.ndarray, R: np.ndarray, S_N: np.ndarray
 ) -> TrajectoryLaw:
     """``law`` with its TVLQR gains (designed tick by tick along the tables' reference, kept
     at the table points; the last point's is the final cost's) and the rest gain."""
@@ -523,13 +535,14 @@ def _with_gains(
     return replace(law, K=K, K_rest=K_rest)
 
 
-def replay_law(built: Any, law: TrajectoryLaw, step: Any, balance: int) -> float:
+def replay_law(built: DesignedModel, law: TrajectoryLaw, step: Step, balance: int) -> float:
     """The controller ``step(x, t) -> (u, mode)`` run from rest at the start for the
     trajectory, its settle time and :data:`REPLAY_EXTRA`, the plant stepped as in
     :func:`replay`: the final cost-to-go over the handover level when it ends in the mode
     ``balance``, else infinite. The position of a free coordinate is not part of that cost:
     the balance law brings it back slowly, if at all, and only its speed is judged."""
     num, design = built.numeric, built.design
+    assert design is not None  # a trajectory law needs a balance design (trajectory_law)
     S = np.asarray(design.balance.S, float)
     x = law.x_from.copy()
     steps = law.end_tick + law.settle_ticks + int(round(REPLAY_EXTRA / law.dt))

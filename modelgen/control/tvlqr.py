@@ -13,9 +13,10 @@ slower on a loaded two-core machine.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
+
+from ..dynamics.numeric import NumericModel
 
 #: :func:`expm_batch` scales each matrix to a 1-norm of at most this, and sums the Taylor
 #: series to this degree (remainder below 1 / 19! = 8e-18 of the scaled norm)
@@ -38,14 +39,16 @@ def expm_batch(M: np.ndarray) -> np.ndarray:
     return out
 
 
-def discretise(num: Any, x: np.ndarray, u: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def discretise(
+    num: NumericModel, x: np.ndarray, u: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
     """(Ad, Bd): zero-order-hold discretisation of the linearisation at (x, u)."""
     Ad, Bd = discretise_along(num, np.asarray(x, float)[None], np.asarray(u, float)[None], dt)
     return Ad[0], Bd[0]
 
 
 def discretise_along(
-    num: Any, xs: np.ndarray, us: np.ndarray, dt: float
+    num: NumericModel, xs: np.ndarray, us: np.ndarray, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """(Ad, Bd) stacked (steps, NX, NX) and (steps, NX, NU): the zero-order-hold
     discretisation of the linearisation at each (x_k, u_k), by one batched matrix
@@ -61,7 +64,7 @@ def discretise_along(
 
 
 def tvlqr_gains(
-    num: Any,
+    num: NumericModel,
     xs: np.ndarray,
     us: np.ndarray,
     dt: float,

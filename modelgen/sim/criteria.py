@@ -57,7 +57,9 @@ with that leaderboard's scores only; the swing-up criterion stays the score.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field, replace
+from typing import Any, Protocol
 
 import numpy as np
 import sympy as sp
@@ -117,6 +119,36 @@ class Criterion:
     deviations: tuple[tuple[float, ...], ...] = field(default=(), repr=False)
 
 
+class JobSettings(Protocol):
+    """What the sweep reads of its job (a :class:`~modelgen.sim.executors.SweepJob`, which runs
+    the sweep and so comes after it)."""
+
+    @property
+    def substeps(self) -> int:
+        """Plant RK4 steps per controller period."""
+        ...
+
+    @property
+    def steps(self) -> int:
+        """Steps per swept criterion."""
+        ...
+
+    @property
+    def seed(self) -> int:
+        """The first noise seed."""
+        ...
+
+    @property
+    def estimator(self) -> bool:
+        """Whether the generated estimator runs in the loop."""
+        ...
+
+    @property
+    def options(self) -> tuple[tuple[str, Any], ...]:
+        """The sweep's own settings: ``monte_carlo``, a :class:`MonteCarlo`, when it has one."""
+        ...
+
+
 @dataclass(frozen=True)
 class MonteCarlo:
     """The settings of the Monte Carlo criterion (module docstring).
@@ -157,7 +189,7 @@ def parameter_roles(built: Built) -> dict[str, str]:
     names = set(spec.parameters)
     roles: dict[str, str] = {}
 
-    def mark(exprs, role):
+    def mark(exprs: Iterable[sp.Basic], role: str) -> None:
         for e in exprs:
             for s in sp.sympify(e).free_symbols:
                 if s.name in names and s.name not in roles:
@@ -233,7 +265,7 @@ def monte_carlo(built: Built, mc: MonteCarlo) -> Criterion:
     )
 
 
-def _zeros(names: tuple[str, ...], nominal) -> str:
+def _zeros(names: tuple[str, ...], nominal: Mapping[str, float]) -> str:
     """The note on the parameters whose nominal value is 0, which a relative draw leaves at 0
     (as the sweep's parameter criterion does)."""
     zero = [n for n in names if nominal[n] == 0]
@@ -245,7 +277,7 @@ def _scaled(nominal: float, rel: float) -> float:
     return float(nominal * (1 + rel))
 
 
-def job_criteria(built: Built, job) -> tuple[list[Criterion], Criterion | None]:
+def job_criteria(built: Built, job: JobSettings) -> tuple[list[Criterion], Criterion | None]:
     """The criteria of ``job`` (a :class:`~modelgen.sim.executors.SweepJob`): the swept ones and
     its Monte Carlo criterion (None when its options have none). A task ``(ci, si)`` indexes
     them in that order, the Monte Carlo's ``ci`` the number of swept criteria."""
@@ -311,7 +343,7 @@ def sweep_ranges(built: Built) -> Ranges:
     per = periodic_coordinates(dm)
     ruled: list[str] = []
 
-    def scale(q) -> float:
+    def scale(q: sp.Symbol) -> float:
         lo, hi = spec.travel.get(str(q), (-1.0, 1.0))
         return 1.0 if q in per else 0.5 * (hi - lo)
 
@@ -422,7 +454,9 @@ def criteria(built: Built, steps: int = DEFAULT_STEPS, seed: int = 1) -> list[Cr
     return out
 
 
-def _noise_criterion(built: Built, top: np.ndarray, dt: float, steps: int, seeds) -> Criterion:
+def _noise_criterion(
+    built: Built, top: np.ndarray, dt: float, steps: int, seeds: Iterator[int]
+) -> Criterion:
     """The measurement-noise criterion: velocity noise from 0 to ``top`` (per coordinate), with
     the position noise that gives it when velocities are differenced at ``dt``. Swept by the
     velocity std when every coordinate has the same top, else by the fraction of the tops."""
@@ -572,10 +606,29 @@ def failure(built: Built, run: LoopRun, ok: bool, tol: Tolerances | None = None)
 # -- one run of a sweep, in whichever process runs it -----------------------------------------
 #: a run of a sweep: (criterion index, step index)
 Task = tuple[int, int]
-#: (criterion, step, success, settle time, diverged, failure reason, final-state success,
-#: the controller in FAULT mode at some tick)
-RunResult = tuple[int, int, bool, float | None, bool, str | None, bool, bool]
-#: the fields of a :data:`RunResult`, as a Dask worker's answer is checked
+
+
+@dataclass(frozen=True, slots=True)
+class RunResult:
+    """The verdict of one run of a sweep (:func:`run_task`), in whichever process ran it; a
+    Dask worker sends its fields in this order (:data:`RESULT_FIELDS`)."""
+
+    #: the task: the criterion's index and the step's (or the Monte Carlo plant's)
+    criterion: int
+    step: int
+    #: the success test (:func:`success`) and the settle time it found, if any (s)
+    success: bool
+    settle: float | None
+    diverged: bool
+    #: why it failed (:func:`failure`), None when it succeeded
+    failure: str | None
+    #: the RealAIGym leaderboard's final-state test (:func:`final_state_success`)
+    final: bool
+    #: the controller in FAULT mode at some tick
+    fault: bool
+
+
+#: the fields of a :class:`RunResult`, in order, as a Dask worker's answer is checked
 #: (:func:`~modelgen.sim.executors.plain_results`)
 RESULT_FIELDS = ("task", "task", "bool", "number|none", "bool", "text|none", "bool", "bool")
 _WORKER: dict = {}
@@ -606,7 +659,7 @@ def run_task(task: Task) -> RunResult:
         d = replace(d, estimator=True, counts_per_unit=w["cpu"])
     run = loop.run(w["x0"], DURATION, d)
     ok, ts = success(w["built"], run, w["tol"])
-    return (
+    return RunResult(
         ci,
         si,
         ok,
@@ -618,7 +671,7 @@ def run_task(task: Task) -> RunResult:
     )
 
 
-def prepare(built: Built, job) -> None:
+def prepare(built: Built, job: JobSettings) -> None:
     """The protocol interface of :mod:`modelgen.sim.executors`: ready this process for the runs
     of ``job`` (a :class:`~modelgen.sim.executors.SweepJob`) on ``built``: its swept criteria,
     then its Monte Carlo criterion if it has one (:func:`job_criteria`)."""

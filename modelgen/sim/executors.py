@@ -12,8 +12,9 @@ of a ``trajectory`` law's swing-up travels with it, so that no process plans it 
 (:func:`~modelgen.control.plans.never_plan`). It names
 its *protocol*: a module with ``prepare(built, job)`` (ready this process for the job's runs)
 and ``run(task) -> result`` -- :mod:`modelgen.sim.criteria` (the robustness sweep, the default)
-or :mod:`modelgen.sim.realaigym` (the RealAIGym protocol) -- and the fields of that result
-(``RESULT_FIELDS``, see :func:`plain_results`).
+or :mod:`modelgen.sim.realaigym` (the RealAIGym protocol) --, the class of that result
+(``RunResult``, a dataclass) and the kinds of its fields, in order (``RESULT_FIELDS``, see
+:func:`plain_results`).
 
 What a Dask worker returns is JSON text, taken by a client that accepts msgpack data only (a
 pickled result is refused, not unpickled), read as plain data and checked field by field
@@ -35,14 +36,14 @@ import threading
 import time
 import uuid
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, fields, is_dataclass
+from typing import Any, TypeVar
 
 from ..control.plans import PlanStore, cache_folder, law_plan, never_plan
 from ..errors import UsageError
 from ..pipeline import Built, build_text
 from . import TASK_RETRIES, TASK_TIMEOUT
-from .criteria import RunResult, Task
+from .criteria import Task
 
 #: runs per Dask task: large enough that scheduling costs little beside the runs, small
 #: enough that a lost worker costs little and that both workers stay busy
@@ -51,6 +52,8 @@ RUNS_PER_TASK = 8
 MAX_TEXT = 1000
 #: seconds the nannies of hung workers are given to kill and restart them
 RESTART_TIMEOUT = 30.0
+#: a run's result: the ``RunResult`` of the job's protocol
+R = TypeVar("R")
 
 
 class TaskFailed(UsageError):
@@ -126,11 +129,20 @@ def run_chunk(job: SweepJob, tasks: Sequence[Task]) -> str:
     """Run ``tasks`` of ``job`` in this process (the function a Dask worker executes): their
     results as JSON text, plain data only."""
     _prepare(job)
-    return json.dumps([run_task(t) for t in tasks], default=_plain_scalar)
+    return plain_text([run_task(t) for t in tasks])
+
+
+def plain_text(results: Sequence[object]) -> str:
+    """``results`` (each a dataclass of plain fields, numpy scalars taken as the numbers they
+    hold) as JSON text: a list of their field lists, read by :func:`plain_results`."""
+    return json.dumps(list(results), default=_plain_scalar)
 
 
 def _plain_scalar(value: Any) -> Any:
-    """A numpy scalar (a ``bool_``, a ``float64``) as the Python number it holds."""
+    """A numpy scalar (a ``bool_``, a ``float64``) as the Python number it holds, a result (a
+    dataclass) as the list of its fields."""
+    if is_dataclass(value) and not isinstance(value, type):
+        return [getattr(value, f.name) for f in fields(value)]
     if hasattr(value, "item") and not hasattr(value, "__len__"):
         return value.item()
     raise TypeError(f"not plain data: {type(value).__name__}")
@@ -194,12 +206,10 @@ class Executor:
     """Runs the tasks of a sweep and hands each result to ``record`` as it arrives."""
 
     def map(
-        self,
-        job: SweepJob,
-        built: Built,
-        tasks: Sequence[Task],
-        record: Callable[[RunResult], None],
+        self, job: SweepJob, built: Built, tasks: Sequence[Task], record: Callable[[R], None]
     ) -> None:
+        """Run ``tasks`` of ``job``; ``record`` is given each result (the ``RunResult`` of the
+        job's protocol) as it arrives, in any order."""
         raise NotImplementedError
 
     def close(self) -> None:
@@ -209,7 +219,9 @@ class Executor:
 class InProcess(Executor):
     """Every run in this process, in order."""
 
-    def map(self, job, built, tasks, record) -> None:
+    def map(
+        self, job: SweepJob, built: Built, tasks: Sequence[Task], record: Callable[[R], None]
+    ) -> None:
         _prepare(job, built)
         for t in tasks:
             record(run_task(t))
@@ -234,7 +246,9 @@ class LocalProcesses(Executor):
         self.timeout = timeout
         self.retries = retries
 
-    def map(self, job, built, tasks, record) -> None:
+    def map(
+        self, job: SweepJob, built: Built, tasks: Sequence[Task], record: Callable[[R], None]
+    ) -> None:
         if self.jobs == 1:
             InProcess().map(job, built, tasks, record)
             return
@@ -247,7 +261,9 @@ class LocalProcesses(Executor):
             f"no run ended within the {self.timeout:g} s timeout, {self.retries + 1} times"
         )
 
-    def _pool_map(self, job, built, tasks, record) -> list[Task]:
+    def _pool_map(
+        self, job: SweepJob, built: Built, tasks: Sequence[Task], record: Callable[[R], None]
+    ) -> list[Task]:
         """Run ``tasks`` on a new pool: the tasks left without a result when none came for the
         timeout (the pool then killed)."""
         fork = "fork" in mp.get_all_start_methods()
@@ -318,8 +334,10 @@ class DaskCluster(Executor):
     def close(self) -> None:
         self.client.close()
 
-    def map(self, job, built, tasks, record) -> None:
-        fields = importlib.import_module(job.protocol).RESULT_FIELDS
+    def map(
+        self, job: SweepJob, built: Built, tasks: Sequence[Task], record: Callable[[R], None]
+    ) -> None:
+        protocol = importlib.import_module(job.protocol)
         chunks = [list(tasks[i : i + RUNS_PER_TASK]) for i in range(0, len(tasks), RUNS_PER_TASK)]
         # a key per sweep and chunk: named for the dashboard, never shared with another sweep
         sweep_id = uuid.uuid4().hex[:8]
@@ -335,8 +353,8 @@ class DaskCluster(Executor):
             while pending:
                 for key in watch.done([f for _, f in pending.values()]):
                     chunk, fut = pending.pop(key)
-                    for r in plain_results(_result(fut), chunk, fields):
-                        record(r)
+                    for r in plain_results(_result(fut), chunk, protocol.RESULT_FIELDS):
+                        record(protocol.RunResult(*r))
                 watch.restart_hung(set(pending))
         finally:
             self.client.cancel([f for _, f in pending.values()])

@@ -24,9 +24,11 @@ import sys
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import numpy.typing as npt
 
 from ..pipeline import Built
 from .closedloop import ClosedLoop, Disturbances, LoopRun, closed_loop, pulse_samples
+from .criteria import Task
 from .executors import Executor, LocalProcesses, SweepJob
 from .simulate import balance_error, initial_state
 
@@ -163,7 +165,9 @@ class Run:
     disturbances: Disturbances = field(repr=False)
 
 
-def gauss_pulses(rng: np.random.RandomState, n_per_joint: int = PERTURBATIONS_PER_JOINT):
+def gauss_pulses(
+    rng: np.random.RandomState, n_per_joint: int = PERTURBATIONS_PER_JOINT
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Their ``get_random_gauss_perturbation_array`` draws, in their order, from ``rng``:
     (mu, sigma, amplitude), each 2 x ``n_per_joint`` (joint 1, joint 2)."""
     n = 2 * n_per_joint
@@ -181,7 +185,7 @@ def gauss_pulses(rng: np.random.RandomState, n_per_joint: int = PERTURBATIONS_PE
     return mu_a, sigma, amp
 
 
-def pulse_array(mu, sigma, amp, t: np.ndarray) -> np.ndarray:
+def pulse_array(mu: np.ndarray, sigma: np.ndarray, amp: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Their ``get_gaussian_perturbation_array`` at times ``t``: 2 x len(t)."""
     return np.array(
         [
@@ -238,7 +242,7 @@ def protocol_runs(
     dm = built.derived
     runs: list[Run] = []
 
-    def add(crit, step, rep, value, label, d):
+    def add(crit: str, step: int, rep: int, value: float, label: str, d: Disturbances) -> None:
         runs.append(Run(crit, step, rep, float(value), label, d))
 
     si = 0
@@ -325,7 +329,7 @@ def final_success(built: Built, run: LoopRun) -> bool:
     return final_state_within(built, run.x[-1])
 
 
-def final_state_within(built: Built, x) -> bool:
+def final_state_within(built: Built, x: npt.ArrayLike) -> bool:
     dm = built.derived
     err = np.abs(balance_error(built, np.asarray(x, dtype=float)))
     pos = [dm.state_index(q) for q in dm.q]
@@ -336,7 +340,23 @@ def final_state_within(built: Built, x) -> bool:
 
 # -- workers -------------------------------------------------------------------------------------
 _STATE: dict = {}
-#: the fields of a run's result (:func:`run`), as a Dask worker's answer is checked
+
+
+@dataclass(frozen=True, slots=True)
+class RunResult:
+    """The verdict of one run of the protocol (:func:`run`); a Dask worker sends its fields in
+    this order (:data:`RESULT_FIELDS`)."""
+
+    #: the run's index in the protocol's runs (:func:`protocol_runs`)
+    index: int
+    #: its success test (:func:`final_success`)
+    success: bool
+    diverged: bool
+    #: the final state
+    final: tuple[float, ...]
+
+
+#: the fields of a :class:`RunResult`, in order, as a Dask worker's answer is checked
 #: (:func:`~modelgen.sim.executors.plain_results`)
 RESULT_FIELDS = ("task", "bool", "bool", "numbers")
 
@@ -352,13 +372,15 @@ def prepare(built: Built, job: SweepJob) -> None:
     _STATE.update(built=built, runs=runs, x0=initial_state(built), loop=loop)
 
 
-def run(task) -> tuple:
+def run(task: Task) -> RunResult:
     """The protocol interface's run: run ``task[0]`` of the prepared job."""
     i, _ = task
     run: Run = _STATE["runs"][i]
     loop: ClosedLoop = _STATE["loop"]
     res = loop.run(_STATE["x0"], T_FINAL, run.disturbances)
-    return i, final_success(_STATE["built"], res), res.diverged, tuple(map(float, res.x[-1]))
+    return RunResult(
+        i, final_success(_STATE["built"], res), res.diverged, tuple(map(float, res.x[-1]))
+    )
 
 
 @dataclass
@@ -425,9 +447,8 @@ def run_protocol(
         disable=not progress,
     )
 
-    def record(r) -> None:
-        i, good, dv, xf = r
-        ok[i], div[i], final[i] = good, dv, xf
+    def record(r: RunResult) -> None:
+        ok[r.index], div[r.index], final[r.index] = r.success, r.diverged, r.final
         bar.update()
 
     job = SweepJob.of(

@@ -124,11 +124,11 @@ class _Runs:
 
     def record(self, row: int, r: RunResult) -> None:
         """Keep run ``r`` (of :func:`~modelgen.sim.criteria.run_task`) in ``row``."""
-        _, col, good, ts, dv, why, fin, flt = r
-        self.ok[row, col], self.diverged[row, col], self.final[row, col] = good, dv, fin
-        self.fault[row, col] = flt
-        self.reasons[row][col] = why
-        self.settle[row, col] = np.nan if ts is None else ts
+        col = r.step
+        self.ok[row, col], self.diverged[row, col] = r.success, r.diverged
+        self.final[row, col], self.fault[row, col] = r.final, r.fault
+        self.reasons[row][col] = r.failure
+        self.settle[row, col] = np.nan if r.settle is None else r.settle
 
     def monte_carlo(self, crit: Criterion, settings: MonteCarlo) -> MonteCarloRuns:
         """The first row as the runs of the Monte Carlo criterion ``crit``."""
@@ -259,10 +259,10 @@ def sweep(
     )
 
     def record(r: RunResult) -> None:
-        if r[0] == len(every):
+        if r.criterion == len(every):
             plants.record(0, r)
         else:
-            runs.record(r[0], r)
+            runs.record(r.criterion, r)
         bar.update()
 
     executor = executor or LocalProcesses(jobs or os.cpu_count() or 1)

@@ -3,6 +3,7 @@ made robust over a set of plants when the model asks (:mod:`modelgen.control.rob
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import control
@@ -51,7 +52,7 @@ def _check_weights(spec: ModelSpec, Q: np.ndarray, R: np.ndarray) -> None:
         raise src.error("control.balance.R", "R must be symmetric positive definite")
 
 
-def _check_stabilisable(spec: ModelSpec, A, B, discrete: bool) -> None:
+def _check_stabilisable(spec: ModelSpec, A: np.ndarray, B: np.ndarray, discrete: bool) -> None:
     """PBH test on every mode that is not asymptotically stable."""
     n = A.shape[0]
     for lam in np.linalg.eigvals(A):
@@ -72,7 +73,7 @@ def _check_stabilisable(spec: ModelSpec, A, B, discrete: bool) -> None:
                 )
 
 
-def _check_detectable(spec: ModelSpec, closed_loop, discrete: bool) -> None:
+def _check_detectable(spec: ModelSpec, closed_loop: np.ndarray, discrete: bool) -> None:
     """An LQR closed loop must be asymptotically stable. It is not when (A, Q^1/2) is not
     detectable: a mode on the stability boundary (a free cart position, say) that Q does not
     weigh stays there, and the Riccati solution exists without stabilising it."""
@@ -131,7 +132,14 @@ def design(spec: ModelSpec, an: Analysis, model: NumericModel | None = None) -> 
     return Design(bal.equilibrium, lin.x, lin.u, gain, pp)
 
 
-def _robust(spec: ModelSpec, model, gain: Gain, lin: Linearization, plant, discrete: bool) -> Gain:
+def _robust(
+    spec: ModelSpec,
+    model: NumericModel | None,
+    gain: Gain,
+    lin: Linearization,
+    plant: tuple[np.ndarray, np.ndarray],
+    discrete: bool,
+) -> Gain:
     """``gain`` with the robust gain of ``control.balance.robust`` in its place, designed about
     the balance equilibrium of ``lin``: the eigenvalues of the nominal ``plant`` (A, B) under
     it and, given Q and R, its cost-to-go under them (so that ``cost`` and the switch keep
@@ -150,11 +158,11 @@ def _robust(spec: ModelSpec, model, gain: Gain, lin: Linearization, plant, discr
 
 def _cost_to_go(
     spec: ModelSpec,
-    A,
-    B,
-    K,
-    Q,
-    R,
+    A: np.ndarray,
+    B: np.ndarray,
+    K: np.ndarray,
+    Q: np.ndarray,
+    R: np.ndarray,
     discrete: bool,
     key: str = "control.balance.poles",
     what: str = "placed",
@@ -175,7 +183,7 @@ def _cost_to_go(
     return (S + S.T) / 2  # positive semidefinite: the loop is stable and W is
 
 
-def _place(spec: ModelSpec, method: str, A, B, poles) -> Gain:
+def _place(spec: ModelSpec, method: str, A: np.ndarray, B: np.ndarray, poles: np.ndarray) -> Gain:
     key = "control.balance.poles"
     if not np.allclose(np.sort_complex(poles), np.sort_complex(np.conj(poles))):
         raise spec.source.error(key, "complex poles must come with their conjugates")
@@ -195,7 +203,12 @@ def _place(spec: ModelSpec, method: str, A, B, poles) -> Gain:
 
 
 def pid_closed_loop(
-    Ad: np.ndarray, Bd: np.ndarray, K: np.ndarray, Ki: np.ndarray, integrated, dt: float
+    Ad: np.ndarray,
+    Bd: np.ndarray,
+    K: np.ndarray,
+    Ki: np.ndarray,
+    integrated: Sequence[int],
+    dt: float,
 ) -> np.ndarray:
     """The discrete closed loop of the summed PIDs on the augmented state ``[dx; z]``.
 

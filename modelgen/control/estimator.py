@@ -77,6 +77,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 import sympy as sp
 from scipy.stats import chi2
 
@@ -186,7 +187,7 @@ class EstimatorDesign:
         return (self._tuning().max_ratio * self.measurement) ** 2
 
 
-def _kind(dm, s: sp.Symbol) -> str:
+def _kind(dm: DerivedModel, s: sp.Symbol) -> str:
     return "coordinate" if s in dm.q else "velocity" if s in dm.qd else "extra"
 
 
@@ -305,7 +306,7 @@ class PyEstimator:
         self.nx, self.ny = dm.nx, len(dm.outputs)
         self.init(np.zeros(self.nx))
 
-    def init(self, x0) -> None:
+    def init(self, x0: npt.ArrayLike) -> None:
         """Start from ``x0`` (non-finite entries taken as 0) with the initial covariance."""
         x0 = np.asarray(x0, dtype=float)
         self.x = np.where(np.isfinite(x0), x0, 0.0)
@@ -349,7 +350,7 @@ class PyEstimator:
             rho = min(max(self.nu_lag[i] / self.nu_sq[i], -1.0), 1.0)
             self.R[i] = min(max(self.R[i] * math.exp(-d.adapt_step * rho), d.r[i]), d.r_max[i])
 
-    def H(self, x, u) -> np.ndarray:
+    def H(self, x: npt.ArrayLike, u: npt.ArrayLike) -> np.ndarray:
         """dy/dx at (x, u), NY x NX."""
         return np.asarray(self._H(x, u), dtype=float).reshape(self.ny, self.nx)
 
@@ -404,7 +405,7 @@ class PyEstimator:
             return STATUS_REJECTED | STATUS_RESET
         return STATUS_REJECTED
 
-    def predict(self, xhat, u_hist) -> tuple[np.ndarray, int]:
+    def predict(self, xhat: npt.ArrayLike, u_hist: npt.ArrayLike) -> tuple[np.ndarray, int]:
         """The reference of ``<name>_estimator_predict``: ``xhat`` carried ``len(u_hist) - 1``
         ticks ahead over the commands still in flight (``u_hist[d]``: the command of ``d + 1``
         ticks ago; the oldest in flight, ``u_hist[ticks - 1]``, first), each held one sample
@@ -423,7 +424,7 @@ class PyEstimator:
             return np.asarray(xhat, dtype=float).copy(), STATUS_RESET
         return x, STATUS_OK
 
-    def step(self, y, u) -> tuple[np.ndarray, int]:
+    def step(self, y: npt.ArrayLike, u: npt.ArrayLike) -> tuple[np.ndarray, int]:
         """One tick: predict with the input ``u`` applied since the last step, update with
         the measured outputs ``y``; returns the estimate and the status bits."""
         y, u = np.asarray(y, dtype=float), np.asarray(u, dtype=float)

@@ -12,10 +12,11 @@ here. Evaluate with :meth:`ControlLaws.numeric` for the constants' values and th
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 import sympy as sp
 
 from ..dynamics.mechanics import DerivedModel
@@ -110,12 +111,12 @@ class ControlLaws:
     #: law trajectory: the planned swing-up's tables and bands (``swingup`` is then None)
     trajectory: TrajectoryLaw | None = None
 
-    def state_within(self, x) -> bool:
+    def state_within(self, x: npt.ArrayLike) -> bool:
         """Whether every state of ``x`` is finite and within [x_min, x_max] (else FAULT)."""
         x = np.asarray(x, dtype=float)
         return bool(np.all((x >= self.x_min) & (x <= self.x_max)))  # NaN fails both
 
-    def numeric(self, expr):
+    def numeric(self, expr: sp.Basic | None) -> sp.Basic | None:
         """``expr`` (an expression, or None) with the named constants replaced by their values
         and ``cost`` by :attr:`cost`."""
         if expr is None:
@@ -143,7 +144,7 @@ def periodic_coordinates(dm: DerivedModel) -> set[sp.Symbol]:
     out = set(dm.rotations)
     for q in dm.q:
 
-        def hide(e, q=q):
+        def hide(e: sp.Expr, q: sp.Symbol = q) -> sp.Expr:
             return e.replace(lambda a: isinstance(a, _TRIG) and a.has(q), lambda a: sp.Integer(0))
 
         if any(e.has(q) for e in exprs) and not any(hide(e).has(q) for e in exprs):
@@ -161,7 +162,9 @@ def free_coordinates(dm: DerivedModel, declared: Iterable[str] = ()) -> set[sp.S
     return {q for q in dm.q if str(q) in names or (q in per and not any(e.has(q) for e in exprs))}
 
 
-def state_error(dm: DerivedModel, x_ref, periodic) -> list[sp.Expr]:
+def state_error(
+    dm: DerivedModel, x_ref: Sequence[sp.Expr], periodic: Sequence[bool]
+) -> list[sp.Expr]:
     """dx_i = x_i - x_ref_i, wrapped for periodic states."""
     return [wrap(s - r) if p else s - r for s, r, p in zip(dm.states, x_ref, periodic, strict=True)]
 
@@ -309,7 +312,12 @@ def denominators(e: sp.Basic, constants: frozenset = frozenset()) -> list[sp.Exp
     return out
 
 
-def find_guards(exprs, at_eq: dict, positive=(), constants=frozenset()) -> tuple[Guard, ...]:
+def find_guards(
+    exprs: Iterable[sp.Expr],
+    at_eq: Mapping[sp.Symbol, sp.Expr],
+    positive: Sequence[sp.Expr] = (),
+    constants: frozenset[sp.Symbol] = frozenset(),
+) -> tuple[Guard, ...]:
     """Guards for every denominator of ``exprs`` (found in the expressions) and for each
     expression of ``positive``; eps from their values at the balance equilibrium (``at_eq``
     gives the states, ``t`` and the named ``constants`` their values)."""
@@ -332,7 +340,9 @@ def find_guards(exprs, at_eq: dict, positive=(), constants=frozenset()) -> tuple
     return tuple(sorted(out, key=lambda g: g.level))
 
 
-def _substitutions(spec, dm, de, x_eq, periodic) -> dict:
+def _substitutions(
+    spec: ModelSpec, dm: DerivedModel, de: Design, x_eq: np.ndarray, periodic: Sequence[bool]
+) -> dict[sp.Symbol, sp.Expr]:
     """Numbers and expressions for the law-language names."""
     num = dm.numeric
     E = num(dm.energy)
@@ -346,7 +356,9 @@ def _substitutions(spec, dm, de, x_eq, periodic) -> dict:
     return subs
 
 
-def _cost(dm: DerivedModel, de: Design, x_eq, periodic) -> sp.Expr | None:
+def _cost(
+    dm: DerivedModel, de: Design, x_eq: np.ndarray, periodic: Sequence[bool]
+) -> sp.Expr | None:
     """dx' S dx at the balance equilibrium, angles of dx wrapped; None without S."""
     if de.balance.S is None:
         return None
@@ -406,7 +418,12 @@ def _check_cost_defined(spec: ModelSpec, blocks: dict, cost: sp.Expr | None) -> 
             )
 
 
-def _swingup(spec: ModelSpec, dm: DerivedModel, subs, constants: dict):
+def _swingup(
+    spec: ModelSpec,
+    dm: DerivedModel,
+    subs: Mapping[sp.Symbol, sp.Expr],
+    constants: Mapping[sp.Symbol, float],
+) -> tuple[tuple[sp.Expr, ...] | None, tuple[sp.Expr, ...]]:
     """(raw swing-up input per input or None, the quantities the law needs positive);
     ``constants`` maps the law's named constants (:func:`_constants`) to their values."""
     law = spec.control.swingup
@@ -426,12 +443,20 @@ def _swingup(spec: ModelSpec, dm: DerivedModel, subs, constants: dict):
     if law.law == "collocated_pfl_pd":
         names = {constant_name(c): c for c in constants}
         target = names.get("target", law.target)
+        assert law.coordinate is not None  # a required key of this law (load)
         u, beta = collocated_pfl(spec, dm, law.coordinate, target, names["kp"], names["kd"])
         return (u,), (beta,)
     raise spec.source.error("control.swingup.law", f"no generator for law {law.law!r}")
 
 
-def collocated_pfl(spec, dm, coordinate, target, kp, kd) -> tuple[sp.Expr, sp.Expr]:
+def collocated_pfl(
+    spec: ModelSpec,
+    dm: DerivedModel,
+    coordinate: str,
+    target: float | str | sp.Basic,
+    kp: float | sp.Symbol,
+    kd: float | sp.Symbol,
+) -> tuple[sp.Expr, sp.Expr]:
     """u making q_a'' = v, v = kp (target - q_a) - kd q_a' (Spong's collocated PFL).
 
     ``target``, ``kp`` and ``kd`` are numbers or (the law's named constants) symbols.
@@ -461,7 +486,7 @@ def collocated_pfl(spec, dm, coordinate, target, kp, kd) -> tuple[sp.Expr, sp.Ex
     return (beta * v - alpha) / B[a, 0], beta
 
 
-def _value(k) -> sp.Expr:
+def _value(k: float | sp.Symbol) -> sp.Expr:
     """A gain: a symbol as it is, a number as a Float."""
     return k if isinstance(k, sp.Symbol) else sp.Float(k)
 

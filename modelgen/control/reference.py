@@ -7,9 +7,13 @@ order of the checks and of the integrator update is the C template's, step for s
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from enum import IntEnum
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
+import sympy as sp
 
 from ..dynamics.mechanics import DerivedModel
 from ..dynamics.numeric import lambdify, wrap_angle
@@ -46,10 +50,10 @@ class PyController:
         args = [list(dm.states), TIME_SYMBOL]
         num = laws.numeric  # the named constants' values in (as the C's static consts)
 
-        def fn(e):
+        def fn(e: sp.Basic | None) -> Callable[..., Any] | None:
             return None if e is None else lambdify(args, num(e))
 
-        def vec(es):
+        def vec(es: Sequence[sp.Basic] | None) -> Callable[..., Any] | None:
             return lambdify(args, [num(e) for e in es]) if es else None
 
         self._balance_when = fn(laws.balance_when)
@@ -59,7 +63,7 @@ class PyController:
         self._u_reference = vec(laws.u_reference)
         self._periodic = np.array(laws.periodic, dtype=bool)
         self._guards = {
-            name: [(fn(g.expr), g.eps, g.positive) for g in laws.guards[name]]
+            name: [(lambdify(args, num(g.expr)), g.eps, g.positive) for g in laws.guards[name]]
             for name in GUARDED_BLOCKS
             if name in laws.guards
         }
@@ -156,7 +160,7 @@ class PyController:
             return ut
         return u - self._Ki @ self.z
 
-    def step(self, x, t: float) -> tuple[np.ndarray, int]:
+    def step(self, x: npt.ArrayLike, t: float) -> tuple[np.ndarray, int]:
         x = np.asarray(x, dtype=float)
         nu = len(self.laws.u_min)
         with np.errstate(all="ignore"):
@@ -171,7 +175,7 @@ class PyController:
                 u = self.balance(x, t)
             elif mode == Mode.SWINGUP and self.laws.trajectory is not None:
                 u = self.track(x)
-            elif mode == Mode.SWINGUP and self._guards_ok("swingup", x, t):
+            elif mode == Mode.SWINGUP and self._swingup and self._guards_ok("swingup", x, t):
                 u = np.asarray(self._swingup(x, t), dtype=float).reshape(-1)
             driven = mode in (Mode.BALANCE, Mode.SWINGUP) or u is not None
             if driven and (u is None or not np.all(np.isfinite(u))):

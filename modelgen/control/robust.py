@@ -18,7 +18,7 @@ worst of the others until no loop outside it is worse. Deterministic, with bound
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -105,7 +105,9 @@ def plant_set(
     )
 
 
-def design_set(spec: ModelSpec, model: NumericModel, x, u, robust: Robust) -> PlantSet:
+def design_set(
+    spec: ModelSpec, model: NumericModel, x: np.ndarray, u: np.ndarray, robust: Robust
+) -> PlantSet:
     """The plants of ``control.balance.robust``: every parameter point with every friction
     point (labelled by what differs from the model), over the delays 0 to the most."""
     dt = spec.control.sample_time
@@ -158,7 +160,9 @@ def state_feedback(K: np.ndarray) -> Controller:
     return Controller(np.zeros((0, 0)), np.zeros((0, nx)), np.zeros((nu, 0)), -K)
 
 
-def pid_controller(K: np.ndarray, Ki: np.ndarray, integrated: Sequence[int], dt: float):
+def pid_controller(
+    K: np.ndarray, Ki: np.ndarray, integrated: Sequence[int], dt: float
+) -> Controller:
     """The summed PIDs as generated: each tick ``z' = z + dt e`` first (``e`` the errors of the
     ``integrated`` states), then ``u = -K x - Ki z'``."""
     nx, ni = K.shape[1], len(integrated)
@@ -259,7 +263,7 @@ class _Problem:
     def gain(self, theta: np.ndarray) -> np.ndarray:
         return self.K0 + self.scale * theta.reshape(self.K0.shape)
 
-    def groups(self, active: np.ndarray):
+    def groups(self, active: np.ndarray) -> Iterator[tuple[int, np.ndarray]]:
         """Per delay with active loops: the delay and the indices of their plants."""
         for j, d in enumerate(self.ps.delays):
             idx = np.flatnonzero(active[:, j])
@@ -311,7 +315,7 @@ class _Problem:
     def hard(self, theta: np.ndarray, active: np.ndarray) -> float:
         return float(self.rates(theta, active).max())
 
-    def descend(self, theta: np.ndarray, active: np.ndarray, taus) -> np.ndarray:
+    def descend(self, theta: np.ndarray, active: np.ndarray, taus: Iterable[float]) -> np.ndarray:
         """BFGS on the smooth maximum at each temperature of ``taus`` (1/s) in turn, each
         result kept when it lowers the maximum."""
         for tau in taus:

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 
 import control
 import numpy as np
+import numpy.typing as npt
 
 from ..model.spec import ModelSpec
 from .mechanics import DerivedModel
@@ -216,7 +217,7 @@ def analyse(spec: ModelSpec, dm: DerivedModel, model: NumericModel) -> Analysis:
         out_D = lambdify([list(dm.states), list(dm.u)], dm.numeric(dm.outputs.jacobian(dm.u)))
     else:
 
-        def out_D(x, u):
+        def out_D(x: npt.ArrayLike, u: npt.ArrayLike) -> np.ndarray:
             return np.zeros((len(dm.outputs), 0))
 
     ny = len(dm.outputs)
@@ -462,7 +463,7 @@ def _length_warnings(spec: ModelSpec, dm: DerivedModel) -> list[str]:
     return out
 
 
-def _trim(p) -> list[float]:
+def _trim(p: npt.ArrayLike) -> list[float]:
     p = np.atleast_1d(np.squeeze(np.asarray(p, dtype=float)))
     scale = max(1.0, float(np.max(np.abs(p)))) if p.size else 1.0
     p = np.where(np.abs(p) < 1e-9 * scale, 0.0, p)

@@ -8,7 +8,7 @@ solve ``M qdd = B u - h`` numerically, in Python or in C, for any number of coor
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import TypeAlias
@@ -16,7 +16,7 @@ from typing import TypeAlias
 import numpy as np
 import sympy as sp
 
-from ..model.spec import Body, ModelSpec
+from ..model.spec import Body, Mechanics, ModelSpec
 from ..model.sym import TIME, strip_distributions, symbol, velocity_name
 
 Matrix: TypeAlias = sp.ImmutableMatrix
@@ -84,7 +84,7 @@ class DerivedModel:
     def nu(self) -> int:
         return len(self.u)
 
-    def numeric(self, expr):
+    def numeric(self, expr: sp.Basic) -> sp.Basic:
         """``expr`` with every parameter replaced by its value (an exact sympy Float)."""
         return expr.xreplace({s: sp.Float(v) for s, v in self.params.items()})
 
@@ -184,9 +184,9 @@ def derive(spec: ModelSpec) -> DerivedModel:
     )
 
 
-def _rotation_coordinates(mech, q) -> set:
+def _rotation_coordinates(mech: Mechanics, q: Sequence[sp.Symbol]) -> set[sp.Symbol]:
     """Coordinates in a body's angle or rotation: angles, whatever the equations say."""
-    out: set = set()
+    out: set[sp.Symbol] = set()
     for b in mech.bodies:
         exprs = [b.angle] if b.angle is not None else [a for _, a in (b.rotation or ())]
         for e in exprs:
@@ -245,7 +245,9 @@ def _tidy(e: sp.Expr) -> sp.Expr:
     return sp.trigsimp(e)
 
 
-def _bodies_mass_and_potential(bodies, gravity, q):
+def _bodies_mass_and_potential(
+    bodies: Sequence[Body], gravity: Sequence[sp.Expr], q: tuple[sp.Symbol, ...]
+) -> tuple[sp.Matrix, sp.Expr]:
     n = len(q)
     M = sp.zeros(n, n)
     V = sp.Integer(0)
@@ -262,7 +264,7 @@ def _bodies_mass_and_potential(bodies, gravity, q):
     return _symmetric(M, _tidy), sp.expand(V)
 
 
-def _symmetric(M: sp.Matrix, f) -> sp.Matrix:
+def _symmetric(M: sp.Matrix, f: Callable[[sp.Expr], sp.Expr]) -> sp.Matrix:
     """``f`` of each entry of the symmetric ``M``, computed on the upper triangle and mirrored
     (the lower triangle holds the same expressions: half the work)."""
     n = M.shape[0]
@@ -273,7 +275,9 @@ def _symmetric(M: sp.Matrix, f) -> sp.Matrix:
     return out
 
 
-def _lagrange_bias(M, V, q, qd):
+def _lagrange_bias(
+    M: sp.Matrix, V: sp.Expr, q: Sequence[sp.Symbol], qd: Sequence[sp.Symbol]
+) -> sp.Matrix:
     """h = C(q, qd) qd + dV/dq from the Christoffel symbols of M."""
     n = len(q)
     dM = [M.diff(qk) for qk in q]
@@ -291,14 +295,16 @@ def _lagrange_bias(M, V, q, qd):
     return h
 
 
-def _general_bias(L, q, qd):
+def _general_bias(L: sp.Expr, q: Sequence[sp.Symbol], qd: Sequence[sp.Symbol]) -> sp.Matrix:
     """h = d/dt(dL/dqd) - dL/dq without the M qdd term (T may have terms linear in qd)."""
     p = sp.Matrix([sp.diff(L, v) for v in qd])
     dLdq = sp.Matrix([sp.diff(L, c) for c in q])
     return (p.jacobian(q) * sp.Matrix(qd) - dLdq).applyfunc(sp.expand)
 
 
-def _potential_from_bias(h, q, qd, dynamic):
+def _potential_from_bias(
+    h: sp.Matrix, q: Sequence[sp.Symbol], qd: Sequence[sp.Symbol], dynamic: set[sp.Symbol]
+) -> sp.Expr:
     """V(q) with dV/dq = h(q, 0), when that field is conservative; 0 otherwise.
 
     The equations form gives no energy; this recovers the gravity potential by a line

@@ -10,21 +10,27 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any, overload
 
 import numpy as np
+import numpy.typing as npt
 import sympy as sp
 
 from .mechanics import DerivedModel
 
 
-def wrap_angle(a):
-    """Angle to (-pi, pi] (numpy-aware)."""
+@overload
+def wrap_angle(a: float) -> float: ...
+@overload
+def wrap_angle(a: np.ndarray) -> np.ndarray: ...
+def wrap_angle(a: npt.ArrayLike) -> np.ndarray | float:
+    """Angle to (-pi, pi] (numpy-aware): a float for a number, else an array."""
     r = np.mod(np.asarray(a, dtype=float) + math.pi, 2 * math.pi) - math.pi
     r = np.where(r == -math.pi, math.pi, r)
     return r if np.ndim(r) else float(r)
 
 
-def unit_step(a):
+def unit_step(a: npt.ArrayLike) -> np.ndarray | float:
     """0 for a < 0, else 1."""
     r = np.where(np.asarray(a) < 0, 0.0, 1.0)
     return r if np.ndim(r) else float(r)
@@ -33,7 +39,7 @@ def unit_step(a):
 NUMPY_FUNCS = {"wrap": wrap_angle, "step": unit_step}
 
 
-def lambdify(args, expr) -> Callable:
+def lambdify(args: object, expr: object) -> Callable[..., Any]:
     """``sympy.lambdify`` with the model language's extra functions, numpy backend.
 
     The function does not depend on what the model calls things: every symbol of ``args`` is
@@ -47,14 +53,14 @@ def lambdify(args, expr) -> Callable:
     )
 
 
-def _symbols(args) -> list[sp.Symbol]:
+def _symbols(args: object) -> list[sp.Symbol]:
     """The symbols of a (nested) argument list, in order."""
     if isinstance(args, list | tuple):
         return [s for a in args for s in _symbols(a)]
     return [args]
 
 
-def _renamed(obj, safe: dict):
+def _renamed(obj: object, safe: dict[sp.Symbol, sp.Dummy]) -> object:
     """``obj`` (an expression, a matrix, or nested lists of them) with ``safe`` substituted."""
     if isinstance(obj, list | tuple):
         return type(obj)(_renamed(o, safe) for o in obj)
@@ -88,29 +94,29 @@ class NumericModel:
         self.nx, self.nq, self.nu = dm.nx, dm.nq, dm.nu
 
     # -- pieces ------------------------------------------------------------------------------
-    def mass_matrix(self, x) -> np.ndarray:
+    def mass_matrix(self, x: npt.ArrayLike) -> np.ndarray:
         return np.asarray(self._M(np.asarray(x, float)), dtype=float).reshape(self.nq, self.nq)
 
-    def bias(self, x) -> np.ndarray:
+    def bias(self, x: npt.ArrayLike) -> np.ndarray:
         return np.asarray(self._h(np.asarray(x, float)), dtype=float).reshape(self.nq)
 
-    def input_matrix(self, x) -> np.ndarray:
+    def input_matrix(self, x: npt.ArrayLike) -> np.ndarray:
         return np.asarray(self._B(np.asarray(x, float)), dtype=float).reshape(self.nq, self.nu)
 
-    def energy(self, x) -> float:
+    def energy(self, x: npt.ArrayLike) -> float:
         return float(self._energy(np.asarray(x, float)))
 
-    def outputs(self, x, u=None) -> np.ndarray:
+    def outputs(self, x: npt.ArrayLike, u: npt.ArrayLike | None = None) -> np.ndarray:
         u = np.zeros(self.nu) if u is None else np.asarray(u, float)
         return np.asarray(self._outputs(np.asarray(x, float), u), dtype=float).reshape(-1)
 
-    def accelerations(self, x, u) -> np.ndarray:
+    def accelerations(self, x: npt.ArrayLike, u: npt.ArrayLike) -> np.ndarray:
         x, u = np.asarray(x, float), np.asarray(u, float)
         rhs = self.input_matrix(x) @ u - self.bias(x)
         return np.linalg.solve(self.mass_matrix(x), rhs)
 
     # -- the state-space model ---------------------------------------------------------------
-    def dynamics(self, x, u) -> np.ndarray:
+    def dynamics(self, x: npt.ArrayLike, u: npt.ArrayLike) -> np.ndarray:
         """x_dot = f(x, u)."""
         x, u = np.asarray(x, float), np.asarray(u, float)
         xdot = np.empty(self.nx)
@@ -120,7 +126,7 @@ class NumericModel:
             xdot[self.iz] = np.asarray(self._zdot(x, u), dtype=float).reshape(-1)
         return xdot
 
-    def jacobian(self, x, u) -> tuple[np.ndarray, np.ndarray]:
+    def jacobian(self, x: npt.ArrayLike, u: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """(d x_dot/dx, d x_dot/du) at (x, u), exact (symbolic derivatives, numeric solve)."""
         x, u = np.asarray(x, float), np.asarray(u, float)
         Mx = self.mass_matrix(x)
@@ -136,7 +142,7 @@ class NumericModel:
             Bm[self.iz, :] = np.asarray(self._zju(x, u), dtype=float).reshape(len(self.iz), -1)
         return A, Bm
 
-    def rk4_step(self, x, u, dt: float) -> np.ndarray:
+    def rk4_step(self, x: npt.ArrayLike, u: npt.ArrayLike, dt: float) -> np.ndarray:
         """One classical Runge-Kutta step with u held."""
         x = np.asarray(x, float)
         k1 = self.dynamics(x, u)

@@ -13,14 +13,17 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from ..codegen.printing import c_bound
 from ..codegen.render import generate
-from ..control.estimator import counts_per_unit, encoders
+from ..control.estimator import EstimatorDesign, counts_per_unit, encoders
 from ..files import write_file
 from ..pipeline import Built
 from ..resources import firmware_dir
@@ -61,7 +64,7 @@ class FirmwareResult:
     extra: dict = field(default_factory=dict)
 
 
-def _arr(values, scalar: str | None = None) -> str:
+def _arr(values: Iterable[float], scalar: str | None = None) -> str:
     items = [str(int(v)) if scalar is None else c_bound(v, scalar) for v in values]
     return "{" + ", ".join(items) + "}"
 
@@ -95,7 +98,7 @@ def output_coordinates(built: Built) -> list[int]:
     return out
 
 
-def compensated_ticks(design, delay_ticks: int, compensate_delay: bool) -> int:
+def compensated_ticks(design: EstimatorDesign, delay_ticks: int, compensate_delay: bool) -> int:
     """The delay the firmware compensates (``FW_DELAY_TICKS``): the model's
     ``control.estimator.latency`` when it sets one, else the simulated plant's delay when the
     firmware is told it."""
@@ -106,7 +109,7 @@ def compensated_ticks(design, delay_ticks: int, compensate_delay: bool) -> int:
 
 def glue_header(
     built: Built,
-    x0,
+    x0: np.ndarray,
     ticks: int,
     *,
     scalar: str = "float",
@@ -209,8 +212,8 @@ def _build(
     hal: str,
     scalar: str,
     extra_files: dict[str, str] | None = None,
-    extra_defines: dict | None = None,
-):
+    extra_defines: dict[str, str] | None = None,
+) -> Path | tc.ArmImage:
     p = built.spec.name
     files = {**generate(built, scalar=scalar), "fw_glue.h": glue, **(extra_files or {})}
     for fname, text in files.items():
@@ -240,11 +243,11 @@ def run_firmware(
     target: str = "host",
     duration: float = FIRMWARE_DURATION,
     out_dir: str | Path = "firmware",
-    x0=None,
+    x0: npt.ArrayLike | dict[str, float] | None = None,
     *,
     scalar: str = "float",
     timeout: float = 300,
-    **sim,
+    **sim: Any,
 ) -> FirmwareResult:
     """Build the firmware app with the simulated HAL for ``target``, run it for ``duration`` s.
 
@@ -276,7 +279,7 @@ def run_firmware(
     bdir = out / f"build-{target}"
     glue = glue_header(built, x0, ticks, scalar=scalar, **sim)
     product = _build(built, target, bdir, glue, "hal_sim.c", scalar)
-    program = product if target == "host" else product.elf
+    program = product if isinstance(product, Path) else product.elf
     start = time.perf_counter()
     res = (
         tc.run_host(program, timeout) if target == "host" else tc.run_qemu(program, timeout=timeout)
@@ -294,7 +297,7 @@ def run_firmware(
     counts = table[:, 2 + 2 * nx + nu : 2 + 2 * nx + nu + nq].astype(np.int64)
     names = [str(s) for s in dm.states]
 
-    def by_name(values) -> dict[str, float]:
+    def by_name(values: Iterable[float]) -> dict[str, float]:
         return dict(zip(names, map(float, values), strict=True))
 
     settled = settle_time(built, Run(t, x, u, mode))
@@ -316,7 +319,7 @@ def run_firmware(
         "settings": sim,
     }
     elf = None
-    if target == "cortex-m4f":
+    if isinstance(product, tc.ArmImage):  # a cortex-m4f build
         elf = product.elf
         parts = generated_parts(built)
         gen = [f"{p}_{part}.o" for part in parts]
@@ -348,7 +351,7 @@ def replay_on_host(
     *,
     stepwise: bool = False,
     scalar: str = "float",
-    **sim,
+    **sim: Any,
 ) -> np.ndarray:
     """Run the host build of the same app on ``run``'s recorded encoder counts (``hal_replay.c``).
 
@@ -358,7 +361,9 @@ def replay_on_host(
     was made with (they fix the encoder scales and the delay the firmware compensates).
     """
 
-    def table(name: str, rows, ctype: str, n: str, lit) -> str:
+    def table(
+        name: str, rows: Iterable[Iterable[float]], ctype: str, n: str, lit: Callable[[float], str]
+    ) -> str:
         body = ",\n".join("    " + "{" + ", ".join(map(lit, r)) + "}" for r in rows)
         return f"static const {ctype} {name}[][{n}] = {{\n{body}\n}};\n"
 
@@ -382,6 +387,7 @@ def replay_on_host(
         {"fw_replay_data.h": data},
         {"FW_REPLAY_RESTORE": "1"} if stepwise else {},
     )
+    assert isinstance(exe, Path)  # a host build
     res = tc.run_host(exe)
     if res.returncode != 0:
         raise tc.ToolError(

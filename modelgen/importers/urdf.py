@@ -30,9 +30,10 @@ import contextlib
 import itertools
 import math
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, TypeAlias
 
 import numpy as np
 import sympy as sp
@@ -57,6 +58,8 @@ from .writer import (
 )
 
 MOVING = ("revolute", "continuous", "prismatic")
+#: what yourdfpy parses (its ``Robot``, ``Joint``, ``Link``; yourdfpy ships no types)
+Parsed: TypeAlias = Any
 #: a number below this (relative to 1) in a constant transform is rounding (cos(pi/2))
 CHOP = 1e-14
 #: the most revolute joints whose 0/pi combinations are tried for the equilibria
@@ -135,7 +138,7 @@ def _transmission_joints(text: str) -> list[str]:
     return names
 
 
-def _rot(axis: np.ndarray, angle) -> sp.Matrix:
+def _rot(axis: np.ndarray, angle: sp.Expr) -> sp.Matrix:
     """Rotation about the unit ``axis`` by ``angle`` (Rodrigues), sympy."""
     x, y, z = (float(a) for a in axis)
     c, s = sp.cos(angle), sp.sin(angle)
@@ -157,12 +160,12 @@ def _chopm(m: sp.Matrix) -> sp.Matrix:
     )
 
 
-def _simplify(e):
+def _simplify(e: sp.Expr | float) -> sp.Expr:
     e = sp.expand(sp.sympify(e))
     return e.xreplace({f: 0 for f in e.atoms(sp.Float) if abs(float(f)) < CHOP})
 
 
-def _load(path: str):
+def _load(path: str) -> tuple[str, Parsed]:
     try:
         text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
@@ -192,7 +195,7 @@ def _load(path: str):
     return text, urdf.robot
 
 
-def _chain(path: str, robot, lines) -> list:
+def _chain(path: str, robot: Parsed, lines: dict[tuple[str, str], int]) -> list[Parsed]:
     """The joints from the root link to the tip, in order; refuses trees and loops."""
     joints = list(robot.joints)
     by_parent: dict[str, list] = {}
@@ -246,7 +249,7 @@ def _chain(path: str, robot, lines) -> list:
     return out
 
 
-def _travel(joint) -> tuple[float, float] | None:
+def _travel(joint: Parsed) -> tuple[float, float] | None:
     """A prismatic joint's (lower, upper) from its ``<limit>``, when it gives a range."""
     lim = joint.limit
     if joint.type != "prismatic" or lim is None or lim.lower is None or lim.upper is None:
@@ -255,7 +258,7 @@ def _travel(joint) -> tuple[float, float] | None:
     return (lo, hi) if lo < hi else None
 
 
-def _inertial(link):
+def _inertial(link: Parsed) -> tuple[float, np.ndarray, np.ndarray] | None:
     """(mass, com in the link frame, inertia about com in the link frame), or None."""
     ine = link.inertial
     if ine is None:
@@ -274,7 +277,7 @@ def _merge(body: _Body, mass: float, com: np.ndarray, inertia: np.ndarray) -> No
     total = body.mass + mass
     c = (body.mass * body.com + mass * com) / total if total > 0 else body.com
 
-    def shift(m, r):
+    def shift(m: float, r: np.ndarray) -> np.ndarray:
         return m * (float(r @ r) * np.eye(3) - np.outer(r, r))
 
     body.inertia = body.inertia + shift(body.mass, body.com - c) + inertia + shift(mass, com - c)
@@ -382,13 +385,13 @@ def import_urdf(
                     "give it an <inertial> (mass 0 for a massless link)",
                 )
             continue
-        mass, com, inertia = part  # signs and sizes checked (urdfcheck)
+        mass, link_com, inertia = part  # signs and sizes checked (urdfcheck)
         if mass == 0 and np.any(inertia):
             raise ModelError(path, lline, f"link {j.child}", "inertia without mass")
         R, p = fixed_T[:3, :3], fixed_T[:3, 3]
         body = bodies[-1]
         body.links.append(j.child)
-        _merge(body, mass, R @ com + p, R @ inertia @ R.T)
+        _merge(body, mass, R @ link_com + p, R @ inertia @ R.T)
     if not joints:
         raise ModelError(path, 0, "robot", "has no revolute, continuous or prismatic joint")
 
@@ -435,6 +438,7 @@ def import_urdf(
         what = f"{jt.name}'s origin in link {parent}'s frame"
         offsets.append(lengths.vector(jt.origin[:3, 3], "l_" + parent, what, frame, normal))
     if planar:
+        assert n is not None  # planar requires n is not None
         places = _planar_kinematics(joints, q, offsets, orient, n, basis)
     else:
         frames = _spatial_kinematics(joints, q, offsets)
@@ -574,6 +578,7 @@ def import_urdf(
     out.append(parameter_lines(params, param_notes))
     out.append("  g: 9.81    # m/s^2\n")
     if planar:
+        assert n is not None  # planar requires n is not None
         gv = [expr(_simplify(float(b @ g_world) * gsym)) for b in basis]
         out.append(f"gravity: {flow(gv)}\n")
         out.append(
@@ -655,7 +660,7 @@ def _orientations(joints: list[_Joint]) -> list[np.ndarray]:
     return out
 
 
-def _project(basis, R: np.ndarray, v: sp.Matrix) -> list:
+def _project(basis: Sequence[np.ndarray], R: np.ndarray, v: sp.Matrix) -> list[sp.Expr]:
     """The in-plane components (e1, e2) of ``R v``."""
     rows = _chop(np.array([b @ R for b in basis]))
     return [sum((float(r[j]) * v[j] for j in range(3) if r[j] != 0), sp.Integer(0)) for r in rows]
@@ -666,7 +671,7 @@ def _add2(a: list, b: list) -> list:
     return [a[0] + b[0], a[1] + b[1]]
 
 
-def _rot2(theta, ab: list) -> list:
+def _rot2(theta: sp.Expr, ab: list[sp.Expr]) -> list[sp.Expr]:
     """The in-plane vector ``ab`` turned by ``theta`` about the plane's normal."""
     a, b = ab
     if theta == 0:
@@ -674,7 +679,14 @@ def _rot2(theta, ab: list) -> list:
     return [a * sp.cos(theta) - b * sp.sin(theta), a * sp.sin(theta) + b * sp.cos(theta)]
 
 
-def _planar_kinematics(joints, q, offsets, orient, n, basis) -> list[tuple[list, sp.Expr]]:
+def _planar_kinematics(
+    joints: list[_Joint],
+    q: list[sp.Symbol],
+    offsets: list[sp.Matrix],
+    orient: list[np.ndarray],
+    n: np.ndarray,
+    basis: tuple[np.ndarray, np.ndarray],
+) -> list[tuple[list[sp.Expr], sp.Expr]]:
     """Per moving joint, its child frame's origin in the plane and its angle about ``n``: the
     frame turns about n by the signed sum of the revolute joints before it (their axes are
     +-n), on top of its orientation at q = 0."""
@@ -694,7 +706,9 @@ def _planar_kinematics(joints, q, offsets, orient, n, basis) -> list[tuple[list,
     return out
 
 
-def _spatial_kinematics(joints, q, offsets) -> list[tuple[sp.Matrix, sp.Matrix]]:
+def _spatial_kinematics(
+    joints: list[_Joint], q: list[sp.Symbol], offsets: list[sp.Matrix]
+) -> list[tuple[sp.Matrix, sp.Matrix]]:
     """Per moving joint, its child frame's rotation and origin in the world, symbolic."""
     Rw, pw = sp.eye(3), sp.zeros(3, 1)
     frames = []
@@ -711,7 +725,7 @@ def _spatial_kinematics(joints, q, offsets) -> list[tuple[sp.Matrix, sp.Matrix]]
     return frames
 
 
-def _vec(v) -> str:
+def _vec(v: Sequence[float] | np.ndarray) -> str:
     return "(" + ", ".join(number(round(float(x), 12) + 0.0) for x in v) + ")"
 
 
@@ -740,7 +754,7 @@ def _align(axis: np.ndarray) -> np.ndarray:
     return Rotation.from_rotvec(v / s * math.atan2(s, c)).as_matrix()
 
 
-def _rotation_list(joints: list[_Joint], q) -> list[tuple[str, str]]:
+def _rotation_list(joints: list[_Joint], q: list[sp.Symbol]) -> list[tuple[str, str]]:
     """The body-to-world rotation as the model file's [axis, angle] product."""
     out: list[tuple[str, str]] = []
     pending = np.eye(3)
@@ -768,7 +782,13 @@ def _largest(a: np.ndarray) -> float:
     return float(np.max(np.abs(a))) if np.size(a) else 0.0
 
 
-def _equilibria(path, joints, q, V, inputs) -> dict[str, dict[str, str]]:
+def _equilibria(
+    path: str,
+    joints: list[_Joint],
+    q: list[sp.Symbol],
+    V: sp.Expr,
+    inputs: list[tuple[str, _Joint]],
+) -> dict[str, dict[str, str]]:
     """down / upright: see the module docstring."""
     rev = [i for i, jt in enumerate(joints) if jt.kind != "prismatic"]
     grad = [sp.diff(V, qi) for qi in q]

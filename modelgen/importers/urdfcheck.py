@@ -13,11 +13,15 @@ its principal moments not negative and each at most the sum of the other two. A 
 from __future__ import annotations
 
 import re
+from typing import Any, TypeAlias
 
 import numpy as np
 
 from ..errors import ModelError
 from .writer import number_problem
+
+#: an element of lxml's parse (``lxml.etree._Element``; lxml ships no types)
+Element: TypeAlias = Any
 
 #: a decimal number as the URDF writes one (no ``nan``, ``inf``, ``1_0`` or hex)
 DECIMAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
@@ -57,7 +61,7 @@ INERTIA = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 INERTIA_TOLERANCE = 1e-9
 
 
-def check_structure(path: str, root) -> None:
+def check_structure(path: str, root: Element) -> None:
     """Refuse a ``<link>`` or ``<joint>`` of the robot without its name, a joint without its
     type or without one ``<parent link>`` and one ``<child link>``.
 
@@ -82,12 +86,12 @@ def check_structure(path: str, root) -> None:
             _required(path, found[0], "link")
 
 
-def _required(path: str, el, attr: str) -> None:
+def _required(path: str, el: Element, attr: str) -> None:
     if el.get(attr) is None:
         raise ModelError(path, el.sourceline or 0, where(el, attr), "missing")
 
 
-def check_numbers(path: str, root) -> None:
+def check_numbers(path: str, root: Element) -> None:
     """Refuse the first number of the URDF (lxml ``root``) that is not what its attribute takes.
 
     Parameters
@@ -116,7 +120,7 @@ def check_numbers(path: str, root) -> None:
             _check_inertia(path, el, values)
 
 
-def where(el, attr: str | None = None) -> str:
+def where(el: Element, attr: str | None = None) -> str:
     """``KIND NAME/child/.../ATTR``: the element's nearest link or joint, the path from it."""
     parts = [] if attr is None else [attr]
     node = el
@@ -129,7 +133,7 @@ def where(el, attr: str | None = None) -> str:
     return "/".join([head, *reversed(parts)])
 
 
-def _numbers(path: str, el, attr: str, text: str, count: int, sign: str) -> list[float]:
+def _numbers(path: str, el: Element, attr: str, text: str, count: int, sign: str) -> list[float]:
     line = el.sourceline or 0
     key = where(el, attr)
     words = text.split()
@@ -152,7 +156,7 @@ def _numbers(path: str, el, attr: str, text: str, count: int, sign: str) -> list
     return out
 
 
-def _check_range(path: str, el, values: dict[str, list[float]]) -> None:
+def _check_range(path: str, el: Element, values: dict[str, list[float]]) -> None:
     if "lower" in values and "upper" in values and values["lower"][0] > values["upper"][0]:
         raise ModelError(
             path,
@@ -162,7 +166,7 @@ def _check_range(path: str, el, values: dict[str, list[float]]) -> None:
         )
 
 
-def _check_inertia(path: str, el, values: dict[str, list[float]]) -> None:
+def _check_inertia(path: str, el: Element, values: dict[str, list[float]]) -> None:
     """An inertia tensor a rigid body can have: principal moments >= 0, triangle inequality."""
     if set(values) != set(INERTIA):
         missing = [k for k in INERTIA if k not in values]

@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 import sympy as sp
 from sympy.printing.str import StrPrinter
@@ -126,7 +126,7 @@ def number(value: float) -> str:
     return text
 
 
-def expr(e) -> str:
+def expr(e: sp.Basic | float) -> str:
     """A sympy expression (or number) as model-file expression text, numbers in full precision."""
     if isinstance(e, (int, float)):
         return number(e)
@@ -138,7 +138,7 @@ def expr(e) -> str:
 class _Printer(StrPrinter):
     """sympy's str printer, but every Float as the shortest text of its double (repr)."""
 
-    def _print_Float(self, e):  # noqa: N802 - sympy's printer protocol
+    def _print_Float(self, e: sp.Float) -> str:  # noqa: N802 - sympy's printer protocol
         return number(float(e))
 
 
@@ -149,7 +149,7 @@ def scalar(text: str) -> str:
     return json.dumps(text)
 
 
-def flow(items) -> str:
+def flow(items: Iterable[object]) -> str:
     return "[" + ", ".join(scalar(str(i)) for i in items) + "]"
 
 

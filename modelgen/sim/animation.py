@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 import sympy as sp
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
@@ -123,7 +124,9 @@ def own_coordinate(bodies: Sequence[Body], k: int, q: Sequence[sp.Symbol]) -> sp
     return min(sorted(candidates, key=str), key=lambda c: moved[c])
 
 
-def _numeric(built: Built, expr) -> Callable[[np.ndarray], np.ndarray]:
+def _numeric(
+    built: Built, expr: sp.MatrixBase | Sequence[sp.Expr]
+) -> Callable[[np.ndarray], np.ndarray]:
     """``expr`` (a matrix or a list) with the parameters' values, as a function of q."""
     dm = built.derived
     m = sp.Matrix(expr) if not isinstance(expr, sp.MatrixBase) else expr
@@ -312,7 +315,7 @@ def _size(ps: Sequence[Part], poses: Sequence[Pose]) -> float:
 class Drawing:
     """The artists of the mechanism on one axes, moved to each :class:`Pose`."""
 
-    def __init__(self, ax, ps: Sequence[Part], scale: float) -> None:
+    def __init__(self, ax: Axes, ps: Sequence[Part], scale: float) -> None:
         self.ps, self.ax = ps, ax
         colours = [f"C{k % 10}" for k in range(len(ps))]
         self.links = [
@@ -323,21 +326,19 @@ class Drawing:
             for k, p in enumerate(ps)
         ]
         self.boxes = {
-            k: ax.add_patch(
-                Rectangle(
-                    (0, 0), 1.2 * scale, 0.6 * scale, fc=colours[k], ec="k", alpha=0.85, zorder=1
-                )
+            k: Rectangle(
+                (0, 0), 1.2 * scale, 0.6 * scale, fc=colours[k], ec="k", alpha=0.85, zorder=1
             )
             for k, p in enumerate(ps)
             if p.kind == "box"
         }
         self.wheels = {
-            k: ax.add_patch(
-                Circle((0, 0), p.radius or 0.25 * scale, fc="none", ec=colours[k], lw=2.5, zorder=3)
-            )
+            k: Circle((0, 0), p.radius or 0.25 * scale, fc="none", ec=colours[k], lw=2.5, zorder=3)
             for k, p in enumerate(ps)
             if p.kind == "wheel"
         }
+        for patch in (*self.boxes.values(), *self.wheels.values()):
+            ax.add_patch(patch)
         self.spokes = {
             k: ax.plot([], [], "-", lw=2, color=colours[k], zorder=3)[0] for k in self.wheels
         }
@@ -387,7 +388,9 @@ def _rail(built: Built, k: int) -> list[float]:
     return list(built.spec.travel.get(str(own), ())) if own is not None else []
 
 
-def _ground(ax, ps: Sequence[Part], poses: Sequence[Pose], built: Built, scale: float) -> None:
+def _ground(
+    ax: Axes, ps: Sequence[Part], poses: Sequence[Pose], built: Built, scale: float
+) -> None:
     """A pivot fixed to the ground as a triangle; a box on the ground on its rail."""
     for k, p in enumerate(ps):
         if p.parent is not None:

@@ -30,6 +30,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 import sympy as sp
 
 from ..codegen.build import check_modes, compile_files
@@ -241,7 +242,7 @@ class ClosedLoop:
             prm[self.param_names.index(k)] = float(val)
         return prm
 
-    def _vec(self, values, n: int, what: str, signed: bool = False) -> np.ndarray:
+    def _vec(self, values: npt.ArrayLike, n: int, what: str, signed: bool = False) -> np.ndarray:
         a: np.ndarray = np.ascontiguousarray(
             np.asarray(values, dtype=float).reshape(-1), dtype=self.dtype
         )
@@ -253,7 +254,7 @@ class ClosedLoop:
 
     def run(
         self,
-        x0,
+        x0: npt.ArrayLike,
         duration: float,
         disturbances: Disturbances | None = None,
         *,
@@ -349,7 +350,11 @@ class ClosedLoop:
         )
 
     def plant_dynamics(
-        self, x, u, params: Mapping[str, float] | None = None, friction=None
+        self,
+        x: npt.ArrayLike,
+        u: npt.ArrayLike,
+        params: Mapping[str, float] | None = None,
+        friction: npt.ArrayLike | None = None,
     ) -> np.ndarray:
         """x_dot of the parametric plant (for checks against the reference)."""
         ffi, dt = self.ffi, self.dtype

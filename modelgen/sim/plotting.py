@@ -20,12 +20,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter, MaxNLocator, MultipleLocator
+from matplotlib.typing import ColorType
 
 from ..control.laws import periodic_coordinates
 from ..control.reference import MODE_NAMES, Mode
+from ..control.trajectory import Trajectory
 from ..dynamics.numeric import wrap_angle
 from ..files import save_figure
 from ..pipeline import Built
@@ -121,7 +124,7 @@ def broken(t: np.ndarray, y: np.ndarray, jump: float = math.pi) -> tuple[np.ndar
     return np.insert(t.astype(float), cut, np.nan), np.insert(y.astype(float), cut, np.nan)
 
 
-def pi_label(value: float, _position=None) -> str:
+def pi_label(value: float, _position: object = None) -> str:
     """A tick at a multiple of pi/2 as ``-pi``, ``pi/2``, ``3pi/2``, ..."""
     n = int(round(value / (math.pi / 2)))
     pi = "\N{GREEK SMALL LETTER PI}"
@@ -139,7 +142,7 @@ def save(fig: Figure, path: Path | str) -> Path:
     return Path(path)
 
 
-def _panels(kinds: Sequence[str], extra: int) -> tuple[Figure, list]:
+def _panels(kinds: Sequence[str], extra: int) -> tuple[Figure, list[Axes]]:
     n = len(kinds) + extra
     fig = Figure(figsize=(WIDTH, 1.2 + PANEL_HEIGHT * n), layout="constrained")
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
@@ -148,7 +151,12 @@ def _panels(kinds: Sequence[str], extra: int) -> tuple[Figure, list]:
     return fig, list(axes)
 
 
-def _shade(axes, t: np.ndarray, labels: np.ndarray, colours: Mapping) -> list[Patch]:
+def _shade(
+    axes: Sequence[Axes],
+    t: np.ndarray,
+    labels: np.ndarray,
+    colours: Mapping[Mode, str] | Mapping[str, str],
+) -> list[Patch]:
     """Shade each stretch of equal ``labels`` in its colour on every axis; the legend patches."""
     if len(t) == 0:
         return []
@@ -167,7 +175,7 @@ def _shade(axes, t: np.ndarray, labels: np.ndarray, colours: Mapping) -> list[Pa
     ]
 
 
-def _legend(ax, extra: Sequence[Patch] = ()) -> None:
+def _legend(ax: Axes, extra: Sequence[Patch] = ()) -> None:
     handles, labels = ax.get_legend_handles_labels()
     handles, labels = handles + list(extra), labels + [p.get_label() for p in extra]
     if handles:
@@ -181,7 +189,14 @@ def _legend(ax, extra: Sequence[Patch] = ()) -> None:
         )
 
 
-def _state_panel(ax, built: Built, kind: str, trace: Trace, target, colours: dict) -> None:
+def _state_panel(
+    ax: Axes,
+    built: Built,
+    kind: str,
+    trace: Trace,
+    target: np.ndarray,
+    colours: dict[str, ColorType],
+) -> None:
     """The states of ``kind``: true (solid), estimate (dotted), reference (dashed), target."""
     names = [str(s) for s in built.derived.states]
     kinds = state_kinds(built)
@@ -222,7 +237,13 @@ def input_groups(built: Built) -> dict[str, list[int]]:
     return groups
 
 
-def _input_panel(ax, built: Built, unit: str, columns: list[int], series) -> None:
+def _input_panel(
+    ax: Axes,
+    built: Built,
+    unit: str,
+    columns: list[int],
+    series: Sequence[tuple[np.ndarray, np.ndarray, str, str]],
+) -> None:
     """The inputs ``columns`` of ``unit``: each of ``series`` ((t, u, style, suffix)) and the
     limits."""
     names = list(built.spec.inputs)
@@ -254,7 +275,7 @@ def run_figure(built: Built, trace: Trace, title: str) -> Figure:
     groups = input_groups(built)
     fig, axes = _panels(kinds, len(groups))
     target = target_state(built)
-    colours: dict[str, str] = {}
+    colours: dict[str, ColorType] = {}
     for ax, kind in zip(axes, kinds, strict=False):
         _state_panel(ax, built, kind, trace, target, colours)
     for ax, (unit, cols) in zip(axes[len(kinds) :], groups.items(), strict=True):
@@ -290,7 +311,7 @@ def upright_time(built: Built, xs: np.ndarray, ts: np.ndarray, tolerance: float)
     return float(ts[0] if far.size == 0 else ts[min(far[-1] + 1, len(ts) - 1)])
 
 
-def trajectory_figure(built: Built, traj) -> Figure:
+def trajectory_figure(built: Built, traj: Trajectory) -> Figure:
     """A planned swing-up (``modelgen.control.trajectory.Trajectory``): the plan (solid) and
     its TVLQR replay (dashed) per kind of state, the inputs with their limits, the TVLQR gains;
     the swing-up and the upright phases shaded; the title says when the plan is upright."""
@@ -302,7 +323,7 @@ def trajectory_figure(built: Built, traj) -> Figure:
     replay = Trace(traj.ts, traj.x_closed, traj.u_closed)
     names = [str(s) for s in built.derived.states]
     for ax, kind in zip(axes, kinds, strict=False):
-        colours: dict[str, str] = {}
+        colours: dict[str, ColorType] = {}
         _state_panel(ax, built, kind, plan, target, colours)
         x = wrapped(built, replay.x, target)
         for i, n in enumerate(names):

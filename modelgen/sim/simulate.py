@@ -11,14 +11,18 @@ divergence flag and time.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
+import numpy.typing as npt
 
 from ..codegen.build import build_c
 from ..control.reference import Mode
 from ..dynamics.numeric import wrap_angle
 from ..pipeline import Built
+from .closedloop import Disturbances
 
 #: the settle criterion (a free coordinate's: :func:`position_tolerances`,
 #: :func:`velocity_tolerances`)
@@ -28,6 +32,16 @@ HOLD_TIME = 3.0
 #: a balance controller alone (no swing-up) starts outside its balance region when an angle
 #: is farther than this from the balance equilibrium (rad): the rod below the horizontal
 BALANCE_REGION = math.pi / 2
+
+
+class Controller(Protocol):
+    """A controller as the loops run it: the generated C one
+    (:meth:`~modelgen.codegen.build.CModel.controller`) or its Python reference
+    (:class:`~modelgen.control.reference.PyController`)."""
+
+    def step(self, x: np.ndarray, t: float) -> tuple[np.ndarray, int]:
+        """``(u, mode)`` at the state ``x`` and time ``t``."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -69,13 +83,13 @@ def initial_state(
 
 def simulate(
     built: Built,
-    x0,
+    x0: npt.ArrayLike,
     duration: float,
     *,
     plant: str = "c",
     substeps: int = 10,
     open_loop: bool = False,
-    controller=None,
+    controller: Controller | None = None,
     estimator: bool = False,
 ) -> Run:
     """Run the closed loop from ``x0`` for ``duration`` seconds.
@@ -120,10 +134,9 @@ def simulate(
     return python_loop(built, x0, duration, stepper, ctl, substeps=substeps, open_loop=open_loop)
 
 
-def _estimated(built: Built):
+def _estimated(built: Built) -> Disturbances:
     """The loop's disturbances of an estimator run: none but the estimator on the encoders."""
     from ..control.estimator import counts_per_unit
-    from .closedloop import Disturbances
 
     cpu = tuple(map(float, counts_per_unit(built.spec, built.derived)))
     return Disturbances(estimator=True, counts_per_unit=cpu)
@@ -131,10 +144,10 @@ def _estimated(built: Built):
 
 def python_loop(
     built: Built,
-    x0,
+    x0: npt.ArrayLike,
     duration: float,
-    stepper,
-    controller,
+    stepper: Callable[[np.ndarray, np.ndarray, float], np.ndarray],
+    controller: Controller,
     *,
     substeps: int = 10,
     open_loop: bool = False,
@@ -150,7 +163,7 @@ def python_loop(
     for k in range(n):
         t = k * dt
         if open_loop:
-            u, mode = np.zeros(nu), Mode.COAST
+            u, mode = np.zeros(nu), int(Mode.COAST)
         else:
             u, mode = controller.step(x, t)
         T[k], X[k], U[k], MODE[k] = t, x, u, mode
@@ -178,7 +191,7 @@ def balance_error(built: Built, x: np.ndarray) -> np.ndarray:
     return err
 
 
-def outside_balance(built: Built, x0) -> dict[str, float]:
+def outside_balance(built: Built, x0: npt.ArrayLike) -> dict[str, float]:
     """The angles of ``x0`` farther than :data:`BALANCE_REGION` from the balance equilibrium
     (wrapped), by name, with that distance; empty for a model with a swing-up (which brings
     the state there) or without a balance design."""

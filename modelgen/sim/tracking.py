@@ -6,9 +6,13 @@ import numpy as np
 
 from ..control.laws import TIME_SYMBOL, ControlLaws
 from ..dynamics.numeric import lambdify, wrap_angle
+from ..pipeline import Built
+from .simulate import Run
 
 
-def reference_traces(built, run, laws: ControlLaws | None = None) -> dict[str, np.ndarray]:
+def reference_traces(
+    built: Built, run: Run, laws: ControlLaws | None = None
+) -> dict[str, np.ndarray]:
     """x_ref(t) at each tick of ``run`` for each state the model's reference names
     (``laws``: the model's control laws, when the caller has them)."""
     bal = built.spec.control.balance
@@ -16,14 +20,14 @@ def reference_traces(built, run, laws: ControlLaws | None = None) -> dict[str, n
         return {}
     dm = built.derived
     laws = laws or built.laws
-    if laws.reference is None:
+    if laws is None or laws.reference is None:
         return {}
     ref = lambdify([list(dm.states), TIME_SYMBOL], [laws.numeric(e) for e in laws.reference])
     xr = np.array([np.asarray(ref(x, t), dtype=float) for x, t in zip(run.x, run.t, strict=True)])
     return {str(s): xr[:, dm.state_index(s)] for s in dm.states if str(s) in bal.reference}
 
 
-def tracking_errors(built, run) -> dict[str, dict[str, float]]:
+def tracking_errors(built: Built, run: Run) -> dict[str, dict[str, float]]:
     """Per referenced state: RMS and peak of x - x_ref(t) over the run (angles wrapped).
 
     Parameters
@@ -41,7 +45,7 @@ def tracking_errors(built, run) -> dict[str, dict[str, float]]:
         return {}
     laws = built.laws
     traces = reference_traces(built, run, laws)
-    if not traces:
+    if laws is None or not traces:
         return {}
     out = {}
     for n, xr in traces.items():

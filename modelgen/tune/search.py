@@ -31,7 +31,7 @@ from ..extras import require
 from ..files import make_folder
 from ..model.spec import TuneParam
 from ..model.yamlsrc import read_yaml
-from ..pipeline import build_text
+from ..pipeline import Built, build_text
 from ..sim.criteria import nominal_success
 from ..sim.executors import Executor, TaskFailed
 from ..sim.robustness import DEFAULT_STEPS, sweep
@@ -142,7 +142,7 @@ def evaluate(
         return Trial(-1, 0.0, dict(values), reason=f"the cluster failed: {exc}")
 
 
-def _scored(built, trial: Trial, settings: TuneSettings, executor: Executor) -> Trial:
+def _scored(built: Built, trial: Trial, settings: TuneSettings, executor: Executor) -> Trial:
     """``trial`` of the candidate ``built`` scored by the protocol of ``settings``."""
     if settings.protocol == "realaigym":
         return _realaigym_trial(built, trial, settings, executor)
@@ -169,7 +169,7 @@ def _scored(built, trial: Trial, settings: TuneSettings, executor: Executor) -> 
     return trial
 
 
-def _built(text: str, file: str, plans: PlanStore | None):
+def _built(text: str, file: str, plans: PlanStore | None) -> Built:
     """The model ``text`` built with its plan from ``plans`` (a fresh one saved there)."""
     if plans is None:
         return build_text(text, file)
@@ -178,7 +178,9 @@ def _built(text: str, file: str, plans: PlanStore | None):
     return built
 
 
-def _realaigym_trial(built, trial: Trial, settings: TuneSettings, executor: Executor) -> Trial:
+def _realaigym_trial(
+    built: Built, trial: Trial, settings: TuneSettings, executor: Executor
+) -> Trial:
     """The score of the RealAIGym v2 protocol (:mod:`modelgen.sim.realaigym`), its nominal run
     required to pass its own final-state test."""
     from ..sim import realaigym

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from ..codegen.printing import c_bound
 from ..codegen.render import environment, generate
@@ -139,7 +140,7 @@ def compensated_ticks(design: EstimatorDesign, delay_ticks: int, compensate_dela
 
 def glue_header(
     built: Built,
-    x0: Iterable[float],
+    x0: np.ndarray,
     ticks: int,
     *,
     scalar: str = "float",
@@ -255,7 +256,7 @@ def run_firmware(
     target: str = "host",
     duration: float = FIRMWARE_DURATION,
     out_dir: str | Path = "firmware",
-    x0: dict[str, float] | Iterable[float] | None = None,
+    x0: npt.ArrayLike | dict[str, float] | None = None,
     *,
     scalar: str = "float",
     timeout: float = 300,
@@ -378,7 +379,9 @@ def replay_on_host(
     ``templates`` the folder it was made with, if any.
     """
 
-    def table(name: str, rows: np.ndarray, ctype: str, n: str, lit: Callable[[float], str]) -> str:
+    def table(
+        name: str, rows: Iterable[Iterable[float]], ctype: str, n: str, lit: Callable[[float], str]
+    ) -> str:
         body = ",\n".join("    " + "{" + ", ".join(map(lit, r)) + "}" for r in rows)
         return f"static const {ctype} {name}[][{n}] = {{\n{body}\n}};\n"
 

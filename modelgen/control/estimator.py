@@ -83,7 +83,7 @@ from scipy.stats import chi2
 from ..dynamics.analysis import Analysis, rk4_substeps
 from ..dynamics.mechanics import DerivedModel
 from ..dynamics.numeric import NumericModel, lambdify
-from ..model.control_section import MAX_GATE_RESET_AFTER
+from ..model.schema import MAX_GATE_RESET_AFTER
 from ..model.spec import Adapt, Gate, ModelSpec
 from .laws import periodic_coordinates
 

@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import re
-from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -19,56 +17,23 @@ import sympy as sp
 
 from ..errors import ModelError
 from .control_section import ControlReader
-from .expr import (
-    MAX_EXPANDED_TERMS,
-    OPERATOR_WORDS,
-    expanded_size,
-    parse_expression,
-    parse_number,
-)
-from .names import C_KEYWORDS, macro_clash, model_name_problem, reserved_problem
+from .expr import MAX_EXPANDED_TERMS, expanded_size
+from .names import macro_clash, model_name_problem
 from .physical_section import read_draw, read_robustness, read_travel
+from .reader import IDENT, Reader
+from .schema import BODY, MAX_COORDINATES, MODEL
 from .spec import (
     Body,
     Mechanics,
     ModelSpec,
     Source,
 )
-from .sym import TIME, symbol, velocity_name
+from .sym import symbol, velocity_name
 from .tune_section import read_tune
 from .yamlsrc import read_yaml
 
-_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
-MAX_NAMES = 500
-#: the most coordinates: the derivation's cost grows steeply with them (a planar chain with
-#: absolute angles derives in 12 s at 6 links on a 2-core machine, one with relative angles takes
-#: 13 s at 3 and 90 s at 4 links), and the check comes before any of it
-MAX_COORDINATES = 6
 #: a spatial inertia's eigenvalue below -INERTIA_TOL times its largest is negative, not rounding
 INERTIA_TOL = 1e-12
-TOP_KEYS = {
-    "name",
-    "description",
-    "coordinates",
-    "inputs",
-    "parameters",
-    "gravity",
-    "bodies",
-    "kinetic",
-    "potential",
-    "mass_matrix",
-    "bias",
-    "forces",
-    "extra_states",
-    "state_order",
-    "outputs",
-    "equilibria",
-    "control",
-    "tune",
-    "travel",
-    "robustness",
-    "draw",
-}
 
 
 def load_model(path: str | Path) -> ModelSpec:
@@ -111,89 +76,8 @@ def load_text(text: str, file: str = "<model>") -> ModelSpec:
     return _Loader(data, Source(file, lines, digest)).spec()
 
 
-class _Loader:
+class _Loader(Reader):
     """One pass over the raw mapping; methods named after the keys they read."""
-
-    def __init__(self, data: Any, source: Source) -> None:
-        self.src = source
-        if not isinstance(data, dict):
-            raise source.error("file", "the model file must be a mapping of keys")
-        self.d = data
-        self.declared: dict[str, str] = {}  # name -> key where it was declared
-        self.names: dict[str, sp.Basic] = {}
-        self.values: dict[sp.Basic, sp.Float] = {}  # parameter symbol -> its value
-
-    # -- helpers -----------------------------------------------------------------------------
-    def err(self, key: str, msg: str) -> ModelError:
-        return self.src.error(key, msg)
-
-    def expr(
-        self,
-        value: Any,
-        key: str,
-        names: Mapping[str, sp.Basic] | None = None,
-        condition: bool = False,
-    ) -> sp.Basic:
-        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
-            raise self.err(key, "expected an expression")
-        return parse_expression(
-            value,
-            self.names if names is None else names,
-            file=self.src.file,
-            line=self.src.line(key),
-            key=key,
-            condition=condition,
-        )
-
-    def number(self, value: Any, key: str, names: Mapping[str, sp.Basic] | None = None) -> float:
-        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
-            raise self.err(key, "expected a number")
-        v = parse_number(value, file=self.src.file, line=self.src.line(key), key=key, names=names)
-        if not math.isfinite(v):
-            raise self.err(key, f"not a finite number: {value!r}")
-        return v
-
-    def mapping(self, key: str, value: Any, allowed: Iterable[str] | None = None) -> dict:
-        if not isinstance(value, dict):
-            raise self.err(key, "expected a mapping")
-        if allowed is not None:
-            allowed = set(allowed)
-            for k in value:
-                if k not in allowed:
-                    raise self.err(
-                        f"{key}.{k}" if key else k,
-                        f"unknown key '{k}' (expected one of: {', '.join(sorted(allowed))})",
-                    )
-        return value
-
-    def parameter_names(self) -> dict[str, sp.Basic]:
-        """The parameters declared so far, name -> symbol (the names a number may use)."""
-        return {n: self.names[n] for n, k in self.declared.items() if k.startswith("param")}
-
-    def seq(self, key: str, value: Any, length: int | None = None) -> list:
-        if not isinstance(value, list):
-            raise self.err(key, "expected a list")
-        if length is not None and len(value) != length:
-            raise self.err(key, f"expected {length} entries, got {len(value)}")
-        return value
-
-    def declare(self, name: Any, key: str) -> str:
-        if not isinstance(name, str) or not _IDENT.match(name):
-            raise self.err(key, f"{name!r} is not a C identifier")
-        if name in C_KEYWORDS or name in OPERATOR_WORDS:
-            raise self.err(key, f"'{name}' is a reserved word")
-        if name in (TIME, "pi"):
-            raise self.err(key, f"'{name}' is reserved (time and pi)")
-        why = reserved_problem(name)
-        if why is not None:
-            raise self.err(key, why)
-        if name in self.declared:
-            raise self.err(key, f"'{name}' is already declared at {self.declared[name]}")
-        if len(self.declared) >= MAX_NAMES:
-            raise self.err(key, f"more than {MAX_NAMES} names")
-        self.declared[name] = key
-        self.names[name] = symbol(name)
-        return name
 
     def names_list(self, key: str, required: bool = True) -> tuple[str, ...]:
         if key not in self.d:
@@ -213,19 +97,14 @@ class _Loader:
 
     # -- the keys ----------------------------------------------------------------------------
     def spec(self) -> ModelSpec:
-        d = self.d
-        self.mapping("", d, TOP_KEYS)
-        name = d.get("name")
-        if "name" not in d:
-            raise self.err("name", "missing required key")
-        if not isinstance(name, str) or not _IDENT.match(name):
+        d = self.section(MODEL, self.d)
+        name = d["name"]
+        if not isinstance(name, str) or not IDENT.match(name):
             raise self.err("name", f"{name!r} is not a C identifier")
         why = model_name_problem(name)
         if why is not None:
             raise self.err("name", why)
-        description = d.get("description", "")
-        if not isinstance(description, str):
-            raise self.err("description", "expected text")
+        description = self.get(MODEL, d, "description", "")
 
         coords = self.names_list("coordinates")
         for i, q in enumerate(coords):
@@ -387,10 +266,8 @@ class _Loader:
 
     def body(self, bname: str, b: Any, dim: int) -> Body:
         key = f"bodies.{bname}"
-        allowed = {"mass", "com", "inertia"} | ({"angle"} if dim == 2 else {"rotation"})
-        b = self.mapping(key, b, allowed)
-        if "mass" not in b or "com" not in b:
-            raise self.err(key, "a body needs 'mass' and 'com'")
+        b = self.mapping(key, b, set(BODY.names()) - {"rotation" if dim == 2 else "angle"})
+        b = self.section(BODY, b, key)
         mass = self.expr(b["mass"], f"{key}.mass")
         self.positive(mass, f"{key}.mass", "mass")
         com = tuple(
@@ -505,13 +382,15 @@ class _Loader:
         exprs = tuple(self.expr(v, f"outputs.{i}") for i, v in enumerate(outs))
         return exprs, tuple(str(v) for v in outs)
 
-    def equilibria(self, coords, extra, inputs) -> dict[str, dict[str, float]]:
+    def equilibria(
+        self, coords: tuple[str, ...], extra: tuple[str, ...], inputs: tuple[str, ...]
+    ) -> dict[str, dict[str, float]]:
         raw = self.mapping("equilibria", self.d.get("equilibria", {}))
         pnames = self.parameter_names()
         out = {}
         for ename, values in raw.items():
             key = f"equilibria.{ename}"
-            if not isinstance(ename, str) or not _IDENT.match(ename):
+            if not isinstance(ename, str) or not IDENT.match(ename):
                 raise self.err(key, f"{ename!r} is not a C identifier")
             values = self.mapping(
                 key, values if values is not None else {}, set(coords) | set(extra) | set(inputs)

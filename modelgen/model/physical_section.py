@@ -4,38 +4,33 @@ mechanism's ranges and what to draw of it.
 ``travel`` -> :attr:`~modelgen.model.spec.ModelSpec.travel` (coordinate -> (lo, hi));
 ``robustness`` -> :class:`~modelgen.model.spec.SweepRanges`; ``draw`` ->
 :attr:`~modelgen.model.spec.ModelSpec.draw` (point name -> its position, expressions). Read
-over the model's :class:`~modelgen.model.load._Loader`, whose helpers (located errors, numbers,
-mappings) they use; every check raises :class:`~modelgen.errors.ModelError` at the offending key.
+over the model's :class:`~modelgen.model.reader.Reader`, whose helpers (located errors,
+numbers, mappings, the schema's checks) they use; every check raises
+:class:`~modelgen.errors.ModelError` at the offending key.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any
 
 import sympy as sp
 
+from .reader import Reader
+from .schema import DRAW, ROBUSTNESS
 from .spec import SweepRanges
 from .sym import symbol
 
-#: the keys of the ``robustness`` section
-ROBUSTNESS_KEYS = ("friction", "velocity_noise", "lag", "delay")
-#: the keys of the ``draw`` section
-DRAW_KEYS = ("points",)
-
 
 def read_draw(
-    ld: Any, coords: tuple[str, ...], gravity: tuple[sp.Expr, ...]
+    ld: Reader, coords: tuple[str, ...], gravity: tuple[sp.Expr, ...]
 ) -> dict[str, tuple[sp.Expr, ...]]:
     """``draw.points``: name -> the point's position, 2 or 3 expressions (as many as
     ``gravity`` has entries when it is given) of the coordinates and parameters; the points are
     drawn in the file's order, each joined to the one before."""
     if "draw" not in ld.d:
         return {}
-    raw = ld.mapping("draw", ld.d["draw"], DRAW_KEYS)
-    if "points" not in raw:
-        raise ld.err("draw.points", "missing required key")
+    raw = ld.section(DRAW, ld.d["draw"])
     points = ld.mapping("draw.points", raw["points"])
     if not points:
         raise ld.err("draw.points", "must not be empty")
@@ -60,7 +55,7 @@ def read_draw(
 
 
 def read_travel(
-    ld: Any, coords: tuple[str, ...], equilibria: Mapping[str, Mapping[str, float]]
+    ld: Reader, coords: tuple[str, ...], equilibria: Mapping[str, Mapping[str, float]]
 ) -> dict[str, tuple[float, float]]:
     """``travel``: coordinate -> ``[lo, hi]`` (lo < hi), or a number ``h > 0`` for ``[-h, h]``;
     every equilibrium's value of the coordinate must lie within it."""
@@ -85,7 +80,7 @@ def read_travel(
     return out
 
 
-def _range(ld: Any, key: str, v: Any) -> tuple[float, float]:
+def _range(ld: Reader, key: str, v: Any) -> tuple[float, float]:
     """A travel's ``[lo, hi]`` or ``h`` (``[-h, h]``)."""
     names = ld.parameter_names()
     if isinstance(v, list):
@@ -99,7 +94,7 @@ def _range(ld: Any, key: str, v: Any) -> tuple[float, float]:
     return -h, h
 
 
-def read_robustness(ld: Any, coords: tuple[str, ...]) -> SweepRanges:
+def read_robustness(ld: Reader, coords: tuple[str, ...]) -> SweepRanges:
     """``robustness``: the sweep's ranges (:class:`~modelgen.model.spec.SweepRanges`).
 
     ``friction`` and ``velocity_noise`` map coordinates to a number >= 0 (``velocity_noise``
@@ -107,7 +102,7 @@ def read_robustness(ld: Any, coords: tuple[str, ...]) -> SweepRanges:
     """
     if "robustness" not in ld.d:
         return SweepRanges()
-    raw = ld.mapping("robustness", ld.d["robustness"], ROBUSTNESS_KEYS)
+    raw = ld.section(ROBUSTNESS, ld.d["robustness"])
     return SweepRanges(
         friction=_per_coordinate(ld, raw, "friction", coords, single=False),
         velocity_noise=_per_coordinate(ld, raw, "velocity_noise", coords, single=True),
@@ -117,26 +112,20 @@ def read_robustness(ld: Any, coords: tuple[str, ...]) -> SweepRanges:
 
 
 def _per_coordinate(
-    ld: Any, raw: dict, name: str, coords: tuple[str, ...], single: bool
+    ld: Reader, raw: dict[str, Any], name: str, coords: tuple[str, ...], single: bool
 ) -> dict[str, float]:
-    """``robustness.<name>``: coordinate -> number >= 0 (or, ``single``, one number for all)."""
+    """``robustness.<name>``: coordinate -> number in the key's range (or, ``single``, one
+    number for all)."""
     key = f"robustness.{name}"
     if name not in raw:
         return {}
-    v = raw[name]
+    row, v = ROBUSTNESS.key(name), raw[name]
     if single and not isinstance(v, dict):
-        return dict.fromkeys(coords, _not_negative(ld, key, v))
+        return dict.fromkeys(coords, ld.value(row, v, key))
     values = ld.mapping(key, v, coords)
-    return {q: _not_negative(ld, f"{key}.{q}", x) for q, x in values.items()}
+    return {q: ld.value(row, x, f"{key}.{q}") for q, x in values.items()}
 
 
-def _seconds(ld: Any, raw: dict, name: str) -> float | None:
-    """``robustness.<name>``: seconds >= 0, or None when not given."""
-    return _not_negative(ld, f"robustness.{name}", raw[name]) if name in raw else None
-
-
-def _not_negative(ld: Any, key: str, v: Any) -> float:
-    x = ld.number(v, key)
-    if x < 0 or not math.isfinite(x):
-        raise ld.err(key, f"must not be negative, got {x:g}")
-    return x
+def _seconds(ld: Reader, raw: dict[str, Any], name: str) -> float | None:
+    """``robustness.<name>``: seconds in the key's range, or None when not given."""
+    return ld.get(ROBUSTNESS, raw, name)

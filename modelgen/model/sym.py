@@ -29,7 +29,7 @@ class wrap(sp.Function):  # noqa: N801 - the model language's name
     nargs = 1
 
     @classmethod
-    def eval(cls, a):
+    def eval(cls, a: sp.Basic) -> sp.Basic | None:
         if a.is_Number:
             v = sp.Float(a) if not a.is_Rational else a
             two_pi = 2 * sp.pi
@@ -40,7 +40,7 @@ class wrap(sp.Function):  # noqa: N801 - the model language's name
             return r
         return None
 
-    def fdiff(self, argindex=1):
+    def fdiff(self, argindex: int = 1) -> sp.Basic:
         return sp.Integer(1)
 
 
@@ -50,12 +50,12 @@ class step(sp.Function):  # noqa: N801 - the model language's name
     nargs = 1
 
     @classmethod
-    def eval(cls, a):
+    def eval(cls, a: sp.Basic) -> sp.Basic | None:
         if a.is_Number:
             return sp.Integer(0) if a < 0 else sp.Integer(1)
         return None
 
-    def fdiff(self, argindex=1):
+    def fdiff(self, argindex: int = 1) -> sp.Basic:
         return sp.Integer(0)
 
 

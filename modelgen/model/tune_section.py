@@ -18,11 +18,14 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+from .schema import MAX_TUNED, TUNE_ENTRY
 from .spec import Source, TuneParam
 
-#: the most parameters one search may tune
-MAX_TUNED = 64
-SCALES = ("linear", "log")
+#: the scales of a tuned number
+SCALES = TUNE_ENTRY.key("scale").choices
+#: the keys of a tuned number's entry, and those it needs
+ENTRY_KEYS = TUNE_ENTRY.names()
+NEEDED = tuple(n for k in TUNE_ENTRY.keys if k.required for n in k.names)
 
 
 def number_at(data: Any, key: str) -> float | None:
@@ -64,15 +67,17 @@ def read_tune(data: Mapping[str, Any], source: Source) -> tuple[TuneParam, ...]:
         value = number_at(data, str(key))
         if value is None:
             raise source.error(where, f"{key} is not a plain number of this file")
-        if not isinstance(spec, Mapping) or not {"low", "high"} <= set(spec):
-            raise source.error(where, "expected {low: NUMBER, high: NUMBER, scale: linear|log}")
-        unknown = sorted(set(spec) - {"low", "high", "scale"})
+        if not isinstance(spec, Mapping) or not set(NEEDED) <= set(spec):
+            raise source.error(
+                where, f"expected {{low: NUMBER, high: NUMBER, scale: {'|'.join(SCALES)}}}"
+            )
+        unknown = sorted(set(spec) - set(ENTRY_KEYS))
         if unknown:
-            raise source.error(f"{where}.{unknown[0]}", "unknown key (low, high, scale)")
+            raise source.error(f"{where}.{unknown[0]}", f"unknown key ({', '.join(ENTRY_KEYS)})")
         low, high = (_number(spec[k], f"{where}.{k}", source) for k in ("low", "high"))
         scale = spec.get("scale", "linear")
         if scale not in SCALES:
-            raise source.error(f"{where}.scale", f"{scale!r}: expected linear or log")
+            raise source.error(f"{where}.scale", f"{scale!r}: expected {' or '.join(SCALES)}")
         if not low < high:
             raise source.error(where, f"low {low:g} must be below high {high:g}")
         if scale == "log" and low <= 0:

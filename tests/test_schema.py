@@ -147,13 +147,34 @@ def test_range_words_for_the_docs() -> None:
         "above 0 and below 1"
     )
     assert schema.Range(4, 2**31).words(schema.DOCS) == "4 to 2^31"
-    assert [schema.shown_in_docs(x) for x in (1e-6, 1e6, 1e-4, 0.01, 1 - 1e-12)] == [
-        "1e-6",
-        "1e6",
-        "1e-4",
-        "0.01",
-        "0.999999999999",
-    ]
+    shown = [schema.shown_in_docs(x) for x in (1e-6, 1e6, 1e-4, 0.01, 1 - 1e-12, 1e4, 10000, 60.0)]
+    assert shown == ["1e-6", "1e6", "1e-4", "0.01", "0.999999999999", "1e4", "10000", "60"]
     assert re.fullmatch(
         r"must not be negative, got -1", schema.ROBUSTNESS.key("lag").range_problem(-1)
     )
+
+
+def test_the_forms_tables_are_of_top_level_keys() -> None:
+    """The energies and equations tables detail keys of the top-level table."""
+    for form in (schema.ENERGIES, schema.EQUATIONS):
+        assert set(form.names()) < set(schema.MODEL.names()), form.id
+
+
+def test_defaults_of_the_validated_model_are_the_schemas() -> None:
+    """A key left out reads as the schema's default value (docs, reader and dataclass alike)."""
+    text = PENDULUM.replace("estimator: {}", "estimator: {adapt: true}")
+    text += "  swingup: {law: trajectory}\n"
+    control = load_text(text, "m.yaml").control
+    assert control.balance is not None and control.estimator is not None
+    assert control.estimator.adapt is not None and control.estimator.gate is not None
+    traj = control.swingup.trajectory if control.swingup is not None else None
+    assert traj is not None
+    got = {
+        ("control.estimator.adapt", "max_ratio"): control.estimator.adapt.max_ratio,
+        ("control.estimator.gate", "scale"): control.estimator.gate.scale,
+        ("control.swingup.trajectory", "settle"): traj.settle,
+        ("control.swingup.weights", "time"): traj.time_weight,
+    }
+    for (sid, name), value in got.items():
+        assert value == schema.default_number(schema.section(sid), name), (sid, name)
+    assert traj.start == schema.default_text(schema.TRAJECTORY, "from")

@@ -32,6 +32,7 @@ from .schema import (
     TRAJECTORY,
     WEIGHTS,
     Key,
+    default_number,
 )
 from .spec import (
     Adapt,
@@ -175,7 +176,7 @@ class ControlReader:
                 f"{key}.equilibrium",
                 f"{eq!r} is not one of the equilibria ({', '.join(equilibria)})",
             )
-        method = self.ld.get(BALANCE, raw, "method", "lqr")
+        method = self.ld.get(BALANCE, raw, "method")
         if method in ("dlqr", "pid") and dt is None:
             raise self.ld.err(f"{key}.method", f"{method} needs control.sample_time")
         if not inputs:
@@ -232,7 +233,10 @@ class ControlReader:
                 raise self.ld.err(k, f"{q!r} is not a coordinate")
             friction[q] = self.ld.value(most, v, k)
         delay = self.whole_sample_times(
-            raw.get("delay", 0), f"{key}.delay", dt, MAX_ROBUST_DELAY_TICKS
+            raw.get("delay", default_number(ROBUST, "delay")),
+            f"{key}.delay",
+            dt,
+            MAX_ROBUST_DELAY_TICKS,
         )
         out = Robust(spans, friction, delay)
         loops = out.loops(dt)
@@ -370,10 +374,7 @@ class ControlReader:
         if ends.get("to") == start:
             raise self.ld.err(f"{key}.to", "must differ from the start equilibrium")
         weights = self.ld.section(WEIGHTS, raw.get("weights", {}))
-        w = {
-            k: float(self.ld.get(WEIGHTS, weights, k, default))
-            for k, default in (("input", out.input_weight), ("time", out.time_weight))
-        }
+        w = {k: float(self.ld.get(WEIGHTS, weights, k)) for k in WEIGHTS.names()}
         if w["input"] == 0.0 and w["time"] == 0.0:
             raise self.ld.err(f"{key}.weights", "the input and time weights cannot both be 0")
         Q = self.matrix(raw["Q"], f"{key}.Q", len(order)) if "Q" in raw else None
@@ -381,16 +382,16 @@ class ControlReader:
         return TrajectoryRequest(
             start=start,
             end=ends.get("to"),
-            horizon=self.ld.get(TRAJECTORY, raw, "horizon", out.horizon),
-            knots=self.ld.get(TRAJECTORY, raw, "knots", out.knots),
+            horizon=self.ld.get(TRAJECTORY, raw, "horizon"),
+            knots=self.ld.get(TRAJECTORY, raw, "knots"),
             bounds=self.bounds(raw.get("bounds", {}), order),
             input_weight=w["input"],
             time_weight=w["time"],
             Q=Q,
             R=R,
-            handover=self.ld.get(TRAJECTORY, raw, "handover", out.handover),
+            handover=self.ld.get(TRAJECTORY, raw, "handover"),
             deviation=self.per_name(raw, "deviation", coords, "a coordinate"),
-            settle=self.ld.get(TRAJECTORY, raw, "settle", out.settle),
+            settle=float(self.ld.get(TRAJECTORY, raw, "settle")),
             rest=self.per_name(raw, "rest", order, "a state"),
         )
 
@@ -459,11 +460,12 @@ class ControlReader:
             if u not in inputs:
                 raise self.ld.err(f"{key}.input_noise.{u}", f"'{u}' is not an input")
             unoise[u] = self.ld.value(STD_KEY, x, f"{key}.input_noise.{u}")
-        latency = 0.0
-        if "latency" in raw:
-            latency = self.whole_sample_times(
-                raw["latency"], f"{key}.latency", dt, MAX_LATENCY_TICKS
-            )
+        latency = self.whole_sample_times(
+            raw.get("latency", default_number(ESTIMATOR, "latency")),
+            f"{key}.latency",
+            dt,
+            MAX_LATENCY_TICKS,
+        )
         return Estimator(
             self.per_state(raw, "process_noise", order),
             self.per_output(raw, ny),
@@ -512,14 +514,14 @@ class ControlReader:
         key = GATE.path
         if isinstance(raw, bool):
             return Gate() if raw else None
-        out = Gate()
         if not isinstance(raw, dict):
-            return Gate(float(self.ld.value(PROBABILITY, raw, key)), out.scale, out.reset_after)
-        raw = self.ld.section(GATE, raw)
+            raw = {"probability": self.ld.value(PROBABILITY, raw, key)}
+        else:
+            raw = self.ld.section(GATE, raw)
         return Gate(
-            float(self.ld.get(GATE, raw, "probability", out.probability)),
-            float(self.ld.get(GATE, raw, "scale", out.scale)),
-            self.ld.get(GATE, raw, "reset_after", out.reset_after),
+            float(self.ld.get(GATE, raw, "probability")),
+            float(self.ld.get(GATE, raw, "scale")),
+            self.ld.get(GATE, raw, "reset_after"),
         )
 
     def adapt(self, raw: Any, dt: float) -> Adapt | None:
@@ -532,10 +534,5 @@ class ControlReader:
         if not isinstance(raw, dict):
             raise self.ld.err(key, "expected true, false or a mapping of window, rate, max_ratio")
         raw = self.ld.section(ADAPT, raw)
-        out = Adapt()
         at = {"sample_time": dt, "1/sample_time": 1.0 / dt}
-        return Adapt(
-            float(self.ld.get(ADAPT, raw, "window", out.window, context=at)),
-            float(self.ld.get(ADAPT, raw, "rate", out.rate, context=at)),
-            float(self.ld.get(ADAPT, raw, "max_ratio", out.max_ratio)),
-        )
+        return Adapt(*(float(self.ld.get(ADAPT, raw, k, context=at)) for k in ADAPT.names()))

@@ -104,7 +104,7 @@ class _Loader(Reader):
         why = model_name_problem(name)
         if why is not None:
             raise self.err("name", why)
-        description = self.get(MODEL, d, "description", "")
+        description = self.get(MODEL, d, "description")
 
         coords = self.names_list("coordinates")
         for i, q in enumerate(coords):

@@ -167,8 +167,9 @@ class Reader:
         context: Mapping[str, float] | None = None,
     ) -> Any:
         """Key ``name`` of the section ``s`` read from its mapping ``raw`` (at ``key``, default
-        the section's path) by :meth:`value`, or ``default`` when it is not given."""
+        the section's path) by :meth:`value`; when it is not given, ``default`` or else the
+        schema's default value of the key."""
         if name not in raw:
-            return default
+            return s.key(name).value if default is None else default
         where = joined(s.path if key is None else key, name)
         return self.value(s.key(name), raw[name], where, context)

@@ -139,21 +139,21 @@ def shown_in_message(x: float) -> str:
 
 
 def shown_in_docs(x: float) -> str:
-    """``x`` as the docs write it: ``60``, ``0.01``, ``1e-6``, ``1e6``, ``2^31``."""
-    if x == int(x) and abs(x) < 1e5:
+    """``x`` as the docs write it: ``60``, ``0.01``, ``1e-6``, ``1e6``, an integer as it is
+    (``10000``) or, a large power of two, ``2^31``."""
+    if isinstance(x, int):
+        return f"2^{x.bit_length() - 1}" if x >= 2**16 and x & (x - 1) == 0 else str(x)
+    if x.is_integer() and abs(x) < 1e4:
         return str(int(x))
-    if x == int(x) and x > 0:
-        n = int(x)
-        if n & (n - 1) == 0:
-            return f"2^{n.bit_length() - 1}"
-    r = repr(float(x))
-    if "e" not in r and not 1e-3 <= abs(x) < 1e5:
+    r = repr(x)
+    if "e" not in r and not 1e-3 <= abs(x) < 1e4:
         r = f"{x:e}"
-    if "e" in r:
-        mantissa, exp = r.split("e")
-        mantissa = mantissa.rstrip("0").rstrip(".") if "." in mantissa else mantissa
-        return f"{mantissa}e{int(exp)}"
-    return r
+    if "e" not in r:
+        return r
+    mantissa, exp = r.split("e")
+    if "." in mantissa:
+        mantissa = mantissa.rstrip("0").rstrip(".")
+    return f"{mantissa}e{int(exp)}"
 
 
 @dataclass(frozen=True)
@@ -167,7 +167,9 @@ class Key:
     ``choices``) or ``"text"``; empty: the section's reader reads it (``range``, when given,
     still bounds its numbers). ``unit`` follows the type in the table and the range in a
     message. ``sub``: the section of the mapping under the key, its rows shown in this table
-    (``name.key``) when ``inline``.
+    (``name.key``) when ``inline``. ``value``: the default the reader and the validated
+    model's dataclass take (:func:`default_number`, :func:`default_text`), shown as the
+    default when ``default`` gives none.
     """
 
     name: str
@@ -182,6 +184,7 @@ class Key:
     choices: tuple[str, ...] = ()
     sub: Section | None = None
     inline: bool = False
+    value: float | str | None = None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -209,6 +212,14 @@ class Key:
         if isinstance(v, str) and v in self.choices:
             return None
         return f"{v!r} is not one of {', '.join(self.choices)}"
+
+    def default_text(self) -> str:
+        """The default column: ``default``, else ``value`` as the docs write it."""
+        if self.default or self.value is None:
+            return self.default
+        if isinstance(self.value, str):
+            return f"`{self.value}`" if self.value else '`""`'
+        return shown_in_docs(self.value)
 
     def type_text(self) -> str:
         """The type column: the type, the unit, the range."""
@@ -437,7 +448,7 @@ ROBUST = Section(
             "number",
             "the longest measurement delay: 0 or a whole number of sample times, at most "
             f"{MAX_ROBUST_DELAY_TICKS}",
-            default="0",
+            value=0.0,
             unit="s",
         ),
     ),
@@ -461,7 +472,7 @@ BALANCE = Section(
             "`acker`: pole placement (discrete poles when `sample_time` is set, else "
             "continuous); `pid`: summed PIDs (below). `dlqr` and `pid` need `sample_time`; "
             "`acker` needs one input",
-            default="`lqr`",
+            value="lqr",
             kind="choice",
             choices=("lqr", "dlqr", "place", "acker", "pid"),
         ),
@@ -578,7 +589,7 @@ WEIGHTS = Section(
             "input",
             "number",
             "the weight `input` of the planner's cost",
-            default="1",
+            value=1.0,
             kind="number",
             range=Range(0.0, 1e6),
         ),
@@ -586,7 +597,7 @@ WEIGHTS = Section(
             "time",
             "number",
             "the weight `time` of the planner's cost",
-            default="0.01",
+            value=0.01,
             kind="number",
             range=Range(0.0, 1e6),
         ),
@@ -597,7 +608,7 @@ TRAJECTORY = Section(
     "control.swingup.trajectory",
     "control.swingup",
     (
-        Key("from", "equilibrium name", "where the swing-up starts, at rest", default="`down`"),
+        Key("from", "equilibrium name", "where the swing-up starts, at rest", value="down"),
         Key(
             "to",
             "equilibrium name",
@@ -665,7 +676,7 @@ TRAJECTORY = Section(
             "settle",
             "number",
             "how long the trajectory's end is held for a catch",
-            default="1",
+            value=1.0,
             kind="number",
             unit="s",
             range=Range(0.0, MAX_HORIZON),
@@ -712,7 +723,7 @@ ADAPT = Section(
             "window",
             "number",
             "averaging time of the innovations' square and lag-1 product",
-            default="0.5",
+            value=0.5,
             kind="number",
             unit="s",
             range=Range("sample_time", 3600.0),
@@ -721,7 +732,7 @@ ADAPT = Section(
             "rate",
             "number",
             "how fast the log of the variance moves per unit of lag-1 correlation",
-            default="15",
+            value=15.0,
             kind="number",
             unit="1/s",
             range=Range(0.0, "1/sample_time", above=True),
@@ -731,7 +742,7 @@ ADAPT = Section(
             "number",
             "the largest std as a multiple of `measurement_noise` (the least is "
             "`measurement_noise` itself)",
-            default="1e4",
+            value=1e4,
             kind="number",
             range=Range(1.0, MAX_ADAPT_RATIO),
         ),
@@ -747,7 +758,7 @@ GATE = Section(
             "number",
             "the chi-square probability whose quantile, for the number of outputs, sets the "
             "threshold",
-            default="0.999999999",
+            value=0.999999999,
             kind="number",
             range=Range(MIN_GATE_PROBABILITY, MAX_GATE_PROBABILITY),
         ),
@@ -756,7 +767,7 @@ GATE = Section(
             "number",
             "the spread of the innovations the gate allows, as a multiple of the filter's own: "
             "the threshold is `scale^2` times the quantile",
-            default="100",
+            value=100.0,
             kind="number",
             range=Range(1.0, MAX_GATE_SCALE),
         ),
@@ -825,7 +836,7 @@ ESTIMATOR = Section(
             "the loop latency the firmware compensates: 0 or a whole number of sample times, "
             f"at most {MAX_LATENCY_TICKS}. The generated C takes the number of ticks as an "
             "argument; this key tells `modelgen firmware` and the robustness sweep what to pass",
-            default="0",
+            value=0.0,
             unit="s",
         ),
         Key(
@@ -922,7 +933,7 @@ TUNE_ENTRY = Section(
             "scale",
             "",
             "`log` searches the number on a logarithmic scale and needs `low > 0`",
-            default="`linear`",
+            value="linear",
             kind="choice",
             choices=("linear", "log"),
         ),
@@ -963,7 +974,7 @@ MODEL = Section(
             "description",
             "text",
             "free text, copied into the generated header",
-            default='`""`',
+            value="",
             kind="text",
         ),
         Key(
@@ -1114,6 +1125,22 @@ SECTIONS: dict[str, Section] = {
 }
 
 
+def default_number(s: Section, name: str) -> float:
+    """The default number of key ``name`` of section ``s``."""
+    v = s.key(name).value
+    if isinstance(v, str) or v is None:
+        raise TypeError(f"{s.id}.{name} has no default number")
+    return float(v)
+
+
+def default_text(s: Section, name: str) -> str:
+    """The default text (or choice) of key ``name`` of section ``s``."""
+    v = s.key(name).value
+    if not isinstance(v, str):
+        raise TypeError(f"{s.id}.{name} has no default text")
+    return v
+
+
 def section(sid: str) -> Section:
     """The section called ``sid`` (``"control.balance"``)."""
     return SECTIONS[sid]
@@ -1139,7 +1166,7 @@ def render_table(s: Section) -> str:
             "key": shown,
             "type": k.type_text(),
             "required": "yes" if k.required else (k.needed or "no"),
-            "default": k.default,
+            "default": k.default_text(),
             "meaning": k.meaning,
         }
         lines.append("| " + " | ".join(_cell(cells[c]) for c in s.columns) + " |")

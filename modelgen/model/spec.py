@@ -15,6 +15,16 @@ from typing import ClassVar
 import sympy as sp
 
 from ..errors import ModelError
+from .schema import (
+    ADAPT,
+    ESTIMATOR,
+    GATE,
+    ROBUST,
+    TRAJECTORY,
+    WEIGHTS,
+    default_number,
+    default_text,
+)
 
 
 @dataclass(frozen=True)
@@ -102,7 +112,7 @@ class Robust:
 
     parameters: Mapping[str, float] = field(default_factory=dict)
     friction: Mapping[str, float] = field(default_factory=dict)
-    delay: float = 0.0
+    delay: float = default_number(ROBUST, "delay")
     #: up to this many parameters, every combination of -s, 0 and +s; beyond, the vertices
     #: (every combination of -s and +s) and the nominal point
     GRID: ClassVar[int] = 3
@@ -158,18 +168,18 @@ class TrajectoryRequest:
     state) inside which the arm counts as at rest and a swing-up starts.
     """
 
-    start: str = "down"
+    start: str = default_text(TRAJECTORY, "from")
     end: str | None = None
     horizon: float | None = None
     knots: int | None = None
     bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
-    input_weight: float = 1.0
-    time_weight: float = 0.01
+    input_weight: float = default_number(WEIGHTS, "input")
+    time_weight: float = default_number(WEIGHTS, "time")
     Q: tuple[tuple[float, ...], ...] | None = None
     R: tuple[tuple[float, ...], ...] | None = None
     handover: float | None = None
     deviation: Mapping[str, float] = field(default_factory=dict)
-    settle: float = 1.0
+    settle: float = default_number(TRAJECTORY, "settle")
     rest: Mapping[str, float] = field(default_factory=dict)
 
 
@@ -220,7 +230,7 @@ class Estimator:
     initial_std: Mapping[str, float] = field(default_factory=dict)
     substeps: int | None = None
     input_noise: Mapping[str, float] = field(default_factory=dict)
-    latency: float = 0.0
+    latency: float = default_number(ESTIMATOR, "latency")
     adapt: Adapt | None = None
     encoder_counts: int | None = None
     pulley_radius: float | None = None
@@ -238,8 +248,8 @@ class Gate:
     rejections in a row the filter restarts from the measurement (None: the default of
     :func:`~modelgen.control.estimator.estimator_design`)."""
 
-    probability: float = 0.999999999
-    scale: float = 100.0
+    probability: float = default_number(GATE, "probability")
+    scale: float = default_number(GATE, "scale")
     reset_after: int | None = None
 
 
@@ -251,9 +261,9 @@ class Adapt:
     variance moves per unit of lag-1 correlation; ``max_ratio``: the largest standard
     deviation, as a multiple of the output's ``measurement_noise`` (the least is that)."""
 
-    window: float = 0.5
-    rate: float = 15.0
-    max_ratio: float = 1e4
+    window: float = default_number(ADAPT, "window")
+    rate: float = default_number(ADAPT, "rate")
+    max_ratio: float = default_number(ADAPT, "max_ratio")
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from .schema import MAX_TUNED, TUNE_ENTRY
+from .schema import MAX_TUNED, TUNE_ENTRY, default_text
 from .spec import Source, TuneParam
 
 #: the scales of a tuned number
@@ -75,7 +75,7 @@ def read_tune(data: Mapping[str, Any], source: Source) -> tuple[TuneParam, ...]:
         if unknown:
             raise source.error(f"{where}.{unknown[0]}", f"unknown key ({', '.join(ENTRY_KEYS)})")
         low, high = (_number(spec[k], f"{where}.{k}", source) for k in ("low", "high"))
-        scale = spec.get("scale", "linear")
+        scale = spec.get("scale", default_text(TUNE_ENTRY, "scale"))
         if scale not in SCALES:
             raise source.error(f"{where}.scale", f"{scale!r}: expected {' or '.join(SCALES)}")
         if not low < high:

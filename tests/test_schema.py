@@ -53,14 +53,13 @@ def test_every_section_with_a_table_in_the_docs_is_rendered() -> None:
     assert set(schema.SECTIONS) - inline - set(ids) == set()
 
 
-def test_check_mode_fails_on_a_stale_table(tmp_path) -> None:
+def test_the_command_renders_a_stale_table(tmp_path) -> None:
     stale = tmp_path / "stale.md"
     text = DOCS.read_text(encoding="utf-8")
     stale.write_text(text.replace("| `sample_time` |", "| `sampletime` |", 1), encoding="utf-8")
-    assert schema.main(["--docs", str(stale), "--check"]) == 1
-    assert schema.main(["--docs", str(stale)]) == 0
+    assert schema.main(["--docs", str(stale)]) == 1  # it was stale, and is rendered
     assert stale.read_text(encoding="utf-8") == text
-    assert schema.main(["--docs", str(stale), "--check"]) == 0
+    assert schema.main(["--docs", str(stale)]) == 0
 
 
 def _error(text: str) -> ModelError:

@@ -518,11 +518,7 @@ class ControlReader:
             raw = {"probability": self.ld.value(PROBABILITY, raw, key)}
         else:
             raw = self.ld.section(GATE, raw)
-        return Gate(
-            float(self.ld.get(GATE, raw, "probability")),
-            float(self.ld.get(GATE, raw, "scale")),
-            self.ld.get(GATE, raw, "reset_after"),
-        )
+        return Gate(**self.ld.plain(GATE, raw))
 
     def adapt(self, raw: Any, dt: float) -> Adapt | None:
         """``control.estimator.adapt``: ``true`` (the defaults of
@@ -535,4 +531,4 @@ class ControlReader:
             raise self.ld.err(key, "expected true, false or a mapping of window, rate, max_ratio")
         raw = self.ld.section(ADAPT, raw)
         at = {"sample_time": dt, "1/sample_time": 1.0 / dt}
-        return Adapt(*(float(self.ld.get(ADAPT, raw, k, context=at)) for k in ADAPT.names()))
+        return Adapt(**self.ld.plain(ADAPT, raw, context=at))

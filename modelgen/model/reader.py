@@ -173,3 +173,19 @@ class Reader:
             return s.key(name).value if default is None else default
         where = joined(s.path if key is None else key, name)
         return self.value(s.key(name), raw[name], where, context)
+
+    def plain(
+        self,
+        s: Section,
+        raw: Mapping[str, Any],
+        key: str | None = None,
+        context: Mapping[str, float] | None = None,
+    ) -> dict[str, Any]:
+        """Every plain key of section ``s`` (a number, integer, choice or text) read from its
+        mapping ``raw`` by :meth:`get`, by name: the fields of a dataclass named as the keys."""
+        return {
+            n: self.get(s, raw, n, key=key, context=context)
+            for k in s.keys
+            if k.kind
+            for n in k.names
+        }

@@ -2,16 +2,23 @@
 meaning.
 
 The model reader (:mod:`modelgen.model.reader` and the section readers) takes from here which
-keys a section allows, which it requires and the kind and range of every plain number, choice
-and text; the key tables of docs/model-format.md are rendered from here between the markers
-``<!-- keys: SECTION -->`` and ``<!-- end keys -->`` (tests/test_schema.py holds them equal).
-Adding a key is one :class:`Key` row in its section (and, where its value is more than a plain
-number, choice or text, its reading in the section's reader). Update the docs with::
+keys a section allows, which it requires, the kind, range and default of every plain number,
+integer, choice and text; the validated model's dataclasses (:mod:`modelgen.model.spec`) take
+their defaults from here; the key tables of docs/model-format.md are rendered from here between
+the markers ``<!-- keys: SECTION -->`` and ``<!-- end keys -->`` (tests/test_schema.py holds
+them equal). Update the docs with::
 
     python -m modelgen.model.schema --docs docs/model-format.md
 
-Structured values (expressions, bodies, matrices, per-state mappings) keep their dedicated
-readers; their rows here hold the key, its meaning and what the tables say of it.
+Adding a plain key (a number, integer, choice or text) is one :class:`Key` row in its section
+and a field of the same name in the section's dataclass, which the section's reader fills with
+:meth:`~modelgen.model.reader.Reader.plain` (or :meth:`~modelgen.model.reader.Reader.get`). A
+new section is a :class:`Section`, a row for it in its parent (``sub=`` the section), an entry
+in :data:`SECTIONS` and a marker in the docs where its table goes; its reader starts with
+:meth:`~modelgen.model.reader.Reader.section` (unknown and missing keys). Structured values
+(expressions, bodies, matrices, per-state mappings) keep their dedicated readers; their rows
+here hold the key, its meaning and what the tables say of it (and a ``range`` their numbers
+are checked against).
 """
 
 from __future__ import annotations
@@ -415,7 +422,7 @@ PID = Section(
         Key(
             "kd",
             "number",
-            "the derivative gain (on the measured velocity)",
+            "the derivative gain, on the measured velocity error",
             required=True,
             kind="number",
         ),
@@ -1191,22 +1198,19 @@ def marked(text: str) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m modelgen.model.schema --docs FILE [--check]``: render the key tables of
-    FILE in place, or (``--check``) exit 1 when they differ from the schema."""
+    """``python -m modelgen.model.schema --docs FILE``: render the marked key tables of the
+    markdown FILE from the schema, in place; exit 1 when FILE changed (it was stale)."""
     p = argparse.ArgumentParser(prog="python -m modelgen.model.schema", description=main.__doc__)
     p.add_argument("--docs", required=True, type=Path, help="the markdown file to render")
-    p.add_argument("--check", action="store_true", help="only check, write nothing")
     args = p.parse_args(argv)
     text = args.docs.read_text(encoding="utf-8")
     new = render_docs(text)
-    if args.check:
-        if new != text:
-            print(f"{args.docs}: key tables differ from modelgen/model/schema.py", file=sys.stderr)
-            return 1
+    if new == text:
+        print(f"{args.docs}: key tables up to date")
         return 0
-    if new != text:
-        args.docs.write_text(new, encoding="utf-8")
-    return 0
+    args.docs.write_text(new, encoding="utf-8")
+    print(f"{args.docs}: key tables rendered from modelgen/model/schema.py")
+    return 1
 
 
 if __name__ == "__main__":

@@ -177,3 +177,16 @@ def test_defaults_of_the_validated_model_are_the_schemas() -> None:
     for (sid, name), value in got.items():
         assert value == schema.default_number(schema.section(sid), name), (sid, name)
     assert traj.start == schema.default_text(schema.TRAJECTORY, "from")
+
+
+@pytest.mark.parametrize("law", ["[1]", "{q: 1}", "7", "null"])
+def test_a_law_that_is_no_name_is_refused_at_the_law(law: str) -> None:
+    err = _error(PENDULUM + f"  swingup: {{law: {law}}}\n")
+    assert err.key == "control.swingup.law", err
+    assert "is not one of collocated_pfl_pd, expression, trajectory" in err.message, err
+
+
+def test_a_missing_required_key_names_the_keys_needed_there() -> None:
+    err = _error(PENDULUM.replace("bob: {mass: m, ", "bob: {"))
+    assert err.key == "bodies.bob.mass", err
+    assert err.message == "missing required key (needed here: mass, com)", err

@@ -129,10 +129,11 @@ class Reader:
         of its keys (and ``also``; any for an open section) with every required key given."""
         where = s.path if key is None else key
         raw = self.mapping(where, value, None if s.open else (*s.names(), *also))
-        for k in s.keys:
-            for n in k.names if k.required else ():
-                if n not in raw:
-                    raise self.err(joined(where, n), "missing required key")
+        required = [n for k in s.keys if k.required for n in k.names]
+        for n in required:
+            if n not in raw:
+                also_needed = f" (needed here: {', '.join(required)})" if len(required) > 1 else ""
+                raise self.err(joined(where, n), f"missing required key{also_needed}")
         return raw
 
     def value(

@@ -45,7 +45,7 @@ def test_docs_tables_are_the_schemas() -> None:
     assert schema.render_docs(text) == text, f"key tables out of date: run `{UPDATE}`"
 
 
-def test_every_section_with_a_table_in_the_docs_is_rendered() -> None:
+def test_every_section_has_a_table_in_the_docs() -> None:
     ids = schema.marked(DOCS.read_text(encoding="utf-8"))
     assert len(ids) == len(set(ids)), "a section rendered twice"
     # every section whose keys are not shown inline in another's table has its own

@@ -555,7 +555,11 @@ def test_tls_settings_come_from_dasks_configuration(certificates) -> None:
         ),
         (["--scheduler", "tcp://127.0.0.1:1", "--tls-cert", "C"], "--tls-cert", "tls://"),
         (["--tls-key", "K"], "--tls-key", "only with a tls://"),
-        (["--scheduler", "tls://127.0.0.1:1", "--task-timeout", "0"], "--task-timeout", "at most 86400 s"),
+        (
+            ["--scheduler", "tls://127.0.0.1:1", "--task-timeout", "0"],
+            "--task-timeout",
+            "at most 86400 s",
+        ),
     ],
 )
 def test_bad_cluster_options_are_one_line(model, tmp_path, capsys, extra, key, words) -> None:

@@ -200,7 +200,7 @@ def cmd_derive(args: argparse.Namespace) -> int:
     for line in built.analysis.warnings:  # the model derives; what looks like a slip
         print(line, file=sys.stderr)
     files = {"analysis.json": analysis_json(built), "report.md": report_markdown(built)}
-    files.update(_generate_c(built, args.scalar, templates))
+    files.update(_generate_c(built, args.scalar, templates, args.parameters))
     if built.laws is not None and built.laws.trajectory is not None:
         files[plan_file(built.spec.name)] = json.dumps(built.laws.trajectory.plan, indent=1) + "\n"
     out = Path(args.out) / built.spec.name
@@ -234,13 +234,15 @@ def _check_templates(folder: str | None) -> Path | None:
     return path
 
 
-def _generate_c(built, scalar: str, templates: Path | None = None) -> dict[str, str]:
+def _generate_c(
+    built, scalar: str, templates: Path | None = None, parameters: str | None = None
+) -> dict[str, str]:
     """The C files for ``built`` (an import failure is an internal error, never "no files")."""
     from .codegen.printing import UnprintableNumber
     from .codegen.render import generate
 
     try:
-        return generate(built, scalar=scalar, templates=templates)
+        return generate(built, scalar=scalar, templates=templates, parameters=parameters)
     except UnprintableNumber as exc:
         raise ModelError(
             built.spec.source.file, 0, "--scalar", f"cannot print the C in {scalar}: {exc}"
@@ -959,6 +961,14 @@ def make_parser() -> argparse.ArgumentParser:
         choices=("double", "float"),
         default="double",
         help="C type of the generated code's reals (default: %(default)s)",
+    )
+    d.add_argument(
+        "--parameters",
+        choices=bounds.PARAMETER_MODES,
+        default=None,
+        help="literal: every number printed into the C; runtime: the physical parameters, "
+        "gains, limits, law constants and noise matrices in a <name>_params struct the "
+        "functions read (default: the model's codegen.parameters, else literal)",
     )
     d.add_argument(
         "--templates",

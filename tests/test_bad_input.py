@@ -801,6 +801,24 @@ CASES = [
     ),
     *(
         Case(
+            f"codegen_{i}",
+            "cartpole",
+            "state_order:",
+            f"codegen: {v}\nstate_order:",
+            key,
+            "codegen:",
+            says,
+        )
+        for i, (v, key, says) in enumerate(
+            [
+                ("runtime", "codegen", "expected a mapping"),
+                ("{params: runtime}", "codegen.params", "unknown key 'params'"),
+                ("{parameters: fast}", "codegen.parameters", "expected one of literal, runtime"),
+            ]
+        )
+    ),
+    *(
+        Case(
             f"free_{i}",
             "cartpole",
             "  sample_time: 0.01\n",

@@ -33,7 +33,7 @@ except ImportError:  # Windows: no locks, the renames alone
 from ..control.reference import Mode
 from ..pipeline import Built
 from ..resources import check_private, private_folder, user_cache
-from .render import generate
+from .render import generate, parameters_mode
 
 #: bump when :func:`header_cdef` changes what it makes of the same header text
 _CDEF_VERSION = b"header-cdef-1"
@@ -91,13 +91,15 @@ def _declarations(text: str) -> tuple[list[str], dict[str, str], list[str]]:
 def _declared_name(decl: str) -> str | None:
     """The function or object a non-typedef declaration declares."""
     m = re.search(r"([A-Za-z_]\w*)\s*[\(\[]", decl)
+    if m is None:  # an object, not an array: ``extern const T name;``
+        m = re.search(r"^extern\b.*?([A-Za-z_]\w*)\s*;$", decl)
     return m.group(1) if m else None
 
 
 def _defined(name: str, sources: list[str]) -> bool:
     """Whether one of the C ``sources`` defines function or array ``name``."""
     fn = re.compile(rf"\b{name}\s*\([^;{{}}]*\)\s*\{{")
-    arr = re.compile(rf"\b{name}\s*\[[^\]]*\]\s*=")
+    arr = re.compile(rf"\b{name}\s*(?:\[[^\]]*\])?\s*=")
     return any(fn.search(src) or arr.search(src) for src in sources)
 
 
@@ -367,6 +369,36 @@ class CModel:
     nu: int
     ny: int
     dtype: type
+    #: runtime parameters (``codegen.parameters: runtime``): the ``<name>_params`` every call
+    #: passes, a copy of ``<name>_params_default`` (change it, or :meth:`load_params`); None in
+    #: a literal build
+    params: Any = None
+
+    @property
+    def _prm(self) -> tuple:
+        """The leading argument of a model function: ``(params,)`` or nothing."""
+        return () if self.params is None else (self.params,)
+
+    def load_params(self, groups) -> None:
+        """Write the values of ``groups`` (:func:`modelgen.codegen.lower.params_groups` of a
+        model file, the calibrated one, say) into :attr:`params`.
+
+        Raises
+        ------
+        ValueError
+            In a literal build (no parameters to load).
+        """
+        if self.params is None:
+            raise ValueError(f"{self.name} was built with literal parameters")
+        for g in groups:
+            struct = getattr(self.params, g.name)
+            for f in g.fields:
+                if f.size:
+                    target = getattr(struct, f.name)
+                    for i, v in enumerate(f.values):
+                        target[i] = v
+                else:
+                    setattr(struct, f.name, f.values[0])
 
     def _arr(self, a, n):
         buf = self.ffi.new(f"{self.name}_real[{max(n, 1)}]")
@@ -391,27 +423,27 @@ class CModel:
 
     def dynamics(self, x, u):
         out = self._out(self.nx)
-        self._fn("dynamics")(self._arr(x, self.nx), self._arr(u, self.nu), out)
+        self._fn("dynamics")(*self._prm, self._arr(x, self.nx), self._arr(u, self.nu), out)
         return self._np(out, self.nx)
 
     def mass_matrix(self, x):
         out = self._out(self.nq * self.nq)
-        self._fn("mass_matrix")(self._arr(x, self.nx), out)
+        self._fn("mass_matrix")(*self._prm, self._arr(x, self.nx), out)
         return self._np(out, self.nq * self.nq).reshape(self.nq, self.nq)
 
     def bias(self, x):
         out = self._out(self.nq)
-        self._fn("bias")(self._arr(x, self.nx), out)
+        self._fn("bias")(*self._prm, self._arr(x, self.nx), out)
         return self._np(out, self.nq)
 
     def input_matrix(self, x):
         out = self._out(self.nq * self.nu)
-        self._fn("input_matrix")(self._arr(x, self.nx), out)
+        self._fn("input_matrix")(*self._prm, self._arr(x, self.nx), out)
         return self._np(out, self.nq * self.nu).reshape(self.nq, self.nu)
 
     def jacobian(self, x, u):
         A, B = self._out(self.nx * self.nx), self._out(self.nx * self.nu)
-        self._fn("jacobian")(self._arr(x, self.nx), self._arr(u, self.nu), A, B)
+        self._fn("jacobian")(*self._prm, self._arr(x, self.nx), self._arr(u, self.nu), A, B)
         return (
             self._np(A, self.nx * self.nx).reshape(self.nx, self.nx),
             self._np(B, self.nx * self.nu).reshape(self.nx, self.nu),
@@ -419,22 +451,26 @@ class CModel:
 
     def rk4_step(self, x, u, dt):
         buf = self._arr(x, self.nx)
-        self._fn("rk4_step")(buf, self._arr(u, self.nu), dt)
+        self._fn("rk4_step")(*self._prm, buf, self._arr(u, self.nu), dt)
         return self._np(buf, self.nx)
 
     def energy(self, x):
-        return float(self._fn("energy")(self._arr(x, self.nx)))
+        return float(self._fn("energy")(*self._prm, self._arr(x, self.nx)))
 
     def outputs(self, x, u=None):
         out = self._out(self.ny)
         self._fn("outputs")(
-            self._arr(x, self.nx), self._arr(np.zeros(self.nu) if u is None else u, self.nu), out
+            *self._prm,
+            self._arr(x, self.nx),
+            self._arr(np.zeros(self.nu) if u is None else u, self.nu),
+            out,
         )
         return self._np(out, self.ny)
 
     @property
     def K(self):
-        return self._np(self._fn("K"), self.nu * self.nx).reshape(self.nu, self.nx)
+        table = self._fn("K") if self.params is None else self.params.control.K
+        return self._np(table, self.nu * self.nx).reshape(self.nu, self.nx)
 
     def controller(self) -> CController:
         return CController(self)
@@ -454,7 +490,7 @@ class CController:
         self.reset()
 
     def reset(self) -> None:
-        self.m._fn("controller_init")(self.state)
+        self.m._fn("controller_init")(self.state, *self.m._prm)
 
     def step(self, x, t: float):
         for i, v in enumerate(np.asarray(x, dtype=float)):
@@ -473,7 +509,7 @@ class CEstimator:
         self.xhat = model._out(model.nx)
 
     def init(self, x0) -> None:
-        self.m._fn("estimator_init")(self.state, self.m._arr(x0, self.m.nx))
+        self.m._fn("estimator_init")(self.state, *self.m._prm, self.m._arr(x0, self.m.nx))
 
     def step(self, y, u):
         status = self.m._fn("estimator_step")(
@@ -498,7 +534,7 @@ class CEstimator:
         hist = np.asarray(u_hist, dtype=float).reshape(-1, m.nu)
         out = m._out(m.nx)
         status = m._fn("estimator_predict")(
-            m._arr(xhat, m.nx), m._arr(hist.ravel(), hist.size), hist.shape[0] - 1, out
+            *m._prm, m._arr(xhat, m.nx), m._arr(hist.ravel(), hist.size), hist.shape[0] - 1, out
         )
         return m._np(out, m.nx), int(status)
 
@@ -520,12 +556,23 @@ def check_modes(lib, name: str) -> None:
         raise RuntimeError(f"{name}.h modes {header} differ from control.reference.Mode {python}")
 
 
-def build_c(built: Built, scalar: str = "double", extra_args: tuple[str, ...] = ()) -> CModel:
-    """Generate and compile ``built``'s C; return the wrapper."""
-    files = generate(built, scalar=scalar)
-    mod = compile_files(built.spec.name, files, scalar, extra_args)
-    check_modes(mod.lib, built.spec.name)
+def build_c(
+    built: Built,
+    scalar: str = "double",
+    extra_args: tuple[str, ...] = (),
+    parameters: str | None = None,
+) -> CModel:
+    """Generate and compile ``built``'s C; return the wrapper. ``parameters`` overrides the
+    model's ``codegen.parameters`` (``literal`` or ``runtime``)."""
+    files = generate(built, scalar=scalar, parameters=parameters)
+    p = built.spec.name
+    mod = compile_files(p, files, scalar, extra_args)
+    check_modes(mod.lib, p)
     dm = built.derived
+    params = None
+    if parameters_mode(built, parameters) == "runtime":
+        params = mod.ffi.new(f"{p}_params *")
+        params[0] = getattr(mod.lib, f"{p}_params_default")  # a const: cffi reads its value
     return CModel(
         mod.lib,
         mod.ffi,
@@ -535,4 +582,5 @@ def build_c(built: Built, scalar: str = "double", extra_args: tuple[str, ...] = 
         dm.nu,
         len(dm.outputs),
         np.float64 if scalar == "double" else np.float32,
+        params,
     )

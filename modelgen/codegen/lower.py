@@ -17,10 +17,12 @@ from ..control.laws import (
     TIME_SYMBOL,
     ControlLaws,
     constant_name,
+    control_laws,
     periodic_coordinates,
     periodic_states,
 )
 from ..dynamics.mechanics import DerivedModel
+from ..model.bounds import PARAMETER_MODES
 from ..pipeline import Built
 from .printing import CBlock, c_bound, c_literal, print_block
 
@@ -57,6 +59,12 @@ class Common:
     half: str
     six: str
     math_suffix: str  # "" or "f": sin / sinf for hand-written calls in templates
+    #: codegen.parameters runtime: the functions read a ``<p>_params`` struct (see ParamsView)
+    runtime: bool = False
+    prm_decl: str = ""  # runtime: "const <p>_params *prm, ", the first parameter
+    prm_tail: str = ""  # runtime: ", const <p>_params *prm", after an instance pointer
+    prm_pass: str = ""  # runtime: "prm, ", the first argument of a call
+    prm_unused: tuple[str, ...] = ()  # runtime: ("prm",), for m.block's (void) casts
 
 
 @dataclass(frozen=True)
@@ -71,6 +79,7 @@ class HeaderView:
     bounds: tuple[tuple[str, str, str], ...] = ()
     trajectory: bool = False  # law trajectory: the controller keeps its phase and tick
     periodic: tuple[int, ...] = ()  # indices of the angle states, wrapped in state errors
+    params: ParamsView | None = None  # codegen.parameters runtime: the struct's members
 
 
 @dataclass(frozen=True)
@@ -114,6 +123,7 @@ class Needs:
     time: bool
     cost: bool
     state: bool
+    params: bool = False  # runtime: it reads the <p>_params struct (then it takes prm)
 
 
 @dataclass(frozen=True)
@@ -152,6 +162,9 @@ class ControllerView:
     u_reference: CBlock | None = None  # uref[i] = u_ref_i(t), feedforward replacing u_eq
     constants: tuple[LawConstant, ...] = ()  # the laws' named constants, model-file order
     trajectory: bool = False  # law trajectory: the swing-up is <p>_trajectory_step
+    #: the C access of each table the template reads by hand: K, Ki, x_eq, u_eq, u_min,
+    #: u_max, S (``<p>_K``; runtime: ``prm->control.K``)
+    t: dict[str, str] | None = None
 
 
 @dataclass(frozen=True)
@@ -225,9 +238,13 @@ def comment_safe(text: str) -> str:
     return text
 
 
-def common_view(b: Built, scalar: str) -> Common:
+def common_view(b: Built, scalar: str, parameters: str = "literal") -> Common:
+    """What every file shares; ``parameters`` is the ``codegen.parameters`` mode."""
+    if parameters not in PARAMETER_MODES:
+        raise ValueError(f"parameters must be one of {', '.join(PARAMETER_MODES)}")
     p = b.spec.name
     lit = lambda v: c_literal(v, scalar)  # noqa: E731
+    runtime = parameters == "runtime"
     return Common(
         p=p,
         P=p.upper(),
@@ -247,6 +264,11 @@ def common_view(b: Built, scalar: str) -> Common:
         half=lit(0.5),
         six=lit(6.0),
         math_suffix="f" if scalar == "float" else "",
+        runtime=runtime,
+        prm_decl=f"const {p}_params *prm, " if runtime else "",
+        prm_tail=f", const {p}_params *prm" if runtime else "",
+        prm_pass="prm, " if runtime else "",
+        prm_unused=("prm",) if runtime else (),
     )
 
 
@@ -264,8 +286,8 @@ def _flat(lhs: str, matrix) -> list[tuple[str, sp.Expr]]:
     return [(f"{lhs}[{k}]", e) for k, e in enumerate(sp.Matrix(matrix))]
 
 
-def lower_header(b: Built, scalar: str) -> HeaderView:
-    c = common_view(b, scalar)
+def lower_header(b: Built, scalar: str, parameters: str = "literal") -> HeaderView:
+    c = common_view(b, scalar, parameters)
     dm, spec = b.derived, b.spec
     per = periodic_coordinates(dm)
     qd_of = dict(zip(dm.qd, dm.q, strict=True))
@@ -302,14 +324,26 @@ def lower_header(b: Built, scalar: str) -> HeaderView:
         )
     trajectory = b.laws is not None and b.laws.trajectory is not None
     periodic = tuple(i for i, p in enumerate(periodic_states(dm)) if p)
-    return HeaderView(c, states, inputs, outputs, limits, ni, bounds, trajectory, periodic)
+    params = lower_params(b, scalar) if c.runtime else None
+    return HeaderView(c, states, inputs, outputs, limits, ni, bounds, trajectory, periodic, params)
 
 
-def lower_model(b: Built, scalar: str) -> ModelView:
-    c = common_view(b, scalar)
+def _parameter_names(c: Common, dm: DerivedModel, via: str = "prm") -> dict[sp.Symbol, str]:
+    """Runtime: each physical parameter's C access (``prm->model.m1``); literal: none."""
+    return {s: param_access("model", s.name, via) for s in dm.params} if c.runtime else {}
+
+
+def _numeric(c: Common, dm: DerivedModel):
+    """What the lowering applies to the model's expressions: the parameters' values in
+    (literal), or nothing (runtime: they stay symbols, read from the struct)."""
+    return (lambda e: e) if c.runtime else dm.numeric
+
+
+def lower_model(b: Built, scalar: str, parameters: str = "literal") -> ModelView:
+    c = common_view(b, scalar, parameters)
     dm = b.derived
-    num = dm.numeric
-    names = _state_names(dm)
+    num = _numeric(c, dm)
+    names = _state_names(dm) | _parameter_names(c, dm)
     M, h, B = num(dm.M), num(dm.h), num(dm.B)
     rhs = (B * sp.Matrix(dm.u) if dm.u else sp.zeros(dm.nq, 1)) - h
     zdot = num(dm.zdot)
@@ -340,17 +374,25 @@ def lower_model(b: Built, scalar: str) -> ModelView:
     )
 
 
-def lower_controller(b: Built, scalar: str) -> ControllerView:
-    c = common_view(b, scalar)
+def lower_controller(b: Built, scalar: str, parameters: str = "literal") -> ControllerView:
+    c = common_view(b, scalar, parameters)
     dm = b.derived
-    laws = b.laws
-    if laws is None:
+    if b.laws is None:
         raise ValueError("the controller needs control laws (a balance design)")
-    names = _state_names(dm)
+    laws = runtime_laws(b) if c.runtime else b.laws
+    names = _state_names(dm) | _parameter_names(c, dm)
     names[TIME_SYMBOL] = "t"
     names[COST] = "cost"  # = <p>_cost(dx) in C, computed once per step
     cnames = constant_names(c.p, laws)
-    names.update(cnames)  # the laws' named constants print as their static consts
+    # the laws' named constants print as their static consts (runtime: the struct's members)
+    names.update(
+        {s: param_access("control", n[len(c.p) + 1 :]) for s, n in cnames.items()}
+        if c.runtime
+        else cnames
+    )
+    tables = ("K", "Ki", "x_eq", "u_eq", "u_min", "u_max", "S")
+    t = {k: param_access("control", k) if c.runtime else f"{c.p}_{k}" for k in tables}
+    read_prm = set(dm.params) | set(cnames) | {COST} if c.runtime else set()
     lit = lambda v: c_literal(float(v), scalar)  # noqa: E731
 
     def vector(lhs, exprs):
@@ -380,6 +422,7 @@ def lower_controller(b: Built, scalar: str) -> ControllerView:
             time=TIME_SYMBOL in free,
             cost=COST in free,
             state=COST in free or any(s in free for s in dm.states),
+            params=bool(free & read_prm),
         )
 
     def guarded(name):
@@ -423,6 +466,7 @@ def lower_controller(b: Built, scalar: str) -> ControllerView:
             LawConstant(cnames[sym], lit(v), comment_safe(sym.name)) for sym, v in laws.constants
         ),
         trajectory=laws.trajectory is not None,
+        t=t,
     )
 
 
@@ -477,6 +521,10 @@ class EstimatorView:
     propagate: CBlock  # P = T Phi' + Qd
     gain: CBlock  # PHt = P H', S = H P H' + R (lower triangle)
     joseph: CBlock  # P = T - (T H') K' + K R K', T = (I - K H) P
+    #: the C access of the tables p0, r, r_max (``<p>_est_p0``; runtime: ``prm->estimator.p0``,
+    #: ``e->prm->estimator.r``: covariance_init takes prm, the others the estimator)
+    t: dict[str, str] | None = None
+    e_prm: str = ""  # runtime: "e->prm, ", the first argument of a model function's call
 
 
 def _symmetric(n: int, access: str) -> tuple[sp.Matrix, dict[sp.Symbol, str]]:
@@ -495,13 +543,29 @@ def _dense(rows: int, cols: int, access: str) -> tuple[sp.Matrix, dict[sp.Symbol
     }
 
 
-def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
+def _process_noise(c: Common, Qd: np.ndarray) -> tuple[sp.Matrix, dict[sp.Symbol, str]]:
+    """Qd in the covariance algebra: its numbers, structural zeros dropped (literal), or the
+    struct's lower triangle, mirrored (runtime), and those symbols' C access."""
+    nx = Qd.shape[0]
+    if not c.runtime:
+        return sp.Matrix(
+            nx, nx, lambda i, j: sp.Float(Qd[i, j]) if Qd[i, j] != 0 else sp.Integer(0)
+        ), {}
+    syms = {(i, j): sp.Symbol(f"Qd_{i}_{j}") for i in range(nx) for j in range(i + 1)}
+    mat = sp.Matrix(nx, nx, lambda i, j: syms[max(i, j), min(i, j)])
+    via = "e->prm"
+    return mat, {
+        s: f"{param_access('estimator', 'Qd', via)}[{i * nx + j}]" for (i, j), s in syms.items()
+    }
+
+
+def lower_estimator(b: Built, scalar: str, parameters: str = "literal") -> EstimatorView | None:
     """The estimator's view-model, or None when the model has no ``control.sample_time``."""
 
     d = b.estimator
     if d is None:
         return None
-    c = common_view(b, scalar)
+    c = common_view(b, scalar, parameters)
     dm = b.derived
     nx, ny = dm.nx, len(dm.outputs)
     lit = lambda v: c_literal(float(v), scalar)  # noqa: E731
@@ -513,10 +577,9 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
     Phi, phi_names = _dense(nx, nx, "Phi")
     T, t_names = _dense(nx, nx, "T")
     spread = Phi * P
-    prop = T * Phi.T + sp.Matrix(
-        nx, nx, lambda i, j: sp.Float(d.Qd[i, j]) if d.Qd[i, j] != 0 else sp.Integer(0)
-    )
-    H = d.H
+    Qd, q_names = _process_noise(c, d.Qd)
+    prop = T * Phi.T + Qd
+    H = sp.Matrix(list(dm.outputs)).jacobian(sp.Matrix(dm.states)) if c.runtime else d.H
     PHt = P * H.T
     R = [sp.Symbol(f"R_{i}") for i in range(ny)]
     S = H * PHt + sp.diag(*R)
@@ -549,6 +612,7 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
         )
     )
     names = {s: f"e->{a}" if a.startswith("x[") else a for s, a in _state_names(dm).items()}
+    names |= _parameter_names(c, dm, "e->prm")
     return EstimatorView(
         c=c,
         dt=lit(d.dt),
@@ -595,7 +659,7 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
                 for j in range(i + 1)
                 for k in dict.fromkeys((i * nx + j, j * nx + i))
             ],
-            {**t_names, **phi_names},
+            {**t_names, **phi_names, **q_names},
             temp_name="s",
         ),
         gain=_block(
@@ -616,6 +680,14 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
             {**names, **t_names, **k_names, **r_names},
             temp_name="s",
         ),
+        t={
+            "p0": param_access("estimator", "p0") if c.runtime else f"{c.p}_est_p0",
+            "r": param_access("estimator", "r", "e->prm") if c.runtime else f"{c.p}_est_r",
+            "r_max": (
+                param_access("estimator", "r_max", "e->prm") if c.runtime else f"{c.p}_est_r_max"
+            ),
+        },
+        e_prm="e->prm, " if c.runtime else "",
     )
 
 
@@ -655,3 +727,183 @@ def lower_trajectory(b: Built, scalar: str) -> TrajectoryView | None:
         per_point_real=c_literal(float(law.per_point), scalar),
         two_per_point_real=c_literal(2.0 * law.per_point, scalar),
     )
+
+
+@dataclass(frozen=True)
+class ParamField:
+    """One member of a ``<p>_params`` group: ``<real> name[size]; /* note */`` (``size``
+    empty for a scalar), its designed values and where they come from."""
+
+    name: str
+    size: str  # C array size, e.g. "PENDUBOT_NU * PENDUBOT_NX"; "" for a scalar
+    values: tuple[float, ...]  # the designed values, row-major
+    source: str  # the model file key or the design step they come from
+    note: str  # what it is, for the comment
+
+
+@dataclass(frozen=True)
+class ParamsGroup:
+    """A nested struct of ``<p>_params``: ``model`` (the physical parameters), ``control``
+    (the controller's tables and law constants) or ``estimator`` (its noise matrices)."""
+
+    name: str
+    note: str
+    fields: tuple[ParamField, ...]
+
+
+@dataclass(frozen=True)
+class ParamsView:
+    """``<p>_params`` (in ``<p>.h``) and ``<p>_params_default`` (``<p>_params.c``)."""
+
+    c: Common
+    groups: tuple[ParamsGroup, ...]
+    #: per group, per field, the designed values as C literals
+    literals: dict[str, dict[str, tuple[str, ...]]]
+
+
+def param_access(group: str, name: str, via: str = "prm") -> str:
+    """``prm->model.m1``: how the generated C reads a run-time parameter."""
+    return f"{via}->{group}.{name}"
+
+
+def runtime_laws(b: Built) -> ControlLaws:
+    """The control laws with the model's parameters kept as symbols (the runtime build)."""
+    assert b.design is not None and b.laws is not None  # callers check for a controller
+    return control_laws(b.spec, b.derived, b.design, b.laws.trajectory, keep_parameters=True)
+
+
+def _group(name: str, note: str, fields: list[ParamField]) -> list[ParamsGroup]:
+    return [ParamsGroup(name, note, tuple(fields))] if fields else []
+
+
+def params_groups(b: Built) -> tuple[ParamsGroup, ...]:
+    """The run-time parameters of ``b`` and their designed values: what ``<p>_params`` holds.
+
+    A firmware that calibrates a physical parameter loads the tables derived from it (gain,
+    equilibrium, process noise) from this function's result for the calibrated model file: the
+    generated C does not redesign.
+    """
+    P = b.spec.name.upper()
+    nx, nu, ny = f"{P}_NX", f"{P}_NU", f"{P}_NY"
+    model = [
+        ParamField(n, "", (float(v),), f"parameters.{n}", "") for n, v in b.spec.parameters.items()
+    ]
+    control: list[ParamField] = []
+    laws = b.laws
+    if b.design is not None and laws is not None:
+        cnames = constant_names(b.spec.name, laws)
+        control = [
+            ParamField(
+                "K",
+                f"{nu} * {nx}",
+                _flat_values(laws.K),
+                "the balance design",
+                "balance gain, NU x NX row-major: u = u_eq - K (x - x_eq)",
+            ),
+            ParamField(
+                "x_eq",
+                nx,
+                _flat_values(laws.x_eq),
+                "control.balance.equilibrium",
+                "the balance equilibrium",
+            ),
+            ParamField(
+                "u_eq", nu, _flat_values(laws.u_eq), "control.balance.equilibrium", "its input"
+            ),
+            ParamField(
+                "u_min", nu, _flat_values(laws.u_min), "control.limits", "saturation limits"
+            ),
+            ParamField("u_max", nu, _flat_values(laws.u_max), "control.limits", ""),
+        ]
+        if laws.S is not None:
+            control.append(
+                ParamField(
+                    "S",
+                    f"{nx} * {nx}",
+                    _flat_values(laws.S),
+                    "the balance design",
+                    "LQR cost-to-go, NX x NX row-major: cost = dx' S dx",
+                )
+            )
+        if laws.Ki is not None:
+            control.append(
+                ParamField(
+                    "Ki",
+                    f"{nu} * {P}_NI",
+                    _flat_values(laws.Ki),
+                    "the balance design",
+                    "the summed PIDs' integral gains, NU x NI row-major",
+                )
+            )
+        control += [
+            ParamField(
+                cnames[sym][len(b.spec.name) + 1 :], "", (float(v),), comment_safe(sym.name), ""
+            )
+            for sym, v in laws.constants
+        ]
+    estimator: list[ParamField] = []
+    d = b.estimator
+    if d is not None:
+        estimator = [
+            ParamField(
+                "p0",
+                nx,
+                _flat_values(d.p0),
+                "control.estimator.initial_std",
+                "initial variance per state (diagonal of P0)",
+            ),
+            ParamField(
+                "r",
+                ny,
+                _flat_values(d.r),
+                "control.estimator.measurement_noise",
+                "measurement-noise variance per output (diagonal of R)",
+            ),
+            ParamField(
+                "Qd",
+                f"{nx} * {nx}",
+                _flat_values(d.Qd),
+                "control.estimator.process_noise, input_noise",
+                "process-noise covariance per tick, NX x NX row-major (lower triangle read)",
+            ),
+        ]
+        if d.adapt is not None:
+            estimator.append(
+                ParamField(
+                    "r_max",
+                    ny,
+                    _flat_values(d.r_max),
+                    "control.estimator.adapt",
+                    "the largest tuned variance per output",
+                )
+            )
+    return tuple(
+        _group("model", "the physical parameters (parameters.*)", model)
+        + _group("control", "the controller's tables and law constants", control)
+        + _group("estimator", "the estimator's noise matrices (variances)", estimator)
+    )
+
+
+def _flat_values(a) -> tuple[float, ...]:
+    return tuple(float(v) for v in np.asarray(a, dtype=float).reshape(-1))
+
+
+def lower_params(b: Built, scalar: str) -> ParamsView:
+    """The view of the ``<p>_params`` struct and its default (``codegen.parameters: runtime``).
+
+    Raises
+    ------
+    ValueError
+        When the model has nothing to put in the struct.
+    """
+    c = common_view(b, scalar, "runtime")
+    groups = params_groups(b)
+    if not groups:
+        raise ValueError(
+            "run-time parameters: the model has no parameters, controller or estimator"
+        )
+    literals = {
+        g.name: {f.name: tuple(c_bound(v, scalar) for v in f.values) for f in g.fields}
+        for g in groups
+    }
+    return ParamsView(c, groups, literals)

@@ -130,10 +130,22 @@ def tidy(text: str) -> str:
     return text.strip("\n") + "\n"
 
 
-def generate(built: Built, scalar: str = "double", templates: Path | None = None) -> dict[str, str]:
+def parameters_mode(built: Built, parameters: str | None = None) -> str:
+    """``parameters`` (``literal`` or ``runtime``), else the model's ``codegen.parameters``."""
+    return built.spec.codegen.parameters if parameters is None else parameters
+
+
+def generate(
+    built: Built,
+    scalar: str = "double",
+    templates: Path | None = None,
+    parameters: str | None = None,
+) -> dict[str, str]:
     """All C files of ``built``: file name -> text.
 
     ``templates`` is a folder searched before the shipped templates (see :func:`environment`).
+    ``parameters`` overrides the model's ``codegen.parameters``: ``runtime`` adds
+    ``<name>_params.c``, the designed values of the ``<name>_params`` struct the functions read.
 
     Raises
     ------
@@ -143,8 +155,9 @@ def generate(built: Built, scalar: str = "double", templates: Path | None = None
     """
     env = environment(templates)
     p = built.spec.name
-    header = lower_header(built, scalar)
-    est = lower_estimator(built, scalar)
+    mode = parameters_mode(built, parameters)
+    header = lower_header(built, scalar, mode)
+    est = lower_estimator(built, scalar, mode)
     files = {
         f"{p}.h": env.get_template("model.h.j2").render(h=header, est=est),
         f"{p}_internal.h": env.get_template("internal.h.j2").render(
@@ -153,11 +166,13 @@ def generate(built: Built, scalar: str = "double", templates: Path | None = None
             pi=c_literal(math.pi, scalar),
             two_pi=c_literal(2 * math.pi, scalar),
         ),
-        f"{p}_model.c": env.get_template("model.c.j2").render(v=lower_model(built, scalar)),
+        f"{p}_model.c": env.get_template("model.c.j2").render(v=lower_model(built, scalar, mode)),
     }
+    if header.params is not None:
+        files[f"{p}_params.c"] = env.get_template("params.c.j2").render(v=header.params)
     if built.design is not None:
         files[f"{p}_controller.c"] = env.get_template("controller.c.j2").render(
-            v=lower_controller(built, scalar)
+            v=lower_controller(built, scalar, mode)
         )
     trajectory = lower_trajectory(built, scalar)
     if trajectory is not None:

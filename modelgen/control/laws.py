@@ -13,7 +13,7 @@ here. Evaluate with :meth:`ControlLaws.numeric` for the constants' values and th
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import sympy as sp
@@ -126,6 +126,11 @@ class ControlLaws:
         return sp.sympify(expr).xreplace(subs) if subs else expr
 
 
+def spec_parameters(spec: ModelSpec) -> dict[sp.Symbol, float]:
+    """The model's parameters by symbol, their values."""
+    return {symbol(k): float(v) for k, v in spec.parameters.items()}
+
+
 def constant_symbol(key: str) -> sp.Symbol:
     """The symbol of the law constant at ``key`` in the model file (``control.swingup.kp``)."""
     return symbol(key)
@@ -173,15 +178,29 @@ def periodic_states(dm: DerivedModel) -> tuple[bool, ...]:
 
 
 def control_laws(
-    spec: ModelSpec, dm: DerivedModel, de: Design, trajectory: TrajectoryLaw | None = None
+    spec: ModelSpec,
+    dm: DerivedModel,
+    de: Design,
+    trajectory: TrajectoryLaw | None = None,
+    keep_parameters: bool = False,
 ) -> ControlLaws:
     """Collect the controller of ``spec`` as expressions (see :class:`ControlLaws`);
-    ``trajectory`` is the ``trajectory`` law's design (:mod:`modelgen.control.trajectory_law`)."""
+    ``trajectory`` is the ``trajectory`` law's design (:mod:`modelgen.control.trajectory_law`).
+
+    ``keep_parameters``: the model's parameters stay symbols in the expressions (the generated
+    C's run-time parameters, ``codegen.parameters: runtime``) instead of their values; the
+    tables (gain, equilibrium, bounds), the guards' thresholds and :attr:`ControlLaws.E_target`
+    are the same numbers either way.
+    """
+    constants = _constants(spec, dm, trajectory)  # numbers in either case
+    at_nominal: dict[sp.Symbol, sp.Float] = {}
+    if keep_parameters:
+        dm = replace(dm, params={})  # dm.numeric leaves the parameters as they are
+        at_nominal = {s: sp.Float(v) for s, v in spec_parameters(spec).items()}
     per = periodic_coordinates(dm)
     periodic = periodic_states(dm)
     x_eq = np.asarray(de.x_eq, dtype=float)
     K = np.asarray(de.balance.K, dtype=float)
-    constants = _constants(spec, dm, trajectory)
     subs = _substitutions(spec, dm, de, x_eq, periodic)
     subs.update({_key_symbol(c): c for c, _ in constants if _key_symbol(c) is not None})
     ctl = spec.control
@@ -226,7 +245,8 @@ def control_laws(
     at_eq[TIME_SYMBOL] = sp.Integer(0)
     at_eq.update({c: sp.Float(v) for c, v in kept})
     at_eq[COST] = sp.Integer(0)  # dx' S dx vanishes at the equilibrium
-    known = frozenset(c for c, _ in kept)
+    at_eq.update(at_nominal)
+    known = frozenset(c for c, _ in kept) | frozenset(at_nominal)
     guards = {
         k: find_guards(
             [e for e in (v or ()) if e is not None],
@@ -251,7 +271,7 @@ def control_laws(
         u_min=lo,
         u_max=hi,
         u_reference=u_reference,
-        E_target=float(subs[law_symbol("E_target")]),
+        E_target=float(subs[law_symbol("E_target")].xreplace(at_nominal)),
         x_min=x_min,
         x_max=x_max,
         guards={k: v for k, v in guards.items() if v},
@@ -339,7 +359,7 @@ def _substitutions(spec, dm, de, x_eq, periodic) -> dict:
     E_target = E.xreplace(dict(zip(dm.states, (sp.Float(v) for v in x_eq), strict=True)))
     subs = {
         law_symbol("E"): E,
-        law_symbol("E_target"): sp.Float(float(E_target)),
+        law_symbol("E_target"): sp.Float(float(E_target)) if E_target.is_number else E_target,
         law_symbol("T"): num(dm.kinetic),
         law_symbol("V"): num(dm.potential),
     }

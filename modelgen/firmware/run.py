@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..codegen.printing import c_bound
-from ..codegen.render import generate
+from ..codegen.render import generate, parameters_mode
 from ..control.estimator import counts_per_unit, encoders
 from ..files import write_file
 from ..pipeline import Built
@@ -31,14 +31,17 @@ from . import toolchain as tc
 APP_DIR = firmware_dir("app")
 TARGETS = ("host", "cortex-m4f")
 #: the generated files the firmware links: ``<name>_<part>.c`` (``trajectory`` only for the
-#: trajectory swing-up law)
-GENERATED = ("model", "estimator", "controller", "trajectory")
+#: trajectory swing-up law, ``params`` only with run-time parameters)
+GENERATED = ("model", "estimator", "controller", "trajectory", "params")
 
 
-def generated_parts(built: Built) -> tuple[str, ...]:
-    """The parts of :data:`GENERATED` that ``built``'s C has."""
+def generated_parts(built: Built, parameters: str | None = None) -> tuple[str, ...]:
+    """The parts of :data:`GENERATED` that ``built``'s C has (``parameters``: the
+    ``codegen.parameters`` mode it is generated in, None: the model's)."""
     planned = built.laws is not None and built.laws.trajectory is not None
-    return tuple(p for p in GENERATED if p != "trajectory" or planned)
+    runtime = parameters_mode(built, parameters) == "runtime"
+    has = {"trajectory": planned, "params": runtime}
+    return tuple(p for p in GENERATED if has.get(p, True))
 
 
 @dataclass
@@ -117,6 +120,7 @@ def glue_header(
     compensate_delay: bool = True,
     pulley_radius: float | None = None,
     counts_per_rev: int | None = None,
+    parameters: str | None = None,
 ) -> str:
     """``fw_glue.h``: maps ``MODEL_*`` / ``model_*`` to the model's API, encoder scales and the
     simulated HAL's settings.
@@ -127,6 +131,8 @@ def glue_header(
     over the delay. A model that sets ``control.estimator.latency`` fixes the delay the firmware
     compensates to that (its design value), whatever the simulated plant's. ``substeps``: plant
     RK4 steps per tick; ``noise_counts``: std-dev of the encoder noise in counts.
+    ``parameters``: the ``codegen.parameters`` mode of the C (None: the model's); with
+    ``runtime`` the app's calls pass ``<name>_params_default``.
 
     Raises
     ------
@@ -167,13 +173,7 @@ def glue_header(
         f"#define MODEL_NQ {P}_NQ",
         f"#define MODEL_NU {P}_NU",
         f"#define MODEL_NY {P}_NY",
-        f"#define model_controller_init {p}_controller_init",
-        f"#define model_controller_step {p}_controller_step",
-        f"#define model_estimator_init {p}_estimator_init",
-        f"#define model_estimator_step {p}_estimator_step",
-        f"#define model_estimator_predict {p}_estimator_predict",
-        f"#define model_command_push {p}_command_push",
-        f"#define model_rk4_step {p}_rk4_step",
+        *_api_macros(p, parameters_mode(built, parameters) == "runtime"),
         f"#define MODEL_DT {c_bound(dt, scalar)}",
         f"#define MODEL_Q_INDEX {_arr(dm.state_index(q) for q in dm.q)}",
         f"#define MODEL_Y_COORDINATE {_arr(output_coordinates(built))}",
@@ -201,6 +201,32 @@ def glue_header(
     return "\n".join(lines)
 
 
+def _api_macros(p: str, runtime: bool) -> list[str]:
+    """The glue's ``model_*`` names of the model's API; with run-time parameters the calls
+    that take them pass ``<p>_params_default`` (the app is the same either way)."""
+    if not runtime:
+        return [
+            f"#define model_controller_init {p}_controller_init",
+            f"#define model_controller_step {p}_controller_step",
+            f"#define model_estimator_init {p}_estimator_init",
+            f"#define model_estimator_step {p}_estimator_step",
+            f"#define model_estimator_predict {p}_estimator_predict",
+            f"#define model_command_push {p}_command_push",
+            f"#define model_rk4_step {p}_rk4_step",
+        ]
+    prm = f"&{p}_params_default"
+    return [
+        "/* run-time parameters: the designed values */",
+        f"#define model_controller_init(c) {p}_controller_init((c), {prm})",
+        f"#define model_controller_step {p}_controller_step",
+        f"#define model_estimator_init(e, x0) {p}_estimator_init((e), {prm}, (x0))",
+        f"#define model_estimator_step {p}_estimator_step",
+        f"#define model_estimator_predict(...) {p}_estimator_predict({prm}, __VA_ARGS__)",
+        f"#define model_command_push {p}_command_push",
+        f"#define model_rk4_step(...) {p}_rk4_step({prm}, __VA_ARGS__)",
+    ]
+
+
 def _build(
     built: Built,
     target: str,
@@ -210,13 +236,18 @@ def _build(
     scalar: str,
     extra_files: dict[str, str] | None = None,
     extra_defines: dict | None = None,
+    parameters: str | None = None,
 ):
     p = built.spec.name
-    files = {**generate(built, scalar=scalar), "fw_glue.h": glue, **(extra_files or {})}
+    files = {
+        **generate(built, scalar=scalar, parameters=parameters),
+        "fw_glue.h": glue,
+        **(extra_files or {}),
+    }
     for fname, text in files.items():
         write_file(build_dir / fname, text, root=build_dir.parent)
     sources = [
-        *(build_dir / f"{p}_{part}.c" for part in generated_parts(built)),
+        *(build_dir / f"{p}_{part}.c" for part in generated_parts(built, parameters)),
         APP_DIR / "app.c",
         APP_DIR / hal,
     ]
@@ -244,13 +275,15 @@ def run_firmware(
     *,
     scalar: str = "float",
     timeout: float = 300,
+    parameters: str | None = None,
     **sim,
 ) -> FirmwareResult:
     """Build the firmware app with the simulated HAL for ``target``, run it for ``duration`` s.
 
     ``x0``: full state, or a dict of overrides of the ``down`` equilibrium (default: ``down``).
     ``sim``: settings of `glue_header` (substeps, noise_counts, delay_ticks, seed,
-    compensate_delay, pulley_radius, counts_per_rev). Writes ``<name>_firmware.csv`` and
+    compensate_delay, pulley_radius, counts_per_rev). ``parameters``: the ``codegen.parameters``
+    mode of the generated C (None: the model's). Writes ``<name>_firmware.csv`` and
     ``<name>_firmware.json`` to ``out_dir``; the build goes to ``out_dir/build-<target>``.
 
     Raises
@@ -274,8 +307,8 @@ def run_firmware(
     ticks = int(round(duration / dt)) + 1
     out = Path(out_dir)
     bdir = out / f"build-{target}"
-    glue = glue_header(built, x0, ticks, scalar=scalar, **sim)
-    product = _build(built, target, bdir, glue, "hal_sim.c", scalar)
+    glue = glue_header(built, x0, ticks, scalar=scalar, parameters=parameters, **sim)
+    product = _build(built, target, bdir, glue, "hal_sim.c", scalar, parameters=parameters)
     program = product if target == "host" else product.elf
     start = time.perf_counter()
     res = (
@@ -314,11 +347,12 @@ def run_firmware(
         "max_estimate_error": by_name(np.max(np.abs(xhat - x), axis=0)),
         "wall_time_s": wall,
         "settings": sim,
+        "parameters": parameters_mode(built, parameters),
     }
     elf = None
     if target == "cortex-m4f":
         elf = product.elf
-        parts = generated_parts(built)
+        parts = generated_parts(built, parameters)
         gen = [f"{p}_{part}.o" for part in parts]
         sz = product.sizes
         summary["sizes"] = {

@@ -29,3 +29,6 @@ MAX_SEED = 2**32 - 1
 MAX_NOISE_COUNTS = 1e6
 #: any number of the file or the command line, at most in magnitude
 MAX_MAGNITUDE = 1e300
+#: ``codegen.parameters`` (``--parameters`` of derive too): every number printed into the C, or
+#: read from a ``<name>_params`` struct at run time
+PARAMETER_MODES = ("literal", "runtime")

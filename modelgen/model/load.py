@@ -18,6 +18,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import ModelError
+from .codegen_section import read_codegen
 from .control_section import ControlReader
 from .expr import (
     MAX_EXPANDED_TERMS,
@@ -68,6 +69,7 @@ TOP_KEYS = {
     "travel",
     "robustness",
     "draw",
+    "codegen",
 }
 
 
@@ -267,6 +269,7 @@ class _Loader:
             travel=read_travel(self, coords, equilibria),
             robustness=read_robustness(self, coords),
             draw=read_draw(self, coords, gravity),
+            codegen=read_codegen(self),
         )
 
     def one_macro_each(

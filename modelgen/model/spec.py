@@ -299,6 +299,15 @@ class TuneParam:
 
 
 @dataclass(frozen=True)
+class CodegenOptions:
+    """The top-level ``codegen`` section: ``parameters`` is ``literal`` (every number printed
+    into the C) or ``runtime`` (the physical parameters, gains, limits, law constants and noise
+    matrices in a ``<name>_params`` struct the functions read; docs/c-api.md)."""
+
+    parameters: str = "literal"
+
+
+@dataclass(frozen=True)
 class ModelSpec:
     """A model file, validated. Names are strings; expressions are sympy over ``sym.symbol``."""
 
@@ -325,6 +334,8 @@ class ModelSpec:
     #: ``draw.points``: point name -> its position (2 or 3 expressions of the coordinates and
     #: parameters), drawn in order, each joined to the one before; empty: none declared
     draw: Mapping[str, tuple[sp.Expr, ...]] = field(default_factory=dict)
+    #: ``codegen``: how the C is generated
+    codegen: CodegenOptions = field(default_factory=CodegenOptions)
 
     @property
     def velocities(self) -> tuple[str, ...]:

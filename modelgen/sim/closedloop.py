@@ -182,7 +182,9 @@ def generate_closed_loop(built: Built, scalar: str = "double") -> dict[str, str]
 
     env = environment()
     p = built.spec.name
-    files = dict(generate(built, scalar=scalar))
+    # the controller as the literal build (the runner calls it without run-time parameters;
+    # the runtime build equals it step for step, tests/test_params.py)
+    files = dict(generate(built, scalar=scalar, parameters="literal"))
     est = built.estimator if f"{p}_estimator.c" in files else None
     v = dataclasses.replace(
         lower_plant(built, scalar), has_estimator=est is not None, latency=est.latency if est else 0

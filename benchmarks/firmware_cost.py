@@ -24,6 +24,11 @@ runs it under QEMU and reports:
 Usage: ``python3 benchmarks/firmware_cost.py [MODEL ...]``; writes
 ``benchmarks/results/firmware_cost.md`` when run on all of :data:`MODELS` (the seed systems with
 their hand-made laws and with ``law: trajectory``, and the models that have only the latter).
+
+``python3 benchmarks/firmware_cost.py --parameters [MODEL ...]`` measures each model twice, its
+C generated with literal and with run-time parameters (``codegen.parameters``; the firmware
+passes ``<name>_params_default``), and prints the two side by side; on all of
+:data:`PARAMETER_MODELS` it writes ``benchmarks/results/firmware_cost_parameters.md``.
 """
 
 from __future__ import annotations
@@ -64,6 +69,9 @@ POLE = {"cartpole": 2, "pendubot": 1, "furuta": 1, "cartpole_trajectory": 2,
         "pendubot_trajectory": 1, "furuta_trajectory": 1, "spong_acrobot": 1,
         "wheel_pendulum": 0, "pendulum_weak": 0, "double_cartpole_lab": 1,
         "reaction_wheel_lab": 0, "furuta_torque": 1, "cartpole_equations": 1, "acrobot_lab": 1}
+#: the models of the literal / runtime comparison: the seed systems' hand-made laws (PFL, an
+#: energy law with the online noise tuning, the Furuta's motor current as an extra state)
+PARAMETER_MODELS = ("cartpole", "furuta", "pendubot")
 CALLS = 20
 CLOCK_HZ = 168e6
 PERIOD_1KHZ = 1e-3
@@ -75,7 +83,7 @@ SETTLE_RUN = {"cartpole": 7.5, "furuta": 6.5, "pendubot": 5.0, "cartpole_traject
               "acrobot_lab": 10.0}
 
 
-def measure(model: str) -> dict:
+def measure(model: str, parameters: str | None = None) -> dict:
     # the plan derive wrote beside the committed C (planned again only if its problem changed)
     committed = ROOT / "generated"
     b = build(
@@ -92,7 +100,8 @@ def measure(model: str) -> dict:
     counts: dict[str, list[int]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for label, x0 in (("swing-up", None), ("balance", upright)):
-            r = run_firmware(b, "cortex-m4f", (CALLS + 2) * dt, Path(tmp) / label, x0)
+            r = run_firmware(b, "cortex-m4f", (CALLS + 2) * dt, Path(tmp) / label, x0,
+                             parameters=parameters)
             counts[label] = icount.count_calls(r.elf, "fw_control_step", calls=CALLS + 1)[1:]
         est = icount.count_calls(r.elf, f"{model}_estimator_step", calls=CALLS + 1)[1:]
         ctl = icount.count_calls(r.elf, f"{model}_controller_step", calls=CALLS + 1)[1:]
@@ -101,12 +110,13 @@ def measure(model: str) -> dict:
             for label, sim in (("clean", {}), ("noise + delay", {"noise_counts": 1.0,
                                                                  "delay_ticks": 1})):
                 rs = run_firmware(b, target, SETTLE_RUN[model], Path(tmp) / f"{target}{label}",
-                                  **sim)
+                                  parameters=parameters, **sim)
                 settle[(target, label)] = rs.summary["settle_time"] \
                     if rs.summary["settled"] else None
     worst = max(max(c) for c in counts.values())
     return {
-        "model": model, "dt": dt, "sizes": r.summary["sizes"], "stack": r.summary["stack"],
+        "model": model, "parameters": r.summary["parameters"], "dt": dt,
+        "sizes": r.summary["sizes"], "stack": r.summary["stack"],
         "stack_path": r.summary["stack_path"], "counts": counts, "worst": worst,
         "estimator": statistics.median(est), "controller": statistics.median(ctl),
         "frac_1khz": worst / (CLOCK_HZ * PERIOD_1KHZ),
@@ -147,6 +157,56 @@ def table(rows: list[dict]) -> str:
     return "\n".join(out) + "\n"
 
 
+def parameters_table(rows: list[dict]) -> str:
+    """Literal and runtime rows of each model side by side, the runtime's cost relative."""
+    by = {(r["model"], r["parameters"]): r for r in rows}
+    models = list(dict.fromkeys(r["model"] for r in rows))
+    out = ["| model | parameters | generated .text (B) | worst stack of the control step (B) | "
+           "instructions per control step, worst (swing-up / balance median) | estimator / "
+           "controller (median, balance) | settle time, M4F clean / noise + delay |",
+           "|---|---|---|---|---|---|---|"]
+    for m in models:
+        lit = by[(m, "literal")]
+        for mode in ("literal", "runtime"):
+            r = by[(m, mode)]
+            c = r["counts"]
+
+            def rel(v: float, ref: float, mode: str = mode) -> str:
+                return "" if mode == "literal" else f" ({100 * (v / ref - 1):+.1f} %)"
+
+            text = r["sizes"]["generated"]["text"]
+            stack = r["stack"]["fw_control_step"]
+            settle = [("-" if v is None else f"{v:.2f} s") for v in (
+                r["settle"][("cortex-m4f", lab)] for lab in ("clean", "noise + delay"))]
+            out.append(
+                f"| {m} | {mode} | {text}{rel(text, lit['sizes']['generated']['text'])} | "
+                f"{stack}{rel(stack, lit['stack']['fw_control_step'])} | "
+                f"{r['worst']}{rel(r['worst'], lit['worst'])} "
+                f"({statistics.median(c['swing-up']):.0f} / "
+                f"{statistics.median(c['balance']):.0f}) | "
+                f"{r['estimator']:.0f}{rel(r['estimator'], lit['estimator'])} / "
+                f"{r['controller']:.0f}{rel(r['controller'], lit['controller'])} | "
+                f"{settle[0]} / {settle[1]} |")
+    return "\n".join(out) + "\n"
+
+
+def main_parameters(models: list[str]) -> None:
+    rows = [measure(m, mode) for m in models or PARAMETER_MODELS
+            for mode in ("literal", "runtime")]
+    text = parameters_table(rows)
+    print(text)
+    if not models:
+        res = ROOT / "benchmarks" / "results" / "firmware_cost_parameters.md"
+        res.write_text("# Run-time parameters on the emulated Cortex-M4F (QEMU mps2-an386)\n\n"
+                       "Made by `python3 benchmarks/firmware_cost.py --parameters` (float, -O2, "
+                       "arm-none-eabi-gcc): each model's firmware with its C generated with "
+                       "literal and with run-time parameters (`codegen.parameters: runtime`, the "
+                       "firmware passing `<name>_params_default`). Generated .text includes "
+                       "`<name>_params.o`, the defaults (`.rodata`). In brackets: the runtime "
+                       "build against the literal one.\n\n" + text)
+        print(f"written {res.relative_to(ROOT)}")
+
+
 def main(models: list[str]) -> None:
     rows = [measure(m) for m in models or MODELS]
     text = table(rows)
@@ -165,4 +225,7 @@ def main(models: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    if sys.argv[1:2] == ["--parameters"]:
+        main_parameters(sys.argv[2:])
+    else:
+        main(sys.argv[1:])

@@ -179,3 +179,23 @@ def test_model_file_key_selects_the_mode(tmp_path: Path) -> None:
     assert "pendubot_params" not in "".join(generate(runtime, parameters="literal").values())
     literal = generate(b)
     assert "pendubot_params" not in "".join(literal.values())
+
+
+def test_firmware_app_runs_on_the_defaults(tmp_path: Path) -> None:
+    """The firmware app, unchanged, over the runtime C (its glue passes the defaults): the
+    pendubot swings up and settles on the host as the literal build does."""
+    require_gcc()
+    from modelgen.firmware.run import run_firmware
+
+    b = built(PENDUBOT)
+    runs = {
+        mode: run_firmware(b, "host", 5.0, tmp_path / mode, parameters=mode)
+        for mode in ("literal", "runtime")
+    }
+    assert runs["runtime"].summary["parameters"] == "runtime"
+    assert (tmp_path / "runtime" / "build-host" / "pendubot_params.c").is_file()
+    assert not (tmp_path / "literal" / "build-host" / "pendubot_params.c").exists()
+    for mode, r in runs.items():
+        assert r.summary["settled"], f"{mode}: did not settle"
+    times = [r.summary["settle_time"] for r in runs.values()]
+    assert abs(times[0] - times[1]) < 0.05, f"settle times {times}"

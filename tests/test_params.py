@@ -2,8 +2,9 @@
 
 * the runtime C with its defaults, ``<name>_params_default``, equals the literal build step for
   step: the model functions at random states, and a closed loop of plant, estimator and
-  controller from rest at ``down`` (the swing-up, the switch and the balance) with the same
-  modes at every tick and states, estimates and inputs within :data:`LOCKSTEP_TOL`;
+  controller from rest at ``down`` (the swing-up, the switch and the balance; a balance-only
+  model from near upright) with the same modes at every tick and states, estimates and inputs
+  within :data:`LOCKSTEP_TOL`;
 * a parameter changed in the struct gives the dynamics of the model file with that parameter:
   ``m2`` 10 % heavier in the pendubot's struct against the literal build of the edited file, and
   the whole loop once the tables modelgen computes for the edited file (gain, equilibrium,
@@ -23,6 +24,8 @@ import numpy as np
 import pytest
 from helpers_c import ROOT, STRICT_CFLAGS, built, need, require_gcc, run, write_files
 
+import modelgen.pipeline
+from modelgen.cli import main
 from modelgen.codegen.build import CModel, build_c
 from modelgen.codegen.lower import params_groups
 from modelgen.codegen.render import generate
@@ -41,6 +44,8 @@ SAMPLES = 200
 #: expression law with the online noise tuning (cartpole), summed PIDs (cartpole_pid), a motor
 #: current as an extra state (furuta)
 HYGIENE_MODELS = ("pendubot", "cartpole", "cartpole_pid", "furuta")
+#: the laws the step-for-step equality covers (the same ones: cartpole_pid balances only)
+EQUIVALENCE_MODELS = HYGIENE_MODELS
 
 
 def _states(b, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -72,11 +77,21 @@ def _model_functions(lit: CModel, rt: CModel, b, seed: int) -> float:
     return worst
 
 
+def _start(b) -> np.ndarray:
+    """Rest at ``down`` with a swing-up law, else the balance equilibrium, each coordinate
+    0.05 off (the integrators of a PID wind up)."""
+    if b.spec.control.swingup is not None:
+        return initial_state(b, None)
+    x = np.array(b.laws.x_eq, dtype=float)
+    x[[b.derived.state_index(q) for q in b.derived.q]] += 0.05
+    return x
+
+
 def _loop(m: CModel, b, seconds: float) -> list[tuple[np.ndarray, ...]]:
     """Plant (``rk4_step``), estimator from the outputs and controller, as the firmware: per
     tick (state, estimate, input, mode)."""
-    dt = b.spec.control.sample_time
-    x = initial_state(b, None)
+    dt, sub = b.spec.control.sample_time, b.estimator.substeps
+    x = _start(b)
     ctl, est = m.controller(), m.estimator()
     est.init(x)
     u = np.zeros(m.nu)
@@ -85,13 +100,17 @@ def _loop(m: CModel, b, seconds: float) -> list[tuple[np.ndarray, ...]]:
         xhat, _ = est.step(m.outputs(x, u), u)
         u, mode = ctl.step(xhat, k * dt)
         rows.append((x.copy(), xhat, u, np.array([mode])))
-        x = m.rk4_step(x, u, dt)
+        for _ in range(sub):  # the estimator's RK4 substeps: stable at dt (Furuta's current)
+            x = m.rk4_step(x, u, dt / sub)
     return rows
 
 
-def _assert_lockstep(a, c, what: str) -> None:
+def _assert_lockstep(a, c, what: str, switches: bool = True) -> None:
+    """The same mode at every tick, the rest within LOCKSTEP_TOL; ``switches``: the loop
+    changes mode (a swing-up law hands over to balance)."""
     modes = [int(r[3][0]) for r in a]
-    assert len(set(modes)) > 1, f"{what}: the loop never left its first mode"
+    assert len(set(modes)) > 1 or not switches, f"{what}: the loop never left its first mode"
+    assert np.ptp([r[0] for r in a], axis=0).max() > 0.01, f"{what}: the state hardly moved"
     for k, (ra, rc) in enumerate(zip(a, c, strict=True)):
         assert ra[3][0] == rc[3][0], f"{what}: mode {rc[3][0]} != {ra[3][0]} at tick {k}"
         for name, i in (("state", 0), ("estimate", 1), ("input", 2)):
@@ -106,12 +125,16 @@ def pendubot():
     return b, build_c(b, "double"), build_c(b, "double", parameters="runtime")
 
 
-def test_defaults_equal_the_literal_build(pendubot):
-    b, lit, rt = pendubot
+@pytest.mark.parametrize("model", EQUIVALENCE_MODELS)
+def test_defaults_equal_the_literal_build(model: str) -> None:
+    require_gcc()
+    b = built(ROOT / "models" / f"{model}.yaml")
+    lit, rt = build_c(b, "double"), build_c(b, "double", parameters="runtime")
     assert rt.params is not None and lit.params is None
     assert _model_functions(lit, rt, b, seed=1) <= ONE_STEP_TOL
     assert np.array_equal(lit.K, rt.K)
-    _assert_lockstep(_loop(lit, b, LOOP_S), _loop(rt, b, LOOP_S), "defaults")
+    swings = b.spec.control.swingup is not None
+    _assert_lockstep(_loop(lit, b, LOOP_S), _loop(rt, b, LOOP_S), f"{model} defaults", swings)
 
 
 @pytest.fixture(scope="module")
@@ -199,3 +222,25 @@ def test_firmware_app_runs_on_the_defaults(tmp_path: Path) -> None:
         assert r.summary["settled"], f"{mode}: did not settle"
     times = [r.summary["settle_time"] for r in runs.values()]
     assert abs(times[0] - times[1]) < 0.05, f"settle times {times}"
+
+
+def test_derive_flag_writes_the_runtime_c(tmp_path: Path, monkeypatch, capsys) -> None:
+    """``derive --parameters runtime`` writes ``<name>_params.c`` and the runtime header; the
+    flag overrides the model file (literal here) and is refused with another value."""
+    real = modelgen.pipeline.build
+
+    def cached(path, plans=None, progress=None):
+        with monkeypatch.context() as m:  # helpers_c builds through the real one
+            m.setattr(modelgen.pipeline, "build", real)
+            return built(Path(path))
+
+    monkeypatch.setattr(modelgen.pipeline, "build", cached)
+    assert main(["derive", str(PENDUBOT), "--out", str(tmp_path), "--parameters", "runtime"]) == 0
+    folder = tmp_path / "pendubot"
+    assert "pendubot_params.c" in capsys.readouterr().out
+    assert (folder / "pendubot_params.c").read_text() == generate(
+        built(PENDUBOT), parameters="runtime"
+    )["pendubot_params.c"]
+    assert "const pendubot_params *prm" in (folder / "pendubot.h").read_text()
+    assert main(["derive", str(PENDUBOT), "--out", str(tmp_path), "--parameters", "fast"]) == 2
+    assert "--parameters: invalid choice: 'fast'" in capsys.readouterr().err

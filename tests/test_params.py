@@ -44,8 +44,9 @@ SAMPLES = 200
 #: expression law with the online noise tuning (cartpole), summed PIDs (cartpole_pid), a motor
 #: current as an extra state (furuta)
 HYGIENE_MODELS = ("pendubot", "cartpole", "cartpole_pid", "furuta")
-#: the laws the step-for-step equality covers (the same ones: cartpole_pid balances only)
-EQUIVALENCE_MODELS = HYGIENE_MODELS
+#: the laws the step-for-step equality covers: those, and the planned swing-up (its tables
+#: stay literal, its handover level is a run-time parameter); cartpole_pid balances only
+EQUIVALENCE_MODELS = (*HYGIENE_MODELS, "pendubot_trajectory")
 
 
 def _states(b, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

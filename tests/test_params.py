@@ -29,6 +29,7 @@ from modelgen.cli import main
 from modelgen.codegen.build import CModel, build_c
 from modelgen.codegen.lower import params_groups
 from modelgen.codegen.render import generate
+from modelgen.errors import ModelError
 from modelgen.pipeline import build
 from modelgen.sim.simulate import initial_state
 
@@ -187,6 +188,14 @@ def test_runtime_c_is_clean(tmp_path: Path, model: str, scalar: str) -> None:
     flags = (*STRICT_CFLAGS, "-Wconversion", "-Wcast-qual", "-O2")
     for name in sorted(f for f in files if f.endswith(".c")):
         run([gcc, *flags, "-c", name, "-o", f"{name}.o"], cwd=folder)
+    # the defaults are read-only data (flash on a microcontroller), the one global they add
+    rows = [
+        r.split()
+        for r in run(
+            [need("nm"), "--defined-only", f"{model}_params.c.o"], cwd=folder
+        ).stdout.splitlines()
+    ]
+    assert [r[1:] for r in rows if len(r) == 3] == [["R", f"{model}_params_default"]]
 
 
 def test_model_file_key_selects_the_mode(tmp_path: Path) -> None:
@@ -245,3 +254,17 @@ def test_derive_flag_writes_the_runtime_c(tmp_path: Path, monkeypatch, capsys) -
     assert "const pendubot_params *prm" in (folder / "pendubot.h").read_text()
     assert main(["derive", str(PENDUBOT), "--out", str(tmp_path), "--parameters", "fast"]) == 2
     assert "--parameters: invalid choice: 'fast'" in capsys.readouterr().err
+
+
+def test_nothing_to_read_at_run_time_is_a_model_error(tmp_path: Path) -> None:
+    """A model without parameters, controller or estimator has no struct to generate (C has
+    no empty struct): one located error, not an internal one."""
+    path = tmp_path / "bare.yaml"
+    path.write_text(
+        "name: bare\ncoordinates: [q]\ncodegen: {parameters: runtime}\n"
+        "mass_matrix: [[1]]\nbias: [sin(q)]\nequilibria:\n  down: {q: 0}\n"
+    )
+    b = build(path)
+    with pytest.raises(ModelError, match="codegen.parameters: runtime: the model has no"):
+        generate(b)
+    assert "bare_model.c" in generate(b, parameters="literal")

@@ -893,14 +893,16 @@ def lower_params(b: Built, scalar: str) -> ParamsView:
 
     Raises
     ------
-    ValueError
-        When the model has nothing to put in the struct.
+    ModelError
+        At ``codegen.parameters``, when the model has nothing to put in the struct (no
+        parameters, controller or estimator: C has no empty struct).
     """
     c = common_view(b, scalar, "runtime")
     groups = params_groups(b)
     if not groups:
-        raise ValueError(
-            "run-time parameters: the model has no parameters, controller or estimator"
+        raise b.spec.source.error(
+            "codegen.parameters",
+            "runtime: the model has no parameters, controller or estimator to read at run time",
         )
     literals = {
         g.name: {f.name: tuple(c_bound(v, scalar) for v in f.values) for f in g.fields}

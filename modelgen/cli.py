@@ -274,7 +274,7 @@ def cmd_derive(args: argparse.Namespace) -> int:
     built = _build(args, Path(args.out))
     for line in built.analysis.warnings:  # the model derives; what looks like a slip
         print(line, file=sys.stderr)
-    files = _derive_files(built, args.scalar, templates)
+    files = _derive_files(built, args.scalar, templates, args.parameters)
     out = Path(args.out) / built.spec.name
     write_folder(out, files, args.out)
     _human(args, summary(built))
@@ -306,7 +306,9 @@ def _check_templates(folder: str | None) -> Path | None:
     return path
 
 
-def _derive_files(built: Built, scalar: str, templates: Path | None) -> dict[str, str]:
+def _derive_files(
+    built: Built, scalar: str, templates: Path | None, parameters: str | None
+) -> dict[str, str]:
     """:func:`~modelgen.codegen.derive.derive_files`, a number without a C literal in
     ``scalar`` refused as ``--scalar``'s (an import failure is an internal error, never "no
     files")."""
@@ -314,7 +316,7 @@ def _derive_files(built: Built, scalar: str, templates: Path | None) -> dict[str
     from .codegen.printing import UnprintableNumber
 
     try:
-        return derive_files(built, scalar, templates)
+        return derive_files(built, scalar, templates, parameters)
     except UnprintableNumber as exc:
         raise ModelError(
             built.spec.source.file, 0, "--scalar", f"cannot print the C in {scalar}: {exc}"
@@ -930,6 +932,14 @@ def _add_derive(d: argparse.ArgumentParser) -> None:
         choices=codegen.SCALARS,
         default=codegen.SCALAR,
         help="C type of the generated code's reals (default: %(default)s)",
+    )
+    d.add_argument(
+        "--parameters",
+        choices=bounds.PARAMETER_MODES,
+        default=None,
+        help="literal: every number printed into the C; runtime: the physical parameters, "
+        "gains, limits, law constants and noise matrices in a <name>_params struct the "
+        "functions read (default: the model's codegen.parameters, else literal)",
     )
     _add_templates(d)
     _add_json(d, "OUT/<name>/analysis.json")

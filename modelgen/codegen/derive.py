@@ -15,7 +15,10 @@ from .report import analysis_json, report_markdown
 
 
 def derive_files(
-    built: Built, scalar: str = SCALAR, templates: Path | None = None
+    built: Built,
+    scalar: str = SCALAR,
+    templates: Path | None = None,
+    parameters: str | None = None,
 ) -> dict[str, str]:
     """Every file of ``built``'s derive folder: file name -> text.
 
@@ -27,6 +30,9 @@ def derive_files(
         The C type of the generated code's reals (one of :data:`modelgen.codegen.SCALARS`).
     templates : Path, optional
         A folder of templates searched before the shipped ones.
+    parameters : str, optional
+        ``literal`` or ``runtime`` (:func:`~modelgen.codegen.render.generate`); None: the
+        model's ``codegen.parameters``.
 
     Returns
     -------
@@ -41,7 +47,7 @@ def derive_files(
     from .render import generate  # imported here: a broken install fails before any write
 
     files = {"analysis.json": analysis_json(built), "report.md": report_markdown(built)}
-    files.update(generate(built, scalar=scalar, templates=templates))
+    files.update(generate(built, scalar=scalar, templates=templates, parameters=parameters))
     if built.laws is not None and built.laws.trajectory is not None:
         files[plan_file(built.spec.name)] = json.dumps(built.laws.trajectory.plan, indent=1) + "\n"
     return files

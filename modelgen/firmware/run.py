@@ -22,7 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..codegen.printing import c_bound
-from ..codegen.render import environment, generate
+from ..codegen.render import environment, generate, parameters_mode
 from ..control.estimator import EstimatorDesign, counts_per_unit, encoders
 from ..files import write_file
 from ..pipeline import Built
@@ -33,14 +33,17 @@ from . import toolchain as tc
 
 APP_DIR = firmware_dir("app")
 #: the generated files the firmware links: ``<name>_<part>.c`` (``trajectory`` only for the
-#: trajectory swing-up law)
-GENERATED = ("model", "estimator", "controller", "trajectory")
+#: trajectory swing-up law, ``params`` only with run-time parameters)
+GENERATED = ("model", "estimator", "controller", "trajectory", "params")
 
 
-def generated_parts(built: Built) -> tuple[str, ...]:
-    """The parts of :data:`GENERATED` that ``built``'s C has."""
+def generated_parts(built: Built, parameters: str | None = None) -> tuple[str, ...]:
+    """The parts of :data:`GENERATED` that ``built``'s C has (``parameters``: the
+    ``codegen.parameters`` mode it is generated in, None: the model's)."""
     planned = built.laws is not None and built.laws.trajectory is not None
-    return tuple(p for p in GENERATED if p != "trajectory" or planned)
+    runtime = parameters_mode(built, parameters) == "runtime"
+    has = {"trajectory": planned, "params": runtime}
+    return tuple(p for p in GENERATED if has.get(p, True))
 
 
 @dataclass
@@ -70,7 +73,8 @@ class GlueView:
     time ``dt``, each coordinate's state index ``q_index``, each output's coordinate
     ``y_coordinate``, the encoders (``pulley_radius``, ``counts_per_rev``,
     ``counts_per_unit``), the input limits, the delay the firmware compensates, the log's
-    ``csv_columns`` and the simulated HAL's settings (``x0`` to ``seed``)."""
+    ``csv_columns``, the simulated HAL's settings (``x0`` to ``seed``) and ``runtime``: the C
+    reads a ``<name>_params`` struct (the app's calls pass its designed values)."""
 
     p: str
     P: str
@@ -90,6 +94,7 @@ class GlueView:
     noise_counts: str
     delay_ticks: int
     seed: int
+    runtime: bool
 
 
 def _ints(values: Iterable[int]) -> tuple[str, ...]:
@@ -152,6 +157,7 @@ def glue_header(
     pulley_radius: float | None = None,
     counts_per_rev: int | None = None,
     templates: Path | None = None,
+    parameters: str | None = None,
 ) -> str:
     """``fw_glue.h``: maps ``MODEL_*`` / ``model_*`` to the model's API, encoder scales and the
     simulated HAL's settings, rendered from ``fw_glue.h.j2`` (a copy in the folder
@@ -163,6 +169,8 @@ def glue_header(
     over the delay. A model that sets ``control.estimator.latency`` fixes the delay the firmware
     compensates to that (its design value), whatever the simulated plant's. ``substeps``: plant
     RK4 steps per tick; ``noise_counts``: std-dev of the encoder noise in counts.
+    ``parameters``: the ``codegen.parameters`` mode of the C (None: the model's); with
+    ``runtime`` the app's calls pass ``<name>_params_default``.
 
     Raises
     ------
@@ -206,6 +214,7 @@ def glue_header(
         noise_counts=c_bound(noise_counts, scalar),
         delay_ticks=int(delay_ticks),
         seed=int(seed),
+        runtime=parameters_mode(built, parameters) == "runtime",
     )
     return environment(templates).get_template("fw_glue.h.j2").render(g=view)
 
@@ -220,19 +229,21 @@ def _build(
     extra_files: dict[str, str] | None = None,
     extra_defines: dict[str, str] | None = None,
     templates: Path | None = None,
+    parameters: str | None = None,
 ) -> Path | tc.ArmImage:
-    """The generated C (from ``templates`` first), ``glue``, ``extra_files`` and the app with
-    ``hal`` built for ``target`` in ``build_dir``: the host executable or the ARM image."""
+    """The generated C (from ``templates`` first, in the ``parameters`` mode), ``glue``,
+    ``extra_files`` and the app with ``hal`` built for ``target`` in ``build_dir``: the host
+    executable or the ARM image."""
     p = built.spec.name
     files = {
-        **generate(built, scalar=scalar, templates=templates),
+        **generate(built, scalar=scalar, templates=templates, parameters=parameters),
         "fw_glue.h": glue,
         **(extra_files or {}),
     }
     for fname, text in files.items():
         write_file(build_dir / fname, text, root=build_dir.parent)
     sources = [
-        *(build_dir / f"{p}_{part}.c" for part in generated_parts(built)),
+        *(build_dir / f"{p}_{part}.c" for part in generated_parts(built, parameters)),
         APP_DIR / "app.c",
         APP_DIR / hal,
     ]
@@ -261,6 +272,7 @@ def run_firmware(
     scalar: str = "float",
     timeout: float = 300,
     templates: Path | None = None,
+    parameters: str | None = None,
     **sim: Any,
 ) -> FirmwareResult:
     """Build the firmware app with the simulated HAL for ``target``, run it for ``duration`` s.
@@ -268,9 +280,10 @@ def run_firmware(
     ``x0``: full state, or a dict of overrides of the ``down`` equilibrium (default: ``down``).
     ``sim``: settings of `glue_header` (substeps, noise_counts, delay_ticks, seed,
     compensate_delay, pulley_radius, counts_per_rev). ``templates``: a folder of customised
-    templates, used before the shipped ones for the generated C and ``fw_glue.h``. Writes
-    ``<name>_firmware.csv`` and ``<name>_firmware.json`` to ``out_dir``; the build goes to
-    ``out_dir/build-<target>``.
+    templates, used before the shipped ones for the generated C and ``fw_glue.h``.
+    ``parameters``: the ``codegen.parameters`` mode of the generated C (None: the model's).
+    Writes ``<name>_firmware.csv`` and ``<name>_firmware.json`` to ``out_dir``; the build goes
+    to ``out_dir/build-<target>``.
 
     Raises
     ------
@@ -293,8 +306,12 @@ def run_firmware(
     ticks = int(round(duration / dt)) + 1
     out = Path(out_dir)
     bdir = out / f"build-{target}"
-    glue = glue_header(built, x0, ticks, scalar=scalar, templates=templates, **sim)
-    product = _build(built, target, bdir, glue, "hal_sim.c", scalar, templates=templates)
+    glue = glue_header(
+        built, x0, ticks, scalar=scalar, templates=templates, parameters=parameters, **sim
+    )
+    product = _build(
+        built, target, bdir, glue, "hal_sim.c", scalar, templates=templates, parameters=parameters
+    )
     program = product if isinstance(product, Path) else product.elf
     start = time.perf_counter()
     res = (
@@ -333,11 +350,12 @@ def run_firmware(
         "max_estimate_error": by_name(np.max(np.abs(xhat - x), axis=0)),
         "wall_time_s": wall,
         "settings": sim,
+        "parameters": parameters_mode(built, parameters),
     }
     elf = None
     if isinstance(product, tc.ArmImage):  # target cortex-m4f
         elf = product.elf
-        parts = generated_parts(built)
+        parts = generated_parts(built, parameters)
         gen = [f"{p}_{part}.o" for part in parts]
         sz = product.sizes
         summary["sizes"] = {

@@ -16,6 +16,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import ModelError
+from .codegen_section import read_codegen
 from .control_section import ControlReader
 from .expr import MAX_EXPANDED_TERMS, expanded_size
 from .names import macro_clash, model_name_problem
@@ -146,6 +147,7 @@ class _Loader(Reader):
             travel=read_travel(self, coords, equilibria),
             robustness=read_robustness(self, coords),
             draw=read_draw(self, coords, gravity),
+            codegen=read_codegen(self),
         )
 
     def one_macro_each(

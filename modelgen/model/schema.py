@@ -30,7 +30,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .bounds import MAX_HORIZON, MAX_KNOTS, MIN_KNOTS
+from .bounds import MAX_HORIZON, MAX_KNOTS, MIN_KNOTS, PARAMETER_MODES
 
 #: the most coordinates: the derivation's cost grows steeply with them (a planar chain with
 #: absolute angles derives in 12 s at 6 links on a 2-core machine, one with relative angles takes
@@ -332,6 +332,26 @@ DRAW = Section(
         ),
     ),
     NO_DEFAULT,
+)
+
+CODEGEN = Section(
+    "codegen",
+    "codegen",
+    (
+        Key(
+            "parameters",
+            "",
+            "`literal`: every number (parameters, gains, limits, law constants, noise "
+            "variances) printed into the C. `runtime`: those numbers in a `<name>_params` struct "
+            "that the model, controller and estimator read, its designed values in "
+            "`<name>_params_default`, so that a firmware can load calibrated numbers without "
+            "regenerating ([c-api.md](c-api.md#run-time-parameters))",
+            kind="choice",
+            choices=PARAMETER_MODES,
+            value="literal",
+        ),
+    ),
+    NO_REQUIRED,
 )
 
 BODY = Section(
@@ -1102,6 +1122,14 @@ MODEL = Section(
             default="none (the bodies are drawn)",
             sub=DRAW,
         ),
+        Key(
+            "codegen",
+            "mapping",
+            "how the C is generated (an extension; the dynamics and the design ignore it): see "
+            "[codegen](#codegen)",
+            default="every number printed into the C",
+            sub=CODEGEN,
+        ),
     ),
 )
 
@@ -1112,6 +1140,7 @@ SECTIONS: dict[str, Section] = {
         MODEL,
         ROBUSTNESS,
         DRAW,
+        CODEGEN,
         BODY,
         ENERGIES,
         EQUATIONS,

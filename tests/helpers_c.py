@@ -29,8 +29,11 @@ STRICT_CFLAGS = (
     "-Wextra",
     "-Wpedantic",
     "-Werror",
-    "-Wshadow",
+    "-Wconversion",
     "-Wdouble-promotion",
+    "-Wfloat-equal",
+    "-Wshadow",
+    "-Wcast-qual",
     "-Wstrict-prototypes",
     "-Wmissing-prototypes",
 )
@@ -85,6 +88,20 @@ def _generated(path: Path, digest: str, scalar: str) -> dict[str, str]:
     from modelgen.codegen.render import generate
 
     return generate(_built(path, digest), scalar=scalar)
+
+
+def closed_loop_files(path: Path, scalar: str) -> dict[str, str]:
+    """``modelgen.sim.closedloop.generate_closed_loop`` of the model (its C and the
+    closed-loop harness's), or {} for a model without a controller."""
+    return _closed_loop_files(path, _digest(path), scalar)
+
+
+@functools.cache
+def _closed_loop_files(path: Path, digest: str, scalar: str) -> dict[str, str]:
+    from modelgen.sim.closedloop import generate_closed_loop
+
+    b = _built(path, digest)
+    return {} if b.design is None else generate_closed_loop(b, scalar)
 
 
 def c_model(path: Path, scalar: str):
@@ -159,3 +176,46 @@ def run(
             f"{proc.stdout}{proc.stderr}"
         )
     return proc
+
+
+# a C floating literal (not part of a name, an integer or a hexadecimal constant)
+C_FLOAT_LITERAL = re.compile(
+    r"(?<![\w.])((?:\d+\.\d*|\.\d+)(?:[eE][-+]?\d+)?|\d+[eE][-+]?\d+)([fF]?)(?![\w.])"
+)
+_C_COMMENT = re.compile(r"/\*.*?\*/|//[^\n]*", re.S)
+
+
+def literal_problem(text: str, suffix: str) -> str | None:
+    """Why the C floating literal ``text`` (without its suffix) is not the shortest that reads
+    back as the number it stands for in its own type (``f``: float, else double), or None.
+
+    A literal stands for the number its digits round to in that type; it is the shortest when
+    no literal of fewer significant digits rounds to the same number."""
+    import numpy as np
+
+    kind = np.float32 if suffix in ("f", "F") else np.float64
+    value = kind(text)
+    if not np.isfinite(value):
+        return f"{text}{suffix} is not finite in its type"
+    head = text.lower().split("e")[0]
+    if "." in head and head.endswith("0") and not head.endswith(".0"):
+        return f"{text}{suffix} has trailing zeros"
+    mantissa = head.replace(".", "").lstrip("0")
+    digits = len(mantissa.rstrip("0")) or 1
+    if digits > 1 and kind(f"{float(value):.{digits - 2}e}") == value:
+        return (
+            f"{text}{suffix}: {float(value):.{digits - 2}e} is shorter and the same {kind.__name__}"
+        )
+    return None
+
+
+def literal_problems(source: str) -> list[str]:
+    """The floating literals of a C file (its comments left out) that fail
+    :func:`literal_problem`, with their line numbers."""
+    out = []
+    code = _C_COMMENT.sub(lambda m: re.sub(r"[^\n]", " ", m.group(0)), source)
+    for lineno, line in enumerate(code.splitlines(), 1):
+        for m in C_FLOAT_LITERAL.finditer(line):
+            if why := literal_problem(m.group(1), m.group(2)):
+                out.append(f"line {lineno}: {why}")
+    return out

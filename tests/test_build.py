@@ -21,7 +21,7 @@ def test_cdef_is_the_header(built, tmp_path, monkeypatch):
     sources = [t for f, t in files.items() if f.endswith(".c")]
     cdef = cbuild.header_cdef([files["furuta.h"]], sources, {"FURUTA_REAL": "float"})
     assert "typedef float furuta_real;" in cdef
-    assert "#define FURUTA_MODE_BALANCE 2" in cdef
+    assert "FURUTA_MODE_BALANCE = 2," in cdef and "} furuta_mode;" in cdef
     assert 'extern "C"' not in cdef and "/*" not in cdef and "#if" not in cdef
     assert "furuta_controller_step(" in cdef and "furuta_estimator_predict(" in cdef
 

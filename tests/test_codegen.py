@@ -17,10 +17,12 @@ The wheel and what an installed modelgen does are in ``test_install.py``.
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -30,15 +32,19 @@ from pathlib import Path
 import pytest
 from helpers_c import (
     ALL_MODELS,
+    C_FLOAT_LITERAL,
     DATE_PATTERNS,
     ROOT,
     SCALARS,
     STRICT_CFLAGS,
     TEST_MODELS,
     built,
+    closed_loop_files,
     generated,
+    literal_problems,
     model_id,
     need,
+    require_gcc,
     run,
     write_files,
 )
@@ -203,7 +209,7 @@ def _driver(name: str, has_controller: bool) -> str:
         {name}_controller_init(&c);
         mode = {name}_controller_step(&c, x, ({r})0, u);
         if (mode < {P}_MODE_SWINGUP || mode > {P}_MODE_FAULT) return 3;
-        if ({name}_K[0] != {name}_K[0]) return 4;
+        if (isnan({name}_K[0])) return 4;
     }}"""
         if has_controller
         else ""
@@ -222,7 +228,7 @@ int main(void)
     {name}_input_matrix(x, B);
     {name}_jacobian(x, u, A, Bx);
     {name}_outputs(x, u, y);
-    if ({name}_energy(x) != {name}_energy(x)) return 1;
+    if (isnan({name}_energy(x))) return 1;
     {name}_rk4_step(x, u, ({r})0.001);
     for (i = 0; i < {P}_NX; ++i) if (!isfinite(x[i]) || !isfinite(xd[i])) return 2;{ctl}
     return 0;
@@ -449,8 +455,15 @@ def test_pendubot_switcher_calls_the_cost_helper() -> None:
     text = generated(ROOT / "models" / "pendubot.yaml", "double")["pendubot_controller.c"]
     body = text.split("static int pendubot_select_mode(", 1)[1].split("\n}\n", 1)[0]
     assert "cost = pendubot_cost(dx_eq);" in body
-    assert "flag = (cost < 744300.0 ? 1.0 : 0.0);" in body
-    assert "flag = (cost < 1238000.0 ? 1.0 : 0.0);" in body
+    assert "if (cost < pendubot_balance_when) {" in body
+    assert "if (cost < pendubot_coast_when) {" in body
+    assert "flag" not in body  # a condition is an int expression in the if, not a variable
+    for key, value in (("balance_when", "744300.0"), ("coast_when", "1238000.0")):
+        decl = (
+            f"static const pendubot_real pendubot_{key} = {value}; /* from control.switch.{key} */"
+        )
+        assert decl in text, f"the switch threshold {key} is not a named constant"
+        assert value not in body
 
 
 #: literals too common to be one constant's (a kT of 1 multiplies where 1.0 also appears)
@@ -501,7 +514,8 @@ def test_law_constants_are_named_static_consts(scalar: str) -> None:
     pendubot = generated(ROOT / "models" / "pendubot.yaml", scalar)["pendubot_controller.c"]
     assert "109.559" not in pendubot, "kp * target folded into one literal"
     furuta = generated(ROOT / "models" / "furuta.yaml", scalar)["furuta_controller.c"]
-    assert f"< furuta_th ? 1.0{f} : 0.0{f}" in furuta, "the switch reads the named threshold"
+    assert "< furuta_th) {" in furuta, "the switch reads the named threshold"
+    assert f"? 1.0{f} : 0.0{f}" not in furuta, "a condition printed as a double"
 
 
 def test_law_constant_names_avoid_the_generated_identifiers() -> None:
@@ -519,3 +533,151 @@ def test_law_constant_names_avoid_the_generated_identifiers() -> None:
     names = constant_names("cp", Laws)  # type: ignore[arg-type]
     assert list(names.values()) == ["cp_law_K", "cp_kE", "cp_law_x_eq"]
     assert all(isinstance(s, sp.Symbol) for s in names)
+
+
+# -- form: literals, layout, licence, scalar type --------------------------------------------
+def _all_files(path: Path, scalar: str) -> dict[str, str]:
+    """Every C file derive writes for the model (and the closed-loop harness's, with a
+    controller)."""
+    return closed_loop_files(path, scalar) or generated(path, scalar)
+
+
+@pytest.mark.parametrize(("path", "scalar"), CASES)
+def test_every_literal_is_shortest_in_its_type(path: Path, scalar: str) -> None:
+    """Every floating literal of every generated file reads back as the number it stands
+    for in its own type (``f``: float) with no shorter digits doing so: a float build prints
+    the float's digits (``0.0285376f``), not a double's (``0.028537600000000007f``)."""
+    for name, text in _all_files(path, scalar).items():
+        problems = literal_problems(text)
+        assert not problems, f"{model_id(path)} ({scalar}): {name}: " + "; ".join(problems[:5])
+        if scalar == "float" and name.endswith(".c") and "closed_loop" not in name:
+            code = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+            doubles = [m.group(0) for m in C_FLOAT_LITERAL.finditer(code) if not m.group(2)]
+            assert not doubles, f"{model_id(path)}: {name}: double literals {doubles[:5]}"
+
+
+def test_model_numbers_are_computed_exactly() -> None:
+    """Products of the model's decimals are computed exactly and rounded once: the pendubot's
+    m2 l2 lc2 terms print as 0.0285376, its estimator's 0.1^2 as 0.01, never their
+    double-arithmetic noise (0.028537600000000007, 0.010000000000000002)."""
+    files = generated(ROOT / "models" / "pendubot.yaml", "double")
+    model, est = files["pendubot_model.c"], files["pendubot_estimator.c"]
+    assert "0.0285376 * " in model and "0.0285376000" not in model
+    assert "    0.01, /* theta1 */" in est and "0.010000000000000002" not in est
+    noisy = re.compile(r"\d\.\d*(?:0000000|9999999)\d{1,2}(?:e[-+]\d+)?\b")
+    for name in ("pendubot_model.c", "pendubot_estimator.c"):
+        code = re.sub(r"/\*.*?\*/", "", files[name], flags=re.S)  # numbers in words aside
+        assert not noisy.findall(code), (name, noisy.findall(code)[:5])
+
+
+def _clang_format() -> str:
+    """The clang-format of the PyPI wheel (the ``test`` extra pins it)."""
+    try:
+        import clang_format
+    except ImportError:  # the test extra installs it: a missing one is a failure, not a skip
+        pytest.fail("clang-format is not installed: pip install -e '.[test]'")
+    exe = Path(clang_format.__file__).parent / "data" / "bin" / "clang-format"
+    return str(exe if exe.is_file() else shutil.which("clang-format"))
+
+
+@pytest.mark.parametrize("scalar", SCALARS)
+def test_layout_is_clang_formats(scalar: str, tmp_path: Path) -> None:
+    """Every generated C file of every model is unchanged by clang-format with the
+    repository's .clang-format (4-space indents, the operators' spacing, braces, aligned
+    continuations): the layout is checked, not assumed."""
+    style = ROOT / ".clang-format"
+    assert style.is_file()
+    exe = _clang_format()
+    written = []
+    for path in ALL_MODELS:
+        d = write_files(tmp_path / path.stem, _all_files(path, scalar))
+        written += sorted(d.glob("*.[ch]"))
+    bad = []
+    for f in written:
+        proc = run([exe, f"--style=file:{style}", f])
+        if proc.stdout != f.read_text():
+            diff = difflib.unified_diff(
+                f.read_text().splitlines(),
+                proc.stdout.splitlines(),
+                "generated",
+                "clang-format",
+                n=0,
+                lineterm="",
+            )
+            bad.append(f"{f.parent.name}/{f.name}:\n" + "\n".join(list(diff)[2:8]))
+    assert not bad, (
+        f"{len(bad)} files ({scalar}) are not as clang-format lays them out:\n" + "\n".join(bad[:4])
+    )
+
+
+def test_clang_format_check_sees_a_misindent(tmp_path: Path) -> None:
+    """The layout check fails on what it is meant to catch: a statement at 8 spaces where
+    4 belong (the old model.c), and an operator without its spaces."""
+    exe, style = _clang_format(), ROOT / ".clang-format"
+    for bad in (
+        "void f(void)\n{\n    int a = 1;\n        a = a + 1;\n}\n",
+        "int g(int a)\n{\n    return a*2;\n}\n",
+    ):
+        f = tmp_path / "x.c"
+        f.write_text(bad)
+        assert run([exe, f"--style=file:{style}", f]).stdout != bad
+
+
+@pytest.mark.parametrize(("path", "scalar"), CASES)
+def test_every_file_carries_the_licence(path: Path, scalar: str) -> None:
+    """An SPDX line naming the repository's licence (LICENSE: MIT) opens every C file."""
+    assert (ROOT / "LICENSE").read_text().startswith("MIT License")
+    for name, text in _all_files(path, scalar).items():
+        assert text.startswith("/* SPDX-License-Identifier: MIT */\n"), name
+
+
+def test_report_carries_the_licence() -> None:
+    """report.md opens with the SPDX line as a Markdown (HTML) comment; analysis.json, JSON,
+    has no comments to carry one."""
+    from modelgen.codegen.report import report_markdown
+
+    text = report_markdown(built(ROOT / "models" / "pendubot.yaml"))
+    assert text.startswith("<!-- SPDX-License-Identifier: MIT -->\n# pendubot\n")
+
+
+@pytest.mark.parametrize("scalar", SCALARS)
+def test_header_refuses_another_scalar_type(scalar: str, tmp_path: Path) -> None:
+    """``-D<NAME>_REAL=<other type>`` stops the build with an #error (the .c files hold the
+    generated type's literals and libm calls); the generated type itself, given or not,
+    builds."""
+    require_gcc()
+    path = ROOT / "tests" / "models" / "acrobot.yaml"
+    name = built(path).spec.name
+    d = write_files(tmp_path, generated(path, scalar))
+    other = "float" if scalar == "double" else "double"
+    src = d / f"{name}_model.c"
+    for given in (None, scalar):
+        flags = [] if given is None else [f"-D{name.upper()}_REAL={given}"]
+        run(["gcc", *STRICT_CFLAGS, *flags, "-fsyntax-only", src])
+    proc = subprocess.run(
+        ["gcc", *STRICT_CFLAGS, f"-D{name.upper()}_REAL={other}", "-fsyntax-only", str(src)],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode != 0 and f"{name.upper()}_REAL must be {scalar}" in proc.stderr
+
+
+@pytest.mark.parametrize(("path", "scalar"), CASES)
+def test_header_declares_enums_and_sized_arrays(path: Path, scalar: str) -> None:
+    """Modes, phases and estimator status are enum constants (their values unchanged), and
+    the gain table is declared with its size."""
+    p = built(path).spec.name
+    P = p.upper()
+    header = generated(path, scalar)[f"{p}.h"]
+    modes = re.search(r"typedef enum \{\n(.*?)\} " + p + r"_mode;", header, re.S)
+    assert modes, "no mode enum"
+    assert re.findall(r"(\w+) = (\d+)", modes.group(1)) == [
+        (f"{P}_MODE_{m}", str(i)) for i, m in enumerate(("SWINGUP", "COAST", "BALANCE", "FAULT"))
+    ]
+    assert not re.search(rf"#define {P}_(MODE|PHASE|EST_OK|EST_REJECTED|EST_RESET)\b", header)
+    assert f"extern const {p}_real {p}_K[{P}_NU * {P}_NX];" in header
+    if f"{p}_estimator" in header:
+        assert (
+            f"{P}_EST_OK = 0,\n    {P}_EST_REJECTED = 1,\n    {P}_EST_RESET = 2\n}} {p}_est_status;"
+            in header
+        )

@@ -11,13 +11,15 @@ import re
 import struct
 import subprocess
 import sys
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 import pytest
 import sympy as sp
+from helpers_c import literal_problem, literal_problems
 
-from modelgen.codegen.printing import FLOAT_MAX, CBlock, c_literal, print_block
+from modelgen.codegen.printing import FLOAT_MAX, CBlock, c_literal, decimal, print_block, rounded
 from modelgen.model.sym import sat, step, symbol, wrap
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,6 +41,7 @@ CFLAGS = [
     "-Werror",
     "-Wdouble-promotion",
     "-Wfloat-conversion",
+    "-Wfloat-equal",
 ]
 
 
@@ -167,19 +170,28 @@ def test_literals_round_trip_exactly() -> None:
     rng = random.Random(1)
     values = [struct.unpack("d", struct.pack("Q", rng.getrandbits(64)))[0] for _ in range(2000)]
     values += [rng.uniform(-10, 10) for _ in range(500)] + [0.0, -0.0, 5e-324, 1.8e308 / 1.1]
+    values += [0.0285376, 0.1, 1e-5, 123456789.0, 1e-45, 3e-39, FLOAT_MAX]
     for v in values:
         if not math.isfinite(v):
             continue
         s = c_literal(v, "double")
         assert float(s) == v and math.copysign(1, float(s)) == math.copysign(1, v)
         assert re.fullmatch(r"-?\d+(\.\d*)?(e[+-]\d+)?", s) and ("." in s or "e" in s)
-        if abs(v) <= FLOAT_MAX:
-            assert c_literal(v, "float") == s + "f"
+        assert literal_problem(s.lstrip("-"), "") is None
+        if abs(v) <= FLOAT_MAX:  # the float nearest v, in its own shortest digits
+            f = c_literal(v, "float")
+            assert f.endswith("f") and np.float32(f[:-1]) == np.float32(v), (v, f)
+            assert math.copysign(1, float(f[:-1])) == math.copysign(1, v)
+            assert re.fullmatch(r"-?\d+(\.\d*)?(e[+-]\d+)?f", f) and ("." in f or "e" in f)
+            assert literal_problem(f[:-1].lstrip("-"), "f") is None, (v, f)
         else:  # it would not compile (-Werror=overflow): refused
             with pytest.raises(ValueError, match="beyond float's range"):
                 c_literal(v, "float")
     assert [c_literal(v, "double") for v in (2, 0.0555, 1e-5)] == ["2.0", "0.0555", "1e-05"]
     assert c_literal(2, "float") == "2.0f"
+    # the float's own digits, not the double's: 0.0285376 computed in double arithmetic
+    assert c_literal(0.098 * 0.2912, "float") == "0.0285376f"
+    assert c_literal(0.098 * 0.2912, "double") == "0.028537600000000003"
     for bad in (math.inf, math.nan):
         with pytest.raises(ValueError):
             c_literal(bad, "double")
@@ -187,36 +199,95 @@ def test_literals_round_trip_exactly() -> None:
         c_literal(1.0, "long double")
 
 
+def test_fractions_are_rounded_once() -> None:
+    """A Fraction is rounded from its exact value, in each type: 0.1 squared is 0.01, not
+    the double 0.010000000000000002; a tie goes to the even float."""
+    assert c_literal(0.1 * 0.1, "double") == "0.010000000000000002"
+    assert c_literal(decimal(0.1) ** 2, "double") == "0.01"
+    assert c_literal(decimal(0.1) ** 2, "float") == "0.01f"
+    assert rounded(Fraction(1, 3), "double") == 1 / 3
+    # 1 + 2^-24 is halfway between the floats 1 and 1 + 2^-23: to even, 1; a hair above, up
+    assert rounded(1 + Fraction(1, 2**24), "float") == 1.0
+    assert rounded(1 + Fraction(1, 2**24) + Fraction(1, 2**80), "float") == 1 + 2**-23
+    assert rounded(-(1 + Fraction(3, 2**24)), "float") == -(1 + 2**-22)
+    with pytest.raises(ValueError, match="beyond"):
+        c_literal(Fraction(10) ** 400, "double")
+
+
+def test_literal_check_finds_long_digits() -> None:
+    assert literal_problem("0.028537600000000007", "f") is not None  # the float is 0.0285376f
+    assert literal_problem("0.0285376", "f") is None
+    assert literal_problem("0.010000000000000002", "") is None  # that double's own digits
+    assert literal_problem("0.0100", "") is not None
+    assert literal_problems("x = 0.1000f; /* 0.10000 */ y = 2.0;\nz = 0.30000001f;") == [
+        "line 1: 0.1000f has trailing zeros",
+        "line 2: 0.30000001f: 3.000000e-01 is shorter and the same float32",
+    ]
+
+
 def test_numbers_in_expressions() -> None:
     assert one(sp.Integer(0)) == "o = 0.0;"
     assert one(sp.Float(0.0)) == "o = 0.0;"  # evalf turns 0.0 into sympy's exact Zero
     assert one(sp.Integer(0), scalar="float") == "o = 0.0f;"
-    assert one(A / 2) == "o = 0.5*x[0];"
-    assert one(A / 3) == "o = x[0]/3.0;"
-    assert one(sp.Rational(1, 3) + A) == "o = x[0] + 1.0/3.0;"
-    assert one(-sp.Rational(2, 3) * A) == "o = -2.0*x[0]/3.0;"
+    assert one(A / 2) == "o = 0.5 * x[0];"
+    assert one(A / 3) == "o = x[0] / 3.0;"
+    assert one(sp.Rational(1, 3) + A) == "o = x[0] + 1.0 / 3.0;"
+    assert one(-sp.Rational(2, 3) * A) == "o = -2.0 * x[0] / 3.0;"
     big = sp.Rational(1, 3**40)
-    assert one(big * A) == f"o = {float(big)!r}*x[0];"
-    assert one(sp.pi * A) == "o = 3.141592653589793*x[0];"
-    assert one(sp.Float(0.1) * A) == "o = 0.1*x[0];"
-    assert one(A > B) == "o = (x[0] > x[1] ? 1.0 : 0.0);"
+    assert one(big * A) == f"o = {float(big)!r} * x[0];"
+    assert one(sp.pi * A) == "o = 3.141592653589793 * x[0];"
+    assert one(sp.Float(0.1) * A) == "o = 0.1 * x[0];"
+    # a decimal fraction is the decimal's literal, a small fraction a division, others rounded
+    assert one(sp.Rational(1, 10) * A) == "o = 0.1 * x[0];"
+    assert one(sp.Rational(285376, 10**7) * A, scalar="float") == "o = 0.0285376f * x[0];"
+    assert one(sp.Rational(285376, 12 * 10**7) * A) == f"o = {285376 / (12 * 10**7)!r} * x[0];"
+
+
+def test_conditions_are_int_expressions() -> None:
+    """A boolean is the condition itself (an int for an if), never a double 1.0/0.0."""
+    assert one(A > B) == "o = x[0] > x[1];"
+    assert one(sp.And(A > B, C < 1)) == "o = x[0] > x[1] && x[2] < 1.0;"
+    assert (
+        one(sp.Or(A > B, sp.And(B > 0, C < 1))) == "o = (x[1] > 0.0 && x[2] < 1.0) || x[0] > x[1];"
+    )
+    assert "?" not in one(sp.Or(A > B, C > 2))
+
+
+def test_equality_is_ieee_equality_without_float_equal(tmp_path: Path) -> None:
+    """== and != print as ``a <= b && a >= b`` and its negation: the same truth as C's ==
+    for every pair, NaN and signed zeros too, and clean under -Wfloat-equal."""
+    assert one(sp.Eq(A, B)) == "o = x[0] <= x[1] && x[0] >= x[1];"
+    assert one(sp.Ne(A, 0)) == "o = !(x[0] <= 0.0 && x[0] >= 0.0);"
+    assert one(sp.Or(sp.Eq(A, B), C > 1)) == "o = (x[0] <= x[1] && x[0] >= x[1]) || x[2] > 1.0;"
+    pick = sp.Piecewise((1, sp.Eq(A, B)), (2, sp.Ne(A, C)), (3, True))
+    block = print_block([("o[0]", pick)], ABC, prefix="pm")
+    ffi, lib = compile_c(harness("double", [("f", block)]), tmp_path, "double", ["f"])
+    nan = math.nan
+    for a, b, c in [(1, 1, 0), (0.0, -0.0, 0), (nan, nan, 0), (nan, 1, nan), (1, 2, 1), (1, 2, 3)]:
+        x, o = ffi.new("double[3]", [a, b, c]), ffi.new("double[1]")
+        lib.f(x, o)
+        assert o[0] == (1 if a == b else 2 if a != c else 3), (a, b, c, o[0])
+
+
+def test_no_double_promotion_in_float_literals() -> None:
+    assert one(sp.Float(0.1) * A, scalar="float") == "o = 0.1f * x[0];"
 
 
 def test_powers_are_products() -> None:
-    assert one(A**2) == "o = x[0]*x[0];"
-    assert one(A**3 + B**4) == "o = x[0]*x[0]*x[0] + x[1]*x[1]*x[1]*x[1];"
-    assert one(A**-1) == "o = 1.0/x[0];"
-    assert one(A**-2) == "o = 1.0/(x[0]*x[0]);"
-    assert one(C / (A * B**2)) == "o = x[2]/(x[0]*x[1]*x[1]);"
-    assert one(1 / (A * B)) == "o = 1.0/(x[0]*x[1]);"
-    assert one(sp.sqrt(A) + A ** sp.Float(0.5)) == "o = 2.0*sqrt(x[0]);"
-    assert one(A ** sp.Float(2.0)) == "o = x[0]*x[0];"
+    assert one(A**2) == "o = x[0] * x[0];"
+    assert one(A**3 + B**4) == "o = x[0] * x[0] * x[0] + x[1] * x[1] * x[1] * x[1];"
+    assert one(A**-1) == "o = 1.0 / x[0];"
+    assert one(A**-2) == "o = 1.0 / (x[0] * x[0]);"
+    assert one(C / (A * B**2)) == "o = x[2] / (x[0] * x[1] * x[1]);"
+    assert one(1 / (A * B)) == "o = 1.0 / (x[0] * x[1]);"
+    assert one(sp.sqrt(A) + A ** sp.Float(0.5)) == "o = 2.0 * sqrt(x[0]);"
+    assert one(A ** sp.Float(2.0)) == "o = x[0] * x[0];"
     assert one(A ** sp.Rational(3, 2)) == "o = pow(x[0], 1.5);"
     assert one(A**9) == "o = pow(x[0], 9.0);"
     assert one(A**B) == "o = pow(x[0], x[1]);"
     out = one((A + B) ** 2 + sp.sin(C) ** 3)
     assert out == (
-        "const double w0 = x[0] + x[1];\nconst double w1 = sin(x[2]);\no = w0*w0 + w1*w1*w1;"
+        "const double w0 = x[0] + x[1];\nconst double w1 = sin(x[2]);\no = w0 * w0 + w1 * w1 * w1;"
     )
     for n in range(2, 9):
         assert "pow(" not in one(A**n + (A + B) ** -n)
@@ -224,9 +295,9 @@ def test_powers_are_products() -> None:
 
 def test_parentheses() -> None:
     assert one(A - (B - C)) == "o = x[0] - x[1] + x[2];"
-    assert one(A * (B + C)) == "o = x[0]*(x[1] + x[2]);"
-    assert one(-A * B + C) == "o = -x[0]*x[1] + x[2];"
-    assert one(A / (B + C)) == "o = x[0]/(x[1] + x[2]);"
+    assert one(A * (B + C)) == "o = x[0] * (x[1] + x[2]);"
+    assert one(-A * B + C) == "o = -x[0] * x[1] + x[2];"
+    assert one(A / (B + C)) == "o = x[0] / (x[1] + x[2]);"
     assert one(sp.Piecewise((A, A > 0), (-A, True))) == "o = (x[0] > 0.0 ? x[0] : -x[0]);"
     with pytest.raises(ValueError, match="True"):
         one(sp.Piecewise((A, A > 0)))
@@ -265,7 +336,7 @@ def test_op_count() -> None:
     assert (block.ops.add, block.ops.mul, block.ops.div, block.ops.call) == (2, 1, 1, 1)
     assert block.ops.total == 5
     unary = print_block([("o", -A * B)], {A: "s->a", B: "s->b"}, prefix="pm")
-    assert unary.outputs[0].rhs == "-s->a*s->b" and unary.ops.add == 0 and unary.ops.mul == 1
+    assert unary.outputs[0].rhs == "-s->a * s->b" and unary.ops.add == 0 and unary.ops.mul == 1
 
 
 def test_deterministic_across_hash_seeds() -> None:

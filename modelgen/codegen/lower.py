@@ -6,8 +6,11 @@ the templates only loop over what these dataclasses hold and never see sympy.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import sympy as sp
@@ -22,7 +25,10 @@ from ..control.laws import (
 )
 from ..dynamics.mechanics import DerivedModel
 from ..pipeline import Built
-from .printing import CBlock, c_bound, c_literal, print_block
+from .printing import CBlock, c_bound, c_literal, decimal, print_block
+
+if TYPE_CHECKING:
+    from ..control.estimator import EstimatorDesign
 
 
 @dataclass(frozen=True)
@@ -216,6 +222,34 @@ def constant_names(p: str, laws: ControlLaws) -> dict[sp.Symbol, str]:
     return out
 
 
+SWITCH_KEYS = ("balance_when", "coast_when")
+
+
+def switch_thresholds(
+    p: str, laws: ControlLaws, taken: set[str]
+) -> dict[sp.Symbol, tuple[str, sp.Float, str]]:
+    """The numbers written in the switch conditions (``cost < 7.443e+05``), each a named
+    constant like the laws' own: symbol -> (C name ``<p>_<key>`` or ``<p>_<key>_<k>``, value,
+    its key ``control.switch.<key>``), in the order they appear (an integer such as the 0 of
+    ``theta > 0`` stays as it is written)."""
+    out: dict[sp.Symbol, tuple[str, sp.Float, str]] = {}
+    for key in SWITCH_KEYS:
+        e = getattr(laws, key)
+        floats = (
+            []
+            if e is None
+            else list(dict.fromkeys(a for a in sp.preorder_traversal(e) if isinstance(a, sp.Float)))
+        )
+        for k, v in enumerate(floats):
+            short = key if len(floats) == 1 else f"{key}_{k}"
+            while short in CONTROLLER_NAMES or f"{p}_{short}" in taken:
+                short = "switch_" + short
+            taken.add(f"{p}_{short}")
+            sym = sp.Symbol(f"control.switch.{short}")
+            out[sym] = (f"{p}_{short}", v, f"control.switch.{key}")
+    return out
+
+
 def comment_safe(text: str) -> str:
     """Free text (the model's description, its file name) made safe inside a C block comment:
     a stranger's ``*/`` must not end the comment and let what follows be compiled."""
@@ -250,17 +284,31 @@ def common_view(b: Built, scalar: str) -> Common:
     )
 
 
+def exact_numeric(dm: DerivedModel) -> Callable[[Any], Any]:
+    """``dm.numeric`` with each parameter the exact value of its decimal (a sympy Rational):
+    products of parameters (``m2*l2**2``) are exact, and the printer rounds each once (no
+    ``0.028537600000000007`` where the model's numbers give 0.0285376)."""
+    values = {s: decimal(v) for s, v in dm.params.items()}
+    subs = {s: sp.Rational(q.numerator, q.denominator) for s, q in values.items()}
+    return lambda expr: expr.xreplace(subs)
+
+
 def _state_names(dm: DerivedModel) -> dict[sp.Symbol, str]:
     names = {s: f"x[{dm.state_index(s)}]" for s in dm.states}
     names.update({s: f"u[{i}]" for i, s in enumerate(dm.u)})
     return names
 
 
-def _block(c: Common, outputs, names, **kw) -> CBlock:
+def _block(
+    c: Common,
+    outputs: Sequence[tuple[str, sp.Expr]],
+    names: Mapping[sp.Symbol, str],
+    **kw: Any,
+) -> CBlock:
     return print_block(outputs, names, scalar=c.scalar, prefix=c.p, **kw)
 
 
-def _flat(lhs: str, matrix) -> list[tuple[str, sp.Expr]]:
+def _flat(lhs: str, matrix: Any) -> list[tuple[str, sp.Expr]]:
     return [(f"{lhs}[{k}]", e) for k, e in enumerate(sp.Matrix(matrix))]
 
 
@@ -308,7 +356,7 @@ def lower_header(b: Built, scalar: str) -> HeaderView:
 def lower_model(b: Built, scalar: str) -> ModelView:
     c = common_view(b, scalar)
     dm = b.derived
-    num = dm.numeric
+    num = exact_numeric(dm)
     names = _state_names(dm)
     M, h, B = num(dm.M), num(dm.h), num(dm.B)
     rhs = (B * sp.Matrix(dm.u) if dm.u else sp.zeros(dm.nq, 1)) - h
@@ -352,28 +400,36 @@ def lower_controller(b: Built, scalar: str) -> ControllerView:
     cnames = constant_names(c.p, laws)
     names.update(cnames)  # the laws' named constants print as their static consts
     lit = lambda v: c_literal(float(v), scalar)  # noqa: E731
+    thresholds = switch_thresholds(c.p, laws, set(cnames.values()))
+    names.update({sym: name for sym, (name, _, _) in thresholds.items()})
+    as_named = {
+        key: {v: sym for sym, (_, v, k) in thresholds.items() if k.endswith(key)}
+        for key in (*SWITCH_KEYS, *laws.guards)
+    }
 
-    def vector(lhs, exprs):
+    def vector(lhs: str, exprs: Sequence[sp.Expr] | None) -> CBlock | None:
         if exprs is None:
             return None
         return _block(c, _flat(lhs, sp.Matrix(list(exprs))), names)
 
-    def cond(e):
-        return None if e is None else _block(c, [("flag", e)], names)
+    def cond(key: str) -> CBlock | None:
+        e = getattr(laws, key)
+        return None if e is None else _block(c, [("flag", e.xreplace(as_named[key]))], names)
 
-    def levels(guards) -> tuple[GuardLevel, ...]:
+    def levels(key: str, guards: Sequence[Any]) -> tuple[GuardLevel, ...]:
         out = []
         for level in sorted({g.level for g in guards}):
             idx = [k for k, g in enumerate(guards) if g.level == level]
+            exprs = [(f"g[{k}]", sp.sympify(guards[k].expr).xreplace(as_named[key])) for k in idx]
             out.append(
                 GuardLevel(
-                    _block(c, [(f"g[{k}]", guards[k].expr) for k in idx], names),
+                    _block(c, exprs, names),
                     tuple(GuardCheck(k, lit(guards[k].eps), guards[k].positive) for k in idx),
                 )
             )
         return tuple(out)
 
-    def needs(*blocks) -> Needs:
+    def needs(*blocks: Any) -> Needs:
         exprs = [e for blk in blocks for e in (blk if isinstance(blk, tuple) else (blk,))]
         free = set().union(*(sp.sympify(e).free_symbols for e in exprs if e is not None))
         return Needs(
@@ -382,7 +438,7 @@ def lower_controller(b: Built, scalar: str) -> ControllerView:
             state=COST in free or any(s in free for s in dm.states),
         )
 
-    def guarded(name):
+    def guarded(name: str) -> tuple[sp.Basic, ...]:
         return tuple(g.expr for g in laws.guards.get(name, ()))
 
     uses = {
@@ -407,13 +463,13 @@ def lower_controller(b: Built, scalar: str) -> ControllerView:
         u_max=tuple(c_bound(v, scalar) for v in laws.u_max),
         periodic=tuple(i for i, p in enumerate(laws.periodic) if p),
         reference=vector("xref", laws.reference),
-        balance_when=cond(laws.balance_when),
-        coast_when=cond(laws.coast_when),
+        balance_when=cond("balance_when"),
+        coast_when=cond("coast_when"),
         swingup=vector("u", laws.swingup),
         needs=uses,
         x_min=tuple(lit(v) for v in laws.x_min),
         x_max=tuple(lit(v) for v in laws.x_max),
-        guards={k: levels(g) for k, g in laws.guards.items()},
+        guards={k: levels(k, g) for k, g in laws.guards.items()},
         n_guards={k: len(g) for k, g in laws.guards.items()},
         Ki=() if laws.Ki is None else tuple(lit(v) for v in laws.Ki.reshape(-1)),
         integrated=laws.integrated,
@@ -421,7 +477,8 @@ def lower_controller(b: Built, scalar: str) -> ControllerView:
         u_reference=vector("uref", laws.u_reference),
         constants=tuple(
             LawConstant(cnames[sym], lit(v), comment_safe(sym.name)) for sym, v in laws.constants
-        ),
+        )
+        + tuple(LawConstant(n, lit(v), key) for n, v, key in thresholds.values()),
         trajectory=laws.trajectory is not None,
     )
 
@@ -479,6 +536,31 @@ class EstimatorView:
     joseph: CBlock  # P = T - (T H') K' + K R K', T = (I - K H) P
 
 
+class _ExactEstimator:
+    """The numbers of an estimator design computed exactly from the decimals of the model
+    file (the sample time, the standard deviations, the tuning's window, rate and max_ratio),
+    as Fractions that :func:`c_literal` rounds once: ``0.1^2`` is 0.01, not the double
+    0.010000000000000002. What numerical design makes (Bd's input noise, the gate's
+    chi-square quantile) is taken as it is."""
+
+    def __init__(self, d: EstimatorDesign) -> None:
+        self.d = d
+        self.dt = decimal(d.dt)
+        self.initial = [decimal(v) for v in d.initial]
+        self.measurement = [decimal(v) for v in d.measurement]
+        self.process = [decimal(v) for v in d.process]
+        tuning = d.adapt
+        self.beta = self.dt / decimal(tuning.window) if tuning else Fraction(0)
+        self.rate = decimal(tuning.rate) if tuning else Fraction(0)
+        self.max_ratio = decimal(tuning.max_ratio) if tuning else Fraction(0)
+
+    def Qd(self, i: int, j: int) -> sp.Expr:
+        """Qd[i, j] = process_i^2 dt (on the diagonal) + the input noise through Bd."""
+        q = self.process[i] ** 2 * self.dt if i == j else Fraction(0)
+        q += Fraction(float(self.d.input_cov[i, j]))
+        return sp.Rational(q.numerator, q.denominator)
+
+
 def _symmetric(n: int, access: str) -> tuple[sp.Matrix, dict[sp.Symbol, str]]:
     """An n x n symmetric matrix of fresh symbols over the lower triangle of C array
     ``access`` (row-major), and the symbols' C access text."""
@@ -504,18 +586,17 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
     c = common_view(b, scalar)
     dm = b.derived
     nx, ny = dm.nx, len(dm.outputs)
-    lit = lambda v: c_literal(float(v), scalar)  # noqa: E731
+    lit = lambda v: c_literal(v, scalar)  # noqa: E731
     states = [str(s) for s in dm.states]
     q_index = tuple(dm.state_index(s) for s in dm.q)
     qd_index = tuple(dm.state_index(s) for s in dm.qd)
     w_index = tuple(i for i in range(nx) if i not in q_index)
+    x = _ExactEstimator(d)
     P, p_names = _symmetric(nx, "e->P")
     Phi, phi_names = _dense(nx, nx, "Phi")
     T, t_names = _dense(nx, nx, "T")
     spread = Phi * P
-    prop = T * Phi.T + sp.Matrix(
-        nx, nx, lambda i, j: sp.Float(d.Qd[i, j]) if d.Qd[i, j] != 0 else sp.Integer(0)
-    )
+    prop = T * Phi.T + sp.Matrix(nx, nx, lambda i, j: x.Qd(i, j))
     H = d.H
     PHt = P * H.T
     R = [sp.Symbol(f"R_{i}") for i in range(ny)]
@@ -533,10 +614,10 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
             window_text=f"{ad.window:g}",
             rate_text=f"{ad.rate:g}",
             ratio_text=f"{ad.max_ratio:g}",
-            beta=lit(d.beta),
-            keep=lit(1.0 - d.beta),
-            step=lit(d.adapt_step),
-            r_max=tuple(map(lit, d.r_max)),
+            beta=lit(x.beta),
+            keep=lit(1 - x.beta),
+            step=lit(x.rate * x.dt),
+            r_max=tuple(lit((x.max_ratio * m) ** 2) for m in x.measurement),
         )
     )
     gate = (
@@ -551,13 +632,13 @@ def lower_estimator(b: Built, scalar: str) -> EstimatorView | None:
     names = {s: f"e->{a}" if a.startswith("x[") else a for s, a in _state_names(dm).items()}
     return EstimatorView(
         c=c,
-        dt=lit(d.dt),
+        dt=lit(x.dt),
         dt_text=f"{d.dt:.6g}",
-        half_dt=lit(0.5 * d.dt),
-        h=lit(d.dt / d.substeps),
+        half_dt=lit(x.dt / 2),
+        h=lit(x.dt / d.substeps),
         substeps=d.substeps,
-        p0=tuple(map(lit, d.p0)),
-        r=tuple(map(lit, d.r)),
+        p0=tuple(lit(s * s) for s in x.initial),
+        r=tuple(lit(m * m) for m in x.measurement),
         adapt=adapt,
         gate=gate,
         gate_text=(
@@ -626,10 +707,10 @@ def lower_trajectory(b: Built, scalar: str) -> TrajectoryView | None:
         return None
     c = common_view(b, scalar)
 
-    def lits(values) -> tuple[str, ...]:
+    def lits(values: Any) -> tuple[str, ...]:
         return tuple(c_bound(float(v), scalar) for v in np.asarray(values).reshape(-1))
 
-    def rows(table) -> tuple[TableRow, ...]:
+    def rows(table: Any) -> tuple[TableRow, ...]:
         return tuple(
             TableRow(lits(r), f"t = {i * law.per_point * law.dt:.6g} s")
             for i, r in enumerate(table)

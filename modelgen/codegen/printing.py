@@ -13,11 +13,12 @@ from __future__ import annotations
 import itertools
 import math
 import re
-import struct
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import Any
 
+import numpy as np
 import sympy as sp
 from sympy.core.sorting import default_sort_key
 from sympy.logic.boolalg import Boolean
@@ -26,6 +27,8 @@ from sympy.printing.c import C99CodePrinter
 MAX_INT_POW = 8  # x**n with |n| <= this prints as a product
 MAX_TRIG_MULTIPLE = 4  # sin(n*q) with |n| <= this is expanded
 _MANTISSA = {"double": 53, "float": 24}
+#: a fraction p/q of small terms (1/3, 2/3, 1/12) that is not a decimal prints as ``p/q``
+SMALL_FRACTION = 4096
 _OR, _AND, _REL, _ADD, _MUL, _ATOM = 1, 2, 3, 10, 20, 100  # C precedence levels used here
 _FUNCS = {
     n: n
@@ -78,8 +81,19 @@ class UnprintableNumber(ValueError):
     real, or beyond float's range): the model's numbers, not the generator, are at fault."""
 
 
-def c_literal(value: float, scalar: str) -> str:
-    """Exact C literal: ``repr`` of the double (``2.0``, ``1e-05``), ``f``-suffixed for float.
+def _nearest_float(v: Fraction) -> float:
+    """The float (IEEE single) nearest ``v``, ties to even, as a Python float (exact)."""
+    f = np.float32(float(v))  # may round twice: rational -> double -> float
+    near = [np.nextafter(f, np.float32(s), dtype=np.float32) for s in (-FLOAT_MAX, FLOAT_MAX)]
+    best = min(
+        [f, *near],
+        key=lambda c: (abs(Fraction(float(c)) - v), int(c.view(np.uint32)) & 1),
+    )
+    return float(best)
+
+
+def rounded(value: float | Fraction, scalar: str) -> float:
+    """``value`` rounded once, to nearest, into the scalar type (a Python float holding it).
 
     Raises
     ------
@@ -90,12 +104,44 @@ def c_literal(value: float, scalar: str) -> str:
     """
     if scalar not in _MANTISSA:
         raise ValueError(f"scalar must be 'double' or 'float', not {scalar!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise UnprintableNumber(f"cannot print non-finite literal {v!r}")
+    if not isinstance(value, Fraction):
+        value = float(value)
+        if not math.isfinite(value):
+            raise UnprintableNumber(f"cannot print non-finite literal {value!r}")
+    try:
+        v = float(value)  # a Fraction: int / int, correctly rounded
+    except OverflowError:
+        raise UnprintableNumber(f"the constant {value} is beyond double's range") from None
     if scalar == "float" and abs(v) > FLOAT_MAX:
         raise UnprintableNumber(f"the constant {v!r} is beyond float's range")
-    return repr(v) + ("f" if scalar == "float" else "")
+    if scalar == "float":
+        exact = value if isinstance(value, Fraction) else Fraction(v)
+        return math.copysign(_nearest_float(exact), v) if exact else v
+    return v
+
+
+def c_literal(value: float | Fraction, scalar: str) -> str:
+    """Exact C literal of ``value`` rounded into the scalar type: the shortest digits that
+    read back as that number in that type (``2.0``, ``1e-05``; ``0.0285376f`` in float, not
+    the double's ``0.028537600000000007f``). A Fraction is rounded once, from its exact value.
+
+    Raises
+    ------
+    UnprintableNumber
+        For a non-finite value, or one beyond float's range in float.
+    ValueError
+        For an unknown scalar type.
+    """
+    v = rounded(value, scalar)
+    if scalar == "float":
+        return str(np.float32(v)) + "f"
+    return repr(v)
+
+
+def decimal(value: float) -> Fraction:
+    """The exact value of the decimal a double prints as (``repr``): what the model file says
+    (``0.1`` is 1/10, not the double nearest it), for constants computed exactly from it."""
+    return Fraction(repr(float(value)))
 
 
 def c_bound(value: float, scalar: str) -> str:
@@ -109,8 +155,10 @@ def c_bound(value: float, scalar: str) -> str:
 
 def _exact_in(v: Fraction, scalar: str) -> bool:
     """Whether ``v`` is exactly representable in the scalar type."""
-    f = float(v)
-    return Fraction(struct.unpack("f", struct.pack("f", f))[0] if scalar == "float" else f) == v
+    try:
+        return Fraction(rounded(v, scalar)) == v
+    except UnprintableNumber:
+        return False
 
 
 def _real(e: sp.Expr) -> sp.Float:
@@ -121,6 +169,12 @@ def _real(e: sp.Expr) -> sp.Float:
     if not val.is_Float:
         raise UnprintableNumber(f"cannot print non-real number {e}")
     return sp.Float(val, 30)
+
+
+def _fraction(e: sp.Expr) -> Fraction:
+    """The exact value of a constant's 30-digit Float (see :func:`_real`), for one rounding."""
+    r = sp.Rational(_real(e))
+    return Fraction(int(r.p), int(r.q))
 
 
 def _is_bool(e: sp.Basic) -> bool:
@@ -149,20 +203,29 @@ class _CPrinter(C99CodePrinter):
     def _fn(self, name: str) -> str:
         return name + ("f" if self._scalar == "float" else "")
 
-    def _lit(self, v: float) -> str:
+    def _lit(self, v: float | Fraction) -> str:
         return c_literal(v, self._scalar)
 
     def _rational(self, r: sp.Rational) -> tuple[str, int]:
-        """Text and precedence: exact literal, else ``p/q`` of exact literals, else repr."""
+        """Text and precedence: the literal of an exact number or of a decimal fraction (a
+        parameter's decimal, rounded once), ``p/q`` of a small fraction (1/3: the division is
+        rounded once), else the literal of the value rounded once."""
         v = Fraction(int(r.p), int(r.q))
-        fits = max(abs(v.numerator), v.denominator) <= 2 ** _MANTISSA[self._scalar]
-        if _exact_in(v, self._scalar) or not fits:
-            return self._lit(float(v)), _ADD if v < 0 else _ATOM
-        return f"{self._lit(v.numerator)}/{self._lit(v.denominator)}", _ADD if v < 0 else _MUL
+        q = v.denominator
+        while q % 2 == 0 or q % 5 == 0:
+            q //= 2 if q % 2 == 0 else 5
+        small = max(abs(v.numerator), v.denominator) <= SMALL_FRACTION
+        if _exact_in(v, self._scalar) or q == 1 or not small:
+            return self._lit(v), _ADD if v < 0 else _ATOM
+        return f"{self._lit(v.numerator)} / {self._lit(v.denominator)}", _ADD if v < 0 else _MUL
 
     def prec(self, e: sp.Basic) -> int:
         """Precedence of the text this printer produces for ``e``."""
         if _is_bool(e):
+            if isinstance(e, sp.Ne):
+                return _ATOM  # !(a <= b && a >= b)
+            if isinstance(e, sp.Eq):
+                return _AND  # a <= b && a >= b
             return {sp.And: _AND, sp.Or: _OR}.get(type(e), _REL if e.is_Relational else _ATOM)
         if e.is_Rational:
             return self._rational(e)[1]
@@ -172,11 +235,11 @@ class _CPrinter(C99CodePrinter):
             return _ADD
         return _MUL if e.is_Mul or _neg_pow(e) or _small_pow(e) else _ATOM
 
-    def parenthesize(self, item, level, strict=False):
+    def parenthesize(self, item: sp.Basic, level: int, strict: bool = False) -> str:
         text = self._print(item)
         return f"({text})" if self.prec(item) < level else text
 
-    def _print(self, expr, **kwargs) -> str:
+    def _print(self, expr: Any, **kwargs: Any) -> str:
         name = type(expr).__name__
         if expr is sp.true or expr is sp.false:
             return "1" if expr else "0"
@@ -185,7 +248,7 @@ class _CPrinter(C99CodePrinter):
         if isinstance(expr, sp.Function) and name in _HELPERS:
             return f"{self._prefix}_{name}({self._print(expr.args[0])})"
         if isinstance(expr, sp.Expr) and expr.is_number:
-            return self._rational(expr)[0] if expr.is_Rational else self._lit(float(_real(expr)))
+            return self._rational(expr)[0] if expr.is_Rational else self._lit(_fraction(expr))
         return super()._print(expr, **kwargs)
 
     def _print_Symbol(self, expr: sp.Symbol) -> str:
@@ -195,12 +258,12 @@ class _CPrinter(C99CodePrinter):
 
     _print_Dummy = _print_Symbol
 
-    def _print_not_supported(self, expr: sp.Basic, *args) -> str:
+    def _print_not_supported(self, expr: sp.Basic, *args: Any) -> str:
         raise ValueError(f"cannot print {type(expr).__name__} to C: {expr}")
 
     _print_math_func = _print_Mod = _print_not_supported  # C99's: no float variants / fmod
 
-    def _print_Add(self, expr: sp.Add, order=None) -> str:
+    def _print_Add(self, expr: sp.Add, order: str | None = None) -> str:
         out: list[str] = []
         for term in expr.as_ordered_terms():
             neg = term.as_coeff_Mul()[0].is_negative
@@ -224,22 +287,22 @@ class _CPrinter(C99CodePrinter):
                 den.append(sp.Pow(f.base, -f.exp))
             else:
                 num.append(self.parenthesize(f, _MUL))
-        text = sign + ("*".join(num) if num else self._one)
+        text = sign + (" * ".join(num) if num else self._one)
         if len(den) == 1:
-            return f"{text}/{self.parenthesize(den[0], _ATOM)}"
+            return f"{text} / {self.parenthesize(den[0], _ATOM)}"
         if den:
-            return f"{text}/({'*'.join(self.parenthesize(d, _MUL) for d in den)})"
+            return f"{text} / ({' * '.join(self.parenthesize(d, _MUL) for d in den)})"
         return text
 
-    def _print_Pow(self, expr: sp.Pow, rational=False) -> str:
+    def _print_Pow(self, expr: sp.Pow, rational: bool = False) -> str:
         b, x = expr.base, expr.exp
         if x.is_Integer and 1 <= abs(x) <= MAX_INT_POW:
-            prod = "*".join([self.parenthesize(b, _ATOM)] * abs(int(x)))
-            return prod if x > 0 else f"{self._one}/{prod if x == -1 else f'({prod})'}"
+            prod = " * ".join([self.parenthesize(b, _ATOM)] * abs(int(x)))
+            return prod if x > 0 else f"{self._one} / {prod if x == -1 else f'({prod})'}"
         if x == sp.S.Half:
             return f"{self._fn('sqrt')}({self._print(b)})"
         if _neg_pow(expr):
-            return f"{self._one}/{self.parenthesize(sp.Pow(b, -x), _ATOM)}"
+            return f"{self._one} / {self.parenthesize(sp.Pow(b, -x), _ATOM)}"
         return f"{self._fn('pow')}({self._print(b)}, {self._print(x)})"
 
     def _print_MinMax(self, expr: sp.Min | sp.Max) -> str:
@@ -259,10 +322,14 @@ class _CPrinter(C99CodePrinter):
 
     def _print_Relational(self, expr: sp.core.relational.Relational) -> str:
         lhs, rhs = (self.parenthesize(a, _REL + 1) for a in (expr.lhs, expr.rhs))
+        if expr.rel_op in ("==", "!="):  # IEEE equality, NaN unequal, without == (-Wfloat-equal)
+            same = f"{lhs} <= {rhs} && {lhs} >= {rhs}"
+            return same if expr.rel_op == "==" else f"!({same})"
         return f"{lhs} {expr.rel_op} {rhs}"
 
     def _print_AndOr(self, expr: sp.And | sp.Or) -> str:
-        op, level = (" && ", _AND) if isinstance(expr, sp.And) else (" || ", _OR)
+        # an `&&` inside `||` is parenthesised (-Wparentheses)
+        op, level = (" && ", _AND) if isinstance(expr, sp.And) else (" || ", _AND + 1)
         return op.join(self.parenthesize(a, level) for a in sorted(expr.args, key=default_sort_key))
 
     _print_And = _print_Or = _print_AndOr
@@ -271,9 +338,7 @@ class _CPrinter(C99CodePrinter):
         return "!" + self.parenthesize(expr.args[0], _ATOM)
 
     def value(self, expr: sp.Basic) -> str:
-        """C text of an expression; a boolean becomes ``(cond ? 1.0 : 0.0)``."""
-        if _is_bool(expr):
-            return f"({self._print(expr)} ? {self._one} : {self._lit(0.0)})"
+        """C text of an expression; a boolean is the condition itself, an ``int`` (0 or 1)."""
         return self._print(expr)
 
 
@@ -345,7 +410,8 @@ def print_block(
     Parameters
     ----------
     outputs : sequence of (str, sympy expression)
-        C lvalue (e.g. ``"xdot[2]"``) and its expression; a boolean prints as 1.0/0.0.
+        C lvalue (e.g. ``"xdot[2]"``) and its expression; a boolean prints as the condition
+        (an ``int``, for an ``int`` lvalue or an ``if``).
     inputs : mapping of Symbol to str
         C access text of every symbol the expressions may use (``theta1 -> "x[0]"``).
     scalar : {"double", "float"}

@@ -8,6 +8,7 @@ only loop over the view-models of :mod:`modelgen.codegen.lower`.
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from pathlib import Path
@@ -92,22 +93,37 @@ def _wrap_declaration(line: str) -> str:
 
 
 _STATEMENT = re.compile(r"(\s*)([^=]*\S = )(.*;)")
-_BINARY = re.compile(r"(?= (?:[+-]|&&|\|\||\?|:) )")
+_BINARY = re.compile(r" (?:[+-]|&&|\|\|) ")
+
+
+def _top_level_breaks(rhs: str) -> list[int]:
+    """Positions in ``rhs`` of the spaces before a binary `` + ``, `` - ``, `` && `` or
+    `` || `` outside any parentheses or brackets: where clang-format keeps a line break of
+    ours (ColumnLimit 0 in the repository's .clang-format), so that the layout is stable."""
+    depth, at, out = 0, 0, []
+    for m in _BINARY.finditer(rhs):
+        for ch in rhs[at : m.start()]:
+            depth += (ch in "([") - (ch in ")]")
+        at = m.start()
+        if depth == 0:
+            out.append(m.start())
+    return out
 
 
 def _wrap_expression(line: str) -> str:
-    """An assignment longer than LINE_LENGTH, broken before its `` + ``, `` - ``, `` && ``,
-    `` || ``, `` ? `` and `` : `` (the operator starts the continuation line), continuations
-    aligned after ``= `` (or indented 8 more where the left side is long). Lines with a comment or a
-    preprocessor directive are left as they are; a single term longer than the line stays
-    whole."""
+    """An assignment longer than LINE_LENGTH, broken before its top-level `` + ``, `` - ``,
+    `` && `` and `` || `` (the operator starts the continuation line), continuations aligned
+    after ``= `` (clang-format's AlignOperands). Lines with a comment or a preprocessor
+    directive are left as they are; a term longer than the line (a long parenthesised
+    factor) stays whole."""
     m = _STATEMENT.fullmatch(line)
     if len(line) <= LINE_LENGTH or m is None or "/*" in line or line.lstrip().startswith("#"):
         return line
     indent, lhs, rhs = m.groups()
     head = indent + lhs
-    cont = " " * len(head) if len(head) <= LINE_LENGTH // 2 else indent + " " * 8
-    pieces = _BINARY.split(rhs)
+    cont = " " * len(head)
+    cuts = [0, *_top_level_breaks(rhs), len(rhs)]
+    pieces = [rhs[a:b] for a, b in itertools.pairwise(cuts)]
     lines, cur = [], head + pieces[0]
     for piece in pieces[1:]:
         if len(cur) + len(piece) <= LINE_LENGTH:

@@ -262,6 +262,7 @@ def report_markdown(b: Built) -> str:
     d = analysis_dict(b)
     x, u = d["states"], d["inputs"]
     out = [
+        "<!-- SPDX-License-Identifier: MIT -->",
         f"# {spec.name}",
         "",
         spec.description.strip(),

@@ -142,7 +142,7 @@ class ControllerView:
     u_max: tuple[str, ...]
     periodic: tuple[int, ...]  # indices of wrapped states
     reference: CBlock | None  # xref[i] = x_ref_i(t)
-    balance_when: CBlock | None  # flag = ...
+    balance_when: CBlock | None  # "flag" = the condition: the int expression an if tests
     coast_when: CBlock | None
     swingup: CBlock | None  # u[i] = ...
     #: "select", "balance", "swingup" -> what that function reads (see Needs)

@@ -539,7 +539,8 @@ def test_law_constant_names_avoid_the_generated_identifiers() -> None:
 def _all_files(path: Path, scalar: str) -> dict[str, str]:
     """Every C file derive writes for the model (and the closed-loop harness's, with a
     controller)."""
-    return closed_loop_files(path, scalar) or generated(path, scalar)
+    files = closed_loop_files(path, scalar) or generated(path, scalar)
+    return {name: text for name, text in files.items() if name.endswith((".c", ".h"))}
 
 
 @pytest.mark.parametrize(("path", "scalar"), CASES)
@@ -629,6 +630,7 @@ def test_every_file_carries_the_licence(path: Path, scalar: str) -> None:
     assert (ROOT / "LICENSE").read_text().startswith("MIT License")
     for name, text in _all_files(path, scalar).items():
         assert text.startswith("/* SPDX-License-Identifier: MIT */\n"), name
+    assert generated(path, scalar)["CMakeLists.txt"].startswith("# SPDX-License-Identifier: MIT\n")
 
 
 def test_report_carries_the_licence() -> None:

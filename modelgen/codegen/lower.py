@@ -167,6 +167,8 @@ class ControllerView:
     dt: str = ""
     u_reference: CBlock | None = None  # uref[i] = u_ref_i(t), feedforward replacing u_eq
     constants: tuple[LawConstant, ...] = ()  # the laws' named constants, model-file order
+    #: the numbers written in the switch conditions, named (literals in both parameter modes)
+    thresholds: tuple[LawConstant, ...] = ()
     trajectory: bool = False  # law trajectory: the swing-up is <p>_trajectory_step
     #: the C access of each table the template reads by hand: K, Ki, x_eq, u_eq, u_min,
     #: u_max, S (``<p>_K``; runtime: ``prm->control.K``)
@@ -521,8 +523,8 @@ def lower_controller(b: Built, scalar: str, parameters: str = "literal") -> Cont
         u_reference=vector("uref", laws.u_reference),
         constants=tuple(
             LawConstant(cnames[sym], lit(v), comment_safe(sym.name)) for sym, v in laws.constants
-        )
-        + tuple(LawConstant(n, lit(v), key) for n, v, key in thresholds.values()),
+        ),
+        thresholds=tuple(LawConstant(n, lit(v), key) for n, v, key in thresholds.values()),
         trajectory=laws.trajectory is not None,
         t=t,
     )

@@ -16,7 +16,7 @@ import re
 import shutil
 import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -24,6 +24,7 @@ from typing import Any
 
 import cffi
 import numpy as np
+import numpy.typing as npt
 
 try:
     import fcntl
@@ -33,6 +34,7 @@ except ImportError:  # Windows: no locks, the renames alone
 from ..control.reference import Mode
 from ..pipeline import Built
 from ..resources import check_private, private_folder, user_cache
+from .lower import ParamsGroup
 from .render import generate, parameters_mode
 
 #: bump when :func:`header_cdef` changes what it makes of the same header text
@@ -379,7 +381,7 @@ class CModel:
         """The leading argument of a model function: ``(params,)`` or nothing."""
         return () if self.params is None else (self.params,)
 
-    def load_params(self, groups) -> None:
+    def load_params(self, groups: Iterable[ParamsGroup]) -> None:
         """Write the values of ``groups`` (:func:`modelgen.codegen.lower.params_groups` of a
         model file, the calibrated one, say) into :attr:`params`.
 
@@ -400,16 +402,16 @@ class CModel:
                 else:
                     setattr(struct, f.name, f.values[0])
 
-    def _arr(self, a, n):
+    def _arr(self, a: npt.ArrayLike, n: int) -> Any:
         buf = self.ffi.new(f"{self.name}_real[{max(n, 1)}]")
         for i, v in enumerate(np.asarray(a, dtype=float).reshape(-1)[:n]):
             buf[i] = v
         return buf
 
-    def _out(self, n):
+    def _out(self, n: int) -> Any:
         return self.ffi.new(f"{self.name}_real[{max(n, 1)}]")
 
-    def _np(self, buf, n):
+    def _np(self, buf: Any, n: int) -> np.ndarray:
         return (
             np.frombuffer(
                 self.ffi.buffer(buf, n * self.ffi.sizeof(f"{self.name}_real")), dtype=self.dtype
@@ -418,30 +420,30 @@ class CModel:
             .copy()
         )
 
-    def _fn(self, what):
+    def _fn(self, what: str) -> Any:
         return getattr(self.lib, f"{self.name}_{what}")
 
-    def dynamics(self, x, u):
+    def dynamics(self, x: npt.ArrayLike, u: npt.ArrayLike) -> np.ndarray:
         out = self._out(self.nx)
         self._fn("dynamics")(*self._prm, self._arr(x, self.nx), self._arr(u, self.nu), out)
         return self._np(out, self.nx)
 
-    def mass_matrix(self, x):
+    def mass_matrix(self, x: npt.ArrayLike) -> np.ndarray:
         out = self._out(self.nq * self.nq)
         self._fn("mass_matrix")(*self._prm, self._arr(x, self.nx), out)
         return self._np(out, self.nq * self.nq).reshape(self.nq, self.nq)
 
-    def bias(self, x):
+    def bias(self, x: npt.ArrayLike) -> np.ndarray:
         out = self._out(self.nq)
         self._fn("bias")(*self._prm, self._arr(x, self.nx), out)
         return self._np(out, self.nq)
 
-    def input_matrix(self, x):
+    def input_matrix(self, x: npt.ArrayLike) -> np.ndarray:
         out = self._out(self.nq * self.nu)
         self._fn("input_matrix")(*self._prm, self._arr(x, self.nx), out)
         return self._np(out, self.nq * self.nu).reshape(self.nq, self.nu)
 
-    def jacobian(self, x, u):
+    def jacobian(self, x: npt.ArrayLike, u: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         A, B = self._out(self.nx * self.nx), self._out(self.nx * self.nu)
         self._fn("jacobian")(*self._prm, self._arr(x, self.nx), self._arr(u, self.nu), A, B)
         return (
@@ -449,15 +451,15 @@ class CModel:
             self._np(B, self.nx * self.nu).reshape(self.nx, self.nu),
         )
 
-    def rk4_step(self, x, u, dt):
+    def rk4_step(self, x: npt.ArrayLike, u: npt.ArrayLike, dt: float) -> np.ndarray:
         buf = self._arr(x, self.nx)
         self._fn("rk4_step")(*self._prm, buf, self._arr(u, self.nu), dt)
         return self._np(buf, self.nx)
 
-    def energy(self, x):
+    def energy(self, x: npt.ArrayLike) -> float:
         return float(self._fn("energy")(*self._prm, self._arr(x, self.nx)))
 
-    def outputs(self, x, u=None):
+    def outputs(self, x: npt.ArrayLike, u: npt.ArrayLike | None = None) -> np.ndarray:
         out = self._out(self.ny)
         self._fn("outputs")(
             *self._prm,
@@ -468,7 +470,7 @@ class CModel:
         return self._np(out, self.ny)
 
     @property
-    def K(self):
+    def K(self) -> np.ndarray:
         table = self._fn("K") if self.params is None else self.params.control.K
         return self._np(table, self.nu * self.nx).reshape(self.nu, self.nx)
 
@@ -492,7 +494,7 @@ class CController:
     def reset(self) -> None:
         self.m._fn("controller_init")(self.state, *self.m._prm)
 
-    def step(self, x, t: float):
+    def step(self, x: npt.ArrayLike, t: float) -> tuple[np.ndarray, int]:
         for i, v in enumerate(np.asarray(x, dtype=float)):
             self.xbuf[i] = v
         mode = self.m._fn("controller_step")(self.state, self.xbuf, t, self.u)
@@ -508,10 +510,10 @@ class CEstimator:
         self.state = model.ffi.new(f"{model.name}_estimator *")
         self.xhat = model._out(model.nx)
 
-    def init(self, x0) -> None:
+    def init(self, x0: npt.ArrayLike) -> None:
         self.m._fn("estimator_init")(self.state, *self.m._prm, self.m._arr(x0, self.m.nx))
 
-    def step(self, y, u):
+    def step(self, y: npt.ArrayLike, u: npt.ArrayLike) -> tuple[np.ndarray, int]:
         status = self.m._fn("estimator_step")(
             self.state, self.m._arr(y, self.m.ny), self.m._arr(u, self.m.nu), self.xhat
         )
@@ -527,7 +529,7 @@ class CEstimator:
         """The measurement-noise variances in use (diagonal of R)."""
         return self.m._np(self.state.R, self.m.ny)
 
-    def predict(self, xhat, u_hist) -> tuple[np.ndarray, int]:
+    def predict(self, xhat: npt.ArrayLike, u_hist: npt.ArrayLike) -> tuple[np.ndarray, int]:
         """``<name>_estimator_predict``: ``xhat`` carried ``len(u_hist) - 1`` ticks ahead over
         the command history ``u_hist`` (rows: 1, 2, ... ticks ago); (x_ahead, status)."""
         m = self.m
@@ -538,7 +540,7 @@ class CEstimator:
         )
         return m._np(out, m.nx), int(status)
 
-    def push(self, u_hist, u) -> np.ndarray:
+    def push(self, u_hist: npt.ArrayLike, u: npt.ArrayLike) -> np.ndarray:
         """``<name>_command_push`` on a copy of the history ``u_hist``; returns it."""
         m = self.m
         hist = np.asarray(u_hist, dtype=float).reshape(-1, m.nu)
@@ -547,7 +549,7 @@ class CEstimator:
         return m._np(buf, hist.size).reshape(hist.shape)
 
 
-def check_modes(lib, name: str) -> None:
+def check_modes(lib: Any, name: str) -> None:
     """The generated header's ``<NAME>_MODE_*`` macros are :class:`Mode`'s values."""
     P = name.upper()
     header = {k[len(P) + 6 :]: getattr(lib, k) for k in dir(lib) if k.startswith(f"{P}_MODE_")}

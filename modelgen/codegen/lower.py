@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 import sympy as sp
 
 from ..control.laws import (
@@ -383,7 +384,7 @@ def _parameter_names(c: Common, dm: DerivedModel, via: str = "prm") -> dict[sp.S
     return {s: param_access("model", s.name, via) for s in dm.params} if c.runtime else {}
 
 
-def _numeric(c: Common, dm: DerivedModel):
+def _numeric(c: Common, dm: DerivedModel) -> Callable[[Any], Any]:
     """What the lowering applies to the model's expressions: the parameters' values in
     (literal, exact: :func:`exact_numeric`), or nothing (runtime: they stay symbols, read from
     the struct)."""
@@ -969,7 +970,7 @@ def params_groups(b: Built) -> tuple[ParamsGroup, ...]:
     )
 
 
-def _flat_values(a) -> tuple[float, ...]:
+def _flat_values(a: npt.ArrayLike) -> tuple[float, ...]:
     return tuple(float(v) for v in np.asarray(a, dtype=float).reshape(-1))
 
 

@@ -4,16 +4,21 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable, Sequence
 
 import numpy as np
+import numpy.typing as npt
 import sympy as sp
 from sympy.printing.conventions import split_super_sub
 
+from ..control.robust import RobustResult
 from ..control.trajectory_law import TrajectoryLaw
+from ..dynamics.analysis import Linearization
+from ..model.spec import ModelSpec
 from ..pipeline import Built
 
 
-def _m(a) -> list:
+def _m(a: npt.ArrayLike) -> list:
     return [[float(v) for v in row] for row in np.atleast_2d(np.asarray(a, dtype=float))]
 
 
@@ -23,7 +28,7 @@ EIG_ZERO = 1e-12
 EIG_ORDER_DIGITS = 9
 
 
-def _eig(v) -> list:
+def _eig(v: npt.ArrayLike) -> list:
     """Eigenvalues as ``[re, im]`` pairs, ascending by real then imaginary part.
 
     A real or imaginary part below ``EIG_ZERO`` times the largest modulus is printed as 0 (a
@@ -92,6 +97,7 @@ def analysis_dict(b: Built) -> dict:
         out["balance"] = bal
         if de.pole_placement is not None:
             p = de.pole_placement
+            assert p.poles is not None  # pole placement is designed from its poles (design)
             out["pole_placement"] = {
                 "method": p.method,
                 "poles": _eig(p.poles),
@@ -124,15 +130,16 @@ def _trajectory(law: TrajectoryLaw, b: Built) -> dict:
     }
 
 
-def _finite(values) -> list:
+def _finite(values: Iterable[float]) -> list:
     """Numbers, with None for an infinite bound (JSON has no infinity)."""
     return [float(v) if math.isfinite(v) else None for v in values]
 
 
-def _robust(spec, res) -> dict:
+def _robust(spec: ModelSpec, res: RobustResult) -> dict:
     """``balance.robust``: the set asked for, its size, and the worst loop of the robust gain
     and of the method's own (nominal) gain over it."""
-    req = spec.control.balance.robust
+    req = spec.control.balance.robust if spec.control.balance is not None else None
+    assert req is not None  # a robust gain is designed only when control.balance.robust asks
     return {
         "parameters": dict(req.parameters),
         "friction": dict(req.friction),
@@ -144,7 +151,7 @@ def _robust(spec, res) -> dict:
     }
 
 
-def _lin(lin) -> dict:
+def _lin(lin: Linearization) -> dict:
     return {
         "equilibrium": lin.equilibrium,
         "A": _m(lin.A),
@@ -161,11 +168,11 @@ def analysis_json(b: Built) -> str:
     return json.dumps(analysis_dict(b), indent=2) + "\n"
 
 
-def _fmt_row(row) -> str:
+def _fmt_row(row: Iterable[float]) -> str:
     return "[" + ", ".join(f"{v: .5g}" for v in row) + "]"
 
 
-def _poly(c) -> str:
+def _poly(c: Sequence[float]) -> str:
     """Polynomial coefficients (highest power first) as text in s."""
     n = len(c) - 1
     out = ""
@@ -250,7 +257,7 @@ def latex_name(name: str) -> str:
     return sp.latex(sp.Symbol(plain))
 
 
-def _latex(expr) -> str:
+def _latex(expr: sp.Expr | sp.Matrix) -> str:
     """``expr`` in LaTeX, every name by :func:`latex_name`."""
     names = {s: latex_name(str(s)) for s in expr.free_symbols}
     return sp.latex(expr, symbol_names=names)
@@ -362,7 +369,12 @@ def report_markdown(b: Built) -> str:
     return "\n".join(out) + "\n"
 
 
-def _md_matrix(name: str, rows, row_names, column_names) -> str:
+def _md_matrix(
+    name: str,
+    rows: Sequence[Sequence[float]],
+    row_names: Sequence[str],
+    column_names: Sequence[str],
+) -> str:
     """Matrix ``name`` as a markdown table: its name in the corner, a column per entry of
     ``column_names`` and a row per entry of ``row_names`` (the names of what they stand for,
     no indices)."""

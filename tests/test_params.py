@@ -268,3 +268,22 @@ def test_nothing_to_read_at_run_time_is_a_model_error(tmp_path: Path) -> None:
     with pytest.raises(ModelError, match="codegen.parameters: runtime: the model has no"):
         generate(b)
     assert "bare_model.c" in generate(b, parameters="literal")
+
+
+@pytest.mark.parametrize("scalar", ["double", "float"])
+@pytest.mark.parametrize("name", ["pendubot", "furuta"])
+def test_default_numbers_are_the_literal_builds(name: str, scalar: str) -> None:
+    """The struct's designed values print as the literal build prints them: the model's
+    decimals exact (``0.01``, never ``0.010000000000000002``), the estimator's P0, R and R_max
+    the same literals."""
+    from modelgen.codegen.lower import lower_estimator, lower_params
+
+    b = built(ROOT / "models" / f"{name}.yaml")
+    literals = lower_params(b, scalar).literals
+    est = lower_estimator(b, scalar)
+    assert est is not None
+    assert literals["estimator"]["p0"] == est.p0
+    assert literals["estimator"]["r"] == est.r
+    assert not any(
+        re.search(r"0000000000\d", t) for f in literals.values() for v in f.values() for t in v
+    )

@@ -398,9 +398,9 @@ class CModel:
                 if f.size:
                     target = getattr(struct, f.name)
                     for i, v in enumerate(f.values):
-                        target[i] = v
+                        target[i] = float(v)
                 else:
-                    setattr(struct, f.name, f.values[0])
+                    setattr(struct, f.name, float(f.values[0]))
 
     def _arr(self, a: npt.ArrayLike, n: int) -> Any:
         buf = self.ffi.new(f"{self.name}_real[{max(n, 1)}]")

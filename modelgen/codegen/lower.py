@@ -606,10 +606,14 @@ class _ExactEstimator:
         self.rate = decimal(tuning.rate) if tuning else Fraction(0)
         self.max_ratio = decimal(tuning.max_ratio) if tuning else Fraction(0)
 
-    def Qd(self, i: int, j: int) -> sp.Expr:
+    def Qd_exact(self, i: int, j: int) -> Fraction:
         """Qd[i, j] = process_i^2 dt (on the diagonal) + the input noise through Bd."""
         q = self.process[i] ** 2 * self.dt if i == j else Fraction(0)
-        q += Fraction(float(self.d.input_cov[i, j]))
+        return q + Fraction(float(self.d.input_cov[i, j]))
+
+    def Qd(self, i: int, j: int) -> sp.Expr:
+        """:meth:`Qd_exact` as a sympy Rational, for the covariance algebra."""
+        q = self.Qd_exact(i, j)
         return sp.Rational(q.numerator, q.denominator)
 
 
@@ -822,7 +826,8 @@ class ParamField:
 
     name: str
     size: str  # C array size, e.g. "PENDUBOT_NU * PENDUBOT_NX"; "" for a scalar
-    values: tuple[float, ...]  # the designed values, row-major
+    #: the designed values, row-major (a Fraction: exact from the model file's decimals)
+    values: tuple[float | Fraction, ...]
     source: str  # the model file key or the design step they come from
     note: str  # what it is, for the comment
 
@@ -872,7 +877,8 @@ def params_groups(b: Built) -> tuple[ParamsGroup, ...]:
     P = b.spec.name.upper()
     nx, nu, ny = f"{P}_NX", f"{P}_NU", f"{P}_NY"
     model = [
-        ParamField(n, "", (float(v),), f"parameters.{n}", "") for n, v in b.spec.parameters.items()
+        ParamField(n, "", (decimal(v),), f"parameters.{n}", "")
+        for n, v in b.spec.parameters.items()
     ]
     control: list[ParamField] = []
     laws = b.laws
@@ -930,25 +936,26 @@ def params_groups(b: Built) -> tuple[ParamsGroup, ...]:
     estimator: list[ParamField] = []
     d = b.estimator
     if d is not None:
+        x = _ExactEstimator(d)
         estimator = [
             ParamField(
                 "p0",
                 nx,
-                _flat_values(d.p0),
+                tuple(v * v for v in x.initial),
                 "control.estimator.initial_std",
                 "initial variance per state (diagonal of P0)",
             ),
             ParamField(
                 "r",
                 ny,
-                _flat_values(d.r),
+                tuple(m * m for m in x.measurement),
                 "control.estimator.measurement_noise",
                 "measurement-noise variance per output (diagonal of R)",
             ),
             ParamField(
                 "Qd",
                 f"{nx} * {nx}",
-                _flat_values(d.Qd),
+                tuple(x.Qd_exact(i, j) for i in range(len(d.Qd)) for j in range(len(d.Qd))),
                 "control.estimator.process_noise, input_noise",
                 "process-noise covariance per tick, NX x NX row-major (lower triangle read)",
             ),
@@ -958,7 +965,7 @@ def params_groups(b: Built) -> tuple[ParamsGroup, ...]:
                 ParamField(
                     "r_max",
                     ny,
-                    _flat_values(d.r_max),
+                    tuple((x.max_ratio * m) ** 2 for m in x.measurement),
                     "control.estimator.adapt",
                     "the largest tuned variance per output",
                 )

@@ -144,9 +144,11 @@ def decimal(value: float) -> Fraction:
     return Fraction(repr(float(value)))
 
 
-def c_bound(value: float, scalar: str) -> str:
+def c_bound(value: float | Fraction, scalar: str) -> str:
     """:func:`c_literal`, or ``HUGE_VAL`` (``HUGE_VALF`` in float, <math.h>) with its sign for an
-    infinite bound such as a missing saturation limit."""
+    infinite bound such as a missing saturation limit (a Fraction is exact, never infinite)."""
+    if isinstance(value, Fraction):
+        return c_literal(value, scalar)
     v = float(value)
     if math.isinf(v):
         return ("-" if v < 0 else "") + ("HUGE_VALF" if scalar == "float" else "HUGE_VAL")

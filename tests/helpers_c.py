@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib
 import os
 import re
 import shutil
 import subprocess
 from collections.abc import Sequence
 from pathlib import Path
+from types import ModuleType
+from typing import NoReturn
 
 ROOT = Path(__file__).resolve().parent.parent
 SEED_MODELS = sorted((ROOT / "models").glob("*.yaml"))
@@ -99,43 +102,56 @@ def _c_model(path: Path, digest: str, scalar: str):
     return build_c(_built(path, digest), scalar=scalar)
 
 
-def need(tool: str) -> str:
-    """Path of ``tool``; skips the calling test when it is not installed."""
+def in_ci() -> bool:
+    """Whether this runs in CI: ``CI`` set in the environment, to anything but ``""``, ``0``,
+    ``false`` or ``no``."""
+    return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no")
+
+
+def missing(why: str) -> NoReturn:
+    """The one way a test meets a missing tool or package: skip it with ``why`` (what is
+    missing and how to install it), or in CI (`in_ci`) fail it, so that a missing tool can
+    never pass as a skip there."""
     import pytest
 
+    if in_ci():
+        pytest.fail(f"{why} (CI must have it)")
+    pytest.skip(why)
+
+
+def need(tool: str) -> str:
+    """Path of the program ``tool``; else `missing`."""
     found = shutil.which(tool)
     if found is None:
-        pytest.skip(f"{tool} is not installed")
+        missing(f"needs {tool}, which is not on PATH")
     return found
 
 
+def need_module(name: str, install: str = "pip install '.[test]'") -> ModuleType:
+    """The Python module ``name``, imported; else `missing`, naming ``install``."""
+    try:
+        return importlib.import_module(name)
+    except ImportError:
+        missing(f"needs the Python module {name}; install it with: {install}")
+
+
 def require_arm() -> None:
-    """Skip the calling test when a tool of the Cortex-M4F target is missing, with the reason
-    ``modelgen firmware --target cortex-m4f`` gives (``toolchain.missing_tools_message``); in
-    CI (``CI`` set) fail it instead, so that a missing tool can never pass as a skip."""
-    import pytest
-
-    from modelgen.firmware import toolchain as tc
-
-    missing = tc.missing_tools()
-    if missing:
-        msg = tc.missing_tools_message(missing)
-        if os.environ.get("CI"):
-            pytest.fail(msg + " (CI must have them)")
-        pytest.skip(msg)
+    """The Cortex-M4F tools, else `missing` with the reason ``modelgen firmware --target
+    cortex-m4f`` gives (``toolchain.target_problem``)."""
+    _require_target("cortex-m4f")
 
 
 def require_gcc() -> None:
-    """Skip the calling test without a host gcc (fail it in CI, like `require_arm`)."""
-    import pytest
+    """A host gcc, else `missing` (like `require_arm`)."""
+    _require_target("host")
 
+
+def _require_target(target: str) -> None:
     from modelgen.firmware import toolchain as tc
 
-    why = tc.target_problem("host")
+    why = tc.target_problem(target)
     if why is not None:
-        if os.environ.get("CI"):
-            pytest.fail(why + " (CI must have it)")
-        pytest.skip(why)
+        missing(why)
 
 
 def write_files(directory: Path, files: dict[str, str]) -> Path:

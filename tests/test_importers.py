@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from helpers_c import need_module
 
 from modelgen.importers import import_realaigym, import_urdf
 from modelgen.pipeline import build_text
@@ -22,7 +23,7 @@ RTOL = 1e-9
 
 
 def _pinocchio(path: Path):
-    pin = pytest.importorskip("pinocchio")
+    pin = need_module("pinocchio")
     text = path.read_text()
     if '<link name="world"' not in text and 'link="world"' in text:
         # urdfdom wants every link declared; the shared URDF leaves "world" implicit

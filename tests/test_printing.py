@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sympy as sp
+from helpers_c import need, need_module
 
 from modelgen.codegen.printing import FLOAT_MAX, CBlock, c_literal, print_block
 from modelgen.model.sym import sat, step, symbol, wrap
@@ -150,7 +151,8 @@ def harness(scalar: str, funcs: list[tuple[str, CBlock]]) -> str:
 
 
 def compile_c(source: str, tmp: Path, scalar: str, names: list[str]):
-    cffi = pytest.importorskip("cffi")
+    cffi = need_module("cffi")
+    need("gcc")
     (tmp / "gen.c").write_text(source)
     so = tmp / "gen.so"
     res = subprocess.run(

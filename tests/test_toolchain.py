@@ -11,7 +11,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from helpers_c import require_arm, require_gcc
+from helpers_c import need, need_module, require_arm, require_gcc
 
 from modelgen.errors import UsageError
 from modelgen.firmware import icount, stackusage
@@ -264,9 +264,16 @@ def test_missing_tools_skip_here_and_fail_in_ci(tmp_path: Path, monkeypatch) -> 
     monkeypatch.setenv("CI", "true")
     with pytest.raises(pytest.fail.Exception) as failed:
         require_arm()
-    assert str(failed.value.msg) == msg + " (CI must have them)"
+    assert str(failed.value.msg) == msg + " (CI must have it)"
     with pytest.raises(pytest.fail.Exception):
         require_gcc()
+    with pytest.raises(pytest.fail.Exception, match="needs nm, which is not on PATH"):
+        need("nm")
+    with pytest.raises(pytest.fail.Exception, match="needs the Python module no_such_module_x"):
+        need_module("no_such_module_x")
+    monkeypatch.setenv("CI", "false")
+    with pytest.raises(pytest.skip.Exception):
+        need("nm")
 
 
 def test_fault_exits_with_message(tmp_path: Path) -> None:

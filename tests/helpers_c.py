@@ -24,6 +24,9 @@ SEED_MODELS = sorted((ROOT / "models").glob("*.yaml"))
 TEST_MODELS = sorted((ROOT / "tests" / "models").glob("*.yaml"))
 ALL_MODELS = SEED_MODELS + TEST_MODELS
 SCALARS = ("double", "float")
+#: seconds: the timeout of the few tests that take minutes (``pytest.mark.timeout``; the default
+#: of every other test is ``timeout`` in pyproject.toml)
+LONG_TIMEOUT = 1800
 
 # The hygiene flags: what a careful firmware build turns on.
 STRICT_CFLAGS = (

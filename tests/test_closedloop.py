@@ -22,6 +22,9 @@ from modelgen.model.sym import symbol
 from modelgen.sim.closedloop import Disturbances, closed_loop
 from modelgen.sim.simulate import initial_state, python_loop, simulate
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -43,6 +43,9 @@ from helpers_c import (
     write_files,
 )
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
+
 CASES = [pytest.param(p, s, id=f"{model_id(p)}-{s}") for p in ALL_MODELS for s in SCALARS]
 
 FORBIDDEN = {

@@ -22,6 +22,9 @@ from helpers_c import ROOT, SEED_MODELS, built, c_model, model_id
 
 from modelgen.control.reference import Mode, PyController
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
+
 N_RANDOM = 150
 
 

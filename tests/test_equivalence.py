@@ -37,6 +37,9 @@ from helpers_c import ALL_MODELS, SCALARS, built, c_model, model_id
 from modelgen.control.laws import periodic_coordinates
 from modelgen.control.reference import MODE_NAMES, Mode, PyController
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
+
 N_SAMPLES = 1000
 TOL = {"double": 1e-12, "float": 1e-4}
 FD_TOL = 1e-6

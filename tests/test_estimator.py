@@ -31,6 +31,9 @@ from modelgen.model.load import load_text
 from modelgen.model.spec import Adapt
 from modelgen.sim.simulate import initial_state, simulate
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("cartpole", "furuta", "pendubot")
 #: seconds of the swing-up run the filters are compared on

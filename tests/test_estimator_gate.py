@@ -34,6 +34,9 @@ from modelgen.errors import ModelError
 from modelgen.model.load import load_text
 from modelgen.model.spec import Gate
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = [p for p in helpers_c.SEED_MODELS if "sample_time" in p.read_text()]
 #: samples after a glitch (after the last of a burst) within which the estimate is back

@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers_c import require_gcc
+from helpers_c import LONG_TIMEOUT, require_gcc
 
 import modelgen.files as files
 import modelgen.pipeline
@@ -160,6 +160,7 @@ def test_a_full_disk_leaves_the_old_run_whole(tmp_path, capsys, monkeypatch, fas
     assert _snapshot(out / NAME) == before and _hidden(out) == []
 
 
+@pytest.mark.slow
 def test_a_size_limit_leaves_the_old_run_whole(tmp_path) -> None:
     """The kernel refusing a write (RLIMIT_FSIZE: EFBIG past 2,000 bytes, as a full disk
     would) in the real command: exit 2, the old run whole."""
@@ -292,6 +293,8 @@ def _writing_starts(out: Path, p: subprocess.Popen) -> float | None:
     return None
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(LONG_TIMEOUT)
 def test_derive_killed_at_random_leaves_a_folder_that_compiles(tmp_path) -> None:
     """``python -m modelgen derive`` killed (SIGKILL), :data:`KILLS` times, each run deriving
     the other of two models (their files differ): every other kill at a moment drawn uniformly

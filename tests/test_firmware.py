@@ -35,6 +35,9 @@ from modelgen.firmware.run import (
 )
 from modelgen.pipeline import build
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 #: model -> seconds of a run from rest at the down equilibrium: the settle time (1 to 3.4 s)
 #: plus the 3 s hold of the swing-up criterion, with a margin

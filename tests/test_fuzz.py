@@ -29,6 +29,9 @@ from modelgen.cli import main
 from modelgen.errors import ModelError
 from modelgen.model.load import load_text
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parent.parent
 BASES = {p.name: p.read_text() for p in sorted((ROOT / "models").glob("*.yaml"))}
 BASES.update(

@@ -14,67 +14,45 @@ updates the committed copy. A folder in ``generated/`` whose model file is gone 
 from __future__ import annotations
 
 import difflib
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-import yaml
 from golden_compare import RTOL, compare_file, compare_text
-from helpers_c import DATE_PATTERNS, ROOT, SEED_MODELS
+from helpers_c import DATE_PATTERNS, LONG_TIMEOUT, ROOT, SEED_MODELS
+
+# the whole file is in the slow tier (docs/development.md#tests); its fixture derives every model
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(LONG_TIMEOUT)]
+
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import regenerate  # noqa: E402
 
 GENERATED = ROOT / "generated"
 
 
-def model_name(path: Path) -> str:
-    """The ``name:`` of a model file (the folder the command line writes)."""
-    return str(yaml.safe_load(path.read_text())["name"])
+#: the ``name:`` of a model file (the folder the command line writes)
+model_name = regenerate.model_name
 
 
 def update_command(path: Path) -> str:
+    """The command that updates the committed ``generated/<name>/`` of the model ``path``."""
+    return regenerate.command("generated", path.stem)
+
+
+def derive_command(path: Path) -> str:
     return f"modelgen derive {path.relative_to(ROOT).as_posix()}"
 
 
 @pytest.fixture(scope="module")
 def regenerated(tmp_path_factory) -> dict[Path, tuple[subprocess.CompletedProcess, Path]]:
     """``python -m modelgen derive models/<name>.yaml --out TMP`` run from the repository root
-    for every model, concurrently; maps the model file to (result, output folder).
-
-    A committed plan of a ``law: trajectory`` swing-up (``<name>_trajectory.json``) is put in
-    TMP/<name>/ first, as it stands beside the committed C: derive reuses a plan whose problem
-    is unchanged, so the tables are regenerated from the same solution (solving is
-    tests/test_trajectory_law.py's)."""
-    out = tmp_path_factory.mktemp("golden")
-    for plan in GENERATED.glob("*/*_trajectory.json"):
-        (out / plan.parent.name).mkdir(exist_ok=True)
-        shutil.copy(plan, out / plan.parent.name / plan.name)
-    procs = {
-        p: subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "modelgen",
-                "derive",
-                p.relative_to(ROOT).as_posix(),
-                "--out",
-                str(out),
-            ],
-            cwd=ROOT,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        for p in SEED_MODELS
-    }
-    results = {}
-    for p, proc in procs.items():
-        stdout, stderr = proc.communicate(timeout=600)
-        results[p] = (
-            subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr),
-            out / model_name(p),
-        )
-    return results
+    for every model, concurrently, as the regeneration command runs it
+    (``benchmarks/regenerate.py``: a committed plan of a ``law: trajectory`` swing-up is put in
+    TMP/<name>/ first, so the tables are regenerated from the same solution; solving is
+    tests/test_trajectory_law.py's); maps the model file to (result, output folder)."""
+    return regenerate.derive(SEED_MODELS, tmp_path_factory.mktemp("golden"), len(SEED_MODELS))
 
 
 def _first_difference(old: str, new: str, name: str) -> str:
@@ -96,7 +74,7 @@ def test_golden_files_match(regenerated, path: Path) -> None:
     result, fresh = regenerated[path]
     cmd = update_command(path)
     assert result.returncode == 0, (
-        f"`{cmd} --out TMP` failed ({result.returncode}):\n{result.stderr}"
+        f"`{derive_command(path)} --out TMP` failed ({result.returncode}):\n{result.stderr}"
     )
     committed = GENERATED / model_name(path)
     assert committed.is_dir(), (
@@ -110,13 +88,14 @@ def test_golden_files_match(regenerated, path: Path) -> None:
     )
     assert not old - new, (
         f"generated/{model_name(path)}/ has {sorted(old - new)}, which "
-        f"`{cmd}` no longer writes: delete them (or the folder) and run `{cmd}`"
+        f"`{derive_command(path)}` no longer writes: run `{cmd}` (it removes them)"
     )
     for name in sorted(new):
         a, b = (committed / name).read_text(), (fresh / name).read_text()
         if why := compare_file(name, a, b):
             pytest.fail(
-                f"generated/{model_name(path)}/{name} differs from what `{cmd}` writes "
+                f"generated/{model_name(path)}/{name} differs from what "
+                f"`{derive_command(path)}` writes "
                 f"now (beyond a relative {RTOL:g} in designed numbers): {why}\n"
                 f"run `{cmd}` from the repository root and commit the result\n"
                 + _first_difference(a, b, name)
@@ -175,12 +154,12 @@ def test_comparison_of_json_trees() -> None:
 
 
 def test_no_golden_folder_without_a_model() -> None:
-    assert GENERATED.is_dir(), "generated/ is missing: run `modelgen derive models/X.yaml`"
+    assert GENERATED.is_dir(), f"generated/ is missing: run `{regenerate.command('generated')}`"
     names = {model_name(p): p for p in SEED_MODELS}
     stale = sorted(d.name for d in GENERATED.iterdir() if d.is_dir() and d.name not in names)
     assert not stale, (
         f"generated/ has folders for models that no longer exist in models/: "
-        f"{stale}; delete them (git rm -r generated/<name>)"
+        f"{stale}; `{regenerate.command('generated')}` removes them"
     )
     strays = sorted(f.name for f in GENERATED.iterdir() if not f.is_dir())
     assert not strays, f"generated/ holds files outside any model folder: {strays}"

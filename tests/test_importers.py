@@ -16,6 +16,9 @@ from helpers_c import need_module
 from modelgen.importers import import_realaigym, import_urdf
 from modelgen.pipeline import build_text
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
+
 DATA = Path(__file__).parent / "data"
 ROOT = Path(__file__).parent.parent
 URDFS = ["realaigym_pendubot", "cartpole", "three_link", "furuta"]

@@ -29,6 +29,9 @@ from helpers_c import ROOT
 
 from modelgen.extras import EXTRAS, install_line
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = [pytest.mark.slow, pytest.mark.wheel]
+
 #: what a wheel must carry besides the Python modules
 DATA = {
     "templates": ("*.j2",),

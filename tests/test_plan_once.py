@@ -38,6 +38,9 @@ from modelgen.errors import UsageError
 from modelgen.sim.executors import InProcess, SweepJob, rebuild
 from modelgen.tune.search import TuneSettings, evaluate
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
+
 #: the same problem: a comment and a TVLQR weight are not part of it
 SAME = PENDULUM.replace("    horizon: 4\n", "    horizon: 4  # s\n    Q: [20, 1]\n")
 #: another problem: a new limit

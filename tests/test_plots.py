@@ -21,6 +21,9 @@ from modelgen.sim import animation, plotting
 from modelgen.sim.closedloop import Disturbances, closed_loop
 from modelgen.sim.simulate import initial_state, simulate
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
+
 #: a point mass on a massless rod (no ``angle``: it swings about the curvature's centre) whose
 #: torque limit is a third of m g l, so that its plan pumps
 PENDULUM = """\

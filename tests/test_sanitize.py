@@ -33,6 +33,9 @@ from helpers_c import (
 
 from modelgen.control.reference import Mode
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = [pytest.mark.slow, pytest.mark.sanitize]
+
 DRIVER = ROOT / "tests" / "c" / "sanitize_driver.c"
 SANITIZE = (
     "-fsanitize=address,undefined,float-divide-by-zero,float-cast-overflow",

@@ -25,6 +25,9 @@ from modelgen.control.reference import Mode, PyController
 from modelgen.errors import ModelError
 from modelgen.pipeline import build_text
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
+
 #: the weak pendulum of test_trajectory.py, balanced by a discrete LQR, with the trajectory law
 PENDULUM = (
     WEAK_PENDULUM.replace("name: weak_pendulum", "name: pump").replace(

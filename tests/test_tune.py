@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers_c import ROOT
+from helpers_c import LONG_TIMEOUT, ROOT
 
 from modelgen.cli import main
 from modelgen.model.load import load_text
@@ -39,6 +39,9 @@ from modelgen.tune.search import (
     store_url,
 )
 from modelgen.tune.space import search_space
+
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
 
 PENDULUM = """\
 name: tune_pendulum
@@ -266,6 +269,7 @@ def cluster(tls_cluster):
         yield client
 
 
+@pytest.mark.dask
 def test_dask_cluster_equals_in_process(pendulum, cluster) -> None:
     one = sweep(pendulum, STEPS, seed=1000, executor=InProcess(), progress=False, estimator=True)
     dask = sweep(
@@ -293,6 +297,7 @@ class _KillAWorker(DaskCluster):
         super().map(job, built, tasks, kill_then_record)
 
 
+@pytest.mark.dask
 def test_a_worker_that_dies_mid_sweep_changes_nothing(pendulum, cluster) -> None:
     one = sweep(pendulum, 3, seed=1000, executor=InProcess(), progress=False)
     ex = _KillAWorker(cluster)
@@ -319,6 +324,7 @@ def _tune_args(model: Path, out: Path, trials: int) -> list[str]:
 
 
 # -- the search and its store -------------------------------------------------------------------
+@pytest.mark.timeout(LONG_TIMEOUT)
 def test_search_writes_the_best_model_and_its_score_reproduces(model, tmp_path, capsys) -> None:
     out = tmp_path / "q" / "a?b"  # a '?' is part of the folder's name, not a URL's query
     assert main(_tune_args(model, out, trials=3)) == 0
@@ -397,6 +403,7 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+@pytest.mark.timeout(LONG_TIMEOUT)
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["kill-9", "ctrl-c"])
 def test_stopped_then_resumed_loses_and_repeats_no_finished_trial(model, tmp_path, sig) -> None:
     out = tmp_path / "out"
@@ -501,6 +508,7 @@ def _tls_args(model: Path, out: Path, address: str, certificates: dict[str, Path
     return args
 
 
+@pytest.mark.dask
 def test_tune_over_tls_with_the_users_certificates(
     model, tmp_path, certificates, tls_cluster, capsys
 ) -> None:
@@ -568,6 +576,7 @@ def _first_candidate() -> str:
     return replace_numbers(PENDULUM, {p.key: rounded(p.value) for p in space})
 
 
+@pytest.mark.dask
 def test_a_task_that_never_returns_fails_its_trial_and_the_search_ends(
     model, tmp_path, cluster, monkeypatch
 ) -> None:
@@ -592,6 +601,7 @@ def test_a_task_that_never_returns_fails_its_trial_and_the_search_ends(
     assert trials[1].reason is None or "cluster" not in trials[1].reason, trials[1].reason
 
 
+@pytest.mark.dask
 def test_a_task_that_hangs_once_is_run_again(pendulum, tmp_path, cluster, monkeypatch) -> None:
     marker = str(tmp_path / "hung")
 
@@ -648,6 +658,7 @@ def test_a_local_run_that_never_returns_is_given_up(pendulum, monkeypatch) -> No
         sweep(pendulum, STEPS, seed=1000, executor=LocalProcesses(2, 1.0, 1), progress=False)
 
 
+@pytest.mark.dask
 def test_a_worker_that_returns_no_plain_results_fails_the_trial(model, cluster, monkeypatch):
     def chunk(job, tasks):  # a pickled object, not the JSON text of the results
         return [(t[0], t[1], True, 1.0, False, None, True, False) for t in tasks]
@@ -661,6 +672,7 @@ def test_a_worker_that_returns_no_plain_results_fails_the_trial(model, cluster, 
     )
 
 
+@pytest.mark.dask
 def test_a_pickled_result_is_refused_before_it_is_unpickled(
     tmp_path, tls_cluster, pendulum, monkeypatch
 ) -> None:
@@ -729,6 +741,7 @@ def test_a_store_another_search_holds_is_refused(model, tmp_path, capsys) -> Non
     assert not (out / "tune.db").exists()
 
 
+@pytest.mark.timeout(LONG_TIMEOUT)
 def test_two_searches_started_together_one_is_refused(model, tmp_path) -> None:
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "modelgen", *_tune_args(model, out, trials=5), "--resume"]

@@ -33,6 +33,9 @@ from modelgen.sim.simulate import (
     simulate,
 )
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 #: the new users' models (models/<name>.yaml) and the coordinates each must find free
 USER_MODELS = {

@@ -210,6 +210,7 @@ def _wait(paths: list[Path], procs: list[subprocess.Popen]) -> None:
 
 
 @pytest.mark.parametrize("lock", [True, False], ids=["locked", "renames alone"])
+@pytest.mark.slow
 def test_processes_compiling_together_each_load_a_whole_library(cache, tmp_path, lock) -> None:
     """Four processes miss a cold cache at the same moment and compile the same model, three
     times over (three build keys; twice without the lock): each loads a library that steps it

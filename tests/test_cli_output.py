@@ -270,6 +270,7 @@ def test_robustness_json_is_the_report(tmp_path, capsys, cached_build):
     assert err.splitlines()[-1] == f"wrote {tmp_path}/robustness.{{json,md}}"
 
 
+@pytest.mark.slow
 def test_trajopt_json_is_the_plan(tmp_path, capsys):
     """The planner's attempts and summary go to stderr with --json; stdout is the plan file."""
     model = str(ROOT / "models" / "pendulum_weak.yaml")

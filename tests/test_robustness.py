@@ -282,6 +282,7 @@ def test_monte_carlo_fails_plants_far_from_the_model(built):
     assert np.array_equal(two.monte_carlo.settle, runs.settle, equal_nan=True)
 
 
+@pytest.mark.slow
 def test_cli_writes_json_md_png(tmp_path):
     out = tmp_path / "rob"
     p = modelgen_cli(
@@ -359,6 +360,7 @@ def test_cli_writes_json_md_png(tmp_path):
     assert (out / "robustness.md").read_text().count("### Monte Carlo") == 2
 
 
+@pytest.mark.slow
 def test_cli_monte_carlo_alone(tmp_path):
     """``--monte-carlo-only``: the Monte Carlo without the swept criteria; a wide span fails
     plants, listed with their draws on the console and in the files; no PNG."""
@@ -417,6 +419,7 @@ def test_cli_bad_arguments(tmp_path, args, key):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_cli_out_is_a_file_and_missing_model(tmp_path):
     f = tmp_path / "file"
     f.write_text("x")

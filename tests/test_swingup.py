@@ -16,6 +16,9 @@ import pytest
 from modelgen.control.reference import Mode
 from modelgen.sim.simulate import HOLD_TIME, free_coordinates, initial_state, settle_time, simulate
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
+
 SETTLE_WITHIN = 15.0
 #: model -> plant RK4 substeps per controller period (plant step)
 CASES = {

@@ -20,6 +20,9 @@ from modelgen.control.reference import Mode, PyController
 from modelgen.sim.simulate import initial_state, simulate
 from modelgen.sim.tracking import tracking_errors
 
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
+
 MODELS = ROOT / "models"
 STEPS = (0.0, 5.0, 10.0)  # the reference changes here
 REACH_TIME, REACH_TOL, POLE_TOL = 4.0, 0.02, 0.2

@@ -76,7 +76,7 @@ IMAGES: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = (
         ("firmware", "models/furuta.yaml", "--target", "cortex-m4f", "--noise-counts", "1"),
         ("furuta_firmware.png",),
     ),
-    (("trajopt", "models/cartpole_trajectory.yaml"), ("cartpole_trajectory.png",)),
+    (("trajopt", "models/cartpole_trajectory.yaml"), ("cartpole_trajectory_trajectory.png",)),
     (
         ("tune", "models/pendubot.yaml", "--trials", "6", "--steps", "3", "--jobs", "2"),
         ("tune.png",),
@@ -84,7 +84,7 @@ IMAGES: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = (
 )
 #: the pictures docs/img keeps under another name than the command's
 RENAMED = {
-    "cartpole_trajectory.png": "cartpole_trajectory_plan.png",
+    "cartpole_trajectory_trajectory.png": "cartpole_trajectory_plan.png",
     "tune.png": "pendubot_tune.png",
 }
 _RECORDED = re.compile(r"`python3? (benchmarks/[\w.]+\.py[^`]*)`")

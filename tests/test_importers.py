@@ -11,9 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from helpers_c import need_module
 
 from modelgen.importers import import_realaigym, import_urdf
 from modelgen.pipeline import build_text
+
+# the whole file is in the slow tier (docs/development.md#tests)
+pytestmark = pytest.mark.slow
 
 DATA = Path(__file__).parent / "data"
 ROOT = Path(__file__).parent.parent
@@ -22,7 +26,7 @@ RTOL = 1e-9
 
 
 def _pinocchio(path: Path):
-    pin = pytest.importorskip("pinocchio")
+    pin = need_module("pinocchio")
     text = path.read_text()
     if '<link name="world"' not in text and 'link="world"' in text:
         # urdfdom wants every link declared; the shared URDF leaves "world" implicit

@@ -22,6 +22,8 @@ from modelgen.cli import main
 from modelgen.firmware import toolchain as tc
 from modelgen.firmware.run import APP_DIR, run_firmware
 
+pytestmark = pytest.mark.slow
+
 CMAKE = Path(cmake.CMAKE_BIN_DIR) / "cmake"
 NINJA = Path(ninja.BIN_DIR) / "ninja"
 #: seconds of firmware loop: 501 ticks of the pendubot (1 kHz), a few seconds to build and run

@@ -33,6 +33,8 @@ from modelgen.errors import ModelError
 from modelgen.pipeline import build
 from modelgen.sim.simulate import initial_state
 
+pytestmark = pytest.mark.slow
+
 PENDUBOT = ROOT / "models" / "pendubot.yaml"
 #: one-step agreement, relative: the runtime build multiplies the parameters at run time where
 #: the literal build folded them into one constant, a few roundings apart

@@ -431,7 +431,10 @@ def lower_controller(b: Built, scalar: str, parameters: str = "literal") -> Cont
     dm = b.derived
     if b.laws is None:
         raise ValueError("the controller needs control laws (a balance design)")
-    laws = runtime_laws(b) if c.runtime else b.laws
+    # the laws with the parameters as symbols, then (literal) their exact decimals: a product
+    # of parameters prints as the model's numbers give it (0.0285376), not as floats multiply
+    laws = runtime_laws(b)
+    exact = _numeric(c, dm)
     names = _state_names(dm) | _parameter_names(c, dm)
     names[TIME_SYMBOL] = "t"
     names[COST] = "cost"  # = <p>_cost(dx) in C, computed once per step
@@ -456,17 +459,21 @@ def lower_controller(b: Built, scalar: str, parameters: str = "literal") -> Cont
     def vector(lhs: str, exprs: Sequence[sp.Expr] | None) -> CBlock | None:
         if exprs is None:
             return None
-        return _block(c, _flat(lhs, sp.Matrix(list(exprs))), names)
+        return _block(c, _flat(lhs, sp.Matrix([exact(e) for e in exprs])), names)
 
     def cond(key: str) -> CBlock | None:
         e = getattr(laws, key)
-        return None if e is None else _block(c, [("flag", e.xreplace(as_named[key]))], names)
+        if e is None:
+            return None
+        return _block(c, [("flag", exact(e.xreplace(as_named[key])))], names)
 
     def levels(key: str, guards: Sequence[Any]) -> tuple[GuardLevel, ...]:
         out = []
         for level in sorted({g.level for g in guards}):
             idx = [k for k, g in enumerate(guards) if g.level == level]
-            exprs = [(f"g[{k}]", sp.sympify(guards[k].expr).xreplace(as_named[key])) for k in idx]
+            exprs = [
+                (f"g[{k}]", exact(sp.sympify(guards[k].expr).xreplace(as_named[key]))) for k in idx
+            ]
             out.append(
                 GuardLevel(
                     _block(c, exprs, names),

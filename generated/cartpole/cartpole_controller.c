@@ -28,6 +28,9 @@ static const cartpole_real cartpole_kx = 15.5; /* from control.swingup.gains.kx 
 static const cartpole_real cartpole_kv = 0.6; /* from control.swingup.gains.kv */
 static const cartpole_real cartpole_kick = 1.0; /* from control.swingup.kick */
 
+/* the numbers of the switch conditions, as in the model file */
+static const cartpole_real cartpole_balance_when = 1064.0; /* from control.switch.balance_when */
+
 /* balance gain, NU x NX row-major: u = u_eq - K (x - x_eq), from the design of control.balance */
 const cartpole_real cartpole_K[CARTPOLE_NU * CARTPOLE_NX] = {
     -5.514256370402206, -9.521089246636581, -45.23438041126803, -8.673295295584705
@@ -111,7 +114,7 @@ static int cartpole_select_mode(const cartpole_real x[])
         cost = cartpole_cost(dx_eq);
     }
 
-    if (cost < 1064.0) {
+    if (cost < cartpole_balance_when) {
         return CARTPOLE_MODE_BALANCE;
     }
 

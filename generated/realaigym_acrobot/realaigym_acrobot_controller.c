@@ -27,6 +27,9 @@ static const realaigym_acrobot_real realaigym_acrobot_k3 = 10.0; /* from control
 static const realaigym_acrobot_real realaigym_acrobot_vmax = 100.0; /* from control.swingup.gains.vmax */
 static const realaigym_acrobot_real realaigym_acrobot_kick = 1.0; /* from control.swingup.kick */
 
+/* the numbers of the switch conditions, as in the model file */
+static const realaigym_acrobot_real realaigym_acrobot_balance_when = 40300.0; /* from control.switch.balance_when */
+
 /* balance gain, NU x NX row-major: u = u_eq - K (x - x_eq), from the design of control.balance */
 const realaigym_acrobot_real realaigym_acrobot_K[REALAIGYM_ACROBOT_NU * REALAIGYM_ACROBOT_NX] = {
     -83.77770034545559, -34.39768578369613, -17.700808541028614, -8.04733638731209
@@ -110,7 +113,7 @@ static int realaigym_acrobot_select_mode(const realaigym_acrobot_real x[])
         cost = realaigym_acrobot_cost(dx_eq);
     }
 
-    if (cost < 40300.0) {
+    if (cost < realaigym_acrobot_balance_when) {
         return REALAIGYM_ACROBOT_MODE_BALANCE;
     }
 

@@ -25,6 +25,9 @@ static const realaigym_pendubot_real realaigym_pendubot_target = 3.1415926535897
 static const realaigym_pendubot_real realaigym_pendubot_kp = 75.0; /* from control.swingup.kp */
 static const realaigym_pendubot_real realaigym_pendubot_kd = 6.0; /* from control.swingup.kd */
 
+/* the numbers of the switch conditions, as in the model file */
+static const realaigym_pendubot_real realaigym_pendubot_balance_when = 5740.0; /* from control.switch.balance_when */
+
 /* balance gain, NU x NX row-major: u = u_eq - K (x - x_eq), from the design of control.balance */
 const realaigym_pendubot_real realaigym_pendubot_K[REALAIGYM_PENDUBOT_NU * REALAIGYM_PENDUBOT_NX] = {
     -53.78302309499515, -51.35094841920041, -12.505684578480187, -9.100208008055922
@@ -108,7 +111,7 @@ static int realaigym_pendubot_select_mode(const realaigym_pendubot_real x[])
         cost = realaigym_pendubot_cost(dx_eq);
     }
 
-    if (cost < 5740.0) {
+    if (cost < realaigym_pendubot_balance_when) {
         return REALAIGYM_PENDUBOT_MODE_BALANCE;
     }
 

@@ -246,16 +246,13 @@ def switch_thresholds(
 ) -> dict[sp.Symbol, tuple[str, sp.Float, str]]:
     """The numbers written in the switch conditions (``cost < 7.443e+05``), each a named
     constant like the laws' own: symbol -> (C name ``<p>_<key>`` or ``<p>_<key>_<k>``, value,
-    its key ``control.switch.<key>``), in the order they appear (an integer such as the 0 of
-    ``theta > 0`` stays as it is written)."""
-    out: dict[sp.Symbol, tuple[str, sp.Float, str]] = {}
+    its key ``control.switch.<key>``), in the order they appear: every float, and an integer
+    a comparison's side is (``cost < 1064``; the 0 of ``theta > 0`` and an integer factor inside
+    an expression stay as they are written)."""
+    out: dict[sp.Symbol, tuple[str, sp.Number, str]] = {}
     for key in SWITCH_KEYS:
         e = getattr(laws, key)
-        floats = (
-            []
-            if e is None
-            else list(dict.fromkeys(a for a in sp.preorder_traversal(e) if isinstance(a, sp.Float)))
-        )
+        floats = [] if e is None else list(dict.fromkeys(_threshold_numbers(e)))
         for k, v in enumerate(floats):
             short = key if len(floats) == 1 else f"{key}_{k}"
             while short in CONTROLLER_NAMES or f"{p}_{short}" in taken:
@@ -263,6 +260,18 @@ def switch_thresholds(
             taken.add(f"{p}_{short}")
             sym = sp.Symbol(f"control.switch.{short}")
             out[sym] = (f"{p}_{short}", v, f"control.switch.{key}")
+    return out
+
+
+def _threshold_numbers(e: sp.Basic) -> list[sp.Number]:
+    """The numbers of a switch condition that are named: its floats, and the integers (not 0)
+    that are a side of one of its comparisons."""
+    out: list[sp.Number] = []
+    for a in sp.preorder_traversal(e):
+        if isinstance(a, sp.Float):
+            out.append(a)
+        elif isinstance(a, sp.core.relational.Relational):
+            out.extend(x for x in a.args if isinstance(x, sp.Integer) and x != 0)
     return out
 
 

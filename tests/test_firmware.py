@@ -387,8 +387,10 @@ def test_cli_compile_error_is_one_line(
     require_gcc()
     real = modelgen.firmware.run.generate
 
-    def broken(b, scalar: str = "double", templates: Path | None = None) -> dict[str, str]:
-        files = dict(real(b, scalar=scalar, templates=templates))
+    def broken(
+        b, scalar: str = "double", templates: Path | None = None, parameters: str | None = None
+    ) -> dict[str, str]:
+        files = dict(real(b, scalar=scalar, templates=templates, parameters=parameters))
         files["cartpole_model.c"] += "\nnot C at all;\n"
         return files
 
